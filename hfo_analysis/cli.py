@@ -1,0 +1,167 @@
+"""The ``hfo`` command (also ``python -m hfo_analysis``).
+
+Every command takes a problem file (TOML, DESIGN.md) and ``--json`` for one JSON object on
+stdout. Bad input gives one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from .errors import HFOError, ProblemError
+from .model import Case3Order, Sampling
+from .problem import FOProblem, load_problem
+from .simulate import simulate
+
+__all__ = ["main", "build_parser"]
+
+
+def _jsonable(value: Any) -> Any:
+    """Convert numpy values (recursively) into JSON-serialisable Python values."""
+    if isinstance(value, dict):
+        return {key: _jsonable(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(item) for item in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        number = float(value)
+        return number if np.isfinite(number) else str(number)
+    return value
+
+
+def _emit(result: dict[str, Any], as_json: bool, human: Callable[[dict[str, Any]], str]) -> None:
+    print(json.dumps(_jsonable(result)) if as_json else human(result))
+
+
+def _format_vector(values: Any) -> str:
+    return "[" + ", ".join(f"{float(v):.6g}" for v in np.ravel(values)) + "]"
+
+
+# -- simulate --------------------------------------------------------------------------------------
+
+
+def _simulate_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    arc = simulate(
+        problem, args.t_end, j_max=args.j_max, sampling=args.sampling, reset=args.reset,
+        seed=args.seed, case3=args.case3, perturbed=args.perturbed,
+    )
+    x_opt = problem.optimum.x
+    error = arc.error(x_opt)
+    if args.save:
+        _save_arc(arc, args.save)
+    if args.plot:
+        from .report.figures import plot_arc
+
+        semantics = f"sampling={args.sampling}, reset={args.reset}" + (", perturbed" if args.perturbed else "")
+        plot_arc(arc, x_opt, args.plot, title=f"{problem.name or args.file}: {semantics}")
+    kinds = np.array(arc.jump_kinds)
+    return {
+        "t_end": arc.t_final,
+        "jumps": arc.jumps,
+        "jumps_g1": int(np.sum(kinds == "G1")),
+        "jumps_g2": int(np.sum(kinds == "G2")),
+        "termination": arc.termination,
+        "x_final": arc.x_final,
+        "u_final": arc.u_final,
+        "z_final": arc.z[-1],
+        "x_opt": x_opt,
+        "u_opt": problem.optimum.u,
+        "error_final": float(error[-1]),
+        "error_max_last_period": float(np.max(error[arc.t >= arc.t_final - problem.timing.tau_max])),
+        "sampling": args.sampling,
+        "reset": args.reset,
+        "seed": args.seed,
+        "case3": args.case3,
+        "perturbed": args.perturbed,
+        "method": "exact event-driven simulation (closed-form event times, matrix-exponential flows)",
+    }
+
+
+def _save_arc(arc, path: str) -> None:
+    if path.endswith(".npz"):
+        arc.to_npz(path)
+    elif path.endswith(".csv"):
+        arc.to_csv(path)
+    elif path.endswith(".mat"):
+        arc.to_mat(path)
+    else:
+        raise ProblemError(f"--save: expected a file ending in .npz, .csv or .mat, found {path!r}")
+
+
+def _simulate_human(result: dict[str, Any]) -> str:
+    lines = [
+        f"simulated H_FO{'^iota (perturbed)' if result['perturbed'] else ''} up to t = {result['t_end']:g}: "
+        f"{result['jumps']} jumps ({result['jumps_g1']} gradient steps G1, {result['jumps_g2']} input changes G2)",
+        f"  semantics: sampling={result['sampling']}, reset={result['reset']}, case3={result['case3']}",
+        f"  x_final = {_format_vector(result['x_final'])}",
+        f"  u_final = {_format_vector(result['u_final'])}   (u_opt = {_format_vector(result['u_opt'])})",
+        f"  ||x - x_opt|| at the end: {result['error_final']:.3e}"
+        f" (largest over the last tau_max: {result['error_max_last_period']:.3e})",
+    ]
+    return "\n".join(lines)
+
+
+def _add_simulate(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("simulate", help="simulate H_FO (or H_FO^iota) exactly")
+    parser.add_argument("file", help="problem file (TOML)")
+    parser.add_argument("--t-end", type=float, required=True, help="final ordinary time")
+    parser.add_argument("--j-max", type=int, default=None, help="maximum number of jumps")
+    parser.add_argument("--sampling", choices=[s.value for s in Sampling], default="pre_jump",
+                        help="value of y_s at an input change (default: pre_jump, eq. (g2def) as written)")
+    parser.add_argument("--reset", default="min",
+                        help="tau_c reset: min, max, mid, random, or comma-separated values (default: min)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of --reset random (default 0)")
+    parser.add_argument("--case3", choices=[c.value for c in Case3Order], default="g1_first",
+                        help="order of G1 and G2 when both timers are zero (default g1_first)")
+    parser.add_argument("--perturbed", action="store_true", help="simulate H_FO^iota with [perturbation]")
+    parser.add_argument("--save", help="write the arc to .npz, .csv or .mat (HyEQ layout)")
+    parser.add_argument("--plot", help="draw the arc and ||x - x_opt|| to a .png or .pdf")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(run=_simulate_command, human=_simulate_human)
+
+
+# -- entry point -------------------------------------------------------------------------------------
+
+#: Functions adding one sub-command each; later modules append theirs here.
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_simulate]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr with exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"hfo: error: {message}\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``hfo`` argument parser with every sub-command."""
+    parser = _Parser(prog="hfo", description="Analysis and design of hybrid feedback optimization (H_FO).")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for add in COMMANDS:
+        add(commands)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``hfo``; returns the exit status (0 success, 2 bad input or failed solver)."""
+    args = build_parser().parse_args(argv)
+    try:
+        problem = load_problem(args.file)
+        result = args.run(args, problem)
+        _emit(result, args.json, args.human)
+    except HFOError as error:
+        sys.stderr.write(f"hfo: error: {error}\n")
+        return 2
+    return 0

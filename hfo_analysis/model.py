@@ -1,0 +1,258 @@
+"""The hybrid system H_FO = (C, F, D, G) of eq. (hybridFO) and its perturbed version H_FO^iota.
+
+The state is zeta = (x, u, y_s, z, tau_c, tau_g) of eq. (states). The data are
+
+* flow set C (Cdef): tau_c in [0, tau_max], tau_g in [0, tau_comp];
+* flow map F (fwmap): x' = A x + B u, tau_c' = tau_g' = -1, the rest constant;
+* jump set D (jpset): tau_c = 0 or tau_g = 0;
+* jump map G (jpmap): G1 (g1def) one projected-gradient step, G2 (g2def) a new input and a new
+  sample, G3 = G1 u G2 when both timers are zero.
+
+The perturbed system H_FO^iota of Section V-B (eqs. (Crho), (HFOR)) replaces A, B by A + A_hat,
+B + B_hat, the sampled H by H + H_hat, the timer rates by -1 + kappa, the compute reset by
+tau_comp + theta_comp and the reset interval by [tau_min + theta_min, tau_max + theta_max]. The
+controller's gradient keeps the nominal H (G_{1,iota}).
+
+Where the paper is set-valued or ambiguous the choice is an explicit option (DESIGN.md,
+"Semantics"): the output sampled at a Case (ii) jump (:class:`Sampling`), the order inside G3
+(:class:`Case3Order`) and the value tau_c is reset to (:class:`ResetPolicy`).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, replace
+from enum import Enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import ProblemError
+from .problem import FOProblem
+from .sets import InputSet
+
+__all__ = [
+    "Sampling",
+    "Case3Order",
+    "HybridState",
+    "HybridFO",
+    "ResetPolicy",
+    "reset_policy",
+    "SIMULTANEITY_TOLERANCE",
+]
+
+#: Timers reaching zero within this fraction of tau_comp of each other are simultaneous (Case (iii)).
+SIMULTANEITY_TOLERANCE = 1e-9
+
+
+class Sampling(str, Enum):
+    """What y_s becomes at a Case (ii) jump (eq. (g2def) is ambiguous, DESIGN.md "Semantics").
+
+    ``pre_jump``: y_s+ = H u + d with the input *before* the jump (eq. (g2def) read literally).
+    ``post_jump``: y_s+ = H u+ + d, the steady state of the newly applied input.
+    ``measured``: y_s+ = Psi x + d, what a sensor returns.
+    """
+
+    PRE_JUMP = "pre_jump"
+    POST_JUMP = "post_jump"
+    MEASURED = "measured"
+
+
+class Case3Order(str, Enum):
+    """Which jump of G3 = G1 u G2 (Case (iii), eq. (jpmap)) is taken first; the other follows."""
+
+    G1_FIRST = "g1_first"
+    G2_FIRST = "g2_first"
+
+
+@dataclass(frozen=True, eq=False)
+class HybridState:
+    """A point zeta = (x, u, y_s, z, tau_c, tau_g) of the state space X of eq. (states)."""
+
+    x: NDArray[np.float64]
+    u: NDArray[np.float64]
+    ys: NDArray[np.float64]
+    z: NDArray[np.float64]
+    tau_c: float
+    tau_g: float
+
+    def as_vector(self) -> NDArray[np.float64]:
+        """zeta stacked as one vector of length n + 2m + p + 2."""
+        return np.concatenate([self.x, self.u, self.ys, self.z, [self.tau_c, self.tau_g]])
+
+
+class ResetPolicy:
+    """Chooses the value of tau_c in the reset interval [low, high] of G2 (eq. (g2def)).
+
+    Parameters
+    ----------
+    kind
+        ``"min"``, ``"max"``, ``"mid"``, ``"random"`` (uniform, seeded) or ``"sequence"``.
+    seed
+        Seed of the random policy.
+    values
+        The explicit values of the ``"sequence"`` policy, used in order and then cyclically.
+    """
+
+    KINDS = ("min", "max", "mid", "random", "sequence")
+
+    def __init__(self, kind: str, seed: int = 0, values: Sequence[float] = ()) -> None:
+        if kind not in self.KINDS:
+            raise ProblemError(f"reset: expected one of {', '.join(self.KINDS)} or a list of numbers, found {kind!r}")
+        if kind == "sequence" and len(values) == 0:
+            raise ProblemError("reset: an explicit sequence needs at least one value")
+        self.kind, self.seed, self.values = kind, seed, tuple(float(v) for v in values)
+
+    def __repr__(self) -> str:
+        return self.kind if self.kind != "sequence" else f"sequence{list(self.values)}"
+
+    def chooser(self, low: float, high: float) -> Iterator[float]:
+        """A fresh stream of reset values in [low, high] (one per Case (ii) jump)."""
+        if self.kind == "min":
+            return itertools.repeat(low)
+        if self.kind == "max":
+            return itertools.repeat(high)
+        if self.kind == "mid":
+            return itertools.repeat(0.5 * (low + high))
+        if self.kind == "random":
+            generator = np.random.default_rng(self.seed)
+            return (float(generator.uniform(low, high)) for _ in itertools.count())
+        for value in self.values:
+            if not low - 1e-12 <= value <= high + 1e-12:
+                raise ProblemError(f"reset: sequence value {value:g} lies outside the reset interval [{low:g}, {high:g}]")
+        return itertools.cycle(self.values)
+
+
+def reset_policy(spec: str | Sequence[float] | ResetPolicy, seed: int = 0) -> ResetPolicy:
+    """Parse a reset specification: a policy name, a list of values, or a :class:`ResetPolicy`."""
+    if isinstance(spec, ResetPolicy):
+        return spec
+    if isinstance(spec, str):
+        if spec in ("min", "max", "mid", "random"):
+            return ResetPolicy(spec, seed)
+        try:
+            values = [float(v) for v in spec.split(",")]
+        except ValueError:
+            return ResetPolicy(spec, seed)  # raises the one-line error
+        return ResetPolicy("sequence", seed, values)
+    return ResetPolicy("sequence", seed, list(spec))
+
+
+@dataclass(frozen=True, eq=False)
+class HybridFO:
+    """The data (C, F, D, G) of H_FO (eq. (hybridFO)) or of H_FO^iota (eq. (HFOR)).
+
+    Build it with :meth:`from_problem`; the attributes are the matrices and constants that the
+    flow and jump maps use.
+    """
+
+    A: NDArray[np.float64]
+    B: NDArray[np.float64]
+    Psi: NDArray[np.float64]
+    d: NDArray[np.float64]
+    H_gradient: NDArray[np.float64]
+    H_sample: NDArray[np.float64]
+    Qu: NDArray[np.float64]
+    Qy: NDArray[np.float64]
+    yhat: NDArray[np.float64]
+    gamma: float
+    input_set: InputSet
+    tau_comp: float
+    tau_c_low: float
+    tau_c_high: float
+    rate_c: float
+    rate_g: float
+    sampling: Sampling
+    perturbed: bool
+
+    @classmethod
+    def from_problem(
+        cls, problem: FOProblem, *, perturbed: bool = False, sampling: Sampling | str = Sampling.PRE_JUMP
+    ) -> HybridFO:
+        """The nominal H_FO of ``problem``, or H_FO^iota with its ``[perturbation]`` data."""
+        try:
+            sampling = Sampling(sampling)
+        except ValueError:
+            raise ProblemError(
+                f"sampling: expected one of {', '.join(s.value for s in Sampling)}, found {sampling!r}"
+            ) from None
+        plant, objective, timing = problem.plant, problem.objective, problem.timing
+        H = problem.H
+        model = cls(
+            A=plant.A, B=plant.B, Psi=plant.Psi, d=plant.d, H_gradient=H, H_sample=H,
+            Qu=objective.Qu, Qy=objective.Qy, yhat=objective.yhat, gamma=problem.algorithm.gamma,
+            input_set=problem.input_set, tau_comp=timing.tau_comp, tau_c_low=timing.tau_min,
+            tau_c_high=timing.tau_max, rate_c=1.0, rate_g=1.0, sampling=sampling, perturbed=False,
+        )
+        if not perturbed:
+            return model
+        if problem.perturbation is None:
+            raise ProblemError("perturbed: the problem has no [perturbation] section")
+        pert = problem.perturbation
+        A_hat, B_hat, H_hat = problem.perturbation_matrices()
+        return replace(
+            model,
+            A=plant.A + A_hat, B=plant.B + B_hat, H_sample=H + H_hat,
+            tau_comp=timing.tau_comp + pert.theta_comp,
+            tau_c_low=timing.tau_min + pert.theta_min, tau_c_high=timing.tau_max + pert.theta_max,
+            rate_c=1.0 - pert.kappa_c, rate_g=1.0 - pert.kappa_g, perturbed=True,
+        )
+
+    # -- C and D -------------------------------------------------------------------------------
+
+    def in_flow_set(self, state: HybridState) -> bool:
+        """zeta in C (eq. (Cdef), or C_iota of eq. (Crho))."""
+        return 0.0 <= state.tau_c <= self.tau_c_high and 0.0 <= state.tau_g <= self.tau_comp
+
+    def in_jump_set(self, state: HybridState) -> bool:
+        """zeta in D (eq. (jpset)); D_iota = D."""
+        return state.tau_c == 0.0 or state.tau_g == 0.0
+
+    # -- F ---------------------------------------------------------------------------------------
+
+    def flow(self, state: HybridState) -> HybridState:
+        """F(zeta) of eq. (fwmap) (F_iota under perturbation), returned as a tangent vector."""
+        m, p = self.B.shape[1], self.d.size
+        return HybridState(
+            self.A @ state.x + self.B @ state.u, np.zeros(m), np.zeros(p), np.zeros(m), -self.rate_c, -self.rate_g
+        )
+
+    # -- G ---------------------------------------------------------------------------------------
+
+    def gradient(self, z: NDArray[np.float64], ys: NDArray[np.float64]) -> NDArray[np.float64]:
+        """nabla_u Phi(z, y_s) = Qu z + H^T Qy (y_s - yhat) (eq. (ziterations)), nominal H."""
+        return self.Qu @ z + self.H_gradient.T @ (self.Qy @ (ys - self.yhat))
+
+    def g1(self, state: HybridState) -> HybridState:
+        """Case (i), eq. (g1def): z+ = Pi_U[z - gamma grad], tau_g+ = tau_comp (+ theta_comp)."""
+        z = self.input_set.project(state.z - self.gamma * self.gradient(state.z, state.ys))
+        return replace(state, z=z, tau_g=self.tau_comp)
+
+    def sample(self, state: HybridState) -> NDArray[np.float64]:
+        """The value y_s takes at a Case (ii) jump from ``state``, per :attr:`sampling`."""
+        if self.sampling is Sampling.PRE_JUMP:
+            return self.H_sample @ state.u + self.d
+        if self.sampling is Sampling.POST_JUMP:
+            return self.H_sample @ state.z + self.d
+        return self.Psi @ state.x + self.d
+
+    def g2(self, state: HybridState, tau_c: float) -> HybridState:
+        """Case (ii), eq. (g2def): u+ = z, y_s+ sampled, tau_c+ = ``tau_c`` in the reset interval."""
+        if not self.tau_c_low - 1e-12 <= tau_c <= self.tau_c_high + 1e-12:
+            raise ProblemError(f"reset: tau_c = {tau_c:g} outside [{self.tau_c_low:g}, {self.tau_c_high:g}]")
+        return replace(state, u=state.z.copy(), ys=self.sample(state), tau_c=tau_c)
+
+    def jump_kinds(self, state: HybridState, order: Case3Order = Case3Order.G1_FIRST) -> tuple[str, ...]:
+        """The maps of G (eq. (jpmap)) applicable at ``state`` in D, in the order taken.
+
+        Case (i) gives ``("G1",)``, Case (ii) ``("G2",)``; Case (iii) gives both, ordered by
+        ``order``: after the first the state is still in D and the second follows.
+        """
+        if state.tau_c == 0.0 and state.tau_g == 0.0:
+            return ("G1", "G2") if order is Case3Order.G1_FIRST else ("G2", "G1")
+        if state.tau_g == 0.0:
+            return ("G1",)
+        if state.tau_c == 0.0:
+            return ("G2",)
+        return ()

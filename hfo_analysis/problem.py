@@ -1,0 +1,494 @@
+"""The feedback-optimization problem: plant, objective, input set, timing, algorithm.
+
+An :class:`FOProblem` holds everything the hybrid system H_FO of eq. (hybridFO) needs: the LTI
+plant (ltisystem), the quadratic objective (quadOBJ-AS), the input set U, the timer constants of
+eqs. (Cdef) and (g2def), the step size gamma of (g1def), an optional initial condition and an
+optional perturbation for H_FO^iota (Section V-B). Problems are read from and written to the TOML
+format of DESIGN.md; every malformed entry raises :class:`~hfo_analysis.errors.ProblemError`
+with one line naming the key.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import control
+import cvxpy as cp
+import numpy as np
+import tomli_w
+from numpy.typing import NDArray
+
+from .errors import ProblemError, SolverError
+from .sets import InputSet, input_set_from_dict
+from .validation import as_matrix, as_scalar, as_vector, check_symmetric_positive_definite
+
+__all__ = [
+    "Plant",
+    "Objective",
+    "Timing",
+    "Algorithm",
+    "InitialCondition",
+    "Perturbation",
+    "SteadyStateOptimum",
+    "FOProblem",
+    "load_problem",
+    "problem_from_dict",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """The LTI plant x' = A x + B u, y = Psi x + d of eq. (ltisystem)."""
+
+    A: NDArray[np.float64]
+    B: NDArray[np.float64]
+    Psi: NDArray[np.float64] | None = None
+    d: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        A = as_matrix(self.A, "plant.A")
+        if A.shape[0] != A.shape[1]:
+            raise ProblemError(f"plant.A: expected a square matrix, found shape {A.shape}")
+        n = A.shape[0]
+        B = as_matrix(self.B, "plant.B", rows=n)
+        Psi = np.eye(n) if self.Psi is None else as_matrix(self.Psi, "plant.Psi", cols=n)
+        d = np.zeros(Psi.shape[0]) if self.d is None else as_vector(self.d, "plant.d", Psi.shape[0])
+        for name, value in (("A", A), ("B", B), ("Psi", Psi), ("d", d)):
+            object.__setattr__(self, name, value)
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return self.A.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Input dimension."""
+        return self.B.shape[1]
+
+    @property
+    def p(self) -> int:
+        """Output dimension."""
+        return self.Psi.shape[0]
+
+    @cached_property
+    def statespace(self) -> control.StateSpace:
+        """The python-control state-space system (A, B, Psi, 0)."""
+        return control.ss(self.A, self.B, self.Psi, np.zeros((self.p, self.m)))
+
+    @cached_property
+    def H(self) -> NDArray[np.float64]:
+        """Steady-state input-output matrix H = -Psi A^{-1} B (the DC gain, Section II-B).
+
+        Raises
+        ------
+        ProblemError
+            If A is singular, so that H does not exist.
+        """
+        if np.linalg.matrix_rank(self.A) < self.n or np.linalg.cond(self.A) > 1e14:
+            raise ProblemError(
+                f"plant.A: singular (condition number {np.linalg.cond(self.A):.3g}); "
+                "the steady-state map H = -Psi A^-1 B does not exist"
+            )
+        gain = np.asarray(self.statespace.dcgain(), dtype=float).reshape(self.p, self.m)
+        if not np.all(np.isfinite(gain)):
+            raise ProblemError("plant.A: the DC gain H = -Psi A^-1 B is not finite")
+        return gain
+
+
+@dataclass(frozen=True, eq=False)
+class Objective:
+    """Phi(u, y) = 1/2 u^T Qu u + 1/2 (y - yhat)^T Qy (y - yhat) of eq. (quadOBJ-AS)."""
+
+    Qu: NDArray[np.float64]
+    Qy: NDArray[np.float64]
+    yhat: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        Qu = as_matrix(self.Qu, "objective.Qu")
+        check_symmetric_positive_definite(Qu, "objective.Qu")
+        Qy = as_matrix(self.Qy, "objective.Qy")
+        check_symmetric_positive_definite(Qy, "objective.Qy")
+        yhat = as_vector(self.yhat, "objective.yhat", Qy.shape[0])
+        for name, value in (("Qu", (Qu + Qu.T) / 2), ("Qy", (Qy + Qy.T) / 2), ("yhat", yhat)):
+            object.__setattr__(self, name, value)
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Timer constants: tau_comp = tau_{g,comp} (Cdef) and [tau_min, tau_max] = [tau_{c,min}, tau_{c,max}] (g2def)."""
+
+    tau_comp: float
+    tau_min: float
+    tau_max: float
+
+    def __post_init__(self) -> None:
+        for name in ("tau_comp", "tau_min", "tau_max"):
+            object.__setattr__(self, name, as_scalar(getattr(self, name), f"timing.{name}", positive=True))
+        if self.tau_min > self.tau_max:
+            raise ProblemError(
+                f"timing: expected tau_min <= tau_max, found tau_min = {self.tau_min:g} > tau_max = {self.tau_max:g}"
+            )
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """Projected-gradient step size gamma of eq. (g1def)."""
+
+    gamma: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "gamma", as_scalar(self.gamma, "algorithm.gamma", positive=True))
+
+
+@dataclass(frozen=True, eq=False)
+class InitialCondition:
+    """Initial hybrid state phi(0, 0); ``None`` entries take the defaults of DESIGN.md.
+
+    Defaults: x = 0, u = z = Pi_U(0), ys = H u + d, tau_c = tau_max, tau_g = tau_comp.
+    """
+
+    x: NDArray[np.float64] | None = None
+    u: NDArray[np.float64] | None = None
+    z: NDArray[np.float64] | None = None
+    ys: NDArray[np.float64] | None = None
+    tau_c: float | None = None
+    tau_g: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("x", "u", "z", "ys"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, as_vector(value, f"initial.{name}"))
+        for name in ("tau_c", "tau_g"):
+            value = getattr(self, name)
+            if value is not None:
+                number = as_scalar(value, f"initial.{name}")
+                if number < 0:
+                    raise ProblemError(f"initial.{name}: expected a non-negative number, found {number:g}")
+                object.__setattr__(self, name, number)
+
+
+@dataclass(frozen=True, eq=False)
+class Perturbation:
+    """Perturbation data of H_FO^iota (Section V-B, eqs. (Crho), (newrhodef)).
+
+    ``A_hat``, ``B_hat``, ``H_hat`` are matrices, ``"ones"`` (the all-ones matrix J of Section VI)
+    or ``None`` (zero); each is multiplied by ``scale`` (mu in Table I).
+    """
+
+    A_hat: NDArray[np.float64] | str | None = None
+    B_hat: NDArray[np.float64] | str | None = None
+    H_hat: NDArray[np.float64] | str | None = None
+    scale: float = 1.0
+    kappa_c: float = 0.0
+    kappa_g: float = 0.0
+    theta_comp: float = 0.0
+    theta_min: float = 0.0
+    theta_max: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("A_hat", "B_hat", "H_hat"):
+            value = getattr(self, name)
+            if isinstance(value, str):
+                if value != "ones":
+                    raise ProblemError(f"perturbation.{name}: expected a matrix or \"ones\", found {value!r}")
+            elif value is not None:
+                object.__setattr__(self, name, as_matrix(value, f"perturbation.{name}"))
+        object.__setattr__(self, "scale", as_scalar(self.scale, "perturbation.scale"))
+        for name in ("kappa_c", "kappa_g"):
+            object.__setattr__(self, name, as_scalar(getattr(self, name), f"perturbation.{name}", upper=1.0))
+        for name in ("theta_comp", "theta_min", "theta_max"):
+            object.__setattr__(self, name, as_scalar(getattr(self, name), f"perturbation.{name}"))
+
+    def matrix(self, name: str, rows: int, cols: int) -> NDArray[np.float64]:
+        """The scaled perturbation matrix ``name`` (``"A_hat"``, ...) of shape (rows, cols)."""
+        value = getattr(self, name)
+        if value is None:
+            return np.zeros((rows, cols))
+        if isinstance(value, str):
+            return self.scale * np.ones((rows, cols))
+        as_matrix(value, f"perturbation.{name}", rows, cols)
+        return self.scale * value
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[perturbation]`` table describing this perturbation."""
+        table: dict[str, Any] = {}
+        for name in ("A_hat", "B_hat", "H_hat"):
+            value = getattr(self, name)
+            if value is not None:
+                table[name] = value if isinstance(value, str) else value.tolist()
+        for name in ("scale", "kappa_c", "kappa_g", "theta_comp", "theta_min", "theta_max"):
+            table[name] = getattr(self, name)
+        return table
+
+
+@dataclass(frozen=True, eq=False)
+class SteadyStateOptimum:
+    """The solution (u_tilde, y_tilde) of problem (fo_genform) and x_tilde = -A^{-1} B u_tilde."""
+
+    u: NDArray[np.float64]
+    y: NDArray[np.float64]
+    x: NDArray[np.float64]
+    value: float
+    method: str
+
+
+@dataclass(frozen=True, eq=False)
+class FOProblem:
+    """A complete hybrid feedback-optimization problem (the data of H_FO, eq. (hybridFO))."""
+
+    plant: Plant
+    objective: Objective
+    input_set: InputSet
+    timing: Timing
+    algorithm: Algorithm
+    initial: InitialCondition = field(default_factory=InitialCondition)
+    perturbation: Perturbation | None = None
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        plant, objective = self.plant, self.objective
+        if objective.Qu.shape[0] != plant.m:
+            raise ProblemError(f"objective.Qu: expected {plant.m} rows (inputs) instead of {objective.Qu.shape[0]}")
+        if objective.Qy.shape[0] != plant.p:
+            raise ProblemError(f"objective.Qy: expected {plant.p} rows (outputs) instead of {objective.Qy.shape[0]}")
+        if self.input_set.dim != plant.m:
+            raise ProblemError(f"input_set: expected dimension {plant.m} (inputs) instead of {self.input_set.dim}")
+        sizes = {"x": plant.n, "u": plant.m, "z": plant.m, "ys": plant.p}
+        for key, size in sizes.items():
+            value = getattr(self.initial, key)
+            if value is not None and value.size != size:
+                raise ProblemError(f"initial.{key}: expected {size} entries instead of {value.size}")
+        if self.perturbation is not None:
+            self._check_perturbation(self.perturbation)
+
+    def _check_perturbation(self, perturbation: Perturbation) -> None:
+        plant, timing = self.plant, self.timing
+        for name, shape in (("A_hat", (plant.n, plant.n)), ("B_hat", (plant.n, plant.m)), ("H_hat", (plant.p, plant.m))):
+            perturbation.matrix(name, *shape)
+        bounds = (
+            ("theta_comp", timing.tau_comp, "tau_comp"),
+            ("theta_min", timing.tau_min, "tau_min"),
+            ("theta_max", timing.tau_max, "tau_max"),
+        )
+        for name, tau, label in bounds:
+            if getattr(perturbation, name) <= -tau:
+                raise ProblemError(f"perturbation.{name}: expected a value greater than -{label} = {-tau:g}")
+        if timing.tau_min + perturbation.theta_min > timing.tau_max + perturbation.theta_max:
+            raise ProblemError("perturbation: expected tau_min + theta_min <= tau_max + theta_max")
+
+    # -- derived quantities -------------------------------------------------------------------
+
+    @property
+    def H(self) -> NDArray[np.float64]:
+        """Steady-state matrix H = -Psi A^{-1} B of the nominal plant."""
+        return self.plant.H
+
+    @cached_property
+    def optimum(self) -> SteadyStateOptimum:
+        """Solve problem (fo_genform) for the given U: a QP in u solved by cvxpy with Clarabel.
+
+        Raises
+        ------
+        SolverError
+            If Clarabel does not report an optimal solution.
+        """
+        H, d = self.H, self.plant.d
+        Qu, Qy, yhat = self.objective.Qu, self.objective.Qy, self.objective.yhat
+        u = cp.Variable(self.plant.m)
+        residual = H @ u + d - yhat
+        cost = 0.5 * cp.quad_form(u, cp.psd_wrap(Qu)) + 0.5 * cp.quad_form(residual, cp.psd_wrap(Qy))
+        problem = cp.Problem(cp.Minimize(cost), self.input_set.cvxpy_constraints(u))
+        problem.solve(solver=cp.CLARABEL)
+        if problem.status != cp.OPTIMAL:
+            raise SolverError(f"steady-state optimum: Clarabel returned status {problem.status!r}")
+        u_opt = np.asarray(u.value, dtype=float)
+        u_opt = _polish_optimum(u_opt, self.input_set, Qu + H.T @ Qy @ H, H.T @ Qy @ (d - yhat))
+        x_opt = -np.linalg.solve(self.plant.A, self.plant.B @ u_opt)
+        y_opt = H @ u_opt + d
+        value = 0.5 * u_opt @ Qu @ u_opt + 0.5 * (y_opt - yhat) @ Qy @ (y_opt - yhat)
+        return SteadyStateOptimum(u_opt, y_opt, x_opt, float(value), "QP (cvxpy + Clarabel), polished by projected Newton steps")
+
+    def initial_state(self) -> dict[str, NDArray[np.float64] | float]:
+        """The initial hybrid state with the defaults of DESIGN.md filled in."""
+        init = self.initial
+        u = init.u if init.u is not None else self.input_set.project(np.zeros(self.plant.m))
+        z = init.z if init.z is not None else u
+        ys = init.ys if init.ys is not None else self.H @ u + self.plant.d
+        return {
+            "x": init.x if init.x is not None else np.zeros(self.plant.n),
+            "u": np.array(u, dtype=float),
+            "ys": np.array(ys, dtype=float),
+            "z": np.array(z, dtype=float),
+            "tau_c": init.tau_c if init.tau_c is not None else self.timing.tau_max,
+            "tau_g": init.tau_g if init.tau_g is not None else self.timing.tau_comp,
+        }
+
+    def perturbation_matrices(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(A_hat, B_hat, H_hat), scaled; zeros where no perturbation is given."""
+        perturbation = self.perturbation or Perturbation()
+        plant = self.plant
+        return (
+            perturbation.matrix("A_hat", plant.n, plant.n),
+            perturbation.matrix("B_hat", plant.n, plant.m),
+            perturbation.matrix("H_hat", plant.p, plant.m),
+        )
+
+    def replace(self, **changes: Any) -> FOProblem:
+        """A copy with some top-level parts replaced (see :func:`dataclasses.replace`)."""
+        return replace(self, **changes)
+
+    # -- construction and I/O -------------------------------------------------------------------
+
+    @classmethod
+    def from_statespace(
+        cls,
+        system: control.StateSpace,
+        *,
+        objective: Objective,
+        input_set: InputSet,
+        timing: Timing,
+        algorithm: Algorithm,
+        d: NDArray[np.float64] | None = None,
+        initial: InitialCondition | None = None,
+        perturbation: Perturbation | None = None,
+        name: str = "",
+    ) -> FOProblem:
+        """Build a problem from a continuous-time python-control ``StateSpace`` (A, B, C, D).
+
+        The output matrix C is Psi. A non-zero feedthrough D is rejected: the plant of
+        eq. (ltisystem) has none.
+        """
+        if not isinstance(system, control.StateSpace):
+            raise ProblemError(f"system: expected a control.StateSpace, found {type(system).__name__}")
+        if not system.isctime():
+            raise ProblemError("system: expected a continuous-time system (dt = 0)")
+        if np.any(np.asarray(system.D) != 0):
+            raise ProblemError("system.D: expected zero feedthrough (y = Psi x + d has no D u term)")
+        plant = Plant(np.asarray(system.A), np.asarray(system.B), np.asarray(system.C), d)
+        return cls(plant, objective, input_set, timing, algorithm, initial or InitialCondition(), perturbation, name)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The problem as the nested tables of the TOML problem file."""
+        plant, objective = self.plant, self.objective
+        table: dict[str, Any] = {
+            "plant": {"A": plant.A.tolist(), "B": plant.B.tolist(), "Psi": plant.Psi.tolist(), "d": plant.d.tolist()},
+            "objective": {"Qu": objective.Qu.tolist(), "Qy": objective.Qy.tolist(), "yhat": objective.yhat.tolist()},
+            "input_set": self.input_set.to_dict(),
+            "timing": {"tau_comp": self.timing.tau_comp, "tau_min": self.timing.tau_min, "tau_max": self.timing.tau_max},
+            "algorithm": {"gamma": self.algorithm.gamma},
+        }
+        if self.name:
+            table = {"name": self.name, **table}
+        initial = {}
+        for key in ("x", "u", "z", "ys", "tau_c", "tau_g"):
+            value = getattr(self.initial, key)
+            if value is not None:
+                initial[key] = value.tolist() if isinstance(value, np.ndarray) else value
+        if initial:
+            table["initial"] = initial
+        if self.perturbation is not None:
+            table["perturbation"] = self.perturbation.to_dict()
+        return table
+
+    def dumps(self) -> str:
+        """The problem as TOML text (readable back by :func:`load_problem`)."""
+        return tomli_w.dumps(self.to_dict())
+
+    def save(self, path: str | Path) -> None:
+        """Write the problem to a TOML file."""
+        Path(path).write_text(self.dumps())
+
+
+def _polish_optimum(
+    u: NDArray[np.float64], input_set: InputSet, hessian: NDArray[np.float64], linear: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Refine a QP solution with a few exact projected-gradient steps (fixed-point iteration).
+
+    The minimiser of 1/2 u^T K u + c^T u over U is the fixed point of u -> Pi_U[u - t (K u + c)]
+    for t = 1/lambda_max(K); a few steps remove the interior-point tolerance. Kept only if it
+    lowers the fixed-point residual.
+    """
+    step = 1.0 / float(np.linalg.eigvalsh(hessian)[-1])
+
+    def residual(v: NDArray[np.float64]) -> float:
+        return float(np.linalg.norm(v - input_set.project(v - step * (hessian @ v + linear))))
+
+    candidate = input_set.project(u)
+    for _ in range(50):
+        candidate = input_set.project(candidate - step * (hessian @ candidate + linear))
+    return candidate if residual(candidate) <= residual(u) else u
+
+
+_TOP_LEVEL = {"name", "plant", "objective", "input_set", "timing", "algorithm", "initial", "perturbation"}
+_KEYS = {
+    "plant": ({"A", "B"}, {"Psi", "d"}),
+    "objective": ({"Qu", "Qy", "yhat"}, set()),
+    "timing": ({"tau_comp", "tau_min", "tau_max"}, set()),
+    "algorithm": ({"gamma"}, set()),
+    "initial": (set(), {"x", "u", "z", "ys", "tau_c", "tau_g"}),
+    "perturbation": (set(), {"A_hat", "B_hat", "H_hat", "scale", "kappa_c", "kappa_g", "theta_comp", "theta_min", "theta_max"}),
+}
+
+
+def _section(data: dict[str, Any], name: str, required: bool = True) -> dict[str, Any] | None:
+    if name not in data:
+        if required:
+            raise ProblemError(f"missing section [{name}]")
+        return None
+    table = data[name]
+    if not isinstance(table, dict):
+        raise ProblemError(f"{name}: expected a table [{name}]")
+    if name in _KEYS:
+        needed, optional = _KEYS[name]
+        missing = needed - table.keys()
+        if missing:
+            raise ProblemError(f"{name}.{sorted(missing)[0]}: missing")
+        unknown = table.keys() - needed - optional
+        if unknown:
+            raise ProblemError(f"{name}.{sorted(unknown)[0]}: unknown key")
+    return table
+
+
+def problem_from_dict(data: dict[str, Any]) -> FOProblem:
+    """Build an :class:`FOProblem` from the nested tables of a problem file."""
+    unknown = data.keys() - _TOP_LEVEL
+    if unknown:
+        raise ProblemError(f"{sorted(unknown)[0]}: unknown top-level key or section")
+    plant = Plant(**_section(data, "plant"))
+    objective = Objective(**_section(data, "objective"))
+    input_set = input_set_from_dict(_section(data, "input_set"))
+    timing = Timing(**_section(data, "timing"))
+    algorithm = Algorithm(**_section(data, "algorithm"))
+    initial = InitialCondition(**(_section(data, "initial", required=False) or {}))
+    perturbation_table = _section(data, "perturbation", required=False)
+    perturbation = None if perturbation_table is None else Perturbation(**perturbation_table)
+    name = data.get("name", "")
+    if not isinstance(name, str):
+        raise ProblemError(f"name: expected a string, found {name!r}")
+    return FOProblem(plant, objective, input_set, timing, algorithm, initial, perturbation, name)
+
+
+def load_problem(path: str | Path) -> FOProblem:
+    """Read a problem file in the TOML format of DESIGN.md.
+
+    Raises
+    ------
+    ProblemError
+        If the file cannot be read, is not valid TOML, or any entry is malformed.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise ProblemError(f"{path}: cannot read the problem file ({error.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ProblemError(f"{path}: not valid TOML ({error})") from None
+    return problem_from_dict(data)

@@ -1,0 +1,391 @@
+"""Input sets U: box, Euclidean ball and general polytope {u : G u <= h}.
+
+Every set offers ``contains``, ``project`` (the Euclidean projection Pi_U of the paper's
+Notation section), ``diameter`` (d_U of Theorem 1), ``bounding_box``, ``vertices`` where they
+exist, and ``cvxpy_constraints`` for the optimisation problems built on U.
+
+Box and ball project in closed form. A polytope projects through a quadratic program that cvxpy
+compiles **once** (a DPP problem in the point to project); each call only updates the compiled
+parameter data and re-solves Clarabel, then polishes the result on its active set.
+"""
+
+from __future__ import annotations
+
+import itertools
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import clarabel
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sparse
+from numpy.typing import NDArray
+from scipy.optimize import linprog
+from scipy.spatial import HalfspaceIntersection
+
+from .errors import ProblemError, SolverError
+from .validation import as_matrix, as_scalar, as_vector
+
+__all__ = ["InputSet", "Box", "Ball", "Polytope", "Diameter", "input_set_from_dict"]
+
+#: Polytopes of at most this dimension have their vertices enumerated.
+MAX_VERTEX_DIMENSION = 6
+
+
+@dataclass(frozen=True)
+class Diameter:
+    """The diameter d_U = max ||u1 - u2|| over U, and how it was obtained.
+
+    Attributes
+    ----------
+    value
+        The diameter, or an upper bound of it when ``exact`` is false.
+    exact
+        True when ``value`` is the diameter itself (closed form or maximum over vertices).
+    method
+        One sentence saying how ``value`` was computed.
+    """
+
+    value: float
+    exact: bool
+    method: str
+
+
+class InputSet(ABC):
+    """A non-empty, compact, convex input set U in R^m."""
+
+    kind: str
+
+    @property
+    @abstractmethod
+    def dim(self) -> int:
+        """Dimension m of the input space."""
+
+    @abstractmethod
+    def contains(self, u: NDArray[np.float64], tol: float = 1e-9) -> bool:
+        """Whether ``u`` lies in U up to the absolute tolerance ``tol``."""
+
+    @abstractmethod
+    def project(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Euclidean projection Pi_U[v] = argmin_{u in U} ||v - u||."""
+
+    @abstractmethod
+    def diameter(self) -> Diameter:
+        """The diameter d_U (Theorem 1)."""
+
+    @abstractmethod
+    def bounding_box(self) -> Box:
+        """The smallest axis-aligned box containing U."""
+
+    @abstractmethod
+    def vertices(self) -> NDArray[np.float64]:
+        """The vertices of U, one per row."""
+
+    @abstractmethod
+    def cvxpy_constraints(self, u: cp.Expression) -> list[cp.Constraint]:
+        """Constraints stating ``u in U`` for a cvxpy expression ``u``."""
+
+    @abstractmethod
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[input_set]`` table of the problem file describing this set."""
+
+
+@dataclass(frozen=True, eq=False)
+class Box(InputSet):
+    """The box {u : lower <= u <= upper}."""
+
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    kind: str = field(default="box", init=False)
+
+    def __post_init__(self) -> None:
+        lower = as_vector(self.lower, "input_set.lower")
+        upper = as_vector(self.upper, "input_set.upper", lower.size)
+        if np.any(lower > upper):
+            i = int(np.argmax(lower > upper))
+            raise ProblemError(
+                f"input_set: empty box, lower[{i}] = {lower[i]:g} > upper[{i}] = {upper[i]:g}"
+            )
+        object.__setattr__(self, "lower", lower)
+        object.__setattr__(self, "upper", upper)
+
+    @property
+    def dim(self) -> int:
+        return self.lower.size
+
+    def contains(self, u: NDArray[np.float64], tol: float = 1e-9) -> bool:
+        u = np.asarray(u, dtype=float)
+        return bool(np.all(u >= self.lower - tol) and np.all(u <= self.upper + tol))
+
+    def project(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.clip(v, self.lower, self.upper)
+
+    def diameter(self) -> Diameter:
+        return Diameter(float(np.linalg.norm(self.upper - self.lower)), True, "closed form ||upper - lower||")
+
+    def bounding_box(self) -> Box:
+        return self
+
+    def vertices(self) -> NDArray[np.float64]:
+        if self.dim > 16:
+            raise ProblemError(f"input_set: a {self.dim}-dimensional box has too many vertices to list")
+        corners = itertools.product(*zip(self.lower, self.upper, strict=True))
+        return np.unique(np.array(list(corners), dtype=float), axis=0)
+
+    def cvxpy_constraints(self, u: cp.Expression) -> list[cp.Constraint]:
+        return [u >= self.lower, u <= self.upper]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "box", "lower": self.lower.tolist(), "upper": self.upper.tolist()}
+
+    def as_polytope(self) -> Polytope:
+        """The same set written as {u : G u <= h}."""
+        eye = np.eye(self.dim)
+        return Polytope(np.vstack([eye, -eye]), np.concatenate([self.upper, -self.lower]))
+
+
+@dataclass(frozen=True, eq=False)
+class Ball(InputSet):
+    """The closed Euclidean ball {u : ||u - center|| <= radius}."""
+
+    center: NDArray[np.float64]
+    radius: float
+    kind: str = field(default="ball", init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", as_vector(self.center, "input_set.center"))
+        radius = as_scalar(self.radius, "input_set.radius")
+        if radius < 0:
+            raise ProblemError(f"input_set.radius: expected a non-negative number, found {radius:g}")
+        object.__setattr__(self, "radius", radius)
+
+    @property
+    def dim(self) -> int:
+        return self.center.size
+
+    def contains(self, u: NDArray[np.float64], tol: float = 1e-9) -> bool:
+        return bool(np.linalg.norm(np.asarray(u, dtype=float) - self.center) <= self.radius + tol)
+
+    def project(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        offset = np.asarray(v, dtype=float) - self.center
+        distance = float(np.linalg.norm(offset))
+        if distance <= self.radius:
+            return np.array(v, dtype=float)
+        return self.center + offset * (self.radius / distance)
+
+    def diameter(self) -> Diameter:
+        return Diameter(2.0 * self.radius, True, "closed form 2 * radius")
+
+    def bounding_box(self) -> Box:
+        return Box(self.center - self.radius, self.center + self.radius)
+
+    def vertices(self) -> NDArray[np.float64]:
+        if self.dim == 1:
+            return np.array([[self.center[0] - self.radius], [self.center[0] + self.radius]])
+        raise ProblemError("input_set: a ball of dimension >= 2 has no vertices")
+
+    def cvxpy_constraints(self, u: cp.Expression) -> list[cp.Constraint]:
+        return [cp.norm(u - self.center, 2) <= self.radius]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "ball", "center": self.center.tolist(), "radius": self.radius}
+
+
+def _lp_extent(G: NDArray[np.float64], h: NDArray[np.float64], direction: NDArray[np.float64]) -> float:
+    """max direction^T u over {G u <= h}; raises if the LP is unbounded or infeasible."""
+    result = linprog(-direction, A_ub=G, b_ub=h, bounds=[(None, None)] * G.shape[1], method="highs")
+    if result.status == 2:
+        raise ProblemError("input_set: the polytope G u <= h is empty (the LP is infeasible)")
+    if result.status == 3:
+        raise ProblemError(
+            f"input_set: the polytope G u <= h is unbounded in direction {direction.tolist()}"
+        )
+    if result.status != 0:
+        raise SolverError(f"input_set: LP for the polytope's extent failed: {result.message}")
+    return float(-result.fun)
+
+
+class _CompiledProjection:
+    """Projection onto {G u <= h}, compiled once by cvxpy and re-solved by Clarabel.
+
+    cvxpy canonicalises ``minimize ||u - p||^2 s.t. G u <= h`` with ``p`` a DPP parameter;
+    the parameter enters the conic data affinely, so each call only recomputes ``b`` and calls
+    Clarabel's data update. The Clarabel answer is then polished exactly on its active set.
+    """
+
+    def __init__(self, G: NDArray[np.float64], h: NDArray[np.float64]) -> None:
+        self.G, self.h = G, h
+        m = G.shape[1]
+        self.point = cp.Parameter(m, name="point")
+        self.variable = cp.Variable(m, name="u")
+        self.problem = cp.Problem(cp.Minimize(cp.sum_squares(self.variable - self.point)), [G @ self.variable <= h])
+        assert self.problem.is_dpp(), "the projection QP must be DPP to be compiled once"
+        data, _, _ = self.problem.get_problem_data(cp.CLARABEL)
+        program = data[cp.settings.PARAM_PROB]
+        self._program = program
+
+        def conic_data(value: NDArray[np.float64]):
+            P, q, _, A, b = program.apply_parameters({self.point.id: value}, quad_obj=True)
+            return P, q, A, b
+
+        P, q, A, b0 = conic_data(np.zeros(m))
+        columns = [conic_data(unit)[3] - b0 for unit in np.eye(m)]
+        self._b0 = np.asarray(b0, dtype=float)
+        self._b_of_point = np.column_stack(columns)
+        probe = np.linspace(-1.0, 2.0, m)
+        if not np.allclose(conic_data(probe)[3], self._b0 + self._b_of_point @ probe, atol=1e-12):
+            raise SolverError("input_set: cvxpy's compiled projection data is not affine in the point")
+        dims = program.cone_dims
+        if dims.exp or dims.soc or dims.psd or dims.p3d:
+            raise SolverError("input_set: unexpected cones in the compiled projection QP")
+        self._cones = [clarabel.ZeroConeT(dims.zero), clarabel.NonnegativeConeT(dims.nonneg)]
+        self._column = program.var_id_to_col[self.variable.id]
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.presolve_enable = False
+        settings.tol_gap_abs = settings.tol_gap_rel = 1e-10
+        settings.tol_feas = 1e-10
+        # cvxpy's cone programs read A x + b in K; Clarabel's read A x + s = b with s in K.
+        self._solver = clarabel.DefaultSolver(
+            sparse.csc_matrix(sparse.triu(P)), np.asarray(q, dtype=float), sparse.csc_matrix(-A),
+            self._b0.copy(), self._cones, settings,
+        )
+
+    def __call__(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        self._solver.update(b=self._b0 + self._b_of_point @ v)
+        solution = self._solver.solve()
+        if str(solution.status) not in ("Solved", "AlmostSolved"):
+            raise SolverError(f"input_set: projection QP not solved by Clarabel (status {solution.status})")
+        u = np.array(solution.x[self._column : self._column + self.G.shape[1]], dtype=float)
+        return self._polish(v, u)
+
+    def _polish(self, v: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Solve the KKT system on the active set of ``u``; keep ``u`` if that fails the KKT test."""
+        scale = 1.0 + np.abs(self.h)
+        active = self.G @ u >= self.h - 1e-7 * scale
+        if not np.any(active):
+            return u
+        G_a, h_a = self.G[active], self.h[active]
+        multipliers, *_ = np.linalg.lstsq(G_a @ G_a.T, G_a @ v - h_a, rcond=None)
+        polished = v - G_a.T @ multipliers
+        feasible = np.all(self.G @ polished <= self.h + 1e-12 * scale)
+        if feasible and np.all(multipliers >= -1e-12) and np.linalg.norm(polished - u) <= 1e-6 * (1 + np.linalg.norm(u)):
+            return polished
+        return u
+
+
+@dataclass(frozen=True, eq=False)
+class Polytope(InputSet):
+    """The polytope {u : G u <= h}; must be non-empty and bounded (checked by LPs)."""
+
+    G: NDArray[np.float64]
+    h: NDArray[np.float64]
+    kind: str = field(default="polytope", init=False)
+
+    def __post_init__(self) -> None:
+        G = as_matrix(self.G, "input_set.G")
+        h = as_vector(self.h, "input_set.h", G.shape[0])
+        norms = np.linalg.norm(G, axis=1)
+        if np.any(norms == 0):
+            i = int(np.argmin(norms))
+            raise ProblemError(f"input_set.G: row {i} is zero (a constraint 0 <= h[{i}] carries no information)")
+        object.__setattr__(self, "G", G)
+        object.__setattr__(self, "h", h)
+        self._extents  # LPs: raise now if empty or unbounded
+
+    @property
+    def dim(self) -> int:
+        return self.G.shape[1]
+
+    @cached_property
+    def _extents(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        eye = np.eye(self.dim)
+        upper = np.array([_lp_extent(self.G, self.h, e) for e in eye])
+        lower = np.array([-_lp_extent(self.G, self.h, -e) for e in eye])
+        return lower, upper
+
+    @cached_property
+    def _projection(self) -> _CompiledProjection:
+        return _CompiledProjection(self.G, self.h)
+
+    def contains(self, u: NDArray[np.float64], tol: float = 1e-9) -> bool:
+        return bool(np.all(self.G @ np.asarray(u, dtype=float) <= self.h + tol))
+
+    def project(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        v = np.asarray(v, dtype=float)
+        if np.all(self.G @ v <= self.h):
+            return v.copy()
+        return self._projection(v)
+
+    def bounding_box(self) -> Box:
+        lower, upper = self._extents
+        return Box(lower, upper)
+
+    @cached_property
+    def _chebyshev(self) -> tuple[NDArray[np.float64], float]:
+        norms = np.linalg.norm(self.G, axis=1)
+        cost = np.zeros(self.dim + 1)
+        cost[-1] = -1.0
+        result = linprog(
+            cost, A_ub=np.column_stack([self.G, norms]), b_ub=self.h,
+            bounds=[(None, None)] * self.dim + [(0, None)], method="highs",
+        )
+        if result.status != 0:
+            raise SolverError(f"input_set: Chebyshev-centre LP failed: {result.message}")
+        return result.x[:-1], float(result.x[-1])
+
+    def chebyshev_radius(self) -> float:
+        """Radius of the largest ball inside the polytope (0 when it is not full-dimensional)."""
+        return self._chebyshev[1]
+
+    def vertices(self) -> NDArray[np.float64]:
+        if self.dim == 1:
+            lower, upper = self._extents
+            return np.unique(np.array([[lower[0]], [upper[0]]]), axis=0)
+        if self.dim > MAX_VERTEX_DIMENSION:
+            raise ProblemError(
+                f"input_set: vertex enumeration is limited to dimension {MAX_VERTEX_DIMENSION}, found {self.dim}"
+            )
+        center, radius = self._chebyshev
+        if radius <= 1e-9:
+            raise ProblemError("input_set: the polytope is not full-dimensional; its vertices are not enumerated")
+        halfspaces = np.column_stack([self.G, -self.h])
+        points = HalfspaceIntersection(halfspaces, center).intersections
+        return np.unique(np.round(points, 12), axis=0)
+
+    def diameter(self) -> Diameter:
+        try:
+            vertices = self.vertices()
+        except ProblemError:
+            box = self.bounding_box().diameter().value
+            return Diameter(box, False, "upper bound: diameter of the bounding box (vertices not enumerated)")
+        gaps = vertices[:, None, :] - vertices[None, :, :]
+        return Diameter(float(np.max(np.linalg.norm(gaps, axis=-1))), True, "maximum distance between vertices")
+
+    def cvxpy_constraints(self, u: cp.Expression) -> list[cp.Constraint]:
+        return [self.G @ u <= self.h]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "polytope", "G": self.G.tolist(), "h": self.h.tolist()}
+
+
+def input_set_from_dict(table: dict[str, Any]) -> InputSet:
+    """Build the input set described by an ``[input_set]`` table of a problem file."""
+    table = dict(table)
+    kind = table.pop("kind", None)
+    expected = {"box": {"lower", "upper"}, "ball": {"center", "radius"}, "polytope": {"G", "h"}}
+    if kind not in expected:
+        raise ProblemError(f"input_set.kind: expected one of 'box', 'ball', 'polytope', found {kind!r}")
+    missing = expected[kind] - table.keys()
+    if missing:
+        raise ProblemError(f"input_set: a {kind} needs the key {sorted(missing)[0]!r}")
+    unknown = table.keys() - expected[kind]
+    if unknown:
+        raise ProblemError(f"input_set: unknown key {sorted(unknown)[0]!r} for kind {kind!r}")
+    if kind == "box":
+        return Box(table["lower"], table["upper"])
+    if kind == "ball":
+        return Ball(table["center"], table["radius"])
+    return Polytope(table["G"], table["h"])

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .constants import compute_constants
 from .errors import HFOError, ProblemError
 from .model import Case3Order, Sampling
 from .problem import FOProblem, load_problem
@@ -131,10 +132,72 @@ def _add_simulate(commands: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=_simulate_command, human=_simulate_human)
 
 
+# -- constants -------------------------------------------------------------------------------------
+
+
+def _constants_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    return compute_constants(problem).to_dict()
+
+
+def _status(certified: bool) -> str:
+    return "[certified]" if certified else "[not certified]"
+
+
+def _constants_human(result: dict[str, Any]) -> str:
+    def line(name: str, value: str, status: str, how: str) -> str:
+        return f"  {name:<13} {value:<26} {status:<16} {how}"
+
+    g = "{:.6g}".format
+    lines = [
+        "constants of Theorems 1 and 2 (hfo constants; add --json for every field and its provenance)",
+        line("H", _format_vector(result["H"]), "[float]", "-Psi A^-1 B (python-control dcgain)"),
+        line("u_opt", _format_vector(result["u_opt"]), "[float]", "problem (4), QP with cvxpy + Clarabel"),
+        line("x_opt", _format_vector(result["x_opt"]), "[float]", "x_tilde = -A^-1 B u_tilde"),
+        line("rho", g(result["rho"]), "[float]", "min |Re lambda(A)|, eq. (rhodef)"),
+        line("defective", "yes" if result["defective"] else "no", "[numerical]",
+             f"slowest eigenvalues: algebraic multiplicity {result['algebraic_multiplicity']}, geometric "
+             f"{result['geometric_multiplicity']}; eigenvector basis condition {g(result['eigenvector_condition'])}"),
+        line("rho_used", g(result["rho_used"]), _status(result["M_certified"]),
+             f"rho'/rho = {result['rate_ratio']:.4g}, chosen to minimise r"),
+        line("M", g(result["M"]), _status(result["M_certified"]),
+             "Lyapunov SDP, sqrt(kappa/s) verified in exact rationals"),
+        line("M_sampled", g(result["M_sampled"]), "[estimate]",
+             f"sup of ||e^(At)|| e^(rho' t) sampled (max at t = {result['M_sampled_t']:.4g}); lower bound of best M"),
+        line("||B||", g(result["norm_B"]), "[float]", "spectral norm"),
+        line("L", g(result["L"]), "[float]", "lambda_max(Qu + H^T Qy H), eq. (L)"),
+        line("mu_u", g(result["mu_u"]), "[float]", "lambda_min(Qu)"),
+        line("q", g(result["q"]), "[float]",
+             f"1 - 2 gamma mu_u + gamma^2 L^2; in (0, 1): {'yes' if result['q_in_unit_interval'] else 'NO'}"),
+        line("contraction", g(result["contraction_factor"]), "[float]",
+             f"||I - gamma Qu||, sound factor per inner iteration (sqrt(q) = {g(result['sqrt_q'])})"),
+        line("gamma", g(result["gamma"]), "[data]",
+             f"paper: < 2/(mu_u+L) = {g(result['gamma_max_paper'])}; q < 1 iff < 2 mu_u/L^2 = "
+             f"{g(result['gamma_max_q'])}; contraction < 1 iff < {g(result['gamma_max_contraction'])}"),
+        line("ell", str(result["ell"]), "[data]", "largest ell with ell tau_comp <= tau_min (Assumption 2)"),
+        line("d_U", g(result["d_U"]), "[exact]" if result["d_U_exact"] else "[upper bound]", "diameter of U"),
+    ]
+    for key, label in (("r", "r"), ("r_proof", "r_proof"), ("r_global", "r_global"),
+                       ("r_sound", "r_sound"), ("r_any_input", "r_any_input")):
+        upper = "{:.10g}".format(result[f"{key}_certified_upper"])
+        how = "certified upper bound" if result["r_certified"] else "upper bound, NOT certified:"
+        lines.append(line(label, g(result[key]), "[float]", f"{how} {upper} (ball arithmetic)"))
+    if not result["theorem1_applies"]:
+        lines.append("  Theorem 1 does NOT apply to this problem (see the notes).")
+    lines += ["notes:"] + [f"  - {note}" for note in result["notes"]]
+    return "\n".join(lines)
+
+
+def _add_constants(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("constants", help="the constants of Theorems 1 and 2 (H, rho, M, L, q, ell, d_U, r)")
+    parser.add_argument("file", help="problem file (TOML)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(run=_constants_command, human=_constants_human)
+
+
 # -- entry point -------------------------------------------------------------------------------------
 
 #: Functions adding one sub-command each; later modules append theirs here.
-COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_simulate]
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_simulate, _add_constants]
 
 
 class _Parser(argparse.ArgumentParser):

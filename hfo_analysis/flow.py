@@ -41,17 +41,23 @@ class LinearFlow:
         self._generator[:n, :n] = self.A
         self._generator[:n, n:] = self.B
         self._cache: OrderedDict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = OrderedDict()
+        self._exact: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self._cache_size = cache_size
         self.hits = 0
         self.misses = 0
 
     def matrices(self, h: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(e^{A h}, Gamma(h)) with Gamma(h) = int_0^h e^{A s} ds B."""
+        exact = self._exact.get(h)
+        if exact is not None:
+            self.hits += 1
+            return exact
         key = float(f"{h:.13e}")
         cached = self._cache.get(key)
         if cached is not None:
             self.hits += 1
             self._cache.move_to_end(key)
+            self._remember(h, cached)
             return cached
         self.misses += 1
         n = self.A.shape[0]
@@ -60,7 +66,14 @@ class LinearFlow:
         self._cache[key] = pair
         if len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
+        self._remember(h, pair)
         return pair
+
+    def _remember(self, h: float, pair: tuple[NDArray[np.float64], NDArray[np.float64]]) -> None:
+        """Index ``pair`` by the exact float ``h`` too: repeated lengths then skip the key formatting."""
+        if len(self._exact) >= self._cache_size:
+            self._exact.clear()
+        self._exact[h] = pair
 
     def step(self, x: NDArray[np.float64], u: NDArray[np.float64], h: float) -> NDArray[np.float64]:
         """x(h) from x(0) = ``x`` under the constant input ``u``."""

@@ -21,8 +21,9 @@ Where the paper is set-valued or ambiguous the choice is an explicit option (DES
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 from enum import Enum
 
 import numpy as np
@@ -224,24 +225,59 @@ class HybridFO:
         """nabla_u Phi(z, y_s) = Qu z + H^T Qy (y_s - yhat) (eq. (ziterations)), nominal H."""
         return self.Qu @ z + self.H_gradient.T @ (self.Qy @ (ys - self.yhat))
 
+    @cached_property
+    def step_matrix(self) -> NDArray[np.float64]:
+        """I - gamma Qu: the linear part of one gradient step with y_s held."""
+        return np.eye(self.Qu.shape[0]) - self.gamma * self.Qu
+
+    @cached_property
+    def _offset_gain(self) -> NDArray[np.float64]:
+        return self.gamma * self.H_gradient.T @ self.Qy
+
+    def gradient_offset(self, ys: NDArray[np.float64]) -> NDArray[np.float64]:
+        """gamma H^T Qy (y_s - yhat): the part of gamma grad that is constant while y_s is held."""
+        return self._offset_gain @ (ys - self.yhat)
+
+    def gradient_step(self, z: NDArray[np.float64], offset: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Pi_U[z - gamma grad] = Pi_U[(I - gamma Qu) z - offset] with ``offset`` from :meth:`gradient_offset`."""
+        return self.gradient_stepper()(z, offset)
+
+    def gradient_stepper(self) -> Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]:
+        """:meth:`gradient_step` as a closure over its matrices (for the simulator's hot loop)."""
+        project, step_matrix = self.input_set.project, self.step_matrix
+
+        def step(z: NDArray[np.float64], offset: NDArray[np.float64]) -> NDArray[np.float64]:
+            return project(step_matrix @ z - offset)
+
+        return step
+
     def g1(self, state: HybridState) -> HybridState:
         """Case (i), eq. (g1def): z+ = Pi_U[z - gamma grad], tau_g+ = tau_comp (+ theta_comp)."""
-        z = self.input_set.project(state.z - self.gamma * self.gradient(state.z, state.ys))
-        return replace(state, z=z, tau_g=self.tau_comp)
+        z = self.gradient_step(state.z, self.gradient_offset(state.ys))
+        return HybridState(state.x, state.u, state.ys, z, state.tau_c, self.tau_comp)
+
+    def sample_values(self, x: NDArray[np.float64], u: NDArray[np.float64], z: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The value y_s takes at a Case (ii) jump from (x, u, z), per :attr:`sampling`."""
+        if self.sampling is Sampling.PRE_JUMP:
+            return self.H_sample @ u + self.d
+        if self.sampling is Sampling.POST_JUMP:
+            return self.H_sample @ z + self.d
+        return self.Psi @ x + self.d
 
     def sample(self, state: HybridState) -> NDArray[np.float64]:
         """The value y_s takes at a Case (ii) jump from ``state``, per :attr:`sampling`."""
-        if self.sampling is Sampling.PRE_JUMP:
-            return self.H_sample @ state.u + self.d
-        if self.sampling is Sampling.POST_JUMP:
-            return self.H_sample @ state.z + self.d
-        return self.Psi @ state.x + self.d
+        return self.sample_values(state.x, state.u, state.z)
+
+    def check_reset(self, tau_c: float) -> float:
+        """``tau_c`` if it lies in the reset interval of G2 (eq. (g2def)); raises otherwise."""
+        if not self.tau_c_low - 1e-12 <= tau_c <= self.tau_c_high + 1e-12:
+            raise ProblemError(f"reset: tau_c = {tau_c:g} outside [{self.tau_c_low:g}, {self.tau_c_high:g}]")
+        return tau_c
 
     def g2(self, state: HybridState, tau_c: float) -> HybridState:
         """Case (ii), eq. (g2def): u+ = z, y_s+ sampled, tau_c+ = ``tau_c`` in the reset interval."""
-        if not self.tau_c_low - 1e-12 <= tau_c <= self.tau_c_high + 1e-12:
-            raise ProblemError(f"reset: tau_c = {tau_c:g} outside [{self.tau_c_low:g}, {self.tau_c_high:g}]")
-        return replace(state, u=state.z.copy(), ys=self.sample(state), tau_c=tau_c)
+        tau_c = self.check_reset(tau_c)
+        return HybridState(state.x, state.z.copy(), self.sample(state), state.z, tau_c, state.tau_g)
 
     def jump_kinds(self, state: HybridState, order: Case3Order = Case3Order.G1_FIRST) -> tuple[str, ...]:
         """The maps of G (eq. (jpmap)) applicable at ``state`` in D, in the order taken.

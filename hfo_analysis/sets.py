@@ -120,7 +120,7 @@ class Box(InputSet):
         return bool(np.all(u >= self.lower - tol) and np.all(u <= self.upper + tol))
 
     def project(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.clip(v, self.lower, self.upper)
+        return np.minimum(np.maximum(v, self.lower), self.upper)
 
     def diameter(self) -> Diameter:
         return Diameter(float(np.linalg.norm(self.upper - self.lower)), True, "closed form ||upper - lower||")
@@ -262,17 +262,27 @@ class _CompiledProjection:
         return self._polish(v, u)
 
     def _polish(self, v: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Solve the KKT system on the active set of ``u``; keep ``u`` if that fails the KKT test."""
+        """The exact KKT point on the near-active set of ``u``; ``u`` itself if none is found.
+
+        Starting from the constraints that ``u`` nearly meets, solve the equality-constrained
+        projection, drop the constraint with the most negative multiplier until all are
+        non-negative, and accept the point only if it passes the whole KKT test (feasible,
+        multipliers >= 0, active constraints tight), which makes it the projection itself.
+        The wide start tolerance covers interior-point answers to degenerate problems (a point
+        on the boundary, a zero multiplier), which are only accurate to about 1e-6.
+        """
         scale = 1.0 + np.abs(self.h)
-        active = self.G @ u >= self.h - 1e-7 * scale
-        if not np.any(active):
-            return u
-        G_a, h_a = self.G[active], self.h[active]
-        multipliers, *_ = np.linalg.lstsq(G_a @ G_a.T, G_a @ v - h_a, rcond=None)
-        polished = v - G_a.T @ multipliers
-        feasible = np.all(self.G @ polished <= self.h + 1e-12 * scale)
-        if feasible and np.all(multipliers >= -1e-12) and np.linalg.norm(polished - u) <= 1e-6 * (1 + np.linalg.norm(u)):
-            return polished
+        active = np.flatnonzero(self.G @ u >= self.h - 1e-5 * scale)
+        while active.size:
+            G_a, h_a = self.G[active], self.h[active]
+            multipliers, *_ = np.linalg.lstsq(G_a @ G_a.T, G_a @ v - h_a, rcond=None)
+            if np.any(multipliers < -1e-12):
+                active = np.delete(active, np.argmin(multipliers))
+                continue
+            polished = v - G_a.T @ multipliers
+            feasible = np.all(self.G @ polished <= self.h + 1e-12 * scale)
+            tight = np.all(np.abs(G_a @ polished - h_a) <= 1e-10 * scale[active])
+            return polished if feasible and tight else u
         return u
 
 

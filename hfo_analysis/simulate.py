@@ -9,9 +9,10 @@ the projection (polished on its active set).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .arc import HybridArc
 from .errors import ProblemError
@@ -20,6 +21,9 @@ from .model import SIMULTANEITY_TOLERANCE, Case3Order, HybridFO, HybridState, Re
 from .problem import FOProblem
 
 __all__ = ["simulate", "initial_hybrid_state"]
+
+#: Distinct flow lengths whose exponentials the event loop keeps at hand.
+PAIR_CACHE_SIZE = 256
 
 
 def initial_hybrid_state(problem: FOProblem, model: HybridFO) -> HybridState:
@@ -42,20 +46,6 @@ def initial_hybrid_state(problem: FOProblem, model: HybridFO) -> HybridState:
     return state
 
 
-def _flow_until_event(model: HybridFO, state: HybridState, t: float, t_end: float) -> tuple[float, float, float, bool]:
-    """Length of the next flow and the timers at its end; the flag says whether t_end cuts it."""
-    to_c = state.tau_c / model.rate_c
-    to_g = state.tau_g / model.rate_g
-    h = min(to_c, to_g)
-    if t + h >= t_end:
-        h = t_end - t
-        return h, state.tau_c - model.rate_c * h, state.tau_g - model.rate_g * h, True
-    simultaneous = abs(to_c - to_g) <= SIMULTANEITY_TOLERANCE * model.tau_comp
-    tau_c = 0.0 if (to_c <= to_g or simultaneous) else state.tau_c - model.rate_c * h
-    tau_g = 0.0 if (to_g <= to_c or simultaneous) else state.tau_g - model.rate_g * h
-    return h, tau_c, tau_g, False
-
-
 def simulate(
     problem: FOProblem,
     t_end: float,
@@ -76,7 +66,9 @@ def simulate(
         Final ordinary time. The arc ends when a flow reaches ``t_end``; jumps due exactly at
         ``t_end`` are not taken.
     j_max
-        Optional maximum number of jumps; the arc ends right after jump ``j_max``.
+        Optional maximum number of jumps; the arc is the solution on j <= ``j_max``: after jump
+        ``j_max`` it flows until jump ``j_max + 1`` is due (or ``t_end``), like
+        :meth:`HybridArc.restrict_j`.
     sampling
         Value of y_s at a Case (ii) jump: ``"pre_jump"`` (eq. (g2def) as written), ``"post_jump"``
         or ``"measured"`` (:class:`~hfo_analysis.model.Sampling`).
@@ -113,38 +105,84 @@ def simulate(
         raise ProblemError(f"case3: expected 'g1_first' or 'g2_first', found {case3!r}") from None
     model = HybridFO.from_problem(problem, perturbed=perturbed, sampling=sampling)
     resets = reset_policy(reset, seed).chooser(model.tau_c_low, model.tau_c_high)
-    flow = LinearFlow(model.A, model.B)
     state = initial_hybrid_state(problem, model)
+    return _run(model, state, float(t_end), j_max, order is Case3Order.G1_FIRST, resets)
 
+
+def _run(
+    model: HybridFO, state: HybridState, t_end: float, j_max: int | None, g1_first: bool, resets: Iterator[float]
+) -> HybridArc:
+    """The event loop: jumps while a timer is zero, otherwise flow exactly to the next timer zero.
+
+    The state is kept in local variables (this loop is the simulator's hot path); the maps are
+    the model's own (:meth:`HybridFO.gradient_step`, :meth:`HybridFO.sample_values`).
+    Timers within ``SIMULTANEITY_TOLERANCE * tau_comp`` of each other reach zero together.
+    """
+    flow = LinearFlow(model.A, model.B)
+    x, u, ys, z, tau_c, tau_g = state.x, state.u, state.ys, state.z, state.tau_c, state.tau_g
+    offset = model.gradient_offset(ys)
+    gradient_step = model.gradient_stepper()
+    pairs: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}  # h -> (e^{Ah}, Gamma(h))
+    drives: dict[float, NDArray[np.float64]] = {}  # h -> Gamma(h) u for the input held now
+    rate_c, rate_g, tau_comp = model.rate_c, model.rate_g, model.tau_comp
+    tolerance = SIMULTANEITY_TOLERANCE * tau_comp
+    jumps_left = np.inf if j_max is None else j_max
     t, j = 0.0, 0
-    times, counters, rows, kinds = [t], [j], [state], []
+    times, counters, xs, us, yss, zs, tcs, tgs, kinds = [t], [j], [x], [u], [ys], [z], [tau_c], [tau_g], []
     termination = "t_end"
-    while True:
-        pending = model.jump_kinds(state, order) if t < t_end else ()
-        if pending:
-            if j_max is not None and j >= j_max:
+    while t < t_end:
+        if tau_c == 0.0 or tau_g == 0.0:
+            if jumps_left <= 0:
                 termination = "j_max"
                 break
-            kind = pending[0]
-            state = model.g1(state) if kind == "G1" else model.g2(state, next(resets))
+            jumps_left -= 1
+            if tau_g == 0.0 and (tau_c != 0.0 or g1_first):
+                z = gradient_step(z, offset)
+                tau_g = tau_comp
+                kinds.append("G1")
+            else:
+                ys = model.sample_values(x, u, z)
+                u = z
+                offset = model.gradient_offset(ys)
+                drives.clear()
+                tau_c = model.check_reset(next(resets))
+                kinds.append("G2")
             j += 1
-            kinds.append(kind)
         else:
-            if t >= t_end:
-                break
-            h, tau_c, tau_g, cut = _flow_until_event(model, state, t, t_end)
-            x = flow.step(state.x, state.u, h)
-            state = HybridState(x, state.u, state.ys, state.z, tau_c, tau_g)
-            t = t_end if cut else t + h
+            to_c, to_g = tau_c / rate_c, tau_g / rate_g
+            h = to_c if to_c < to_g else to_g
+            if t + h >= t_end:
+                h = t_end - t
+                tau_c, tau_g, t = tau_c - rate_c * h, tau_g - rate_g * h, t_end
+            else:
+                simultaneous = abs(to_c - to_g) <= tolerance
+                tau_c = 0.0 if (to_c <= to_g or simultaneous) else tau_c - rate_c * h
+                tau_g = 0.0 if (to_g <= to_c or simultaneous) else tau_g - rate_g * h
+                t += h
+            pair = pairs.get(h)
+            if pair is None:
+                if len(pairs) >= PAIR_CACHE_SIZE:  # many distinct lengths (random resets): bound memory
+                    pairs.clear()
+                pair = pairs[h] = flow.matrices(h)
+            drive = drives.get(h)
+            if drive is None:
+                drive = drives[h] = pair[1] @ u
+            x = pair[0] @ x + drive
         times.append(t)
         counters.append(j)
-        rows.append(state)
+        xs.append(x)
+        us.append(u)
+        yss.append(ys)
+        zs.append(z)
+        tcs.append(tau_c)
+        tgs.append(tau_g)
+
+    def stack(rows: list[NDArray[np.float64]]) -> NDArray[np.float64]:
+        return np.concatenate(rows).reshape(len(rows), -1)
 
     return HybridArc(
-        t=np.array(times), j=np.array(counters, dtype=np.int64),
-        x=np.array([r.x for r in rows]), u=np.array([r.u for r in rows]),
-        ys=np.array([r.ys for r in rows]), z=np.array([r.z for r in rows]),
-        tau_c=np.array([r.tau_c for r in rows]), tau_g=np.array([r.tau_g for r in rows]),
+        t=np.array(times), j=np.array(counters, dtype=np.int64), x=stack(xs), u=stack(us),
+        ys=stack(yss), z=stack(zs), tau_c=np.array(tcs), tau_g=np.array(tgs),
         jump_kinds=tuple(kinds), termination=termination,
         A_flow=model.A, B_flow=model.B, rate_c=model.rate_c, rate_g=model.rate_g,
     )

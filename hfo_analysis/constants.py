@@ -1,0 +1,1016 @@
+"""The constants of Theorems 1 and 2: H, rho, M, L, q, ell, d_U and the radius r.
+
+Everything the bound (trackerror_complete) needs, computed for one :class:`FOProblem`, each number
+with how it was obtained (``method``) and whether it is verified (``certified``):
+
+* rho of eq. (rhodef), the slowest decay rate of A, and whether the eigenvalues on that real part
+  are semisimple. If they are not (the Section VI matrix is one Jordan block), no finite M
+  satisfies ||e^{At}|| <= M e^{-rho t}: a rate rho' < rho with its own M(rho') is used instead.
+* M(rho') from a Lyapunov certificate (:func:`~hfo_analysis.certify.certify_exponential_bound`),
+  verified in exact rational arithmetic, and beside it the sampled supremum of
+  ||e^{At}|| e^{rho' t} (an estimate, a lower bound of the best M). rho' minimises r.
+* L of eq. (L), mu_u = lambda_min(Qu), the paper's q of Lemma 2 ("inconvrate"), and a sound
+  contraction factor ||I - gamma Qu||_2 of the inner iteration, which holds y_s constant.
+* ell of Assumption 2, d_U, and the radii: r as defined above Theorem 1 (e^{-rho tau_min}),
+  r_proof as the proof supports it (eq. (C1lastoneone), e^{-rho tau_max}), r_global of Theorem 2
+  (e^{-2 rho tau_max}), plus r_sound and r_any_input (see :class:`Radii`), each with a rigorous
+  upper bound evaluated in ball arithmetic.
+
+:func:`theorem1_bound`, :func:`theorem2_bound` and :func:`state_error_bound` return the right-hand
+sides of the bounds as vectorised functions of t, for plotting against simulations.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import TYPE_CHECKING, Any, Literal
+
+import flint
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import minimize_scalar
+
+from .certify import (
+    ARB_PRECISION,
+    CertifiedBound,
+    ExponentialBound,
+    LyapunovSDP,
+    arb_upper,
+    as_fmpq_mat,
+    certify_exponential_bound,
+    exact_dc_gain,
+    spectral_norm_upper,
+    sqrt_upper,
+    symmetric_eigenvalue_bounds,
+)
+from .errors import CertificationError, ProblemError
+from .model import SIMULTANEITY_TOLERANCE
+from .problem import FOProblem, Timing
+from .sets import Ball, Box, Diameter, InputSet
+
+if TYPE_CHECKING:
+    import casadi as ca
+
+__all__ = [
+    "SpectralInfo",
+    "SampledPeak",
+    "StepSizeAnalysis",
+    "RateChoice",
+    "Radii",
+    "Provenance",
+    "HFOConstants",
+    "spectral_info",
+    "sampled_exponential_peak",
+    "step_size_analysis",
+    "timescale_ell",
+    "radius_formula",
+    "radius_function",
+    "choose_rate",
+    "compute_constants",
+    "theorem1_bound",
+    "theorem2_bound",
+    "state_error_bound",
+]
+
+#: Eigenvalue condition numbers above this make an eigenvalue "numerically defective".
+DEFECTIVE_CONDITION = 1e8
+
+#: Eigenvector-basis condition numbers above this are reported as strong non-normality.
+NONNORMAL_CONDITION = 1e3
+
+#: Coarse grid of rho'/rho on which M(rho') is computed before the local refinement.
+RATE_GRID = (0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.995, 1.0)
+
+
+# -- spectrum: rho and defectiveness ----------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class SpectralInfo:
+    """The slowest decay rate rho of eq. (rhodef) and the structure of A on that real part.
+
+    Attributes
+    ----------
+    eigenvalues
+        All eigenvalues of A.
+    rho
+        min_i |Re lambda_i(A)| (A Hurwitz), eq. (rhodef).
+    slow_eigenvalues
+        The eigenvalues whose real part is -rho (up to ``tolerance``).
+    algebraic_multiplicity, geometric_multiplicity
+        Number of slow eigenvalues, and the summed dimension of the eigenspaces of the distinct
+        slow eigenvalues (clusters within ``tolerance``); they differ iff A is defective there.
+    slow_condition
+        Largest eigenvalue condition number 1/|y^H x| (unit left/right eigenvectors) over the
+        slow eigenvalues; ``inf`` or huge when they are (nearly) defective.
+    eigenvector_condition
+        Condition number of the eigenvector basis V; for a diagonalisable A,
+        ||e^{At}|| <= cond(V) e^{-rho t}.
+    defective
+        True if the slow eigenvalues are not semisimple (geometric < algebraic multiplicity) or
+        are numerically defective (``slow_condition`` > :data:`DEFECTIVE_CONDITION`): then no
+        finite M satisfies ||e^{At}|| <= M e^{-rho t} (or only a huge one).
+    strongly_nonnormal
+        ``eigenvector_condition`` > :data:`NONNORMAL_CONDITION`: expect transient peaking.
+    log_norm
+        lambda_max((A + A^T)/2); M = 1 works for every rate rho' <= -log_norm.
+    tolerance
+        Distance under which eigenvalues are treated as equal.
+    method
+        How the numbers were obtained.
+    """
+
+    eigenvalues: NDArray[np.complex128]
+    rho: float
+    slow_eigenvalues: NDArray[np.complex128]
+    algebraic_multiplicity: int
+    geometric_multiplicity: int
+    slow_condition: float
+    eigenvector_condition: float
+    defective: bool
+    strongly_nonnormal: bool
+    log_norm: float
+    tolerance: float
+    method: str
+
+
+def _check_hurwitz(A: NDArray[np.float64], eigenvalues: NDArray[np.complex128]) -> None:
+    """Raise ProblemError unless every eigenvalue has a real part < 0 (Assumption 1)."""
+    tolerance = 1e-12 * max(1.0, float(np.linalg.norm(A, 2)))
+    worst = eigenvalues[int(np.argmax(eigenvalues.real))]
+    if worst.real < -tolerance:
+        return
+    where = ">= 0" if worst.real >= 0 else f"within {tolerance:.1e} of 0 (numerically not negative)"
+    singular = ""
+    if abs(worst) <= tolerance:
+        singular = " (A is numerically singular, so H = -Psi A^-1 B does not exist either)"
+    raise ProblemError(
+        f"plant.A: not Hurwitz, eigenvalue {worst.real:.6g}{worst.imag:+.6g}j has real part {where}"
+        f"{singular}; Assumption 1 fails, so there is no decay rate rho (eq. (rhodef)) and "
+        "Theorems 1 and 2 do not apply"
+    )
+
+
+def _clusters(values: NDArray[np.complex128], tolerance: float) -> list[list[int]]:
+    """Group indices of values closer than ``tolerance`` (single linkage)."""
+    groups: list[list[int]] = []
+    for index, value in enumerate(values):
+        near = [g for g in groups if any(abs(values[i] - value) <= tolerance for i in g)]
+        merged = [index] + [i for g in near for i in g]
+        groups = [g for g in groups if g not in near] + [sorted(merged)]
+    return groups
+
+
+def spectral_info(A: NDArray[np.float64]) -> SpectralInfo:
+    """rho of eq. (rhodef) and whether A is defective or strongly non-normal on its slowest part.
+
+    Raises
+    ------
+    ProblemError
+        If A is not Hurwitz (Assumption 1 fails: there is no decay rate).
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    n = A.shape[0]
+    eigenvalues, left, right = scipy.linalg.eig(A, left=True, right=True)
+    _check_hurwitz(A, eigenvalues)
+    norm = float(np.linalg.norm(A, 2))
+    tolerance = math.sqrt(np.finfo(float).eps) * norm
+    rho = float(-np.max(eigenvalues.real))
+    slow = np.flatnonzero(eigenvalues.real >= -rho - tolerance)
+    overlaps = np.abs(np.sum(left.conj() * right, axis=0))
+    with np.errstate(divide="ignore"):
+        conditions = np.where(overlaps > 0, 1.0 / overlaps, np.inf)
+    slow_condition = float(np.max(conditions[slow]))
+    geometric = 0
+    for cluster in _clusters(eigenvalues[slow], tolerance):
+        center = np.mean(eigenvalues[slow][cluster])
+        singular_values = np.linalg.svd(A - center * np.eye(n), compute_uv=False)
+        geometric += min(len(cluster), int(np.sum(singular_values <= max(tolerance, 1e-300))))
+    eigenvector_condition = float(np.linalg.cond(right))
+    if not np.isfinite(eigenvector_condition):
+        eigenvector_condition = math.inf
+    structural = geometric < slow.size
+    return SpectralInfo(
+        eigenvalues=eigenvalues,
+        rho=rho,
+        slow_eigenvalues=eigenvalues[slow],
+        algebraic_multiplicity=int(slow.size),
+        geometric_multiplicity=int(geometric),
+        slow_condition=slow_condition,
+        eigenvector_condition=eigenvector_condition,
+        defective=bool(structural or slow_condition > DEFECTIVE_CONDITION),
+        strongly_nonnormal=bool(eigenvector_condition > NONNORMAL_CONDITION),
+        log_norm=float(np.linalg.eigvalsh((A + A.T) / 2)[-1]),
+        tolerance=tolerance,
+        method=(
+            "LAPACK eigenvalues (scipy); eigenvalues within sqrt(eps)*||A|| are one cluster, its "
+            "geometric multiplicity is n - rank(A - lambda I) (SVD); eigenvalue condition numbers "
+            "from left/right eigenvectors"
+        ),
+    )
+
+
+# -- sampled supremum of ||e^{At}|| e^{rho' t} -------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SampledPeak:
+    """max over sampled t >= 0 of ||e^{At}||_2 e^{rate t}: an estimate of the best M(rate).
+
+    It is a *lower* bound of the best constant M in ||e^{At}|| <= M e^{-rate t} (every sample is
+    attained), not a certificate.
+    """
+
+    value: float
+    t: float
+    rate: float
+    method: str
+
+
+def _weighted_norms(A: NDArray[np.float64], rate: float, times: NDArray[np.float64]) -> NDArray[np.float64]:
+    """||e^{At}|| e^{rate t} = ||e^{(A + rate I) t}|| at each time (no overflow of e^{rate t})."""
+    shifted = A + rate * np.eye(A.shape[0])
+    return np.linalg.norm(scipy.linalg.expm(shifted[None, :, :] * times[:, None, None]), 2, axis=(1, 2))
+
+
+def _uniform_weighted_norms(A: NDArray[np.float64], rate: float, step: float, count: int) -> NDArray[np.float64]:
+    """||e^{(A + rate I) k step}|| for k = 0 .. count-1, by repeated multiplication (one expm)."""
+    propagator = scipy.linalg.expm((A + rate * np.eye(A.shape[0])) * step)
+    powers = np.empty((count, *A.shape))
+    powers[0] = np.eye(A.shape[0])
+    for k in range(1, count):
+        powers[k] = propagator @ powers[k - 1]
+    return np.linalg.norm(powers, 2, axis=(1, 2))
+
+
+def sampled_exponential_peak(
+    A: NDArray[np.float64], rate: float, *, points: int = 2000, t_max: float | None = None
+) -> SampledPeak:
+    """Sample sup_{t >= 0} ||e^{At}|| e^{rate t} on a grid and refine its maximum.
+
+    The grid has ``points`` uniform samples of [0, t_max] (powers of one matrix exponential) and
+    ``points // 10`` geometric samples of (0, 10 h] (h the uniform spacing) that resolve fast
+    transients; the best sample is refined by bounded scalar maximisation between its neighbours
+    (scipy ``minimize_scalar``, direct ``expm``). The supremum may be at t = 0, where it is 1.
+
+    Parameters
+    ----------
+    A
+        Hurwitz system matrix.
+    rate
+        Decay rate rho' (at most rho).
+    points
+        Number of uniform samples.
+    t_max
+        Horizon; by default (2n + 20) / max(rho - rate, 0.02 rho), beyond which the polynomial
+        factors of e^{At} e^{rate t} have decayed.
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    rho = float(-np.max(np.linalg.eigvals(A).real))
+    if t_max is None:
+        t_max = (2 * A.shape[0] + 20) / max(rho - rate, 0.02 * rho)
+    step = t_max / (points - 1)
+    early = np.geomspace(step * 1e-4, 10 * step, max(points // 10, 2))
+    times = np.concatenate([np.arange(points) * step, early])
+    values = np.concatenate([_uniform_weighted_norms(A, rate, step, points), _weighted_norms(A, rate, early)])
+    order = np.argsort(times, kind="stable")
+    times, values = times[order], values[order]
+    best = int(np.argmax(values))
+    value, where = float(values[best]), float(times[best])
+    if 0 < best:
+        upper = times[min(best + 1, times.size - 1)]
+        result = minimize_scalar(
+            lambda t: -_weighted_norms(A, rate, np.array([t]))[0],
+            bounds=(times[best - 1], upper), method="bounded", options={"xatol": 1e-12 * t_max},
+        )
+        if -result.fun > value:
+            value, where = float(-result.fun), float(result.x)
+    return SampledPeak(
+        value, where, float(rate),
+        f"max of ||expm(A t)|| e^(rho' t) over {times.size} samples of [0, {t_max:.3g}] refined by "
+        "bounded scalar maximisation: an estimate (lower bound of the best M), not certified",
+    )
+
+
+# -- step size: L, mu_u, q and the sound contraction factor ------------------------------------------
+
+
+@dataclass(frozen=True)
+class StepSizeAnalysis:
+    """The step-size constants of Lemma 2 ("inconvrate") and a sound replacement of sqrt(q).
+
+    Attributes
+    ----------
+    gamma
+        Step size of eq. (g1def).
+    L
+        lambda_max(Qu + H^T Qy H), eq. (L).
+    mu_u, lambda_max_Qu
+        Extreme eigenvalues of Qu.
+    q
+        The paper's q = 1 - 2 gamma mu_u + gamma^2 L^2 (always >= 0).
+    q_in_unit_interval
+        Whether 0 < q < 1, the hypothesis of Lemma 2 and Theorems 1 and 2.
+    contraction
+        ||I - gamma Qu||_2 = max_i |1 - gamma lambda_i(Qu)|: between input changes y_s is held, so
+        z -> Pi_U[z - gamma (Qu z + H^T Qy (y_s - yhat))] has Jacobian I - gamma Qu off the
+        projection, and non-expansiveness of Pi_U gives
+        ||z_{k+1} - z*|| <= ||I - gamma Qu||_2 ||z_k - z*|| (sharp for the unconstrained part).
+        It never exceeds sqrt(q) (since mu_u <= lambda_i(Qu) <= L).
+    gamma_max_paper
+        2 / (mu_u + L), the paper's step-size interval (it does not imply q < 1).
+    gamma_max_q
+        2 mu_u / L^2: q < 1 iff gamma < gamma_max_q.
+    gamma_max_contraction
+        2 / lambda_max(Qu): the contraction factor is < 1 iff gamma < gamma_max_contraction.
+    """
+
+    gamma: float
+    L: float
+    mu_u: float
+    lambda_max_Qu: float
+    q: float
+    q_in_unit_interval: bool
+    contraction: float
+    gamma_max_paper: float
+    gamma_max_q: float
+    gamma_max_contraction: float
+
+    @property
+    def sqrt_q(self) -> float:
+        """The paper's per-iteration factor sqrt(q) (eq. (sqrtqbound))."""
+        return math.sqrt(self.q)
+
+    @property
+    def gamma_in_paper_interval(self) -> bool:
+        """Whether gamma lies in (0, 2/(mu_u + L)) as Theorems 1 and 2 require."""
+        return 0 < self.gamma < self.gamma_max_paper
+
+
+def step_size_analysis(
+    Qu: NDArray[np.float64], Qy: NDArray[np.float64], H: NDArray[np.float64], gamma: float
+) -> StepSizeAnalysis:
+    """L (eq. (L)), mu_u, the paper's q (Lemma 2) and the sound contraction factor."""
+    qu_eigenvalues = np.linalg.eigvalsh(Qu)
+    mu_u, lambda_max_Qu = float(qu_eigenvalues[0]), float(qu_eigenvalues[-1])
+    L = float(np.linalg.eigvalsh(Qu + H.T @ Qy @ H)[-1])
+    q = 1 - 2 * gamma * mu_u + gamma**2 * L**2
+    return StepSizeAnalysis(
+        gamma=float(gamma),
+        L=L,
+        mu_u=mu_u,
+        lambda_max_Qu=lambda_max_Qu,
+        q=float(q),
+        q_in_unit_interval=bool(0 < q < 1),
+        contraction=float(np.max(np.abs(1 - gamma * qu_eigenvalues))),
+        gamma_max_paper=2 / (mu_u + L),
+        gamma_max_q=2 * mu_u / L**2,
+        gamma_max_contraction=2 / lambda_max_Qu,
+    )
+
+
+def timescale_ell(timing: Timing, tolerance: float = SIMULTANEITY_TOLERANCE) -> int:
+    """The largest integer ell with ell tau_comp <= tau_min (Assumption 2); 0 if there is none.
+
+    Products within ``tolerance`` tau_comp of tau_min count as equal, as the simulator treats
+    timers reaching zero that close as simultaneous: 3 * 0.05 <= 0.15 although in binary floats
+    3 * 0.05 > 0.15.
+    """
+    return int(math.floor(timing.tau_min / timing.tau_comp + tolerance))
+
+
+# -- the radius r -----------------------------------------------------------------------------------
+
+
+def radius_formula(
+    M: Any, norm_B: Any, d_U: Any, rate: Any, tau: Any, factor: Any, exp: Callable[[Any], Any] = np.exp
+) -> Any:
+    """M ||B|| d_U / rate * (2 - exp(-rate tau) + factor): the radius of Theorems 1 and 2.
+
+    One formula for every variant and every arithmetic (numpy arrays, CasADi symbols, arb balls):
+
+    * r (above Theorem 1): tau = tau_min, factor = q^{ell/2};
+    * r_proof (eq. (C1lastoneone)): tau = tau_max, factor = q^{ell/2};
+    * r_global (Theorem 2, eq. (th2Lastone)): tau = 2 tau_max, factor = q^{ell/2};
+    * r_sound: tau = tau_max, factor = min(1, ||I - gamma Qu||)^ell.
+    """
+    return M * norm_B * d_U / rate * (2 - exp(-rate * tau) + factor)
+
+
+#: Inputs of :func:`radius_function`, in order.
+RADIUS_INPUTS = ("rate", "M", "norm_B", "d_U", "gamma", "mu_u", "L", "ell", "tau")
+
+
+@functools.cache
+def radius_function() -> ca.Function:
+    """CasADi function (rate, M, norm_B, d_U, gamma, mu_u, L, ell, tau) -> (r, gradient).
+
+    r = M ||B|| d_U / rate (2 - e^{-rate tau} + q^{ell/2}) with the paper's
+    q = 1 - 2 gamma mu_u + gamma^2 L^2; ``gradient`` is dr/d(inputs) in the order of
+    :data:`RADIUS_INPUTS` (M held fixed when the rate varies). Built once and reused, for the
+    sensitivities reported by :func:`compute_constants` and for design problems that optimise r.
+    CasADi is imported on first use only.
+    """
+    import casadi as ca
+
+    symbols = [ca.SX.sym(name) for name in RADIUS_INPUTS]
+    rate, M, norm_B, d_U, gamma, mu_u, L, ell, tau = symbols
+    q = 1 - 2 * gamma * mu_u + gamma**2 * L**2
+    r = radius_formula(M, norm_B, d_U, rate, tau, ca.sqrt(q) ** ell, exp=ca.exp)
+    gradient = ca.gradient(r, ca.vertcat(*symbols))
+    return ca.Function("radius", symbols, [r, gradient], list(RADIUS_INPUTS), ["r", "gradient"])
+
+
+@dataclass(frozen=True, eq=False)
+class RateChoice:
+    """The decay rate rho' chosen to minimise r, and the search that found it.
+
+    Attributes
+    ----------
+    rate
+        The chosen rho' (before the certificate's safety margin).
+    ratio
+        rho' / rho.
+    kappa
+        The SDP's kappa(rho') (floating point; M(rho') ~ sqrt(kappa)).
+    objective
+        sqrt(kappa)/rho' (2 - e^{-rho' tau_min} + factor), proportional to r.
+    evaluations
+        Number of SDP solves.
+    method
+        How the rate was chosen.
+    """
+
+    rate: float
+    ratio: float
+    kappa: float
+    objective: float
+    evaluations: int
+    method: str
+
+
+def choose_rate(
+    A: NDArray[np.float64],
+    spectrum: SpectralInfo,
+    tau: float,
+    factor: float,
+    sdp: LyapunovSDP | None = None,
+) -> RateChoice:
+    """Choose rho' in (0, rho] minimising r(rho') = M(rho') ||B|| d_U / rho' (2 - e^{-rho' tau} + f).
+
+    M(rho') = sqrt(kappa(rho')) comes from the Lyapunov SDP (:class:`LyapunovSDP`, one compiled
+    problem re-solved per rate) or is 1 when rho' <= -log_norm(A). The ratio rho'/rho is scanned
+    on :data:`RATE_GRID` (without 1 if A is defective, where M(rho) is infinite), then refined by
+    bounded scalar minimisation between the neighbours of the best grid point.
+    """
+    sdp = sdp or LyapunovSDP(A)
+    rho = spectrum.rho
+    cache: dict[float, float] = {}
+
+    def kappa(ratio: float) -> float:
+        if ratio * rho <= -spectrum.log_norm:
+            return 1.0
+        if ratio not in cache:
+            cache[ratio] = sdp.solve(ratio * rho).kappa
+        return cache[ratio]
+
+    def objective(ratio: float) -> float:
+        return radius_formula(math.sqrt(kappa(ratio)), 1.0, 1.0, ratio * rho, tau, factor, math.exp)
+
+    grid = [s for s in RATE_GRID if s < 1 or not spectrum.defective]
+    values = [objective(s) for s in grid]
+    best = int(np.argmin(values))
+    ratio, value = grid[best], values[best]
+    if math.isfinite(value):
+        low = grid[best - 1] if best > 0 else grid[0] / 2
+        high = grid[best + 1] if best + 1 < len(grid) else grid[best]
+        result = minimize_scalar(objective, bounds=(low, high), method="bounded", options={"xatol": 1e-3})
+        if result.fun < value:
+            ratio, value = float(result.x), float(result.fun)
+    return RateChoice(
+        rate=ratio * rho, ratio=ratio, kappa=kappa(ratio), objective=value, evaluations=len(cache),
+        method=(
+            f"minimises r over rho'/rho: grid of {len(grid)} ratios then bounded scalar "
+            f"minimisation (scipy); M(rho') from {len(cache)} Lyapunov SDP solves (cvxpy + Clarabel)"
+        ),
+    )
+
+
+def _certify_choice(
+    A: NDArray[np.float64], choice: RateChoice, sdp: LyapunovSDP
+) -> tuple[ExponentialBound, list[str]]:
+    """Certify M at the chosen rate; if that fails, retry at slightly smaller rates."""
+    attempts: list[str] = []
+    for shrink in (1.0, 0.99, 0.95, 0.9, 0.75, 0.5):
+        bound = certify_exponential_bound(A, choice.rate * shrink, sdp)
+        if bound.certified:
+            return bound, attempts
+        attempts.append(f"rho' = {choice.rate * shrink:.6g}: {bound.method}")
+    return certify_exponential_bound(A, choice.rate, sdp), attempts
+
+
+# -- certified ingredients and radii -----------------------------------------------------------------
+
+
+def _diameter_upper(input_set: InputSet, diameter: Diameter) -> CertifiedBound:
+    """A verified upper bound of d_U where the set allows it (box, ball)."""
+    if isinstance(input_set, Box):
+        exact = sum((Fraction(u) - Fraction(lo)) ** 2 for lo, u in zip(input_set.lower, input_set.upper, strict=True))
+        return CertifiedBound(sqrt_upper(exact), True, "sqrt of the exact sum of squared box widths, rounded up (arb)")
+    if isinstance(input_set, Ball):
+        return CertifiedBound(2.0 * input_set.radius, True, "2 * radius (exact in floats)")
+    return CertifiedBound(diameter.value, False, f"not verified: {diameter.method}")
+
+
+@dataclass(frozen=True)
+class _ExactStepBounds:
+    q_upper: flint.fmpq
+    contraction_upper: flint.fmpq
+    method: str
+
+
+def _step_bounds_exact(problem: FOProblem) -> _ExactStepBounds:
+    """Rigorous upper bounds of q and of ||I - gamma Qu|| from exact rationals.
+
+    H = -Psi A^{-1} B and K = Qu + H^T Qy H are formed exactly from the float data; rational
+    bounds mu_low <= lambda(Qu) <= Lambda_up and lambda_max(K) <= L_up are verified exactly; then
+    q <= 1 - 2 gamma mu_low + gamma^2 L_up^2 and ||I - gamma Qu|| <= max(|1 - gamma mu_low|,
+    |1 - gamma Lambda_up|) (|1 - gamma lambda| is convex in lambda).
+    """
+    plant, objective = problem.plant, problem.objective
+    H = exact_dc_gain(plant.A, plant.B, plant.Psi)
+    Qu, Qy = as_fmpq_mat(objective.Qu), as_fmpq_mat(objective.Qy)
+    _, L_up = symmetric_eigenvalue_bounds(Qu + H.transpose() * Qy * H)
+    mu_low, Lambda_up = symmetric_eigenvalue_bounds(Qu)
+    gamma = flint.fmpq(*Fraction(problem.algorithm.gamma).as_integer_ratio())
+    q_up = 1 - 2 * gamma * mu_low + gamma**2 * L_up**2
+    contraction_up = max(abs(1 - gamma * mu_low), abs(1 - gamma * Lambda_up))
+    return _ExactStepBounds(
+        q_up, contraction_up,
+        "exact rational H, Qu + H^T Qy H and eigenvalue bounds verified by exact elimination",
+    )
+
+
+@dataclass(frozen=True)
+class Radii:
+    """The radii of Theorems 1 and 2 at the rate rho' actually used, with rigorous upper bounds.
+
+    Attributes
+    ----------
+    r
+        As defined above Theorem 1: M ||B|| d_U / rho' (2 - e^{-rho' tau_min} + q^{ell/2}).
+    r_proof
+        What the proof supports (eq. (C1lastoneone)): tau_max in place of tau_min. The bound
+        (t1end) holds for the set A built with r_proof, not with r.
+    r_global
+        Theorem 2 (eq. (th2Lastone)): e^{-2 rho' tau_max}.
+    r_sound
+        The proof's chain with the sound factor min(1, ||I - gamma Qu||)^ell in place of
+        q^{ell/2}; it needs no hypothesis on q.
+    r_any_input
+        M ||B|| d_U / rho': ||x(t) - x_tilde|| <= M e^{-rho' t} ||x(0) - x_tilde|| + r_any_input
+        for *every* input signal with values in U; all radii above exceed it.
+    upper
+        Rigorous upper bounds (arb, outward rounding) of each radius, by name.
+    certified
+        True iff every ingredient of ``upper`` (M, ||B||, d_U, q, the contraction factor) is
+        verified, so that ``upper`` are certified bounds.
+    method
+        How the upper bounds were obtained, and what is not verified.
+    """
+
+    r: float
+    r_proof: float
+    r_global: float
+    r_sound: float
+    r_any_input: float
+    upper: Mapping[str, float]
+    certified: bool
+    method: str
+
+
+def _radii(
+    problem: FOProblem,
+    bound: ExponentialBound,
+    norm_B: CertifiedBound,
+    diameter: CertifiedBound,
+    steps: StepSizeAnalysis,
+    ell: int,
+) -> Radii:
+    """The radii at (rho_used, M) from the float ||B||, d_U, and their rigorous upper bounds.
+
+    ``norm_B`` and ``diameter`` are the verified upper bounds used by the ball-arithmetic part.
+    """
+    timing = problem.timing
+    M, rate = bound.M, bound.rate
+    paper, sound = steps.sqrt_q**ell, min(1.0, steps.contraction) ** ell
+    variants = {
+        "r": (timing.tau_min, paper),
+        "r_proof": (timing.tau_max, paper),
+        "r_global": (2 * timing.tau_max, paper),
+        "r_sound": (timing.tau_max, sound),
+    }
+    norm, width = float(np.linalg.norm(problem.plant.B, 2)), problem.input_set.diameter().value
+    values = {
+        name: float(radius_formula(M, norm, width, rate, tau, f, math.exp)) for name, (tau, f) in variants.items()
+    }
+    values["r_any_input"] = M * norm * width / rate
+    upper, certified, method = _radii_upper(problem, bound, norm_B, diameter, steps, ell, variants)
+    return Radii(**values, upper=upper, certified=certified, method=method)
+
+
+def _radii_upper(
+    problem: FOProblem,
+    bound: ExponentialBound,
+    norm_B: CertifiedBound,
+    diameter: CertifiedBound,
+    steps: StepSizeAnalysis,
+    ell: int,
+    variants: Mapping[str, tuple[float, float]],
+) -> tuple[dict[str, float], bool, str]:
+    """Evaluate every radius in ball arithmetic from verified upper bounds of its ingredients."""
+    missing = [name for name, ok in (("M", bound.certified), ("d_U", diameter.certified)) if not ok]
+    try:
+        exact = _step_bounds_exact(problem)
+        q_up, c_up = exact.q_upper, min(exact.contraction_upper, flint.fmpq(1))
+    except CertificationError as error:
+        missing.append(f"q ({error})")
+        q_up = flint.fmpq(*Fraction(steps.q).as_integer_ratio())
+        c_up = flint.fmpq(*Fraction(min(1.0, steps.contraction)).as_integer_ratio())
+    with flint.ctx.workprec(ARB_PRECISION):
+        arb = flint.arb
+        M, B, D = arb(bound.M), arb(norm_B.value), arb(diameter.value)
+        rate = arb(bound.rate)
+        factors = {"paper": arb(q_up).sqrt() ** ell, "sound": arb(c_up) ** ell}
+        upper = {}
+        for name, (tau, _) in variants.items():
+            f = factors["sound" if name == "r_sound" else "paper"]
+            upper[name] = arb_upper(radius_formula(M, B, D, rate, arb(tau), f, lambda x: x.exp()))
+        upper["r_any_input"] = arb_upper(M * B * D / rate)
+    certified = not missing and math.isfinite(bound.M)
+    method = (
+        "ball arithmetic (python-flint arb, outward rounding) on verified upper bounds of M, ||B|| "
+        "(exact Gram-matrix test), d_U and q (exact rationals), at the certified rational rate"
+    )
+    if missing:
+        method += "; NOT certified, unverified: " + ", ".join(missing)
+    return upper, certified, method
+
+
+# -- the whole set of constants --------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """How one reported number was obtained."""
+
+    method: str
+    certified: bool
+
+
+@dataclass(frozen=True, eq=False)
+class HFOConstants:
+    """Every constant of Theorems 1 and 2 for one problem (see :func:`compute_constants`)."""
+
+    H: NDArray[np.float64]
+    u_opt: NDArray[np.float64]
+    x_opt: NDArray[np.float64]
+    spectrum: SpectralInfo
+    choice: RateChoice
+    bound: ExponentialBound
+    peak: SampledPeak
+    steps: StepSizeAnalysis
+    ell: int
+    timing: Timing
+    diameter: Diameter
+    diameter_upper: CertifiedBound
+    norm_B: float
+    norm_B_upper: CertifiedBound
+    radii: Radii
+    gradient: Mapping[str, float]
+    notes: tuple[str, ...]
+    provenance: Mapping[str, Provenance] = field(default_factory=dict)
+
+    @property
+    def rho(self) -> float:
+        """min |Re lambda(A)|, eq. (rhodef)."""
+        return self.spectrum.rho
+
+    @property
+    def rho_used(self) -> float:
+        """The decay rate the bound uses (the certificate's rate)."""
+        return self.bound.rate
+
+    @property
+    def M(self) -> float:
+        """M with ||e^{At}|| <= M e^{-rho_used t} (certified iff ``bound.certified``)."""
+        return self.bound.M
+
+    @property
+    def theorem1_applies(self) -> bool:
+        """The hypotheses of Theorem 1 hold: Assumption 1 (checked on construction), Assumption 2
+        (ell >= 1) and 0 < q < 1. (q < 1 implies gamma < 2 mu_u / L^2 <= 2/(mu_u + L), so the
+        theorem's step-size interval then holds too; the converse is false.)"""
+        return self.ell >= 1 and self.steps.q_in_unit_interval
+
+    def to_dict(self) -> dict[str, Any]:
+        """The constants as the JSON object of ``hfo constants --json`` (DESIGN.md contract)."""
+        spectrum, steps, radii = self.spectrum, self.steps, self.radii
+        return {
+            "H": self.H,
+            "u_opt": self.u_opt,
+            "x_opt": self.x_opt,
+            "eigenvalues": [[float(v.real), float(v.imag)] for v in spectrum.eigenvalues],
+            "rho": spectrum.rho,
+            "defective": spectrum.defective,
+            "slow_eigenvalues": [[float(v.real), float(v.imag)] for v in spectrum.slow_eigenvalues],
+            "algebraic_multiplicity": spectrum.algebraic_multiplicity,
+            "geometric_multiplicity": spectrum.geometric_multiplicity,
+            "slow_eigenvalue_condition": spectrum.slow_condition,
+            "eigenvector_condition": spectrum.eigenvector_condition,
+            "strongly_nonnormal": spectrum.strongly_nonnormal,
+            "log_norm": spectrum.log_norm,
+            "rho_used": self.rho_used,
+            "rate_ratio": self.rho_used / spectrum.rho,
+            "M": self.M,
+            "M_certified": self.bound.certified,
+            "M_lyapunov": self.M,
+            "M_sampled": self.peak.value,
+            "M_sampled_t": self.peak.t,
+            "norm_B": self.norm_B,
+            "L": steps.L,
+            "mu_u": steps.mu_u,
+            "lambda_max_Qu": steps.lambda_max_Qu,
+            "gamma": steps.gamma,
+            "q": steps.q,
+            "q_in_unit_interval": steps.q_in_unit_interval,
+            "sqrt_q": steps.sqrt_q,
+            "contraction_factor": steps.contraction,
+            "contraction_inequality": (
+                "||Pi_U[z - gamma grad_u Phi(z, y_s)] - Pi_U[z' - gamma grad_u Phi(z', y_s)]|| <= "
+                "||I - gamma Qu||_2 ||z - z'|| (y_s held between input changes; Pi_U non-expansive)"
+            ),
+            "gamma_max_paper": steps.gamma_max_paper,
+            "gamma_max_q": steps.gamma_max_q,
+            "gamma_max_contraction": steps.gamma_max_contraction,
+            "gamma_in_paper_interval": steps.gamma_in_paper_interval,
+            "ell": self.ell,
+            "assumption2_holds": self.ell >= 1,
+            "tau_comp": self.timing.tau_comp,
+            "tau_min": self.timing.tau_min,
+            "tau_max": self.timing.tau_max,
+            "d_U": self.diameter.value,
+            "d_U_exact": self.diameter.exact,
+            "d_U_certified_upper": self.diameter_upper.value,
+            "norm_B_certified_upper": self.norm_B_upper.value,
+            "r": radii.r,
+            "r_proof": radii.r_proof,
+            "r_global": radii.r_global,
+            "r_sound": radii.r_sound,
+            "r_any_input": radii.r_any_input,
+            "r_certified": radii.certified,
+            "r_certified_upper": radii.upper["r"],
+            "r_proof_certified_upper": radii.upper["r_proof"],
+            "r_global_certified_upper": radii.upper["r_global"],
+            "r_sound_certified_upper": radii.upper["r_sound"],
+            "r_any_input_certified_upper": radii.upper["r_any_input"],
+            "r_gradient": dict(self.gradient),
+            "theorem1_applies": self.theorem1_applies,
+            "notes": list(self.notes),
+            "provenance": {key: {"method": p.method, "certified": p.certified} for key, p in self.provenance.items()},
+        }
+
+
+def _gradient(
+    bound: ExponentialBound, norm_B: float, d_U: float, steps: StepSizeAnalysis, ell: int, tau: float
+) -> dict[str, float]:
+    """dr/d(input) from :func:`radius_function` at the reported values (M fixed for the rate)."""
+    values = (bound.rate, bound.M, norm_B, d_U, steps.gamma, steps.mu_u, steps.L, ell, tau)
+    _, gradient = radius_function()(*values)
+    gradient = np.asarray(gradient, dtype=float).ravel()
+    names = {"rate": "rho_used", "tau": "tau_min"}
+    return {names.get(name, name): float(g) for name, g in zip(RADIUS_INPUTS, gradient, strict=True) if name != "ell"}
+
+
+def _notes(
+    spectrum: SpectralInfo, steps: StepSizeAnalysis, bound: ExponentialBound, radii: Radii, ell: int
+) -> list[str]:
+    """Sentences on the hypotheses that fail and on the paper's pitfalls met by this problem."""
+    notes = []
+    slow = spectrum.slow_eigenvalues[0]
+    if spectrum.defective:
+        notes.append(
+            f"A is defective on its slowest real part (eigenvalue {slow.real:.6g}{slow.imag:+.3g}j, "
+            f"algebraic multiplicity {spectrum.algebraic_multiplicity}, geometric "
+            f"{spectrum.geometric_multiplicity}, eigenvalue condition {spectrum.slow_condition:.3g}): "
+            f"no finite M satisfies ||e^(At)|| <= M e^(-rho t); rho' = {bound.rate:.6g} < rho = "
+            f"{spectrum.rho:.6g} is used, chosen to minimise r"
+        )
+    elif spectrum.strongly_nonnormal:
+        notes.append(
+            f"A is strongly non-normal (eigenvector basis condition number "
+            f"{spectrum.eigenvector_condition:.3g}): expect transient peaking and a large M"
+        )
+    if not steps.q_in_unit_interval:
+        notes.append(
+            f"q = {steps.q:.6g} is not in (0, 1): the hypothesis of Lemma 2 and Theorems 1-2 fails "
+            f"(q < 1 iff gamma < 2 mu_u / L^2 = {steps.gamma_max_q:.6g}; gamma = {steps.gamma:.6g}"
+            + (f" although gamma < 2/(mu_u + L) = {steps.gamma_max_paper:.6g} as the paper asks"
+               if steps.gamma_in_paper_interval else "")
+            + "); r is reported from its formula but the theorem does not apply"
+        )
+    if steps.contraction < 1:
+        notes.append(
+            f"sound contraction factor ||I - gamma Qu|| = {steps.contraction:.6g} < 1 (y_s is held "
+            f"between input changes), sqrt(q) = {steps.sqrt_q:.6g}: r_sound = {radii.r_sound:.6g}"
+        )
+    if ell == 0:
+        notes.append("Assumption 2 fails: tau_comp > tau_min, so no ell >= 1 with ell tau_comp <= tau_min")
+    notes.append(
+        f"r uses e^(-rho' tau_min) as defined above Theorem 1; the proof (eq. (C1lastoneone)) "
+        f"supports r_proof = {radii.r_proof:.6g} (e^(-rho' tau_max)) >= r = {radii.r:.6g}"
+    )
+    notes.append(
+        f"every input signal in U gives ||x - x_tilde|| <= M e^(-rho' t) ||x(0) - x_tilde|| + "
+        f"r_any_input with r_any_input = M ||B|| d_U / rho' = {radii.r_any_input:.6g} < r"
+    )
+    if not bound.certified:
+        notes.append(f"M is NOT certified: {bound.method}")
+    if not radii.certified:
+        notes.append(f"r is NOT certified: {radii.method}")
+    return notes
+
+
+def compute_constants(problem: FOProblem) -> HFOConstants:
+    """Compute every constant of Theorems 1 and 2 for ``problem``, with provenance.
+
+    Raises
+    ------
+    ProblemError
+        If A is not Hurwitz (Assumption 1 fails) or singular.
+    """
+    plant, objective = problem.plant, problem.objective
+    spectrum = spectral_info(plant.A)
+    H = plant.H
+    optimum = problem.optimum
+    steps = step_size_analysis(objective.Qu, objective.Qy, H, problem.algorithm.gamma)
+    ell = timescale_ell(problem.timing)
+    diameter = problem.input_set.diameter()
+    norm_B = float(np.linalg.norm(plant.B, 2))
+    sdp = LyapunovSDP(plant.A)
+    choice = choose_rate(plant.A, spectrum, problem.timing.tau_min, steps.sqrt_q**ell, sdp)
+    bound, attempts = _certify_choice(plant.A, choice, sdp)
+    peak = sampled_exponential_peak(plant.A, bound.rate)
+    norm_B_upper = spectral_norm_upper(plant.B)
+    diameter_upper = _diameter_upper(problem.input_set, diameter)
+    radii = _radii(problem, bound, norm_B_upper, diameter_upper, steps, ell)
+    notes = _notes(spectrum, steps, bound, radii, ell) + [f"certification retry after failure at {a}" for a in attempts]
+    provenance = _provenance(spectrum, choice, bound, peak, diameter, radii, optimum.method) | {
+        "d_U_certified_upper": Provenance(diameter_upper.method, diameter_upper.certified),
+        "norm_B_certified_upper": Provenance(norm_B_upper.method, norm_B_upper.certified),
+    }
+    return HFOConstants(
+        H=H, u_opt=optimum.u, x_opt=optimum.x, spectrum=spectrum, choice=choice, bound=bound,
+        peak=peak, steps=steps, ell=ell, timing=problem.timing, diameter=diameter,
+        diameter_upper=diameter_upper, norm_B=norm_B, norm_B_upper=norm_B_upper, radii=radii,
+        gradient=_gradient(bound, norm_B, diameter.value, steps, ell, problem.timing.tau_min),
+        notes=tuple(notes), provenance=provenance,
+    )
+
+
+def _provenance(
+    spectrum: SpectralInfo,
+    choice: RateChoice,
+    bound: ExponentialBound,
+    peak: SampledPeak,
+    diameter: Diameter,
+    radii: Radii,
+    optimum_method: str,
+) -> dict[str, Provenance]:
+    floating = "floating point (numpy), not verified"
+    radius = (
+        "float evaluation of the formula with the reported rho_used, M, ||B||, d_U, q, ell; "
+        f"its rigorous upper bound is the matching *_certified_upper ({radii.method})"
+    )
+    return {
+        "H": Provenance("python-control dcgain, H = -Psi A^-1 B (Section II-B); " + floating, False),
+        "u_opt": Provenance(optimum_method + "; problem (fo_genform)", False),
+        "x_opt": Provenance("x_tilde = -A^-1 B u_tilde (numpy solve)", False),
+        "rho": Provenance(spectrum.method + "; min |Re lambda(A)|, eq. (rhodef)", False),
+        "defective": Provenance(spectrum.method, False),
+        "rho_used": Provenance(f"{choice.method}; the certificate's rate ({bound.method})", bound.certified),
+        "M": Provenance(bound.method, bound.certified),
+        "M_lyapunov": Provenance(bound.method, bound.certified),
+        "M_sampled": Provenance(peak.method, False),
+        "eigenvector_condition": Provenance("numpy cond of the eigenvector basis (scipy eig); " + floating, False),
+        "slow_eigenvalue_condition": Provenance("1/|y^H x| for unit left/right eigenvectors; " + floating, False),
+        "log_norm": Provenance("lambda_max((A + A^T)/2), numpy eigvalsh; " + floating, False),
+        "norm_B": Provenance("||B||_2 by SVD (numpy); " + floating, False),
+        "L": Provenance("lambda_max(Qu + H^T Qy H), eq. (L), numpy eigvalsh; " + floating, False),
+        "mu_u": Provenance("lambda_min(Qu), numpy eigvalsh; " + floating, False),
+        "q": Provenance("1 - 2 gamma mu_u + gamma^2 L^2 (Lemma 2); " + floating, False),
+        "sqrt_q": Provenance("sqrt(q), the paper's factor per iteration, eq. (sqrtqbound)", False),
+        "gamma_max_paper": Provenance("2/(mu_u + L), the step-size interval of Theorems 1-2", False),
+        "gamma_max_q": Provenance("2 mu_u / L^2: q < 1 iff gamma < this", False),
+        "gamma_max_contraction": Provenance("2 / lambda_max(Qu): ||I - gamma Qu|| < 1 iff gamma < this", False),
+        "r_gradient": Provenance("CasADi gradient of the symbolic r (radius_function), M held fixed", False),
+        "contraction_factor": Provenance("max_i |1 - gamma lambda_i(Qu)| = ||I - gamma Qu||_2; " + floating, False),
+        "ell": Provenance("largest integer with ell tau_comp <= tau_min, relative tolerance "
+                          f"{SIMULTANEITY_TOLERANCE:g} of tau_comp (the simulator's); Assumption 2", False),
+        "d_U": Provenance(diameter.method + (" (exact)" if diameter.exact else " (upper bound)"), False),
+        "eigenvalues": Provenance(spectrum.method, False),
+        **{key: Provenance(spectrum.method, False)
+           for key in ("slow_eigenvalues", "algebraic_multiplicity", "geometric_multiplicity")},
+        "M_sampled_t": Provenance("where the sampled supremum M_sampled is attained", False),
+        "rate_ratio": Provenance("rho_used / rho", False),
+        "lambda_max_Qu": Provenance("lambda_max(Qu), numpy eigvalsh; " + floating, False),
+        **{name: Provenance(radius, False) for name in ("r", "r_proof", "r_global", "r_sound", "r_any_input")},
+        **{f"{name}_certified_upper": Provenance(radii.method, radii.certified)
+           for name in ("r", "r_proof", "r_global", "r_sound", "r_any_input")},
+    }
+
+
+# -- the right-hand sides of the bounds as functions of t ------------------------------------------
+
+
+def _factor(constants: HFOConstants, contraction: Literal["paper", "sound"]) -> float:
+    if contraction == "paper":
+        return constants.steps.sqrt_q**constants.ell
+    return min(1.0, constants.steps.contraction) ** constants.ell
+
+
+def _bound_rhs(
+    constants: HFOConstants, t: ArrayLike, distance0: float, tau_last: float, contraction: Literal["paper", "sound"]
+) -> NDArray[np.float64]:
+    t = np.asarray(t, dtype=float)
+    M, rho, f = constants.M, constants.rho_used, _factor(constants, contraction)
+    K = constants.norm_B * constants.diameter.value / rho
+    decay = np.exp(-rho * t)
+    head = M**2 * K * (2 - math.exp(-rho * tau_last) + f) - M * K * (1 + f * math.exp(rho * constants.timing.tau_min))
+    return M * decay * distance0 + head * decay
+
+
+def theorem1_bound(
+    constants: HFOConstants, t: ArrayLike, distance0: float, *, contraction: Literal["paper", "sound"] = "paper"
+) -> NDArray[np.float64]:
+    """Right-hand side of Theorem 1, eq. (trackerror_complete) = (t1end), at times ``t``.
+
+    M e^{-rho t} d0 + M^2 ||B|| d_U/rho (2 - e^{-rho tau_max} + q^{ell/2}) e^{-rho t}
+    - M ||B|| d_U/rho (1 + q^{ell/2} e^{rho tau_min}) e^{-rho t}, with rho = rho_used.
+
+    It bounds ||phi(t, j)||_A = max(0, ||x(t, j) - x_tilde|| - r_A) where the radius of the set A
+    is ``constants.radii.r_proof``: with the paper's r (tau_min) eq. (boundwithr) leaves the
+    positive constant M ||B|| d_U/rho (e^{-rho tau_min} - e^{-rho tau_max}) that (t1end) drops.
+    Valid only when the theorem applies (``constants.theorem1_applies``); with
+    ``contraction="sound"`` q^{ell/2} is replaced by min(1, ||I - gamma Qu||)^ell.
+
+    Parameters
+    ----------
+    constants
+        From :func:`compute_constants`.
+    t
+        Ordinary times (array).
+    distance0
+        ||phi(0, 0)||_A.
+    """
+    return _bound_rhs(constants, t, distance0, constants.timing.tau_max, contraction)
+
+
+def theorem2_bound(
+    constants: HFOConstants, t: ArrayLike, distance0: float, *, contraction: Literal["paper", "sound"] = "paper"
+) -> NDArray[np.float64]:
+    """Right-hand side of Theorem 2 ("GCHC"): as :func:`theorem1_bound` with e^{-2 rho tau_max}.
+
+    The set A has radius ``constants.radii.r_global``; valid from every initial condition.
+    """
+    return _bound_rhs(constants, t, distance0, 2 * constants.timing.tau_max, contraction)
+
+
+def state_error_bound(
+    constants: HFOConstants,
+    t: ArrayLike,
+    error0: float,
+    *,
+    theorem: Literal[1, 2] = 1,
+    contraction: Literal["paper", "sound"] = "paper",
+) -> NDArray[np.float64]:
+    """Bound on ||x(t, j) - x_tilde|| of eq. (C1lastoneone) (theorem=1) or (th2Lastone) (theorem=2).
+
+    M e^{-rho t} e0 + M ||B|| d_U/rho [1 - e^{-rho t}] + M ||B|| d_U q^{ell/2}/rho
+    max(0, 1 - e^{rho tau_min} e^{-rho t}) + M ||B|| d_U/rho [1 - e^{-rho tau_max}] (tau_max doubled
+    for Theorem 2). The max(0, .) is the integral over [t_1, t] being empty for t < t_1 (the
+    first input change, t_1 >= tau_min). Directly comparable with a simulated ||x - x_tilde||;
+    it tends to r_proof (r_global).
+    """
+    t = np.asarray(t, dtype=float)
+    M, rho, f = constants.M, constants.rho_used, _factor(constants, contraction)
+    K = M * constants.norm_B * constants.diameter.value / rho
+    tau_last = constants.timing.tau_max * (1 if theorem == 1 else 2)
+    decay = np.exp(-rho * t)
+    settling = np.maximum(0.0, 1 - math.exp(rho * constants.timing.tau_min) * decay)
+    return M * decay * error0 + K * (1 - decay) + K * f * settling + K * (1 - math.exp(-rho * tau_last))

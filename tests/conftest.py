@@ -1,0 +1,98 @@
+"""Shared fixtures: the Section VI problem and seeded random stable problems."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hfo_analysis import (
+    Algorithm,
+    Ball,
+    Box,
+    FOProblem,
+    InitialCondition,
+    InputSet,
+    Objective,
+    Perturbation,
+    Plant,
+    Polytope,
+    ProblemError,
+    Timing,
+    load_problem,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+SECTION6 = ROOT / "problems" / "paper_section6.toml"
+SHARED_PROBLEMS = Path(__file__).resolve().parents[2] / "shared" / "problems"
+
+#: Timing of the random problems: tau_min = 3 tau_comp and tau_max = 4 tau_comp, so the resets
+#: ``min`` and ``max`` make both timers reach zero together (Case (iii)) at every input change.
+RANDOM_TIMING = Timing(tau_comp=0.05, tau_min=0.15, tau_max=0.20)
+
+
+def random_input_set(rng: np.random.Generator, kind: str, m: int) -> InputSet:
+    """A random box, ball or (bounded, full-dimensional) polytope in R^m around the origin.
+
+    Parameters
+    ----------
+    rng
+        Seeded generator.
+    kind
+        ``"box"``, ``"ball"`` or ``"polytope"``.
+    m
+        Dimension.
+    """
+    if kind == "box":
+        center, half = 0.2 * rng.normal(size=m), rng.uniform(0.5, 1.5, size=m)
+        return Box(center - half, center + half)
+    if kind == "ball":
+        return Ball(0.2 * rng.normal(size=m), float(rng.uniform(0.5, 1.5)))
+    while True:
+        G = rng.normal(size=(2 * m + 2, m))
+        try:
+            return Polytope(G, rng.uniform(0.5, 1.5, size=G.shape[0]))
+        except ProblemError:
+            continue
+
+
+def random_problem(seed: int, kind: str = "box", *, perturbation: Perturbation | None = None) -> FOProblem:
+    """A random problem with a Hurwitz plant (n = 3..6, m = 1..3, p = 2..4) and U of ``kind``.
+
+    The target ``yhat`` is the output of an input well outside U, so the projection is active;
+    gamma = 1 / lambda_max(Qu + H^T Qy H); x(0, 0) is random, the rest takes the defaults.
+    """
+    rng = np.random.default_rng(seed)
+    n, m, p = int(rng.integers(3, 7)), int(rng.integers(1, 4)), int(rng.integers(2, 5))
+    M = rng.normal(size=(n, n))
+    A = M - (np.max(np.linalg.eigvals(M).real) + rng.uniform(0.5, 1.5)) * np.eye(n)
+    B, Psi, d = rng.normal(size=(n, m)), rng.normal(size=(p, n)), 0.1 * rng.normal(size=p)
+    L_u, L_y = rng.normal(size=(m, m)), rng.normal(size=(p, p))
+    Qu, Qy = L_u @ L_u.T + 0.1 * np.eye(m), L_y @ L_y.T + 0.1 * np.eye(p)
+    H = -Psi @ np.linalg.solve(A, B)
+    yhat = H @ (3.0 * rng.choice([-1.0, 1.0], size=m)) + d
+    gamma = 1.0 / float(np.linalg.eigvalsh(Qu + H.T @ Qy @ H)[-1])
+    return FOProblem(
+        Plant(A, B, Psi, d),
+        Objective(Qu, Qy, yhat),
+        random_input_set(rng, kind, m),
+        RANDOM_TIMING,
+        Algorithm(gamma),
+        InitialCondition(x=rng.normal(size=n)),
+        perturbation,
+        f"random-{kind}-{seed}",
+    )
+
+
+@pytest.fixture(scope="session")
+def section6() -> FOProblem:
+    """The nominal example of Section VI (problems/paper_section6.toml)."""
+    return load_problem(SECTION6)
+
+
+@pytest.fixture(scope="session")
+def make_random_problem() -> Callable[..., FOProblem]:
+    """The factory :func:`random_problem`."""
+    return random_problem

@@ -1,0 +1,169 @@
+"""Hybrid arcs: dense evaluation, truncation, export and (tau, epsilon)-closeness."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+import scipy.io
+from reference_simulator import simulate_reference
+
+from hfo_analysis import HybridArc, InitialCondition, Perturbation, ProblemError, closeness, simulate
+
+T_END = 1.013
+
+
+@pytest.fixture(scope="module")
+def arc(section6) -> HybridArc:
+    """The Section VI arc up to t = 1.013 with the mid reset (Case (iii) every other input change)."""
+    return simulate(section6, T_END, reset="mid")
+
+
+def test_x_at_inside_flows_against_the_reference(section6, arc):
+    reference = simulate_reference(section6, T_END, reset="mid")
+    checked = 0
+    for segment in reference.segments:
+        for t in np.linspace(segment.t0, segment.t1, 7):
+            np.testing.assert_allclose(arc.x_at(t, segment.j), reference.x_at(t, segment.j), rtol=0, atol=1e-9)
+            checked += 1
+    assert checked > 100
+
+
+def test_state_at_timers_and_held_components(arc):
+    j = 5
+    start = int(np.flatnonzero(arc.j == j)[0])
+    t0 = arc.t[start]
+    state = arc.state_at(t0 + 0.01, j)
+    n = 4
+    np.testing.assert_array_equal(state[n : n + 1], arc.u[start])
+    np.testing.assert_array_equal(state[n + 1 : n + 5], arc.ys[start])
+    assert state[-2] == pytest.approx(arc.tau_c[start] - 0.01, abs=1e-15)
+    assert state[-1] == pytest.approx(arc.tau_g[start] - 0.01, abs=1e-15)
+
+
+def test_x_at_outside_the_domain(arc):
+    with pytest.raises(ProblemError, match=r"\(t, j\) = \(0.5, 0\) is not in dom phi: I\^0 = \[0, 0.05\]"):
+        arc.x_at(0.5, 0)
+    with pytest.raises(ProblemError, match=r"j = 999: the arc has intervals j = 0 .. "):
+        arc.x_at(0.5, 999)
+
+
+def test_restrict_t_matches_a_shorter_simulation(section6, arc):
+    t_max = 0.5123
+    cut = arc.restrict_t(t_max)
+    short = simulate(section6, t_max, reset="mid")
+    assert cut.t_final == t_max and cut.jump_kinds == short.jump_kinds
+    np.testing.assert_allclose(cut.state_matrix()[-1], short.state_matrix()[-1], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(cut.state_matrix()[:-1], arc.state_matrix()[: cut.t.size - 1])
+
+
+def test_restrict_t_at_a_jump_time_keeps_the_jumps_there(arc):
+    t_jump = float(arc.jump_times[3])
+    cut = arc.restrict_t(t_jump)
+    assert cut.t_final == t_jump
+    assert cut.jumps == int(np.sum(arc.jump_times <= t_jump))
+
+
+def test_restrict_j_matches_j_max(section6, arc):
+    cut = arc.restrict_j(6)
+    limited = simulate(section6, T_END, j_max=6, reset="mid")
+    assert cut.jumps == 6 and cut.termination == "j_max" and cut.jump_kinds == arc.jump_kinds[:6]
+    np.testing.assert_array_equal(cut.state_matrix(), limited.state_matrix())
+    np.testing.assert_array_equal(cut.t, limited.t)
+
+
+def test_flow_lengths_and_jump_times(arc):
+    assert arc.flow_lengths.size == arc.jumps + 1
+    assert arc.flow_lengths.sum() == pytest.approx(T_END, abs=1e-12)
+    np.testing.assert_allclose(arc.jump_times[:4], [0.05, 0.10, 0.15, 0.175], atol=1e-15)
+    assert arc.jump_kinds[:4] == ("G1", "G1", "G1", "G2")
+
+
+def test_npz_round_trip(tmp_path, section6):
+    perturbation = Perturbation(A_hat="ones", scale=0.1, kappa_c=0.2, kappa_g=-0.5)
+    original = simulate(section6.replace(perturbation=perturbation), T_END, perturbed=True, reset="random")
+    path = tmp_path / "arc.npz"
+    original.to_npz(path)
+    loaded = HybridArc.from_npz(path)
+    for name in ("t", "j", "x", "u", "ys", "z", "tau_c", "tau_g", "A_flow", "B_flow"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(original, name))
+    assert loaded.jump_kinds == original.jump_kinds and loaded.termination == original.termination
+    assert (loaded.rate_c, loaded.rate_g) == (0.8, 1.5)
+    np.testing.assert_array_equal(loaded.x_at(0.03, 0), original.x_at(0.03, 0))
+
+
+def test_csv_header_and_values(tmp_path, arc):
+    path = tmp_path / "arc.csv"
+    arc.to_csv(path)
+    with path.open() as handle:
+        rows = list(csv.reader(handle))
+    assert rows[0] == ["t", "j", "x1", "x2", "x3", "x4", "u1", "ys1", "ys2", "ys3", "ys4", "z1", "tau_c", "tau_g"]
+    values = np.array(rows[1:], dtype=float)
+    assert values.shape == (arc.t.size, 14)
+    np.testing.assert_array_equal(values[:, 0], arc.t)
+    np.testing.assert_array_equal(values[:, 1], arc.j)
+    np.testing.assert_array_equal(values[:, 2:6], arc.x)
+    np.testing.assert_array_equal(values[:, 11], arc.z[:, 0])
+    np.testing.assert_array_equal(values[:, 12], arc.tau_c)
+
+
+def test_mat_file_loads_with_scipy(tmp_path, arc):
+    path = tmp_path / "arc.mat"
+    arc.to_mat(path)
+    data = scipy.io.loadmat(path)
+    np.testing.assert_array_equal(data["t"], arc.t[:, None])
+    np.testing.assert_array_equal(data["j"], arc.j[:, None])
+    assert data["x"].shape == (arc.t.size, 4 + 1 + 4 + 1 + 2)
+    np.testing.assert_array_equal(data["x"][:, :4], arc.x)
+    np.testing.assert_array_equal(data["x"][:, -2], arc.tau_c)
+    np.testing.assert_array_equal(data["x_plant"], arc.x)
+
+
+# -- closeness -----------------------------------------------------------------------------------
+
+
+def test_closeness_with_itself_is_zero(arc):
+    result = closeness(arc, arc, 30.0)
+    assert result.epsilon == 0.0 and result.tau == 30.0 and "grid" in result.method
+
+
+def test_closeness_of_different_reset_policies(section6, arc):
+    other = simulate(section6, T_END, reset="max")
+    short = closeness(arc, other, 5.0)
+    # For t + j <= 5 (j <= 4) the arcs differ only after the first input change, where tau_c is
+    # reset to 0.175 or 0.2: comparing at equal times gives epsilon <= 0.025.
+    assert 0.0 < short.epsilon <= 0.025 + 1e-12
+    assert short.epsilon == closeness(other, arc, 5.0).epsilon
+    long = closeness(arc, other, 30.0)
+    assert long.epsilon == closeness(other, arc, 30.0).epsilon >= short.epsilon
+
+
+@pytest.mark.parametrize("shift", [1e-6, 1e-4])
+def test_closeness_of_a_small_initial_shift_is_of_its_order(section6, arc, shift):
+    initial = section6.initial
+    moved = InitialCondition(
+        x=initial.x + np.array([0.0, 0.0, 0.0, shift]),
+        u=initial.u,
+        z=initial.z,
+        ys=initial.ys,
+        tau_c=initial.tau_c,
+        tau_g=initial.tau_g,
+    )
+    other = simulate(section6.replace(initial=moved), T_END, reset="mid")
+    epsilon = closeness(arc, other, 30.0).epsilon
+    # pre_jump sampling: u, z, y_s do not depend on x; the x gap is e^{At} shift e_4 = e^{-3t} shift e_4.
+    assert 0.5 * shift <= epsilon <= shift * (1 + 1e-6)
+
+
+def test_closeness_is_infinite_when_a_jump_index_is_missing(section6, arc):
+    shorter = simulate(section6, 0.5, reset="mid")
+    assert closeness(arc, shorter, 100.0).epsilon == float("inf")
+    assert closeness(shorter, arc, 100.0).epsilon == float("inf")
+    assert closeness(arc, shorter, 0.3).epsilon == 0.0
+
+
+def test_closeness_rejects_different_dimensions(section6, make_random_problem, arc):
+    other = simulate(make_random_problem(0, "box"), 0.5)
+    with pytest.raises(ProblemError, match="closeness: the two arcs have states of different dimensions"):
+        closeness(arc, other, 1.0)

@@ -1,0 +1,209 @@
+"""Exact verification primitives and the Lyapunov certificate of eq. (expNorm)."""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import flint
+import numpy as np
+import pytest
+import scipy.linalg
+
+from hfo_analysis.certify import (
+    LyapunovSDP,
+    arb_upper,
+    as_fmpq_mat,
+    certify_exponential_bound,
+    exact_dc_gain,
+    float_down,
+    float_up,
+    fmpq_to_float,
+    is_positive_definite_exact,
+    is_positive_semidefinite_exact,
+    spectral_norm_upper,
+    sqrt_upper,
+    symmetric_eigenvalue_bounds,
+    verify_lyapunov_certificate,
+)
+from hfo_analysis.errors import CertificationError
+
+#: The Section VI matrix: one 4 x 4 Jordan block at -3.
+JORDAN = np.array([[-3.0, 0, 0, 0], [3, -3, 0, 0], [0, 3, -3, 0], [0, 0, 3, -3]])
+
+
+def _random_symmetric(rng: np.random.Generator, n: int, negative: int) -> np.ndarray:
+    """A symmetric matrix with ``negative`` eigenvalues in [-2, -0.1] and the rest in [0.1, 2]."""
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    magnitudes = rng.uniform(0.1, 2.0, size=n)
+    signs = np.array([-1.0] * negative + [1.0] * (n - negative))
+    S = Q @ np.diag(signs * magnitudes) @ Q.T
+    return (S + S.T) / 2
+
+
+def _sampled_sup(A: np.ndarray, rate: float, t_max: float, points: int = 4001) -> float:
+    """Brute force: max of ||expm(A t)|| e^{rate t} over a uniform grid (independent of the module)."""
+    return max(np.linalg.norm(scipy.linalg.expm(A * t), 2) * math.exp(rate * t) for t in np.linspace(0, t_max, points))
+
+
+# -- exact definiteness ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_exact_definiteness_agrees_with_numpy_eigenvalues(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 7))
+    negative = int(rng.integers(0, 2)) * int(rng.integers(1, n + 1))
+    S = _random_symmetric(rng, n, negative)
+    expected = bool(np.linalg.eigvalsh(S)[0] > 0)
+    assert expected == (negative == 0)
+    assert is_positive_definite_exact(as_fmpq_mat(S)) is expected
+    assert is_positive_semidefinite_exact(as_fmpq_mat(S)) is expected
+
+
+def test_semidefinite_test_accepts_exactly_singular_matrices() -> None:
+    v = np.array([[1.0], [2.0], [-3.0]])
+    rank_one = as_fmpq_mat(v @ v.T)
+    assert is_positive_semidefinite_exact(rank_one)
+    assert not is_positive_definite_exact(rank_one)
+    assert not is_positive_semidefinite_exact(-rank_one)
+    assert is_positive_semidefinite_exact(as_fmpq_mat(np.zeros((3, 3))))
+    # zero diagonal entry with a non-zero off-diagonal entry: indefinite
+    assert not is_positive_semidefinite_exact(as_fmpq_mat(np.array([[1.0, 1.0, 0], [1.0, 1.0, 1.0], [0, 1.0, 0]])))
+
+
+def test_definiteness_tests_reject_non_symmetric_matrices() -> None:
+    M = as_fmpq_mat(np.array([[2.0, 1.0], [0.0, 2.0]]))
+    assert not is_positive_definite_exact(M)
+    assert not is_positive_semidefinite_exact(M)
+
+
+def test_exactness_decides_what_floats_cannot() -> None:
+    # 1 + 2^-60 is not a float, but the rational test sees the tiny positive pivot.
+    tiny = flint.fmpq(1, 2**60)
+    S = flint.fmpq_mat([[1, 1], [1, 1 + tiny]])
+    assert is_positive_definite_exact(S)
+    assert not is_positive_definite_exact(flint.fmpq_mat([[1, 1], [1, 1 - tiny]]))
+
+
+# -- outward rounding ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value", [Fraction(1, 3), Fraction(2), Fraction(10**20 + 1, 7), Fraction(0)])
+def test_float_rounding_is_outward(value: Fraction) -> None:
+    assert Fraction(float_up(value)) >= value
+    assert Fraction(float_down(value)) <= value
+    assert float_up(value) - float_down(value) <= 2 * math.ulp(float(value)) + 1e-300
+
+
+@pytest.mark.parametrize("value", [Fraction(2), Fraction(1, 3), Fraction(9), Fraction(10**30 + 7, 3)])
+def test_sqrt_upper_is_a_tight_upper_bound(value: Fraction) -> None:
+    bound = sqrt_upper(value)
+    assert Fraction(bound) ** 2 >= value
+    assert bound <= math.sqrt(float(value)) * (1 + 1e-15)
+
+
+def test_arb_upper_bounds_every_point_of_the_ball() -> None:
+    with flint.ctx.workprec(53):
+        ball = flint.arb(1).exp()
+    upper = arb_upper(ball)
+    assert upper >= math.e
+    assert arb_upper(flint.arb("inf")) == math.inf
+
+
+def test_symmetric_eigenvalue_bounds_bracket_the_spectrum() -> None:
+    S = _random_symmetric(np.random.default_rng(3), 5, 2)
+    low, high = symmetric_eigenvalue_bounds(as_fmpq_mat(S))
+    eigenvalues = np.linalg.eigvalsh(S)
+    assert fmpq_to_float(low) <= eigenvalues[0] and fmpq_to_float(high) >= eigenvalues[-1]
+    assert abs(fmpq_to_float(low) - eigenvalues[0]) < 1e-9 and abs(fmpq_to_float(high) - eigenvalues[-1]) < 1e-9
+    with pytest.raises(CertificationError, match="not symmetric"):
+        symmetric_eigenvalue_bounds(as_fmpq_mat(np.array([[1.0, 2.0], [0.0, 1.0]])))
+
+
+def test_spectral_norm_upper_bound() -> None:
+    rng = np.random.default_rng(5)
+    for shape in ((4, 1), (3, 2), (2, 5)):
+        B = rng.normal(size=shape)
+        bound = spectral_norm_upper(B)
+        assert bound.certified
+        assert np.linalg.norm(B, 2) <= bound.value <= np.linalg.norm(B, 2) * (1 + 1e-9)
+    assert spectral_norm_upper(np.array([[3.0], [0.0], [0.0], [0.0]])).value == 3.0
+
+
+def test_exact_dc_gain_matches_numpy() -> None:
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(4, 4)) - 4 * np.eye(4)
+    B, Psi = rng.normal(size=(4, 2)), rng.normal(size=(3, 4))
+    H = exact_dc_gain(A, B, Psi)
+    H_float = np.array([[fmpq_to_float(H[i, k]) for k in range(2)] for i in range(3)])
+    np.testing.assert_allclose(H_float, -Psi @ np.linalg.solve(A, B), rtol=1e-12, atol=1e-14)
+    with pytest.raises(CertificationError, match="singular"):
+        exact_dc_gain(np.zeros((2, 2)), np.ones((2, 1)), np.eye(2))
+
+
+# -- the Lyapunov certificate ----------------------------------------------------------------------
+
+
+def test_lyapunov_sdp_is_dpp_and_kappa_grows_with_the_rate() -> None:
+    sdp = LyapunovSDP(JORDAN)
+    assert sdp.problem.is_dpp()
+    kappas = [sdp.solve(rate).kappa for rate in (0.9, 1.5, 2.1)]
+    assert kappas[0] < kappas[1] < kappas[2]
+    assert not sdp.solve(3.5).solved  # beyond rho = 3: infeasible
+
+
+@pytest.mark.parametrize("rate", [0.5, 1.2, 2.0, 2.5])
+def test_certified_bound_dominates_brute_force_sampling(rate: float) -> None:
+    bound = certify_exponential_bound(JORDAN, rate)
+    assert bound.certified
+    assert rate * (1 - 1e-3) <= bound.rate <= rate
+    assert _sampled_sup(JORDAN, bound.rate, t_max=40 / (3 - bound.rate)) <= bound.M
+    check = verify_lyapunov_certificate(JORDAN, bound.P, bound.rate, bound.kappa, bound.lower)
+    assert check.holds, check.detail
+    assert bound.M ** 2 >= bound.kappa / bound.lower
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_certified_bound_on_random_non_normal_matrices(seed: int) -> None:
+    rng = np.random.default_rng(100 + seed)
+    n = 4
+    T = rng.normal(size=(n, n))
+    A = T @ np.diag(-rng.uniform(0.5, 3.0, size=n)) @ np.linalg.inv(T)
+    rho = float(-np.max(np.linalg.eigvals(A).real))
+    bound = certify_exponential_bound(A, 0.8 * rho)
+    assert bound.certified
+    assert _sampled_sup(A, bound.rate, t_max=60 / (rho - bound.rate)) <= bound.M
+
+
+def test_tampered_certificates_are_rejected() -> None:
+    bound = certify_exponential_bound(JORDAN, 1.5)
+    P, rate, kappa, lower = bound.P, bound.rate, bound.kappa, bound.lower
+    assert verify_lyapunov_certificate(JORDAN, P, rate, kappa, lower).holds
+    scaled = verify_lyapunov_certificate(JORDAN, 0.5 * P, rate, kappa, 1)
+    assert not scaled.lower and not scaled.holds and "P >= lower I" in scaled.detail
+    too_fast = verify_lyapunov_certificate(JORDAN, P, 3.5, kappa, lower)
+    assert not too_fast.decay and not too_fast.holds
+    too_small = verify_lyapunov_certificate(JORDAN, P, rate, 0.5 * kappa, lower)
+    assert not too_small.upper and not too_small.holds
+    asymmetric = P.copy()
+    asymmetric[0, 1] += 1e-3
+    assert not verify_lyapunov_certificate(JORDAN, asymmetric, rate, kappa, lower).holds
+
+
+def test_identity_certificate_for_a_symmetric_matrix() -> None:
+    A = np.diag([-1.0, -2.0, -5.0])
+    bound = certify_exponential_bound(A, 1.0)
+    assert bound.certified and bound.M == 1.0 and bound.rate == 1.0
+    Q, _ = np.linalg.qr(np.random.default_rng(1).normal(size=(3, 3)))
+    rotated = Q @ A @ Q.T
+    rotated = (rotated + rotated.T) / 2
+    rho = float(-np.max(np.linalg.eigvalsh(rotated)))
+    bound = certify_exponential_bound(rotated, rho)
+    assert bound.certified and bound.M == 1.0 and bound.rate >= rho * (1 - 1e-9)
+
+
+def test_uncertifiable_rate_is_reported_not_certified() -> None:
+    bound = certify_exponential_bound(JORDAN, 3.0)  # defective: no finite M at rho = 3
+    assert not bound.certified
+    assert "not" in bound.method.lower()

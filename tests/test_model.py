@@ -1,0 +1,178 @@
+"""The data (C, F, D, G) of H_FO and H_FO^iota, and the reset policies of tau_c."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from hfo_analysis import (
+    Case3Order,
+    HybridFO,
+    HybridState,
+    Perturbation,
+    ProblemError,
+    ResetPolicy,
+    Sampling,
+    reset_policy,
+)
+
+#: x(0, 0) and y_s(0, 0) of eq. (initconds1).
+X0 = np.array([0.0, 5.0, 10.0, 15.0])
+YS0 = np.array([0.2, 5.2, 10.2, 15.2])
+
+
+def state(**changes) -> HybridState:
+    """A Section VI state: eq. (initconds1) with ``changes``."""
+    values = {"x": X0, "u": np.array([1.0]), "ys": YS0, "z": np.array([2.0]), "tau_c": 0.1, "tau_g": 0.02}
+    values.update(changes)
+    return HybridState(**values)
+
+
+def test_nominal_model_data(section6):
+    model = HybridFO.from_problem(section6)
+    np.testing.assert_array_equal(model.A, section6.plant.A)
+    np.testing.assert_array_equal(model.B, section6.plant.B)
+    np.testing.assert_allclose(model.H_gradient, np.ones((4, 1)), atol=1e-14)
+    np.testing.assert_array_equal(model.H_sample, model.H_gradient)
+    assert (model.tau_comp, model.tau_c_low, model.tau_c_high) == (0.05, 0.15, 0.2)
+    assert (model.rate_c, model.rate_g, model.perturbed) == (1.0, 1.0, False)
+    assert model.sampling is Sampling.PRE_JUMP
+
+
+def test_perturbed_model_data(section6):
+    perturbation = Perturbation(
+        A_hat="ones",
+        B_hat="ones",
+        H_hat="ones",
+        scale=0.3,
+        kappa_c=-1.0,
+        kappa_g=0.5,
+        theta_comp=0.5,
+        theta_min=0.25,
+        theta_max=0.5,
+    )
+    model = HybridFO.from_problem(section6.replace(perturbation=perturbation), perturbed=True, sampling="measured")
+    np.testing.assert_allclose(model.A, section6.plant.A + 0.3, atol=0)
+    np.testing.assert_allclose(model.B, section6.plant.B + 0.3, atol=0)
+    np.testing.assert_allclose(model.H_sample, np.full((4, 1), 1.3), atol=1e-14)
+    np.testing.assert_allclose(model.H_gradient, np.ones((4, 1)), atol=1e-14)  # G_{1,iota}: nominal H
+    assert model.tau_comp == pytest.approx(0.55)
+    assert (model.tau_c_low, model.tau_c_high) == pytest.approx((0.4, 0.7))
+    assert (model.rate_c, model.rate_g) == (2.0, 0.5)
+    assert model.perturbed and model.sampling is Sampling.MEASURED
+
+
+def test_flow_and_jump_sets(section6):
+    model = HybridFO.from_problem(section6)
+    assert model.in_flow_set(state(tau_c=0.2, tau_g=0.05)) and model.in_flow_set(state(tau_c=0.0, tau_g=0.0))
+    assert not model.in_flow_set(state(tau_c=0.21)) and not model.in_flow_set(state(tau_g=-1e-3))
+    assert model.in_jump_set(state(tau_c=0.0)) and model.in_jump_set(state(tau_g=0.0))
+    assert not model.in_jump_set(state())
+
+
+def test_flow_map(section6):
+    model = HybridFO.from_problem(section6)
+    tangent = model.flow(state())
+    np.testing.assert_allclose(tangent.x, section6.plant.A @ X0 + section6.plant.B @ [1.0])
+    np.testing.assert_array_equal(np.concatenate([tangent.u, tangent.ys, tangent.z]), np.zeros(6))
+    assert (tangent.tau_c, tangent.tau_g) == (-1.0, -1.0)
+
+
+def test_g1_by_hand(section6):
+    # eq. (g1def) at eq. (initconds1): grad = Qu z + H^T Qy (ys - yhat) = 0.3 * (-3.8 + 1.2 + 6.2 + 11.2).
+    model = HybridFO.from_problem(section6)
+    after = model.g1(state(z=np.array([0.0]), tau_g=0.0))
+    np.testing.assert_allclose(after.z, [-0.35 * 0.3 * 14.8], rtol=1e-14)
+    assert after.tau_g == 0.05 and after.tau_c == 0.1
+    np.testing.assert_array_equal(after.u, [1.0])
+    np.testing.assert_array_equal(after.ys, YS0)
+    clipped = model.g1(state(z=np.array([-4.0]), tau_g=0.0))  # -4 - 0.35 (0.08 * -4 + 4.44) < -5
+    np.testing.assert_array_equal(clipped.z, [-5.0])
+
+
+@pytest.mark.parametrize(
+    ("sampling", "expected"),
+    [
+        ("pre_jump", np.full(4, 1.2)),  # H u + d with the old u = 1
+        ("post_jump", np.full(4, 2.2)),  # H z + d with the new u = z = 2
+        ("measured", X0 + 0.2),  # Psi x + d
+    ],
+)
+def test_g2_sampling(section6, sampling, expected):
+    model = HybridFO.from_problem(section6, sampling=sampling)
+    after = model.g2(state(tau_c=0.0), 0.17)
+    np.testing.assert_allclose(after.ys, expected, rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(after.u, [2.0])
+    np.testing.assert_array_equal(after.z, [2.0])
+    np.testing.assert_array_equal(after.x, X0)
+    assert (after.tau_c, after.tau_g) == (0.17, 0.02)
+    with pytest.raises(ProblemError, match=r"reset: tau_c = 0.21 outside \[0.15, 0.2\]"):
+        model.g2(state(tau_c=0.0), 0.21)
+
+
+def test_perturbed_g1_and_g2(section6):
+    problem = section6.replace(perturbation=Perturbation(H_hat=[[1.0], [0.0], [0.0], [2.0]], theta_comp=0.01))
+    model = HybridFO.from_problem(problem, perturbed=True)
+    nominal = HybridFO.from_problem(problem)
+    before = state(tau_g=0.0, tau_c=0.0)
+    np.testing.assert_array_equal(model.g1(before).z, nominal.g1(before).z)
+    assert model.g1(before).tau_g == pytest.approx(0.06)
+    np.testing.assert_allclose(model.g2(before, 0.15).ys, [2.2, 1.2, 1.2, 3.2], atol=1e-14)  # (H + H_hat) u + d
+
+
+def test_jump_kinds(section6):
+    model = HybridFO.from_problem(section6)
+    assert model.jump_kinds(state(tau_g=0.0)) == ("G1",)
+    assert model.jump_kinds(state(tau_c=0.0)) == ("G2",)
+    assert model.jump_kinds(state(tau_c=0.0, tau_g=0.0)) == ("G1", "G2")
+    assert model.jump_kinds(state(tau_c=0.0, tau_g=0.0), Case3Order.G2_FIRST) == ("G2", "G1")
+    assert model.jump_kinds(state()) == ()
+
+
+def test_state_vector_order():
+    vector = state().as_vector()
+    np.testing.assert_array_equal(vector, np.concatenate([X0, [1.0], YS0, [2.0], [0.1, 0.02]]))
+
+
+def test_bad_sampling_and_missing_perturbation(section6):
+    with pytest.raises(ProblemError, match="sampling: expected one of pre_jump, post_jump, measured, found 'sensor'"):
+        HybridFO.from_problem(section6, sampling="sensor")
+    with pytest.raises(ProblemError, match=r"perturbed: the problem has no \[perturbation\] section"):
+        HybridFO.from_problem(section6, perturbed=True)
+
+
+# -- reset policies -------------------------------------------------------------------------------
+
+
+def first(stream: Iterator[float], count: int) -> list[float]:
+    """The first ``count`` values of a reset stream."""
+    return list(itertools.islice(stream, count))
+
+
+def test_reset_policies():
+    assert first(reset_policy("min").chooser(0.1, 0.3), 3) == [0.1] * 3
+    assert first(reset_policy("max").chooser(0.1, 0.3), 3) == [0.3] * 3
+    assert first(reset_policy("mid").chooser(0.1, 0.3), 2) == pytest.approx([0.2, 0.2])
+    generator = np.random.default_rng(42)
+    expected = [generator.uniform(0.1, 0.3) for _ in range(5)]
+    assert first(reset_policy("random", seed=42).chooser(0.1, 0.3), 5) == expected
+    assert first(reset_policy("random", seed=42).chooser(0.1, 0.3), 5) == expected  # a fresh stream
+    assert first(reset_policy("0.1, 0.25").chooser(0.1, 0.3), 5) == [0.1, 0.25, 0.1, 0.25, 0.1]
+    assert first(reset_policy([0.3, 0.2, 0.1]).chooser(0.1, 0.3), 4) == [0.3, 0.2, 0.1, 0.3]
+    policy = ResetPolicy("sequence", values=[0.2])
+    assert reset_policy(policy) is policy
+    assert repr(policy) == "sequence[0.2]" and repr(reset_policy("mid")) == "mid"
+
+
+def test_reset_policy_errors():
+    with pytest.raises(
+        ProblemError, match="reset: expected one of min, max, mid, random, sequence or a list of numbers, found 'soon'"
+    ):
+        reset_policy("soon")
+    with pytest.raises(ProblemError, match="reset: an explicit sequence needs at least one value"):
+        ResetPolicy("sequence")
+    with pytest.raises(ProblemError, match=r"reset: sequence value 0.4 lies outside the reset interval \[0.1, 0.3\]"):
+        reset_policy([0.2, 0.4]).chooser(0.1, 0.3)

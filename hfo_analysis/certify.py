@@ -34,7 +34,9 @@ from numpy.typing import NDArray
 from .errors import CertificationError
 
 __all__ = [
+    "as_fmpq",
     "as_fmpq_mat",
+    "identity_fmpq_mat",
     "rounded_fmpq_mat",
     "is_positive_definite_exact",
     "is_positive_semidefinite_exact",
@@ -74,15 +76,18 @@ CERTIFICATE_BITS = 40
 # -- exact rational primitives ---------------------------------------------------------------------
 
 
-def _fmpq(value: float) -> flint.fmpq:
-    fraction = Fraction(float(value))
+def as_fmpq(value: float | Fraction | flint.fmpq | int) -> flint.fmpq:
+    """``value`` as an exact rational (a binary float is converted without rounding)."""
+    if isinstance(value, flint.fmpq):
+        return value
+    fraction = Fraction(value) if isinstance(value, Fraction | int) else Fraction(float(value))
     return flint.fmpq(fraction.numerator, fraction.denominator)
 
 
 def as_fmpq_mat(matrix: NDArray[np.float64]) -> flint.fmpq_mat:
     """The float matrix as an exact rational matrix (no rounding: binary floats are rationals)."""
     matrix = np.atleast_2d(np.asarray(matrix, dtype=float))
-    return flint.fmpq_mat([[_fmpq(v) for v in row] for row in matrix])
+    return flint.fmpq_mat([[as_fmpq(v) for v in row] for row in matrix])
 
 
 def rounded_fmpq_mat(matrix: NDArray[np.float64], bits: int = 40) -> flint.fmpq_mat:
@@ -197,7 +202,8 @@ def sqrt_upper(value: flint.fmpq | Fraction | float) -> float:
         return arb_upper(flint.arb(flint.fmpq(exact.numerator, exact.denominator)).sqrt())
 
 
-def _identity(n: int) -> flint.fmpq_mat:
+def identity_fmpq_mat(n: int) -> flint.fmpq_mat:
+    """The n x n identity as a rational matrix."""
     return flint.fmpq_mat([[1 if i == k else 0 for k in range(n)] for i in range(n)])
 
 
@@ -234,15 +240,15 @@ def symmetric_eigenvalue_bounds(matrix: flint.fmpq_mat) -> tuple[flint.fmpq, fli
         raise CertificationError("eigenvalue bounds: the matrix is not symmetric")
     eigenvalues = np.linalg.eigvalsh(floats)
     scale = max(float(np.max(np.abs(eigenvalues))), np.finfo(float).tiny)
-    eye = _identity(n)
+    eye = identity_fmpq_mat(n)
     low = high = None
     for margin in EIGENVALUE_MARGINS:
         if low is None:
-            candidate = _fmpq(eigenvalues[0] - margin * scale)
+            candidate = as_fmpq(eigenvalues[0] - margin * scale)
             if is_positive_semidefinite_exact(matrix - eye * candidate):
                 low = candidate
         if high is None:
-            candidate = _fmpq(eigenvalues[-1] + margin * scale)
+            candidate = as_fmpq(eigenvalues[-1] + margin * scale)
             if is_positive_semidefinite_exact(eye * candidate - matrix):
                 high = candidate
     if low is None or high is None:
@@ -407,13 +413,6 @@ class LyapunovCheck:
         return "failed: " + ", ".join(failed)
 
 
-def _as_rational(value: float | Fraction | flint.fmpq) -> flint.fmpq:
-    if isinstance(value, flint.fmpq):
-        return value
-    fraction = Fraction(value)
-    return flint.fmpq(fraction.numerator, fraction.denominator)
-
-
 def verify_lyapunov_certificate(
     A: NDArray[np.float64],
     P: NDArray[np.float64] | flint.fmpq_mat,
@@ -431,12 +430,12 @@ def verify_lyapunov_certificate(
     A_q = as_fmpq_mat(A)
     P_q = P if isinstance(P, flint.fmpq_mat) else as_fmpq_mat(P)
     n = A_q.nrows()
-    eye = _identity(n)
-    decay = -(A_q.transpose() * P_q + P_q * A_q + P_q * (2 * _as_rational(rate)))
+    eye = identity_fmpq_mat(n)
+    decay = -(A_q.transpose() * P_q + P_q * A_q + P_q * (2 * as_fmpq(rate)))
     return LyapunovCheck(
         decay=is_positive_semidefinite_exact(decay),
-        lower=is_positive_semidefinite_exact(P_q - eye * _as_rational(lower)),
-        upper=is_positive_semidefinite_exact(eye * _as_rational(kappa) - P_q),
+        lower=is_positive_semidefinite_exact(P_q - eye * as_fmpq(lower)),
+        upper=is_positive_semidefinite_exact(eye * as_fmpq(kappa) - P_q),
     )
 
 
@@ -491,16 +490,16 @@ def _verify_with_margins(
     """Find (rate'', lower, kappa) verified for P, trying the backoffs and margins in turn."""
     P_q = as_fmpq_mat(P)
     n = P.shape[0]
-    eye = _identity(n)
+    eye = identity_fmpq_mat(n)
     eigenvalues = np.linalg.eigvalsh(P)
     lower = kappa = None
     for margin in EIGENVALUE_MARGINS:
         if lower is None:
-            candidate = _fmpq(eigenvalues[0] * (1 - margin))
+            candidate = as_fmpq(eigenvalues[0] * (1 - margin))
             if candidate > 0 and is_positive_semidefinite_exact(P_q - eye * candidate):
                 lower = candidate
         if kappa is None:
-            candidate = _fmpq(eigenvalues[-1] * (1 + margin))
+            candidate = as_fmpq(eigenvalues[-1] * (1 + margin))
             if is_positive_semidefinite_exact(eye * candidate - P_q):
                 kappa = candidate
     if lower is None or kappa is None:
@@ -509,7 +508,7 @@ def _verify_with_margins(
     lyapunov = A_q.transpose() * P_q + P_q * A_q
     for backoff in RATE_BACKOFFS:
         certified_rate = float(rate) * (1 - backoff)
-        if is_positive_semidefinite_exact(-(lyapunov + P_q * (2 * _fmpq(certified_rate)))):
+        if is_positive_semidefinite_exact(-(lyapunov + P_q * (2 * as_fmpq(certified_rate)))):
             return certified_rate, _fraction(lower), _fraction(kappa)
     return None
 

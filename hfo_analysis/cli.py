@@ -16,6 +16,7 @@ import numpy as np
 
 from .constants import compute_constants
 from .errors import HFOError, ProblemError
+from .hypotheses import check_hypotheses
 from .model import Case3Order, Sampling
 from .problem import FOProblem, load_problem
 from .simulate import simulate
@@ -197,7 +198,36 @@ def _add_constants(commands: argparse._SubParsersAction) -> None:
 # -- entry point -------------------------------------------------------------------------------------
 
 #: Functions adding one sub-command each; later modules append theirs here.
-COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_simulate, _add_constants]
+# -- check ---------------------------------------------------------------------------------------
+
+
+def _check_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    return check_hypotheses(problem, sampling=args.sampling, case3=args.case3).to_dict()
+
+
+def _check_human(result: dict[str, Any]) -> str:
+    marks = {True: "holds", False: "FAILS", None: "undecided"}
+    lines = [f"hypotheses (hfo check, sampling={result['sampling']}, case3={result['case3']}):"]
+    for check in result["checks"]:
+        lines.append(f"  {check['id']:<34} {marks[check['holds']]:<9} {check['detail']}")
+    failing = [c["id"] for c in result["checks"] if c["holds"] is not True]
+    verdict = "every hypothesis holds" if result["all_hold"] else "not all hold: " + ", ".join(failing)
+    lines.append(f"  => {verdict}")
+    return "\n".join(lines)
+
+
+def _add_check(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("check", help="check every hypothesis of the theorems, and the closed-loop verdict")
+    parser.add_argument("file", help="problem file (TOML)")
+    parser.add_argument("--sampling", choices=[s.value for s in Sampling], default="pre_jump",
+                        help="value of y_s at an input change (default: pre_jump, eq. (g2def) as written)")
+    parser.add_argument("--case3", choices=[c.value for c in Case3Order], default="g1_first",
+                        help="order of G1 and G2 when both timers are zero (default g1_first)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(run=_check_command, human=_check_human)
+
+
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_simulate, _add_constants, _add_check]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -47,7 +47,16 @@ import scipy.linalg
 from numpy.typing import NDArray
 from scipy.optimize import linprog
 
-from .certify import as_fmpq_mat, is_positive_definite_exact, rounded_fmpq_mat
+from .certify import (
+    as_fmpq,
+    as_fmpq_mat,
+    exact_dc_gain,
+    fmpq_to_float,
+    identity_fmpq_mat,
+    is_positive_definite_exact,
+    rounded_fmpq_mat,
+    sqrt_upper,
+)
 from .errors import SolverError
 from .model import SIMULTANEITY_TOLERANCE, Case3Order, HybridFO, Sampling
 from .problem import FOProblem
@@ -235,11 +244,7 @@ def _exact_projector(rows: NDArray[np.float64]) -> flint.fmpq_mat | None:
     if gram.rank() < rows.shape[0]:
         return None
     m = rows.shape[1]
-    return _eye_q(m) - G.transpose() * gram.inv() * G
-
-
-def _eye_q(n: int) -> flint.fmpq_mat:
-    return flint.fmpq_mat(n, n, [1 if i == k else 0 for i in range(n) for k in range(n)])
+    return identity_fmpq_mat(m) - G.transpose() * gram.inv() * G
 
 
 def linearize(problem: FOProblem, model: HybridFO) -> Linearization:
@@ -255,7 +260,7 @@ def linearize(problem: FOProblem, model: HybridFO) -> Linearization:
         offset = v - input_set.center
         distance = float(np.linalg.norm(offset))
         if np.linalg.norm(u - input_set.center) < input_set.radius - tol:
-            return Linearization(u, ys, x, np.eye(m), _eye_q(m), "interior optimum", True, False)
+            return Linearization(u, ys, x, np.eye(m), identity_fmpq_mat(m), "interior optimum", True, False)
         if distance <= input_set.radius + tol:
             return Linearization(u, ys, x, np.eye(m), None, "optimum on the sphere with zero gradient", False, True)
         normal = offset / distance
@@ -266,23 +271,18 @@ def linearize(problem: FOProblem, model: HybridFO) -> Linearization:
     slack = polytope.h - polytope.G @ u
     active = slack <= tol * (1 + np.abs(polytope.h))
     if not np.any(active):
-        return Linearization(u, ys, x, np.eye(m), _eye_q(m), "interior optimum", True, False)
+        return Linearization(u, ys, x, np.eye(m), identity_fmpq_mat(m), "interior optimum", True, False)
     G_a = polytope.G[active]
     multipliers, *_ = np.linalg.lstsq(G_a.T, v - u, rcond=None)
     strong = multipliers > 1e-9 * (1 + np.max(np.abs(multipliers)))
     degenerate = bool(np.any(~strong))
     G_s = G_a[strong]
     if G_s.shape[0] == 0:
-        return Linearization(u, ys, x, np.eye(m), _eye_q(m), "optimum on the boundary with zero multipliers", False, True)
+        return Linearization(u, ys, x, np.eye(m), identity_fmpq_mat(m), "optimum on the boundary with zero multipliers", False, True)
     basis = scipy.linalg.null_space(G_s)
     jacobian = basis @ basis.T
     scope = f"optimum on a face of U ({G_s.shape[0]} strongly active constraint(s)): projection onto the face"
     return Linearization(u, ys, x, jacobian, _exact_projector(G_s), scope, False, degenerate)
-
-
-def _exact_steady_state_gain(model: HybridFO) -> flint.fmpq_mat:
-    """H = -Psi A^{-1} B in exact rational arithmetic from the stored (binary) A, B, Psi."""
-    return -(as_fmpq_mat(model.Psi) * as_fmpq_mat(model.A).solve(as_fmpq_mat(model.B)))
 
 
 def _exact_data(model: HybridFO, linearization: Linearization):
@@ -291,13 +291,13 @@ def _exact_data(model: HybridFO, linearization: Linearization):
     Nominal H is recomputed exactly from A, B, Psi; under perturbation the stored floating-point
     H and H + H_hat are used as given.
     """
-    gamma = _rational(model.gamma)
+    gamma = as_fmpq(model.gamma)
     m = model.Qu.shape[0]
-    a = _eye_q(m) - gamma * as_fmpq_mat(model.Qu)
+    a = identity_fmpq_mat(m) - gamma * as_fmpq_mat(model.Qu)
     if model.perturbed:
         H_g, H_s = as_fmpq_mat(model.H_gradient), as_fmpq_mat(model.H_sample)
     else:
-        H_g = H_s = _exact_steady_state_gain(model)
+        H_g = H_s = exact_dc_gain(model.A, model.B, model.Psi)
     coupling = gamma * H_g.transpose() * as_fmpq_mat(model.Qy) * H_s
     return a, coupling, linearization.step_jacobian_exact
 
@@ -342,9 +342,9 @@ def _exact_period_map(model: HybridFO, linearization: Linearization, k: int) -> 
         return None
     m = model.Qu.shape[0]
     if model.sampling is Sampling.POST_JUMP:
-        return _iterate(J, a, coupling, _eye_q(m), k)
+        return _iterate(J, a, coupling, identity_fmpq_mat(m), k)
     zero = flint.fmpq_mat(m, m)
-    eye = _eye_q(m)
+    eye = identity_fmpq_mat(m)
     first = _hstack_q(eye, zero)
     new_input = _iterate(J, a, coupling * _hstack_q(zero, eye), first, k)
     return _vstack_q(new_input, first)
@@ -357,18 +357,6 @@ def _hstack_q(left: flint.fmpq_mat, right: flint.fmpq_mat) -> flint.fmpq_mat:
 
 def _vstack_q(top: flint.fmpq_mat, bottom: flint.fmpq_mat) -> flint.fmpq_mat:
     return flint.fmpq_mat(top.table() + bottom.table())
-
-
-def _rational(value: float) -> flint.fmpq:
-    return flint.fmpq(*Fraction(float(value)).as_integer_ratio())
-
-
-def _float_upper_sqrt(value: flint.fmpq) -> float:
-    """The smallest float s found with s^2 >= value, checked exactly (a rigorous upper bound)."""
-    s = math.sqrt(float(Fraction(int(value.p), int(value.q))))
-    while _rational(s) * _rational(s) < value:
-        s = math.nextafter(s, math.inf)
-    return s
 
 
 def _spectral_radius(matrix: NDArray[np.float64]) -> float:
@@ -473,13 +461,13 @@ def _common_lyapunov(model: HybridFO, linearization: Linearization, counts: Iter
         if any(T is None for T in exact_maps):
             return LyapunovCertificate(c, candidate, False, "SDP (cvxpy + Clarabel), not verified: irrational projection derivative")
         P_q = rounded_fmpq_mat((candidate + candidate.T) / 2)
-        c2 = flint.fmpq(*Fraction(c * c).limit_denominator(2**40).as_integer_ratio())
+        c2 = as_fmpq(Fraction(c * c).limit_denominator(2**40))
         if c2 >= 1:
             continue
         if is_positive_definite_exact(P_q) and all(
             is_positive_definite_exact(c2 * P_q - T.transpose() * P_q * T) for T in exact_maps
         ):
-            c_bound = _float_upper_sqrt(c2)
+            c_bound = sqrt_upper(c2)
             return LyapunovCertificate(c_bound, candidate, True, "SDP (cvxpy + Clarabel), verified exactly in rationals (python-flint)")
     return LyapunovCertificate(upper, feasible(min(1.0 - 1e-9, upper * 1.001)), False, "SDP (cvxpy + Clarabel), exact verification failed")
 
@@ -518,12 +506,12 @@ def _global_scalar_contraction(model: HybridFO, u_star: float, counts: Iteration
     if model.perturbed or model.sampling is not Sampling.POST_JUMP or isinstance(input_set, Ball):
         return None
     polytope = input_set.as_polytope() if isinstance(input_set, Box) else input_set
-    q = _rational
+    q = as_fmpq
     ratios = [q(h) / q(g) for g, h in zip(polytope.G[:, 0], polytope.h, strict=True)]
     lo = max(r for r, g in zip(ratios, polytope.G[:, 0], strict=True) if g < 0)
     hi = min(r for r, g in zip(ratios, polytope.G[:, 0], strict=True) if g > 0)
     gamma = q(model.gamma)
-    H = _exact_steady_state_gain(model)
+    H = exact_dc_gain(model.A, model.B, model.Psi)
     Qy = as_fmpq_mat(model.Qy)
     d = as_fmpq_mat(model.d.reshape(-1, 1))
     yhat = as_fmpq_mat(model.yhat.reshape(-1, 1))
@@ -643,7 +631,7 @@ def closed_loop_verdict(
     global_ratio = None
     if problem.plant.m == 1:
         exact = _global_scalar_contraction(model, float(lin.u[0]), counts)
-        global_ratio = None if exact is None else float(Fraction(int(exact.p), int(exact.q)))
+        global_ratio = None if exact is None else fmpq_to_float(exact)
     if global_ratio is not None and global_ratio < 1:
         detail = (
             f"converges for every solution: with {counts_text}, each period map (projection included, exact "

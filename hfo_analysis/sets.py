@@ -303,7 +303,7 @@ class Polytope(InputSet):
             raise ProblemError(f"input_set.G: row {i} is zero (a constraint 0 <= h[{i}] carries no information)")
         object.__setattr__(self, "G", G)
         object.__setattr__(self, "h", h)
-        self._extents  # LPs: raise now if empty or unbounded
+        self.bounding_box()  # its LPs raise now if the polytope is empty or unbounded
 
     @property
     def dim(self) -> int:

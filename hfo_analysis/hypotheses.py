@@ -1,0 +1,305 @@
+"""Every hypothesis of the paper's results as a named check with a value and an explanation.
+
+Each :class:`Check` has an ``id``, ``holds`` (True, False, or None for "could not decide"), a
+``value`` and a ``detail`` sentence. :func:`check_hypotheses` runs them all and never stops at a
+failing one: a check whose data cannot be computed (e.g. H for a singular A) reports ``None`` and
+says why.
+
+========================== ==========================================================================
+id                         hypothesis
+========================== ==========================================================================
+``hurwitz``                Assumption 1: A is Hurwitz
+``rho_semisimple``         a finite M with ||e^{At}|| <= M e^{-rho t} exists for rho of eq. (rhodef)
+``timescale``              Assumption 2: ell tau_comp <= tau_min for some ell >= 1
+``stepsize``               gamma in (0, 2/(mu_u + L)) (Lemma 2, Theorems 1 and 2)
+``q_unit_interval``        q = 1 - 2 gamma mu_u + gamma^2 L^2 in (0, 1) (Lemma 2)
+``qu_spd``, ``qy_spd``     Qu, Qy symmetric positive definite (eq. (quadOBJ-AS))
+``input_set``              U non-empty, compact, convex
+``initial_conditions``     eq. (initconds): tau_c in [tau_min, tau_max], tau_g = tau_comp, z = u
+``well_posed``             Definition 1 / Lemma 1 and Proposition 1 (closed sets, compact reset interval)
+``controllable``           (A, B) controllable, needed by Remark "tunerho" (pre-feedback design)
+``closed_loop_convergence``every solution converges (:mod:`~hfo_analysis.convergence`)
+``perturbed_hurwitz``      Assumption 1 for A + A_hat (only with a ``[perturbation]``)
+``perturbed_closed_loop_convergence`` the verdict for H_FO^iota (only with a ``[perturbation]``)
+========================== ==========================================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import control
+import numpy as np
+from numpy.typing import NDArray
+
+from .constants import HFOConstants, compute_constants, step_size_analysis, timescale_ell
+from .convergence import closed_loop_verdict
+from .errors import HFOError, ProblemError
+from .model import Case3Order, Sampling
+from .problem import FOProblem
+
+__all__ = ["Check", "CheckReport", "check_hypotheses", "spectral_abscissa_check"]
+
+
+@dataclass(frozen=True)
+class Check:
+    """One hypothesis: whether it holds, the number it rests on, and one explanatory sentence."""
+
+    id: str
+    holds: bool | None
+    value: Any
+    detail: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"id": self.id, "holds": self.holds, "value": self.value, "detail": self.detail}
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """All checks of one problem under one sampling semantics."""
+
+    checks: tuple[Check, ...]
+    sampling: Sampling
+    case3: Case3Order
+
+    @property
+    def all_hold(self) -> bool:
+        """True only if every check holds (None counts as not holding)."""
+        return all(check.holds is True for check in self.checks)
+
+    def __getitem__(self, check_id: str) -> Check:
+        for check in self.checks:
+            if check.id == check_id:
+                return check
+        raise KeyError(check_id)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "checks": [check.to_dict() for check in self.checks],
+            "all_hold": self.all_hold,
+            "sampling": self.sampling.value,
+            "case3": self.case3.value,
+        }
+
+
+def spectral_abscissa_check(A: NDArray[np.float64], check_id: str, name: str) -> Check:
+    """Assumption 1 for the matrix ``A``: every eigenvalue has a negative real part.
+
+    An eigenvalue within ``1e-12 max(1, ||A||)`` of the imaginary axis counts as on it (not Hurwitz).
+    """
+    eigenvalues = np.linalg.eigvals(A)
+    abscissa = float(np.max(eigenvalues.real))
+    tolerance = 1e-12 * max(1.0, float(np.linalg.norm(A, 2)))
+    worst = eigenvalues[int(np.argmax(eigenvalues.real))]
+    if abscissa < -tolerance:
+        detail = f"{name} is Hurwitz: every eigenvalue has real part <= {abscissa:.6g} (Assumption 1 holds)"
+        return Check(check_id, True, abscissa, detail)
+    detail = (
+        f"{name} is not Hurwitz: eigenvalue {worst.real:.6g}{worst.imag:+.6g}j has real part >= 0, so the "
+        "plant has no steady state and Assumption 1 fails (stabilise it first, Remark 1)"
+    )
+    return Check(check_id, False, abscissa, detail)
+
+
+def _undecided(check_id: str, error: HFOError) -> Check:
+    return Check(check_id, None, None, f"could not decide: {error}")
+
+
+class _Checker:
+    """Computes the shared quantities lazily so that one failure does not block the others."""
+
+    def __init__(self, problem: FOProblem, sampling: Sampling, case3: Case3Order) -> None:
+        self.problem, self.sampling, self.case3 = problem, sampling, case3
+
+    @cached_property
+    def constants(self) -> HFOConstants:
+        return compute_constants(self.problem)
+
+    @cached_property
+    def steps(self):
+        objective = self.problem.objective
+        return step_size_analysis(objective.Qu, objective.Qy, self.problem.H, self.problem.algorithm.gamma)
+
+    def hurwitz(self) -> Check:
+        return spectral_abscissa_check(self.problem.plant.A, "hurwitz", "A")
+
+    def rho_semisimple(self) -> Check:
+        c = self.constants
+        value = {"rho": c.rho, "rho_used": c.rho_used, "M": c.M, "M_certified": c.bound.certified}
+        if not c.spectrum.defective:
+            detail = (
+                f"the slowest eigenvalues (real part {-c.rho:.6g}) are semisimple: ||e^(At)|| <= M e^(-rho' t) "
+                f"with M = {c.M:.6g} at rho' = {c.rho_used:.6g}"
+            )
+            return Check("rho_semisimple", True, value, detail)
+        detail = (
+            f"the slowest eigenvalue(s) (real part {-c.rho:.6g}, algebraic multiplicity "
+            f"{c.spectrum.algebraic_multiplicity}, geometric {c.spectrum.geometric_multiplicity}) are defective: "
+            f"no finite M gives ||e^(At)|| <= M e^(-rho t) with rho = {c.rho:.6g} as Theorem 1 assumes; the toolkit "
+            f"uses rho' = {c.rho_used:.6g} with M = {c.M:.6g} instead"
+        )
+        return Check("rho_semisimple", False, value, detail)
+
+    def timescale(self) -> Check:
+        timing = self.problem.timing
+        ell = timescale_ell(timing)
+        if ell >= 1:
+            detail = (
+                f"ell = {ell}: {ell} x tau_comp = {ell * timing.tau_comp:.6g} <= tau_min = {timing.tau_min:.6g}, "
+                f"so at least {ell} gradient steps are computed per input (Assumption 2 holds)"
+            )
+            return Check("timescale", True, ell, detail)
+        detail = (
+            f"tau_comp = {timing.tau_comp:.6g} > tau_min = {timing.tau_min:.6g}: an input may be applied before "
+            "any gradient step is finished (Assumption 2 fails)"
+        )
+        return Check("timescale", False, ell, detail)
+
+    def stepsize(self) -> Check:
+        s = self.steps
+        value = {"gamma": s.gamma, "upper": s.gamma_max_paper}
+        if s.gamma_in_paper_interval:
+            detail = f"gamma = {s.gamma:.6g} lies in the paper's interval (0, 2/(mu_u + L)) = (0, {s.gamma_max_paper:.6g})"
+            if not s.q_in_unit_interval:
+                detail += f", but that interval does not give q < 1 (that needs gamma < 2 mu_u/L^2 = {s.gamma_max_q:.6g})"
+            return Check("stepsize", True, value, detail)
+        detail = f"gamma = {s.gamma:.6g} is outside the paper's interval (0, 2/(mu_u + L)) = (0, {s.gamma_max_paper:.6g})"
+        return Check("stepsize", False, value, detail)
+
+    def q_unit_interval(self) -> Check:
+        s = self.steps
+        if s.q_in_unit_interval:
+            detail = f"q = {s.q:.6g} lies in (0, 1): Lemma 2 contracts by sqrt(q) = {s.sqrt_q:.6g} per gradient step"
+            return Check("q_unit_interval", True, s.q, detail)
+        detail = (
+            f"q = 1 - 2 gamma mu_u + gamma^2 L^2 = {s.q:.6g} is not in (0, 1), so Lemma 2 and Theorems 1-2 do "
+            f"not apply (q < 1 iff gamma < 2 mu_u / L^2 = {s.gamma_max_q:.6g}); the sound factor "
+            f"||I - gamma Qu|| = {s.contraction:.6g} is what the held-output iteration actually contracts by"
+        )
+        return Check("q_unit_interval", False, s.q, detail)
+
+    def _spd(self, check_id: str, name: str, matrix: NDArray[np.float64]) -> Check:
+        symmetric = bool(np.allclose(matrix, matrix.T, rtol=0, atol=1e-12 * max(1.0, np.max(np.abs(matrix)))))
+        smallest = float(np.linalg.eigvalsh((matrix + matrix.T) / 2)[0])
+        holds = symmetric and smallest > 0
+        detail = f"{name} is {'' if holds else 'not '}symmetric positive definite (smallest eigenvalue {smallest:.6g})"
+        return Check(check_id, holds, smallest, detail)
+
+    def qu_spd(self) -> Check:
+        return self._spd("qu_spd", "Qu", self.problem.objective.Qu)
+
+    def qy_spd(self) -> Check:
+        return self._spd("qy_spd", "Qy", self.problem.objective.Qy)
+
+    def input_set(self) -> Check:
+        input_set = self.problem.input_set
+        diameter = input_set.diameter()
+        detail = (
+            f"U is a non-empty, compact, convex {input_set.kind} in R^{input_set.dim} with diameter "
+            f"d_U = {diameter.value:.6g} ({diameter.method})"
+        )
+        return Check("input_set", True, {"kind": input_set.kind, "d_U": diameter.value, "exact": diameter.exact}, detail)
+
+    def initial_conditions(self) -> Check:
+        state, timing = self.problem.initial_state(), self.problem.timing
+        tol = 1e-9 * timing.tau_comp
+        problems = []
+        if not timing.tau_min - tol <= state["tau_c"] <= timing.tau_max + tol:
+            problems.append(f"tau_c(0,0) = {state['tau_c']:.6g} is not in [tau_min, tau_max]")
+        if abs(state["tau_g"] - timing.tau_comp) > tol:
+            problems.append(f"tau_g(0,0) = {state['tau_g']:.6g} differs from tau_comp = {timing.tau_comp:.6g}")
+        if not np.allclose(state["z"], state["u"], rtol=0, atol=1e-12):
+            problems.append("z(0,0) differs from u(0,0)")
+        value = {"tau_c": state["tau_c"], "tau_g": state["tau_g"]}
+        if not problems:
+            detail = "the initial state satisfies eq. (initconds): tau_c in [tau_min, tau_max], tau_g = tau_comp, z = u"
+            return Check("initial_conditions", True, value, detail)
+        detail = "eq. (initconds) fails (Theorem 1 needs it; Theorem 2 does not): " + "; ".join(problems)
+        return Check("initial_conditions", False, value, detail)
+
+    def well_posed(self) -> Check:
+        timing = self.problem.timing
+        holds = timing.tau_comp > 0 and 0 < timing.tau_min <= timing.tau_max
+        detail = (
+            "hybrid basic conditions (Definition 1, Lemma 1): C and D are closed, F is linear, G1 is continuous "
+            "(Pi_U onto a closed convex U) and G2 resets tau_c to the compact interval "
+            f"[{timing.tau_min:.6g}, {timing.tau_max:.6g}]; every maximal solution is complete and non-Zeno "
+            "(Proposition 1) since every reset is positive"
+        )
+        return Check("well_posed", holds, {"tau_comp": timing.tau_comp, "tau_min": timing.tau_min}, detail)
+
+    def controllable(self) -> Check:
+        A, B = self.problem.plant.A, self.problem.plant.B
+        matrix = control.ctrb(A, B)
+        singular = np.linalg.svd(matrix, compute_uv=False)
+        rank = int(np.sum(singular > singular[0] * max(matrix.shape) * np.finfo(float).eps))
+        n = A.shape[0]
+        if rank == n:
+            detail = (
+                f"(A, B) is controllable (rank {rank} = n, smallest singular value of the controllability matrix "
+                f"{singular[-1]:.3g}): pre-feedback can place every pole (Remark tunerho)"
+            )
+            return Check("controllable", True, rank, detail)
+        detail = (
+            f"(A, B) is not controllable (rank {rank} < n = {n}): pre-feedback cannot move {n - rank} mode(s), "
+            "so Remark tunerho's pole placement is limited"
+        )
+        return Check("controllable", False, rank, detail)
+
+    def _verdict(self, check_id: str, perturbed: bool) -> Check:
+        verdict = closed_loop_verdict(self.problem, self.sampling, self.case3, perturbed=perturbed)
+        return Check(check_id, verdict.holds, verdict.to_dict(), f"{self.sampling.value}: {verdict.detail}")
+
+    def closed_loop_convergence(self) -> Check:
+        hurwitz = self.hurwitz()
+        if not hurwitz.holds:
+            return Check("closed_loop_convergence", False, None, "x does not converge: " + hurwitz.detail)
+        return self._verdict("closed_loop_convergence", perturbed=False)
+
+    def perturbed_hurwitz(self) -> Check:
+        A_hat, _, _ = self.problem.perturbation_matrices()
+        return spectral_abscissa_check(self.problem.plant.A + A_hat, "perturbed_hurwitz", "A + A_hat")
+
+    def perturbed_closed_loop_convergence(self) -> Check:
+        hurwitz = self.perturbed_hurwitz()
+        if not hurwitz.holds:
+            return Check("perturbed_closed_loop_convergence", False, None, "x does not converge: " + hurwitz.detail)
+        return self._verdict("perturbed_closed_loop_convergence", perturbed=True)
+
+
+_NOMINAL = (
+    "hurwitz", "rho_semisimple", "timescale", "stepsize", "q_unit_interval", "qu_spd", "qy_spd", "input_set",
+    "initial_conditions", "well_posed", "controllable", "closed_loop_convergence",
+)
+_PERTURBED = ("perturbed_hurwitz", "perturbed_closed_loop_convergence")
+
+
+def _run(check_id: str, method: Callable[[], Check]) -> Check:
+    try:
+        return method()
+    except HFOError as error:
+        return _undecided(check_id, error)
+
+
+def check_hypotheses(
+    problem: FOProblem, sampling: Sampling | str = Sampling.PRE_JUMP, case3: Case3Order | str = Case3Order.G1_FIRST
+) -> CheckReport:
+    """Run every check (module table) for ``problem`` under the given sampling semantics.
+
+    Examples
+    --------
+    >>> from hfo_analysis import load_problem
+    >>> report = check_hypotheses(load_problem("problems/paper_section6.toml"), sampling="post_jump")
+    >>> report["q_unit_interval"].holds, report["closed_loop_convergence"].holds
+    (False, True)
+    """
+    try:
+        sampling, case3 = Sampling(sampling), Case3Order(case3)
+    except ValueError as error:
+        raise ProblemError(f"check: {error}") from None
+    checker = _Checker(problem, sampling, case3)
+    ids = _NOMINAL + (_PERTURBED if problem.perturbation is not None else ())
+    return CheckReport(tuple(_run(check_id, getattr(checker, check_id)) for check_id in ids), sampling, case3)

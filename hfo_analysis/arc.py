@@ -140,10 +140,15 @@ class HybridArc:
         start, _ = self._interval_rows(j)
         x = self.x_at(t, j)
         elapsed = t - self.t[start]
-        return np.concatenate([
-            x, self.u[start], self.ys[start], self.z[start],
-            [self.tau_c[start] - self.rate_c * elapsed, self.tau_g[start] - self.rate_g * elapsed],
-        ])
+        return np.concatenate(
+            [
+                x,
+                self.u[start],
+                self.ys[start],
+                self.z[start],
+                [self.tau_c[start] - self.rate_c * elapsed, self.tau_g[start] - self.rate_g * elapsed],
+            ]
+        )
 
     def dense_interval(self, j: int, points: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``points`` equally spaced times of I^j (endpoints included) and zeta there (rows)."""
@@ -164,7 +169,16 @@ class HybridArc:
         return self._take(np.flatnonzero(self.j <= j_max), "j_max")
 
     def restrict_t(self, t_max: float) -> HybridArc:
-        """The arc on {(t, j) in dom phi : t <= t_max}, cut exactly inside a flow."""
+        """The arc on {(t, j) in dom phi : t <= t_max}, cut exactly inside a flow.
+
+        Raises
+        ------
+        ProblemError
+            If ``t_max`` lies before the start of the arc (or is not a number): the restriction
+            would be empty.
+        """
+        if not t_max >= self.t[0]:
+            raise ProblemError(f"t_max: expected a time >= {self.t[0]:g} (the start of the arc), found {t_max:g}")
         rows = np.flatnonzero(self.t <= t_max)
         arc = self._take(rows, "t_end")
         last = rows[-1]
@@ -173,9 +187,14 @@ class HybridArc:
             n, m, p = self.x.shape[1], self.u.shape[1], self.ys.shape[1]
             pieces = np.split(state, np.cumsum([n, m, p, m, 1]))
             extended = {
-                "t": np.append(arc.t, t_max), "j": np.append(arc.j, arc.j[-1]),
-                **{name: np.vstack([getattr(arc, name), piece]) for name, piece in zip(_COMPONENTS, pieces[:4], strict=True)},
-                "tau_c": np.append(arc.tau_c, pieces[4]), "tau_g": np.append(arc.tau_g, pieces[5]),
+                "t": np.append(arc.t, t_max),
+                "j": np.append(arc.j, arc.j[-1]),
+                **{
+                    name: np.vstack([getattr(arc, name), piece])
+                    for name, piece in zip(_COMPONENTS, pieces[:4], strict=True)
+                },
+                "tau_c": np.append(arc.tau_c, pieces[4]),
+                "tau_g": np.append(arc.tau_g, pieces[5]),
             }
             arc = replace(arc, **extended)
         return arc
@@ -191,9 +210,20 @@ class HybridArc:
     def to_npz(self, path: str | Path) -> None:
         """Save every array, the jump kinds and the flow data to a NumPy ``.npz`` file."""
         np.savez(
-            path, t=self.t, j=self.j, x=self.x, u=self.u, ys=self.ys, z=self.z, tau_c=self.tau_c,
-            tau_g=self.tau_g, jump_kinds=np.array(self.jump_kinds, dtype="U2"), termination=self.termination,
-            A_flow=self.A_flow, B_flow=self.B_flow, rates=np.array([self.rate_c, self.rate_g]),
+            path,
+            t=self.t,
+            j=self.j,
+            x=self.x,
+            u=self.u,
+            ys=self.ys,
+            z=self.z,
+            tau_c=self.tau_c,
+            tau_g=self.tau_g,
+            jump_kinds=np.array(self.jump_kinds, dtype="U2"),
+            termination=self.termination,
+            A_flow=self.A_flow,
+            B_flow=self.B_flow,
+            rates=np.array([self.rate_c, self.rate_g]),
         )
 
     @classmethod
@@ -202,10 +232,20 @@ class HybridArc:
         with np.load(path) as data:
             rate_c, rate_g = data["rates"]
             return cls(
-                t=data["t"], j=data["j"], x=data["x"], u=data["u"], ys=data["ys"], z=data["z"],
-                tau_c=data["tau_c"], tau_g=data["tau_g"], jump_kinds=tuple(str(k) for k in data["jump_kinds"]),
-                termination=str(data["termination"]), A_flow=data["A_flow"], B_flow=data["B_flow"],
-                rate_c=float(rate_c), rate_g=float(rate_g),
+                t=data["t"],
+                j=data["j"],
+                x=data["x"],
+                u=data["u"],
+                ys=data["ys"],
+                z=data["z"],
+                tau_c=data["tau_c"],
+                tau_g=data["tau_g"],
+                jump_kinds=tuple(str(k) for k in data["jump_kinds"]),
+                termination=str(data["termination"]),
+                A_flow=data["A_flow"],
+                B_flow=data["B_flow"],
+                rate_c=float(rate_c),
+                rate_g=float(rate_g),
             )
 
     def to_csv(self, path: str | Path) -> None:
@@ -224,9 +264,15 @@ class HybridArc:
         scipy.io.savemat(
             path,
             {
-                "t": self.t[:, None], "j": self.j[:, None].astype(float), "x": self.state_matrix(),
-                "x_plant": self.x, "u": self.u, "ys": self.ys, "z": self.z,
-                "tau_c": self.tau_c[:, None], "tau_g": self.tau_g[:, None],
+                "t": self.t[:, None],
+                "j": self.j[:, None].astype(float),
+                "x": self.state_matrix(),
+                "x_plant": self.x,
+                "u": self.u,
+                "ys": self.ys,
+                "z": self.z,
+                "tau_c": self.tau_c[:, None],
+                "tau_g": self.tau_g[:, None],
                 "jump_kinds": np.array(self.jump_kinds, dtype=object),
             },
         )

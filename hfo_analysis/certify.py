@@ -94,37 +94,16 @@ def rounded_fmpq_mat(matrix: NDArray[np.float64], bits: int = 40) -> flint.fmpq_
     """The matrix rounded to rationals with denominator 2**bits (keeps exact arithmetic cheap)."""
     matrix = np.atleast_2d(np.asarray(matrix, dtype=float))
     scale = 2**bits
-    return flint.fmpq_mat(
-        [[flint.fmpq(int(round(v * scale)), scale) for v in row] for row in matrix]
-    )
+    return flint.fmpq_mat([[flint.fmpq(int(round(v * scale)), scale) for v in row] for row in matrix])
 
 
 def is_positive_definite_exact(matrix: flint.fmpq_mat) -> bool:
     """Decide exactly whether a rational matrix is symmetric positive definite.
 
-    Gaussian elimination without pivoting on a symmetric matrix computes the pivots of its
-    LDL^T factorisation; the matrix is positive definite iff it is symmetric and every pivot is
-    positive (Sylvester's criterion in factorised form).
+    A symmetric matrix is positive definite iff it is positive semidefinite and non-singular;
+    both are decided exactly (:func:`is_positive_semidefinite_exact`, the exact determinant).
     """
-    n = matrix.nrows()
-    if matrix.ncols() != n:
-        return False
-    rows = [[matrix[i, k] for k in range(n)] for i in range(n)]
-    if any(rows[i][k] != rows[k][i] for i in range(n) for k in range(i + 1, n)):
-        return False
-    for pivot_index in range(n):
-        pivot = rows[pivot_index][pivot_index]
-        if pivot <= 0:
-            return False
-        pivot_row = rows[pivot_index]
-        for i in range(pivot_index + 1, n):
-            factor = rows[i][pivot_index] / pivot
-            if factor == 0:
-                continue
-            row = rows[i]
-            for k in range(pivot_index + 1, n):
-                row[k] -= factor * pivot_row[k]
-    return True
+    return is_positive_semidefinite_exact(matrix) and matrix.det() != 0
 
 
 def is_positive_semidefinite_exact(matrix: flint.fmpq_mat) -> bool:
@@ -207,9 +186,7 @@ def identity_fmpq_mat(n: int) -> flint.fmpq_mat:
     return flint.fmpq_mat([[1 if i == k else 0 for k in range(n)] for i in range(n)])
 
 
-def exact_dc_gain(
-    A: NDArray[np.float64], B: NDArray[np.float64], Psi: NDArray[np.float64]
-) -> flint.fmpq_mat:
+def exact_dc_gain(A: NDArray[np.float64], B: NDArray[np.float64], Psi: NDArray[np.float64]) -> flint.fmpq_mat:
     """H = -Psi A^{-1} B (Section II-B) in exact rational arithmetic from the float data.
 
     Raises
@@ -286,7 +263,8 @@ def spectral_norm_upper(matrix: NDArray[np.float64]) -> CertifiedBound:
     gram = B_q.transpose() * B_q if matrix.shape[1] <= matrix.shape[0] else B_q * B_q.transpose()
     _, high = symmetric_eigenvalue_bounds(gram)
     return CertifiedBound(
-        sqrt_upper(high), True,
+        sqrt_upper(high),
+        True,
         "sqrt of an exactly verified bound b^2 I >= Gram matrix of B (rationals), rounded up (arb)",
     )
 
@@ -513,9 +491,7 @@ def _verify_with_margins(
     return None
 
 
-def certify_exponential_bound(
-    A: NDArray[np.float64], rate: float, sdp: LyapunovSDP | None = None
-) -> ExponentialBound:
+def certify_exponential_bound(A: NDArray[np.float64], rate: float, sdp: LyapunovSDP | None = None) -> ExponentialBound:
     """A verified bound ||e^{At}|| <= M e^{-rate'' t}, rate'' <= rate (eq. (expNorm)).
 
     Candidates, in order: P = I (M = 1, valid iff A + A^T + 2 rate I <= 0, i.e. the rate is at
@@ -546,32 +522,52 @@ def certify_exponential_bound(
     verified = _verify_with_margins(A, identity, rate)
     if verified is not None and verified[0] >= rate * (1 - IDENTITY_BACKOFF):
         return ExponentialBound(
-            1.0, verified[0], True,
+            1.0,
+            verified[0],
+            True,
             "P = I: A + A^T + 2 rho' I <= 0 verified exactly (rho' <= -log-norm of A), so M = 1",
-            identity, 1.0, 1.0, float(rate),
+            identity,
+            1.0,
+            1.0,
+            float(rate),
         )
     solution = (sdp or LyapunovSDP(A)).solve(rate)
     if not solution.solved:
         return ExponentialBound(
-            math.inf, float(rate), False,
+            math.inf,
+            float(rate),
+            False,
             f"Lyapunov SDP not solved at rho' = {rate:.6g} (status {solution.status}); no bound",
-            None, math.nan, math.nan, float(rate),
+            None,
+            math.nan,
+            math.nan,
+            float(rate),
         )
     P = _dyadic(solution.P)
     checked = _verify_with_margins(A, P, rate)
     if checked is None:
         return ExponentialBound(
-            math.sqrt(solution.kappa), float(rate), False,
+            math.sqrt(solution.kappa),
+            float(rate),
+            False,
             "Lyapunov SDP (cvxpy + Clarabel) gives M = sqrt(kappa), but the exact verification "
             "failed for every safety margin tried: NOT certified",
-            solution.P, 1.0, solution.kappa, float(rate),
+            solution.P,
+            1.0,
+            solution.kappa,
+            float(rate),
         )
     certified_rate, lower, kappa = checked
     backoff = "" if certified_rate == rate else f" (rate lowered to {certified_rate:.10g})"
     return ExponentialBound(
-        sqrt_upper(kappa / lower), certified_rate, True,
+        sqrt_upper(kappa / lower),
+        certified_rate,
+        True,
         "Lyapunov SDP (cvxpy + Clarabel), P rounded to dyadic rationals and verified exactly "
         f"(python-flint): A^T P + P A + 2 rho' P <= 0, s I <= P <= kappa I{backoff}; "
         "M = sqrt(kappa/s) rounded up (arb)",
-        P, float_down(lower), float_up(kappa), float(rate),
+        P,
+        float_down(lower),
+        float_up(kappa),
+        float(rate),
     )

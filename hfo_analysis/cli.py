@@ -55,8 +55,14 @@ def _format_vector(values: Any) -> str:
 
 def _simulate_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
     arc = simulate(
-        problem, args.t_end, j_max=args.j_max, sampling=args.sampling, reset=args.reset,
-        seed=args.seed, case3=args.case3, perturbed=args.perturbed,
+        problem,
+        args.t_end,
+        j_max=args.j_max,
+        sampling=args.sampling,
+        reset=args.reset,
+        seed=args.seed,
+        case3=args.case3,
+        perturbed=args.perturbed,
     )
     x_opt = problem.optimum.x
     error = arc.error(x_opt)
@@ -119,13 +125,22 @@ def _add_simulate(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument("--t-end", type=float, required=True, help="final ordinary time")
     parser.add_argument("--j-max", type=int, default=None, help="maximum number of jumps")
-    parser.add_argument("--sampling", choices=[s.value for s in Sampling], default="pre_jump",
-                        help="value of y_s at an input change (default: pre_jump, eq. (g2def) as written)")
-    parser.add_argument("--reset", default="min",
-                        help="tau_c reset: min, max, mid, random, or comma-separated values (default: min)")
+    parser.add_argument(
+        "--sampling",
+        choices=[s.value for s in Sampling],
+        default="pre_jump",
+        help="value of y_s at an input change (default: pre_jump, eq. (g2def) as written)",
+    )
+    parser.add_argument(
+        "--reset", default="min", help="tau_c reset: min, max, mid, random, or comma-separated values (default: min)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of --reset random (default 0)")
-    parser.add_argument("--case3", choices=[c.value for c in Case3Order], default="g1_first",
-                        help="order of G1 and G2 when both timers are zero (default g1_first)")
+    parser.add_argument(
+        "--case3",
+        choices=[c.value for c in Case3Order],
+        default="g1_first",
+        help="order of G1 and G2 when both timers are zero (default g1_first)",
+    )
     parser.add_argument("--perturbed", action="store_true", help="simulate H_FO^iota with [perturbation]")
     parser.add_argument("--save", help="write the arc to .npz, .csv or .mat (HyEQ layout)")
     parser.add_argument("--plot", help="draw the arc and ||x - x_opt|| to a .png or .pdf")
@@ -155,30 +170,63 @@ def _constants_human(result: dict[str, Any]) -> str:
         line("u_opt", _format_vector(result["u_opt"]), "[float]", "problem (4), QP with cvxpy + Clarabel"),
         line("x_opt", _format_vector(result["x_opt"]), "[float]", "x_tilde = -A^-1 B u_tilde"),
         line("rho", g(result["rho"]), "[float]", "min |Re lambda(A)|, eq. (rhodef)"),
-        line("defective", "yes" if result["defective"] else "no", "[numerical]",
-             f"slowest eigenvalues: algebraic multiplicity {result['algebraic_multiplicity']}, geometric "
-             f"{result['geometric_multiplicity']}; eigenvector basis condition {g(result['eigenvector_condition'])}"),
-        line("rho_used", g(result["rho_used"]), _status(result["M_certified"]),
-             f"rho'/rho = {result['rate_ratio']:.4g}, chosen to minimise r"),
-        line("M", g(result["M"]), _status(result["M_certified"]),
-             "Lyapunov SDP, sqrt(kappa/s) verified in exact rationals"),
-        line("M_sampled", g(result["M_sampled"]), "[estimate]",
-             f"sup of ||e^(At)|| e^(rho' t) sampled (max at t = {result['M_sampled_t']:.4g}); lower bound of best M"),
+        line(
+            "defective",
+            "yes" if result["defective"] else "no",
+            "[numerical]",
+            f"slowest eigenvalues: algebraic multiplicity {result['algebraic_multiplicity']}, geometric "
+            f"{result['geometric_multiplicity']}; eigenvector basis condition {g(result['eigenvector_condition'])}",
+        ),
+        line(
+            "rho_used",
+            g(result["rho_used"]),
+            _status(result["M_certified"]),
+            f"rho'/rho = {result['rate_ratio']:.4g}, chosen to minimise r",
+        ),
+        line(
+            "M",
+            g(result["M"]),
+            _status(result["M_certified"]),
+            "Lyapunov SDP, sqrt(kappa/s) verified in exact rationals",
+        ),
+        line(
+            "M_sampled",
+            g(result["M_sampled"]),
+            "[estimate]",
+            f"sup of ||e^(At)|| e^(rho' t) sampled (max at t = {result['M_sampled_t']:.4g}); lower bound of best M",
+        ),
         line("||B||", g(result["norm_B"]), "[float]", "spectral norm"),
         line("L", g(result["L"]), "[float]", "lambda_max(Qu + H^T Qy H), eq. (L)"),
         line("mu_u", g(result["mu_u"]), "[float]", "lambda_min(Qu)"),
-        line("q", g(result["q"]), "[float]",
-             f"1 - 2 gamma mu_u + gamma^2 L^2; in (0, 1): {'yes' if result['q_in_unit_interval'] else 'NO'}"),
-        line("contraction", g(result["contraction_factor"]), "[float]",
-             f"||I - gamma Qu||, sound factor per inner iteration (sqrt(q) = {g(result['sqrt_q'])})"),
-        line("gamma", g(result["gamma"]), "[data]",
-             f"paper: < 2/(mu_u+L) = {g(result['gamma_max_paper'])}; q < 1 iff < 2 mu_u/L^2 = "
-             f"{g(result['gamma_max_q'])}; contraction < 1 iff < {g(result['gamma_max_contraction'])}"),
+        line(
+            "q",
+            g(result["q"]),
+            "[float]",
+            f"1 - 2 gamma mu_u + gamma^2 L^2; in (0, 1): {'yes' if result['q_in_unit_interval'] else 'NO'}",
+        ),
+        line(
+            "contraction",
+            g(result["contraction_factor"]),
+            "[float]",
+            f"||I - gamma Qu||, sound factor per inner iteration (sqrt(q) = {g(result['sqrt_q'])})",
+        ),
+        line(
+            "gamma",
+            g(result["gamma"]),
+            "[data]",
+            f"paper: < 2/(mu_u+L) = {g(result['gamma_max_paper'])}; q < 1 iff < 2 mu_u/L^2 = "
+            f"{g(result['gamma_max_q'])}; contraction < 1 iff < {g(result['gamma_max_contraction'])}",
+        ),
         line("ell", str(result["ell"]), "[data]", "largest ell with ell tau_comp <= tau_min (Assumption 2)"),
         line("d_U", g(result["d_U"]), "[exact]" if result["d_U_exact"] else "[upper bound]", "diameter of U"),
     ]
-    for key, label in (("r", "r"), ("r_proof", "r_proof"), ("r_global", "r_global"),
-                       ("r_sound", "r_sound"), ("r_any_input", "r_any_input")):
+    for key, label in (
+        ("r", "r"),
+        ("r_proof", "r_proof"),
+        ("r_global", "r_global"),
+        ("r_sound", "r_sound"),
+        ("r_any_input", "r_any_input"),
+    ):
         upper = "{:.10g}".format(result[f"{key}_certified_upper"])
         how = "certified upper bound" if result["r_certified"] else "upper bound, NOT certified:"
         lines.append(line(label, g(result[key]), "[float]", f"{how} {upper} (ball arithmetic)"))
@@ -219,10 +267,18 @@ def _check_human(result: dict[str, Any]) -> str:
 def _add_check(commands: argparse._SubParsersAction) -> None:
     parser = commands.add_parser("check", help="check every hypothesis of the theorems, and the closed-loop verdict")
     parser.add_argument("file", help="problem file (TOML)")
-    parser.add_argument("--sampling", choices=[s.value for s in Sampling], default="pre_jump",
-                        help="value of y_s at an input change (default: pre_jump, eq. (g2def) as written)")
-    parser.add_argument("--case3", choices=[c.value for c in Case3Order], default="g1_first",
-                        help="order of G1 and G2 when both timers are zero (default g1_first)")
+    parser.add_argument(
+        "--sampling",
+        choices=[s.value for s in Sampling],
+        default="pre_jump",
+        help="value of y_s at an input change (default: pre_jump, eq. (g2def) as written)",
+    )
+    parser.add_argument(
+        "--case3",
+        choices=[c.value for c in Case3Order],
+        default="g1_first",
+        help="order of G1 and G2 when both timers are zero (default g1_first)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=_check_command, human=_check_human)
 

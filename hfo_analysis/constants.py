@@ -286,12 +286,16 @@ def sampled_exponential_peak(
         upper = times[min(best + 1, times.size - 1)]
         result = minimize_scalar(
             lambda t: -_weighted_norms(A, rate, np.array([t]))[0],
-            bounds=(times[best - 1], upper), method="bounded", options={"xatol": 1e-12 * t_max},
+            bounds=(times[best - 1], upper),
+            method="bounded",
+            options={"xatol": 1e-12 * t_max},
         )
         if -result.fun > value:
             value, where = float(-result.fun), float(result.x)
     return SampledPeak(
-        value, where, float(rate),
+        value,
+        where,
+        float(rate),
         f"max of ||expm(A t)|| e^(rho' t) over {times.size} samples of [0, {t_max:.3g}] refined by "
         "bounded scalar maximisation: an estimate (lower bound of the best M), not certified",
     )
@@ -493,7 +497,11 @@ def choose_rate(
         if result.fun < value:
             ratio, value = float(result.x), float(result.fun)
     return RateChoice(
-        rate=ratio * rho, ratio=ratio, kappa=kappa(ratio), objective=value, evaluations=len(cache),
+        rate=ratio * rho,
+        ratio=ratio,
+        kappa=kappa(ratio),
+        objective=value,
+        evaluations=len(cache),
         method=(
             f"minimises r over rho'/rho: grid of {len(grid)} ratios then bounded scalar "
             f"minimisation (scipy); M(rho') from {len(cache)} Lyapunov SDP solves (cvxpy + Clarabel)"
@@ -501,9 +509,7 @@ def choose_rate(
     )
 
 
-def _certify_choice(
-    A: NDArray[np.float64], choice: RateChoice, sdp: LyapunovSDP
-) -> tuple[ExponentialBound, list[str]]:
+def _certify_choice(A: NDArray[np.float64], choice: RateChoice, sdp: LyapunovSDP) -> tuple[ExponentialBound, list[str]]:
     """Certify M at the chosen rate; if that fails, retry at slightly smaller rates."""
     attempts: list[str] = []
     for shrink in (1.0, 0.99, 0.95, 0.9, 0.75, 0.5):
@@ -551,7 +557,8 @@ def _step_bounds_exact(problem: FOProblem) -> _ExactStepBounds:
     q_up = 1 - 2 * gamma * mu_low + gamma**2 * L_up**2
     contraction_up = max(abs(1 - gamma * mu_low), abs(1 - gamma * Lambda_up))
     return _ExactStepBounds(
-        q_up, contraction_up,
+        q_up,
+        contraction_up,
         "exact rational H, Qu + H^T Qy H and eigenvalue bounds verified by exact elimination",
     )
 
@@ -820,8 +827,11 @@ def _notes(
         notes.append(
             f"q = {steps.q:.6g} is not in (0, 1): the hypothesis of Lemma 2 and Theorems 1-2 fails "
             f"(q < 1 iff gamma < 2 mu_u / L^2 = {steps.gamma_max_q:.6g}; gamma = {steps.gamma:.6g}"
-            + (f" although gamma < 2/(mu_u + L) = {steps.gamma_max_paper:.6g} as the paper asks"
-               if steps.gamma_in_paper_interval else "")
+            + (
+                f" although gamma < 2/(mu_u + L) = {steps.gamma_max_paper:.6g} as the paper asks"
+                if steps.gamma_in_paper_interval
+                else ""
+            )
             + "); r is reported from its formula but the theorem does not apply"
         )
     if steps.contraction < 1:
@@ -875,11 +885,24 @@ def compute_constants(problem: FOProblem) -> HFOConstants:
         "norm_B_certified_upper": Provenance(norm_B_upper.method, norm_B_upper.certified),
     }
     return HFOConstants(
-        H=H, u_opt=optimum.u, x_opt=optimum.x, spectrum=spectrum, choice=choice, bound=bound,
-        peak=peak, steps=steps, ell=ell, timing=problem.timing, diameter=diameter,
-        diameter_upper=diameter_upper, norm_B=norm_B, norm_B_upper=norm_B_upper, radii=radii,
+        H=H,
+        u_opt=optimum.u,
+        x_opt=optimum.x,
+        spectrum=spectrum,
+        choice=choice,
+        bound=bound,
+        peak=peak,
+        steps=steps,
+        ell=ell,
+        timing=problem.timing,
+        diameter=diameter,
+        diameter_upper=diameter_upper,
+        norm_B=norm_B,
+        norm_B_upper=norm_B_upper,
+        radii=radii,
         gradient=_gradient(bound, norm_B, diameter.value, steps, ell, problem.timing.tau_min),
-        notes=tuple(notes), provenance=provenance,
+        notes=tuple(notes),
+        provenance=provenance,
     )
 
 
@@ -920,18 +943,25 @@ def _provenance(
         "gamma_max_contraction": Provenance("2 / lambda_max(Qu): ||I - gamma Qu|| < 1 iff gamma < this", False),
         "r_gradient": Provenance("CasADi gradient of the symbolic r (radius_function), M held fixed", False),
         "contraction_factor": Provenance("max_i |1 - gamma lambda_i(Qu)| = ||I - gamma Qu||_2; " + floating, False),
-        "ell": Provenance("largest integer with ell tau_comp <= tau_min, relative tolerance "
-                          f"{SIMULTANEITY_TOLERANCE:g} of tau_comp (the simulator's); Assumption 2", False),
+        "ell": Provenance(
+            "largest integer with ell tau_comp <= tau_min, relative tolerance "
+            f"{SIMULTANEITY_TOLERANCE:g} of tau_comp (the simulator's); Assumption 2",
+            False,
+        ),
         "d_U": Provenance(diameter.method + (" (exact)" if diameter.exact else " (upper bound)"), False),
         "eigenvalues": Provenance(spectrum.method, False),
-        **{key: Provenance(spectrum.method, False)
-           for key in ("slow_eigenvalues", "algebraic_multiplicity", "geometric_multiplicity")},
+        **{
+            key: Provenance(spectrum.method, False)
+            for key in ("slow_eigenvalues", "algebraic_multiplicity", "geometric_multiplicity")
+        },
         "M_sampled_t": Provenance("where the sampled supremum M_sampled is attained", False),
         "rate_ratio": Provenance("rho_used / rho", False),
         "lambda_max_Qu": Provenance("lambda_max(Qu), numpy eigvalsh; " + floating, False),
         **{name: Provenance(radius, False) for name in ("r", "r_proof", "r_global", "r_sound", "r_any_input")},
-        **{f"{name}_certified_upper": Provenance(radii.method, radii.certified)
-           for name in ("r", "r_proof", "r_global", "r_sound", "r_any_input")},
+        **{
+            f"{name}_certified_upper": Provenance(radii.method, radii.certified)
+            for name in ("r", "r_proof", "r_global", "r_sound", "r_any_input")
+        },
     }
 
 

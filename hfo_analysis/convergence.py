@@ -265,7 +265,9 @@ def linearize(problem: FOProblem, model: HybridFO) -> Linearization:
             return Linearization(u, ys, x, np.eye(m), None, "optimum on the sphere with zero gradient", False, True)
         normal = offset / distance
         jacobian = input_set.radius / distance * (np.eye(m) - np.outer(normal, normal))
-        return Linearization(u, ys, x, jacobian, None, "optimum on the sphere: derivative of the projection", False, False)
+        return Linearization(
+            u, ys, x, jacobian, None, "optimum on the sphere: derivative of the projection", False, False
+        )
     polytope = input_set.as_polytope() if isinstance(input_set, Box) else input_set
     assert isinstance(polytope, Polytope)
     slack = polytope.h - polytope.G @ u
@@ -278,7 +280,9 @@ def linearize(problem: FOProblem, model: HybridFO) -> Linearization:
     degenerate = bool(np.any(~strong))
     G_s = G_a[strong]
     if G_s.shape[0] == 0:
-        return Linearization(u, ys, x, np.eye(m), identity_fmpq_mat(m), "optimum on the boundary with zero multipliers", False, True)
+        return Linearization(
+            u, ys, x, np.eye(m), identity_fmpq_mat(m), "optimum on the boundary with zero multipliers", False, True
+        )
     basis = scipy.linalg.null_space(G_s)
     jacobian = basis @ basis.T
     scope = f"optimum on a face of U ({G_s.shape[0]} strongly active constraint(s)): projection onto the face"
@@ -306,11 +310,17 @@ def _iterate(step_jacobian, a, coupling_to_state, start, k):
     """Z_k with Z_0 = start and Z_{i+1} = J (a Z_i - coupling_to_state) (works for floats and rationals)."""
     Z = start
     for _ in range(k):
-        Z = step_jacobian * (a * Z - coupling_to_state) if isinstance(Z, flint.fmpq_mat) else step_jacobian @ (a @ Z - coupling_to_state)
+        Z = (
+            step_jacobian * (a * Z - coupling_to_state)
+            if isinstance(Z, flint.fmpq_mat)
+            else step_jacobian @ (a @ Z - coupling_to_state)
+        )
     return Z
 
 
-def period_map(model: HybridFO, linearization: Linearization, k: int, period: float | None = None) -> NDArray[np.float64]:
+def period_map(
+    model: HybridFO, linearization: Linearization, k: int, period: float | None = None
+) -> NDArray[np.float64]:
     """Linearised map of one input period with ``k`` inner iterations (floating point).
 
     post_jump: e_{p+1} = T_k e_p on e = u - u*; pre_jump: on (e_p, e_{p-1});
@@ -422,7 +432,9 @@ class LyapunovCertificate:
     method: str
 
 
-def _common_lyapunov(model: HybridFO, linearization: Linearization, counts: IterationCounts) -> LyapunovCertificate | None:
+def _common_lyapunov(
+    model: HybridFO, linearization: Linearization, counts: IterationCounts
+) -> LyapunovCertificate | None:
     """Smallest c < 1 with a common P (SDP bisection, Clarabel), then exact verification."""
     maps = [period_map(model, linearization, k) for k in counts.all]
     dim = maps[0].shape[0]
@@ -459,7 +471,9 @@ def _common_lyapunov(model: HybridFO, linearization: Linearization, counts: Iter
         if candidate is None:
             continue
         if any(T is None for T in exact_maps):
-            return LyapunovCertificate(c, candidate, False, "SDP (cvxpy + Clarabel), not verified: irrational projection derivative")
+            return LyapunovCertificate(
+                c, candidate, False, "SDP (cvxpy + Clarabel), not verified: irrational projection derivative"
+            )
         P_q = rounded_fmpq_mat((candidate + candidate.T) / 2)
         c2 = as_fmpq(Fraction(c * c).limit_denominator(2**40))
         if c2 >= 1:
@@ -468,8 +482,12 @@ def _common_lyapunov(model: HybridFO, linearization: Linearization, counts: Iter
             is_positive_definite_exact(c2 * P_q - T.transpose() * P_q * T) for T in exact_maps
         ):
             c_bound = sqrt_upper(c2)
-            return LyapunovCertificate(c_bound, candidate, True, "SDP (cvxpy + Clarabel), verified exactly in rationals (python-flint)")
-    return LyapunovCertificate(upper, feasible(min(1.0 - 1e-9, upper * 1.001)), False, "SDP (cvxpy + Clarabel), exact verification failed")
+            return LyapunovCertificate(
+                c_bound, candidate, True, "SDP (cvxpy + Clarabel), verified exactly in rationals (python-flint)"
+            )
+    return LyapunovCertificate(
+        upper, feasible(min(1.0 - 1e-9, upper * 1.001)), False, "SDP (cvxpy + Clarabel), exact verification failed"
+    )
 
 
 # -- exact global argument for one input and an interval U ----------------------------------------
@@ -577,8 +595,11 @@ class ConvergenceVerdict:
             "iteration_counts": list(self.counts.all),
             "constant_counts": list(self.counts.constant),
             "max_spectral_radius_constant_counts": self.max_constant_radius,
-            "witness": None if self.witness is None else {
-                "counts": list(self.witness.counts), "periods": list(self.witness.periods),
+            "witness": None
+            if self.witness is None
+            else {
+                "counts": list(self.witness.counts),
+                "periods": list(self.witness.periods),
                 "tau_g_at_input_change": self.witness.pattern.tau_g_at_change,
                 "spectral_radius_per_period": self.witness.radius_per_period,
             },
@@ -615,7 +636,9 @@ def closed_loop_verdict(
     witness = _search_divergence(model, lin, counts)
     common = {"sampling": model.sampling, "counts": counts, "linearization": lin, "max_constant_radius": max_constant}
     if witness is not None and witness.radius_per_period > 1 + 1e-9:
-        detail = f"diverges: an admissible solution, {witness.describe()}, moves away from the optimum u* = {_fmt(lin.u)}"
+        detail = (
+            f"diverges: an admissible solution, {witness.describe()}, moves away from the optimum u* = {_fmt(lin.u)}"
+        )
         if lin.degenerate:
             detail += " (degenerate active set: the linearisation is one-sided)"
         return ConvergenceVerdict(False, detail, witness=witness, **common)
@@ -637,7 +660,9 @@ def closed_loop_verdict(
             f"converges for every solution: with {counts_text}, each period map (projection included, exact "
             f"rational arithmetic) contracts towards u* = {_fmt(lin.u)} by at least {global_ratio:.4g} on all of U"
         )
-        return ConvergenceVerdict(True, detail, certificate=certificate, global_contraction=global_ratio, witness=witness, **common)
+        return ConvergenceVerdict(
+            True, detail, certificate=certificate, global_contraction=global_ratio, witness=witness, **common
+        )
     if certificate is not None and certificate.contraction < 1:
         status = "exactly verified" if certificate.certified else "numerical, not verified"
         detail = (
@@ -647,7 +672,9 @@ def closed_loop_verdict(
         )
         if global_ratio is not None:
             detail += f"; the exact global ratio on U is {global_ratio:.4g} >= 1"
-        return ConvergenceVerdict(None, detail, certificate=certificate, global_contraction=global_ratio, witness=witness, **common)
+        return ConvergenceVerdict(
+            None, detail, certificate=certificate, global_contraction=global_ratio, witness=witness, **common
+        )
     radius = witness.radius_per_period if witness else max_constant
     detail = (
         f"undecided: every admissible periodic solution searched has spectral radius <= 1 (largest {radius:.4g}), "

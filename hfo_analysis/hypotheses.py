@@ -162,11 +162,17 @@ class _Checker:
         s = self.steps
         value = {"gamma": s.gamma, "upper": s.gamma_max_paper}
         if s.gamma_in_paper_interval:
-            detail = f"gamma = {s.gamma:.6g} lies in the paper's interval (0, 2/(mu_u + L)) = (0, {s.gamma_max_paper:.6g})"
+            detail = (
+                f"gamma = {s.gamma:.6g} lies in the paper's interval (0, 2/(mu_u + L)) = (0, {s.gamma_max_paper:.6g})"
+            )
             if not s.q_in_unit_interval:
-                detail += f", but that interval does not give q < 1 (that needs gamma < 2 mu_u/L^2 = {s.gamma_max_q:.6g})"
+                detail += (
+                    f", but that interval does not give q < 1 (that needs gamma < 2 mu_u/L^2 = {s.gamma_max_q:.6g})"
+                )
             return Check("stepsize", True, value, detail)
-        detail = f"gamma = {s.gamma:.6g} is outside the paper's interval (0, 2/(mu_u + L)) = (0, {s.gamma_max_paper:.6g})"
+        detail = (
+            f"gamma = {s.gamma:.6g} is outside the paper's interval (0, 2/(mu_u + L)) = (0, {s.gamma_max_paper:.6g})"
+        )
         return Check("stepsize", False, value, detail)
 
     def q_unit_interval(self) -> Check:
@@ -201,7 +207,9 @@ class _Checker:
             f"U is a non-empty, compact, convex {input_set.kind} in R^{input_set.dim} with diameter "
             f"d_U = {diameter.value:.6g} ({diameter.method})"
         )
-        return Check("input_set", True, {"kind": input_set.kind, "d_U": diameter.value, "exact": diameter.exact}, detail)
+        return Check(
+            "input_set", True, {"kind": input_set.kind, "d_U": diameter.value, "exact": diameter.exact}, detail
+        )
 
     def initial_conditions(self) -> Check:
         state, timing = self.problem.initial_state(), self.problem.timing
@@ -271,8 +279,18 @@ class _Checker:
 
 
 _NOMINAL = (
-    "hurwitz", "rho_semisimple", "timescale", "stepsize", "q_unit_interval", "qu_spd", "qy_spd", "input_set",
-    "initial_conditions", "well_posed", "controllable", "closed_loop_convergence",
+    "hurwitz",
+    "rho_semisimple",
+    "timescale",
+    "stepsize",
+    "q_unit_interval",
+    "qu_spd",
+    "qy_spd",
+    "input_set",
+    "initial_conditions",
+    "well_posed",
+    "controllable",
+    "closed_loop_convergence",
 )
 _PERTURBED = ("perturbed_hurwitz", "perturbed_closed_loop_convergence")
 

@@ -23,8 +23,8 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
+from enum import StrEnum
 from functools import cached_property
-from enum import Enum
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,7 +47,7 @@ __all__ = [
 SIMULTANEITY_TOLERANCE = 1e-9
 
 
-class Sampling(str, Enum):
+class Sampling(StrEnum):
     """What y_s becomes at a Case (ii) jump (eq. (g2def) is ambiguous, DESIGN.md "Semantics").
 
     ``pre_jump``: y_s+ = H u + d with the input *before* the jump (eq. (g2def) read literally).
@@ -60,7 +60,7 @@ class Sampling(str, Enum):
     MEASURED = "measured"
 
 
-class Case3Order(str, Enum):
+class Case3Order(StrEnum):
     """Which jump of G3 = G1 u G2 (Case (iii), eq. (jpmap)) is taken first; the other follows."""
 
     G1_FIRST = "g1_first"
@@ -121,7 +121,9 @@ class ResetPolicy:
             return (float(generator.uniform(low, high)) for _ in itertools.count())
         for value in self.values:
             if not low - 1e-12 <= value <= high + 1e-12:
-                raise ProblemError(f"reset: sequence value {value:g} lies outside the reset interval [{low:g}, {high:g}]")
+                raise ProblemError(
+                    f"reset: sequence value {value:g} lies outside the reset interval [{low:g}, {high:g}]"
+                )
         return itertools.cycle(self.values)
 
 
@@ -138,6 +140,16 @@ def reset_policy(spec: str | Sequence[float] | ResetPolicy, seed: int = 0) -> Re
             return ResetPolicy(spec, seed)  # raises the one-line error
         return ResetPolicy("sequence", seed, values)
     return ResetPolicy("sequence", seed, list(spec))
+
+
+def _iteration_stack(step_matrix: NDArray[np.float64], gain: NDArray[np.float64], count: int) -> NDArray[np.float64]:
+    """[a^i, -(sum_{j<i} a^j) ``gain``] for i = 0 .. ``count`` - 1 (a = ``step_matrix``), stacked in rows."""
+    eye = np.eye(step_matrix.shape[0])
+    powers, sums = [eye], [np.zeros_like(eye)]
+    for _ in range(count - 1):
+        powers.append(step_matrix @ powers[-1])
+        sums.append(step_matrix @ sums[-1] + eye)
+    return np.hstack([np.vstack(powers), -np.vstack(sums) @ gain])
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,10 +193,24 @@ class HybridFO:
         plant, objective, timing = problem.plant, problem.objective, problem.timing
         H = problem.H
         model = cls(
-            A=plant.A, B=plant.B, Psi=plant.Psi, d=plant.d, H_gradient=H, H_sample=H,
-            Qu=objective.Qu, Qy=objective.Qy, yhat=objective.yhat, gamma=problem.algorithm.gamma,
-            input_set=problem.input_set, tau_comp=timing.tau_comp, tau_c_low=timing.tau_min,
-            tau_c_high=timing.tau_max, rate_c=1.0, rate_g=1.0, sampling=sampling, perturbed=False,
+            A=plant.A,
+            B=plant.B,
+            Psi=plant.Psi,
+            d=plant.d,
+            H_gradient=H,
+            H_sample=H,
+            Qu=objective.Qu,
+            Qy=objective.Qy,
+            yhat=objective.yhat,
+            gamma=problem.algorithm.gamma,
+            input_set=problem.input_set,
+            tau_comp=timing.tau_comp,
+            tau_c_low=timing.tau_min,
+            tau_c_high=timing.tau_max,
+            rate_c=1.0,
+            rate_g=1.0,
+            sampling=sampling,
+            perturbed=False,
         )
         if not perturbed:
             return model
@@ -194,10 +220,15 @@ class HybridFO:
         A_hat, B_hat, H_hat = problem.perturbation_matrices()
         return replace(
             model,
-            A=plant.A + A_hat, B=plant.B + B_hat, H_sample=H + H_hat,
+            A=plant.A + A_hat,
+            B=plant.B + B_hat,
+            H_sample=H + H_hat,
             tau_comp=timing.tau_comp + pert.theta_comp,
-            tau_c_low=timing.tau_min + pert.theta_min, tau_c_high=timing.tau_max + pert.theta_max,
-            rate_c=1.0 - pert.kappa_c, rate_g=1.0 - pert.kappa_g, perturbed=True,
+            tau_c_low=timing.tau_min + pert.theta_min,
+            tau_c_high=timing.tau_max + pert.theta_max,
+            rate_c=1.0 - pert.kappa_c,
+            rate_g=1.0 - pert.kappa_g,
+            perturbed=True,
         )
 
     # -- C and D -------------------------------------------------------------------------------
@@ -251,18 +282,68 @@ class HybridFO:
 
         return step
 
+    def gradient_steps_matrix(self, k: int) -> NDArray[np.float64]:
+        """[a^i, -(sum_{j<i} a^j) gamma H^T Qy] for i = 0 .. k, stacked in rows (a = I - gamma Qu).
+
+        While no projection is active, the G1 iterates (eq. (g1def)) with y_s held are
+        z_i = [a^i, -(sum_{j<i} a^j) gamma H^T Qy] (z_0, y_s - yhat).
+        """
+        return _iteration_stack(self.step_matrix, self._offset_gain, k + 1)
+
+    def gradient_steps(self, z: NDArray[np.float64], ys: NDArray[np.float64], k: int) -> NDArray[np.float64]:
+        """z_0 = z and k steps of G1 (eq. (g1def)) with y_s held, each by :meth:`gradient_step`:
+        the iterates as the rows of a (k + 1) x m array."""
+        step, offset, iterates = self.gradient_stepper(), self.gradient_offset(ys), [z]
+        for _ in range(k):
+            iterates.append(step(iterates[-1], offset))
+        return np.array(iterates)
+
+    def gradient_iterator(self) -> Callable[[NDArray[np.float64], NDArray[np.float64], int], NDArray[np.float64]]:
+        """:meth:`gradient_steps` batched: a closure for the simulator's hot loop.
+
+        The closure maps ``(z, ys, k)`` to the iterates z_0 = z, z_{i+1} = Pi_U[a z_i - b] (i < k)
+        with a = I - gamma Qu and b = gamma H^T Qy (y_s - yhat) (:meth:`gradient_offset`), as the
+        rows of a (k + 1) x m array. Without projection z_i = a^i z - (sum_{j<i} a^j) b, so all the
+        iterates come from one product with :meth:`gradient_steps_matrix` (stacked once, grown on
+        demand); they are the projected iterates when every one lies in U, Pi_U being then the
+        identity on each (:meth:`InputSet.contains_all`). Otherwise the k steps are taken one by
+        one with the projection (:meth:`gradient_steps`).
+        """
+        contains_all, target, m = self.input_set.contains_all, self.yhat, self.step_matrix.shape[0]
+        stack = self.gradient_steps_matrix(7)
+
+        def iterate(z: NDArray[np.float64], ys: NDArray[np.float64], k: int) -> NDArray[np.float64]:
+            nonlocal stack
+            rows = (k + 1) * m
+            if rows > stack.shape[0]:
+                stack = self.gradient_steps_matrix(2 * k + 1)
+            iterates = (stack[:rows] @ np.concatenate((z, ys - target))).reshape(k + 1, m)
+            return iterates if contains_all(iterates[1:]) else self.gradient_steps(z, ys, k)
+
+        return iterate
+
     def g1(self, state: HybridState) -> HybridState:
         """Case (i), eq. (g1def): z+ = Pi_U[z - gamma grad], tau_g+ = tau_comp (+ theta_comp)."""
         z = self.gradient_step(state.z, self.gradient_offset(state.ys))
         return HybridState(state.x, state.u, state.ys, z, state.tau_c, self.tau_comp)
 
-    def sample_values(self, x: NDArray[np.float64], u: NDArray[np.float64], z: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The value y_s takes at a Case (ii) jump from (x, u, z), per :attr:`sampling`."""
+    @cached_property
+    def sampled(self) -> tuple[int, NDArray[np.float64]]:
+        """What y_s is sampled from at a Case (ii) jump, per :attr:`sampling`: ``(i, S)`` with
+        y_s+ = S v_i + d and v = (x, u, z) before the jump, i.e. H u (pre_jump, eq. (g2def) as
+        written), H z (post_jump) or Psi x (measured)."""
         if self.sampling is Sampling.PRE_JUMP:
-            return self.H_sample @ u + self.d
+            return 1, self.H_sample
         if self.sampling is Sampling.POST_JUMP:
-            return self.H_sample @ z + self.d
-        return self.Psi @ x + self.d
+            return 2, self.H_sample
+        return 0, self.Psi
+
+    def sample_values(
+        self, x: NDArray[np.float64], u: NDArray[np.float64], z: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """The value y_s takes at a Case (ii) jump from (x, u, z), per :attr:`sampled`."""
+        index, gain = self.sampled
+        return gain @ (x, u, z)[index] + self.d
 
     def sample(self, state: HybridState) -> NDArray[np.float64]:
         """The value y_s takes at a Case (ii) jump from ``state``, per :attr:`sampling`."""

@@ -196,7 +196,7 @@ class Perturbation:
             value = getattr(self, name)
             if isinstance(value, str):
                 if value != "ones":
-                    raise ProblemError(f"perturbation.{name}: expected a matrix or \"ones\", found {value!r}")
+                    raise ProblemError(f'perturbation.{name}: expected a matrix or "ones", found {value!r}')
             elif value is not None:
                 object.__setattr__(self, name, as_matrix(value, f"perturbation.{name}"))
         object.__setattr__(self, "scale", as_scalar(self.scale, "perturbation.scale"))
@@ -269,7 +269,11 @@ class FOProblem:
 
     def _check_perturbation(self, perturbation: Perturbation) -> None:
         plant, timing = self.plant, self.timing
-        for name, shape in (("A_hat", (plant.n, plant.n)), ("B_hat", (plant.n, plant.m)), ("H_hat", (plant.p, plant.m))):
+        for name, shape in (
+            ("A_hat", (plant.n, plant.n)),
+            ("B_hat", (plant.n, plant.m)),
+            ("H_hat", (plant.p, plant.m)),
+        ):
             perturbation.matrix(name, *shape)
         bounds = (
             ("theta_comp", timing.tau_comp, "tau_comp"),
@@ -312,7 +316,9 @@ class FOProblem:
         x_opt = -np.linalg.solve(self.plant.A, self.plant.B @ u_opt)
         y_opt = H @ u_opt + d
         value = 0.5 * u_opt @ Qu @ u_opt + 0.5 * (y_opt - yhat) @ Qy @ (y_opt - yhat)
-        return SteadyStateOptimum(u_opt, y_opt, x_opt, float(value), "QP (cvxpy + Clarabel), polished by projected Newton steps")
+        return SteadyStateOptimum(
+            u_opt, y_opt, x_opt, float(value), "QP (cvxpy + Clarabel), polished by projected Newton steps"
+        )
 
     def initial_state(self) -> dict[str, NDArray[np.float64] | float]:
         """The initial hybrid state with the defaults of DESIGN.md filled in."""
@@ -380,7 +386,11 @@ class FOProblem:
             "plant": {"A": plant.A.tolist(), "B": plant.B.tolist(), "Psi": plant.Psi.tolist(), "d": plant.d.tolist()},
             "objective": {"Qu": objective.Qu.tolist(), "Qy": objective.Qy.tolist(), "yhat": objective.yhat.tolist()},
             "input_set": self.input_set.to_dict(),
-            "timing": {"tau_comp": self.timing.tau_comp, "tau_min": self.timing.tau_min, "tau_max": self.timing.tau_max},
+            "timing": {
+                "tau_comp": self.timing.tau_comp,
+                "tau_min": self.timing.tau_min,
+                "tau_max": self.timing.tau_max,
+            },
             "algorithm": {"gamma": self.algorithm.gamma},
         }
         if self.name:
@@ -432,7 +442,10 @@ _KEYS = {
     "timing": ({"tau_comp", "tau_min", "tau_max"}, set()),
     "algorithm": ({"gamma"}, set()),
     "initial": (set(), {"x", "u", "z", "ys", "tau_c", "tau_g"}),
-    "perturbation": (set(), {"A_hat", "B_hat", "H_hat", "scale", "kappa_c", "kappa_g", "theta_comp", "theta_min", "theta_max"}),
+    "perturbation": (
+        set(),
+        {"A_hat", "B_hat", "H_hat", "scale", "kappa_c", "kappa_g", "theta_comp", "theta_min", "theta_max"},
+    ),
 }
 
 

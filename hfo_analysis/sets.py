@@ -12,6 +12,7 @@ parameter data and re-solves Clarabel, then polishes the result on its active se
 from __future__ import annotations
 
 import itertools
+import operator
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -32,6 +33,9 @@ __all__ = ["InputSet", "Box", "Ball", "Polytope", "Diameter", "input_set_from_di
 
 #: Polytopes of at most this dimension have their vertices enumerated.
 MAX_VERTEX_DIMENSION = 6
+
+#: Up to this many coordinates, :meth:`Box.contains_all` compares Python floats.
+_SMALL = 64
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,10 @@ class InputSet(ABC):
     @abstractmethod
     def contains(self, u: NDArray[np.float64], tol: float = 1e-9) -> bool:
         """Whether ``u`` lies in U up to the absolute tolerance ``tol``."""
+
+    @abstractmethod
+    def contains_all(self, points: NDArray[np.float64]) -> bool:
+        """Whether every row of ``points`` lies in U exactly (no tolerance): Pi_U leaves each row unchanged."""
 
     @abstractmethod
     def project(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -105,9 +113,7 @@ class Box(InputSet):
         upper = as_vector(self.upper, "input_set.upper", lower.size)
         if np.any(lower > upper):
             i = int(np.argmax(lower > upper))
-            raise ProblemError(
-                f"input_set: empty box, lower[{i}] = {lower[i]:g} > upper[{i}] = {upper[i]:g}"
-            )
+            raise ProblemError(f"input_set: empty box, lower[{i}] = {lower[i]:g} > upper[{i}] = {upper[i]:g}")
         object.__setattr__(self, "lower", lower)
         object.__setattr__(self, "upper", upper)
 
@@ -118,6 +124,18 @@ class Box(InputSet):
     def contains(self, u: NDArray[np.float64], tol: float = 1e-9) -> bool:
         u = np.asarray(u, dtype=float)
         return bool(np.all(u >= self.lower - tol) and np.all(u <= self.upper + tol))
+
+    def contains_all(self, points: NDArray[np.float64]) -> bool:
+        if points.size > _SMALL:
+            return bool(np.all(points >= self.lower) and np.all(points <= self.upper))
+        # A few points (the simulator's iterates of one input period): comparing Python floats
+        # is several times faster than numpy's reductions on such tiny arrays.
+        values, lower, upper, rows = points.ravel().tolist(), *self._bound_lists, points.shape[0]
+        return all(map(operator.le, lower * rows, values)) and all(map(operator.le, values, upper * rows))
+
+    @cached_property
+    def _bound_lists(self) -> tuple[list[float], list[float]]:
+        return self.lower.tolist(), self.upper.tolist()
 
     def project(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.minimum(np.maximum(v, self.lower), self.upper)
@@ -168,6 +186,9 @@ class Ball(InputSet):
     def contains(self, u: NDArray[np.float64], tol: float = 1e-9) -> bool:
         return bool(np.linalg.norm(np.asarray(u, dtype=float) - self.center) <= self.radius + tol)
 
+    def contains_all(self, points: NDArray[np.float64]) -> bool:
+        return bool(np.all(np.linalg.norm(points - self.center, axis=-1) <= self.radius))
+
     def project(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         offset = np.asarray(v, dtype=float) - self.center
         distance = float(np.linalg.norm(offset))
@@ -199,9 +220,7 @@ def _lp_extent(G: NDArray[np.float64], h: NDArray[np.float64], direction: NDArra
     if result.status == 2:
         raise ProblemError("input_set: the polytope G u <= h is empty (the LP is infeasible)")
     if result.status == 3:
-        raise ProblemError(
-            f"input_set: the polytope G u <= h is unbounded in direction {direction.tolist()}"
-        )
+        raise ProblemError(f"input_set: the polytope G u <= h is unbounded in direction {direction.tolist()}")
     if result.status != 0:
         raise SolverError(f"input_set: LP for the polytope's extent failed: {result.message}")
     return float(-result.fun)
@@ -249,8 +268,12 @@ class _CompiledProjection:
         settings.tol_feas = 1e-10
         # cvxpy's cone programs read A x + b in K; Clarabel's read A x + s = b with s in K.
         self._solver = clarabel.DefaultSolver(
-            sparse.csc_matrix(sparse.triu(P)), np.asarray(q, dtype=float), sparse.csc_matrix(-A),
-            self._b0.copy(), self._cones, settings,
+            sparse.csc_matrix(sparse.triu(P)),
+            np.asarray(q, dtype=float),
+            sparse.csc_matrix(-A),
+            self._b0.copy(),
+            self._cones,
+            settings,
         )
 
     def __call__(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -323,6 +346,9 @@ class Polytope(InputSet):
     def contains(self, u: NDArray[np.float64], tol: float = 1e-9) -> bool:
         return bool(np.all(self.G @ np.asarray(u, dtype=float) <= self.h + tol))
 
+    def contains_all(self, points: NDArray[np.float64]) -> bool:
+        return bool(np.all(points @ self.G.T <= self.h))
+
     def project(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         v = np.asarray(v, dtype=float)
         if np.all(self.G @ v <= self.h):
@@ -339,8 +365,11 @@ class Polytope(InputSet):
         cost = np.zeros(self.dim + 1)
         cost[-1] = -1.0
         result = linprog(
-            cost, A_ub=np.column_stack([self.G, norms]), b_ub=self.h,
-            bounds=[(None, None)] * self.dim + [(0, None)], method="highs",
+            cost,
+            A_ub=np.column_stack([self.G, norms]),
+            b_ub=self.h,
+            bounds=[(None, None)] * self.dim + [(0, None)],
+            method="highs",
         )
         if result.status != 0:
             raise SolverError(f"input_set: Chebyshev-centre LP failed: {result.message}")

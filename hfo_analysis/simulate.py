@@ -5,11 +5,34 @@ h = min(tau_c / rate_c, tau_g / rate_g). Flows in between have a constant input 
 exactly (:class:`~hfo_analysis.flow.LinearFlow`). There is no zero-crossing search and no step
 size: the only approximations are floating-point rounding and, for polytopes, the QP tolerance of
 the projection (polished on its active set).
+
+Neither the timers nor the reset values of tau_c (a policy stream) depend on (x, u, y_s, z), so
+the event schedule is computed from the timers alone, one *input period* at a time: the rows from
+a Case (ii) jump (or the start) up to the next one (:class:`_Period`). A period is fixed by the two
+timers at its start, and with constant resets a few periods repeat over and over. Its state work
+is batched: u and y_s are held over it, so its x rows are e^{A o_i} x + Gamma(o_i) u at the offsets
+o_i of its flow ends (Lemma 1) and, while no projection is active, its G1 iterates are affine in
+(z, y_s) (:meth:`HybridFO.gradient_steps_matrix`); with the G2 jump closing it (eq. (g2def)), the
+whole period is then one affine map of the state w = (x, u, y_s, z, 1) opening it. A period met
+again is fused into that matrix (:class:`_FusedPeriod`, one product per period); a period met
+once, or any period of a large plant, is propagated map by map (:class:`_SteppedPeriod`). When an
+iterate leaves U the G1 steps are taken one by one with the projection, the exact semantics.
+
+The timer arithmetic rounds: when the reset phase differs from the initial one, the timers that
+open a period drift by about one unit in the last place per period, and no period would repeat.
+Timers that agree to :data:`TIMER_DIGITS` significant digits therefore open the same period, planned
+from the first of them: the timers stay periodic, as in exact arithmetic, instead of drifting away
+(by about 1e-17 per period); the jump times differ from the drifting ones only by the rounding of
+their accumulation t + h (about 1e-14 relative).
 """
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,8 +45,17 @@ from .problem import FOProblem
 
 __all__ = ["simulate", "initial_hybrid_state"]
 
-#: Distinct flow lengths whose exponentials the event loop keeps at hand.
-PAIR_CACHE_SIZE = 256
+#: Floats of cached exponentials (per-length pairs and the propagators of planned periods) that one
+#: simulation keeps: bounds the memory when flow lengths never repeat (random resets).
+CACHE_FLOATS = 2**22
+
+#: Timers opening a period that agree to this many significant digits open the same period.
+TIMER_DIGITS = 15
+
+#: Plants with at most this many states fuse each repeated period into one matrix
+#: (:class:`_FusedPeriod`); larger ones propagate it map by map (:class:`_SteppedPeriod`), which
+#: is faster for them (measured crossover on one core: about 100 states).
+FUSED_STATES = 64
 
 
 def initial_hybrid_state(problem: FOProblem, model: HybridFO) -> HybridState:
@@ -35,11 +67,13 @@ def initial_hybrid_state(problem: FOProblem, model: HybridFO) -> HybridState:
         If a timer lies outside its interval of C, or u, z lie outside U.
     """
     values = problem.initial_state()
-    state = HybridState(values["x"], values["u"], values["ys"], values["z"], float(values["tau_c"]), float(values["tau_g"]))
-    if not 0.0 <= state.tau_c <= model.tau_c_high:
-        raise ProblemError(f"initial.tau_c: expected a value in [0, {model.tau_c_high:g}] (the flow set C), found {state.tau_c:g}")
-    if not 0.0 <= state.tau_g <= model.tau_comp:
-        raise ProblemError(f"initial.tau_g: expected a value in [0, {model.tau_comp:g}] (the flow set C), found {state.tau_g:g}")
+    state = HybridState(
+        values["x"], values["u"], values["ys"], values["z"], float(values["tau_c"]), float(values["tau_g"])
+    )
+    for name, high in (("tau_c", model.tau_c_high), ("tau_g", model.tau_comp)):
+        value = getattr(state, name)
+        if not 0.0 <= value <= high:
+            raise ProblemError(f"initial.{name}: expected a value in [0, {high:g}] (the flow set C), found {value:g}")
     for name in ("u", "z"):
         if not problem.input_set.contains(getattr(state, name), tol=1e-9):
             raise ProblemError(f"initial.{name}: expected a point of the input set U")
@@ -109,80 +143,422 @@ def simulate(
     return _run(model, state, float(t_end), j_max, order is Case3Order.G1_FIRST, resets)
 
 
+@dataclass(frozen=True, eq=False)
+class _Shape:
+    """Where the jumps of a period are, and the row indices that follow from it.
+
+    Attributes
+    ----------
+    jumps
+        1 for a row after a jump, else 0 (a flow); row 0 counts as one (the G2 jump opening the
+        period, or the start of the arc).
+    closed
+        Whether the period ends with its G2 jump (false for the last period of an arc, cut at
+        t_end or j_max).
+    x_rows, z_rows
+        Flows completed, G1 jumps taken, up to each row: the row of the period's x block and of
+        its z iterates.
+    kinds
+        Kinds of the jumps taken in the period: its G1 jumps, then its G2 jump if closed.
+    indices
+        (jump flag, x row, z row) at each row, as an array.
+    """
+
+    jumps: tuple[int, ...]
+    closed: bool
+    x_rows: tuple[int, ...]
+    z_rows: tuple[int, ...]
+    kinds: tuple[str, ...]
+    indices: NDArray[np.int64]
+
+    @property
+    def g1_steps(self) -> int:
+        """Number of G1 jumps in the period."""
+        return self.z_rows[-1]
+
+
+@lru_cache(maxsize=1024)
+def _shape(jumps: tuple[int, ...], closed: bool) -> _Shape:
+    """The :class:`_Shape` of a period with these ``jumps`` (shared by all periods alike)."""
+    x_rows = tuple(itertools.accumulate((1 - jump for jump in jumps[1:]), initial=0))
+    z_rows = tuple(itertools.accumulate(jumps[1:], initial=0))
+    kinds = ("G1",) * z_rows[-1] + (("G2",) if closed else ())
+    return _Shape(jumps, closed, x_rows, z_rows, kinds, np.array([jumps, x_rows, z_rows], dtype=np.int64).T)
+
+
+@dataclass(frozen=True, eq=False)
+class _Period:
+    """The schedule of one input period: its rows, from the row after a G2 jump (or the first row
+    of the arc) up to the next G2 jump, exclusive.
+
+    Attributes
+    ----------
+    tau_c, tau_g
+        Timers at each row; row 0 opens the period.
+    steps
+        Ordinary time from the previous row to each row after row 0: a flow length, or 0.0 after a
+        G1 jump.
+    flows
+        Lengths of the flows, in order.
+    shape
+        Where the jumps are (:class:`_Shape`).
+    """
+
+    tau_c: tuple[float, ...]
+    tau_g: tuple[float, ...]
+    steps: tuple[float, ...]
+    flows: tuple[float, ...]
+    shape: _Shape
+
+    def head(self, rows: int) -> _Period:
+        """The first ``rows`` rows, not closed."""
+        shape = _shape(self.shape.jumps[:rows], False)
+        return _Period(
+            self.tau_c[:rows], self.tau_g[:rows], self.steps[: rows - 1], self.flows[: shape.x_rows[-1]], shape
+        )
+
+    def then_flow(self, step: float, tau_c: float, tau_g: float) -> _Period:
+        """This period followed by a flow of length ``step`` ending with timers (tau_c, tau_g)."""
+        return _Period(
+            (*self.tau_c, tau_c),
+            (*self.tau_g, tau_g),
+            (*self.steps, step),
+            (*self.flows, step),
+            _shape((*self.shape.jumps, 0), self.shape.closed),
+        )
+
+
+@dataclass(frozen=True)
+class _Clock:
+    """The timers of H_FO: tau_c, tau_g decrease at rate_c, rate_g (eq. (fwmap)); G1 resets tau_g
+    to tau_comp (eq. (g1def)); both reaching zero within ``tolerance`` of each other is Case (iii)."""
+
+    tau_comp: float
+    rate_c: float
+    rate_g: float
+    tolerance: float
+    g1_first: bool
+
+    def period(self, tau_c: float, tau_g: float) -> _Period:
+        """The input period opened with timers (tau_c, tau_g): flows and G1 jumps until G2 is due."""
+        tau_comp, rate_c, rate_g, tolerance = self.tau_comp, self.rate_c, self.rate_g, self.tolerance
+        tcs, tgs, steps, flows, jumps = [tau_c], [tau_g], [], [], [1]
+        while True:
+            if tau_c == 0.0 or tau_g == 0.0:
+                if not (tau_g == 0.0 and (tau_c != 0.0 or self.g1_first)):
+                    break  # G2 is due: it closes the period
+                tau_g = tau_comp
+                steps.append(0.0)
+                jumps.append(1)
+            else:
+                to_c, to_g = tau_c / rate_c, tau_g / rate_g
+                step = to_c if to_c < to_g else to_g
+                simultaneous = abs(to_c - to_g) <= tolerance
+                tau_c = 0.0 if (to_c <= to_g or simultaneous) else tau_c - rate_c * step
+                tau_g = 0.0 if (to_g <= to_c or simultaneous) else tau_g - rate_g * step
+                steps.append(step)
+                flows.append(step)
+                jumps.append(0)
+            tcs.append(tau_c)
+            tgs.append(tau_g)
+        return _Period(tuple(tcs), tuple(tgs), tuple(steps), tuple(flows), _shape(tuple(jumps), True))
+
+    def cut(self, period: _Period, times: list[float], t_end: float, jumps_left: float) -> _Cut:
+        """The part of ``period`` (whose rows are at ``times``) on which the arc is defined.
+
+        Rows are taken while t < t_end; a jump only while ``jumps_left`` allows it (after jump
+        j_max the arc flows until the next jump is due); a flow reaching t_end stops there.
+        """
+        jumps = period.shape.jumps
+        for row in range(1, len(times)):
+            if times[row - 1] >= t_end:
+                return _Cut(period.head(row), times[:row], 0.0, "t_end")
+            if jumps[row]:
+                if jumps_left <= 0:
+                    return _Cut(period.head(row), times[:row], 0.0, "j_max")
+                jumps_left -= 1
+            elif times[row] >= t_end:
+                step = t_end - times[row - 1]
+                tau_c, tau_g = period.tau_c[row - 1] - self.rate_c * step, period.tau_g[row - 1] - self.rate_g * step
+                return _Cut(period.head(row).then_flow(step, tau_c, tau_g), [*times[:row], t_end], step, "t_end")
+        return _Cut(period.head(len(times)), times, 0.0, "t_end" if times[-1] >= t_end else "j_max")
+
+
+@dataclass(frozen=True)
+class _Cut:
+    """The last period of an arc: its rows and their times, the length of a last flow stopped at
+    t_end (0.0 if none) and why the arc ends."""
+
+    period: _Period
+    times: list[float]
+    stopped_flow: float
+    termination: str
+
+
+class _Carry:
+    """Layout of the carry w = (x, u, y_s, z, 1): the state opening a period, as one vector; the
+    attributes ``x``, ``u``, ``ys``, ``z`` are the slices of w holding them."""
+
+    def __init__(self, n: int, m: int, p: int) -> None:
+        self.n, self.m, self.p, self.size = n, m, p, n + 2 * m + p + 1
+        self.x, self.u, self.ys, self.z = slice(0, n), slice(n, n + m), slice(n + m, n + m + p), slice(n + m + p, -1)
+
+    def pack(
+        self, x: NDArray[np.float64], u: NDArray[np.float64], ys: NDArray[np.float64], z: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """w of (x, u, y_s, z)."""
+        return np.concatenate((x, u, ys, z, [1.0]))
+
+
+class _Maps:
+    """What the propagators of the periods share: the model, its flows, its batched G1 steps
+    (:meth:`HybridFO.gradient_iterator`), the layout of the carry, and the G1 matrices
+    (:meth:`HybridFO.gradient_steps_matrix`) by number of steps."""
+
+    def __init__(self, model: HybridFO, flow: LinearFlow, carry: _Carry) -> None:
+        self.model, self.flow, self.carry, self.iterate = model, flow, carry, model.gradient_iterator()
+        self._steps: dict[int, NDArray[np.float64]] = {}
+
+    def steps_matrix(self, k: int) -> NDArray[np.float64]:
+        """:meth:`HybridFO.gradient_steps_matrix` of ``k`` steps."""
+        matrix = self._steps.get(k)
+        if matrix is None:
+            matrix = self._steps[k] = self.model.gradient_steps_matrix(k)
+        return matrix
+
+    def after_g2(self, x: NDArray[np.float64], u: NDArray[np.float64], z: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The carry after the G2 jump (eq. (g2def)) closing a period that ends at (x, u, z):
+        u+ = z+ = z, y_s+ sampled (:meth:`HybridFO.sample_values`)."""
+        return self.carry.pack(x, z, self.model.sample_values(x, u, z), z)
+
+
+class _SteppedPeriod:
+    """A period propagated map by map: its flows one by one with the cached pairs
+    (e^{A h}, Gamma(h)) (Lemma 1, u held; the drives Gamma(h_i) u from one product), its G1 steps
+    by :meth:`HybridFO.gradient_iterator`, then its G2 jump. Cheap to build (periods met once);
+    for large plants also faster than :class:`_FusedPeriod`, whose matrix would not stay in the
+    processor's cache."""
+
+    def __init__(self, maps: _Maps, period: _Period) -> None:
+        pairs = [maps.flow.matrices(length) for length in period.flows]
+        self.transitions = [transition for transition, _ in pairs]
+        self.gains = np.vstack([gain for _, gain in pairs]) if pairs else np.zeros((0, maps.carry.m))
+        self.size = sum(transition.size for transition in self.transitions) + self.gains.size
+        self.maps, self.g1_steps = maps, period.shape.g1_steps
+
+    def __call__(self, w: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """x after 0, 1, ... flows, the z iterates, and the carry after the closing G2, from ``w``."""
+        carry = self.maps.carry
+        x, u = w[carry.x], w[carry.u]
+        rows = [x]
+        for transition, drive in zip(self.transitions, (self.gains @ u).reshape(-1, carry.n), strict=True):
+            rows.append(transition @ rows[-1] + drive)
+        x_block = np.array(rows)
+        z_block = self.maps.iterate(w[carry.z], w[carry.ys], self.g1_steps)
+        return x_block, z_block, self.maps.after_g2(x_block[-1], u, z_block[-1])
+
+
+class _FusedPeriod:
+    """A period as one affine map of its carry w while no projection is active (small plants).
+
+    One product gives the x rows, the G1 iterates with y_s held
+    (:meth:`HybridFO.gradient_steps_matrix`) and the carry after the closing G2 jump (eq. (g2def):
+    u+ = z+ = z_k, y_s+ from :attr:`HybridFO.sampled`). With u held, x after the i-th flow is
+    e^{A o_i} x_0 + Gamma(o_i) u at the offset o_i of its end (Lemma 1), composed from the cached
+    per-length pairs: e^{A o_i} = e^{A h_i} e^{A o_{i-1}}, Gamma(o_i) = e^{A h_i} Gamma(o_{i-1}) +
+    Gamma(h_i). The iterates are those of G1 when every one lies in U (Pi_U is then the identity
+    on each); otherwise, non-finite values included, the G1 steps and G2 are taken map by map
+    (:meth:`HybridFO.gradient_steps`).
+    """
+
+    def __init__(self, maps: _Maps, period: _Period) -> None:
+        carry, model, k = maps.carry, maps.model, period.shape.g1_steps
+        n, m = carry.n, carry.m
+        x_end, z_end = (len(period.flows) + 1) * n, (len(period.flows) + 1) * n + (k + 1) * m
+        matrix = np.zeros((z_end + carry.size, carry.size))
+        matrix[:n, :n] = np.eye(n)
+        for row, length in zip(range(n, x_end, n), period.flows, strict=True):
+            transition, gain = maps.flow.matrices(length)
+            matrix[row : row + n, : n + m] = transition @ matrix[row - n : row, : n + m]
+            matrix[row : row + n, n : n + m] += gain
+        steps = maps.steps_matrix(k)
+        matrix[x_end:z_end, carry.z], matrix[x_end:z_end, carry.ys] = steps[:, :m], steps[:, m:]
+        matrix[x_end:z_end, -1] = -steps[:, m:] @ model.yhat
+        after, x_last, z_last = matrix[z_end:], matrix[x_end - n : x_end], matrix[z_end - m : z_end]
+        after[carry.x], after[carry.u], after[carry.z] = x_last, z_last, z_last
+        u_now = np.zeros((m, carry.size))
+        u_now[:, carry.u] = np.eye(m)
+        index, gain = model.sampled
+        after[carry.ys] = gain @ (after[carry.x], u_now, after[carry.z])[index]
+        after[carry.ys, -1] += model.d
+        after[-1, -1] = 1.0
+        self.matrix, self.x_end, self.z_end, self.size = matrix, x_end, z_end, matrix.size
+        self.maps, self.g1_steps, self.contains_all = maps, k, model.input_set.contains_all
+
+    def __call__(self, w: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """x after 0, 1, ... flows, the z iterates, and the carry after the closing G2, from ``w``."""
+        carry = self.maps.carry
+        values = self.matrix @ w
+        x_block = values[: self.x_end].reshape(-1, carry.n)
+        z_block = values[self.x_end : self.z_end].reshape(-1, carry.m)
+        if self.contains_all(z_block[1:]):
+            return x_block, z_block, values[self.z_end :]
+        z_block = self.maps.model.gradient_steps(w[carry.z], w[carry.ys], self.g1_steps)
+        return x_block, z_block, self.maps.after_g2(x_block[-1], w[carry.u], z_block[-1])
+
+
+_Propagator = _SteppedPeriod | _FusedPeriod
+_Plan = tuple[_Period, _Propagator]
+
+
+def _rounded(timers: tuple[float, float]) -> tuple[float, float]:
+    """``timers`` to :data:`TIMER_DIGITS` significant digits."""
+    return float(f"{timers[0]:.{TIMER_DIGITS - 1}e}"), float(f"{timers[1]:.{TIMER_DIGITS - 1}e}")
+
+
+class _Plans:
+    """The periods met so far and their propagators, keyed by the timers opening them.
+
+    :attr:`known` maps exact timers to plans; :meth:`plan` is asked on a miss. Timers met for the
+    first time (up to :data:`TIMER_DIGITS` digits) get a period and a :class:`_SteppedPeriod`,
+    cheap to build; met again, the period enters :attr:`known`, fused (:class:`_FusedPeriod`) if
+    the plant has at most :data:`FUSED_STATES` states. At most :data:`CACHE_FLOATS` floats of
+    propagators are kept.
+    """
+
+    def __init__(self, clock: _Clock, maps: _Maps) -> None:
+        self.clock, self.maps = clock, maps
+        self.preferred = _FusedPeriod if maps.carry.n <= FUSED_STATES else _SteppedPeriod
+        self.known: dict[tuple[float, float], _Plan] = {}
+        self._met: dict[tuple[float, float], _Plan] = {}
+        self._stored = 0
+
+    def plan(self, timers: tuple[float, float]) -> _Plan:
+        """The plan of the period opened with ``timers`` = (tau_c, tau_g)."""
+        key = _rounded(timers)
+        met = self._met.get(key)
+        if met is None:
+            period = self.clock.period(*timers)
+            return self._remember(key, (period, _SteppedPeriod(self.maps, period)))
+        period, propagator = met
+        if not isinstance(propagator, self.preferred):
+            met = self._remember(key, (period, self.preferred(self.maps, period)))
+        self.known[timers] = met
+        return met
+
+    def _remember(self, key: tuple[float, float], plan: _Plan) -> _Plan:
+        replaced = self._met.get(key)
+        self._stored += plan[1].size - (replaced[1].size if replaced else 0)
+        if self._stored > CACHE_FLOATS:
+            self.known.clear()
+            self._met.clear()
+            self._stored = plan[1].size
+        self._met[key] = plan
+        return plan
+
+
+class _Rows:
+    """The recorded rows of an arc, period by period, assembled into a :class:`HybridArc` at the end.
+
+    A period contributes its schedule, the times of its rows, its x block (x after 0, 1, ... flows),
+    its z iterates, and its carry (u and y_s are held over the period).
+    """
+
+    def __init__(self) -> None:
+        self.shapes: list[_Shape] = []
+        self.times: list[float] = []
+        self.tau_c: list[float] = []
+        self.tau_g: list[float] = []
+        self.x_blocks: list[NDArray[np.float64]] = []
+        self.z_blocks: list[NDArray[np.float64]] = []
+        self.carries: list[NDArray[np.float64]] = []
+
+    def add(
+        self,
+        period: _Period,
+        times: list[float],
+        x_block: NDArray[np.float64],
+        z_block: NDArray[np.float64],
+        w: NDArray[np.float64],
+    ) -> None:
+        """Record the rows of ``period``, opened with the carry ``w``."""
+        self.shapes.append(period.shape)
+        self.times.extend(times)
+        self.tau_c.extend(period.tau_c)
+        self.tau_g.extend(period.tau_g)
+        self.x_blocks.append(x_block)
+        self.z_blocks.append(z_block)
+        self.carries.append(w)
+
+    def arc(self, model: HybridFO, carry: _Carry, termination: str) -> HybridArc:
+        """The arc of the recorded rows."""
+        shapes = self.shapes
+        counts = np.array([len(shape.jumps) for shape in shapes])
+        jumps, x_rows, z_rows = np.concatenate([shape.indices for shape in shapes]).T
+        held = np.repeat(np.array(self.carries), counts, axis=0)
+
+        def floats(values: list[float]) -> NDArray[np.float64]:
+            return np.fromiter(values, float, len(values))
+
+        return HybridArc(
+            t=floats(self.times),
+            j=np.cumsum(jumps) - 1,
+            x=_gather(self.x_blocks, x_rows, counts),
+            u=held[:, carry.u].copy(),
+            ys=held[:, carry.ys].copy(),
+            z=_gather(self.z_blocks, z_rows, counts),
+            tau_c=floats(self.tau_c),
+            tau_g=floats(self.tau_g),
+            jump_kinds=tuple(itertools.chain.from_iterable(shape.kinds for shape in shapes)),
+            termination=termination,
+            A_flow=model.A,
+            B_flow=model.B,
+            rate_c=model.rate_c,
+            rate_g=model.rate_g,
+        )
+
+
+def _gather(
+    blocks: list[NDArray[np.float64]], rows: NDArray[np.int64], counts: NDArray[np.int64]
+) -> NDArray[np.float64]:
+    """Row ``rows[r]`` of the block of the period of each recorded row r (``counts`` rows per period)."""
+    sizes = np.array([len(block) for block in blocks])
+    starts = np.cumsum(sizes) - sizes
+    return np.concatenate(blocks)[np.repeat(starts, counts) + rows]
+
+
 def _run(
     model: HybridFO, state: HybridState, t_end: float, j_max: int | None, g1_first: bool, resets: Iterator[float]
 ) -> HybridArc:
-    """The event loop: jumps while a timer is zero, otherwise flow exactly to the next timer zero.
+    """The event loop, one input period at a time (see the module docstring).
 
-    The state is kept in local variables (this loop is the simulator's hot path); the maps are
-    the model's own (:meth:`HybridFO.gradient_step`, :meth:`HybridFO.sample_values`).
-    Timers within ``SIMULTANEITY_TOLERANCE * tau_comp`` of each other reach zero together.
+    The maps are the model's own (:meth:`HybridFO.gradient_iterator`, :meth:`HybridFO.sample_values`
+    and the matrices behind them, :meth:`HybridFO.check_reset`). The last period is computed whole,
+    then cut (:meth:`_Clock.cut`): an arc cut at j_max is then exactly the restriction of a longer one.
     """
-    flow = LinearFlow(model.A, model.B)
-    x, u, ys, z, tau_c, tau_g = state.x, state.u, state.ys, state.z, state.tau_c, state.tau_g
-    offset = model.gradient_offset(ys)
-    gradient_step = model.gradient_stepper()
-    pairs: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}  # h -> (e^{Ah}, Gamma(h))
-    drives: dict[float, NDArray[np.float64]] = {}  # h -> Gamma(h) u for the input held now
-    rate_c, rate_g, tau_comp = model.rate_c, model.rate_g, model.tau_comp
-    tolerance = SIMULTANEITY_TOLERANCE * tau_comp
-    jumps_left = np.inf if j_max is None else j_max
-    t, j = 0.0, 0
-    times, counters, xs, us, yss, zs, tcs, tgs, kinds = [t], [j], [x], [u], [ys], [z], [tau_c], [tau_g], []
-    termination = "t_end"
-    while t < t_end:
-        if tau_c == 0.0 or tau_g == 0.0:
-            if jumps_left <= 0:
-                termination = "j_max"
-                break
-            jumps_left -= 1
-            if tau_g == 0.0 and (tau_c != 0.0 or g1_first):
-                z = gradient_step(z, offset)
-                tau_g = tau_comp
-                kinds.append("G1")
-            else:
-                ys = model.sample_values(x, u, z)
-                u = z
-                offset = model.gradient_offset(ys)
-                drives.clear()
-                tau_c = model.check_reset(next(resets))
-                kinds.append("G2")
-            j += 1
-        else:
-            to_c, to_g = tau_c / rate_c, tau_g / rate_g
-            h = to_c if to_c < to_g else to_g
-            if t + h >= t_end:
-                h = t_end - t
-                tau_c, tau_g, t = tau_c - rate_c * h, tau_g - rate_g * h, t_end
-            else:
-                simultaneous = abs(to_c - to_g) <= tolerance
-                tau_c = 0.0 if (to_c <= to_g or simultaneous) else tau_c - rate_c * h
-                tau_g = 0.0 if (to_g <= to_c or simultaneous) else tau_g - rate_g * h
-                t += h
-            pair = pairs.get(h)
-            if pair is None:
-                if len(pairs) >= PAIR_CACHE_SIZE:  # many distinct lengths (random resets): bound memory
-                    pairs.clear()
-                pair = pairs[h] = flow.matrices(h)
-            drive = drives.get(h)
-            if drive is None:
-                drive = drives[h] = pair[1] @ u
-            x = pair[0] @ x + drive
-        times.append(t)
-        counters.append(j)
-        xs.append(x)
-        us.append(u)
-        yss.append(ys)
-        zs.append(z)
-        tcs.append(tau_c)
-        tgs.append(tau_g)
-
-    def stack(rows: list[NDArray[np.float64]]) -> NDArray[np.float64]:
-        return np.concatenate(rows).reshape(len(rows), -1)
-
-    return HybridArc(
-        t=np.array(times), j=np.array(counters, dtype=np.int64), x=stack(xs), u=stack(us),
-        ys=stack(yss), z=stack(zs), tau_c=np.array(tcs), tau_g=np.array(tgs),
-        jump_kinds=tuple(kinds), termination=termination,
-        A_flow=model.A, B_flow=model.B, rate_c=model.rate_c, rate_g=model.rate_g,
-    )
+    n, m = model.B.shape
+    flow = LinearFlow(model.A, model.B, cache_size=min(4096, max(16, CACHE_FLOATS // (n * (n + m)))))
+    carry = _Carry(n, m, model.d.size)
+    maps = _Maps(model, flow, carry)
+    clock = _Clock(model.tau_comp, model.rate_c, model.rate_g, SIMULTANEITY_TOLERANCE * model.tau_comp, g1_first)
+    plans, rows = _Plans(clock, maps), _Rows()
+    known = plans.known
+    w = carry.pack(state.x, state.u, state.ys, state.z)
+    timers, t = (state.tau_c, state.tau_g), 0.0
+    jumps_left = math.inf if j_max is None else j_max
+    while True:
+        period, propagator = known.get(timers) or plans.plan(timers)
+        g1_steps = period.shape.g1_steps
+        times = list(itertools.accumulate(period.steps, initial=t))
+        x_block, z_block, after = propagator(w)
+        if times[-1] >= t_end or g1_steps >= jumps_left:
+            cut = clock.cut(period, times, t_end, jumps_left)
+            x_block = x_block[: cut.period.shape.x_rows[-1] + 1]
+            if cut.stopped_flow:  # the last flow stops at t_end: its row replaces the whole flow's
+                x_block = np.vstack([x_block[:-1], flow.step(x_block[-2], w[carry.u], cut.stopped_flow)])
+            rows.add(cut.period, cut.times, x_block, z_block[: cut.period.shape.g1_steps + 1], w)
+            return rows.arc(model, carry, cut.termination)
+        rows.add(period, times, x_block, z_block, w)
+        w = after
+        timers, t = (model.check_reset(next(resets)), period.tau_g[-1]), times[-1]
+        jumps_left -= g1_steps + 1

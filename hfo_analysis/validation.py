@@ -26,9 +26,7 @@ def _as_float_array(value: Any, name: str) -> NDArray[np.float64]:
     return array
 
 
-def as_matrix(
-    value: Any, name: str, rows: int | None = None, cols: int | None = None
-) -> NDArray[np.float64]:
+def as_matrix(value: Any, name: str, rows: int | None = None, cols: int | None = None) -> NDArray[np.float64]:
     """Return ``value`` as a finite 2-D float array, checking its shape.
 
     Parameters
@@ -122,6 +120,4 @@ def check_symmetric_positive_definite(matrix: NDArray[np.float64], name: str) ->
         raise ProblemError(f"{name}: expected a symmetric matrix (max |M - M^T| = {asymmetry:.3g})")
     smallest = float(np.linalg.eigvalsh(matrix)[0])
     if smallest <= 0:
-        raise ProblemError(
-            f"{name}: expected a positive definite matrix (smallest eigenvalue {smallest:.3g})"
-        )
+        raise ProblemError(f"{name}: expected a positive definite matrix (smallest eigenvalue {smallest:.3g})")

@@ -65,6 +65,18 @@ def test_restrict_t_at_a_jump_time_keeps_the_jumps_there(arc):
     assert cut.jumps == int(np.sum(arc.jump_times <= t_jump))
 
 
+@pytest.mark.parametrize("t_max", [-0.1, float("nan")])
+def test_restrict_t_before_the_start_is_rejected(arc, t_max):
+    with pytest.raises(ProblemError, match=r"t_max: expected a time >= 0 \(the start of the arc\), found"):
+        arc.restrict_t(t_max)
+
+
+def test_restrict_t_at_the_start_keeps_the_first_row(arc):
+    cut = arc.restrict_t(0.0)
+    assert cut.t.size == 1 and cut.jumps == 0
+    np.testing.assert_array_equal(cut.state_matrix(), arc.state_matrix()[:1])
+
+
 def test_restrict_j_matches_j_max(section6, arc):
     cut = arc.restrict_j(6)
     limited = simulate(section6, T_END, j_max=6, reset="mid")

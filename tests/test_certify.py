@@ -161,7 +161,7 @@ def test_certified_bound_dominates_brute_force_sampling(rate: float) -> None:
     assert _sampled_sup(JORDAN, bound.rate, t_max=40 / (3 - bound.rate)) <= bound.M
     check = verify_lyapunov_certificate(JORDAN, bound.P, bound.rate, bound.kappa, bound.lower)
     assert check.holds, check.detail
-    assert bound.M ** 2 >= bound.kappa / bound.lower
+    assert bound.M**2 >= bound.kappa / bound.lower
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -41,8 +41,24 @@ from hfo_analysis.constants import (
 )
 
 CONTRACT_KEYS = {
-    "H", "u_opt", "x_opt", "rho", "defective", "rho_used", "M", "M_certified", "L", "mu_u", "q",
-    "q_in_unit_interval", "ell", "d_U", "r", "r_proof", "r_global", "provenance",
+    "H",
+    "u_opt",
+    "x_opt",
+    "rho",
+    "defective",
+    "rho_used",
+    "M",
+    "M_certified",
+    "L",
+    "mu_u",
+    "q",
+    "q_in_unit_interval",
+    "ell",
+    "d_U",
+    "r",
+    "r_proof",
+    "r_global",
+    "provenance",
 }
 
 
@@ -56,8 +72,11 @@ def _problem(A: np.ndarray, *, gamma: float = 0.2, input_set=None, timing: Timin
     B = np.zeros((n, 1))
     B[0, 0] = 1.0
     return FOProblem(
-        Plant(A, B), Objective(np.array([[1.0]]), 0.5 * np.eye(n), np.ones(n)),
-        input_set or Box([-1.0], [2.0]), timing or Timing(0.05, 0.15, 0.2), Algorithm(gamma),
+        Plant(A, B),
+        Objective(np.array([[1.0]]), 0.5 * np.eye(n), np.ones(n)),
+        input_set or Box([-1.0], [2.0]),
+        timing or Timing(0.05, 0.15, 0.2),
+        Algorithm(gamma),
     )
 
 
@@ -172,12 +191,16 @@ def test_bound_curves(section6_constants: HFOConstants) -> None:
     d0 = 2.0
     # (t1end) is (C1lastoneone) rewritten for the set A of radius r_proof
     np.testing.assert_allclose(
-        theorem1_bound(c, t[late], d0), state_error_bound(c, t[late], d0 + c.radii.r_proof) - c.radii.r_proof,
-        rtol=1e-10, atol=1e-8,
+        theorem1_bound(c, t[late], d0),
+        state_error_bound(c, t[late], d0 + c.radii.r_proof) - c.radii.r_proof,
+        rtol=1e-10,
+        atol=1e-8,
     )
     np.testing.assert_allclose(
         theorem2_bound(c, t[late], d0),
-        state_error_bound(c, t[late], d0 + c.radii.r_global, theorem=2) - c.radii.r_global, rtol=1e-10, atol=1e-8,
+        state_error_bound(c, t[late], d0 + c.radii.r_global, theorem=2) - c.radii.r_global,
+        rtol=1e-10,
+        atol=1e-8,
     )
     assert state_error_bound(c, 1e3, 5.0) == pytest.approx(c.radii.r_proof, rel=1e-12)
     assert state_error_bound(c, 1e3, 5.0, theorem=2) == pytest.approx(c.radii.r_global, rel=1e-12)
@@ -296,8 +319,11 @@ def test_assumption2_failure_is_reported() -> None:
 def test_diameter(input_set, diameter: float, certified: bool) -> None:
     A = np.diag([-1.0, -2.0])
     problem = FOProblem(
-        Plant(A, np.eye(2)), Objective(np.eye(2), np.eye(2), np.ones(2)), input_set,
-        Timing(0.05, 0.15, 0.2), Algorithm(0.2),
+        Plant(A, np.eye(2)),
+        Objective(np.eye(2), np.eye(2), np.ones(2)),
+        input_set,
+        Timing(0.05, 0.15, 0.2),
+        Algorithm(0.2),
     )
     c = compute_constants(problem)
     assert c.diameter.value == pytest.approx(diameter, rel=1e-12)

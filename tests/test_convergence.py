@@ -54,7 +54,9 @@ def _brute_period_map(problem: FOProblem, sampling: str, k: int, e: float = 1e-6
         return z
 
     if sampling == "post_jump":
-        return np.column_stack([(period(u_star + e * v, u_star) - period(u_star - e * v, u_star)) / (2 * e) for v in np.eye(m)])
+        return np.column_stack(
+            [(period(u_star + e * v, u_star) - period(u_star - e * v, u_star)) / (2 * e) for v in np.eye(m)]
+        )
     columns = []
     for v in np.eye(2 * m):
         plus = period(u_star + e * v[:m], u_star + e * v[m:])
@@ -112,7 +114,12 @@ def test_global_contraction_against_brute_force(section6):
     verdict = closed_loop_verdict(section6, "post_jump")
     u_star = section6.optimum.u[0]
     H = section6.H
-    Qu, Qy, yhat, gamma = section6.objective.Qu, section6.objective.Qy, section6.objective.yhat, section6.algorithm.gamma
+    Qu, Qy, yhat, gamma = (
+        section6.objective.Qu,
+        section6.objective.Qy,
+        section6.objective.yhat,
+        section6.algorithm.gamma,
+    )
     d = section6.plant.d
     worst = 0.0
     for u in np.linspace(-5.0, 5.0, 4001):
@@ -179,7 +186,10 @@ def _two_input_problem(yhat_scale: float, input_set) -> FOProblem:
     return FOProblem(
         Plant(A, B, np.eye(3), np.zeros(3)),
         Objective(np.diag([0.5, 0.8]), np.eye(3), yhat_scale * np.array([0.3, -0.2, 0.4])),
-        input_set, Timing(0.05, 0.15, 0.2), Algorithm(0.3), InitialCondition(x=np.array([1.0, -1.0, 0.5])),
+        input_set,
+        Timing(0.05, 0.15, 0.2),
+        Algorithm(0.3),
+        InitialCondition(x=np.array([1.0, -1.0, 0.5])),
     )
 
 

@@ -12,21 +12,34 @@ from hfo_analysis.cli import main
 from hfo_analysis.hypotheses import check_hypotheses
 
 REQUIRED = (
-    "hurwitz", "timescale", "stepsize", "q_unit_interval", "qu_spd", "qy_spd", "input_set",
-    "initial_conditions", "closed_loop_convergence",
+    "hurwitz",
+    "timescale",
+    "stepsize",
+    "q_unit_interval",
+    "qu_spd",
+    "qy_spd",
+    "input_set",
+    "initial_conditions",
+    "closed_loop_convergence",
 )
 
 
-@pytest.mark.parametrize(
-    ("sampling", "converges"), [("pre_jump", False), ("post_jump", True), ("measured", False)]
-)
+@pytest.mark.parametrize(("sampling", "converges"), [("pre_jump", False), ("post_jump", True), ("measured", False)])
 def test_section6_checks(section6, sampling, converges):
     report = check_hypotheses(section6, sampling=sampling)
     holds = {check.id: check.holds for check in report.checks}
     assert set(REQUIRED) <= holds.keys()
     expected = {
-        "hurwitz": True, "rho_semisimple": False, "timescale": True, "stepsize": True, "q_unit_interval": False,
-        "qu_spd": True, "qy_spd": True, "input_set": True, "initial_conditions": True, "controllable": True,
+        "hurwitz": True,
+        "rho_semisimple": False,
+        "timescale": True,
+        "stepsize": True,
+        "q_unit_interval": False,
+        "qu_spd": True,
+        "qy_spd": True,
+        "input_set": True,
+        "initial_conditions": True,
+        "controllable": True,
         "closed_loop_convergence": converges,
     }
     for check_id, value in expected.items():

@@ -93,6 +93,62 @@ def test_g1_by_hand(section6):
     np.testing.assert_array_equal(clipped.z, [-5.0])
 
 
+def g1_iterates(model: HybridFO, z: np.ndarray, ys: np.ndarray, k: int) -> np.ndarray:
+    """z_0 = z and k jumps G1 (:meth:`HybridFO.g1`, eq. (g1def)) with y_s held, as rows."""
+    states = [state(z=z, ys=ys, tau_g=0.0)]
+    for _ in range(k):
+        states.append(model.g1(states[-1]))
+    return np.array([s.z for s in states])
+
+
+def test_gradient_steps_are_g1_repeated(section6):
+    # From z = 0 at eq. (initconds1): z+ = 0.972 z - 1.554, so z leaves U = [-5, 5] at the 4th step.
+    model = HybridFO.from_problem(section6)
+    z = np.array([0.0])
+    expected = g1_iterates(model, z, YS0, 30)
+    assert expected[3, 0] > -5.0 and expected[4, 0] == -5.0
+    np.testing.assert_array_equal(model.gradient_steps(z, YS0, 30), expected)
+    iterate = model.gradient_iterator()
+    for k in (0, 1, 3, 4, 30):  # 30 steps: more than the 8 powers stacked at first
+        np.testing.assert_allclose(iterate(z, YS0, k), expected[: k + 1], rtol=0, atol=1e-13)
+    unconstrained = model.gradient_steps_matrix(3) @ np.concatenate([z, YS0 - section6.objective.yhat])
+    np.testing.assert_allclose(unconstrained[1:], -1.554 * np.cumsum(0.972 ** np.arange(3)), rtol=1e-14)
+    np.testing.assert_allclose(unconstrained, expected[:4, 0], rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("kind", ["box", "ball", "polytope"])
+def test_gradient_iterator_with_and_without_projection(make_random_problem, kind):
+    problem = make_random_problem(7, kind)
+    model, input_set, objective = HybridFO.from_problem(problem), problem.input_set, problem.objective
+    iterate, rng = model.gradient_iterator(), np.random.default_rng(3)
+    m, p = problem.plant.m, problem.plant.p
+    z = 0.5 * (input_set.project(0.3 * rng.normal(size=m)) + input_set.project(0.3 * rng.normal(size=m)))
+    # y_s making z a fixed point of G1 (zero gradient), then moved: by little the iterates stay in U
+    # (one batched product), by much they reach the boundary (one projection per step).
+    fixed = objective.yhat + np.linalg.lstsq(model.H_gradient.T @ objective.Qy, -objective.Qu @ z, rcond=None)[0]
+    for scale, inside in ((1e-4, True), (30.0, False)):
+        ys = fixed + scale * rng.normal(size=p)
+        unconstrained = (model.gradient_steps_matrix(6) @ np.concatenate([z, ys - objective.yhat])).reshape(7, m)
+        assert input_set.contains_all(unconstrained[1:]) is inside
+        np.testing.assert_allclose(iterate(z, ys, 6), g1_iterates(model, z, ys, 6), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["box", "ball", "polytope"])
+def test_contains_all_is_exact_membership_of_every_row(make_random_problem, kind):
+    # The exact test that lets the batched G1 steps skip the projection (HybridFO.gradient_iterator).
+    input_set = make_random_problem(8, kind).input_set
+    rng = np.random.default_rng(4)
+    m = input_set.dim
+    assert input_set.contains_all(np.zeros((0, m)))
+    for rows in (1, 5, 100):  # 100 rows: past the size where Box compares Python floats
+        points = 1.5 * rng.normal(size=(rows, m))
+        projected = np.array([input_set.project(point) for point in points])
+        for stack in (points, projected, projected[: rows // 2 + 1]):
+            assert input_set.contains_all(stack) == all(input_set.contains(point, tol=0.0) for point in stack)
+    inside = [input_set.contains(point, tol=0.0) for point in points]
+    assert not all(inside) and any(inside) and input_set.contains_all(points[inside])  # both answers occur
+
+
 @pytest.mark.parametrize(
     ("sampling", "expected"),
     [

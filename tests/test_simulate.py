@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import itertools
 
 import numpy as np
@@ -15,9 +16,13 @@ from hfo_analysis import (
     InitialCondition,
     Perturbation,
     ProblemError,
+    Timing,
     load_problem,
     simulate,
 )
+
+#: The module (``hfo_analysis.simulate`` is also the name of the function).
+SIMULATE = importlib.import_module("hfo_analysis.simulate")
 
 SAMPLINGS = ("pre_jump", "post_jump", "measured")
 CASE3 = ("g1_first", "g2_first")
@@ -99,6 +104,44 @@ def test_case3_order_changes_the_solution(make_random_problem):
     second, _ = assert_matches_reference(problem, 1.0137, reset="min", case3="g2_first")
     assert first.jump_kinds != second.jump_kinds
     assert np.linalg.norm(first.x[-1] - second.x[-1]) > 1e-6
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_map_by_map_propagation_matches_reference(monkeypatch, make_random_problem, kind):
+    # Large plants propagate every period map by map instead of fusing it into one matrix.
+    problem = make_random_problem(30 + KINDS.index(kind), kind)
+    stacked = simulate(problem, 2.0137, reset="mid", sampling="measured")
+    monkeypatch.setattr(SIMULATE, "FUSED_STATES", 0)
+    chained, _ = assert_matches_reference(problem, 2.0137, reset="mid", sampling="measured")
+    np.testing.assert_allclose(chained.state_matrix(), stacked.state_matrix(), rtol=0, atol=1e-12)
+    assert chained.jump_kinds == stacked.jump_kinds
+
+
+def test_cache_budget_smaller_than_one_period(monkeypatch, section6):
+    monkeypatch.setattr(SIMULATE, "CACHE_FLOATS", 1)  # every new period empties the caches
+    assert_matches_reference(section6, 3.013, sampling="post_jump", reset="random", seed=5)
+    assert_matches_reference(section6, 3.013, sampling="measured", reset="mid")
+
+
+@pytest.mark.parametrize("case3", CASE3)
+def test_many_gradient_steps_per_input_period(make_random_problem, case3):
+    # tau_comp = 0.01: 15 to 20 G1 jumps between input changes, more than the 8 powers stacked at first.
+    problem = make_random_problem(9, "polytope").replace(timing=Timing(tau_comp=0.01, tau_min=0.15, tau_max=0.2))
+    arc, _ = assert_matches_reference(problem, 1.0137, sampling="post_jump", reset="random", seed=2, case3=case3)
+    assert arc.jump_kinds.count("G1") > 15 * arc.jump_kinds.count("G2")
+
+
+def test_timers_stay_periodic_when_the_reset_phase_differs_from_the_start(section6):
+    # tau_c(0, 0) = 0.175, reset to 0.15: tau_g at each input change is 0.025 in exact arithmetic.
+    # Rounding of the timer arithmetic would let it drift by about 1e-17 per period; timers that
+    # agree to 15 digits open the same period, so it stays put.
+    arc = simulate(section6, 60.0, reset="min")
+    after_g2 = (np.flatnonzero(np.diff(arc.j) == 1) + 1)[np.array(arc.jump_kinds) == "G2"]
+    values = arc.tau_g[after_g2[1:]]
+    assert values.size > 390 and np.all(values == values[0]) and abs(values[0] - 0.025) < 1e-16
+    g2_times = arc.t[after_g2]
+    np.testing.assert_allclose(g2_times, 0.175 + 0.15 * np.arange(g2_times.size), rtol=0, atol=1e-11)
+    assert_matches_reference(section6, 6.0137, reset="min")
 
 
 # -- perturbed H_FO^iota --------------------------------------------------------------------------

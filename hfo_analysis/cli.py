@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -313,4 +314,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except HFOError as error:
         sys.stderr.write(f"hfo: error: {error}\n")
         return 2
+    except BrokenPipeError:  # the reader (e.g. `head`) closed stdout: not an error of ours
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - let the interpreter's final flush succeed
     return 0

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from dataclasses import dataclass, field
 from fractions import Fraction
 
@@ -446,7 +447,9 @@ def _common_lyapunov(
     def feasible(c: float) -> NDArray[np.float64] | None:
         rate.value = c * c
         try:
-            problem.solve(solver=cp.CLARABEL)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # an inaccurate status counts as infeasible
+                problem.solve(solver=cp.CLARABEL)
         except cp.SolverError:
             return None
         return P.value if problem.status == cp.OPTIMAL else None

@@ -244,6 +244,12 @@ def _add_constants(commands: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=_constants_command, human=_constants_human)
 
 
+# -- design (issue 4) ------------------------------------------------------------------------------
+
+
+# -- worst case and margins (issue 4) --------------------------------------------------------------
+
+
 # -- entry point -------------------------------------------------------------------------------------
 
 #: Functions adding one sub-command each; later modules append theirs here.
@@ -284,7 +290,11 @@ def _add_check(commands: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=_check_command, human=_check_human)
 
 
-COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_simulate, _add_constants, _add_check]
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _add_simulate,
+    _add_constants,
+    _add_check,
+]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -253,6 +253,9 @@ def _add_constants(commands: argparse._SubParsersAction) -> None:
 # -- entry point -------------------------------------------------------------------------------------
 
 #: Functions adding one sub-command each; later modules append theirs here.
+# -- entry point -------------------------------------------------------------------------------------
+
+#: Functions adding one sub-command each; later modules append theirs here.
 # -- check ---------------------------------------------------------------------------------------
 
 

@@ -244,18 +244,6 @@ def _add_constants(commands: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=_constants_command, human=_constants_human)
 
 
-# -- design (issue 4) ------------------------------------------------------------------------------
-
-
-# -- worst case and margins (issue 4) --------------------------------------------------------------
-
-
-# -- entry point -------------------------------------------------------------------------------------
-
-#: Functions adding one sub-command each; later modules append theirs here.
-# -- entry point -------------------------------------------------------------------------------------
-
-#: Functions adding one sub-command each; later modules append theirs here.
 # -- check ---------------------------------------------------------------------------------------
 
 
@@ -293,6 +281,15 @@ def _add_check(commands: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=_check_command, human=_check_human)
 
 
+# -- design (issue 4) ------------------------------------------------------------------------------
+
+
+# -- worst case and margins (issue 4) --------------------------------------------------------------
+
+
+# -- entry point -------------------------------------------------------------------------------------
+
+#: Functions adding one sub-command each, in the order of ``hfo --help``.
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_simulate,
     _add_constants,

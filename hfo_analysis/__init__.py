@@ -35,6 +35,7 @@ from .constants import (
     theorem2_bound,
     timescale_ell,
 )
+from .design import GammaTuning, PreFeedbackDesign, TradeoffPoint, design_prefeedback, tune_gamma
 from .errors import CertificationError, HFOError, ProblemError, SolverError
 from .flow import LinearFlow
 from .model import Case3Order, HybridFO, HybridState, ResetPolicy, Sampling, reset_policy
@@ -64,6 +65,7 @@ __all__ = [
     "Diameter",
     "ExponentialBound",
     "FOProblem",
+    "GammaTuning",
     "HFOConstants",
     "HFOError",
     "HybridArc",
@@ -79,6 +81,7 @@ __all__ = [
     "Perturbation",
     "Plant",
     "Polytope",
+    "PreFeedbackDesign",
     "ProblemError",
     "Provenance",
     "Radii",
@@ -91,10 +94,12 @@ __all__ = [
     "SteadyStateOptimum",
     "StepSizeAnalysis",
     "Timing",
+    "TradeoffPoint",
     "certify_exponential_bound",
     "choose_rate",
     "closeness",
     "compute_constants",
+    "design_prefeedback",
     "load_problem",
     "problem_from_dict",
     "radius_formula",
@@ -108,5 +113,6 @@ __all__ = [
     "theorem1_bound",
     "theorem2_bound",
     "timescale_ell",
+    "tune_gamma",
     "verify_lyapunov_certificate",
 ]

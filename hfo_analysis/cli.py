@@ -284,7 +284,207 @@ def _add_check(commands: argparse._SubParsersAction) -> None:
 # -- design (issue 4) ------------------------------------------------------------------------------
 
 
+def _design_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    from .design import design_prefeedback, tune_gamma
+
+    design = design_prefeedback(problem, args.eta, method=args.method)
+    result = design.to_dict()
+    if args.tune == "gamma":
+        result["tuning"] = tune_gamma(design.problem, args.sampling, args.case3).to_dict()
+    return result
+
+
+def _design_human(result: dict[str, Any]) -> str:
+    g = "{:.6g}".format
+    status = "ACHIEVED" if result["achieved"] else "NOT achieved"
+    poles = ", ".join(f"{re:.6g}{im:+.4g}j" if im else f"{re:.6g}" for re, im in result["poles"])
+    lines = [
+        f"pre-feedback design u = K x + v (Remark tunerho, --method {result['design_method']}): "
+        f"r <= eta = {g(result['eta'])} {status}",
+        f"  K       = {[[float(f'{k:.6g}') for k in row] for row in np.atleast_2d(result['K'])]}",
+        f"  poles   = [{poles}]",
+        f"  r       = {g(result['r'])}  (certified upper bound {result['r_certified_upper']:.10g}"
+        f"{'' if result['r_certified'] else ', NOT certified'}; open loop: "
+        + ("A not Hurwitz" if result["r_open_loop"] is None else g(result["r_open_loop"]))
+        + ")",
+        f"  rho'    = {g(result['rho_used'])}  (rho = {g(result['rho'])}),  M = {g(result['M'])} "
+        f"{'[certified]' if result['M_certified'] else '[NOT certified]'}  (sampled {g(result['M_sampled'])})",
+        f"  q       = {g(result['q'])}, L = {g(result['L'])}, ell = {result['ell']}; Theorem 1 applies to the pre-fed "
+        f"problem: {'yes' if result['theorem1_applies'] else 'NO'}",
+        f"  floor   r_any_input = M ||B|| d_U / rho' = {g(result['r_any_input'])}",
+        f"  u_opt   = {_format_vector(result['u_opt'])}, x_opt = {_format_vector(result['x_opt'])} (pre-fed)",
+    ]
+    if result["u_opt_open_loop"] is not None:
+        lines.append(
+            f"  open loop: u_opt = {_format_vector(result['u_opt_open_loop'])}, "
+            f"x_opt = {_format_vector(result['x_opt_open_loop'])}"
+        )
+    lines.append(f"  explored {result['screen_evaluations']} gains, certified {result['certified_evaluations']}")
+    lines += [f"  - {sentence}" for sentence in result["limits"]]
+    if "tuning" in result:
+        tuning = result["tuning"]
+        verdict = {True: "converges (certified)", False: "diverges", None: "undecided globally"}[tuning["holds"]]
+        lines.append(
+            f"  tuned gamma = {g(tuning['gamma'])} for the pre-fed loop: {verdict}, contraction "
+            f"{g(tuning['contraction'])} per input period; there r = {g(tuning['r'])}, q = {g(tuning['q'])}"
+        )
+        lines.append(f"    {tuning['detail']}")
+    return "\n".join(lines)
+
+
+def _add_design(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("design", help="pre-feedback gain K making the certified r <= eta (Remark tunerho)")
+    parser.add_argument("file", help="problem file (TOML)")
+    parser.add_argument("--eta", type=float, required=True, help="target radius eta > 0")
+    parser.add_argument(
+        "--method",
+        choices=["place", "lqr"],
+        default="place",
+        help="pole placement over pole shapes (default) or LQR with a prescribed degree of stability",
+    )
+    parser.add_argument(
+        "--tune",
+        choices=["gamma"],
+        help="also choose gamma for the pre-fed loop: the sharp verdict with the fastest contraction",
+    )
+    parser.add_argument(
+        "--sampling",
+        choices=[s.value for s in Sampling],
+        default="pre_jump",
+        help="semantics of the verdict used by --tune (default: pre_jump)",
+    )
+    parser.add_argument(
+        "--case3",
+        choices=[c.value for c in Case3Order],
+        default="g1_first",
+        help="order of G1 and G2 when both timers are zero, for --tune (default g1_first)",
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(run=_design_command, human=_design_human)
+
+
 # -- worst case and margins (issue 4) --------------------------------------------------------------
+
+
+def _load_direction(spec: str, n: int) -> np.ndarray:
+    """The --direction matrix: "ones" or a .npy file holding an n x n matrix."""
+    from .worstcase import direction_matrix
+
+    if spec == "ones":
+        return direction_matrix("ones", n)
+    try:
+        value = np.load(spec, allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise ProblemError(f"--direction: cannot read {spec!r} as a .npy matrix ({error})") from None
+    return direction_matrix(value, n)
+
+
+def _margin_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    from .worstcase import TABLE1_MU, complex_stability_radius, directional_margin
+
+    A = problem.plant.A
+    E = _load_direction(args.direction, problem.plant.n)
+    radius = complex_stability_radius(A)
+    margin = directional_margin(A, E)
+    return {
+        "complex_stability_radius": radius.value,
+        "complex_stability_radius_omega": radius.omega,
+        "complex_stability_radius_method": radius.method,
+        "sigma_min_A": float(np.linalg.svd(A, compute_uv=False)[-1]),
+        "direction": args.direction,
+        "norm_direction": margin.norm_E,
+        "mu_star": margin.mu_star,
+        "mu_star_crossing": margin.crossing,
+        "mu_star_omega": margin.omega,
+        "mu_star_bisection": margin.mu_bisection,
+        "mu_star_method": margin.method,
+        "real_structured_radius": margin.structured_radius,
+        "table1_mu": list(TABLE1_MU),
+        "table1_mu_violating_assumption1": list(margin.violating_table1),
+    }
+
+
+def _margin_human(result: dict[str, Any]) -> str:
+    g = "{:.10g}".format
+    violating = result["table1_mu_violating_assumption1"]
+    lines = [
+        "stability margins of A (Assumption 1):",
+        f"  complex stability radius  {g(result['complex_stability_radius'])} at omega = "
+        f"{result['complex_stability_radius_omega']:.6g}  ({result['complex_stability_radius_method']})",
+        f"  sigma_min(A)              {g(result['sigma_min_A'])}  (smallest real perturbation making A singular)",
+        f"  direction E = {result['direction']} (||E||_2 = {g(result['norm_direction'])}):",
+        f"    mu*                     {g(result['mu_star'])}  ({result['mu_star_crossing']} crossing at omega = "
+        f"{result['mu_star_omega']:.6g}; bisection on the spectral abscissa: {result['mu_star_bisection']})",
+        f"    real structured radius  {g(result['real_structured_radius'])}  (mu* ||E||_2)",
+        f"    method: {result['mu_star_method']}",
+    ]
+    if violating:
+        lines.append(
+            "  Table I's mu in {0.1, 0.3, 0.5, 0.7, 0.9}: A + mu E violates Assumption 1 (not Hurwitz) for mu = "
+            + ", ".join(f"{mu:g}" for mu in violating)
+        )
+    else:
+        lines.append("  Table I's mu in {0.1, 0.3, 0.5, 0.7, 0.9}: A + mu E is Hurwitz for all of them")
+    return "\n".join(lines)
+
+
+def _add_margin(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("margin", help="stability radius of A and the margin mu* along a direction E")
+    parser.add_argument("file", help="problem file (TOML)")
+    parser.add_argument(
+        "--direction", default="ones", help='direction E: "ones" (all-ones J, Section VI) or a .npy n x n matrix'
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(run=_margin_command, human=_margin_human)
+
+
+def _worst_case_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    from .worstcase import worst_case
+
+    result = worst_case(
+        problem, args.delta_A, args.delta_B, args.delta_H, sampling=args.sampling, starts=args.starts, seed=args.seed
+    )
+    return result.to_dict()
+
+
+def _worst_case_human(result: dict[str, Any]) -> str:
+    bounds = f"||A_hat||_F <= {result['delta_A']:g}, ||B_hat||_F <= {result['delta_B']:g}, " + (
+        f"||H_hat||_F <= {result['delta_H']:g}"
+    )
+    if result["unbounded"]:
+        lines = [f"worst case over {bounds}: UNBOUNDED", f"  {result['converges_detail']}"]
+    else:
+        marks = {True: "converges", False: "does NOT converge", None: "undecided"}
+        lines = [
+            f"worst case over {bounds} (sampling={result['sampling']}):",
+            f"  largest ||x_inf - x_opt|| = {result['error']:.10g}  (nominal {result['nominal_error']:.3g})",
+            f"  u_inf = {_format_vector(result['u_inf'])}, x_inf = {_format_vector(result['x_inf'])}",
+            f"  maximiser norms (Frobenius): {_format_vector(result['norms_F'])}",
+            f"  closed loop at the maximiser: {marks[result['converges']]} - {result['converges_detail']}",
+            f"  method: {result['method']}",
+        ]
+    if result["timer"] is not None:
+        lines.append(f"  timer perturbations: {result['timer']['detail']}")
+    lines += [f"  note: {note}" for note in result["notes"]]
+    return "\n".join(lines)
+
+
+def _add_worst_case(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("worst-case", help="worst asymptotic error over norm-bounded A_hat, B_hat, H_hat")
+    parser.add_argument("file", help="problem file (TOML)")
+    parser.add_argument("--delta-A", dest="delta_A", type=float, required=True, help="bound on ||A_hat||_F")
+    parser.add_argument("--delta-B", dest="delta_B", type=float, required=True, help="bound on ||B_hat||_F")
+    parser.add_argument("--delta-H", dest="delta_H", type=float, required=True, help="bound on ||H_hat||_F")
+    parser.add_argument(
+        "--sampling",
+        choices=[s.value for s in Sampling],
+        default="pre_jump",
+        help="value of y_s at an input change (default: pre_jump, eq. (g2def) as written)",
+    )
+    parser.add_argument("--starts", type=int, default=12, help="number of random IPOPT starts (default 12)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(run=_worst_case_command, human=_worst_case_human)
 
 
 # -- entry point -------------------------------------------------------------------------------------
@@ -294,6 +494,9 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_simulate,
     _add_constants,
     _add_check,
+    _add_design,
+    _add_margin,
+    _add_worst_case,
 ]
 
 

@@ -299,12 +299,21 @@ def _exact_data(model: HybridFO, linearization: Linearization):
     gamma = as_fmpq(model.gamma)
     m = model.Qu.shape[0]
     a = identity_fmpq_mat(m) - gamma * as_fmpq_mat(model.Qu)
-    if model.perturbed:
-        H_g, H_s = as_fmpq_mat(model.H_gradient), as_fmpq_mat(model.H_sample)
-    else:
-        H_g = H_s = exact_dc_gain(model.A, model.B, model.Psi)
+    H_g, H_s = _exact_gains(model)
     coupling = gamma * H_g.transpose() * as_fmpq_mat(model.Qy) * H_s
     return a, coupling, linearization.step_jacobian_exact
+
+
+def _exact_gains(model: HybridFO) -> tuple[flint.fmpq_mat, flint.fmpq_mat]:
+    """(H_g, H_s): the gradient's H and the samples' H as rationals (post_jump / pre_jump).
+
+    Nominal: both are H = -Psi A^{-1} B recomputed exactly from A, B, Psi; under perturbation the
+    stored floating-point H and H + H_hat are used as given.
+    """
+    if model.perturbed:
+        return as_fmpq_mat(model.H_gradient), as_fmpq_mat(model.H_sample)
+    H = exact_dc_gain(model.A, model.B, model.Psi)
+    return H, H
 
 
 def _iterate(step_jacobian, a, coupling_to_state, start, k):
@@ -516,15 +525,16 @@ def _clamp_affine(points: list[flint.fmpq], values: list[flint.fmpq], slope_z, c
     return [new_points[i] for i in order], [new_values[i] for i in order]
 
 
-def _global_scalar_contraction(model: HybridFO, u_star: float, counts: IterationCounts) -> flint.fmpq | None:
+def _global_scalar_contraction(model: HybridFO, counts: IterationCounts) -> flint.fmpq | None:
     """max over k and u in U of |F_k(u) - u*| / |u - u*|, exactly (post_jump, m = 1, interval U).
 
     F_k is the period map with the projection, a continuous piecewise-linear map of U computed in
     rational arithmetic; on each linear piece the ratio is monotone, so its maximum is attained at
-    a breakpoint or as the slope at u*.
+    a breakpoint or as the slope at u*. Under perturbation u* is the loop's own fixed point
+    (gradient with H, samples with H + H_hat); ``None`` if Qu + H^T Qy (H + H_hat) <= 0.
     """
     input_set = model.input_set
-    if model.perturbed or model.sampling is not Sampling.POST_JUMP or isinstance(input_set, Ball):
+    if model.sampling is not Sampling.POST_JUMP or isinstance(input_set, Ball):
         return None
     polytope = input_set.as_polytope() if isinstance(input_set, Box) else input_set
     q = as_fmpq
@@ -532,13 +542,15 @@ def _global_scalar_contraction(model: HybridFO, u_star: float, counts: Iteration
     lo = max(r for r, g in zip(ratios, polytope.G[:, 0], strict=True) if g < 0)
     hi = min(r for r, g in zip(ratios, polytope.G[:, 0], strict=True) if g > 0)
     gamma = q(model.gamma)
-    H = exact_dc_gain(model.A, model.B, model.Psi)
+    H_g, H_s = _exact_gains(model)
     Qy = as_fmpq_mat(model.Qy)
     d = as_fmpq_mat(model.d.reshape(-1, 1))
     yhat = as_fmpq_mat(model.yhat.reshape(-1, 1))
     qu = q(model.Qu[0, 0])
-    hqh = (H.transpose() * Qy * H)[0, 0]
-    hqc = (H.transpose() * Qy * (d - yhat))[0, 0]
+    hqh = (H_g.transpose() * Qy * H_s)[0, 0]
+    hqc = (H_g.transpose() * Qy * (d - yhat))[0, 0]
+    if qu + hqh <= 0:
+        return None
     unconstrained = -hqc / (qu + hqh)
     star = min(max(unconstrained, lo), hi)
     slope_z, coupling, shift = 1 - gamma * qu, gamma * hqh, -gamma * hqc
@@ -656,7 +668,7 @@ def closed_loop_verdict(
     certificate = _common_lyapunov(model, lin, counts)
     global_ratio = None
     if problem.plant.m == 1:
-        exact = _global_scalar_contraction(model, float(lin.u[0]), counts)
+        exact = _global_scalar_contraction(model, counts)
         global_ratio = None if exact is None else fmpq_to_float(exact)
     if global_ratio is not None and global_ratio < 1:
         detail = (

@@ -11,6 +11,7 @@ from hfo_analysis import (
     FOProblem,
     InitialCondition,
     Objective,
+    Perturbation,
     Plant,
     Polytope,
     Timing,
@@ -217,3 +218,14 @@ def test_polytope_face_projector_is_exact():
     normal = np.array([1.0, 1.0]) / np.sqrt(2)
     assert np.allclose(lin.step_jacobian, np.eye(2) - np.outer(normal, normal))
     assert lin.step_jacobian_exact is not None
+
+
+def test_perturbed_scalar_loop_gets_the_exact_global_verdict(section6):
+    # Table I's model errors at mu = 0.1 (timers nominal): the loop's fixed point moves to the
+    # solution of Qu u + H^T Qy ((H + H_hat) u + d - yhat) = 0, i.e. u = 4.56 / 1.4 (H_hat = 0.1 J)
+    perturbed = section6.replace(perturbation=Perturbation(A_hat="ones", B_hat="ones", H_hat="ones", scale=0.1))
+    verdict = closed_loop_verdict(perturbed, "post_jump", perturbed=True)
+    assert verdict.linearization.u[0] == pytest.approx(4.56 / 1.4)
+    assert verdict.holds is True and verdict.global_contraction < 1
+    arc = simulate(perturbed, 40.0, sampling="post_jump", reset="random", perturbed=True)
+    assert abs(arc.u_final[0] - 4.56 / 1.4) < 1e-10

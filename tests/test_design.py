@@ -1,0 +1,335 @@
+"""Pre-feedback design (Remark tunerho): every design checked against independent computations."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+from conftest import SECTION6
+
+from hfo_analysis import Algorithm, FOProblem, ProblemError, compute_constants, problem_from_dict, simulate
+from hfo_analysis.cli import main
+from hfo_analysis.convergence import closed_loop_verdict
+from hfo_analysis.design import PreFeedbackDesign, controllable_subspace, design_prefeedback, tune_gamma
+
+BINDING_KEYS = {
+    "K",
+    "poles",
+    "r",
+    "rho_used",
+    "M",
+    "M_certified",
+    "achieved",
+    "H",
+    "u_opt",
+    "x_opt",
+    "u_opt_open_loop",
+    "x_opt_open_loop",
+    "tradeoff",
+    "theorem1_applies",
+}
+
+
+def scalar_data(A: float = -1.0, B: float = 1.0) -> dict:
+    """n = m = p = 1: x' = A x + B u, y = x, U = [-1, 1], Qu = Qy = 1, gamma = 0.2."""
+    return {
+        "plant": {"A": [[A]], "B": [[B]], "Psi": [[1.0]], "d": [0.0]},
+        "objective": {"Qu": [[1.0]], "Qy": [[1.0]], "yhat": [1.0]},
+        "input_set": {"kind": "box", "lower": [-1.0], "upper": [1.0]},
+        "timing": {"tau_comp": 0.05, "tau_min": 0.15, "tau_max": 0.2},
+        "algorithm": {"gamma": 0.2},
+    }
+
+
+def independent_radius(problem: FOProblem, K: np.ndarray, M: float, rate: float) -> float:
+    """r of Theorem 1 for (A + B K, B, Psi) from numpy alone, at the given (M, rho')."""
+    plant, objective, timing = problem.plant, problem.objective, problem.timing
+    A_cl = plant.A + plant.B @ K
+    H = -plant.Psi @ np.linalg.inv(A_cl) @ plant.B
+    L = np.max(np.linalg.eigvalsh(objective.Qu + H.T @ objective.Qy @ H))
+    gamma, mu = problem.algorithm.gamma, np.min(np.linalg.eigvalsh(objective.Qu))
+    q = 1 - 2 * gamma * mu + gamma**2 * L**2
+    ell = int(math.floor(timing.tau_min / timing.tau_comp + 1e-9))
+    norm_B = np.linalg.svd(plant.B, compute_uv=False)[0]
+    box = problem.input_set
+    d_U = float(np.sqrt(np.sum((box.upper - box.lower) ** 2)))
+    return M * norm_B * d_U / rate * (2 - math.exp(-rate * timing.tau_min) + q ** (ell / 2))
+
+
+def dense_transient_peak(A_cl: np.ndarray, rate: float, t_end: float, points: int = 4000) -> float:
+    """max over a dense grid of ||expm(A_cl t)||_2 e^{rate t} (direct expm at each time)."""
+    times = np.linspace(0.0, t_end, points)
+    return max(np.linalg.norm(scipy.linalg.expm(A_cl * t), 2) * math.exp(rate * t) for t in times)
+
+
+def check_design(problem: FOProblem, design: PreFeedbackDesign) -> None:
+    """The independent checks every design must pass: poles, M, r, H, x_opt."""
+    plant = problem.plant
+    A_cl = plant.A + plant.B @ design.K
+    assert design.K.shape == (plant.m, plant.n)
+    expected = np.sort_complex(np.linalg.eigvals(A_cl))
+    assert np.allclose(np.sort_complex(design.poles), expected, rtol=1e-9, atol=1e-9)
+    constants = design.constants
+    rate, M = constants.rho_used, constants.M
+    assert constants.bound.certified and constants.radii.certified
+    decay = -np.max(expected.real)
+    assert rate <= decay
+    horizon = 30.0 / max(decay - rate, 1e-3 * decay) if decay > rate else 30.0 / decay
+    assert dense_transient_peak(A_cl, rate, min(horizon, 50.0 / rate)) <= M * (1 + 1e-12)
+    again = compute_constants(problem.replace(plant=type(plant)(A_cl, plant.B, plant.Psi, plant.d)))
+    assert again.radii.r == pytest.approx(design.r, rel=1e-9)
+    assert independent_radius(problem, design.K, M, rate) == pytest.approx(design.r, rel=1e-9)
+    assert design.r_certified_upper >= design.r
+    H = -plant.Psi @ np.linalg.solve(A_cl, plant.B)
+    assert np.allclose(constants.H, H, rtol=1e-10, atol=1e-12)
+    assert np.allclose(constants.x_opt, -np.linalg.solve(A_cl, plant.B @ constants.u_opt), rtol=1e-9, atol=1e-12)
+    assert design.achieved == (design.r_certified_upper <= design.eta)
+
+
+def scalar_box_optimum(H: float, problem: FOProblem) -> float:
+    """Closed-form minimiser of 0.5 Qu u^2 + 0.5 Qy (H u + d - yhat)^2 over the box (m = p = 1)."""
+    Qu, Qy = problem.objective.Qu[0, 0], problem.objective.Qy[0, 0]
+    residual = problem.plant.d[0] - problem.objective.yhat[0]
+    free = -H * Qy * residual / (Qu + H * Qy * H)
+    return float(np.clip(free, problem.input_set.lower[0], problem.input_set.upper[0]))
+
+
+# -- Section VI: eta = 1 is out of reach -------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def section6_design(section6: FOProblem) -> PreFeedbackDesign:
+    return design_prefeedback(section6, 1.0, method="place")
+
+
+def test_section6_eta_one_is_not_reached(section6: FOProblem, section6_design: PreFeedbackDesign) -> None:
+    design = section6_design
+    check_design(section6, design)
+    assert design.achieved is False
+    assert design.r > 1
+    open_loop = compute_constants(section6)
+    assert design.r <= open_loop.radii.r
+    assert design.r_certified_upper <= open_loop.radii.upper["r"]
+    # the design at least halves the open-loop radius (101.67 -> about 54)
+    assert design.r < 0.6 * open_loop.radii.r
+    assert any("peaking" in sentence for sentence in design.limits)
+
+
+def test_section6_tradeoff_has_a_positive_minimum(section6_design: PreFeedbackDesign) -> None:
+    """Along the sweep r first falls, then grows with the decay rate: M grows faster than rho'."""
+    sweep = sorted((p for p in section6_design.tradeoff if p.stage == "sweep"), key=lambda p: p.decay_rate)
+    best = min(sweep, key=lambda p: p.r)
+    fastest = sweep[-1]
+    assert fastest.decay_rate > 10 * best.decay_rate
+    assert fastest.r > 10 * best.r and fastest.M > 10 * best.M
+    certified = [p for p in section6_design.tradeoff if p.certified]
+    assert any(p.shape == "open_loop" for p in certified)
+    assert min(p.r for p in certified) == pytest.approx(section6_design.r)
+
+
+def test_section6_optimum_moves_with_the_gain(section6: FOProblem, section6_design: PreFeedbackDesign) -> None:
+    result = section6_design.to_dict()
+    H = np.asarray(result["H"])
+    assert result["u_opt"][0] == pytest.approx(_section6_box_optimum(section6, H), rel=1e-6)
+    assert result["u_opt_open_loop"][0] == pytest.approx(_section6_box_optimum(section6, section6.H), rel=1e-6)
+    assert not np.allclose(result["x_opt"], result["x_opt_open_loop"])
+    assert result["theorem1_applies"] == section6_design.constants.theorem1_applies
+
+
+def _section6_box_optimum(problem: FOProblem, H: np.ndarray) -> float:
+    """Minimiser of 0.5 Qu u^2 + 0.5 ||H u + d - yhat||^2_Qy over the box (m = 1, p = 4)."""
+    Qu, Qy = problem.objective.Qu[0, 0], problem.objective.Qy
+    h = H.ravel()
+    residual = problem.plant.d - problem.objective.yhat
+    free = -(h @ Qy @ residual) / (Qu + h @ Qy @ h)
+    return float(np.clip(free, problem.input_set.lower[0], problem.input_set.upper[0]))
+
+
+def test_section6_lqr_design(section6: FOProblem) -> None:
+    design = design_prefeedback(section6, 1.0, method="lqr")
+    check_design(section6, design)
+    assert not design.achieved and 1 < design.r <= compute_constants(section6).radii.r
+
+
+# -- scalar plant: every eta is reachable ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("eta", "method"), [(0.1, "place"), (0.01, "place"), (0.01, "lqr")])
+def test_scalar_plant_reaches_any_eta(eta: float, method: str) -> None:
+    """n = m = 1: A + B K = -a is normal, so M = 1 for every rho' <= a, and rho' = a can be used.
+
+    H_K = -Psi B / (A + B K) = 1/a -> 0, so L -> Qu and q -> (1 - gamma Qu)^2 = 0.64 < 1: q stays
+    bounded and r = |B| d_U / a (2 - e^{-a tau_min} + q^{ell/2}) <= 3 |B| d_U / a -> 0 as the pole
+    moves left. Remark tunerho's claim holds for scalar plants.
+    """
+    problem = problem_from_dict(scalar_data())
+    design = design_prefeedback(problem, eta, method=method)
+    check_design(problem, design)
+    assert design.achieved and design.r_certified_upper <= eta
+    constants = design.constants
+    a = -design.poles[0].real
+    assert constants.M == pytest.approx(1.0)
+    assert constants.rho_used == pytest.approx(a, rel=1e-3)
+    assert design.r <= 3 * 1.0 * 2.0 / constants.rho_used
+    assert constants.H[0, 0] == pytest.approx(1 / a)
+    assert constants.steps.q == pytest.approx((1 - 0.2) ** 2, abs=1e-3)
+    assert constants.u_opt[0] == pytest.approx(scalar_box_optimum(1 / a, problem))
+    assert design.open_loop is not None and design.open_loop.radii.r > eta
+
+
+def test_scalar_unstable_plant_is_stabilised() -> None:
+    problem = problem_from_dict(scalar_data(A=2.0))
+    design = design_prefeedback(problem, 0.1)
+    check_design(problem, design)
+    assert design.achieved and design.open_loop is None
+    assert design.to_dict()["u_opt_open_loop"] is None
+
+
+@pytest.mark.parametrize(("seed", "method"), [(1, "place"), (5, "lqr")])
+def test_random_multi_input_designs_pass_the_independent_checks(make_random_problem, seed: int, method: str) -> None:
+    problem = make_random_problem(seed)
+    design = design_prefeedback(problem, 1e-3, method=method)
+    check_design(problem, design)
+    assert design.r <= compute_constants(problem).radii.r
+
+
+# -- controllability ---------------------------------------------------------------------------------
+
+
+def two_state_data(A: list[list[float]]) -> dict:
+    data = scalar_data()
+    data["plant"] = {"A": A, "B": [[1.0], [0.0]], "Psi": [[1.0, 0.0], [0.0, 1.0]], "d": [0.0, 0.0]}
+    data["objective"] = {"Qu": [[1.0]], "Qy": [[1.0, 0.0], [0.0, 1.0]], "yhat": [1.0, 1.0]}
+    return data
+
+
+def test_controllable_subspace_kalman_decomposition() -> None:
+    A = np.array([[1.0, 0.5], [0.0, -2.0]])
+    T1, modes = controllable_subspace(A, np.array([[1.0], [0.0]]))
+    assert T1.shape == (2, 1) and np.allclose(np.abs(T1.ravel()), [1.0, 0.0])
+    assert np.allclose(modes, [-2.0])
+
+
+def test_unstable_uncontrollable_mode_is_an_error() -> None:
+    problem = problem_from_dict(two_state_data([[-1.0, 0.0], [0.0, 1.0]]))
+    with pytest.raises(ProblemError, match=r"not controllable \(rank 1 < n = 2\).*mode 1\+0j is not stable"):
+        design_prefeedback(problem, 1.0)
+
+
+def test_stable_uncontrollable_mode_designs_the_controllable_part() -> None:
+    problem = problem_from_dict(two_state_data([[1.0, 0.5], [0.0, -2.0]]))
+    design = design_prefeedback(problem, 1.0)
+    check_design(problem, design)
+    assert np.min(np.abs(design.poles + 2.0)) < 1e-9
+    assert np.allclose(design.uncontrollable_modes, [-2.0])
+    assert design.constants.rho_used <= 2.0
+
+
+@pytest.mark.parametrize("eta", [0.0, -1.0, math.inf, math.nan])
+def test_bad_eta_is_an_error(eta: float) -> None:
+    with pytest.raises(ProblemError, match="eta: expected a finite target radius > 0"):
+        design_prefeedback(problem_from_dict(scalar_data()), eta)
+
+
+def test_bad_method_is_an_error() -> None:
+    with pytest.raises(ProblemError, match="method: expected 'place' or 'lqr'"):
+        design_prefeedback(problem_from_dict(scalar_data()), 1.0, method="bogus")
+
+
+# -- CLI ---------------------------------------------------------------------------------------------
+
+
+def write_problem(tmp_path, data: dict, name: str = "problem.toml") -> str:
+    path = tmp_path / name
+    problem_from_dict(data).save(path)
+    return str(path)
+
+
+def test_cli_design_json(tmp_path, capsys) -> None:
+    path = write_problem(tmp_path, scalar_data())
+    assert main(["design", path, "--eta", "0.1", "--method", "lqr", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    result = json.loads(captured.out)
+    assert BINDING_KEYS <= set(result)
+    assert result["achieved"] is True and result["r"] <= 0.1 and result["M_certified"] is True
+    assert np.asarray(result["K"]).shape == (1, 1)
+    assert result["poles"][0][0] == pytest.approx(-1.0 + result["K"][0][0])
+    assert {"decay_rate", "r", "M", "certified"} <= set(result["tradeoff"][0])
+
+
+def test_cli_design_human(tmp_path, capsys) -> None:
+    path = write_problem(tmp_path, scalar_data())
+    assert main(["design", path, "--eta", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert "ACHIEVED" in out and "K       =" in out and "poles" in out
+
+
+@pytest.mark.parametrize(
+    ("data", "eta", "fragment"),
+    [
+        (scalar_data(), "0", "eta: expected a finite target radius > 0"),
+        (scalar_data(), "-2", "eta: expected a finite target radius > 0"),
+        (two_state_data([[-1.0, 0.0], [0.0, 1.0]]), "1", "is not controllable"),
+    ],
+)
+def test_cli_design_errors(tmp_path, capsys, data: dict, eta: str, fragment: str) -> None:
+    path = write_problem(tmp_path, data)
+    assert main(["design", path, "--eta", eta]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hfo: error:") and fragment in lines[0]
+    assert captured.out == ""
+
+
+def test_cli_design_section6_is_not_achieved(capsys) -> None:
+    assert main(["design", str(SECTION6), "--eta", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "NOT achieved" in out and "peaking of M" in out
+
+
+# -- tuning of gamma -------------------------------------------------------------------------------
+
+
+def test_tune_gamma_scalar_post_jump_is_certified_and_contracts_in_simulation() -> None:
+    """post_jump: the verdict certifies global convergence; the simulated inputs contract as claimed."""
+    problem = problem_from_dict(scalar_data())
+    tuning = tune_gamma(problem, "post_jump")
+    assert tuning.holds is True and tuning.certified and 0 < tuning.contraction < 1
+    tuned = problem.replace(algorithm=Algorithm(tuning.gamma))
+    verdict = closed_loop_verdict(tuned, "post_jump")
+    assert verdict.holds is True and verdict.global_contraction == pytest.approx(tuning.contraction)
+    for factor in (0.8, 1.25):
+        other = closed_loop_verdict(problem.replace(algorithm=Algorithm(factor * tuning.gamma)), "post_jump")
+        assert other.holds is not True or other.global_contraction >= tuning.contraction
+    arc = simulate(tuned, 3.0, sampling="post_jump", reset="random", seed=1)
+    u_star = tuned.optimum.u[0]
+    inputs = [arc.u[0, 0]] + [arc.u[i, 0] for i in range(1, len(arc.u)) if arc.u[i, 0] != arc.u[i - 1, 0]]
+    errors = np.abs(np.array(inputs) - u_star)
+    assert errors.size > 5 and errors[0] > 0.1
+    for before, after in zip(errors[:-1], errors[1:], strict=True):
+        assert after <= tuning.contraction * before + 1e-12
+    assert tuning.r == pytest.approx(compute_constants(tuned).radii.r)
+
+
+def test_tune_gamma_section6_avoids_the_divergent_paper_gamma(section6: FOProblem) -> None:
+    """gamma = 0.35 of the paper diverges under pre_jump; the tuned gamma gives a verified local contraction."""
+    assert closed_loop_verdict(section6, "pre_jump").holds is False
+    tuning = tune_gamma(section6, "pre_jump")
+    assert tuning.holds is not False and 0 < tuning.contraction < 1 and not tuning.certified
+    verdict = closed_loop_verdict(section6.replace(algorithm=Algorithm(tuning.gamma)), "pre_jump")
+    assert verdict.certificate is not None and verdict.certificate.certified
+    assert verdict.certificate.contraction == pytest.approx(tuning.contraction)
+    assert {p.holds for p in tuning.curve} >= {False, None}
+
+
+def test_cli_design_tune_gamma(tmp_path, capsys) -> None:
+    path = write_problem(tmp_path, scalar_data())
+    assert main(["design", path, "--eta", "0.1", "--tune", "gamma", "--sampling", "post_jump", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    tuning = result["tuning"]
+    assert {"gamma", "holds", "contraction", "certified", "curve", "r", "q"} <= set(tuning)
+    assert tuning["holds"] is True and tuning["contraction"] < 1

@@ -1,0 +1,284 @@
+"""Margins and worst-case perturbations (issue 4) against closed forms and independent searches."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.linalg
+from conftest import SECTION6
+
+from hfo_analysis import Perturbation, ProblemError
+from hfo_analysis.cli import main
+from hfo_analysis.worstcase import (
+    complex_stability_radius,
+    directional_margin,
+    worst_case,
+)
+
+
+def _random_hurwitz(rng: np.random.Generator, n: int) -> np.ndarray:
+    M = rng.standard_normal((n, n))
+    return M - (np.max(np.linalg.eigvals(M).real) + rng.uniform(0.2, 1.0)) * np.eye(n)
+
+
+def _grid_radius(A: np.ndarray, omegas: np.ndarray) -> float:
+    stack = A[None, :, :] - 1j * omegas[:, None, None] * np.eye(A.shape[0])[None]
+    return float(np.min(np.linalg.svd(stack, compute_uv=False)[:, -1]))
+
+
+def _abscissa_bisection(A: np.ndarray, E: np.ndarray, upper: float) -> float:
+    """Independent: scan then bisect on max Re eig(A + mu E)."""
+    grid = np.linspace(0, upper, 2001)
+    alpha = np.array([np.max(np.linalg.eigvals(A + mu * E).real) for mu in grid])
+    i = int(np.argmax(alpha >= 0))
+    assert alpha[i] >= 0 and i > 0
+    lo, hi = grid[i - 1], grid[i]
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if np.max(np.linalg.eigvals(A + mid * E).real) < 0 else (lo, mid)
+    return (lo + hi) / 2
+
+
+# -- margins ---------------------------------------------------------------------------------------
+
+
+def test_radius_symmetric_equals_distance_to_axis() -> None:
+    rng = np.random.default_rng(1)
+    M = rng.standard_normal((5, 5))
+    A = -(M @ M.T) - 0.3 * np.eye(5)
+    expected = float(np.min(np.abs(np.linalg.eigvalsh(A))))
+    assert complex_stability_radius(A).value == pytest.approx(expected, rel=1e-9)
+
+
+def test_radius_normal_with_complex_pairs() -> None:
+    blocks = [np.array([[-0.7, 2.0], [-2.0, -0.7]]), np.array([[-0.4, 5.0], [-5.0, -0.4]]), np.array([[-1.5]])]
+    Q, _ = np.linalg.qr(np.random.default_rng(2).standard_normal((5, 5)))
+    A = Q @ scipy.linalg.block_diag(*blocks) @ Q.T
+    result = complex_stability_radius(A)
+    assert result.value == pytest.approx(0.4, rel=1e-9)
+    assert result.omega == pytest.approx(5.0, rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_radius_against_dense_grid(seed: int) -> None:
+    A = _random_hurwitz(np.random.default_rng(seed), 4)
+    top = 2 * float(np.max(np.abs(np.linalg.eigvals(A)))) + 2 * float(np.linalg.norm(A, 2))
+    grid = _grid_radius(A, np.linspace(0, top, 200001))
+    value = complex_stability_radius(A).value
+    assert value <= grid + 1e-12
+    assert value >= grid - 1e-8
+
+
+def test_radius_not_hurwitz_is_zero() -> None:
+    assert complex_stability_radius(np.array([[0.5, 1.0], [0.0, -1.0]])).value == 0.0
+
+
+def test_section6_margins(section6) -> None:
+    A = section6.plant.A
+    ones = np.ones(4)
+    closed_form = -1.0 / float(ones @ np.linalg.solve(A, ones))  # determinant lemma: 1 + mu 1^T A^-1 1 = 0
+    margin = directional_margin(A, "ones")
+    assert closed_form == pytest.approx(0.3, abs=1e-14)
+    assert margin.mu_star == pytest.approx(closed_form, abs=1e-12)
+    assert margin.mu_star == pytest.approx(_abscissa_bisection(A, np.ones((4, 4)), 1.0), abs=1e-9)
+    assert margin.crossing == "real"
+    assert margin.structured_radius == pytest.approx(0.3 * 4.0, abs=1e-11)
+    assert margin.violating_table1 == (0.3, 0.5, 0.7, 0.9)
+    sigma_min = float(np.linalg.svd(A, compute_uv=False)[-1])
+    assert complex_stability_radius(A).value <= sigma_min + 1e-12
+
+
+def test_margin_complex_crossing() -> None:
+    A = np.array([[-1.0, 1.0], [-1.0, -1.0]])  # eigenvalues -1 +- i; A + mu I crosses at mu = 1, omega = 1
+    margin = directional_margin(A, np.eye(2))
+    assert margin.mu_star == pytest.approx(1.0, abs=1e-10)
+    assert margin.crossing == "complex"
+    assert margin.omega == pytest.approx(1.0, abs=1e-8)
+
+
+@pytest.mark.parametrize("seed", [6, 7, 9])
+def test_margin_random_against_bisection(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    A = _random_hurwitz(rng, 4)
+    E = rng.standard_normal((4, 4)) + 3 * np.eye(4)  # eigenvalues in the right half-plane: A + mu E must cross
+    margin = directional_margin(A, E)
+    assert np.isfinite(margin.mu_star)
+    assert margin.mu_star == pytest.approx(_abscissa_bisection(A, E, 2 * margin.mu_star + 1e-9), rel=1e-7)
+
+
+def test_margin_infinite() -> None:
+    A = _random_hurwitz(np.random.default_rng(8), 4)
+    margin = directional_margin(A, -np.eye(4))  # A - mu I stays Hurwitz for every mu >= 0
+    assert margin.mu_star == np.inf and margin.crossing == "none" and margin.violating_table1 == ()
+
+
+# -- worst case ------------------------------------------------------------------------------------
+
+
+def _independent_error(problem, A_hat, B_hat, H_hat) -> tuple[float, np.ndarray]:
+    """Projected fixed-point iteration written out here (pre_jump sampling), and the error."""
+    H, Qu, Qy = problem.H, problem.objective.Qu, problem.objective.Qy
+    K = Qu + H.T @ Qy @ (H + H_hat)
+    c = H.T @ Qy @ (problem.plant.d - problem.objective.yhat)
+    box = problem.input_set
+    u = np.zeros(K.shape[0])
+    t = 0.5 / np.linalg.norm(K, 2)
+    for _ in range(20000):
+        u = np.clip(u - t * (K @ u + c), box.lower, box.upper)
+    x = -np.linalg.solve(problem.plant.A + A_hat, (problem.plant.B + B_hat) @ u)
+    return float(np.linalg.norm(x - problem.optimum.x)), u
+
+
+def test_worst_case_section6(section6) -> None:
+    a = b = h = 0.1
+    result = worst_case(section6, a, b, h)
+    assert not result.unbounded
+    for matrix, bound in ((result.A_hat, a), (result.B_hat, b), (result.H_hat, h)):
+        assert np.linalg.norm(matrix) <= bound * (1 + 1e-12)
+    error, u = _independent_error(section6, result.A_hat, result.B_hat, result.H_hat)
+    assert error == pytest.approx(result.error, abs=1e-6)
+    assert u == pytest.approx(result.u_inf, abs=1e-6)
+    # random search on the norm spheres (m = 1: the fixed point is clip(-c / K) for K > 0), vectorised
+    rng = np.random.default_rng(11)
+    count = 2000
+
+    def sphere(shape, radius):
+        s = rng.standard_normal((count, *shape))
+        return radius * s / np.linalg.norm(s, axis=(1, 2), keepdims=True)
+
+    dA, dB, dH = sphere((4, 4), a), sphere((4, 1), b), sphere((4, 1), h)
+    H, Qu, Qy = section6.H, section6.objective.Qu, section6.objective.Qy
+    K = Qu[0, 0] + np.einsum("i,ij,kj->k", H[:, 0], Qy, (H + dH)[:, :, 0])
+    c = float(H[:, 0] @ Qy @ (section6.plant.d - section6.objective.yhat))
+    assert np.all(K > 0)
+    u = np.clip(-c / K, section6.input_set.lower[0], section6.input_set.upper[0])
+    x = -np.linalg.solve(section6.plant.A + dA, (section6.plant.B + dB) * u[:, None, None])[:, :, 0]
+    random_best = float(np.max(np.linalg.norm(x - section6.optimum.x, axis=1)))
+    assert random_best <= result.error + 1e-9
+    assert result.error > result.nominal_error
+    assert result.perturbed_hurwitz
+
+
+def test_worst_case_box_constraint_active(section6) -> None:
+    """A tight box: the fixed point sits on the bound; the reported u_inf is still the projected fixed point."""
+    tight = section6.replace(input_set=type(section6.input_set)(lower=[-1.0], upper=[1.0]))
+    result = worst_case(tight, 0.05, 0.05, 0.05, starts=4)
+    error, u = _independent_error(tight, result.A_hat, result.B_hat, result.H_hat)
+    assert u == pytest.approx([1.0])
+    assert error == pytest.approx(result.error, abs=1e-6)
+
+
+def _random_fixed_points(problem, dH: np.ndarray) -> np.ndarray:
+    """Projected fixed-point iterations for a batch of H_hat (pre_jump), vectorised; checks convergence."""
+    H, Qu, Qy = problem.H, problem.objective.Qu, problem.objective.Qy
+    K = Qu[None] + np.einsum("ij,njk->nik", H.T @ Qy, H[None] + dH)
+    c = H.T @ Qy @ (problem.plant.d - problem.objective.yhat)
+    sym_min = np.linalg.eigvalsh((K + K.transpose(0, 2, 1)) / 2)[:, 0]
+    assert np.all(sym_min > 0)
+    t = sym_min / np.linalg.norm(K, 2, axis=(1, 2)) ** 2
+    lower, upper = problem.input_set.lower, problem.input_set.upper
+    u = np.zeros((K.shape[0], K.shape[1]))
+    for _ in range(20000):
+        u = np.clip(u - t[:, None] * (np.einsum("nij,nj->ni", K, u) + c), lower, upper)
+    residual = np.clip(u - t[:, None] * (np.einsum("nij,nj->ni", K, u) + c), lower, upper) - u
+    assert np.max(np.abs(residual)) < 1e-12
+    return u
+
+
+@pytest.mark.parametrize("seed", [0, 5])
+def test_worst_case_random_box_problems(make_random_problem, seed: int) -> None:
+    """m = 2, 3 with active box constraints: IPOPT's best beats a random search on the norm spheres."""
+    problem = make_random_problem(seed, "box")
+    plant, H, Qy = problem.plant, problem.H, problem.objective.Qy
+    K = problem.objective.Qu + H.T @ Qy @ H
+    a = 0.3 * float(np.linalg.svd(plant.A, compute_uv=False)[-1])
+    b, h = 0.3, 0.3 * float(np.linalg.eigvalsh(K)[0] / np.linalg.norm(H.T @ Qy, 2))
+    result = worst_case(problem, a, b, h, starts=8)
+    for matrix, bound in ((result.A_hat, a), (result.B_hat, b), (result.H_hat, h)):
+        assert np.linalg.norm(matrix) <= bound * (1 + 1e-12)
+    u = _random_fixed_points(problem, result.H_hat[None])[0]
+    x = -np.linalg.solve(plant.A + result.A_hat, (plant.B + result.B_hat) @ u)
+    assert np.linalg.norm(x - problem.optimum.x) == pytest.approx(result.error, abs=1e-6)
+    rng = np.random.default_rng(seed + 100)
+    count = 600
+
+    def sphere(shape, radius):
+        sample = rng.standard_normal((count, *shape))
+        return radius * sample / np.linalg.norm(sample, axis=(1, 2), keepdims=True)
+
+    dA, dB, dH = sphere(plant.A.shape, a), sphere(plant.B.shape, b), sphere(H.shape, h)
+    us = _random_fixed_points(problem, dH)
+    xs = -np.linalg.solve(plant.A[None] + dA, np.einsum("nij,nj->ni", plant.B[None] + dB, us)[..., None])[..., 0]
+    assert float(np.max(np.linalg.norm(xs - problem.optimum.x, axis=1))) <= result.error + 1e-9
+
+
+def test_worst_case_unbounded(section6) -> None:
+    sigma_min = float(np.linalg.svd(section6.plant.A, compute_uv=False)[-1])
+    result = worst_case(section6, sigma_min * 1.0001, 0.0, 0.0)
+    assert result.unbounded and result.error is None
+    assert np.linalg.norm(result.A_hat) <= sigma_min * 1.0001
+    assert abs(np.linalg.det(section6.plant.A + result.A_hat)) < 1e-10
+    assert not worst_case(section6, sigma_min * 0.5, 0.0, 0.0, starts=2).unbounded
+
+
+def test_worst_case_zero_bounds_is_nominal(section6) -> None:
+    result = worst_case(section6, 0.0, 0.0, 0.0, starts=1)
+    assert result.error == pytest.approx(0.0, abs=1e-9)
+
+
+def test_worst_case_negative_bound(section6) -> None:
+    with pytest.raises(ProblemError, match="delta_B"):
+        worst_case(section6, 0.1, -0.1, 0.1)
+
+
+def test_timer_effect(section6) -> None:
+    perturbed = section6.replace(
+        perturbation=Perturbation(kappa_c=-1.0, kappa_g=-1.0, theta_comp=0.5, theta_min=0.5, theta_max=0.5)
+    )
+    result = worst_case(perturbed, 0.0, 0.0, 0.01, starts=1)
+    assert result.timer is not None
+    assert result.timer.nominal_counts != result.timer.perturbed_counts
+
+
+# -- CLI -------------------------------------------------------------------------------------------
+
+
+def _json(capsys, *args: str) -> dict:
+    assert main([*args, "--json"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    return json.loads(captured.out)
+
+
+def test_cli_margin(capsys) -> None:
+    result = _json(capsys, "margin", str(SECTION6))
+    assert {"complex_stability_radius", "mu_star", "real_structured_radius", "mu_star_method"} <= result.keys()
+    assert result["mu_star"] == pytest.approx(0.3)
+    assert main(["margin", str(SECTION6)]) == 0
+    assert "violates Assumption 1" in capsys.readouterr().out
+
+
+def test_cli_worst_case(capsys) -> None:
+    result = _json(capsys, "worst-case", str(SECTION6), "--delta-A", "0.1", "--delta-B", "0.1", "--delta-H", "0.1")
+    keys = {"error", "A_hat", "B_hat", "H_hat", "u_inf", "x_inf", "converges", "unbounded", "method"}
+    assert keys <= result.keys()
+    assert result["unbounded"] is False and result["error"] > 0
+    unbounded = _json(capsys, "worst-case", str(SECTION6), "--delta-A", "5", "--delta-B", "0", "--delta-H", "0")
+    assert unbounded["unbounded"] is True and unbounded["error"] is None
+
+
+def _one_line_error(capsys, args: list[str], fragment: str) -> None:
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("hfo: error:") and fragment in err[0]
+
+
+def test_cli_errors(capsys, tmp_path) -> None:
+    worst = ["worst-case", str(SECTION6), "--delta-B", "0.1", "--delta-H", "0.1"]
+    _one_line_error(capsys, [*worst, "--delta-A", "-0.1"], "delta_A")
+    _one_line_error(capsys, ["margin", str(SECTION6), "--direction", str(tmp_path / "missing.npy")], "--direction")
+    bad = tmp_path / "bad.npy"
+    np.save(bad, np.ones((3, 3)))
+    _one_line_error(capsys, ["margin", str(SECTION6), "--direction", str(bad)], "direction: expected 4 rows")

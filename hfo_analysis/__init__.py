@@ -35,9 +35,19 @@ from .constants import (
     theorem2_bound,
     timescale_ell,
 )
-from .design import GammaTuning, PreFeedbackDesign, TradeoffPoint, design_prefeedback, tune_gamma
+from .convergence import ConvergenceVerdict, closed_loop_verdict
+from .design import (
+    GammaTuning,
+    PreFeedbackDesign,
+    TimingTuning,
+    TradeoffPoint,
+    design_prefeedback,
+    tune_gamma,
+    tune_timing,
+)
 from .errors import CertificationError, HFOError, ProblemError, SolverError
 from .flow import LinearFlow
+from .hypotheses import CheckReport, check_hypotheses
 from .model import Case3Order, HybridFO, HybridState, ResetPolicy, Sampling, reset_policy
 from .problem import (
     Algorithm,
@@ -53,15 +63,18 @@ from .problem import (
 )
 from .sets import Ball, Box, Diameter, InputSet, Polytope
 from .simulate import simulate
+from .worstcase import WorstCase, complex_stability_radius, directional_margin, worst_case
 
 __all__ = [
     "Algorithm",
     "Ball",
     "Box",
-    "CertificationError",
     "Case3Order",
+    "CertificationError",
     "CertifiedBound",
+    "CheckReport",
     "Closeness",
+    "ConvergenceVerdict",
     "Diameter",
     "ExponentialBound",
     "FOProblem",
@@ -94,12 +107,18 @@ __all__ = [
     "SteadyStateOptimum",
     "StepSizeAnalysis",
     "Timing",
+    "TimingTuning",
     "TradeoffPoint",
+    "WorstCase",
     "certify_exponential_bound",
+    "check_hypotheses",
     "choose_rate",
+    "closed_loop_verdict",
     "closeness",
+    "complex_stability_radius",
     "compute_constants",
     "design_prefeedback",
+    "directional_margin",
     "load_problem",
     "problem_from_dict",
     "radius_formula",
@@ -114,5 +133,7 @@ __all__ = [
     "theorem2_bound",
     "timescale_ell",
     "tune_gamma",
+    "tune_timing",
     "verify_lyapunov_certificate",
+    "worst_case",
 ]

@@ -285,12 +285,13 @@ def _add_check(commands: argparse._SubParsersAction) -> None:
 
 
 def _design_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
-    from .design import design_prefeedback, tune_gamma
+    from .design import design_prefeedback, tune_gamma, tune_timing
 
     design = design_prefeedback(problem, args.eta, method=args.method)
     result = design.to_dict()
-    if args.tune == "gamma":
-        result["tuning"] = tune_gamma(design.problem, args.sampling, args.case3).to_dict()
+    if args.tune is not None:
+        tune = tune_gamma if args.tune == "gamma" else tune_timing
+        result["tuning"] = {"parameter": args.tune, **tune(design.problem, args.sampling, args.case3).to_dict()}
     return result
 
 
@@ -324,10 +325,19 @@ def _design_human(result: dict[str, Any]) -> str:
     if "tuning" in result:
         tuning = result["tuning"]
         verdict = {True: "converges (certified)", False: "diverges", None: "undecided globally"}[tuning["holds"]]
-        lines.append(
-            f"  tuned gamma = {g(tuning['gamma'])} for the pre-fed loop: {verdict}, contraction "
-            f"{g(tuning['contraction'])} per input period; there r = {g(tuning['r'])}, q = {g(tuning['q'])}"
-        )
+        if tuning["parameter"] == "gamma":
+            lines.append(
+                f"  tuned gamma = {g(tuning['gamma'])} for the pre-fed loop: {verdict}, contraction "
+                f"{g(tuning['contraction'])} per input period; there r = {g(tuning['r'])}, q = {g(tuning['q'])}"
+            )
+        else:
+            widest = tuning["widest"]
+            lines.append(
+                f"  tuned timing [tau_min, tau_max] = [{g(tuning['tau_min'])}, {g(tuning['tau_max'])}] for the pre-fed "
+                f"loop: {verdict}, contraction {g(tuning['contraction'])} per input period "
+                f"(decay rate {g(tuning['rate'])} per second); widest convergent interval: "
+                + ("none" if widest is None else f"[{g(widest['tau_min'])}, {g(widest['tau_max'])}]")
+            )
         lines.append(f"    {tuning['detail']}")
     return "\n".join(lines)
 
@@ -344,8 +354,9 @@ def _add_design(commands: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--tune",
-        choices=["gamma"],
-        help="also choose gamma for the pre-fed loop: the sharp verdict with the fastest contraction",
+        choices=["gamma", "timing"],
+        help="also choose gamma, or [tau_min, tau_max] given tau_comp, for the pre-fed loop: the sharp verdict "
+        "with the fastest contraction",
     )
     parser.add_argument(
         "--sampling",

@@ -37,10 +37,10 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize, minimize_scalar
 
 from .constants import HFOConstants, compute_constants, radius_formula, step_size_analysis, timescale_ell
-from .convergence import closed_loop_verdict
+from .convergence import ConvergenceVerdict, closed_loop_verdict
 from .errors import HFOError, ProblemError
 from .model import Case3Order, Sampling
-from .problem import Algorithm, FOProblem, Plant
+from .problem import Algorithm, FOProblem, Plant, Timing
 
 __all__ = [
     "DesignMethod",
@@ -774,17 +774,21 @@ class GammaTuning:
         }
 
 
+def _proven_contraction(verdict: ConvergenceVerdict) -> tuple[float, bool]:
+    """(contraction per input period, certified) that a verdict proves: the exact global ratio when
+    it holds, else the common-Lyapunov contraction of the linearised loop (local), else nan."""
+    if verdict.holds is True and verdict.global_contraction is not None:
+        return verdict.global_contraction, True
+    if verdict.holds is not False and verdict.certificate is not None:
+        return verdict.certificate.contraction, verdict.certificate.certified
+    return math.nan, False
+
+
 def _gamma_point(
     problem: FOProblem, gamma: float, sampling: Sampling | str, case3: Case3Order | str
 ) -> tuple[GammaPoint, str]:
     verdict = closed_loop_verdict(problem.replace(algorithm=Algorithm(gamma)), sampling, case3)
-    if verdict.holds is True and verdict.global_contraction is not None:
-        point = GammaPoint(gamma, True, verdict.global_contraction, True)
-    elif verdict.holds is not False and verdict.certificate is not None:
-        point = GammaPoint(gamma, verdict.holds, verdict.certificate.contraction, verdict.certificate.certified)
-    else:
-        point = GammaPoint(gamma, verdict.holds, math.nan, False)
-    return point, verdict.detail
+    return GammaPoint(gamma, verdict.holds, *_proven_contraction(verdict)), verdict.detail
 
 
 def _gamma_key(point: GammaPoint) -> tuple[int, float]:
@@ -850,4 +854,129 @@ def tune_gamma(
         r=constants.radii.r,
         q=constants.steps.q,
         theorem1_applies=constants.theorem1_applies,
+    )
+
+
+# -- tuning of the timing ------------------------------------------------------------------------------
+
+#: Largest number of inner iterations per input period that :func:`tune_timing` considers.
+MAX_TIMING_ITERATIONS = 8
+
+
+@dataclass(frozen=True)
+class TimingPoint:
+    """The sharp closed-loop verdict for one reset interval [tau_min, tau_max] = [k_min, k_max] tau_comp.
+
+    ``rate`` = -ln(contraction) / tau_max is the decay per second the verdict guarantees: every
+    input period contracts by ``contraction`` and lasts at most tau_max (``nan`` without a proof).
+    """
+
+    tau_min: float
+    tau_max: float
+    k_min: int
+    k_max: int
+    holds: bool | None
+    contraction: float
+    certified: bool
+    rate: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The point as a JSON-ready dict."""
+        return dict(self.__dict__)
+
+
+def _timing_key(point: TimingPoint) -> tuple[int, float]:
+    """Global certificates first, then local (Lyapunov) ones, then the rest; fastest decay first."""
+    rank = 0 if point.holds is True else (1 if math.isfinite(point.rate) else 2)
+    return (rank, -point.rate if math.isfinite(point.rate) else math.inf)
+
+
+@dataclass(frozen=True)
+class TimingTuning:
+    """The reset interval of tau_c (tau_comp given) with the fastest certified closed-loop decay.
+
+    Attributes
+    ----------
+    best
+        The interval with the fastest guaranteed decay (global certificates first).
+    widest
+        The widest interval whose verdict holds (every solution converges), or ``None``: the most
+        tolerance to timing indeterminacy the loop admits.
+    curve
+        Every interval evaluated.
+    detail
+        The verdict's explanation for ``best``.
+    method
+        How the intervals were chosen.
+    """
+
+    best: TimingPoint
+    widest: TimingPoint | None
+    curve: tuple[TimingPoint, ...]
+    detail: str
+    method: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """The tuning as a JSON-ready dict (key ``tuning`` of ``hfo design --tune timing``)."""
+        return {
+            **self.best.to_dict(),
+            "detail": self.detail,
+            "widest": None if self.widest is None else self.widest.to_dict(),
+            "curve": [point.to_dict() for point in self.curve],
+            "method": self.method,
+        }
+
+
+def tune_timing(
+    problem: FOProblem,
+    sampling: Sampling | str = Sampling.PRE_JUMP,
+    case3: Case3Order | str = Case3Order.G1_FIRST,
+    max_iterations: int = MAX_TIMING_ITERATIONS,
+) -> TimingTuning:
+    """Choose [tau_min, tau_max], tau_comp given, so the sharp verdict holds with the fastest decay.
+
+    The verdict depends on the interval only through the admissible inner-iteration counts
+    k_min = floor(tau_min / tau_comp) .. k_max = ceil(tau_max / tau_comp) (and, for ``measured``
+    sampling, the period lengths), so the candidates are the intervals [k_min, k_max] tau_comp with
+    1 <= k_min <= k_max <= ``max_iterations`` (Assumption 2 holds with ell = k_min). A wider interval
+    admits every solution of a narrower one, so once an interval diverges the wider ones with the
+    same k_min are skipped.
+
+    Parameters
+    ----------
+    problem
+        The problem (e.g. the pre-fed problem of :func:`design_prefeedback`); its tau_comp is kept.
+    sampling, case3
+        The semantics of the verdict.
+    max_iterations
+        Largest k_max considered.
+    """
+    tau = problem.timing.tau_comp
+    points, details = [], {}
+    for k_min in range(1, max_iterations + 1):
+        for k_max in range(k_min, max_iterations + 1):
+            timing = Timing(tau, k_min * tau, k_max * tau)
+            verdict = closed_loop_verdict(problem.replace(timing=timing), sampling, case3)
+            contraction, certified = _proven_contraction(verdict)
+            rate = -math.log(contraction) / timing.tau_max if 0 < contraction < 1 else math.nan
+            point = TimingPoint(
+                timing.tau_min, timing.tau_max, k_min, k_max, verdict.holds, contraction, certified, rate
+            )
+            points.append(point)
+            details[(k_min, k_max)] = verdict.detail
+            if verdict.holds is False:
+                break
+    best = min(points, key=_timing_key)
+    converging = [point for point in points if point.holds is True]
+    widest = max(converging, key=lambda p: (p.k_max - p.k_min, p.rate), default=None)
+    return TimingTuning(
+        best=best,
+        widest=widest,
+        curve=tuple(points),
+        detail=details[(best.k_min, best.k_max)],
+        method=(
+            f"closed_loop_verdict on {len(points)} reset intervals [k_min, k_max] tau_comp (tau_comp = {tau:.6g}, "
+            f"1 <= k_min <= k_max <= {max_iterations}); ranked by proof (global, then local) and decay per second "
+            "-ln(contraction) / tau_max"
+        ),
     )

@@ -10,10 +10,19 @@ import pytest
 import scipy.linalg
 from conftest import SECTION6
 
-from hfo_analysis import Algorithm, FOProblem, ProblemError, compute_constants, problem_from_dict, simulate
+from hfo_analysis import (
+    Algorithm,
+    FOProblem,
+    InitialCondition,
+    ProblemError,
+    Timing,
+    compute_constants,
+    problem_from_dict,
+    simulate,
+)
 from hfo_analysis.cli import main
 from hfo_analysis.convergence import closed_loop_verdict
-from hfo_analysis.design import PreFeedbackDesign, controllable_subspace, design_prefeedback, tune_gamma
+from hfo_analysis.design import PreFeedbackDesign, controllable_subspace, design_prefeedback, tune_gamma, tune_timing
 
 BINDING_KEYS = {
     "K",
@@ -333,3 +342,32 @@ def test_cli_design_tune_gamma(tmp_path, capsys) -> None:
     tuning = result["tuning"]
     assert {"gamma", "holds", "contraction", "certified", "curve", "r", "q"} <= set(tuning)
     assert tuning["holds"] is True and tuning["contraction"] < 1
+
+
+def test_tune_timing_on_section6_post_jump_against_closed_forms_and_a_simulation(section6: FOProblem) -> None:
+    problem = section6
+    tuning = tune_timing(problem, "post_jump")
+    best = tuning.best
+    # scalar post_jump period map with k iterations: a^k - (1 - a^k) beta (a = 1 - gamma Qu, beta = H'QyH / Qu)
+    a, beta = 1 - 0.35 * 0.08, 1.2 / 0.08
+    factors = {k: abs(a**k - (1 - a**k) * beta) for k in range(1, 9)}
+    assert best.holds is True and best.k_min == best.k_max == min(factors, key=factors.get) == 2
+    assert best.contraction == pytest.approx(factors[2], rel=1e-9)
+    assert best.rate == pytest.approx(-math.log(factors[2]) / best.tau_max)
+    # k = 5 diverges (|a^5 - (1 - a^5) beta| = 1.118 > 1): no convergent interval reaches 5 iterations
+    assert factors[5] > 1 and all(p.holds is False for p in tuning.curve if p.k_max >= 5 and p.k_min <= 5)
+    assert tuning.widest is not None and (tuning.widest.k_min, tuning.widest.k_max) == (1, 4)
+    # the simulated inputs at the tuned timing contract by the reported factor at every input change
+    tuned = problem.replace(timing=Timing(0.05, best.tau_min, best.tau_max), initial=InitialCondition())
+    arc = simulate(tuned, 3.0, sampling="post_jump")
+    inputs = arc.u[np.flatnonzero(np.diff(arc.u[:, 0]) != 0) + 1, 0]
+    errors = np.abs(inputs - problem.optimum.u[0])
+    errors = errors[errors > 1e-12]
+    assert len(errors) > 5 and np.all(errors[1:] <= best.contraction * errors[:-1] * (1 + 1e-9) + 1e-14)
+
+
+def test_design_cli_tune_timing(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["design", str(SECTION6), "--eta", "1", "--tune", "timing", "--sampling", "post_jump", "--json"]) == 0
+    tuning = json.loads(capsys.readouterr().out)["tuning"]
+    assert tuning["parameter"] == "timing" and tuning["holds"] is True
+    assert {"tau_min", "tau_max", "contraction", "rate", "widest", "curve"} <= tuning.keys()

@@ -51,6 +51,19 @@ def _format_vector(values: Any) -> str:
     return "[" + ", ".join(f"{float(v):.6g}" for v in np.ravel(values)) + "]"
 
 
+def _add_sampling(
+    parser: argparse.ArgumentParser,
+    help: str = "value of y_s at an input change (default: pre_jump, eq. (g2def) as written)",
+) -> None:
+    parser.add_argument("--sampling", choices=[s.value for s in Sampling], default="pre_jump", help=help)
+
+
+def _add_case3(
+    parser: argparse.ArgumentParser, help: str = "order of G1 and G2 when both timers are zero (default g1_first)"
+) -> None:
+    parser.add_argument("--case3", choices=[c.value for c in Case3Order], default="g1_first", help=help)
+
+
 # -- simulate --------------------------------------------------------------------------------------
 
 
@@ -126,22 +139,12 @@ def _add_simulate(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument("--t-end", type=float, required=True, help="final ordinary time")
     parser.add_argument("--j-max", type=int, default=None, help="maximum number of jumps")
-    parser.add_argument(
-        "--sampling",
-        choices=[s.value for s in Sampling],
-        default="pre_jump",
-        help="value of y_s at an input change (default: pre_jump, eq. (g2def) as written)",
-    )
+    _add_sampling(parser)
     parser.add_argument(
         "--reset", default="min", help="tau_c reset: min, max, mid, random, or comma-separated values (default: min)"
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of --reset random (default 0)")
-    parser.add_argument(
-        "--case3",
-        choices=[c.value for c in Case3Order],
-        default="g1_first",
-        help="order of G1 and G2 when both timers are zero (default g1_first)",
-    )
+    _add_case3(parser)
     parser.add_argument("--perturbed", action="store_true", help="simulate H_FO^iota with [perturbation]")
     parser.add_argument("--save", help="write the arc to .npz, .csv or .mat (HyEQ layout)")
     parser.add_argument("--plot", help="draw the arc and ||x - x_opt|| to a .png or .pdf")
@@ -265,18 +268,8 @@ def _check_human(result: dict[str, Any]) -> str:
 def _add_check(commands: argparse._SubParsersAction) -> None:
     parser = commands.add_parser("check", help="check every hypothesis of the theorems, and the closed-loop verdict")
     parser.add_argument("file", help="problem file (TOML)")
-    parser.add_argument(
-        "--sampling",
-        choices=[s.value for s in Sampling],
-        default="pre_jump",
-        help="value of y_s at an input change (default: pre_jump, eq. (g2def) as written)",
-    )
-    parser.add_argument(
-        "--case3",
-        choices=[c.value for c in Case3Order],
-        default="g1_first",
-        help="order of G1 and G2 when both timers are zero (default g1_first)",
-    )
+    _add_sampling(parser)
+    _add_case3(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=_check_command, human=_check_human)
 
@@ -358,18 +351,8 @@ def _add_design(commands: argparse._SubParsersAction) -> None:
         help="also choose gamma, or [tau_min, tau_max] given tau_comp, for the pre-fed loop: the sharp verdict "
         "with the fastest contraction",
     )
-    parser.add_argument(
-        "--sampling",
-        choices=[s.value for s in Sampling],
-        default="pre_jump",
-        help="semantics of the verdict used by --tune (default: pre_jump)",
-    )
-    parser.add_argument(
-        "--case3",
-        choices=[c.value for c in Case3Order],
-        default="g1_first",
-        help="order of G1 and G2 when both timers are zero, for --tune (default g1_first)",
-    )
+    _add_sampling(parser, "semantics of the verdict used by --tune (default: pre_jump)")
+    _add_case3(parser, "order of G1 and G2 when both timers are zero, for --tune (default g1_first)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=_design_command, human=_design_human)
 
@@ -486,12 +469,7 @@ def _add_worst_case(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--delta-A", dest="delta_A", type=float, required=True, help="bound on ||A_hat||_F")
     parser.add_argument("--delta-B", dest="delta_B", type=float, required=True, help="bound on ||B_hat||_F")
     parser.add_argument("--delta-H", dest="delta_H", type=float, required=True, help="bound on ||H_hat||_F")
-    parser.add_argument(
-        "--sampling",
-        choices=[s.value for s in Sampling],
-        default="pre_jump",
-        help="value of y_s at an input change (default: pre_jump, eq. (g2def) as written)",
-    )
+    _add_sampling(parser)
     parser.add_argument("--starts", type=int, default=12, help="number of random IPOPT starts (default 12)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")

@@ -19,18 +19,11 @@ unless that variable is set), as in ``bench_simulate.py``.
 
 from __future__ import annotations
 
-import importlib.metadata
 import json
-import os
-import platform
-import statistics
-import sys
-import time
-from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+from common import OUTPUT, ROOT, machine, single_blas_thread, timed
 
 from hfo_analysis import FOProblem, Plant, compute_constants, load_problem, problem_from_dict
 from hfo_analysis.design import (
@@ -42,19 +35,7 @@ from hfo_analysis.design import (
     tune_gamma,
 )
 
-ROOT = Path(__file__).resolve().parents[2]
-OUTPUT = ROOT / "reports" / "benchmarks"
 TARGET_SECONDS = 30.0
-
-
-def timed(function: Callable[[], Any], repeats: int) -> tuple[dict[str, float], Any]:
-    """Best and median wall time of ``repeats`` calls, and the last result."""
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = function()
-        times.append(time.perf_counter() - start)
-    return {"best": min(times), "median": statistics.median(times)}, result
 
 
 def design_summary(design) -> dict[str, Any]:
@@ -102,17 +83,6 @@ def scalar_problem() -> FOProblem:
             "algorithm": {"gamma": 0.2},
         }
     )
-
-
-def machine() -> dict[str, Any]:
-    versions = {name: importlib.metadata.version(name) for name in ("numpy", "scipy", "cvxpy", "clarabel", "control")}
-    return {
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "cpus": os.cpu_count(),
-        "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
-        **versions,
-    }
 
 
 def markdown(results: dict[str, Any]) -> str:
@@ -170,9 +140,7 @@ def markdown(results: dict[str, Any]) -> str:
 
 def main() -> None:
     """Run the benchmarks and write the report."""
-    if "OPENBLAS_NUM_THREADS" not in os.environ:
-        environment = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-        os.execve(sys.executable, [sys.executable, str(Path(__file__).resolve()), *sys.argv[1:]], environment)
+    single_blas_thread(__file__)
     section6 = load_problem(ROOT / "problems" / "paper_section6.toml")
     results: dict[str, Any] = {}
     for method in ("place", "lqr"):

@@ -24,21 +24,13 @@ from __future__ import annotations
 import importlib.metadata
 import importlib.util
 import json
-import os
-import platform
-import statistics
 import sys
-import time
-from collections.abc import Callable
-from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-import clarabel
-import control
 import cvxpy as cp
 import numpy as np
-import scipy
+from common import OUTPUT, ROOT, machine, single_blas_thread, timed
 
 from hfo_analysis import (
     Algorithm,
@@ -53,8 +45,6 @@ from hfo_analysis import (
     simulate,
 )
 
-ROOT = Path(__file__).resolve().parents[2]
-OUTPUT = ROOT / "reports" / "benchmarks"
 TARGETS = {"section6_speedup": 100.0, "large_plant_seconds": 2.0, "projection_speedup": 20.0}
 
 
@@ -66,16 +56,6 @@ def load_reference_simulator() -> ModuleType:
     sys.modules[spec.name] = module  # dataclasses resolve their module by name
     spec.loader.exec_module(module)
     return module
-
-
-def timed(function: Callable[[], Any], repeats: int) -> tuple[dict[str, float], Any]:
-    """Run ``function`` ``repeats`` times; first, best and median wall time and the last result."""
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = function()
-        times.append(time.perf_counter() - start)
-    return {"first": times[0], "best": min(times), "median": statistics.median(times), "repeats": repeats}, result
 
 
 def per_call(seconds: dict[str, float], calls: int) -> dict[str, float]:
@@ -196,29 +176,6 @@ def projection_benchmark(reference: ModuleType, points: int = 200) -> dict[str, 
     }
 
 
-def machine() -> dict[str, Any]:
-    """Machine and library versions."""
-    cpu = platform.processor()
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.exists():
-        lines = cpuinfo.read_text().splitlines()
-        names = [line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")]
-        cpu = names[0] if names else cpu
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "hfo_analysis": importlib.metadata.version("hfo_analysis"),
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "cvxpy": cp.__version__,
-        "clarabel": clarabel.__version__,
-        "control": control.__version__,
-        "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
-    }
-
-
 def markdown(results: dict[str, Any]) -> str:
     """The short report table."""
     a, b, c, info = results["section6"], results["large_plant"], results["projection"], results["machine"]
@@ -275,10 +232,7 @@ def markdown(results: dict[str, Any]) -> str:
 
 def main() -> None:
     """Run the three benchmarks and write the JSON and Markdown reports."""
-    if "OPENBLAS_NUM_THREADS" not in os.environ:
-        # OpenBLAS fixes its thread count when numpy is imported: restart with one thread.
-        environment = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-        os.execve(sys.executable, [sys.executable, str(Path(__file__).resolve()), *sys.argv[1:]], environment)
+    single_blas_thread(__file__)
     reference = load_reference_simulator()
     results = {
         "section6": section6_benchmark(reference),

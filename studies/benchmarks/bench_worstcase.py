@@ -14,31 +14,15 @@ mu = 0.1, Table I) for comparison, and a 20000-sample random search on the norm 
 from __future__ import annotations
 
 import json
-import os
-import platform
-import statistics
-import sys
-import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+from common import OUTPUT, ROOT, machine, single_blas_thread, timed
 
 from hfo_analysis import load_problem
 from hfo_analysis.worstcase import asymptotic_error, complex_stability_radius, directional_margin, worst_case
 
-ROOT = Path(__file__).resolve().parents[2]
-OUTPUT = ROOT / "reports" / "benchmarks"
 TARGET_SECONDS = 30.0
-
-
-def _timed(function, repeats: int) -> tuple[Any, list[float]]:
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = function()
-        times.append(time.perf_counter() - start)
-    return result, times
 
 
 def _random_search(problem, bound: float, count: int, seed: int) -> float:
@@ -55,15 +39,13 @@ def _random_search(problem, bound: float, count: int, seed: int) -> float:
 
 
 def main() -> None:
-    if "OPENBLAS_NUM_THREADS" not in os.environ:
-        os.environ["OPENBLAS_NUM_THREADS"] = "1"
-        os.execv(sys.executable, [sys.executable, *sys.argv])
+    single_blas_thread(__file__)
     problem = load_problem(ROOT / "problems" / "paper_section6.toml")
     A = problem.plant.A
-    (radius, margin), margin_times = _timed(lambda: (complex_stability_radius(A), directional_margin(A, "ones")), 5)
+    margin_times, (radius, margin) = timed(lambda: (complex_stability_radius(A), directional_margin(A, "ones")), 5)
     runs: dict[str, Any] = {}
     for bound in (0.1, 0.5):
-        result, times = _timed(lambda bound=bound: worst_case(problem, bound, bound, bound), 3)
+        times, result = timed(lambda bound=bound: worst_case(problem, bound, bound, bound), 3)
         random_best = _random_search(problem, bound, 20000, seed=1)
         runs[f"{bound:g}"] = {
             "error": result.error,
@@ -72,15 +54,14 @@ def main() -> None:
             "perturbed_hurwitz": result.perturbed_hurwitz,
             "solves": result.solves,
             "random_search_best_20000": random_best,
-            "seconds_best": min(times),
-            "seconds_median": statistics.median(times),
+            "seconds_best": times["best"],
+            "seconds_median": times["median"],
         }
     n = problem.plant.n
     paper_error = asymptotic_error(problem, 0.1 * np.ones((n, n)), 0.1 * np.ones((n, 1)), 0.1 * np.ones((n, 1)))[0]
     report = {
         "problem": "problems/paper_section6.toml",
-        "platform": platform.platform(),
-        "python": platform.python_version(),
+        "machine": machine(),
         "target_seconds": TARGET_SECONDS,
         "margin": {
             "complex_stability_radius": radius.value,
@@ -89,8 +70,8 @@ def main() -> None:
             "crossing": margin.crossing,
             "real_structured_radius": margin.structured_radius,
             "violating_table1": list(margin.violating_table1),
-            "seconds_best": min(margin_times),
-            "seconds_median": statistics.median(margin_times),
+            "seconds_best": margin_times["best"],
+            "seconds_median": margin_times["median"],
         },
         "worst_case": runs,
         "paper_perturbation_mu_0.1_error": paper_error,
@@ -100,12 +81,13 @@ def main() -> None:
     lines = [
         "# Margins and worst-case perturbations (Section VI)",
         "",
-        f"Platform: {report['platform']}, Python {report['python']}; target < {TARGET_SECONDS:g} s each.",
+        f"Platform: {report['machine']['platform']}, Python {report['machine']['python']}; "
+        f"target < {TARGET_SECONDS:g} s each.",
         "",
         "| computation | result | best [s] | median [s] |",
         "|---|---|---|---|",
         f"| margin (r_C, mu* along J) | r_C = {radius.value:.10g}, mu* = {margin.mu_star:.10g} ({margin.crossing}) "
-        f"| {min(margin_times):.4f} | {statistics.median(margin_times):.4f} |",
+        f"| {margin_times['best']:.4f} | {margin_times['median']:.4f} |",
     ]
     for bound, run in runs.items():
         lines.append(

@@ -1,0 +1,234 @@
+"""``hfo simulate``, ``hfo constants`` and ``hfo check``: the analysis of one problem file."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import numpy as np
+
+from ..constants import compute_constants
+from ..errors import ProblemError
+from ..hypotheses import check_hypotheses
+from ..problem import FOProblem
+from ..simulate import simulate
+from .common import add_case3, add_json, add_sampling, format_vector
+
+__all__ = ["register"]
+
+
+# -- simulate --------------------------------------------------------------------------------------
+
+
+def _simulate_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    arc = simulate(
+        problem,
+        args.t_end,
+        j_max=args.j_max,
+        sampling=args.sampling,
+        reset=args.reset,
+        seed=args.seed,
+        case3=args.case3,
+        perturbed=args.perturbed,
+    )
+    x_opt = problem.optimum.x
+    error = arc.error(x_opt)
+    if args.save:
+        _save_arc(arc, args.save)
+    if args.plot:
+        from ..report.figures import plot_arc
+
+        semantics = f"sampling={args.sampling}, reset={args.reset}" + (", perturbed" if args.perturbed else "")
+        plot_arc(arc, x_opt, args.plot, title=f"{problem.name or args.file}: {semantics}")
+    kinds = np.array(arc.jump_kinds)
+    return {
+        "t_end": arc.t_final,
+        "jumps": arc.jumps,
+        "jumps_g1": int(np.sum(kinds == "G1")),
+        "jumps_g2": int(np.sum(kinds == "G2")),
+        "termination": arc.termination,
+        "x_final": arc.x_final,
+        "u_final": arc.u_final,
+        "z_final": arc.z[-1],
+        "x_opt": x_opt,
+        "u_opt": problem.optimum.u,
+        "error_final": float(error[-1]),
+        "error_max_last_period": float(np.max(error[arc.t >= arc.t_final - problem.timing.tau_max])),
+        "sampling": args.sampling,
+        "reset": args.reset,
+        "seed": args.seed,
+        "case3": args.case3,
+        "perturbed": args.perturbed,
+        "method": "exact event-driven simulation (closed-form event times, matrix-exponential flows)",
+    }
+
+
+def _save_arc(arc, path: str) -> None:
+    if path.endswith(".npz"):
+        arc.to_npz(path)
+    elif path.endswith(".csv"):
+        arc.to_csv(path)
+    elif path.endswith(".mat"):
+        arc.to_mat(path)
+    else:
+        raise ProblemError(f"--save: expected a file ending in .npz, .csv or .mat, found {path!r}")
+
+
+def _simulate_human(result: dict[str, Any]) -> str:
+    lines = [
+        f"simulated H_FO{'^iota (perturbed)' if result['perturbed'] else ''} up to t = {result['t_end']:g}: "
+        f"{result['jumps']} jumps ({result['jumps_g1']} gradient steps G1, {result['jumps_g2']} input changes G2)",
+        f"  semantics: sampling={result['sampling']}, reset={result['reset']}, case3={result['case3']}",
+        f"  x_final = {format_vector(result['x_final'])}",
+        f"  u_final = {format_vector(result['u_final'])}   (u_opt = {format_vector(result['u_opt'])})",
+        f"  ||x - x_opt|| at the end: {result['error_final']:.3e}"
+        f" (largest over the last tau_max: {result['error_max_last_period']:.3e})",
+    ]
+    return "\n".join(lines)
+
+
+def _add_simulate(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("simulate", help="simulate H_FO (or H_FO^iota) exactly")
+    parser.add_argument("file", help="problem file (TOML)")
+    parser.add_argument("--t-end", type=float, required=True, help="final ordinary time")
+    parser.add_argument("--j-max", type=int, default=None, help="maximum number of jumps")
+    add_sampling(parser)
+    parser.add_argument(
+        "--reset", default="min", help="tau_c reset: min, max, mid, random, or comma-separated values (default: min)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of --reset random (default 0)")
+    add_case3(parser)
+    parser.add_argument("--perturbed", action="store_true", help="simulate H_FO^iota with [perturbation]")
+    parser.add_argument("--save", help="write the arc to .npz, .csv or .mat (HyEQ layout)")
+    parser.add_argument("--plot", help="draw the arc and ||x - x_opt|| to a .png or .pdf")
+    add_json(parser)
+    parser.set_defaults(run=_simulate_command, human=_simulate_human)
+
+
+# -- constants -------------------------------------------------------------------------------------
+
+
+def _constants_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    return compute_constants(problem).to_dict()
+
+
+def _status(certified: bool) -> str:
+    return "[certified]" if certified else "[not certified]"
+
+
+def _constants_human(result: dict[str, Any]) -> str:
+    def line(name: str, value: str, status: str, how: str) -> str:
+        return f"  {name:<13} {value:<26} {status:<16} {how}"
+
+    g = "{:.6g}".format
+    lines = [
+        "constants of Theorems 1 and 2 (hfo constants; add --json for every field and its provenance)",
+        line("H", format_vector(result["H"]), "[float]", "-Psi A^-1 B (python-control dcgain)"),
+        line("u_opt", format_vector(result["u_opt"]), "[float]", "problem (4), QP with cvxpy + Clarabel"),
+        line("x_opt", format_vector(result["x_opt"]), "[float]", "x_tilde = -A^-1 B u_tilde"),
+        line("rho", g(result["rho"]), "[float]", "min |Re lambda(A)|, eq. (rhodef)"),
+        line(
+            "defective",
+            "yes" if result["defective"] else "no",
+            "[numerical]",
+            f"slowest eigenvalues: algebraic multiplicity {result['algebraic_multiplicity']}, geometric "
+            f"{result['geometric_multiplicity']}; eigenvector basis condition {g(result['eigenvector_condition'])}",
+        ),
+        line(
+            "rho_used",
+            g(result["rho_used"]),
+            _status(result["M_certified"]),
+            f"rho'/rho = {result['rate_ratio']:.4g}, chosen to minimise r",
+        ),
+        line(
+            "M",
+            g(result["M"]),
+            _status(result["M_certified"]),
+            "Lyapunov SDP, sqrt(kappa/s) verified in exact rationals",
+        ),
+        line(
+            "M_sampled",
+            g(result["M_sampled"]),
+            "[estimate]",
+            f"sup of ||e^(At)|| e^(rho' t) sampled (max at t = {result['M_sampled_t']:.4g}); lower bound of best M",
+        ),
+        line("||B||", g(result["norm_B"]), "[float]", "spectral norm"),
+        line("L", g(result["L"]), "[float]", "lambda_max(Qu + H^T Qy H), eq. (L)"),
+        line("mu_u", g(result["mu_u"]), "[float]", "lambda_min(Qu)"),
+        line(
+            "q",
+            g(result["q"]),
+            "[float]",
+            f"1 - 2 gamma mu_u + gamma^2 L^2; in (0, 1): {'yes' if result['q_in_unit_interval'] else 'NO'}",
+        ),
+        line(
+            "contraction",
+            g(result["contraction_factor"]),
+            "[float]",
+            f"||I - gamma Qu||, sound factor per inner iteration (sqrt(q) = {g(result['sqrt_q'])})",
+        ),
+        line(
+            "gamma",
+            g(result["gamma"]),
+            "[data]",
+            f"paper: < 2/(mu_u+L) = {g(result['gamma_max_paper'])}; q < 1 iff < 2 mu_u/L^2 = "
+            f"{g(result['gamma_max_q'])}; contraction < 1 iff < {g(result['gamma_max_contraction'])}",
+        ),
+        line("ell", str(result["ell"]), "[data]", "largest ell with ell tau_comp <= tau_min (Assumption 2)"),
+        line("d_U", g(result["d_U"]), "[exact]" if result["d_U_exact"] else "[upper bound]", "diameter of U"),
+    ]
+    for key, label in (
+        ("r", "r"),
+        ("r_proof", "r_proof"),
+        ("r_global", "r_global"),
+        ("r_sound", "r_sound"),
+        ("r_any_input", "r_any_input"),
+    ):
+        upper = "{:.10g}".format(result[f"{key}_certified_upper"])
+        how = "certified upper bound" if result["r_certified"] else "upper bound, NOT certified:"
+        lines.append(line(label, g(result[key]), "[float]", f"{how} {upper} (ball arithmetic)"))
+    if not result["theorem1_applies"]:
+        lines.append("  Theorem 1 does NOT apply to this problem (see the notes).")
+    lines += ["notes:"] + [f"  - {note}" for note in result["notes"]]
+    return "\n".join(lines)
+
+
+def _add_constants(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("constants", help="the constants of Theorems 1 and 2 (H, rho, M, L, q, ell, d_U, r)")
+    parser.add_argument("file", help="problem file (TOML)")
+    add_json(parser)
+    parser.set_defaults(run=_constants_command, human=_constants_human)
+
+
+# -- check ---------------------------------------------------------------------------------------
+
+
+def _check_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    return check_hypotheses(problem, sampling=args.sampling, case3=args.case3).to_dict()
+
+
+def _check_human(result: dict[str, Any]) -> str:
+    marks = {True: "holds", False: "FAILS", None: "undecided"}
+    lines = [f"hypotheses (hfo check, sampling={result['sampling']}, case3={result['case3']}):"]
+    for check in result["checks"]:
+        lines.append(f"  {check['id']:<34} {marks[check['holds']]:<9} {check['detail']}")
+    failing = [c["id"] for c in result["checks"] if c["holds"] is not True]
+    verdict = "every hypothesis holds" if result["all_hold"] else "not all hold: " + ", ".join(failing)
+    lines.append(f"  => {verdict}")
+    return "\n".join(lines)
+
+
+def _add_check(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("check", help="check every hypothesis of the theorems, and the closed-loop verdict")
+    parser.add_argument("file", help="problem file (TOML)")
+    add_sampling(parser)
+    add_case3(parser)
+    add_json(parser)
+    parser.set_defaults(run=_check_command, human=_check_human)
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    """Add ``simulate``, ``constants`` and ``check``."""
+    _add_simulate(commands)
+    _add_constants(commands)
+    _add_check(commands)

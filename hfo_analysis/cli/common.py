@@ -1,0 +1,57 @@
+"""Helpers shared by the ``hfo`` sub-commands: JSON conversion, output and common options."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..model import Case3Order, Sampling
+
+__all__ = ["jsonable", "emit", "format_vector", "add_sampling", "add_case3", "add_json"]
+
+
+def jsonable(value: Any) -> Any:
+    """Convert numpy values (recursively) into JSON-serialisable Python values."""
+    if isinstance(value, dict):
+        return {key: jsonable(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(item) for item in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        number = float(value)
+        return number if np.isfinite(number) else str(number)
+    return value
+
+
+def emit(result: dict[str, Any], as_json: bool, human: Callable[[dict[str, Any]], str]) -> None:
+    print(json.dumps(jsonable(result)) if as_json else human(result))
+
+
+def format_vector(values: Any) -> str:
+    return "[" + ", ".join(f"{float(v):.6g}" for v in np.ravel(values)) + "]"
+
+
+def add_sampling(
+    parser: argparse.ArgumentParser,
+    help: str = "value of y_s at an input change (default: pre_jump, eq. (g2def) as written)",
+) -> None:
+    parser.add_argument("--sampling", choices=[s.value for s in Sampling], default="pre_jump", help=help)
+
+
+def add_case3(
+    parser: argparse.ArgumentParser, help: str = "order of G1 and G2 when both timers are zero (default g1_first)"
+) -> None:
+    parser.add_argument("--case3", choices=[c.value for c in Case3Order], default="g1_first", help=help)
+
+
+def add_json(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object")

@@ -1,0 +1,139 @@
+"""``hfo margin`` and ``hfo worst-case``: stability margins and worst-case model perturbations."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import numpy as np
+
+from ..errors import ProblemError
+from ..problem import FOProblem
+from .common import add_json, add_sampling, format_vector
+
+__all__ = ["register", "load_direction"]
+
+
+# -- worst case and margins (issue 4) --------------------------------------------------------------
+
+
+def load_direction(spec: str, n: int) -> np.ndarray:
+    """The --direction matrix: "ones" or a .npy file holding an n x n matrix."""
+    from ..worstcase import direction_matrix
+
+    if spec == "ones":
+        return direction_matrix("ones", n)
+    try:
+        value = np.load(spec, allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise ProblemError(f"--direction: cannot read {spec!r} as a .npy matrix ({error})") from None
+    return direction_matrix(value, n)
+
+
+def _margin_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    from ..worstcase import TABLE1_MU, complex_stability_radius, directional_margin
+
+    A = problem.plant.A
+    E = load_direction(args.direction, problem.plant.n)
+    radius = complex_stability_radius(A)
+    margin = directional_margin(A, E)
+    return {
+        "complex_stability_radius": radius.value,
+        "complex_stability_radius_omega": radius.omega,
+        "complex_stability_radius_method": radius.method,
+        "sigma_min_A": float(np.linalg.svd(A, compute_uv=False)[-1]),
+        "direction": args.direction,
+        "norm_direction": margin.norm_E,
+        "mu_star": margin.mu_star,
+        "mu_star_crossing": margin.crossing,
+        "mu_star_omega": margin.omega,
+        "mu_star_bisection": margin.mu_bisection,
+        "mu_star_method": margin.method,
+        "real_structured_radius": margin.structured_radius,
+        "table1_mu": list(TABLE1_MU),
+        "table1_mu_violating_assumption1": list(margin.violating_table1),
+    }
+
+
+def _margin_human(result: dict[str, Any]) -> str:
+    g = "{:.10g}".format
+    violating = result["table1_mu_violating_assumption1"]
+    lines = [
+        "stability margins of A (Assumption 1):",
+        f"  complex stability radius  {g(result['complex_stability_radius'])} at omega = "
+        f"{result['complex_stability_radius_omega']:.6g}  ({result['complex_stability_radius_method']})",
+        f"  sigma_min(A)              {g(result['sigma_min_A'])}  (smallest real perturbation making A singular)",
+        f"  direction E = {result['direction']} (||E||_2 = {g(result['norm_direction'])}):",
+        f"    mu*                     {g(result['mu_star'])}  ({result['mu_star_crossing']} crossing at omega = "
+        f"{result['mu_star_omega']:.6g}; bisection on the spectral abscissa: {result['mu_star_bisection']})",
+        f"    real structured radius  {g(result['real_structured_radius'])}  (mu* ||E||_2)",
+        f"    method: {result['mu_star_method']}",
+    ]
+    if violating:
+        lines.append(
+            "  Table I's mu in {0.1, 0.3, 0.5, 0.7, 0.9}: A + mu E violates Assumption 1 (not Hurwitz) for mu = "
+            + ", ".join(f"{mu:g}" for mu in violating)
+        )
+    else:
+        lines.append("  Table I's mu in {0.1, 0.3, 0.5, 0.7, 0.9}: A + mu E is Hurwitz for all of them")
+    return "\n".join(lines)
+
+
+def _add_margin(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("margin", help="stability radius of A and the margin mu* along a direction E")
+    parser.add_argument("file", help="problem file (TOML)")
+    parser.add_argument(
+        "--direction", default="ones", help='direction E: "ones" (all-ones J, Section VI) or a .npy n x n matrix'
+    )
+    add_json(parser)
+    parser.set_defaults(run=_margin_command, human=_margin_human)
+
+
+def _worst_case_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    from ..worstcase import worst_case
+
+    result = worst_case(
+        problem, args.delta_A, args.delta_B, args.delta_H, sampling=args.sampling, starts=args.starts, seed=args.seed
+    )
+    return result.to_dict()
+
+
+def _worst_case_human(result: dict[str, Any]) -> str:
+    bounds = f"||A_hat||_F <= {result['delta_A']:g}, ||B_hat||_F <= {result['delta_B']:g}, " + (
+        f"||H_hat||_F <= {result['delta_H']:g}"
+    )
+    if result["unbounded"]:
+        lines = [f"worst case over {bounds}: UNBOUNDED", f"  {result['converges_detail']}"]
+    else:
+        marks = {True: "converges", False: "does NOT converge", None: "undecided"}
+        lines = [
+            f"worst case over {bounds} (sampling={result['sampling']}):",
+            f"  largest ||x_inf - x_opt|| = {result['error']:.10g}  (nominal {result['nominal_error']:.3g})",
+            f"  u_inf = {format_vector(result['u_inf'])}, x_inf = {format_vector(result['x_inf'])}",
+            f"  maximiser norms (Frobenius): {format_vector(result['norms_F'])}",
+            f"  closed loop at the maximiser: {marks[result['converges']]} - {result['converges_detail']}",
+            f"  method: {result['method']}",
+        ]
+    if result["timer"] is not None:
+        lines.append(f"  timer perturbations: {result['timer']['detail']}")
+    lines += [f"  note: {note}" for note in result["notes"]]
+    return "\n".join(lines)
+
+
+def _add_worst_case(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser("worst-case", help="worst asymptotic error over norm-bounded A_hat, B_hat, H_hat")
+    parser.add_argument("file", help="problem file (TOML)")
+    parser.add_argument("--delta-A", dest="delta_A", type=float, required=True, help="bound on ||A_hat||_F")
+    parser.add_argument("--delta-B", dest="delta_B", type=float, required=True, help="bound on ||B_hat||_F")
+    parser.add_argument("--delta-H", dest="delta_H", type=float, required=True, help="bound on ||H_hat||_F")
+    add_sampling(parser)
+    parser.add_argument("--starts", type=int, default=12, help="number of random IPOPT starts (default 12)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
+    add_json(parser)
+    parser.set_defaults(run=_worst_case_command, human=_worst_case_human)
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    """Add ``margin`` and ``worst-case``."""
+    _add_margin(commands)
+    _add_worst_case(commands)

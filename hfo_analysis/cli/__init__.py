@@ -22,9 +22,14 @@ __all__ = ["main", "build_parser"]
 
 #: Names of the sub-modules registering sub-commands, in the order of ``hfo --help``.
 COMMAND_MODULES = [
+    "report",
     "analysis",
     "design",
     "margins",
+    "sweep",
+    "plot",
+    "table",
+    "robustness",
 ]
 
 

@@ -1,5 +1,55 @@
-"""Figures and (later) LaTeX tables generated from problems, arcs and analyses."""
+"""LaTeX tables, figures and the compiled report generated from problems, arcs and analyses."""
 
-from .figures import plot_arc
+from .figures import (
+    RateCurve,
+    arc_figure,
+    bound_figure,
+    check_figure_path,
+    error_figure,
+    plot_arc,
+    plot_bound,
+    plot_error,
+    plot_tradeoff,
+    radius_versus_rate,
+    save_figure,
+    tradeoff_figure,
+)
+from .latex import (
+    check_table,
+    compile_latex,
+    constants_table,
+    design_table,
+    latex_document,
+    latex_escape,
+    latex_number,
+    latex_vector,
+    pdflatex_available,
+    sweep_table,
+    verdict_table,
+)
 
-__all__ = ["plot_arc"]
+__all__ = [
+    "RateCurve",
+    "arc_figure",
+    "bound_figure",
+    "check_figure_path",
+    "check_table",
+    "compile_latex",
+    "constants_table",
+    "design_table",
+    "error_figure",
+    "latex_document",
+    "latex_escape",
+    "latex_number",
+    "latex_vector",
+    "pdflatex_available",
+    "plot_arc",
+    "plot_bound",
+    "plot_error",
+    "plot_tradeoff",
+    "radius_versus_rate",
+    "save_figure",
+    "sweep_table",
+    "tradeoff_figure",
+    "verdict_table",
+]

@@ -1,0 +1,66 @@
+"""``hfo report``: the whole analysis of a problem file as a compiled LaTeX report (the main job)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ..errors import ProblemError
+from ..model import Sampling
+from ..problem import FOProblem
+from .common import add_json
+
+__all__ = ["register"]
+
+
+def _samplings(first: str) -> tuple[Sampling, ...]:
+    """Every sampling semantics, ``first`` first (its hypothesis table and arc go in the report)."""
+    main = Sampling(first)
+    return (main, *[s for s in Sampling if s is not main])
+
+
+def _report_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    from ..report.analysis import ReportOptions, analyse_problem
+    from ..report.document import write_report
+
+    if args.t_end is not None and args.t_end <= 0:
+        raise ProblemError(f"--t-end: expected a positive time, found {args.t_end:g}")
+    if args.eta is not None and args.eta <= 0:
+        raise ProblemError(f"--eta: expected a positive target radius, found {args.eta:g}")
+    t_end = args.t_end if args.t_end is not None else (10.0 if args.quick else 20.0)
+    options = ReportOptions(
+        t_end=t_end, reset=args.reset, samplings=_samplings(args.sampling), eta=args.eta, quick=args.quick
+    )
+    analysis = analyse_problem(problem, options)
+    files = write_report(analysis, args.output, compile_pdf=not args.no_pdf)
+    return {**analysis.to_dict(), "files": files.to_dict()}
+
+
+def _report_human(result: dict[str, Any]) -> str:
+    files = result["files"]
+    lines = [f"hfo report: {result['problem'] or '(unnamed problem)'}", *[f"  - {s}" for s in result["summary"]]]
+    lines.append(f"wrote {files['tex']} ({len(files['tables'])} tables, {len(files['figures'])} figures)")
+    lines.append(f"compiled {files['pdf']}" if files["pdf"] else "no PDF: pdflatex is not installed (or --no-pdf)")
+    return "\n".join(lines)
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    """Add ``report``."""
+    parser = commands.add_parser(
+        "report", help="the whole analysis as a LaTeX report (constants, hypotheses, verdicts, simulations, design)"
+    )
+    parser.add_argument("file", help="problem file (TOML)")
+    parser.add_argument("-o", "--output", required=True, help="output directory (created if missing)")
+    parser.add_argument("--quick", action="store_true", help="skip the pre-feedback design; simulate to t = 10")
+    parser.add_argument(
+        "--sampling",
+        choices=[s.value for s in Sampling],
+        default="pre_jump",
+        help="semantics of the detailed hypothesis table and arc (every semantics is analysed; default pre_jump)",
+    )
+    parser.add_argument("--t-end", type=float, default=None, help="final time of the simulations (default 20)")
+    parser.add_argument("--reset", default="mid", help="tau_c reset policy of the simulations (default mid)")
+    parser.add_argument("--eta", type=float, default=None, help="target radius of the design (default r / 2)")
+    parser.add_argument("--no-pdf", action="store_true", help="write the LaTeX only, do not run pdflatex")
+    add_json(parser)
+    parser.set_defaults(run=_report_command, human=_report_human)

@@ -1,0 +1,251 @@
+"""``hfo sweep``: evaluate a problem over the Cartesian product of ``--set`` axes, on Dask."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from pathlib import Path
+from typing import IO, Any
+
+from ..errors import ProblemError
+from ..problem import FOProblem
+from ..sweep import ROW_FIELDS, WHATS, SweepInterrupted, parse_set, run_sweep
+from .common import add_case3, add_json, add_sampling, emit
+
+__all__ = ["register"]
+
+
+def _columns(rows: list[dict[str, Any]], keys: list[str]) -> list[str]:
+    """Swept keys, the fixed row fields, then every other field in order of appearance."""
+    columns = [*keys, *(field for field in ROW_FIELDS if field not in keys)]
+    for row in rows:
+        columns += [name for name in row if name not in columns]
+    return columns
+
+
+def _csv_value(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return value
+
+
+class _CsvStream:
+    """Rows appended to ``path`` as they finish (flushed), rewritten in point order at the end.
+
+    The file is created at the first row, so a sweep rejected before it starts writes nothing.
+    """
+
+    def __init__(self, path: str, keys: list[str]) -> None:
+        self.path, self.keys = Path(path), keys
+        self.handle: IO[str] | None = None
+        self.writer: csv.DictWriter | None = None
+
+    def _open(self, columns: list[str]) -> csv.DictWriter:
+        try:
+            self.handle = self.path.open("w", newline="")
+        except OSError as error:
+            raise ProblemError(f"--csv {self.path}: cannot write ({error.strerror})") from None
+        writer = csv.DictWriter(self.handle, fieldnames=columns, extrasaction="ignore")
+        writer.writeheader()
+        return writer
+
+    def add(self, row: dict[str, Any]) -> None:
+        if self.writer is None:
+            self.writer = self._open(_columns([row], self.keys))
+        self.writer.writerow({key: _csv_value(value) for key, value in row.items()})
+        self.handle.flush()
+
+    def finish(self, rows: list[dict[str, Any]]) -> None:
+        if self.handle is not None:
+            self.handle.close()
+        self.writer = self._open(_columns(rows, self.keys))
+        for row in rows:
+            self.writer.writerow({key: _csv_value(value) for key, value in row.items()})
+        self.handle.close()
+
+
+class _Progress:
+    """A tqdm bar on stderr (only when stderr is a terminal or ``--progress`` is given)."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, file=sys.stderr, unit="point", desc="hfo sweep", leave=False)
+
+    def update(self, row: dict[str, Any]) -> None:
+        if self.bar is not None:
+            self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _write_latex(path: str, rows: list[dict[str, Any]], keys: list[str]) -> None:
+    from ..report.latex import sweep_table
+
+    try:
+        Path(path).write_text(sweep_table(rows, keys))
+    except OSError as error:
+        raise ProblemError(f"--latex {path}: cannot write ({error.strerror})") from None
+
+
+def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    axes = [parse_set(spec) for spec in args.set]
+    keys = [key for axis in axes for key in axis.keys]
+    points = math.prod(len(axis.values) for axis in axes)
+    stream = _CsvStream(args.csv, keys) if args.csv else None
+    progress = _Progress(points, args.progress or sys.stderr.isatty())
+
+    def on_row(row: dict[str, Any]) -> None:
+        if stream is not None:
+            stream.add(row)
+        progress.update(row)
+
+    options = {
+        "t_end": args.t_end,
+        "reset": args.reset,
+        "seed": args.seed,
+        "case3": args.case3,
+        "nominal": args.nominal,
+        "delta_A": args.delta_A,
+        "delta_B": args.delta_B,
+        "delta_H": args.delta_H,
+    }
+    interrupted = False
+    try:
+        rows = run_sweep(
+            problem,
+            args.set,
+            what=args.what,
+            sampling=args.sampling,
+            scheduler=args.scheduler,
+            on_row=on_row,
+            **options,
+        )
+    except SweepInterrupted as stop:
+        rows, interrupted = stop.rows, True
+    finally:
+        progress.close()
+    if stream is not None:
+        stream.finish(rows)
+    if args.latex:
+        _write_latex(args.latex, rows, keys)
+    result = {
+        "rows": rows,
+        "keys": keys,
+        "what": args.what,
+        "scheduler": args.scheduler,
+        "points": points,
+        "finished": len(rows),
+        "failed": sum(row["status"] == "failed" for row in rows),
+        "interrupted": interrupted,
+        "sampling": args.sampling,
+        "perturbed": problem.perturbation is not None and not args.nominal,
+        "t_end": args.t_end if args.what == "simulate" else None,
+    }
+    if interrupted:
+        written = [f"--{name} {getattr(args, name)}" for name in ("csv", "latex") if getattr(args, name)]
+        where = f", written to {' and '.join(written)}" if written else ""
+        sys.stderr.write(f"hfo: sweep interrupted: {len(rows)} of {points} points finished{where}\n")
+        emit(result, args.json, _sweep_human)
+        raise SystemExit(130)
+    return result
+
+
+def _format(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def _sweep_human(result: dict[str, Any]) -> str:
+    rows, keys, what = result["rows"], result["keys"], result["what"]
+    columns = ["index", *keys]
+    if what in ("simulate", "worst-case"):
+        columns.append("error")
+    if what == "simulate":
+        columns.append("error_final")
+    columns += ["r", "hurwitz", "spectral_abscissa", "closed_loop_convergence"]
+    if what == "check":
+        columns.append("all_hold")
+    columns.append("status")
+    headers = {"index": "#", "spectral_abscissa": "abscissa", "closed_loop_convergence": "converges"}
+    table = [[headers.get(column, column) for column in columns]]
+    table += [[_format(row.get(column)) for column in columns] for row in rows]
+    widths = [max(len(line[i]) for line in table) for i in range(len(columns))]
+    model = "H_FO^iota (perturbed)" if result["perturbed"] else "H_FO (nominal)"
+    horizon = f", t_end = {result['t_end']:g}" if result["t_end"] is not None else ""
+    lines = [
+        f"sweep of {result['finished']} of {result['points']} points, what={what}, model {model}, "
+        f"sampling={result['sampling']}{horizon}, scheduler={result['scheduler']}"
+        + (f"; {result['failed']} failed" if result["failed"] else "")
+    ]
+    lines += ["  " + "  ".join(cell.rjust(width) for cell, width in zip(line, widths, strict=True)) for line in table]
+    notes = [(row["index"], row["message"]) for row in rows if row.get("message")]
+    if notes:
+        lines.append("messages:")
+        lines += [f"  #{index}: {message}" for index, message in notes]
+    return "\n".join(lines)
+
+
+def _add_sweep(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser(
+        "sweep",
+        help="evaluate the problem over a grid of --set values (simulate, constants, check, worst-case), on Dask",
+        description=(
+            "Evaluate the problem at every point of the Cartesian product of the --set axes. The perturbed model "
+            "H_FO^iota is simulated and checked when the problem has a [perturbation] section (unless --nominal); "
+            "errors are measured against the nominal optimum x_tilde."
+        ),
+    )
+    parser.add_argument("file", help="problem file (TOML)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        required=True,
+        metavar="KEY=v1,v2,...",
+        help="a sweep axis: a dotted problem-file key (perturbation.scale, timing.tau_max, ...) and its values; "
+        "K1+K2=v1,... ties keys to one value list; repeat for a Cartesian product",
+    )
+    parser.add_argument("--what", choices=WHATS, default="simulate", help="what to evaluate (default: simulate)")
+    parser.add_argument(
+        "--scheduler",
+        default="local",
+        help="local (in-process Dask, default), processes (a local Dask cluster, one worker per core) "
+        "or the address tcp://host:port of a running Dask scheduler",
+    )
+    add_sampling(parser)
+    add_case3(parser)
+    parser.add_argument("--t-end", type=float, default=30.0, help="simulated time of --what simulate (default 30)")
+    parser.add_argument("--reset", default="min", help="tau_c reset of the simulation (default: min)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of --reset random (default 0)")
+    parser.add_argument("--nominal", action="store_true", help="simulate and check H_FO even with a [perturbation]")
+    for name in ("A", "B", "H"):
+        parser.add_argument(
+            f"--delta-{name}",
+            dest=f"delta_{name}",
+            type=float,
+            default=0.1,
+            help=f"--what worst-case: bound on ||{name}_hat||_F (default 0.1; sweep it with --set delta_{name}=...)",
+        )
+    parser.add_argument("--progress", action="store_true", help="progress bar on stderr even when it is not a TTY")
+    parser.add_argument("--csv", metavar="OUT", help="write the rows to a CSV file (streamed as points finish)")
+    parser.add_argument("--latex", metavar="OUT", help="write the rows as a booktabs LaTeX table")
+    add_json(parser)
+    parser.set_defaults(run=_sweep_command, human=_sweep_human)
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    """Add ``sweep``."""
+    _add_sweep(commands)

@@ -1,0 +1,278 @@
+"""The whole analysis of one problem, as data and as a plain-language summary (``hfo report``).
+
+:func:`analyse_problem` runs, on one problem file, everything the toolkit knows: the constants of
+Theorems 1 and 2, every hypothesis with the sharp closed-loop verdict under each sampling semantics,
+an exact simulation per semantics, the stability margins of A and, unless ``quick``, the best
+certified pre-feedback design (Remark tunerho). :func:`summary_lines` says in words what holds, what
+fails and what that means for the loop. The LaTeX document is assembled in
+:mod:`hfo_analysis.report.document`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..arc import HybridArc
+from ..constants import HFOConstants, compute_constants
+from ..errors import HFOError
+from ..hypotheses import check_hypotheses
+from ..model import Sampling
+from ..problem import FOProblem
+from ..simulate import simulate
+
+__all__ = ["ReportOptions", "SimulationSummary", "ProblemAnalysis", "analyse_problem", "summary_lines"]
+
+#: Hypotheses of Theorem 1 (Assumptions 1 and 2, Lemma 2, eq. (quadOBJ-AS), eq. (initconds)).
+THEOREM1_HYPOTHESES = (
+    "hurwitz",
+    "rho_semisimple",
+    "timescale",
+    "stepsize",
+    "q_unit_interval",
+    "qu_spd",
+    "qy_spd",
+    "input_set",
+    "initial_conditions",
+    "well_posed",
+)
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """What :func:`analyse_problem` computes.
+
+    Attributes
+    ----------
+    t_end
+        Final ordinary time of the simulations.
+    reset
+        The tau_c reset policy of the simulations (``min``, ``max``, ``mid``, ``random``).
+    samplings
+        The sampling semantics analysed (DESIGN.md: the paper is ambiguous, so all three by default).
+    eta
+        Target radius of the pre-feedback design; ``None`` chooses r / 2.
+    quick
+        Skip the pre-feedback design and shorten the simulations (for CI and a first look).
+    """
+
+    t_end: float = 20.0
+    reset: str = "mid"
+    samplings: tuple[Sampling, ...] = (Sampling.PRE_JUMP, Sampling.POST_JUMP, Sampling.MEASURED)
+    eta: float | None = None
+    quick: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationSummary:
+    """One exact simulation of H_FO (or H_FO^iota) and its error ||x - x_tilde||."""
+
+    sampling: Sampling
+    perturbed: bool
+    arc: HybridArc
+    x_opt: np.ndarray
+    late_window: float
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.arc.error(self.x_opt)
+
+    @property
+    def error_final(self) -> float:
+        return float(self.error[-1])
+
+    @property
+    def late_range(self) -> tuple[float, float]:
+        """min and max of ||x - x_tilde|| over the last ``late_window`` of ordinary time."""
+        late = self.error[self.arc.t >= self.arc.t_final - self.late_window]
+        return float(np.min(late)), float(np.max(late))
+
+    def to_dict(self) -> dict[str, Any]:
+        low, high = self.late_range
+        return {
+            "sampling": self.sampling.value,
+            "perturbed": self.perturbed,
+            "t_end": self.arc.t_final,
+            "jumps": self.arc.jumps,
+            "error_final": self.error_final,
+            "late_error_min": low,
+            "late_error_max": high,
+            "late_window": self.late_window,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class ProblemAnalysis:
+    """Everything :func:`analyse_problem` found; ``to_dict`` is the ``hfo report --json`` payload."""
+
+    problem: FOProblem
+    options: ReportOptions
+    constants: HFOConstants
+    checks: dict[Sampling, dict[str, Any]]
+    simulations: tuple[SimulationSummary, ...]
+    margins: dict[str, Any]
+    design: Any = None
+    design_error: str | None = None
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def main_sampling(self) -> Sampling:
+        return self.options.samplings[0]
+
+    def verdict(self, sampling: Sampling) -> dict[str, Any]:
+        """The ``closed_loop_convergence`` check under ``sampling``."""
+        return next(c for c in self.checks[sampling]["checks"] if c["id"] == "closed_loop_convergence")
+
+    def failing_hypotheses(self) -> list[str]:
+        """Ids of Theorem 1's hypotheses that do not hold (None counts as not holding)."""
+        checks = self.checks[self.main_sampling]["checks"]
+        return [c["id"] for c in checks if c["id"] in THEOREM1_HYPOTHESES and c["holds"] is not True]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "problem": self.problem.name,
+            "options": {
+                "t_end": self.options.t_end,
+                "reset": self.options.reset,
+                "samplings": [s.value for s in self.options.samplings],
+                "eta": self.options.eta,
+                "quick": self.options.quick,
+            },
+            "constants": self.constants.to_dict(),
+            "checks": {s.value: report for s, report in self.checks.items()},
+            "theorem1_failing": self.failing_hypotheses(),
+            "simulations": [s.to_dict() for s in self.simulations],
+            "margins": self.margins,
+            "design": None if self.design is None else self.design.to_dict(),
+            "design_error": self.design_error,
+            "summary": summary_lines(self),
+        }
+
+
+def _margins(problem: FOProblem) -> dict[str, Any]:
+    """Complex stability radius of A and, with a [perturbation], the margin mu* along A_hat."""
+    from ..worstcase import complex_stability_radius, directional_margin
+
+    A = problem.plant.A
+    radius = complex_stability_radius(A)
+    result: dict[str, Any] = {"complex_stability_radius": radius.value, "method": radius.method}
+    perturbation = problem.perturbation
+    if perturbation is not None and perturbation.A_hat is not None:
+        direction = problem.perturbation_matrices()[0] / perturbation.scale if perturbation.scale else None
+        if direction is not None and np.any(direction):
+            margin = directional_margin(A, direction)
+            result.update(mu_star=margin.mu_star, scale=perturbation.scale, mu_star_method=margin.method)
+    return result
+
+
+def analyse_problem(problem: FOProblem, options: ReportOptions | None = None) -> ProblemAnalysis:
+    """Constants, hypotheses, verdicts, simulations, margins and (unless quick) the design.
+
+    Parameters
+    ----------
+    problem
+        The problem (a ``[perturbation]`` adds a simulation of H_FO^iota and the margin mu*).
+    options
+        What to compute; defaults to :class:`ReportOptions`.
+
+    Returns
+    -------
+    ProblemAnalysis
+        Every result, with the provenance each carries.
+    """
+    options = options or ReportOptions()
+    constants = compute_constants(problem)
+    checks = {s: check_hypotheses(problem, sampling=s).to_dict() for s in options.samplings}
+    window = problem.timing.tau_max * 5
+    simulations = [
+        SimulationSummary(
+            s, False, simulate(problem, options.t_end, sampling=s, reset=options.reset), constants.x_opt, window
+        )
+        for s in options.samplings
+    ]
+    if problem.perturbation is not None:
+        main = options.samplings[0]
+        arc = simulate(problem, options.t_end, sampling=main, reset=options.reset, perturbed=True)
+        simulations.append(SimulationSummary(main, True, arc, constants.x_opt, window))
+    design, design_error = None, None
+    if not options.quick:
+        from ..design import design_prefeedback
+
+        eta = options.eta if options.eta is not None else constants.radii.r / 2
+        try:
+            design = design_prefeedback(problem, eta)
+        except HFOError as error:
+            design_error = str(error)
+    return ProblemAnalysis(
+        problem=problem,
+        options=options,
+        constants=constants,
+        checks=checks,
+        simulations=tuple(simulations),
+        margins=_margins(problem),
+        design=design,
+        design_error=design_error,
+    )
+
+
+def _verdict_sentence(analysis: ProblemAnalysis, sampling: Sampling) -> str:
+    verdict = analysis.verdict(sampling)
+    run = next(s for s in analysis.simulations if s.sampling == sampling and not s.perturbed)
+    low, high = run.late_range
+    observed = f"simulated ||x - x_tilde|| {low:.3g} .. {high:.3g} over the last {run.late_window:g} s"
+    if verdict["holds"] is True:
+        meaning = "the loop converges to the optimum for every admissible timing (certified)"
+    elif verdict["holds"] is False:
+        meaning = "the loop does NOT converge: an admissible timing pattern makes the input recursion expand"
+    else:
+        meaning = "convergence is undecided (no certificate covering every solution)"
+    return f"{sampling.value}: {meaning}; {observed}."
+
+
+def summary_lines(analysis: ProblemAnalysis) -> list[str]:
+    """What holds, what fails and what that means for the loop, one sentence per line."""
+    c = analysis.constants
+    r, r_upper = c.radii.r, c.radii.upper["r"]
+    failing = analysis.failing_hypotheses()
+    lines = [
+        f"Problem {analysis.problem.name or '(unnamed)'}: n = {analysis.problem.plant.n}, "
+        f"m = {analysis.problem.plant.m}, gamma = {c.steps.gamma:g}, "
+        f"[tau_min, tau_max] = [{c.timing.tau_min:g}, {c.timing.tau_max:g}], tau_comp = {c.timing.tau_comp:g}.",
+    ]
+    if failing:
+        lines.append(
+            "Theorem 1 does NOT apply: " + ", ".join(failing) + " fail(s); its radius "
+            f"r = {r:.4g} is then not a proven bound."
+        )
+    else:
+        lines.append(f"Every hypothesis of Theorem 1 holds: ||x - x_tilde|| is ultimately below r = {r:.4g}.")
+    status = "certified upper bound" if c.radii.certified else "upper bound, NOT certified:"
+    lines.append(f"Radius r = {r:.6g} ({status} {r_upper:.6g}; r_proof = {c.radii.r_proof:.6g} with tau_max).")
+    for sampling in analysis.options.samplings:
+        lines.append("Sharp verdict, " + _verdict_sentence(analysis, sampling))
+    for run in analysis.simulations:
+        if run.perturbed:
+            low, high = run.late_range
+            lines.append(
+                f"Perturbed H_FO^iota ({run.sampling.value}): ||x - x_tilde|| {low:.3g} .. {high:.3g} at the end."
+            )
+    margins = analysis.margins
+    lines.append(f"Complex stability radius of A: {margins['complex_stability_radius']:.4g}.")
+    if "mu_star" in margins:
+        stable = margins["scale"] < margins["mu_star"]
+        lines.append(
+            f"Along the perturbation direction A + mu A_hat stays Hurwitz up to mu* = {margins['mu_star']:.4g}; "
+            f"the problem's scale {margins['scale']:g} is {'inside' if stable else 'OUTSIDE'} (Assumption 1"
+            f"{'' if stable else ' fails for the perturbed plant'})."
+        )
+    if analysis.design is not None:
+        d = analysis.design
+        lines.append(
+            f"Best certified pre-feedback design: r = {d.r:.4g} against eta = {d.eta:.4g} "
+            f"({'achieved' if d.achieved else 'NOT achieved'}; open loop r = {r:.4g})."
+        )
+    elif analysis.design_error is not None:
+        lines.append(f"Pre-feedback design failed: {analysis.design_error}")
+    return lines

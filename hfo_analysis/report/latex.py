@@ -1,0 +1,795 @@
+"""LaTeX tables of the constants, hypotheses, designs and sweeps, and a small pdflatex driver.
+
+Every table function is pure: it takes the dictionary of the matching ``to_dict()`` (the JSON
+object of ``hfo constants``, ``hfo check``, ``hfo design``, or the rows of ``hfo sweep``) and
+returns LaTeX source, a booktabs ``tabular`` (or, with ``floating=True``, a ``table`` float with
+its caption and label). The tables need ``booktabs``, ``array`` and ``amsmath`` (all in Debian's
+``texlive-latex-base`` / ``texlive-latex-recommended``); :func:`latex_document` loads them.
+
+Conventions
+-----------
+* Numbers have ``digits`` significant figures (4 by default); very large or small magnitudes
+  are written ``$1.23\\times 10^{-5}$``; rates carry ``s^{-1}`` and times ``s``.
+* ``$^{\\dagger}$`` marks a *certified* number: verified in exact rational or ball arithmetic. A
+  certified upper bound (M, ||B||, d_U, r) is printed rounded *up* and the certified decay rate
+  rho' rounded *down*, so the printed numbers are themselves a valid certificate.
+* ``$^{\\ast}$`` marks an estimate (a sampled value, not a bound); unmarked numbers are floating
+  point evaluations or problem data.
+* Without ``floating=True`` a caption and a label are kept as ``% caption:`` and ``% label:``
+  comment lines above the ``tabular`` (a bare ``tabular`` cannot hold them).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import re
+import shutil
+import subprocess
+from collections.abc import Iterable, Mapping, Sequence
+from decimal import ROUND_CEILING, ROUND_FLOOR, ROUND_HALF_EVEN, Decimal
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from ..errors import SolverError
+
+__all__ = [
+    "CERTIFIED_MARK",
+    "ESTIMATE_MARK",
+    "latex_escape",
+    "latex_number",
+    "latex_vector",
+    "constants_table",
+    "check_table",
+    "design_table",
+    "sweep_table",
+    "verdict_table",
+    "latex_document",
+    "pdflatex_available",
+    "compile_latex",
+]
+
+Rounding = Literal["nearest", "up", "down"]
+
+#: Superscript marking a certified number (verified in exact rational / ball arithmetic).
+CERTIFIED_MARK = r"\dagger"
+#: Superscript marking an estimate (sampled, not a bound).
+ESTIMATE_MARK = r"\ast"
+
+SECONDS = r"\mathrm{s}"
+PER_SECOND = r"\mathrm{s}^{-1}"
+
+_CERTIFIED_NOTE = rf"${{}}^{{{CERTIFIED_MARK}}}$ certified: verified in exact rational / ball arithmetic"
+_CERTIFIED_ROUNDING_NOTE = " (bounds rounded outward)"
+_ESTIMATE_NOTE = rf"${{}}^{{{ESTIMATE_MARK}}}$ estimate: sampled, not a bound"
+
+_ESCAPES = {
+    "\\": r"\textbackslash{}",
+    "&": r"\&",
+    "%": r"\%",
+    "$": r"\$",
+    "#": r"\#",
+    "_": r"\_",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\textasciicircum{}",
+    "<": r"\ensuremath{<}",
+    ">": r"\ensuremath{>}",
+    "|": r"\ensuremath{|}",
+}
+_ESCAPE_PATTERN = re.compile("|".join(re.escape(char) for char in _ESCAPES))
+_ROUNDINGS = {"nearest": ROUND_HALF_EVEN, "up": ROUND_CEILING, "down": ROUND_FLOOR}
+
+#: List separator in math mode that lets a long vector wrap in a p-column.
+_COMMA = r",\allowbreak\ "
+
+# Column widths: the tables fit a 16 cm text width (latex_document's 2.5 cm margins).
+_P = r">{\raggedright\arraybackslash}p{%s}"
+
+
+# -- cells -----------------------------------------------------------------------------------------
+
+
+def latex_escape(text: Any) -> str:
+    r"""Escape text for LaTeX's text mode (``\ & % $ # _ { } ~ ^ < > |``).
+
+    Parameters
+    ----------
+    text
+        Any value; it is converted with ``str`` first.
+
+    Examples
+    --------
+    >>> latex_escape("tau_min = 50% & ~1")
+    'tau\\_min = 50\\% \\& \\textasciitilde{}1'
+    """
+    return _ESCAPE_PATTERN.sub(lambda match: _ESCAPES[match.group(0)], str(text))
+
+
+def _shorten(text: str, max_chars: int | None) -> str:
+    """``text`` cut at a word boundary to at most ``max_chars`` characters, then escaped."""
+    if max_chars is None or len(text) <= max_chars:
+        return latex_escape(text)
+    cut = text[:max_chars].rsplit(" ", 1)[0].rstrip(" ,;:")
+    return latex_escape(cut) + r"~\dots"
+
+
+def _as_float(value: Any) -> float | None:
+    """``value`` as a float (JSON's ``"inf"``/``"nan"`` strings included), ``None`` if it is none."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return None
+    return float(value)
+
+
+def _math_number(value: Any, digits: int = 4, rounding: Rounding = "nearest") -> str:
+    """The number as math-mode source without the ``$`` (see :func:`latex_number`)."""
+    if isinstance(value, bool | np.bool_):
+        raise TypeError("a boolean is not a number")
+    if isinstance(value, int | np.integer):
+        return f"{int(value)}"
+    number = _as_float(value)
+    if number is None or math.isnan(number):
+        return r"\mathrm{NaN}"
+    if math.isinf(number):
+        return r"\infty" if number > 0 else r"-\infty"
+    if number == 0:
+        return "0"
+    exact = Decimal(number)
+    quantum = Decimal(1).scaleb(exact.adjusted() - digits + 1)
+    rounded = exact.quantize(quantum, rounding=_ROUNDINGS[rounding])
+    exponent = rounded.adjusted()
+    if -4 <= exponent < digits:
+        text = f"{rounded:f}"
+        return text.rstrip("0").rstrip(".") if "." in text else text
+    mantissa = f"{rounded.scaleb(-exponent):f}"
+    mantissa = mantissa.rstrip("0").rstrip(".") if "." in mantissa else mantissa
+    return rf"{mantissa}\times 10^{{{exponent}}}"
+
+
+def latex_number(
+    value: Any, digits: int = 4, *, unit: str | None = None, mark: str | None = None, rounding: Rounding = "nearest"
+) -> str:
+    r"""A number as a LaTeX cell: ``$-3.292$``, ``$1.23\times 10^{-5}$``, ``$\infty$``, ``---``.
+
+    Parameters
+    ----------
+    value
+        A float or int (numpy scalars and JSON's ``"inf"``/``"nan"`` strings accepted); ``None``
+        gives ``---`` and a boolean ``yes``/``no``.
+    digits
+        Significant figures.
+    unit
+        Math-mode unit appended after a thin space, e.g. ``r"\mathrm{s}^{-1}"``.
+    mark
+        Math-mode superscript after the number, e.g. :data:`CERTIFIED_MARK`.
+    rounding
+        ``"nearest"`` (half to even), ``"up"`` (for a printed upper bound) or ``"down"`` (for a
+        printed lower bound), at the last printed digit.
+
+    Examples
+    --------
+    >>> latex_number(101.6665, rounding="up"), latex_number(-1.23456e-5), latex_number(None)
+    ('$101.7$', '$-1.235\\times 10^{-5}$', '---')
+    """
+    if value is None:
+        return "---"
+    if isinstance(value, bool | np.bool_):
+        return "yes" if value else "no"
+    body = _math_number(value, digits, rounding)
+    if mark:
+        body += f"{{}}^{{{mark}}}"
+    if unit:
+        body += rf"\,{unit}"
+    return f"${body}$"
+
+
+def latex_vector(values: Any, digits: int = 4, *, max_entries: int = 6) -> str:
+    r"""A vector as ``$(a, b, c)$``, or a matrix with more than one row as an amsmath ``bmatrix``.
+
+    A single-row matrix (a gain K with m = 1) is written ``$[a, b, c]$``. Rows and vectors longer
+    than ``max_entries`` are cut with ``\dots``.
+    """
+    array = np.asarray(values, dtype=float)
+
+    def entries(row: Any, separator: str) -> str:
+        cells = [_math_number(v, digits) for v in np.ravel(row)]
+        if len(cells) > max_entries:
+            cells = cells[: max_entries - 1] + [r"\dots"]
+        return separator.join(cells)
+
+    if array.ndim == 2 and array.shape[0] > 1 and array.shape[1] > 1:
+        rows = r" \\ ".join(entries(row, " & ") for row in array[:max_entries])
+        return rf"$\begin{{bmatrix}} {rows} \end{{bmatrix}}$"
+    if array.ndim == 2 and array.shape[0] == 1:
+        return "$[" + entries(array, _COMMA) + "]$"
+    return "$(" + entries(array, _COMMA) + ")$"
+
+
+def _complex_list(pairs: Iterable[Sequence[float]], digits: int = 4, unit: str | None = None) -> str:
+    """Eigenvalues given as (re, im) pairs, conjugate pairs written once as ``a \\pm b\\mathrm{i}``."""
+    pairs = [(float(re_), float(im)) for re_, im in pairs]
+    cells = []
+    for re_, im in pairs:
+        if im < 0 and (re_, -im) in pairs:
+            continue
+        text = _math_number(re_, digits)
+        if im:
+            text += (r" \pm " if (re_, -im) in pairs else (" + " if im > 0 else " - ")) + (
+                _math_number(abs(im), digits) + r"\mathrm{i}"
+            )
+        cells.append(text)
+    return "$" + _COMMA.join(cells) + (rf"\,{unit}" if unit else "") + "$"
+
+
+def _yes_no(value: bool | None, undecided: str = "undecided") -> str:
+    return {True: "yes", False: r"\textbf{no}", None: undecided}[None if value is None else bool(value)]
+
+
+# -- table assembly --------------------------------------------------------------------------------
+
+
+def _tabular(
+    colspec: str, header: Sequence[str], rows: Sequence[Sequence[str]], notes: Sequence[str], what: str
+) -> str:
+    """A booktabs tabular with notes in ``\\footnotesize`` below the bottom rule."""
+    lines = [
+        f"% hfo_analysis: {what}; needs \\usepackage{{booktabs,array,amsmath}}",
+        f"\\begin{{tabular}}{{{colspec}}}",
+        r"\toprule",
+        " & ".join(header) + r" \\",
+        r"\midrule",
+    ]
+    lines += [" & ".join(row) + r" \\" for row in rows]
+    lines.append(r"\bottomrule")
+    columns = len(header)
+    lines += [rf"\multicolumn{{{columns}}}{{@{{}}l}}{{\footnotesize {note}}} \\" for note in notes]
+    lines.append(r"\end{tabular}")
+    return "\n".join(lines)
+
+
+def _wrap(tabular: str, caption: str | None, label: str | None, floating: bool) -> str:
+    """The tabular, in a ``table`` float with caption and label, or with them as comments."""
+    if floating:
+        lines = [r"\begin{table}[htbp]", r"\centering"]
+        if caption:
+            lines.append(rf"\caption{{{caption}}}")
+        if label:
+            lines.append(rf"\label{{{label}}}")
+        return "\n".join([*lines, tabular, r"\end{table}"]) + "\n"
+    comments = [f"% caption: {caption}"] if caption else []
+    comments += [f"% label: {label}"] if label else []
+    return "\n".join([*comments, tabular]) + "\n"
+
+
+def _notes(rows: Sequence[Sequence[str]], rounding_note: bool = True) -> list[str]:
+    """The notes explaining the marks that occur in ``rows``."""
+    text = "".join("".join(row) for row in rows)
+    notes = []
+    if CERTIFIED_MARK in text:
+        notes.append(_CERTIFIED_NOTE + (_CERTIFIED_ROUNDING_NOTE if rounding_note else ""))
+    if ESTIMATE_MARK in text:
+        notes.append(_ESTIMATE_NOTE)
+    return notes
+
+
+def _certified(value: Any, certified: bool, digits: int, *, unit: str | None = None, lower: bool = False) -> str:
+    """A certified upper (or, with ``lower``, lower) bound, rounded outward and marked; else plain."""
+    if not certified:
+        return latex_number(value, digits, unit=unit)
+    return latex_number(value, digits, unit=unit, mark=CERTIFIED_MARK, rounding="down" if lower else "up")
+
+
+# -- closed-loop verdicts ------------------------------------------------------------------------------
+
+
+def verdict_table(
+    checks: Mapping[str, Mapping[str, Any]],
+    *,
+    detail_chars: int | None = 110,
+    caption: str | None = None,
+    label: str | None = None,
+    floating: bool = False,
+) -> str:
+    """The sharp closed-loop verdict under each sampling semantics, side by side.
+
+    Parameters
+    ----------
+    checks
+        Sampling name -> ``check_hypotheses(problem, sampling=...).to_dict()``.
+    detail_chars
+        Details longer than this are cut at a word and end in ``\\dots``.
+    caption, label, floating
+        As in :func:`constants_table`.
+    """
+    rows = []
+    for sampling, report in checks.items():
+        verdict = next(c for c in report["checks"] if c["id"] == "closed_loop_convergence")
+        value = verdict.get("value") or {}
+        counts = value.get("iteration_counts") or []
+        witness = value.get("witness")
+        contraction = value.get("global_contraction")
+        if witness is not None:
+            evidence = "expansion " + latex_number(witness["spectral_radius_per_period"])
+        elif contraction is not None:
+            evidence = "contraction " + latex_number(contraction, mark=CERTIFIED_MARK, rounding="up")
+        else:
+            evidence = "---"
+        rows.append(
+            [
+                rf"\texttt{{{latex_escape(sampling)}}}",
+                _yes_no(verdict["holds"]),
+                latex_escape(", ".join(str(k) for k in counts)) or "---",
+                evidence,
+                _shorten(verdict["detail"], detail_chars),
+            ]
+        )
+    tabular = _tabular(
+        r"l l l l >{\raggedright\arraybackslash}p{6.5cm}",
+        ["sampling", "converges", "$k$ per period", "per period", "detail"],
+        rows,
+        _notes(rows, rounding_note=False),
+        "sharp closed-loop verdicts",
+    )
+    return _wrap(tabular, caption, label, floating)
+
+
+# -- constants -------------------------------------------------------------------------------------
+
+
+def constants_table(
+    data: Mapping[str, Any],
+    *,
+    digits: int = 4,
+    caption: str | None = None,
+    label: str | None = None,
+    floating: bool = False,
+) -> str:
+    r"""The constants of Theorems 1 and 2, one row each with its value and how it was obtained.
+
+    Parameters
+    ----------
+    data
+        ``compute_constants(problem).to_dict()`` (or the JSON of ``hfo constants``).
+    digits
+        Significant figures.
+    caption, label
+        LaTeX source, inserted verbatim (a ``% caption:`` / ``% label:`` comment unless ``floating``).
+    floating
+        Wrap the tabular in a ``table`` float.
+
+    Returns
+    -------
+    str
+        LaTeX source. Rows: the optimum (ũ, x̃) of problem (4); rho of eq. (rhodef) and whether its
+        eigenvalues are defective; the rate rho' and M with ||e^{At}|| <= M e^{-rho' t} (certified
+        by a Lyapunov matrix verified in exact rationals); the sampled supremum of
+        ||e^{At}|| e^{rho' t}; ||B||; d_U; L of eq. (L); lambda_min(Qu); gamma; q of Lemma 2; the sound
+        factor ||I - gamma Qu||; ell of Assumption 2; the timing; the radii r (above Theorem 1),
+        r_proof (eq. (C1lastoneone)), r_global (Theorem 2), r_sound and r_any_input = M ||B|| d_U / rho'.
+    """
+    d, g = data, digits
+    number = lambda key, **kw: latex_number(d[key], g, **kw)  # noqa: E731
+    M_cert = bool(d["M_certified"])
+    r_cert = bool(d["r_certified"])
+
+    def proven(key: str) -> bool:
+        return key in d and bool(d.get("provenance", {}).get(key, {}).get("certified", True))
+
+    def bound(key: str, certified: bool = True) -> str:
+        """The certified upper bound of ``key`` if there is one (rounded up, marked), else its float."""
+        upper = f"{key}_certified_upper"
+        certified = certified and proven(upper)
+        return _certified(d[upper] if certified else d[key], certified, g)
+
+    radius = functools.partial(bound, certified=r_cert)
+
+    verified = "verified in exact rationals" if M_cert else "not verified"
+    q_ok = "yes" if d["q_in_unit_interval"] else r"\textbf{no}"
+    rows = [
+        [r"$\tilde u$", latex_vector(d["u_opt"], g), "solution of problem (4): QP, cvxpy + Clarabel"],
+        [r"$\tilde x$", latex_vector(d["x_opt"], g), r"$\tilde x = -A^{-1}B\tilde u$"],
+        [r"$\rho$", number("rho", unit=PER_SECOND), r"$\min_i |\mathrm{Re}\,\lambda_i(A)|$, LAPACK eigenvalues"],
+        [
+            r"slowest $\lambda(A)$",
+            "defective" if d["defective"] else "semisimple",
+            f"algebraic multiplicity {d['algebraic_multiplicity']}, geometric {d['geometric_multiplicity']} (SVD rank)",
+        ],
+        [
+            r"$\rho'$",
+            _certified(d["rho_used"], M_cert, g, unit=PER_SECOND, lower=True),
+            rf"decay rate of the bound, minimises $r$ ($\rho'/\rho = {_math_number(d['rate_ratio'], g)}$)",
+        ],
+        [
+            r"$M$",
+            _certified(d["M"], M_cert, g),
+            rf"$\|e^{{At}}\| \le M e^{{-\rho' t}}$: Lyapunov SDP, $M = \sqrt{{\kappa/s}}$, $P$ {verified}",
+        ],
+        [
+            r"$M$ (sampled)",
+            latex_number(d["M_sampled"], g, mark=ESTIMATE_MARK),
+            r"$\max_t \|e^{At}\| e^{\rho' t}$ on a grid: lower bound of the best $M$",
+        ],
+        [
+            r"$\|B\|$",
+            bound("norm_B"),
+            "spectral norm; bound verified exactly (Gram matrix)",
+        ],
+        [
+            r"$d_{\mathcal U}$",
+            bound("d_U"),
+            r"diameter of $\mathcal U$, "
+            + ("closed form (exact)" if d["d_U_exact"] else "upper bound")
+            + ("" if proven("d_U_certified_upper") else ", not verified"),
+        ],
+        [r"$L$", number("L"), r"$\lambda_{\max}(Q_u + H^\top Q_y H)$"],
+        [r"$\lambda_{\min}(Q_u)$", number("mu_u"), r"eigenvalues of $Q_u$"],
+        [
+            r"$\gamma$",
+            number("gamma"),
+            rf"data; the paper asks $\gamma < 2/(\lambda_{{\min}}(Q_u)+L) = {_math_number(d['gamma_max_paper'], g)}$",
+        ],
+        [
+            r"$q$",
+            number("q"),
+            rf"$1 - 2\gamma\lambda_{{\min}}(Q_u) + \gamma^2L^2$ (Lemma 2); in $(0,1)$: {q_ok} "
+            rf"(iff $\gamma < 2\lambda_{{\min}}(Q_u)/L^2 = {_math_number(d['gamma_max_q'], g)}$)",
+        ],
+        [
+            r"$\|I - \gamma Q_u\|$",
+            number("contraction_factor"),
+            rf"sound contraction per gradient step, $y_s$ held ($\sqrt q = {_math_number(d['sqrt_q'], g)}$)",
+        ],
+        [r"$\ell$", number("ell"), r"largest $\ell$ with $\ell\,\tau_{g,\mathrm{comp}} \le \tau_{c,\min}$ (Ass. 2)"],
+        [r"$\tau_{g,\mathrm{comp}}$", number("tau_comp", unit=SECONDS), "data"],
+        [r"$\tau_{c,\min}$", number("tau_min", unit=SECONDS), "data"],
+        [r"$\tau_{c,\max}$", number("tau_max", unit=SECONDS), "data"],
+        [
+            r"$r$",
+            radius("r"),
+            r"Theorem 1, with $e^{-\rho'\tau_{c,\min}}$ as defined"
+            + ("" if r_cert else r"; \textbf{radii not certified}"),
+        ],
+        [r"$r_{\mathrm{proof}}$", radius("r_proof"), r"with $e^{-\rho'\tau_{c,\max}}$, as the proof supports"],
+        [r"$r_{\mathrm{global}}$", radius("r_global"), r"Theorem 2, $e^{-2\rho'\tau_{c,\max}}$"],
+        [
+            r"$r_{\mathrm{sound}}$",
+            radius("r_sound"),
+            r"sound factor $\min(1, \|I-\gamma Q_u\|)^{\ell}$ for $q^{\ell/2}$",
+        ],
+        [
+            r"$r_{\mathrm{any}}$",
+            radius("r_any_input"),
+            r"$M\|B\|d_{\mathcal U}/\rho'$: what any input sequence in $\mathcal U$ gives",
+        ],
+        [
+            "Theorem 1",
+            "applies" if d["theorem1_applies"] else r"\textbf{does not apply}",
+            "its hypotheses hold"
+            if d["theorem1_applies"]
+            else "a hypothesis fails (check table): the radii are formulas only",
+        ],
+    ]
+    notes = _notes(rows)
+    tabular = _tabular(
+        f"@{{}}l{_P % '3.4cm'}{_P % '7.6cm'}@{{}}", ["Quantity", "Value", "Method"], rows, notes, "constants"
+    )
+    return _wrap(tabular, caption, label, floating)
+
+
+# -- check -----------------------------------------------------------------------------------------
+
+#: A readable statement of each hypothesis id of :func:`hfo_analysis.hypotheses.check_hypotheses`.
+CHECK_STATEMENTS = {
+    "hurwitz": r"$A$ Hurwitz (Ass.~1)",
+    "rho_semisimple": r"finite $M$ with $\|e^{At}\| \le M e^{-\rho t}$",
+    "timescale": r"$\ell\,\tau_{g,\mathrm{comp}} \le \tau_{c,\min}$, $\ell \ge 1$ (Ass.~2)",
+    "stepsize": r"$\gamma \in (0, 2/(\lambda_{\min}(Q_u) + L))$",
+    "q_unit_interval": r"$q \in (0, 1)$ (Lemma 2)",
+    "qu_spd": r"$Q_u \succ 0$",
+    "qy_spd": r"$Q_y \succ 0$",
+    "input_set": r"$\mathcal U$ non-empty, compact, convex",
+    "initial_conditions": r"initial conditions: $\tau_c \in [\tau_{c,\min}, \tau_{c,\max}]$, "
+    r"$\tau_g = \tau_{g,\mathrm{comp}}$, $z = u$",
+    "well_posed": "hybrid basic conditions (Def.~1, Lemma 1)",
+    "controllable": r"$(A, B)$ controllable (pre-feedback)",
+    "closed_loop_convergence": "every solution converges (sharp analysis)",
+    "perturbed_hurwitz": r"$A + \hat A$ Hurwitz (Ass.~1 for $\mathcal H_{FO}^{\iota}$)",
+    "perturbed_closed_loop_convergence": r"every solution of $\mathcal H_{FO}^{\iota}$ converges",
+}
+
+
+def check_table(
+    data: Mapping[str, Any],
+    *,
+    detail_chars: int | None = 160,
+    caption: str | None = None,
+    label: str | None = None,
+    floating: bool = False,
+) -> str:
+    """Every hypothesis: a readable statement and its id, holds / fails / undecided, the detail.
+
+    Parameters
+    ----------
+    data
+        ``check_hypotheses(problem, ...).to_dict()`` (or the JSON of ``hfo check``).
+    detail_chars
+        Details longer than this are cut at a word and end in ``\\dots`` (``None``: never).
+    caption, label, floating
+        As in :func:`constants_table`.
+    """
+    rows = []
+    for check in data["checks"]:
+        statement = CHECK_STATEMENTS.get(check["id"], latex_escape(check["id"].replace("_", " ")))
+        status = {True: "holds", False: r"\textbf{fails}", None: r"\textit{undecided}"}[check["holds"]]
+        rows.append(
+            [
+                rf"{statement} \newline {{\footnotesize\texttt{{{latex_escape(check['id'])}}}}}",
+                status,
+                rf"\footnotesize {_shorten(check['detail'], detail_chars)}",
+            ]
+        )
+    verdict = "every hypothesis holds" if data["all_hold"] else "not every hypothesis holds"
+    notes = [f"sampling = {latex_escape(data['sampling'])}, case3 = {latex_escape(data['case3'])}: {verdict}"]
+    tabular = _tabular(
+        f"@{{}}{_P % '4.6cm'}l{_P % '8.7cm'}@{{}}", ["Hypothesis", "Status", "Detail"], rows, notes, "check"
+    )
+    return _wrap(tabular, caption, label, floating)
+
+
+# -- design ----------------------------------------------------------------------------------------
+
+
+def design_table(
+    data: Mapping[str, Any],
+    *,
+    digits: int = 4,
+    caption: str | None = None,
+    label: str | None = None,
+    floating: bool = False,
+) -> str:
+    """A pre-feedback design u = K x + v (Remark tunerho): K, poles, certified r, rho', M, eta.
+
+    Parameters
+    ----------
+    data
+        ``design_prefeedback(problem, eta, method=...).to_dict()`` (or the JSON of ``hfo design``).
+    digits, caption, label, floating
+        As in :func:`constants_table`.
+    """
+    d, g = data, digits
+    M_cert, r_cert = bool(d["M_certified"]), bool(d["r_certified"])
+    method = "pole placement" if d["design_method"] == "place" else "LQR, prescribed degree of stability"
+    if d["achieved"]:
+        achieved = "yes"
+        how = r"certified $r \le \eta$"
+    else:
+        achieved = r"\textbf{no}"
+        how = r"certified $r > \eta$"
+    rows = [
+        [r"$\eta$", latex_number(d["eta"], g), "target radius"],
+        [r"$K$", latex_vector(d["K"], g), f"{method}; pre-fed plant $(A + BK, B)$"],
+        [r"$\lambda(A + BK)$", _complex_list(d["poles"], g), "poles of the pre-fed plant"],
+        [r"$\rho$", latex_number(d["rho"], g, unit=PER_SECOND), r"$\min_i |\mathrm{Re}\,\lambda_i(A + BK)|$"],
+        [
+            r"$\rho'$",
+            _certified(d["rho_used"], M_cert, g, unit=PER_SECOND, lower=True),
+            "decay rate of the bound, minimises $r$",
+        ],
+        [
+            r"$M$",
+            _certified(d["M"], M_cert, g),
+            r"Lyapunov SDP, $P$ " + ("verified in exact rationals" if M_cert else "not verified"),
+        ],
+        [
+            r"$M$ (sampled)",
+            latex_number(d["M_sampled"], g, mark=ESTIMATE_MARK),
+            r"$\max_t \|e^{(A+BK)t}\| e^{\rho' t}$ on a grid",
+        ],
+        [r"$L$", latex_number(d["L"], g), r"$\lambda_{\max}(Q_u + H_K^\top Q_y H_K)$ of the pre-fed plant"],
+        [r"$q$", latex_number(d["q"], g), "in $(0,1)$: " + _yes_no(d["q_in_unit_interval"])],
+        [
+            r"$r$",
+            _certified(d["r_certified_upper"] if r_cert else d["r"], r_cert, g),
+            "Theorem 1 radius of the pre-fed problem, ball arithmetic" + ("" if r_cert else " (NOT certified)"),
+        ],
+        [
+            r"$r$ (open loop)",
+            latex_number(d.get("r_open_loop"), g),
+            "without pre-feedback (floating point)" if d.get("r_open_loop") is not None else "$A$ not Hurwitz",
+        ],
+        [r"$r_{\mathrm{any}}$", latex_number(d["r_any_input"], g), r"floor $M\|B\|d_{\mathcal U}/\rho'$"],
+        ["achieved", achieved, how],
+        ["Theorem 1", "applies" if d["theorem1_applies"] else r"\textbf{does not apply}", "to the pre-fed problem"],
+        [
+            "search",
+            f"${d['screen_evaluations']}$ / ${d['certified_evaluations']}$",
+            "gains screened / certified",
+        ],
+    ]
+    notes = _notes(rows)
+    tabular = _tabular(
+        f"@{{}}l{_P % '5.2cm'}{_P % '6.4cm'}@{{}}", ["Quantity", "Value", "Method"], rows, notes, "design"
+    )
+    return _wrap(tabular, caption, label, floating)
+
+
+# -- sweep -----------------------------------------------------------------------------------------
+
+#: Column headers of sweep keys (matched on the last dotted component of a key).
+SWEEP_HEADERS = {
+    "gamma": r"$\gamma$",
+    "tau_min": r"$\tau_{c,\min}$ (s)",
+    "tau_max": r"$\tau_{c,\max}$ (s)",
+    "tau_comp": r"$\tau_{g,\mathrm{comp}}$ (s)",
+    "eta": r"$\eta$",
+    "kappa_c": r"$\kappa_c$",
+    "kappa_g": r"$\kappa_g$",
+    "theta_comp": r"$\theta_{\mathrm{comp}}$",
+    "theta_min": r"$\theta_{\min}$",
+    "theta_max": r"$\theta_{\max}$",
+    "mu": r"$\mu$",
+    "delta_A": r"$\delta_A$",
+    "delta_B": r"$\delta_B$",
+    "delta_H": r"$\delta_H$",
+}
+_RESULT_COLUMNS = {
+    "error": "error",
+    "r": "$r$",
+    "hurwitz": "Hurwitz",
+    "closed_loop_convergence": "converges",
+}
+
+
+_ERROR_NOTES = {
+    "simulate": r"error (simulate): $\max \|x - \tilde x\|$ over the last $\tau_{c,\max}$ of the simulation",
+    "worst-case": "error (worst-case): the worst asymptotic error",
+}
+
+
+def _sweep_cell(value: Any, digits: int) -> str:
+    if value is None or isinstance(value, bool | np.bool_):
+        return latex_number(value)
+    if isinstance(value, int | float | np.integer | np.floating):
+        return latex_number(value, digits)
+    if isinstance(value, list | tuple | np.ndarray):
+        return latex_vector(value, digits)
+    return latex_escape(value)
+
+
+def sweep_table(
+    rows: Sequence[Mapping[str, Any]],
+    keys: Sequence[str],
+    *,
+    digits: int = 4,
+    message_chars: int | None = 60,
+    caption: str | None = None,
+    label: str | None = None,
+    floating: bool = False,
+) -> str:
+    """One row per sweep point: the swept keys, then error, r, hurwitz, closed-loop convergence.
+
+    Parameters
+    ----------
+    rows
+        The rows of ``hfo_analysis.sweep.run_sweep``: ``row[key]`` for every swept key, plus
+        ``what``, ``error``, ``r``, ``hurwitz``, ``closed_loop_convergence``, ``status``, ``message``.
+    keys
+        The swept keys, in the order of the columns (as given to the sweep).
+    digits
+        Significant figures.
+    message_chars
+        A failed point's message is cut to this length (a ``status`` column appears only if a
+        point failed).
+    caption, label, floating
+        As in :func:`constants_table`.
+    """
+    results = [key for key in _RESULT_COLUMNS if any(row.get(key) is not None for row in rows)]
+    failed = any(row.get("status", "ok") != "ok" for row in rows)
+    header = [SWEEP_HEADERS.get(key.rsplit(".", 1)[-1], rf"\texttt{{{latex_escape(key)}}}") for key in keys]
+    header += [_RESULT_COLUMNS[key] for key in results] + (["status"] if failed else [])
+    body = []
+    for row in rows:
+        cells = [_sweep_cell(row.get(key), digits) for key in keys]
+        for key in results:
+            value = row.get(key)
+            if key in ("hurwitz", "closed_loop_convergence"):
+                cells.append("---" if value is None and row.get("status", "ok") != "ok" else _yes_no(value))
+            else:
+                cells.append(latex_number(value, digits))
+        if failed:
+            status = latex_escape(row.get("status", "ok"))
+            if row.get("message"):
+                status += r": \footnotesize " + _shorten(str(row["message"]), message_chars)
+            cells.append(status)
+        body.append(cells)
+    whats = sorted({str(row["what"]) for row in rows if row.get("what") is not None})
+    notes = [f"{len(rows)} points" + (f", what = {latex_escape(', '.join(whats))}" if whats else "")]
+    if "error" in results:
+        notes += [_ERROR_NOTES[what] for what in whats if what in _ERROR_NOTES]
+    colspec = "@{}" + "l" * (len(header) - (1 if failed else 0)) + (_P % "4.5cm" if failed else "") + "@{}"
+    tabular = _tabular(colspec, header, body, notes, "sweep")
+    return _wrap(tabular, caption, label, floating)
+
+
+# -- documents and pdflatex ------------------------------------------------------------------------
+
+
+def latex_document(body: str, title: str | None = None) -> str:
+    r"""A minimal ``article`` around ``body``, loading what the tables and figures need.
+
+    The preamble loads ``amsmath``, ``amssymb``, ``booktabs``, ``array``, ``graphicx`` (for
+    ``\includegraphics``), ``float`` (figures placed ``[H]``) and ``geometry`` (2.5 cm margins), all in Debian's
+    ``texlive-latex-base`` / ``texlive-latex-recommended``.
+
+    Parameters
+    ----------
+    body
+        LaTeX source of the document's body.
+    title
+        Plain text (it is escaped), set as an unnumbered heading at the top.
+    """
+    lines = [
+        r"\documentclass[11pt]{article}",
+        r"\usepackage[margin=2.5cm]{geometry}",
+        r"\usepackage{amsmath,amssymb}",
+        r"\usepackage{booktabs,array}",
+        r"\usepackage{graphicx,float}",
+        r"\begin{document}",
+    ]
+    if title:
+        lines.append(rf"\section*{{{latex_escape(title)}}}")
+    return "\n".join([*lines, body.rstrip("\n"), r"\end{document}"]) + "\n"
+
+
+def pdflatex_available() -> bool:
+    """True iff ``pdflatex`` is on the PATH."""
+    return shutil.which("pdflatex") is not None
+
+
+def compile_latex(tex_path: str | Path, runs: int = 2, timeout: float = 120.0) -> Path:
+    """Compile a .tex file with ``pdflatex -interaction=nonstopmode -halt-on-error`` in its directory.
+
+    Parameters
+    ----------
+    tex_path
+        The document; the .pdf, .log and .aux files go beside it.
+    runs
+        Number of pdflatex passes (2 resolves references).
+    timeout
+        Seconds allowed per pass.
+
+    Returns
+    -------
+    Path
+        The .pdf file.
+
+    Raises
+    ------
+    SolverError
+        If pdflatex is missing, times out, or fails: the message quotes the log's first ``!`` line.
+    """
+    tex_path = Path(tex_path).resolve()
+    if not pdflatex_available():
+        raise SolverError("pdflatex not found on the PATH (Debian: apt-get install texlive-latex-recommended)")
+    if not tex_path.is_file():
+        raise SolverError(f"compile_latex: {tex_path} does not exist")
+    command = ["pdflatex", "-interaction=nonstopmode", "-halt-on-error", tex_path.name]
+    log = tex_path.with_suffix(".log")
+    for _ in range(max(1, runs)):
+        try:
+            process = subprocess.run(command, cwd=tex_path.parent, capture_output=True, timeout=timeout, check=False)
+        except subprocess.TimeoutExpired:
+            raise SolverError(f"pdflatex on {tex_path.name} took longer than {timeout:g} s") from None
+        if process.returncode != 0:
+            text = log.read_text(errors="replace") if log.is_file() else process.stdout.decode(errors="replace")
+            first = next((line for line in text.splitlines() if line.startswith("!")), "no '!' line in the log")
+            raise SolverError(f"pdflatex failed on {tex_path.name}: {first.strip()} (see {log})")
+    return tex_path.with_suffix(".pdf")

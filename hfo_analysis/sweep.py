@@ -1,0 +1,772 @@
+"""Parameter sweeps over problem-file keys, evaluated point by point on Dask.
+
+A sweep is the Cartesian product of *axes*. Each axis comes from one ``--set`` specification
+``KEY=v1,v2,...`` or, for keys tied to one value list, ``K1+K2=v1,v2,...``. A key is a dotted
+path into the tables of the problem file (``perturbation.scale``, ``timing.tau_max``,
+``algorithm.gamma``); for ``what="worst-case"`` the bare keys ``delta_A``, ``delta_B`` and
+``delta_H`` sweep the norm bounds of :func:`~hfo_analysis.worstcase.worst_case` instead.
+
+Every point is evaluated on its own copy of the problem, rebuilt from the dict form of the problem
+file (:meth:`~hfo_analysis.problem.FOProblem.to_dict`, :func:`~hfo_analysis.problem.problem_from_dict`)
+so that it goes through the normal validation. Before any work starts every point is validated: a
+key or value that fails on every point it belongs to is a :class:`~hfo_analysis.errors.ProblemError`
+naming its ``--set`` specification; a combination that fails on some points only (``timing.tau_min``
+above ``timing.tau_max``, say) gives rows with ``status == "failed"`` and the sweep goes on.
+
+Rows (dicts, one per point, in point order):
+
+=========================== =====================================================================
+key                         value
+=========================== =====================================================================
+each swept key              the value of the point, under the key exactly as given
+``index``                   point number (first axis slowest)
+``what``                    ``"simulate"``, ``"constants"``, ``"check"`` or ``"worst-case"``
+``error``                   ``simulate``: max ||x - x_tilde|| over the last tau_max of a simulation
+                            to ``t_end``, x_tilde the nominal optimum; ``worst-case``: the worst
+                            asymptotic error (``inf`` when unbounded); otherwise ``None``
+``error_final``             ``simulate``: ||x - x_tilde|| at ``t_end``; otherwise ``None``
+``r``                       radius r of Theorem 1 of the nominal problem (``None`` if A is not
+                            Hurwitz, say; ``message`` says why). Computed once per distinct
+                            nominal problem (the point problem without ``[perturbation]``)
+``hurwitz``                 Assumption 1 for the simulated model: A + A_hat with a
+                            ``[perturbation]`` (unless ``nominal``), else A
+``spectral_abscissa``       max Re lambda of that matrix
+``closed_loop_convergence`` :func:`~hfo_analysis.convergence.closed_loop_verdict` ``.holds`` for that
+                            model (False when it is not Hurwitz)
+``status``                  ``"ok"`` or ``"failed"``
+``message``                 ``None``, the one-line error of a failed point, or notes of an ok point
+``check.<id>``              ``what="check"``: every hypothesis verdict; ``all_hold`` beside them
+=========================== =====================================================================
+
+The perturbed model H_FO^iota is simulated (and checked) when the point problem has a
+``[perturbation]`` section, the nominal H_FO otherwise or with ``nominal=True``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import logging
+import math
+import os
+import tomllib
+import uuid
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from .errors import HFOError, ProblemError, SolverError
+from .model import Case3Order, Sampling, reset_policy
+from .problem import FOProblem, problem_from_dict
+
+__all__ = [
+    "WHATS",
+    "OPTION_KEYS",
+    "ROW_FIELDS",
+    "SweepAxis",
+    "SweepOptions",
+    "SweepInterrupted",
+    "parse_set",
+    "sweep_points",
+    "apply_point",
+    "evaluate_point",
+    "nominal_constants",
+    "run_sweep",
+]
+
+#: What a sweep evaluates at each point.
+WHATS = ("simulate", "constants", "check", "worst-case")
+
+#: Bare keys of ``what="worst-case"`` sweeping the bounds of :func:`~hfo_analysis.worstcase.worst_case`.
+OPTION_KEYS = ("delta_A", "delta_B", "delta_H")
+
+#: The fields every row has, after the swept keys (see the module table).
+ROW_FIELDS = (
+    "index",
+    "what",
+    "error",
+    "error_final",
+    "r",
+    "hurwitz",
+    "spectral_abscissa",
+    "closed_loop_convergence",
+    "status",
+    "message",
+)
+
+
+@dataclass(frozen=True)
+class SweepAxis:
+    """One ``--set`` specification: keys tied to one list of values.
+
+    Attributes
+    ----------
+    keys
+        Dotted problem-file paths (or bare option keys), all taking the same value at a point.
+    values
+        The values, parsed as TOML scalars.
+    spec
+        The specification as given, for error messages.
+    """
+
+    keys: tuple[str, ...]
+    values: tuple[Any, ...]
+    spec: str
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """How each point is evaluated (the defaults of ``hfo sweep``).
+
+    Attributes
+    ----------
+    sampling, case3, reset, seed
+        Semantics of the simulation and of the verdicts, as in :func:`~hfo_analysis.simulate.simulate`.
+    t_end
+        Final time of the simulation of ``what="simulate"``.
+    nominal
+        Simulate and check the nominal H_FO even when the problem has a ``[perturbation]``.
+    delta_A, delta_B, delta_H, starts, worst_seed
+        Arguments of :func:`~hfo_analysis.worstcase.worst_case` (``what="worst-case"``).
+    """
+
+    sampling: str = "pre_jump"
+    case3: str = "g1_first"
+    reset: str = "min"
+    seed: int = 0
+    t_end: float = 30.0
+    nominal: bool = False
+    delta_A: float = 0.1
+    delta_B: float = 0.1
+    delta_H: float = 0.1
+    starts: int = 12
+    worst_seed: int = 0
+
+    def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "sampling", Sampling(self.sampling).value)
+            object.__setattr__(self, "case3", Case3Order(self.case3).value)
+        except ValueError as error:
+            raise ProblemError(f"sweep: {error}") from None
+        reset_policy(self.reset, self.seed)
+        t_end = float(self.t_end)
+        if not math.isfinite(t_end) or t_end <= 0:
+            raise ProblemError(f"--t-end: expected a positive finite time, found {self.t_end!r}")
+        object.__setattr__(self, "t_end", t_end)
+        for name in OPTION_KEYS:
+            object.__setattr__(self, name, _bound(name, getattr(self, name)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The options as a plain dict (what the workers receive)."""
+        return asdict(self)
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Raised by :func:`run_sweep` on KeyboardInterrupt; ``rows`` holds the finished rows (point order)."""
+
+    def __init__(self, rows: list[dict[str, Any]], points: int) -> None:
+        super().__init__(f"sweep interrupted: {len(rows)} of {points} points finished")
+        self.rows = rows
+        self.points = points
+
+
+def _bound(name: str, value: Any) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ProblemError(f"{name}: expected a non-negative number, found {value!r}") from None
+    if not math.isfinite(number) or number < 0:
+        raise ProblemError(f"{name}: expected a non-negative number, found {value!r}")
+    return number
+
+
+# -- axes and points --------------------------------------------------------------------------------
+
+
+def _parse_value(text: str) -> Any:
+    """A TOML scalar (``0.5``, ``-2``, ``true``, ``"ones"``, ``inf``), else a JSON value, else the bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        pass
+    try:
+        return json.loads(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def parse_set(spec: str) -> SweepAxis:
+    """Parse one ``--set`` specification ``KEY=v1,v2,...`` or ``K1+K2=v1,v2,...``.
+
+    Parameters
+    ----------
+    spec
+        Keys (dotted paths into the problem file, ``+`` between tied keys), ``=``, and
+        comma-separated values parsed as TOML scalars (a bare word such as ``ones`` is a string).
+
+    Returns
+    -------
+    SweepAxis
+
+    Raises
+    ------
+    ProblemError
+        If the specification has no ``=``, an empty key or value, or a repeated key.
+
+    Examples
+    --------
+    >>> axis = parse_set("perturbation.kappa_c+perturbation.kappa_g=-2,-1.5")
+    >>> axis.keys, axis.values
+    (('perturbation.kappa_c', 'perturbation.kappa_g'), (-2, -1.5))
+    """
+    if not isinstance(spec, str) or "=" not in spec:
+        raise ProblemError(f"--set {spec}: expected KEY=v1,v2,... (or K1+K2=v1,v2,...)")
+    left, right = spec.split("=", 1)
+    keys = tuple(key.strip() for key in left.split("+"))
+    for key in keys:
+        if not key or any(not part for part in key.split(".")):
+            raise ProblemError(f"--set {spec}: expected a dotted key such as timing.tau_max, found {key!r}")
+    if len(set(keys)) != len(keys):
+        raise ProblemError(f"--set {spec}: a key appears twice")
+    texts = [text.strip() for text in right.split(",")]
+    if not right.strip() or any(not text for text in texts):
+        raise ProblemError(f"--set {spec}: expected comma-separated values after '=', found {right!r}")
+    return SweepAxis(keys, tuple(_parse_value(text) for text in texts), spec)
+
+
+def sweep_points(axes: Sequence[SweepAxis]) -> list[dict[str, Any]]:
+    """The Cartesian product of the axes, first axis slowest: one ``{key: value}`` dict per point.
+
+    Raises
+    ------
+    ProblemError
+        If a key belongs to two axes.
+
+    Examples
+    --------
+    >>> points = sweep_points([parse_set("a.x=1,2"), parse_set("a.y+a.z=3,4")])
+    >>> points[1], len(points)
+    ({'a.x': 1, 'a.y': 4, 'a.z': 4}, 4)
+    """
+    seen: dict[str, str] = {}
+    for axis in axes:
+        for key in axis.keys:
+            if key in seen:
+                raise ProblemError(f"--set {axis.spec}: key {key} is already swept by --set {seen[key]}")
+            seen[key] = axis.spec
+    return [
+        {key: value for axis, value in zip(axes, combination, strict=True) for key in axis.keys}
+        for combination in itertools.product(*(axis.values for axis in axes))
+    ]
+
+
+def _split_point(point: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(problem-file keys, option keys) of a point."""
+    problem_keys = {key: value for key, value in point.items() if key not in OPTION_KEYS}
+    option_keys = {key: value for key, value in point.items() if key in OPTION_KEYS}
+    return problem_keys, option_keys
+
+
+def _apply_to_dict(data: Mapping[str, Any], point: Mapping[str, Any]) -> dict[str, Any]:
+    """A deep copy of the problem-file tables ``data`` with the point's dotted keys set.
+
+    A missing table on the path is created (so ``perturbation.scale`` adds a ``[perturbation]``);
+    unknown sections and keys are left to :func:`problem_from_dict` to reject.
+    """
+    result = json.loads(json.dumps(data))
+    for key, value in point.items():
+        *sections, leaf = key.split(".")
+        table = result
+        for depth, section in enumerate(sections):
+            child = table.setdefault(section, {})
+            if not isinstance(child, dict):
+                path = ".".join(sections[: depth + 1])
+                raise ProblemError(f"{key}: {path} is a value, not a table")
+            table = child
+        table[leaf] = value
+    return result
+
+
+def apply_point(problem: FOProblem, point: Mapping[str, Any]) -> FOProblem:
+    """A copy of ``problem`` with the point's keys set, validated like a problem file.
+
+    Parameters
+    ----------
+    problem
+        The base problem.
+    point
+        ``{dotted key: value}``; option keys (``delta_A``, ...) are ignored here.
+
+    Raises
+    ------
+    ProblemError
+        The one-line error of :func:`~hfo_analysis.problem.problem_from_dict` for a bad key or value.
+
+    Examples
+    --------
+    >>> from hfo_analysis import load_problem
+    >>> base = load_problem("problems/paper_section6_perturbed.toml")
+    >>> apply_point(base, {"perturbation.scale": 0.3}).perturbation.scale
+    0.3
+    """
+    problem_keys, _ = _split_point(point)
+    return problem_from_dict(_apply_to_dict(problem.to_dict(), problem_keys))
+
+
+def _nominal_dict(data: Mapping[str, Any]) -> dict[str, Any]:
+    """The problem-file tables without ``[perturbation]`` and the name: what the constants depend on."""
+    return {key: value for key, value in data.items() if key not in ("perturbation", "name")}
+
+
+def _canonical(data: Mapping[str, Any]) -> str:
+    return json.dumps(data, sort_keys=True)
+
+
+# -- evaluation of one point ------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=64)
+def _nominal_constants_cached(canonical: str) -> dict[str, Any]:
+    from .constants import compute_constants
+
+    try:
+        constants = compute_constants(problem_from_dict(json.loads(canonical)))
+    except HFOError as error:
+        return {"r": None, "theorem1_applies": None, "message": f"r not computable: {error}"}
+    return {"r": float(constants.radii.r), "theorem1_applies": bool(constants.theorem1_applies), "message": None}
+
+
+def nominal_constants(nominal: Mapping[str, Any]) -> dict[str, Any]:
+    """``{"r", "theorem1_applies", "message"}`` of :func:`~hfo_analysis.constants.compute_constants`
+    for the nominal problem-file tables ``nominal``; cached per distinct problem in this process."""
+    return dict(_nominal_constants_cached(_canonical(nominal)))
+
+
+def _one_line(error: BaseException) -> str:
+    """The first line of an error; prefixed by its type unless it is one of ours."""
+    lines = str(error).strip().splitlines()
+    text = lines[0] if lines else ""
+    if isinstance(error, HFOError):
+        return text or type(error).__name__
+    return f"{type(error).__name__}: {text}" if text else type(error).__name__
+
+
+def _hurwitz(problem: FOProblem, perturbed: bool) -> tuple[bool, float]:
+    from .hypotheses import spectral_abscissa_check
+
+    A = problem.plant.A
+    if perturbed:
+        A = A + problem.perturbation_matrices()[0]
+        check = spectral_abscissa_check(A, "perturbed_hurwitz", "A + A_hat")
+    else:
+        check = spectral_abscissa_check(A, "hurwitz", "A")
+    return bool(check.holds), float(check.value)
+
+
+def _simulate_fields(problem: FOProblem, options: SweepOptions, perturbed: bool) -> dict[str, Any]:
+    from .simulate import simulate
+
+    arc = simulate(
+        problem,
+        options.t_end,
+        sampling=options.sampling,
+        reset=options.reset,
+        seed=options.seed,
+        case3=options.case3,
+        perturbed=perturbed,
+    )
+    with np.errstate(over="ignore", invalid="ignore"):
+        error = arc.error(problem.optimum.x)
+    error = np.where(np.isnan(error), np.inf, error)
+    last = error[arc.t >= arc.t_final - problem.timing.tau_max]
+    return {"error": float(np.max(last)), "error_final": float(error[-1]), "jumps": int(arc.jumps)}
+
+
+def _worst_case_fields(problem: FOProblem, options: SweepOptions, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    from .worstcase import worst_case
+
+    bounds = [_bound(name, overrides.get(name, getattr(options, name))) for name in OPTION_KEYS]
+    result = worst_case(problem, *bounds, sampling=options.sampling, starts=options.starts, seed=options.worst_seed)
+    return {
+        "error": math.inf if result.unbounded else float(result.error),
+        "error_final": None,
+        "worst_case.unbounded": bool(result.unbounded),
+        "worst_case.converges": result.converges,
+    }
+
+
+def _verdict(problem: FOProblem, options: SweepOptions, perturbed: bool) -> bool | None:
+    from .convergence import closed_loop_verdict
+
+    return closed_loop_verdict(problem, options.sampling, options.case3, perturbed=perturbed).holds
+
+
+def _evaluate(
+    problem_dict: Mapping[str, Any],
+    point: Mapping[str, Any],
+    what: str,
+    options: SweepOptions,
+    nominal: Mapping[str, Any] | None,
+) -> dict[str, Any]:
+    """The measured fields of one point (raises on a failing point)."""
+    problem_keys, overrides = _split_point(point)
+    data = _apply_to_dict(problem_dict, problem_keys)
+    problem = problem_from_dict(data)
+    perturbed = problem.perturbation is not None and not options.nominal
+    notes: list[str] = []
+    summary = dict(nominal) if nominal is not None else nominal_constants(_nominal_dict(data))
+    if summary["message"]:
+        notes.append(summary["message"])
+    hurwitz, abscissa = _hurwitz(problem, perturbed)
+    row: dict[str, Any] = {"error": None, "error_final": None, "r": summary["r"]}
+    if what == "simulate":
+        row |= _simulate_fields(problem, options, perturbed)
+    elif what == "worst-case":
+        row |= _worst_case_fields(problem, options, overrides)
+    elif what == "constants":
+        row["theorem1_applies"] = summary["theorem1_applies"]
+    convergence: bool | None
+    if what == "check":
+        from .hypotheses import check_hypotheses
+
+        report = check_hypotheses(problem, sampling=options.sampling, case3=options.case3)
+        for check in report.checks:
+            row[f"check.{check.id}"] = check.holds
+        row["all_hold"] = report.all_hold
+        verdict = report["perturbed_closed_loop_convergence" if perturbed else "closed_loop_convergence"]
+        convergence = verdict.holds
+        if convergence is None and verdict.detail.startswith("could not decide"):
+            notes.append(f"closed_loop_convergence {verdict.detail}")
+    elif not hurwitz:
+        convergence = False
+    else:
+        try:
+            convergence = _verdict(problem, options, perturbed)
+        except HFOError as error:
+            convergence = None
+            notes.append(f"closed_loop_convergence could not be decided: {_one_line(error)}")
+    row |= {"hurwitz": hurwitz, "spectral_abscissa": abscissa, "closed_loop_convergence": convergence}
+    row["message"] = "; ".join(notes) or None
+    return row
+
+
+def evaluate_point(
+    problem_dict: Mapping[str, Any],
+    point: Mapping[str, Any],
+    what: str,
+    options: SweepOptions | Mapping[str, Any] | None = None,
+    nominal: Mapping[str, Any] | None = None,
+    index: int = 0,
+) -> dict[str, Any]:
+    """Evaluate one sweep point; never raises for a failing point (``status == "failed"``).
+
+    A plain top-level function of picklable arguments: what a Dask worker runs.
+
+    Parameters
+    ----------
+    problem_dict
+        The base problem as problem-file tables (:meth:`FOProblem.to_dict`).
+    point
+        ``{key: value}`` of this point (see :func:`sweep_points`).
+    what
+        One of :data:`WHATS`.
+    options
+        :class:`SweepOptions` or a dict of its fields.
+    nominal
+        Precomputed :func:`nominal_constants` of this point's nominal problem (computed, and cached
+        in this process, when ``None``).
+    index
+        Point number, copied into the row.
+
+    Returns
+    -------
+    dict
+        The row (module table).
+    """
+    if what not in WHATS:
+        raise ProblemError(f"--what: expected one of {', '.join(WHATS)}, found {what!r}")
+    if not isinstance(options, SweepOptions):
+        options = SweepOptions(**(options or {}))
+    row: dict[str, Any] = {**point, "index": index, "what": what}
+    try:
+        measured = _evaluate(problem_dict, point, what, options, nominal)
+    except Exception as error:  # one failing point must not kill the sweep
+        return (
+            row
+            | {field: None for field in ROW_FIELDS if field not in row}
+            | {
+                "status": "failed",
+                "message": _one_line(error),
+            }
+        )
+    message = measured.pop("message")
+    return (
+        row
+        | {field: measured.get(field) for field in ROW_FIELDS if field not in row}
+        | measured
+        | {
+            "status": "ok",
+            "message": message,
+        }
+    )
+
+
+def _nominal_task(nominal: Mapping[str, Any]) -> dict[str, Any]:
+    """Dask task: :func:`nominal_constants`, never raising."""
+    try:
+        return nominal_constants(nominal)
+    except Exception as error:
+        return {"r": None, "theorem1_applies": None, "message": f"r not computable: {_one_line(error)}"}
+
+
+# -- the sweep ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """The validated work: points, their nominal-problem keys, and the distinct nominal problems."""
+
+    problem_dict: dict[str, Any]
+    points: list[dict[str, Any]]
+    nominal_of: list[str]
+    nominals: dict[str, dict[str, Any]]
+    invalid: dict[int, str]
+
+
+def _plan(problem: FOProblem, axes: Sequence[SweepAxis], what: str) -> _Plan:
+    """Validate every point before any work; reject keys or values that fail on all their points."""
+    for axis in axes:
+        for key in axis.keys:
+            if key in OPTION_KEYS and what != "worst-case":
+                raise ProblemError(f"--set {axis.spec}: {key} is an option of --what worst-case, not a problem key")
+    points = sweep_points(axes)
+    base = problem.to_dict()
+    nominal_of: list[str] = []
+    nominals: dict[str, dict[str, Any]] = {}
+    invalid: dict[int, str] = {}
+    for index, point in enumerate(points):
+        problem_keys, overrides = _split_point(point)
+        try:
+            data = _apply_to_dict(base, problem_keys)
+            problem_from_dict(data)
+            for name, value in overrides.items():
+                _bound(name, value)
+        except ProblemError as error:
+            invalid[index] = _one_line(error)
+            nominal_of.append("")
+            continue
+        nominal = _nominal_dict(data)
+        key = hashlib.sha1(_canonical(nominal).encode()).hexdigest()[:16]
+        nominals.setdefault(key, nominal)
+        nominal_of.append(key)
+    for axis in axes:
+        for value in axis.values:
+            indices = [i for i, point in enumerate(points) if point[axis.keys[0]] == value]
+            if indices and all(i in invalid for i in indices):
+                raise ProblemError(f"--set {axis.spec}: {invalid[indices[0]]}")
+    return _Plan(base, points, nominal_of, nominals, invalid)
+
+
+def _failed_row(point: Mapping[str, Any], index: int, what: str, message: str) -> dict[str, Any]:
+    row = {**point, "index": index, "what": what} | {field: None for field in ROW_FIELDS}
+    return row | {"index": index, "what": what, "status": "failed", "message": message}
+
+
+def _run_local(
+    plan: _Plan, what: str, options: dict[str, Any], token: str, emit: Callable[[dict[str, Any]], None]
+) -> None:
+    """Dask's synchronous scheduler in this process, one point after the other in point order.
+
+    The distinct nominal problems are one graph computed first; each point is then its own small
+    graph, so that its row is streamed as soon as it finishes and an interrupt loses no finished row.
+    """
+    import dask
+
+    keys = list(plan.nominals)
+    summaries = dask.compute(
+        *(
+            dask.delayed(_nominal_task, pure=False)(plan.nominals[key], dask_key_name=f"nominal-{key}-{token}")
+            for key in keys
+        ),
+        scheduler="synchronous",
+    )
+    nominal = dict(zip(keys, summaries, strict=True))
+    for index, point in enumerate(plan.points):
+        if index in plan.invalid:
+            continue
+        task = dask.delayed(evaluate_point, pure=False)(
+            plan.problem_dict,
+            point,
+            what,
+            options,
+            nominal[plan.nominal_of[index]],
+            index,
+            dask_key_name=f"point-{index}-{token}",
+        )
+        emit(task.compute(scheduler="synchronous"))
+
+
+def _cluster() -> Any:
+    """A LocalCluster with one single-threaded worker process per core and one BLAS thread each."""
+    import dask
+    from distributed import LocalCluster
+
+    single = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    os.environ.update(single)  # spawned workers inherit it; the nanny also sets it before spawning
+    with dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in single.items()}):
+        return LocalCluster(
+            n_workers=os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+            env=single,
+        )
+
+
+def _run_distributed(
+    plan: _Plan,
+    what: str,
+    options: dict[str, Any],
+    token: str,
+    emit: Callable[[dict[str, Any]], None],
+    address: str | None,
+) -> None:
+    """A ``distributed`` client (a new LocalCluster, or the scheduler at ``address``); ``as_completed``."""
+    from distributed import Client, as_completed
+
+    try:
+        cluster = _cluster() if address is None else None
+    except RuntimeError as error:
+        raise SolverError(f"--scheduler processes: the local Dask cluster did not start ({error})") from None
+    try:
+        client = Client(cluster if cluster is not None else address, set_as_default=False)
+    except OSError as error:
+        if cluster is not None:
+            cluster.close()
+        raise ProblemError(f"--scheduler {address}: cannot connect ({error})") from None
+    try:
+        problem_future = client.scatter(plan.problem_dict, broadcast=True, hash=False)
+        nominal_futures = {
+            key: client.submit(_nominal_task, nominal, key=f"nominal-{key}-{token}")
+            for key, nominal in plan.nominals.items()
+        }
+        futures = {}
+        for index, point in enumerate(plan.points):
+            if index in plan.invalid:
+                continue
+            future = client.submit(
+                evaluate_point,
+                problem_future,
+                point,
+                what,
+                options,
+                nominal_futures[plan.nominal_of[index]],
+                index,
+                key=f"point-{index}-{token}",
+            )
+            futures[future] = (index, point)
+        try:
+            for future in as_completed(futures, loop=client.loop):
+                index, point = futures[future]
+                try:
+                    row = future.result()
+                except Exception as error:  # a worker died or the task could not run
+                    row = _failed_row(point, index, what, _one_line(error))
+                emit(row)
+        except BaseException:
+            client.cancel([*futures, *nominal_futures.values()], force=True)
+            raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(
+    problem: FOProblem,
+    sets: Sequence[str],
+    what: str = "simulate",
+    sampling: str = "pre_jump",
+    scheduler: str = "local",
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+    **options: Any,
+) -> list[dict[str, Any]]:
+    """Evaluate ``problem`` at every point of the ``--set`` axes, on Dask.
+
+    Parameters
+    ----------
+    problem
+        The base problem.
+    sets
+        ``--set`` specifications (:func:`parse_set`); their Cartesian product is swept.
+    what
+        ``"simulate"``, ``"constants"``, ``"check"`` or ``"worst-case"`` (module table).
+    sampling
+        Sampling semantics at a Case (ii) jump (:class:`~hfo_analysis.model.Sampling`).
+    scheduler
+        ``"local"`` (Dask's synchronous scheduler in this process), ``"processes"`` (a new
+        ``distributed.LocalCluster``: one single-threaded worker process per core, one BLAS thread)
+        or the address ``tcp://host:port`` of a running Dask scheduler.
+    on_row
+        Called with each row as soon as its point finishes (completion order).
+    **options
+        Fields of :class:`SweepOptions` (``t_end``, ``nominal``, ``delta_A``, ...).
+
+    Returns
+    -------
+    list of dict
+        The rows in point order (module table).
+
+    Raises
+    ------
+    ProblemError
+        A bad ``--set`` specification, key, value or option, detected before any work starts.
+    SweepInterrupted
+        On KeyboardInterrupt, with the rows that finished.
+
+    Examples
+    --------
+    >>> from hfo_analysis import load_problem
+    >>> rows = run_sweep(load_problem("problems/paper_section6_perturbed.toml"),
+    ...                  ["perturbation.scale=0.1,0.5"], what="constants")
+    >>> [(row["perturbation.scale"], row["hurwitz"]) for row in rows]
+    [(0.1, True), (0.5, False)]
+    """
+    if what not in WHATS:
+        raise ProblemError(f"--what: expected one of {', '.join(WHATS)}, found {what!r}")
+    unknown = set(options) - {f.name for f in fields(SweepOptions)}
+    if unknown:
+        raise ProblemError(f"run_sweep: unknown option {sorted(unknown)[0]!r}")
+    settings = SweepOptions(sampling=sampling, **options).to_dict()
+    if scheduler not in ("local", "processes") and "://" not in scheduler:
+        raise ProblemError(f"--scheduler: expected local, processes or an address tcp://host:port, found {scheduler!r}")
+    if not sets:
+        raise ProblemError("--set: give at least one KEY=v1,v2,... to sweep")
+    plan = _plan(problem, [parse_set(spec) for spec in sets], what)
+    rows: dict[int, dict[str, Any]] = {}
+
+    def emit(row: dict[str, Any]) -> None:
+        rows[row["index"]] = row
+        if on_row is not None:
+            on_row(row)
+
+    token = uuid.uuid4().hex[:12]
+    try:
+        for index, message in plan.invalid.items():
+            emit(_failed_row(plan.points[index], index, what, message))
+        if scheduler == "local":
+            _run_local(plan, what, settings, token, emit)
+        else:
+            _run_distributed(plan, what, settings, token, emit, None if scheduler == "processes" else scheduler)
+    except KeyboardInterrupt:
+        raise SweepInterrupted([rows[i] for i in sorted(rows)], len(plan.points)) from None
+    return [rows[i] for i in sorted(rows)]

@@ -3,7 +3,12 @@
 The hybrid system H_FO of Chuy, Hale and Sanfelice ("A Hybrid Systems Model of Feedback
 Optimization for Linear Systems: Convergence and Robustness"): a continuous-time LTI plant driven
 by a discrete-time projected-gradient controller that samples the output intermittently.
+
+Importing the package does not import Dask: :mod:`hfo_analysis.sweep` imports ``dask`` and
+``distributed`` only when :func:`run_sweep` runs.
 """
+
+from __future__ import annotations
 
 from .arc import Closeness, HybridArc, closeness
 from .certify import (
@@ -61,8 +66,28 @@ from .problem import (
     load_problem,
     problem_from_dict,
 )
+from .report.analysis import ProblemAnalysis, ReportOptions, SimulationSummary, analyse_problem
+from .report.document import ReportFiles, write_report
+from .robustness import (
+    PerturbationDirection,
+    RobustnessPoint,
+    RobustnessResult,
+    SampledSolution,
+    perturbation_direction,
+    robustness_margin,
+)
 from .sets import Ball, Box, Diameter, InputSet, Polytope
 from .simulate import simulate
+from .sweep import (
+    SweepAxis,
+    SweepInterrupted,
+    SweepOptions,
+    apply_point,
+    evaluate_point,
+    parse_set,
+    run_sweep,
+    sweep_points,
+)
 from .worstcase import WorstCase, complex_stability_radius, directional_margin, worst_case
 
 __all__ = [
@@ -92,24 +117,37 @@ __all__ = [
     "LyapunovSolution",
     "Objective",
     "Perturbation",
+    "PerturbationDirection",
     "Plant",
     "Polytope",
     "PreFeedbackDesign",
+    "ProblemAnalysis",
     "ProblemError",
     "Provenance",
     "Radii",
     "RateChoice",
+    "ReportFiles",
+    "ReportOptions",
     "ResetPolicy",
+    "RobustnessPoint",
+    "RobustnessResult",
     "SampledPeak",
+    "SampledSolution",
     "Sampling",
+    "SimulationSummary",
     "SolverError",
     "SpectralInfo",
     "SteadyStateOptimum",
     "StepSizeAnalysis",
+    "SweepAxis",
+    "SweepInterrupted",
+    "SweepOptions",
     "Timing",
     "TimingTuning",
     "TradeoffPoint",
     "WorstCase",
+    "analyse_problem",
+    "apply_point",
     "certify_exponential_bound",
     "check_hypotheses",
     "choose_rate",
@@ -119,16 +157,22 @@ __all__ = [
     "compute_constants",
     "design_prefeedback",
     "directional_margin",
+    "evaluate_point",
     "load_problem",
+    "parse_set",
+    "perturbation_direction",
     "problem_from_dict",
     "radius_formula",
     "radius_function",
     "reset_policy",
+    "robustness_margin",
+    "run_sweep",
     "sampled_exponential_peak",
     "simulate",
     "spectral_info",
     "state_error_bound",
     "step_size_analysis",
+    "sweep_points",
     "theorem1_bound",
     "theorem2_bound",
     "timescale_ell",
@@ -136,4 +180,5 @@ __all__ = [
     "tune_timing",
     "verify_lyapunov_certificate",
     "worst_case",
+    "write_report",
 ]

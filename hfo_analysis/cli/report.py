@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from ..errors import ProblemError
@@ -27,6 +28,8 @@ def _report_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, A
         raise ProblemError(f"--t-end: expected a positive time, found {args.t_end:g}")
     if args.eta is not None and args.eta <= 0:
         raise ProblemError(f"--eta: expected a positive target radius, found {args.eta:g}")
+    if Path(args.output).exists() and not Path(args.output).is_dir():
+        raise ProblemError(f"-o: {args.output!r} exists and is not a directory (give a directory to write into)")
     t_end = args.t_end if args.t_end is not None else (10.0 if args.quick else 20.0)
     options = ReportOptions(
         t_end=t_end, reset=args.reset, samplings=_samplings(args.sampling), eta=args.eta, quick=args.quick
@@ -38,7 +41,8 @@ def _report_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, A
 
 def _report_human(result: dict[str, Any]) -> str:
     files = result["files"]
-    lines = [f"hfo report: {result['problem'] or '(unnamed problem)'}", *[f"  - {s}" for s in result["summary"]]]
+    head, *summary = result["summary"]
+    lines = [f"hfo report: {head}", *[f"  - {line}" for line in summary]]
     lines.append(f"wrote {files['tex']} ({len(files['tables'])} tables, {len(files['figures'])} figures)")
     lines.append(f"compiled {files['pdf']}" if files["pdf"] else "no PDF: pdflatex is not installed (or --no-pdf)")
     return "\n".join(lines)

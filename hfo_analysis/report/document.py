@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ProblemError
-from .analysis import ProblemAnalysis, summary_lines
+from .analysis import ProblemAnalysis, perturbation_latex, summary_latex
 from .figures import plot_arc, plot_bound, plot_error, plot_tradeoff, radius_versus_rate
 from .latex import (
     check_table,
@@ -49,15 +49,38 @@ class ReportFiles:
         }
 
 
-def _figure(name: str, caption: str, width: str = r"\linewidth") -> str:
+#: Float placement: top, bottom or a float page, with limits that let two figures share a page
+#: and forbid float pages that are mostly blank (set at the start of the body).
+_FLOAT_PARAMETERS = "\n".join(
+    [
+        r"\renewcommand{\topfraction}{0.9}",
+        r"\renewcommand{\bottomfraction}{0.9}",
+        r"\renewcommand{\textfraction}{0.05}",
+        r"\renewcommand{\floatpagefraction}{0.6}",
+        r"\setcounter{topnumber}{3}",
+        r"\setcounter{bottomnumber}{2}",
+        r"\setcounter{totalnumber}{4}",
+    ]
+)
+
+
+def _figure(name: str, caption: str, width: str = r"0.9\linewidth") -> str:
+    """A floating figure of the graphics file ``name``."""
     return "\n".join(
         [
-            r"\begin{figure}[H]",
+            r"\begin{figure}[htbp]",
             r"\centering",
             rf"\includegraphics[width={width}]{{{name}}}",
             rf"\caption{{{caption}}}",
             r"\end{figure}",
         ]
+    )
+
+
+def _table(name: str, caption: str, size: str = "") -> str:
+    """A floating table holding the tabular of the file ``name``, caption above."""
+    return "\n".join(
+        [r"\begin{table}[htbp]", r"\centering" + size, rf"\caption{{{caption}}}", rf"\input{{{name}}}", r"\end{table}"]
     )
 
 
@@ -85,14 +108,28 @@ def _problem_section(analysis: ProblemAnalysis) -> str:
     ]
     if problem.perturbation is not None:
         items.append(
-            r"a \texttt{[perturbation]} section: the perturbed system $\mathcal H_{FO}^\iota$ is simulated too"
+            r"a \texttt{[perturbation]} section: the perturbed system $\mathcal H_{FO}^\iota$ is analysed and "
+            r"simulated too (Section~\ref{sec:perturbed})"
         )
     return "\n".join([r"\begin{itemize}", *[rf"\item {item}" for item in items], r"\end{itemize}"])
 
 
 def _summary_section(analysis: ProblemAnalysis) -> str:
-    lines = [rf"\item {latex_escape(line)}" for line in summary_lines(analysis)[1:]]  # [0] repeats the problem
+    lines = [rf"\item {line}" for line in summary_latex(analysis)[1:]]  # [0] repeats the problem section
     return "\n".join([r"\begin{itemize}", *lines, r"\end{itemize}"])
+
+
+def _perturbed_section(analysis: ProblemAnalysis) -> str:
+    """What H_FO^iota changes (Section V-B of the paper), this problem's perturbation and the margin mu*."""
+    text = (
+        r"The perturbed system $\mathcal H_{FO}^\iota$ (Section~V-B, eqs.~(Crho), (HFOR)) flows with "
+        r"$(A + \hat A)x + (B + \hat B)u$, samples the output with $H + \hat H$ (the gradient keeps the nominal "
+        r"$H$), lets the timers $\tau_c$, $\tau_g$ run at the rates $-1 + \kappa_c$, $-1 + \kappa_g$, resets "
+        r"$\tau_g$ to $\tau_{g,\mathrm{comp}} + \theta_{\mathrm{comp}}$ and $\tau_c$ into "
+        r"$[\tau_{c,\min} + \theta_{\min}, \tau_{c,\max} + \theta_{\max}]$. For this problem:"
+    )
+    lines = [rf"\item {line}" for line in perturbation_latex(analysis)]
+    return "\n".join([text, r"\begin{itemize}", *lines, r"\end{itemize}"])
 
 
 def _write(path: Path, text: str) -> Path:
@@ -156,39 +193,65 @@ def write_report(analysis: ProblemAnalysis, directory: str | Path, *, compile_pd
 
 
 def _body(analysis: ProblemAnalysis, tables: list[str], figures: list[str]) -> str:
-    main = analysis.main_sampling.value
+    main = latex_escape(analysis.main_sampling.value)
     parts = [
+        _FLOAT_PARAMETERS,
         r"\section{Problem}",
         _problem_section(analysis),
         r"\section{Summary}",
         _summary_section(analysis),
+        r"\clearpage",
         r"\section{Constants of Theorems 1 and 2}",
-        r"\begin{center}\input{constants.tex}\end{center}",
-        r"\section{Hypotheses and the sharp closed-loop verdict}",
+        r"Table~\ref{tab:constants} lists every constant of Theorems~1 and~2 and how it was obtained.",
+        _table("constants.tex", r"Constants of Theorems~1 and~2.\label{tab:constants}"),
+        r"\section{Hypotheses}",
+        rf"Table~\ref{{tab:check}} checks every hypothesis of Theorems~1 and~2 under \texttt{{{main}}} sampling "
+        r"(the value of $y_s$ at an input change, DESIGN.md), with the number each rests on.",
+        _table(
+            f"check_{analysis.main_sampling.value}.tex",
+            rf"Every hypothesis under \texttt{{{main}}} sampling.\label{{tab:check}}",
+            r"\small",
+        ),
+        r"\clearpage",
+        r"\section{The sharp closed-loop verdict and simulations}",
         "Between input changes the sampled output is held, so the inner iterations of one input period "
         "compose to a recursion in the inputs; its behaviour over every admissible number of inner "
-        "iterations decides convergence. Per sampling semantics (DESIGN.md):",
-        r"\begin{center}\input{verdicts.tex}\end{center}",
-        rf"Every hypothesis under \texttt{{{latex_escape(main)}}} sampling:",
-        rf"\begin{{center}}\small\input{{check_{main}.tex}}\end{{center}}",
-        r"\section{Simulations}",
-        "Exact event-driven simulations (closed-form event times, matrix-exponential flows) with the "
-        "bounds of Theorems 1 and 2 and the radius $r$.",
-        _figure("error.pdf", r"$\|x - \tilde x\|$ under each sampling semantics, with the bounds of Theorems 1 and 2."),
-        _figure("arc.pdf", rf"The hybrid arc under \texttt{{{latex_escape(main)}}} sampling (jumps dashed)."),
-        r"\section{Choice of the decay rate}",
-        _figure("rate.pdf", r"The radius $r$ and the constant $M$ as functions of the decay rate $\rho'$."),
+        r"iterations decides convergence (Table~\ref{tab:verdicts}, one row per sampling semantics). "
+        "Exact event-driven simulations (closed-form event times, matrix-exponential flows) show the "
+        r"error with the bounds of Theorems 1 and 2 and the radius $r$ (Figures~\ref{fig:error} and~\ref{fig:arc}); "
+        r"Figure~\ref{fig:rate} shows how the decay rate $\rho'$ of the bound was chosen.",
+        _table("verdicts.tex", r"The sharp closed-loop verdict per sampling semantics.\label{tab:verdicts}"),
+        _figure(
+            "error.pdf",
+            r"$\|x - \tilde x\|$ under each sampling semantics, with the bounds of Theorems 1 and 2.\label{fig:error}",
+        ),
+        _figure("arc.pdf", rf"The hybrid arc under \texttt{{{main}}} sampling (jumps dashed).\label{{fig:arc}}"),
+        _figure(
+            "rate.pdf",
+            r"The radius $r$ and the constant $M$ as functions of the decay rate $\rho'$.\label{fig:rate}",
+        ),
     ]
     if "perturbed.pdf" in figures:
         parts += [
-            r"\section{The perturbed system}",
-            _figure("perturbed.pdf", r"Nominal $\mathcal H_{FO}$ and perturbed $\mathcal H_{FO}^\iota$."),
+            r"\section{The perturbed system}\label{sec:perturbed}",
+            _perturbed_section(analysis),
+            _figure(
+                "perturbed.pdf",
+                r"Nominal $\mathcal H_{FO}$ and perturbed $\mathcal H_{FO}^\iota$ (bounds of the nominal system, "
+                r"for reference).",
+            ),
         ]
     if "design.tex" in tables:
         parts += [
             r"\section{Pre-feedback design (Remark tunerho)}",
-            r"\begin{center}\input{design.tex}\end{center}",
-            _figure("tradeoff.pdf", r"Radius versus closed-loop decay rate of the explored gains."),
+            r"A gain $K$ with $u = v + Kx$ changes the plant to $(A + BK, B)$; Table~\ref{tab:design} gives the "
+            r"best certified design, Figure~\ref{fig:tradeoff} the explored gains.",
+            _table("design.tex", r"The best certified pre-feedback design.\label{tab:design}"),
+            _figure(
+                "tradeoff.pdf",
+                r"Radius versus closed-loop decay rate of the explored gains.\label{fig:tradeoff}",
+                r"0.72\linewidth",
+            ),
         ]
     elif analysis.design_error is not None:
         parts += [r"\section{Pre-feedback design}", latex_escape(analysis.design_error)]

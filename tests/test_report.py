@@ -1,0 +1,274 @@
+"""``hfo report``: the files written, the compiled PDF, the JSON summary against independent computations."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+import unicodedata
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import ROOT, SECTION6
+
+from hfo_analysis import load_problem, simulate
+from hfo_analysis.cli import main
+from hfo_analysis.constants import compute_constants
+from hfo_analysis.convergence import closed_loop_verdict
+from hfo_analysis.model import Sampling
+
+PERTURBED = ROOT / "problems" / "paper_section6_perturbed.toml"
+
+#: A scalar plant with a small step size: every hypothesis of Theorem 1 holds (``hfo check``).
+SCALAR = """
+name = "scalar-good"
+
+[plant]
+A = [[-1.0]]
+B = [[1.0]]
+Psi = [[1.0]]
+d = [0.0]
+
+[objective]
+Qu = [[1.0]]
+Qy = [[0.1]]
+yhat = [2.0]
+
+[input_set]
+kind = "box"
+lower = [-1.0]
+upper = [1.0]
+
+[timing]
+tau_comp = 0.05
+tau_min = 0.15
+tau_max = 0.20
+
+[algorithm]
+gamma = 0.1
+"""
+
+THEOREM1 = (
+    "hurwitz",
+    "rho_semisimple",
+    "timescale",
+    "stepsize",
+    "q_unit_interval",
+    "qu_spd",
+    "qy_spd",
+    "input_set",
+    "initial_conditions",
+    "well_posed",
+)
+
+needs_pdflatex = pytest.mark.skipif(
+    shutil.which("pdflatex") is None, reason="pdflatex is not installed: hfo report writes no PDF"
+)
+needs_poppler = pytest.mark.skipif(
+    shutil.which("pdfinfo") is None or shutil.which("pdftotext") is None,
+    reason="poppler-utils (pdfinfo, pdftotext) are not installed: the PDF cannot be inspected",
+)
+
+
+def run_report(capsys, *args: str) -> dict:
+    """Run ``hfo report ARGS --json``; check exit 0 and an empty stderr; return the JSON object."""
+    assert main(["report", *args, "--json"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    return json.loads(captured.out)
+
+
+def run_in_module(tmp_path_factory, problem: Path, name: str) -> tuple[dict, Path]:
+    """``hfo report PROBLEM -o DIR --quick --json`` in a subprocess (capsys is function-scoped)."""
+    out = tmp_path_factory.mktemp(name) / "report"
+    process = subprocess.run(
+        [sys.executable, "-m", "hfo_analysis", "report", str(problem), "-o", str(out), "--quick", "--json"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert process.returncode == 0, process.stderr
+    assert process.stderr == ""
+    return json.loads(process.stdout), out
+
+
+@pytest.fixture(scope="module")
+def section6(tmp_path_factory) -> tuple[dict, Path]:
+    """The quick report of Section VI: (JSON result, output directory)."""
+    return run_in_module(tmp_path_factory, SECTION6, "section6")
+
+
+@pytest.fixture(scope="module")
+def perturbed(tmp_path_factory) -> tuple[dict, Path]:
+    """The quick report of the perturbed Section VI example."""
+    return run_in_module(tmp_path_factory, PERTURBED, "perturbed")
+
+
+def pdf_text(pdf: Path) -> str:
+    text = subprocess.run(["pdftotext", "-layout", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
+    return " ".join(unicodedata.normalize("NFC", text).split())  # pdftotext writes A + U+0302 for a hat
+
+
+def pdf_pages(pdf: Path) -> int:
+    info = subprocess.run(["pdfinfo", str(pdf)], capture_output=True, text=True, check=True).stdout
+    return int(next(line.split()[-1] for line in info.splitlines() if line.startswith("Pages:")))
+
+
+# -- files -----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("fixture", ["section6", "perturbed"])
+def test_every_table_and_figure_is_written_and_input(request, fixture):
+    result, out = request.getfixturevalue(fixture)
+    files = result["files"]
+    assert Path(files["tex"]) == out / "report.tex"
+    tex = (out / "report.tex").read_text()
+    names = {Path(p).name for p in files["tables"]}
+    assert names == {"constants.tex", "verdicts.tex", "check_pre_jump.tex"}  # no design table with --quick
+    figures = {Path(p).name for p in files["figures"]}
+    expected = {"error.pdf", "arc.pdf", "rate.pdf"} | ({"perturbed.pdf"} if fixture == "perturbed" else set())
+    assert figures == expected
+    for path in [*files["tables"], *files["figures"]]:
+        assert Path(path).is_file() and Path(path).stat().st_size > 0
+        assert f"{{{Path(path).name}}}" in tex  # \input{...} or \includegraphics{...}
+    assert r"\section{The perturbed system}" in tex if fixture == "perturbed" else "perturbed" not in tex
+
+
+def test_latex_summary_is_typeset(section6):
+    _, out = section6
+    tex = (out / "report.tex").read_text()
+    summary = tex[tex.index(r"\section{Summary}") : tex.index(r"\section{Constants")]
+    assert r"$\|x - \tilde x\|$" in summary
+    assert r"$q \in (0, 1)$ (Lemma 2)" in summary  # the hypothesis statement, not its id
+    assert "||" not in summary and "q_unit_interval" not in summary and "x_tilde" not in summary
+
+
+# -- PDF -------------------------------------------------------------------------------------------
+
+
+@needs_pdflatex
+@needs_poppler
+def test_section6_pdf_pages_and_key_numbers(section6):
+    result, out = section6
+    pdf = out / "report.pdf"
+    assert result["files"]["pdf"] == str(pdf) and pdf.is_file()
+    # problem + summary, constants, hypotheses, verdicts + error figure, arc + rate figures
+    assert pdf_pages(pdf) == 5
+    text = pdf_text(pdf)
+    assert "r = 101.7" in text
+    assert "Theorem 1 does not apply" in text
+    assert "converges under post_jump sampling" in text
+    assert "does not converge under pre_jump and measured sampling" in text
+    for row in (r"pre.jump no", r"post.jump yes", r"measured no"):  # the verdict table (its \_ has no text)
+        assert re.search(row, text)
+
+
+@needs_pdflatex
+@needs_poppler
+def test_perturbed_pdf_says_what_the_perturbation_is(perturbed):
+    _, out = perturbed
+    text = pdf_text(out / "report.pdf")
+    section = text[text.index("The perturbed system H") :]
+    assert "Â = B̂ = Ĥ = µJ" in section and "µ = 0.1" in section
+    assert "κc = −2" in section and "(0.5, 0.5, 0.5)" in section
+    assert "µ∗ = 0.3" in section and "inside" in section
+
+
+# -- JSON summary against independent computations -------------------------------------------------
+
+
+def test_json_numbers_equal_independent_computations(section6):
+    result, _ = section6
+    problem = load_problem(SECTION6)
+    constants = compute_constants(problem)
+    assert result["constants"]["r"] == pytest.approx(constants.radii.r, rel=1e-12)
+    assert result["options"]["t_end"] == 10.0 and result["options"]["quick"] is True
+    assert result["design"] is None
+    runs = {run["sampling"]: run for run in result["simulations"]}
+    assert set(runs) == {s.value for s in Sampling}
+    for sampling in Sampling:
+        check = next(c for c in result["checks"][sampling.value]["checks"] if c["id"] == "closed_loop_convergence")
+        assert check["holds"] is closed_loop_verdict(problem, sampling).holds
+        arc = simulate(problem, 10.0, sampling=sampling, reset="mid")
+        error = arc.error(constants.x_opt)
+        late = error[arc.t >= arc.t_final - 5 * problem.timing.tau_max]
+        run = runs[sampling.value]
+        assert run["late_window"] == pytest.approx(1.0)
+        assert run["late_error_min"] == pytest.approx(np.min(late), rel=1e-9, abs=1e-15)
+        assert run["late_error_max"] == pytest.approx(np.max(late), rel=1e-9, abs=1e-15)
+        assert run["error_final"] == pytest.approx(error[-1], rel=1e-9, abs=1e-15)
+        assert run["jumps"] == arc.jumps
+    failing = [
+        c["id"] for c in result["checks"]["pre_jump"]["checks"] if c["id"] in THEOREM1 and c["holds"] is not True
+    ]
+    assert result["theorem1_failing"] == failing == ["rho_semisimple", "q_unit_interval"]
+
+
+def test_stdout_summary_is_plain_text_and_says_what_it_means(section6):
+    summary = section6[0]["summary"]
+    assert summary[0].startswith("Problem paper-section6: n = 4, m = 1")
+    assert any("Theorem 1 does NOT apply" in line and "[q_unit_interval]" in line for line in summary)
+    assert any(line.startswith("Simulated ||x - x_tilde|| over the last 1 s") for line in summary)
+    assert summary[-1].startswith("For the loop: with pre_jump sampling it does NOT converge")
+    assert all("\\" not in line and "$" not in line for line in summary)
+
+
+def test_perturbed_json_has_the_margin_and_the_perturbed_run(perturbed):
+    result, _ = perturbed
+    assert result["margins"]["mu_star"] == pytest.approx(0.3, rel=1e-9)  # 1^T A^-1 1 = -10/3
+    assert result["margins"]["scale"] == 0.1
+    perturbed_runs = [run for run in result["simulations"] if run["perturbed"]]
+    assert [run["sampling"] for run in perturbed_runs] == ["pre_jump"]
+    problem = load_problem(PERTURBED)
+    arc = simulate(problem, 10.0, sampling="pre_jump", reset="mid", perturbed=True)
+    error = arc.error(compute_constants(problem).x_opt)
+    assert perturbed_runs[0]["error_final"] == pytest.approx(error[-1], rel=1e-9)
+    assert any(line.startswith("Perturbation of H_FO^iota: A_hat = B_hat = H_hat = mu J") for line in result["summary"])
+
+
+# -- a problem where Theorem 1 applies; --no-pdf ---------------------------------------------------
+
+
+def test_theorem1_holds_summary_and_no_pdf(tmp_path, capsys):
+    path = tmp_path / "scalar.toml"
+    path.write_text(SCALAR)
+    assert main(["check", str(path), "--json"]) == 0
+    checks = json.loads(capsys.readouterr().out)["checks"]
+    assert all(c["holds"] is True for c in checks if c["id"] in THEOREM1)
+    out = tmp_path / "report"
+    result = run_report(capsys, str(path), "-o", str(out), "--quick", "--no-pdf", "--t-end", "4")
+    r = compute_constants(load_problem(path)).radii.r
+    assert result["theorem1_failing"] == []
+    assert result["summary"][1] == (
+        f"Every hypothesis of Theorem 1 holds: ||x - x_tilde|| ends below r = {r:.4g} for every solution."
+    )
+    assert result["files"]["pdf"] is None
+    assert (out / "report.tex").is_file() and not (out / "report.pdf").exists()
+    assert all(run["t_end"] == pytest.approx(4.0) for run in result["simulations"])
+
+
+# -- bad input -------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("extra", "fragment"),
+    [
+        (["--t-end", "-1"], "--t-end: expected a positive time, found -1"),
+        (["--eta", "0"], "--eta: expected a positive target radius, found 0"),
+        (["-o", "{file}"], "exists and is not a directory"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, fragment):
+    existing = tmp_path / "taken.txt"
+    existing.write_text("not a directory")
+    args = ["report", str(SECTION6), "-o", str(tmp_path / "out"), "--quick"]
+    args += [a.format(file=existing) for a in extra]
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hfo: error: ") and fragment in lines[0]
+    assert not (tmp_path / "out").exists()

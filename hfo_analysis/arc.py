@@ -153,8 +153,31 @@ class HybridArc:
     def dense_interval(self, j: int, points: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``points`` equally spaced times of I^j (endpoints included) and zeta there (rows)."""
         start, end = self._interval_rows(j)
-        times = np.linspace(self.t[start], self.t[end], max(points, 2) if end > start else 1)
-        states = np.array([self.state_at(time, j) for time in times])
+        times, states = self._grid(slice(j, j + 1), points)
+        size = times.shape[1] if end > start else 1
+        return times[0, :size], states[0, :size]
+
+    def _grid(self, intervals: slice, points: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Times (J, P) and states zeta (J, P, d) at P = max(points, 2) equally spaced times of each I^j.
+
+        The times are those of ``np.linspace`` over each interval, and each state equals
+        :meth:`state_at` there (up to the summation order of the batched products). An interval of
+        a single row (two jumps at one t) repeats its one point P times.
+        """
+        starts, ends = (rows[intervals] for rows in self._intervals)
+        size = max(points, 2)
+        t0, t1 = self.t[starts], self.t[ends]
+        times = t0[:, None] + np.arange(size) * ((t1 - t0) / (size - 1))[:, None]
+        times[:, -1] = t1
+        rows = np.clip(np.searchsorted(self.t, times, side="right") - 1, starts[:, None], ends[:, None])
+        x = _flow_states(self._flow, self.x[rows], self.u[rows], times - self.t[rows])
+        held = np.concatenate([self.u[starts], self.ys[starts], self.z[starts]], axis=1)
+        elapsed = times - t0[:, None]
+        timers = np.stack(
+            [self.tau_c[starts, None] - self.rate_c * elapsed, self.tau_g[starts, None] - self.rate_g * elapsed],
+            axis=-1,
+        )
+        states = np.concatenate([x, np.broadcast_to(held[:, None, :], (*times.shape, held.shape[1])), timers], axis=-1)
         return times, states
 
     # -- truncation ------------------------------------------------------------------------------
@@ -291,23 +314,76 @@ class Closeness:
     method: str
 
 
-def _one_sided(first: HybridArc, second: HybridArc, tau: float, points: int) -> float:
-    """sup over (t, j) in dom first, t + j <= tau, of inf over s in I^j(second) of
-    max(|t - s|, |first(t, j) - second(s, j)|)."""
+#: Elements of the temporary arrays of one block of the batched closeness (about 8 MB of float64; a block holds
+#: at least one sample, or one interval, so a finer grid than ~280 points per interval exceeds it).
+_BLOCK = 1 << 20
+
+
+def _flow_states(
+    flow: LinearFlow, x0: NDArray[np.float64], u0: NDArray[np.float64], h: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """x(h) = e^{A h} x0 + Gamma(h) u0 (eq. (fwmap)) for every entry of ``h``; ``x0``, ``u0`` carry one more axis.
+
+    Each distinct length is exponentiated once through the cache of ``flow``, in the order of first
+    appearance (the cache shares one exponential between lengths equal to 13 digits, so this makes
+    the samples share them as a loop over the samples would); the products are batched in blocks
+    of at most ``_BLOCK`` matrix entries. ``h = 0`` returns x0 itself, as :meth:`LinearFlow.step`.
+    """
+    x = x0.copy()
+    moving = np.flatnonzero(h.ravel() != 0.0)
+    if moving.size == 0:
+        return x
+    lengths, first_seen, which = np.unique(h.ravel()[moving], return_index=True, return_inverse=True)
+    pairs = [None] * lengths.size
+    for k in np.argsort(first_seen):
+        pairs[k] = flow.matrices(float(lengths[k]))
+    n, m = x0.shape[-1], u0.shape[-1]
+    flat_x, flat_x0, flat_u0 = x.reshape(-1, n), x0.reshape(-1, n), u0.reshape(-1, m)
+    block = max(1, _BLOCK // (n * (n + m)))
+    for first in range(0, moving.size, block):
+        rows = moving[first : first + block]
+        used, index = np.unique(which[first : first + block], return_inverse=True)
+        transitions = np.stack([pairs[k][0] for k in used])[index]
+        gains = np.stack([pairs[k][1] for k in used])[index]
+        flat_x[rows] = (transitions @ flat_x0[rows, :, None] + gains @ flat_u0[rows, :, None])[..., 0]
+    return x
+
+
+def _horizon(arc: HybridArc, tau: float) -> int:
+    """The last j with (t, j) in dom ``arc`` for some t + j <= tau (-1 when there is none)."""
+    starts, _ = arc._intervals
+    return int(np.count_nonzero(arc.t[starts] + np.arange(starts.size) <= tau)) - 1
+
+
+def _two_sided(
+    grids: tuple[tuple[NDArray[np.float64], NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]],
+    tau: float,
+) -> float:
+    """The larger of the two one-sided suprema of Definition 5.23 on grids of :meth:`HybridArc._grid`.
+
+    For the first arc: sup over sampled (t, j), t + j <= tau, of inf over the sampled s in I^j of
+    the second of max(|t - s|, |phi(t, j) - phi'(s, j)|); and the same with the arcs swapped. Both
+    use one matrix of these maxima per j (one side takes its row minima, the other its column
+    minima). A distance that is not a number (a NaN state, inf - inf) counts as infinite.
+    """
+    (times, states), (other_times, other_states) = grids
+    count, size = times.shape
+    index = np.arange(count)[:, None]
+    keep, other_keep = times + index <= tau, other_times + index <= tau
+    block = max(1, _BLOCK // (size * other_times.shape[1] * states.shape[2]))
     worst = 0.0
-    for j in range(first.jumps + 1):
-        start, end = first._interval_rows(j)
-        if first.t[start] + j > tau:
-            break
-        if j > second.jumps:
-            return float("inf")
-        times, states = first.dense_interval(j, points)
-        keep = times + j <= tau
-        times, states = times[keep], states[keep]
-        other_times, other_states = second.dense_interval(j, points)
-        gaps = np.abs(times[:, None] - other_times[None, :])
-        distances = np.linalg.norm(states[:, None, :] - other_states[None, :, :], axis=-1)
-        worst = max(worst, float(np.max(np.min(np.maximum(gaps, distances), axis=1))))
+    for first in range(0, count, block):
+        chunk = slice(first, first + block)
+        gaps = np.abs(times[chunk, :, None] - other_times[chunk, None, :])
+        differences = states[chunk, :, None, :] - other_states[chunk, None, :, :]
+        distances = np.sqrt(np.einsum("jpqi,jpqi->jpq", differences, differences))
+        distances[np.isnan(distances)] = np.inf
+        costs = np.maximum(gaps, distances)
+        worst = max(
+            worst,
+            float(np.max(np.min(costs, axis=2), initial=0.0, where=keep[chunk])),
+            float(np.max(np.min(costs, axis=1), initial=0.0, where=other_keep[chunk])),
+        )
     return worst
 
 
@@ -330,10 +406,30 @@ def closeness(first: HybridArc, second: HybridArc, tau: float, points: int = 20)
     Returns
     -------
     Closeness
-        ``epsilon`` is ``inf`` when one arc has a j with t + j <= tau that the other lacks.
+        ``epsilon`` is ``inf`` when one arc has a j with t + j <= tau that the other lacks, or
+        when a compared state is not a number (NaN counts as infinitely far).
+
+    Raises
+    ------
+    ProblemError
+        If the states have different dimensions or ``tau`` is NaN.
+
+    Notes
+    -----
+    Each arc's grid is evaluated once for both one-sided suprema, with batched matrix
+    exponential products (eq. (fwmap)); the distances are broadcast over the grid of each I^j.
     """
     if first.state_matrix().shape[1] != second.state_matrix().shape[1]:
         raise ProblemError("closeness: the two arcs have states of different dimensions")
-    epsilon = max(_one_sided(first, second, tau, points), _one_sided(second, first, tau, points))
+    if np.isnan(tau):
+        raise ProblemError("closeness: tau: expected a number, found nan")
+    last_first, last_second = _horizon(first, tau), _horizon(second, tau)
+    if last_first > second.jumps or last_second > first.jumps:
+        epsilon = float("inf")
+    elif max(last_first, last_second) < 0:
+        epsilon = 0.0
+    else:
+        intervals = slice(0, max(last_first, last_second) + 1)
+        epsilon = _two_sided((first._grid(intervals, points), second._grid(intervals, points)), tau)
     method = f"grid estimate: {points} exactly evaluated points per flow interval, jumps included"
     return Closeness(epsilon, tau, method)

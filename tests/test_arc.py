@@ -3,15 +3,26 @@
 from __future__ import annotations
 
 import csv
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.io
 from reference_simulator import simulate_reference
 
-from hfo_analysis import HybridArc, InitialCondition, Perturbation, ProblemError, closeness, simulate
+from hfo_analysis import (
+    HybridArc,
+    InitialCondition,
+    Perturbation,
+    ProblemError,
+    closeness,
+    load_problem,
+    simulate,
+)
 
 T_END = 1.013
+SECTION6_PERTURBED = Path(__file__).resolve().parents[1] / "problems" / "paper_section6_perturbed.toml"
 
 
 @pytest.fixture(scope="module")
@@ -179,3 +190,96 @@ def test_closeness_rejects_different_dimensions(section6, make_random_problem, a
     other = simulate(make_random_problem(0, "box"), 0.5)
     with pytest.raises(ProblemError, match="closeness: the two arcs have states of different dimensions"):
         closeness(arc, other, 1.0)
+
+
+def reference_closeness(first: HybridArc, second: HybridArc, tau: float, points: int) -> float:
+    """The grid closeness one sampled point at a time: ``np.linspace`` over the rows of each j,
+    :meth:`HybridArc.state_at` at every time, a NaN distance counted as infinite."""
+
+    def samples(arc: HybridArc, j: int) -> tuple[np.ndarray, np.ndarray]:
+        rows = np.flatnonzero(arc.j == j)
+        times = np.linspace(arc.t[rows[0]], arc.t[rows[-1]], max(points, 2) if rows.size > 1 else 1)
+        return times, np.array([arc.state_at(time, j) for time in times])
+
+    def one_sided(one: HybridArc, other: HybridArc) -> float:
+        worst = 0.0
+        for j in range(one.jumps + 1):
+            times, states = samples(one, j)
+            if times[0] + j > tau:
+                break
+            if j > other.jumps:
+                return float("inf")
+            other_times, other_states = samples(other, j)
+            for time, state in zip(times, states, strict=True):
+                if time + j <= tau:
+                    distances = np.linalg.norm(other_states - state, axis=1)
+                    distances[np.isnan(distances)] = np.inf
+                    worst = max(worst, float(np.min(np.maximum(np.abs(other_times - time), distances))))
+        return worst
+
+    return max(one_sided(first, second), one_sided(second, first))
+
+
+def assert_same_closeness(first: HybridArc, second: HybridArc, tau: float, points: int) -> float:
+    expected, found = reference_closeness(first, second, tau, points), closeness(first, second, tau, points).epsilon
+    if np.isfinite(expected):
+        assert found == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    else:
+        assert found == expected
+    return expected
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("kind", ["box", "ball", "polytope"])
+def test_closeness_equals_the_pointwise_reference_on_random_problems(make_random_problem, seed, kind):
+    perturbation = Perturbation(A_hat="ones", scale=0.05, kappa_c=0.1 * seed, kappa_g=-0.1 * seed)
+    problem = make_random_problem(seed, kind, perturbation=perturbation)
+    nominal = simulate(problem, 1.3, reset="min")
+    others = (
+        simulate(problem, 1.3, perturbed=True, reset="max"),
+        simulate(problem, 1.3, perturbed=True, reset="random", seed=seed),
+        simulate(problem, 0.4, reset="mid"),
+    )
+    finite = 0
+    for other in others:
+        for tau in (0.02, 0.7, 4.0, 12.0, 1e3):
+            for points in (1, 3, 8):
+                finite += np.isfinite(assert_same_closeness(nominal, other, tau, points))
+    assert finite >= 15
+    assert len({other.jumps for other in (nominal, *others)}) >= 2
+
+
+@pytest.mark.parametrize("tau", [0.3, 5.0, 37.5, 200.0])
+@pytest.mark.parametrize("points", [2, 5, 20])
+def test_closeness_equals_the_pointwise_reference_on_section6(section6, tau, points):
+    nominal = simulate(section6, 3.0, sampling="post_jump", reset="mid")
+    other = simulate(section6, 3.0, sampling="post_jump", reset="max")
+    perturbed = simulate(load_problem(SECTION6_PERTURBED), 3.0, sampling="post_jump", reset="mid", perturbed=True)
+    assert perturbed.jumps < other.jumps < nominal.jumps
+    assert np.any(np.diff(nominal._intervals, axis=0) == 0)  # intervals of one row (two jumps at one t)
+    assert_same_closeness(nominal, other, tau, points)
+    assert_same_closeness(perturbed, nominal, tau, points)
+
+
+def test_closeness_counts_a_nan_state_as_infinitely_far(arc):
+    x = arc.x.copy()
+    x[arc.j == 3] = np.nan
+    broken = replace(arc, x=x)
+    assert closeness(arc, broken, 2.9).epsilon == 0.0  # I^3 starts at t = 0.15 > 2.9 - 3
+    assert closeness(arc, broken, 3.5).epsilon == reference_closeness(arc, broken, 3.5, 20) == float("inf")
+    assert closeness(broken, arc, 3.5).epsilon == float("inf")
+
+
+def test_closeness_rejects_a_nan_horizon(arc):
+    with pytest.raises(ProblemError, match="closeness: tau: expected a number, found nan"):
+        closeness(arc, arc, float("nan"))
+
+
+def test_dense_interval_matches_state_at(arc):
+    single = int(np.flatnonzero(np.diff(arc._intervals, axis=0)[0] == 0)[0])
+    for j, points in ((0, 7), (5, 2), (single, 9)):
+        times, states = arc.dense_interval(j, points)
+        rows = np.flatnonzero(arc.j == j)
+        np.testing.assert_array_equal(times, np.linspace(arc.t[rows[0]], arc.t[rows[-1]], points if j != single else 1))
+        expected = np.array([arc.state_at(time, j) for time in times])
+        np.testing.assert_allclose(states, expected, rtol=0, atol=1e-13)

@@ -45,6 +45,7 @@ The perturbed model H_FO^iota is simulated (and checked) when the point problem 
 from __future__ import annotations
 
 import hashlib
+import importlib
 import itertools
 import json
 import logging
@@ -83,6 +84,21 @@ WHATS = ("simulate", "constants", "check", "worst-case")
 
 #: Bare keys of ``what="worst-case"`` sweeping the bounds of :func:`~hfo_analysis.worstcase.worst_case`.
 OPTION_KEYS = ("delta_A", "delta_B", "delta_H")
+
+#: A chunk of a distributed sweep takes 1 / (this x worker threads) of the points still left.
+_TASKS_PER_WORKER = 2
+
+#: Points per task at most, so that rows keep streaming and an interrupt loses few finished points.
+_MAX_CHUNK = 8
+
+#: What a point evaluation imports; :func:`_warm_workers` imports it on every worker first.
+_EVALUATION_MODULES = (
+    "hfo_analysis.simulate",
+    "hfo_analysis.convergence",
+    "hfo_analysis.hypotheses",
+    "hfo_analysis.constants",
+    "hfo_analysis.worstcase",
+)
 
 #: The fields every row has, after the swept keys (see the module table).
 ROW_FIELDS = (
@@ -409,30 +425,20 @@ def _verdict(problem: FOProblem, options: SweepOptions, perturbed: bool) -> bool
     return closed_loop_verdict(problem, options.sampling, options.case3, perturbed=perturbed).holds
 
 
-def _evaluate(
-    problem_dict: Mapping[str, Any],
-    point: Mapping[str, Any],
-    what: str,
-    options: SweepOptions,
-    nominal: Mapping[str, Any] | None,
+def _measure(
+    problem_dict: Mapping[str, Any], point: Mapping[str, Any], what: str, options: SweepOptions
 ) -> dict[str, Any]:
-    """The measured fields of one point (raises on a failing point)."""
+    """The measured fields of one point and its ``notes``, without the nominal constants (raises if the point fails)."""
     problem_keys, overrides = _split_point(point)
-    data = _apply_to_dict(problem_dict, problem_keys)
-    problem = problem_from_dict(data)
+    problem = problem_from_dict(_apply_to_dict(problem_dict, problem_keys))
     perturbed = problem.perturbation is not None and not options.nominal
     notes: list[str] = []
-    summary = dict(nominal) if nominal is not None else nominal_constants(_nominal_dict(data))
-    if summary["message"]:
-        notes.append(summary["message"])
     hurwitz, abscissa = _hurwitz(problem, perturbed)
-    row: dict[str, Any] = {"error": None, "error_final": None, "r": summary["r"]}
+    row: dict[str, Any] = {"error": None, "error_final": None}
     if what == "simulate":
         row |= _simulate_fields(problem, options, perturbed)
     elif what == "worst-case":
         row |= _worst_case_fields(problem, options, overrides)
-    elif what == "constants":
-        row["theorem1_applies"] = summary["theorem1_applies"]
     convergence: bool | None
     if what == "check":
         from .hypotheses import check_hypotheses
@@ -454,8 +460,48 @@ def _evaluate(
             convergence = None
             notes.append(f"closed_loop_convergence could not be decided: {_one_line(error)}")
     row |= {"hurwitz": hurwitz, "spectral_abscissa": abscissa, "closed_loop_convergence": convergence}
-    row["message"] = "; ".join(notes) or None
+    row["notes"] = notes
     return row
+
+
+def _outcome(
+    problem_dict: Mapping[str, Any], point: Mapping[str, Any], what: str, options: SweepOptions
+) -> dict[str, Any] | str:
+    """:func:`_measure`, or the one-line error of a failing point."""
+    try:
+        return _measure(problem_dict, point, what, options)
+    except Exception as error:  # one failing point must not kill the sweep
+        return _one_line(error)
+
+
+def _row(
+    point: Mapping[str, Any],
+    index: int,
+    what: str,
+    outcome: Mapping[str, Any] | str,
+    summary: Mapping[str, Any] | None,
+) -> dict[str, Any]:
+    """The row of a point from its :func:`_outcome` and its :func:`nominal_constants` (module table).
+
+    Every scheduler builds its rows here, so that they are the same whichever process measured the point.
+    """
+    row: dict[str, Any] = {**point, "index": index, "what": what}
+    if isinstance(outcome, str):
+        return (
+            row | {field: None for field in ROW_FIELDS if field not in row} | {"status": "failed", "message": outcome}
+        )
+    measured = dict(outcome)
+    notes = [summary["message"]] if summary["message"] else []
+    notes += measured.pop("notes")
+    measured["r"] = summary["r"]
+    if what == "constants":
+        measured["theorem1_applies"] = summary["theorem1_applies"]
+    return (
+        row
+        | {field: measured.get(field) for field in ROW_FIELDS if field not in row}
+        | measured
+        | {"status": "ok", "message": "; ".join(notes) or None}
+    )
 
 
 def evaluate_point(
@@ -468,7 +514,8 @@ def evaluate_point(
 ) -> dict[str, Any]:
     """Evaluate one sweep point; never raises for a failing point (``status == "failed"``).
 
-    A plain top-level function of picklable arguments: what a Dask worker runs.
+    What the ``local`` scheduler runs per point; a distributed sweep measures chunks of points on the
+    workers (:func:`_measure_chunk`) and builds the same rows on the client.
 
     Parameters
     ----------
@@ -495,28 +542,21 @@ def evaluate_point(
         raise ProblemError(f"--what: expected one of {', '.join(WHATS)}, found {what!r}")
     if not isinstance(options, SweepOptions):
         options = SweepOptions(**(options or {}))
-    row: dict[str, Any] = {**point, "index": index, "what": what}
-    try:
-        measured = _evaluate(problem_dict, point, what, options, nominal)
-    except Exception as error:  # one failing point must not kill the sweep
-        return (
-            row
-            | {field: None for field in ROW_FIELDS if field not in row}
-            | {
-                "status": "failed",
-                "message": _one_line(error),
-            }
-        )
-    message = measured.pop("message")
-    return (
-        row
-        | {field: measured.get(field) for field in ROW_FIELDS if field not in row}
-        | measured
-        | {
-            "status": "ok",
-            "message": message,
-        }
-    )
+    outcome = _outcome(problem_dict, point, what, options)
+    if nominal is None and not isinstance(outcome, str):
+        try:
+            nominal = nominal_constants(_nominal_dict(_apply_to_dict(problem_dict, _split_point(point)[0])))
+        except Exception as error:  # one failing point must not kill the sweep
+            outcome = _one_line(error)
+    return _row(point, index, what, outcome, nominal)
+
+
+def _measure_chunk(
+    problem_dict: Mapping[str, Any], chunk: Sequence[tuple[int, Mapping[str, Any]]], what: str, options: dict[str, Any]
+) -> list[tuple[int, dict[str, Any] | str]]:
+    """Dask task: ``(index, outcome)`` of every ``(index, point)`` of a chunk (see :func:`_outcome`)."""
+    settings = SweepOptions(**options)
+    return [(index, _outcome(problem_dict, point, what, settings)) for index, point in chunk]
 
 
 def _nominal_task(nominal: Mapping[str, Any]) -> dict[str, Any]:
@@ -575,11 +615,6 @@ def _plan(problem: FOProblem, axes: Sequence[SweepAxis], what: str) -> _Plan:
     return _Plan(base, points, nominal_of, nominals, invalid)
 
 
-def _failed_row(point: Mapping[str, Any], index: int, what: str, message: str) -> dict[str, Any]:
-    row = {**point, "index": index, "what": what} | {field: None for field in ROW_FIELDS}
-    return row | {"index": index, "what": what, "status": "failed", "message": message}
-
-
 def _run_local(
     plan: _Plan, what: str, options: dict[str, Any], token: str, emit: Callable[[dict[str, Any]], None]
 ) -> None:
@@ -632,6 +667,41 @@ def _cluster() -> Any:
         )
 
 
+def _import_evaluation_modules() -> None:
+    """Import what a point evaluation imports (unpickling this function already imports the package)."""
+    for name in _EVALUATION_MODULES:
+        importlib.import_module(name)
+
+
+def _warm_workers(client: Any) -> None:
+    """Import the evaluation modules on every worker of ``client`` at once.
+
+    Otherwise the first task on each worker pays it (about 1.5 s: cvxpy, casadi, control, scipy); on
+    warm workers this is one round trip.
+    """
+    client.run(_import_evaluation_modules)
+
+
+def _chunks(items: Sequence[Any], workers: int) -> list[list[Any]]:
+    """``items`` cut into consecutive chunks of decreasing size (guided self-scheduling).
+
+    Each chunk takes ``1 / (_TASKS_PER_WORKER * workers)`` of the items still left, at least one and at
+    most ``_MAX_CHUNK``: the first chunks amortise the per-task cost, the last single points balance the
+    workers at the end (equal chunks would leave a worker idle for up to a whole chunk).
+
+    Examples
+    --------
+    >>> [len(chunk) for chunk in _chunks(list(range(25)), workers=2)]
+    [7, 5, 4, 3, 2, 1, 1, 1, 1]
+    """
+    chunks, start = [], 0
+    while start < len(items):
+        size = min(_MAX_CHUNK, math.ceil((len(items) - start) / (_TASKS_PER_WORKER * max(workers, 1))))
+        chunks.append(list(items[start : start + size]))
+        start += size
+    return chunks
+
+
 def _run_distributed(
     plan: _Plan,
     what: str,
@@ -640,7 +710,13 @@ def _run_distributed(
     emit: Callable[[dict[str, Any]], None],
     address: str | None,
 ) -> None:
-    """A ``distributed`` client (a new LocalCluster, or the scheduler at ``address``); ``as_completed``."""
+    """A ``distributed`` client (a new LocalCluster, or the scheduler at ``address``); ``as_completed``.
+
+    The workers are warmed (:func:`_warm_workers`), the problem is scattered to all of them once, the
+    nominal constants are high-priority tasks, and the points go in :func:`_chunks` that measure
+    without waiting for the constants: the client assembles each row (:func:`_row`) and streams a
+    chunk's rows as soon as the chunk finishes.
+    """
     from distributed import Client, as_completed
 
     try:
@@ -654,34 +730,40 @@ def _run_distributed(
             cluster.close()
         raise ProblemError(f"--scheduler {address}: cannot connect ({error})") from None
     try:
+        _warm_workers(client)
         problem_future = client.scatter(plan.problem_dict, broadcast=True, hash=False)
         nominal_futures = {
-            key: client.submit(_nominal_task, nominal, key=f"nominal-{key}-{token}")
+            key: client.submit(_nominal_task, nominal, key=f"nominal-{key}-{token}", priority=1)
             for key, nominal in plan.nominals.items()
         }
-        futures = {}
-        for index, point in enumerate(plan.points):
-            if index in plan.invalid:
-                continue
-            future = client.submit(
-                evaluate_point,
-                problem_future,
-                point,
-                what,
-                options,
-                nominal_futures[plan.nominal_of[index]],
-                index,
-                key=f"point-{index}-{token}",
-            )
-            futures[future] = (index, point)
+        todo = [(index, point) for index, point in enumerate(plan.points) if index not in plan.invalid]
+        futures = {
+            client.submit(_measure_chunk, problem_future, chunk, what, options, key=f"points-{k}-{token}"): chunk
+            for k, chunk in enumerate(_chunks(todo, sum(client.nthreads().values())))
+        }
+        summaries: dict[str, dict[str, Any]] = {}
+
+        def summary(key: str) -> dict[str, Any]:
+            if key not in summaries:
+                try:
+                    summaries[key] = nominal_futures[key].result()
+                except Exception as error:  # a worker died or the task could not run
+                    summaries[key] = {
+                        "r": None,
+                        "theorem1_applies": None,
+                        "message": f"r not computable: {_one_line(error)}",
+                    }
+            return summaries[key]
+
         try:
             for future in as_completed(futures, loop=client.loop):
-                index, point = futures[future]
+                chunk = futures[future]
                 try:
-                    row = future.result()
+                    outcomes = dict(future.result())
                 except Exception as error:  # a worker died or the task could not run
-                    row = _failed_row(point, index, what, _one_line(error))
-                emit(row)
+                    outcomes = {index: _one_line(error) for index, _ in chunk}
+                for index, point in chunk:
+                    emit(_row(point, index, what, outcomes[index], summary(plan.nominal_of[index])))
         except BaseException:
             client.cancel([*futures, *nominal_futures.values()], force=True)
             raise
@@ -762,7 +844,7 @@ def run_sweep(
     token = uuid.uuid4().hex[:12]
     try:
         for index, message in plan.invalid.items():
-            emit(_failed_row(plan.points[index], index, what, message))
+            emit(_row(plan.points[index], index, what, message, None))
         if scheduler == "local":
             _run_local(plan, what, settings, token, emit)
         else:

@@ -24,24 +24,39 @@ largest delta for which this holds on a *sample* of solutions:
 5. delta_max = the largest evaluated delta below which every evaluated delta has eps <= the target,
    refined by (geometric) bisection between it and the first failing delta.
 
-This is a sampled estimate, not a certificate (``certified = False``): eps(delta) is lower-bound-type
-evidence for the true eps (so delta_max is upper-bound-type evidence for the true delta of
-Theorem 3), with these limits --
+This is a sampled estimate, not a certificate (``certified = False``). The true eps(delta) is a
+sup over every solution of H_FO^{delta iota} of an inf over every solution of H_FO; the sampled one
+errs in both directions, so it is neither a lower nor an upper bound:
 
-* finitely many perturbed solutions: the true eps(delta) (a sup over *every* solution of
-  H_FO^{delta iota}) can only be larger than the one sampled, so delta_max is an optimistic
-  (upper-bound-type) estimate of the delta that works for every solution;
-* finitely many nominal candidates: the true closeness uses the *best* nominal solution, so each
-  sampled epsilon can only be smaller than reported (pessimistic in the other direction);
-* closeness on a grid (``points`` per flow interval, :func:`~hfo_analysis.arc.closeness`; the
-  jumps are always on it, and on Section VI the sup sits at jumps: 4 to 40 points give the same
-  eps, hence the small default);
-* a finite grid of delta: eps(delta) need not be monotone, and the threshold is only bracketed;
-* a finite horizon tau, as in Theorem 3 itself.
+* optimistic (the sampled eps can only be smaller, delta_max larger):
+
+  - finitely many perturbed solutions, all from phi(0, 0) itself and with one Case (iii) order:
+    the sup over every solution (every reset sequence, both orders) can only be larger;
+  - one direction iota: a perturbation result of the kind Theorem 3's proof invokes
+    ([hybridfeedcntrl, Prop. 6.34]) is usually stated for every perturbation of size at most
+    delta (and initial conditions within delta of phi(0, 0)); one direction samples that set;
+
+* pessimistic (the sampled eps can only be larger, delta_max smaller):
+
+  - at most two nominal candidates per perturbed solution, from the same phi(0, 0) and with the
+    same Case (iii) order; the resets are matched greedily, period by period, and the first
+    period (fixed by phi(0, 0)) is not matched at all: the best nominal solution can only be
+    closer;
+
+* either way:
+
+  - closeness on a grid (``points`` per flow interval, :func:`~hfo_analysis.arc.closeness`):
+    the sup over the grid of (t, j) can only be smaller than the sup over dom, the inf over the
+    grid of s only larger. The jumps are always on the grid, and on Section VI the sup sits at
+    jumps (4 to 40 points give the same eps), hence the small default;
+  - a finite grid of delta: eps(delta) need not be monotone, and the threshold is only bracketed;
+
+and, as in Theorem 3 itself, a finite horizon tau.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -55,6 +70,7 @@ from .errors import ProblemError
 from .model import SIMULTANEITY_TOLERANCE, Case3Order, Sampling
 from .problem import FOProblem, Perturbation
 from .simulate import simulate
+from .validation import as_scalar
 
 __all__ = [
     "DIRECTIONS",
@@ -257,7 +273,8 @@ class RobustnessPoint:
         (G1/G2) up to the horizon; when not, (tau, epsilon)-closeness compares different jumps at
         the same j and epsilon is large.
     hurwitz
-        Whether A + delta s A_hat is Hurwitz (Assumption 1 for the perturbed plant).
+        Whether A + delta s A_hat is Hurwitz (Assumption 1 read for the perturbed plant; Theorem 3
+        does not need it).
     """
 
     delta: float
@@ -354,11 +371,6 @@ class RobustnessResult:
 # -- nominal solutions with matched choices --------------------------------------------------------------
 
 
-def _jump_rows(arc: HybridArc) -> NDArray[np.int64]:
-    """Row index of the state after each jump."""
-    return np.flatnonzero(np.diff(arc.j) == 1) + 1
-
-
 class _Nominal:
     """The nominal problem, its timer data, and the nominal arcs already simulated (by reset sequence)."""
 
@@ -385,8 +397,8 @@ class _Nominal:
 
     def clipped(self, arc: HybridArc) -> list[float]:
         """The perturbed arc's reset values of tau_c, clipped to [tau_min, tau_max]."""
-        rows = _jump_rows(arc)[np.array(arc.jump_kinds) == "G2"]
-        return list(np.clip(arc.tau_c[rows], self.low, self.high))
+        after_jumps = arc.tau_c[1:][np.diff(arc.j) == 1]  # as HybridArc._jump_rows, which arc.py keeps private
+        return list(np.clip(after_jumps[np.array(arc.jump_kinds) == "G2"], self.low, self.high))
 
     def matched(self, arc: HybridArc) -> list[float]:
         """Reset values putting each nominal input change as close as possible to the perturbed one.
@@ -418,18 +430,30 @@ class _Nominal:
             T += r
         return resets + self.clipped(arc)[len(resets) :]
 
+    def closest(self, perturbed: HybridArc, tau: float, points: int) -> tuple[float, str, bool]:
+        """The closeness of ``perturbed`` to its closest nominal candidate, that candidate's name, and
+        whether it jumps like ``perturbed`` (same kinds, G1/G2, for t + j <= ``tau``).
+
+        The ``"matched"`` candidate (:meth:`matched`) first; the ``"clipped"`` one (:meth:`clipped`)
+        only when the matched one jumps differently and the two differ.
+        """
+        kinds = _horizon_kinds(perturbed, tau)
+        matched, clipped = self.matched(perturbed), self.clipped(perturbed)
+        arc = self.arc(matched)
+        best = (closeness(perturbed, arc, tau, points).epsilon, "matched", _horizon_kinds(arc, tau) == kinds)
+        if not best[2] and not np.allclose(clipped, matched, rtol=0, atol=1e-12):
+            arc = self.arc(clipped)
+            value = closeness(perturbed, arc, tau, points).epsilon
+            if value < best[0]:
+                best = (value, "clipped", _horizon_kinds(arc, tau) == kinds)
+        return best
+
 
 def _horizon_kinds(arc: HybridArc, tau: float) -> tuple[str, ...]:
     """The jump kinds of the jumps j with (t_j, j) in dom, t_j + j <= tau."""
     times = arc.jump_times
     keep = times + np.arange(1, times.size + 1) <= tau
     return tuple(np.array(arc.jump_kinds)[keep])
-
-
-def _closeness(first: HybridArc, second: HybridArc, tau: float, points: int) -> float:
-    with np.errstate(all="ignore"):
-        value = closeness(first, second, tau, points).epsilon
-    return value if np.isfinite(value) else math.inf
 
 
 # -- the estimate -------------------------------------------------------------------------------------------
@@ -460,10 +484,9 @@ class _Evaluator:
 
     def _evaluate(self, delta: float) -> RobustnessPoint:
         problem = self.problem.replace(perturbation=self.direction.at(delta))
-        nominal, tau = self.nominal, self.tau
-        values, names, patterns = [], [], []
-        for solution in self.solutions:
-            with np.errstate(all="ignore"):
+        nominal, best = self.nominal, []
+        with np.errstate(all="ignore"):  # a perturbed plant that is not Hurwitz may overflow: eps = inf
+            for solution in self.solutions:
                 perturbed = simulate(
                     problem,
                     nominal.t_end,
@@ -474,31 +497,11 @@ class _Evaluator:
                     solution.case3,
                     perturbed=True,
                 )
-            kinds = _horizon_kinds(perturbed, tau)
-            matched, clipped = nominal.matched(perturbed), nominal.clipped(perturbed)
-            arc = nominal.arc(matched)
-            best = (_closeness(perturbed, arc, tau, self.points), "matched", _horizon_kinds(arc, tau) == kinds)
-            if not best[2] and not np.allclose(clipped, matched, rtol=0, atol=1e-12):
-                arc = nominal.arc(clipped)
-                value = _closeness(perturbed, arc, tau, self.points)
-                if value < best[0]:
-                    best = (value, "clipped", _horizon_kinds(arc, tau) == kinds)
-            values.append(best[0])
-            names.append(best[1])
-            patterns.append(best[2])
+                best.append(nominal.closest(perturbed, self.tau, self.points))
+        values, names, patterns = zip(*best, strict=True)
         A = self.problem.plant.A + delta * self.direction.A_hat
         hurwitz = bool(np.max(np.linalg.eigvals(A).real) < 0)
-        return RobustnessPoint(delta, max(values), tuple(values), tuple(names), tuple(patterns), hurwitz)
-
-
-def _positive(value: float, name: str) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ProblemError(f"{name}: expected a positive number, found {value!r}") from None
-    if not (np.isfinite(number) and number > 0):
-        raise ProblemError(f"{name}: expected a positive finite number, found {value!r}")
-    return number
+        return RobustnessPoint(delta, max(values), values, names, patterns, hurwitz)
 
 
 def robustness_margin(
@@ -577,7 +580,7 @@ def robustness_margin(
     >>> result.delta_max, result.delta_fail, result.certified
     (0.001, 0.01, False)
     """
-    tau, eps = _positive(tau, "tau"), _positive(eps, "eps")
+    tau, eps = as_scalar(tau, "tau", positive=True), as_scalar(eps, "eps", positive=True)
     if not isinstance(points, int) or points < 2:
         raise ProblemError(f"points: expected an integer >= 2, found {points!r}")
     if not isinstance(random_solutions, int) or random_solutions < 0:
@@ -602,58 +605,13 @@ def robustness_margin(
     nominal = _Nominal(problem, sampling, case3, tau + 1.0, math.floor(tau) + 1)
     evaluate = _Evaluator(problem, direction, tau, solutions, sampling, points, nominal)
     notes: list[str] = []
-
-    def admissible(delta: float) -> bool:
-        return delta < limit or (delta == limit and inclusive)
-
-    if deltas is not None:
-        grid_values = sorted({_delta(value) for value in deltas})
-        if not grid_values:
-            raise ProblemError("deltas: expected at least one value")
-        for value in grid_values:
-            if not admissible(value):
-                raise ProblemError(f"delta = {value:g}: inadmissible perturbation, needs {binding} (delta < {limit:g})")
-    else:
-        low, high = (_positive(value, "delta_range") for value in delta_range)
-        if high < low:
-            raise ProblemError(f"delta_range: expected low <= high, found ({low:g}, {high:g})")
-        if not isinstance(grid, int) or grid < 2:
-            raise ProblemError(f"grid: expected an integer >= 2, found {grid!r}")
-        if high >= limit:
-            high = 0.999 * limit
-            notes.append(f"grid cut at delta = {high:.4g}: admissibility needs {binding} (delta < {limit:.4g})")
-            low = min(low, high / 10)
-        grid_values = list(np.geomspace(low, high, grid))
-    for value in grid_values:
-        evaluate(value)
-
-    def bracket() -> tuple[float, float | None]:
-        lo = 0.0
-        for point in sorted(evaluate.cache.values(), key=lambda p: p.delta):
-            if point.epsilon > eps:
-                return lo, point.delta
-            lo = point.delta
-        return lo, None
-
-    lo, hi = bracket()
-    if deltas is None and hi is None:
-        top = grid_values[-1]
-        for _ in range(3):
-            top = min(10 * top, 0.999 * limit)
-            if top in evaluate.cache:
-                break
-            evaluate(top)
-            lo, hi = bracket()
-            if hi is not None:
-                break
-    refinements = 0
-    while refine and hi is not None and (lo == 0 or hi / lo > 1 + rtol) and refinements < max_refinements:
-        evaluate(math.sqrt(lo * hi) if lo > 0 else hi / 10)
-        lo, hi = bracket()
-        refinements += 1
+    grid_values = _grid(deltas, delta_range, grid, (limit, binding, inclusive), notes)
+    lo, hi = _search(
+        evaluate, grid_values, eps, 0.999 * limit if deltas is None else None, refine, rtol, max_refinements
+    )
     curve = tuple(sorted(evaluate.cache.values(), key=lambda p: p.delta))
     values = [point.epsilon for point in curve]
-    monotone = all(b >= a * (1 - 1e-9) for a, b in zip(values, values[1:], strict=False))
+    monotone = all(b >= a * (1 - 1e-9) for a, b in itertools.pairwise(values))
     notes += _notes(curve, lo, hi, eps, monotone, refine, rtol)
     return RobustnessResult(
         delta_max=lo,
@@ -673,13 +631,84 @@ def robustness_margin(
     )
 
 
+def _grid(
+    deltas: Sequence[float] | None,
+    delta_range: tuple[float, float],
+    grid: int,
+    admissibility: tuple[float, str, bool],
+    notes: list[str],
+) -> list[float]:
+    """The first deltas to evaluate: ``deltas`` checked, or ``grid`` geometric values over ``delta_range``
+    cut to the admissible deltas (``admissibility`` from :meth:`PerturbationDirection.admissible_limit`;
+    a cut is recorded in ``notes``)."""
+    limit, binding, inclusive = admissibility
+    if deltas is not None:
+        values = sorted({_delta(value) for value in deltas})
+        if not values:
+            raise ProblemError("deltas: expected at least one value")
+        for value in values:
+            if value > limit or (value == limit and not inclusive):
+                bound = "<=" if inclusive else "<"
+                raise ProblemError(
+                    f"delta = {value:g}: inadmissible perturbation, needs {binding} (delta {bound} {limit:g})"
+                )
+        return values
+    low, high = (as_scalar(value, "delta_range", positive=True) for value in delta_range)
+    if high < low:
+        raise ProblemError(f"delta_range: expected low <= high, found ({low:g}, {high:g})")
+    if not isinstance(grid, int) or grid < 2:
+        raise ProblemError(f"grid: expected an integer >= 2, found {grid!r}")
+    if high >= limit:
+        high = 0.999 * limit
+        notes.append(f"grid cut at delta = {high:.4g}: admissibility needs {binding} (delta < {limit:.4g})")
+        low = min(low, high / 10)
+    return list(np.geomspace(low, high, grid))
+
+
+def _search(
+    evaluate: _Evaluator,
+    grid_values: list[float],
+    eps: float,
+    ceiling: float | None,
+    refine: bool,
+    rtol: float,
+    max_refinements: int,
+) -> tuple[float, float | None]:
+    """(delta_max, delta_fail) after evaluating ``grid_values``, extending them by up to three decades
+    (at most to ``ceiling``; ``None``: no extension) while no delta fails, and bisecting geometrically."""
+
+    def bracket() -> tuple[float, float | None]:
+        lo = 0.0
+        for point in sorted(evaluate.cache.values(), key=lambda p: p.delta):
+            if point.epsilon > eps:
+                return lo, point.delta
+            lo = point.delta
+        return lo, None
+
+    for value in grid_values:
+        evaluate(value)
+    lo, hi = bracket()
+    top = grid_values[-1]
+    for _ in range(3 if ceiling is not None else 0):
+        if hi is not None:
+            break
+        top = min(10 * top, ceiling)
+        if top in evaluate.cache:
+            break
+        evaluate(top)
+        lo, hi = bracket()
+    refinements = 0
+    while refine and hi is not None and (lo == 0 or hi / lo > 1 + rtol) and refinements < max_refinements:
+        evaluate(math.sqrt(lo * hi) if lo > 0 else hi / 10)
+        lo, hi = bracket()
+        refinements += 1
+    return lo, hi
+
+
 def _delta(value: float) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ProblemError(f"deltas: expected non-negative numbers, found {value!r}") from None
-    if not (np.isfinite(number) and number >= 0):
-        raise ProblemError(f"deltas: expected non-negative finite numbers, found {value!r}")
+    number = as_scalar(value, "deltas")
+    if number < 0:
+        raise ProblemError(f"deltas: expected non-negative numbers, found {number:g}")
     return number
 
 
@@ -692,27 +721,33 @@ def _notes(
     refine: bool,
     rtol: float,
 ) -> list[str]:
+    """What the reader of a :class:`RobustnessResult` must know about its numbers."""
     notes = [
-        "sampled estimate, not a certificate: eps(delta) is lower-bound-type evidence for the true eps, a max over "
-        "finitely many perturbed solutions (the sup over all of them can only be larger, so delta_max may be "
-        "optimistic), each compared with finitely many nominal candidates (the best nominal solution can only be "
-        "closer)",
-        "closeness is evaluated on a grid of points per flow interval (arc.closeness); the horizon tau is finite",
+        "sampled estimate, not a certificate, and neither a lower nor an upper bound of the true eps(delta): "
+        "finitely many perturbed solutions along one direction (the sup over all of them can only be larger: "
+        "delta_max may be optimistic), each against at most two nominal candidates (the best nominal solution can "
+        "only be closer: eps may be pessimistic)",
+        "closeness is evaluated on a grid of points per flow interval (arc.closeness; errs either way); the "
+        "horizon tau is finite",
     ]
     if hi is None:
         notes.append(f"eps <= {eps:g} at every evaluated delta: delta_max = {lo:g} is the largest delta tried")
     elif lo == 0:
         notes.append(f"eps > {eps:g} already at the smallest evaluated delta = {hi:g}: delta_max = 0")
-    elif refine and hi / lo > 1 + rtol:
-        notes.append(f"threshold only bracketed in [{lo:g}, {hi:g}] (refinement budget exhausted)")
+    elif hi / lo > 1 + rtol:
+        why = "refinement budget exhausted" if refine else "no refinement"
+        notes.append(f"threshold only bracketed in [{lo:g}, {hi:g}] ({why})")
     if not monotone:
         notes.append("eps(delta) is not monotone on the evaluated deltas: delta_max is the first crossing")
-    if any(not all(point.patterns_match) for point in curve if point.delta <= (hi or math.inf)):
+    if any(not all(point.patterns_match) for point in curve if hi is None or point.delta <= hi):
         notes.append(
             "at some delta a perturbed solution has a different sequence of jumps (G1/G2) than every nominal "
             "candidate: (tau, eps)-closeness then compares different jumps at the same j, and eps jumps up"
         )
     if any(not point.hurwitz for point in curve):
         first = min(point.delta for point in curve if not point.hurwitz)
-        notes.append(f"A + delta A_hat is not Hurwitz (Assumption 1 fails) from delta = {first:g} on the curve")
+        notes.append(
+            f"the perturbed plant A + delta A_hat is not Hurwitz from delta = {first:g} on the curve (Theorem 3 "
+            "assumes Assumption 1 for the nominal plant only; its solutions then diverge from the nominal ones)"
+        )
     return notes

@@ -44,6 +44,7 @@ The perturbed model H_FO^iota is simulated (and checked) when the point problem 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib
 import itertools
@@ -204,14 +205,10 @@ def _bound(name: str, value: Any) -> float:
 
 
 def _parse_value(text: str) -> Any:
-    """A TOML scalar (``0.5``, ``-2``, ``true``, ``"ones"``, ``inf``), else a JSON value, else the bare string."""
+    """A TOML scalar (``0.5``, ``-2``, ``true``, ``"ones"``, ``inf``), else a float (``.5``), else the bare string."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
-        pass
-    try:
-        return json.loads(text)
-    except ValueError:
         pass
     try:
         return float(text)
@@ -349,20 +346,28 @@ def _canonical(data: Mapping[str, Any]) -> str:
 # -- evaluation of one point ------------------------------------------------------------------------
 
 
+def _no_constants(error: BaseException) -> dict[str, Any]:
+    """The :func:`nominal_constants` of a nominal problem whose constants could not be computed."""
+    return {"r": None, "theorem1_applies": None, "message": f"r not computable: {_one_line(error)}"}
+
+
 @lru_cache(maxsize=64)
 def _nominal_constants_cached(canonical: str) -> dict[str, Any]:
     from .constants import compute_constants
 
     try:
         constants = compute_constants(problem_from_dict(json.loads(canonical)))
-    except HFOError as error:
-        return {"r": None, "theorem1_applies": None, "message": f"r not computable: {error}"}
+    except Exception as error:  # reported in the rows (r is None), never fatal to the sweep
+        return _no_constants(error)
     return {"r": float(constants.radii.r), "theorem1_applies": bool(constants.theorem1_applies), "message": None}
 
 
 def nominal_constants(nominal: Mapping[str, Any]) -> dict[str, Any]:
     """``{"r", "theorem1_applies", "message"}`` of :func:`~hfo_analysis.constants.compute_constants`
-    for the nominal problem-file tables ``nominal``; cached per distinct problem in this process."""
+    for the nominal problem-file tables ``nominal``; cached per distinct problem in this process.
+
+    Never raises: when the constants cannot be computed, ``r`` and ``theorem1_applies`` are ``None``
+    and ``message`` says why."""
     return dict(_nominal_constants_cached(_canonical(nominal)))
 
 
@@ -544,10 +549,7 @@ def evaluate_point(
         options = SweepOptions(**(options or {}))
     outcome = _outcome(problem_dict, point, what, options)
     if nominal is None and not isinstance(outcome, str):
-        try:
-            nominal = nominal_constants(_nominal_dict(_apply_to_dict(problem_dict, _split_point(point)[0])))
-        except Exception as error:  # one failing point must not kill the sweep
-            outcome = _one_line(error)
+        nominal = nominal_constants(_nominal_dict(_apply_to_dict(problem_dict, _split_point(point)[0])))
     return _row(point, index, what, outcome, nominal)
 
 
@@ -557,14 +559,6 @@ def _measure_chunk(
     """Dask task: ``(index, outcome)`` of every ``(index, point)`` of a chunk (see :func:`_outcome`)."""
     settings = SweepOptions(**options)
     return [(index, _outcome(problem_dict, point, what, settings)) for index, point in chunk]
-
-
-def _nominal_task(nominal: Mapping[str, Any]) -> dict[str, Any]:
-    """Dask task: :func:`nominal_constants`, never raising."""
-    try:
-        return nominal_constants(nominal)
-    except Exception as error:
-        return {"r": None, "theorem1_applies": None, "message": f"r not computable: {_one_line(error)}"}
 
 
 # -- the sweep ----------------------------------------------------------------------------------------
@@ -607,10 +601,11 @@ def _plan(problem: FOProblem, axes: Sequence[SweepAxis], what: str) -> _Plan:
         key = hashlib.sha1(_canonical(nominal).encode()).hexdigest()[:16]
         nominals.setdefault(key, nominal)
         nominal_of.append(key)
-    for axis in axes:
-        for value in axis.values:
-            indices = [i for i, point in enumerate(points) if point[axis.keys[0]] == value]
-            if indices and all(i in invalid for i in indices):
+    positions = list(itertools.product(*(range(len(axis.values)) for axis in axes)))  # same order as points
+    for k, axis in enumerate(axes):
+        for j in range(len(axis.values)):
+            indices = [i for i, position in enumerate(positions) if position[k] == j]
+            if all(i in invalid for i in indices):
                 raise ProblemError(f"--set {axis.spec}: {invalid[indices[0]]}")
     return _Plan(base, points, nominal_of, nominals, invalid)
 
@@ -628,7 +623,7 @@ def _run_local(
     keys = list(plan.nominals)
     summaries = dask.compute(
         *(
-            dask.delayed(_nominal_task, pure=False)(plan.nominals[key], dask_key_name=f"nominal-{key}-{token}")
+            dask.delayed(nominal_constants, pure=False)(plan.nominals[key], dask_key_name=f"nominal-{key}-{token}")
             for key in keys
         ),
         scheduler="synchronous",
@@ -655,7 +650,7 @@ def _cluster() -> Any:
     from distributed import LocalCluster
 
     single = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    os.environ.update(single)  # spawned workers inherit it; the nanny also sets it before spawning
+    # pre-spawn: set before the worker interpreter starts (numpy reads it at import)
     with dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in single.items()}):
         return LocalCluster(
             n_workers=os.cpu_count() or 1,
@@ -702,6 +697,23 @@ def _chunks(items: Sequence[Any], workers: int) -> list[list[Any]]:
     return chunks
 
 
+def _check_address(address: str) -> None:
+    """Reject a ``--scheduler`` that is not a Dask address before any work (and before ``Client``,
+    whose failed construction leaves a client that blocks the interpreter's exit for a minute)."""
+    if not isinstance(address, str) or "://" not in address:
+        raise ProblemError(f"--scheduler: expected local, processes or an address tcp://host:port, found {address!r}")
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.comm.registry import get_backend
+
+    try:
+        scheme, location = parse_address(address, strict=True)
+        get_backend(scheme)
+        if scheme != "inproc":
+            parse_host_port(location)
+    except ValueError as error:
+        raise ProblemError(f"--scheduler {address}: expected an address such as tcp://host:port ({error})") from None
+
+
 def _run_distributed(
     plan: _Plan,
     what: str,
@@ -719,21 +731,19 @@ def _run_distributed(
     """
     from distributed import Client, as_completed
 
-    try:
-        cluster = _cluster() if address is None else None
-    except RuntimeError as error:
-        raise SolverError(f"--scheduler processes: the local Dask cluster did not start ({error})") from None
-    try:
-        client = Client(cluster if cluster is not None else address, set_as_default=False)
-    except OSError as error:
-        if cluster is not None:
-            cluster.close()
-        raise ProblemError(f"--scheduler {address}: cannot connect ({error})") from None
-    try:
+    with contextlib.ExitStack() as stack:  # closes the client, then the cluster, also on error
+        try:
+            target = address or stack.enter_context(_cluster())
+        except RuntimeError as error:
+            raise SolverError(f"--scheduler processes: the local Dask cluster did not start ({error})") from None
+        try:
+            client = stack.enter_context(Client(target, set_as_default=False))
+        except (OSError, ValueError) as error:
+            raise ProblemError(f"--scheduler {address or 'processes'}: cannot connect ({error})") from None
         _warm_workers(client)
         problem_future = client.scatter(plan.problem_dict, broadcast=True, hash=False)
         nominal_futures = {
-            key: client.submit(_nominal_task, nominal, key=f"nominal-{key}-{token}", priority=1)
+            key: client.submit(nominal_constants, nominal, key=f"nominal-{key}-{token}", priority=1)
             for key, nominal in plan.nominals.items()
         }
         todo = [(index, point) for index, point in enumerate(plan.points) if index not in plan.invalid]
@@ -748,15 +758,11 @@ def _run_distributed(
                 try:
                     summaries[key] = nominal_futures[key].result()
                 except Exception as error:  # a worker died or the task could not run
-                    summaries[key] = {
-                        "r": None,
-                        "theorem1_applies": None,
-                        "message": f"r not computable: {_one_line(error)}",
-                    }
+                    summaries[key] = _no_constants(error)
             return summaries[key]
 
         try:
-            for future in as_completed(futures, loop=client.loop):
+            for future in as_completed(futures, loop=client.loop):  # the client is not the default
                 chunk = futures[future]
                 try:
                     outcomes = dict(future.result())
@@ -767,10 +773,6 @@ def _run_distributed(
         except BaseException:
             client.cancel([*futures, *nominal_futures.values()], force=True)
             raise
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def run_sweep(
@@ -829,8 +831,8 @@ def run_sweep(
     if unknown:
         raise ProblemError(f"run_sweep: unknown option {sorted(unknown)[0]!r}")
     settings = SweepOptions(sampling=sampling, **options).to_dict()
-    if scheduler not in ("local", "processes") and "://" not in scheduler:
-        raise ProblemError(f"--scheduler: expected local, processes or an address tcp://host:port, found {scheduler!r}")
+    if scheduler not in ("local", "processes"):
+        _check_address(scheduler)
     if not sets:
         raise ProblemError("--set: give at least one KEY=v1,v2,... to sweep")
     plan = _plan(problem, [parse_set(spec) for spec in sets], what)

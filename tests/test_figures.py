@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -249,3 +250,18 @@ def test_cli_bad_input_is_one_line_with_exit_2(capsys, tmp_path, monkeypatch, ar
     err = capsys.readouterr().err
     assert err.startswith("hfo: error: ") and err.count("\n") == 1 and fragment in err
     assert not list(tmp_path.iterdir())
+
+
+def test_labels_carry_the_certified_bound_and_titles_are_plain_text(section6, constants, arc, curve, tmp_path) -> None:
+    figure = bound_figure(curve, constants, title="cost $x^$ of run_1")  # unescaped, mathtext would fail to parse
+    upper = constants.radii.upper["r"]
+    printed = float(re.search(r"r \\leq ([0-9.]+)\$ \(certified\)", lines(figure.axes[0], "r_chosen").get_label())[1])
+    assert constants.radii.certified and upper <= printed <= upper + 0.1  # rounded up at 4 digits
+    assert figure.get_suptitle().startswith(r"cost \$x^\$ of run_1")
+    assert_figure_file(plot_bound(curve, constants, tmp_path / "title.png", title="cost $x^$"), PNG_MAGIC)
+    # the r / final-error ratio is written with 3 significant figures in mathtext
+    panel = error_figure({"nominal": arc}, section6.optimum.x, constants).axes[0]
+    (gap,) = [text for text in panel.texts if text.get_gid() == "gap"]
+    mantissa, exponent = re.search(r"= ([0-9.]+)\\times 10\^\{(\d+)\}\$$", gap.get_text()).groups()
+    ratio = constants.radii.r / float(arc.error(section6.optimum.x)[-1])
+    assert float(f"{mantissa}e{exponent}") == float(f"{ratio:.3g}")

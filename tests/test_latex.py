@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 from conftest import SECTION6
 
-from hfo_analysis import SolverError
+from hfo_analysis import ProblemError, SolverError
 from hfo_analysis.cli import main
+from hfo_analysis.hypotheses import check_hypotheses
 from hfo_analysis.report import (
     check_table,
     compile_latex,
@@ -26,7 +27,9 @@ from hfo_analysis.report import (
     latex_document,
     latex_escape,
     latex_number,
+    latex_vector,
     sweep_table,
+    verdict_table,
 )
 from hfo_analysis.report.latex import CHECK_STATEMENTS
 
@@ -120,6 +123,12 @@ def check_json() -> dict:
 
 
 @pytest.fixture(scope="module")
+def verdicts_json(section6) -> dict:
+    """{sampling: check_hypotheses(...).to_dict()} of Section VI, as ``hfo report`` builds it."""
+    return {s: check_hypotheses(section6, sampling=s).to_dict() for s in ("pre_jump", "post_jump", "measured")}
+
+
+@pytest.fixture(scope="module")
 def design_json() -> dict:
     return hfo_json("design", str(SECTION6), "--eta", "5")
 
@@ -162,6 +171,12 @@ def design_table_json() -> dict:
 )
 def test_latex_number(value, kwargs, expected):
     assert latex_number(value, **kwargs) == expected
+
+
+def test_latex_vector_cuts_long_rows_and_columns():
+    assert latex_vector(np.arange(8.0), max_entries=4) == r"$(0,\allowbreak\ 1,\allowbreak\ 2,\allowbreak\ \dots)$"
+    matrix = latex_vector(np.arange(20.0).reshape(5, 4), max_entries=3)
+    assert matrix == r"$\begin{bmatrix} 0 & 1 & \dots \\ 4 & 5 & \dots \\ \vdots \end{bmatrix}$"
 
 
 def test_latex_number_outward_rounding_brackets_the_value():
@@ -283,6 +298,14 @@ def test_constants_table_marks_only_what_is_certified(make_random_problem):
     assert_upper(rows[r"$\|B\|$"][1], data["norm_B_certified_upper"])
 
 
+def test_constants_table_without_provenance_marks_no_bound(constants_json):
+    """A dict without provenance (hand-made, older JSON) must not have ||B|| or d_U marked certified."""
+    data = {key: value for key, value in constants_json.items() if key != "provenance"}
+    cells = key_values(constants_table(data))
+    for symbol, key in ((r"$\|B\|$", "norm_B"), (r"$d_{\mathcal U}$", "d_U"), ("$r$", "r")):
+        assert DAGGER not in cells[symbol] and parse_number(cells[symbol]) == nearest(data[key]), symbol
+
+
 # -- check -----------------------------------------------------------------------------------------
 
 
@@ -311,6 +334,51 @@ def test_cli_check_table_with_post_jump(tmp_path):
     assert verdict["holds"] is True and rows[r"closed\_loop\_convergence"][1] == "holds"
     assert rows[r"q\_unit\_interval"][1] == r"\textbf{fails}"
     assert "sampling = post\\_jump" in result["latex"]
+
+
+# -- closed-loop verdicts --------------------------------------------------------------------------
+
+
+def test_verdict_table_cells_follow_the_verdicts(verdicts_json, section6):
+    from hfo_analysis.convergence import closed_loop_verdict
+
+    rows = body_rows(verdict_table(verdicts_json))
+    assert [row[0] for row in rows] == [r"\texttt{pre\_jump}", r"\texttt{post\_jump}", r"\texttt{measured}"]
+    converges = {True: "yes", False: r"\textbf{no}", None: "undecided"}
+    for row, (sampling, report) in zip(rows, verdicts_json.items(), strict=True):
+        verdict = next(c for c in report["checks"] if c["id"] == "closed_loop_convergence")
+        assert verdict["holds"] is closed_loop_verdict(section6, sampling).holds  # independent call
+        assert row[1] == converges[verdict["holds"]]
+        assert row[2] == ", ".join(str(k) for k in verdict["value"]["iteration_counts"])
+        detail = latex_escape(verdict["detail"])
+        cell = row[4].removeprefix(r"\footnotesize ")
+        assert cell == detail or (cell.endswith(r"~\dots") and detail.startswith(cell.removesuffix(r"~\dots")))
+    # Section VI: pre_jump and measured diverge (a witness), post_jump converges (Figure 1)
+    value = {
+        s: next(c for c in verdicts_json[s]["checks"] if c["id"] == "closed_loop_convergence")["value"]
+        for s in verdicts_json
+    }
+    for index, sampling in ((0, "pre_jump"), (2, "measured")):
+        radius = value[sampling]["witness"]["spectral_radius_per_period"]
+        assert radius > 1 and rows[index][3].startswith("expansion ") and DAGGER not in rows[index][3]
+        assert parse_number(rows[index][3].removeprefix("expansion ")) == nearest(radius)
+    contraction = value["post_jump"]["global_contraction"]
+    assert contraction < 1 and rows[1][3].startswith("contraction ")
+    assert_upper(rows[1][3].removeprefix("contraction "), contraction)
+    # the exact ratio over all of U is at least the spectral radius of the slowest periodic solution
+    assert contraction >= value["post_jump"]["witness"]["spectral_radius_per_period"] - 1e-12
+    assert "bounds rounded outward" in verdict_table(verdicts_json)
+
+
+def test_verdict_table_and_labels_reject_bad_input(verdicts_json, constants_json):
+    report = verdicts_json["post_jump"]
+    without = {**report, "checks": [c for c in report["checks"] if c["id"] != "closed_loop_convergence"]}
+    with pytest.raises(ProblemError, match="'post_jump' report has no closed_loop_convergence check"):
+        verdict_table({"post_jump": without})
+    with pytest.raises(ProblemError, match=r"label: expected a LaTeX label key .* found 'a%b'"):
+        constants_table(constants_json, label="a%b", floating=True)
+    one_line = constants_table(constants_json, caption="two\nlines")
+    assert one_line.startswith("% caption: two lines\n% hfo_analysis:")
 
 
 # -- design ----------------------------------------------------------------------------------------
@@ -417,8 +485,10 @@ def test_cli_sweep_table_r_matches_constants(constants_json):
 
 
 @needs_pdflatex
-def test_every_table_compiles_without_overfull_boxes(tmp_path, constants_json, check_json, design_json):
+def test_every_table_compiles_without_overfull_boxes(tmp_path, constants_json, check_json, design_json, verdicts_json):
     tables = {
+        "verdicts": verdict_table(verdicts_json, floating=True, caption="Verdicts", label="tab:v"),
+        "verdicts-bare": verdict_table(verdicts_json),
         "constants": constants_table(constants_json, floating=True, caption="Constants", label="tab:c"),
         "check": check_table(check_json),
         "design": design_table(design_json),
@@ -458,6 +528,7 @@ def test_cli_writes_a_file_with_float_caption_and_label(tmp_path, capsys):
         (["--kind", "sweep"], "give at least one --set"),
         (["--kind", "sweep", "--set", "algorithm.gamma"], "expected KEY=v1,v2"),
         (["--kind", "constants", "--digits", "0"], "--digits: expected an integer >= 1"),
+        (["--kind", "constants", "--label", "tab:c}x"], "label: expected a LaTeX label key"),
         (["--kind", "nonsense"], "invalid choice"),
     ],
 )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from conftest import ROOT, SECTION6
@@ -21,8 +22,9 @@ from hfo_analysis import (
     load_problem,
 )
 from hfo_analysis.cli import main
-from hfo_analysis.report.robustness_figure import plot_robustness
-from hfo_analysis.robustness import perturbation_direction, robustness_margin
+from hfo_analysis.report.robustness_figure import plot_robustness, robustness_figure
+from hfo_analysis.robustness import _Nominal, perturbation_direction, robustness_margin
+from hfo_analysis.simulate import simulate
 
 PERTURBED = ROOT / "problems" / "paper_section6_perturbed.toml"
 
@@ -58,6 +60,7 @@ def test_delta_zero_gives_identical_solutions(perturbed6):
     assert all(point.patterns_match)
     assert result.delta_max == 0.0 and result.delta_fail is None
     assert result.certified is False
+    assert "neither a lower nor an upper bound" in result.notes[0]
 
 
 def test_eps_grows_linearly_with_delta_on_section6(section6):
@@ -99,6 +102,26 @@ def test_timer_direction_keeps_jump_patterns_for_small_delta(perturbed6):
     assert result.curve[-1].epsilon < 0.2
 
 
+@pytest.mark.parametrize("reset", ["min", "max", "mid", "random"])
+def test_matched_resets_are_nominal_and_track_the_perturbed_input_changes(perturbed6, reset):
+    nominal = _Nominal(perturbed6, "pre_jump", "g1_first", 21.0, 21)
+    timers = perturbation_direction(perturbed6, "timers")
+    # delta = 1: the perturbed resets lie in [0.65, 0.7], outside the nominal [tau_min, tau_max] = [0.15, 0.2]
+    perturbed = simulate(perturbed6, 21.0, 21, reset=reset, perturbed=True)
+    resets = nominal.matched(perturbed)
+    assert len(resets) == perturbed.jump_kinds.count("G2")
+    assert all(0.15 <= value <= 0.2 for value in resets)
+    # delta = 1e-3: the first input change is fixed by tau_c(0,0) = 0.175 (rate 1 against 1 - delta kappa_c =
+    # 1.002); the later ones catch up on the perturbed ones, exactly unless the reset needed leaves [0.15, 0.2]
+    perturbed = simulate(perturbed6.replace(perturbation=timers.at(1e-3)), 21.0, 21, reset=reset, perturbed=True)
+    arc = nominal.arc(nominal.matched(perturbed))
+    assert arc.jump_kinds == perturbed.jump_kinds
+    changes, own = (a.jump_times[np.array(a.jump_kinds) == "G2"] for a in (perturbed, arc))
+    lag = 0.175 - 0.175 / 1.002
+    assert own[0] - changes[0] == pytest.approx(lag, rel=1e-9)
+    assert np.all(np.abs(own[1:] - changes[1:]) <= (1e-12 if reset == "random" else lag))
+
+
 def test_directions(perturbed6, section6):
     ones = perturbation_direction(section6)
     assert ones.name == "ones" and np.all(ones.A_hat == 1) and not ones.has_timers
@@ -125,6 +148,20 @@ def test_bad_input(perturbed6, section6):
     assert perturbation_direction(shrinking).admissible_limit(shrinking)[0] == pytest.approx(5.0)
     with pytest.raises(ProblemError, match="delta = 10: inadmissible.*non-empty reset interval"):
         robustness_margin(shrinking, 10.0, 0.1, deltas=[1.0, 10.0])
+    for kwargs, fragment in [
+        ({"points": 1}, "points: expected an integer >= 2"),
+        ({"random_solutions": -1}, "random_solutions: expected a non-negative integer"),
+        ({"resets": ("low",)}, "resets: expected min, max or mid"),
+        ({"resets": (), "random_solutions": 0}, "solutions: expected at least one"),
+        ({"grid": 1}, "grid: expected an integer >= 2"),
+        ({"delta_range": (1.0, 0.1)}, "delta_range: expected low <= high"),
+        ({"delta_range": (0.0, 0.1)}, "delta_range: expected a positive number"),
+        ({"sampling": "sometimes"}, "sampling/case3:"),
+        ({"deltas": []}, "deltas: expected at least one value"),
+        ({"deltas": [float("nan")]}, "deltas: expected a finite number"),
+    ]:
+        with pytest.raises(ProblemError, match=fragment):
+            robustness_margin(perturbed6, 10.0, 0.1, **kwargs)
     pinned = perturbed6.replace(perturbation=Perturbation(theta_max=-0.01), initial=InitialCondition(tau_c=0.2))
     with pytest.raises(ProblemError, match="every delta > 0 violates initial.tau_c"):
         robustness_margin(pinned, 10.0, 0.1)
@@ -132,8 +169,18 @@ def test_bad_input(perturbed6, section6):
 
 def test_plot(tmp_path, section6):
     result = robustness_margin(section6, 10.0, 0.05, "ones", deltas=[1e-3, 1e-2, 0.5], random_solutions=0)
+    figure = robustness_figure(result)
+    (line,) = [artist for artist in figure.axes[0].lines if artist.get_gid() == "eps"]
+    np.testing.assert_array_equal(line.get_xdata(), [point.delta for point in result.curve])
+    np.testing.assert_array_equal(line.get_ydata(), [point.epsilon for point in result.curve])
+    gids = {artist.get_gid() for artist in figure.axes[0].get_children()}
+    assert {"solution:min", "solution:max", "solution:mid", "target"} <= gids
+    assert ("unstable" in gids) == (not result.curve[-1].hurwitz)
+    plt.close(figure)
     path = plot_robustness(result, tmp_path / "robust.png")
     assert path.stat().st_size > 10_000
+    with pytest.raises(ProblemError, match="expected a name ending in .png or .pdf"):
+        plot_robustness(result, tmp_path / "robust.txt")
 
 
 def test_cli_json(capsys, tmp_path):
@@ -159,6 +206,8 @@ def test_cli_json(capsys, tmp_path):
         (["--tau", "5", "--eps", "0"], "eps: expected a positive"),
         (["--tau", "5", "--eps", "0.1", "--direction", "sideways"], "direction: expected one of"),
         (["--tau", "5", "--eps", "0.1", "--deltas", "a,b"], "--deltas: expected comma-separated"),
+        (["--tau", "5", "--eps", "0.1", "--plot", "robust.svg"], "expected a name ending in .png or .pdf"),
+        (["--tau", "5", "--eps", "0.1", "--delta-range", "1e-3"], "--delta-range: expected LOW,HIGH"),
     ],
 )
 def test_cli_errors(capsys, extra, fragment):

@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hfo_analysis.problem import load_problem
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "studies" / "paper_section6" / "run.py"
 
@@ -72,3 +74,43 @@ def test_readme_states_the_findings_with_their_numbers(study):
     assert verdicts["post_jump"]["holds"] is True
     assert verdicts["pre_jump"]["holds"] is False and verdicts["measured"]["holds"] is False
     assert results["figure1"]["post_jump"]["error_final"] < 1e-7
+
+
+def test_table1_fits_equal_independent_least_squares(study):
+    """The README's fit of the paper's Table I is computed, not quoted: check it against lstsq."""
+    out, results = study
+    fits, paper = results["fits"], results["paper"]
+    mu, error = np.asarray(paper["table1_mu"]), np.asarray(paper["table1_error"])
+    quadratic, *_ = np.linalg.lstsq(np.vander(mu, 3, increasing=True), error, rcond=None)
+    assert fits["quadratic"] == pytest.approx(quadratic, rel=1e-9)
+    assert quadratic == pytest.approx(paper["regression"], abs=1e-3)  # the paper's regression is this fit
+    a, b = fits["rational_a"], fits["rational_b"]
+    # a mu / (1 - b mu) = e  <=>  a mu + b (mu e) = e: linear least squares gives a starting point this close
+    linear, *_ = np.linalg.lstsq(np.column_stack([mu, mu * error]), error, rcond=None)
+    assert (a, b) == pytest.approx(linear, rel=0.02)
+    residual = np.max(np.abs(a * mu / (1 - b * mu) - error))
+    assert fits["rational_max_residual"] == pytest.approx(residual, rel=1e-9) and residual < 0.005
+    identity = {row["perturbation.scale"]: row["error"] for row in results["table1"]["identity_post_jump"]["rows"]}
+    deviation = max(abs(identity[m] / e - 1) for m, e in zip(mu, error, strict=True) if m in identity)
+    assert fits["identity_max_relative_deviation"] == pytest.approx(deviation, rel=1e-12)
+    text = (out / "README.md").read_text()
+    assert f"fit {a:.4g} mu/(1 - {b:.3g} mu)" in text
+    assert f"at most {100 * deviation:.1f}%" in text
+
+
+def test_identity_variant_is_written_and_its_command_quoted(study):
+    out, results = study
+    problem = load_problem(out / "paper_section6_perturbed_identity.toml")
+    assert np.array_equal(problem.perturbation.A_hat, np.eye(4))
+    assert problem.perturbation.B_hat == "ones" and problem.perturbation.scale == 0.1
+    text = (out / "README.md").read_text()
+    assert f"hfo sweep {out / 'paper_section6_perturbed_identity.toml'} --set perturbation.scale=0.1,0.3" in text
+    assert "--t-end 10`" in text  # quick mode quotes the t_end it ran
+
+
+def test_kappa_spread_is_computed_from_the_rows(study):
+    _, results = study
+    for sampling in ("pre_jump", "post_jump", "measured"):
+        rows = [r for r in results["table1"][sampling]["rows"] if r["hurwitz"]]
+        errors = np.array([r["error"] for r in rows])
+        assert results["table1"][sampling]["kappa_spread"] == pytest.approx(np.ptp(errors) / np.max(errors))

@@ -119,6 +119,9 @@ def test_apply_point_validates_and_creates_sections(perturbed, section6):
         ("perturbation.kappa_c=0.5,3", "--set perturbation.kappa_c=0.5,3: perturbation.kappa_c: expected a number"),
         ("algorithm.gamma=0.3,-1", "--set algorithm.gamma=0.3,-1: algorithm.gamma"),
         ("delta_A=0.1", "delta_A is an option of --what worst-case"),
+        # values are matched by position, not by ==: nan != nan, and true == 1
+        ("algorithm.gamma=0.3,nan", "--set algorithm.gamma=0.3,nan: algorithm.gamma: expected a finite number"),
+        ("perturbation.scale=1,true", "--set perturbation.scale=1,true: perturbation.scale: expected a number"),
     ],
 )
 def test_bad_key_or_value_is_rejected_before_work(perturbed, spec, fragment):
@@ -133,6 +136,10 @@ def test_bad_options_rejected(perturbed):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], what="plot")
     with pytest.raises(ProblemError, match="--scheduler: expected local, processes or an address"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], scheduler="cluster")
+    with pytest.raises(ProblemError, match="--scheduler foo://x:1: expected an address .*unknown address scheme"):
+        run_sweep(perturbed, ["algorithm.gamma=0.3"], scheduler="foo://x:1")
+    with pytest.raises(ProblemError, match="--scheduler tcp://localhost: expected an address .*missing port"):
+        run_sweep(perturbed, ["algorithm.gamma=0.3"], scheduler="tcp://localhost")
     with pytest.raises(ProblemError, match="--t-end: expected a positive finite time"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], t_end=-1)
     with pytest.raises(ProblemError, match="unknown option 'tend'"):
@@ -175,6 +182,7 @@ def test_local_and_processes_give_identical_rows(table1_processes, perturbed):
 
 def test_asymptotic_error_of_table1_first_entry(perturbed):
     rows = run_sweep(perturbed, ["perturbation.scale=0.1"], sampling="post_jump", t_end=30.0)
+    # a regression value, not the paper's: Table I prints 0.86 here (README, reports/paper_section6)
     assert rows[0]["error"] == pytest.approx(3.91, abs=5e-3)
     nominal = run_sweep(perturbed, ["perturbation.scale=0.3"], t_end=5.0, nominal=True)[0]
     assert nominal["hurwitz"] is True  # --nominal: the model simulated is H_FO, with A alone
@@ -199,6 +207,16 @@ def test_constants_cached_per_nominal_problem(perturbed, monkeypatch):
     rows = run_sweep(perturbed, ["timing.tau_min=0.15,0.1", "perturbation.scale=0.1,0.5"], what="constants")
     assert sorted(calls) == [0.1, 0.15]
     assert rows[0]["r"] != rows[2]["r"]
+
+
+def test_eigenvalue_on_the_axis_is_not_hurwitz(perturbed):
+    # A + mu J is singular at mu = -1 / (1^T A^-1 1) = 0.3: an eigenvalue at 0 up to rounding
+    A = perturbed.plant.A
+    mu = -1 / (np.ones(4) @ np.linalg.solve(A, np.ones(4)))
+    assert mu == pytest.approx(0.3, abs=1e-12)
+    row = run_sweep(perturbed, ["perturbation.scale=0.3"], what="constants")[0]
+    assert abs(row["spectral_abscissa"]) < 1e-12
+    assert row["hurwitz"] is False and row["closed_loop_convergence"] is False
 
 
 def test_check_rows_carry_every_hypothesis(perturbed):
@@ -300,6 +318,21 @@ def test_cli_csv_and_human_table(tmp_path, capsys):
     assert list(rows[0])[:3] == KEYS
 
 
+def test_csv_stream_never_drops_a_column(tmp_path):
+    from hfo_analysis.cli.sweep import _CsvStream
+
+    out = tmp_path / "stream.csv"
+    stream = _CsvStream(str(out), ["a.b"])
+    failed = {"a.b": 2, **dict.fromkeys(ROW_FIELDS), "index": 1, "status": "failed"}
+    stream.add(failed)
+    stream.add({**failed, "index": 0, "status": "ok", "check.hurwitz": True})  # a column the header lacks
+    rows = list(csv.DictReader(out.open()))  # read mid-sweep, as after a kill
+    assert [(row["index"], row["check.hurwitz"]) for row in rows] == [("1", ""), ("0", "true")]
+    stream.finish(sorted(stream.rows, key=lambda row: row["index"]))
+    assert [row["index"] for row in csv.DictReader(out.open())] == ["0", "1"]
+    assert stream.handle is None
+
+
 def test_cli_errors_are_one_line(capsys):
     status = main(["sweep", str(SECTION6), "--set", "timing.tau_maxx=1,2"])
     captured = capsys.readouterr()
@@ -308,9 +341,6 @@ def test_cli_errors_are_one_line(capsys):
 
 
 def test_cli_latex(tmp_path, capsys):
-    latex = pytest.importorskip("hfo_analysis.report.latex")
-    if not hasattr(latex, "sweep_table"):
-        pytest.skip("hfo_analysis.report.latex.sweep_table is not there yet")
     out = tmp_path / "sweep.tex"
     assert main(["sweep", str(PERTURBED), "--set", "perturbation.scale=0.1,0.3", "--what", "constants",
                  "--latex", str(out)]) == 0  # fmt: skip

@@ -8,13 +8,16 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import ProblemError
 from ..problem import FOProblem
 from .common import add_case3, add_json, add_sampling
+
+if TYPE_CHECKING:
+    from ..arc import HybridArc
 
 __all__ = ["register"]
 
@@ -29,7 +32,7 @@ def _semantics(args: argparse.Namespace) -> str:
     return f"sampling={args.sampling}, reset={args.reset}, case3={args.case3}"
 
 
-def _simulate(problem: FOProblem, args: argparse.Namespace, perturbed: bool):
+def _simulate(problem: FOProblem, args: argparse.Namespace, perturbed: bool) -> HybridArc:
     from ..simulate import simulate
 
     return simulate(
@@ -47,9 +50,6 @@ def _error(args: argparse.Namespace, problem: FOProblem, path: Path) -> dict[str
     from ..constants import compute_constants, state_error_bound
     from ..report.figures import plot_error
 
-    if (args.perturbed or args.both) and problem.perturbation is None:
-        flag = "--both" if args.both else "--perturbed"
-        raise ProblemError(f"{flag}: the problem file has no [perturbation] section (needed for H_FO^iota)")
     constants = compute_constants(problem)
     x_opt = problem.optimum.x
     labels = {False: r"nominal $\mathcal{H}_{FO}$", True: r"perturbed $\mathcal{H}_{FO}^{\iota}$"}
@@ -102,10 +102,6 @@ def _error(args: argparse.Namespace, problem: FOProblem, path: Path) -> dict[str
 def _arc(args: argparse.Namespace, problem: FOProblem, path: Path) -> dict[str, Any]:
     from ..report.figures import plot_arc
 
-    if args.both:
-        raise ProblemError("--both: only --kind error draws two runs side by side")
-    if args.perturbed and problem.perturbation is None:
-        raise ProblemError("--perturbed: the problem file has no [perturbation] section (needed for H_FO^iota)")
     arc = _simulate(problem, args, args.perturbed)
     x_opt = problem.optimum.x
     semantics = _semantics(args) + (", perturbed" if args.perturbed else "")
@@ -161,6 +157,7 @@ def _tradeoff(args: argparse.Namespace, problem: FOProblem, path: Path) -> dict[
         "achieved": design.achieved,
         "r": design.r,
         "r_certified_upper": design.r_certified_upper,
+        "r_certified": design.constants.radii.certified,
         "M": design.constants.M,
         "decay_rate": design.constants.rho,
         "r_open_loop": None if design.open_loop is None else design.open_loop.radii.r,
@@ -181,6 +178,11 @@ def _plot_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any
     path = check_figure_path(args.output)
     if args.t_end <= 0 or not np.isfinite(args.t_end):
         raise ProblemError(f"--t-end: expected a positive finite time, found {args.t_end}")
+    if args.both and args.kind != "error":
+        raise ProblemError("--both: only --kind error draws two runs side by side")
+    if (args.perturbed or args.both) and args.kind in ("error", "arc") and problem.perturbation is None:
+        flag = "--both" if args.both else "--perturbed"
+        raise ProblemError(f"{flag}: the problem file has no [perturbation] section (needed for H_FO^iota)")
     result = COMMANDS[args.kind](args, problem, path)
     return {"path": str(path), "kind": args.kind, "size_bytes": path.stat().st_size, **result}
 
@@ -210,9 +212,11 @@ def _plot_human(result: dict[str, Any]) -> str:
         )
     else:
         status = "reached" if result["achieved"] else "NOT reached"
+        open_loop = "A not Hurwitz" if result["r_open_loop"] is None else g(result["r_open_loop"])
         lines.append(
-            f"  eta = {g(result['eta'])} {status}: best certified r = {g(result['r'])} "
-            f"(open loop {result['r_open_loop'] if result['r_open_loop'] is None else g(result['r_open_loop'])}), "
+            f"  eta = {g(result['eta'])} {status}: best design r = {g(result['r'])} ("
+            + ("certified upper bound" if result["r_certified"] else "upper bound, NOT certified:")
+            + f" {g(result['r_certified_upper'])}; open loop {open_loop}), "
             f"{result['points']} designs drawn, {result['certified_points']} certified"
         )
     return "\n".join(lines)

@@ -62,7 +62,9 @@ def register(commands: argparse._SubParsersAction) -> None:
         default="pre_jump",
         help="semantics of the detailed hypothesis table and arc (every semantics is analysed; default pre_jump)",
     )
-    parser.add_argument("--t-end", type=float, default=None, help="final time of the simulations (default 20)")
+    parser.add_argument(
+        "--t-end", type=float, default=None, help="final time of the simulations (default 20; 10 with --quick)"
+    )
     parser.add_argument("--reset", default="mid", help="tau_c reset policy of the simulations (default mid)")
     parser.add_argument("--eta", type=float, default=None, help="target radius of the design (default r / 2)")
     parser.add_argument("--no-pdf", action="store_true", help="write the LaTeX only, do not run pdflatex")

@@ -23,6 +23,10 @@ def _numbers(text: str, option: str) -> list[float]:
 def _robustness_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
     from ..robustness import robustness_margin
 
+    if args.plot:
+        from ..report.figures import check_figure_path
+
+        check_figure_path(args.plot)  # before the computation, not after it
     delta_range = (1e-4, 1.0)
     if args.delta_range is not None:
         values = _numbers(args.delta_range, "--delta-range")
@@ -65,9 +69,10 @@ def _robustness_human(result: dict[str, Any]) -> str:
             if result["delta_fail"] is not None
             else "no evaluated delta failed"
         ),
-        f"  admissible deltas: < {g(result['delta_admissible'])}" if math.isfinite(result["delta_admissible"]) else "",
-        "  delta          eps(delta)     worst solution   jumps match  A Hurwitz",
     ]
+    if math.isfinite(result["delta_admissible"]):
+        lines.append(f"  admissible deltas: up to {g(result['delta_admissible'])}")
+    lines.append("  delta          eps(delta)     worst solution   jumps match  A Hurwitz")
     labels = [s["label"] for s in result["solutions"]]
     for point in result["curve"]:
         per = point["eps_per_solution"]

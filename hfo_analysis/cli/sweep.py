@@ -33,58 +33,54 @@ def _csv_value(value: Any) -> Any:
     return value
 
 
+def _csv_row(row: dict[str, Any]) -> dict[str, Any]:
+    return {key: _csv_value(value) for key, value in row.items()}
+
+
 class _CsvStream:
     """Rows appended to ``path`` as they finish (flushed), rewritten in point order at the end.
 
-    The file is created at the first row, so a sweep rejected before it starts writes nothing.
+    The file is created at the first row, so a sweep rejected before it starts writes nothing. A row
+    with a column the header lacks (the first ok row after failed ones, say) rewrites the file with
+    every row so far, so that a partial file never drops a column.
     """
 
     def __init__(self, path: str, keys: list[str]) -> None:
         self.path, self.keys = Path(path), keys
+        self.rows: list[dict[str, Any]] = []
+        self.columns: list[str] = []
         self.handle: IO[str] | None = None
         self.writer: csv.DictWriter | None = None
 
-    def _open(self, columns: list[str]) -> csv.DictWriter:
+    def _rewrite(self, rows: list[dict[str, Any]]) -> None:
+        self.close()
+        self.columns = _columns(rows, self.keys)
         try:
             self.handle = self.path.open("w", newline="")
         except OSError as error:
             raise ProblemError(f"--csv {self.path}: cannot write ({error.strerror})") from None
-        writer = csv.DictWriter(self.handle, fieldnames=columns, extrasaction="ignore")
-        writer.writeheader()
-        return writer
-
-    def add(self, row: dict[str, Any]) -> None:
-        if self.writer is None:
-            self.writer = self._open(_columns([row], self.keys))
-        self.writer.writerow({key: _csv_value(value) for key, value in row.items()})
+        self.writer = csv.DictWriter(self.handle, fieldnames=self.columns)
+        self.writer.writeheader()
+        self.writer.writerows(_csv_row(row) for row in rows)
         self.handle.flush()
 
+    def add(self, row: dict[str, Any]) -> None:
+        self.rows.append(row)
+        if self.writer is None or any(name not in self.columns for name in row):
+            self._rewrite(self.rows)
+        else:
+            self.writer.writerow(_csv_row(row))
+            self.handle.flush()
+
     def finish(self, rows: list[dict[str, Any]]) -> None:
-        if self.handle is not None:
-            self.handle.close()
-        self.writer = self._open(_columns(rows, self.keys))
-        for row in rows:
-            self.writer.writerow({key: _csv_value(value) for key, value in row.items()})
-        self.handle.close()
-
-
-class _Progress:
-    """A tqdm bar on stderr (only when stderr is a terminal or ``--progress`` is given)."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, file=sys.stderr, unit="point", desc="hfo sweep", leave=False)
-
-    def update(self, row: dict[str, Any]) -> None:
-        if self.bar is not None:
-            self.bar.update(1)
+        """Rewrite the file with ``rows`` (point order) and close it."""
+        self._rewrite(rows)
+        self.close()
 
     def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+        if self.handle is not None:
+            self.handle.close()
+            self.handle, self.writer = None, None
 
 
 def _write_latex(path: str, rows: list[dict[str, Any]], keys: list[str]) -> None:
@@ -97,16 +93,19 @@ def _write_latex(path: str, rows: list[dict[str, Any]], keys: list[str]) -> None
 
 
 def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
+    from tqdm import tqdm  # here, not at import: every hfo command imports this module
+
     axes = [parse_set(spec) for spec in args.set]
     keys = [key for axis in axes for key in axis.keys]
     points = math.prod(len(axis.values) for axis in axes)
     stream = _CsvStream(args.csv, keys) if args.csv else None
-    progress = _Progress(points, args.progress or sys.stderr.isatty())
+    enabled = args.progress or sys.stderr.isatty()
+    progress = tqdm(total=points, file=sys.stderr, unit="point", desc="hfo sweep", leave=False, disable=not enabled)
 
     def on_row(row: dict[str, Any]) -> None:
         if stream is not None:
             stream.add(row)
-        progress.update(row)
+        progress.update(1)
 
     options = {
         "t_end": args.t_end,
@@ -133,6 +132,8 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
         rows, interrupted = stop.rows, True
     finally:
         progress.close()
+        if stream is not None:
+            stream.close()
     if stream is not None:
         stream.finish(rows)
     if args.latex:
@@ -199,7 +200,8 @@ def _sweep_human(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _add_sweep(commands: argparse._SubParsersAction) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
+    """Add ``sweep``."""
     parser = commands.add_parser(
         "sweep",
         help="evaluate the problem over a grid of --set values (simulate, constants, check, worst-case), on Dask",
@@ -244,8 +246,3 @@ def _add_sweep(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--latex", metavar="OUT", help="write the rows as a booktabs LaTeX table")
     add_json(parser)
     parser.set_defaults(run=_sweep_command, human=_sweep_human)
-
-
-def register(commands: argparse._SubParsersAction) -> None:
-    """Add ``sweep``."""
-    _add_sweep(commands)

@@ -10,7 +10,7 @@ The LaTeX document is assembled in :mod:`hfo_analysis.report.document`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -124,7 +124,6 @@ class ProblemAnalysis:
     margins: dict[str, Any]
     design: Any = None
     design_error: str | None = None
-    notes: tuple[str, ...] = field(default=())
 
     @property
     def main_sampling(self) -> Sampling:
@@ -202,7 +201,7 @@ def analyse_problem(problem: FOProblem, options: ReportOptions | None = None) ->
         for s in options.samplings
     ]
     if problem.perturbation is not None:
-        main = options.samplings[0]
+        main = options.samplings[0]  # ProblemAnalysis.main_sampling
         arc = simulate(problem, options.t_end, sampling=main, reset=options.reset, perturbed=True)
         simulations.append(SimulationSummary(main, True, arc, constants.x_opt, window))
     design, design_error = None, None
@@ -290,9 +289,10 @@ def _math(value: float, digits: int = 3) -> str:
 def _radius(analysis: ProblemAnalysis) -> _Line:
     radii = analysis.constants.radii
     status = "certified upper bound" if radii.certified else "floating point, NOT certified"
+    r = radii.upper["r"] if radii.certified else radii.r
     return _Line(
-        f"Radius r = {radii.r:.6g} ({status}); with tau_c,max as in the proof r_proof = {radii.r_proof:.6g}.",
-        rf"Radius $r = {_math(radii.upper['r'] if radii.certified else radii.r, 6)}$ ({status}); with "
+        f"Radius r = {r:.6g} ({status}); with tau_c,max as in the proof r_proof = {radii.r_proof:.6g}.",
+        rf"Radius $r = {_math(r, 6)}$ ({status}); with "
         rf"$\tau_{{c,\max}}$ as in the proof $r_{{\mathrm{{proof}}}} = {_math(radii.r_proof, 6)}$.",
     )
 

@@ -24,7 +24,7 @@ The Agg backend is used: figures are written to files only.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -41,11 +41,12 @@ from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
 from ..arc import HybridArc  # noqa: E402
 from ..certify import LyapunovSDP  # noqa: E402
-from ..constants import HFOConstants, radius_formula, sampled_exponential_peak, state_error_bound  # noqa: E402
+from ..constants import HFOConstants, Radii, radius_formula, sampled_exponential_peak, state_error_bound  # noqa: E402
 from ..errors import ProblemError  # noqa: E402
+from .latex import math_number  # noqa: E402
 
 if TYPE_CHECKING:
-    from ..design import PreFeedbackDesign
+    from ..design import PreFeedbackDesign, TradeoffPoint
 
 __all__ = [
     "DPI",
@@ -118,12 +119,20 @@ def save_figure(figure: Figure, path: str | Path) -> Path:
     return path
 
 
-def _latex_number(value: float, digits: int = 3) -> str:
-    """``value`` for mathtext: 12.3, or 1.88 \\times 10^{16} outside [1e-3, 1e4)."""
-    if value == 0 or 1e-3 <= abs(value) < 1e4 or not math.isfinite(value):
-        return f"{value:.{digits}g}"
-    exponent = math.floor(math.log10(abs(value)))
-    return rf"{value / 10**exponent:.{digits}g} \times 10^{{{exponent}}}"
+def _plain(text: str) -> str:
+    """Plain text (a title) for matplotlib: a ``$`` is a dollar, not the start of mathtext."""
+    return text.replace("$", r"\$")
+
+
+def _color(index: int) -> str:
+    return _COLORS[index % len(_COLORS)]
+
+
+def _radius_label(radii: Radii) -> str:
+    """``$r \\leq 101.7$ (certified)`` with the certified upper bound rounded up, or the float r."""
+    if radii.certified:
+        return rf"$r \leq {math_number(radii.upper['r'], 4, 'up')}$ (certified)"
+    return rf"$r = {math_number(radii.r, 4)}$ (NOT certified)"
 
 
 def _hypotheses_note(constants: HFOConstants) -> str:
@@ -140,18 +149,24 @@ def _hypotheses_note(constants: HFOConstants) -> str:
 
 def _rate_note(constants: HFOConstants) -> str:
     """Which rate the bounds use, and why it is below rho when it is."""
-    note = rf"$\rho' = {constants.rho_used:.4g}"
+    certified = constants.bound.certified
+    note = rf"$\rho' = {math_number(constants.rho_used, 4, 'down' if certified else 'nearest')}"
     if constants.rho_used < constants.rho:
-        note += rf" < \rho = {constants.rho:.4g}$" + (" (A defective)" if constants.spectrum.defective else "")
+        note += rf" < \rho = {math_number(constants.rho, 4)}$" + (
+            " (A defective)" if constants.spectrum.defective else ""
+        )
     else:
         note += "$"
-    return note + rf", $M = {constants.M:.4g}$" + ("" if constants.bound.certified else " (NOT certified)")
+    M = math_number(constants.M, 4, "up" if certified else "nearest")
+    return note + (f", $M = {M}$ (certified)" if certified else f", $M = {M}$ (NOT certified)")
 
 
 # -- arc -----------------------------------------------------------------------------------------------
 
 
-def _segments(x: NDArray[np.float64], values: NDArray[np.float64], rows: NDArray[np.int64]):
+def _segments(
+    x: NDArray[np.float64], values: NDArray[np.float64], rows: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Pairs (row, row + 1) as NaN-separated polylines (one draw call for all of them)."""
     gap = np.full(rows.size, np.nan)
     return (
@@ -202,11 +217,11 @@ def arc_figure(
     m = arc.u.shape[1]
     for i in range(m):
         sub = f"_{{{i + 1}}}" if m > 1 else ""
-        _hybrid_lines(ax_input, arc, x, arc.u[:, i], f"$u{sub}$", _COLORS[i % 10], f"u{i + 1}")
-        _hybrid_lines(ax_input, arc, x, arc.z[:, i], f"$z{sub}$", _COLORS[(i + m) % 10], f"z{i + 1}")
+        _hybrid_lines(ax_input, arc, x, arc.u[:, i], f"$u{sub}$", _color(i), f"u{i + 1}")
+        _hybrid_lines(ax_input, arc, x, arc.z[:, i], f"$z{sub}$", _color(i + m), f"z{i + 1}")
     ax_input.set_ylabel(r"input $u$, iterate $z$")
     for i in range(arc.ys.shape[1]):
-        _hybrid_lines(ax_output, arc, x, arc.ys[:, i], f"$y_{{s,{i + 1}}}$", _COLORS[i % 10], f"ys{i + 1}")
+        _hybrid_lines(ax_output, arc, x, arc.ys[:, i], f"$y_{{s,{i + 1}}}$", _color(i), f"ys{i + 1}")
     ax_output.set_ylabel(r"sampled output $y_s$")
     _hybrid_lines(ax_timers, arc, x, arc.tau_c, r"$\tau_c$", _COLORS[0], "tau_c")
     _hybrid_lines(ax_timers, arc, x, arc.tau_g, r"$\tau_g$", _COLORS[1], "tau_g")
@@ -224,7 +239,7 @@ def arc_figure(
     for axis in axes.ravel():
         axis.grid(True, alpha=0.3)
     if title:
-        figure.suptitle(title, fontsize=10)
+        figure.suptitle(_plain(title), fontsize=10)
     return figure
 
 
@@ -247,6 +262,53 @@ def _bound_times(t_end: float, tau_min: float) -> NDArray[np.float64]:
     """Uniform times in [0, t_end] plus tau_min, where the settling term of the bound starts."""
     times = np.linspace(0.0, t_end, BOUND_POINTS)
     return np.union1d(times, [tau_min]) if tau_min < t_end else times
+
+
+def _error_panel(
+    axis: Axes,
+    arc: HybridArc,
+    x_opt: NDArray[np.float64],
+    constants: HFOConstants,
+    contraction: Literal["paper", "sound"],
+) -> tuple[float, float]:
+    """One panel of :func:`error_figure`; returns (smallest positive error, largest bound value)."""
+    error = arc.error(x_opt)
+    positive = error > 0
+    axis.semilogy(arc.t[positive], error[positive], color="k", lw=1.1, label=r"$\|x-\tilde x\|$", gid="error")
+    times = _bound_times(arc.t_final, constants.timing.tau_min)
+    note, radii, highest = _hypotheses_note(constants), constants.radii, 0.0
+    for theorem, color, style in ((1, _COLORS[0], "-"), (2, _COLORS[1], "--")):
+        bound = state_error_bound(constants, times, float(error[0]), theorem=theorem, contraction=contraction)
+        label = f"Theorem {theorem} bound{note}"
+        axis.semilogy(times, bound, color=color, ls=style, lw=1.4, label=label, gid=f"theorem{theorem}")
+        highest = max(highest, float(np.max(bound)))
+    axis.axhline(
+        radii.r, color=_COLORS[3], ls=":", lw=1.4, label=rf"$r = {math_number(radii.r, 5)}$ (Theorem 1)", gid="r"
+    )
+    axis.axhline(
+        radii.r_proof,
+        color=_COLORS[2],
+        ls="-.",
+        lw=1.2,
+        label=rf"$r_{{\mathrm{{proof}}}} = {math_number(radii.r_proof, 5)}$ (eq. (C1lastoneone))",
+        gid="r_proof",
+    )
+    final = float(error[-1])
+    if final > 0:
+        axis.text(
+            0.97,
+            0.55,
+            rf"$r\,/\,\|x(T)-\tilde x\| = {math_number(radii.r / final, 3)}$",
+            transform=axis.transAxes,
+            ha="right",
+            fontsize=8.5,
+            bbox={"facecolor": "white", "edgecolor": "0.7", "alpha": 0.9},
+            gid="gap",
+        )
+    axis.set_xlabel("$t$")
+    axis.set_xlim(0, arc.t_final)
+    axis.grid(True, which="major", alpha=0.3)
+    return (float(np.min(error[positive])) if np.any(positive) else math.inf), highest
 
 
 def error_figure(
@@ -295,61 +357,19 @@ def error_figure(
     if not runs:
         raise ProblemError("error figure: expected at least one run")
     figure, axes = plt.subplots(1, len(runs), figsize=FIGURE_SIZE, sharey=True, layout="constrained", squeeze=False)
-    note = _hypotheses_note(constants)
-    radii = constants.radii
     lowest, highest = math.inf, 0.0
     for axis, (label, arc) in zip(axes[0], runs.items(), strict=True):
-        error = arc.error(x_opt)
-        positive = error > 0
-        axis.semilogy(arc.t[positive], error[positive], color="k", lw=1.1, label=r"$\|x-\tilde x\|$", gid="error")
-        times = _bound_times(arc.t_final, constants.timing.tau_min)
-        error0 = float(error[0])
-        for theorem, color, style in ((1, _COLORS[0], "-"), (2, _COLORS[1], "--")):
-            bound = state_error_bound(constants, times, error0, theorem=theorem, contraction=contraction)
-            axis.semilogy(
-                times,
-                bound,
-                color=color,
-                ls=style,
-                lw=1.4,
-                label=f"Theorem {theorem} bound{note}",
-                gid=f"theorem{theorem}",
-            )
-            highest = max(highest, float(np.max(bound)))
-        axis.axhline(radii.r, color=_COLORS[3], ls=":", lw=1.4, label=rf"$r = {radii.r:.5g}$ (Theorem 1)", gid="r")
-        axis.axhline(
-            radii.r_proof,
-            color=_COLORS[2],
-            ls="-.",
-            lw=1.2,
-            label=rf"$r_{{\mathrm{{proof}}}} = {radii.r_proof:.5g}$ (eq. (C1lastoneone))",
-            gid="r_proof",
-        )
-        if np.any(positive):
-            lowest = min(lowest, float(np.min(error[positive])))
-        final = float(error[-1])
+        low, high = _error_panel(axis, arc, x_opt, constants, contraction)
+        lowest, highest = min(lowest, low), max(highest, high)
+        final = float(arc.error(x_opt)[-1])
         heading = f"{label}: final error {final:.3g}"
         axis.set_title(heading + ("\n(nominal bounds: a reference only)" if label in reference else ""), fontsize=9)
-        if final > 0:
-            axis.text(
-                0.97,
-                0.55,
-                rf"$r\,/\,\|x(T)-\tilde x\| = {_latex_number(radii.r / final)}$",
-                transform=axis.transAxes,
-                ha="right",
-                fontsize=8.5,
-                bbox={"facecolor": "white", "edgecolor": "0.7", "alpha": 0.9},
-                gid="gap",
-            )
-        axis.set_xlabel("$t$")
-        axis.set_xlim(0, arc.t_final)
-        axis.grid(True, which="major", alpha=0.3)
     axes[0, 0].set_ylabel(r"$\|x-\tilde x\|$")
     if math.isfinite(lowest):
         axes[0, 0].set_ylim(lowest / 10, highest * 5)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     figure.legend(handles, labels, loc="outside lower center", ncol=2, fontsize=8, frameon=False)
-    heading = (title + "\n" if title else "") + "bounds with " + _rate_note(constants)
+    heading = (_plain(title) + "\n" if title else "") + "bounds with " + _rate_note(constants)
     figure.suptitle(heading, fontsize=10)
     return figure
 
@@ -404,11 +424,6 @@ class RateCurve:
     r_proof: NDArray[np.float64]
     r_sampled: NDArray[np.float64]
     method: str
-
-    @property
-    def best_rate(self) -> float:
-        """The grid rate with the smallest r."""
-        return float(self.rates[int(np.argmin(self.r))])
 
 
 def radius_versus_rate(
@@ -493,16 +508,9 @@ def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") 
         label=r"$r$ with sampled $M$ (no certificate does better)",
         gid="r_sampled",
     )
-    radii, status = constants.radii, "certified" if constants.radii.certified else "NOT certified"
-    ax_r.plot(
-        [constants.rho_used],
-        [radii.r],
-        "o",
-        color=_COLORS[3],
-        ms=7,
-        label=rf"chosen $\rho' = {constants.rho_used:.4g}$: $r = {radii.r:.5g}$ ({status})",
-        gid="r_chosen",
-    )
+    radii = constants.radii
+    chosen = rf"chosen $\rho' = {math_number(constants.rho_used, 4)}$: {_radius_label(radii)}"
+    ax_r.plot([constants.rho_used], [radii.r], "o", color=_COLORS[3], ms=7, label=chosen, gid="r_chosen")
     ax_m.semilogy(rates, curve.M, color=_COLORS[1], lw=1.5, label=r"$M(\rho') = \sqrt{\kappa}$ (Lyapunov SDP)", gid="M")
     ax_m.semilogy(
         rates,
@@ -513,17 +521,12 @@ def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") 
         label=r"$\mathrm{sup}_t\,\|e^{At}\|\,e^{\rho' t}$ (sampled)",
         gid="M_sampled",
     )
-    m_status = "certified" if constants.bound.certified else "NOT certified"
-    ax_m.plot(
-        [constants.rho_used],
-        [constants.M],
-        "o",
-        color=_COLORS[3],
-        ms=7,
-        label=rf"$M = {constants.M:.4g}$ ({m_status})",
-        gid="M_chosen",
+    certified = constants.bound.certified
+    M_label = rf"$M = {math_number(constants.M, 4, 'up' if certified else 'nearest')}$ " + (
+        "(certified)" if certified else "(NOT certified)"
     )
-    rho_label = rf"$\rho = {constants.rho:.4g}$" + (
+    ax_m.plot([constants.rho_used], [constants.M], "o", color=_COLORS[3], ms=7, label=M_label, gid="M_chosen")
+    rho_label = rf"$\rho = {math_number(constants.rho, 4)}$" + (
         r" ($M \to \infty$: A defective)" if constants.spectrum.defective else ""
     )
     for axis in (ax_r, ax_m):
@@ -539,7 +542,7 @@ def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") 
     ax_m.set_ylabel("$M$")
     ax_m.set_xlabel(r"decay rate $\rho'$")
     ax_m.set_xlim(0, constants.rho * 1.02)
-    heading = (title + "\n" if title else "") + (
+    heading = (_plain(title) + "\n" if title else "") + (
         r"$r(\rho') = M(\rho')\,\|B\|\,d_U/\rho'\,(2 - e^{-\rho'\tau_{\min}} + q^{\ell/2})$, minimised over $\rho'$"
     )
     figure.suptitle(heading, fontsize=10)
@@ -554,7 +557,7 @@ def plot_bound(curve: RateCurve, constants: HFOConstants, path: str | Path, *, t
 # -- the pre-feedback design trade-off (Remark tunerho) ---------------------------------------------
 
 
-def _clip_radius_axis(axis: Axes, design: PreFeedbackDesign, points: list) -> str:
+def _clip_radius_axis(axis: Axes, design: PreFeedbackDesign, points: Sequence[TradeoffPoint]) -> str:
     """Show r from below eta to :data:`TRADEOFF_DECADES` decades above the best r; say what is above."""
     best = min([design.constants.radii.r] + [p.r for p in points])
     low = 0.3 * min(design.eta, best)
@@ -565,7 +568,7 @@ def _clip_radius_axis(axis: Axes, design: PreFeedbackDesign, points: list) -> st
     axis.set_ylim(low, high)
     if not above:
         return ""
-    return f"{len(above)} screened designs above the axis\n(r up to ${_latex_number(max(above), 2)}$)"
+    return f"{len(above)} screened designs above the axis\n(r up to ${math_number(max(above), 2)}$)"
 
 
 def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
@@ -586,54 +589,47 @@ def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
     points = [p for p in design.tradeoff if math.isfinite(p.r) and math.isfinite(p.M) and p.decay_rate > 0]
     figure, (ax_r, ax_m) = plt.subplots(2, 1, figsize=FIGURE_SIZE, sharex=True, layout="constrained")
     shapes = sorted({p.shape for p in points if not p.certified})
-    chosen_r = design.constants.radii.r
+    chosen = design.constants
+    groups = [
+        (
+            f"screen_{shape}",
+            [p for p in points if not p.certified and p.shape == shape],
+            {"s": 10, "color": _color(index), "alpha": 0.6, "label": f"screening estimate ({shape})"},
+        )
+        for index, shape in enumerate(shapes)
+    ]
+    groups += [
+        (
+            "certified",
+            [p for p in points if p.certified and p.shape != "open_loop"],
+            {"s": 45, "marker": "s", "facecolor": "none", "edgecolor": "k", "lw": 1.2, "label": "certified"},
+        ),
+        (
+            "open_loop",
+            [p for p in points if p.shape == "open_loop"],
+            {
+                "s": 90,
+                "marker": "*",
+                "color": _COLORS[4],
+                "edgecolor": "k",
+                "lw": 0.5,
+                "label": "open loop $K = 0$",
+                "zorder": 3,
+            },
+        ),
+    ]
     for axis, key in ((ax_r, "r"), (ax_m, "M")):
-        for index, shape in enumerate(shapes):
-            group = [p for p in points if not p.certified and p.shape == shape]
-            axis.scatter(
-                [p.decay_rate for p in group],
-                [getattr(p, key) for p in group],
-                s=10,
-                color=_COLORS[index % 10],
-                alpha=0.6,
-                label=f"screening estimate ({shape})",
-                gid=f"screen_{shape}",
-            )
-        certified = [p for p in points if p.certified and p.shape != "open_loop"]
-        axis.scatter(
-            [p.decay_rate for p in certified],
-            [getattr(p, key) for p in certified],
-            s=45,
-            marker="s",
-            facecolor="none",
-            edgecolor="k",
-            lw=1.2,
-            label="certified",
-            gid="certified",
-        )
-        opened = [p for p in points if p.shape == "open_loop"]
-        axis.scatter(
-            [p.decay_rate for p in opened],
-            [getattr(p, key) for p in opened],
-            s=90,
-            marker="*",
-            color=_COLORS[4],
-            edgecolor="k",
-            lw=0.5,
-            label="open loop $K = 0$",
-            gid="open_loop",
-            zorder=3,
-        )
-        chosen = design.constants
+        for gid, group, style in groups:
+            axis.scatter([p.decay_rate for p in group], [getattr(p, key) for p in group], gid=gid, **style)
         axis.scatter(
             [chosen.rho],
-            [chosen_r if key == "r" else chosen.M],
+            [chosen.radii.r if key == "r" else chosen.M],
             s=70,
             marker="o",
             facecolor="none",
             edgecolor=_COLORS[3],
             lw=2,
-            label=f"chosen: $r = {chosen_r:.4g}$",
+            label="chosen: " + _radius_label(chosen.radii),
             gid="chosen",
             zorder=4,
         )
@@ -641,10 +637,19 @@ def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
         axis.set_yscale("log")
         axis.grid(True, which="major", alpha=0.3)
     off_scale = _clip_radius_axis(ax_r, design, points)
-    ax_r.axhline(design.eta, color=_COLORS[3], ls="--", lw=1.2, label=rf"target $\eta = {design.eta:.4g}$", gid="eta")
+    ax_r.axhline(
+        design.eta, color=_COLORS[3], ls="--", lw=1.2, label=rf"target $\eta = {math_number(design.eta, 4)}$", gid="eta"
+    )
     if design.open_loop is not None:
         r_open = design.open_loop.radii.r
-        ax_r.axhline(r_open, color=_COLORS[4], ls=":", lw=1.2, label=f"open-loop $r = {r_open:.4g}$", gid="r_open_loop")
+        ax_r.axhline(
+            r_open,
+            color=_COLORS[4],
+            ls=":",
+            lw=1.2,
+            label=f"open-loop $r = {math_number(r_open, 4)}$",
+            gid="r_open_loop",
+        )
     ax_r.set_ylabel("radius $r$")
     ax_m.set_ylabel(r"$M$ (peaking)")
     ax_m.set_xlabel(r"closed-loop decay rate $\rho(A + BK)$")
@@ -654,9 +659,9 @@ def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
         labels.append(off_scale)
     figure.legend(handles, labels, loc="outside right center", fontsize=7.5, frameon=False)
     verdict = "reached" if design.achieved else "NOT reached"
-    heading = (title + "\n" if title else "") + (
+    heading = (_plain(title) + "\n" if title else "") + (
         f"pre-feedback design ({design.design_method}, Remark tunerho): "
-        rf"$r \leq \eta$ {verdict}, best certified $r = {chosen_r:.4g}$"
+        rf"$r \leq \eta$ {verdict}, best design: {_radius_label(chosen.radii)}"
     )
     figure.suptitle(heading, fontsize=10)
     return figure

@@ -33,13 +33,14 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import SolverError
+from ..errors import ProblemError, SolverError
 
 __all__ = [
     "CERTIFIED_MARK",
     "ESTIMATE_MARK",
     "latex_escape",
     "latex_number",
+    "math_number",
     "latex_vector",
     "constants_table",
     "check_table",
@@ -61,8 +62,9 @@ ESTIMATE_MARK = r"\ast"
 SECONDS = r"\mathrm{s}"
 PER_SECOND = r"\mathrm{s}^{-1}"
 
-_CERTIFIED_NOTE = rf"${{}}^{{{CERTIFIED_MARK}}}$ certified: verified in exact rational / ball arithmetic"
-_CERTIFIED_ROUNDING_NOTE = " (bounds rounded outward)"
+_CERTIFIED_NOTE = (
+    rf"${{}}^{{{CERTIFIED_MARK}}}$ certified: verified in exact rational / ball arithmetic (bounds rounded outward)"
+)
 _ESTIMATE_NOTE = rf"${{}}^{{{ESTIMATE_MARK}}}$ estimate: sampled, not a bound"
 
 _ESCAPES = {
@@ -81,6 +83,7 @@ _ESCAPES = {
     "|": r"\ensuremath{|}",
 }
 _ESCAPE_PATTERN = re.compile("|".join(re.escape(char) for char in _ESCAPES))
+_BAD_LABEL = re.compile(r"[\\{}%#~^$\n]")
 _ROUNDINGS = {"nearest": ROUND_HALF_EVEN, "up": ROUND_CEILING, "down": ROUND_FLOOR}
 
 #: List separator in math mode that lets a long vector wrap in a p-column.
@@ -129,8 +132,17 @@ def _as_float(value: Any) -> float | None:
     return float(value)
 
 
-def _math_number(value: Any, digits: int = 4, rounding: Rounding = "nearest") -> str:
-    """The number as math-mode source without the ``$`` (see :func:`latex_number`)."""
+def math_number(value: Any, digits: int = 4, rounding: Rounding = "nearest") -> str:
+    r"""The number as math-mode source without the ``$`` (LaTeX and matplotlib's mathtext).
+
+    ``value``, ``digits`` and ``rounding`` are as in :func:`latex_number`; ``None`` and NaN give
+    ``\mathrm{NaN}``.
+
+    Examples
+    --------
+    >>> math_number(1.8765e16, 3), math_number(0.98254, rounding="down")
+    ('1.88\\times 10^{16}', '0.9825')
+    """
     if isinstance(value, bool | np.bool_):
         raise TypeError("a boolean is not a number")
     if isinstance(value, int | np.integer):
@@ -183,7 +195,7 @@ def latex_number(
         return "---"
     if isinstance(value, bool | np.bool_):
         return "yes" if value else "no"
-    body = _math_number(value, digits, rounding)
+    body = math_number(value, digits, rounding)
     if mark:
         body += f"{{}}^{{{mark}}}"
     if unit:
@@ -195,18 +207,21 @@ def latex_vector(values: Any, digits: int = 4, *, max_entries: int = 6) -> str:
     r"""A vector as ``$(a, b, c)$``, or a matrix with more than one row as an amsmath ``bmatrix``.
 
     A single-row matrix (a gain K with m = 1) is written ``$[a, b, c]$``. Rows and vectors longer
-    than ``max_entries`` are cut with ``\dots``.
+    than ``max_entries`` are cut with ``\dots``, matrices with more rows with ``\vdots``.
     """
     array = np.asarray(values, dtype=float)
 
     def entries(row: Any, separator: str) -> str:
-        cells = [_math_number(v, digits) for v in np.ravel(row)]
+        cells = [math_number(v, digits) for v in np.ravel(row)]
         if len(cells) > max_entries:
             cells = cells[: max_entries - 1] + [r"\dots"]
         return separator.join(cells)
 
     if array.ndim == 2 and array.shape[0] > 1 and array.shape[1] > 1:
-        rows = r" \\ ".join(entries(row, " & ") for row in array[:max_entries])
+        rows = [entries(row, " & ") for row in array]
+        if len(rows) > max_entries:
+            rows = rows[: max_entries - 1] + [r"\vdots"]
+        rows = r" \\ ".join(rows)
         return rf"$\begin{{bmatrix}} {rows} \end{{bmatrix}}$"
     if array.ndim == 2 and array.shape[0] == 1:
         return "$[" + entries(array, _COMMA) + "]$"
@@ -220,10 +235,10 @@ def _complex_list(pairs: Iterable[Sequence[float]], digits: int = 4, unit: str |
     for re_, im in pairs:
         if im < 0 and (re_, -im) in pairs:
             continue
-        text = _math_number(re_, digits)
+        text = math_number(re_, digits)
         if im:
             text += (r" \pm " if (re_, -im) in pairs else (" + " if im > 0 else " - ")) + (
-                _math_number(abs(im), digits) + r"\mathrm{i}"
+                math_number(abs(im), digits) + r"\mathrm{i}"
             )
         cells.append(text)
     return "$" + _COMMA.join(cells) + (rf"\,{unit}" if unit else "") + "$"
@@ -256,7 +271,15 @@ def _tabular(
 
 
 def _wrap(tabular: str, caption: str | None, label: str | None, floating: bool) -> str:
-    """The tabular, in a ``table`` float with caption and label, or with them as comments."""
+    """The tabular, in a ``table`` float with caption and label, or with them as comments.
+
+    Raises
+    ------
+    ProblemError
+        If ``label`` holds a character that ends or breaks ``\\label{...}``.
+    """
+    if label and _BAD_LABEL.search(label):
+        raise ProblemError(f"label: expected a LaTeX label key without \\ {{ }} % # ~ ^ $, found {label!r}")
     if floating:
         lines = [r"\begin{table}[htbp]", r"\centering"]
         if caption:
@@ -264,17 +287,17 @@ def _wrap(tabular: str, caption: str | None, label: str | None, floating: bool) 
         if label:
             lines.append(rf"\label{{{label}}}")
         return "\n".join([*lines, tabular, r"\end{table}"]) + "\n"
-    comments = [f"% caption: {caption}"] if caption else []
+    comments = [f"% caption: {' '.join(caption.splitlines())}"] if caption else []
     comments += [f"% label: {label}"] if label else []
     return "\n".join([*comments, tabular]) + "\n"
 
 
-def _notes(rows: Sequence[Sequence[str]], rounding_note: bool = True) -> list[str]:
+def _notes(rows: Sequence[Sequence[str]]) -> list[str]:
     """The notes explaining the marks that occur in ``rows``."""
     text = "".join("".join(row) for row in rows)
     notes = []
     if CERTIFIED_MARK in text:
-        notes.append(_CERTIFIED_NOTE + (_CERTIFIED_ROUNDING_NOTE if rounding_note else ""))
+        notes.append(_CERTIFIED_NOTE)
     if ESTIMATE_MARK in text:
         notes.append(_ESTIMATE_NOTE)
     return notes
@@ -285,6 +308,43 @@ def _certified(value: Any, certified: bool, digits: int, *, unit: str | None = N
     if not certified:
         return latex_number(value, digits, unit=unit)
     return latex_number(value, digits, unit=unit, mark=CERTIFIED_MARK, rounding="down" if lower else "up")
+
+
+def _decay_rows(d: Mapping[str, Any], digits: int, matrix: str) -> list[list[str]]:
+    """The rows rho', M and M (sampled) of ||e^{matrix t}|| <= M e^{-rho' t}, shared by two tables."""
+    certified = bool(d["M_certified"])
+    ratio = math_number(d["rho_used"] / d["rho"], digits)
+    return [
+        [
+            r"$\rho'$",
+            _certified(d["rho_used"], certified, digits, unit=PER_SECOND, lower=True),
+            rf"decay rate of the bound, minimises $r$ ($\rho'/\rho = {ratio}$)",
+        ],
+        [
+            r"$M$",
+            _certified(d["M"], certified, digits),
+            rf"$\|e^{{{matrix}t}}\| \le M e^{{-\rho' t}}$: Lyapunov SDP, $P$ "
+            + ("verified in exact rationals" if certified else "not verified"),
+        ],
+        [
+            r"$M$ (sampled)",
+            latex_number(d["M_sampled"], digits, mark=ESTIMATE_MARK),
+            rf"$\max_t \|e^{{{matrix}t}}\| e^{{\rho' t}}$ on a grid: lower bound of the best $M$",
+        ],
+    ]
+
+
+def _quantity_table(
+    rows: Sequence[Sequence[str]],
+    widths: tuple[str, str],
+    what: str,
+    caption: str | None,
+    label: str | None,
+    floating: bool,
+) -> str:
+    """A Quantity / Value / Method table with the notes of its marks."""
+    colspec = f"@{{}}l{_P % widths[0]}{_P % widths[1]}@{{}}"
+    return _wrap(_tabular(colspec, ["Quantity", "Value", "Method"], rows, _notes(rows), what), caption, label, floating)
 
 
 # -- closed-loop verdicts ------------------------------------------------------------------------------
@@ -300,6 +360,10 @@ def verdict_table(
 ) -> str:
     """The sharp closed-loop verdict under each sampling semantics, side by side.
 
+    The evidence column gives, for a divergent loop, the spectral radius per input period of the
+    divergent admissible solution (floating point) and, for a loop proved to converge, the exact
+    global contraction per input period (certified, rounded up); otherwise ``---``.
+
     Parameters
     ----------
     checks
@@ -311,15 +375,16 @@ def verdict_table(
     """
     rows = []
     for sampling, report in checks.items():
-        verdict = next(c for c in report["checks"] if c["id"] == "closed_loop_convergence")
+        verdict = next((c for c in report["checks"] if c["id"] == "closed_loop_convergence"), None)
+        if verdict is None:
+            raise ProblemError(f"verdict table: the {sampling!r} report has no closed_loop_convergence check")
         value = verdict.get("value") or {}
         counts = value.get("iteration_counts") or []
-        witness = value.get("witness")
-        contraction = value.get("global_contraction")
-        if witness is not None:
+        witness, contraction = value.get("witness"), value.get("global_contraction")
+        if verdict["holds"] is False and witness is not None:
             evidence = "expansion " + latex_number(witness["spectral_radius_per_period"])
-        elif contraction is not None:
-            evidence = "contraction " + latex_number(contraction, mark=CERTIFIED_MARK, rounding="up")
+        elif verdict["holds"] is True and contraction is not None:
+            evidence = "contraction " + _certified(contraction, True, 4)
         else:
             evidence = "---"
         rows.append(
@@ -328,14 +393,14 @@ def verdict_table(
                 _yes_no(verdict["holds"]),
                 latex_escape(", ".join(str(k) for k in counts)) or "---",
                 evidence,
-                _shorten(verdict["detail"], detail_chars),
+                r"\footnotesize " + _shorten(verdict["detail"], detail_chars),
             ]
         )
     tabular = _tabular(
-        r"l l l l >{\raggedright\arraybackslash}p{6.5cm}",
+        "@{}llll" + _P % "5.2cm" + "@{}",
         ["sampling", "converges", "$k$ per period", "per period", "detail"],
         rows,
-        _notes(rows, rounding_note=False),
+        _notes(rows),
         "sharp closed-loop verdicts",
     )
     return _wrap(tabular, caption, label, floating)
@@ -376,12 +441,14 @@ def constants_table(
         r_proof (eq. (C1lastoneone)), r_global (Theorem 2), r_sound and r_any_input = M ||B|| d_U / rho'.
     """
     d, g = data, digits
-    number = lambda key, **kw: latex_number(d[key], g, **kw)  # noqa: E731
-    M_cert = bool(d["M_certified"])
     r_cert = bool(d["r_certified"])
 
+    def number(key: str, **options: Any) -> str:
+        return latex_number(d[key], g, **options)
+
     def proven(key: str) -> bool:
-        return key in d and bool(d.get("provenance", {}).get(key, {}).get("certified", True))
+        """``key`` is present and its provenance says certified (no provenance: not certified)."""
+        return key in d and bool(d.get("provenance", {}).get(key, {}).get("certified", False))
 
     def bound(key: str, certified: bool = True) -> str:
         """The certified upper bound of ``key`` if there is one (rounded up, marked), else its float."""
@@ -391,7 +458,6 @@ def constants_table(
 
     radius = functools.partial(bound, certified=r_cert)
 
-    verified = "verified in exact rationals" if M_cert else "not verified"
     q_ok = "yes" if d["q_in_unit_interval"] else r"\textbf{no}"
     rows = [
         [r"$\tilde u$", latex_vector(d["u_opt"], g), "solution of problem (4): QP, cvxpy + Clarabel"],
@@ -402,21 +468,7 @@ def constants_table(
             "defective" if d["defective"] else "semisimple",
             f"algebraic multiplicity {d['algebraic_multiplicity']}, geometric {d['geometric_multiplicity']} (SVD rank)",
         ],
-        [
-            r"$\rho'$",
-            _certified(d["rho_used"], M_cert, g, unit=PER_SECOND, lower=True),
-            rf"decay rate of the bound, minimises $r$ ($\rho'/\rho = {_math_number(d['rate_ratio'], g)}$)",
-        ],
-        [
-            r"$M$",
-            _certified(d["M"], M_cert, g),
-            rf"$\|e^{{At}}\| \le M e^{{-\rho' t}}$: Lyapunov SDP, $M = \sqrt{{\kappa/s}}$, $P$ {verified}",
-        ],
-        [
-            r"$M$ (sampled)",
-            latex_number(d["M_sampled"], g, mark=ESTIMATE_MARK),
-            r"$\max_t \|e^{At}\| e^{\rho' t}$ on a grid: lower bound of the best $M$",
-        ],
+        *_decay_rows(d, g, "A"),
         [
             r"$\|B\|$",
             bound("norm_B"),
@@ -434,18 +486,18 @@ def constants_table(
         [
             r"$\gamma$",
             number("gamma"),
-            rf"data; the paper asks $\gamma < 2/(\lambda_{{\min}}(Q_u)+L) = {_math_number(d['gamma_max_paper'], g)}$",
+            rf"data; the paper asks $\gamma < 2/(\lambda_{{\min}}(Q_u)+L) = {math_number(d['gamma_max_paper'], g)}$",
         ],
         [
             r"$q$",
             number("q"),
             rf"$1 - 2\gamma\lambda_{{\min}}(Q_u) + \gamma^2L^2$ (Lemma 2); in $(0,1)$: {q_ok} "
-            rf"(iff $\gamma < 2\lambda_{{\min}}(Q_u)/L^2 = {_math_number(d['gamma_max_q'], g)}$)",
+            rf"(iff $\gamma < 2\lambda_{{\min}}(Q_u)/L^2 = {math_number(d['gamma_max_q'], g)}$)",
         ],
         [
             r"$\|I - \gamma Q_u\|$",
             number("contraction_factor"),
-            rf"sound contraction per gradient step, $y_s$ held ($\sqrt q = {_math_number(d['sqrt_q'], g)}$)",
+            rf"sound contraction per gradient step, $y_s$ held ($\sqrt q = {math_number(d['sqrt_q'], g)}$)",
         ],
         [r"$\ell$", number("ell"), r"largest $\ell$ with $\ell\,\tau_{g,\mathrm{comp}} \le \tau_{c,\min}$ (Ass. 2)"],
         [r"$\tau_{g,\mathrm{comp}}$", number("tau_comp", unit=SECONDS), "data"],
@@ -477,11 +529,7 @@ def constants_table(
             else "a hypothesis fails (check table): the radii are formulas only",
         ],
     ]
-    notes = _notes(rows)
-    tabular = _tabular(
-        f"@{{}}l{_P % '3.4cm'}{_P % '7.6cm'}@{{}}", ["Quantity", "Value", "Method"], rows, notes, "constants"
-    )
-    return _wrap(tabular, caption, label, floating)
+    return _quantity_table(rows, ("3.4cm", "7.6cm"), "constants", caption, label, floating)
 
 
 # -- check -----------------------------------------------------------------------------------------
@@ -565,34 +613,18 @@ def design_table(
         As in :func:`constants_table`.
     """
     d, g = data, digits
-    M_cert, r_cert = bool(d["M_certified"]), bool(d["r_certified"])
+    r_cert = bool(d["r_certified"])
     method = "pole placement" if d["design_method"] == "place" else "LQR, prescribed degree of stability"
-    if d["achieved"]:
-        achieved = "yes"
-        how = r"certified $r \le \eta$"
+    if not r_cert:
+        how = r"$r$ not certified"
     else:
-        achieved = r"\textbf{no}"
-        how = r"certified $r > \eta$"
+        how = r"certified $r \le \eta$" if d["achieved"] else r"certified $r > \eta$"
     rows = [
         [r"$\eta$", latex_number(d["eta"], g), "target radius"],
         [r"$K$", latex_vector(d["K"], g), f"{method}; pre-fed plant $(A + BK, B)$"],
         [r"$\lambda(A + BK)$", _complex_list(d["poles"], g), "poles of the pre-fed plant"],
         [r"$\rho$", latex_number(d["rho"], g, unit=PER_SECOND), r"$\min_i |\mathrm{Re}\,\lambda_i(A + BK)|$"],
-        [
-            r"$\rho'$",
-            _certified(d["rho_used"], M_cert, g, unit=PER_SECOND, lower=True),
-            "decay rate of the bound, minimises $r$",
-        ],
-        [
-            r"$M$",
-            _certified(d["M"], M_cert, g),
-            r"Lyapunov SDP, $P$ " + ("verified in exact rationals" if M_cert else "not verified"),
-        ],
-        [
-            r"$M$ (sampled)",
-            latex_number(d["M_sampled"], g, mark=ESTIMATE_MARK),
-            r"$\max_t \|e^{(A+BK)t}\| e^{\rho' t}$ on a grid",
-        ],
+        *_decay_rows(d, g, "(A+BK)"),
         [r"$L$", latex_number(d["L"], g), r"$\lambda_{\max}(Q_u + H_K^\top Q_y H_K)$ of the pre-fed plant"],
         [r"$q$", latex_number(d["q"], g), "in $(0,1)$: " + _yes_no(d["q_in_unit_interval"])],
         [
@@ -606,7 +638,7 @@ def design_table(
             "without pre-feedback (floating point)" if d.get("r_open_loop") is not None else "$A$ not Hurwitz",
         ],
         [r"$r_{\mathrm{any}}$", latex_number(d["r_any_input"], g), r"floor $M\|B\|d_{\mathcal U}/\rho'$"],
-        ["achieved", achieved, how],
+        ["achieved", _yes_no(d["achieved"]), how],
         ["Theorem 1", "applies" if d["theorem1_applies"] else r"\textbf{does not apply}", "to the pre-fed problem"],
         [
             "search",
@@ -614,11 +646,7 @@ def design_table(
             "gains screened / certified",
         ],
     ]
-    notes = _notes(rows)
-    tabular = _tabular(
-        f"@{{}}l{_P % '5.2cm'}{_P % '6.4cm'}@{{}}", ["Quantity", "Value", "Method"], rows, notes, "design"
-    )
-    return _wrap(tabular, caption, label, floating)
+    return _quantity_table(rows, ("5.2cm", "6.4cm"), "design", caption, label, floating)
 
 
 # -- sweep -----------------------------------------------------------------------------------------

@@ -1,53 +1,65 @@
-"""Matplotlib figure of a sampled robustness margin (Theorem 3): eps versus delta (Agg backend, files only)."""
+"""Matplotlib figure of a sampled robustness margin (Theorem 3): eps versus delta (Agg backend, files only).
+
+As the kinds of :mod:`~hfo_analysis.report.figures`: :func:`robustness_figure` draws it and returns the open
+figure (every data artist carries a ``gid``), :func:`plot_robustness` saves it with
+:func:`~hfo_analysis.report.figures.save_figure`.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from ..robustness import RobustnessResult
+from .figures import FIGURE_SIZE, save_figure
 
-from ..robustness import RobustnessResult  # noqa: E402
-
-__all__ = ["plot_robustness"]
+__all__ = ["robustness_figure", "plot_robustness"]
 
 
-def plot_robustness(result: RobustnessResult, path: str | Path) -> Path:
-    """Plot eps(delta) (log-log) with the target eps as a horizontal line and delta_max as a vertical one.
+def _drawable(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``values`` with the entries a log axis cannot show (inf, 0) replaced by NaN."""
+    return np.where(np.isfinite(values) & (values > 0), values, np.nan)
 
-    The thick line is eps(delta), the max over the sampled solutions; thin lines are the sampled
-    solutions one by one. Points where a perturbed solution jumps differently (G1/G2) from its
-    closest nominal solution are circled; deltas where A + delta A_hat is not Hurwitz are shaded.
-    Infinite or zero epsilons (and delta = 0) cannot be drawn on log axes and are left out.
+
+def robustness_figure(result: RobustnessResult) -> Figure:
+    """eps(delta) (log-log) with the target eps as a horizontal line and delta_max as a vertical one.
+
+    The thick line (gid ``eps``) is eps(delta), the max over the sampled solutions; thin lines (gid
+    ``solution:<label>``) are the sampled solutions one by one. Points where a perturbed solution
+    jumps differently (G1/G2) from its closest nominal solution are circled (``patterns``); deltas
+    where A + delta A_hat is not Hurwitz are shaded (``unstable``); ``target`` and ``delta_max``
+    are the lines. Infinite or zero epsilons (and delta = 0) cannot be drawn on log axes and are
+    left out.
 
     Parameters
     ----------
     result
         The result of :func:`~hfo_analysis.robustness.robustness_margin`.
-    path
-        Output file (``.png`` or ``.pdf``).
 
     Returns
     -------
-    Path
-        The file written.
+    Figure
+        The open figure.
     """
-    path = Path(path)
     curve = [point for point in result.curve if point.delta > 0]
     deltas = np.array([point.delta for point in curve])
-    figure, axis = plt.subplots(figsize=(8.0, 4.5), layout="constrained")
-
-    def drawable(values: np.ndarray) -> np.ndarray:
-        return np.where(np.isfinite(values) & (values > 0), values, np.nan)
-
+    figure, axis = plt.subplots(figsize=FIGURE_SIZE, layout="constrained")
     per_solution = np.array([point.per_solution for point in curve]).reshape(len(curve), len(result.solutions))
     for index, solution in enumerate(result.solutions):
-        axis.plot(deltas, drawable(per_solution[:, index]), lw=0.7, alpha=0.6, label=solution.label)
-    eps_curve = drawable(np.array([point.epsilon for point in curve]))
-    axis.plot(deltas, eps_curve, color="black", lw=2.0, marker="o", ms=3.5, label="eps(delta) = max")
+        axis.plot(
+            deltas,
+            _drawable(per_solution[:, index]),
+            lw=0.7,
+            alpha=0.6,
+            label=solution.label,
+            gid=f"solution:{solution.label}",
+        )
+    eps_curve = _drawable(np.array([point.epsilon for point in curve]))
+    axis.plot(deltas, eps_curve, color="black", lw=2.0, marker="o", ms=3.5, label="eps(delta) = max", gid="eps")
     broken = np.array([not all(point.patterns_match) for point in curve], dtype=bool)
     if np.any(broken):
         axis.plot(
@@ -59,10 +71,11 @@ def plot_robustness(result: RobustnessResult, path: str | Path) -> Path:
             mfc="none",
             mec="tab:red",
             label="jump sequences differ",
+            gid="patterns",
         )
     unstable = [point.delta for point in curve if not point.hurwitz]
     if unstable:
-        axis.axvspan(min(unstable), deltas.max() if deltas.size else min(unstable), color="0.9", zorder=0)
+        axis.axvspan(min(unstable), deltas.max(), color="0.9", zorder=0, gid="unstable")
         axis.text(
             min(unstable),
             0.03,
@@ -72,9 +85,16 @@ def plot_robustness(result: RobustnessResult, path: str | Path) -> Path:
             rotation=90,
             va="bottom",
         )
-    axis.axhline(result.eps, color="tab:blue", ls="--", lw=1.2, label=f"target eps = {result.eps:g}")
+    axis.axhline(result.eps, color="tab:blue", ls="--", lw=1.2, label=f"target eps = {result.eps:g}", gid="target")
     if result.delta_max > 0:
-        axis.axvline(result.delta_max, color="tab:green", ls="--", lw=1.2, label=f"delta_max = {result.delta_max:.4g}")
+        axis.axvline(
+            result.delta_max,
+            color="tab:green",
+            ls="--",
+            lw=1.2,
+            label=f"delta_max = {result.delta_max:.4g}",
+            gid="delta_max",
+        )
     axis.set_xscale("log")
     axis.set_yscale("log")
     axis.set_xlabel("perturbation scale delta")
@@ -86,6 +106,16 @@ def plot_robustness(result: RobustnessResult, path: str | Path) -> Path:
     )
     axis.grid(True, which="both", alpha=0.3)
     axis.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    figure.savefig(path, dpi=150)
-    plt.close(figure)
-    return path
+    return figure
+
+
+def plot_robustness(result: RobustnessResult, path: str | Path) -> Path:
+    """Draw :func:`robustness_figure` to ``path`` (.png or .pdf) and return the path.
+
+    Raises
+    ------
+    ProblemError
+        If the suffix is not .png or .pdf, or the directory does not exist
+        (:func:`~hfo_analysis.report.figures.check_figure_path`).
+    """
+    return save_figure(robustness_figure(result), path)

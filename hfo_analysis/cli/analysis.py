@@ -12,7 +12,7 @@ from ..errors import ProblemError
 from ..hypotheses import check_hypotheses
 from ..problem import FOProblem
 from ..simulate import simulate
-from .common import add_case3, add_json, add_sampling, format_vector
+from .common import add_case3, add_json, add_reset, add_sampling, format_vector
 
 __all__ = ["register"]
 
@@ -93,10 +93,7 @@ def _add_simulate(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--t-end", type=float, required=True, help="final ordinary time")
     parser.add_argument("--j-max", type=int, default=None, help="maximum number of jumps")
     add_sampling(parser)
-    parser.add_argument(
-        "--reset", default="min", help="tau_c reset: min, max, mid, random, or comma-separated values (default: min)"
-    )
-    parser.add_argument("--seed", type=int, default=0, help="seed of --reset random (default 0)")
+    add_reset(parser)
     add_case3(parser)
     parser.add_argument("--perturbed", action="store_true", help="simulate H_FO^iota with [perturbation]")
     parser.add_argument("--save", help="write the arc to .npz, .csv or .mat (HyEQ layout)")

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..model import Case3Order, Sampling
 
-__all__ = ["jsonable", "emit", "format_vector", "add_sampling", "add_case3", "add_json"]
+__all__ = ["jsonable", "emit", "format_vector", "add_sampling", "add_case3", "add_reset", "add_json"]
 
 
 def jsonable(value: Any) -> Any:
@@ -51,6 +51,16 @@ def add_case3(
     parser: argparse.ArgumentParser, help: str = "order of G1 and G2 when both timers are zero (default g1_first)"
 ) -> None:
     parser.add_argument("--case3", choices=[c.value for c in Case3Order], default="g1_first", help=help)
+
+
+def add_reset(parser: argparse.ArgumentParser, default: str = "min") -> None:
+    """``--reset`` (the set-valued reset of tau_c, DESIGN.md) and ``--seed`` of its ``random`` policy."""
+    parser.add_argument(
+        "--reset",
+        default=default,
+        help=f"tau_c reset: min, max, mid, random, or comma-separated values (default {default})",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of --reset random (default 0)")
 
 
 def add_json(parser: argparse.ArgumentParser) -> None:

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import ProblemError
 from ..problem import FOProblem
-from .common import add_case3, add_json, add_sampling
+from .common import add_case3, add_json, add_reset, add_sampling
 
 if TYPE_CHECKING:
     from ..arc import HybridArc
@@ -244,10 +244,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="value of y_s at an input change (error, arc; default pre_jump, eq. (g2def) as written, which ends in "
         "a limit cycle on Section VI; post_jump reproduces the paper's Figure 1)",
     )
-    parser.add_argument(
-        "--reset", default="mid", help="tau_c reset: min, max, mid, random, or comma-separated values (default mid)"
-    )
-    parser.add_argument("--seed", type=int, default=0, help="seed of --reset random (default 0)")
+    add_reset(parser, default="mid")
     add_case3(parser)
     parser.add_argument("--perturbed", action="store_true", help="simulate H_FO^iota with [perturbation]")
     parser.add_argument(

@@ -12,7 +12,7 @@ from typing import IO, Any
 from ..errors import ProblemError
 from ..problem import FOProblem
 from ..sweep import ROW_FIELDS, WHATS, SweepInterrupted, parse_set, run_sweep
-from .common import add_case3, add_json, add_sampling, emit
+from .common import add_case3, add_json, add_reset, add_sampling, emit
 
 __all__ = ["register"]
 
@@ -230,8 +230,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     add_sampling(parser)
     add_case3(parser)
     parser.add_argument("--t-end", type=float, default=30.0, help="simulated time of --what simulate (default 30)")
-    parser.add_argument("--reset", default="min", help="tau_c reset of the simulation (default: min)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of --reset random (default 0)")
+    add_reset(parser)
     parser.add_argument("--nominal", action="store_true", help="simulate and check H_FO even with a [perturbation]")
     for name in ("A", "B", "H"):
         parser.add_argument(

@@ -82,20 +82,20 @@ class HybridArc:
         return float(self.t[-1])
 
     @cached_property
-    def _jump_rows(self) -> NDArray[np.int64]:
+    def jump_rows(self) -> NDArray[np.int64]:
         """Row index of the state *after* each jump."""
         return np.flatnonzero(np.diff(self.j) == 1) + 1
 
     @property
     def jump_times(self) -> NDArray[np.float64]:
         """Ordinary time t of each jump."""
-        return self.t[self._jump_rows]
+        return self.t[self.jump_rows]
 
     @cached_property
     def _intervals(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """First and last row of each interval I^j (j = 0 .. jumps)."""
-        starts = np.concatenate([[0], self._jump_rows])
-        ends = np.concatenate([self._jump_rows - 1, [self.t.size - 1]])
+        starts = np.concatenate([[0], self.jump_rows])
+        ends = np.concatenate([self.jump_rows - 1, [self.t.size - 1]])
         return starts, ends
 
     @property

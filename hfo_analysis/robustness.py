@@ -397,7 +397,7 @@ class _Nominal:
 
     def clipped(self, arc: HybridArc) -> list[float]:
         """The perturbed arc's reset values of tau_c, clipped to [tau_min, tau_max]."""
-        after_jumps = arc.tau_c[1:][np.diff(arc.j) == 1]  # as HybridArc._jump_rows, which arc.py keeps private
+        after_jumps = arc.tau_c[arc.jump_rows]
         return list(np.clip(after_jumps[np.array(arc.jump_kinds) == "G2"], self.low, self.high))
 
     def matched(self, arc: HybridArc) -> list[float]:

@@ -417,15 +417,19 @@ def _bottom_line(analysis: ProblemAnalysis) -> _Line:
 def _design(analysis: ProblemAnalysis) -> list[_Line]:
     if analysis.design is not None:
         d, r = analysis.design, analysis.constants.radii.r
-        achieved = "achieved" if d.achieved else "NOT achieved"
+        best = "Best certified" if d.certified else "Best (NOT certified)"
+        if d.achieved:
+            verdict, verdict_tex = "achieved", "achieved"
+        elif d.r <= d.eta:
+            verdict = verdict_tex = "not achieved: r is below eta but not certified"
+        else:
+            verdict, verdict_tex = "NOT achieved", r"\textbf{not} achieved"
         return [
             _Line(
-                f"Best certified pre-feedback design (Remark tunerho): r = {d.r:.4g} against the target "
-                f"eta = {d.eta:.4g} ({achieved}; without feedback r = {r:.4g}).",
-                rf"Best certified pre-feedback design (Remark tunerho): $r = {_math(d.r, 4)}$ against the target "
-                rf"$\eta = {_math(d.eta, 4)}$ ("
-                + ("achieved" if d.achieved else r"\textbf{not} achieved")
-                + rf"; without feedback $r = {_math(r, 4)}$).",
+                f"{best} pre-feedback design (Remark tunerho): r = {d.r:.4g} against the target "
+                f"eta = {d.eta:.4g} ({verdict}; without feedback r = {r:.4g}).",
+                rf"{best} pre-feedback design (Remark tunerho): $r = {_math(d.r, 4)}$ against the target "
+                rf"$\eta = {_math(d.eta, 4)}$ ({verdict_tex}; without feedback $r = {_math(r, 4)}$).",
             )
         ]
     if analysis.design_error is not None:

@@ -112,6 +112,15 @@ class HybridArc:
         """||x - x_ref|| at every row."""
         return np.linalg.norm(self.x - x_ref, axis=1)
 
+    def late_error(self, x_ref: NDArray[np.float64], window: float) -> tuple[float, float]:
+        """min and max of ||x - x_ref|| over the rows with t >= t_final - ``window``.
+
+        With ``window`` = tau_max (one input period) the max is the asymptotic error that
+        ``hfo simulate``, ``hfo plot`` and ``hfo sweep`` report; NaN if a state there is NaN.
+        """
+        late = self.error(x_ref)[self.t >= self.t_final - window]
+        return float(np.min(late)), float(np.max(late))
+
     # -- dense evaluation ----------------------------------------------------------------------
 
     @cached_property

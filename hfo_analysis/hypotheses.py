@@ -41,7 +41,7 @@ from .errors import HFOError, ProblemError
 from .model import Case3Order, Sampling
 from .problem import FOProblem
 
-__all__ = ["Check", "CheckReport", "check_hypotheses", "spectral_abscissa_check"]
+__all__ = ["THEOREM1_HYPOTHESES", "Check", "CheckReport", "check_hypotheses", "spectral_abscissa_check"]
 
 
 @dataclass(frozen=True)
@@ -278,7 +278,8 @@ class _Checker:
         return self._verdict("perturbed_closed_loop_convergence", perturbed=True)
 
 
-_NOMINAL = (
+#: Ids of the hypotheses of Theorem 1 (Assumptions 1 and 2, Lemma 2, eq. (quadOBJ-AS), eq. (initconds)).
+THEOREM1_HYPOTHESES = (
     "hurwitz",
     "rho_semisimple",
     "timescale",
@@ -289,9 +290,8 @@ _NOMINAL = (
     "input_set",
     "initial_conditions",
     "well_posed",
-    "controllable",
-    "closed_loop_convergence",
 )
+_NOMINAL = (*THEOREM1_HYPOTHESES, "controllable", "closed_loop_convergence")
 _PERTURBED = ("perturbed_hurwitz", "perturbed_closed_loop_convergence")
 
 

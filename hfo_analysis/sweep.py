@@ -404,11 +404,12 @@ def _simulate_fields(problem: FOProblem, options: SweepOptions, perturbed: bool)
         case3=options.case3,
         perturbed=perturbed,
     )
+    x_opt = problem.optimum.x
     with np.errstate(over="ignore", invalid="ignore"):
-        error = arc.error(problem.optimum.x)
-    error = np.where(np.isnan(error), np.inf, error)
-    last = error[arc.t >= arc.t_final - problem.timing.tau_max]
-    return {"error": float(np.max(last)), "error_final": float(error[-1]), "jumps": int(arc.jumps)}
+        late, final = arc.late_error(x_opt, problem.timing.tau_max)[1], float(arc.error(x_opt)[-1])
+    # a diverged run overflows to NaN states: its error is infinite
+    late, final = (math.inf if math.isnan(value) else value for value in (late, final))
+    return {"error": late, "error_final": final, "jumps": int(arc.jumps)}
 
 
 def _worst_case_fields(problem: FOProblem, options: SweepOptions, overrides: Mapping[str, Any]) -> dict[str, Any]:

@@ -75,7 +75,7 @@ def _error(args: argparse.Namespace, problem: FOProblem, path: Path) -> dict[str
                 "error_initial": float(error[0]),
                 "error_final": float(error[-1]),
                 "error_min": float(np.min(error)),
-                "error_max_last_period": float(np.max(error[arc.t >= arc.t_final - problem.timing.tau_max])),
+                "error_max_last_period": arc.late_error(x_opt, problem.timing.tau_max)[1],
                 "theorem1_bound_final": float(
                     state_error_bound(constants, t, float(error[0]), theorem=1, contraction=args.contraction)[0]
                 ),

@@ -18,7 +18,7 @@ import numpy as np
 from ..arc import HybridArc
 from ..constants import HFOConstants, compute_constants
 from ..errors import HFOError
-from ..hypotheses import check_hypotheses
+from ..hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
 from ..model import Sampling
 from ..problem import FOProblem
 from ..simulate import simulate
@@ -33,20 +33,6 @@ __all__ = [
     "summary_latex",
     "perturbation_latex",
 ]
-
-#: Hypotheses of Theorem 1 (Assumptions 1 and 2, Lemma 2, eq. (quadOBJ-AS), eq. (initconds)).
-THEOREM1_HYPOTHESES = (
-    "hurwitz",
-    "rho_semisimple",
-    "timescale",
-    "stepsize",
-    "q_unit_interval",
-    "qu_spd",
-    "qy_spd",
-    "input_set",
-    "initial_conditions",
-    "well_posed",
-)
 
 
 @dataclass(frozen=True)
@@ -95,8 +81,7 @@ class SimulationSummary:
     @property
     def late_range(self) -> tuple[float, float]:
         """min and max of ||x - x_tilde|| over the last ``late_window`` of ordinary time."""
-        late = self.error[self.arc.t >= self.arc.t_final - self.late_window]
-        return float(np.min(late)), float(np.max(late))
+        return self.arc.late_error(self.x_opt, self.late_window)
 
     def to_dict(self) -> dict[str, Any]:
         low, high = self.late_range

@@ -111,8 +111,12 @@ def _undecided(check_id: str, error: HFOError) -> Check:
 class _Checker:
     """Computes the shared quantities lazily so that one failure does not block the others."""
 
-    def __init__(self, problem: FOProblem, sampling: Sampling, case3: Case3Order) -> None:
+    def __init__(
+        self, problem: FOProblem, sampling: Sampling, case3: Case3Order, constants: HFOConstants | None
+    ) -> None:
         self.problem, self.sampling, self.case3 = problem, sampling, case3
+        if constants is not None:
+            self.constants = constants  # the cached_property below is then never computed
 
     @cached_property
     def constants(self) -> HFOConstants:
@@ -303,9 +307,18 @@ def _run(check_id: str, method: Callable[[], Check]) -> Check:
 
 
 def check_hypotheses(
-    problem: FOProblem, sampling: Sampling | str = Sampling.PRE_JUMP, case3: Case3Order | str = Case3Order.G1_FIRST
+    problem: FOProblem,
+    sampling: Sampling | str = Sampling.PRE_JUMP,
+    case3: Case3Order | str = Case3Order.G1_FIRST,
+    *,
+    constants: HFOConstants | None = None,
 ) -> CheckReport:
     """Run every check (module table) for ``problem`` under the given sampling semantics.
+
+    ``constants``, when given, must be :func:`~hfo_analysis.constants.compute_constants` of
+    ``problem`` (they do not depend on the sampling or on a ``[perturbation]``): callers that check
+    several semantics or perturbations of one problem compute them once. Otherwise they are computed
+    here, and a failure to compute them makes the checks that need them undecided.
 
     Examples
     --------
@@ -318,6 +331,6 @@ def check_hypotheses(
         sampling, case3 = Sampling(sampling), Case3Order(case3)
     except ValueError as error:
         raise ProblemError(f"check: {error}") from None
-    checker = _Checker(problem, sampling, case3)
+    checker = _Checker(problem, sampling, case3, constants)
     ids = _NOMINAL + (_PERTURBED if problem.perturbation is not None else ())
     return CheckReport(tuple(_run(check_id, getattr(checker, check_id)) for check_id in ids), sampling, case3)

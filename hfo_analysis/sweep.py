@@ -57,13 +57,16 @@ import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import HFOError, ProblemError, SolverError
 from .model import Case3Order, Sampling, reset_policy
 from .problem import FOProblem, problem_from_dict
+
+if TYPE_CHECKING:
+    from .constants import HFOConstants
 
 __all__ = [
     "WHATS",
@@ -352,14 +355,15 @@ def _no_constants(error: BaseException) -> dict[str, Any]:
 
 
 @lru_cache(maxsize=64)
-def _nominal_constants_cached(canonical: str) -> dict[str, Any]:
+def _constants_cached(canonical: str) -> HFOConstants | Exception:
+    """:func:`~hfo_analysis.constants.compute_constants` of the nominal tables ``canonical``, or the
+    exception it raised; cached per distinct nominal problem in this process."""
     from .constants import compute_constants
 
     try:
-        constants = compute_constants(problem_from_dict(json.loads(canonical)))
+        return compute_constants(problem_from_dict(json.loads(canonical)))
     except Exception as error:  # reported in the rows (r is None), never fatal to the sweep
-        return _no_constants(error)
-    return {"r": float(constants.radii.r), "theorem1_applies": bool(constants.theorem1_applies), "message": None}
+        return error
 
 
 def nominal_constants(nominal: Mapping[str, Any]) -> dict[str, Any]:
@@ -368,7 +372,10 @@ def nominal_constants(nominal: Mapping[str, Any]) -> dict[str, Any]:
 
     Never raises: when the constants cannot be computed, ``r`` and ``theorem1_applies`` are ``None``
     and ``message`` says why."""
-    return dict(_nominal_constants_cached(_canonical(nominal)))
+    constants = _constants_cached(_canonical(nominal))
+    if isinstance(constants, Exception):
+        return _no_constants(constants)
+    return {"r": float(constants.radii.r), "theorem1_applies": bool(constants.theorem1_applies), "message": None}
 
 
 def _one_line(error: BaseException) -> str:
@@ -436,7 +443,8 @@ def _measure(
 ) -> dict[str, Any]:
     """The measured fields of one point and its ``notes``, without the nominal constants (raises if the point fails)."""
     problem_keys, overrides = _split_point(point)
-    problem = problem_from_dict(_apply_to_dict(problem_dict, problem_keys))
+    data = _apply_to_dict(problem_dict, problem_keys)
+    problem = problem_from_dict(data)
     perturbed = problem.perturbation is not None and not options.nominal
     notes: list[str] = []
     hurwitz, abscissa = _hurwitz(problem, perturbed)
@@ -449,7 +457,10 @@ def _measure(
     if what == "check":
         from .hypotheses import check_hypotheses
 
-        report = check_hypotheses(problem, sampling=options.sampling, case3=options.case3)
+        constants = _constants_cached(_canonical(_nominal_dict(data)))  # shared by every perturbation of the problem
+        if isinstance(constants, Exception):
+            constants = None  # check_hypotheses computes them again and reports the failure per check
+        report = check_hypotheses(problem, sampling=options.sampling, case3=options.case3, constants=constants)
         for check in report.checks:
             row[f"check.{check.id}"] = check.holds
         row["all_hold"] = report.all_hold

@@ -199,11 +199,11 @@ def test_constants_cached_per_nominal_problem(perturbed, monkeypatch):
         return original(problem)
 
     monkeypatch.setattr(constants, "compute_constants", counting)
-    sweep_module._nominal_constants_cached.cache_clear()
+    sweep_module._constants_cached.cache_clear()
     rows = run_sweep(perturbed, ["perturbation.scale=0.1,0.5", "perturbation.theta_min=0,0.5"], what="constants")
     assert len(rows) == 4 and len(calls) == 1
     calls.clear()
-    sweep_module._nominal_constants_cached.cache_clear()
+    sweep_module._constants_cached.cache_clear()
     rows = run_sweep(perturbed, ["timing.tau_min=0.15,0.1", "perturbation.scale=0.1,0.5"], what="constants")
     assert sorted(calls) == [0.1, 0.15]
     assert rows[0]["r"] != rows[2]["r"]

@@ -177,7 +177,7 @@ def analyse_problem(problem: FOProblem, options: ReportOptions | None = None) ->
     """
     options = options or ReportOptions()
     constants = compute_constants(problem)
-    checks = {s: check_hypotheses(problem, sampling=s).to_dict() for s in options.samplings}
+    checks = {s: check_hypotheses(problem, sampling=s, constants=constants).to_dict() for s in options.samplings}
     window = problem.timing.tau_max * 5
     simulations = [
         SimulationSummary(

@@ -61,7 +61,7 @@ print(time.perf_counter() - start)
 
 
 def _clear_cache() -> None:
-    sweep_module._nominal_constants_cached.cache_clear()
+    sweep_module._constants_cached.cache_clear()
 
 
 def _spin() -> float:

@@ -6,9 +6,12 @@ import json
 import math
 import re
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from conftest import ROOT, SECTION6
+from matplotlib.lines import Line2D
+from matplotlib.text import Text
 
 import hfo_analysis.design
 from hfo_analysis import load_problem, simulate
@@ -17,6 +20,7 @@ from hfo_analysis.constants import compute_constants, state_error_bound
 from hfo_analysis.design import design_prefeedback
 from hfo_analysis.errors import ProblemError
 from hfo_analysis.report.figures import (
+    ARC_JUMPS,
     arc_figure,
     bound_figure,
     error_figure,
@@ -91,7 +95,7 @@ def test_error_line_is_the_simulated_error(section6, constants, arc) -> None:
 @pytest.mark.parametrize("contraction", ["paper", "sound"])
 def test_bound_lines_are_the_state_error_bounds(section6, constants, arc, contraction) -> None:
     figure = error_figure({"nominal": arc}, section6.optimum.x, constants, contraction=contraction)
-    axis = figure.axes[0]
+    axis = figure.axes[1]  # the bottom panel: both bounds and their limits on a linear axis
     error0 = float(np.linalg.norm(arc.x[0] - section6.optimum.x))
     for theorem in (1, 2):
         line = lines(axis, f"theorem{theorem}")
@@ -99,12 +103,14 @@ def test_bound_lines_are_the_state_error_bounds(section6, constants, arc, contra
         assert t[0] == 0 and t[-1] == pytest.approx(20.0) and constants.timing.tau_min in t
         expected = state_error_bound(constants, t, error0, theorem=theorem, contraction=contraction)
         np.testing.assert_allclose(line.get_ydata(), expected, rtol=1e-14)
-        assert "hypotheses fail" in line.get_label() and "1.14" in line.get_label()
-    # at t = 0 eq. (C1lastoneone) is M e0 + M ||B|| d_U / rho' (1 - e^{-rho' tau_max}), by hand
+        assert line.get_label() == f"Theorem {theorem} bound"
+    assert "Theorem 1 does not apply" in figure.get_suptitle() and "1.14" in figure.get_suptitle()
+    # at t = 0 the bound of Theorem 1 is M e0 + M ||B|| d_U / rho' (1 - e^{-rho' tau_max}), by hand
     M, rate = constants.M, constants.rho_used
     at_zero = M * error0 + M * 3.0 * 10.0 / rate * (1 - math.exp(-rate * 0.2))
     assert lines(axis, "theorem1").get_ydata()[0] == pytest.approx(at_zero, rel=1e-12)
-    assert lines(axis, "r").get_ydata()[0] == pytest.approx(101.6665, rel=1e-6)
+    assert lines(figure.axes[0], "r").get_ydata()[0] == pytest.approx(101.6665, rel=1e-6)
+    assert lines(figure.axes[0], "theorem1").get_ydata()[0] == pytest.approx(at_zero, rel=1e-12)
     assert lines(axis, "r_proof").get_ydata()[0] == pytest.approx(constants.radii.r_proof)
 
 
@@ -117,8 +123,8 @@ def test_both_runs_side_by_side_as_figure_1(tmp_path) -> None:
         "perturbed": simulate(problem, 5.0, sampling="post_jump", reset="mid", perturbed=True),
     }
     figure = error_figure(arcs, x_opt, constants, reference=frozenset({"perturbed"}))
-    assert len(figure.axes) == 2
-    for axis, arc in zip(figure.axes, arcs.values(), strict=True):
+    assert len(figure.axes) == 4  # top row (log) then bottom row (linear)
+    for axis, arc in zip(figure.axes[:2], arcs.values(), strict=True):
         np.testing.assert_array_equal(lines(axis, "error").get_ydata(), arc.error(x_opt))
     assert "reference only" in figure.axes[1].get_title() and "reference only" not in figure.axes[0].get_title()
     assert_figure_file(plot_error(arcs, x_opt, constants, tmp_path / "both.pdf"), b"%PDF")
@@ -259,9 +265,129 @@ def test_labels_carry_the_certified_bound_and_titles_are_plain_text(section6, co
     assert constants.radii.certified and upper <= printed <= upper + 0.1  # rounded up at 4 digits
     assert figure.get_suptitle().startswith(r"cost \$x^\$ of run_1")
     assert_figure_file(plot_bound(curve, constants, tmp_path / "title.png", title="cost $x^$"), PNG_MAGIC)
-    # the r / final-error ratio is written with 3 significant figures in mathtext
-    panel = error_figure({"nominal": arc}, section6.optimum.x, constants).axes[0]
-    (gap,) = [text for text in panel.texts if text.get_gid() == "gap"]
-    mantissa, exponent = re.search(r"= ([0-9.]+)\\times 10\^\{(\d+)\}\$$", gap.get_text()).groups()
-    ratio = constants.radii.r / float(arc.error(section6.optimum.x)[-1])
-    assert float(f"{mantissa}e{exponent}") == float(f"{ratio:.3g}")
+    # a limit cycle has a range, not a final error: the panel title gives min and max over the last window
+    pre_jump = simulate(section6, 10.0, sampling="pre_jump", reset="mid")
+    panel = error_figure({"pre": pre_jump}, section6.optimum.x, constants, late_window=1.0).axes[0]
+    low, high = (float(v) for v in re.search(r"last 1 s: \$([0-9.]+)\$ to \$([0-9.]+)\$", panel.get_title()).groups())
+    late = pre_jump.error(section6.optimum.x)[pre_jump.t >= pre_jump.t_final - 1.0]
+    assert low == float(f"{late.min():.3g}") and high == float(f"{late.max():.3g}") and low < high / 1.5
+
+
+# -- what a reader sees: every figure rendered and inspected ------------------------------------------
+
+#: The paper's LaTeX labels, which no reader of the compiled paper can look up.
+PAPER_LABEL = re.compile(r"tunerho|C1lastoneone|th2Lastone|g2def|g1def|rhodef|initconds|quadOBJ|Crho|HFOR|fwmap")
+#: ASCII mathematics outside $...$ (the figures write formulas in mathtext).
+ASCII_MATH = re.compile(r"<=|>=|\^|_\{|\\|\b(eps|delta|tau|kappa|gamma|rho|mu|sqrt|lambda)\b")
+
+
+def _texts(figure):
+    """The texts drawn: tick labels only of the ticks inside the view limits."""
+    ticks, drawn = set(), set()
+    for axes in figure.axes:
+        for axis in (axes.xaxis, axes.yaxis):
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                ticks |= {id(tick.label1), id(tick.label2)}
+            for tick in axis._update_ticks():  # the ticks matplotlib draws
+                drawn |= {id(tick.label1), id(tick.label2)}
+    return [
+        t
+        for t in figure.findobj(Text)
+        if t.get_visible() and t.get_text().strip() and (id(t) not in ticks or id(t) in drawn)
+    ]
+
+
+def _outside_math(text: str) -> str:
+    return "".join(text.replace(r"\$", "").split("$")[0::2])
+
+
+def assert_readable(figure) -> None:
+    """No text outside the figure, no paper label, mathtext for formulas, legends clear of the data."""
+    figure.set_dpi(40)
+    figure.canvas.draw()
+    renderer = figure.canvas.get_renderer()
+    box = figure.bbox.padded(1.0)
+    for text in _texts(figure):
+        content = text.get_text()
+        extent = text.get_window_extent(renderer)
+        assert box.x0 <= extent.x0 and extent.x1 <= box.x1 and box.y0 <= extent.y0 and extent.y1 <= box.y1, content
+        assert text.get_fontsize() >= 7, content
+        assert not PAPER_LABEL.search(content), content
+        assert not ASCII_MATH.search(_outside_math(content)), content
+    legends = [a.get_legend() for a in figure.axes if a.get_legend()] + list(figure.legends)
+    for legend in legends:
+        area = legend.get_window_extent(renderer).padded(-1.0)
+        for axis in figure.axes:
+            artists = [*axis.get_lines(), *axis.collections]
+            for artist in artists:
+                if isinstance(artist, Line2D):
+                    points = artist.get_transform().transform(artist.get_xydata())
+                else:
+                    offsets = artist.get_offsets()
+                    points = artist.get_offset_transform().transform(offsets) if len(offsets) else np.empty((0, 2))
+                points = points[np.all(np.isfinite(points), axis=1)]
+                drawn = points[_within(points, axis.bbox.padded(1.0))]  # clipped points are not drawn
+                assert not np.any(_within(drawn, area)), f"the legend covers {artist.get_gid()}"
+
+
+def _within(points, box) -> np.ndarray:
+    x, y = points[:, 0], points[:, 1]
+    return (x > box.x0) & (x < box.x1) & (y > box.y0) & (y < box.y1)
+
+
+@pytest.fixture(scope="module")
+def robustness_result(section6):
+    from hfo_analysis.robustness import robustness_margin
+
+    return robustness_margin(
+        section6, 10.0, 0.5, "ones", deltas=[1e-3, 1e-2, 0.1, 0.5], refine=False, random_solutions=1
+    )
+
+
+def test_every_figure_is_readable(section6, constants, arc, curve, design, robustness_result) -> None:
+    from hfo_analysis.report.robustness_figure import robustness_figure
+
+    x_opt, u_opt = section6.optimum.x, section6.optimum.u
+    pre_jump = simulate(section6, 20.0, sampling="pre_jump", reset="mid")
+    perturbed = load_problem(PERTURBED)
+    runs = {
+        r"$\mathcal{H}_{FO}$, pre_jump": pre_jump,
+        r"$\mathcal{H}_{FO}^{\iota}$": simulate(perturbed, 20.0, sampling="pre_jump", perturbed=True),
+    }
+    figures = {
+        "error": error_figure(runs, x_opt, constants, title="paper-section6", reference=frozenset(list(runs)[1:])),
+        "arc t": arc_figure(pre_jump, x_opt, title="pre_jump", u_opt=u_opt, input_set=section6.input_set),
+        "arc j": arc_figure(arc, x_opt, versus="j", u_opt=u_opt, input_set=section6.input_set),
+        "bound": bound_figure(curve, constants, title="paper-section6"),
+        "tradeoff": tradeoff_figure(design, title="paper-section6"),
+        "robustness": robustness_figure(robustness_result, mu_star=0.3),
+    }
+    for name, figure in figures.items():
+        try:
+            assert_readable(figure)
+        except AssertionError as error:
+            raise AssertionError(f"{name}: {error}") from None
+        finally:
+            plt.close(figure)
+
+
+def test_arc_figure_draws_a_readable_window_with_the_references(section6, arc) -> None:
+    figure = arc_figure(arc, section6.optimum.x, u_opt=section6.optimum.u, input_set=section6.input_set)
+    ax_input, ax_output = figure.axes[:2]
+    assert arc.jumps > ARC_JUMPS and f"of {arc.jumps} jumps" in figure.get_suptitle()
+    drawn = lines(ax_input, "u1").get_xdata()
+    assert np.nanmax(drawn) < arc.t_final / 2  # a window, not the 20 s solid block
+    bounds = sorted(line.get_ydata()[0] for line in ax_input.get_lines() if line.get_gid() == "U_bound")
+    assert bounds == [-5.0, 5.0]
+    (u_line,) = [line for line in ax_input.get_lines() if line.get_gid() == "u_opt"]
+    assert u_line.get_ydata()[0] == pytest.approx(57 / 16, rel=1e-12)  # 4 Qy (yhat - d) / (Qu + 4 Qy) = 4.56 / 1.28
+    # the four components of y_s are equal after the first sample: one legend entry
+    labels = [text.get_text() for text in ax_output.get_legend().get_texts()]
+    assert labels == ["$y_{s,1}$ to $y_{s,4}$ (equal, after the first sample)"]
+
+
+def test_tradeoff_counts_as_hfo_design(design) -> None:
+    figure = tradeoff_figure(design, title="x")
+    assert f"{design.screen_evaluations} gains screened" in figure.get_suptitle()
+    assert figure.get_suptitle().count("x:") == 1
+    plt.close(figure)

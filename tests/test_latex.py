@@ -28,7 +28,9 @@ from hfo_analysis.report import (
     latex_escape,
     latex_number,
     latex_vector,
+    plain_math,
     sweep_table,
+    verdict_details,
     verdict_table,
 )
 from hfo_analysis.report.latex import CHECK_STATEMENTS
@@ -319,10 +321,37 @@ def test_check_table_lists_every_hypothesis(check_json):
         assert rf"\texttt{{{latex_escape(check['id'])}}}" in row[0]
         assert row[1] == status[check["holds"]]
         detail = row[2].removeprefix(r"\footnotesize ")
-        escaped = latex_escape(check["detail"])
-        assert detail == escaped or (detail.endswith(r"~\dots") and escaped.startswith(detail.removesuffix(r"~\dots")))
-    full = body_rows(check_table(check_json, detail_chars=None))
-    assert [row[2] for row in full] == [rf"\footnotesize {latex_escape(c['detail'])}" for c in check_json["checks"]]
+        assert detail == plain_math(check["detail"])  # in full: no truncation by default
+    short = body_rows(check_table(check_json, detail_chars=40))
+    assert any(row[2].endswith(r"~\dots") for row in short)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (
+            "q = 1 - 2 gamma mu_u + gamma^2 L^2 = 1.1447",
+            r"$q = 1 - 2 \gamma \lambda_{\min}(Q_u) + \gamma^2 L^2 = 1.1447$",
+        ),
+        ("no finite M gives ||e^(At)|| <= M e^(-rho t)", r"no finite $M$ gives $\|e^{At}\| \le M e^{-\rho t}$"),
+        ("ell = 3: 3 x tau_comp = 0.15", r"$\ell = 3$: $3 \times \tau_{g,\mathrm{comp}} = 0.15$"),
+        ("(smallest eigenvalue 0.08)", r"(smallest eigenvalue $0.08$)"),
+        ("pre_jump: see Remark tunerho", r"pre\_jump: see Remark $4$"),
+    ],
+)
+def test_plain_details_become_mathematics(text, expected):
+    assert plain_math(text) == expected
+
+
+def test_every_detail_is_typeset_without_ascii_mathematics(check_json, verdicts_json):
+    details = [c["detail"] for c in check_json["checks"]]
+    details += [c["detail"] for report in verdicts_json.values() for c in report["checks"]]
+    for detail in details:
+        latex = plain_math(detail)
+        assert latex.count("$") % 2 == 0, latex
+        text = "".join(latex.split("$")[0::2])  # outside math
+        for ascii_math in ("<=", ">=", "^", "||", "gamma", "mu_u", "tau_min", "tunerho", "initconds", "ensuremath"):
+            assert ascii_math not in text, (ascii_math, latex)
 
 
 def test_cli_check_table_with_post_jump(tmp_path):
@@ -349,10 +378,12 @@ def test_verdict_table_cells_follow_the_verdicts(verdicts_json, section6):
         verdict = next(c for c in report["checks"] if c["id"] == "closed_loop_convergence")
         assert verdict["holds"] is closed_loop_verdict(section6, sampling).holds  # independent call
         assert row[1] == converges[verdict["holds"]]
-        assert row[2] == ", ".join(str(k) for k in verdict["value"]["iteration_counts"])
-        detail = latex_escape(verdict["detail"])
-        cell = row[4].removeprefix(r"\footnotesize ")
-        assert cell == detail or (cell.endswith(r"~\dots") and detail.startswith(cell.removesuffix(r"~\dots")))
+        assert row[2] == "$" + ", ".join(str(k) for k in verdict["value"]["iteration_counts"]) + "$"
+        assert len(row) == 4  # the long detail is verdict_details', for an appendix
+    assert verdict_details(verdicts_json) == [
+        plain_math(next(c for c in r["checks"] if c["id"] == "closed_loop_convergence")["detail"])
+        for r in verdicts_json.values()
+    ]
     # Section VI: pre_jump and measured diverge (a witness), post_jump converges (Figure 1)
     value = {
         s: next(c for c in verdicts_json[s]["checks"] if c["id"] == "closed_loop_convergence")["value"]
@@ -360,11 +391,11 @@ def test_verdict_table_cells_follow_the_verdicts(verdicts_json, section6):
     }
     for index, sampling in ((0, "pre_jump"), (2, "measured")):
         radius = value[sampling]["witness"]["spectral_radius_per_period"]
-        assert radius > 1 and rows[index][3].startswith("expansion ") and DAGGER not in rows[index][3]
-        assert parse_number(rows[index][3].removeprefix("expansion ")) == nearest(radius)
+        assert radius > 1 and rows[index][3].startswith("expands by ") and DAGGER not in rows[index][3]
+        assert parse_number(rows[index][3].removeprefix("expands by ")) == nearest(radius)
     contraction = value["post_jump"]["global_contraction"]
-    assert contraction < 1 and rows[1][3].startswith("contraction ")
-    assert_upper(rows[1][3].removeprefix("contraction "), contraction)
+    assert contraction < 1 and rows[1][3].startswith("contracts by at most ")
+    assert_upper(rows[1][3].removeprefix("contracts by at most "), contraction)
     # the exact ratio over all of U is at least the spectral radius of the slowest periodic solution
     assert contraction >= value["post_jump"]["witness"]["spectral_radius_per_period"] - 1e-12
     assert "bounds rounded outward" in verdict_table(verdicts_json)
@@ -460,8 +491,8 @@ def test_sweep_table_from_rows():
     ]
     assert ok[4:] == ["yes", "undecided", "ok"]
     assert failed[2:6] == ["---", "---", r"\textbf{no}", r"\textbf{no}"]
-    assert failed[6].startswith(r"failed: \footnotesize timing: expected tau\_min \ensuremath{<}= tau\_max")
-    assert r"100\% \& \#1" in failed[6]
+    assert failed[6].startswith(r"failed: \footnotesize timing: expected $\tau_{c,\min} \le \tau_{c,\max}")
+    assert r"100$\% \& \#$1$" in failed[6]
     assert "2 points, what = simulate" in latex
     # no status column when every point is ok; an all-None result column is left out
     plain = sweep_table([{**HAND_ROWS[0], "error": None}], ["algorithm.gamma", "timing.tau_max"])

@@ -155,10 +155,12 @@ def test_section6_pdf_pages_and_key_numbers(section6):
     result, out = section6
     pdf = out / "report.pdf"
     assert result["files"]["pdf"] == str(pdf) and pdf.is_file()
-    # problem + summary, constants, hypotheses, verdicts + error figure, arc + rate figures
-    assert pdf_pages(pdf) == 5
+    # problem + summary, constants, hypotheses, verdicts + error figure, arc + rate figures, appendices
+    assert pdf_pages(pdf) == 7
     text = pdf_text(pdf)
-    assert "r = 101.7" in text
+    assert "r ≤ 101.7" in text and "101.667" not in text  # one rounding of r everywhere
+    assert "hfo report" in text and "hfo_analysis 0.1.0" in text and " UTC " in text  # how to reproduce it
+    assert "DESIGN.md" not in text and "tunerho" not in text and "…" not in text and "gammaˆ2" not in text
     assert "Theorem 1 does not apply" in text
     assert "converges under post_jump sampling" in text
     assert "does not converge under pre_jump and measured sampling" in text
@@ -242,9 +244,11 @@ def test_theorem1_holds_summary_and_no_pdf(tmp_path, capsys):
     result = run_report(capsys, str(path), "-o", str(out), "--quick", "--no-pdf", "--t-end", "4")
     r = compute_constants(load_problem(path)).radii.r
     assert result["theorem1_failing"] == []
-    assert result["summary"][1] == (
-        f"Every hypothesis of Theorem 1 holds: ||x - x_tilde|| ends below r = {r:.4g} for every solution."
-    )
+    radii = compute_constants(load_problem(path)).radii
+    assert radii.certified and r <= radii.upper["r"]
+    bound = float(result["summary"][1].split("r <= ")[1].split()[0])
+    assert radii.upper["r"] <= bound <= radii.upper["r"] * (1 + 1e-3)  # the certified bound, rounded up
+    assert result["summary"][1].startswith("Every hypothesis of Theorem 1 holds: ||x - x_tilde|| ends below r <= ")
     assert result["files"]["pdf"] is None
     assert (out / "report.tex").is_file() and not (out / "report.pdf").exists()
     assert all(run["t_end"] == pytest.approx(4.0) for run in result["simulations"])

@@ -39,7 +39,8 @@ def _simulate_command(args: argparse.Namespace, problem: FOProblem) -> dict[str,
         from ..report.figures import plot_arc
 
         semantics = f"sampling={args.sampling}, reset={args.reset}" + (", perturbed" if args.perturbed else "")
-        plot_arc(arc, x_opt, args.plot, title=f"{problem.name or args.file}: {semantics}")
+        title = f"{problem.name or args.file}: {semantics}"
+        plot_arc(arc, x_opt, args.plot, title=title, u_opt=problem.optimum.u, input_set=problem.input_set)
     kinds = np.array(arc.jump_kinds)
     return {
         "t_end": arc.t_final,
@@ -123,7 +124,7 @@ def _constants_human(result: dict[str, Any]) -> str:
         line("H", format_vector(result["H"]), "[float]", "-Psi A^-1 B (python-control dcgain)"),
         line("u_opt", format_vector(result["u_opt"]), "[float]", "problem (4), QP with cvxpy + Clarabel"),
         line("x_opt", format_vector(result["x_opt"]), "[float]", "x_tilde = -A^-1 B u_tilde"),
-        line("rho", g(result["rho"]), "[float]", "min |Re lambda(A)|, eq. (rhodef)"),
+        line("rho", g(result["rho"]), "[float]", "min |Re lambda(A)| (the rate rho of Theorem 1)"),
         line(
             "defective",
             "yes" if result["defective"] else "no",
@@ -150,7 +151,7 @@ def _constants_human(result: dict[str, Any]) -> str:
             f"sup of ||e^(At)|| e^(rho' t) sampled (max at t = {result['M_sampled_t']:.4g}); lower bound of best M",
         ),
         line("||B||", g(result["norm_B"]), "[float]", "spectral norm"),
-        line("L", g(result["L"]), "[float]", "lambda_max(Qu + H^T Qy H), eq. (L)"),
+        line("L", g(result["L"]), "[float]", "lambda_max(Qu + H^T Qy H) (L of Theorem 1)"),
         line("mu_u", g(result["mu_u"]), "[float]", "lambda_min(Qu)"),
         line(
             "q",

@@ -42,7 +42,7 @@ def format_vector(values: Any) -> str:
 
 def add_sampling(
     parser: argparse.ArgumentParser,
-    help: str = "value of y_s at an input change (default: pre_jump, eq. (g2def) as written)",
+    help: str = "value of y_s at an input change (default: pre_jump, the jump map G2 as written)",
 ) -> None:
     parser.add_argument("--sampling", choices=[s.value for s in Sampling], default="pre_jump", help=help)
 

@@ -1,4 +1,4 @@
-"""``hfo design``: pre-feedback gains (Remark tunerho) and gamma / timing tuning."""
+"""``hfo design``: pre-feedback gains (Remark 4 of the paper) and gamma / timing tuning."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import numpy as np
 
 from ..problem import FOProblem
 from .common import add_case3, add_json, add_sampling, format_vector
+from .progress import progress
 
 __all__ = ["register"]
 
@@ -19,11 +20,13 @@ __all__ = ["register"]
 def _design_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
     from ..design import design_prefeedback, tune_gamma, tune_timing
 
-    design = design_prefeedback(problem, args.eta, method=args.method)
-    result = design.to_dict()
-    if args.tune is not None:
-        tune = tune_gamma if args.tune == "gamma" else tune_timing
-        result["tuning"] = {"parameter": args.tune, **tune(design.problem, args.sampling, args.case3).to_dict()}
+    with progress("hfo design", args.json) as step:
+        design = design_prefeedback(problem, args.eta, method=args.method, progress=step)
+        result = design.to_dict()
+        if args.tune is not None:
+            step(f"tuning {args.tune}")
+            tune = tune_gamma if args.tune == "gamma" else tune_timing
+            result["tuning"] = {"parameter": args.tune, **tune(design.problem, args.sampling, args.case3).to_dict()}
     return result
 
 
@@ -32,7 +35,7 @@ def _design_human(result: dict[str, Any]) -> str:
     status = "ACHIEVED" if result["achieved"] else "NOT achieved"
     poles = ", ".join(f"{re:.6g}{im:+.4g}j" if im else f"{re:.6g}" for re, im in result["poles"])
     lines = [
-        f"pre-feedback design u = K x + v (Remark tunerho, --method {result['design_method']}): "
+        f"pre-feedback design u = K x + v (Remark 4, --method {result['design_method']}): "
         f"r <= eta = {g(result['eta'])} {status}",
         f"  K       = {[[float(f'{k:.6g}') for k in row] for row in np.atleast_2d(result['K'])]}",
         f"  poles   = [{poles}]",
@@ -75,7 +78,9 @@ def _design_human(result: dict[str, Any]) -> str:
 
 
 def register(commands: argparse._SubParsersAction) -> None:
-    parser = commands.add_parser("design", help="pre-feedback gain K making the certified r <= eta (Remark tunerho)")
+    parser = commands.add_parser(
+        "design", help="pre-feedback gain K making the certified r <= eta (Remark 4 of the paper)"
+    )
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument("--eta", type=float, required=True, help="target radius eta > 0")
     parser.add_argument(

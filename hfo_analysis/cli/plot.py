@@ -105,7 +105,15 @@ def _arc(args: argparse.Namespace, problem: FOProblem, path: Path) -> dict[str, 
     arc = _simulate(problem, args, args.perturbed)
     x_opt = problem.optimum.x
     semantics = _semantics(args) + (", perturbed" if args.perturbed else "")
-    plot_arc(arc, x_opt, path, title=f"{_title(problem, args)}: {semantics}", versus=args.versus)
+    plot_arc(
+        arc,
+        x_opt,
+        path,
+        title=f"{_title(problem, args)}: {semantics}",
+        versus=args.versus,
+        u_opt=problem.optimum.u,
+        input_set=problem.input_set,
+    )
     error = arc.error(x_opt)
     return {
         "versus": args.versus,
@@ -233,7 +241,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         choices=KINDS,
         required=True,
         help="error: ||x - x_opt|| vs t with the Theorem 1/2 bounds and r (Figure 1); arc: the hybrid arc; "
-        "bound: r and M vs the rate rho'; tradeoff: r and M vs the closed-loop decay rate (Remark tunerho)",
+        "bound: r and M vs the rate rho'; tradeoff: r and M vs the closed-loop decay rate (Remark 4)",
     )
     parser.add_argument("-o", "--output", required=True, help="output file, .png or .pdf")
     parser.add_argument(
@@ -241,7 +249,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     add_sampling(
         parser,
-        help="value of y_s at an input change (error, arc; default pre_jump, eq. (g2def) as written, which ends in "
+        help="value of y_s at an input change (error, arc; default pre_jump, the jump map G2 as written, which ends in "
         "a limit cycle on Section VI; post_jump reproduces the paper's Figure 1)",
     )
     add_reset(parser, default="mid")

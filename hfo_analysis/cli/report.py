@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import ProblemError
 from ..model import Sampling
 from ..problem import FOProblem
 from .common import add_json
+from .progress import progress
+
+if TYPE_CHECKING:
+    from ..report.analysis import ReportOptions
 
 __all__ = ["register"]
 
@@ -34,9 +39,21 @@ def _report_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, A
     options = ReportOptions(
         t_end=t_end, reset=args.reset, samplings=_samplings(args.sampling), eta=args.eta, quick=args.quick
     )
-    analysis = analyse_problem(problem, options)
-    files = write_report(analysis, args.output, compile_pdf=not args.no_pdf)
+    with progress("hfo report", args.json) as step:
+        analysis = analyse_problem(problem, options, progress=step)
+        step("writing the tables and figures" + ("" if args.no_pdf else ", pdflatex"))
+        files = write_report(analysis, args.output, compile_pdf=not args.no_pdf, command=_command_line(args, options))
     return {**analysis.to_dict(), "files": files.to_dict()}
+
+
+def _command_line(args: argparse.Namespace, options: ReportOptions) -> str:
+    """The ``hfo report`` command that reproduces this report, every option spelled out."""
+    words = ["hfo", "report", args.file, "-o", args.output, "--sampling", args.sampling]
+    words += ["--t-end", f"{options.t_end:g}", "--reset", options.reset]
+    words += ["--eta", f"{args.eta:g}"] if args.eta is not None else []
+    words += ["--quick"] if args.quick else []
+    words += ["--no-pdf"] if args.no_pdf else []
+    return shlex.join(words)
 
 
 def _report_human(result: dict[str, Any]) -> str:

@@ -9,6 +9,7 @@ from typing import Any
 from ..errors import ProblemError
 from ..problem import FOProblem
 from .common import add_case3, add_json, add_sampling
+from .progress import progress
 
 __all__ = ["register"]
 
@@ -33,26 +34,38 @@ def _robustness_command(args: argparse.Namespace, problem: FOProblem) -> dict[st
         if len(values) != 2:
             raise ProblemError(f"--delta-range: expected LOW,HIGH, found {args.delta_range!r}")
         delta_range = (values[0], values[1])
-    result = robustness_margin(
-        problem,
-        args.tau,
-        args.eps,
-        args.direction,
-        sampling=args.sampling,
-        case3=args.case3,
-        deltas=None if args.deltas is None else _numbers(args.deltas, "--deltas"),
-        delta_range=delta_range,
-        grid=args.grid,
-        refine=not args.no_refine,
-        random_solutions=args.random,
-        seed=args.seed,
-        points=args.points,
-    )
+    with progress("hfo robustness", args.json):
+        result = robustness_margin(
+            problem,
+            args.tau,
+            args.eps,
+            args.direction,
+            sampling=args.sampling,
+            case3=args.case3,
+            deltas=None if args.deltas is None else _numbers(args.deltas, "--deltas"),
+            delta_range=delta_range,
+            grid=args.grid,
+            refine=not args.no_refine,
+            random_solutions=args.random,
+            seed=args.seed,
+            points=args.points,
+        )
     if args.plot:
         from ..report.robustness_figure import plot_robustness
 
-        plot_robustness(result, args.plot)
+        plot_robustness(result, args.plot, mu_star=_hurwitz_margin(problem, result.direction.A_hat))
     return result.to_dict() | {"plot": args.plot}
+
+
+def _hurwitz_margin(problem: FOProblem, A_hat: Any) -> float | None:
+    """mu*: the smallest delta with A + delta A_hat not Hurwitz (None without a model error in A)."""
+    import numpy as np
+
+    from ..worstcase import directional_margin
+
+    if A_hat is None or not np.any(A_hat):
+        return None
+    return directional_margin(problem.plant.A, np.asarray(A_hat, dtype=float)).mu_star
 
 
 def _robustness_human(result: dict[str, Any]) -> str:

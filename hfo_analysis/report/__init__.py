@@ -23,8 +23,11 @@ from .latex import (
     latex_escape,
     latex_number,
     latex_vector,
+    matrix_block,
     pdflatex_available,
+    plain_math,
     sweep_table,
+    verdict_details,
     verdict_table,
 )
 
@@ -42,7 +45,9 @@ __all__ = [
     "latex_escape",
     "latex_number",
     "latex_vector",
+    "matrix_block",
     "pdflatex_available",
+    "plain_math",
     "plot_arc",
     "plot_bound",
     "plot_error",
@@ -51,5 +56,6 @@ __all__ = [
     "save_figure",
     "sweep_table",
     "tradeoff_figure",
+    "verdict_details",
     "verdict_table",
 ]

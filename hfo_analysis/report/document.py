@@ -8,12 +8,14 @@ where ``pdflatex`` exists, ``report.pdf``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ProblemError
-from .analysis import ProblemAnalysis, perturbation_latex, summary_latex
+from ..version import toolkit_version
+from .analysis import ProblemAnalysis
 from .figures import plot_arc, plot_bound, plot_error, plot_tradeoff, radius_versus_rate
 from .latex import (
     check_table,
@@ -22,9 +24,14 @@ from .latex import (
     design_table,
     latex_document,
     latex_escape,
+    latex_vector,
+    math_number,
+    matrix_block,
     pdflatex_available,
+    verdict_details,
     verdict_table,
 )
+from .summary import perturbation_latex, summary_latex
 
 __all__ = ["ReportFiles", "write_report"]
 
@@ -64,7 +71,7 @@ _FLOAT_PARAMETERS = "\n".join(
 )
 
 
-def _figure(name: str, caption: str, width: str = r"0.9\linewidth") -> str:
+def _figure(name: str, caption: str, width: str = r"\linewidth") -> str:
     """A floating figure of the graphics file ``name``."""
     return "\n".join(
         [
@@ -94,17 +101,22 @@ def _eigenvalues(values: np.ndarray) -> str:
     return ", ".join(parts)
 
 
-def _problem_section(analysis: ProblemAnalysis) -> str:
+def _problem_section(analysis: ProblemAnalysis, command: str | None) -> str:
     problem, c = analysis.problem, analysis.constants
     plant, timing = problem.plant, problem.timing
+    stamp = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
+    breakable = latex_escape(command or "").replace("/", r"/\allowbreak{}").replace(r"\_", r"\char95\allowbreak{}")
+    how = rf"\texttt{{{breakable}}}" if command else "the Python API (no command line)"
     items = [
+        rf"written by \texttt{{hfo\char95{{}}analysis}} {latex_escape(toolkit_version())} on {stamp} with {how}; "
+        r"the problem data are in Appendix~\ref{sec:data}",
         rf"plant: $n = {plant.n}$ states, $m = {plant.m}$ inputs, $p = {plant.p}$ outputs; "
         rf"eigenvalues of $A$: ${_eigenvalues(c.spectrum.eigenvalues)}$",
         rf"input set $\mathcal U$: {latex_escape(type(problem.input_set).__name__.lower())}, "
-        rf"diameter $d_{{\mathcal U}} = {c.diameter.value:.4g}$",
-        rf"timing: $\tau_{{c,\mathrm{{comp}}}} = {timing.tau_comp:g}$\,s, $[\tau_{{c,\min}}, \tau_{{c,\max}}] = "
+        rf"diameter $d_{{\mathcal U}} = {math_number(c.diameter.value, 4)}$",
+        rf"timing: $\tau_{{g,\mathrm{{comp}}}} = {timing.tau_comp:g}$\,s, $[\tau_{{c,\min}}, \tau_{{c,\max}}] = "
         rf"[{timing.tau_min:g}, {timing.tau_max:g}]$\,s; step size $\gamma = {c.steps.gamma:g}$",
-        rf"optimum of problem (4): $\tilde u = ({', '.join(f'{v:.6g}' for v in c.u_opt)})$",
+        rf"optimum of problem (4): $\tilde u = {latex_vector(c.u_opt).strip('$')}$",
     ]
     if problem.perturbation is not None:
         items.append(
@@ -112,6 +124,78 @@ def _problem_section(analysis: ProblemAnalysis) -> str:
             r"simulated too (Section~\ref{sec:perturbed})"
         )
     return "\n".join([r"\begin{itemize}", *[rf"\item {item}" for item in items], r"\end{itemize}"])
+
+
+#: Matrices with at most this many rows and columns are printed in full in the appendix.
+FULL_MATRIX = 8
+
+
+def _data_item(name: str, values: np.ndarray) -> str:
+    """One entry of the problem data: the matrix in full when small, else its size and norms."""
+    if np.ndim(values) == 1 and len(values) <= FULL_MATRIX:
+        return rf"${name} = {latex_vector(values, 6, max_entries=FULL_MATRIX).strip('$')}$"
+    array = np.atleast_2d(np.asarray(values, dtype=float))
+    if max(array.shape) <= FULL_MATRIX:
+        return rf"$\displaystyle {name} = {matrix_block(values)}$"
+    rows, columns = array.shape
+    norms = rf"$\|{name}\|_2 = {math_number(np.linalg.norm(array, 2), 4)}$, "
+    norms += rf"$\|{name}\|_F = {math_number(np.linalg.norm(array), 4)}$, "
+    norms += rf"$\max_{{ij}} |{name}_{{ij}}| = {math_number(np.max(np.abs(array)), 4)}$"
+    return rf"${name}$: ${rows}\times {columns}$, " + norms + " (in full in the problem file)"
+
+
+def _data_section(analysis: ProblemAnalysis) -> str:
+    """Appendix: every datum of the problem file (small matrices in full), the initial state, U."""
+    problem = analysis.problem
+    plant, objective = problem.plant, problem.objective
+    matrices = [
+        ("A", plant.A),
+        ("B", plant.B),
+        (r"\Psi", plant.Psi),
+        ("d", plant.d),
+        ("Q_u", objective.Qu),
+        ("Q_y", objective.Qy),
+        (r"\hat y", objective.yhat),
+    ]
+    items = [_data_item(name, values) for name, values in matrices]
+    items.append(r"$\mathcal U$: " + _input_set_text(problem.input_set.to_dict()))
+    start = problem.initial_state()
+    initial = ", ".join(
+        rf"${symbol} = {latex_vector(start[key]).strip('$')}$"
+        if np.ndim(start[key])
+        else rf"${symbol} = {start[key]:g}$"
+        for key, symbol in (
+            ("x", "x"),
+            ("u", "u"),
+            ("z", "z"),
+            ("ys", "y_s"),
+            ("tau_c", r"\tau_c"),
+            ("tau_g", r"\tau_g"),
+        )
+        if key in start
+    )
+    items.append(r"initial state $\phi(0,0)$ (the file's \texttt{[initial]} or its defaults): " + initial)
+    if analysis.design is not None and np.size(analysis.design.K) > 6:
+        items.append(_data_item("K", analysis.design.K) + " (the pre-feedback gain of Table~\ref{tab:design})")
+    lines = [r"\section{Problem data}\label{sec:data}", r"\begin{itemize}"]
+    lines += [rf"\item {item}" for item in items]
+    return "\n".join([*lines, r"\end{itemize}"])
+
+
+def _input_set_text(table: dict) -> str:
+    """The ``[input_set]`` table in words and mathematics."""
+    kind = table["kind"]
+    if kind == "box":
+        lower, upper = (latex_vector(table[key]) for key in ("lower", "upper"))
+        return f"box, lower {lower}, upper {upper}"
+    if kind == "ball":
+        return f"ball, center {latex_vector(table['center'])}, radius ${math_number(table['radius'], 6)}$"
+    G, h = np.asarray(table["G"], dtype=float), np.asarray(table["h"], dtype=float)
+    return r"polytope $\{u : Gu \le h\}$, " + (
+        rf"$G = {matrix_block(G)}$, $h = {matrix_block(h[:, None])}$"
+        if max(G.shape) <= FULL_MATRIX
+        else rf"${G.shape[0]}$ inequalities"
+    )
 
 
 def _summary_section(analysis: ProblemAnalysis) -> str:
@@ -122,7 +206,7 @@ def _summary_section(analysis: ProblemAnalysis) -> str:
 def _perturbed_section(analysis: ProblemAnalysis) -> str:
     """What H_FO^iota changes (Section V-B of the paper), this problem's perturbation and the margin mu*."""
     text = (
-        r"The perturbed system $\mathcal H_{FO}^\iota$ (Section~V-B, eqs.~(Crho), (HFOR)) flows with "
+        r"The perturbed system $\mathcal H_{FO}^\iota$ (Section~V-B of the paper) flows with "
         r"$(A + \hat A)x + (B + \hat B)u$, samples the output with $H + \hat H$ (the gradient keeps the nominal "
         r"$H$), lets the timers $\tau_c$, $\tau_g$ run at the rates $-1 + \kappa_c$, $-1 + \kappa_g$, resets "
         r"$\tau_g$ to $\tau_{g,\mathrm{comp}} + \theta_{\mathrm{comp}}$ and $\tau_c$ into "
@@ -137,7 +221,9 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
-def write_report(analysis: ProblemAnalysis, directory: str | Path, *, compile_pdf: bool = True) -> ReportFiles:
+def write_report(
+    analysis: ProblemAnalysis, directory: str | Path, *, compile_pdf: bool = True, command: str | None = None
+) -> ReportFiles:
     """Write ``report.tex`` with its tables and figures to ``directory`` and compile it.
 
     Parameters
@@ -148,6 +234,9 @@ def write_report(analysis: ProblemAnalysis, directory: str | Path, *, compile_pd
         Output directory (created if missing).
     compile_pdf
         Run ``pdflatex`` when it is installed (the PDF is skipped, not an error, when it is not).
+    command
+        The command line that reproduces the report (``hfo report`` passes its own), printed in
+        its first section with the toolkit's version and the date.
 
     Returns
     -------
@@ -172,32 +261,55 @@ def write_report(analysis: ProblemAnalysis, directory: str | Path, *, compile_pd
         _write(out / "verdicts.tex", verdict_table({s.value: r for s, r in analysis.checks.items()})),
         _write(out / f"check_{main.value}.tex", check_table(analysis.checks[main])),
     ]
-    nominal = {f"H_FO, {s.sampling.value}": s.arc for s in analysis.simulations if not s.perturbed}
-    figures = [plot_error(nominal, c.x_opt, c, out / "error.pdf", title=f"{name}: reset {analysis.options.reset}")]
+    nominal = {rf"$\mathcal{{H}}_{{FO}}$, {s.sampling.value}": s.arc for s in analysis.simulations if not s.perturbed}
+    window = analysis.simulations[0].late_window
+    problem = analysis.problem
+    error_title = f"{name}: reset {analysis.options.reset}"
+    figures = [plot_error(nominal, c.x_opt, c, out / "error.pdf", title=error_title, late_window=window)]
     main_run = next(s for s in analysis.simulations if s.sampling == main and not s.perturbed)
-    figures.append(plot_arc(main_run.arc, c.x_opt, out / "arc.pdf", title=f"{name}: sampling {main.value}"))
-    figures.append(plot_bound(radius_versus_rate(analysis.problem.plant.A, c), c, out / "rate.pdf", title=name))
+    figures.append(
+        plot_arc(
+            main_run.arc,
+            c.x_opt,
+            out / "arc.pdf",
+            title=f"{name}: sampling {main.value}",
+            u_opt=c.u_opt,
+            input_set=problem.input_set,
+        )
+    )
+    figures.append(plot_bound(radius_versus_rate(problem.plant.A, c), c, out / "rate.pdf", title=name))
     perturbed = [s for s in analysis.simulations if s.perturbed]
     if perturbed:
-        runs = {f"H_FO, {main.value}": main_run.arc, f"H_FO^iota, {main.value}": perturbed[0].arc}
+        runs = {
+            rf"$\mathcal{{H}}_{{FO}}$, {main.value}": main_run.arc,
+            rf"$\mathcal{{H}}_{{FO}}^{{\iota}}$, {main.value}": perturbed[0].arc,
+        }
         figures.append(
-            plot_error(runs, c.x_opt, c, out / "perturbed.pdf", title=name, reference=frozenset(list(runs)[1:]))
+            plot_error(
+                runs,
+                c.x_opt,
+                c,
+                out / "perturbed.pdf",
+                title=name,
+                reference=frozenset(list(runs)[1:]),
+                late_window=window,
+            )
         )
     if analysis.design is not None:
         tables.append(_write(out / "design.tex", design_table(analysis.design.to_dict())))
         figures.append(plot_tradeoff(analysis.design, out / "tradeoff.pdf", title=name))
-    body = _body(analysis, [p.name for p in tables], [p.name for p in figures])
+    body = _body(analysis, [p.name for p in tables], [p.name for p in figures], command)
     tex = _write(out / "report.tex", latex_document(body, title=f"hfo report: {name}"))
     pdf = compile_latex(tex) if compile_pdf and pdflatex_available() else None
     return ReportFiles(out, tex, pdf, tuple(tables), tuple(figures))
 
 
-def _body(analysis: ProblemAnalysis, tables: list[str], figures: list[str]) -> str:
+def _body(analysis: ProblemAnalysis, tables: list[str], figures: list[str], command: str | None) -> str:
     main = latex_escape(analysis.main_sampling.value)
     parts = [
         _FLOAT_PARAMETERS,
         r"\section{Problem}",
-        _problem_section(analysis),
+        _problem_section(analysis, command),
         r"\section{Summary}",
         _summary_section(analysis),
         r"\clearpage",
@@ -206,7 +318,7 @@ def _body(analysis: ProblemAnalysis, tables: list[str], figures: list[str]) -> s
         _table("constants.tex", r"Constants of Theorems~1 and~2.\label{tab:constants}"),
         r"\section{Hypotheses}",
         rf"Table~\ref{{tab:check}} checks every hypothesis of Theorems~1 and~2 under \texttt{{{main}}} sampling "
-        r"(the value of $y_s$ at an input change, DESIGN.md), with the number each rests on.",
+        r"(the value of $y_s$ at an input change, which the paper leaves open), with the number each rests on.",
         _table(
             f"check_{analysis.main_sampling.value}.tex",
             rf"Every hypothesis under \texttt{{{main}}} sampling.\label{{tab:check}}",
@@ -220,7 +332,11 @@ def _body(analysis: ProblemAnalysis, tables: list[str], figures: list[str]) -> s
         "Exact event-driven simulations (closed-form event times, matrix-exponential flows) show the "
         r"error with the bounds of Theorems 1 and 2 and the radius $r$ (Figures~\ref{fig:error} and~\ref{fig:arc}); "
         r"Figure~\ref{fig:rate} shows how the decay rate $\rho'$ of the bound was chosen.",
-        _table("verdicts.tex", r"The sharp closed-loop verdict per sampling semantics.\label{tab:verdicts}"),
+        _table(
+            "verdicts.tex",
+            r"The sharp closed-loop verdict per sampling semantics (the evidence of each is in "
+            r"Appendix~\ref{sec:evidence}).\label{tab:verdicts}",
+        ),
         _figure(
             "error.pdf",
             r"$\|x - \tilde x\|$ under each sampling semantics, with the bounds of Theorems 1 and 2.\label{fig:error}",
@@ -243,16 +359,31 @@ def _body(analysis: ProblemAnalysis, tables: list[str], figures: list[str]) -> s
         ]
     if "design.tex" in tables:
         parts += [
-            r"\section{Pre-feedback design (Remark tunerho)}",
+            r"\section{Pre-feedback design (Remark 4 of the paper)}",
             r"A gain $K$ with $u = v + Kx$ changes the plant to $(A + BK, B)$; Table~\ref{tab:design} gives the "
-            r"best certified design, Figure~\ref{fig:tradeoff} the explored gains.",
-            _table("design.tex", r"The best certified pre-feedback design.\label{tab:design}"),
-            _figure(
-                "tradeoff.pdf",
-                r"Radius versus closed-loop decay rate of the explored gains.\label{fig:tradeoff}",
-                r"0.72\linewidth",
+            rf"design with the smallest {_design_kind(analysis)} radius $r$, Figure~\ref{{fig:tradeoff}} the "
+            "explored gains.",
+            _table(
+                "design.tex",
+                rf"The pre-feedback design with the smallest {_design_kind(analysis)} $r$.\label{{tab:design}}",
             ),
+            _figure("tradeoff.pdf", r"Radius versus closed-loop decay rate of the explored gains.\label{fig:tradeoff}"),
         ]
     elif analysis.design_error is not None:
         parts += [r"\section{Pre-feedback design}", latex_escape(analysis.design_error)]
+    parts += [r"\clearpage", r"\appendix", _data_section(analysis), _evidence_section(analysis)]
     return "\n\n".join(parts)
+
+
+def _design_kind(analysis: ProblemAnalysis) -> str:
+    """``certified`` only for a design whose radius is certified and to which Theorem 1 applies."""
+    design = analysis.design
+    applies = design.to_dict()["theorem1_applies"]
+    return "certified" if design.certified and applies else "computed (not a proven bound)"
+
+
+def _evidence_section(analysis: ProblemAnalysis) -> str:
+    """Appendix: the evidence of each closed-loop verdict, in full."""
+    details = verdict_details({s.value: r for s, r in analysis.checks.items()})
+    lines = [r"\section{Evidence of the closed-loop verdicts}\label{sec:evidence}", r"\begin{itemize}"]
+    return "\n".join([*lines, *[rf"\item {detail}" for detail in details], r"\end{itemize}"])

@@ -42,11 +42,14 @@ __all__ = [
     "latex_number",
     "math_number",
     "latex_vector",
+    "matrix_block",
+    "plain_math",
     "constants_table",
     "check_table",
     "design_table",
     "sweep_table",
     "verdict_table",
+    "verdict_details",
     "latex_document",
     "pdflatex_available",
     "compile_latex",
@@ -113,11 +116,11 @@ def latex_escape(text: Any) -> str:
 
 
 def _shorten(text: str, max_chars: int | None) -> str:
-    """``text`` cut at a word boundary to at most ``max_chars`` characters, then escaped."""
+    """``text`` cut at a word boundary to at most ``max_chars`` characters, then typeset (:func:`plain_math`)."""
     if max_chars is None or len(text) <= max_chars:
-        return latex_escape(text)
+        return plain_math(text)
     cut = text[:max_chars].rsplit(" ", 1)[0].rstrip(" ,;:")
-    return latex_escape(cut) + r"~\dots"
+    return plain_math(cut) + r"~\dots"
 
 
 def _as_float(value: Any) -> float | None:
@@ -248,6 +251,167 @@ def _yes_no(value: bool | None, undecided: str = "undecided") -> str:
     return {True: "yes", False: r"\textbf{no}", None: undecided}[None if value is None else bool(value)]
 
 
+# -- plain text of the checks as LaTeX -------------------------------------------------------------
+
+#: Identifiers of the plain-text details (``hfo check``) and their math-mode form.
+_SYMBOLS = {
+    "gamma": r"\gamma",
+    "mu_u": r"\lambda_{\min}(Q_u)",
+    "rho": r"\rho",
+    "rho'": r"\rho'",
+    "ell": r"\ell",
+    "eta": r"\eta",
+    "kappa": r"\kappa",
+    "kappa_c": r"\kappa_c",
+    "kappa_g": r"\kappa_g",
+    "theta": r"\theta",
+    "delta": r"\delta",
+    "eps": r"\varepsilon",
+    "epsilon": r"\varepsilon",
+    "mu": r"\mu",
+    "mu*": r"\mu^*",
+    "tau_c": r"\tau_c",
+    "tau_g": r"\tau_g",
+    "tau_comp": r"\tau_{g,\mathrm{comp}}",
+    "tau_min": r"\tau_{c,\min}",
+    "tau_max": r"\tau_{c,\max}",
+    "d_U": r"d_{\mathcal U}",
+    "Pi_U": r"\Pi_{\mathcal U}",
+    "Qu": "Q_u",
+    "Qy": "Q_y",
+    "U": r"\mathcal U",
+    "u*": "u^*",
+    "x*": "x^*",
+    "x_tilde": r"\tilde x",
+    "u_tilde": r"\tilde u",
+    "x_opt": r"\tilde x",
+    "u_opt": r"\tilde u",
+    "A_hat": r"\hat A",
+    "B_hat": r"\hat B",
+    "H_hat": r"\hat H",
+    "y_s": "y_s",
+    "G1": "G_1",
+    "G2": "G_2",
+    "R": r"\mathbb R",
+    "inf": r"\infty",
+    "lambda_max": r"\lambda_{\max}",
+    "lambda_min": r"\lambda_{\min}",
+}
+#: One-letter names that are mathematics in the details ("a" and "s", the article and the unit, are not).
+_LETTERS = frozenset("ABCDFHIJKLMPQTenmpqjktuxyz")
+_OPERATORS = {"<=": r"\le", ">=": r"\ge", "!=": r"\ne"}
+_MATH_PUNCTUATION = frozenset("()[],-+/=<>")
+_TOKEN = re.compile(
+    r"(?P<space>\s+)|(?P<norm>\|\|)|(?P<op><=|>=|!=)|(?P<number>\d+(?:\.\d+)?(?:e[-+]?\d+)?)"
+    r"|(?P<word>[A-Za-z][A-Za-z0-9_]*'?\*?)|(?P<group>\^\()|(?P<other>.)"
+)
+
+
+def _join_math(pieces: list[str]) -> str:
+    """Math pieces joined, with a space where a control word would run into a letter."""
+    text = ""
+    for piece in pieces:
+        if re.search(r"\\[A-Za-z]+$", text) and piece[:1].isalpha():
+            text += " "
+        text += piece
+    return text.strip()
+
+
+#: The paper's LaTeX labels that the details of other modules may still quote, as its reader sees them.
+PAPER_NAMES = {
+    "Remark tunerho": "Remark 4",
+    "eq. (initconds)": "the initial conditions of Theorem 1",
+    "eq. (quadOBJ-AS)": "the quadratic objective of Section II",
+    "eq. (g2def)": "the jump map G2",
+    "eq. (g1def)": "the jump map G1",
+    "eq. (rhodef)": "the definition of rho",
+}
+
+
+def plain_math(text: str) -> str:
+    r"""A plain-text detail (``hfo check``) as LaTeX: its formulas in math mode, its words escaped.
+
+    Runs of symbols, numbers and operators (``gamma^2 L^2 <= 1``, ``||e^(At)||``) become one
+    ``$...$`` group: ``^(...)`` an exponent, ``||`` a norm, ``<=`` ``\le``, ``3 x 0.05`` a product and
+    the paper's names (gamma, mu_u, tau_min, U, ...) their symbols; everything else is text,
+    escaped by :func:`latex_escape`.
+
+    Examples
+    --------
+    >>> plain_math("q = 1 - 2 gamma mu_u + gamma^2 L^2 is not in (0, 1), see Lemma 2")
+    '$q = 1 - 2 \\gamma \\lambda_{\\min}(Q_u) + \\gamma^2 L^2$ is not in $(0, 1)$, see Lemma $2$'
+    """
+    for label, name in PAPER_NAMES.items():
+        text = text.replace(label, name)
+    out: list[str] = []
+    run: list[str] = []
+    words: list[str] = []
+    depth = 0
+    previous = ""
+
+    def flush() -> None:
+        nonlocal depth
+        trailing: list[str] = []
+        while run and (run[-1].isspace() or run[-1] in (",", "(", "[", "-")) and depth == 0:
+            trailing.append(run.pop())
+        run.extend("}" * depth)
+        depth = 0
+        body = _join_math(run)
+        if body and any(piece not in _MATH_PUNCTUATION and not piece.isspace() for piece in run):
+            out.append(f"${body}$")
+        elif body:
+            out.append(latex_escape(body))
+        words.extend(reversed(trailing))
+        run.clear()
+
+    for match in _TOKEN.finditer(text):
+        kind, token = match.lastgroup or "other", match.group(0)
+        math: str | None = None
+        if kind == "space":
+            (run if run else words).append(" ")
+            continue
+        if kind == "number":
+            math = "{" + token + "}" if run and run[-1] == "^" and len(token) > 1 else token
+        elif kind == "norm":
+            math = r"\|"
+        elif kind == "op":
+            math = _OPERATORS[token]
+        elif kind == "group" and run:
+            depth += 1
+            math = "^{"
+        elif kind == "word":
+            if token in _SYMBOLS:
+                math = _SYMBOLS[token]
+            elif token == "x" and previous[:1].isdigit():
+                math = r"\times"
+            elif depth or (len(token) == 1 and token in _LETTERS):
+                math = token
+        elif token == ")" and depth:
+            depth -= 1
+            math = "}"
+        elif token == "^" and run:
+            math = "^"
+        elif token in ")]":
+            opening = "(" if token == ")" else "["
+            math = token if run and run.count(opening) > run.count(token) else None
+        elif token in _MATH_PUNCTUATION and (run or token not in ","):
+            math = token
+        if math is None:
+            if run:
+                flush()
+            words.append(token)
+        else:
+            if not run:
+                out.append(latex_escape("".join(words)))
+                words.clear()
+            run.append(math)
+        previous = token
+    if run:
+        flush()
+    out.append(latex_escape("".join(words)))
+    return "".join(out)
+
+
 # -- table assembly --------------------------------------------------------------------------------
 
 
@@ -353,7 +517,6 @@ def _quantity_table(
 def verdict_table(
     checks: Mapping[str, Mapping[str, Any]],
     *,
-    detail_chars: int | None = 110,
     caption: str | None = None,
     label: str | None = None,
     floating: bool = False,
@@ -362,48 +525,57 @@ def verdict_table(
 
     The evidence column gives, for a divergent loop, the spectral radius per input period of the
     divergent admissible solution (floating point) and, for a loop proved to converge, the exact
-    global contraction per input period (certified, rounded up); otherwise ``---``.
+    global contraction factor per input period (certified, rounded up); otherwise ``---``. The
+    detail of each verdict (:func:`verdict_details`) is long: the report puts it in an appendix.
 
     Parameters
     ----------
     checks
         Sampling name -> ``check_hypotheses(problem, sampling=...).to_dict()``.
-    detail_chars
-        Details longer than this are cut at a word and end in ``\\dots``.
     caption, label, floating
         As in :func:`constants_table`.
     """
     rows = []
     for sampling, report in checks.items():
-        verdict = next((c for c in report["checks"] if c["id"] == "closed_loop_convergence"), None)
-        if verdict is None:
-            raise ProblemError(f"verdict table: the {sampling!r} report has no closed_loop_convergence check")
+        verdict = _verdict(sampling, report)
         value = verdict.get("value") or {}
         counts = value.get("iteration_counts") or []
         witness, contraction = value.get("witness"), value.get("global_contraction")
         if verdict["holds"] is False and witness is not None:
-            evidence = "expansion " + latex_number(witness["spectral_radius_per_period"])
+            evidence = "expands by " + latex_number(witness["spectral_radius_per_period"])
         elif verdict["holds"] is True and contraction is not None:
-            evidence = "contraction " + _certified(contraction, True, 4)
+            evidence = "contracts by at most " + _certified(contraction, True, 4)
         else:
             evidence = "---"
         rows.append(
             [
                 rf"\texttt{{{latex_escape(sampling)}}}",
                 _yes_no(verdict["holds"]),
-                latex_escape(", ".join(str(k) for k in counts)) or "---",
+                "$" + ", ".join(str(k) for k in counts) + "$" if counts else "---",
                 evidence,
-                r"\footnotesize " + _shorten(verdict["detail"], detail_chars),
             ]
         )
     tabular = _tabular(
-        "@{}llll" + _P % "5.2cm" + "@{}",
-        ["sampling", "converges", "$k$ per period", "per period", "detail"],
+        "@{}llll@{}",
+        ["sampling", "converges", "$k$ per period", "factor per input period"],
         rows,
         _notes(rows),
         "sharp closed-loop verdicts",
     )
     return _wrap(tabular, caption, label, floating)
+
+
+def _verdict(sampling: str, report: Mapping[str, Any]) -> Mapping[str, Any]:
+    """The ``closed_loop_convergence`` check of one report."""
+    verdict = next((c for c in report["checks"] if c["id"] == "closed_loop_convergence"), None)
+    if verdict is None:
+        raise ProblemError(f"verdict table: the {sampling!r} report has no closed_loop_convergence check")
+    return verdict
+
+
+def verdict_details(checks: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """The detail of each sharp closed-loop verdict as LaTeX (:func:`plain_math`), one per sampling."""
+    return [plain_math(_verdict(sampling, report)["detail"]) for sampling, report in checks.items()]
 
 
 # -- constants -------------------------------------------------------------------------------------
@@ -433,12 +605,13 @@ def constants_table(
     Returns
     -------
     str
-        LaTeX source. Rows: the optimum (ũ, x̃) of problem (4); rho of eq. (rhodef) and whether its
+        LaTeX source. Rows: the optimum (ũ, x̃) of problem (4); rho = min |Re lambda(A)| and whether its
         eigenvalues are defective; the rate rho' and M with ||e^{At}|| <= M e^{-rho' t} (certified
         by a Lyapunov matrix verified in exact rationals); the sampled supremum of
-        ||e^{At}|| e^{rho' t}; ||B||; d_U; L of eq. (L); lambda_min(Qu); gamma; q of Lemma 2; the sound
+        ||e^{At}|| e^{rho' t}; ||B||; d_U; L of Theorem 1; lambda_min(Qu); gamma; q of Lemma 2; the sound
         factor ||I - gamma Qu||; ell of Assumption 2; the timing; the radii r (above Theorem 1),
-        r_proof (eq. (C1lastoneone)), r_global (Theorem 2), r_sound and r_any_input = M ||B|| d_U / rho'.
+        r_proof (the limit of the bound of Theorem 1), r_global (Theorem 2), r_sound and
+        r_any_input = M ||B|| d_U / rho'.
     """
     d, g = data, digits
     r_cert = bool(d["r_certified"])
@@ -557,7 +730,7 @@ CHECK_STATEMENTS = {
 def check_table(
     data: Mapping[str, Any],
     *,
-    detail_chars: int | None = 160,
+    detail_chars: int | None = None,
     caption: str | None = None,
     label: str | None = None,
     floating: bool = False,
@@ -569,7 +742,8 @@ def check_table(
     data
         ``check_hypotheses(problem, ...).to_dict()`` (or the JSON of ``hfo check``).
     detail_chars
-        Details longer than this are cut at a word and end in ``\\dots`` (``None``: never).
+        Details longer than this are cut at a word and end in ``\\dots`` (``None``, the default:
+        never; the column wraps).
     caption, label, floating
         As in :func:`constants_table`.
     """
@@ -603,7 +777,10 @@ def design_table(
     label: str | None = None,
     floating: bool = False,
 ) -> str:
-    """A pre-feedback design u = K x + v (Remark tunerho): K, poles, certified r, rho', M, eta.
+    """A pre-feedback design u = K x + v (Remark 4 of the paper): K, poles, certified r, rho', M, eta.
+
+    A gain with more than :data:`INLINE_ENTRIES` entries is summarised by its size and norm (the
+    report prints it in full in its appendix, :func:`matrix_block`).
 
     Parameters
     ----------
@@ -619,9 +796,11 @@ def design_table(
         how = r"$r$ not certified"
     else:
         how = r"certified $r \le \eta$" if d["achieved"] else r"certified $r > \eta$"
+    if not d["theorem1_applies"]:
+        how += r"; Theorem~1 does not apply to the pre-fed problem: $r$ is no proven radius"
     rows = [
         [r"$\eta$", latex_number(d["eta"], g), "target radius"],
-        [r"$K$", latex_vector(d["K"], g), f"{method}; pre-fed plant $(A + BK, B)$"],
+        [r"$K$", _gain_cell(d["K"], g), f"{method}; pre-fed plant $(A + BK, B)$"],
         [r"$\lambda(A + BK)$", _complex_list(d["poles"], g), "poles of the pre-fed plant"],
         [r"$\rho$", latex_number(d["rho"], g, unit=PER_SECOND), r"$\min_i |\mathrm{Re}\,\lambda_i(A + BK)|$"],
         *_decay_rows(d, g, "(A+BK)"),
@@ -647,6 +826,26 @@ def design_table(
         ],
     ]
     return _quantity_table(rows, ("5.2cm", "6.4cm"), "design", caption, label, floating)
+
+
+#: Matrices with more entries than this are summarised in a table cell (size and norm).
+INLINE_ENTRIES = 6
+
+
+def _gain_cell(values: Any, digits: int) -> str:
+    """A gain as a vector or matrix if it is small, else its size and spectral norm."""
+    array = np.atleast_2d(np.asarray(values, dtype=float))
+    if array.size <= INLINE_ENTRIES:
+        return latex_vector(values, digits)
+    rows, columns = array.shape
+    return rf"${rows}\times {columns}$, $\|K\| = {math_number(np.linalg.norm(array, 2), digits)}$ (appendix)"
+
+
+def matrix_block(values: Any, digits: int = 6) -> str:
+    r"""A vector or matrix in full as display math (``bmatrix``), for the report's appendix."""
+    array = np.atleast_2d(np.asarray(values, dtype=float))
+    rows = r" \\ ".join(" & ".join(math_number(v, digits) for v in row) for row in array)
+    return rf"\begin{{bmatrix}} {rows} \end{{bmatrix}}"
 
 
 # -- sweep -----------------------------------------------------------------------------------------

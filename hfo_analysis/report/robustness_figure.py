@@ -15,7 +15,8 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from ..robustness import RobustnessResult
-from .figures import FIGURE_SIZE, save_figure
+from .figures import FIGURE_SIZE, SMALL_FONT, TITLE_FONT, save_figure
+from .latex import math_number
 
 __all__ = ["robustness_figure", "plot_robustness"]
 
@@ -25,20 +26,24 @@ def _drawable(values: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.where(np.isfinite(values) & (values > 0), values, np.nan)
 
 
-def robustness_figure(result: RobustnessResult) -> Figure:
+def robustness_figure(result: RobustnessResult, *, mu_star: float | None = None) -> Figure:
     """eps(delta) (log-log) with the target eps as a horizontal line and delta_max as a vertical one.
 
-    The thick line (gid ``eps``) is eps(delta), the max over the sampled solutions; thin lines (gid
-    ``solution:<label>``) are the sampled solutions one by one. Points where a perturbed solution
-    jumps differently (G1/G2) from its closest nominal solution are circled (``patterns``); deltas
-    where A + delta A_hat is not Hurwitz are shaded (``unstable``); ``target`` and ``delta_max``
-    are the lines. Infinite or zero epsilons (and delta = 0) cannot be drawn on log axes and are
+    The thick line (gid ``eps``) is eps(delta), the max over the sampled solutions; the thin grey
+    lines (gids ``solution:<label>``, one legend entry) are the sampled solutions one by one.
+    Points where a perturbed solution jumps differently (G1/G2) from its closest nominal solution
+    are circled (``patterns``). The deltas where A + delta A_hat is not Hurwitz are shaded
+    (``unstable``) from ``mu_star`` when it is known (the exact margin of
+    :func:`~hfo_analysis.worstcase.directional_margin`), else from the first evaluated delta found
+    not Hurwitz. Infinite or zero epsilons (and delta = 0) cannot be drawn on log axes and are
     left out.
 
     Parameters
     ----------
     result
         The result of :func:`~hfo_analysis.robustness.robustness_margin`.
+    mu_star
+        The smallest delta with A + delta A_hat not Hurwitz, if known.
 
     Returns
     -------
@@ -53,13 +58,23 @@ def robustness_figure(result: RobustnessResult) -> Figure:
         axis.plot(
             deltas,
             _drawable(per_solution[:, index]),
-            lw=0.7,
-            alpha=0.6,
-            label=solution.label,
+            color="0.55",
+            lw=0.9,
+            alpha=0.8,
+            label=f"each of the {len(result.solutions)} sampled solutions" if index == 0 else None,
             gid=f"solution:{solution.label}",
         )
     eps_curve = _drawable(np.array([point.epsilon for point in curve]))
-    axis.plot(deltas, eps_curve, color="black", lw=2.0, marker="o", ms=3.5, label="eps(delta) = max", gid="eps")
+    axis.plot(
+        deltas,
+        eps_curve,
+        color="black",
+        lw=2.0,
+        marker="o",
+        ms=3.5,
+        label=r"$\varepsilon(\delta)$: their maximum",
+        gid="eps",
+    )
     broken = np.array([not all(point.patterns_match) for point in curve], dtype=bool)
     if np.any(broken):
         axis.plot(
@@ -74,42 +89,49 @@ def robustness_figure(result: RobustnessResult) -> Figure:
             gid="patterns",
         )
     unstable = [point.delta for point in curve if not point.hurwitz]
-    if unstable:
-        axis.axvspan(min(unstable), deltas.max(), color="0.9", zorder=0, gid="unstable")
-        axis.text(
-            min(unstable),
-            0.03,
-            " A + delta A_hat not Hurwitz",
-            transform=axis.get_xaxis_transform(),
-            fontsize=8,
-            rotation=90,
-            va="bottom",
+    start = mu_star if mu_star is not None and np.isfinite(mu_star) else (min(unstable) if unstable else None)
+    if start is not None and deltas.size and start < deltas.max():
+        origin = rf"$\mu^* = {math_number(start, 4)}$" if mu_star is not None else "first evaluated"
+        axis.axvspan(
+            start,
+            deltas.max(),
+            color="0.88",
+            zorder=0,
+            gid="unstable",
+            label=rf"$A + \delta\hat A$ not Hurwitz (from {origin})",
         )
-    axis.axhline(result.eps, color="tab:blue", ls="--", lw=1.2, label=f"target eps = {result.eps:g}", gid="target")
+    axis.axhline(
+        result.eps,
+        color="tab:blue",
+        ls="--",
+        lw=1.2,
+        label=rf"target $\varepsilon = {math_number(result.eps, 4)}$",
+        gid="target",
+    )
     if result.delta_max > 0:
         axis.axvline(
             result.delta_max,
             color="tab:green",
             ls="--",
             lw=1.2,
-            label=f"delta_max = {result.delta_max:.4g}",
+            label=rf"$\delta_{{\max}} = {math_number(result.delta_max, 4)}$",
             gid="delta_max",
         )
     axis.set_xscale("log")
     axis.set_yscale("log")
-    axis.set_xlabel("perturbation scale delta")
-    axis.set_ylabel("sampled (tau, eps)-closeness eps(delta)")
-    axis.set_title(
-        f"robustness along '{result.direction.name}' (tau = {result.tau:g}, sampling = {result.sampling}): "
-        "sampled estimate, not certified",
-        fontsize=9,
+    axis.set_xlabel(r"perturbation scale $\delta$")
+    axis.set_ylabel(r"sampled $(\tau, \varepsilon)$-closeness $\varepsilon(\delta)$")
+    figure.suptitle(
+        f"robustness along '{result.direction.name}' ($\\tau = {math_number(result.tau, 4)}$, "
+        f"sampling {result.sampling}): a sampled estimate, not certified",
+        fontsize=TITLE_FONT,
     )
-    axis.grid(True, which="both", alpha=0.3)
-    axis.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    axis.grid(True, which="major", alpha=0.3)
+    figure.legend(loc="outside lower center", ncol=3, fontsize=SMALL_FONT, frameon=False)
     return figure
 
 
-def plot_robustness(result: RobustnessResult, path: str | Path) -> Path:
+def plot_robustness(result: RobustnessResult, path: str | Path, *, mu_star: float | None = None) -> Path:
     """Draw :func:`robustness_figure` to ``path`` (.png or .pdf) and return the path.
 
     Raises
@@ -118,4 +140,4 @@ def plot_robustness(result: RobustnessResult, path: str | Path) -> Path:
         If the suffix is not .png or .pdf, or the directory does not exist
         (:func:`~hfo_analysis.report.figures.check_figure_path`).
     """
-    return save_figure(robustness_figure(result), path)
+    return save_figure(robustness_figure(result, mu_star=mu_star), path)

@@ -10,9 +10,12 @@ linearly and u, y_s, z are constant.
 from __future__ import annotations
 
 import csv
+import json
+import re
 from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.io
@@ -35,7 +38,7 @@ class HybridArc:
     t, j
         Hybrid time of each row.
     x, u, ys, z, tau_c, tau_g
-        State components of eq. (states) at each row.
+        State components of H_FO at each row (Section III of the paper): x the plant state.
     jump_kinds
         ``"G1"`` or ``"G2"`` for each jump, in order.
     termination
@@ -231,7 +234,11 @@ class HybridArc:
             arc = replace(arc, **extended)
         return arc
 
-    # -- export ------------------------------------------------------------------------------------
+    # -- export ----------------------------------------------------------------------------------
+    #
+    # One layout in every format: t, j (integer), the plant state x, u, ys, z, tau_c, tau_g by name,
+    # the hybrid state zeta = (x, u, ys, z, tau_c, tau_g) (HyEQ's ``x``) as ``zeta``, and the metadata
+    # jump_kinds, termination, A_flow, B_flow, rates = (rate_c, rate_g) needed to read the arc back.
 
     def _columns(self) -> list[str]:
         names = ["t", "j"]
@@ -239,8 +246,46 @@ class HybridArc:
             names += [f"{name}{i + 1}" for i in range(getattr(self, name).shape[1])]
         return names + ["tau_c", "tau_g"]
 
+    def _metadata(self) -> dict[str, Any]:
+        return {
+            "jump_kinds": list(self.jump_kinds),
+            "termination": self.termination,
+            "A_flow": self.A_flow.tolist(),
+            "B_flow": self.B_flow.tolist(),
+            "rates": [self.rate_c, self.rate_g],
+        }
+
+    @classmethod
+    def _from_parts(cls, arrays: dict[str, Any], metadata: dict[str, Any]) -> HybridArc:
+        rate_c, rate_g = (float(v) for v in np.ravel(metadata["rates"]))
+        return cls(
+            t=np.asarray(arrays["t"], dtype=float).ravel(),
+            j=np.asarray(arrays["j"]).ravel().astype(np.int64),
+            **{name: np.atleast_2d(np.asarray(arrays[name], dtype=float)) for name in _COMPONENTS},
+            tau_c=np.asarray(arrays["tau_c"], dtype=float).ravel(),
+            tau_g=np.asarray(arrays["tau_g"], dtype=float).ravel(),
+            jump_kinds=tuple(str(k).strip() for k in metadata["jump_kinds"]),
+            termination=str(metadata["termination"]),
+            A_flow=np.atleast_2d(np.asarray(metadata["A_flow"], dtype=float)),
+            B_flow=np.atleast_2d(np.asarray(metadata["B_flow"], dtype=float)),
+            rate_c=rate_c,
+            rate_g=rate_g,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every array and the metadata as JSON-serialisable lists, numbers and strings (the export layout).
+
+        A number that is not finite (a diverging arc) is ``None``, and ``non_finite`` says how many.
+        """
+        arrays = {name: getattr(self, name) for name in ("t", "x", "u", "ys", "z", "tau_c", "tau_g")}
+        data: dict[str, Any] = {name: _finite_lists(values) for name, values in arrays.items()}
+        data["j"] = [int(v) for v in self.j]
+        count = sum(int(np.count_nonzero(~np.isfinite(values))) for values in arrays.values())
+        return {**data, **self._metadata(), "non_finite": count}
+
     def to_npz(self, path: str | Path) -> None:
-        """Save every array, the jump kinds and the flow data to a NumPy ``.npz`` file."""
+        """Save the export layout to a NumPy ``.npz`` file (:meth:`from_npz` reads it back)."""
+        metadata = self._metadata()
         np.savez(
             path,
             t=self.t,
@@ -251,63 +296,105 @@ class HybridArc:
             z=self.z,
             tau_c=self.tau_c,
             tau_g=self.tau_g,
+            zeta=self.state_matrix(),
             jump_kinds=np.array(self.jump_kinds, dtype="U2"),
             termination=self.termination,
             A_flow=self.A_flow,
             B_flow=self.B_flow,
-            rates=np.array([self.rate_c, self.rate_g]),
+            rates=np.array(metadata["rates"]),
         )
 
     @classmethod
     def from_npz(cls, path: str | Path) -> HybridArc:
         """Load an arc written by :meth:`to_npz`."""
         with np.load(path) as data:
-            rate_c, rate_g = data["rates"]
-            return cls(
-                t=data["t"],
-                j=data["j"],
-                x=data["x"],
-                u=data["u"],
-                ys=data["ys"],
-                z=data["z"],
-                tau_c=data["tau_c"],
-                tau_g=data["tau_g"],
-                jump_kinds=tuple(str(k) for k in data["jump_kinds"]),
-                termination=str(data["termination"]),
-                A_flow=data["A_flow"],
-                B_flow=data["B_flow"],
-                rate_c=float(rate_c),
-                rate_g=float(rate_g),
-            )
+            arrays = {name: data[name] for name in data.files}
+        return cls._from_parts(arrays, arrays)
 
     def to_csv(self, path: str | Path) -> None:
-        """Save the rows as CSV with columns t, j, x1.., u1.., ys1.., z1.., tau_c, tau_g."""
+        """Save the rows as CSV: ``#`` comment lines with the metadata (JSON), then a header line and
+        one row per point with columns t, j (an integer), x1.., u1.., ys1.., z1.., tau_c, tau_g (the
+        hybrid state zeta is every column after j). :meth:`from_csv` reads it back."""
         with Path(path).open("w", newline="") as handle:
+            for key, value in self._metadata().items():
+                handle.write(f"# {key}: {json.dumps(value)}\n")
             writer = csv.writer(handle)
             writer.writerow(self._columns())
-            for row in np.column_stack([self.t, self.j, self.state_matrix()]):
-                writer.writerow([repr(float(v)) for v in row])
+            for t, j, state in zip(self.t, self.j, self.state_matrix(), strict=True):
+                writer.writerow([repr(float(t)), int(j), *(repr(float(v)) for v in state)])
+
+    @classmethod
+    def from_csv(cls, path: str | Path) -> HybridArc:
+        """Load an arc written by :meth:`to_csv`.
+
+        Raises
+        ------
+        ProblemError
+            If the file lacks the metadata lines or a column of the layout.
+        """
+        metadata: dict[str, Any] = {}
+        with Path(path).open(newline="") as handle:
+            lines = handle.read().splitlines()
+        body = [line for line in lines if not line.startswith("#")]
+        for line in lines:
+            if line.startswith("# ") and ": " in line:
+                key, value = line[2:].split(": ", 1)
+                metadata[key] = json.loads(value)
+        missing = {"jump_kinds", "termination", "A_flow", "B_flow", "rates"} - set(metadata)
+        if missing or not body:
+            raise ProblemError(f"{path}: not an arc written by to_csv (missing {', '.join(sorted(missing)) or 'rows'})")
+        rows = list(csv.reader(body))
+        header, values = rows[0], np.array(rows[1:], dtype=float).reshape(-1, len(rows[0]))
+        columns = {name: values[:, k] for k, name in enumerate(header)}
+        arrays: dict[str, Any] = {name: columns[name] for name in ("t", "j", "tau_c", "tau_g")}
+        for name in _COMPONENTS:
+            count = sum(1 for column in header if re.fullmatch(rf"{name}\d+", column))
+            arrays[name] = np.column_stack([columns[f"{name}{i + 1}"] for i in range(count)])
+        return cls._from_parts(arrays, metadata)
 
     def to_mat(self, path: str | Path) -> None:
-        """Save a MATLAB ``.mat`` file in the Hybrid Equations Toolbox layout (``t``, ``j``, ``x``).
-
-        ``x`` holds the whole state zeta per row; the components are also saved by name.
-        """
+        """Save a MATLAB ``.mat`` file: ``t``, ``j`` (integer) and the components as columns, ``x`` the plant
+        state as in ``.npz`` and ``.csv``, ``zeta`` the hybrid state (the Hybrid Equations Toolbox's
+        ``x``), and the metadata. :meth:`from_mat` reads it back."""
+        metadata = self._metadata()
         scipy.io.savemat(
             path,
             {
                 "t": self.t[:, None],
-                "j": self.j[:, None].astype(float),
-                "x": self.state_matrix(),
-                "x_plant": self.x,
+                "j": self.j[:, None],
+                "x": self.x,
                 "u": self.u,
                 "ys": self.ys,
                 "z": self.z,
                 "tau_c": self.tau_c[:, None],
                 "tau_g": self.tau_g[:, None],
-                "jump_kinds": np.array(self.jump_kinds, dtype=object),
+                "zeta": self.state_matrix(),
+                "jump_kinds": np.array(self.jump_kinds, dtype="U2") if self.jump_kinds else np.zeros((0,), dtype="U2"),
+                "termination": self.termination,
+                "A_flow": self.A_flow,
+                "B_flow": self.B_flow,
+                "rates": np.array(metadata["rates"]),
             },
         )
+
+    @classmethod
+    def from_mat(cls, path: str | Path) -> HybridArc:
+        """Load an arc written by :meth:`to_mat`."""
+        data = scipy.io.loadmat(path)
+        metadata = {
+            "jump_kinds": [str(k) for k in np.ravel(data["jump_kinds"])] if data["jump_kinds"].size else [],
+            "termination": str(np.ravel(data["termination"])[0]),
+            "A_flow": data["A_flow"],
+            "B_flow": data["B_flow"],
+            "rates": data["rates"],
+        }
+        return cls._from_parts(data, metadata)
+
+
+def _finite_lists(values: NDArray[np.float64]) -> list[Any]:
+    """``values.tolist()`` with every non-finite number replaced by ``None``."""
+    as_objects = np.where(np.isfinite(values), values, None) if np.any(~np.isfinite(values)) else values
+    return as_objects.tolist()
 
 
 @dataclass(frozen=True)
@@ -331,7 +418,7 @@ _BLOCK = 1 << 20
 def _flow_states(
     flow: LinearFlow, x0: NDArray[np.float64], u0: NDArray[np.float64], h: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """x(h) = e^{A h} x0 + Gamma(h) u0 (eq. (fwmap)) for every entry of ``h``; ``x0``, ``u0`` carry one more axis.
+    """x(h) = e^{A h} x0 + Gamma(h) u0 (the exact flow) for every entry of ``h``; ``x0``, ``u0`` carry one more axis.
 
     Each distinct length is exponentiated once through the cache of ``flow``, in the order of first
     appearance (the cache shares one exponential between lengths equal to 13 digits, so this makes
@@ -426,7 +513,7 @@ def closeness(first: HybridArc, second: HybridArc, tau: float, points: int = 20)
     Notes
     -----
     Each arc's grid is evaluated once for both one-sided suprema, with batched matrix
-    exponential products (eq. (fwmap)); the distances are broadcast over the grid of each I^j.
+    exponential products (the exact flow); the distances are broadcast over the grid of each I^j.
     """
     if first.state_matrix().shape[1] != second.state_matrix().shape[1]:
         raise ProblemError("closeness: the two arcs have states of different dimensions")

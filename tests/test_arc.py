@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -103,25 +104,13 @@ def test_flow_lengths_and_jump_times(arc):
     assert arc.jump_kinds[:4] == ("G1", "G1", "G1", "G2")
 
 
-def test_npz_round_trip(tmp_path, section6):
-    perturbation = Perturbation(A_hat="ones", scale=0.1, kappa_c=0.2, kappa_g=-0.5)
-    original = simulate(section6.replace(perturbation=perturbation), T_END, perturbed=True, reset="random")
-    path = tmp_path / "arc.npz"
-    original.to_npz(path)
-    loaded = HybridArc.from_npz(path)
-    for name in ("t", "j", "x", "u", "ys", "z", "tau_c", "tau_g", "A_flow", "B_flow"):
-        np.testing.assert_array_equal(getattr(loaded, name), getattr(original, name))
-    assert loaded.jump_kinds == original.jump_kinds and loaded.termination == original.termination
-    assert (loaded.rate_c, loaded.rate_g) == (0.8, 1.5)
-    np.testing.assert_array_equal(loaded.x_at(0.03, 0), original.x_at(0.03, 0))
-
-
 def test_csv_header_and_values(tmp_path, arc):
     path = tmp_path / "arc.csv"
     arc.to_csv(path)
     with path.open() as handle:
-        rows = list(csv.reader(handle))
+        rows = list(csv.reader(line for line in handle if not line.startswith("#")))
     assert rows[0] == ["t", "j", "x1", "x2", "x3", "x4", "u1", "ys1", "ys2", "ys3", "ys4", "z1", "tau_c", "tau_g"]
+    assert all(row[1].isdigit() for row in rows[1:])  # j is written as an integer
     values = np.array(rows[1:], dtype=float)
     assert values.shape == (arc.t.size, 14)
     np.testing.assert_array_equal(values[:, 0], arc.t)
@@ -137,10 +126,34 @@ def test_mat_file_loads_with_scipy(tmp_path, arc):
     data = scipy.io.loadmat(path)
     np.testing.assert_array_equal(data["t"], arc.t[:, None])
     np.testing.assert_array_equal(data["j"], arc.j[:, None])
-    assert data["x"].shape == (arc.t.size, 4 + 1 + 4 + 1 + 2)
-    np.testing.assert_array_equal(data["x"][:, :4], arc.x)
-    np.testing.assert_array_equal(data["x"][:, -2], arc.tau_c)
-    np.testing.assert_array_equal(data["x_plant"], arc.x)
+    assert np.issubdtype(data["j"].dtype, np.integer)
+    np.testing.assert_array_equal(data["x"], arc.x)  # the plant state, as in .npz and .csv
+    assert data["zeta"].shape == (arc.t.size, 4 + 1 + 4 + 1 + 2)  # the hybrid state, HyEQ's x
+    np.testing.assert_array_equal(data["zeta"][:, :4], arc.x)
+    np.testing.assert_array_equal(data["zeta"][:, -2], arc.tau_c)
+
+
+@pytest.mark.parametrize("suffix", ["npz", "csv", "mat"])
+def test_every_export_round_trips_with_one_layout(tmp_path, section6, suffix):
+    perturbation = Perturbation(A_hat="ones", scale=0.1, kappa_c=0.2, kappa_g=-0.5)
+    original = simulate(section6.replace(perturbation=perturbation), 2.0, perturbed=True, reset="random")
+    path = tmp_path / f"arc.{suffix}"
+    getattr(original, f"to_{suffix}")(path)
+    loaded = getattr(HybridArc, f"from_{suffix}")(path)
+    for name in ("t", "j", "x", "u", "ys", "z", "tau_c", "tau_g", "A_flow", "B_flow"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(original, name), err_msg=name)
+    assert loaded.j.dtype == np.int64
+    assert loaded.jump_kinds == original.jump_kinds and loaded.termination == original.termination
+    assert (loaded.rate_c, loaded.rate_g) == (0.8, 1.5)
+    np.testing.assert_array_equal(loaded.x_at(0.03, 0), original.x_at(0.03, 0))
+
+
+def test_to_dict_is_json(arc):
+    data = json.loads(json.dumps(arc.to_dict(), allow_nan=False))
+    assert data["j"] == arc.j.tolist() and data["x"] == arc.x.tolist() and data["non_finite"] == 0
+    diverging = replace(arc, x=np.where(arc.t[:, None] > 1.0, np.inf, arc.x))
+    data = json.loads(json.dumps(diverging.to_dict(), allow_nan=False))
+    assert data["non_finite"] == 4 * int(np.count_nonzero(arc.t > 1.0)) and data["x"][-1] == [None] * 4
 
 
 # -- closeness -----------------------------------------------------------------------------------

@@ -134,7 +134,7 @@ def test_simulate_save(capsys, tmp_path, section6):
     assert arc.jumps == jumps
     np.testing.assert_array_equal(arc.x, simulate(section6, 1.013).x)
     assert scipy.io.loadmat(tmp_path / "arc.mat")["t"].shape == (arc.t.size, 1)
-    assert (tmp_path / "arc.csv").read_text().count("\n") == arc.t.size + 1
+    assert HybridArc.from_csv(tmp_path / "arc.csv").jumps == HybridArc.from_mat(tmp_path / "arc.mat").jumps == jumps
 
 
 @pytest.mark.parametrize(

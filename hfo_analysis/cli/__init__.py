@@ -30,6 +30,7 @@ COMMAND_MODULES = [
     "plot",
     "table",
     "robustness",
+    "new",
 ]
 
 
@@ -43,7 +44,10 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``hfo`` argument parser with every sub-command."""
+    from ..version import toolkit_version
+
     parser = _Parser(prog="hfo", description="Analysis and design of hybrid feedback optimization (H_FO).")
+    parser.add_argument("--version", action="version", version=f"hfo {toolkit_version()}")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMAND_MODULES:
         importlib.import_module(f".{name}", __package__).register(commands)
@@ -54,7 +58,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``hfo``; returns the exit status (0 success, 2 bad input or failed solver)."""
     args = build_parser().parse_args(argv)
     try:
-        problem = load_problem(args.file)
+        problem = None if getattr(args, "writes_problem", False) else load_problem(args.file)
         result = args.run(args, problem)
         emit(result, args.json, args.human)
     except HFOError as error:

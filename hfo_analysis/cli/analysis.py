@@ -33,8 +33,7 @@ def _simulate_command(args: argparse.Namespace, problem: FOProblem) -> dict[str,
     )
     x_opt = problem.optimum.x
     error = arc.error(x_opt)
-    if args.save:
-        _save_arc(arc, args.save)
+    saved = _save_arc(arc, args.save) if args.save else None
     if args.plot:
         from ..report.figures import plot_arc
 
@@ -60,19 +59,23 @@ def _simulate_command(args: argparse.Namespace, problem: FOProblem) -> dict[str,
         "seed": args.seed,
         "case3": args.case3,
         "perturbed": args.perturbed,
+        "saved": saved,
+        "plot": args.plot,
         "method": "exact event-driven simulation (closed-form event times, matrix-exponential flows)",
     }
 
 
-def _save_arc(arc, path: str) -> None:
-    if path.endswith(".npz"):
-        arc.to_npz(path)
-    elif path.endswith(".csv"):
-        arc.to_csv(path)
-    elif path.endswith(".mat"):
-        arc.to_mat(path)
-    else:
+#: What ``--save`` writes, by suffix (one layout: HybridArc's export methods).
+_EXPORTS = {".npz": "to_npz", ".csv": "to_csv", ".mat": "to_mat"}
+
+
+def _save_arc(arc, path: str) -> str:
+    """Write the arc to ``path`` by its suffix; return the path written."""
+    suffix = path[path.rfind(".") :].lower() if "." in path else ""
+    if suffix not in _EXPORTS:
         raise ProblemError(f"--save: expected a file ending in .npz, .csv or .mat, found {path!r}")
+    getattr(arc, _EXPORTS[suffix])(path)
+    return path
 
 
 def _simulate_human(result: dict[str, Any]) -> str:
@@ -85,6 +88,13 @@ def _simulate_human(result: dict[str, Any]) -> str:
         f"  ||x - x_opt|| at the end: {result['error_final']:.3e}"
         f" (largest over the last tau_max: {result['error_max_last_period']:.3e})",
     ]
+    if result["saved"]:
+        lines.append(
+            f"wrote the arc to {result['saved']} (t, integer j, plant state x, u, ys, z, tau_c, tau_g, hybrid state "
+            "zeta; HybridArc.from_npz/from_csv/from_mat read it back)"
+        )
+    if result["plot"]:
+        lines.append(f"wrote the figure of the arc to {result['plot']}")
     return "\n".join(lines)
 
 
@@ -97,7 +107,9 @@ def _add_simulate(commands: argparse._SubParsersAction) -> None:
     add_reset(parser)
     add_case3(parser)
     parser.add_argument("--perturbed", action="store_true", help="simulate H_FO^iota with [perturbation]")
-    parser.add_argument("--save", help="write the arc to .npz, .csv or .mat (HyEQ layout)")
+    parser.add_argument(
+        "--save", help="write the arc to .npz, .csv or .mat (t, j, plant state x, ..., hybrid state zeta)"
+    )
     parser.add_argument("--plot", help="draw the arc and ||x - x_opt|| to a .png or .pdf")
     add_json(parser)
     parser.set_defaults(run=_simulate_command, human=_simulate_human)

@@ -170,6 +170,7 @@ def _tradeoff(args: argparse.Namespace, problem: FOProblem, path: Path) -> dict[
         "decay_rate": design.constants.rho,
         "r_open_loop": None if design.open_loop is None else design.open_loop.radii.r,
         "points": len(points),
+        "screen_evaluations": design.screen_evaluations,
         "certified_points": sum(p.certified for p in points),
         "r_min_screened": min((p.r for p in screened), default=None),
         "M_max_screened": max((p.M for p in screened), default=None),
@@ -225,7 +226,8 @@ def _plot_human(result: dict[str, Any]) -> str:
             f"  eta = {g(result['eta'])} {status}: best design r = {g(result['r'])} ("
             + ("certified upper bound" if result["r_certified"] else "upper bound, NOT certified:")
             + f" {g(result['r_certified_upper'])}; open loop {open_loop}), "
-            f"{result['points']} designs drawn, {result['certified_points']} certified"
+            f"{result['screen_evaluations']} gains screened (as hfo design counts them), "
+            f"{result['certified_points']} points certified"
         )
     return "\n".join(lines)
 

@@ -1,8 +1,10 @@
-"""``hfo new``: a commented template that loads as it is; ``hfo --version``."""
+"""``hfo new``: a commented template that loads as it is; ``hfo --version``; progress on a terminal."""
 
 from __future__ import annotations
 
+import io
 import json
+import sys
 import tomllib
 
 import numpy as np
@@ -10,6 +12,7 @@ import pytest
 
 from hfo_analysis import load_problem
 from hfo_analysis.cli import main
+from hfo_analysis.cli.progress import progress
 from hfo_analysis.hypotheses import check_hypotheses
 
 
@@ -65,3 +68,21 @@ def test_version(capsys):
         main(["--version"])
     assert exit.value.code == 0
     assert capsys.readouterr().out.strip().startswith("hfo 0.")
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_shows_the_stages_on_a_terminal_only(monkeypatch):
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    with progress("hfo design", as_json=False) as step:
+        step("sweep and refinement")
+    assert "hfo design" in terminal.getvalue() and "sweep and refinement" in terminal.getvalue()
+    quiet = _Terminal()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    with progress("hfo design", as_json=True) as step:
+        step("sweep")
+    assert quiet.getvalue() == ""

@@ -39,7 +39,7 @@ def progress(description: str, as_json: bool) -> Iterator[Callable[[str], None]]
         return
     from tqdm import tqdm  # here, not at import: every hfo command imports this module
 
-    bar = tqdm(total=None, file=sys.stderr, desc=description, bar_format="{desc}: {elapsed} {postfix}", leave=False)
+    bar = tqdm(total=None, file=sys.stderr, desc=description, bar_format="{desc}: {elapsed}{postfix}", leave=False)
     lock, done = threading.Lock(), threading.Event()
 
     def refresh() -> None:

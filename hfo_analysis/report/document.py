@@ -300,7 +300,7 @@ def write_report(
         figures.append(plot_tradeoff(analysis.design, out / "tradeoff.pdf", title=name))
     body = _body(analysis, [p.name for p in tables], [p.name for p in figures], command)
     tex = _write(out / "report.tex", latex_document(body, title=f"hfo report: {name}"))
-    pdf = compile_latex(tex) if compile_pdf and pdflatex_available() else None
+    pdf = out / compile_latex(tex).name if compile_pdf and pdflatex_available() else None
     return ReportFiles(out, tex, pdf, tuple(tables), tuple(figures))
 
 

@@ -90,11 +90,11 @@ def robustness_figure(result: RobustnessResult, *, mu_star: float | None = None)
         )
     unstable = [point.delta for point in curve if not point.hurwitz]
     start = mu_star if mu_star is not None and np.isfinite(mu_star) else (min(unstable) if unstable else None)
-    if start is not None and deltas.size and start < deltas.max():
+    if start is not None and deltas.size and start <= deltas.max():
         origin = rf"$\mu^* = {math_number(start, 4)}$" if mu_star is not None else "first evaluated"
         axis.axvspan(
             start,
-            deltas.max(),
+            1.3 * deltas.max(),  # to beyond the last delta: the region goes on
             color="0.88",
             zorder=0,
             gid="unstable",

@@ -20,6 +20,14 @@ if TYPE_CHECKING:
 __all__ = ["summary_lines", "summary_latex", "perturbation_latex", "radius_text"]
 
 
+@dataclass(frozen=True)
+class _Line:
+    """One summary sentence, as plain text (stdout, JSON) and as LaTeX (the report)."""
+
+    text: str
+    latex: str
+
+
 def radius_text(radii: Radii, key: str = "r") -> _Line:
     """The radius ``key`` with 4 significant figures, ``<=`` its certified upper bound rounded up when
     the radii are certified (as the tables and figures print it), else ``=`` the float."""
@@ -28,14 +36,6 @@ def radius_text(radii: Radii, key: str = "r") -> _Line:
         return _Line(f"<= {value}", rf"\le {value}")
     value = math_number(getattr(radii, key), 4)
     return _Line(f"= {value} (not certified)", rf"= {value}\ (\text{{not certified}})")
-
-
-@dataclass(frozen=True)
-class _Line:
-    """One summary sentence, as plain text (stdout, JSON) and as LaTeX (the report)."""
-
-    text: str
-    latex: str
 
 
 #: Plain-text statements of Theorem 1's hypotheses (the LaTeX ones are ``latex.CHECK_STATEMENTS``).

@@ -450,6 +450,15 @@ def test_design_table_matrix_gain_and_complex_poles(design_json):
     assert poles.split(" & ")[1] == r"$-1 \pm 2\mathrm{i},\allowbreak\ -3$"
 
 
+def test_design_table_summarises_a_large_gain(design_json):
+    """A 3 x 8 gain does not fit the Value column: its size and spectral norm (by numpy) instead."""
+    K = np.arange(24.0).reshape(3, 8) - 11.5
+    latex = design_table({**design_json, "K": K.tolist()})
+    cell = next(line for line in latex.splitlines() if line.startswith("$K$ & ")).split(" & ")[1]
+    assert cell.startswith(r"$3\times 8$, $\|K\| = ") and "bmatrix" not in cell
+    assert parse_number(cell.split(" = ")[1].split("$")[0]) == nearest(np.linalg.norm(K, 2))
+
+
 # -- sweep -----------------------------------------------------------------------------------------
 
 HAND_ROWS = [

@@ -276,3 +276,16 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, fragment):
     lines = captured.err.splitlines()
     assert len(lines) == 1 and lines[0].startswith("hfo: error: ") and fragment in lines[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_problem_data_in_full_when_small_and_summarised_when_large(section6):
+    from hfo_analysis.report.document import FULL_MATRIX, _data_item
+
+    rng = np.random.default_rng(1)
+    large = rng.normal(size=(FULL_MATRIX + 4, FULL_MATRIX + 4))
+    text = _data_item("A", large)
+    assert rf"${FULL_MATRIX + 4}\times {FULL_MATRIX + 4}$" in text and "bmatrix" not in text
+    norm = float(text.split(r"\|A\|_2 = ")[1].split("$")[0])
+    assert norm == pytest.approx(np.linalg.norm(large, 2), rel=1e-3)
+    small = _data_item("A", section6.plant.A)
+    assert r"\begin{bmatrix} -3 & 0 & 0 & 0 \\ 3 & -3 & 0 & 0" in small

@@ -278,7 +278,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, fragment):
     assert not (tmp_path / "out").exists()
 
 
-def test_problem_data_in_full_when_small_and_summarised_when_large(section6):
+def test_problem_data_in_full_when_small_and_summarised_when_large():
     from hfo_analysis.report.document import FULL_MATRIX, _data_item
 
     rng = np.random.default_rng(1)
@@ -287,5 +287,5 @@ def test_problem_data_in_full_when_small_and_summarised_when_large(section6):
     assert rf"${FULL_MATRIX + 4}\times {FULL_MATRIX + 4}$" in text and "bmatrix" not in text
     norm = float(text.split(r"\|A\|_2 = ")[1].split("$")[0])
     assert norm == pytest.approx(np.linalg.norm(large, 2), rel=1e-3)
-    small = _data_item("A", section6.plant.A)
+    small = _data_item("A", load_problem(SECTION6).plant.A)
     assert r"\begin{bmatrix} -3 & 0 & 0 & 0 \\ 3 & -3 & 0 & 0" in small

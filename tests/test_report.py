@@ -287,5 +287,6 @@ def test_problem_data_in_full_when_small_and_summarised_when_large():
     assert rf"${FULL_MATRIX + 4}\times {FULL_MATRIX + 4}$" in text and "bmatrix" not in text
     norm = float(text.split(r"\|A\|_2 = ")[1].split("$")[0])
     assert norm == pytest.approx(np.linalg.norm(large, 2), rel=1e-3)
+    assert "Q_y_" not in _data_item("Q_y", large)  # a subscripted name is bracketed before its entries' subscript
     small = _data_item("A", load_problem(SECTION6).plant.A)
     assert r"\begin{bmatrix} -3 & 0 & 0 & 0 \\ 3 & -3 & 0 & 0" in small

@@ -18,16 +18,17 @@ from ..version import toolkit_version
 from .analysis import ProblemAnalysis
 from .figures import plot_arc, plot_bound, plot_error, plot_tradeoff, radius_versus_rate
 from .latex import (
+    INLINE_ENTRIES,
     check_table,
     compile_latex,
     constants_table,
     design_table,
     latex_document,
     latex_escape,
-    latex_vector,
     math_number,
     matrix_block,
     pdflatex_available,
+    vector_cell,
     verdict_details,
     verdict_table,
 )
@@ -116,7 +117,7 @@ def _problem_section(analysis: ProblemAnalysis, command: str | None) -> str:
         rf"diameter $d_{{\mathcal U}} = {math_number(c.diameter.value, 4)}$",
         rf"timing: $\tau_{{g,\mathrm{{comp}}}} = {timing.tau_comp:g}$\,s, $[\tau_{{c,\min}}, \tau_{{c,\max}}] = "
         rf"[{timing.tau_min:g}, {timing.tau_max:g}]$\,s; step size $\gamma = {c.steps.gamma:g}$",
-        rf"optimum of problem (4): $\tilde u = {latex_vector(c.u_opt).strip('$')}$",
+        r"optimum of problem (4): $\tilde u$: " + vector_cell(c.u_opt, 4, r"\tilde u"),
     ]
     if problem.perturbation is not None:
         items.append(
@@ -130,18 +131,19 @@ def _problem_section(analysis: ProblemAnalysis, command: str | None) -> str:
 FULL_MATRIX = 8
 
 
-def _data_item(name: str, values: np.ndarray) -> str:
-    """One entry of the problem data: the matrix in full when small, else its size and norms."""
-    if np.ndim(values) == 1 and len(values) <= FULL_MATRIX:
-        return rf"${name} = {latex_vector(values, 6, max_entries=FULL_MATRIX).strip('$')}$"
+def _data_item(name: str, values: np.ndarray, where: str = "the problem file") -> str:
+    """One entry of the problem data: the matrix in full when small, else its size and norms (and ``where``
+    it is in full)."""
+    if np.ndim(values) == 1:
+        return f"${name}$: {vector_cell(values, 6, name)}"
     array = np.atleast_2d(np.asarray(values, dtype=float))
     if max(array.shape) <= FULL_MATRIX:
         return rf"$\displaystyle {name} = {matrix_block(values)}$"
     rows, columns = array.shape
     norms = rf"$\|{name}\|_2 = {math_number(np.linalg.norm(array, 2), 4)}$, "
     norms += rf"$\|{name}\|_F = {math_number(np.linalg.norm(array), 4)}$, "
-    norms += rf"$\max_{{ij}} |{name}_{{ij}}| = {math_number(np.max(np.abs(array)), 4)}$"
-    return rf"${name}$: ${rows}\times {columns}$, " + norms + " (in full in the problem file)"
+    norms += rf"$\max_{{ij}} |({name})_{{ij}}| = {math_number(np.max(np.abs(array)), 4)}$"
+    return rf"${name}$: ${rows}\times {columns}$, " + norms + f" (in full in {where})"
 
 
 def _data_section(analysis: ProblemAnalysis) -> str:
@@ -160,10 +162,8 @@ def _data_section(analysis: ProblemAnalysis) -> str:
     items = [_data_item(name, values) for name, values in matrices]
     items.append(r"$\mathcal U$: " + _input_set_text(problem.input_set.to_dict()))
     start = problem.initial_state()
-    initial = ", ".join(
-        rf"${symbol} = {latex_vector(start[key]).strip('$')}$"
-        if np.ndim(start[key])
-        else rf"${symbol} = {start[key]:g}$"
+    initial = "; ".join(
+        f"${symbol}$: {vector_cell(start[key], 6, symbol)}" if np.ndim(start[key]) else rf"${symbol} = {start[key]:g}$"
         for key, symbol in (
             ("x", "x"),
             ("u", "u"),
@@ -175,8 +175,9 @@ def _data_section(analysis: ProblemAnalysis) -> str:
         if key in start
     )
     items.append(r"initial state $\phi(0,0)$ (the file's \texttt{[initial]} or its defaults): " + initial)
-    if analysis.design is not None and np.size(analysis.design.K) > 6:
-        items.append(_data_item("K", analysis.design.K) + " (the pre-feedback gain of Table~\ref{tab:design})")
+    if analysis.design is not None and np.size(analysis.design.K) > INLINE_ENTRIES:  # the design table omits it
+        gain = _data_item("K", analysis.design.K, r"the JSON of \texttt{hfo design}")
+        items.append(gain + r", the pre-feedback gain of Table~\ref{tab:design}")
     lines = [r"\section{Problem data}\label{sec:data}", r"\begin{itemize}"]
     lines += [rf"\item {item}" for item in items]
     return "\n".join([*lines, r"\end{itemize}"])
@@ -186,10 +187,10 @@ def _input_set_text(table: dict) -> str:
     """The ``[input_set]`` table in words and mathematics."""
     kind = table["kind"]
     if kind == "box":
-        lower, upper = (latex_vector(table[key]) for key in ("lower", "upper"))
+        lower, upper = (vector_cell(table[key], 6, key) for key in ("lower", "upper"))
         return f"box, lower {lower}, upper {upper}"
     if kind == "ball":
-        return f"ball, center {latex_vector(table['center'])}, radius ${math_number(table['radius'], 6)}$"
+        return f"ball, center {vector_cell(table['center'], 6, 'c')}, radius ${math_number(table['radius'], 6)}$"
     G, h = np.asarray(table["G"], dtype=float), np.asarray(table["h"], dtype=float)
     return r"polytope $\{u : Gu \le h\}$, " + (
         rf"$G = {matrix_block(G)}$, $h = {matrix_block(h[:, None])}$"

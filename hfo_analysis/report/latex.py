@@ -43,6 +43,7 @@ __all__ = [
     "math_number",
     "latex_vector",
     "matrix_block",
+    "vector_cell",
     "plain_math",
     "constants_table",
     "check_table",
@@ -229,6 +230,25 @@ def latex_vector(values: Any, digits: int = 4, *, max_entries: int = 6) -> str:
     if array.ndim == 2 and array.shape[0] == 1:
         return "$[" + entries(array, _COMMA) + "]$"
     return "$(" + entries(array, _COMMA) + ")$"
+
+
+#: Vectors with at most this many entries are printed in full (they wrap); longer ones are summarised.
+FULL_VECTOR = 16
+
+
+def vector_cell(values: Any, digits: int = 4, name: str = "v") -> str:
+    r"""A vector in full (it wraps) when it has at most :data:`FULL_VECTOR` entries, else its size and norms.
+
+    Examples
+    --------
+    >>> vector_cell([1.0, 2.0])
+    '$(1,\allowbreak\ 2)$'
+    """
+    array = np.ravel(np.asarray(values, dtype=float))
+    if array.size <= FULL_VECTOR:
+        return latex_vector(array, digits, max_entries=FULL_VECTOR)
+    norm, peak = math_number(np.linalg.norm(array), digits), math_number(np.max(np.abs(array)), digits)
+    return rf"${array.size}$ entries, $\|{name}\| = {norm}$, $\max_i |{name}_i| = {peak}$"
 
 
 def _complex_list(pairs: Iterable[Sequence[float]], digits: int = 4, unit: str | None = None) -> str:
@@ -633,8 +653,8 @@ def constants_table(
 
     q_ok = "yes" if d["q_in_unit_interval"] else r"\textbf{no}"
     rows = [
-        [r"$\tilde u$", latex_vector(d["u_opt"], g), "solution of problem (4): QP, cvxpy + Clarabel"],
-        [r"$\tilde x$", latex_vector(d["x_opt"], g), r"$\tilde x = -A^{-1}B\tilde u$"],
+        [r"$\tilde u$", vector_cell(d["u_opt"], g, r"\tilde u"), "solution of problem (4): QP, cvxpy + Clarabel"],
+        [r"$\tilde x$", vector_cell(d["x_opt"], g, r"\tilde x"), r"$\tilde x = -A^{-1}B\tilde u$"],
         [r"$\rho$", number("rho", unit=PER_SECOND), r"$\min_i |\mathrm{Re}\,\lambda_i(A)|$, LAPACK eigenvalues"],
         [
             r"slowest $\lambda(A)$",

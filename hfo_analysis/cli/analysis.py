@@ -12,7 +12,7 @@ from ..errors import ProblemError
 from ..hypotheses import check_hypotheses
 from ..problem import FOProblem
 from ..simulate import simulate
-from .common import add_case3, add_json, add_reset, add_sampling, format_vector
+from .common import add_case3, add_json, add_reset, add_sampling, format_number, format_vector
 
 __all__ = ["register"]
 
@@ -123,14 +123,20 @@ def _constants_command(args: argparse.Namespace, problem: FOProblem) -> dict[str
 
 
 def _status(certified: bool) -> str:
-    return "[certified]" if certified else "[not certified]"
+    return "[certified]" if certified else "[estimate]"
+
+
+def _first_clause(method: str) -> str:
+    """The first clause of a provenance text (the whole text is in ``--json``)."""
+    return method.split("; ")[0].split(": ")[0]
 
 
 def _constants_human(result: dict[str, Any]) -> str:
     def line(name: str, value: str, status: str, how: str) -> str:
-        return f"  {name:<13} {value:<26} {status:<16} {how}"
+        return f"  {name:<13} {value:<18} {status:<14} {how}"
 
-    g = "{:.6g}".format
+    g = format_number
+    provenance = result["provenance"]
     lines = [
         "constants of Theorems 1 and 2 (hfo constants; add --json for every field and its provenance)",
         line("H", format_vector(result["H"]), "[float]", "-Psi A^-1 B (python-control dcgain)"),
@@ -146,21 +152,21 @@ def _constants_human(result: dict[str, Any]) -> str:
         ),
         line(
             "rho_used",
-            g(result["rho_used"]),
+            g(result["rho_used"], rounding="down"),
             _status(result["M_certified"]),
-            f"rho'/rho = {result['rate_ratio']:.4g}, chosen to minimise r",
+            f"rho'/rho = {g(result['rate_ratio'], 4)}, chosen to minimise r",
         ),
         line(
             "M",
-            g(result["M"]),
+            g(result["M"], rounding="up"),
             _status(result["M_certified"]),
-            "Lyapunov SDP, sqrt(kappa/s) verified in exact rationals",
+            _first_clause(provenance["M"]["method"]),
         ),
         line(
             "M_sampled",
             g(result["M_sampled"]),
             "[estimate]",
-            f"sup of ||e^(At)|| e^(rho' t) sampled (max at t = {result['M_sampled_t']:.4g}); lower bound of best M",
+            f"sup of ||e^(At)|| e^(rho' t) sampled (max at t = {g(result['M_sampled_t'], 4)}); lower bound of best M",
         ),
         line("||B||", g(result["norm_B"]), "[float]", "spectral norm"),
         line("L", g(result["L"]), "[float]", "lambda_max(Qu + H^T Qy H) (L of Theorem 1)"),
@@ -187,16 +193,17 @@ def _constants_human(result: dict[str, Any]) -> str:
         line("ell", str(result["ell"]), "[data]", "largest ell with ell tau_comp <= tau_min (Assumption 2)"),
         line("d_U", g(result["d_U"]), "[exact]" if result["d_U_exact"] else "[upper bound]", "diameter of U"),
     ]
-    for key, label in (
-        ("r", "r"),
-        ("r_proof", "r_proof"),
-        ("r_global", "r_global"),
-        ("r_sound", "r_sound"),
-        ("r_any_input", "r_any_input"),
-    ):
-        upper = "{:.10g}".format(result[f"{key}_certified_upper"])
-        how = "certified upper bound" if result["r_certified"] else "upper bound, NOT certified:"
-        lines.append(line(label, g(result[key]), "[float]", f"{how} {upper} (ball arithmetic)"))
+    for key in ("r", "r_proof", "r_global", "r_sound", "r_any_input"):
+        upper = result[f"{key}_certified_upper"]
+        how = "upper bound by ball arithmetic" if result["r_certified"] else "upper bound, NOT certified"
+        lines.append(
+            line(
+                key,
+                f"<= {g(upper, rounding='up')}",
+                _status(result["r_certified"]),
+                f"{how} (formula {g(result[key])})",
+            )
+        )
     if not result["theorem1_applies"]:
         lines.append("  Theorem 1 does NOT apply to this problem (see the notes).")
     lines += ["notes:"] + [f"  - {note}" for note in result["notes"]]

@@ -10,8 +10,9 @@ from typing import Any
 import numpy as np
 
 from ..model import Case3Order, Sampling
+from ..rounding import Rounding, rounded_decimal
 
-__all__ = ["jsonable", "emit", "format_vector", "add_sampling", "add_case3", "add_reset", "add_json"]
+__all__ = ["jsonable", "emit", "format_number", "format_vector", "add_sampling", "add_case3", "add_reset", "add_json"]
 
 
 def jsonable(value: Any) -> Any:
@@ -36,8 +37,31 @@ def emit(result: dict[str, Any], as_json: bool, human: Callable[[dict[str, Any]]
     print(json.dumps(jsonable(result)) if as_json else human(result))
 
 
-def format_vector(values: Any) -> str:
-    return "[" + ", ".join(f"{float(v):.6g}" for v in np.ravel(values)) + "]"
+def format_number(value: float, digits: int = 6, rounding: Rounding = "nearest") -> str:
+    """``value`` with ``digits`` significant digits, rounded as :func:`~hfo_analysis.rounding.rounded_decimal`.
+
+    A certified upper bound is printed with ``rounding="up"``, so the printed number is still an
+    upper bound; zero (also a negative zero) prints as ``0``, non-finite numbers as ``inf``/``nan``.
+    """
+    number = float(value)
+    if number == 0 or not np.isfinite(number):
+        return f"{abs(number) if number == 0 else number:g}"
+    return f"{float(rounded_decimal(number, digits, rounding)):.{digits}g}"
+
+
+def format_vector(values: Any, most: int = 4) -> str:
+    """A vector in one short line: its entries when at most ``most``, else a summary.
+
+    A constant vector prints as ``[v] x n``; a longer one as its first entries, its length and its
+    2-norm, so that a column of aligned output never overflows.
+    """
+    entries = np.ravel(np.asarray(values, dtype=float))
+    if entries.size > 1 and np.all(entries == entries[0]):
+        return f"[{format_number(entries[0])}] x {entries.size}"
+    if entries.size <= most:
+        return "[" + ", ".join(format_number(v) for v in entries) + "]"
+    head = ", ".join(format_number(v, 4) for v in entries[:2])
+    return f"[{head}, ...] ({entries.size} entries, norm {format_number(np.linalg.norm(entries), 4)})"
 
 
 def add_sampling(

@@ -27,13 +27,13 @@ import re
 import shutil
 import subprocess
 from collections.abc import Iterable, Mapping, Sequence
-from decimal import ROUND_CEILING, ROUND_FLOOR, ROUND_HALF_EVEN, Decimal
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from ..errors import ProblemError, SolverError
+from ..rounding import Rounding, rounded_decimal
 
 __all__ = [
     "CERTIFIED_MARK",
@@ -55,8 +55,6 @@ __all__ = [
     "pdflatex_available",
     "compile_latex",
 ]
-
-Rounding = Literal["nearest", "up", "down"]
 
 #: Superscript marking a certified number (verified in exact rational / ball arithmetic).
 CERTIFIED_MARK = r"\dagger"
@@ -88,7 +86,6 @@ _ESCAPES = {
 }
 _ESCAPE_PATTERN = re.compile("|".join(re.escape(char) for char in _ESCAPES))
 _BAD_LABEL = re.compile(r"[\\{}%#~^$\n]")
-_ROUNDINGS = {"nearest": ROUND_HALF_EVEN, "up": ROUND_CEILING, "down": ROUND_FLOOR}
 
 #: List separator in math mode that lets a long vector wrap in a p-column.
 _COMMA = r",\allowbreak\ "
@@ -158,9 +155,7 @@ def math_number(value: Any, digits: int = 4, rounding: Rounding = "nearest") -> 
         return r"\infty" if number > 0 else r"-\infty"
     if number == 0:
         return "0"
-    exact = Decimal(number)
-    quantum = Decimal(1).scaleb(exact.adjusted() - digits + 1)
-    rounded = exact.quantize(quantum, rounding=_ROUNDINGS[rounding])
+    rounded = rounded_decimal(number, digits, rounding)
     exponent = rounded.adjusted()
     if -4 <= exponent < digits:
         text = f"{rounded:f}"

@@ -23,15 +23,19 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fractions import Fraction
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import flint
 import numpy as np
+import scipy.linalg
 from numpy.typing import NDArray
 
 from .errors import CertificationError
+
+if TYPE_CHECKING:
+    pass
 
 __all__ = [
     "as_fmpq",
@@ -54,7 +58,17 @@ __all__ = [
     "LyapunovCheck",
     "ExponentialBound",
     "verify_lyapunov_certificate",
+    "certify_lyapunov_bound",
     "certify_exponential_bound",
+    "is_positive_definite_float",
+    "symmetric_bounds_float",
+    "spectral_norm_bound",
+    "log_norm_upper",
+    "exponential_enclosure",
+    "lyapunov_equation_bound",
+    "ExponentialSamples",
+    "grid_exponential_bound",
+    "dc_gain_enclosure",
 ]
 
 #: Working precision (bits) of the ball arithmetic used for outward-rounded bounds.
@@ -71,6 +85,35 @@ IDENTITY_BACKOFF = 1e-9
 
 #: Bits kept when a floating-point certificate is rounded to a dyadic grid before verification.
 CERTIFICATE_BITS = 40
+
+#: Largest number of states for which the Lyapunov SDP is built (its conic form has about n^4
+#: entries) and certificates are decided in exact rationals; larger plants use the grid bound.
+EXACT_STATES = 12
+
+#: Largest relative rate reduction accepted for P = I verified in floating point (large plants).
+FLOAT_IDENTITY_BACKOFF = 1e-4
+
+#: Working precision (bits) of the ball-arithmetic enclosure of e^{A h}.
+ENCLOSURE_PRECISION = 64
+
+#: (log-norm + rho') h of the grid bound: the bound's excess between grid points is e^{this}.
+GRID_TOLERANCE = 0.02
+
+#: The grid bound takes the longest step whose bound stays this much (relative) above the estimate.
+GRID_TARGET_SLACK = 0.05
+
+#: Steps h, 2h, 4h, ... available to the grid bound.
+LADDER_LEVELS = 16
+
+#: Largest number of matrix products of one grid bound.
+GRID_STEPS = 5000
+
+#: Largest number of samples of :class:`ExponentialSamples`.
+SAMPLE_STEPS = 4000
+
+#: :class:`ExponentialSamples` stops once the weighted norm is this far below 1 (its norms are
+#: estimates, so it does not stop at the first one below 1).
+SAMPLE_TAIL = 0.5
 
 
 # -- exact rational primitives ---------------------------------------------------------------------
@@ -314,8 +357,15 @@ class LyapunovSDP:
     """
 
     def __init__(self, A: NDArray[np.float64]) -> None:
+        import cvxpy as cp
+
         self.A = np.atleast_2d(np.asarray(A, dtype=float))
         n = self.A.shape[0]
+        if n > EXACT_STATES:
+            raise CertificationError(
+                f"Lyapunov SDP: {n} states exceed EXACT_STATES = {EXACT_STATES} (its conic form grows like n^4); "
+                "use certify_exponential_bound, which switches to the grid bound"
+            )
         self.scale = max(float(np.linalg.norm(self.A, 2)), np.finfo(float).tiny)
         scaled = self.A / self.scale
         self._rate = cp.Parameter(nonneg=True, name="rate")
@@ -333,6 +383,8 @@ class LyapunovSDP:
 
     def solve(self, rate: float) -> LyapunovSolution:
         """Solve the SDP at decay rate ``rate`` (an unsolved result if Clarabel fails)."""
+        import cvxpy as cp
+
         self._rate.value = float(rate) / self.scale
         try:
             with warnings.catch_warnings():
@@ -491,8 +543,8 @@ def _verify_with_margins(
     return None
 
 
-def certify_exponential_bound(A: NDArray[np.float64], rate: float, sdp: LyapunovSDP | None = None) -> ExponentialBound:
-    """A verified bound ||e^{At}|| <= M e^{-rate'' t}, rate'' <= rate (eq. (expNorm)).
+def certify_lyapunov_bound(A: NDArray[np.float64], rate: float, sdp: LyapunovSDP | None = None) -> ExponentialBound:
+    """A verified Lyapunov bound ||e^{At}|| <= M e^{-rate'' t}, rate'' <= rate (eq. (expNorm)), small plants.
 
     Candidates, in order: P = I (M = 1, valid iff A + A^T + 2 rate I <= 0, i.e. the rate is at
     most minus the logarithmic norm of A), then the minimiser of the Lyapunov SDP
@@ -571,3 +623,485 @@ def certify_exponential_bound(A: NDArray[np.float64], rate: float, sdp: Lyapunov
         float_up(kappa),
         float(rate),
     )
+
+
+# -- rigorous floating-point tests (large matrices) ------------------------------------------------
+#
+# Exact rational elimination costs far more than O(n^3) once the entries' denominators grow, so
+# for n beyond a few dozen the checks below work in floating point with rigorous error bounds
+# (Higham, "Accuracy and Stability of Numerical Algorithms", Section 3.5; Rump, "Verification of
+# positive definiteness", BIT 46, 2006): |fl(X Y) - X Y| <= gamma_k |X| |Y| for inner products of
+# length k, and a floating-point Cholesky factorisation that runs to completion proves positive
+# definiteness once the matrix is shifted by a computable multiple of its trace. Every bound is
+# computed in floating point and then multiplied by :data:`SAFETY`, which exceeds the relative
+# rounding error of computing it (sums of at most 10^8 terms); no rounding mode is changed.
+
+#: Unit roundoff of IEEE binary64.
+UNIT_ROUNDOFF = 2.0**-53
+
+#: Relative inflation applied to every floating-point bound (covers the bound's own rounding).
+SAFETY = 1.0 + 2.0**-26
+
+
+def rounding_gamma(k: int) -> float:
+    """gamma_k = k u / (1 - k u) (Higham, Lemma 3.1): the relative error bound of a length-k sum."""
+    ku = k * UNIT_ROUNDOFF
+    return ku / (1.0 - ku) * SAFETY
+
+
+def frobenius_upper(X: NDArray[np.float64]) -> float:
+    """A float >= ||X||_F (>= ||X||_2)."""
+    return math.sqrt(float(np.einsum("ij,ij->", X, X))) * SAFETY
+
+
+def product_error(X: NDArray[np.float64], Y: NDArray[np.float64]) -> float:
+    """A float >= ||fl(X Y) - X Y||_2: gamma_k || |X| ||_F || |Y| ||_F with k the inner dimension."""
+    return rounding_gamma(X.shape[1]) * frobenius_upper(X) * frobenius_upper(Y) * SAFETY
+
+
+def is_positive_definite_float(S: NDArray[np.float64], radius: float = 0.0) -> bool:
+    """Whether every symmetric matrix within spectral distance ``radius`` of S is positive definite.
+
+    Rigorous (no false positive): S is scaled by a power of two (exact) to a largest diagonal entry
+    in [1/2, 1), shifted to S - c I with c = 2 (alpha tr(S) + radius + 2u (1 + radius)),
+    alpha = gamma_{n+1} / (1 - 2 gamma_{n+1}), and factorised by floating-point Cholesky (LAPACK).
+    If the factorisation completes, R^T R = fl(S - c I) + E with ||E|| <= alpha tr(S) (Demmel;
+    Rump, BIT 2006, Lemma 2.1), so S >= (c - alpha tr(S) - u (1 + c)) I > radius I. The test
+    rejects matrices whose smallest eigenvalue is below about 2 alpha tr(S) + 2 radius.
+
+    Parameters
+    ----------
+    S
+        A symmetric float matrix (exactly symmetric: asymmetric input is rejected).
+    radius
+        A bound on ||S_true - S||_2 for the matrix S_true the caller means.
+    """
+    S = np.atleast_2d(np.asarray(S, dtype=float))
+    n = S.shape[0]
+    if S.shape != (n, n) or not np.all(np.isfinite(S)) or not np.array_equal(S, S.T) or not math.isfinite(radius):
+        return False
+    diagonal = np.diag(S)
+    if np.any(diagonal <= 0):
+        return False
+    scale = math.ldexp(1.0, -math.frexp(float(diagonal.max()))[1])
+    scaled, radius = S * scale, radius * scale
+    gamma = rounding_gamma(n + 1)
+    alpha = gamma / (1.0 - 2.0 * gamma)
+    trace = float(np.sum(np.diag(scaled))) * SAFETY
+    shift = 2.0 * (alpha * trace + radius + 2.0 * UNIT_ROUNDOFF * (1.0 + radius)) + 1e-290
+    try:
+        np.linalg.cholesky(scaled - shift * np.eye(n))
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def _definiteness_margin(n: int, trace: float, radius: float) -> float:
+    """The smallest eigenvalue :func:`is_positive_definite_float` needs, with room to spare."""
+    alpha = rounding_gamma(n + 1) * 1.01
+    return 4.0 * (alpha * abs(trace) + radius + 4.0 * UNIT_ROUNDOFF * (1.0 + radius)) + 1e-280
+
+
+def symmetric_bounds_float(S: NDArray[np.float64], radius: float = 0.0, *, need: str = "both") -> tuple[float, float]:
+    """Floats (low, high) with low I <= S_true <= high I for every S_true within ``radius`` of S.
+
+    Starts from the float eigenvalues and widens each by multiples of the resolution of
+    :func:`is_positive_definite_float` until it passes; ``-inf`` / ``inf`` if none does. ``need``
+    is ``"low"``, ``"high"`` or ``"both"``.
+    """
+    S = np.atleast_2d(np.asarray(S, dtype=float))
+    n = S.shape[0]
+    eigenvalues = np.linalg.eigvalsh(S)
+    spread = float(np.max(np.abs(eigenvalues)))
+    eye = np.eye(n)
+    low, high = -math.inf, math.inf
+    for widen in (1.0, 4.0, 64.0, 2.0**12, 2.0**20):
+        if need in ("low", "both") and low == -math.inf:
+            candidate = float(eigenvalues[0]) - widen * _definiteness_margin(n, spread * n, radius)
+            shifted = S - candidate * eye
+            error = UNIT_ROUNDOFF * (abs(candidate) + spread) * SAFETY
+            if is_positive_definite_float(shifted, radius + error):
+                low = candidate
+        if need in ("high", "both") and high == math.inf:
+            candidate = float(eigenvalues[-1]) + widen * _definiteness_margin(n, spread * n, radius)
+            shifted = candidate * eye - S
+            error = UNIT_ROUNDOFF * (abs(candidate) + spread) * SAFETY
+            if is_positive_definite_float(shifted, radius + error):
+                high = candidate
+    return low, high
+
+
+def log_norm_upper(A: NDArray[np.float64]) -> float:
+    """A float >= the logarithmic norm lambda_max((A + A^T)/2), verified (``inf`` if not)."""
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    symmetric = (A + A.T) / 2
+    return symmetric_bounds_float(symmetric, UNIT_ROUNDOFF * frobenius_upper(A), need="high")[1]
+
+
+def spectral_norm_bound(X: NDArray[np.float64], estimate: float | None = None) -> float:
+    """A float >= ||X||_2, close to it when ``estimate`` (a float estimate of ||X||_2) is given.
+
+    Without an estimate, or when the check fails, the Frobenius norm. With one, s slightly above
+    the estimate is verified by s^2 I - X^T X > 0 (:func:`is_positive_definite_float`, with the
+    rounding error of fl(X^T X) as radius).
+    """
+    frobenius = frobenius_upper(X)
+    if estimate is None or not estimate > 0:
+        return frobenius
+    gram = X.T @ X
+    gram = (gram + gram.T) / 2
+    radius = (product_error(X.T, X) + UNIT_ROUNDOFF * frobenius_upper(gram)) * SAFETY
+    eye = np.eye(gram.shape[0])
+    largest_diagonal = float(np.max(np.abs(np.diag(gram))))
+    for trial in (estimate, None):
+        if trial is None:  # the estimate was too low (clustered singular values): use the SVD
+            trial = float(np.linalg.norm(X, 2))
+        for inflation in (1e-9, 1e-6, 1e-3):
+            candidate = trial * (1.0 + inflation)
+            if candidate >= frobenius:
+                return frobenius
+            square = candidate * candidate
+            error = UNIT_ROUNDOFF * (2.0 * square + largest_diagonal) * SAFETY
+            if is_positive_definite_float(square * eye - gram, radius + error):
+                return candidate * SAFETY
+    return frobenius
+
+
+def power_norm_estimate(
+    X: NDArray[np.float64], start: NDArray[np.float64], *, tolerance: float = 1e-4, iterations: int = 30
+) -> tuple[float, NDArray[np.float64]]:
+    """A float estimate (a lower bound up to rounding) of ||X||_2 by power iteration on X^T X.
+
+    Iterates from ``start`` until the estimate changes by less than ``tolerance`` (relative), at
+    most ``iterations`` times; returns it and the last right singular vector estimate (to
+    warm-start the next, nearby matrix).
+    """
+    norm = float(np.linalg.norm(start))
+    if norm == 0.0:
+        return 0.0, start
+    v, value = start / norm, 0.0
+    for _ in range(iterations):
+        w = X @ v
+        previous, value = value, float(np.linalg.norm(w))
+        if value == 0.0:
+            return 0.0, start
+        v = X.T @ w
+        length = float(np.linalg.norm(v))
+        if not 0.0 < length < math.inf:
+            return value, start
+        v /= length
+        if abs(value - previous) <= tolerance * value:
+            break
+    return float(np.linalg.norm(X @ v)), v
+
+
+def exponential_enclosure(A: NDArray[np.float64], h: float) -> tuple[NDArray[np.float64], float]:
+    """A float matrix E and a float delta >= ||e^{A h} - E||_2, by ball arithmetic (arb_mat.exp)."""
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    n = A.shape[0]
+    with flint.ctx.workprec(ENCLOSURE_PRECISION):
+        ball = (flint.arb_mat(n, n, A.ravel().tolist()) * flint.arb(h)).exp()
+        entries = ball.entries()
+        middle = np.array([float(entry.mid()) for entry in entries]).reshape(n, n)
+        radii = np.array([float(entry.rad()) for entry in entries]).reshape(n, n)
+    if not (np.all(np.isfinite(middle)) and np.all(np.isfinite(radii))):
+        return middle, math.inf
+    # |exp - middle| <= rad + |mid - float(mid)| <= rad + u |middle| (+ the rounding of rad itself)
+    deviation = radii * (1 + 4 * UNIT_ROUNDOFF) + UNIT_ROUNDOFF * np.abs(middle)
+    return middle, frobenius_upper(deviation) * SAFETY
+
+
+def lyapunov_equation_bound(A: NDArray[np.float64], rate: float) -> CertifiedBound:
+    """M = sqrt(cond P) with (A + rate I)^T P + P (A + rate I) = -I, verified in floating point.
+
+    P comes from the Lyapunov equation (Bartels-Stewart, ``scipy.linalg.solve_continuous_lyapunov``,
+    O(n^3)); then -(A^T P + P A + 2 rate P) >= 0 and s I <= P <= kappa I are verified by
+    :func:`is_positive_definite_float` with the rounding errors of the products as radius, so
+    d/dt x^T P x <= -2 rate x^T P x and ||e^{At}|| <= sqrt(kappa/s) e^{-rate t}. Certified but
+    usually well above the true peak sup_t ||e^{At}|| e^{rate t} (P is not optimised).
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    n = A.shape[0]
+    shifted = A + rate * np.eye(n)
+    try:
+        P = scipy.linalg.solve_continuous_lyapunov(shifted.T, -np.eye(n))
+    except (np.linalg.LinAlgError, ValueError):
+        return CertifiedBound(math.inf, False, "Lyapunov equation: no solution")
+    P = (P + P.T) / 2
+    if not np.all(np.isfinite(P)):
+        return CertifiedBound(math.inf, False, "Lyapunov equation: non-finite solution")
+    AtP = A.T @ P
+    decay = -(AtP + AtP.T + (2.0 * rate) * P)
+    decay = (decay + decay.T) / 2
+    radius = (
+        2 * product_error(A.T, P)
+        + 4 * UNIT_ROUNDOFF * (2 * frobenius_upper(AtP) + 2 * abs(rate) * frobenius_upper(P))
+        + UNIT_ROUNDOFF * frobenius_upper(decay)
+    ) * SAFETY
+    low, high = symmetric_bounds_float(P)
+    if not (low > 0 and high < math.inf) or not is_positive_definite_float(decay, radius):
+        if low > 0 and high < math.inf:
+            what = "A^T P + P A + 2 rho' P <= 0 not verified"
+        else:
+            what = "eigenvalue bounds of P not verified"
+        return CertifiedBound(math.sqrt(max(high / max(low, 1e-300), 1.0)), False, f"Lyapunov equation: {what}")
+    value = math.sqrt(high / low) * SAFETY * (1 + 4 * UNIT_ROUNDOFF)
+    return CertifiedBound(
+        value,
+        True,
+        "Lyapunov equation (A + rho' I)^T P + P (A + rho' I) = -I (Bartels-Stewart), its decay inequality "
+        "and s I <= P <= kappa I verified by floating-point Cholesky with rigorous error bounds; M = sqrt(kappa/s)",
+    )
+
+
+class ExponentialSamples:
+    """Float samples of ||e^{A t}||_2 at t = k h, for the rate search of large plants.
+
+    One matrix exponential e^{A h} and repeated products give e^{A k h}; the norms are power
+    iteration estimates warm-started from the previous sample (lower bounds of the norms). Since
+    ||e^{At}|| e^{rho' t} = ||e^{(A + rho' I) t}||, the same samples serve every rate rho': the
+    sampled peak of a rate is a maximum over stored numbers. Samples are added lazily, up to
+    ``max_steps``, until the weighted norm of the rate asked for is back at or below 1, after which
+    it never exceeds its maximum so far (e^{(A + rho' I) t} = e^{(A + rho' I) s} e^{(A + rho' I) T}^q).
+
+    Parameters
+    ----------
+    A
+        Hurwitz system matrix.
+    step
+        Spacing h of the samples.
+    max_steps
+        Largest number of samples.
+    """
+
+    def __init__(self, A: NDArray[np.float64], step: float, max_steps: int = SAMPLE_STEPS) -> None:
+        self.A = np.atleast_2d(np.asarray(A, dtype=float))
+        self.step, self.max_steps = float(step), int(max_steps)
+        self._propagator = scipy.linalg.expm(self.A * self.step)
+        self._current = np.eye(self.A.shape[0])
+        self._vector = np.random.default_rng(0).normal(size=self.A.shape[0])
+        self.norms: list[float] = [1.0]
+
+    def _extend(self) -> bool:
+        if len(self.norms) > self.max_steps:
+            return False
+        self._current = self._propagator @ self._current
+        value, self._vector = power_norm_estimate(self._current, self._vector)
+        self.norms.append(value)
+        return True
+
+    def peak(self, rate: float) -> tuple[float, float] | None:
+        """(max_k ||e^{A k h}|| e^{rate k h}, its time) over the samples up to the first k >= 1 whose
+        weighted norm is <= :data:`SAMPLE_TAIL`; ``None`` if that does not happen within ``max_steps``
+        samples."""
+        best, where, k = 1.0, 0.0, 1
+        while True:
+            if k >= len(self.norms) and not self._extend():
+                return None
+            t = k * self.step
+            value = self.norms[k] * math.exp(rate * t)
+            if not math.isfinite(value):
+                return None
+            if value > best:
+                best, where = value, t
+            if value <= SAMPLE_TAIL:
+                return best, where
+            k += 1
+
+
+def grid_exponential_bound(
+    A: NDArray[np.float64], rate: float, *, estimate: float | None = None, max_steps: int = GRID_STEPS
+) -> ExponentialBound:
+    """A certified M with ||e^{At}|| <= M e^{-rate t} for all t >= 0, close to the true supremum.
+
+    With A_s = A + rate I, sup_t ||e^{A_s t}|| is bounded on consecutive intervals [t, t + H] by
+    ||e^{A_s t}|| sup_{s <= H} ||e^{A_s s}||, until a time T with ||e^{A_s T}|| <= 1, after which
+    the norm never exceeds its maximum on [0, T] (e^{A_s t} = e^{A_s s} (e^{A_s T})^q). Rigour:
+
+    * e^{A h} is enclosed by ball arithmetic (:func:`exponential_enclosure`), with h chosen so that
+      sup_{s <= h} ||e^{A_s s}|| <= e^{(mu + rate) h} = e^{GRID_TOLERANCE}, mu a verified upper bound
+      of the logarithmic norm (:func:`log_norm_upper`); squaring gives e^{A 2^j h} with propagated
+      error bounds and sup_{s <= 2^{j+1} h} <= sup_{s <= 2^j h} max(1, ||e^{A_s 2^j h}||);
+    * the products E_{k+1} = fl(e^{A H_k} E_k) carry local errors rho_i bounded by rounding_gamma
+      and the enclosure; they propagate as e^{A (t_k - t_{i+1})} rho_i, whose weighted norm is at
+      most (the bound so far) e^{rate t_{i+1}} ||rho_i||, since t_k - t_{i+1} lies in the interval
+      [0, t_k] already bounded;
+    * ||E_k|| is bounded by its Frobenius norm or, near the peak, by the verified
+      :func:`spectral_norm_bound` of a power-iteration estimate.
+
+    The interval length H = 2^j h is the largest whose bound stays below ``estimate`` (5 % above it),
+    so the steps are fine only near the peak.
+
+    Parameters
+    ----------
+    A
+        Hurwitz system matrix.
+    rate
+        Decay rate rho' > 0.
+    estimate
+        A float estimate of the peak (e.g. :meth:`ExponentialSamples.peak`), to size the steps.
+    max_steps
+        Largest number of products before giving up (``certified`` false).
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    n = A.shape[0]
+
+    def failed(why: str) -> ExponentialBound:
+        return ExponentialBound(
+            math.inf,
+            float(rate),
+            False,
+            f"grid bound of sup ||e^(At)|| e^(rho' t): {why}",
+            None,
+            math.nan,
+            math.nan,
+            float(rate),
+        )
+
+    growth = log_norm_upper(A) + rate
+    if not math.isfinite(growth):
+        return failed("the logarithmic norm of A is not verified")
+    if growth <= 0:
+        return ExponentialBound(
+            1.0, float(rate), True, "verified log-norm(A) + rho' <= 0, so M = 1", None, math.nan, math.nan, float(rate)
+        )
+    h = GRID_TOLERANCE / growth
+    transition, error = exponential_enclosure(A, h)
+    if not math.isfinite(error):
+        return failed("the enclosure of e^(A h) is not finite")
+    ladder = [(transition, error)]
+    sups = [math.exp(GRID_TOLERANCE) * SAFETY]
+    start = np.random.default_rng(0).normal(size=n)
+    for level in range(LADDER_LEVELS - 1):
+        F, delta = ladder[-1]
+        norm_F = spectral_norm_bound(F, power_norm_estimate(F, start, tolerance=1e-8)[0])
+        norm = norm_F + delta
+        sups.append(sups[-1] * max(1.0, norm * math.exp(rate * h * 2**level)) * SAFETY)
+        ladder.append((F @ F, (delta * (norm_F + norm) + product_error(F, F)) * SAFETY))
+    target = max(1.0, (estimate or 1.0) * (1 + GRID_TARGET_SLACK))
+    current, vector = np.eye(n), start
+    here, peak, units, drift, tight = 1.0, 1.0, 0, 0.0, 0
+    for steps in range(1, max_steps + 1):
+        level = 0
+        while level + 1 < LADDER_LEVELS and here * sups[level + 1] <= target:
+            level += 1
+        peak = max(peak, here * sups[level])
+        target = max(target, peak)
+        F, delta = ladder[level]
+        local = delta * frobenius_upper(current) + product_error(F, current)
+        current = F @ current
+        units += 2**level
+        weight = math.exp(rate * units * h) * SAFETY
+        drift += peak * weight * local * SAFETY
+        here = frobenius_upper(current) * weight + drift
+        if here > 1.0:
+            estimate_here, vector = power_norm_estimate(current, vector, tolerance=1e-8)
+            if here * sups[0] > target or estimate_here * weight < 1.0:
+                here = min(here, spectral_norm_bound(current, estimate_here) * weight + drift)
+                tight += 1
+        if not math.isfinite(here):
+            return failed("a bound is not finite")
+        if here <= 1.0:
+            return ExponentialBound(
+                peak * SAFETY,
+                float(rate),
+                True,
+                f"grid bound of sup ||e^(At)|| e^(rho' t) up to t = {units * h:.4g} where it is <= 1 ({steps} "
+                f"products, {tight} verified norms): e^(A h) enclosed by ball arithmetic (python-flint), "
+                "products and norms with rigorous floating-point error bounds, between grid points "
+                "e^((log-norm + rho') h); certified",
+                None,
+                math.nan,
+                math.nan,
+                float(rate),
+            )
+    return failed(f"the weighted norm is still above 1 after {max_steps} products (t = {units * h:.4g})")
+
+
+def certify_exponential_bound(
+    A: NDArray[np.float64], rate: float, sdp: LyapunovSDP | None = None, *, estimate: float | None = None
+) -> ExponentialBound:
+    """A verified bound ||e^{At}|| <= M e^{-rate'' t} for all t >= 0, rate'' <= rate (eq. (expNorm)).
+
+    Up to :data:`EXACT_STATES` states: :func:`certify_lyapunov_bound` (P = I, else the Lyapunov SDP,
+    decided in exact rationals). Larger plants: P = I when the verified logarithmic norm allows
+    it (M = 1, the rate lowered by at most :data:`FLOAT_IDENTITY_BACKOFF`), else the grid bound
+    :func:`grid_exponential_bound` (close to the true supremum), else the Lyapunov-equation bound
+    :func:`lyapunov_equation_bound`; no SDP, nothing of size n^4.
+
+    Parameters
+    ----------
+    A
+        The system matrix (Hurwitz for any rate > 0 to be feasible).
+    rate
+        Requested decay rate rho' > 0.
+    sdp
+        A compiled :class:`LyapunovSDP` for A to reuse (small plants only).
+    estimate
+        A float estimate of sup_t ||e^{At}|| e^{rate t} sizing the grid steps (large plants).
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    if A.shape[0] <= EXACT_STATES:
+        return certify_lyapunov_bound(A, rate, sdp)
+    identity_rate = -log_norm_upper(A)
+    if identity_rate >= rate * (1 - FLOAT_IDENTITY_BACKOFF):
+        certified_rate = min(float(rate), identity_rate)
+        return ExponentialBound(
+            1.0,
+            certified_rate,
+            True,
+            "P = I: A + A^T + 2 rho' I <= 0 verified by floating-point Cholesky with rigorous error bounds "
+            "(rho' <= -log-norm of A), so M = 1",
+            None,
+            1.0,
+            1.0,
+            float(rate),
+        )
+    bound = grid_exponential_bound(A, rate, estimate=estimate)
+    if bound.certified:
+        return bound
+    fallback = lyapunov_equation_bound(A, rate)
+    if fallback.certified:
+        return ExponentialBound(
+            fallback.value, float(rate), True, fallback.method, None, math.nan, math.nan, float(rate)
+        )
+    return replace(bound, method=f"{bound.method}; {fallback.method}")
+
+
+def dc_gain_enclosure(
+    A: NDArray[np.float64], B: NDArray[np.float64], Psi: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], float]:
+    """A float H_hat and a float e >= ||H - H_hat||_2 for H = -Psi A^{-1} B (Section II-B).
+
+    X = A^{-1} B is solved in floating point; with an approximate inverse Y,
+    ||A^{-1}|| <= ||Y|| / (1 - ||I - Y A||) (Neumann series) and ||A^{-1} B - X|| <=
+    ||A^{-1}|| ||B - A X||, every product with its rounding error bound. The large-plant
+    counterpart of :func:`exact_dc_gain`.
+
+    Raises
+    ------
+    CertificationError
+        If ||I - Y A|| < 1 is not verified (A numerically singular).
+    """
+    A, B, Psi = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, Psi))
+    n = A.shape[0]
+    try:
+        Y = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        raise CertificationError("H enclosure: A is singular") from None
+    YA = Y @ A
+    defect = np.eye(n) - YA
+    contraction = (
+        frobenius_upper(defect) + product_error(Y, A) + UNIT_ROUNDOFF * (math.sqrt(n) + frobenius_upper(YA))
+    ) * SAFETY
+    if not contraction < 1:
+        raise CertificationError(f"H enclosure: ||I - inv(A) A|| <= {contraction:.3g} is not below 1")
+    inverse_norm = frobenius_upper(Y) / (1 - contraction) * SAFETY
+    X = Y @ B
+    AX = A @ X
+    residual = (
+        frobenius_upper(B - AX) + product_error(A, X) + UNIT_ROUNDOFF * (frobenius_upper(B) + frobenius_upper(AX))
+    ) * SAFETY
+    H = -(Psi @ X)
+    error = (frobenius_upper(Psi) * inverse_norm * residual + product_error(Psi, X)) * SAFETY
+    return H, error

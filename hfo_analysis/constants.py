@@ -37,12 +37,16 @@ from scipy.optimize import minimize_scalar
 
 from .certify import (
     ARB_PRECISION,
+    EXACT_STATES,
     CertifiedBound,
     ExponentialBound,
+    ExponentialSamples,
     LyapunovSDP,
     arb_upper,
+    as_fmpq,
     as_fmpq_mat,
     certify_exponential_bound,
+    dc_gain_enclosure,
     exact_dc_gain,
     spectral_norm_upper,
     sqrt_upper,
@@ -85,6 +89,13 @@ NONNORMAL_CONDITION = 1e3
 
 #: Coarse grid of rho'/rho on which M(rho') is computed before the local refinement.
 RATE_GRID = (0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.995, 1.0)
+
+#: Relative slack of the search's test rho' <= -log-norm(A) for M = 1 (rounding of the float
+#: log-norm of a normal A, which equals -rho in exact arithmetic); the certificate decides.
+IDENTITY_TOLERANCE = 1e-9
+
+#: (log-norm + rho) h of the samples of ||e^{At}|| that choose the rate of a large plant.
+SAMPLE_RESOLUTION = 0.2
 
 
 # -- spectrum: rho and defectiveness ----------------------------------------------------------------
@@ -458,36 +469,62 @@ class RateChoice:
     method: str
 
 
+def exponential_samples(A: NDArray[np.float64], spectrum: SpectralInfo) -> ExponentialSamples:
+    """The samples of ||e^{At}|| that choose the rate of a large plant (spacing
+    :data:`SAMPLE_RESOLUTION` / (max(log-norm, 0) + rho))."""
+    return ExponentialSamples(A, SAMPLE_RESOLUTION / (max(spectrum.log_norm, 0.0) + spectrum.rho))
+
+
 def choose_rate(
     A: NDArray[np.float64],
     spectrum: SpectralInfo,
     tau: float,
     factor: float,
     sdp: LyapunovSDP | None = None,
+    samples: ExponentialSamples | None = None,
 ) -> RateChoice:
     """Choose rho' in (0, rho] minimising r(rho') = M(rho') ||B|| d_U / rho' (2 - e^{-rho' tau} + f).
 
-    M(rho') = sqrt(kappa(rho')) comes from the Lyapunov SDP (:class:`LyapunovSDP`, one compiled
-    problem re-solved per rate) or is 1 when rho' <= -log_norm(A). The ratio rho'/rho is scanned
-    on :data:`RATE_GRID` (without 1 if A is defective, where M(rho) is infinite), then refined by
-    bounded scalar minimisation between the neighbours of the best grid point.
+    M(rho') is 1 when rho' <= -log_norm(A). Otherwise, up to
+    :data:`~hfo_analysis.certify.EXACT_STATES` states, M(rho') = sqrt(kappa(rho')) of the
+    Lyapunov SDP (:class:`LyapunovSDP`, one compiled problem re-solved per rate); for larger
+    plants it is the sampled peak sup_t ||e^{At}|| e^{rho' t} of one set of samples of ||e^{At}||
+    (:class:`~hfo_analysis.certify.ExponentialSamples`, shared by every rate: no matrix work per
+    rate), and ratios whose peak the samples do not reach are skipped. The ratio rho'/rho is
+    scanned on :data:`RATE_GRID` (without 1 if A is defective, where M(rho) is infinite), in
+    increasing order and stopped once no larger ratio can win (M is non-decreasing in rho' and
+    (2 - e^{-x tau} + f)/x decreasing in x), then refined by bounded scalar minimisation between
+    the neighbours of the best grid point.
     """
-    sdp = sdp or LyapunovSDP(A)
+    large = A.shape[0] > EXACT_STATES
     rho = spectrum.rho
     cache: dict[float, float] = {}
+    if large:
+        samples = samples or exponential_samples(A, spectrum)
+    else:
+        sdp = sdp or LyapunovSDP(A)
 
     def kappa(ratio: float) -> float:
-        if ratio * rho <= -spectrum.log_norm:
+        if ratio * rho <= -spectrum.log_norm * (1 + IDENTITY_TOLERANCE):
             return 1.0
         if ratio not in cache:
-            cache[ratio] = sdp.solve(ratio * rho).kappa
+            if large:
+                peak = samples.peak(ratio * rho)
+                cache[ratio] = math.inf if peak is None else peak[0] ** 2
+            else:
+                cache[ratio] = sdp.solve(ratio * rho).kappa
         return cache[ratio]
 
     def objective(ratio: float) -> float:
         return radius_formula(math.sqrt(kappa(ratio)), 1.0, 1.0, ratio * rho, tau, factor, math.exp)
 
-    grid = [s for s in RATE_GRID if s < 1 or not spectrum.defective]
-    values = [objective(s) for s in grid]
+    grid, values = [], []
+    for ratio in (s for s in RATE_GRID if s < 1 or not spectrum.defective):
+        grid.append(ratio)
+        values.append(objective(ratio))
+        floor = radius_formula(math.sqrt(kappa(ratio)), 1.0, 1.0, rho, tau, factor, math.exp)
+        if not math.isfinite(values[-1]) or floor >= min(values):
+            break
     best = int(np.argmin(values))
     ratio, value = grid[best], values[best]
     if math.isfinite(value):
@@ -496,6 +533,11 @@ def choose_rate(
         result = minimize_scalar(objective, bounds=(low, high), method="bounded", options={"xatol": 1e-3})
         if result.fun < value:
             ratio, value = float(result.x), float(result.fun)
+    source = (
+        f"the sampled peak of ||e^(At)|| e^(rho' t) ({len(samples.norms)} samples, power iteration)"
+        if large
+        else f"{len(cache)} Lyapunov SDP solves (cvxpy + Clarabel)"
+    )
     return RateChoice(
         rate=ratio * rho,
         ratio=ratio,
@@ -504,20 +546,63 @@ def choose_rate(
         evaluations=len(cache),
         method=(
             f"minimises r over rho'/rho: grid of {len(grid)} ratios then bounded scalar "
-            f"minimisation (scipy); M(rho') from {len(cache)} Lyapunov SDP solves (cvxpy + Clarabel)"
+            f"minimisation (scipy); M(rho') from {source}"
         ),
     )
 
 
-def _certify_choice(A: NDArray[np.float64], choice: RateChoice, sdp: LyapunovSDP) -> tuple[ExponentialBound, list[str]]:
-    """Certify M at the chosen rate; if that fails, retry at slightly smaller rates."""
+def _certify_choice(
+    A: NDArray[np.float64], choice: RateChoice, sdp: LyapunovSDP | None, samples: ExponentialSamples | None = None
+) -> tuple[ExponentialBound, list[str]]:
+    """Certify M at the chosen rate; if that fails, retry at slightly smaller rates.
+
+    For a large plant the sampled peak at each rate sizes the grid bound's steps."""
     attempts: list[str] = []
+
+    def certify(rate: float) -> ExponentialBound:
+        if samples is None or choice.kappa == 1.0:  # small plant, or M = 1 expected: no samples needed
+            return certify_exponential_bound(A, rate, sdp)
+        peak = samples.peak(rate)
+        return certify_exponential_bound(A, rate, sdp, estimate=None if peak is None else peak[0])
+
     for shrink in (1.0, 0.99, 0.95, 0.9, 0.75, 0.5):
-        bound = certify_exponential_bound(A, choice.rate * shrink, sdp)
+        bound = certify(choice.rate * shrink)
         if bound.certified:
             return bound, attempts
         attempts.append(f"rho' = {choice.rate * shrink:.6g}: {bound.method}")
-    return certify_exponential_bound(A, choice.rate, sdp), attempts
+    return certify(choice.rate), attempts
+
+
+def sampled_peak_from(samples: ExponentialSamples, bound: ExponentialBound) -> SampledPeak:
+    """The sampled peak of a large plant at the certified rate: the best of ``samples`` refined by
+    bounded scalar maximisation of ||expm(A t)||_2 e^{rate t} (SVD norms) between its neighbours;
+    exactly 1 (at t = 0) when the certificate is M = 1."""
+    A, step, rate = samples.A, samples.step, bound.rate
+    if bound.certified and bound.M == 1.0:
+        return SampledPeak(1.0, 0.0, float(rate), "1 at t = 0, and M = 1 is certified: the exact supremum")
+    found = samples.peak(rate)
+    if found is None or found[1] == 0.0:
+        return SampledPeak(1.0, 0.0, float(rate), "sup at t = 0 among the samples of ||e^(At)||: an estimate")
+
+    def weighted(t: float) -> float:
+        return float(np.linalg.norm(scipy.linalg.expm((A + rate * np.eye(A.shape[0])) * t), 2))
+
+    where = found[1]
+    result = minimize_scalar(
+        lambda t: -weighted(t),
+        bounds=(max(0.0, where - step), where + step),
+        method="bounded",
+        options={"xatol": 1e-6 * step, "maxiter": 12},
+    )
+    value, t = max((weighted(where), where), (-float(result.fun), float(result.x)))
+    return SampledPeak(
+        value,
+        t,
+        float(rate),
+        f"max of ||e^(At)|| e^(rho' t) over {len(samples.norms)} samples (power iteration, step {step:.3g}) "
+        "refined by bounded scalar maximisation with SVD norms: an estimate (lower bound of the best M), "
+        "not certified",
+    )
 
 
 # -- certified ingredients and radii -----------------------------------------------------------------
@@ -543,15 +628,26 @@ class _ExactStepBounds:
 def _step_bounds_exact(problem: FOProblem) -> _ExactStepBounds:
     """Rigorous upper bounds of q and of ||I - gamma Qu|| from exact rationals.
 
-    H = -Psi A^{-1} B and K = Qu + H^T Qy H are formed exactly from the float data; rational
+    H = -Psi A^{-1} B (exactly up to :data:`~hfo_analysis.certify.EXACT_STATES` states, else a
+    float enclosure whose error enters L_up) and K = Qu + H^T Qy H are formed exactly; rational
     bounds mu_low <= lambda(Qu) <= Lambda_up and lambda_max(K) <= L_up are verified exactly; then
     q <= 1 - 2 gamma mu_low + gamma^2 L_up^2 and ||I - gamma Qu|| <= max(|1 - gamma mu_low|,
     |1 - gamma Lambda_up|) (|1 - gamma lambda| is convex in lambda).
     """
     plant, objective = problem.plant, problem.objective
-    H = exact_dc_gain(plant.A, plant.B, plant.Psi)
     Qu, Qy = as_fmpq_mat(objective.Qu), as_fmpq_mat(objective.Qy)
-    _, L_up = symmetric_eigenvalue_bounds(Qu + H.transpose() * Qy * H)
+    if plant.n <= EXACT_STATES:
+        H = exact_dc_gain(plant.A, plant.B, plant.Psi)
+        _, L_up = symmetric_eigenvalue_bounds(Qu + H.transpose() * Qy * H)
+        how = "exact rational H"
+    else:
+        H_float, error = dc_gain_enclosure(plant.A, plant.B, plant.Psi)
+        H = as_fmpq_mat(H_float)
+        _, L_up = symmetric_eigenvalue_bounds(Qu + H.transpose() * Qy * H)
+        _, Qy_up = symmetric_eigenvalue_bounds(Qy)
+        H_up, e = as_fmpq(spectral_norm_upper(H_float).value), as_fmpq(error)
+        L_up += Qy_up * e * (2 * H_up + e)  # ||H^T Qy H - H_hat^T Qy H_hat|| <= ||Qy|| e (2 ||H_hat|| + e)
+        how = "H enclosed in floating point with rigorous error bounds (dc_gain_enclosure)"
     mu_low, Lambda_up = symmetric_eigenvalue_bounds(Qu)
     gamma = flint.fmpq(*Fraction(problem.algorithm.gamma).as_integer_ratio())
     q_up = 1 - 2 * gamma * mu_low + gamma**2 * L_up**2
@@ -559,7 +655,7 @@ def _step_bounds_exact(problem: FOProblem) -> _ExactStepBounds:
     return _ExactStepBounds(
         q_up,
         contraction_up,
-        "exact rational H, Qu + H^T Qy H and eigenvalue bounds verified by exact elimination",
+        f"{how}, Qu + H^T Qy H and eigenvalue bounds verified by exact elimination",
     )
 
 
@@ -872,10 +968,17 @@ def compute_constants(problem: FOProblem) -> HFOConstants:
     ell = timescale_ell(problem.timing)
     diameter = problem.input_set.diameter()
     norm_B = float(np.linalg.norm(plant.B, 2))
-    sdp = LyapunovSDP(plant.A)
-    choice = choose_rate(plant.A, spectrum, problem.timing.tau_min, steps.sqrt_q**ell, sdp)
-    bound, attempts = _certify_choice(plant.A, choice, sdp)
-    peak = sampled_exponential_peak(plant.A, bound.rate)
+    factor = steps.sqrt_q**ell
+    if plant.n <= EXACT_STATES:
+        sdp = LyapunovSDP(plant.A)
+        choice = choose_rate(plant.A, spectrum, problem.timing.tau_min, factor, sdp)
+        bound, attempts = _certify_choice(plant.A, choice, sdp)
+        peak = sampled_exponential_peak(plant.A, bound.rate)
+    else:
+        samples = exponential_samples(plant.A, spectrum)
+        choice = choose_rate(plant.A, spectrum, problem.timing.tau_min, factor, samples=samples)
+        bound, attempts = _certify_choice(plant.A, choice, None, samples)
+        peak = sampled_peak_from(samples, bound)
     norm_B_upper = spectral_norm_upper(plant.B)
     diameter_upper = _diameter_upper(problem.input_set, diameter)
     radii = _radii(problem, bound, norm_B_upper, diameter_upper, steps, ell)

@@ -25,7 +25,6 @@ import math
 import warnings
 from dataclasses import dataclass, replace
 from fractions import Fraction
-from typing import TYPE_CHECKING
 
 import flint
 import numpy as np
@@ -33,9 +32,6 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from .errors import CertificationError
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = [
     "as_fmpq",

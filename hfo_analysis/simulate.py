@@ -358,6 +358,24 @@ class _SteppedPeriod:
         return x_block, z_block, self.maps.after_g2(x_block[-1], u, z_block[-1])
 
 
+class _ModalPeriod:
+    """A period met for the first time, its flows taken in the eigenbasis of A
+    (:class:`~hfo_analysis.flow.ModalFlow`: no matrix exponential for its new flow lengths, which
+    random resets make the rule), its G1 steps by :meth:`HybridFO.gradient_iterator`, then its G2 jump."""
+
+    def __init__(self, maps: _Maps, period: _Period) -> None:
+        self.modal, self.lengths = maps.flow.modal, np.array(period.flows)
+        self.maps, self.g1_steps, self.size = maps, period.shape.g1_steps, self.lengths.size
+
+    def __call__(self, w: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """x after 0, 1, ... flows, the z iterates, and the carry after the closing G2, from ``w``."""
+        carry = self.maps.carry
+        u = w[carry.u]
+        x_block = self.modal.rows(w[carry.x], u, self.lengths)
+        z_block = self.maps.iterate(w[carry.z], w[carry.ys], self.g1_steps)
+        return x_block, z_block, self.maps.after_g2(x_block[-1], u, z_block[-1])
+
+
 class _FusedPeriod:
     """A period as one affine map of its carry w while no projection is active (small plants).
 
@@ -407,7 +425,7 @@ class _FusedPeriod:
         return x_block, z_block, self.maps.after_g2(x_block[-1], w[carry.u], z_block[-1])
 
 
-_Propagator = _SteppedPeriod | _FusedPeriod
+_Propagator = _SteppedPeriod | _FusedPeriod | _ModalPeriod
 _Plan = tuple[_Period, _Propagator]
 
 
@@ -420,8 +438,9 @@ class _Plans:
     """The periods met so far and their propagators, keyed by the timers opening them.
 
     :attr:`known` maps exact timers to plans; :meth:`plan` is asked on a miss. Timers met for the
-    first time (up to :data:`TIMER_DIGITS` digits) get a period and a :class:`_SteppedPeriod`,
-    cheap to build; met again, the period enters :attr:`known`, fused (:class:`_FusedPeriod`) if
+    first time (up to :data:`TIMER_DIGITS` digits) get a period and a propagator cheap to build:
+    a :class:`_ModalPeriod` if A has a well-conditioned eigenbasis, else a :class:`_SteppedPeriod`
+    (one exponential per new flow length); met again, the period enters :attr:`known`, fused (:class:`_FusedPeriod`) if
     the plant has at most :data:`FUSED_STATES` states. At most :data:`CACHE_FLOATS` floats of
     propagators are kept.
     """
@@ -439,7 +458,8 @@ class _Plans:
         met = self._met.get(key)
         if met is None:
             period = self.clock.period(*timers)
-            return self._remember(key, (period, _SteppedPeriod(self.maps, period)))
+            first = _ModalPeriod if self.maps.flow.modal is not None else _SteppedPeriod
+            return self._remember(key, (period, first(self.maps, period)))
         period, propagator = met
         if not isinstance(propagator, self.preferred):
             met = self._remember(key, (period, self.preferred(self.maps, period)))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from hfo_analysis import LinearFlow
@@ -52,3 +53,44 @@ def test_zero_length_and_cache():
     flow.step(x0, np.zeros(2), 0.1)
     assert (flow.hits, flow.misses) == (1, 4)
     np.testing.assert_allclose(flow.step(x0, np.zeros(2), 0.3), np.exp(-0.3) * x0, rtol=1e-14)
+
+
+# -- flows of any length in the eigenbasis (ModalFlow) -----------------------------------------------
+
+
+def _expm_rows(A: np.ndarray, B: np.ndarray, x0: np.ndarray, u: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """x after each flow by one scipy expm of the augmented matrix per flow (independent of the module)."""
+    n, m = B.shape
+    generator = np.zeros((n + m, n + m))
+    generator[:n, :n], generator[:n, n:] = A, B
+    rows = [x0]
+    for h in lengths:
+        block = scipy.linalg.expm(generator * h)
+        rows.append(block[:n, :n] @ rows[-1] + block[:n, n:] @ u)
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("kind", ["symmetric", "nonnormal", "oscillatory"])
+def test_modal_flow_matches_expm_to_1e12(kind: str) -> None:
+    rng = np.random.default_rng(3)
+    n, m = 40, 2
+    if kind == "symmetric":
+        A = 50.0 * (np.diag(-2.0 * np.ones(n)) + np.diag(np.ones(n - 1), 1) + np.diag(np.ones(n - 1), -1))
+    elif kind == "nonnormal":
+        A = -np.diag(rng.uniform(1.0, 3.0, size=n)) + 0.3 * np.diag(rng.normal(size=n - 1), 1)
+    else:
+        Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        A = Q @ (-np.eye(n) + 3.0 * (np.eye(n, k=1) - np.eye(n, k=-1))) @ Q.T  # normal, complex spectrum
+    B, x0, u = rng.normal(size=(n, m)), rng.normal(size=n), rng.normal(size=m)
+    modal = LinearFlow(A, B).modal
+    assert modal is not None
+    lengths = rng.uniform(0.0, 0.05, size=30)
+    expected = _expm_rows(A, B, x0, u, lengths)
+    rows = modal.rows(x0, u, lengths)
+    scale = np.linalg.norm(expected, axis=1, keepdims=True)
+    assert np.max(np.abs(rows - expected) / scale) < 1e-12
+
+
+def test_modal_flow_refuses_an_ill_conditioned_basis() -> None:
+    jordan = np.array([[-3.0, 0, 0], [3, -3, 0], [0, 3, -3]])
+    assert LinearFlow(jordan, np.ones((3, 1))).modal is None

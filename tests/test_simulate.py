@@ -11,10 +11,15 @@ import scipy.linalg
 from reference_simulator import ReferenceArc, simulate_reference
 
 from hfo_analysis import (
+    Algorithm,
+    Box,
     FOProblem,
     HybridArc,
     InitialCondition,
+    LinearFlow,
+    Objective,
     Perturbation,
+    Plant,
     ProblemError,
     Timing,
     load_problem,
@@ -115,6 +120,36 @@ def test_map_by_map_propagation_matches_reference(monkeypatch, make_random_probl
     chained, _ = assert_matches_reference(problem, 2.0137, reset="mid", sampling="measured")
     np.testing.assert_allclose(chained.state_matrix(), stacked.state_matrix(), rtol=0, atol=1e-12)
     assert chained.jump_kinds == stacked.jump_kinds
+
+
+def _chain(n: int) -> FOProblem:
+    """A 50 tridiag(1, -2, 1) diffusion chain with inputs at states 0 and n/2 and 5 outputs."""
+    A = 50.0 * (np.diag(-2.0 * np.ones(n)) + np.diag(np.ones(n - 1), 1) + np.diag(np.ones(n - 1), -1))
+    B = np.zeros((n, 2))
+    B[0, 0] = B[n // 2, 1] = 1.0
+    Psi = np.zeros((5, n))
+    Psi[np.arange(5), np.linspace(0, n - 1, 5).astype(int)] = 1.0
+    return FOProblem(
+        Plant(A, B, Psi, np.zeros(5)),
+        Objective(np.eye(2), np.eye(5), np.ones(5)),
+        Box(-np.ones(2), np.ones(2)),
+        Timing(0.01, 0.03, 0.04),
+        Algorithm(0.2),
+        InitialCondition(x=np.linspace(-1.0, 1.0, n)),
+    )
+
+
+@pytest.mark.parametrize("reset", ["random", "mid"])
+def test_modal_flows_match_the_exponential_per_flow_path(monkeypatch, reset):
+    # Periods met once take their flows in the eigenbasis of A; without it, one expm per new length.
+    problem = _chain(30)
+    modal = simulate(problem, 3.0, reset=reset, seed=3, sampling="measured")
+    monkeypatch.setattr(LinearFlow, "modal", None)
+    exponential = simulate(problem, 3.0, reset=reset, seed=3, sampling="measured")
+    assert modal.jump_kinds == exponential.jump_kinds and len(modal.jump_kinds) > 300
+    np.testing.assert_array_equal(modal.t, exponential.t)
+    scale = np.max(np.abs(exponential.state_matrix()))
+    np.testing.assert_allclose(modal.state_matrix(), exponential.state_matrix(), rtol=0, atol=1e-10 * scale)
 
 
 def test_cache_budget_smaller_than_one_period(monkeypatch, section6):

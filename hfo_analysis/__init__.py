@@ -4,181 +4,133 @@ The hybrid system H_FO of Chuy, Hale and Sanfelice ("A Hybrid Systems Model of F
 Optimization for Linear Systems: Convergence and Robustness"): a continuous-time LTI plant driven
 by a discrete-time projected-gradient controller that samples the output intermittently.
 
-Importing the package does not import Dask: :mod:`hfo_analysis.sweep` imports ``dask`` and
-``distributed`` only when :func:`run_sweep` runs.
+Every public name is exported lazily (PEP 562): ``import hfo_analysis`` imports none of its
+modules, and ``hfo_analysis.NAME`` imports the module defining NAME on first use, so the cost of
+cvxpy, CasADi, python-control, matplotlib or Dask is paid only by what needs them.
 """
 
 from __future__ import annotations
 
-from .arc import Closeness, HybridArc, closeness
-from .certify import (
-    CertifiedBound,
-    ExponentialBound,
-    LyapunovCheck,
-    LyapunovSDP,
-    LyapunovSolution,
-    certify_exponential_bound,
-    verify_lyapunov_certificate,
-)
-from .constants import (
-    HFOConstants,
-    Provenance,
-    Radii,
-    RateChoice,
-    SampledPeak,
-    SpectralInfo,
-    StepSizeAnalysis,
-    choose_rate,
-    compute_constants,
-    radius_formula,
-    radius_function,
-    sampled_exponential_peak,
-    spectral_info,
-    state_error_bound,
-    step_size_analysis,
-    theorem1_bound,
-    theorem2_bound,
-    timescale_ell,
-)
-from .convergence import ConvergenceVerdict, closed_loop_verdict
-from .design import (
-    GammaTuning,
-    PreFeedbackDesign,
-    TimingTuning,
-    TradeoffPoint,
-    design_prefeedback,
-    tune_gamma,
-    tune_timing,
-)
-from .errors import CertificationError, HFOError, ProblemError, SolverError
-from .flow import LinearFlow
-from .hypotheses import CheckReport, check_hypotheses
-from .model import Case3Order, HybridFO, HybridState, ResetPolicy, Sampling, reset_policy
-from .problem import (
-    Algorithm,
-    FOProblem,
-    InitialCondition,
-    Objective,
-    Perturbation,
-    Plant,
-    SteadyStateOptimum,
-    Timing,
-    load_problem,
-    problem_from_dict,
-)
-from .report.analysis import ProblemAnalysis, ReportOptions, SimulationSummary, analyse_problem
-from .report.document import ReportFiles, write_report
-from .robustness import (
-    PerturbationDirection,
-    RobustnessPoint,
-    RobustnessResult,
-    SampledSolution,
-    perturbation_direction,
-    robustness_margin,
-)
-from .sets import Ball, Box, Diameter, InputSet, Polytope
-from .simulate import simulate
-from .sweep import (
-    SweepAxis,
-    SweepInterrupted,
-    SweepOptions,
-    apply_point,
-    evaluate_point,
-    parse_set,
-    run_sweep,
-    sweep_points,
-)
-from .worstcase import WorstCase, complex_stability_radius, directional_margin, worst_case
+import importlib
+import sys
+import types
+from typing import Any
 
-__all__ = [
-    "Algorithm",
-    "Ball",
-    "Box",
-    "Case3Order",
-    "CertificationError",
-    "CertifiedBound",
-    "CheckReport",
-    "Closeness",
-    "ConvergenceVerdict",
-    "Diameter",
-    "ExponentialBound",
-    "FOProblem",
-    "GammaTuning",
-    "HFOConstants",
-    "HFOError",
-    "HybridArc",
-    "HybridFO",
-    "HybridState",
-    "InitialCondition",
-    "InputSet",
-    "LinearFlow",
-    "LyapunovCheck",
-    "LyapunovSDP",
-    "LyapunovSolution",
-    "Objective",
-    "Perturbation",
-    "PerturbationDirection",
-    "Plant",
-    "Polytope",
-    "PreFeedbackDesign",
-    "ProblemAnalysis",
-    "ProblemError",
-    "Provenance",
-    "Radii",
-    "RateChoice",
-    "ReportFiles",
-    "ReportOptions",
-    "ResetPolicy",
-    "RobustnessPoint",
-    "RobustnessResult",
-    "SampledPeak",
-    "SampledSolution",
-    "Sampling",
-    "SimulationSummary",
-    "SolverError",
-    "SpectralInfo",
-    "SteadyStateOptimum",
-    "StepSizeAnalysis",
-    "SweepAxis",
-    "SweepInterrupted",
-    "SweepOptions",
-    "Timing",
-    "TimingTuning",
-    "TradeoffPoint",
-    "WorstCase",
-    "analyse_problem",
-    "apply_point",
-    "certify_exponential_bound",
-    "check_hypotheses",
-    "choose_rate",
-    "closed_loop_verdict",
-    "closeness",
-    "complex_stability_radius",
-    "compute_constants",
-    "design_prefeedback",
-    "directional_margin",
-    "evaluate_point",
-    "load_problem",
-    "parse_set",
-    "perturbation_direction",
-    "problem_from_dict",
-    "radius_formula",
-    "radius_function",
-    "reset_policy",
-    "robustness_margin",
-    "run_sweep",
-    "sampled_exponential_peak",
-    "simulate",
-    "spectral_info",
-    "state_error_bound",
-    "step_size_analysis",
-    "sweep_points",
-    "theorem1_bound",
-    "theorem2_bound",
-    "timescale_ell",
-    "tune_gamma",
-    "tune_timing",
-    "verify_lyapunov_certificate",
-    "worst_case",
-    "write_report",
-]
+#: The public names, by the module (relative to the package) that defines them.
+_EXPORTS: dict[str, tuple[str, ...]] = {
+    "arc": ("Closeness", "HybridArc", "closeness"),
+    "certify": (
+        "CertifiedBound",
+        "ExponentialBound",
+        "LyapunovCheck",
+        "LyapunovSDP",
+        "LyapunovSolution",
+        "certify_exponential_bound",
+        "verify_lyapunov_certificate",
+    ),
+    "constants": (
+        "HFOConstants",
+        "Provenance",
+        "Radii",
+        "RateChoice",
+        "SampledPeak",
+        "SpectralInfo",
+        "StepSizeAnalysis",
+        "choose_rate",
+        "compute_constants",
+        "radius_formula",
+        "radius_function",
+        "sampled_exponential_peak",
+        "spectral_info",
+        "state_error_bound",
+        "step_size_analysis",
+        "theorem1_bound",
+        "theorem2_bound",
+        "timescale_ell",
+    ),
+    "convergence": ("ConvergenceVerdict", "closed_loop_verdict"),
+    "design": (
+        "GammaTuning",
+        "PreFeedbackDesign",
+        "TimingTuning",
+        "TradeoffPoint",
+        "design_prefeedback",
+        "tune_gamma",
+        "tune_timing",
+    ),
+    "errors": ("CertificationError", "HFOError", "ProblemError", "SolverError"),
+    "flow": ("LinearFlow",),
+    "hypotheses": ("CheckReport", "check_hypotheses"),
+    "model": ("Case3Order", "HybridFO", "HybridState", "ResetPolicy", "Sampling", "reset_policy"),
+    "problem": (
+        "Algorithm",
+        "FOProblem",
+        "InitialCondition",
+        "Objective",
+        "Perturbation",
+        "Plant",
+        "SteadyStateOptimum",
+        "Timing",
+        "load_problem",
+        "problem_from_dict",
+    ),
+    "report.analysis": ("ProblemAnalysis", "ReportOptions", "SimulationSummary", "analyse_problem"),
+    "report.document": ("ReportFiles", "write_report"),
+    "robustness": (
+        "PerturbationDirection",
+        "RobustnessPoint",
+        "RobustnessResult",
+        "SampledSolution",
+        "perturbation_direction",
+        "robustness_margin",
+    ),
+    "sets": ("Ball", "Box", "Diameter", "InputSet", "Polytope"),
+    "simulate": ("simulate",),
+    "sweep": (
+        "SweepAxis",
+        "SweepInterrupted",
+        "SweepOptions",
+        "apply_point",
+        "evaluate_point",
+        "parse_set",
+        "run_sweep",
+        "sweep_points",
+    ),
+    "worstcase": ("WorstCase", "complex_stability_radius", "directional_margin", "worst_case"),
+}
+
+_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
+
+__all__ = sorted(_MODULE_OF)
+
+
+def __getattr__(name: str) -> Any:
+    """Import the module that defines ``name`` and return it (cached in the package)."""
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+class _Package(types.ModuleType):
+    """The package's module type. ``simulate`` is both a module and the function it exports; the
+    import system binds the module to the package when it first imports it, so this property keeps
+    ``hfo_analysis.simulate`` the function (``importlib.import_module("hfo_analysis.simulate")``
+    still returns the module)."""
+
+    @property
+    def simulate(self) -> Any:
+        return importlib.import_module(".simulate", __name__).simulate
+
+    @simulate.setter
+    def simulate(self, value: Any) -> None:
+        """Ignore the import system binding the submodule; the property resolves the function."""
+
+
+sys.modules[__name__].__class__ = _Package

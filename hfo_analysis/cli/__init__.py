@@ -2,7 +2,7 @@
 
 Every command takes a problem file (TOML, DESIGN.md) and ``--json`` for one JSON object on
 stdout. Bad input gives one line on stderr and exit status 2. Each sub-module of this package
-registers one group of sub-commands.
+registers one group of sub-commands; only the one a command line needs is imported.
 """
 
 from __future__ import annotations
@@ -13,24 +13,30 @@ import os
 import sys
 from collections.abc import Sequence
 
-from ..errors import HFOError
-from ..problem import load_problem
-from .common import emit
-
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "COMMANDS"]
 
 
-#: Names of the sub-modules registering sub-commands, in the order of ``hfo --help``.
-COMMAND_MODULES = [
-    "report",
-    "analysis",
-    "design",
-    "margins",
-    "sweep",
-    "plot",
-    "table",
-    "robustness",
-]
+#: Every sub-command, in the order of ``hfo --help``: the sub-module of this package that registers
+#: it and the one-line summary it registers (shown by ``hfo --help`` without importing the module).
+COMMANDS: dict[str, tuple[str, str]] = {
+    "report": ("report", "the whole analysis as a LaTeX report (constants, hypotheses, verdicts, simulations, design)"),
+    "simulate": ("analysis", "simulate H_FO (or H_FO^iota) exactly"),
+    "constants": ("analysis", "the constants of Theorems 1 and 2 (H, rho, M, L, q, ell, d_U, r)"),
+    "check": ("analysis", "check every hypothesis of the theorems, and the closed-loop verdict"),
+    "design": ("design", "pre-feedback gain K making the certified r <= eta (Remark tunerho)"),
+    "margin": ("margins", "stability radius of A and the margin mu* along a direction E"),
+    "worst-case": ("margins", "worst asymptotic error over norm-bounded A_hat, B_hat, H_hat"),
+    "sweep": (
+        "sweep",
+        "evaluate the problem over a grid of --set values (simulate, constants, check, worst-case), on Dask",
+    ),
+    "plot": ("plot", "figures: error vs the bounds of Theorems 1-2, hybrid arc, r(rho'), design trade-off"),
+    "table": ("table", "a LaTeX booktabs table of the constants, the hypotheses, a design or a sweep"),
+    "robustness": (
+        "robustness",
+        "sampled estimate of the largest perturbation scale delta keeping solutions (tau, eps)-close (Thm. 3)",
+    ),
+}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -41,18 +47,36 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``hfo`` argument parser with every sub-command."""
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``hfo`` argument parser.
+
+    Parameters
+    ----------
+    argv
+        The arguments it will parse. Only the sub-module registering the command they name is
+        imported; every other command is listed with its summary (:data:`COMMANDS`) but not
+        registered, so ``hfo --help`` imports none of them. ``None``: every sub-command is
+        registered.
+    """
     parser = _Parser(prog="hfo", description="Analysis and design of hybrid feedback optimization (H_FO).")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for name in COMMAND_MODULES:
-        importlib.import_module(f".{name}", __package__).register(commands)
+    wanted = COMMANDS if argv is None else [arg for arg in argv[:1] if arg in COMMANDS]
+    modules = dict.fromkeys(COMMANDS[name][0] for name in wanted)
+    for module in modules:
+        importlib.import_module(f".{module}", __package__).register(commands)
+    for name, (module, summary) in COMMANDS.items():
+        if module not in modules:
+            commands.add_parser(name, help=summary)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``hfo``; returns the exit status (0 success, 2 bad input or failed solver)."""
-    args = build_parser().parse_args(argv)
+    args = build_parser(sys.argv[1:] if argv is None else list(argv)).parse_args(argv)
+    from ..errors import HFOError
+    from ..problem import load_problem
+    from .common import emit
+
     try:
         problem = load_problem(args.file)
         result = args.run(args, problem)

@@ -15,14 +15,22 @@ from hfo_analysis.certify import (
     arb_upper,
     as_fmpq_mat,
     certify_exponential_bound,
+    dc_gain_enclosure,
     exact_dc_gain,
+    exponential_enclosure,
     float_down,
     float_up,
     fmpq_to_float,
+    grid_exponential_bound,
     is_positive_definite_exact,
+    is_positive_definite_float,
     is_positive_semidefinite_exact,
+    log_norm_upper,
+    lyapunov_equation_bound,
+    spectral_norm_bound,
     spectral_norm_upper,
     sqrt_upper,
+    symmetric_bounds_float,
     symmetric_eigenvalue_bounds,
     verify_lyapunov_certificate,
 )
@@ -207,3 +215,126 @@ def test_uncertifiable_rate_is_reported_not_certified() -> None:
     bound = certify_exponential_bound(JORDAN, 3.0)  # defective: no finite M at rho = 3
     assert not bound.certified
     assert "not" in bound.method.lower()
+
+
+# -- rigorous floating-point checks and the grid bound (large plants) ----------------------------
+
+
+def _banded(n: int, seed: int = 0) -> np.ndarray:
+    """-diag(U(1, 3)) plus three random super-diagonals: non-normal, transient peaking."""
+    rng = np.random.default_rng(seed)
+    A = -np.diag(rng.uniform(1.0, 3.0, size=n))
+    for k in (1, 2, 3):
+        A += np.diag(rng.normal(size=n - k), k)
+    return A
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_float_definiteness_agrees_with_numpy_eigenvalues(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 40))
+    negative = int(rng.integers(0, 2))
+    S = _random_symmetric(rng, n, negative)
+    assert is_positive_definite_float(S) is (negative == 0)
+
+
+def test_float_definiteness_rejects_a_tiny_negative_eigenvalue() -> None:
+    rng = np.random.default_rng(11)
+    Q, _ = np.linalg.qr(rng.normal(size=(30, 30)))
+    for smallest in (-1e-12, -1e-15, 0.0):
+        S = Q @ np.diag(np.r_[smallest, rng.uniform(0.5, 2.0, size=29)]) @ Q.T
+        S = (S + S.T) / 2
+        assert not is_positive_definite_float(S)
+    S = Q @ np.diag(np.r_[1e-6, rng.uniform(0.5, 2.0, size=29)]) @ Q.T
+    S = (S + S.T) / 2
+    assert is_positive_definite_float(S)
+    assert not is_positive_definite_float(S, radius=2e-6)  # a perturbation of norm 2e-6 can break it
+    assert not is_positive_definite_float(S + np.triu(np.full(S.shape, 1e-3), 1))  # not symmetric
+
+
+def test_float_definiteness_matches_the_exact_test_near_the_boundary() -> None:
+    rng = np.random.default_rng(5)
+    S = _random_symmetric(rng, 6, 0)
+    lowest = float(np.linalg.eigvalsh(S)[0])
+    for shift in (lowest * (1 - 1e-6), lowest * (1 + 1e-6)):
+        shifted = S - shift * np.eye(6)
+        exact = is_positive_definite_exact(as_fmpq_mat(shifted))
+        assert (not is_positive_definite_float(shifted)) or exact  # never a false positive
+
+
+def test_symmetric_bounds_and_spectral_norm_bound_enclose_numpy() -> None:
+    rng = np.random.default_rng(8)
+    S = _random_symmetric(rng, 25, 3)
+    low, high = symmetric_bounds_float(S)
+    eigenvalues = np.linalg.eigvalsh(S)
+    assert low <= eigenvalues[0] <= low + 1e-9 and high - 1e-9 <= eigenvalues[-1] <= high
+    X = rng.normal(size=(40, 30))
+    norm = np.linalg.norm(X, 2)
+    assert norm <= spectral_norm_bound(X, norm) <= norm * (1 + 1e-6)
+    assert norm <= spectral_norm_bound(X, 0.9 * norm) <= norm * (1 + 1e-6)  # a bad estimate: SVD retry
+    assert spectral_norm_bound(X) >= np.linalg.norm(X, "fro")
+
+
+def test_log_norm_upper_and_exponential_enclosure() -> None:
+    A = _banded(20)
+    mu = float(np.linalg.eigvalsh((A + A.T) / 2)[-1])
+    assert mu <= log_norm_upper(A) <= mu + 1e-9
+    E, error = exponential_enclosure(A, 0.05)
+    assert np.linalg.norm(E - scipy.linalg.expm(A * 0.05), 2) <= max(error, 1e-15) * 10 and error < 1e-13
+
+
+@pytest.mark.parametrize(("n", "ratio"), [(20, 0.3), (20, 0.6), (30, 0.45)])
+def test_grid_bound_dominates_dense_sampling_and_is_close_to_it(n: int, ratio: float) -> None:
+    A = _banded(n, seed=n)
+    rho = float(-np.max(np.linalg.eigvals(A).real))
+    rate = ratio * rho
+    bound = grid_exponential_bound(A, rate)
+    assert bound.certified and bound.rate == rate
+    times = np.linspace(0.0, 60.0, 3001)
+    step = scipy.linalg.expm((A + rate * np.eye(n)) * (times[1] - times[0]))
+    power, sampled = np.eye(n), []
+    for _ in times:
+        sampled.append(np.linalg.norm(power, 2))
+        power = step @ power
+    assert max(sampled) <= bound.M <= 1.1 * max(sampled)
+
+
+def test_grid_bound_of_a_normal_matrix_is_one() -> None:
+    Q, _ = np.linalg.qr(np.random.default_rng(4).normal(size=(20, 20)))
+    A = Q @ np.diag(-np.linspace(1.0, 5.0, 20)) @ Q.T
+    bound = certify_exponential_bound((A + A.T) / 2, 0.999)
+    assert bound.certified and bound.M == 1.0 and bound.rate >= 0.999 * (1 - 1e-4)
+    grid = grid_exponential_bound((A + A.T) / 2, 0.5)
+    assert grid.certified and grid.M == 1.0
+
+
+def test_large_plant_certificate_takes_no_sdp_and_is_sound() -> None:
+    A = _banded(16, seed=2)
+    rho = float(-np.max(np.linalg.eigvals(A).real))
+    with pytest.raises(CertificationError, match="EXACT_STATES"):
+        LyapunovSDP(A)
+    bound = certify_exponential_bound(A, 0.4 * rho)
+    assert bound.certified and bound.P is None
+    assert _sampled_sup(A, bound.rate, t_max=40.0, points=801) <= bound.M
+
+
+def test_lyapunov_equation_bound_is_sound() -> None:
+    A = _banded(20, seed=3)
+    rho = float(-np.max(np.linalg.eigvals(A).real))
+    bound = lyapunov_equation_bound(A, 0.3 * rho)
+    assert bound.certified
+    assert _sampled_sup(A, 0.3 * rho, t_max=40.0, points=801) <= bound.value
+    assert not lyapunov_equation_bound(A, 1.5 * rho).certified  # A + rate I is not Hurwitz
+
+
+def test_dc_gain_enclosure_contains_the_exact_gain() -> None:
+    rng = np.random.default_rng(9)
+    A = _banded(15, seed=9)
+    B, Psi = rng.normal(size=(15, 2)), rng.normal(size=(3, 15))
+    H, error = dc_gain_enclosure(A, B, Psi)
+    exact = exact_dc_gain(A, B, Psi)
+    exact_float = np.array([[fmpq_to_float(exact[i, k]) for k in range(2)] for i in range(3)])
+    assert np.linalg.norm(exact_float - H, 2) <= error + 1e-15 * np.linalg.norm(H, 2)
+    assert error < 1e-10
+    with pytest.raises(CertificationError, match="singular"):
+        dc_gain_enclosure(np.zeros((3, 3)), np.ones((3, 1)), np.eye(3))

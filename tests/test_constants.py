@@ -259,8 +259,8 @@ def test_complex_jordan_pair_is_defective() -> None:
 def test_failed_certificate_is_never_reported_certified(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    def unverified(A, rate, sdp=None):
-        bound = certify_exponential_bound(A, rate, sdp)
+    def unverified(A, rate, sdp=None, **options):
+        bound = certify_exponential_bound(A, rate, sdp, **options)
         return replace(bound, certified=False, method="verification failed (test double)")
 
     monkeypatch.setattr(constants_module, "certify_exponential_bound", unverified)
@@ -372,3 +372,57 @@ def test_cli_constants_rejects_bad_plants(
     assert captured.out == ""
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("hfo: error:") and message in lines[0]
+
+
+# -- large plants (no SDP, no exact rationals) ---------------------------------------------------
+
+
+def _banded(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    A = -np.diag(rng.uniform(1.0, 3.0, size=n))
+    for k in (1, 2, 3):
+        A += np.diag(rng.normal(size=n - k), k)
+    return A
+
+
+@pytest.fixture(scope="module")
+def banded_constants() -> HFOConstants:
+    return compute_constants(_problem(_banded(24, seed=1)))
+
+
+def test_large_plant_M_dominates_dense_sampling(banded_constants: HFOConstants) -> None:
+    c = banded_constants
+    A = _banded(24, seed=1)
+    assert c.bound.certified and c.radii.certified and c.bound.P is None
+    assert "grid bound" in c.bound.method and "sampled peak" in c.choice.method
+    assert _brute_force_sup(A, c.rho_used, t_max=40.0, points=2001) <= c.M
+    assert c.peak.value <= c.M <= 1.1 * c.peak.value
+
+
+def test_large_plant_r_is_close_to_the_best_sampled_r(banded_constants: HFOConstants) -> None:
+    # independent: ||e^(At)|| on a dense grid once; for each rate the sampled sup of ||e^(At)|| e^(rate t)
+    c = banded_constants
+    A = _banded(24, seed=1)
+    times = np.linspace(0.0, 80.0, 4001)
+    step = scipy.linalg.expm(A * (times[1] - times[0]))
+    power, norms = np.eye(24), []
+    for _ in times:
+        norms.append(np.linalg.norm(power, 2))
+        power = step @ power
+    norms = np.array(norms)
+    factor = c.steps.sqrt_q**c.ell
+
+    def r_at(rate: float) -> float:
+        M = float(np.max(norms * np.exp(rate * times)))
+        return radius_formula(M, c.norm_B, c.diameter.value, rate, c.timing.tau_min, factor, math.exp)
+
+    best = min(r_at(ratio * c.rho) for ratio in np.linspace(0.02, 0.9, 89))
+    assert best <= c.radii.r <= 1.3 * best
+
+
+def test_large_symmetric_plant_gets_M_one_without_an_sdp() -> None:
+    n = 40
+    A = (n / 4) * (np.diag(-2.0 * np.ones(n)) + np.diag(np.ones(n - 1), 1) + np.diag(np.ones(n - 1), -1))
+    c = compute_constants(_problem(A))
+    assert c.M == 1.0 and c.bound.certified and c.radii.certified and c.peak.value == 1.0
+    assert c.rho * (1 - 1e-4) <= c.rho_used <= c.rho

@@ -1,4 +1,5 @@
-"""Shared fixtures: the Section VI problem and seeded random stable problems."""
+"""Shared fixtures: the Section VI problem, its constants and design (computed once per test run),
+and seeded random stable problems."""
 
 from __future__ import annotations
 
@@ -13,14 +14,18 @@ from hfo_analysis import (
     Ball,
     Box,
     FOProblem,
+    HFOConstants,
     InitialCondition,
     InputSet,
     Objective,
     Perturbation,
     Plant,
     Polytope,
+    PreFeedbackDesign,
     ProblemError,
     Timing,
+    compute_constants,
+    design_prefeedback,
     load_problem,
 )
 
@@ -96,3 +101,16 @@ def section6() -> FOProblem:
 def make_random_problem() -> Callable[..., FOProblem]:
     """The factory :func:`random_problem`."""
     return random_problem
+
+
+@pytest.fixture(scope="session")
+def section6_constants(section6: FOProblem) -> HFOConstants:
+    """compute_constants of the Section VI example, once per test run."""
+    return compute_constants(section6)
+
+
+@pytest.fixture(scope="session")
+def section6_design(section6: FOProblem) -> PreFeedbackDesign:
+    """The Section VI pre-feedback design for eta = 1 by pole placement, once per test run (the
+    search is the most expensive computation of the suite: share it, do not repeat it)."""
+    return design_prefeedback(section6, 1.0, method="place")

@@ -62,11 +62,6 @@ CONTRACT_KEYS = {
 }
 
 
-@pytest.fixture(scope="module")
-def section6_constants(section6: FOProblem) -> HFOConstants:
-    return compute_constants(section6)
-
-
 def _problem(A: np.ndarray, *, gamma: float = 0.2, input_set=None, timing: Timing | None = None) -> FOProblem:
     n = A.shape[0]
     B = np.zeros((n, 1))

@@ -16,7 +16,16 @@ because then d/dt x^T P x <= -2 rho' x^T P x along x' = A x, hence
 s ||x(t)||^2 <= x(t)^T P x(t) <= e^{-2 rho' t} x(0)^T P x(0) <= kappa e^{-2 rho' t} ||x(0)||^2 and
 M = sqrt(kappa / s). :class:`LyapunovSDP` finds P (cvxpy + Clarabel, rho' a DPP parameter),
 :func:`verify_lyapunov_certificate` decides the three inequalities exactly and
-:func:`certify_exponential_bound` combines both, with small safety margins and fall-backs.
+:func:`certify_lyapunov_bound` combines both, with small safety margins and fall-backs.
+
+Exact elimination and the SDP (about n^4 conic entries) stop scaling at a few dozen states. Above
+:data:`EXACT_STATES` states, :func:`certify_exponential_bound` uses instead rigorous floating-point
+checks (a Cholesky factorisation with Rump's error bound, :func:`is_positive_definite_float`) and
+the grid bound :func:`grid_exponential_bound` of sup_t ||e^{At}|| e^{rho' t}: a ball-arithmetic
+enclosure of one exponential e^{Ah}, products with rounding-error bounds, verified norms near the
+peak, and the logarithmic norm between grid points. It is certified and within a few percent of
+the sampled peak, where a Lyapunov matrix P gives only sqrt(cond P) (:func:`lyapunov_equation_bound`,
+kept as a fall-back).
 """
 
 from __future__ import annotations
@@ -976,7 +985,7 @@ def grid_exponential_bound(
         ladder.append((F @ F, (delta * (norm_F + norm) + product_error(F, F)) * SAFETY))
     target = max(1.0, (estimate or 1.0) * (1 + GRID_TARGET_SLACK))
     current, vector = np.eye(n), start
-    here, peak, units, drift, tight = 1.0, 1.0, 0, 0.0, 0
+    here, peak, units, errors, tight = 1.0, 1.0, 0, 0.0, 0
     for steps in range(1, max_steps + 1):
         level = 0
         while level + 1 < LADDER_LEVELS and here * sups[level + 1] <= target:
@@ -988,7 +997,8 @@ def grid_exponential_bound(
         current = F @ current
         units += 2**level
         weight = math.exp(rate * units * h) * SAFETY
-        drift += peak * weight * local * SAFETY
+        errors += weight * local * SAFETY
+        drift = peak * errors * SAFETY  # every error propagated over a time already bounded by peak
         here = frobenius_upper(current) * weight + drift
         if here > 1.0:
             estimate_here, vector = power_norm_estimate(current, vector, tolerance=1e-8)

@@ -6,8 +6,9 @@ with how it was obtained (``method``) and whether it is verified (``certified``)
 * rho of eq. (rhodef), the slowest decay rate of A, and whether the eigenvalues on that real part
   are semisimple. If they are not (the Section VI matrix is one Jordan block), no finite M
   satisfies ||e^{At}|| <= M e^{-rho t}: a rate rho' < rho with its own M(rho') is used instead.
-* M(rho') from a Lyapunov certificate (:func:`~hfo_analysis.certify.certify_exponential_bound`),
-  verified in exact rational arithmetic, and beside it the sampled supremum of
+* M(rho') from a certificate (:func:`~hfo_analysis.certify.certify_exponential_bound`): a Lyapunov
+  SDP verified in exact rational arithmetic up to :data:`~hfo_analysis.certify.EXACT_STATES`
+  states, the grid bound of sup_t ||e^{At}|| e^{rho' t} above; beside it the sampled supremum of
   ||e^{At}|| e^{rho' t} (an estimate, a lower bound of the best M). rho' minimises r.
 * L of eq. (L), mu_u = lambda_min(Qu), the paper's q of Lemma 2 ("inconvrate"), and a sound
   contraction factor ||I - gamma Qu||_2 of the inner iteration, which holds y_s constant.

@@ -895,12 +895,13 @@ class ExponentialSamples:
         self.norms.append(value)
         return True
 
-    def peak(self, rate: float) -> tuple[float, float] | None:
+    def peak(self, rate: float, cap: float = math.inf) -> tuple[float, float] | None:
         """(max_k ||e^{A k h}|| e^{rate k h}, its time) over the samples up to the first k >= 1 whose
         weighted norm is <= :data:`SAMPLE_TAIL`; ``None`` if that does not happen within ``max_steps``
-        samples."""
+        samples. Once the maximum exceeds ``cap`` it is returned at once (then only a lower bound of
+        the sampled peak), without adding the samples the rest would need."""
         best, where, k = 1.0, 0.0, 1
-        while True:
+        while best <= cap:
             if k >= len(self.norms) and not self._extend():
                 return None
             t = k * self.step
@@ -912,6 +913,7 @@ class ExponentialSamples:
             if value <= SAMPLE_TAIL:
                 return best, where
             k += 1
+        return best, where
 
 
 def grid_exponential_bound(
@@ -1035,16 +1037,8 @@ def certify_exponential_bound(
     :func:`grid_exponential_bound` (close to the true supremum), else the Lyapunov-equation bound
     :func:`lyapunov_equation_bound`; no SDP, nothing of size n^4.
 
-    Parameters
-    ----------
-    A
-        The system matrix (Hurwitz for any rate > 0 to be feasible).
-    rate
-        Requested decay rate rho' > 0.
-    sdp
-        A compiled :class:`LyapunovSDP` for A to reuse (small plants only).
-    estimate
-        A float estimate of sup_t ||e^{At}|| e^{rate t} sizing the grid steps (large plants).
+    ``A``, ``rate`` and ``sdp`` (small plants only) are those of :func:`certify_lyapunov_bound`;
+    ``estimate``, a float estimate of sup_t ||e^{At}|| e^{rate t}, sizes the grid steps of a large plant.
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     if A.shape[0] <= EXACT_STATES:

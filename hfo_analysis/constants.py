@@ -494,8 +494,9 @@ def choose_rate(
     rate), and ratios whose peak the samples do not reach are skipped. The ratio rho'/rho is
     scanned on :data:`RATE_GRID` (without 1 if A is defective, where M(rho) is infinite), in
     increasing order and stopped once no larger ratio can win (M is non-decreasing in rho' and
-    (2 - e^{-x tau} + f)/x decreasing in x), then refined by bounded scalar minimisation between
-    the neighbours of the best grid point.
+    (2 - e^{-x tau} + f)/x decreasing in x; a sampled peak stops as soon as it shows its ratio
+    cannot win), then refined by bounded scalar minimisation between the neighbours of the best
+    grid point.
     """
     large = A.shape[0] > EXACT_STATES
     rho = spectrum.rho
@@ -505,25 +506,31 @@ def choose_rate(
     else:
         sdp = sdp or LyapunovSDP(A)
 
-    def kappa(ratio: float) -> float:
+    def weight(ratio: float) -> float:
+        return radius_formula(1.0, 1.0, 1.0, ratio * rho, tau, factor, math.exp)
+
+    def kappa(ratio: float, cap: float = math.inf) -> float:
         if ratio * rho <= -spectrum.log_norm * (1 + IDENTITY_TOLERANCE):
             return 1.0
         if ratio not in cache:
             if large:
-                peak = samples.peak(ratio * rho)
+                peak = samples.peak(ratio * rho, cap)
                 cache[ratio] = math.inf if peak is None else peak[0] ** 2
             else:
                 cache[ratio] = sdp.solve(ratio * rho).kappa
         return cache[ratio]
 
-    def objective(ratio: float) -> float:
-        return radius_formula(math.sqrt(kappa(ratio)), 1.0, 1.0, ratio * rho, tau, factor, math.exp)
+    def objective(ratio: float, cap: float = math.inf) -> float:
+        return math.sqrt(kappa(ratio, cap)) * weight(ratio)
 
-    grid, values = [], []
+    grid: list[float] = []
+    values: list[float] = []
     for ratio in (s for s in RATE_GRID if s < 1 or not spectrum.defective):
+        best_so_far = min(values, default=math.inf)
         grid.append(ratio)
-        values.append(objective(ratio))
-        floor = radius_formula(math.sqrt(kappa(ratio)), 1.0, 1.0, rho, tau, factor, math.exp)
+        # an M above best / weight loses: the samples may stop there (M is then a lower bound)
+        values.append(objective(ratio, best_so_far / weight(ratio)))
+        floor = math.sqrt(kappa(ratio)) * weight(1.0)
         if not math.isfinite(values[-1]) or floor >= min(values):
             break
     best = int(np.argmin(values))

@@ -694,11 +694,13 @@ def is_positive_definite_float(S: NDArray[np.float64], radius: float = 0.0) -> b
     alpha = gamma / (1.0 - 2.0 * gamma)
     trace = float(np.sum(np.diag(scaled))) * SAFETY
     shift = 2.0 * (alpha * trace + radius + 2.0 * UNIT_ROUNDOFF * (1.0 + radius)) + 1e-290
+    if not np.all(np.isfinite(scaled)):
+        return False
     try:
-        np.linalg.cholesky(scaled - shift * np.eye(n))
+        factor = np.linalg.cholesky(scaled - shift * np.eye(n))
     except np.linalg.LinAlgError:
         return False
-    return True
+    return bool(np.all(np.isfinite(factor)))
 
 
 def _definiteness_margin(n: int, trace: float, radius: float) -> float:

@@ -40,8 +40,15 @@ from matplotlib.lines import Line2D  # noqa: E402
 from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
 from ..arc import HybridArc  # noqa: E402
-from ..certify import LyapunovSDP  # noqa: E402
-from ..constants import HFOConstants, Radii, radius_formula, sampled_exponential_peak, state_error_bound  # noqa: E402
+from ..certify import EXACT_STATES, LyapunovSDP  # noqa: E402
+from ..constants import (  # noqa: E402
+    HFOConstants,
+    Radii,
+    exponential_samples,
+    radius_formula,
+    sampled_exponential_peak,
+    state_error_bound,
+)
 from ..errors import ProblemError  # noqa: E402
 from .latex import math_number  # noqa: E402
 
@@ -451,9 +458,22 @@ def radius_versus_rate(
     if ratios.ndim != 1 or ratios.size == 0 or np.any(ratios <= 0) or np.any(ratios > 1):
         raise ProblemError("ratios: expected a non-empty vector of values in (0, 1]")
     rates = np.sort(ratios) * spectrum.rho
-    sdp = LyapunovSDP(A)
-    M = np.array([1.0 if rate <= -spectrum.log_norm else math.sqrt(sdp.solve(rate).kappa) for rate in rates])
-    M_sampled = np.array([sampled_exponential_peak(A, rate, points=peak_points).value for rate in rates])
+    if A.shape[0] <= EXACT_STATES:
+        sdp = LyapunovSDP(A)
+        M = np.array([1.0 if rate <= -spectrum.log_norm else math.sqrt(sdp.solve(rate).kappa) for rate in rates])
+        M_sampled = np.array([sampled_exponential_peak(A, rate, points=peak_points).value for rate in rates])
+        how = "M = sqrt(kappa) of the Lyapunov SDP (cvxpy + Clarabel, floats, not verified)"
+    else:  # no SDP for large plants: M is the sampled peak of one set of samples of ||e^(At)||
+        samples = exponential_samples(A, spectrum)
+
+        def sampled(rate: float) -> float:
+            if rate <= -spectrum.log_norm:
+                return 1.0
+            peak = samples.peak(rate)
+            return math.inf if peak is None else peak[0]
+
+        M = M_sampled = np.array([sampled(rate) for rate in rates])
+        how = f"M = the sampled peak ({EXACT_STATES}+ states: no SDP; ExponentialSamples, not verified)"
     timing, steps = constants.timing, constants.steps
     factor = steps.sqrt_q**constants.ell
     scale = (constants.norm_B, constants.diameter.value)
@@ -468,10 +488,7 @@ def radius_versus_rate(
         r=radius(M, timing.tau_min),
         r_proof=radius(M, timing.tau_max),
         r_sampled=radius(M_sampled, timing.tau_min),
-        method=(
-            f"{rates.size} rates; M = sqrt(kappa) of the Lyapunov SDP (cvxpy + Clarabel, floats, not verified), "
-            "M_sampled = sampled sup ||e^(At)|| e^(rho' t); r from radius_formula"
-        ),
+        method=f"{rates.size} rates; {how}, M_sampled = sampled sup ||e^(At)|| e^(rho' t); r from radius_formula",
     )
 
 

@@ -131,6 +131,7 @@ def figure(report: dict[str, Any]) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     series = [
@@ -144,6 +145,9 @@ def figure(report: dict[str, Any]) -> None:
         ax.loglog([r["n"] for r in rows], [value(r) for r in rows], style, label=label)
     baseline = report["exponential_per_flow_200"]["seconds"]["best"]
     ax.loglog([200], [baseline], "kx", markersize=9, label="simulate random, one expm per flow (before)")
+    ax.set_xticks(sorted({*BANDED, *CHAIN, *CHECK, *SIMULATE}))
+    ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_xlabel("number of states n")
     ax.set_ylabel("wall time [s] (best of repeats, one BLAS thread)")
     ax.set_title("hfo_analysis at scale")

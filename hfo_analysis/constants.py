@@ -521,7 +521,7 @@ def choose_rate(
         return cache[ratio]
 
     def objective(ratio: float, cap: float = math.inf) -> float:
-        return math.sqrt(kappa(ratio, cap)) * weight(ratio)
+        return radius_formula(math.sqrt(kappa(ratio, cap)), 1.0, 1.0, ratio * rho, tau, factor, math.exp)
 
     grid: list[float] = []
     values: list[float] = []

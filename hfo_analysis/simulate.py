@@ -14,8 +14,10 @@ is batched: u and y_s are held over it, so its x rows are e^{A o_i} x + Gamma(o_
 o_i of its flow ends (Lemma 1) and, while no projection is active, its G1 iterates are affine in
 (z, y_s) (:meth:`HybridFO.gradient_steps_matrix`); with the G2 jump closing it (eq. (g2def)), the
 whole period is then one affine map of the state w = (x, u, y_s, z, 1) opening it. A period met
-again is fused into that matrix (:class:`_FusedPeriod`, one product per period); a period met
-once, or any period of a large plant, is propagated map by map (:class:`_SteppedPeriod`). When an
+again is fused into that matrix (:class:`_FusedPeriod`, one product per period); any period of a
+large plant is propagated map by map (:class:`_SteppedPeriod`); a period met once (random resets
+make every period new) takes its flows in the eigenbasis of A when that basis is well conditioned
+(:class:`_ModalPeriod`, no matrix exponential per new flow length), else map by map. When an
 iterate leaves U the G1 steps are taken one by one with the projection, the exact semantics.
 
 The timer arithmetic rounds: when the reset phase differs from the initial one, the timers that
@@ -440,9 +442,9 @@ class _Plans:
     :attr:`known` maps exact timers to plans; :meth:`plan` is asked on a miss. Timers met for the
     first time (up to :data:`TIMER_DIGITS` digits) get a period and a propagator cheap to build:
     a :class:`_ModalPeriod` if A has a well-conditioned eigenbasis, else a :class:`_SteppedPeriod`
-    (one exponential per new flow length); met again, the period enters :attr:`known`, fused (:class:`_FusedPeriod`) if
-    the plant has at most :data:`FUSED_STATES` states. At most :data:`CACHE_FLOATS` floats of
-    propagators are kept.
+    (one exponential per new flow length); met again, the period enters :attr:`known`, fused
+    (:class:`_FusedPeriod`) if the plant has at most :data:`FUSED_STATES` states. At most
+    :data:`CACHE_FLOATS` floats of propagators are kept.
     """
 
     def __init__(self, clock: _Clock, maps: _Maps) -> None:

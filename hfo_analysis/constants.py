@@ -453,11 +453,12 @@ class RateChoice:
     ratio
         rho' / rho.
     kappa
-        The SDP's kappa(rho') (floating point; M(rho') ~ sqrt(kappa)).
+        M(rho')^2 of the search (floating point): the SDP's kappa(rho'), or the squared sampled peak
+        for a plant above :data:`~hfo_analysis.certify.EXACT_STATES` states.
     objective
         sqrt(kappa)/rho' (2 - e^{-rho' tau_min} + factor), proportional to r.
     evaluations
-        Number of SDP solves.
+        Number of SDP solves (or sampled peaks) of the search.
     method
         How the rate was chosen.
     """

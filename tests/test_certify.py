@@ -50,8 +50,13 @@ def _random_symmetric(rng: np.random.Generator, n: int, negative: int) -> np.nda
 
 
 def _sampled_sup(A: np.ndarray, rate: float, t_max: float, points: int = 4001) -> float:
-    """Brute force: max of ||expm(A t)|| e^{rate t} over a uniform grid (independent of the module)."""
-    return max(np.linalg.norm(scipy.linalg.expm(A * t), 2) * math.exp(rate * t) for t in np.linspace(0, t_max, points))
+    """Brute force: max of ||expm(A t)|| e^{rate t} over a uniform grid, by powers of one scipy expm
+    and SVD norms (independent of the module)."""
+    step = scipy.linalg.expm((A + rate * np.eye(A.shape[0])) * (t_max / (points - 1)))
+    powers = [np.eye(A.shape[0])]
+    for _ in range(points - 1):
+        powers.append(step @ powers[-1])
+    return float(np.max(np.linalg.norm(np.array(powers), 2, axis=(1, 2))))
 
 
 # -- exact definiteness ----------------------------------------------------------------------------

@@ -76,8 +76,12 @@ def _problem(A: np.ndarray, *, gamma: float = 0.2, input_set=None, timing: Timin
 
 
 def _brute_force_sup(A: np.ndarray, rate: float, t_max: float, points: int = 3001) -> float:
-    times = np.linspace(0.0, t_max, points)
-    return max(np.linalg.norm(scipy.linalg.expm(A * t), 2) * math.exp(rate * t) for t in times)
+    """max of ||expm(A t)|| e^{rate t} on a uniform grid, by powers of one scipy expm and SVD norms."""
+    step = scipy.linalg.expm((A + rate * np.eye(A.shape[0])) * (t_max / (points - 1)))
+    powers = [np.eye(A.shape[0])]
+    for _ in range(points - 1):
+        powers.append(step @ powers[-1])
+    return float(np.max(np.linalg.norm(np.array(powers), 2, axis=(1, 2))))
 
 
 # -- Section VI ------------------------------------------------------------------------------------

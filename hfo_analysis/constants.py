@@ -35,6 +35,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize_scalar
 
+from .budget import check_constants
 from .certify import (
     ARB_PRECISION,
     CertifiedBound,
@@ -862,8 +863,10 @@ def compute_constants(problem: FOProblem) -> HFOConstants:
     Raises
     ------
     ProblemError
-        If A is not Hurwitz (Assumption 1 fails) or singular.
+        If A is not Hurwitz (Assumption 1 fails) or singular, or the work exceeds the limits
+        in force (:mod:`hfo_analysis.budget`).
     """
+    check_constants(problem)
     plant, objective = problem.plant, problem.objective
     spectrum = spectral_info(plant.A)
     H = plant.H

@@ -48,6 +48,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 from scipy.optimize import linprog
 
+from .budget import check_verdict
 from .certify import (
     as_fmpq,
     as_fmpq_mat,
@@ -641,6 +642,7 @@ def closed_loop_verdict(
     sampling, case3, perturbed
         The semantics, as in :func:`~hfo_analysis.simulate.simulate`.
     """
+    check_verdict(problem, perturbed)
     model = HybridFO.from_problem(problem, perturbed=perturbed, sampling=sampling)
     counts = iteration_counts(model, case3)
     lin = linearize(problem, model)

@@ -97,8 +97,9 @@ def spectral_abscissa_check(A: NDArray[np.float64], check_id: str, name: str) ->
     if abscissa < -tolerance:
         detail = f"{name} is Hurwitz: every eigenvalue has real part <= {abscissa:.6g} (Assumption 1 holds)"
         return Check(check_id, True, abscissa, detail)
+    where = ">= 0" if worst.real >= 0 else f"within {tolerance:.1e} of 0 (numerically not negative)"
     detail = (
-        f"{name} is not Hurwitz: eigenvalue {worst.real:.6g}{worst.imag:+.6g}j has real part >= 0, so the "
+        f"{name} is not Hurwitz: eigenvalue {worst.real:.6g}{worst.imag:+.6g}j has real part {where}, so the "
         "plant has no steady state and Assumption 1 fails (stabilise it first, Remark 1)"
     )
     return Check(check_id, False, abscissa, detail)

@@ -10,6 +10,8 @@ with one line naming the key.
 
 from __future__ import annotations
 
+import os
+import stat
 import tomllib
 from dataclasses import dataclass, field, replace
 from functools import cached_property
@@ -36,6 +38,7 @@ __all__ = [
     "SteadyStateOptimum",
     "FOProblem",
     "load_problem",
+    "read_problem_text",
     "problem_from_dict",
 ]
 
@@ -264,6 +267,12 @@ class FOProblem:
             value = getattr(self.initial, key)
             if value is not None and value.size != size:
                 raise ProblemError(f"initial.{key}: expected {size} entries instead of {value.size}")
+        for key in ("u", "z"):
+            value = getattr(self.initial, key)
+            if value is not None and not self.input_set.contains(value, tol=1e-9):
+                raise ProblemError(
+                    f"initial.{key}: expected a point of the input set U (the flow set C needs {key} in U)"
+                )
         if self.perturbation is not None:
             self._check_perturbation(self.perturbation)
 
@@ -475,7 +484,7 @@ def problem_from_dict(data: dict[str, Any]) -> FOProblem:
         raise ProblemError(f"{sorted(unknown)[0]}: unknown top-level key or section")
     plant = Plant(**_section(data, "plant"))
     objective = Objective(**_section(data, "objective"))
-    input_set = input_set_from_dict(_section(data, "input_set"))
+    input_set = input_set_from_dict(_section(data, "input_set"), dim=plant.m)
     timing = Timing(**_section(data, "timing"))
     algorithm = Algorithm(**_section(data, "algorithm"))
     initial = InitialCondition(**(_section(data, "initial", required=False) or {}))
@@ -487,21 +496,78 @@ def problem_from_dict(data: dict[str, Any]) -> FOProblem:
     return FOProblem(plant, objective, input_set, timing, algorithm, initial, perturbation, name)
 
 
+#: Largest problem file read (bytes): parsing costs about 0.2 s and 300 MB per 1e7 numbers.
+MAX_FILE_BYTES = 128 * 2**20
+
+
+def _file_kind(mode: int) -> str:
+    kinds = (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a named pipe"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    )
+    return next((kind for test, kind in kinds if test(mode)), "not a regular file")
+
+
+def read_problem_text(path: str | Path) -> str:
+    """The text of a problem file: a regular file of at most :data:`MAX_FILE_BYTES`, in UTF-8.
+
+    The file is opened without blocking and checked with ``fstat`` before a byte is read, so a
+    named pipe, a directory or a device such as ``/dev/zero`` is refused instead of hanging or
+    filling the memory.
+
+    Raises
+    ------
+    ProblemError
+        Naming the file and what is wrong (the byte offset of the first invalid UTF-8 byte).
+    """
+    path = Path(path)
+    try:
+        descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as error:
+        raise ProblemError(f"{path}: cannot read the problem file ({error.strerror})") from None
+    info = os.fstat(descriptor)
+    if not stat.S_ISREG(info.st_mode):
+        os.close(descriptor)
+        raise ProblemError(f"{path}: is {_file_kind(info.st_mode)}, not a problem file (a regular TOML file)")
+    with os.fdopen(descriptor, "rb") as handle:
+        if info.st_size > MAX_FILE_BYTES:
+            raise ProblemError(
+                f"{path}: the problem file has {info.st_size / 2**20:.0f} MB; files up to "
+                f"{MAX_FILE_BYTES // 2**20} MB are read"
+            )
+        try:
+            data = handle.read(MAX_FILE_BYTES + 1)
+        except OSError as error:
+            raise ProblemError(f"{path}: cannot read the problem file ({error.strerror})") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ProblemError(f"{path}: the problem file grew beyond {MAX_FILE_BYTES // 2**20} MB while it was read")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        hint = " (it looks like UTF-16)" if data[:2] in (b"\xff\xfe", b"\xfe\xff") else ""
+        raise ProblemError(
+            f"{path}: not UTF-8 text{hint}: byte 0x{data[error.start]:02x} at offset {error.start} "
+            "(save the problem file as UTF-8)"
+        ) from None
+
+
 def load_problem(path: str | Path) -> FOProblem:
     """Read a problem file in the TOML format of DESIGN.md.
 
     Raises
     ------
     ProblemError
-        If the file cannot be read, is not valid TOML, or any entry is malformed.
+        If the file cannot be read (see :func:`read_problem_text`), is not valid TOML, or any
+        entry is malformed.
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ProblemError(f"{path}: cannot read the problem file ({error.strerror})") from None
+    text = read_problem_text(path)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ProblemError(f"{path}: not valid TOML ({error})") from None
+    except RecursionError:
+        raise ProblemError(f"{path}: not a problem file: arrays or tables nested too deeply to parse") from None
     return problem_from_dict(data)

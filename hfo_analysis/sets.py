@@ -56,6 +56,10 @@ class Diameter:
     exact: bool
     method: str
 
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.value):
+            raise ProblemError(f"input_set: the diameter d_U is not finite ({self.method} gives {self.value})")
+
 
 class InputSet(ABC):
     """A non-empty, compact, convex input set U in R^m."""
@@ -410,8 +414,17 @@ class Polytope(InputSet):
         return {"kind": "polytope", "G": self.G.tolist(), "h": self.h.tolist()}
 
 
-def input_set_from_dict(table: dict[str, Any]) -> InputSet:
-    """Build the input set described by an ``[input_set]`` table of a problem file."""
+def input_set_from_dict(table: dict[str, Any], dim: int | None = None) -> InputSet:
+    """Build the input set described by an ``[input_set]`` table of a problem file.
+
+    Parameters
+    ----------
+    table
+        The ``[input_set]`` table.
+    dim
+        The expected dimension m (the number of inputs), checked before the set is built, so that
+        a shape mismatch is reported as one (not as, say, an unbounded polytope).
+    """
     table = dict(table)
     kind = table.pop("kind", None)
     expected = {"box": {"lower", "upper"}, "ball": {"center", "radius"}, "polytope": {"G", "h"}}
@@ -423,6 +436,11 @@ def input_set_from_dict(table: dict[str, Any]) -> InputSet:
     unknown = table.keys() - expected[kind]
     if unknown:
         raise ProblemError(f"input_set: unknown key {sorted(unknown)[0]!r} for kind {kind!r}")
+    sizes = {"box": ("lower", as_vector, 0), "ball": ("center", as_vector, 0), "polytope": ("G", as_matrix, 1)}
+    key, convert, axis = sizes[kind]
+    found = np.shape(convert(table[key], f"input_set.{key}"))[axis]
+    if dim is not None and found != dim:
+        raise ProblemError(f"input_set: expected dimension {dim} (inputs) instead of {found} (from input_set.{key})")
     if kind == "box":
         return Box(table["lower"], table["upper"])
     if kind == "ball":

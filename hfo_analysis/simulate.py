@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .arc import HybridArc
+from .budget import check_simulation
 from .errors import ProblemError
 from .flow import LinearFlow
 from .model import SIMULTANEITY_TOLERANCE, Case3Order, HybridFO, HybridState, ResetPolicy, Sampling, reset_policy
@@ -137,6 +138,7 @@ def simulate(
         order = Case3Order(case3)
     except ValueError:
         raise ProblemError(f"case3: expected 'g1_first' or 'g2_first', found {case3!r}") from None
+    check_simulation(problem, float(t_end), j_max, perturbed)
     model = HybridFO.from_problem(problem, perturbed=perturbed, sampling=sampling)
     resets = reset_policy(reset, seed).chooser(model.tau_c_low, model.tau_c_high)
     state = initial_hybrid_state(problem, model)

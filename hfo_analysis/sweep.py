@@ -61,6 +61,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .budget import check_points
 from .errors import HFOError, ProblemError, SolverError
 from .model import Case3Order, Sampling, reset_policy
 from .problem import FOProblem, problem_from_dict
@@ -618,8 +619,18 @@ def _plan(problem: FOProblem, axes: Sequence[SweepAxis], what: str) -> _Plan:
         for j in range(len(axis.values)):
             indices = [i for i, position in enumerate(positions) if position[k] == j]
             if all(i in invalid for i in indices):
-                raise ProblemError(f"--set {axis.spec}: {invalid[indices[0]]}")
+                message = invalid[indices[0]]
+                raise ProblemError(f"--set {_blamed(axes, message, axis).spec}: {message}")
     return _Plan(base, points, nominal_of, nominals, invalid)
+
+
+def _blamed(axes: Sequence[SweepAxis], message: str, default: SweepAxis) -> SweepAxis:
+    """The axis whose key the error ``message`` names (``gamma: unknown ...``), else ``default``."""
+    for prefix in (lambda key: key, lambda key: key.split(".")[0]):
+        for axis in axes:
+            if any(message.startswith(f"{prefix(key)}:") for key in axis.keys):
+                return axis
+    return default
 
 
 def _run_local(
@@ -847,7 +858,9 @@ def run_sweep(
         _check_address(scheduler)
     if not sets:
         raise ProblemError("--set: give at least one KEY=v1,v2,... to sweep")
-    plan = _plan(problem, [parse_set(spec) for spec in sets], what)
+    axes = [parse_set(spec) for spec in sets]
+    check_points(math.prod(len(axis.values) for axis in axes))
+    plan = _plan(problem, axes, what)
     rows: dict[int, dict[str, Any]] = {}
 
     def emit(row: dict[str, Any]) -> None:

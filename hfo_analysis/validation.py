@@ -2,10 +2,18 @@
 
 Messages name the key, the expected shape or property, and what was found, e.g.
 ``plant.B: expected 4 rows instead of 3``.
+
+Values are type-checked before they are converted: only real numbers (Python or numpy integers
+and floats, never booleans or strings) and lists of them are accepted, so that ``gamma = "0.35"``
+or ``Qu = [[true]]`` in a problem file is an error, not a silent conversion. Every number must be
+finite and at most :data:`MAX_MAGNITUDE` in absolute value: the analysis multiplies up to four
+problem numbers together (gamma^2 L^2 with L = lambda_max(Qu + H^T Qy H), say), so larger ones
+overflow double precision.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -13,16 +21,90 @@ from numpy.typing import NDArray
 
 from .errors import ProblemError
 
-__all__ = ["as_matrix", "as_vector", "as_scalar", "check_symmetric_positive_definite"]
+__all__ = ["MAX_MAGNITUDE", "as_matrix", "as_vector", "as_scalar", "check_symmetric_positive_definite"]
+
+#: Largest absolute value of a problem number: products of four such numbers stay finite in doubles.
+MAX_MAGNITUDE = 1e75
+
+#: Largest finite double; a Python integer beyond it cannot be converted to float.
+_FLOAT_MAX = float(np.finfo(float).max)
 
 
-def _as_float_array(value: Any, name: str) -> NDArray[np.float64]:
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ProblemError(f"{name}: expected numbers, found {value!r}") from None
-    if not np.all(np.isfinite(array)):
-        raise ProblemError(f"{name}: contains non-finite numbers (inf or nan)")
+def _describe(value: Any) -> str:
+    """A short description of a value that is not a number, for error messages."""
+    if isinstance(value, bool | np.bool_):
+        return f"the boolean {str(bool(value)).lower()}"
+    if isinstance(value, str):
+        shown = value if len(value) <= 24 else value[:21] + "..."
+        return f"the string {shown!r}"
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list | tuple):
+        return "a list"
+    return f"a value of type {type(value).__name__}"
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
+
+
+def _position(index: tuple[int, ...]) -> str:
+    return "".join(f"[{i}]" for i in index)
+
+
+def _check_magnitude(array: NDArray[np.float64], name: str) -> None:
+    """Raise unless every entry of ``array`` is finite and at most :data:`MAX_MAGNITUDE` in size."""
+    finite = np.isfinite(array)
+    if not np.all(finite):
+        where = _position(np.unravel_index(int(np.argmin(finite)), array.shape)) if array.ndim else ""
+        raise ProblemError(f"{name}{where}: expected a finite number, found {array[~finite].flat[0]}")
+    magnitude = np.abs(array)
+    if array.size and float(np.max(magnitude)) > MAX_MAGNITUDE:
+        flat = int(np.argmax(magnitude))
+        where = _position(np.unravel_index(flat, array.shape)) if array.ndim else ""
+        raise ProblemError(
+            f"{name}{where}: {array.flat[flat]:.3g} is out of range: numbers up to {MAX_MAGNITUDE:.0e} in absolute "
+            "value are accepted (the products of the analysis would overflow double precision)"
+        )
+
+
+def as_numbers(value: Any, name: str, max_ndim: int) -> NDArray[np.float64]:
+    """``value`` (a number or lists of numbers, at most ``max_ndim`` deep) as a float array.
+
+    Raises
+    ------
+    ProblemError
+        Naming the entry, if a leaf is not a real number (a boolean, a string, a table), a
+        Python integer is beyond the range of a double, the lists are nested too deep or are
+        ragged, or a number is not finite or larger than :data:`MAX_MAGNITUDE`.
+    """
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "iuf":
+            raise ProblemError(f"{name}: expected numbers, found an array of {value.dtype}")
+        if value.ndim > max_ndim:
+            raise ProblemError(f"{name}: expected at most {max_ndim} dimensions, found {value.ndim}")
+        array = value.astype(float)
+    else:
+        pending: deque[tuple[Any, tuple[int, ...]]] = deque([(value, ())])
+        while pending:  # breadth first, without recursion: a hostile file may nest lists 50,000 deep
+            item, index = pending.popleft()
+            if isinstance(item, list | tuple):
+                if len(index) >= max_ndim:
+                    found = "a list" if max_ndim == 0 else f"lists nested more than {max_ndim} deep"
+                    raise ProblemError(f"{name}{_position(index)}: expected a number, found {found}")
+                pending.extend((child, (*index, i)) for i, child in enumerate(item))
+            elif not _is_real(item):
+                raise ProblemError(f"{name}{_position(index)}: expected a number, found {_describe(item)}")
+            elif isinstance(item, int) and abs(item) > _FLOAT_MAX:
+                digits = int(item.bit_length() * 0.30103) + 1
+                raise ProblemError(
+                    f"{name}{_position(index)}: an integer of about {digits} digits is beyond the range of a double"
+                )
+        try:
+            array = np.array(value, dtype=float)
+        except ValueError:
+            raise ProblemError(f"{name}: expected a matrix of numbers (rows of equal length)") from None
+    _check_magnitude(array, name)
     return array
 
 
@@ -41,17 +123,13 @@ def as_matrix(value: Any, name: str, rows: int | None = None, cols: int | None =
     Raises
     ------
     ProblemError
-        If the value is not numeric, not finite, ragged or of the wrong shape.
+        If the value is not numeric, not finite, out of range, ragged or of the wrong shape.
     """
-    try:
-        raw = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ProblemError(f"{name}: expected a matrix of numbers (rows of equal length)") from None
-    if raw.ndim == 0:
-        raw = raw.reshape(1, 1)
-    if raw.ndim != 2:
-        raise ProblemError(f"{name}: expected a matrix (list of rows), found {raw.ndim} dimensions")
-    matrix = _as_float_array(raw, name)
+    matrix = as_numbers(value, name, max_ndim=2)
+    if matrix.ndim == 0:
+        matrix = matrix.reshape(1, 1)
+    if matrix.ndim != 2:
+        raise ProblemError(f"{name}: expected a matrix (a list of rows), found a vector")
     if rows is not None and matrix.shape[0] != rows:
         raise ProblemError(f"{name}: expected {rows} rows instead of {matrix.shape[0]}")
     if cols is not None and matrix.shape[1] != cols:
@@ -66,22 +144,18 @@ def as_vector(value: Any, name: str, size: int | None = None) -> NDArray[np.floa
 
     A scalar is a vector of length one; a column or row matrix is flattened.
     """
-    try:
-        raw = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ProblemError(f"{name}: expected a vector of numbers") from None
+    raw = as_numbers(value, name, max_ndim=2)
     if raw.ndim == 2 and 1 in raw.shape:
         raw = raw.reshape(-1)
     if raw.ndim == 0:
         raw = raw.reshape(1)
     if raw.ndim != 1:
         raise ProblemError(f"{name}: expected a vector, found shape {raw.shape}")
-    vector = _as_float_array(raw, name)
-    if size is not None and vector.size != size:
-        raise ProblemError(f"{name}: expected {size} entries instead of {vector.size}")
-    if vector.size == 0:
+    if size is not None and raw.size != size:
+        raise ProblemError(f"{name}: expected {size} entries instead of {raw.size}")
+    if raw.size == 0:
         raise ProblemError(f"{name}: is empty")
-    return vector
+    return raw
 
 
 def as_scalar(
@@ -93,14 +167,7 @@ def as_scalar(
     upper: float | None = None,
 ) -> float:
     """Return ``value`` as a finite float, optionally checking ``> 0`` or ``lower < value < upper``."""
-    if isinstance(value, bool):
-        raise ProblemError(f"{name}: expected a number, found {value!r}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ProblemError(f"{name}: expected a number, found {value!r}") from None
-    if not np.isfinite(number):
-        raise ProblemError(f"{name}: expected a finite number, found {number}")
+    number = float(as_numbers(value, name, max_ndim=0))
     if positive and number <= 0:
         raise ProblemError(f"{name}: expected a positive number, found {number:g}")
     if lower is not None and number <= lower:

@@ -217,11 +217,11 @@ BAD_TABLES = [
     (edit("plant.B", [[3.0], [0.0], [0.0]]), "plant.B: expected 4 rows instead of 3"),
     (edit("plant.A", [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]), r"plant.A: expected a square matrix, found shape \(3, 2\)"),
     (edit("plant.A", [[1.0, 2.0], [3.0]]), r"plant.A: expected a matrix of numbers \(rows of equal length\)"),
-    (edit("plant.A", [["a"]]), r"plant.A: expected a matrix of numbers"),
+    (edit("plant.A", [["a"]]), r"plant.A\[0\]\[0\]: expected a number, found the string 'a'"),
     (edit("plant.Psi", np.eye(4)[:, :3].tolist()), "plant.Psi: expected 4 columns instead of 3"),
     (edit("plant.d", [0.2, 0.2]), "plant.d: expected 4 entries instead of 2"),
-    (edit("plant.d", [0.2, float("nan"), 0.2, 0.2]), r"plant.d: contains non-finite numbers \(inf or nan\)"),
-    (edit("plant.B", [[float("inf")], [0.0], [0.0], [0.0]]), r"plant.B: contains non-finite numbers \(inf or nan\)"),
+    (edit("plant.d", [0.2, float("nan"), 0.2, 0.2]), r"plant.d\[1\]: expected a finite number, found nan"),
+    (edit("plant.B", [[float("inf")], [0.0], [0.0], [0.0]]), r"plant.B\[0\]\[0\]: expected a finite number, found inf"),
     (
         edit("objective.Qu", [[0.08, 0.01], [0.0, 0.08]]),
         r"objective.Qu: expected a symmetric matrix \(max \|M - M\^T\| = 0.01\)",
@@ -236,8 +236,8 @@ BAD_TABLES = [
     (edit("timing.tau_comp", 0.0), "timing.tau_comp: expected a positive number, found 0"),
     (edit("algorithm.gamma", 0.0), "algorithm.gamma: expected a positive number, found 0"),
     (edit("algorithm.gamma", -0.35), "algorithm.gamma: expected a positive number, found -0.35"),
-    (edit("algorithm.gamma", True), "algorithm.gamma: expected a number, found True"),
-    (edit("algorithm.gamma", "fast"), "algorithm.gamma: expected a number, found 'fast'"),
+    (edit("algorithm.gamma", True), "algorithm.gamma: expected a number, found the boolean true"),
+    (edit("algorithm.gamma", "fast"), "algorithm.gamma: expected a number, found the string 'fast'"),
     (edit("input_set.upper", [-6.0]), r"input_set: empty box, lower\[0\] = -5 > upper\[0\] = -6"),
     (
         edit("input_set", {"kind": "polytope", "G": [[1.0]], "h": [1.0]}),
@@ -245,7 +245,7 @@ BAD_TABLES = [
     ),
     (
         edit("input_set", {"kind": "ball", "center": [0.0, 0.0], "radius": 1.0}),
-        r"input_set: expected dimension 1 \(inputs\) instead of 2",
+        r"input_set: expected dimension 1 \(inputs\) instead of 2 \(from input_set.center\)",
     ),
     (edit("initial.x", [0.0, 5.0, 10.0]), "initial.x: expected 4 entries instead of 3"),
     (edit("initial.u", [0.0, 0.0]), "initial.u: expected 1 entries instead of 2"),
@@ -299,7 +299,7 @@ def test_unreadable_and_malformed_files(tmp_path):
     with pytest.raises(ProblemError, match="broken.toml: not valid TOML"):
         load_problem(path)
     path.write_text(SECTION6.read_text().replace("d = [0.2, 0.2, 0.2, 0.2]", "d = [0.2, nan, 0.2, 0.2]"))
-    with pytest.raises(ProblemError, match="plant.d: contains non-finite numbers"):
+    with pytest.raises(ProblemError, match=r"plant.d\[1\]: expected a finite number, found nan"):
         load_problem(path)
 
 

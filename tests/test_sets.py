@@ -93,7 +93,7 @@ def test_box_errors():
         Box([0.0, 2.0], [1.0, 1.0])
     with pytest.raises(ProblemError, match="input_set.upper: expected 2 entries instead of 3"):
         Box([0.0, 0.0], [1.0, 1.0, 1.0])
-    with pytest.raises(ProblemError, match="input_set.lower: contains non-finite numbers"):
+    with pytest.raises(ProblemError, match=r"input_set.lower\[0\]: expected a finite number, found nan"):
         Box([np.nan], [1.0])
     with pytest.raises(ProblemError, match="input_set: a 17-dimensional box has too many vertices"):
         Box(np.zeros(17), np.ones(17)).vertices()
@@ -136,7 +136,7 @@ def test_ball_errors():
         Ball([0.0], -1.0)
     with pytest.raises(ProblemError, match="input_set: a ball of dimension >= 2 has no vertices"):
         Ball([0.0, 0.0], 1.0).vertices()
-    with pytest.raises(ProblemError, match="input_set.radius: expected a number, found 'one'"):
+    with pytest.raises(ProblemError, match="input_set.radius: expected a number, found the string 'one'"):
         Ball([0.0], "one")
 
 

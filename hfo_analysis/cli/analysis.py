@@ -3,18 +3,21 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..constants import compute_constants
-from ..errors import ProblemError
 from ..hypotheses import check_hypotheses
 from ..problem import FOProblem
 from ..simulate import simulate
-from .common import add_case3, add_json, add_reset, add_sampling, format_vector
+from .common import add_case3, add_json, add_output, add_reset, add_sampling, count, format_vector
 
 __all__ = ["register"]
+
+#: Formats of ``simulate --save``.
+SAVE_SUFFIXES = (".npz", ".csv", ".mat")
 
 
 # -- simulate --------------------------------------------------------------------------------------
@@ -34,12 +37,12 @@ def _simulate_command(args: argparse.Namespace, problem: FOProblem) -> dict[str,
     x_opt = problem.optimum.x
     error = arc.error(x_opt)
     if args.save:
-        _save_arc(arc, args.save)
+        _save_arc(arc, args.outputs.staged(args.save))
     if args.plot:
         from ..report.figures import plot_arc
 
         semantics = f"sampling={args.sampling}, reset={args.reset}" + (", perturbed" if args.perturbed else "")
-        plot_arc(arc, x_opt, args.plot, title=f"{problem.name or args.file}: {semantics}")
+        plot_arc(arc, x_opt, args.outputs.staged(args.plot), title=f"{problem.name or args.file}: {semantics}")
     kinds = np.array(arc.jump_kinds)
     return {
         "t_end": arc.t_final,
@@ -63,15 +66,8 @@ def _simulate_command(args: argparse.Namespace, problem: FOProblem) -> dict[str,
     }
 
 
-def _save_arc(arc, path: str) -> None:
-    if path.endswith(".npz"):
-        arc.to_npz(path)
-    elif path.endswith(".csv"):
-        arc.to_csv(path)
-    elif path.endswith(".mat"):
-        arc.to_mat(path)
-    else:
-        raise ProblemError(f"--save: expected a file ending in .npz, .csv or .mat, found {path!r}")
+def _save_arc(arc, path: Path) -> None:
+    {".npz": arc.to_npz, ".csv": arc.to_csv, ".mat": arc.to_mat}[path.suffix.lower()](path)
 
 
 def _simulate_human(result: dict[str, Any]) -> str:
@@ -91,13 +87,13 @@ def _add_simulate(commands: argparse._SubParsersAction) -> None:
     parser = commands.add_parser("simulate", help="simulate H_FO (or H_FO^iota) exactly")
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument("--t-end", type=float, required=True, help="final ordinary time")
-    parser.add_argument("--j-max", type=int, default=None, help="maximum number of jumps")
+    parser.add_argument("--j-max", type=count(0), default=None, help="maximum number of jumps")
     add_sampling(parser)
     add_reset(parser)
     add_case3(parser)
     parser.add_argument("--perturbed", action="store_true", help="simulate H_FO^iota with [perturbation]")
-    parser.add_argument("--save", help="write the arc to .npz, .csv or .mat (HyEQ layout)")
-    parser.add_argument("--plot", help="draw the arc and ||x - x_opt|| to a .png or .pdf")
+    add_output(parser, "--save", suffixes=SAVE_SUFFIXES, help="write the arc to .npz, .csv or .mat (HyEQ layout)")
+    add_output(parser, "--plot", kind="figure", help="draw the arc and ||x - x_opt|| to a .png or .pdf")
     add_json(parser)
     parser.set_defaults(run=_simulate_command, human=_simulate_human)
 

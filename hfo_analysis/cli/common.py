@@ -4,14 +4,37 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from collections.abc import Callable
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
 
+from ..budget import LIMIT_OPTIONS, Limits, default_max_memory, parse_memory
+from ..errors import ProblemError
 from ..model import Case3Order, Sampling
 
-__all__ = ["jsonable", "emit", "format_vector", "add_sampling", "add_case3", "add_reset", "add_json"]
+__all__ = [
+    "jsonable",
+    "emit",
+    "format_vector",
+    "add_sampling",
+    "add_case3",
+    "add_reset",
+    "add_json",
+    "add_output",
+    "add_limits",
+    "limits_from_args",
+    "positive",
+    "non_negative",
+    "count",
+]
+
+#: Output options of a sub-command: (argument dest, option name, kind, suffixes); kind is "file",
+#: "figure" (.png or .pdf) or "directory". :func:`hfo_analysis.cli.main` checks and stages them
+#: before any work (:class:`~hfo_analysis.outputs.OutputFiles`).
+OUTPUTS_DEFAULT = "output_options"
 
 
 def jsonable(value: Any) -> Any:
@@ -60,8 +83,104 @@ def add_reset(parser: argparse.ArgumentParser, default: str = "min") -> None:
         default=default,
         help=f"tau_c reset: min, max, mid, random, or comma-separated values (default {default})",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of --reset random (default 0)")
+    parser.add_argument("--seed", type=count(0), default=0, help="seed of --reset random (default 0)")
 
 
 def add_json(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, found {text!r}") from None
+
+
+def positive(noun: str = "number") -> Callable[[str], float]:
+    """An argparse type: a finite number > 0 (``noun`` names it in the message)."""
+
+    def parse(text: str) -> float:
+        value = _number(text)
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"expected a positive {noun}, found {text}")
+        return value
+
+    return parse
+
+
+def non_negative(noun: str = "number") -> Callable[[str], float]:
+    """An argparse type: a finite number >= 0."""
+
+    def parse(text: str) -> float:
+        value = _number(text)
+        if not (math.isfinite(value) and value >= 0):
+            raise argparse.ArgumentTypeError(f"expected a non-negative finite {noun}, found {text}")
+        return value
+
+    return parse
+
+
+def count(lowest: int = 1) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``lowest`` (``1e6`` is accepted as 1000000)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            number = _number(text)
+            if not (math.isfinite(number) and number == int(number)):
+                raise argparse.ArgumentTypeError(f"expected an integer, found {text!r}") from None
+            value = int(number)
+        if value < lowest:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lowest}, found {text}")
+        return value
+
+    return parse
+
+
+def add_output(
+    parser: argparse.ArgumentParser, *flags: str, kind: str = "file", suffixes: tuple[str, ...] = (), **options: Any
+) -> None:
+    """Add an output option, declared so that its target is checked and staged before any work."""
+    action = parser.add_argument(*flags, **options)
+    declared = parser.get_default(OUTPUTS_DEFAULT) or ()
+    parser.set_defaults(**{OUTPUTS_DEFAULT: (*declared, (action.dest, action.option_strings[-1], kind, suffixes))})
+
+
+def _memory(text: str) -> int:
+    try:
+        return parse_memory(text)
+    except ProblemError as error:
+        raise argparse.ArgumentTypeError(str(error).removeprefix("--max-memory: ")) from None
+
+
+def add_limits(parser: argparse.ArgumentParser) -> None:
+    """The options lifting the work limits of :mod:`hfo_analysis.budget`."""
+    group = parser.add_argument_group(
+        "work limits (the command refuses, naming the limit, when its estimate exceeds one)"
+    )
+    default = {item.name: item.default for item in fields(Limits)}
+    helps = {
+        "max_jumps": f"jumps of one simulation and gradient steps per input period (default {default['max_jumps']})",
+        "max_sdp_states": f"states of a Lyapunov SDP (default {default['max_sdp_states']})",
+        "max_patterns": f"periodic patterns of the closed-loop verdict's search (default {default['max_patterns']})",
+        "max_points": f"points of a sweep (default {default['max_points']})",
+    }
+    for name, help in helps.items():
+        group.add_argument(LIMIT_OPTIONS[name], dest=name, type=count(1), default=None, help=help)
+    group.add_argument(
+        LIMIT_OPTIONS["max_memory"],
+        dest="max_memory",
+        type=_memory,
+        default=None,
+        help="estimated memory of one computation, e.g. 4G (default: half the available memory, at most 8G)",
+    )
+
+
+def limits_from_args(args: argparse.Namespace) -> Limits:
+    """The :class:`~hfo_analysis.budget.Limits` of the parsed work-limit options."""
+    given = {name: getattr(args, name, None) for name in LIMIT_OPTIONS}
+    if given["max_memory"] is None:
+        given["max_memory"] = default_max_memory()
+    return Limits(**{name: value for name, value in given.items() if value is not None})

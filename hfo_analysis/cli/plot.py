@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import ProblemError
 from ..problem import FOProblem
-from .common import add_case3, add_json, add_reset, add_sampling
+from .common import add_case3, add_json, add_output, add_reset, add_sampling, positive
 
 if TYPE_CHECKING:
     from ..arc import HybridArc
@@ -173,18 +173,14 @@ COMMANDS = {"error": _error, "arc": _arc, "bound": _bound, "tradeoff": _tradeoff
 
 
 def _plot_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
-    from ..report.figures import check_figure_path
-
-    path = check_figure_path(args.output)
-    if args.t_end <= 0 or not np.isfinite(args.t_end):
-        raise ProblemError(f"--t-end: expected a positive finite time, found {args.t_end}")
     if args.both and args.kind != "error":
         raise ProblemError("--both: only --kind error draws two runs side by side")
     if (args.perturbed or args.both) and args.kind in ("error", "arc") and problem.perturbation is None:
         flag = "--both" if args.both else "--perturbed"
         raise ProblemError(f"{flag}: the problem file has no [perturbation] section (needed for H_FO^iota)")
-    result = COMMANDS[args.kind](args, problem, path)
-    return {"path": str(path), "kind": args.kind, "size_bytes": path.stat().st_size, **result}
+    staged = args.outputs.staged(args.output)
+    result = COMMANDS[args.kind](args, problem, staged)
+    return {"path": args.output, "kind": args.kind, "size_bytes": staged.stat().st_size, **result}
 
 
 def _plot_human(result: dict[str, Any]) -> str:
@@ -235,9 +231,9 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="error: ||x - x_opt|| vs t with the Theorem 1/2 bounds and r (Figure 1); arc: the hybrid arc; "
         "bound: r and M vs the rate rho'; tradeoff: r and M vs the closed-loop decay rate (Remark tunerho)",
     )
-    parser.add_argument("-o", "--output", required=True, help="output file, .png or .pdf")
+    add_output(parser, "-o", "--output", kind="figure", required=True, help="output file, .png or .pdf")
     parser.add_argument(
-        "--t-end", type=float, default=20.0, help="final time of the simulation (error, arc; default 20)"
+        "--t-end", type=positive("time"), default=20.0, help="final time of the simulation (error, arc; default 20)"
     )
     add_sampling(
         parser,
@@ -259,7 +255,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--versus", choices=["t", "j"], default="t", help="arc: abscissa, ordinary time t or jump counter j"
     )
-    parser.add_argument("--eta", type=float, default=1.0, help="tradeoff: target radius eta (default 1)")
+    parser.add_argument(
+        "--eta", type=positive("target radius"), default=1.0, help="tradeoff: target radius eta (default 1)"
+    )
     parser.add_argument("--method", choices=["place", "lqr"], default="place", help="tradeoff: design method")
     add_json(parser)
     parser.set_defaults(run=_plot_command, human=_plot_human)

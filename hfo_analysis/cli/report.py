@@ -6,10 +6,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from ..errors import ProblemError
 from ..model import Sampling
 from ..problem import FOProblem
-from .common import add_json
+from .common import add_json, add_output, positive
 
 __all__ = ["register"]
 
@@ -24,19 +23,27 @@ def _report_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, A
     from ..report.analysis import ReportOptions, analyse_problem
     from ..report.document import write_report
 
-    if args.t_end is not None and args.t_end <= 0:
-        raise ProblemError(f"--t-end: expected a positive time, found {args.t_end:g}")
-    if args.eta is not None and args.eta <= 0:
-        raise ProblemError(f"--eta: expected a positive target radius, found {args.eta:g}")
-    if Path(args.output).exists() and not Path(args.output).is_dir():
-        raise ProblemError(f"-o: {args.output!r} exists and is not a directory (give a directory to write into)")
     t_end = args.t_end if args.t_end is not None else (10.0 if args.quick else 20.0)
     options = ReportOptions(
         t_end=t_end, reset=args.reset, samplings=_samplings(args.sampling), eta=args.eta, quick=args.quick
     )
     analysis = analyse_problem(problem, options)
-    files = write_report(analysis, args.output, compile_pdf=not args.no_pdf)
-    return {**analysis.to_dict(), "files": files.to_dict()}
+    staged = args.outputs.staged(args.output)
+    files = write_report(analysis, staged, compile_pdf=not args.no_pdf)
+    return {**analysis.to_dict(), "files": _relocated(files.to_dict(), staged, Path(args.output))}
+
+
+def _relocated(value: Any, staged: Path, target: Path) -> Any:
+    """``value`` with the staged directory's paths (relative or absolute) replaced by the target's."""
+    if isinstance(value, dict):
+        return {key: _relocated(item, staged, target) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_relocated(item, staged, target) for item in value]
+    if isinstance(value, str):
+        for old, new in ((staged.resolve(), target.resolve()), (staged, target)):
+            if value == str(old) or value.startswith(f"{old}/"):
+                return str(new) + value[len(str(old)) :]
+    return value
 
 
 def _report_human(result: dict[str, Any]) -> str:
@@ -54,7 +61,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         "report", help="the whole analysis as a LaTeX report (constants, hypotheses, verdicts, simulations, design)"
     )
     parser.add_argument("file", help="problem file (TOML)")
-    parser.add_argument("-o", "--output", required=True, help="output directory (created if missing)")
+    add_output(parser, "-o", "--output", kind="directory", required=True, help="output directory (created if missing)")
     parser.add_argument("--quick", action="store_true", help="skip the pre-feedback design; simulate to t = 10")
     parser.add_argument(
         "--sampling",
@@ -63,10 +70,15 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="semantics of the detailed hypothesis table and arc (every semantics is analysed; default pre_jump)",
     )
     parser.add_argument(
-        "--t-end", type=float, default=None, help="final time of the simulations (default 20; 10 with --quick)"
+        "--t-end",
+        type=positive("time"),
+        default=None,
+        help="final time of the simulations (default 20; 10 with --quick)",
     )
     parser.add_argument("--reset", default="mid", help="tau_c reset policy of the simulations (default mid)")
-    parser.add_argument("--eta", type=float, default=None, help="target radius of the design (default r / 2)")
+    parser.add_argument(
+        "--eta", type=positive("target radius"), default=None, help="target radius of the design (default r / 2)"
+    )
     parser.add_argument("--no-pdf", action="store_true", help="write the LaTeX only, do not run pdflatex")
     add_json(parser)
     parser.set_defaults(run=_report_command, human=_report_human)

@@ -8,7 +8,7 @@ from typing import Any
 
 from ..errors import ProblemError
 from ..problem import FOProblem
-from .common import add_case3, add_json, add_sampling
+from .common import add_case3, add_json, add_output, add_sampling, count, positive
 
 __all__ = ["register"]
 
@@ -23,10 +23,6 @@ def _numbers(text: str, option: str) -> list[float]:
 def _robustness_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
     from ..robustness import robustness_margin
 
-    if args.plot:
-        from ..report.figures import check_figure_path
-
-        check_figure_path(args.plot)  # before the computation, not after it
     delta_range = (1e-4, 1.0)
     if args.delta_range is not None:
         values = _numbers(args.delta_range, "--delta-range")
@@ -51,7 +47,7 @@ def _robustness_command(args: argparse.Namespace, problem: FOProblem) -> dict[st
     if args.plot:
         from ..report.robustness_figure import plot_robustness
 
-        plot_robustness(result, args.plot)
+        plot_robustness(result, args.outputs.staged(args.plot))
     return result.to_dict() | {"plot": args.plot}
 
 
@@ -96,9 +92,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument(
-        "--tau", type=float, required=True, help="hybrid-time horizon: compare points with t + j <= tau"
+        "--tau", type=positive(), required=True, help="hybrid-time horizon: compare points with t + j <= tau"
     )
-    parser.add_argument("--eps", type=float, required=True, help="target epsilon of (tau, eps)-closeness")
+    parser.add_argument("--eps", type=positive(), required=True, help="target epsilon of (tau, eps)-closeness")
     parser.add_argument(
         "--direction",
         default=None,
@@ -108,13 +104,17 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--deltas", help="comma-separated values of delta instead of the automatic grid")
     parser.add_argument("--delta-range", help="LOW,HIGH of the automatic geometric grid (default 1e-4,1)")
-    parser.add_argument("--grid", type=int, default=9, help="points of the automatic grid (default 9)")
+    parser.add_argument("--grid", type=count(2), default=9, help="points of the automatic grid (default 9)")
     parser.add_argument("--no-refine", action="store_true", help="do not bisect on the threshold")
-    parser.add_argument("--random", type=int, default=3, help="seeded random-reset solutions besides min/max/mid (3)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the first random solution (default 0)")
-    parser.add_argument("--points", type=int, default=5, help="closeness grid points per flow interval (default 5)")
+    parser.add_argument(
+        "--random", type=count(0), default=3, help="seeded random-reset solutions besides min/max/mid (3)"
+    )
+    parser.add_argument("--seed", type=count(0), default=0, help="seed of the first random solution (default 0)")
+    parser.add_argument(
+        "--points", type=count(2), default=5, help="closeness grid points per flow interval (default 5)"
+    )
     add_sampling(parser)
     add_case3(parser)
-    parser.add_argument("--plot", help="draw eps versus delta to a .png or .pdf")
+    add_output(parser, "--plot", kind="figure", help="draw eps versus delta to a .png or .pdf")
     add_json(parser)
     parser.set_defaults(run=_robustness_command, human=_robustness_human)

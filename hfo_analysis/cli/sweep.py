@@ -9,10 +9,9 @@ import sys
 from pathlib import Path
 from typing import IO, Any
 
-from ..errors import ProblemError
 from ..problem import FOProblem
 from ..sweep import ROW_FIELDS, WHATS, SweepInterrupted, parse_set, run_sweep
-from .common import add_case3, add_json, add_reset, add_sampling, emit
+from .common import add_case3, add_json, add_output, add_reset, add_sampling, emit, non_negative, positive
 
 __all__ = ["register"]
 
@@ -45,7 +44,7 @@ class _CsvStream:
     every row so far, so that a partial file never drops a column.
     """
 
-    def __init__(self, path: str, keys: list[str]) -> None:
+    def __init__(self, path: Path, keys: list[str]) -> None:
         self.path, self.keys = Path(path), keys
         self.rows: list[dict[str, Any]] = []
         self.columns: list[str] = []
@@ -55,10 +54,7 @@ class _CsvStream:
     def _rewrite(self, rows: list[dict[str, Any]]) -> None:
         self.close()
         self.columns = _columns(rows, self.keys)
-        try:
-            self.handle = self.path.open("w", newline="")
-        except OSError as error:
-            raise ProblemError(f"--csv {self.path}: cannot write ({error.strerror})") from None
+        self.handle = self.path.open("w", newline="")
         self.writer = csv.DictWriter(self.handle, fieldnames=self.columns)
         self.writer.writeheader()
         self.writer.writerows(_csv_row(row) for row in rows)
@@ -83,13 +79,10 @@ class _CsvStream:
             self.handle, self.writer = None, None
 
 
-def _write_latex(path: str, rows: list[dict[str, Any]], keys: list[str]) -> None:
+def _write_latex(path: Path, rows: list[dict[str, Any]], keys: list[str]) -> None:
     from ..report.latex import sweep_table
 
-    try:
-        Path(path).write_text(sweep_table(rows, keys))
-    except OSError as error:
-        raise ProblemError(f"--latex {path}: cannot write ({error.strerror})") from None
+    path.write_text(sweep_table(rows, keys))
 
 
 def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
@@ -98,7 +91,7 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
     axes = [parse_set(spec) for spec in args.set]
     keys = [key for axis in axes for key in axis.keys]
     points = math.prod(len(axis.values) for axis in axes)
-    stream = _CsvStream(args.csv, keys) if args.csv else None
+    stream = _CsvStream(args.outputs.staged(args.csv), keys) if args.csv else None
     enabled = args.progress or sys.stderr.isatty()
     progress = tqdm(total=points, file=sys.stderr, unit="point", desc="hfo sweep", leave=False, disable=not enabled)
 
@@ -137,7 +130,7 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
     if stream is not None:
         stream.finish(rows)
     if args.latex:
-        _write_latex(args.latex, rows, keys)
+        _write_latex(args.outputs.staged(args.latex), rows, keys)
     result = {
         "rows": rows,
         "keys": keys,
@@ -154,6 +147,7 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
     if interrupted:
         written = [f"--{name} {getattr(args, name)}" for name in ("csv", "latex") if getattr(args, name)]
         where = f", written to {' and '.join(written)}" if written else ""
+        args.outputs.commit()  # the finished rows are kept
         sys.stderr.write(f"hfo: sweep interrupted: {len(rows)} of {points} points finished{where}\n")
         emit(result, args.json, _sweep_human)
         raise SystemExit(130)
@@ -229,19 +223,26 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     add_sampling(parser)
     add_case3(parser)
-    parser.add_argument("--t-end", type=float, default=30.0, help="simulated time of --what simulate (default 30)")
+    parser.add_argument(
+        "--t-end", type=positive("finite time"), default=30.0, help="simulated time of --what simulate (default 30)"
+    )
     add_reset(parser)
     parser.add_argument("--nominal", action="store_true", help="simulate and check H_FO even with a [perturbation]")
     for name in ("A", "B", "H"):
         parser.add_argument(
             f"--delta-{name}",
             dest=f"delta_{name}",
-            type=float,
+            type=non_negative("bound"),
             default=0.1,
             help=f"--what worst-case: bound on ||{name}_hat||_F (default 0.1; sweep it with --set delta_{name}=...)",
         )
     parser.add_argument("--progress", action="store_true", help="progress bar on stderr even when it is not a TTY")
-    parser.add_argument("--csv", metavar="OUT", help="write the rows to a CSV file (streamed as points finish)")
-    parser.add_argument("--latex", metavar="OUT", help="write the rows as a booktabs LaTeX table")
+    add_output(
+        parser,
+        "--csv",
+        metavar="OUT",
+        help="write the rows to a CSV file (streamed to a hidden file beside it as points finish, renamed at the end)",
+    )
+    add_output(parser, "--latex", metavar="OUT", help="write the rows as a booktabs LaTeX table")
     add_json(parser)
     parser.set_defaults(run=_sweep_command, human=_sweep_human)

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 from ..errors import ProblemError
 from ..problem import FOProblem
 from ..report.latex import check_table, constants_table, design_table, sweep_table
-from .common import add_case3, add_json, add_sampling
+from .common import add_case3, add_json, add_output, add_sampling, count, positive
 
 __all__ = ["register"]
 
@@ -23,8 +22,6 @@ def _table_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
     for option, kind in _KIND_OF_OPTION.items():
         if getattr(args, option) is not None and args.kind != kind:
             raise ProblemError(f"table: --{option} applies only to --kind {kind}, not --kind {args.kind}")
-    if args.digits < 1:
-        raise ProblemError(f"table --digits: expected an integer >= 1, found {args.digits}")
     style = {"caption": args.caption, "label": args.label, "floating": args.float}
     if args.kind == "constants":
         from ..constants import compute_constants
@@ -55,12 +52,8 @@ def _table_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
         latex = sweep_table(rows, keys, digits=args.digits, **style)
     path = None
     if args.output:
-        target = Path(args.output)
-        try:
-            target.write_text(latex)
-        except OSError as error:
-            raise ProblemError(f"table -o: cannot write {args.output}: {error.strerror}") from None
-        path = str(target)
+        args.outputs.staged(args.output).write_text(latex)
+        path = args.output
     return {"kind": args.kind, "path": path, "latex": latex, "data": data}
 
 
@@ -82,14 +75,16 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument("--kind", choices=KINDS, required=True, help="which table")
-    parser.add_argument("-o", "--output", metavar="OUT.tex", help="write the table to this file")
+    add_output(parser, "-o", "--output", metavar="OUT.tex", help="write the table to this file")
     parser.add_argument("--float", action="store_true", help="wrap the tabular in a table float")
     parser.add_argument("--caption", help="caption (LaTeX source, used verbatim)")
     parser.add_argument("--label", help="label (LaTeX \\label key)")
-    parser.add_argument("--digits", type=int, default=4, help="significant figures (default 4)")
+    parser.add_argument("--digits", type=count(1), default=4, help="significant figures (default 4)")
     add_sampling(parser, "value of y_s at an input change, for --kind check and sweep (default: pre_jump)")
     add_case3(parser, "order of G1 and G2 when both timers are zero, for --kind check and sweep (default g1_first)")
-    parser.add_argument("--eta", type=float, help="target radius eta > 0 (--kind design, required there)")
+    parser.add_argument(
+        "--eta", type=positive("target radius"), help="target radius eta > 0 (--kind design, required there)"
+    )
     parser.add_argument("--method", choices=["place", "lqr"], help="design method for --kind design (default place)")
     parser.add_argument(
         "--set",

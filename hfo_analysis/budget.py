@@ -46,6 +46,7 @@ __all__ = [
     "limits",
     "current_limits",
     "default_max_memory",
+    "check_plant",
     "check_timescales",
     "check_simulation",
     "check_sdp",
@@ -65,6 +66,7 @@ LIMIT_OPTIONS = {
     "max_sdp_states": "--max-sdp-states",
     "max_patterns": "--max-patterns",
     "max_points": "--max-points",
+    "max_states": "--max-states",
 }
 
 #: Floats of flow propagators a simulation keeps at most (simulate.CACHE_FLOATS), in bytes.
@@ -101,6 +103,9 @@ class Limits:
         2.5 ms each).
     max_points
         Points of a sweep.
+    max_states
+        States n of a plant: every command does dense O(n^3) linear algebra on A (eigenvalues,
+        matrix exponentials), about 25 s at n = 3000 on this machine.
     """
 
     max_jumps: int = 2_000_000
@@ -108,6 +113,7 @@ class Limits:
     max_sdp_states: int = 36
     max_patterns: int = 20_000
     max_points: int = 10_000
+    max_states: int = 1000
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -139,7 +145,7 @@ class LimitError(ProblemError):
 
 
 def _refuse(what: str, estimate: str, name: str, limit: float, unit: str = "") -> LimitError:
-    shown = _bytes(limit) if name == "max_memory" else f"{limit:.3g}{unit}"
+    shown = _bytes(limit) if name == "max_memory" else f"{limit}{unit}"
     return LimitError(
         f"{what}: {estimate}, beyond the limit {LIMIT_OPTIONS[name]} {shown}"
         f" (raise {LIMIT_OPTIONS[name]} to run it anyway)"
@@ -185,6 +191,19 @@ class _Rates:
     def jumps_per_second(self) -> float:
         """G1 and G2 jumps per second of ordinary time, at most."""
         return self.rate_g / self.tau_comp + self.rate_c / self.tau_low
+
+
+def check_plant(problem: FOProblem) -> None:
+    """Refuse a plant of more than ``max_states`` states, or whose dense matrices exceed the memory."""
+    limit = current_limits()
+    n = problem.plant.n
+    memory = 16 * 8.0 * n**2  # A and its decompositions, exponentials of [[A, B], [0, 0]], ...
+    if n > limit.max_states:
+        raise _refuse("plant", f"{n} states (dense O(n^3) linear algebra on A)", "max_states", limit.max_states)
+    if memory > limit.max_memory:
+        raise _refuse(
+            "plant", f"about {_bytes(memory)} of dense matrices for {n} states", "max_memory", limit.max_memory
+        )
 
 
 def check_timescales(problem: FOProblem, perturbed: bool = False) -> None:
@@ -366,7 +385,7 @@ def check_points(points: int) -> None:
     """Refuse a sweep of more than ``max_points`` points."""
     limit = current_limits().max_points
     if points > limit:
-        raise _refuse("sweep", f"{points:.6g} points", "max_points", limit)
+        raise _refuse("sweep", f"{points} points (the product of the --set axes)", "max_points", limit)
 
 
 def parse_memory(text: str) -> int:

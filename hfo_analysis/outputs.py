@@ -28,6 +28,15 @@ __all__ = ["OutputFiles"]
 STAGING_PREFIX = ".hfo-partial-"
 
 
+def _read_umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()
+
+
 def _kind(mode: int) -> str:
     if stat.S_ISDIR(mode):
         return "a directory"
@@ -132,6 +141,8 @@ class OutputFiles:
     def _new_target(self, path: str | Path, option: str) -> Path:
         if not str(path).strip():
             raise ProblemError(f"{option}: expected a file name, found an empty string")
+        if str(path).endswith(("/", os.sep)):
+            raise ProblemError(f"{option} {path}: names a directory; give the name of a file to write")
         target = Path(path)
         key = Path(os.path.abspath(target))
         if any(Path(os.path.abspath(known)) == key for known in self._staged):
@@ -145,8 +156,13 @@ class OutputFiles:
         return self._staged[Path(path)].temporary
 
     def commit(self) -> None:
-        """Move every staged file onto its target (directories: created, or merged file by file)."""
+        """Move every staged file onto its target (directories: created, or merged file by file).
+
+        The targets get the permissions of a newly created file (the umask applied), not the
+        private ones of the temporary files.
+        """
         for entry in self._staged.values():
+            entry.temporary.chmod((0o777 if entry.directory else 0o666) & ~_UMASK)
             if not entry.directory:
                 os.replace(entry.temporary, entry.target)
             elif entry.merge:

@@ -39,6 +39,7 @@ __all__ = [
     "FOProblem",
     "load_problem",
     "read_problem_text",
+    "read_regular_file",
     "problem_from_dict",
 ]
 
@@ -511,8 +512,8 @@ def _file_kind(mode: int) -> str:
     return next((kind for test, kind in kinds if test(mode)), "not a regular file")
 
 
-def read_problem_text(path: str | Path) -> str:
-    """The text of a problem file: a regular file of at most :data:`MAX_FILE_BYTES`, in UTF-8.
+def read_regular_file(path: str | Path, what: str = "the problem file", max_bytes: int | None = None) -> bytes:
+    """The bytes of ``path``, which must be a regular file of at most ``max_bytes`` (:data:`MAX_FILE_BYTES`).
 
     The file is opened without blocking and checked with ``fstat`` before a byte is read, so a
     named pipe, a directory or a device such as ``/dev/zero`` is refused instead of hanging or
@@ -521,29 +522,40 @@ def read_problem_text(path: str | Path) -> str:
     Raises
     ------
     ProblemError
-        Naming the file and what is wrong (the byte offset of the first invalid UTF-8 byte).
+        Naming the file (``what`` says what it is for) and what is wrong.
     """
-    path = Path(path)
+    path, limit = Path(path), MAX_FILE_BYTES if max_bytes is None else max_bytes
     try:
         descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except OSError as error:
-        raise ProblemError(f"{path}: cannot read the problem file ({error.strerror})") from None
+        raise ProblemError(f"{path}: cannot read {what} ({error.strerror})") from None
     info = os.fstat(descriptor)
     if not stat.S_ISREG(info.st_mode):
         os.close(descriptor)
-        raise ProblemError(f"{path}: is {_file_kind(info.st_mode)}, not a problem file (a regular TOML file)")
+        raise ProblemError(f"{path}: is {_file_kind(info.st_mode)}, not a regular file ({what})")
     with os.fdopen(descriptor, "rb") as handle:
-        if info.st_size > MAX_FILE_BYTES:
+        if info.st_size > limit:
             raise ProblemError(
-                f"{path}: the problem file has {info.st_size / 2**20:.0f} MB; files up to "
-                f"{MAX_FILE_BYTES // 2**20} MB are read"
+                f"{path}: {what} has {info.st_size / 2**20:.0f} MB; files up to {limit // 2**20} MB are read"
             )
         try:
-            data = handle.read(MAX_FILE_BYTES + 1)
+            data = handle.read(limit + 1)
         except OSError as error:
-            raise ProblemError(f"{path}: cannot read the problem file ({error.strerror})") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise ProblemError(f"{path}: the problem file grew beyond {MAX_FILE_BYTES // 2**20} MB while it was read")
+            raise ProblemError(f"{path}: cannot read {what} ({error.strerror})") from None
+    if len(data) > limit:
+        raise ProblemError(f"{path}: {what} grew beyond {limit // 2**20} MB while it was read")
+    return data
+
+
+def read_problem_text(path: str | Path) -> str:
+    """The text of a problem file (:func:`read_regular_file`), decoded as UTF-8.
+
+    Raises
+    ------
+    ProblemError
+        Naming the file and what is wrong (the byte offset of the first invalid UTF-8 byte).
+    """
+    data = read_regular_file(path)
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as error:

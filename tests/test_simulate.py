@@ -308,7 +308,6 @@ def test_defaults_of_the_initial_state(make_random_problem):
     ],
 )
 def test_simulate_rejects_bad_options(section6, changes, options, message):
-    problem = section6.replace(**changes)
     options = {"t_end": 1.0, **options}
-    with pytest.raises(ProblemError, match=message):
-        simulate(problem, **options)
+    with pytest.raises(ProblemError, match=message):  # u outside U is refused when the problem is built
+        simulate(section6.replace(**changes), **options)

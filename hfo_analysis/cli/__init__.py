@@ -10,11 +10,13 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 import warnings
 from collections.abc import Sequence
 
-from ..budget import limits
+from ..budget import check_plant, limits
 from ..errors import HFOError
 from ..outputs import OutputFiles
 from ..problem import load_problem
@@ -68,12 +70,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as stop:  # --help, or a bad argument (one line on stderr already)
         return int(stop.code or 0)
+    previous = _on_sigterm()
     try:
         with warnings.catch_warnings(record=True) as caught, OutputFiles() as outputs:
             warnings.simplefilter("default")
             with limits(limits_from_args(args)):
                 _declare_outputs(args, outputs)
                 problem = load_problem(args.file)
+                check_plant(problem)
                 result = args.run(args, problem)
             outputs.commit()
         for warning in caught:  # a successful run shows its warnings as before
@@ -85,11 +89,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - let the interpreter's final flush succeed
     except KeyboardInterrupt:
         return _fail(f"{args.command}: interrupted", status=130)
+    except _Terminated:
+        return _fail(f"{args.command}: terminated (SIGTERM); no output file was written", status=143)
     except Exception as error:  # the last line of defence: one line, never a traceback
         if os.environ.get("HFO_DEBUG"):
             raise
         return _fail(describe_failure(args.command, error))
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return 0
+
+
+class _Terminated(BaseException):
+    """SIGTERM arrived (a timeout, a scheduler): unwind, removing the staged output files."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise _Terminated
+
+
+def _on_sigterm() -> signal.Handlers | None:
+    """Turn SIGTERM into :class:`_Terminated` (main thread only); returns the previous handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _raise_terminated)
 
 
 def _declare_outputs(args: argparse.Namespace, outputs: OutputFiles) -> None:

@@ -121,8 +121,8 @@ def non_negative(noun: str = "number") -> Callable[[str], float]:
     return parse
 
 
-def count(lowest: int = 1) -> Callable[[str], int]:
-    """An argparse type: an integer >= ``lowest`` (``1e6`` is accepted as 1000000)."""
+def count(lowest: int = 1, highest: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``lowest`` and <= ``highest`` (``1e6`` is accepted as 1000000)."""
 
     def parse(text: str) -> int:
         try:
@@ -134,6 +134,8 @@ def count(lowest: int = 1) -> Callable[[str], int]:
             value = int(number)
         if value < lowest:
             raise argparse.ArgumentTypeError(f"expected an integer >= {lowest}, found {text}")
+        if highest is not None and value > highest:
+            raise argparse.ArgumentTypeError(f"expected an integer <= {highest}, found {text} (each costs a solve)")
         return value
 
     return parse
@@ -145,7 +147,7 @@ def add_output(
     """Add an output option, declared so that its target is checked and staged before any work."""
     action = parser.add_argument(*flags, **options)
     declared = parser.get_default(OUTPUTS_DEFAULT) or ()
-    parser.set_defaults(**{OUTPUTS_DEFAULT: (*declared, (action.dest, action.option_strings[-1], kind, suffixes))})
+    parser.set_defaults(**{OUTPUTS_DEFAULT: (*declared, (action.dest, action.option_strings[0], kind, suffixes))})
 
 
 def _memory(text: str) -> int:
@@ -166,6 +168,7 @@ def add_limits(parser: argparse.ArgumentParser) -> None:
         "max_sdp_states": f"states of a Lyapunov SDP (default {default['max_sdp_states']})",
         "max_patterns": f"periodic patterns of the closed-loop verdict's search (default {default['max_patterns']})",
         "max_points": f"points of a sweep (default {default['max_points']})",
+        "max_states": f"states of the plant (default {default['max_states']})",
     }
     for name, help in helps.items():
         group.add_argument(LIMIT_OPTIONS[name], dest=name, type=count(1), default=None, help=help)

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import io
 from typing import Any
 
 import numpy as np
 
 from ..errors import ProblemError
-from ..problem import FOProblem
+from ..problem import FOProblem, read_regular_file
 from .common import add_json, add_sampling, count, format_vector, non_negative
 
 __all__ = ["register", "load_direction"]
@@ -23,9 +24,10 @@ def load_direction(spec: str, n: int) -> np.ndarray:
 
     if spec == "ones":
         return direction_matrix("ones", n)
+    data = read_regular_file(spec, "the --direction matrix")
     try:
-        value = np.load(spec, allow_pickle=False)
-    except (OSError, ValueError) as error:
+        value = np.load(io.BytesIO(data), allow_pickle=False)
+    except (OSError, ValueError, EOFError) as error:
         raise ProblemError(f"--direction: cannot read {spec!r} as a .npy matrix ({error})") from None
     return direction_matrix(value, n)
 
@@ -133,7 +135,7 @@ def _add_worst_case(commands: argparse._SubParsersAction) -> None:
         "--delta-H", dest="delta_H", type=non_negative("bound"), required=True, help="bound on ||H_hat||_F"
     )
     add_sampling(parser)
-    parser.add_argument("--starts", type=count(1), default=12, help="number of random IPOPT starts (default 12)")
+    parser.add_argument("--starts", type=count(1, 1000), default=12, help="number of random IPOPT starts (default 12)")
     parser.add_argument("--seed", type=count(0), default=0, help="seed of the random starts (default 0)")
     add_json(parser)
     parser.set_defaults(run=_worst_case_command, human=_worst_case_human)

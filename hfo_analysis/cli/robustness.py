@@ -104,14 +104,14 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--deltas", help="comma-separated values of delta instead of the automatic grid")
     parser.add_argument("--delta-range", help="LOW,HIGH of the automatic geometric grid (default 1e-4,1)")
-    parser.add_argument("--grid", type=count(2), default=9, help="points of the automatic grid (default 9)")
+    parser.add_argument("--grid", type=count(2, 1000), default=9, help="points of the automatic grid (default 9)")
     parser.add_argument("--no-refine", action="store_true", help="do not bisect on the threshold")
     parser.add_argument(
-        "--random", type=count(0), default=3, help="seeded random-reset solutions besides min/max/mid (3)"
+        "--random", type=count(0, 1000), default=3, help="seeded random-reset solutions besides min/max/mid (3)"
     )
     parser.add_argument("--seed", type=count(0), default=0, help="seed of the first random solution (default 0)")
     parser.add_argument(
-        "--points", type=count(2), default=5, help="closeness grid points per flow interval (default 5)"
+        "--points", type=count(2, 1000), default=5, help="closeness grid points per flow interval (default 5)"
     )
     add_sampling(parser)
     add_case3(parser)

@@ -1,5 +1,5 @@
 """``python -m hfo_analysis`` runs the ``hfo`` command."""
 
-from .cli import main
+from .cli import run
 
-raise SystemExit(main())
+run()

@@ -46,6 +46,7 @@ __all__ = [
     "limits",
     "current_limits",
     "default_max_memory",
+    "check_dense",
     "check_plant",
     "check_timescales",
     "check_simulation",
@@ -104,8 +105,9 @@ class Limits:
     max_points
         Points of a sweep.
     max_states
-        States n of a plant: every command does dense O(n^3) linear algebra on A (eigenvalues,
-        matrix exponentials), about 25 s at n = 3000 on this machine.
+        Largest dense matrix decomposed: the plant's n (every command computes eigenvalues and
+        matrix exponentials of A, about 25 s at n = 3000 on this machine), or n^2 for the
+        Kronecker sums of ``margin``.
     """
 
     max_jumps: int = 2_000_000
@@ -193,17 +195,23 @@ class _Rates:
         return self.rate_g / self.tau_comp + self.rate_c / self.tau_low
 
 
-def check_plant(problem: FOProblem) -> None:
-    """Refuse a plant of more than ``max_states`` states, or whose dense matrices exceed the memory."""
+def check_dense(dimension: int, purpose: str, copies: int = 16) -> None:
+    """Refuse a dense decomposition of a ``dimension`` x ``dimension`` matrix beyond the limits.
+
+    ``copies`` is the number of such matrices held at once (the matrix, its factors, workspace).
+    """
     limit = current_limits()
-    n = problem.plant.n
-    memory = 16 * 8.0 * n**2  # A and its decompositions, exponentials of [[A, B], [0, 0]], ...
-    if n > limit.max_states:
-        raise _refuse("plant", f"{n} states (dense O(n^3) linear algebra on A)", "max_states", limit.max_states)
+    memory = copies * 8.0 * dimension**2
+    if dimension > limit.max_states:
+        raise _refuse(purpose, f"dimension {dimension} (dense O(n^3) linear algebra)", "max_states", limit.max_states)
     if memory > limit.max_memory:
-        raise _refuse(
-            "plant", f"about {_bytes(memory)} of dense matrices for {n} states", "max_memory", limit.max_memory
-        )
+        estimate = f"about {_bytes(memory)} of dense matrices of dimension {dimension}"
+        raise _refuse(purpose, estimate, "max_memory", limit.max_memory)
+
+
+def check_plant(problem: FOProblem) -> None:
+    """Refuse a plant whose dense linear algebra exceeds the limits (:func:`check_dense` on A)."""
+    check_dense(problem.plant.n, f"plant with {problem.plant.n} states")
 
 
 def check_timescales(problem: FOProblem, perturbed: bool = False) -> None:

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize, minimize_scalar
 
+from .budget import check_sdp, check_timescales
 from .constants import HFOConstants, compute_constants, radius_formula, step_size_analysis, timescale_ell
 from .convergence import ConvergenceVerdict, closed_loop_verdict
 from .errors import HFOError, ProblemError
@@ -615,6 +616,8 @@ def design_prefeedback(
     eta = _validate_eta(eta)
     if method not in ("place", "lqr"):
         raise ProblemError(f"method: expected 'place' or 'lqr', found {method!r}")
+    check_timescales(problem)
+    check_sdp(problem.plant.n, "design: the Lyapunov SDP screening and certifying each gain's M")
     T1, modes = _check_controllability(problem)
     report = progress or (lambda message: None)
     sdp = ParametricLyapunovSDP(problem.plant.n)

@@ -314,15 +314,21 @@ class FOProblem:
         """
         H, d = self.H, self.plant.d
         Qu, Qy, yhat = self.objective.Qu, self.objective.Qy, self.objective.yhat
+        hessian, linear = Qu + H.T @ Qy @ H, H.T @ Qy @ (d - yhat)
+        # Phi(u, H u + d) = 1/2 u^T K u + c^T u + const; divided by its largest coefficient, so that
+        # data of any magnitude reaches Clarabel with coefficients of order one.
+        scale = max(float(np.max(np.abs(hessian))), float(np.max(np.abs(linear))))
         u = cp.Variable(self.plant.m)
-        residual = H @ u + d - yhat
-        cost = 0.5 * cp.quad_form(u, cp.psd_wrap(Qu)) + 0.5 * cp.quad_form(residual, cp.psd_wrap(Qy))
+        cost = 0.5 * cp.quad_form(u, cp.psd_wrap(hessian / scale)) + (linear / scale) @ u
         problem = cp.Problem(cp.Minimize(cost), self.input_set.cvxpy_constraints(u))
-        problem.solve(solver=cp.CLARABEL)
+        try:
+            problem.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError as error:
+            raise SolverError(f"steady-state optimum: the QP solver Clarabel failed ({error})") from None
         if problem.status != cp.OPTIMAL:
             raise SolverError(f"steady-state optimum: Clarabel returned status {problem.status!r}")
         u_opt = np.asarray(u.value, dtype=float)
-        u_opt = _polish_optimum(u_opt, self.input_set, Qu + H.T @ Qy @ H, H.T @ Qy @ (d - yhat))
+        u_opt = _polish_optimum(u_opt, self.input_set, hessian, linear)
         x_opt = -np.linalg.solve(self.plant.A, self.plant.B @ u_opt)
         y_opt = H @ u_opt + d
         value = 0.5 * u_opt @ Qu @ u_opt + 0.5 * (y_opt - yhat) @ Qy @ (y_opt - yhat)

@@ -120,6 +120,10 @@ ROW_FIELDS = (
 )
 
 
+#: Seconds to wait for a ``--scheduler tcp://...`` to answer.
+CONNECT_TIMEOUT = 10
+
+
 @dataclass(frozen=True)
 class SweepAxis:
     """One ``--set`` specification: keys tied to one list of values.
@@ -760,8 +764,8 @@ def _run_distributed(
         except RuntimeError as error:
             raise SolverError(f"--scheduler processes: the local Dask cluster did not start ({error})") from None
         try:
-            client = stack.enter_context(Client(target, set_as_default=False))
-        except (OSError, ValueError) as error:
+            client = stack.enter_context(Client(target, set_as_default=False, timeout=CONNECT_TIMEOUT))
+        except Exception as error:  # OSError, TimeoutError, or garbage from a peer that is not a scheduler
             raise ProblemError(f"--scheduler {address or 'processes'}: cannot connect ({error})") from None
         _warm_workers(client)
         problem_future = client.scatter(plan.problem_dict, broadcast=True, hash=False)

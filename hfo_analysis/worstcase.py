@@ -35,6 +35,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
+from .budget import check_dense
 from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
 from .model import HybridFO, Sampling
@@ -178,6 +179,7 @@ def _abscissa(M: NDArray[np.float64]) -> float:
 def _crossing_candidates(A: NDArray[np.float64], E: NDArray[np.float64]) -> NDArray[np.float64]:
     """Real positive mu with (A + mu E) (+) (A + mu E) singular: eigenvalues of (A (+) A, -(E (+) E))."""
     n = A.shape[0]
+    check_dense(n * n, "margin: the Kronecker sums A (+) A, E (+) E of the crossing test", copies=6)
     eye = np.eye(n)
     kron_A = np.kron(A, eye) + np.kron(eye, A)
     kron_E = np.kron(E, eye) + np.kron(eye, E)

@@ -219,7 +219,12 @@ CASES = [
     case("t-end-1e9", f"simulate {S6} --t-end 1e9", "about 2.67e+10 jumps up to t = 1e+09"),
     case("robustness-tau-1e9", f"robustness {S6} --tau 1e9 --eps 0.1", "--max-jumps"),
     case("large-n-sdp", "constants {dir}/bidiagonal150.toml", "150 states, 11325 unknowns"),
-    case("many-states", "simulate {dir}/bidiagonal150.toml --t-end 1 --max-states 100", "plant: 150 states"),
+    case(
+        "many-states",
+        "simulate {dir}/bidiagonal150.toml --t-end 1 --max-states 100",
+        "plant with 150 states: dimension 150",
+    ),
+    case("margin-kronecker", "margin {dir}/bidiagonal150.toml", "dimension 22500 (dense O(n^3) linear algebra)"),
     case("direction-pipe", f"margin {S6} --direction {{dir}}/pipe.toml", "is a named pipe, not a regular file"),
     case("direction-text", f"margin {S6} --direction {{dir}}/afile", "cannot read"),
 ]

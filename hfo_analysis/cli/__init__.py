@@ -22,7 +22,7 @@ from ..outputs import OutputFiles
 from ..problem import load_problem
 from .common import OUTPUTS_DEFAULT, add_limits, emit, limits_from_args
 
-__all__ = ["main", "build_parser", "describe_failure", "one_line"]
+__all__ = ["main", "run", "build_parser", "describe_failure", "one_line"]
 
 
 #: Names of the sub-modules registering sub-commands, in the order of ``hfo --help``.
@@ -114,6 +114,21 @@ def _on_sigterm() -> signal.Handlers | None:
     if threading.current_thread() is not threading.main_thread():
         return None
     return signal.signal(signal.SIGTERM, _raise_terminated)
+
+
+def run() -> None:
+    """The process entry point (``hfo``, ``python -m hfo_analysis``): :func:`main`, then exit.
+
+    A failing run exits at once with ``os._exit`` after flushing its output, so that nothing a
+    library left behind (a half-constructed Dask client, say) can print after the one error line
+    or keep the process alive.
+    """
+    status = main()
+    if status == 0:
+        raise SystemExit(0)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
 
 
 def _declare_outputs(args: argparse.Namespace, outputs: OutputFiles) -> None:

@@ -357,6 +357,7 @@ def check_verdict(problem: FOProblem, perturbed: bool = False) -> None:
     counts = k_max - k_min + 1
     patterns = counts + counts**2 + counts**3
     _check_period_growth(problem, 3 * k_max)
+    check_sdp(2 * problem.plant.m, "check: the closed-loop verdict's common Lyapunov SDP (2 m states)")
     limit = current_limits().max_patterns
     if patterns > limit:
         raise _refuse(

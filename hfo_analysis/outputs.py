@@ -144,6 +144,8 @@ class OutputFiles:
         if str(path).endswith(("/", os.sep)):
             raise ProblemError(f"{option} {path}: names a directory; give the name of a file to write")
         target = Path(path)
+        if len(os.fsencode(target.name)) > 255 - len(STAGING_PREFIX):
+            raise ProblemError(f"{option}: the file name {target.name[:40]!r}... is too long")
         key = Path(os.path.abspath(target))
         if any(Path(os.path.abspath(known)) == key for known in self._staged):
             raise ProblemError(f"{option} {path}: this file is already written by another option")
@@ -162,20 +164,27 @@ class OutputFiles:
         private ones of the temporary files.
         """
         for entry in self._staged.values():
-            entry.temporary.chmod((0o777 if entry.directory else 0o666) & ~_UMASK)
-            if not entry.directory:
-                os.replace(entry.temporary, entry.target)
-            elif entry.merge:
-                for item in entry.temporary.iterdir():
-                    destination = entry.target / item.name
-                    if destination.is_dir() and not destination.is_symlink():
-                        shutil.rmtree(destination)
-                    os.replace(item, destination)
-                entry.temporary.rmdir()
-            else:
-                entry.target.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(entry.temporary, entry.target)
+            try:
+                self._commit(entry)
+            except OSError as error:
+                raise ProblemError(f"{entry.target}: cannot write the output ({error.strerror})") from None
         self._committed = True
+
+    @staticmethod
+    def _commit(entry: _Staged) -> None:
+        entry.temporary.chmod((0o777 if entry.directory else 0o666) & ~_UMASK)
+        if not entry.directory:
+            os.replace(entry.temporary, entry.target)
+        elif entry.merge:
+            for item in entry.temporary.iterdir():
+                destination = entry.target / item.name
+                if destination.is_dir() and not destination.is_symlink():
+                    shutil.rmtree(destination)
+                os.replace(item, destination)
+            entry.temporary.rmdir()
+        else:
+            entry.target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(entry.temporary, entry.target)
 
     def discard(self) -> None:
         """Remove every staged file that has not been committed."""

@@ -207,6 +207,7 @@ CASES = [
         f"sweep {S6} --set algorithm.gamma=0.1 --csv {{dir}}/rows.txt --latex {{dir}}/rows.txt",
         "already written by another option",
     ),
+    case("name-too-long", f"simulate {S6} --t-end 1 --save {{dir}}/{'a' * 300}.npz", "is too long"),
     case("table-proc", f"table {S6} --kind constants -o /proc/t.tex", "cannot write in '/proc'"),
     case("robustness-plot-dir", f"robustness {S6} --tau 1 --eps 0.1 --plot {{dir}}/adir.png", "is a directory"),
     # -- bounded work: refused up front, naming the option that lifts the limit
@@ -217,6 +218,11 @@ CASES = [
     case("timers-tiny", "simulate {dir}/timers_tiny.toml --t-end 1", "--max-jumps"),
     case("kappa-fast", "simulate {dir}/kappa_fast.toml --t-end 20 --perturbed", "6.67e+12 input changes per second"),
     case("t-end-1e9", f"simulate {S6} --t-end 1e9", "about 2.67e+10 jumps up to t = 1e+09"),
+    case(
+        "robustness-many-deltas",
+        f"robustness {S6} --tau 1 --eps 0.1 --deltas " + ",".join(["0.1"] * 1001),
+        "--deltas: 1001 values; at most 1000",
+    ),
     case("robustness-tau-1e9", f"robustness {S6} --tau 1e9 --eps 0.1", "--max-jumps"),
     case("large-n-sdp", "constants {dir}/bidiagonal150.toml", "150 states, 11325 unknowns"),
     case(

@@ -168,6 +168,7 @@ _FAILURES = (
     ("SolverError", "an optimisation solver failed"),
     ("MemoryError", "out of memory (lower the problem size, or see --max-memory)"),
     ("RecursionError", "the input is nested too deeply"),
+    ("OSError", "a file or system operation failed"),
 )
 
 

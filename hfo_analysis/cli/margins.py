@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import ProblemError
 from ..problem import FOProblem, read_regular_file
-from .common import add_json, add_sampling, count, format_vector, non_negative
+from .common import add_json, add_sampling, count, format_vector
 
 __all__ = ["register", "load_direction"]
 
@@ -125,15 +125,9 @@ def _worst_case_human(result: dict[str, Any]) -> str:
 def _add_worst_case(commands: argparse._SubParsersAction) -> None:
     parser = commands.add_parser("worst-case", help="worst asymptotic error over norm-bounded A_hat, B_hat, H_hat")
     parser.add_argument("file", help="problem file (TOML)")
-    parser.add_argument(
-        "--delta-A", dest="delta_A", type=non_negative("bound"), required=True, help="bound on ||A_hat||_F"
-    )
-    parser.add_argument(
-        "--delta-B", dest="delta_B", type=non_negative("bound"), required=True, help="bound on ||B_hat||_F"
-    )
-    parser.add_argument(
-        "--delta-H", dest="delta_H", type=non_negative("bound"), required=True, help="bound on ||H_hat||_F"
-    )
+    parser.add_argument("--delta-A", dest="delta_A", type=float, required=True, help="bound on ||A_hat||_F")
+    parser.add_argument("--delta-B", dest="delta_B", type=float, required=True, help="bound on ||B_hat||_F")
+    parser.add_argument("--delta-H", dest="delta_H", type=float, required=True, help="bound on ||H_hat||_F")
     add_sampling(parser)
     parser.add_argument("--starts", type=count(1, 1000), default=12, help="number of random IPOPT starts (default 12)")
     parser.add_argument("--seed", type=count(0), default=0, help="seed of the random starts (default 0)")

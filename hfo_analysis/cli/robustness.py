@@ -13,11 +13,18 @@ from .common import add_case3, add_json, add_output, add_sampling, count, positi
 __all__ = ["register"]
 
 
+#: Most values of --deltas: each costs a set of simulations.
+MAX_DELTAS = 1000
+
+
 def _numbers(text: str, option: str) -> list[float]:
     try:
-        return [float(value) for value in text.split(",") if value.strip()]
+        values = [float(value) for value in text.split(",") if value.strip()]
     except ValueError:
-        raise ProblemError(f"{option}: expected comma-separated numbers, found {text!r}") from None
+        raise ProblemError(f"{option}: expected comma-separated numbers, found {text[:40]!r}") from None
+    if len(values) > MAX_DELTAS:
+        raise ProblemError(f"{option}: {len(values)} values; at most {MAX_DELTAS} (each costs a set of simulations)")
+    return values
 
 
 def _robustness_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:

@@ -112,7 +112,7 @@ class Limits:
 
     max_jumps: int = 2_000_000
     max_memory: int = field(default_factory=default_max_memory)
-    max_sdp_states: int = 36
+    max_sdp_states: int = 30
     max_patterns: int = 20_000
     max_points: int = 10_000
     max_states: int = 1000

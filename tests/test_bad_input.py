@@ -26,7 +26,8 @@ from conftest import ROOT, SECTION6
 
 from hfo_analysis import problem as problem_module
 from hfo_analysis.budget import LimitError, Limits, check_simulation, limits
-from hfo_analysis.cli import describe_failure, main, one_line
+from hfo_analysis.cli import main
+from hfo_analysis.cli.failures import describe_failure, one_line
 from hfo_analysis.outputs import STAGING_PREFIX, OutputFiles
 from hfo_analysis.problem import load_problem
 from hfo_analysis.validation import MAX_MAGNITUDE

@@ -10,9 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
-import signal
 import sys
-import threading
 import warnings
 from collections.abc import Sequence
 
@@ -20,9 +18,10 @@ from ..budget import check_plant, limits
 from ..errors import HFOError
 from ..outputs import OutputFiles
 from ..problem import load_problem
-from .common import OUTPUTS_DEFAULT, add_limits, emit, limits_from_args
+from .common import add_limits, declare_outputs, emit, limits_from_args
+from .failures import Terminated, describe_failure, one_line, terminate_on_sigterm
 
-__all__ = ["main", "run", "build_parser", "describe_failure", "one_line"]
+__all__ = ["main", "run", "build_parser"]
 
 
 #: Names of the sub-modules registering sub-commands, in the order of ``hfo --help``.
@@ -70,12 +69,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as stop:  # --help, or a bad argument (one line on stderr already)
         return int(stop.code or 0)
-    previous = _on_sigterm()
     try:
-        with warnings.catch_warnings(record=True) as caught, OutputFiles() as outputs:
+        with terminate_on_sigterm(), warnings.catch_warnings(record=True) as caught, OutputFiles() as outputs:
             warnings.simplefilter("default")
             with limits(limits_from_args(args)):
-                _declare_outputs(args, outputs)
+                declare_outputs(args, outputs)
                 problem = load_problem(args.file)
                 check_plant(problem)
                 result = args.run(args, problem)
@@ -89,31 +87,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - let the interpreter's final flush succeed
     except KeyboardInterrupt:
         return _fail(f"{args.command}: interrupted", status=130)
-    except _Terminated:
+    except Terminated:
         return _fail(f"{args.command}: terminated (SIGTERM); no output file was written", status=143)
     except Exception as error:  # the last line of defence: one line, never a traceback
         if os.environ.get("HFO_DEBUG"):
             raise
         return _fail(describe_failure(args.command, error))
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
     return 0
 
 
-class _Terminated(BaseException):
-    """SIGTERM arrived (a timeout, a scheduler): unwind, removing the staged output files."""
-
-
-def _raise_terminated(signum: int, frame: object) -> None:
-    raise _Terminated
-
-
-def _on_sigterm() -> signal.Handlers | None:
-    """Turn SIGTERM into :class:`_Terminated` (main thread only); returns the previous handler."""
-    if threading.current_thread() is not threading.main_thread():
-        return None
-    return signal.signal(signal.SIGTERM, _raise_terminated)
+def _fail(message: str, status: int = 2) -> int:
+    sys.stderr.write(f"hfo: error: {one_line(message)}\n")
+    return status
 
 
 def run() -> None:
@@ -129,59 +114,3 @@ def run() -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(status)
-
-
-def _declare_outputs(args: argparse.Namespace, outputs: OutputFiles) -> None:
-    """Check and stage every output option of the command before any work."""
-    for dest, option, kind, suffixes in getattr(args, OUTPUTS_DEFAULT, ()):
-        value = getattr(args, dest)
-        if value is None:
-            continue
-        if kind == "directory":
-            outputs.directory(value, option)
-            continue
-        if kind == "figure":
-            from ..report.figures import check_figure_path
-
-            check_figure_path(value)
-        outputs.file(value, option, suffixes)
-    args.outputs = outputs
-
-
-def _fail(message: str, status: int = 2) -> int:
-    sys.stderr.write(f"hfo: error: {one_line(message)}\n")
-    return status
-
-
-def one_line(message: str) -> str:
-    """``message`` on one line: control characters (a newline in a TOML key, say) escaped, long text cut."""
-    text = "".join(char if char.isprintable() else repr(char)[1:-1] for char in message)
-    return text if len(text) <= 2000 else text[:1997] + "..."
-
-
-#: Exceptions of numerical libraries and of the interpreter, and what they mean for the user.
-_FAILURES = (
-    ("OverflowError", "a number overflowed double precision"),
-    ("FloatingPointError", "a floating-point operation failed"),
-    ("ZeroDivisionError", "a division by zero"),
-    ("LinAlgError", "a linear-algebra routine failed"),
-    ("SolverError", "an optimisation solver failed"),
-    ("MemoryError", "out of memory (lower the problem size, or see --max-memory)"),
-    ("RecursionError", "the input is nested too deeply"),
-    ("OSError", "a file or system operation failed"),
-)
-
-
-def describe_failure(command: str, error: BaseException) -> str:
-    """One line saying which command failed, in what, and why (for exceptions that are not an HFOError)."""
-    names = {cls.__name__ for cls in type(error).__mro__}
-    library = type(error).__module__.split(".")[0]
-    detail = one_line(str(error))[:300] or type(error).__name__
-    for name, meaning in _FAILURES:
-        if name in names:
-            origin = f" in {library}" if library not in ("builtins", "hfo_analysis") else ""
-            return (
-                f"{command}: {meaning}{origin} ({type(error).__name__}: {detail}); the problem's numbers are "
-                "probably out of the range this computation handles"
-            )
-    return f"{command}: internal error ({type(error).__name__}: {detail}); please report it (HFO_DEBUG=1 shows where)"

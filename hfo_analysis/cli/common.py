@@ -14,6 +14,7 @@ import numpy as np
 from ..budget import LIMIT_OPTIONS, Limits, default_max_memory, parse_memory
 from ..errors import ProblemError
 from ..model import Case3Order, Sampling
+from ..outputs import OutputFiles
 
 __all__ = [
     "jsonable",
@@ -24,6 +25,7 @@ __all__ = [
     "add_reset",
     "add_json",
     "add_output",
+    "declare_outputs",
     "add_limits",
     "limits_from_args",
     "positive",
@@ -187,3 +189,23 @@ def limits_from_args(args: argparse.Namespace) -> Limits:
     if given["max_memory"] is None:
         given["max_memory"] = default_max_memory()
     return Limits(**{name: value for name, value in given.items() if value is not None})
+
+
+def declare_outputs(args: argparse.Namespace, outputs: OutputFiles) -> None:
+    """Check and stage every output option of the command (:func:`add_output`) before any work.
+
+    The commands write into ``args.outputs.staged(target)``.
+    """
+    for dest, option, kind, suffixes in getattr(args, OUTPUTS_DEFAULT, ()):
+        value = getattr(args, dest)
+        if value is None:
+            continue
+        if kind == "directory":
+            outputs.directory(value, option)
+            continue
+        if kind == "figure":
+            from ..report.figures import check_figure_path
+
+            check_figure_path(value)
+        outputs.file(value, option, suffixes)
+    args.outputs = outputs

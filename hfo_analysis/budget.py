@@ -14,7 +14,12 @@ memory of a simulation     its rows (x, u, y_s, z, timers) and the flow propagat
 Lyapunov SDP               n (n + 1) / 2 unknowns; Clarabel's KKT matrix ~ n^4       ``--max-sdp-states``
 closed-loop verdict        periodic count patterns searched: K + K^2 + K^3           ``--max-patterns``
 sweep                      points of the Cartesian product of the ``--set`` axes     ``--max-points``
+dense linear algebra       the plant's n (eig, expm of A); n^2 for margin's pencil   ``--max-states``
 =========================  ========================================================  ===================
+
+Numbers beyond the range of double precision are refused too, with what causes them: Theorem 1's
+factor q^(ell/2) (:func:`check_constants`) and the growth of the gradient steps of three input
+periods (:func:`check_verdict`).
 
 The limits in force are a :class:`Limits` held in a context variable: the CLI sets them from its
 options with :func:`limits`; library callers may do the same::
@@ -322,7 +327,7 @@ def sdp_bytes(states: int) -> float:
     return 12.0 * unknowns**2
 
 
-def check_sdp(states: int, purpose: str) -> None:
+def check_sdp(states: int, purpose: str, solves: int = 1) -> None:
     """Refuse a Lyapunov SDP in ``states`` states beyond ``max_sdp_states`` or the memory limit.
 
     Parameters
@@ -331,13 +336,18 @@ def check_sdp(states: int, purpose: str) -> None:
         Dimension of the SDP's matrix variable P.
     purpose
         What the SDP computes, for the message (e.g. ``"constants: the SDP certifying M"``).
+    solves
+        A command that solves it for dozens of candidates (``design``) passes a factor that the
+        state limit is divided by: its time grows like n^4.5 per solve.
     """
     limit = current_limits()
     unknowns = states * (states + 1) // 2
     memory = sdp_bytes(states)
     estimate = f"{states} states, {unknowns} unknowns, about {_bytes(memory)} for the solver"
-    if states > limit.max_sdp_states:
-        raise _refuse(purpose, estimate, "max_sdp_states", limit.max_sdp_states, " states")
+    allowed = max(1, limit.max_sdp_states // solves)
+    if states > allowed:
+        unit = " states" if solves == 1 else f" / {solves} = {allowed} states (the SDP is solved for many candidates)"
+        raise _refuse(purpose, estimate, "max_sdp_states", limit.max_sdp_states, unit)
     if memory > limit.max_memory:
         raise _refuse(purpose, estimate, "max_memory", limit.max_memory)
 

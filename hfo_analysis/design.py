@@ -81,6 +81,11 @@ REFINE_EVALUATIONS = 120
 # -- results -----------------------------------------------------------------------------------------
 
 
+#: design solves its Lyapunov SDP for dozens of candidates: its state limit is --max-sdp-states divided
+#: by this (measured: 20 s at n = 8, 72 s at n = 12 on 2 shared cores).
+DESIGN_SDP_SHARE = 3
+
+
 @dataclass(frozen=True)
 class TradeoffPoint:
     """One explored design: its closed-loop decay rate and its radius.
@@ -617,7 +622,7 @@ def design_prefeedback(
     if method not in ("place", "lqr"):
         raise ProblemError(f"method: expected 'place' or 'lqr', found {method!r}")
     check_timescales(problem)
-    check_sdp(problem.plant.n, "design: the Lyapunov SDP screening and certifying each gain's M")
+    check_sdp(problem.plant.n, "design: the Lyapunov SDP screening each candidate gain", solves=DESIGN_SDP_SHARE)
     T1, modes = _check_controllability(problem)
     report = progress or (lambda message: None)
     sdp = ParametricLyapunovSDP(problem.plant.n)

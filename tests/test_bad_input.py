@@ -226,6 +226,7 @@ CASES = [
     ),
     case("robustness-tau-1e9", f"robustness {S6} --tau 1e9 --eps 0.1", "--max-jumps"),
     case("large-n-sdp", "constants {dir}/bidiagonal150.toml", "150 states, 11325 unknowns"),
+    case("design-size", "design {dir}/bidiagonal150.toml --eta 1", "--max-sdp-states 30 / 3 = 10 states"),
     case(
         "many-states",
         "simulate {dir}/bidiagonal150.toml --t-end 1 --max-states 100",

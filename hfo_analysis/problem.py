@@ -137,6 +137,11 @@ class Timing:
             raise ProblemError(
                 f"timing: expected tau_min <= tau_max, found tau_min = {self.tau_min:g} > tau_max = {self.tau_max:g}"
             )
+        if not np.isfinite(self.tau_max / self.tau_comp):
+            raise ProblemError(
+                f"timing: tau_max / tau_comp = {self.tau_max:g} / {self.tau_comp:g} overflows double precision "
+                "(the number of gradient steps per input period)"
+            )
 
 
 @dataclass(frozen=True)

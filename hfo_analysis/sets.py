@@ -428,7 +428,7 @@ def input_set_from_dict(table: dict[str, Any], dim: int | None = None) -> InputS
     table = dict(table)
     kind = table.pop("kind", None)
     expected = {"box": {"lower", "upper"}, "ball": {"center", "radius"}, "polytope": {"G", "h"}}
-    if kind not in expected:
+    if not isinstance(kind, str) or kind not in expected:
         raise ProblemError(f"input_set.kind: expected one of 'box', 'ball', 'polytope', found {kind!r}")
     missing = expected[kind] - table.keys()
     if missing:

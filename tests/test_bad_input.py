@@ -113,6 +113,8 @@ FILES: dict[str, bytes | Callable[[str], str]] = {
         edit(TIMING, "tau_comp = 1e-300\ntau_min = 1e-300\ntau_max = 1e-300"),
         edit(INITIAL_TIMERS, "tau_c = 1e-300\ntau_g = 1e-300"),
     ),
+    "kind_list.toml": edit('kind = "box"', "kind = [0.0]"),
+    "tau_comp_denormal.toml": chain(edit("tau_comp = 0.05", "tau_comp = 5e-324"), edit("tau_g = 0.05", "tau_g = 0.0")),
     "kappa_fast.toml": lambda text: text + "\n[perturbation]\nkappa_c = -1e12\n",
     "bidiagonal150.toml": lambda text: bidiagonal(150),
 }
@@ -162,6 +164,10 @@ CASES = [
     case("huge-qy", "check {dir}/huge_qy.toml", "objective.Qy[0][0]: 1e+300 is out of range"),
     case("huge-d", "check {dir}/huge_d.toml", "plant.d[0]: 1e+300 is out of range"),
     case("huge-a-b", "constants {dir}/huge_ab.toml", "plant.A[0][0]: -3e+300 is out of range"),
+    case("kind-list", "check {dir}/kind_list.toml", "input_set.kind: expected one of 'box', 'ball', 'polytope'"),
+    case(
+        "tau-comp-denormal", "check {dir}/tau_comp_denormal.toml", "tau_max / tau_comp = 0.2 / 4.94066e-324 overflows"
+    ),
     case("u-outside-check", "check {dir}/u_outside.toml", "initial.u: expected a point of the input set U"),
     case(
         "u-outside-simulate", "simulate {dir}/u_outside.toml --t-end 1", "initial.u: expected a point of the input set"

@@ -22,7 +22,7 @@ from types import TracebackType
 
 from .errors import ProblemError
 
-__all__ = ["OutputFiles"]
+__all__ = ["OutputFiles", "file_kind"]
 
 #: Prefix of the temporary files and directories staged beside their targets.
 STAGING_PREFIX = ".hfo-partial-"
@@ -37,16 +37,16 @@ def _read_umask() -> int:
 _UMASK = _read_umask()
 
 
-def _kind(mode: int) -> str:
-    if stat.S_ISDIR(mode):
-        return "a directory"
-    if stat.S_ISFIFO(mode):
-        return "a named pipe"
-    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
-        return "a device"
-    if stat.S_ISSOCK(mode):
-        return "a socket"
-    return "not a regular file"
+def file_kind(mode: int) -> str:
+    """What a file of ``stat`` mode ``mode`` is, for messages: "a directory", "a named pipe", ..."""
+    kinds = (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a named pipe"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    )
+    return next((kind for test, kind in kinds if test(mode)), "not a regular file")
 
 
 def _existing_ancestor(path: Path) -> Path:
@@ -98,7 +98,7 @@ class OutputFiles:
         except OSError as error:
             raise ProblemError(f"{option} {path}: cannot write there ({error.strerror})") from None
         if info is not None and not stat.S_ISREG(info.st_mode):
-            raise ProblemError(f"{option} {path}: is {_kind(info.st_mode)}; give the name of a file to write")
+            raise ProblemError(f"{option} {path}: is {file_kind(info.st_mode)}; give the name of a file to write")
         if info is not None and not os.access(target, os.W_OK):
             raise ProblemError(f"{option} {path}: the file exists and is not writable")
         parent = target.parent

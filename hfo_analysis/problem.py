@@ -25,6 +25,7 @@ import tomli_w
 from numpy.typing import NDArray
 
 from .errors import ProblemError, SolverError
+from .outputs import file_kind
 from .sets import InputSet, input_set_from_dict
 from .validation import as_matrix, as_scalar, as_vector, check_symmetric_positive_definite
 
@@ -512,17 +513,6 @@ def problem_from_dict(data: dict[str, Any]) -> FOProblem:
 MAX_FILE_BYTES = 128 * 2**20
 
 
-def _file_kind(mode: int) -> str:
-    kinds = (
-        (stat.S_ISDIR, "a directory"),
-        (stat.S_ISFIFO, "a named pipe"),
-        (stat.S_ISCHR, "a character device"),
-        (stat.S_ISBLK, "a block device"),
-        (stat.S_ISSOCK, "a socket"),
-    )
-    return next((kind for test, kind in kinds if test(mode)), "not a regular file")
-
-
 def read_regular_file(path: str | Path, what: str = "the problem file", max_bytes: int | None = None) -> bytes:
     """The bytes of ``path``, which must be a regular file of at most ``max_bytes`` (:data:`MAX_FILE_BYTES`).
 
@@ -543,7 +533,7 @@ def read_regular_file(path: str | Path, what: str = "the problem file", max_byte
     info = os.fstat(descriptor)
     if not stat.S_ISREG(info.st_mode):
         os.close(descriptor)
-        raise ProblemError(f"{path}: is {_file_kind(info.st_mode)}, not a regular file ({what})")
+        raise ProblemError(f"{path}: is {file_kind(info.st_mode)}, not a regular file ({what})")
     with os.fdopen(descriptor, "rb") as handle:
         if info.st_size > limit:
             raise ProblemError(

@@ -198,6 +198,7 @@ CASES = [
     ),
     case("save-onto-dir", f"simulate {S6} --t-end 1 --save {{dir}}/adir.npz", "adir.npz: is a directory"),
     case("save-proc", f"simulate {S6} --t-end 1 --save /proc/arc.npz", "cannot write in '/proc'"),
+    case("save-onto-device", f"simulate {S6} --t-end 1 --save {{dir}}/devnull.npz", "is a character device"),
     case("save-device", f"simulate {S6} --t-end 1 --save /dev/null", "--save: expected a file ending in .npz"),
     case("save-trailing-slash", f"simulate {S6} --t-end 1 --save {{dir}}/arc.npz/", "names a directory"),
     case("report-under-file", f"report {S6} --quick -o {{dir}}/afile/report", "afile' is not a directory"),
@@ -263,6 +264,7 @@ def corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
         (directory / name).mkdir()
     (directory / "afile").write_text("a plain file\n")
     os.mkfifo(directory / "pipe.toml")
+    (directory / "devnull.npz").symlink_to("/dev/null")
     return directory
 
 

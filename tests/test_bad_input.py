@@ -184,6 +184,7 @@ CASES = [
         "argument --seed: expected an integer >= 0",
     ),
     case("t-end-nan", f"simulate {S6} --t-end nan", "t_end: expected a non-negative finite time"),
+    case("digits-huge", f"table {S6} --kind constants --digits 1e9", "argument --digits: expected an integer <= 17"),
     case("max-jumps-zero", f"simulate {S6} --t-end 1 --max-jumps 0", "argument --max-jumps: expected an integer >= 1"),
     case("max-memory-word", f"simulate {S6} --t-end 1 --max-memory lots", "argument --max-memory: expected a size"),
     case(

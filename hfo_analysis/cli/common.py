@@ -137,7 +137,7 @@ def count(lowest: int = 1, highest: int | None = None) -> Callable[[str], int]:
         if value < lowest:
             raise argparse.ArgumentTypeError(f"expected an integer >= {lowest}, found {text}")
         if highest is not None and value > highest:
-            raise argparse.ArgumentTypeError(f"expected an integer <= {highest}, found {text} (each costs a solve)")
+            raise argparse.ArgumentTypeError(f"expected an integer <= {highest}, found {text}")
         return value
 
     return parse
@@ -170,7 +170,7 @@ def add_limits(parser: argparse.ArgumentParser) -> None:
         "max_sdp_states": f"states of a Lyapunov SDP (default {default['max_sdp_states']})",
         "max_patterns": f"periodic patterns of the closed-loop verdict's search (default {default['max_patterns']})",
         "max_points": f"points of a sweep (default {default['max_points']})",
-        "max_states": f"states of the plant (default {default['max_states']})",
+        "max_states": f"largest dense matrix: the plant's n, n^2 for margin (default {default['max_states']})",
     }
     for name, help in helps.items():
         group.add_argument(LIMIT_OPTIONS[name], dest=name, type=count(1), default=None, help=help)

@@ -79,7 +79,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--float", action="store_true", help="wrap the tabular in a table float")
     parser.add_argument("--caption", help="caption (LaTeX source, used verbatim)")
     parser.add_argument("--label", help="label (LaTeX \\label key)")
-    parser.add_argument("--digits", type=count(1), default=4, help="significant figures (default 4)")
+    parser.add_argument("--digits", type=count(1, 17), default=4, help="significant figures (default 4, at most 17)")
     add_sampling(parser, "value of y_s at an input change, for --kind check and sweep (default: pre_jump)")
     add_case3(parser, "order of G1 and G2 when both timers are zero, for --kind check and sweep (default g1_first)")
     parser.add_argument(

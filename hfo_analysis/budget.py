@@ -12,6 +12,7 @@ gradient steps per period  tau_max / tau_comp (Assumption 2's time-scale ratio) 
 jumps of a simulation      t_end (rate_g / tau_comp + rate_c / tau_min), or j_max    ``--max-jumps``
 memory of a simulation     its rows (x, u, y_s, z, timers) and the flow propagators  ``--max-memory``
 Lyapunov SDP               n (n + 1) / 2 unknowns; Clarabel's KKT matrix ~ n^4       ``--max-sdp-states``
+exact rational checks      k x k rational LDL^T, O(k^3) (k = m for the step sizes)   ``--max-sdp-states``
 closed-loop verdict        periodic count patterns searched: K + K^2 + K^3           ``--max-patterns``
 sweep                      points of the Cartesian product of the ``--set`` axes     ``--max-points``
 dense linear algebra       the plant's n (eig, expm of A); n^2 for margin's pencil   ``--max-states``
@@ -56,6 +57,7 @@ __all__ = [
     "check_timescales",
     "check_simulation",
     "check_sdp",
+    "check_exact",
     "check_constants",
     "check_verdict",
     "check_points",
@@ -258,6 +260,7 @@ def check_constants(problem: FOProblem) -> None:
 
     check_timescales(problem)
     check_sdp(problem.plant.n, "constants: the Lyapunov SDP certifying M (Theorem 1)")
+    check_exact(problem.plant.m, "constants: the exact rational bounds on the eigenvalues of Qu + H^T Qy H (m x m)")
     try:
         H = problem.H
     except ProblemError:
@@ -350,6 +353,20 @@ def check_sdp(states: int, purpose: str, solves: int = 1) -> None:
         raise _refuse(purpose, estimate, "max_sdp_states", limit.max_sdp_states, unit)
     if memory > limit.max_memory:
         raise _refuse(purpose, estimate, "max_memory", limit.max_memory)
+
+
+#: Exact rational checks (O(k^3) Python operations on rationals) are refused beyond this many times
+#: ``max_sdp_states`` rows: measured, m = 50 takes 0.3 s, m = 500 more than 90 s.
+EXACT_SHARE = 5
+
+
+def check_exact(size: int, purpose: str) -> None:
+    """Refuse an exact rational check (an LDL^T factorisation in python-flint) of a ``size`` x ``size`` matrix."""
+    limit = current_limits().max_sdp_states
+    if size > EXACT_SHARE * limit:
+        raise _refuse(
+            purpose, f"{size} rows", "max_sdp_states", limit, f" x {EXACT_SHARE} = {EXACT_SHARE * limit} rows"
+        )
 
 
 def check_verdict(problem: FOProblem, perturbed: bool = False) -> None:

@@ -102,7 +102,7 @@ class Plant:
         gain = np.asarray(self.statespace.dcgain(), dtype=float).reshape(self.p, self.m)
         if not np.all(np.isfinite(gain)):
             raise ProblemError("plant.A: the DC gain H = -Psi A^-1 B is not finite")
-        return gain
+        return as_matrix(gain, "plant: the DC gain H = -Psi A^-1 B")
 
 
 @dataclass(frozen=True, eq=False)

@@ -113,6 +113,15 @@ FILES: dict[str, bytes | Callable[[str], str]] = {
         edit(TIMING, "tau_comp = 1e-300\ntau_min = 1e-300\ntau_max = 1e-300"),
         edit(INITIAL_TIMERS, "tau_c = 1e-300\ntau_g = 1e-300"),
     ),
+    "tiny_a.toml": lambda text: (
+        re.sub(r"(-?3\.0)([,\]])", r"\1e-300\2", text.split("B =")[0]) + "B =" + text.split("B =")[1]
+    ),
+    "many_inputs.toml": chain(
+        edit("B = [[3.0], [0.0], [0.0], [0.0]]", f"B = {[[1.0] * 25] * 4}"),
+        edit("Qu = [[0.08]]", f"Qu = {np.eye(25).tolist()}"),
+        edit("lower = [-5.0]\nupper = [5.0]", f"lower = {[-5.0] * 25}\nupper = {[5.0] * 25}"),
+        edit("u = [0.0]\nz = [0.0]\n", ""),
+    ),
     "kind_list.toml": edit('kind = "box"', "kind = [0.0]"),
     "tau_comp_denormal.toml": chain(edit("tau_comp = 0.05", "tau_comp = 5e-324"), edit("tau_g = 0.05", "tau_g = 0.0")),
     "kappa_fast.toml": lambda text: text + "\n[perturbation]\nkappa_c = -1e12\n",
@@ -164,6 +173,7 @@ CASES = [
     case("huge-qy", "check {dir}/huge_qy.toml", "objective.Qy[0][0]: 1e+300 is out of range"),
     case("huge-d", "check {dir}/huge_d.toml", "plant.d[0]: 1e+300 is out of range"),
     case("huge-a-b", "constants {dir}/huge_ab.toml", "plant.A[0][0]: -3e+300 is out of range"),
+    case("tiny-a", "simulate {dir}/tiny_a.toml --t-end 1", "the DC gain H = -Psi A^-1 B[0][0]: 1e+300 is out of range"),
     case("kind-list", "check {dir}/kind_list.toml", "input_set.kind: expected one of 'box', 'ball', 'polytope'"),
     case(
         "tau-comp-denormal", "check {dir}/tau_comp_denormal.toml", "tau_max / tau_comp = 0.2 / 4.94066e-324 overflows"
@@ -234,6 +244,7 @@ CASES = [
     ),
     case("robustness-tau-1e9", f"robustness {S6} --tau 1e9 --eps 0.1", "--max-jumps"),
     case("large-n-sdp", "constants {dir}/bidiagonal150.toml", "150 states, 11325 unknowns"),
+    case("exact-size", "constants {dir}/many_inputs.toml --max-sdp-states 4", "25 rows, beyond the limit"),
     case("design-size", "design {dir}/bidiagonal150.toml --eta 1", "--max-sdp-states 30 / 3 = 10 states"),
     case(
         "many-states",

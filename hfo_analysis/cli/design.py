@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..problem import FOProblem
-from .common import add_case3, add_json, add_sampling, format_vector, positive
+from .common import add_case3, add_json, add_sampling, format_vector
 
 __all__ = ["register"]
 
@@ -77,7 +77,7 @@ def _design_human(result: dict[str, Any]) -> str:
 def register(commands: argparse._SubParsersAction) -> None:
     parser = commands.add_parser("design", help="pre-feedback gain K making the certified r <= eta (Remark tunerho)")
     parser.add_argument("file", help="problem file (TOML)")
-    parser.add_argument("--eta", type=positive("target radius"), required=True, help="target radius eta > 0")
+    parser.add_argument("--eta", type=float, required=True, help="target radius eta > 0")
     parser.add_argument(
         "--method",
         choices=["place", "lqr"],

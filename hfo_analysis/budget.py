@@ -53,6 +53,7 @@ __all__ = [
     "current_limits",
     "default_max_memory",
     "check_dense",
+    "check_file_entries",
     "check_plant",
     "check_timescales",
     "check_simulation",
@@ -214,6 +215,20 @@ def check_dense(dimension: int, purpose: str, copies: int = 16) -> None:
     if memory > limit.max_memory:
         estimate = f"about {_bytes(memory)} of dense matrices of dimension {dimension}"
         raise _refuse(purpose, estimate, "max_memory", limit.max_memory)
+
+
+def check_file_entries(separators: int, path: str) -> None:
+    """Refuse to parse a problem file with more array entries than a plant within ``max_states`` needs.
+
+    ``separators`` (the commas of the file) bound its array entries from above. Parsing TOML costs
+    about 5 us and 200 bytes per number (measured: 9e6 numbers, 52 s and 2 GB), so the entries of
+    three dense matrices of the largest dimension allowed (A, Psi, Qy) plus 1e5 are accepted.
+    """
+    limit = current_limits().max_states
+    allowed = 3 * limit**2 + 100_000
+    if separators > allowed:
+        estimate = f"about {separators:.3g} array entries to parse (the largest plant accepted needs {allowed:.3g})"
+        raise _refuse(str(path), estimate, "max_states", limit)
 
 
 def check_plant(problem: FOProblem) -> None:

@@ -24,6 +24,7 @@ import numpy as np
 import tomli_w
 from numpy.typing import NDArray
 
+from .budget import check_file_entries
 from .errors import ProblemError, SolverError
 from .outputs import file_kind
 from .sets import InputSet, input_set_from_dict
@@ -577,6 +578,7 @@ def load_problem(path: str | Path) -> FOProblem:
         entry is malformed.
     """
     text = read_problem_text(path)
+    check_file_entries(text.count(","), str(path))
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:

@@ -117,7 +117,8 @@ def run(arguments: list[str]) -> dict[str, object]:
         status, lines = "killed", ["", "0"]
     elapsed = time.perf_counter() - start
     peak = int(lines[-1]) / 1024 if lines and lines[-1].isdigit() else float("nan")
-    return {"status": status, "seconds": elapsed, "peak_mb": peak, "stderr": lines[-2] if len(lines) > 1 else ""}
+    message = next((line for line in lines if line.startswith("hfo:")), "")
+    return {"status": status, "seconds": elapsed, "peak_mb": peak, "stderr": message}
 
 
 def main() -> None:

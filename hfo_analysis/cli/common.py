@@ -34,7 +34,7 @@ __all__ = [
 ]
 
 #: Output options of a sub-command: (argument dest, option name, kind, suffixes); kind is "file",
-#: "figure" (.png or .pdf) or "directory". :func:`hfo_analysis.cli.main` checks and stages them
+#: "figure" (.png or .pdf) or "directory". :func:`declare_outputs` checks and stages them
 #: before any work (:class:`~hfo_analysis.outputs.OutputFiles`).
 OUTPUTS_DEFAULT = "output_options"
 

@@ -243,6 +243,7 @@ CASES = [
         f"robustness {S6} --tau 1 --eps 0.1 --deltas " + ",".join(["0.1"] * 1001),
         "--deltas: 1001 values; at most 1000",
     ),
+    case("sweep-t-end-1e9", f"sweep {S6} --set algorithm.gamma=0.1,0.2 --t-end 1e9", "about 2.67e+10 jumps"),
     case("robustness-tau-1e9", f"robustness {S6} --tau 1e9 --eps 0.1", "--max-jumps"),
     case("many-entries", "check {dir}/many_entries.toml --max-states 1", "about 2e+05 array entries to parse"),
     case("large-n-sdp", "constants {dir}/bidiagonal150.toml", "150 states, 11325 unknowns"),

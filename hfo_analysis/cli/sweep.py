@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import IO, Any
 
+from ..budget import check_simulation
 from ..problem import FOProblem
 from ..sweep import ROW_FIELDS, WHATS, SweepInterrupted, parse_set, run_sweep
 from .common import add_case3, add_json, add_output, add_reset, add_sampling, emit, non_negative, positive
@@ -89,6 +90,8 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
     from tqdm import tqdm  # here, not at import: every hfo command imports this module
 
     axes = [parse_set(spec) for spec in args.set]
+    if args.what == "simulate":  # refused for the base problem: refused up front, not point by point
+        check_simulation(problem, args.t_end, perturbed=problem.perturbation is not None and not args.nominal)
     keys = [key for axis in axes for key in axis.keys]
     points = math.prod(len(axis.values) for axis in axes)
     stream = _CsvStream(args.outputs.staged(args.csv), keys) if args.csv else None

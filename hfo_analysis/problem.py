@@ -10,6 +10,8 @@ with one line naming the key.
 
 from __future__ import annotations
 
+import os
+import stat
 import tomllib
 from dataclasses import dataclass, field, replace
 from functools import cached_property
@@ -22,7 +24,9 @@ import numpy as np
 import tomli_w
 from numpy.typing import NDArray
 
+from .budget import check_file_entries
 from .errors import ProblemError, SolverError
+from .outputs import file_kind
 from .sets import InputSet, input_set_from_dict
 from .validation import as_matrix, as_scalar, as_vector, check_symmetric_positive_definite
 
@@ -36,6 +40,8 @@ __all__ = [
     "SteadyStateOptimum",
     "FOProblem",
     "load_problem",
+    "read_problem_text",
+    "read_regular_file",
     "problem_from_dict",
 ]
 
@@ -97,7 +103,7 @@ class Plant:
         gain = np.asarray(self.statespace.dcgain(), dtype=float).reshape(self.p, self.m)
         if not np.all(np.isfinite(gain)):
             raise ProblemError("plant.A: the DC gain H = -Psi A^-1 B is not finite")
-        return gain
+        return as_matrix(gain, "plant: the DC gain H = -Psi A^-1 B")
 
 
 @dataclass(frozen=True, eq=False)
@@ -132,6 +138,11 @@ class Timing:
         if self.tau_min > self.tau_max:
             raise ProblemError(
                 f"timing: expected tau_min <= tau_max, found tau_min = {self.tau_min:g} > tau_max = {self.tau_max:g}"
+            )
+        if not np.isfinite(self.tau_max / self.tau_comp):
+            raise ProblemError(
+                f"timing: tau_max / tau_comp = {self.tau_max:g} / {self.tau_comp:g} overflows double precision "
+                "(the number of gradient steps per input period)"
             )
 
 
@@ -264,6 +275,12 @@ class FOProblem:
             value = getattr(self.initial, key)
             if value is not None and value.size != size:
                 raise ProblemError(f"initial.{key}: expected {size} entries instead of {value.size}")
+        for key in ("u", "z"):
+            value = getattr(self.initial, key)
+            if value is not None and not self.input_set.contains(value, tol=1e-9):
+                raise ProblemError(
+                    f"initial.{key}: expected a point of the input set U (the flow set C needs {key} in U)"
+                )
         if self.perturbation is not None:
             self._check_perturbation(self.perturbation)
 
@@ -304,15 +321,21 @@ class FOProblem:
         """
         H, d = self.H, self.plant.d
         Qu, Qy, yhat = self.objective.Qu, self.objective.Qy, self.objective.yhat
+        hessian, linear = Qu + H.T @ Qy @ H, H.T @ Qy @ (d - yhat)
+        # Phi(u, H u + d) = 1/2 u^T K u + c^T u + const; divided by its largest coefficient, so that
+        # data of any magnitude reaches Clarabel with coefficients of order one.
+        scale = max(float(np.max(np.abs(hessian))), float(np.max(np.abs(linear))))
         u = cp.Variable(self.plant.m)
-        residual = H @ u + d - yhat
-        cost = 0.5 * cp.quad_form(u, cp.psd_wrap(Qu)) + 0.5 * cp.quad_form(residual, cp.psd_wrap(Qy))
+        cost = 0.5 * cp.quad_form(u, cp.psd_wrap(hessian / scale)) + (linear / scale) @ u
         problem = cp.Problem(cp.Minimize(cost), self.input_set.cvxpy_constraints(u))
-        problem.solve(solver=cp.CLARABEL)
+        try:
+            problem.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError as error:
+            raise SolverError(f"steady-state optimum: the QP solver Clarabel failed ({error})") from None
         if problem.status != cp.OPTIMAL:
             raise SolverError(f"steady-state optimum: Clarabel returned status {problem.status!r}")
         u_opt = np.asarray(u.value, dtype=float)
-        u_opt = _polish_optimum(u_opt, self.input_set, Qu + H.T @ Qy @ H, H.T @ Qy @ (d - yhat))
+        u_opt = _polish_optimum(u_opt, self.input_set, hessian, linear)
         x_opt = -np.linalg.solve(self.plant.A, self.plant.B @ u_opt)
         y_opt = H @ u_opt + d
         value = 0.5 * u_opt @ Qu @ u_opt + 0.5 * (y_opt - yhat) @ Qy @ (y_opt - yhat)
@@ -475,7 +498,7 @@ def problem_from_dict(data: dict[str, Any]) -> FOProblem:
         raise ProblemError(f"{sorted(unknown)[0]}: unknown top-level key or section")
     plant = Plant(**_section(data, "plant"))
     objective = Objective(**_section(data, "objective"))
-    input_set = input_set_from_dict(_section(data, "input_set"))
+    input_set = input_set_from_dict(_section(data, "input_set"), dim=plant.m)
     timing = Timing(**_section(data, "timing"))
     algorithm = Algorithm(**_section(data, "algorithm"))
     initial = InitialCondition(**(_section(data, "initial", required=False) or {}))
@@ -487,21 +510,79 @@ def problem_from_dict(data: dict[str, Any]) -> FOProblem:
     return FOProblem(plant, objective, input_set, timing, algorithm, initial, perturbation, name)
 
 
+#: Largest problem file read (bytes): parsing costs about 0.2 s and 300 MB per 1e7 numbers.
+MAX_FILE_BYTES = 128 * 2**20
+
+
+def read_regular_file(path: str | Path, what: str = "the problem file", max_bytes: int | None = None) -> bytes:
+    """The bytes of ``path``, which must be a regular file of at most ``max_bytes`` (:data:`MAX_FILE_BYTES`).
+
+    The file is opened without blocking and checked with ``fstat`` before a byte is read, so a
+    named pipe, a directory or a device such as ``/dev/zero`` is refused instead of hanging or
+    filling the memory.
+
+    Raises
+    ------
+    ProblemError
+        Naming the file (``what`` says what it is for) and what is wrong.
+    """
+    path, limit = Path(path), MAX_FILE_BYTES if max_bytes is None else max_bytes
+    try:
+        descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as error:
+        raise ProblemError(f"{path}: cannot read {what} ({error.strerror})") from None
+    info = os.fstat(descriptor)
+    if not stat.S_ISREG(info.st_mode):
+        os.close(descriptor)
+        raise ProblemError(f"{path}: is {file_kind(info.st_mode)}, not a regular file ({what})")
+    with os.fdopen(descriptor, "rb") as handle:
+        if info.st_size > limit:
+            raise ProblemError(
+                f"{path}: {what} has {info.st_size / 2**20:.0f} MB; files up to {limit // 2**20} MB are read"
+            )
+        try:
+            data = handle.read(limit + 1)
+        except OSError as error:
+            raise ProblemError(f"{path}: cannot read {what} ({error.strerror})") from None
+    if len(data) > limit:
+        raise ProblemError(f"{path}: {what} grew beyond {limit // 2**20} MB while it was read")
+    return data
+
+
+def read_problem_text(path: str | Path) -> str:
+    """The text of a problem file (:func:`read_regular_file`), decoded as UTF-8.
+
+    Raises
+    ------
+    ProblemError
+        Naming the file and what is wrong (the byte offset of the first invalid UTF-8 byte).
+    """
+    data = read_regular_file(path)
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        hint = " (it looks like UTF-16)" if data[:2] in (b"\xff\xfe", b"\xfe\xff") else ""
+        raise ProblemError(
+            f"{path}: not UTF-8 text{hint}: byte 0x{data[error.start]:02x} at offset {error.start} "
+            "(save the problem file as UTF-8)"
+        ) from None
+
+
 def load_problem(path: str | Path) -> FOProblem:
     """Read a problem file in the TOML format of DESIGN.md.
 
     Raises
     ------
     ProblemError
-        If the file cannot be read, is not valid TOML, or any entry is malformed.
+        If the file cannot be read (see :func:`read_problem_text`), is not valid TOML, or any
+        entry is malformed.
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ProblemError(f"{path}: cannot read the problem file ({error.strerror})") from None
+    text = read_problem_text(path)
+    check_file_entries(text.count(","), str(path))
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ProblemError(f"{path}: not valid TOML ({error})") from None
+    except RecursionError:
+        raise ProblemError(f"{path}: not a problem file: arrays or tables nested too deeply to parse") from None
     return problem_from_dict(data)

@@ -64,9 +64,7 @@ def test_bad_sizes_are_one_line_errors(tmp_path, capsys, args, fragment):
 
 
 def test_version(capsys):
-    with pytest.raises(SystemExit) as exit:
-        main(["--version"])
-    assert exit.value.code == 0
+    assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip().startswith("hfo 0.")
 
 

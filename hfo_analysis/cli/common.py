@@ -4,15 +4,41 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from collections.abc import Callable
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
 
+from ..budget import LIMIT_OPTIONS, Limits, default_max_memory, parse_memory
+from ..errors import ProblemError
 from ..model import Case3Order, Sampling
+from ..outputs import OutputFiles
 from ..rounding import Rounding, rounded_decimal
 
-__all__ = ["jsonable", "emit", "format_number", "format_vector", "add_sampling", "add_case3", "add_reset", "add_json"]
+__all__ = [
+    "jsonable",
+    "emit",
+    "format_number",
+    "format_vector",
+    "add_sampling",
+    "add_case3",
+    "add_reset",
+    "add_json",
+    "add_output",
+    "declare_outputs",
+    "add_limits",
+    "limits_from_args",
+    "positive",
+    "non_negative",
+    "count",
+]
+
+#: Output options of a sub-command: (argument dest, option name, kind, suffixes); kind is "file",
+#: "figure" (.png or .pdf) or "directory". :func:`declare_outputs` checks and stages them
+#: before any work (:class:`~hfo_analysis.outputs.OutputFiles`).
+OUTPUTS_DEFAULT = "output_options"
 
 
 def jsonable(value: Any) -> Any:
@@ -84,8 +110,127 @@ def add_reset(parser: argparse.ArgumentParser, default: str = "min") -> None:
         default=default,
         help=f"tau_c reset: min, max, mid, random, or comma-separated values (default {default})",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of --reset random (default 0)")
+    parser.add_argument("--seed", type=count(0), default=0, help="seed of --reset random (default 0)")
 
 
 def add_json(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, found {text!r}") from None
+
+
+def positive(noun: str = "number") -> Callable[[str], float]:
+    """An argparse type: a finite number > 0 (``noun`` names it in the message)."""
+
+    def parse(text: str) -> float:
+        value = _number(text)
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"expected a positive {noun}, found {text}")
+        return value
+
+    return parse
+
+
+def non_negative(noun: str = "number") -> Callable[[str], float]:
+    """An argparse type: a finite number >= 0."""
+
+    def parse(text: str) -> float:
+        value = _number(text)
+        if not (math.isfinite(value) and value >= 0):
+            raise argparse.ArgumentTypeError(f"expected a non-negative finite {noun}, found {text}")
+        return value
+
+    return parse
+
+
+def count(lowest: int = 1, highest: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``lowest`` and <= ``highest`` (``1e6`` is accepted as 1000000)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            number = _number(text)
+            if not (math.isfinite(number) and number == int(number)):
+                raise argparse.ArgumentTypeError(f"expected an integer, found {text!r}") from None
+            value = int(number)
+        if value < lowest:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lowest}, found {text}")
+        if highest is not None and value > highest:
+            raise argparse.ArgumentTypeError(f"expected an integer <= {highest}, found {text}")
+        return value
+
+    return parse
+
+
+def add_output(
+    parser: argparse.ArgumentParser, *flags: str, kind: str = "file", suffixes: tuple[str, ...] = (), **options: Any
+) -> None:
+    """Add an output option, declared so that its target is checked and staged before any work."""
+    action = parser.add_argument(*flags, **options)
+    declared = parser.get_default(OUTPUTS_DEFAULT) or ()
+    parser.set_defaults(**{OUTPUTS_DEFAULT: (*declared, (action.dest, action.option_strings[0], kind, suffixes))})
+
+
+def _memory(text: str) -> int:
+    try:
+        return parse_memory(text)
+    except ProblemError as error:
+        raise argparse.ArgumentTypeError(str(error).removeprefix("--max-memory: ")) from None
+
+
+def add_limits(parser: argparse.ArgumentParser) -> None:
+    """The options lifting the work limits of :mod:`hfo_analysis.budget`."""
+    group = parser.add_argument_group(
+        "work limits (the command refuses, naming the limit, when its estimate exceeds one)"
+    )
+    default = {item.name: item.default for item in fields(Limits)}
+    helps = {
+        "max_jumps": f"jumps of one simulation and gradient steps per input period (default {default['max_jumps']})",
+        "max_sdp_states": f"states of a Lyapunov SDP (default {default['max_sdp_states']})",
+        "max_patterns": f"periodic patterns of the closed-loop verdict's search (default {default['max_patterns']})",
+        "max_points": f"points of a sweep (default {default['max_points']})",
+        "max_states": f"largest dense matrix: the plant's n, n^2 for margin (default {default['max_states']})",
+    }
+    for name, help in helps.items():
+        group.add_argument(LIMIT_OPTIONS[name], dest=name, type=count(1), default=None, help=help)
+    group.add_argument(
+        LIMIT_OPTIONS["max_memory"],
+        dest="max_memory",
+        type=_memory,
+        default=None,
+        help="estimated memory of one computation, e.g. 4G (default: half the available memory, at most 8G)",
+    )
+
+
+def limits_from_args(args: argparse.Namespace) -> Limits:
+    """The :class:`~hfo_analysis.budget.Limits` of the parsed work-limit options."""
+    given = {name: getattr(args, name, None) for name in LIMIT_OPTIONS}
+    if given["max_memory"] is None:
+        given["max_memory"] = default_max_memory()
+    return Limits(**{name: value for name, value in given.items() if value is not None})
+
+
+def declare_outputs(args: argparse.Namespace, outputs: OutputFiles) -> None:
+    """Check and stage every output option of the command (:func:`add_output`) before any work.
+
+    The commands write into ``args.outputs.staged(target)``.
+    """
+    for dest, option, kind, suffixes in getattr(args, OUTPUTS_DEFAULT, ()):
+        value = getattr(args, dest)
+        if value is None:
+            continue
+        if kind == "directory":
+            outputs.directory(value, option)
+            continue
+        if kind == "figure":
+            from ..report.figures import check_figure_path
+
+            check_figure_path(value)
+        outputs.file(value, option, suffixes)
+    args.outputs = outputs

@@ -1036,7 +1036,7 @@ def _provenance(
         f"its rigorous upper bound is the matching *_certified_upper ({radii.method})"
     )
     return {
-        "H": Provenance("python-control dcgain, H = -Psi A^-1 B (Section II-B); " + floating, False),
+        "H": Provenance("LU solve (numpy), H = -Psi A^-1 B (Section II-B); " + floating, False),
         "u_opt": Provenance(optimum_method + "; problem (fo_genform)", False),
         "x_opt": Provenance("x_tilde = -A^-1 B u_tilde (numpy solve)", False),
         "rho": Provenance(spectrum.method + "; min |Re lambda(A)|, eq. (rhodef)", False),

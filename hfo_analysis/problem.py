@@ -16,9 +16,8 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import cvxpy as cp
 import numpy as np
 import tomli_w
@@ -29,6 +28,9 @@ from .errors import ProblemError, SolverError
 from .outputs import file_kind
 from .sets import InputSet, input_set_from_dict
 from .validation import as_matrix, as_scalar, as_vector, check_symmetric_positive_definite
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = [
     "Plant",
@@ -84,6 +86,8 @@ class Plant:
     @cached_property
     def statespace(self) -> control.StateSpace:
         """The python-control state-space system (A, B, Psi, 0)."""
+        import control
+
         return control.ss(self.A, self.B, self.Psi, np.zeros((self.p, self.m)))
 
     @cached_property
@@ -100,7 +104,7 @@ class Plant:
                 f"plant.A: singular (condition number {np.linalg.cond(self.A):.3g}); "
                 "the steady-state map H = -Psi A^-1 B does not exist"
             )
-        gain = np.asarray(self.statespace.dcgain(), dtype=float).reshape(self.p, self.m)
+        gain = -self.Psi @ np.linalg.solve(self.A, self.B)
         if not np.all(np.isfinite(gain)):
             raise ProblemError("plant.A: the DC gain H = -Psi A^-1 B is not finite")
         return as_matrix(gain, "plant: the DC gain H = -Psi A^-1 B")
@@ -393,6 +397,8 @@ class FOProblem:
         The output matrix C is Psi. A non-zero feedthrough D is rejected: the plant of
         eq. (ltisystem) has none.
         """
+        import control
+
         if not isinstance(system, control.StateSpace):
             raise ProblemError(f"system: expected a control.StateSpace, found {type(system).__name__}")
         if not system.isctime():

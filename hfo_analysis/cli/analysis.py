@@ -147,7 +147,7 @@ def _constants_human(result: dict[str, Any]) -> str:
     provenance = result["provenance"]
     lines = [
         "constants of Theorems 1 and 2 (hfo constants; add --json for every field and its provenance)",
-        line("H", format_vector(result["H"]), "[float]", "-Psi A^-1 B (python-control dcgain)"),
+        line("H", format_vector(result["H"]), "[float]", "-Psi A^-1 B (LU solve)"),
         line("u_opt", format_vector(result["u_opt"]), "[float]", "problem (4), QP with cvxpy + Clarabel"),
         line("x_opt", format_vector(result["x_opt"]), "[float]", "x_tilde = -A^-1 B u_tilde"),
         line("rho", g(result["rho"]), "[float]", "min |Re lambda(A)| (the rate rho of Theorem 1)"),

@@ -82,7 +82,8 @@ def test_pre_jump_spectral_radius_is_the_companion_root(section6):
     radius_3 = np.max(np.abs(np.linalg.eigvals(period_map(model, verdict.linearization, 3))))
     assert radius_3 == pytest.approx(np.sqrt((1 - a**3) * beta), rel=1e-12)
     assert radius_3 == pytest.approx(1.1068, abs=1e-4)
-    assert verdict.witness.radius_per_period == pytest.approx(np.sqrt((1 - a**4) * beta), rel=1e-12)
+    # the slowest pattern found is at least as slow as the slowest constant count (k = 4)
+    assert verdict.rate_lower >= np.sqrt((1 - a**4) * beta) * (1 - 1e-12)
 
 
 @pytest.mark.parametrize("sampling", ["post_jump", "pre_jump"])
@@ -205,7 +206,7 @@ def test_common_lyapunov_certificate_for_two_inputs_is_verified_independently():
     for k in verdict.counts.all:
         T = period_map(model, verdict.linearization, k)
         assert np.linalg.eigvalsh(certificate.contraction**2 * P - T.T @ P @ T)[0] > -1e-9
-    assert verdict.holds is None and "locally exponentially stable" in verdict.detail
+    assert verdict.holds is True and verdict.rate_lower <= verdict.rate_upper < 1
     arc = simulate(problem, 30.0, sampling="post_jump", reset="random")
     assert _late_error(problem, arc) < 1e-9
 

@@ -1,0 +1,455 @@
+"""Global certificates: every solution converges, for every sequence of inner-iteration counts.
+
+Incremental form. Let u* be the loop's fixed point, e_p = u_p - u* and x_p the period state
+(e_p for ``post_jump``, (e_p, e_{p-1}) for ``pre_jump``). Inside one input period the G1
+iterates z_i (z_0 = u_p) give w_i = z_i - u* with
+
+    w_{i+1} = Delta_i = Pi_U(v_i) - Pi_U(v*),    delta_i = v_i - v* = a w_i - C e_s,
+
+a = I - gamma Qu, C = gamma H^T Qy H and e_s the input y_s was sampled from (e_p for
+``post_jump``, e_{p-1} for ``pre_jump``). The same projection acts at every step, and any two
+points it maps satisfy firm nonexpansiveness,
+
+    <Pi_U(v) - Pi_U(v'), v - v'> >= ||Pi_U(v) - Pi_U(v')||^2,
+
+for every closed convex U, and componentwise for a box (the projection is then a clamp of each
+coordinate). Written for every pair of steps of a period and for each step against the fixed
+point, these are quadratic constraints g_l(zeta) >= 0 on zeta = (x_p, Delta_0, ..., Delta_{k-1}),
+of which every period's data are a solution (an integral quadratic constraint argument in the
+style of Lessard, Recht and Packard; the pairwise terms are the interpolation conditions of the
+projection between steps). A certificate is P > 0 and multipliers lambda_l >= 0 with
+
+    ||x_{p+1}||_P^2 - c^2 ||x_p||_P^2 + sum_l lambda_{k,l} g_l(zeta) <= 0   for all zeta,
+
+one linear matrix inequality per admissible count k (S-procedure). Then ||x_{p+1}||_P <= c ||x_p||_P
+for every period whatever its count, hence for every admissible sequence of counts: with c < 1 every
+solution converges to u* geometrically (after the first input change; before it the held sample is
+arbitrary but the first period is finite).
+
+The inequalities are solved as an SDP (cvxpy + Clarabel, c^2 a parameter: compiled once and
+bisected) and then verified exactly in rationals (python-flint): the certificate is rounded to
+dyadic rationals, the data (a, C with H = -Psi A^{-1} B recomputed exactly) are exact, and every
+inequality is decided by an exact LDL^T test.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cvxpy as cp
+import flint
+import numpy as np
+from numpy.typing import NDArray
+
+from ..certify import (
+    as_fmpq,
+    fmpq_to_float,
+    is_positive_definite_exact,
+    is_positive_semidefinite_exact,
+    sqrt_upper,
+)
+from ..model import HybridFO, Sampling
+from ..sets import Ball, Box, InputSet, Polytope
+from .linear import exact_fixed_point, exact_step_data
+from .timing import IterationCounts
+
+__all__ = [
+    "IncrementalCertificate",
+    "PeriodLifting",
+    "PeriodInequality",
+    "CertificateSDP",
+    "incremental_certificate",
+    "held_sample_lifting",
+    "period_inequality",
+    "projection_model",
+    "bisect_contraction",
+]
+
+#: Steps j paired with step i for the pairwise constraints: i - MAX_LAG <= j < i.
+MAX_LAG = 8
+
+#: Margin (relative to P >= I) asked of every strict inequality, so that rounding keeps them.
+MARGIN = 1e-7
+
+#: Bisection steps on the contraction c (the bracket shrinks to about 1e-4 of its width).
+BISECTION_STEPS = 14
+
+#: Contractions tried above the bisection's best value when the exact verification fails.
+BACKOFFS = (1e-4, 1e-3, 1e-2)
+
+#: Bits kept when the floating-point certificate is rounded to dyadic rationals.
+ROUNDING_BITS = 40
+
+
+@dataclass(frozen=True, eq=False)
+class IncrementalCertificate:
+    """A global contraction ||x_{p+1}||_P <= c ||x_p||_P over every period (module notes).
+
+    Attributes
+    ----------
+    contraction
+        c: a rigorous upper bound when ``certified``; the solver's value otherwise.
+    P
+        The norm on the period state (e_p, or (e_p, e_{p-1}) for pre_jump).
+    certified
+        True when every inequality was verified exactly in rationals.
+    method
+        One sentence: which property of the projection and how it was verified.
+    """
+
+    contraction: float
+    P: NDArray[np.float64]
+    certified: bool
+    method: str
+
+
+def projection_model(model: HybridFO) -> str:
+    """``"box"`` when Pi_U is componentwise (a box, or any U in one dimension), else ``"firm"``."""
+    if isinstance(model.input_set, Box) or model.Qu.shape[0] == 1:
+        return "box"
+    return "firm"
+
+
+# -- the inequalities, described once for the SDP and for the exact check ---------------------------
+
+
+@dataclass(frozen=True)
+class PeriodLifting:
+    """One period as a function of zeta = (x, Delta_0, ..., Delta_{k-1}), in exact rationals.
+
+    Attributes
+    ----------
+    a, coupling
+        delta_i = a w_i - coupling x, with w_0 = start x and w_{i+1} = Delta_i.
+    start
+        w_0 = start x (the input at the period's start).
+    keep, new_input
+        x+ = keep x + new_input w_k.
+    inputs
+        Maps from x to the inputs it holds (each in U - u*).
+    """
+
+    a: flint.fmpq_mat
+    coupling: flint.fmpq_mat
+    start: flint.fmpq_mat
+    keep: flint.fmpq_mat
+    new_input: flint.fmpq_mat
+    inputs: tuple[flint.fmpq_mat, ...]
+
+    @property
+    def m(self) -> int:
+        return self.a.nrows()
+
+    @property
+    def state_dim(self) -> int:
+        return self.start.ncols()
+
+
+def blocks(rows: list[list[flint.fmpq_mat | int]], row_dims: list[int], col_dims: list[int]) -> flint.fmpq_mat:
+    """A rational block matrix; an entry 0 or 1 is the zero or identity block of the right size."""
+    table = []
+    for block_row, height in zip(rows, row_dims, strict=True):
+        for i in range(height):
+            row: list = []
+            for block, width in zip(block_row, col_dims, strict=True):
+                if isinstance(block, int):
+                    row += [flint.fmpq(block if i == j else 0) for j in range(width)]
+                else:
+                    row += [block[i, j] for j in range(width)]
+            table.append(row)
+    return flint.fmpq_mat(table)
+
+
+def held_sample_lifting(model: HybridFO) -> PeriodLifting:
+    """The lifting of ``post_jump`` (x = e_p) or ``pre_jump`` (x = (e_p, e_{p-1}))."""
+    a, C = exact_step_data(model)
+    m = a.nrows()
+    if model.sampling is Sampling.POST_JUMP:
+        one = blocks([[1]], [m], [m])
+        return PeriodLifting(a, C, one, blocks([[0]], [m], [m]), one, (one,))
+    return PeriodLifting(
+        a,
+        blocks([[0, C]], [m], [m, m]),
+        blocks([[1, 0]], [m], [m, m]),
+        blocks([[0, 0], [1, 0]], [m, m], [m, m]),
+        blocks([[1], [0]], [m, m], [m]),
+        (blocks([[1, 0]], [m], [m, m]), blocks([[0, 1]], [m], [m, m])),
+    )
+
+
+@dataclass(frozen=True)
+class PeriodInequality:
+    """||keep x + new_input w_k||_P^2 - c^2 ||x||_P^2 + sum_l lambda_l g_l <= 0 for one count k.
+
+    ``new_state`` and ``state`` map zeta to x+ and x; ``constraints`` are the symmetric matrices of
+    the quadratic forms g_l(zeta) >= 0 (module notes).
+    """
+
+    count: int
+    new_state: flint.fmpq_mat
+    state: flint.fmpq_mat
+    constraints: tuple[flint.fmpq_mat, ...]
+
+    @property
+    def dim(self) -> int:
+        return self.state.ncols()
+
+
+@dataclass(frozen=True, eq=False)
+class ProjectionFacts:
+    """What every increment through Pi_U satisfies, as data of homogeneous quadratic constraints.
+
+    Attributes
+    ----------
+    componentwise
+        The projection acts on each coordinate alone (a box, or one input): every fact holds per
+        coordinate.
+    sector
+        Per coordinate (componentwise) or one number: sigma with Delta = s delta, s in [sigma, 1]
+        (0 without more knowledge; positive for a coordinate of u* strictly inside a box, as the
+        increments delta are bounded over U).
+    free
+        Per coordinate (or one flag): the normal n* = v* - u* vanishes there, so the variational
+        inequality <v_i - Pi(v_i), y - Pi(v_i)> <= 0 holds with y - u* any other iterate or input
+        as a homogeneous constraint.
+    """
+
+    componentwise: bool
+    sector: tuple[flint.fmpq, ...]
+    free: tuple[bool, ...]
+
+
+def projection_facts(model: HybridFO, lift: PeriodLifting, u: NDArray[np.float64]) -> ProjectionFacts:
+    """The facts of :class:`ProjectionFacts` for the model's U and its fixed point (float ``u``).
+
+    The fixed point is taken exactly (:func:`~hfo_analysis.convergence.linear.exact_fixed_point`);
+    without it only the sector [0, 1] and the pairwise firm nonexpansiveness (which need neither
+    u* nor n*) are used. The sector bound of an interior box coordinate c is
+    sigma_c = min(u*_c - l_c, h_c - u*_c) / D_c with D_c >= |delta_c| over U, from
+    |delta_c| <= sum_j |a_cj| r_j + sum_j |C'_cj| r_j, r_j the largest |u_j - u*_j| over U.
+    """
+    componentwise = projection_model(model) == "box"
+    m = lift.m
+    fixed = exact_fixed_point(model, u)
+    if fixed is None:
+        count = m if componentwise else 1
+        return ProjectionFacts(componentwise, (flint.fmpq(0),) * count, (False,) * count)
+    normal = [fixed.normal[c, 0] for c in range(m)]
+    if not componentwise:
+        return ProjectionFacts(False, (flint.fmpq(0),), (all(v == 0 for v in normal),))
+    bounds = _exact_interval_bounds(model.input_set)
+    lower = [low - fixed.u[c, 0] for c, (low, _) in enumerate(bounds)]
+    upper = [high - fixed.u[c, 0] for c, (_, high) in enumerate(bounds)]
+    reach = [max(-lo, hi) for lo, hi in zip(lower, upper, strict=True)]
+    sectors = []
+    for c in range(m):
+        bound = sum((abs(lift.a[c, j]) * reach[j] for j in range(m)), flint.fmpq(0))
+        bound += sum((abs(lift.coupling[c, j]) * reach[j % m] for j in range(lift.coupling.ncols())), flint.fmpq(0))
+        margin = min(-lower[c], upper[c])
+        if normal[c] != 0 or margin <= 0 or bound == 0:
+            sectors.append(flint.fmpq(0))
+            continue
+        scale = 2**ROUNDING_BITS
+        ratio = margin / bound
+        sectors.append(flint.fmpq(int(ratio.p * scale // ratio.q), scale))  # rounded down
+    return ProjectionFacts(True, tuple(sectors), tuple(v == 0 for v in normal))
+
+
+def _exact_interval_bounds(input_set: InputSet) -> list[tuple[flint.fmpq, flint.fmpq]]:
+    """Per coordinate (l_c, h_c) of a box, or of U in one dimension, in exact rationals."""
+    if isinstance(input_set, Box):
+        return [(as_fmpq(lo), as_fmpq(hi)) for lo, hi in zip(input_set.lower, input_set.upper, strict=True)]
+    if isinstance(input_set, Ball):
+        center, radius = as_fmpq(input_set.center[0]), as_fmpq(input_set.radius)
+        return [(center - radius, center + radius)]
+    assert isinstance(input_set, Polytope) and input_set.dim == 1
+    ratios = [(as_fmpq(h) / as_fmpq(g), g) for g, h in zip(input_set.G[:, 0], input_set.h, strict=True)]
+    return [(max(r for r, g in ratios if g < 0), min(r for r, g in ratios if g > 0))]
+
+
+def _rows(matrix: flint.fmpq_mat, rows: list[int]) -> flint.fmpq_mat:
+    return flint.fmpq_mat([[matrix[r, c] for c in range(matrix.ncols())] for r in rows])
+
+
+def _product_form(p: flint.fmpq_mat, q: flint.fmpq_mat) -> flint.fmpq_mat:
+    """The symmetric matrix of the quadratic form zeta -> (p zeta) . (q zeta)."""
+    cross = p.transpose() * q
+    return (cross + cross.transpose()) * flint.fmpq(1, 2)
+
+
+def period_inequality(lift: PeriodLifting, k: int, facts: ProjectionFacts) -> PeriodInequality:
+    """The inequality of one count k on zeta = (x, Delta_0, ..., Delta_{k-1}) (module notes).
+
+    With delta_i the projected point's increment and Delta_i the projection's, the constraints are
+    (per coordinate for a box): the sector (Delta_i - sigma delta_i) . (delta_i - Delta_i) >= 0,
+    the firm nonexpansiveness between steps i and j, and, where n* = 0, the variational
+    inequalities (delta_i - Delta_i) . (y - Delta_i) <= 0 with y = Delta_j or an input held in x.
+    """
+    m, N = lift.m, lift.state_dim
+    dims = [N] + [m] * k
+    state = blocks([[1] + [0] * k], [N], dims)
+
+    def delta_out(i: int) -> flint.fmpq_mat:
+        return blocks([[0] + [1 if j == i else 0 for j in range(k)]], [m], dims)
+
+    def w(i: int) -> flint.fmpq_mat:
+        return lift.start * state if i == 0 else delta_out(i - 1)
+
+    def delta_in(i: int) -> flint.fmpq_mat:
+        return lift.a * w(i) - lift.coupling * state
+
+    new_state = lift.keep * state + lift.new_input * w(k)
+    selections = [[c] for c in range(m)] if facts.componentwise else [list(range(m))]
+    inputs = [selector * state for selector in lift.inputs]
+    forms: list[flint.fmpq_mat] = []
+    for i in range(k):
+        out, into = delta_out(i), delta_in(i)
+        nearby = [j for j in range(max(0, i - MAX_LAG), min(k, i + MAX_LAG + 1)) if j != i]
+        for index, rows in enumerate(selections):
+            p, q = _rows(out, rows), _rows(into, rows)
+            forms.append(_product_form(p - facts.sector[index] * q, q - p))
+            for j in nearby:
+                if j < i:
+                    p_j, q_j = _rows(delta_out(j), rows), _rows(delta_in(j), rows)
+                    forms.append(_product_form(p - p_j, (q - q_j) - (p - p_j)))
+            if facts.free[index]:
+                for y in [*(delta_out(j) for j in nearby), *inputs]:
+                    forms.append(_product_form(q - p, p - _rows(y, rows)))
+    return PeriodInequality(k, new_state, state, tuple(forms))
+
+
+def to_float(matrix: flint.fmpq_mat) -> NDArray[np.float64]:
+    """A rational matrix rounded to floats."""
+    return np.array([[fmpq_to_float(matrix[i, j]) for j in range(matrix.ncols())] for i in range(matrix.nrows())])
+
+
+class CertificateSDP:
+    """Find P >= I and multipliers for every count's inequality; c^2 a parameter (compiled once).
+
+    ``keeps`` optionally replaces each inequality's new-state map by several (measured sampling:
+    one per grid point of period lengths), all with the same multipliers' structure.
+    """
+
+    def __init__(self, inequalities: list[PeriodInequality], state_dim: int) -> None:
+        self.inequalities = inequalities
+        self.c2 = cp.Parameter(nonneg=True)
+        self.P = cp.Variable((state_dim, state_dim), symmetric=True)
+        self.lam = [cp.Variable(len(ineq.constraints), nonneg=True) for ineq in inequalities]
+        constraints = [self.P >> np.eye(state_dim)]
+        for ineq, lam in zip(inequalities, self.lam, strict=True):
+            dim = ineq.dim
+            new, old = to_float(ineq.new_state), to_float(ineq.state)
+            total = new.T @ self.P @ new - self.c2 * (old.T @ self.P @ old)
+            if ineq.constraints:
+                stacked = np.stack([to_float(G).ravel() for G in ineq.constraints], axis=1)
+                total = total + cp.reshape(stacked @ lam, (dim, dim), order="C")
+            constraints.append((total + total.T) / 2 << -MARGIN * np.eye(dim))
+        self.problem = cp.Problem(cp.Minimize(0), constraints)
+
+    def solve(self, c: float) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]] | None:
+        """(P, multipliers) at contraction ``c``, or ``None`` when the solver finds none."""
+        self.c2.value = c * c
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # an inaccurate status counts as infeasible
+                self.problem.solve(solver=cp.CLARABEL)
+        except cp.SolverError:
+            return None
+        if self.problem.status != cp.OPTIMAL or self.P.value is None:
+            return None
+        return self.P.value, [np.maximum(lam.value, 0.0) for lam in self.lam]
+
+
+def rounded(matrix: NDArray[np.float64]) -> flint.fmpq_mat:
+    """The symmetric part of ``matrix`` rounded to dyadic rationals."""
+    scale = 2**ROUNDING_BITS
+    symmetric = (matrix + matrix.T) / 2
+    return flint.fmpq_mat([[flint.fmpq(int(round(v * scale)), scale) for v in row] for row in symmetric])
+
+
+def _dyadic(value: float) -> flint.fmpq:
+    scale = 2**ROUNDING_BITS
+    return flint.fmpq(max(0, int(round(value * scale))), scale)
+
+
+def verify_inequality(
+    ineq: PeriodInequality, P: flint.fmpq_mat, multipliers: NDArray[np.float64], c2: flint.fmpq
+) -> bool:
+    """Decide one inequality exactly for the rational P and the multipliers rounded to dyadics."""
+    total = ineq.new_state.transpose() * P * ineq.new_state - c2 * (ineq.state.transpose() * P * ineq.state)
+    for G, value in zip(ineq.constraints, multipliers, strict=True):
+        lam = _dyadic(value)
+        if lam != 0:
+            total += lam * G
+    return is_positive_semidefinite_exact(-total)
+
+
+def _verify(inequalities: list[PeriodInequality], solution, c2: flint.fmpq) -> bool:
+    P_float, multipliers = solution
+    P = rounded(P_float)
+    return is_positive_definite_exact(P) and all(
+        verify_inequality(ineq, P, lam, c2) for ineq, lam in zip(inequalities, multipliers, strict=True)
+    )
+
+
+def bisect_contraction(feasible: Callable[[float], object | None], low: float) -> tuple[float, object] | None:
+    """The smallest c found (to about 1e-5 relative) with ``feasible(c)``, bisecting above ``low``."""
+    high, solution = None, None
+    for candidate in (1.0, 1.5, 4.0):
+        solution = feasible(candidate)
+        if solution is not None:
+            high = candidate
+            break
+    if high is None:
+        return None
+    low = min(max(low, 0.0), high)
+    for _ in range(BISECTION_STEPS):
+        if high - low <= 1e-5 * high:
+            break
+        middle = 0.5 * (low + high)
+        attempt = feasible(middle)
+        if attempt is not None:
+            high, solution = middle, attempt
+        else:
+            low = middle
+    return high, solution
+
+
+def incremental_certificate(
+    model: HybridFO, counts: IterationCounts, u: NDArray[np.float64], rate_lower: float = 0.0
+) -> IncrementalCertificate | None:
+    """The smallest global contraction c found (bisection above ``rate_lower``), exactly verified.
+
+    ``post_jump`` and ``pre_jump`` only (``measured``: :mod:`.measured`). ``None`` when no
+    certificate exists below the contractions tried (c <= 4). A certificate with c >= 1 still
+    bounds the growth per period; only c < 1 proves convergence.
+    """
+    if model.sampling is Sampling.MEASURED:
+        return None
+    lift = held_sample_lifting(model)
+    facts = projection_facts(model, lift, u)
+    componentwise = facts.componentwise
+    inequalities = [period_inequality(lift, k, facts) for k in counts.all]
+    sdp = CertificateSDP(inequalities, lift.state_dim)
+    found = bisect_contraction(sdp.solve, rate_lower)
+    if found is None:
+        return None
+    high, solution = found
+    method = ("coordinatewise " if componentwise else "") + (
+        "sector, firm nonexpansiveness and variational inequalities of the projection between steps"
+        if any(facts.free)
+        else "sector and firm nonexpansiveness of the projection between steps"
+    )
+    for backoff in (0.0, *BACKOFFS):
+        c = high * (1 + backoff)
+        attempt = solution if backoff == 0.0 else sdp.solve(c)
+        if attempt is None:
+            continue
+        c2 = as_fmpq(c * c)
+        if _verify(inequalities, attempt, c2):
+            return IncrementalCertificate(
+                sqrt_upper(c2), attempt[0], True, method + " (S-procedure SDP, verified exactly in rationals)"
+            )
+    return IncrementalCertificate(high, solution[0], False, method + " (S-procedure SDP; exact verification failed)")

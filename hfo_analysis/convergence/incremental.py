@@ -45,9 +45,8 @@ from numpy.typing import NDArray
 
 from ..certify import (
     as_fmpq,
+    as_fmpq_mat,
     fmpq_to_float,
-    is_positive_definite_exact,
-    is_positive_semidefinite_exact,
     sqrt_upper,
 )
 from ..model import HybridFO, Sampling
@@ -78,6 +77,9 @@ BISECTION_STEPS = 14
 
 #: Contractions tried above the bisection's best value when the exact verification fails.
 BACKOFFS = (1e-4, 1e-3, 1e-2)
+
+#: Multipliers below this are set to zero before the exact verification.
+TINY_MULTIPLIER = 1e-10
 
 #: Bits kept when the floating-point certificate is rounded to dyadic rationals.
 ROUNDING_BITS = 40
@@ -181,20 +183,32 @@ def held_sample_lifting(model: HybridFO) -> PeriodLifting:
 
 @dataclass(frozen=True)
 class PeriodInequality:
-    """||keep x + new_input w_k||_P^2 - c^2 ||x||_P^2 + sum_l lambda_l g_l <= 0 for one count k.
+    """growth ||x+||_P^2 + robust kappa ||x||^2 - c^2 ||x||_P^2 + sum_l lambda_l g_l(zeta) <= 0, one count k.
 
-    ``new_state`` and ``state`` map zeta to x+ and x; ``constraints`` are the symmetric matrices of
-    the quadratic forms g_l(zeta) >= 0 (module notes).
+    ``new_state`` and ``state`` map zeta to x+ and x. Each constraint g_l(zeta) >= 0 is
+    sum_{r in l} (p_r zeta)(q_r zeta) over rows r of ``left`` and ``right`` whose ``groups`` entry
+    is l. ``balances`` are linear conditions sum lambda[incoming] <= sum lambda[outgoing] under which
+    a family of the constraints may be used (module notes). ``growth`` and ``robust`` (with kappa
+    >= lambda_max(P)) cover a new state known only up to a norm-bounded error (measured sampling).
     """
 
     count: int
     new_state: flint.fmpq_mat
     state: flint.fmpq_mat
-    constraints: tuple[flint.fmpq_mat, ...]
+    left: flint.fmpq_mat
+    right: flint.fmpq_mat
+    groups: tuple[int, ...]
+    balances: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...] = ()
+    growth: flint.fmpq = flint.fmpq(1)
+    robust: flint.fmpq = flint.fmpq(0)
 
     @property
     def dim(self) -> int:
         return self.state.ncols()
+
+    @property
+    def multipliers(self) -> int:
+        return max(self.groups, default=-1) + 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -214,11 +228,15 @@ class ProjectionFacts:
         Per coordinate (or one flag): the normal n* = v* - u* vanishes there, so the variational
         inequality <v_i - Pi(v_i), y - Pi(v_i)> <= 0 holds with y - u* any other iterate or input
         as a homogeneous constraint.
+    cone
+        Rows g with g . (y - u*) <= 0 for every y in U (the constraints active at u*), or ``None``.
     """
 
     componentwise: bool
+    fixed_point_known: bool
     sector: tuple[flint.fmpq, ...]
     free: tuple[bool, ...]
+    cone: flint.fmpq_mat | None = None
 
 
 def projection_facts(model: HybridFO, lift: PeriodLifting, u: NDArray[np.float64]) -> ProjectionFacts:
@@ -235,10 +253,16 @@ def projection_facts(model: HybridFO, lift: PeriodLifting, u: NDArray[np.float64
     fixed = exact_fixed_point(model, u)
     if fixed is None:
         count = m if componentwise else 1
-        return ProjectionFacts(componentwise, (flint.fmpq(0),) * count, (False,) * count)
+        return ProjectionFacts(componentwise, False, (flint.fmpq(0),) * count, (False,) * count)
     normal = [fixed.normal[c, 0] for c in range(m)]
     if not componentwise:
-        return ProjectionFacts(False, (flint.fmpq(0),), (all(v == 0 for v in normal),))
+        cone = None
+        if isinstance(model.input_set, Polytope):
+            G = as_fmpq_mat(model.input_set.G)
+            residual = as_fmpq_mat(model.input_set.h.reshape(-1, 1)) - G * fixed.u
+            active = [r for r in range(G.nrows()) if residual[r, 0] == 0]
+            cone = flint.fmpq_mat(_rows(G, active)) if active else None
+        return ProjectionFacts(False, True, (flint.fmpq(0),), (all(v == 0 for v in normal),), cone)
     bounds = _exact_interval_bounds(model.input_set)
     lower = [low - fixed.u[c, 0] for c, (low, _) in enumerate(bounds)]
     upper = [high - fixed.u[c, 0] for c, (_, high) in enumerate(bounds)]
@@ -254,7 +278,10 @@ def projection_facts(model: HybridFO, lift: PeriodLifting, u: NDArray[np.float64
         scale = 2**ROUNDING_BITS
         ratio = margin / bound
         sectors.append(flint.fmpq(int(ratio.p * scale // ratio.q), scale))  # rounded down
-    return ProjectionFacts(True, tuple(sectors), tuple(v == 0 for v in normal))
+    cone_rows = [[flint.fmpq(1 if j == c else 0) for j in range(m)] for c in range(m) if upper[c] == 0]
+    cone_rows += [[flint.fmpq(-1 if j == c else 0) for j in range(m)] for c in range(m) if lower[c] == 0]
+    cone = flint.fmpq_mat(cone_rows) if cone_rows else None
+    return ProjectionFacts(True, True, tuple(sectors), tuple(v == 0 for v in normal), cone)
 
 
 def _exact_interval_bounds(input_set: InputSet) -> list[tuple[flint.fmpq, flint.fmpq]]:
@@ -269,87 +296,135 @@ def _exact_interval_bounds(input_set: InputSet) -> list[tuple[flint.fmpq, flint.
     return [(max(r for r, g in ratios if g < 0), min(r for r, g in ratios if g > 0))]
 
 
-def _rows(matrix: flint.fmpq_mat, rows: list[int]) -> flint.fmpq_mat:
-    return flint.fmpq_mat([[matrix[r, c] for c in range(matrix.ncols())] for r in rows])
+def _rows(matrix: flint.fmpq_mat, rows: list[int]) -> list[list[flint.fmpq]]:
+    return [[matrix[r, c] for c in range(matrix.ncols())] for r in rows]
 
 
-def _product_form(p: flint.fmpq_mat, q: flint.fmpq_mat) -> flint.fmpq_mat:
-    """The symmetric matrix of the quadratic form zeta -> (p zeta) . (q zeta)."""
-    cross = p.transpose() * q
-    return (cross + cross.transpose()) * flint.fmpq(1, 2)
+def _row_matrix(matrix: flint.fmpq_mat, row: int) -> flint.fmpq_mat:
+    return flint.fmpq_mat(_rows(matrix, [row]))
 
 
 def period_inequality(lift: PeriodLifting, k: int, facts: ProjectionFacts) -> PeriodInequality:
     """The inequality of one count k on zeta = (x, Delta_0, ..., Delta_{k-1}) (module notes).
 
-    With delta_i the projected point's increment and Delta_i the projection's, the constraints are
-    (per coordinate for a box): the sector (Delta_i - sigma delta_i) . (delta_i - Delta_i) >= 0,
-    the firm nonexpansiveness between steps i and j, and, where n* = 0, the variational
-    inequalities (delta_i - Delta_i) . (y - Delta_i) <= 0 with y = Delta_j or an input held in x.
+    With delta_i the increment of the point projected at step i and Delta_i that of its
+    projection, the constraints are (per coordinate for a box): the sector
+    (Delta_i - sigma delta_i) . (delta_i - Delta_i) >= 0 and the variational inequalities
+    (delta_i - Delta_i) . (Delta_j - Delta_i) <= -n* . (Delta_j - Delta_i) between steps. Where
+    n* = 0 these are homogeneous, and inputs held in x serve as Delta_j too. Where n* != 0, the
+    right-hand sides add up to sum_b n* . Delta_b (in_b - out_b) with in_b (out_b) the multipliers of
+    the inequalities in which Delta_b is the other (own) point; since n* . Delta_b <= 0 (u* + Delta_b
+    lies in U), a combination with in_b <= out_b for every b is a valid homogeneous constraint (the
+    sector at step b, whose right-hand side is -n* . Delta_b, counts as outgoing).
+    The constraints active at u* (``facts.cone``, g . y <= 0 on U - u*) give the products
+    (g_a . y)(g_b . y') >= 0 for iterates and inputs y, y'. Without the exact fixed point only the
+    sector [0, 1] and pairwise firm nonexpansiveness are used.
     """
     m, N = lift.m, lift.state_dim
     dims = [N] + [m] * k
+    width = sum(dims)
     state = blocks([[1] + [0] * k], [N], dims)
-
-    def delta_out(i: int) -> flint.fmpq_mat:
-        return blocks([[0] + [1 if j == i else 0 for j in range(k)]], [m], dims)
-
-    def w(i: int) -> flint.fmpq_mat:
-        return lift.start * state if i == 0 else delta_out(i - 1)
-
-    def delta_in(i: int) -> flint.fmpq_mat:
-        return lift.a * w(i) - lift.coupling * state
-
-    new_state = lift.keep * state + lift.new_input * w(k)
-    selections = [[c] for c in range(m)] if facts.componentwise else [list(range(m))]
+    outs = [blocks([[0] + [1 if j == i else 0 for j in range(k)]], [m], dims) for i in range(k)]
+    ws = [lift.start * state, *outs]
+    ins = [lift.a * ws[i] - lift.coupling * state for i in range(k)]
     inputs = [selector * state for selector in lift.inputs]
-    forms: list[flint.fmpq_mat] = []
-    for i in range(k):
-        out, into = delta_out(i), delta_in(i)
-        nearby = [j for j in range(max(0, i - MAX_LAG), min(k, i + MAX_LAG + 1)) if j != i]
-        for index, rows in enumerate(selections):
-            p, q = _rows(out, rows), _rows(into, rows)
-            forms.append(_product_form(p - facts.sector[index] * q, q - p))
-            for j in nearby:
-                if j < i:
-                    p_j, q_j = _rows(delta_out(j), rows), _rows(delta_in(j), rows)
-                    forms.append(_product_form(p - p_j, (q - q_j) - (p - p_j)))
-            if facts.free[index]:
-                for y in [*(delta_out(j) for j in nearby), *inputs]:
-                    forms.append(_product_form(q - p, p - _rows(y, rows)))
-    return PeriodInequality(k, new_state, state, tuple(forms))
+    new_state = lift.keep * state + lift.new_input * ws[k]
+    selections = [[c] for c in range(m)] if facts.componentwise else [list(range(m))]
+    left: list[list[flint.fmpq]] = []
+    right: list[list[flint.fmpq]] = []
+    groups: list[int] = []
+    balances = []
+
+    def add(p: flint.fmpq_mat, q: flint.fmpq_mat, rows: list[int]) -> int:
+        """The constraint sum_{r in rows} (p_r zeta)(q_r zeta) >= 0; returns its multiplier's index."""
+        index = len(set(groups))
+        left.extend(_rows(p, rows))
+        right.extend(_rows(q, rows))
+        groups.extend([index] * len(rows))
+        return index
+
+    exact = facts.fixed_point_known
+    for group, rows in enumerate(selections):
+        incoming: dict[int, list[int]] = {i: [] for i in range(k)}
+        outgoing: dict[int, list[int]] = {i: [] for i in range(k)}
+        for i in range(k):
+            residual = ins[i] - outs[i]
+            outgoing[i].append(add(outs[i] - facts.sector[group] * ins[i], residual, rows))
+            for j in range(max(0, i - MAX_LAG), min(k, i + MAX_LAG + 1)):
+                if j == i:
+                    continue
+                if not exact:
+                    if j < i:
+                        add(outs[i] - outs[j], (ins[i] - ins[j]) - (outs[i] - outs[j]), rows)
+                    continue
+                index = add(residual, outs[i] - outs[j], rows)
+                outgoing[i].append(index)
+                incoming[j].append(index)
+            if exact and facts.free[group]:
+                for y in inputs:
+                    add(residual, outs[i] - y, rows)
+        if exact and not facts.free[group]:
+            balances += [(tuple(incoming[b]), tuple(outgoing[b])) for b in range(k)]
+    if facts.cone is not None:
+        rows = facts.cone.nrows()
+        points = [(i, facts.cone * outs[i]) for i in range(k)] + [(None, facts.cone * y) for y in inputs]
+        for first, (i, y) in enumerate(points):
+            for j, y_other in points[first:]:
+                if i is not None and j is not None and abs(i - j) > MAX_LAG:
+                    continue
+                same = y is y_other
+                for a in range(rows):
+                    for b in range(a + 1 if same else 0, rows):
+                        add(_row_matrix(y, a), _row_matrix(y_other, b), [0])
+    return PeriodInequality(
+        k,
+        new_state,
+        state,
+        flint.fmpq_mat(left) if left else flint.fmpq_mat(0, width),
+        flint.fmpq_mat(right) if right else flint.fmpq_mat(0, width),
+        tuple(groups),
+        tuple(balances),
+    )
 
 
 def to_float(matrix: flint.fmpq_mat) -> NDArray[np.float64]:
     """A rational matrix rounded to floats."""
-    return np.array([[fmpq_to_float(matrix[i, j]) for j in range(matrix.ncols())] for i in range(matrix.nrows())])
+    return np.array([[fmpq_to_float(v) for v in row] for row in matrix.table()], dtype=float).reshape(
+        matrix.nrows(), matrix.ncols()
+    )
 
 
 class CertificateSDP:
-    """Find P >= I and multipliers for every count's inequality; c^2 a parameter (compiled once).
-
-    ``keeps`` optionally replaces each inequality's new-state map by several (measured sampling:
-    one per grid point of period lengths), all with the same multipliers' structure.
-    """
+    """Find P >= I and multipliers for every inequality; c^2 a parameter (compiled once)."""
 
     def __init__(self, inequalities: list[PeriodInequality], state_dim: int) -> None:
         self.inequalities = inequalities
         self.c2 = cp.Parameter(nonneg=True)
         self.P = cp.Variable((state_dim, state_dim), symmetric=True)
-        self.lam = [cp.Variable(len(ineq.constraints), nonneg=True) for ineq in inequalities]
+        self.kappa = cp.Variable(nonneg=True)
+        self.lam = [cp.Variable(max(ineq.multipliers, 1), nonneg=True) for ineq in inequalities]
         constraints = [self.P >> np.eye(state_dim)]
+        if any(ineq.robust != 0 for ineq in inequalities):
+            constraints.append(self.P << self.kappa * np.eye(state_dim))
         for ineq, lam in zip(inequalities, self.lam, strict=True):
             dim = ineq.dim
             new, old = to_float(ineq.new_state), to_float(ineq.state)
-            total = new.T @ self.P @ new - self.c2 * (old.T @ self.P @ old)
-            if ineq.constraints:
-                stacked = np.stack([to_float(G).ravel() for G in ineq.constraints], axis=1)
-                total = total + cp.reshape(stacked @ lam, (dim, dim), order="C")
+            total = fmpq_to_float(ineq.growth) * (new.T @ self.P @ new) - self.c2 * (old.T @ self.P @ old)
+            if ineq.robust != 0:
+                total = total + fmpq_to_float(ineq.robust) * self.kappa * (old.T @ old)
+            if ineq.groups:
+                spread = np.zeros((len(ineq.groups), ineq.multipliers))
+                spread[np.arange(len(ineq.groups)), ineq.groups] = 1.0
+                left, right = to_float(ineq.left), to_float(ineq.right)
+                total = total + left.T @ cp.diag(spread @ lam) @ right
             constraints.append((total + total.T) / 2 << -MARGIN * np.eye(dim))
+            for incoming, outgoing in ineq.balances:
+                if incoming:
+                    constraints.append(cp.sum(lam[list(incoming)]) <= cp.sum(lam[list(outgoing)]))
         self.problem = cp.Problem(cp.Minimize(0), constraints)
 
-    def solve(self, c: float) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]] | None:
-        """(P, multipliers) at contraction ``c``, or ``None`` when the solver finds none."""
+    def solve(self, c: float) -> tuple[NDArray[np.float64], float, list[NDArray[np.float64]]] | None:
+        """(P, kappa, multipliers) at contraction ``c``, or ``None`` when the solver finds none."""
         self.c2.value = c * c
         try:
             with warnings.catch_warnings():
@@ -359,7 +434,8 @@ class CertificateSDP:
             return None
         if self.problem.status != cp.OPTIMAL or self.P.value is None:
             return None
-        return self.P.value, [np.maximum(lam.value, 0.0) for lam in self.lam]
+        kappa = float(self.kappa.value) if self.kappa.value is not None else 0.0
+        return self.P.value, kappa, [np.maximum(lam.value, 0.0) for lam in self.lam]
 
 
 def rounded(matrix: NDArray[np.float64]) -> flint.fmpq_mat:
@@ -370,28 +446,59 @@ def rounded(matrix: NDArray[np.float64]) -> flint.fmpq_mat:
 
 
 def _dyadic(value: float) -> flint.fmpq:
+    """A non-negative ``value`` rounded to a dyadic rational (tiny values to zero)."""
     scale = 2**ROUNDING_BITS
-    return flint.fmpq(max(0, int(round(value * scale))), scale)
+    return flint.fmpq(int(round(value * scale)) if value > TINY_MULTIPLIER else 0, scale)
+
+
+def is_negative_semidefinite(matrix: flint.fmpq_mat) -> bool:
+    """Exactly: a symmetric rational matrix is <= 0 iff the coefficients of det(t I + S) are all >= 0.
+
+    For S = -matrix the characteristic polynomial det(t I - S) of a symmetric S has only real roots,
+    which are all >= 0 iff its coefficients alternate in sign (Descartes' rule of signs); the
+    polynomial is computed exactly by FLINT.
+    """
+    n = matrix.nrows()
+    if any(matrix[i, j] != matrix[j, i] for i in range(n) for j in range(i + 1, n)):
+        return False
+    coefficients = (-matrix).charpoly().coeffs()
+    return all(coefficients[i] * (-1) ** (n - i) >= 0 for i in range(n + 1))
 
 
 def verify_inequality(
-    ineq: PeriodInequality, P: flint.fmpq_mat, multipliers: NDArray[np.float64], c2: flint.fmpq
+    ineq: PeriodInequality, P: flint.fmpq_mat, kappa: flint.fmpq, multipliers: NDArray[np.float64], c2: flint.fmpq
 ) -> bool:
-    """Decide one inequality exactly for the rational P and the multipliers rounded to dyadics."""
-    total = ineq.new_state.transpose() * P * ineq.new_state - c2 * (ineq.state.transpose() * P * ineq.state)
-    for G, value in zip(ineq.constraints, multipliers, strict=True):
-        lam = _dyadic(value)
-        if lam != 0:
-            total += lam * G
-    return is_positive_semidefinite_exact(-total)
+    """Decide one inequality exactly for rational P, kappa and the multipliers rounded to dyadics."""
+    lam = [_dyadic(value) for value in multipliers]
+    for incoming, outgoing in ineq.balances:
+        deficit = sum((lam[i] for i in incoming), flint.fmpq(0)) - sum((lam[i] for i in outgoing), flint.fmpq(0))
+        if deficit > 0:  # rounding: the sector multiplier (outgoing[0], no incoming part) takes it up
+            lam[outgoing[0]] += deficit
+    total = ineq.growth * (ineq.new_state.transpose() * P * ineq.new_state) - c2 * (
+        ineq.state.transpose() * P * ineq.state
+    )
+    if ineq.robust != 0:
+        total += (ineq.robust * kappa) * (ineq.state.transpose() * ineq.state)
+    if ineq.groups:
+        scaled = flint.fmpq_mat(
+            [[lam[group] * v for v in row] for group, row in zip(ineq.groups, ineq.right.table(), strict=True)]
+        )
+        cross = ineq.left.transpose() * scaled
+        total += (cross + cross.transpose()) * flint.fmpq(1, 2)
+    return is_negative_semidefinite(total)
 
 
 def _verify(inequalities: list[PeriodInequality], solution, c2: flint.fmpq) -> bool:
-    P_float, multipliers = solution
+    P_float, kappa_float, multipliers = solution
     P = rounded(P_float)
-    return is_positive_definite_exact(P) and all(
-        verify_inequality(ineq, P, lam, c2) for ineq, lam in zip(inequalities, multipliers, strict=True)
-    )
+    if is_negative_semidefinite(-P) is False or P.det() == 0:
+        return False
+    kappa = flint.fmpq(0)
+    if any(ineq.robust != 0 for ineq in inequalities):
+        kappa = as_fmpq(kappa_float) * (1 + flint.fmpq(1, 2**20))
+        if not is_negative_semidefinite(P - kappa * blocks([[1]], [P.nrows()], [P.nrows()])):
+            return False
+    return all(verify_inequality(ineq, P, kappa, lam, c2) for ineq, lam in zip(inequalities, multipliers, strict=True))
 
 
 def bisect_contraction(feasible: Callable[[float], object | None], low: float) -> tuple[float, object] | None:

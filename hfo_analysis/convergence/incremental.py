@@ -67,19 +67,25 @@ __all__ = [
 ]
 
 #: Steps j paired with step i for the pairwise constraints: i - MAX_LAG <= j < i.
-MAX_LAG = 8
+MAX_LAG = 4
 
 #: Margin (relative to P >= I) asked of every strict inequality, so that rounding keeps them.
 MARGIN = 1e-7
 
-#: Bisection steps on the contraction c (the bracket shrinks to about 1e-4 of its width).
-BISECTION_STEPS = 14
+#: Contractions tried, as fractions of the gap between the lower bound and 1, until one fails.
+GAP_FRACTIONS = (0.999, 0.3, 0.1, 0.03, 0.01, 1e-3)
+
+#: Bisection steps between the last contraction that failed and the best one found.
+REFINE_STEPS = 4
 
 #: Contractions tried above the bisection's best value when the exact verification fails.
 BACKOFFS = (1e-4, 1e-3, 1e-2)
 
 #: Multipliers below this are set to zero before the exact verification.
 TINY_MULTIPLIER = 1e-10
+
+#: Bits of the dyadic rounding before the exact semidefiniteness test.
+CHECK_BITS = 64
 
 #: Bits kept when the floating-point certificate is rounded to dyadic rationals.
 ROUNDING_BITS = 40
@@ -452,17 +458,28 @@ def _dyadic(value: float) -> flint.fmpq:
 
 
 def is_negative_semidefinite(matrix: flint.fmpq_mat) -> bool:
-    """Exactly: a symmetric rational matrix is <= 0 iff the coefficients of det(t I + S) are all >= 0.
+    """Decide rigorously that a symmetric rational matrix S is <= 0 (sufficient test).
 
-    For S = -matrix the characteristic polynomial det(t I - S) of a symmetric S has only real roots,
-    which are all >= 0 iff its coefficients alternate in sign (Descartes' rule of signs); the
-    polynomial is computed exactly by FLINT.
+    S is rounded to a symmetric dyadic matrix S~ (denominator 2^CHECK_BITS, each entry within
+    2^-(CHECK_BITS+1)), so ||S - S~||_2 <= n 2^-(CHECK_BITS+1) and S <= S~ + n 2^-(CHECK_BITS+1) I =: T.
+    T <= 0 is decided exactly: the characteristic polynomial det(t I - T) of the symmetric T has
+    only real roots, all <= 0 iff its coefficients are all >= 0 (Descartes' rule of signs),
+    computed exactly over the integers by FLINT. Exact entries with huge denominators thus cost no more than short
+    ones.
     """
     n = matrix.nrows()
-    if any(matrix[i, j] != matrix[j, i] for i in range(n) for j in range(i + 1, n)):
-        return False
-    coefficients = (-matrix).charpoly().coeffs()
-    return all(coefficients[i] * (-1) ** (n - i) >= 0 for i in range(n + 1))
+    scale = 2**CHECK_BITS
+    rows = [[0] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i, n):
+            value = matrix[i, j]
+            if value != matrix[j, i]:
+                return False
+            rows[i][j] = rows[j][i] = (int(value.p) * scale * 2 + int(value.q)) // (2 * int(value.q))
+    shift = (n + 1) // 2 + 1  # n 2^-(CHECK_BITS+1) <= shift 2^-CHECK_BITS
+    for i in range(n):
+        rows[i][i] += shift
+    return all(coefficient >= 0 for coefficient in flint.fmpz_mat(rows).charpoly().coeffs())
 
 
 def verify_inequality(
@@ -502,26 +519,46 @@ def _verify(inequalities: list[PeriodInequality], solution, c2: flint.fmpq) -> b
 
 
 def bisect_contraction(feasible: Callable[[float], object | None], low: float) -> tuple[float, object] | None:
-    """The smallest c found (to about 1e-5 relative) with ``feasible(c)``, bisecting above ``low``."""
-    high, solution = None, None
-    for candidate in (1.0, 1.5, 4.0):
-        solution = feasible(candidate)
+    """A small c with ``feasible(c)``, searched above the lower bound ``low`` of every such c.
+
+    Below 1 the gap to ``low`` is shrunk geometrically (GAP_FRACTIONS) until infeasible; without a
+    certificate below 1, growth bounds 1, 1.5 and 4 are tried; either way REFINE_STEPS bisection
+    steps follow. ``None`` if there is none up to 4.
+    """
+    low = min(max(low, 0.0), 1.0)
+    best, below = None, low
+    if low < 1.0:
+        for fraction in GAP_FRACTIONS:
+            c = low + fraction * (1.0 - low)
+            solution = feasible(c)
+            if solution is None:
+                below = c
+                break
+            best = (c, solution)
+        if best is not None:
+            return _refine(feasible, below, best)
+    below = 1.0
+    for c in (1.0 + 1e-9, 1.5, 4.0):
+        solution = feasible(c)
         if solution is not None:
-            high = candidate
+            best = (c, solution)
             break
-    if high is None:
-        return None
-    low = min(max(low, 0.0), high)
-    for _ in range(BISECTION_STEPS):
-        if high - low <= 1e-5 * high:
+        below = c
+    return None if best is None else _refine(feasible, below, best)
+
+
+def _refine(feasible: Callable[[float], object | None], below: float, best: tuple[float, object]):
+    """REFINE_STEPS bisection steps between an infeasible ``below`` and the feasible ``best``."""
+    for _ in range(REFINE_STEPS):
+        if best[0] - below <= 1e-6 * best[0]:
             break
-        middle = 0.5 * (low + high)
-        attempt = feasible(middle)
-        if attempt is not None:
-            high, solution = middle, attempt
+        middle = 0.5 * (below + best[0])
+        solution = feasible(middle)
+        if solution is not None:
+            best = (middle, solution)
         else:
-            low = middle
-    return high, solution
+            below = middle
+    return best
 
 
 def incremental_certificate(

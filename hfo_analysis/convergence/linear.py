@@ -350,15 +350,13 @@ def local_common_lyapunov(
     lower = max(spectral_radius(T) for T in maps)
     if lower >= 1.0 or feasible(1.0 - 1e-9) is None:
         return None
-    upper = 1.0
-    for _ in range(30):
+    upper, tolerance = 1.0, 1e-3 * (1.0 - lower) + 1e-9
+    while upper - lower > tolerance:
         middle = 0.5 * (lower + upper)
         if feasible(middle) is not None:
             upper = middle
         else:
             lower = middle
-        if upper - lower < 1e-6:
-            break
     exact_maps = [exact_period_map(model, linearization, k) for k in counts.all]
     for attempt in range(6):
         c = upper + (1.0 - upper) * (0.02 * 2**attempt if attempt else 0.01)

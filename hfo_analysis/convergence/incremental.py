@@ -34,9 +34,10 @@ inequality is decided by an exact LDL^T test.
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cvxpy as cp
 import flint
@@ -393,6 +394,38 @@ def period_inequality(lift: PeriodLifting, k: int, facts: ProjectionFacts) -> Pe
     )
 
 
+def preconditioned(ineq: PeriodInequality, lift: PeriodLifting, rate: float) -> PeriodInequality:
+    """The same inequality after the congruence zeta = T zeta' that makes slow loops well scaled.
+
+    zeta' = (x', eta_0, ..., eta_{k-1}) with x = s x' and Delta_i = s Phi_i x' + eta_i, Phi_i the
+    unprojected i + 1 step map (Delta_i = Phi_i x when no projection acts) and s^2 = 1 / (1 - rate^2)
+    for the lower bound ``rate`` of c: T is invertible, so M <= 0 iff T^T M T <= 0; in the new
+    coordinates the data no longer cancel to O(1 - c^2) in floating point (the cancellation is done
+    here, exactly), and the margins of the SDP scale with 1 - c^2.
+    """
+    m, N, k = lift.m, lift.state_dim, ineq.count
+    gap = 1.0 - min(max(rate, 0.0), 1.0 - 1e-12) ** 2
+    scale = as_fmpq(float(2.0 ** round(-0.5 * math.log2(gap))))
+    w = lift.start
+    columns = [blocks([[1]], [N], [N]) * scale]
+    for _ in range(k):
+        w = lift.a * w - lift.coupling
+        columns.append(w * scale)
+    dims = [N] + [m] * k
+    T = blocks(
+        [[columns[0], *([0] * k)]] + [[columns[i + 1]] + [1 if j == i else 0 for j in range(k)] for i in range(k)],
+        dims,
+        dims,
+    )
+    return replace(
+        ineq,
+        new_state=ineq.new_state * T,
+        state=ineq.state * T,
+        left=ineq.left * T if ineq.groups else ineq.left,
+        right=ineq.right * T if ineq.groups else ineq.right,
+    )
+
+
 def to_float(matrix: flint.fmpq_mat) -> NDArray[np.float64]:
     """A rational matrix rounded to floats."""
     return np.array([[fmpq_to_float(v) for v in row] for row in matrix.table()], dtype=float).reshape(
@@ -575,7 +608,7 @@ def incremental_certificate(
     lift = held_sample_lifting(model)
     facts = projection_facts(model, lift, u)
     componentwise = facts.componentwise
-    inequalities = [period_inequality(lift, k, facts) for k in counts.all]
+    inequalities = [preconditioned(period_inequality(lift, k, facts), lift, rate_lower) for k in counts.all]
     sdp = CertificateSDP(inequalities, lift.state_dim)
     found = bisect_contraction(sdp.solve, rate_lower)
     if found is None:

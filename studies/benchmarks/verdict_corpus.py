@@ -83,6 +83,9 @@ def corpus(count: int, seed: int = 0) -> list[tuple[dict, FOProblem]]:
         kind_U = KINDS_U[(index // 3) % 3]
         kind_A = KINDS_A[(index // 9) % 3]
         items.append(
-            ({"index": index, "m": m, "U": kind_U, "A": kind_A}, random_problem(seed * 100003 + index, kind_A, kind_U, m))
+            (
+                {"index": index, "m": m, "U": kind_U, "A": kind_A},
+                random_problem(seed * 100003 + index, kind_A, kind_U, m),
+            )
         )
     return items

@@ -1,0 +1,191 @@
+"""Global certificates and the rate bracket, checked against brute force and simulations."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from hfo_analysis import (
+    Algorithm,
+    Ball,
+    Box,
+    FOProblem,
+    InitialCondition,
+    Objective,
+    Plant,
+    Polytope,
+    Timing,
+    simulate,
+)
+from hfo_analysis.convergence import closed_loop_verdict, iteration_counts, linearize, period_map, periodic_pattern
+from hfo_analysis.convergence.linear import spectral_radius
+from hfo_analysis.model import HybridFO
+
+
+def _cascade(gamma: float) -> FOProblem:
+    """An 8-state cascade with 3 inputs whose admissible count patterns need more than 3 periods.
+
+    tau_comp = 0.1 and periods in [0.625, 0.64] give 6 or 7 inner iterations, but no constant count:
+    a periodic pattern averages 6.25 .. 6.4 iterations, so at most 3 of every 4 periods hold 6.
+    """
+    n, m = 8, 3
+    A = -np.eye(n) + np.diag(np.full(n - 1, 0.8), 1)
+    B = np.zeros((n, m))
+    B[2, 0] = B[5, 1] = B[7, 2] = 1.0
+    return FOProblem(
+        Plant(A, B, np.eye(n), np.zeros(n)),
+        Objective(np.diag([0.3, 0.6, 1.0]), np.eye(n), np.linspace(-1.0, 1.0, n)),
+        Box(-50.0 * np.ones(m), 50.0 * np.ones(m)),
+        Timing(0.1, 0.625, 0.64),
+        Algorithm(gamma),
+        InitialCondition(),
+    )
+
+
+def _slowest_short_pattern(problem: FOProblem, sampling: str) -> float:
+    """Brute force: the largest spectral radius per period over admissible patterns of length <= 3."""
+    model = HybridFO.from_problem(problem, sampling=sampling)
+    counts, lin = iteration_counts(model), linearize(problem, model)
+    maps = {k: period_map(model, lin, k) for k in counts.all}
+    best = 0.0
+    for length in (1, 2, 3):
+        for pattern in itertools.product(counts.all, repeat=length):
+            if periodic_pattern(counts, pattern) is None:
+                continue
+            product = np.eye(maps[pattern[0]].shape[0])
+            for k in pattern:
+                product = maps[k] @ product
+            best = max(best, spectral_radius(product) ** (1.0 / length))
+    return best
+
+
+def _simulated_rate(problem: FOProblem, verdict, sampling: str, cycles: int, size: float) -> float:
+    """Rate per period of ||u_p - u*|| along the witness's periodic timing, from the simulator.
+
+    The rate is read over the second half of ``cycles`` repetitions of the pattern (the first
+    half lets the slowest mode take over), from u(0, 0) = u* + ``size`` (1, ..., -0.5).
+    """
+    witness = verdict.witness
+    u_star = verdict.linearization.u
+    start = u_star + size * np.linspace(1.0, -0.5, u_star.size)
+    initial = InitialCondition(
+        x=verdict.linearization.x, u=start, z=start, tau_c=witness.periods[0], tau_g=witness.pattern.tau_g_at_change
+    )
+    periods = list(witness.periods[1:] + witness.periods[:1])
+    horizon = sum(witness.periods) * cycles + 0.5 * witness.periods[0]
+    arc = simulate(problem.replace(initial=initial), horizon, sampling=sampling, reset=periods)
+    rows = [row for row, kind in zip(arc.jump_rows, arc.jump_kinds, strict=True) if kind == "G2"]
+    errors = np.linalg.norm(arc.u[rows] - u_star, axis=1)
+    length = len(witness.counts)
+    first, last = length * (cycles // 2), length * (cycles - 1)
+    return float((errors[last] / errors[first]) ** (1.0 / (last - first)))
+
+
+@pytest.fixture(scope="module")
+def cascade_verdict():
+    problem = _cascade(0.01)
+    return problem, closed_loop_verdict(problem, "post_jump")
+
+
+def test_cascade_lower_bound_is_a_pattern_longer_than_three(cascade_verdict):
+    problem, verdict = cascade_verdict
+    short = _slowest_short_pattern(problem, "post_jump")
+    assert len(verdict.witness.counts) > 3
+    assert verdict.rate_lower > short * (1 + 1e-4)
+    assert verdict.holds is True and verdict.rate_lower <= verdict.rate_upper < 1
+
+
+def test_cascade_witness_rate_is_reproduced_by_simulation(cascade_verdict):
+    problem, verdict = cascade_verdict
+    rate = _simulated_rate(problem, verdict, "post_jump", cycles=60, size=0.1)
+    assert rate == pytest.approx(verdict.rate_lower, abs=1e-4)
+
+
+def test_divergent_cascade_witness_diverges_in_simulation():
+    problem = _cascade(0.1)
+    verdict = closed_loop_verdict(problem, "post_jump")
+    assert verdict.holds is False and verdict.rate_lower > _slowest_short_pattern(problem, "post_jump")
+    rate = _simulated_rate(problem, verdict, "post_jump", cycles=4, size=1e-12)
+    assert rate == pytest.approx(verdict.rate_lower, rel=1e-2)
+
+
+def _two_input_problem(input_set, yhat_scale: float = 1.0, gamma: float = 0.3) -> FOProblem:
+    A = np.array([[-2.0, 1.0, 0.0], [0.0, -3.0, 1.0], [0.0, 0.0, -1.5]])
+    B = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    return FOProblem(
+        Plant(A, B, np.eye(3), np.zeros(3)),
+        Objective(np.diag([0.5, 0.8]), np.eye(3), yhat_scale * np.array([0.3, -0.2, 0.4])),
+        input_set,
+        Timing(0.05, 0.15, 0.2),
+        Algorithm(gamma),
+        InitialCondition(x=np.array([1.0, -1.0, 0.5])),
+    )
+
+
+def _nonlinear_period(model: HybridFO, state: np.ndarray, k: int) -> np.ndarray:
+    """One input period of the nonlinear loop: (u) -> u+ (post_jump) or (u, u_old) -> (u+, u)."""
+    m = model.Qu.shape[0]
+    u, old = state[:m], state[m:]
+    sample = model.H_sample @ (u if model.sampling.value == "post_jump" else old) + model.d
+    z = model.gradient_steps(u, sample, k)[-1]
+    return z if model.sampling.value == "post_jump" else np.concatenate([z, u])
+
+
+CERTIFIED = {
+    "box, interior optimum": (_two_input_problem(Box(-np.ones(2), np.ones(2))), "post_jump"),
+    "box, optimum on an edge": (_two_input_problem(Box(-np.ones(2), np.ones(2)), yhat_scale=6.0), "post_jump"),
+    "ball": (_two_input_problem(Ball(np.zeros(2), 1.0), gamma=0.25), "post_jump"),
+    "triangle, optimum on a face": (
+        _two_input_problem(Polytope(np.array([[1.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]), np.array([0.2, 1.0, 1.0])), 8.0),
+        "post_jump",
+    ),
+    "box, pre_jump": (_two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.05), "pre_jump"),
+}
+
+
+@pytest.mark.parametrize("name", list(CERTIFIED))
+def test_global_certificate_holds_on_sampled_period_maps(name):
+    """||F(x) - x*||_P <= c ||x - x*||_P for sampled states of U and every count, and two-period sequences."""
+    problem, sampling = CERTIFIED[name]
+    verdict = closed_loop_verdict(problem, sampling)
+    certificate = verdict.global_certificate
+    assert verdict.holds is True and certificate.certified, verdict.detail
+    assert verdict.rate_lower <= verdict.rate_upper < 1
+    model = HybridFO.from_problem(problem, sampling=sampling)
+    u_star, m = verdict.linearization.u, problem.plant.m
+    star = u_star if sampling == "post_jump" else np.concatenate([u_star, u_star])
+    box = problem.input_set.bounding_box()
+    rng = np.random.default_rng(7)
+    samples = rng.uniform(box.lower, box.upper, (150, star.size // m, m)).reshape(150, -1)
+    points = [problem.input_set.project(p) for p in samples.reshape(-1, m)]
+    samples = np.array(points).reshape(150, -1)
+    P, c = certificate.P, verdict.rate_upper
+
+    def norm(v):
+        return float(np.sqrt(v @ P @ v))
+
+    worst = 0.0
+    for state in samples:
+        for ks in itertools.chain(((k,) for k in verdict.counts.all), itertools.product(verdict.counts.all, repeat=2)):
+            after = state
+            for k in ks:
+                after = _nonlinear_period(model, after, k)
+            worst = max(worst, (norm(after - star) / norm(state - star)) ** (1.0 / len(ks)))
+    assert worst <= c * (1 + 1e-9)
+
+
+def test_uncertified_numbers_never_make_the_verdict_true():
+    problem = _two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=1.5)
+    verdict = closed_loop_verdict(problem, "post_jump")
+    assert verdict.holds is not True
+    if verdict.rate_upper is not None:
+        assert verdict.rate_upper >= 1
+
+
+def test_rate_bracket_is_in_the_json(cascade_verdict):
+    _, verdict = cascade_verdict
+    value = verdict.to_dict()
+    assert value["rate_lower"] == verdict.rate_lower and value["rate_upper"] == verdict.rate_upper
+    assert value["witness"]["counts"] == list(verdict.witness.counts)

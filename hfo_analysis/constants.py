@@ -73,6 +73,7 @@ __all__ = [
     "choose_rate",
     "compute_constants",
     "theorem1_bound",
+    "theorem1_constant",
     "theorem2_bound",
     "state_error_bound",
 ]
@@ -975,18 +976,44 @@ def _factor(constants: HFOConstants, contraction: Literal["paper", "sound"]) -> 
 
 
 def _bound_rhs(
-    constants: HFOConstants, t: ArrayLike, distance0: float, tau_last: float, contraction: Literal["paper", "sound"]
+    constants: HFOConstants,
+    t: ArrayLike,
+    distance0: float,
+    tau_last: float,
+    contraction: Literal["paper", "sound"],
+    corrected: bool,
 ) -> NDArray[np.float64]:
     t = np.asarray(t, dtype=float)
     M, rho, f = constants.M, constants.rho_used, _factor(constants, contraction)
     K = constants.norm_B * constants.diameter.value / rho
     decay = np.exp(-rho * t)
-    head = M**2 * K * (2 - math.exp(-rho * tau_last) + f) - M * K * (1 + f * math.exp(rho * constants.timing.tau_min))
-    return M * decay * distance0 + head * decay
+    settling = np.exp(rho * (constants.timing.tau_min - t))
+    if corrected:
+        settling = np.minimum(1.0, settling)
+    value = (
+        M * decay * distance0 + (M**2 * K * (2 - math.exp(-rho * tau_last) + f) - M * K) * decay - M * K * f * settling
+    )
+    return np.maximum(0.0, value) if corrected else value
+
+
+def theorem1_constant(constants: HFOConstants, *, contraction: Literal["paper", "sound"] = "paper") -> float:
+    """The constant term of Theorem 1's inequality at t = 0 (the paper's form):
+    M^2 K (2 - e^{-rho tau_max} + q^{ell/2}) - M K (1 + q^{ell/2} e^{rho tau_min}), K = ||B|| d_U / rho.
+
+    When it is negative the paper's inequality is false at t = 0 for every solution that starts in
+    the set A (it promises ||phi(0, 0)||_A <= M ||phi(0, 0)||_A + this < ||phi(0, 0)||_A when
+    ||phi(0, 0)||_A < -this / (M - 1)).
+    """
+    return float(theorem1_bound(constants, 0.0, 0.0, contraction=contraction))
 
 
 def theorem1_bound(
-    constants: HFOConstants, t: ArrayLike, distance0: float, *, contraction: Literal["paper", "sound"] = "paper"
+    constants: HFOConstants,
+    t: ArrayLike,
+    distance0: float,
+    *,
+    contraction: Literal["paper", "sound"] = "paper",
+    corrected: bool = False,
 ) -> NDArray[np.float64]:
     """Right-hand side of Theorem 1, eq. (trackerror_complete) = (t1end), at times ``t``.
 
@@ -999,6 +1026,18 @@ def theorem1_bound(
     Valid only when the theorem applies (``constants.theorem1_applies``); with
     ``contraction="sound"`` q^{ell/2} is replaced by min(1, ||I - gamma Qu||)^ell.
 
+    The paper's form is false as stated (see :func:`theorem1_constant`): eq. (C1lastoneone) bounds
+    the settling term after the first input change by q^{ell/2} [1 - e^{rho tau_min} e^{-rho t}],
+    which is negative for t < tau_min, where the term is an integral over an empty interval (zero),
+    and eq. (boundwithr) drops the max(0, .) of eq. (phitjrelation) although its right-hand side can
+    be negative. ``corrected=True`` returns the inequality the proof supports,
+
+    max(0, M e^{-rho t} d0 + (M r_proof - M ||B|| d_U/rho) e^{-rho t}
+    - M ||B|| d_U q^{ell/2}/rho min(1, e^{rho (tau_min - t)})),
+
+    equal to the paper's where that is non-negative and t >= tau_min, and never below
+    ||phi(0, 0)||_A at t = 0.
+
     Parameters
     ----------
     constants
@@ -1008,17 +1047,22 @@ def theorem1_bound(
     distance0
         ||phi(0, 0)||_A.
     """
-    return _bound_rhs(constants, t, distance0, constants.timing.tau_max, contraction)
+    return _bound_rhs(constants, t, distance0, constants.timing.tau_max, contraction, corrected)
 
 
 def theorem2_bound(
-    constants: HFOConstants, t: ArrayLike, distance0: float, *, contraction: Literal["paper", "sound"] = "paper"
+    constants: HFOConstants,
+    t: ArrayLike,
+    distance0: float,
+    *,
+    contraction: Literal["paper", "sound"] = "paper",
+    corrected: bool = False,
 ) -> NDArray[np.float64]:
     """Right-hand side of Theorem 2 ("GCHC"): as :func:`theorem1_bound` with e^{-2 rho tau_max}.
 
     The set A has radius ``constants.radii.r_global``; valid from every initial condition.
     """
-    return _bound_rhs(constants, t, distance0, 2 * constants.timing.tau_max, contraction)
+    return _bound_rhs(constants, t, distance0, 2 * constants.timing.tau_max, contraction, corrected)
 
 
 def state_error_bound(

@@ -19,6 +19,7 @@ id                         hypothesis
 ``well_posed``             Definition 1 / Lemma 1 and Proposition 1 (closed sets, compact reset interval)
 ``controllable``           (A, B) controllable, needed by Remark "tunerho" (pre-feedback design)
 ``closed_loop_convergence``every solution converges (:mod:`~hfo_analysis.convergence`)
+``theorem1_inequality``    Theorem 1's inequality as stated is not contradicted at t = 0 (it is false otherwise)
 ``perturbed_hurwitz``      Assumption 1 for A + A_hat (only with a ``[perturbation]``)
 ``perturbed_closed_loop_convergence`` the verdict for H_FO^iota (only with a ``[perturbation]``)
 ========================== ==========================================================================
@@ -35,7 +36,7 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from .constants import HFOConstants, compute_constants, step_size_analysis, timescale_ell
+from .constants import HFOConstants, compute_constants, step_size_analysis, theorem1_constant, timescale_ell
 from .convergence import closed_loop_verdict
 from .errors import HFOError, ProblemError
 from .model import Case3Order, Sampling
@@ -271,6 +272,32 @@ class _Checker:
             return Check("closed_loop_convergence", False, None, "x does not converge: " + hurwitz.detail)
         return self._verdict("closed_loop_convergence", perturbed=False)
 
+    def theorem1_inequality(self) -> Check:
+        c = self.constants
+        constant = theorem1_constant(c)
+        value = {"constant_term": constant, "M": c.M, "rho_used": c.rho_used, "applies": c.theorem1_applies}
+        if not c.theorem1_applies:
+            detail = "Theorem 1's hypotheses fail, so its inequality is not claimed for this problem"
+            return Check("theorem1_inequality", None, value, detail)
+        if constant >= 0:
+            detail = (
+                f"the constant term of Theorem 1's inequality at t = 0 is {constant:.4g} >= 0, so it is not "
+                "contradicted at t = 0; on [0, tau_min) it still rests on a step its proof does not support, and the "
+                "toolkit uses the corrected inequality (theorem1_bound(corrected=True))"
+            )
+            return Check("theorem1_inequality", True, value, detail)
+        threshold = "every" if c.M <= 1 else f"||phi(0, 0)||_A < {-constant / (c.M - 1):.4g}, e.g. every"
+        detail = (
+            "Theorem 1's inequality is false for this problem: its constant term at t = 0, "
+            "M^2 K (2 - e^(-rho tau_max) + q^(ell/2)) - M K (1 + q^(ell/2) e^(rho tau_min)) with K = ||B|| d_U/rho, "
+            f"is {constant:.4g} < 0 (M = {c.M:.6g}, rho' = {c.rho_used:.6g}), so at t = 0 it promises "
+            f"||phi(0, 0)||_A <= M ||phi(0, 0)||_A {constant:+.4g}, below ||phi(0, 0)||_A for {threshold} start "
+            "in A; the proof bounds the settling term by q^(ell/2) [1 - e^(rho tau_min) e^(-rho t)] < 0 for "
+            "t < tau_min and drops a max(0, .): the corrected inequality replaces e^(rho (tau_min - t)) by "
+            "min(1, e^(rho (tau_min - t))) inside max(0, .) (theorem1_bound(corrected=True))"
+        )
+        return Check("theorem1_inequality", False, value, detail)
+
     def perturbed_hurwitz(self) -> Check:
         A_hat, _, _ = self.problem.perturbation_matrices()
         return spectral_abscissa_check(self.problem.plant.A + A_hat, "perturbed_hurwitz", "A + A_hat")
@@ -295,7 +322,7 @@ THEOREM1_HYPOTHESES = (
     "initial_conditions",
     "well_posed",
 )
-_NOMINAL = (*THEOREM1_HYPOTHESES, "controllable", "closed_loop_convergence")
+_NOMINAL = (*THEOREM1_HYPOTHESES, "controllable", "closed_loop_convergence", "theorem1_inequality")
 _PERTURBED = ("perturbed_hurwitz", "perturbed_closed_loop_convergence")
 
 

@@ -51,6 +51,7 @@ from .linear import (
     period_map,
     spectral_radius,
 )
+from .measured import measured_certificate
 from .patterns import PatternWitness, slowest_pattern
 from .scalar import global_scalar_contraction
 from .timing import IterationCounts, PeriodicPattern, iteration_counts, periodic_pattern
@@ -212,7 +213,8 @@ def closed_loop_verdict(
         return ConvergenceVerdict(False, detail, **common)
     counts_text = f"{counts.k_min}..{counts.k_max} inner iterations per input period"
     lower_text = "none admissible" if rate_lower is None else f"{rate_lower:.6g}"
-    global_certificate = incremental_certificate(model, counts, lin.u, rate_lower or 0.0)
+    certificate_of = measured_certificate if model.sampling is Sampling.MEASURED else incremental_certificate
+    global_certificate = certificate_of(model, counts, lin.u, rate_lower or 0.0)
     upper_candidates = []
     if global_certificate is not None and global_certificate.certified:
         upper_candidates.append((global_certificate.contraction, global_certificate.method))
@@ -226,9 +228,10 @@ def closed_loop_verdict(
     common |= {"rate_upper": rate_upper, "global_certificate": global_certificate, "global_contraction": rate_upper}
     if rate_upper is not None and rate_upper < 1:
         detail = (
-            f"converges for every solution: with {counts_text}, every input period contracts the distance to "
-            f"u* = {_fmt(lin.u)} by at least {rate_upper:.6g} for every sequence of counts ({method}); the "
-            f"slowest admissible periodic solution found contracts by {lower_text} per period"
+            f"converges for every solution: with {counts_text}, every input period contracts the distance of "
+            f"{_PERIOD_STATE[model.sampling]} to the fixed point (u* = {_fmt(lin.u)}) by at least {rate_upper:.6g} "
+            f"for every sequence of counts ({method}); the slowest admissible periodic solution found contracts by "
+            f"{lower_text} per period"
         )
         return ConvergenceVerdict(True, detail, **common)
     bracket = (
@@ -244,6 +247,14 @@ def closed_loop_verdict(
             f"linearised loop by {local.contraction:.4g} per period for every sequence of {counts_text} ({lin.scope})"
         )
     return ConvergenceVerdict(None, detail, **common)
+
+
+#: The period state whose distance to the fixed point a certificate contracts.
+_PERIOD_STATE = {
+    Sampling.POST_JUMP: "u_p",
+    Sampling.PRE_JUMP: "(u_p, u_{p-1})",
+    Sampling.MEASURED: "(x_p, u_p)",
+}
 
 
 def _fmt(values: NDArray[np.float64]) -> str:

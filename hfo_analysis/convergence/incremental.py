@@ -67,7 +67,7 @@ __all__ = [
     "bisect_contraction",
 ]
 
-#: Steps j paired with step i for the pairwise constraints: i - MAX_LAG <= j < i.
+#: Steps j paired with step i in the constraints between steps: |i - j| <= MAX_LAG.
 MAX_LAG = 4
 
 #: Margin (relative to P >= I) asked of every strict inequality, so that rounding keeps them.
@@ -77,7 +77,7 @@ MARGIN = 1e-7
 GAP_FRACTIONS = (0.999, 0.3, 0.1, 0.03, 0.01, 1e-3)
 
 #: Bisection steps between the last contraction that failed and the best one found.
-REFINE_STEPS = 4
+REFINE_STEPS = 3
 
 #: Contractions tried above the bisection's best value when the exact verification fails.
 BACKOFFS = (1e-4, 1e-3, 1e-2)
@@ -258,6 +258,7 @@ def projection_facts(model: HybridFO, lift: PeriodLifting, u: NDArray[np.float64
     componentwise = projection_model(model) == "box"
     m = lift.m
     fixed = exact_fixed_point(model, u)
+    bounded_samples = model.sampling is not Sampling.MEASURED  # the plant state is not in U
     if fixed is None:
         count = m if componentwise else 1
         return ProjectionFacts(componentwise, False, (flint.fmpq(0),) * count, (False,) * count)
@@ -279,7 +280,7 @@ def projection_facts(model: HybridFO, lift: PeriodLifting, u: NDArray[np.float64
         bound = sum((abs(lift.a[c, j]) * reach[j] for j in range(m)), flint.fmpq(0))
         bound += sum((abs(lift.coupling[c, j]) * reach[j % m] for j in range(lift.coupling.ncols())), flint.fmpq(0))
         margin = min(-lower[c], upper[c])
-        if normal[c] != 0 or margin <= 0 or bound == 0:
+        if normal[c] != 0 or margin <= 0 or bound == 0 or not bounded_samples:
             sectors.append(flint.fmpq(0))
             continue
         scale = 2**ROUNDING_BITS
@@ -311,7 +312,7 @@ def _row_matrix(matrix: flint.fmpq_mat, row: int) -> flint.fmpq_mat:
     return flint.fmpq_mat(_rows(matrix, [row]))
 
 
-def period_inequality(lift: PeriodLifting, k: int, facts: ProjectionFacts) -> PeriodInequality:
+def period_inequality(lift: PeriodLifting, k: int, facts: ProjectionFacts, lag: int = MAX_LAG) -> PeriodInequality:
     """The inequality of one count k on zeta = (x, Delta_0, ..., Delta_{k-1}) (module notes).
 
     With delta_i the increment of the point projected at step i and Delta_i that of its
@@ -357,7 +358,7 @@ def period_inequality(lift: PeriodLifting, k: int, facts: ProjectionFacts) -> Pe
         for i in range(k):
             residual = ins[i] - outs[i]
             outgoing[i].append(add(outs[i] - facts.sector[group] * ins[i], residual, rows))
-            for j in range(max(0, i - MAX_LAG), min(k, i + MAX_LAG + 1)):
+            for j in range(max(0, i - lag), min(k, i + lag + 1)):
                 if j == i:
                     continue
                 if not exact:
@@ -377,7 +378,7 @@ def period_inequality(lift: PeriodLifting, k: int, facts: ProjectionFacts) -> Pe
         points = [(i, facts.cone * outs[i]) for i in range(k)] + [(None, facts.cone * y) for y in inputs]
         for first, (i, y) in enumerate(points):
             for j, y_other in points[first:]:
-                if i is not None and j is not None and abs(i - j) > MAX_LAG:
+                if i is not None and j is not None and abs(i - j) > lag:
                     continue
                 same = y is y_other
                 for a in range(rows):
@@ -538,7 +539,7 @@ def verify_inequality(
     return is_negative_semidefinite(total)
 
 
-def _verify(inequalities: list[PeriodInequality], solution, c2: flint.fmpq) -> bool:
+def verify_certificate(inequalities: list[PeriodInequality], solution, c2: flint.fmpq) -> bool:
     P_float, kappa_float, multipliers = solution
     P = rounded(P_float)
     if is_negative_semidefinite(-P) is False or P.det() == 0:
@@ -609,23 +610,34 @@ def incremental_certificate(
     facts = projection_facts(model, lift, u)
     componentwise = facts.componentwise
     inequalities = [preconditioned(period_inequality(lift, k, facts), lift, rate_lower) for k in counts.all]
-    sdp = CertificateSDP(inequalities, lift.state_dim)
-    found = bisect_contraction(sdp.solve, rate_lower)
-    if found is None:
-        return None
-    high, solution = found
     method = ("coordinatewise " if componentwise else "") + (
         "sector, firm nonexpansiveness and variational inequalities of the projection between steps"
         if any(facts.free)
         else "sector and firm nonexpansiveness of the projection between steps"
     )
+    return certify(inequalities, lift.state_dim, rate_lower, method)
+
+
+def certify(
+    inequalities: list[PeriodInequality], state_dim: int, rate_lower: float, method: str
+) -> IncrementalCertificate | None:
+    """Solve the inequalities (smallest c found, :func:`bisect_contraction`) and verify them exactly.
+
+    The solution at the best c is verified first, then re-solved at the contractions BACKOFFS above
+    it; a certificate that fails every verification is returned with ``certified=False``.
+    """
+    sdp = CertificateSDP(inequalities, state_dim)
+    found = bisect_contraction(sdp.solve, rate_lower)
+    if found is None:
+        return None
+    high, solution = found
     for backoff in (0.0, *BACKOFFS):
         c = high * (1 + backoff)
         attempt = solution if backoff == 0.0 else sdp.solve(c)
         if attempt is None:
             continue
         c2 = as_fmpq(c * c)
-        if _verify(inequalities, attempt, c2):
+        if verify_certificate(inequalities, attempt, c2):
             return IncrementalCertificate(
                 sqrt_upper(c2), attempt[0], True, method + " (S-procedure SDP, verified exactly in rationals)"
             )

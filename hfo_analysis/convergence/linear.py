@@ -233,13 +233,19 @@ def exact_step_data(model: HybridFO) -> tuple[flint.fmpq_mat, flint.fmpq_mat]:
 
 
 def exact_gains(model: HybridFO) -> tuple[flint.fmpq_mat, flint.fmpq_mat]:
-    """(H_g, H_s): the gradient's H and the samples' H as rationals (post_jump / pre_jump).
+    """(H_g, H_s): the gradient's H and the steady-state gain the samples follow, as rationals.
 
     Nominal: both are H = -Psi A^{-1} B recomputed exactly from A, B, Psi; under perturbation the
-    stored floating-point H and H + H_hat are used as given.
+    stored floating-point H and H + H_hat are used as given, except that measured samples follow
+    the perturbed plant's own gain -Psi (A + A_hat)^{-1} (B + B_hat), recomputed exactly.
     """
     if model.perturbed:
-        return as_fmpq_mat(model.H_gradient), as_fmpq_mat(model.H_sample)
+        sample = (
+            exact_dc_gain(model.A, model.B, model.Psi)
+            if model.sampling is Sampling.MEASURED
+            else as_fmpq_mat(model.H_sample)
+        )
+        return as_fmpq_mat(model.H_gradient), sample
     H = exact_dc_gain(model.A, model.B, model.Psi)
     return H, H
 

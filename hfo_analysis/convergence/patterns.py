@@ -30,8 +30,11 @@ __all__ = ["PatternWitness", "slowest_pattern", "MAX_PATTERN_LENGTH"]
 #: Longest pattern of inner-iteration counts searched.
 MAX_PATTERN_LENGTH = 16
 
-#: Products kept per level (the best by their norm bound) when the search is not pruned enough.
+#: Products kept per level (the best by their norm bound) when the search is not pruned enough,
+#: for maps of dimension up to BEAM_DIMENSION; larger maps keep fewer (down to BEAM_FLOOR).
 BEAM_WIDTH = 300
+BEAM_DIMENSION = 6
+BEAM_FLOOR = 20
 
 #: Periodic-timing LPs solved at most (each accepted candidate needs one).
 MAX_TIMING_CHECKS = 120
@@ -107,6 +110,7 @@ def slowest_pattern(
         Longest pattern tried.
     """
     dim = next(iter(maps.values())).shape[0]
+    beam = max(BEAM_FLOOR, int(BEAM_WIDTH * min(1.0, (BEAM_DIMENSION / dim) ** 2)))
     W, W_inv = _weighted(norm, dim)
     scaled = {k: W @ T @ W_inv for k, T in maps.items()}
     step = _phase_step(counts)
@@ -152,8 +156,8 @@ def slowest_pattern(
         floor = 0.0 if best is None else best.radius_per_period
         bounds = np.array([np.linalg.norm(product, 2) ** (1.0 / length) for _, product, _ in children])
         keep = np.flatnonzero(bounds > floor * (1 + 1e-9))
-        if keep.size > BEAM_WIDTH:
-            keep = keep[np.argsort(-bounds[keep])[:BEAM_WIDTH]]
+        if keep.size > beam:
+            keep = keep[np.argsort(-bounds[keep])[:beam]]
         level = [children[i] for i in keep]
         if not level:
             break

@@ -44,10 +44,11 @@ def _input_set(rng: np.random.Generator, m: int, kind: str):
     return Polytope(G, h)
 
 
-def random_problem(seed: int, kind_A: str, kind_U: str, m: int) -> FOProblem:
-    """One problem of the corpus, reproducible from its arguments."""
+def random_problem(seed: int, kind_A: str, kind_U: str, m: int, n: int | None = None) -> FOProblem:
+    """One problem of the corpus, reproducible from its arguments (n drawn in 2..8 unless given)."""
     rng = np.random.default_rng(seed)
-    n = int(rng.integers(max(2, m), 9))
+    drawn = int(rng.integers(max(2, m), 9))
+    n = drawn if n is None else n
     A = _system_matrix(rng, n, kind_A)
     B = rng.standard_normal((n, m))
     p = int(rng.integers(1, n + 1))

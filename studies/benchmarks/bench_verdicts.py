@@ -1,0 +1,302 @@
+"""Benchmark of the closed-loop verdict (issue 9) on a seeded corpus of random problems.
+
+Run ``python studies/benchmarks/bench_verdicts.py [--count 300] [--seed 0]``; it writes
+``reports/benchmarks/verdicts.json`` and ``reports/benchmarks/verdicts.md``.
+
+For each problem of :mod:`verdict_corpus` and each sampling (``post_jump``, ``pre_jump``,
+``measured``) it times :func:`~hfo_analysis.convergence.closed_loop_verdict` and cross-checks the
+answer by simulation:
+
+* ``true``: four simulations (resets min, max, mid, random) from different initial states
+  (random x, u and z != u, timers anywhere in their ranges) along which every input period must
+  contract the period state's distance to the fixed point in the certificate's norm P by the
+  certified c: ||s_{p+1} - s*||_P <= c ||s_p - s*||_P from the third input change on (before it
+  the held sample and z are arbitrary);
+* ``false``: the witness (its periodic timing) simulated from u* + 1e-8 (1, ..., -0.5): the error
+  per period must grow, at a rate within 1 % of rate_lower.
+
+It also times verdicts on plants with n = 50 states (m = 3, each U kind, each sampling).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections import Counter
+from typing import Any
+
+from common import OUTPUT, machine, single_blas_thread
+
+SAMPLINGS = ("post_jump", "pre_jump", "measured")
+RESETS = ("min", "max", "mid", "random")
+
+
+def _period_states(arc, sampling: str, n: int, m: int):
+    """The period state at each input change (after the G2 jump): u_p, (u_p, u_{p-1}) or (x_p, u_p)."""
+    import numpy as np
+
+    rows = [row for row, kind in zip(arc.jump_rows, arc.jump_kinds, strict=True) if kind == "G2"]
+    inputs = arc.u[rows]
+    if sampling == "post_jump":
+        return inputs
+    if sampling == "pre_jump":
+        return np.hstack([inputs[1:], inputs[:-1]])
+    return np.hstack([arc.x[rows], inputs])
+
+
+def _check_true(problem, verdict, sampling: str, seed: int) -> dict[str, Any]:
+    """Simulations along which every period must contract by the certified rate (module notes)."""
+    import numpy as np
+
+    from hfo_analysis import InitialCondition, simulate
+
+    rng = np.random.default_rng(seed)
+    n, m = problem.plant.n, problem.plant.m
+    lin, certificate = verdict.linearization, verdict.global_certificate
+    P, c = (certificate.P, verdict.rate_upper) if certificate is not None else (None, verdict.rate_upper)
+    star = {"post_jump": lin.u, "pre_jump": np.concatenate([lin.u, lin.u]), "measured": np.concatenate([lin.x, lin.u])}[
+        sampling
+    ]
+    box = problem.input_set.bounding_box()
+    timing = problem.timing
+    worst, runs = 0.0, 0
+    periods_needed = 60
+    for reset in RESETS:
+        u0 = problem.input_set.project(rng.uniform(box.lower, box.upper))
+        z0 = problem.input_set.project(rng.uniform(box.lower, box.upper))
+        initial = InitialCondition(
+            x=lin.x + rng.standard_normal(n),
+            u=u0,
+            z=z0,
+            tau_c=float(rng.uniform(0.0, timing.tau_max)),
+            tau_g=float(rng.uniform(0.0, timing.tau_comp)),
+        )
+        horizon = timing.tau_max * periods_needed
+        arc = simulate(problem.replace(initial=initial), horizon, sampling=sampling, reset=reset, seed=seed)
+        runs += 1
+        states = _period_states(arc, sampling, n, m) - star
+        if P is None:
+            continue
+        norms = np.sqrt(np.einsum("ij,jk,ik->i", states, P, states))
+        for before, after in zip(norms[3:-1], norms[4:], strict=True):
+            if before > 1e-9 * (1 + np.linalg.norm(star)):
+                worst = max(worst, after / before)
+    return {"simulations": runs, "worst_ratio": worst, "sound": worst <= c * (1 + 1e-7)}
+
+
+def _check_false(problem, verdict, sampling: str) -> dict[str, Any]:
+    """The witness simulated from u* + 1e-8 (1, ..., -0.5): the error must grow at about rate_lower."""
+    import numpy as np
+
+    from hfo_analysis import InitialCondition, simulate
+
+    witness, lin = verdict.witness, verdict.linearization
+    start = lin.u + 1e-8 * np.linspace(1.0, -0.5, lin.u.size)
+    initial = InitialCondition(
+        x=lin.x, u=start, z=start, tau_c=witness.periods[0], tau_g=witness.pattern.tau_g_at_change
+    )
+    length = len(witness.counts)
+    cycles = max(4, int(np.ceil(np.log(1e4) / (length * np.log(max(verdict.rate_lower, 1 + 1e-6))))))
+    cycles = min(cycles, max(4, 400 // length))
+    horizon = sum(witness.periods) * cycles + 0.5 * witness.periods[0]
+    periods = list(witness.periods[1:] + witness.periods[:1])
+    arc = simulate(problem.replace(initial=initial), horizon, sampling=sampling, reset=periods)
+    rows = [row for row, kind in zip(arc.jump_rows, arc.jump_kinds, strict=True) if kind == "G2"]
+    errors = np.linalg.norm(arc.u[rows] - lin.u, axis=1)
+    if sampling == "measured":
+        errors = errors + np.linalg.norm(arc.x[rows] - lin.x, axis=1)
+    first, last = length * (cycles // 2), min(len(errors) - 1, length * (cycles - 1))
+    rate = float((errors[last] / errors[first]) ** (1.0 / max(1, last - first)))
+    return {
+        "simulated_rate": rate,
+        "growth": float(errors[last] / errors[0]),
+        "reproduced": rate > 1 and abs(rate - verdict.rate_lower) <= 0.01 * verdict.rate_lower,
+    }
+
+
+def _run_corpus(count: int, seed: int, shard: int, shards: int) -> list[dict[str, Any]]:
+    from verdict_corpus import corpus
+
+    from hfo_analysis.convergence import closed_loop_verdict
+
+    rows = []
+    for description, problem in corpus(count, seed)[shard::shards]:
+        for sampling in SAMPLINGS:
+            start = time.perf_counter()
+            verdict = closed_loop_verdict(problem, sampling)
+            seconds = time.perf_counter() - start
+            row = {
+                **description,
+                "n": problem.plant.n,
+                "sampling": sampling,
+                "holds": verdict.holds,
+                "rate_lower": verdict.rate_lower,
+                "rate_upper": verdict.rate_upper,
+                "seconds": seconds,
+            }
+            if verdict.holds is True:
+                row["check"] = _check_true(problem, verdict, sampling, seed=description["index"])
+            elif verdict.holds is False:
+                row["check"] = _check_false(problem, verdict, sampling)
+            rows.append(row)
+            print(
+                f"{description['index']:4d} m={description['m']} {description['U']:8s} {sampling:9s} "
+                f"{verdict.holds!s:5s} [{verdict.rate_lower}, {verdict.rate_upper}] {seconds:.2f}s",
+                flush=True,
+            )
+    return rows
+
+
+def _large_plants() -> list[dict[str, Any]]:
+    """Verdict times with n = 50, m = 3."""
+    from verdict_corpus import KINDS_U, random_problem
+
+    from hfo_analysis.convergence import closed_loop_verdict
+
+    rows = []
+    for index, kind_U in enumerate(KINDS_U):
+        problem = random_problem(900 + index, "random", kind_U, 3, n=50)
+        for sampling in SAMPLINGS:
+            start = time.perf_counter()
+            verdict = closed_loop_verdict(problem, sampling)
+            rows.append(
+                {
+                    "U": kind_U,
+                    "sampling": sampling,
+                    "holds": verdict.holds,
+                    "seconds": time.perf_counter() - start,
+                    "rate_lower": verdict.rate_lower,
+                    "rate_upper": verdict.rate_upper,
+                }
+            )
+    return rows
+
+
+def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dict[str, Any]) -> str:
+    import numpy as np
+
+    lines = [
+        "# Closed-loop verdicts on a random corpus (issue 9)",
+        "",
+        f"Command: `{meta['command']}` ({meta['wall_seconds']:.0f} s wall time, load average {meta['load']}).",
+        f"Corpus: {meta['count']} problems (seed {meta['seed']}), n 2-8, m 1-3, A random / symmetric / Jordan-type, "
+        "U box / ball / polytope, gamma half of the time below the q < 1 limit; every problem under every sampling.",
+        "",
+        "## Verdicts (true / false / null) by m, U kind and sampling",
+        "",
+        "| m | U | " + " | ".join(SAMPLINGS) + " |",
+        "|---|---|" + "---|" * len(SAMPLINGS),
+    ]
+    for m in (1, 2, 3):
+        for kind in ("box", "ball", "polytope"):
+            cells = []
+            for sampling in SAMPLINGS:
+                tally = Counter(
+                    r["holds"] for r in rows if r["m"] == m and r["U"] == kind and r["sampling"] == sampling
+                )
+                cells.append(f"{tally[True]} / {tally[False]} / {tally[None]}")
+            lines.append(f"| {m} | {kind} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "| sampling | true | false | null | null % | median s | 90 % s | max s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for sampling in SAMPLINGS:
+        subset = [r for r in rows if r["sampling"] == sampling]
+        tally = Counter(r["holds"] for r in subset)
+        seconds = np.array([r["seconds"] for r in subset])
+        lines.append(
+            f"| {sampling} | {tally[True]} | {tally[False]} | {tally[None]} | {100 * tally[None] / len(subset):.1f} | "
+            f"{np.median(seconds):.2f} | {np.quantile(seconds, 0.9):.2f} | {seconds.max():.2f} |"
+        )
+    trues = [r for r in rows if r["holds"] is True]
+    falses = [r for r in rows if r["holds"] is False]
+    unsound_true = [r for r in trues if not r["check"]["sound"]]
+    unreproduced = [r for r in falses if not r["check"]["reproduced"]]
+    lines += [
+        "",
+        "## Cross-checks by simulation",
+        "",
+        f"- `true` ({len(trues)}): {sum(r['check']['simulations'] for r in trues)} simulations (resets "
+        f"{', '.join(RESETS)}; random x, u, z != u, timers anywhere); every period from the third input change on "
+        f"contracts by the certified c in the certificate's norm in all but {len(unsound_true)}.",
+        f"- `false` ({len(falses)}): the witness simulated from u* + 1e-8: the error grows at rate_lower "
+        f"(within 1 %) in all but {len(unreproduced)}.",
+    ]
+    for r in unsound_true + unreproduced:
+        lines.append(f"  - problem {r['index']} ({r['sampling']}, m = {r['m']}, {r['U']}): {r['check']}")
+    gaps = [r["rate_upper"] - r["rate_lower"] for r in trues if r["rate_lower"] is not None]
+    lines += [
+        "",
+        "## Rate brackets",
+        "",
+        f"For `true` verdicts the certified rate_upper exceeds the pattern lower bound rate_lower by a median of "
+        f"{np.median(gaps):.3g} (90 % quantile {np.quantile(gaps, 0.9):.3g}).",
+        "",
+        "## n = 50 states, m = 3",
+        "",
+        "| U | sampling | verdict | seconds | rate_lower | rate_upper |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in large:
+        bracket = f"{r['rate_lower']} | {r['rate_upper']}"
+        lines.append(f"| {r['U']} | {r['sampling']} | {r['holds']} | {r['seconds']:.2f} | {bracket} |")
+    lines += ["", f"Machine: {meta['machine']['cpu']}, {meta['machine']['cores']} cores, shared with other jobs."]
+    return "\n".join(lines) + "\n"
+
+
+def _shard(count: int, seed: int, shard: int, shards: int) -> None:
+    start = time.perf_counter()
+    rows = _run_corpus(count, seed, shard, shards)
+    large = _large_plants() if shard == shards - 1 else []
+    part = {"rows": rows, "large": large, "seconds": time.perf_counter() - start}
+    (OUTPUT / f"verdicts.shard{shard}.json").write_text(json.dumps(part) + "\n")
+
+
+def _run_shards(args) -> None:
+    """One process per shard (problems index = shard mod shards); each writes verdicts.shard<i>.json."""
+    from multiprocessing import Process
+
+    OUTPUT.mkdir(parents=True, exist_ok=True)
+    processes = [Process(target=_shard, args=(args.count, args.seed, i, args.shards)) for i in range(args.shards)]
+    for process in processes:
+        process.start()
+    for process in processes:
+        process.join()
+
+
+def main() -> None:
+    single_blas_thread(__file__)
+    import os
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--count", type=int, default=300)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--shards", type=int, default=1, help="run in this many processes (one per core)")
+    parser.add_argument("--merge", action="store_true", help="only merge the shards' results into the report")
+    args = parser.parse_args()
+    start = time.perf_counter()
+    if not args.merge:
+        _run_shards(args)
+    rows, large, wall = [], [], 0.0
+    for shard in range(args.shards):
+        part = json.loads((OUTPUT / f"verdicts.shard{shard}.json").read_text())
+        rows += part["rows"]
+        large += part["large"]
+        wall = max(wall, part["seconds"])
+    meta = {
+        "command": f"python studies/benchmarks/bench_verdicts.py --count {args.count} --seed {args.seed} "
+        f"--shards {args.shards}",
+        "count": args.count,
+        "seed": args.seed,
+        "wall_seconds": max(wall, time.perf_counter() - start),
+        "load": " ".join(f"{x:.2f}" for x in os.getloadavg()),
+        "machine": machine(),
+    }
+    (OUTPUT / "verdicts.json").write_text(json.dumps({"meta": meta, "rows": rows, "large": large}, indent=1) + "\n")
+    (OUTPUT / "verdicts.md").write_text(_markdown(rows, large, meta))
+
+
+if __name__ == "__main__":
+    main()

@@ -325,14 +325,13 @@ def test_tune_gamma_scalar_post_jump_is_certified_and_contracts_in_simulation() 
 
 
 def test_tune_gamma_section6_avoids_the_divergent_paper_gamma(section6: FOProblem) -> None:
-    """gamma = 0.35 of the paper diverges under pre_jump; the tuned gamma gives a verified local contraction."""
+    """gamma = 0.35 of the paper diverges under pre_jump; the tuned gamma gives a certified global contraction."""
     assert closed_loop_verdict(section6, "pre_jump").holds is False
     tuning = tune_gamma(section6, "pre_jump")
-    assert tuning.holds is not False and 0 < tuning.contraction < 1 and not tuning.certified
+    assert tuning.holds is True and 0 < tuning.contraction < 1 and tuning.certified
     verdict = closed_loop_verdict(section6.replace(algorithm=Algorithm(tuning.gamma)), "pre_jump")
-    assert verdict.certificate is not None and verdict.certificate.certified
-    assert verdict.certificate.contraction == pytest.approx(tuning.contraction)
-    assert {p.holds for p in tuning.curve} >= {False, None}
+    assert verdict.holds is True and verdict.rate_upper == pytest.approx(tuning.contraction)
+    assert {p.holds for p in tuning.curve} >= {False, True}
 
 
 def test_cli_design_tune_gamma(tmp_path, capsys) -> None:

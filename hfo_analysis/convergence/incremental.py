@@ -475,7 +475,8 @@ class CertificateSDP:
         if self.problem.status != cp.OPTIMAL or self.P.value is None:
             return None
         kappa = float(self.kappa.value) if self.kappa.value is not None else 0.0
-        return self.P.value, kappa, [np.maximum(lam.value, 0.0) for lam in self.lam]
+        multipliers = [np.zeros(lam.shape) if lam.value is None else np.maximum(lam.value, 0.0) for lam in self.lam]
+        return self.P.value, kappa, multipliers
 
 
 def rounded(matrix: NDArray[np.float64]) -> flint.fmpq_mat:

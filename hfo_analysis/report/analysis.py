@@ -253,10 +253,23 @@ def _theorem1(analysis: ProblemAnalysis) -> _Line:
     r = analysis.constants.radii.r
     failing = analysis.failing_hypotheses()
     if not failing:
+        checks = analysis.checks[analysis.main_sampling]["checks"]
+        inequality = next((c for c in checks if c["id"] == "theorem1_inequality"), None)
+        text = tex = ""
+        if inequality is not None and inequality["holds"] is False:
+            constant = inequality["value"]["constant_term"]
+            text = (
+                f" Its inequality as stated is false here (constant term {constant:.4g} < 0 at t = 0): the paper's "
+                "curve is not a bound; the corrected inequality is used."
+            )
+            tex = (
+                rf" Its inequality as stated is \textbf{{false}} here (constant term ${_math(constant, 4)} < 0$ at "
+                "$t = 0$): the paper's curve is not a bound; the corrected inequality is used."
+            )
         return _Line(
-            f"Every hypothesis of Theorem 1 holds: ||x - x_tilde|| ends below r = {r:.4g} for every solution.",
+            f"Every hypothesis of Theorem 1 holds: ||x - x_tilde|| ends below r = {r:.4g} for every solution." + text,
             rf"Every hypothesis of Theorem~1 holds: $\|x - \tilde x\|$ ends below $r = {_math(r, 4)}$ "
-            "for every solution.",
+            "for every solution." + tex,
         )
     text = _join([f"{HYPOTHESIS_TEXT.get(i, i)} [{i}]" for i in failing])
     tex = _join([CHECK_STATEMENTS.get(i, latex_escape(i)) for i in failing])

@@ -41,7 +41,14 @@ from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
 from ..arc import HybridArc  # noqa: E402
 from ..certify import LyapunovSDP  # noqa: E402
-from ..constants import HFOConstants, Radii, radius_formula, sampled_exponential_peak, state_error_bound  # noqa: E402
+from ..constants import (  # noqa: E402
+    HFOConstants,
+    Radii,
+    radius_formula,
+    sampled_exponential_peak,
+    state_error_bound,
+    theorem1_constant,
+)
 from ..errors import ProblemError  # noqa: E402
 from .latex import math_number  # noqa: E402
 
@@ -145,6 +152,13 @@ def _hypotheses_note(constants: HFOConstants) -> str:
     if constants.ell < 1:
         failing.append(r"$\ell = 0$")
     return " (hypotheses fail: " + ", ".join(failing) + ")"
+
+
+def _inequality_note(constants: HFOConstants) -> str:
+    """A legend note when Theorem 1's inequality as stated is false for the problem (its constant term < 0)."""
+    if constants.theorem1_applies and theorem1_constant(constants) < 0:
+        return " (corrected: the paper's inequality is not a bound here)"
+    return ""
 
 
 def _rate_note(constants: HFOConstants) -> str:
@@ -279,7 +293,7 @@ def _error_panel(
     note, radii, highest = _hypotheses_note(constants), constants.radii, 0.0
     for theorem, color, style in ((1, _COLORS[0], "-"), (2, _COLORS[1], "--")):
         bound = state_error_bound(constants, times, float(error[0]), theorem=theorem, contraction=contraction)
-        label = f"Theorem {theorem} bound{note}"
+        label = f"Theorem {theorem} bound{note}{_inequality_note(constants) if theorem == 1 else ''}"
         axis.semilogy(times, bound, color=color, ls=style, lw=1.4, label=label, gid=f"theorem{theorem}")
         highest = max(highest, float(np.max(bound)))
     axis.axhline(

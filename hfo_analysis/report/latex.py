@@ -381,10 +381,13 @@ def verdict_table(
         value = verdict.get("value") or {}
         counts = value.get("iteration_counts") or []
         witness, contraction = value.get("witness"), value.get("global_contraction")
+        lower, upper = value.get("rate_lower"), value.get("rate_upper")
         if verdict["holds"] is False and witness is not None:
             evidence = "expansion " + latex_number(witness["spectral_radius_per_period"])
         elif verdict["holds"] is True and contraction is not None:
             evidence = "contraction " + _certified(contraction, True, 4)
+        elif lower is not None:
+            evidence = f"rate in [{latex_number(lower)}, {latex_number(math.inf if upper is None else upper)}]"
         else:
             evidence = "---"
         rows.append(
@@ -549,6 +552,7 @@ CHECK_STATEMENTS = {
     "well_posed": "hybrid basic conditions (Def.~1, Lemma 1)",
     "controllable": r"$(A, B)$ controllable (pre-feedback)",
     "closed_loop_convergence": "every solution converges (sharp analysis)",
+    "theorem1_inequality": r"Theorem~1's inequality not contradicted at $t = 0$",
     "perturbed_hurwitz": r"$A + \hat A$ Hurwitz (Ass.~1 for $\mathcal H_{FO}^{\iota}$)",
     "perturbed_closed_loop_convergence": r"every solution of $\mathcal H_{FO}^{\iota}$ converges",
 }

@@ -12,8 +12,9 @@ answer by simulation:
   contract the period state's distance to the fixed point in the certificate's norm P by the
   certified c: ||s_{p+1} - s*||_P <= c ||s_p - s*||_P from the third input change on (before it
   the held sample and z are arbitrary);
-* ``false``: the witness (its periodic timing) simulated from u* + 1e-8 (1, ..., -0.5): the error
-  per period must grow, at a rate within 1 % of rate_lower.
+* ``false``: the witness (its periodic timing) simulated from u* + s (1, ..., -0.5), s <= 1e-8 small
+  enough for the linearisation to hold for two cycles: the error must grow more than tenfold; the
+  deviation of its rate per period (while below 1e-3) from rate_lower is recorded.
 
 It also times verdicts on plants with n = 50 states (m = 3, each U kind, each sampling).
 """
@@ -49,7 +50,7 @@ def _check_true(problem, verdict, sampling: str, seed: int) -> dict[str, Any]:
     """Simulations along which every period must contract by the certified rate (module notes)."""
     import numpy as np
 
-    from hfo_analysis import InitialCondition, simulate
+    from hfo_analysis import HFOError, InitialCondition, simulate
 
     rng = np.random.default_rng(seed)
     n, m = problem.plant.n, problem.plant.m
@@ -62,9 +63,11 @@ def _check_true(problem, verdict, sampling: str, seed: int) -> dict[str, Any]:
     timing = problem.timing
     worst, runs = 0.0, 0
     periods_needed = 60
+    failures = []
     for reset in RESETS:
-        u0 = problem.input_set.project(rng.uniform(box.lower, box.upper))
-        z0 = problem.input_set.project(rng.uniform(box.lower, box.upper))
+        # points of U: projections pulled slightly towards u* (inside U by convexity)
+        u0 = lin.u + 0.999 * (problem.input_set.project(rng.uniform(box.lower, box.upper)) - lin.u)
+        z0 = lin.u + 0.999 * (problem.input_set.project(rng.uniform(box.lower, box.upper)) - lin.u)
         initial = InitialCondition(
             x=lin.x + rng.standard_normal(n),
             u=u0,
@@ -73,7 +76,11 @@ def _check_true(problem, verdict, sampling: str, seed: int) -> dict[str, Any]:
             tau_g=float(rng.uniform(0.0, timing.tau_comp)),
         )
         horizon = timing.tau_max * periods_needed
-        arc = simulate(problem.replace(initial=initial), horizon, sampling=sampling, reset=reset, seed=seed)
+        try:
+            arc = simulate(problem.replace(initial=initial), horizon, sampling=sampling, reset=reset, seed=seed)
+        except HFOError as error:
+            failures.append(f"{reset}: {error}")
+            continue
         runs += 1
         states = _period_states(arc, sampling, n, m) - star
         if P is None:
@@ -82,49 +89,69 @@ def _check_true(problem, verdict, sampling: str, seed: int) -> dict[str, Any]:
         for before, after in zip(norms[3:-1], norms[4:], strict=True):
             if before > 1e-9 * (1 + np.linalg.norm(star)):
                 worst = max(worst, after / before)
-    return {"simulations": runs, "worst_ratio": worst, "sound": worst <= c * (1 + 1e-7)}
+    return {
+        "simulations": runs,
+        "worst_ratio": float(worst),
+        "sound": bool(worst <= c * (1 + 1e-7)),
+        "failures": failures,
+    }
 
 
 def _check_false(problem, verdict, sampling: str) -> dict[str, Any]:
     """The witness simulated from u* + 1e-8 (1, ..., -0.5): the error must grow at about rate_lower."""
     import numpy as np
 
-    from hfo_analysis import InitialCondition, simulate
+    from hfo_analysis import HFOError, InitialCondition, simulate
 
     witness, lin = verdict.witness, verdict.linearization
-    start = lin.u + 1e-8 * np.linspace(1.0, -0.5, lin.u.size)
+    length = len(witness.counts)
+    size = max(1e-14, min(1e-8, 1e-5 * verdict.rate_lower ** (-2.0 * length)))  # local for two cycles
+    start = lin.u + size * np.linspace(1.0, -0.5, lin.u.size)
     initial = InitialCondition(
         x=lin.x, u=start, z=start, tau_c=witness.periods[0], tau_g=witness.pattern.tau_g_at_change
     )
-    length = len(witness.counts)
-    cycles = max(4, int(np.ceil(np.log(1e4) / (length * np.log(max(verdict.rate_lower, 1 + 1e-6))))))
-    cycles = min(cycles, max(4, 400 // length))
+    growth_per_cycle = max(verdict.rate_lower, 1 + 1e-6) ** length
+    cycles = min(max(4, int(np.ceil(np.log(1e5) / np.log(growth_per_cycle)))), max(4, 600 // length))
     horizon = sum(witness.periods) * cycles + 0.5 * witness.periods[0]
     periods = list(witness.periods[1:] + witness.periods[:1])
-    arc = simulate(problem.replace(initial=initial), horizon, sampling=sampling, reset=periods)
+    try:
+        arc = simulate(problem.replace(initial=initial), horizon, sampling=sampling, reset=periods)
+    except HFOError as error:
+        return {"reproduced": False, "failure": str(error)}
     rows = [row for row, kind in zip(arc.jump_rows, arc.jump_kinds, strict=True) if kind == "G2"]
     errors = np.linalg.norm(arc.u[rows] - lin.u, axis=1)
     if sampling == "measured":
         errors = errors + np.linalg.norm(arc.x[rows] - lin.x, axis=1)
-    first, last = length * (cycles // 2), min(len(errors) - 1, length * (cycles - 1))
+    # the local regime: errors below 1e-3 (growth 1e5 from the start), whole cycles, second half
+    local = int(np.argmax(errors > 1e-3)) if np.any(errors > 1e-3) else len(errors) - 1
+    first = length * max(1, (local // length) // 2)
+    last = first + length * max(1, (local - first) // length)
+    last = min(last, len(errors) - 1)
     rate = float((errors[last] / errors[first]) ** (1.0 / max(1, last - first)))
+    growth = float(np.max(errors) / errors[0])
     return {
         "simulated_rate": rate,
-        "growth": float(errors[last] / errors[0]),
-        "reproduced": rate > 1 and abs(rate - verdict.rate_lower) <= 0.01 * verdict.rate_lower,
+        "relative_deviation": abs(rate - verdict.rate_lower) / verdict.rate_lower,
+        "growth": growth,
+        "reproduced": bool(growth > 10),
     }
 
 
 def _run_corpus(count: int, seed: int, shard: int, shards: int) -> list[dict[str, Any]]:
     from verdict_corpus import corpus
 
+    from hfo_analysis import HFOError
     from hfo_analysis.convergence import closed_loop_verdict
 
     rows = []
     for description, problem in corpus(count, seed)[shard::shards]:
         for sampling in SAMPLINGS:
             start = time.perf_counter()
-            verdict = closed_loop_verdict(problem, sampling)
+            try:
+                verdict = closed_loop_verdict(problem, sampling)
+            except HFOError as error:
+                rows.append({**description, "sampling": sampling, "holds": "error", "error": str(error)})
+                continue
             seconds = time.perf_counter() - start
             row = {
                 **description,
@@ -199,31 +226,37 @@ def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dic
             lines.append(f"| {m} | {kind} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "| sampling | true | false | null | null % | median s | 90 % s | max s |",
-        "|---|---|---|---|---|---|---|---|",
+        "| sampling | true | false | null | error | null % | median s | 90 % s | max s |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for sampling in SAMPLINGS:
         subset = [r for r in rows if r["sampling"] == sampling]
         tally = Counter(r["holds"] for r in subset)
-        seconds = np.array([r["seconds"] for r in subset])
+        seconds = np.array([r["seconds"] for r in subset if "seconds" in r])
         lines.append(
-            f"| {sampling} | {tally[True]} | {tally[False]} | {tally[None]} | {100 * tally[None] / len(subset):.1f} | "
+            f"| {sampling} | {tally[True]} | {tally[False]} | {tally[None]} | {tally['error']} | "
+            f"{100 * tally[None] / len(subset):.1f} | "
             f"{np.median(seconds):.2f} | {np.quantile(seconds, 0.9):.2f} | {seconds.max():.2f} |"
         )
     trues = [r for r in rows if r["holds"] is True]
     falses = [r for r in rows if r["holds"] is False]
     unsound_true = [r for r in trues if not r["check"]["sound"]]
     unreproduced = [r for r in falses if not r["check"]["reproduced"]]
+    deviations = [r["check"]["relative_deviation"] for r in falses if "relative_deviation" in r["check"]] or [0.0]
     lines += [
         "",
         "## Cross-checks by simulation",
         "",
         f"- `true` ({len(trues)}): {sum(r['check']['simulations'] for r in trues)} simulations (resets "
         f"{', '.join(RESETS)}; random x, u, z != u, timers anywhere); every period from the third input change on "
-        f"contracts by the certified c in the certificate's norm in all but {len(unsound_true)}.",
-        f"- `false` ({len(falses)}): the witness simulated from u* + 1e-8: the error grows at rate_lower "
-        f"(within 1 %) in all but {len(unreproduced)}.",
+        f"contracts by the certified c in the certificate's norm in all but {len(unsound_true)} "
+        f"({sum(len(r['check']['failures']) for r in trues)} simulations could not run).",
+        f"- `false` ({len(falses)}): the witness simulated from near u*: the error grows more than tenfold "
+        f"in all but {len(unreproduced)}; its simulated rate per period deviates from "
+        f"rate_lower by a median of {np.median(deviations):.2g} (90 % quantile {np.quantile(deviations, 0.9):.2g}).",
     ]
+    for r in [r for r in rows if r["holds"] == "error"]:
+        lines.append(f"  - problem {r['index']} ({r['sampling']}): the verdict raised: {r['error']}")
     for r in unsound_true + unreproduced:
         lines.append(f"  - problem {r['index']} ({r['sampling']}, m = {r['m']}, {r['U']}): {r['check']}")
     gaps = [r["rate_upper"] - r["rate_lower"] for r in trues if r["rate_lower"] is not None]

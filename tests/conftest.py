@@ -86,6 +86,20 @@ def random_problem(seed: int, kind: str = "box", *, perturbation: Perturbation |
     )
 
 
+def two_input_problem(input_set: InputSet, yhat_scale: float = 1.0, gamma: float = 0.3) -> FOProblem:
+    """A 3-state plant with two inputs (the closed-loop verdict's multi-input examples)."""
+    A = np.array([[-2.0, 1.0, 0.0], [0.0, -3.0, 1.0], [0.0, 0.0, -1.5]])
+    B = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    return FOProblem(
+        Plant(A, B, np.eye(3), np.zeros(3)),
+        Objective(np.diag([0.5, 0.8]), np.eye(3), yhat_scale * np.array([0.3, -0.2, 0.4])),
+        input_set,
+        Timing(0.05, 0.15, 0.2),
+        Algorithm(gamma),
+        InitialCondition(x=np.array([1.0, -1.0, 0.5])),
+    )
+
+
 @pytest.fixture(scope="session")
 def section6() -> FOProblem:
     """The nominal example of Section VI (problems/paper_section6.toml)."""

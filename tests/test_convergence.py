@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import two_input_problem
 
 from hfo_analysis import (
-    Algorithm,
     Box,
     FOProblem,
     InitialCondition,
     Objective,
     Perturbation,
-    Plant,
     Polytope,
     Timing,
     simulate,
@@ -182,21 +181,8 @@ def test_boundary_optimum_of_a_box_is_linearised_on_the_face(section6):
     assert _late_error(far, arc) < 1e-10
 
 
-def _two_input_problem(yhat_scale: float, input_set) -> FOProblem:
-    A = np.array([[-2.0, 1.0, 0.0], [0.0, -3.0, 1.0], [0.0, 0.0, -1.5]])
-    B = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
-    return FOProblem(
-        Plant(A, B, np.eye(3), np.zeros(3)),
-        Objective(np.diag([0.5, 0.8]), np.eye(3), yhat_scale * np.array([0.3, -0.2, 0.4])),
-        input_set,
-        Timing(0.05, 0.15, 0.2),
-        Algorithm(0.3),
-        InitialCondition(x=np.array([1.0, -1.0, 0.5])),
-    )
-
-
 def test_common_lyapunov_certificate_for_two_inputs_is_verified_independently():
-    problem = _two_input_problem(1.0, Box(-np.ones(2), np.ones(2)))
+    problem = two_input_problem(Box(-np.ones(2), np.ones(2)))
     verdict = closed_loop_verdict(problem, "post_jump")
     assert verdict.linearization.interior
     certificate = verdict.certificate
@@ -213,7 +199,7 @@ def test_common_lyapunov_certificate_for_two_inputs_is_verified_independently():
 
 def test_polytope_face_projector_is_exact():
     triangle = Polytope(np.array([[1.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]), np.array([0.2, 1.0, 1.0]))
-    problem = _two_input_problem(8.0, triangle)
+    problem = two_input_problem(triangle, 8.0)
     lin = linearize(problem, HybridFO.from_problem(problem, sampling="post_jump"))
     assert not lin.interior and "face" in lin.scope
     normal = np.array([1.0, 1.0]) / np.sqrt(2)

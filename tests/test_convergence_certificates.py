@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
+from conftest import two_input_problem
 
 from hfo_analysis import (
     Algorithm,
@@ -111,19 +112,6 @@ def test_divergent_cascade_witness_diverges_in_simulation():
     assert rate == pytest.approx(verdict.rate_lower, rel=1e-2)
 
 
-def _two_input_problem(input_set, yhat_scale: float = 1.0, gamma: float = 0.3) -> FOProblem:
-    A = np.array([[-2.0, 1.0, 0.0], [0.0, -3.0, 1.0], [0.0, 0.0, -1.5]])
-    B = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
-    return FOProblem(
-        Plant(A, B, np.eye(3), np.zeros(3)),
-        Objective(np.diag([0.5, 0.8]), np.eye(3), yhat_scale * np.array([0.3, -0.2, 0.4])),
-        input_set,
-        Timing(0.05, 0.15, 0.2),
-        Algorithm(gamma),
-        InitialCondition(x=np.array([1.0, -1.0, 0.5])),
-    )
-
-
 def _nonlinear_period(model: HybridFO, state: np.ndarray, k: int) -> np.ndarray:
     """One input period of the nonlinear loop: (u) -> u+ (post_jump) or (u, u_old) -> (u+, u)."""
     m = model.Qu.shape[0]
@@ -134,14 +122,14 @@ def _nonlinear_period(model: HybridFO, state: np.ndarray, k: int) -> np.ndarray:
 
 
 CERTIFIED = {
-    "box, interior optimum": (_two_input_problem(Box(-np.ones(2), np.ones(2))), "post_jump"),
-    "box, optimum on an edge": (_two_input_problem(Box(-np.ones(2), np.ones(2)), yhat_scale=6.0), "post_jump"),
-    "ball": (_two_input_problem(Ball(np.zeros(2), 1.0), gamma=0.25), "post_jump"),
+    "box, interior optimum": (two_input_problem(Box(-np.ones(2), np.ones(2))), "post_jump"),
+    "box, optimum on an edge": (two_input_problem(Box(-np.ones(2), np.ones(2)), yhat_scale=6.0), "post_jump"),
+    "ball": (two_input_problem(Ball(np.zeros(2), 1.0), gamma=0.25), "post_jump"),
     "triangle, optimum on a face": (
-        _two_input_problem(Polytope(np.array([[1.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]), np.array([0.2, 1.0, 1.0])), 8.0),
+        two_input_problem(Polytope(np.array([[1.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]), np.array([0.2, 1.0, 1.0])), 8.0),
         "post_jump",
     ),
-    "box, pre_jump": (_two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.05), "pre_jump"),
+    "box, pre_jump": (two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.05), "pre_jump"),
 }
 
 
@@ -177,7 +165,7 @@ def test_global_certificate_holds_on_sampled_period_maps(name):
 
 
 def test_uncertified_numbers_never_make_the_verdict_true():
-    problem = _two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=1.5)
+    problem = two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=1.5)
     verdict = closed_loop_verdict(problem, "post_jump")
     assert verdict.holds is not True
     if verdict.rate_upper is not None:

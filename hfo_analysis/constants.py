@@ -1026,11 +1026,12 @@ def theorem1_bound(
     Valid only when the theorem applies (``constants.theorem1_applies``); with
     ``contraction="sound"`` q^{ell/2} is replaced by min(1, ||I - gamma Qu||)^ell.
 
-    The paper's form is false as stated (see :func:`theorem1_constant`): eq. (C1lastoneone) bounds
-    the settling term after the first input change by q^{ell/2} [1 - e^{rho tau_min} e^{-rho t}],
-    which is negative for t < tau_min, where the term is an integral over an empty interval (zero),
-    and eq. (boundwithr) drops the max(0, .) of eq. (phitjrelation) although its right-hand side can
-    be negative. ``corrected=True`` returns the inequality the proof supports,
+    The paper's form is false as stated (see :func:`theorem1_constant`): the proof's bound on
+    ||x - x_tilde|| has the settling term after the first input change as q^{ell/2}
+    [1 - e^{rho tau_min} e^{-rho t}], negative for t < tau_min, where the term is an integral over
+    an empty interval (zero); and the step to ||phi||_A drops the max(0, .) of
+    ||phi||_A <= max(0, ||x - x_tilde|| - r) although what it bounds can be negative.
+    ``corrected=True`` returns the inequality the proof supports,
 
     max(0, M e^{-rho t} d0 + (M r_proof - M ||B|| d_U/rho) e^{-rho t}
     - M ||B|| d_U q^{ell/2}/rho min(1, e^{rho (tau_min - t)})),

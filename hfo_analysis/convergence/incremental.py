@@ -63,8 +63,15 @@ __all__ = [
     "incremental_certificate",
     "held_sample_lifting",
     "period_inequality",
-    "projection_model",
+    "componentwise_projection",
+    "ProjectionFacts",
+    "projection_facts",
+    "preconditioned",
+    "blocks",
     "bisect_contraction",
+    "certify",
+    "verify_certificate",
+    "is_negative_semidefinite",
 ]
 
 #: Steps j paired with step i in the constraints between steps: |i - j| <= MAX_LAG.
@@ -101,7 +108,8 @@ class IncrementalCertificate:
     contraction
         c: a rigorous upper bound when ``certified``; the solver's value otherwise.
     P
-        The norm on the period state (e_p, or (e_p, e_{p-1}) for pre_jump).
+        The norm on the period state: e_p (post_jump), (e_p, e_{p-1}) (pre_jump) or (xi_p, e_p)
+        (measured).
     certified
         True when every inequality was verified exactly in rationals.
     method
@@ -114,11 +122,9 @@ class IncrementalCertificate:
     method: str
 
 
-def projection_model(model: HybridFO) -> str:
-    """``"box"`` when Pi_U is componentwise (a box, or any U in one dimension), else ``"firm"``."""
-    if isinstance(model.input_set, Box) or model.Qu.shape[0] == 1:
-        return "box"
-    return "firm"
+def componentwise_projection(model: HybridFO) -> bool:
+    """Whether Pi_U acts on each coordinate alone: a box, or any U in one dimension (an interval)."""
+    return isinstance(model.input_set, Box) or model.Qu.shape[0] == 1
 
 
 # -- the inequalities, described once for the SDP and for the exact check ---------------------------
@@ -255,7 +261,7 @@ def projection_facts(model: HybridFO, lift: PeriodLifting, u: NDArray[np.float64
     sigma_c = min(u*_c - l_c, h_c - u*_c) / D_c with D_c >= |delta_c| over U, from
     |delta_c| <= sum_j |a_cj| r_j + sum_j |C'_cj| r_j, r_j the largest |u_j - u*_j| over U.
     """
-    componentwise = projection_model(model) == "box"
+    componentwise = componentwise_projection(model)
     m = lift.m
     fixed = exact_fixed_point(model, u)
     bounded_samples = model.sampling is not Sampling.MEASURED  # the plant state is not in U

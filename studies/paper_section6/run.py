@@ -391,7 +391,7 @@ every number below comes from that run (`results.json`), and every command runs 
    from the paper's description. Commands: `{table_cmd}`; A + mu I: `{identity_cmd}`.
 7. **Remark tunerho's "any eta > 0" fails.** Pre-feedback design for eta = 1: {_design_text(results)}.
    Command: `hfo design problems/paper_section6.toml --eta 1`; figure `tradeoff.png`.
-8. **Theorem 1's inequality (trackerror_complete) is false as stated.** Its proof bounds the settling term after the
+8. **Theorem 1's inequality is false as stated.** Its proof bounds the settling term after the
    first input change by q^(ell/2) [1 - e^(rho tau_min) e^(-rho t)], negative for t < tau_min where the term is zero,
    and drops the max(0, .) of ||phi||_A <= max(0, ||x - x̃|| - r). Where the constant term
    M^2 K (2 - e^(-rho tau_max) + q^(ell/2)) - M K (1 + q^(ell/2) e^(rho tau_min)) (K = ||B|| d_U/rho) is negative (q close

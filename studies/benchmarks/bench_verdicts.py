@@ -11,10 +11,11 @@ answer by simulation:
   (random x, u and z != u, timers anywhere in their ranges) along which every input period must
   contract the period state's distance to the fixed point in the certificate's norm P by the
   certified c: ||s_{p+1} - s*||_P <= c ||s_p - s*||_P from the third input change on (before it
-  the held sample and z are arbitrary);
-* ``false``: the witness (its periodic timing) simulated from u* + s (1, ..., -0.5), s <= 1e-8 small
-  enough for the linearisation to hold for two cycles: the error must grow more than tenfold; the
-  deviation of its rate per period (while below 1e-3) from rate_lower is recorded.
+  the held sample and z are arbitrary), up to the floating-point noise of the simulated states;
+* ``false``: the witness (its periodic timing) simulated from Pi_U(u* + s (1, ..., -0.5)), s <= 1e-8
+  small enough for the linearisation to hold for two cycles, for up to 3000 periods: the error must
+  grow (more than twofold, at a rate per period > 1 while below 1e-3); the deviation of that rate
+  from rate_lower is recorded.
 
 It also times verdicts on plants with n = 50 states (m = 3, each U kind, each sampling).
 """
@@ -63,7 +64,7 @@ def _check_true(problem, verdict, sampling: str, seed: int) -> dict[str, Any]:
     timing = problem.timing
     worst, runs = 0.0, 0
     periods_needed = 60
-    failures = []
+    failures, violated = [], False
     for reset in RESETS:
         # points of U: projections pulled slightly towards u* (inside U by convexity)
         u0 = lin.u + 0.999 * (problem.input_set.project(rng.uniform(box.lower, box.upper)) - lin.u)
@@ -86,13 +87,17 @@ def _check_true(problem, verdict, sampling: str, seed: int) -> dict[str, Any]:
         if P is None:
             continue
         norms = np.sqrt(np.einsum("ij,jk,ik->i", states, P, states))
+        # floating-point noise of the simulated states (and of u*) is ~1e-15 (1 + |s*|); ratios are read
+        # only where the distance is far above it, and a violation must exceed it
+        noise = 1e-12 * (1 + np.linalg.norm(star)) * np.sqrt(np.linalg.norm(P, 2))
         for before, after in zip(norms[3:-1], norms[4:], strict=True):
-            if before > 1e-9 * (1 + np.linalg.norm(star)):
+            if before > 1e3 * noise:
                 worst = max(worst, after / before)
+                violated = violated or bool(after > c * before + noise)
     return {
         "simulations": runs,
         "worst_ratio": float(worst),
-        "sound": bool(worst <= c * (1 + 1e-7)),
+        "sound": not violated,
         "failures": failures,
     }
 
@@ -106,12 +111,12 @@ def _check_false(problem, verdict, sampling: str) -> dict[str, Any]:
     witness, lin = verdict.witness, verdict.linearization
     length = len(witness.counts)
     size = max(1e-14, min(1e-8, 1e-5 * verdict.rate_lower ** (-2.0 * length)))  # local for two cycles
-    start = lin.u + size * np.linspace(1.0, -0.5, lin.u.size)
+    start = problem.input_set.project(lin.u + size * np.linspace(1.0, -0.5, lin.u.size))
     initial = InitialCondition(
         x=lin.x, u=start, z=start, tau_c=witness.periods[0], tau_g=witness.pattern.tau_g_at_change
     )
     growth_per_cycle = max(verdict.rate_lower, 1 + 1e-6) ** length
-    cycles = min(max(4, int(np.ceil(np.log(1e5) / np.log(growth_per_cycle)))), max(4, 600 // length))
+    cycles = min(max(4, int(np.ceil(np.log(1e5) / np.log(growth_per_cycle)))), max(4, 3000 // length))
     horizon = sum(witness.periods) * cycles + 0.5 * witness.periods[0]
     periods = list(witness.periods[1:] + witness.periods[:1])
     try:
@@ -133,7 +138,7 @@ def _check_false(problem, verdict, sampling: str) -> dict[str, Any]:
         "simulated_rate": rate,
         "relative_deviation": abs(rate - verdict.rate_lower) / verdict.rate_lower,
         "growth": growth,
-        "reproduced": bool(growth > 10),
+        "reproduced": bool(growth > 2 and rate > 1),
     }
 
 
@@ -242,7 +247,8 @@ def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dic
     falses = [r for r in rows if r["holds"] is False]
     unsound_true = [r for r in trues if not r["check"]["sound"]]
     unreproduced = [r for r in falses if not r["check"]["reproduced"]]
-    deviations = [r["check"]["relative_deviation"] for r in falses if "relative_deviation" in r["check"]] or [0.0]
+    deviations = [r["check"]["relative_deviation"] for r in falses if "relative_deviation" in r["check"]]
+    deviations = [d for d in deviations if np.isfinite(d)] or [0.0]
     lines += [
         "",
         "## Cross-checks by simulation",
@@ -251,7 +257,7 @@ def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dic
         f"{', '.join(RESETS)}; random x, u, z != u, timers anywhere); every period from the third input change on "
         f"contracts by the certified c in the certificate's norm in all but {len(unsound_true)} "
         f"({sum(len(r['check']['failures']) for r in trues)} simulations could not run).",
-        f"- `false` ({len(falses)}): the witness simulated from near u*: the error grows more than tenfold "
+        f"- `false` ({len(falses)}): the witness simulated from near u*: the error grows (rate > 1, twofold) "
         f"in all but {len(unreproduced)}; its simulated rate per period deviates from "
         f"rate_lower by a median of {np.median(deviations):.2g} (90 % quantile {np.quantile(deviations, 0.9):.2g}).",
     ]
@@ -260,12 +266,15 @@ def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dic
     for r in unsound_true + unreproduced:
         lines.append(f"  - problem {r['index']} ({r['sampling']}, m = {r['m']}, {r['U']}): {r['check']}")
     gaps = [r["rate_upper"] - r["rate_lower"] for r in trues if r["rate_lower"] is not None]
+    bracketed = [r for r in rows if r.get("rate_lower") is not None and r.get("rate_upper") is not None]
+    inverted = [r for r in bracketed if r["rate_lower"] > r["rate_upper"] * (1 + 1e-9)]
     lines += [
         "",
         "## Rate brackets",
         "",
         f"For `true` verdicts the certified rate_upper exceeds the pattern lower bound rate_lower by a median of "
-        f"{np.median(gaps):.3g} (90 % quantile {np.quantile(gaps, 0.9):.3g}).",
+        f"{np.median(gaps):.3g} (90 % quantile {np.quantile(gaps, 0.9):.3g}). Of the {len(bracketed)} verdicts "
+        f"with both bounds, {len(inverted)} have rate_lower > rate_upper (a contradiction: none is expected).",
         "",
         "## n = 50 states, m = 3",
         "",

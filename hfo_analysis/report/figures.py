@@ -52,6 +52,7 @@ from ..constants import (  # noqa: E402
     radius_formula,
     sampled_exponential_peak,
     state_error_bound,
+    theorem1_constant,
 )
 from ..errors import ProblemError  # noqa: E402
 from ..sets import Box, InputSet  # noqa: E402
@@ -178,6 +179,13 @@ def _hypotheses_note(constants: HFOConstants) -> str:
         failing.append(r"$\ell = 0$")
     reasons = ", ".join(failing) if failing else "a hypothesis fails"
     return f"Theorem 1 does not apply ({reasons}): the bounds are not proved"
+
+
+def _inequality_note(constants: HFOConstants) -> str:
+    """A legend note when Theorem 1's inequality as stated is false for the problem (its constant term < 0)."""
+    if constants.theorem1_applies and theorem1_constant(constants) < 0:
+        return " (corrected: the paper's inequality is not a bound here)"
+    return ""
 
 
 def _rate_note(constants: HFOConstants) -> str:
@@ -425,7 +433,7 @@ def _error_panels(
     limits = {1: ("r_proof", r"r_{\mathrm{proof}}"), 2: ("r_global", r"r_{\mathrm{global}}")}
     for theorem, color, style in ((1, _COLORS[0], "-"), (2, _COLORS[1], "--")):
         bound = state_error_bound(constants, times, float(error[0]), theorem=theorem, contraction=contraction)
-        label = f"Theorem {theorem} bound"
+        label = f"Theorem {theorem} bound{_inequality_note(constants) if theorem == 1 else ''}"
         if theorem == 1:
             ax_log.semilogy(times, bound, color=color, ls=style, lw=1.4, label=label, gid="theorem1")
         ax_linear.plot(times, bound, color=color, ls=style, lw=1.4, label=label, gid=f"theorem{theorem}")

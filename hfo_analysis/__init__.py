@@ -41,18 +41,11 @@ from .constants import (
     timescale_ell,
 )
 from .convergence import ConvergenceVerdict, closed_loop_verdict
-from .design import (
-    GammaTuning,
-    PreFeedbackDesign,
-    TimingTuning,
-    TradeoffPoint,
-    design_prefeedback,
-    tune_gamma,
-    tune_timing,
-)
+from .design import PreFeedbackDesign, TradeoffPoint, design_prefeedback
 from .errors import CertificationError, HFOError, ProblemError, SolverError
 from .flow import LinearFlow
 from .hypotheses import CheckReport, check_hypotheses
+from .margins import complex_stability_radius, directional_margin
 from .model import Case3Order, HybridFO, HybridState, ResetPolicy, Sampling, reset_policy
 from .problem import (
     Algorithm,
@@ -88,7 +81,8 @@ from .sweep import (
     run_sweep,
     sweep_points,
 )
-from .worstcase import WorstCase, complex_stability_radius, directional_margin, worst_case
+from .tuning import GammaTuning, TimingTuning, tune_gamma, tune_timing
+from .worstcase import WorstCase, worst_case
 
 __all__ = [
     "Algorithm",

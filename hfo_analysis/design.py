@@ -1,24 +1,36 @@
 """Pre-feedback design (Remark "tunerho"): a gain K that makes the certified radius r small.
 
-With (A, B) controllable, the pre-feedback u = K x + v turns the plant into (A + B K, B, Psi, d)
+With (A, B) stabilisable, the pre-feedback u = K x + v turns the plant into (A + B K, B, Psi, d)
 and the controller optimises over v in U with the same objective. Remark tunerho claims that pole
 placement makes the radius r of Theorem 1,
 
     r = M ||B|| d_U / rho' (2 - e^{-rho' tau_min} + q^{ell/2}),
 
 at most any eta > 0. It does not in general: M depends on K (transient peaking of
-e^{(A + B K) t}), and so do H_K = -Psi (A + B K)^{-1} B, L and q. Moving the poles left raises
-rho' but can raise M faster, so r may have a positive minimum over all gains. :func:`design_prefeedback`
-searches for the best certified r instead of promising eta:
+e^{(A + B K) t}), and so do H_K = -Psi (A + B K)^{-1} B, L and q. :func:`design_prefeedback`
+searches for the smallest certified r instead of promising eta.
 
-1. a sweep of a decay-rate parameter s (pole shapes scaled by s for ``place``; the degree of
-   stability alpha of an LQR on A + alpha I for ``lqr``), each candidate *screened* by a cheap
-   estimate of r (:func:`screening_radius`: a handful of Lyapunov SDPs, one compiled cvxpy problem
-   with A and the rate as parameters, re-solved for every candidate);
-2. a derivative-free local refinement (scipy Nelder-Mead) of the best candidate's parameters;
-3. the exact computation :func:`~hfo_analysis.constants.compute_constants` of the pre-fed problem
-   (M certified in exact rationals, r bounded in ball arithmetic) for the best few candidates and
-   for K = 0 (the open loop, when A is Hurwitz), of which the smallest certified r is reported.
+The Lyapunov family (the search's backbone)
+    For a fixed rate rho', the smallest Lyapunov M over *all* gains is a convex problem: with
+    Q = P^{-1}, (A + B K)^T P + P (A + B K) + 2 rho' P <= 0 reads A Q + Q A^T + B Y + Y^T B^T +
+    2 rho' Q <= 0 (Y = K Q), and cond(Q) = cond(P). Eliminating Y (Finsler's lemma) leaves
+    N^T (A Q + Q A^T + 2 rho' Q) N <= 0 with N a basis of ker B^T, and every gain
+    K = -sigma B^T Q^{-1} with sigma >= sigma_min is certified by the same Q: M(rho') = sqrt(cond Q)
+    for the whole ray. :class:`LyapunovGainSDP` solves min cond(Q) (one cvxpy problem, rho' a
+    parameter); the search scans rho' (then refines it by bounded scalar minimisation) and, on
+    each ray, chooses sigma to minimise q (so Theorem 1 applies where it can). This settles the
+    M / rho' trade-off optimally among quadratic Lyapunov certificates; the rest of r (q) is
+    optimised along the ray.
+Structured families
+    K = -kappa B^T; LQR with Q = q I or Q = Psi^T Qy Psi + eps I and R = rho I (output-aware);
+    pole placement over pole shapes (real, spread, Butterworth) scaled by s with a Nelder-Mead
+    refinement of the pole locations. Each gain is screened by a cheap upper estimate of r (M = 1
+    below the logarithmic norm, else sqrt(cond P) of a Lyapunov equation).
+Certification
+    :func:`~hfo_analysis.constants.compute_constants` of the pre-fed problem (M certified in exact
+    rationals, r in ball arithmetic) for the best candidates of each family and for K = 0. The
+    reported design is the best certified one for which every hypothesis of Theorem 1 holds;
+    ``achieved`` says whether its certified r is at most eta.
 """
 
 from __future__ import annotations
@@ -33,48 +45,66 @@ from typing import Any, Literal
 import control
 import cvxpy as cp
 import numpy as np
+import scipy.linalg
+import scipy.signal
 from numpy.typing import NDArray
 from scipy.optimize import minimize, minimize_scalar
 
 from .constants import HFOConstants, compute_constants, radius_formula, step_size_analysis, timescale_ell
-from .convergence import ConvergenceVerdict, closed_loop_verdict
 from .errors import HFOError, ProblemError
-from .model import Case3Order, Sampling
-from .problem import Algorithm, FOProblem, Plant, Timing
+from .hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
+from .lti import Controllability, controllable_subspace, pbh_controllability
+from .problem import FOProblem, Plant
 
 __all__ = [
     "DesignMethod",
+    "DESIGN_METHODS",
     "TradeoffPoint",
     "PreFeedbackDesign",
-    "ParametricLyapunovSDP",
-    "ScreeningEstimate",
-    "controllable_subspace",
-    "screening_radius",
+    "LyapunovGainSDP",
     "design_prefeedback",
-    "GammaPoint",
-    "GammaTuning",
-    "tune_gamma",
 ]
 
-DesignMethod = Literal["place", "lqr"]
+DesignMethod = Literal["auto", "lyapunov", "place", "lqr"]
 
-#: Ratios rho'/rho(A + B K) at which the screening estimate evaluates M(rho').
-SCREEN_RATIOS = (0.15, 0.3, 0.5, 0.7, 0.85, 0.95)
+#: The design methods: ``auto`` runs every family; the others one family only.
+DESIGN_METHODS = ("auto", "lyapunov", "place", "lqr")
 
-#: Decay-rate parameters of the sweep, relative to the plant's natural rate (see :func:`_reference_rate`).
-SWEEP_FACTORS = tuple(float(f) for f in np.geomspace(0.2, 30.0, 16))
+#: Rates rho' of the Lyapunov family's scan, relative to the plant's natural rate.
+RATE_FACTORS = tuple(float(f) for f in np.geomspace(1e-3, 10.0, 13))
 
-#: Number of screened candidates whose certified r is computed exactly.
-CERTIFIED_CANDIDATES = 3
+#: The Lyapunov SDP is solved at (1 + RATE_MARGIN) rho' so that a finite sigma certifies rho'.
+RATE_MARGIN = 1e-2
+
+#: Multiples of sigma_min tried on each Lyapunov ray (the certificate holds for all of them).
+SIGMA_FACTORS = tuple(float(f) for f in np.geomspace(1.0, 1e3, 10))
+
+#: On a ray, the smallest sigma whose screened r is within this fraction of the ray's best is chosen.
+SIGMA_TOLERANCE = 5e-3
+
+#: Decay-rate parameters of the structured sweeps, relative to the plant's natural rate.
+SWEEP_FACTORS = tuple(float(f) for f in np.geomspace(0.05, 30.0, 14))
+
+#: Ratios rho'/rho(A + B K) at which the quick screen evaluates M(rho').
+SCREEN_RATIOS = (0.2, 0.4, 0.6, 0.8, 0.9, 0.97)
 
 #: Gains with ||K|| above this times the plant's natural rate are rejected (numerically meaningless).
-MAX_GAIN_RATIO = 1e6
+MAX_GAIN_RATIO = 1e7
 
-#: The refinement stops improving r below this fraction of eta.
-TARGET_FRACTION = 0.5
+#: Candidates whose screened r is within this factor of the best screened r are certified ...
+FINALIST_RATIO = 1.3
 
-#: Function evaluations of the Nelder-Mead refinement.
-REFINE_EVALUATIONS = 120
+#: ... at most this many (compute_constants is the expensive step).
+CERTIFIED_CANDIDATES = 3
+
+#: Function evaluations of the Nelder-Mead refinement of the pole locations.
+REFINE_EVALUATIONS = 80
+
+#: The finite stand-in for an infeasible point in scipy's scalar and simplex searches.
+_PENALTY = 1e300
+
+#: Function evaluations of the bounded refinement of rho' in the Lyapunov family.
+RATE_REFINEMENTS = 8
 
 
 # -- results -----------------------------------------------------------------------------------------
@@ -99,9 +129,9 @@ class TradeoffPoint:
     stage
         ``"sweep"``, ``"refine"`` or ``"certified"``.
     shape
-        The pole shape (``place``), the LQR input weight (``lqr``) or ``"open_loop"``.
+        The family: ``lyapunov``, ``gradient``, ``lqr-qI``, ``lqr-output``, a pole shape, or ``open_loop``.
     parameter
-        The sweep parameter s (pole scale, or LQR degree of stability alpha); nan after refinement.
+        The family's parameter (rho', kappa, the LQR weight, the pole scale); nan after refinement.
     """
 
     decay_rate: float
@@ -115,16 +145,7 @@ class TradeoffPoint:
 
     def to_dict(self) -> dict[str, Any]:
         """The point as a JSON-ready dict."""
-        return {
-            "decay_rate": self.decay_rate,
-            "r": self.r,
-            "M": self.M,
-            "rho_used": self.rho_used,
-            "certified": self.certified,
-            "stage": self.stage,
-            "shape": self.shape,
-            "parameter": self.parameter,
-        }
+        return dict(self.__dict__)
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,8 +161,11 @@ class PreFeedbackDesign:
     eta
         The target radius.
     achieved
-        True iff the certified upper bound of r (Theorem 1's radius of the pre-fed problem) is
-        at most eta.
+        True iff r <= eta is certified *and* every hypothesis of Theorem 1 holds for the pre-fed
+        problem (otherwise r is only a formula there).
+    failing_hypotheses
+        Ids (:data:`~hfo_analysis.hypotheses.THEOREM1_HYPOTHESES`) of Theorem 1's hypotheses
+        that do not hold for the pre-fed problem.
     constants
         :func:`compute_constants` of the pre-fed problem (its own H_K, L, q, M, rho').
     open_loop
@@ -149,21 +173,28 @@ class PreFeedbackDesign:
     problem
         The pre-fed problem.
     tradeoff
-        Every design explored (sweep, refinement, certified), in the order explored.
+        Every design explored (screened and certified), in the order explored.
     limits
-        Sentences saying what limits r (peaking of M, the floor M ||B|| d_U / rho', ...).
+        Sentences saying what limits r (peaking of M, the floor M ||B|| d_U / rho', q, ...).
     method
         How K was found.
     certified
         True iff r, M and rho' of ``constants`` are certified.
     screen_evaluations, certified_evaluations
-        Numbers of screening estimates and of exact :func:`compute_constants` calls.
+        Numbers of screened gains and of exact :func:`compute_constants` calls.
+    design_method
+        The ``method`` argument.
+    controllability
+        The PBH margins of (A, B) (:func:`~hfo_analysis.lti.pbh_controllability`).
+    family
+        The family of the chosen gain.
     """
 
     K: NDArray[np.float64]
     poles: NDArray[np.complex128]
     eta: float
     achieved: bool
+    failing_hypotheses: tuple[str, ...]
     constants: HFOConstants
     open_loop: HFOConstants | None
     problem: FOProblem
@@ -173,7 +204,9 @@ class PreFeedbackDesign:
     certified: bool
     screen_evaluations: int
     certified_evaluations: int
-    design_method: DesignMethod = "place"
+    design_method: DesignMethod
+    controllability: Controllability
+    family: str = ""
     uncontrollable_modes: NDArray[np.complex128] = field(default_factory=lambda: np.zeros(0, dtype=complex))
 
     @property
@@ -186,18 +219,25 @@ class PreFeedbackDesign:
         """The rigorous upper bound of r (ball arithmetic)."""
         return self.constants.radii.upper["r"]
 
+    @property
+    def theorem1_holds(self) -> bool:
+        """True iff every hypothesis of Theorem 1 holds for the pre-fed problem."""
+        return not self.failing_hypotheses
+
     def to_dict(self) -> dict[str, Any]:
         """The design as the JSON object of ``hfo design --json``."""
         c, ol = self.constants, self.open_loop
         return {
             "eta": self.eta,
             "design_method": self.design_method,
+            "family": self.family,
             "K": self.K,
             "poles": [[float(p.real), float(p.imag)] for p in self.poles],
             "r": c.radii.r,
             "r_certified_upper": c.radii.upper["r"],
             "r_certified": c.radii.certified,
             "achieved": self.achieved,
+            "failing_hypotheses": list(self.failing_hypotheses),
             "rho": c.rho,
             "rho_used": c.rho_used,
             "M": c.M,
@@ -212,7 +252,7 @@ class PreFeedbackDesign:
             "r_any_input": c.radii.r_any_input,
             "r_proof": c.radii.r_proof,
             "r_sound": c.radii.r_sound,
-            "theorem1_applies": c.theorem1_applies,
+            "theorem1_applies": self.theorem1_holds,
             "H": c.H,
             "u_opt": c.u_opt,
             "x_opt": c.x_opt,
@@ -221,6 +261,7 @@ class PreFeedbackDesign:
             "x_opt_open_loop": None if ol is None else ol.x_opt,
             "r_open_loop": None if ol is None else ol.radii.r,
             "r_open_loop_certified_upper": None if ol is None else ol.radii.upper["r"],
+            "controllability": self.controllability.to_dict(),
             "uncontrollable_modes": [[float(p.real), float(p.imag)] for p in self.uncontrollable_modes],
             "tradeoff": [point.to_dict() for point in self.tradeoff],
             "limits": list(self.limits),
@@ -232,132 +273,231 @@ class PreFeedbackDesign:
         }
 
 
-# -- screening estimate --------------------------------------------------------------------------------
+# -- the Lyapunov family -------------------------------------------------------------------------------
 
 
-class ParametricLyapunovSDP:
-    """min kappa s.t. A^T P + P A + 2 rho' P <= 0, I <= P <= kappa I, with A *and* rho' parameters.
+class LyapunovGainSDP:
+    """min kappa s.t. N^T (A Q + Q A^T + 2 rho' Q) N <= 0, I <= Q <= kappa I (N spans ker B^T).
 
-    The same SDP as :class:`~hfo_analysis.certify.LyapunovSDP`, compiled once for every closed
-    loop A + B K of a design (A enters as a cvxpy ``Parameter`` times the variable P, which DPP
-    allows). Used for screening only: its M = sqrt(kappa) is not verified.
+    Compiled once for (A, B) with rho' a cvxpy ``Parameter`` (DPP); A is scaled by its spectral
+    norm. For every sigma >= :meth:`sigma_min`, K = -sigma B^T Q^{-1} satisfies
+    (A + B K) Q + Q (A + B K)^T + 2 rho' Q <= 0, so ||e^{(A + B K) t}|| <= sqrt(kappa) e^{-rho' t}
+    (module notes). The value sqrt(kappa) is a floating-point estimate until certified.
     """
 
-    def __init__(self, n: int) -> None:
-        self._A = cp.Parameter((n, n), name="A")
+    def __init__(self, A: NDArray[np.float64], B: NDArray[np.float64]) -> None:
+        self.A, self.B = A, B
+        n = A.shape[0]
+        self.scale = max(float(np.linalg.norm(A, 2)), np.finfo(float).tiny)
         self._rate = cp.Parameter(nonneg=True, name="rate")
-        self._P = cp.Variable((n, n), symmetric=True, name="P")
+        self._Q = cp.Variable((n, n), symmetric=True, name="Q")
         self._kappa = cp.Variable(name="kappa")
-        decay = self._A.T @ self._P + self._P @ self._A + 2 * self._rate * self._P
-        constraints = [(decay + decay.T) / 2 << 0, self._P >> np.eye(n), self._P << self._kappa * np.eye(n)]
+        N = scipy.linalg.null_space(B.T)
+        constraints = [self._Q >> np.eye(n), self._Q << self._kappa * np.eye(n)]
+        if N.shape[1]:
+            scaled = A / self.scale
+            decay = N.T @ (scaled @ self._Q + self._Q @ scaled.T + 2 * self._rate * self._Q) @ N
+            constraints.append((decay + decay.T) / 2 << 0)
         self.problem = cp.Problem(cp.Minimize(self._kappa), constraints)
         self.evaluations = 0
 
-    def M(self, A: NDArray[np.float64], rate: float) -> float:
-        """sqrt(kappa(rate)) for ||e^{At}|| <= M e^{-rate t} (``inf`` if the solver fails)."""
-        scale = max(float(np.linalg.norm(A, 2)), np.finfo(float).tiny)
-        self._A.value = A / scale
-        self._rate.value = rate / scale
+    def solve(self, rate: float) -> tuple[float, NDArray[np.float64] | None]:
+        """(kappa, Q) at ``rate`` (with the margin :data:`RATE_MARGIN`); (inf, None) if infeasible."""
+        self._rate.value = (1 + RATE_MARGIN) * rate / self.scale
         self.evaluations += 1
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
                 self.problem.solve(solver=cp.CLARABEL)
         except cp.error.SolverError:
-            return math.inf
-        if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._kappa.value is None:
-            return math.inf
-        return math.sqrt(max(float(self._kappa.value), 1.0))
+            return math.inf, None
+        if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._Q.value is None:
+            return math.inf, None
+        Q = np.asarray(self._Q.value, dtype=float)
+        return max(float(self._kappa.value), 1.0), (Q + Q.T) / 2
+
+    def sigma_min(self, Q: NDArray[np.float64], rate: float) -> float:
+        """The smallest sigma with A Q + Q A^T + 2 rate Q - 2 sigma B B^T <= 0 (bisection; inf if none)."""
+        S = self.A @ Q + Q @ self.A.T + 2 * rate * Q
+        BB = self.B @ self.B.T
+        tolerance = 1e-12 * float(np.linalg.norm(S, 2))
+
+        def feasible(sigma: float) -> bool:
+            return float(np.linalg.eigvalsh(S - 2 * sigma * BB)[-1]) <= tolerance
+
+        if feasible(0.0):
+            return 0.0
+        high = 1.0
+        while not feasible(high):
+            high *= 4
+            if high > 1e16:
+                return math.inf
+        low = 0.0
+        for _ in range(60):
+            mid = 0.5 * (low + high)
+            low, high = (low, mid) if feasible(mid) else (mid, high)
+            if high - low <= 1e-6 * high:
+                break
+        return high
+
+
+# -- screening -------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class ScreeningEstimate:
-    """The cheap estimate of r used to rank candidate gains (never reported as a design's r).
-
-    Attributes
-    ----------
-    r
-        min over the rates of :data:`SCREEN_RATIOS` of the radius formula (``inf`` if A + B K is
-        not Hurwitz).
-    M, rate
-        The unverified M(rho') and the rate rho' of that minimum.
-    decay_rate
-        rho(A + B K).
-    certified
-        Always False: M comes from an unverified floating-point SDP solution.
-    """
+class _Screen:
+    """A cheap estimate of r for one gain (never reported as a design's r)."""
 
     r: float
     M: float
     rate: float
     decay_rate: float
-    certified: bool = False
+    theorem1: bool
 
 
-def _closed_loop(problem: FOProblem, K: NDArray[np.float64]) -> NDArray[np.float64]:
-    plant = problem.plant
-    return plant.A + plant.B @ K
+_NOT_HURWITZ = _Screen(math.inf, math.inf, math.nan, math.nan, False)
 
 
-def screening_radius(problem: FOProblem, K: NDArray[np.float64], sdp: ParametricLyapunovSDP) -> ScreeningEstimate:
-    """A cheap estimate of the radius r of the pre-fed problem (A + B K, B, Psi, d).
+class _Screener:
+    """The parts of r that do not depend on K, and the r estimate of a gain or a certified ray."""
 
-    H_K = -Psi (A + B K)^{-1} B, L and q are computed as in :func:`compute_constants`; M(rho') comes
-    from the (unverified) Lyapunov SDP, or is 1 below the logarithmic norm, at the rates
-    :data:`SCREEN_RATIOS` times rho(A + B K); the smallest r over these rates is returned (``inf``
-    when A + B K is not Hurwitz). It ranks candidates; the reported r is recomputed exactly.
-    """
-    A_cl = _closed_loop(problem, K)
-    eigenvalues = np.linalg.eigvals(A_cl)
-    decay = float(-np.max(eigenvalues.real))
-    if not np.all(np.isfinite(A_cl)) or decay <= 1e-9 * max(1.0, float(np.linalg.norm(A_cl, 2))):
-        return ScreeningEstimate(math.inf, math.inf, math.nan, decay)
-    plant, objective = problem.plant, problem.objective
-    try:
-        H = -plant.Psi @ np.linalg.solve(A_cl, plant.B)
-    except np.linalg.LinAlgError:
-        return ScreeningEstimate(math.inf, math.inf, math.nan, decay)
-    steps = step_size_analysis(objective.Qu, objective.Qy, H, problem.algorithm.gamma)
-    factor = steps.sqrt_q ** timescale_ell(problem.timing)
-    norm_B = float(np.linalg.norm(plant.B, 2))
-    d_U = problem.input_set.diameter().value
-    log_norm = float(np.linalg.eigvalsh((A_cl + A_cl.T) / 2)[-1])
-    best = ScreeningEstimate(math.inf, math.inf, math.nan, decay)
-    for ratio in SCREEN_RATIOS:
-        rate = ratio * decay
-        M = 1.0 if rate <= -log_norm else sdp.M(A_cl, rate)
-        r = float(radius_formula(M, norm_B, d_U, rate, problem.timing.tau_min, factor, math.exp))
-        if r < best.r:
-            best = ScreeningEstimate(r, M, rate, decay)
-    return best
+    def __init__(self, problem: FOProblem) -> None:
+        self.problem = problem
+        self.norm_B = float(np.linalg.norm(problem.plant.B, 2))
+        self.d_U = problem.input_set.diameter().value
+        self.ell = timescale_ell(problem.timing)
+        self.tau = problem.timing.tau_min
+        self.evaluations = 0
+
+    def radius(self, M: float, rate: float, factor: float) -> float:
+        return float(radius_formula(M, self.norm_B, self.d_U, rate, self.tau, factor, math.exp))
+
+    def factor(self, A_cl: NDArray[np.float64]) -> tuple[float, bool] | None:
+        """(q^{ell/2}, theorem 1 applies) for the pre-fed plant, or None if A_cl is singular."""
+        plant, objective = self.problem.plant, self.problem.objective
+        try:
+            H = -plant.Psi @ np.linalg.solve(A_cl, plant.B)
+        except np.linalg.LinAlgError:
+            return None
+        steps = step_size_analysis(objective.Qu, objective.Qy, H, self.problem.algorithm.gamma)
+        return steps.sqrt_q**self.ell, bool(steps.q_in_unit_interval and self.ell >= 1)
+
+    def gain(self, K: NDArray[np.float64]) -> _Screen:
+        """M = 1 below the logarithmic norm, else sqrt(cond P) with (A_K + rate I)^T P + P (A_K + rate I) = -I."""
+        self.evaluations += 1
+        A_cl = self.problem.plant.A + self.problem.plant.B @ K
+        if not np.all(np.isfinite(A_cl)):
+            return _NOT_HURWITZ
+        decay = float(-np.max(np.linalg.eigvals(A_cl).real))
+        if decay <= 1e-9 * max(1.0, float(np.linalg.norm(A_cl, 2))):
+            return _NOT_HURWITZ
+        factor = self.factor(A_cl)
+        if factor is None:
+            return _NOT_HURWITZ
+        log_norm = float(np.linalg.eigvalsh((A_cl + A_cl.T) / 2)[-1])
+        best = _NOT_HURWITZ
+        n = A_cl.shape[0]
+        for ratio in SCREEN_RATIOS:
+            rate = ratio * decay
+            if rate <= -log_norm:
+                M = 1.0
+            else:
+                try:
+                    P = scipy.linalg.solve_continuous_lyapunov((A_cl + rate * np.eye(n)).T, -np.eye(n))
+                    eigenvalues = np.linalg.eigvalsh((P + P.T) / 2)
+                except (np.linalg.LinAlgError, ValueError):
+                    continue
+                if eigenvalues[0] <= 0:
+                    continue
+                M = math.sqrt(eigenvalues[-1] / eigenvalues[0])
+            r = self.radius(M, rate, factor[0])
+            if r < best.r:
+                best = _Screen(r, M, rate, decay, factor[1])
+        return best
 
 
-# -- controllability --------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Candidate:
+    K: NDArray[np.float64]
+    screen: _Screen
+    family: str
+    parameter: float
 
 
-def controllable_subspace(
-    A: NDArray[np.float64], B: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
-    """An orthonormal basis T1 of the controllable subspace and the uncontrollable modes.
-
-    Kalman decomposition with the left singular vectors of the controllability matrix
-    (python-control ``ctrb``): with T = [T1 T2] orthogonal, T^T A T is block upper triangular and
-    the eigenvalues of T2^T A T2 are the modes no pre-feedback can move.
-    """
-    matrix = control.ctrb(A, B)
-    left, singular, _ = np.linalg.svd(matrix)
-    rank = int(np.sum(singular > singular[0] * max(matrix.shape) * np.finfo(float).eps)) if singular.size else 0
-    T1, T2 = left[:, :rank], left[:, rank:]
-    return T1, np.linalg.eigvals(T2.T @ A @ T2) if rank < A.shape[0] else np.zeros(0, dtype=complex)
+def _key(candidate: _Candidate) -> tuple[bool, float]:
+    """Gains for which Theorem 1 applies first, then the smallest screened r."""
+    return (not candidate.screen.theorem1, candidate.screen.r)
 
 
-# -- parameterisations ------------------------------------------------------------------------------
+# -- families --------------------------------------------------------------------------------------------
 
 
 def _reference_rate(A: NDArray[np.float64]) -> float:
     """The natural time scale of the plant: max |lambda(A)| (or ||A||, or 1)."""
     magnitude = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
     return magnitude if magnitude > 0 else max(float(np.linalg.norm(A, 2)), 1.0)
+
+
+def _lyapunov_family(
+    problem: FOProblem, screener: _Screener, reference: float, ceiling: float, report: Callable[[str], None]
+) -> tuple[list[_Candidate], int]:
+    """The Lyapunov rays K = -sigma B^T Q^{-1} over a scan of rho' then a bounded refinement."""
+    A, B = problem.plant.A, problem.plant.B
+    sdp = LyapunovGainSDP(A, B)
+    candidates: list[_Candidate] = []
+
+    def ray(rate: float) -> float:
+        kappa, Q = sdp.solve(rate)
+        if Q is None:
+            return math.inf
+        sigma0 = sdp.sigma_min(Q, rate)
+        if not math.isfinite(sigma0):
+            return math.inf
+        P = np.linalg.inv(Q)
+        direction = -B.T @ P
+        ray_candidates = []
+        floor = max(sigma0, 1e-9 * reference / max(float(np.linalg.norm(direction, 2)), 1e-300))
+        for factor in SIGMA_FACTORS:
+            K = factor * floor * direction
+            A_cl = A + B @ K
+            screened = screener.factor(A_cl)
+            if screened is None or np.linalg.norm(K, 2) > MAX_GAIN_RATIO * reference:
+                continue
+            decay = float(-np.max(np.linalg.eigvals(A_cl).real))
+            r = screener.radius(math.sqrt(kappa), rate, screened[0])
+            ray_candidates.append(
+                _Candidate(K, _Screen(r, math.sqrt(kappa), rate, decay, screened[1]), "lyapunov", rate)
+            )
+        if not ray_candidates:
+            return math.inf
+        top = min(ray_candidates, key=_key)
+        # the smallest gain on the ray within SIGMA_TOLERANCE of the best r (larger gains only stiffen A + B K)
+        best = next(
+            c
+            for c in ray_candidates
+            if c.screen.theorem1 == top.screen.theorem1 and c.screen.r <= (1 + SIGMA_TOLERANCE) * top.screen.r
+        )
+        candidates.append(best)
+        return best.screen.r if best.screen.theorem1 else 1e6 * best.screen.r
+
+    rates = [f * reference for f in RATE_FACTORS if f * reference < ceiling]
+    values = []
+    for rate in rates:
+        values.append(ray(rate))
+        if not math.isfinite(values[-1]) and len(values) > 1 and math.isfinite(min(values[:-1])):
+            break
+    report(f"Lyapunov family: {sdp.evaluations} SDP solves on the rate scan")
+    if values and math.isfinite(min(values)):
+        best = int(np.argmin(values))
+        low = rates[best - 1] if best > 0 else rates[0] / 4
+        high = rates[best + 1] if best + 1 < len(values) else min(4 * rates[best], ceiling)
+        minimize_scalar(
+            lambda log_rate: min(ray(math.exp(log_rate)), _PENALTY),
+            bounds=(math.log(low), math.log(high)),
+            method="bounded",
+            options={"maxiter": RATE_REFINEMENTS, "xatol": 1e-3},
+        )
+    return candidates, sdp.evaluations
 
 
 def _shape_poles(shape: str, n: int, s: float) -> NDArray[np.complex128]:
@@ -387,30 +527,76 @@ def _decode_poles(theta: NDArray[np.float64], n_real: int) -> NDArray[np.complex
 
 
 def _place_gain(A: NDArray[np.float64], B: NDArray[np.float64], poles: NDArray[np.complex128]) -> NDArray[np.float64]:
-    """K with eig(A + B K) = poles (python-control ``place`` returns K' for A - B K')."""
+    """K with eig(A + B K) ~ poles: scipy ``place_poles`` (KNV0, 3 sweeps), ``acker`` for repeated
+    single-input poles. Ill-conditioned placements land elsewhere; the screen uses the actual A + B K."""
     try:
-        return -np.asarray(control.place(A, B, poles), dtype=float)
+        return -np.asarray(scipy.signal.place_poles(A, B, poles, method="KNV0", maxiter=3).gain_matrix, dtype=float)
     except (ValueError, np.linalg.LinAlgError):
         if B.shape[1] == 1:
             return -np.asarray(control.acker(A, B, poles), dtype=float).reshape(1, -1)
         raise
 
 
-def _lqr_gain(A: NDArray[np.float64], B: NDArray[np.float64], alpha: float, weight: float) -> NDArray[np.float64]:
-    """K = -K_lqr for A + alpha I, Q = I, R = weight I: eig(A + B K) has real parts < -alpha."""
-    n, m = B.shape
-    gain, _, _ = control.lqr(A + alpha * np.eye(n), B, np.eye(n), weight * np.eye(m))
+def _lqr_gain(
+    A: NDArray[np.float64], B: NDArray[np.float64], Q: NDArray[np.float64], weight: float
+) -> NDArray[np.float64]:
+    """K = -K_lqr for (A, B, Q, weight I)."""
+    gain, _, _ = control.lqr(A, B, Q, weight * np.eye(B.shape[1]))
     return -np.asarray(gain, dtype=float)
 
 
-@dataclass(frozen=True)
-class _Candidate:
-    K: NDArray[np.float64]
-    screen: ScreeningEstimate
-    shape: str
-    parameter: float
-    theta: NDArray[np.float64]
-    n_real: int = 0
+def _structured_families(
+    problem: FOProblem, method: DesignMethod, T1: NDArray[np.float64], screener: _Screener, reference: float
+) -> list[_Candidate]:
+    """-kappa B^T, LQR weight sweeps and pole placement (with a Nelder-Mead refinement of the poles)."""
+    A, B, Psi, Qy = problem.plant.A, problem.plant.B, problem.plant.Psi, problem.objective.Qy
+    A1, B1 = T1.T @ A @ T1, T1.T @ B
+    n1 = A1.shape[0]
+    candidates: list[_Candidate] = []
+
+    def add(gain1: NDArray[np.float64], family: str, parameter: float) -> float:
+        K = gain1 @ T1.T
+        if not np.all(np.isfinite(K)) or np.linalg.norm(K, 2) > MAX_GAIN_RATIO * max(reference, 1.0):
+            return math.inf
+        candidate = _Candidate(K, screener.gain(K), family, parameter)
+        candidates.append(candidate)
+        return candidate.screen.r if candidate.screen.theorem1 else 1e6 * candidate.screen.r
+
+    norm_B2 = max(float(np.linalg.norm(B, 2)) ** 2, np.finfo(float).tiny)
+    if method == "auto":
+        for factor in SWEEP_FACTORS:
+            add(-(factor * reference / norm_B2) * B1.T, "gradient", factor * reference / norm_B2)
+    if method in ("auto", "lqr"):
+        output_weight = T1.T @ (Psi.T @ Qy @ Psi) @ T1
+        eps = 1e-3 * max(float(np.linalg.norm(output_weight, 2)), 1.0)
+        weights = {"lqr-qI": np.eye(n1), "lqr-output": output_weight + eps * np.eye(n1)}
+        for family, Q in weights.items():
+            for factor in SWEEP_FACTORS:
+                weight = norm_B2 / (factor * reference) ** 2 * float(np.linalg.norm(Q, 2))
+                with contextlib.suppress(ValueError, np.linalg.LinAlgError, control.ControlArgument):
+                    add(_lqr_gain(A1, B1, Q, weight), family, weight)
+    if method in ("auto", "place"):
+        shapes = ["real", "spread"] + (["butterworth"] if n1 >= 2 else [])
+        start: tuple[float, NDArray[np.float64], int, str] | None = None
+        for shape in shapes:
+            for factor in SWEEP_FACTORS:
+                poles = _shape_poles(shape, n1, factor * reference)
+                with contextlib.suppress(ValueError, np.linalg.LinAlgError):
+                    value = add(_place_gain(A1, B1, poles), shape, factor * reference)
+                    if start is None or value < start[0]:
+                        start = (value, *_encode_poles(poles), shape)
+        if start is not None and math.isfinite(start[0]):
+            _, theta0, n_real, shape = start
+
+            def objective(theta: NDArray[np.float64]) -> float:
+                try:
+                    gain = _place_gain(A1, B1, _decode_poles(theta, n_real))
+                except (ValueError, np.linalg.LinAlgError):
+                    return math.inf
+                return min(add(gain, shape, math.nan), _PENALTY)
+
+            minimize(objective, theta0, method="Nelder-Mead", options={"maxfev": REFINE_EVALUATIONS, "xatol": 1e-3})
+    return candidates
 
 
 # -- the design --------------------------------------------------------------------------------------
@@ -423,111 +609,18 @@ def _validate_eta(eta: float) -> float:
     return eta
 
 
-def _check_controllability(
-    problem: FOProblem,
-) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
+def _check_stabilisable(problem: FOProblem) -> Controllability:
     A, B = problem.plant.A, problem.plant.B
-    T1, modes = controllable_subspace(A, B)
-    if modes.size and np.max(modes.real) >= -1e-9 * max(1.0, float(np.linalg.norm(A, 2))):
-        worst = modes[int(np.argmax(modes.real))]
+    report = pbh_controllability(A, B)
+    if not report.stabilisable:
         raise ProblemError(
-            f"plant: (A, B) is not controllable (rank {T1.shape[1]} < n = {A.shape[0]}) and the uncontrollable "
-            f"mode {worst.real:.6g}{worst.imag:+.6g}j is not stable: no pre-feedback u = K x + v can make A + B K "
-            "Hurwitz (Remark tunerho needs (A, B) controllable)"
+            f"plant: (A, B) is not stabilisable: the nearly uncontrollable mode(s) "
+            f"{report.describe(report.unstable_uncontrollable)} are not stable (PBH test), so no pre-feedback "
+            "u = K x + v makes A + B K Hurwitz (Remark tunerho needs (A, B) controllable)"
         )
-    if T1.shape[1] == 0:
-        raise ProblemError("plant.B: zero controllability matrix, so there is no pre-feedback to design")
-    return T1, modes
-
-
-def _search(
-    problem: FOProblem, method: DesignMethod, T1: NDArray[np.float64], sdp: ParametricLyapunovSDP, floor: float
-) -> tuple[list[_Candidate], list[TradeoffPoint]]:
-    """The sweep and the Nelder-Mead refinement; returns candidates sorted by screened r.
-
-    The refinement minimises max(screened r, ``floor``): once a design is comfortably below eta
-    it stops pushing the poles (and the gain) further left.
-    """
-    A, B = problem.plant.A, problem.plant.B
-    A1, B1 = T1.T @ A @ T1, T1.T @ B
-    n1 = A1.shape[0]
-    reference = _reference_rate(A1)
-    candidates: list[_Candidate] = []
-    points: list[TradeoffPoint] = []
-
-    def evaluate(gain1: NDArray[np.float64], shape: str, parameter: float, theta, n_real: int, stage: str):
-        K = gain1 @ T1.T
-        if not np.all(np.isfinite(K)) or np.linalg.norm(K, 2) > MAX_GAIN_RATIO * max(reference, 1.0):
-            return math.inf
-        screen = screening_radius(problem, K, sdp)
-        candidates.append(_Candidate(K, screen, shape, parameter, np.asarray(theta, dtype=float), n_real))
-        if math.isfinite(screen.r):
-            points.append(
-                TradeoffPoint(screen.decay_rate, screen.r, screen.M, screen.rate, False, stage, shape, parameter)
-            )
-        return screen.r
-
-    if method == "place":
-        shapes = ["real", "spread"] + (["butterworth"] if n1 >= 2 else [])
-        for shape in shapes:
-            for factor in SWEEP_FACTORS:
-                poles = _shape_poles(shape, n1, factor * reference)
-                theta, n_real = _encode_poles(poles)
-                with contextlib.suppress(ValueError, np.linalg.LinAlgError):
-                    evaluate(_place_gain(A1, B1, poles), shape, factor * reference, theta, n_real, "sweep")
-        start = min(candidates, key=lambda c: c.screen.r, default=None)
-
-        def objective(theta: NDArray[np.float64]) -> float:
-            poles = _decode_poles(theta, start.n_real)
-            try:
-                gain = _place_gain(A1, B1, poles)
-            except (ValueError, np.linalg.LinAlgError):
-                return math.inf
-            return evaluate(gain, start.shape, math.nan, theta, start.n_real, "refine")
-    else:
-        weights = {"R=0.01": 0.01, "R=1": 1.0, "R=100": 100.0}
-        for label, weight in weights.items():
-            for factor in SWEEP_FACTORS:
-                alpha = factor * reference
-                theta = np.log([alpha, weight])
-                with contextlib.suppress(ValueError, np.linalg.LinAlgError, control.ControlArgument):
-                    evaluate(_lqr_gain(A1, B1, alpha, weight), label, alpha, theta, 0, "sweep")
-        start = min(candidates, key=lambda c: c.screen.r, default=None)
-
-        def objective(theta: NDArray[np.float64]) -> float:
-            alpha, weight = np.exp(theta)
-            try:
-                gain = _lqr_gain(A1, B1, float(alpha), float(weight))
-            except (ValueError, np.linalg.LinAlgError, control.ControlArgument):
-                return math.inf
-            return evaluate(gain, start.shape, math.nan, theta, 0, "refine")
-
-    if start is not None and math.isfinite(start.screen.r):
-        minimize(
-            lambda theta: max(objective(theta), floor),
-            start.theta,
-            method="Nelder-Mead",
-            options={"maxfev": REFINE_EVALUATIONS, "xatol": 1e-3, "fatol": 1e-6 * start.screen.r},
-        )
-    return sorted(candidates, key=lambda c: (max(c.screen.r, floor), float(np.linalg.norm(c.K, 2)))), points
-
-
-def _close(a: _Candidate, b: _Candidate) -> bool:
-    same_r = abs(a.screen.r - b.screen.r) <= 1e-3 * b.screen.r
-    return same_r and abs(np.linalg.norm(a.K, 2) - np.linalg.norm(b.K, 2)) <= 1e-3 * np.linalg.norm(b.K, 2)
-
-
-def _distinct(candidates: Sequence[_Candidate], count: int) -> list[_Candidate]:
-    """The first ``count`` finite candidates whose screened r or gain differ by more than 0.1 %."""
-    chosen: list[_Candidate] = []
-    for candidate in candidates:
-        if not math.isfinite(candidate.screen.r):
-            continue
-        if all(not _close(candidate, c) for c in chosen):
-            chosen.append(candidate)
-        if len(chosen) == count:
-            break
-    return chosen
+    if float(np.linalg.norm(B, 2)) == 0:
+        raise ProblemError("plant.B: zero input matrix, so there is no pre-feedback to design")
+    return report
 
 
 def _prefed(problem: FOProblem, K: NDArray[np.float64]) -> FOProblem:
@@ -535,77 +628,128 @@ def _prefed(problem: FOProblem, K: NDArray[np.float64]) -> FOProblem:
     return problem.replace(plant=Plant(plant.A + plant.B @ K, plant.B, plant.Psi, plant.d))
 
 
-def _rank_key(K: NDArray[np.float64], constants: HFOConstants, eta: float) -> tuple[bool, float, float]:
-    """Certified designs first; among those reaching eta the smallest gain, else the smallest certified r."""
-    r = constants.radii.upper["r"]
-    return (not constants.radii.certified, max(r, eta), float(np.linalg.norm(K, 2)) if r <= eta else r)
+def _failing(problem: FOProblem, constants: HFOConstants) -> tuple[str, ...]:
+    """Ids of Theorem 1's hypotheses that do not hold for ``problem`` (undecided counts as failing)."""
+    report = check_hypotheses(problem, constants=constants, ids=THEOREM1_HYPOTHESES)
+    return tuple(check.id for check in report.checks if check.holds is not True)
 
 
-def _limits(design_r: float, eta: float, constants: HFOConstants, points: Sequence[TradeoffPoint]) -> list[str]:
-    """Sentences on what limits r when eta is not reached (and on q)."""
+def _distinct(candidates: Sequence[_Candidate], count: int) -> list[_Candidate]:
+    """The best ``count`` finite candidates (:func:`_key`) whose gains differ by more than 1 %."""
+    chosen: list[_Candidate] = []
+    for candidate in sorted(candidates, key=_key):
+        if not math.isfinite(candidate.screen.r):
+            continue
+        if all(np.linalg.norm(candidate.K - c.K) > 1e-2 * max(np.linalg.norm(c.K), 1e-300) for c in chosen):
+            chosen.append(candidate)
+        if len(chosen) == count:
+            break
+    return chosen
+
+
+def _finalists(candidates: Sequence[_Candidate]) -> list[_Candidate]:
+    """The best Lyapunov ray and the best gain of each other family, best first: those within
+    :data:`FINALIST_RATIO` of the best screened r, at most :data:`CERTIFIED_CANDIDATES`."""
+    best = {}
+    for candidate in _distinct(candidates, len(candidates)):
+        best.setdefault(candidate.family, candidate)
+    ranked = sorted(best.values(), key=_key)
+    if not ranked:
+        return []
+    top = ranked[0].screen
+    close = [c for c in ranked if c.screen.theorem1 == top.theorem1 and c.screen.r <= FINALIST_RATIO * top.r]
+    return close[:CERTIFIED_CANDIDATES]
+
+
+@dataclass(frozen=True)
+class _Final:
+    K: NDArray[np.float64]
+    constants: HFOConstants
+    failing: tuple[str, ...]
+    family: str
+
+    @property
+    def key(self) -> tuple[bool, bool, float]:
+        """Theorem 1 applies first, then certified, then the certified upper bound of r."""
+        radii = self.constants.radii
+        return (bool(self.failing), not radii.certified, radii.upper["r"] if radii.certified else radii.r)
+
+
+def _limits(final: _Final, eta: float, points: Sequence[TradeoffPoint]) -> list[str]:
+    """Sentences on what limits r when eta is not reached, and on the failing hypotheses."""
+    constants = final.constants
     radii, steps = constants.radii, constants.steps
+    design_r = radii.upper["r"]
     sentences = []
+    if final.failing:
+        sentences.append(
+            "Theorem 1 does not apply to the pre-fed problem (failing: " + ", ".join(final.failing) + "): r is "
+            "only its formula there, no design is 'achieved'"
+        )
     if design_r > eta:
         sentences.append(
             f"eta = {eta:.6g} is not reached: the best certified r = {design_r:.6g}; r >= r_any_input = "
             f"M ||B|| d_U / rho' = {radii.r_any_input:.6g} (M = {constants.M:.6g}, rho' = {constants.rho_used:.6g}), "
             "the bound any input sequence in U gives"
         )
-        finite = sorted((p for p in points if math.isfinite(p.r) and p.stage == "sweep"), key=lambda p: p.decay_rate)
-        if len(finite) >= 2:
-            fast = finite[-1]
-            best = min(finite, key=lambda p: p.r)
-            if fast.r > best.r:
+        lyapunov = sorted((p for p in points if p.shape == "lyapunov" and math.isfinite(p.r)), key=lambda p: p.M)
+        if len(lyapunov) >= 2 and lyapunov[-1].r > min(p.r for p in lyapunov):
+            best = min(lyapunov, key=lambda p: p.r)
+            fast = max(lyapunov, key=lambda p: p.rho_used)
+            if fast.rho_used > best.rho_used and fast.r > best.r:
                 sentences.append(
-                    f"peaking of M limits r: along the sweep the fastest design (decay rate {fast.decay_rate:.4g}) has "
-                    f"M ~ {fast.M:.4g} and r ~ {fast.r:.4g}, against M ~ {best.M:.4g}, r ~ {best.r:.4g} at decay "
-                    f"rate {best.decay_rate:.4g}: M grows faster than rho', so over the gains explored r has a "
-                    "positive minimum and moving the poles further left does not help (Remark tunerho's claim "
-                    "that any eta is reachable does not hold here)"
+                    f"peaking of M limits r: the smallest Lyapunov M over all gains grows from {best.M:.4g} at "
+                    f"rho' = {best.rho_used:.4g} to {fast.M:.4g} at rho' = {fast.rho_used:.4g} (r ~ {fast.r:.4g}): M "
+                    "grows faster than rho', so r has a positive minimum over the gains and moving the poles further "
+                    "left does not help (Remark tunerho's claim that any eta is reachable does not hold here)"
                 )
     if not steps.q_in_unit_interval:
         sentences.append(
-            f"the pre-fed q = {steps.q:.6g} is not in (0, 1): Theorem 1 does not apply to the pre-fed problem; "
-            "r is reported from its formula"
+            f"the pre-fed q = {steps.q:.6g} is not in (0, 1): Theorem 1 does not apply to the pre-fed problem"
         )
     return sentences
+
+
+def _point(constants: HFOConstants, family: str, parameter: float) -> TradeoffPoint:
+    radii = constants.radii
+    return TradeoffPoint(
+        constants.rho, radii.r, constants.M, constants.rho_used, radii.certified, "certified", family, parameter
+    )
 
 
 def design_prefeedback(
     problem: FOProblem,
     eta: float,
     *,
-    method: DesignMethod = "place",
+    method: DesignMethod = "auto",
     progress: Callable[[str], None] | None = None,
 ) -> PreFeedbackDesign:
     """Find a pre-feedback gain K minimising the certified radius r of Theorem 1 (Remark tunerho).
 
     The pre-fed problem is ``problem`` with the plant (A + B K, B, Psi, d); its r, M, rho', H_K, L
-    and q are those of :func:`~hfo_analysis.constants.compute_constants` on it. The search (module
-    docstring) sweeps a decay-rate parameter, refines the best screened candidate with
-    Nelder-Mead, and computes the certified r of the best :data:`CERTIFIED_CANDIDATES` candidates
-    and of K = 0 (if A is Hurwitz); the smallest certified r is returned, whether or not it
-    reaches eta (``achieved`` says it; ``limits`` says why not).
+    and q are those of :func:`~hfo_analysis.constants.compute_constants` on it. The search
+    (module notes) screens the Lyapunov family and the structured families, certifies the best
+    candidates of each and K = 0 (if A is Hurwitz), and returns the best certified design for
+    which Theorem 1 applies, whether or not it reaches eta (``achieved`` says it; ``limits`` says
+    why not).
 
     Parameters
     ----------
     problem
-        The problem; A need not be Hurwitz, (A, B) must be stabilisable.
+        The problem; A need not be Hurwitz, (A, B) must be stabilisable (PBH test).
     eta
         Target radius, > 0.
     method
-        ``"place"``: pole shapes (real, spread, Butterworth) scaled by s, placed with
-        python-control ``place`` (``acker`` for repeated single-input poles), refined over the pole
-        locations. ``"lqr"``: K = -lqr(A + alpha I, B, I, R I), eig(A + B K) left of -alpha,
-        refined over (alpha, R).
+        ``"auto"`` (every family, the default), ``"lyapunov"`` (the Lyapunov rays only),
+        ``"place"`` (pole shapes, python-control ``place``) or ``"lqr"`` (LQR weight sweeps).
     progress
         Called with a short message at each stage.
 
     Raises
     ------
     ProblemError
-        If eta <= 0, or (A, B) has an uncontrollable mode that is not stable (no K makes A + B K
-        Hurwitz).
+        If eta <= 0, the method is unknown, or (A, B) has a nearly uncontrollable mode that is
+        not stable (no K makes A + B K Hurwitz).
 
     Examples
     --------
@@ -613,370 +757,76 @@ def design_prefeedback(
     >>> design.achieved, design.r, design.K  # doctest: +SKIP
     """
     eta = _validate_eta(eta)
-    if method not in ("place", "lqr"):
-        raise ProblemError(f"method: expected 'place' or 'lqr', found {method!r}")
-    T1, modes = _check_controllability(problem)
+    if method not in DESIGN_METHODS:
+        raise ProblemError(f"method: expected one of {', '.join(repr(m) for m in DESIGN_METHODS)}, found {method!r}")
+    controllability = _check_stabilisable(problem)
+    T1, modes = controllable_subspace(problem.plant.A, problem.plant.B, controllability)
     report = progress or (lambda message: None)
-    sdp = ParametricLyapunovSDP(problem.plant.n)
-    report(f"sweep and refinement ({method})")
-    candidates, points = _search(problem, method, T1, sdp, TARGET_FRACTION * eta)
+    screener = _Screener(problem)
+    reference = _reference_rate(T1.T @ problem.plant.A @ T1)
+    ceiling = min((-mode.real for mode in modes), default=math.inf)
+    candidates: list[_Candidate] = []
+    sdp_solves = 0
+    if method in ("auto", "lyapunov"):
+        found, sdp_solves = _lyapunov_family(problem, screener, reference, ceiling, report)
+        candidates += found
+    if method != "lyapunov":
+        report(f"structured families ({method})")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # python-control place: "convergence was not reached"
+            candidates += _structured_families(problem, method, T1, screener, reference)
+    points = [
+        TradeoffPoint(c.screen.decay_rate, c.screen.r, c.screen.M, c.screen.rate, False, "sweep", c.family, c.parameter)
+        for c in candidates
+        if math.isfinite(c.screen.r)
+    ]
+    finals: list[_Final] = []
     try:
         open_loop = compute_constants(problem)
     except ProblemError:
         open_loop = None
-    finals: list[tuple[NDArray[np.float64], HFOConstants]] = []
     if open_loop is not None:
-        finals.append((np.zeros((problem.plant.m, problem.plant.n)), open_loop))
-        points.append(
-            TradeoffPoint(
-                open_loop.rho,
-                open_loop.radii.r,
-                open_loop.M,
-                open_loop.rho_used,
-                open_loop.radii.certified,
-                "certified",
-                "open_loop",
-                0.0,
-            )
+        finals.append(
+            _Final(np.zeros((problem.plant.m, problem.plant.n)), open_loop, _failing(problem, open_loop), "open_loop")
         )
-    for candidate in _distinct(candidates, CERTIFIED_CANDIDATES):
-        report(f"certifying a candidate with screened r = {candidate.screen.r:.6g}")
+        points.append(_point(open_loop, "open_loop", 0.0))
+    for candidate in _finalists(candidates):
+        report(f"certifying a {candidate.family} gain with screened r = {candidate.screen.r:.6g}")
+        prefed = _prefed(problem, candidate.K)
         try:
-            constants = compute_constants(_prefed(problem, candidate.K))
+            constants = compute_constants(prefed)
         except HFOError:
             continue
-        finals.append((candidate.K, constants))
-        points.append(
-            TradeoffPoint(
-                constants.rho,
-                constants.radii.r,
-                constants.M,
-                constants.rho_used,
-                constants.radii.certified,
-                "certified",
-                candidate.shape,
-                candidate.parameter,
-            )
-        )
+        finals.append(_Final(candidate.K, constants, _failing(prefed, constants), candidate.family))
+        points.append(_point(constants, candidate.family, candidate.parameter))
     if not finals:
         raise ProblemError("design: no candidate gain gave a Hurwitz A + B K with computable constants")
-    K, constants = min(finals, key=lambda item: _rank_key(item[0], item[1], eta))
-    radii = constants.radii
-    achieved = bool(radii.certified and radii.upper["r"] <= eta)
-    screened = len(candidates)
+    best = min(finals, key=lambda final: final.key)
+    radii = best.constants.radii
+    achieved = bool(radii.certified and radii.upper["r"] <= eta and not best.failing)
     how = (
-        f"{method}: sweep of {len(SWEEP_FACTORS)} decay-rate parameters per shape, Nelder-Mead refinement (scipy), "
-        f"{screened} candidates screened with the unverified Lyapunov SDP (cvxpy + Clarabel, A and rho' parameters); "
-        f"best {len(finals)} certified by compute_constants (M verified in exact rationals, r in ball arithmetic)"
+        f"{method}: {sdp_solves} Lyapunov-gain SDP solves (cvxpy + Clarabel, min cond(Q) over all gains at each "
+        f"rate rho', K = -sigma B^T Q^-1), {screener.evaluations} structured gains screened "
+        f"(M = 1 below the logarithmic norm, else a Lyapunov equation); {len(finals)} certified by compute_constants "
+        "(M verified in exact rationals, r in ball arithmetic); the best certified design for which Theorem 1 applies"
     )
     return PreFeedbackDesign(
-        K=K,
-        poles=np.linalg.eigvals(_closed_loop(problem, K)),
+        K=best.K,
+        poles=np.linalg.eigvals(problem.plant.A + problem.plant.B @ best.K),
         eta=eta,
         achieved=achieved,
-        constants=constants,
+        failing_hypotheses=best.failing,
+        constants=best.constants,
         open_loop=open_loop,
-        problem=_prefed(problem, K),
+        problem=_prefed(problem, best.K),
         tradeoff=tuple(points),
-        limits=tuple(_limits(radii.upper["r"], eta, constants, points)),
+        limits=tuple(_limits(best, eta, points)),
         method=how,
-        certified=bool(radii.certified and constants.bound.certified),
-        screen_evaluations=screened,
+        certified=bool(radii.certified and best.constants.bound.certified),
+        screen_evaluations=len(candidates),
         certified_evaluations=len(finals),
         design_method=method,
+        controllability=controllability,
+        family=best.family,
         uncontrollable_modes=modes,
-    )
-
-
-# -- tuning of gamma -----------------------------------------------------------------------------------
-
-#: Number of step sizes of the coarse grid of :func:`tune_gamma`.
-GAMMA_GRID_POINTS = 24
-
-
-@dataclass(frozen=True)
-class GammaPoint:
-    """The sharp closed-loop verdict at one step size gamma.
-
-    Attributes
-    ----------
-    gamma
-        Step size of eq. (g1def).
-    holds
-        :func:`~hfo_analysis.convergence.closed_loop_verdict` ``holds`` (True, False or None).
-    contraction
-        The contraction per input period the verdict proves: the exact global ratio when
-        ``holds`` is True, else the common-Lyapunov contraction of the linearised loop (local), or
-        ``nan``.
-    certified
-        Whether ``contraction`` is exactly verified.
-    """
-
-    gamma: float
-    holds: bool | None
-    contraction: float
-    certified: bool
-
-    def to_dict(self) -> dict[str, Any]:
-        """The point as a JSON-ready dict."""
-        return {"gamma": self.gamma, "holds": self.holds, "contraction": self.contraction, "certified": self.certified}
-
-
-@dataclass(frozen=True)
-class GammaTuning:
-    """The step size gamma with the fastest certified closed-loop contraction.
-
-    Attributes
-    ----------
-    gamma
-        The chosen step size.
-    holds
-        The verdict at ``gamma``: True means every solution converges (certified globally).
-    contraction
-        Its contraction factor per input period (see :class:`GammaPoint`).
-    certified
-        True iff ``holds`` is True and the contraction is exactly verified.
-    detail
-        The verdict's explanation at ``gamma``.
-    curve
-        Every step size evaluated.
-    method
-        How gamma was chosen.
-    r, q, theorem1_applies
-        Theorem 1's radius, the paper's q and whether the theorem applies, at the chosen gamma
-        (:func:`~hfo_analysis.constants.compute_constants`).
-    """
-
-    gamma: float
-    holds: bool | None
-    contraction: float
-    certified: bool
-    detail: str
-    curve: tuple[GammaPoint, ...]
-    method: str
-    r: float
-    q: float
-    theorem1_applies: bool
-
-    def to_dict(self) -> dict[str, Any]:
-        """The tuning as a JSON-ready dict (key ``tuning`` of ``hfo design --tune gamma``)."""
-        return {
-            "gamma": self.gamma,
-            "holds": self.holds,
-            "contraction": self.contraction,
-            "certified": self.certified,
-            "detail": self.detail,
-            "curve": [point.to_dict() for point in self.curve],
-            "method": self.method,
-            "r": self.r,
-            "q": self.q,
-            "theorem1_applies": self.theorem1_applies,
-        }
-
-
-def _proven_contraction(verdict: ConvergenceVerdict) -> tuple[float, bool]:
-    """(contraction per input period, certified) that a verdict proves: the exact global ratio when
-    it holds, else the common-Lyapunov contraction of the linearised loop (local), else nan."""
-    if verdict.holds is True and verdict.global_contraction is not None:
-        return verdict.global_contraction, True
-    if verdict.holds is not False and verdict.certificate is not None:
-        return verdict.certificate.contraction, verdict.certificate.certified
-    return math.nan, False
-
-
-def _gamma_point(
-    problem: FOProblem, gamma: float, sampling: Sampling | str, case3: Case3Order | str
-) -> tuple[GammaPoint, str]:
-    verdict = closed_loop_verdict(problem.replace(algorithm=Algorithm(gamma)), sampling, case3)
-    return GammaPoint(gamma, verdict.holds, *_proven_contraction(verdict)), verdict.detail
-
-
-def _gamma_key(point: GammaPoint) -> tuple[int, float]:
-    """Global certificates first, then local (Lyapunov) ones, then the rest; faster contraction first."""
-    rank = 0 if point.holds is True else (1 if math.isfinite(point.contraction) else 2)
-    return (rank, point.contraction if math.isfinite(point.contraction) else math.inf)
-
-
-def tune_gamma(
-    problem: FOProblem, sampling: Sampling | str = Sampling.PRE_JUMP, case3: Case3Order | str = Case3Order.G1_FIRST
-) -> GammaTuning:
-    """Choose gamma so that the sharp closed-loop verdict holds with the fastest contraction.
-
-    gamma is scanned on a geometric grid of :data:`GAMMA_GRID_POINTS` values in
-    (0, 2 / lambda_max(Qu)) (beyond it the inner iteration with y_s held, eq. (g1def), no longer
-    contracts), each judged by :func:`~hfo_analysis.convergence.closed_loop_verdict`; the best one
-    (certified global convergence first, then the smallest contraction per input period) is refined
-    by bounded scalar minimisation (scipy) between its grid neighbours. Unlike the paper's interval
-    (0, 2/(mu_u + L)) of Theorems 1-2, this uses the sharp verdict, not q.
-
-    Parameters
-    ----------
-    problem
-        The problem (e.g. the pre-fed problem of :func:`design_prefeedback`).
-    sampling, case3
-        The semantics of the verdict.
-    """
-    gamma_max = 2 / float(np.linalg.eigvalsh(problem.objective.Qu)[-1])
-    grid = gamma_max * np.geomspace(1e-3, 0.999, GAMMA_GRID_POINTS)
-    evaluated: dict[float, tuple[GammaPoint, str]] = {}
-
-    def point(gamma: float) -> GammaPoint:
-        if gamma not in evaluated:
-            evaluated[gamma] = _gamma_point(problem, float(gamma), sampling, case3)
-        return evaluated[gamma][0]
-
-    points = [point(float(g)) for g in grid]
-    best = min(range(len(points)), key=lambda i: _gamma_key(points[i]))
-    if math.isfinite(points[best].contraction):
-        rank = _gamma_key(points[best])[0]
-        low, high = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
-
-        def objective(log_gamma: float) -> float:
-            candidate = point(float(math.exp(log_gamma)))
-            key = _gamma_key(candidate)
-            return key[1] if key[0] <= rank else 2.0 + key[0]
-
-        minimize_scalar(objective, bounds=(math.log(low), math.log(high)), method="bounded", options={"maxiter": 12})
-    chosen, detail = min(evaluated.values(), key=lambda item: _gamma_key(item[0]))
-    constants = compute_constants(problem.replace(algorithm=Algorithm(chosen.gamma)))
-    return GammaTuning(
-        gamma=chosen.gamma,
-        holds=chosen.holds,
-        contraction=chosen.contraction,
-        certified=bool(chosen.holds is True and chosen.certified),
-        detail=detail,
-        curve=tuple(sorted((item[0] for item in evaluated.values()), key=lambda p: p.gamma)),
-        method=(
-            f"closed_loop_verdict at {len(evaluated)} step sizes: geometric grid of {GAMMA_GRID_POINTS} in "
-            f"(0, 2/lambda_max(Qu) = {gamma_max:.6g}) then bounded scalar refinement (scipy); global certificates "
-            "first, then local common-Lyapunov ones, smallest contraction per input period"
-        ),
-        r=constants.radii.r,
-        q=constants.steps.q,
-        theorem1_applies=constants.theorem1_applies,
-    )
-
-
-# -- tuning of the timing ------------------------------------------------------------------------------
-
-#: Largest number of inner iterations per input period that :func:`tune_timing` considers.
-MAX_TIMING_ITERATIONS = 8
-
-
-@dataclass(frozen=True)
-class TimingPoint:
-    """The sharp closed-loop verdict for one reset interval [tau_min, tau_max] = [k_min, k_max] tau_comp.
-
-    ``rate`` = -ln(contraction) / tau_max is the decay per second the verdict guarantees: every
-    input period contracts by ``contraction`` and lasts at most tau_max (``nan`` without a proof).
-    """
-
-    tau_min: float
-    tau_max: float
-    k_min: int
-    k_max: int
-    holds: bool | None
-    contraction: float
-    certified: bool
-    rate: float
-
-    def to_dict(self) -> dict[str, Any]:
-        """The point as a JSON-ready dict."""
-        return dict(self.__dict__)
-
-
-def _timing_key(point: TimingPoint) -> tuple[int, float]:
-    """Global certificates first, then local (Lyapunov) ones, then the rest; fastest decay first."""
-    rank = 0 if point.holds is True else (1 if math.isfinite(point.rate) else 2)
-    return (rank, -point.rate if math.isfinite(point.rate) else math.inf)
-
-
-@dataclass(frozen=True)
-class TimingTuning:
-    """The reset interval of tau_c (tau_comp given) with the fastest certified closed-loop decay.
-
-    Attributes
-    ----------
-    best
-        The interval with the fastest guaranteed decay (global certificates first).
-    widest
-        The widest interval whose verdict holds (every solution converges), or ``None``: the most
-        tolerance to timing indeterminacy the loop admits.
-    curve
-        Every interval evaluated.
-    detail
-        The verdict's explanation for ``best``.
-    method
-        How the intervals were chosen.
-    """
-
-    best: TimingPoint
-    widest: TimingPoint | None
-    curve: tuple[TimingPoint, ...]
-    detail: str
-    method: str
-
-    def to_dict(self) -> dict[str, Any]:
-        """The tuning as a JSON-ready dict (key ``tuning`` of ``hfo design --tune timing``)."""
-        return {
-            **self.best.to_dict(),
-            "detail": self.detail,
-            "widest": None if self.widest is None else self.widest.to_dict(),
-            "curve": [point.to_dict() for point in self.curve],
-            "method": self.method,
-        }
-
-
-def tune_timing(
-    problem: FOProblem,
-    sampling: Sampling | str = Sampling.PRE_JUMP,
-    case3: Case3Order | str = Case3Order.G1_FIRST,
-    max_iterations: int = MAX_TIMING_ITERATIONS,
-) -> TimingTuning:
-    """Choose [tau_min, tau_max], tau_comp given, so the sharp verdict holds with the fastest decay.
-
-    The verdict depends on the interval only through the admissible inner-iteration counts
-    k_min = floor(tau_min / tau_comp) .. k_max = ceil(tau_max / tau_comp) (and, for ``measured``
-    sampling, the period lengths), so the candidates are the intervals [k_min, k_max] tau_comp with
-    1 <= k_min <= k_max <= ``max_iterations`` (Assumption 2 holds with ell = k_min). A wider interval
-    admits every solution of a narrower one, so once an interval diverges the wider ones with the
-    same k_min are skipped.
-
-    Parameters
-    ----------
-    problem
-        The problem (e.g. the pre-fed problem of :func:`design_prefeedback`); its tau_comp is kept.
-    sampling, case3
-        The semantics of the verdict.
-    max_iterations
-        Largest k_max considered.
-    """
-    tau = problem.timing.tau_comp
-    points, details = [], {}
-    for k_min in range(1, max_iterations + 1):
-        for k_max in range(k_min, max_iterations + 1):
-            timing = Timing(tau, k_min * tau, k_max * tau)
-            verdict = closed_loop_verdict(problem.replace(timing=timing), sampling, case3)
-            contraction, certified = _proven_contraction(verdict)
-            rate = -math.log(contraction) / timing.tau_max if 0 < contraction < 1 else math.nan
-            point = TimingPoint(
-                timing.tau_min, timing.tau_max, k_min, k_max, verdict.holds, contraction, certified, rate
-            )
-            points.append(point)
-            details[(k_min, k_max)] = verdict.detail
-            if verdict.holds is False:
-                break
-    best = min(points, key=_timing_key)
-    converging = [point for point in points if point.holds is True]
-    widest = max(converging, key=lambda p: (p.k_max - p.k_min, p.rate), default=None)
-    return TimingTuning(
-        best=best,
-        widest=widest,
-        curve=tuple(points),
-        detail=details[(best.k_min, best.k_max)],
-        method=(
-            f"closed_loop_verdict on {len(points)} reset intervals [k_min, k_max] tau_comp (tau_comp = {tau:.6g}, "
-            f"1 <= k_min <= k_max <= {max_iterations}); ranked by proof (global, then local) and decay per second "
-            "-ln(contraction) / tau_max"
-        ),
     )

@@ -17,7 +17,7 @@ id                         hypothesis
 ``input_set``              U non-empty, compact, convex
 ``initial_conditions``     eq. (initconds): tau_c in [tau_min, tau_max], tau_g = tau_comp, z = u
 ``well_posed``             Definition 1 / Lemma 1 and Proposition 1 (closed sets, compact reset interval)
-``controllable``           (A, B) controllable, needed by Remark "tunerho" (pre-feedback design)
+``controllable``           (A, B) controllable by the PBH test, needed by Remark "tunerho" (pre-feedback design)
 ``closed_loop_convergence``every solution converges (:mod:`~hfo_analysis.convergence`)
 ``perturbed_hurwitz``      Assumption 1 for A + A_hat (only with a ``[perturbation]``)
 ``perturbed_closed_loop_convergence`` the verdict for H_FO^iota (only with a ``[perturbation]``)
@@ -26,18 +26,18 @@ id                         hypothesis
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
-import control
 import numpy as np
 from numpy.typing import NDArray
 
 from .constants import HFOConstants, compute_constants, step_size_analysis, timescale_ell
 from .convergence import closed_loop_verdict
 from .errors import HFOError, ProblemError
+from .lti import format_eigenvalue, pbh_controllability
 from .model import Case3Order, Sampling
 from .problem import FOProblem
 
@@ -244,22 +244,22 @@ class _Checker:
         return Check("well_posed", holds, {"tau_comp": timing.tau_comp, "tau_min": timing.tau_min}, detail)
 
     def controllable(self) -> Check:
-        A, B = self.problem.plant.A, self.problem.plant.B
-        matrix = control.ctrb(A, B)
-        singular = np.linalg.svd(matrix, compute_uv=False)
-        rank = int(np.sum(singular > singular[0] * max(matrix.shape) * np.finfo(float).eps))
-        n = A.shape[0]
-        if rank == n:
+        report = pbh_controllability(self.problem.plant.A, self.problem.plant.B)
+        if report.controllable:
+            weakest = report.modes[0]
             detail = (
-                f"(A, B) is controllable (rank {rank} = n, smallest singular value of the controllability matrix "
-                f"{singular[-1]:.3g}): pre-feedback can place every pole (Remark tunerho)"
+                f"(A, B) is controllable (PBH test): every mode can be moved by pre-feedback (Remark tunerho); the "
+                f"smallest margin is sigma_min[A - lambda I, B] = {weakest.singular_value:.3g} (relative "
+                f"{weakest.relative:.3g}) at lambda = {format_eigenvalue(weakest.eigenvalue)}"
             )
-            return Check("controllable", True, rank, detail)
+            return Check("controllable", True, report.to_dict(), detail)
+        stable = "stable, so (A, B) is stabilisable" if report.stabilisable else "NOT all stable: not stabilisable"
         detail = (
-            f"(A, B) is not controllable (rank {rank} < n = {n}): pre-feedback cannot move {n - rank} mode(s), "
-            "so Remark tunerho's pole placement is limited"
+            f"(A, B) is not controllable (PBH test, relative tolerance {report.tolerance:g}): "
+            f"{len(report.nearly_uncontrollable)} nearly uncontrollable mode(s) {report.describe()}; they are "
+            f"{stable}, and pre-feedback cannot move them (Remark tunerho's pole placement is limited to the others)"
         )
-        return Check("controllable", False, rank, detail)
+        return Check("controllable", False, report.to_dict(), detail)
 
     def _verdict(self, check_id: str, perturbed: bool) -> Check:
         verdict = closed_loop_verdict(self.problem, self.sampling, self.case3, perturbed=perturbed)
@@ -312,13 +312,15 @@ def check_hypotheses(
     case3: Case3Order | str = Case3Order.G1_FIRST,
     *,
     constants: HFOConstants | None = None,
+    ids: Sequence[str] | None = None,
 ) -> CheckReport:
     """Run every check (module table) for ``problem`` under the given sampling semantics.
 
     ``constants``, when given, must be :func:`~hfo_analysis.constants.compute_constants` of
     ``problem`` (they do not depend on the sampling or on a ``[perturbation]``): callers that check
     several semantics or perturbations of one problem compute them once. Otherwise they are computed
-    here, and a failure to compute them makes the checks that need them undecided.
+    here, and a failure to compute them makes the checks that need them undecided. ``ids``, when
+    given, selects the checks to run (e.g. :data:`THEOREM1_HYPOTHESES`), in the module table's order.
 
     Examples
     --------
@@ -332,5 +334,9 @@ def check_hypotheses(
     except ValueError as error:
         raise ProblemError(f"check: {error}") from None
     checker = _Checker(problem, sampling, case3, constants)
-    ids = _NOMINAL + (_PERTURBED if problem.perturbation is not None else ())
-    return CheckReport(tuple(_run(check_id, getattr(checker, check_id)) for check_id in ids), sampling, case3)
+    available = _NOMINAL + (_PERTURBED if problem.perturbation is not None else ())
+    unknown = set(ids or ()) - set(available)
+    if unknown:
+        raise ProblemError(f"check: unknown check id(s) {', '.join(sorted(unknown))}")
+    chosen = available if ids is None else tuple(check_id for check_id in available if check_id in ids)
+    return CheckReport(tuple(_run(check_id, getattr(checker, check_id)) for check_id in chosen), sampling, case3)

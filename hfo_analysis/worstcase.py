@@ -1,267 +1,122 @@
-"""Stability margins of A and worst-case model perturbations of H_FO^iota (Section V-B, issue 4).
+"""Worst-case model perturbations of H_FO^iota (Section V-B): the largest asymptotic error, bracketed.
 
-Margins (Assumption 1 for A + A_hat):
+Over ||A_hat||_F <= a, ||B_hat||_F <= b, ||H_hat||_F <= h, maximise ||x_inf - x_tilde|| where
+u_inf is the fixed point of the perturbed loop u = Pi_U[u - gamma (Qu u + H^T Qy (y_s - yhat))]
+(y_s = (H + H_hat) u + d, or Psi x + d with the ``measured`` sampling; the gradient keeps the
+nominal H, G_{1,iota}) and x_inf = -(A + A_hat)^-1 (B + B_hat) u_inf.
 
-* :func:`complex_stability_radius`: min over omega of sigma_min(A - i omega I), the smallest complex
-  perturbation (spectral norm) that moves an eigenvalue onto the imaginary axis. Computed by the
-  Boyd-Balakrishnan level-set iteration on the Hamiltonian [[A, -g I], [g I, -A^T]] (its
-  imaginary eigenvalues i omega are the frequencies where a singular value of A - i omega I equals
-  g) and refined by a bounded local minimisation over omega.
-* :func:`directional_margin`: mu* = the smallest mu >= 0 with A + mu E not Hurwitz. A crossing of
-  the imaginary axis means two eigenvalues with lambda_i + lambda_j = 0, i.e. the Kronecker sum
-  (A + mu E) (+) (A + mu E) is singular: mu* is among the real positive eigenvalues of the pencil
-  (A (+) A, -(E (+) E)) (this includes the real crossing det(A + mu E) = 0, generalised eigenvalues
-  of (A, -E)); each candidate is confirmed on the spectrum of A + mu E and the result is checked
-  against bisection on the spectral abscissa. Section VI: E = J gives mu* = 0.3 by the matrix
-  determinant lemma (1 + mu 1^T A^-1 1 = 0), so Table I's mu >= 0.3 violate Assumption 1.
+The reduction
+    Only the vectors A_hat x, B_hat u and H_hat u matter, and over a Frobenius ball they range
+    over Euclidean balls: {A_hat x : ||A_hat||_F <= a} = {v : ||v|| <= a ||x||} (rank-one
+    A_hat = v x^T / ||x||^2 attains every v). So the worst case is the NLP in (x, u, v, w, e, lambda)
 
-Worst case (:func:`worst_case`): over ||A_hat||_F <= a, ||B_hat||_F <= b, ||H_hat||_F <= h,
-maximise ||x_inf - x_tilde|| where u_inf is the fixed point of the perturbed loop
-u = Pi_U[u - gamma (Qu u + H^T Qy (y_s - yhat))] (y_s = (H + H_hat) u + d, or Psi x + d with the
-``measured`` sampling; the gradient keeps the nominal H, G_{1,iota}) and
-x_inf = -(A + A_hat)^-1 (B + B_hat) u_inf. One CasADi/IPOPT NLP is built and re-solved from several
-starts; the box projection is handled exactly by an active-set pattern passed as a parameter.
+        max ||x - x_tilde||^2  s.t.  A x + B u + v + w = 0 (v = A_hat x, w = B_hat u),  ||v|| <= a ||x||,  ||w|| <= b ||u||,
+        ||e|| <= h ||u||,  and u solves the variational inequality of g(u) = Qu u + H^T Qy (y_s - yhat)
+        over U, y_s = H u + e + d (or Psi x + d),
+
+    with n + m + n + n + p variables plus the multipliers of U's KKT conditions (polytope: g + G^T
+    lambda = 0, lambda >= 0, lambda^T (h - G u) <= 0; ball: g + mu (u - c) = 0, mu >= 0,
+    mu (R^2 - ||u - c||^2) <= 0; a box is a polytope). It is built once in CasADi and solved by
+    IPOPT from structured starts (A_hat = -/+ a u_n v_n^T along the smallest singular pairs of A,
+    B_hat and H_hat on their bounds along the directions that move x and u most, both signs)
+    and seeded random starts. Every IPOPT point is turned back into matrices and re-evaluated
+    independently (:func:`asymptotic_error`: the fixed point by the projected iteration, or an
+    exact active-set KKT solve for polytopes).
+The upper bound
+    :func:`error_upper_bound`: with K0 = Qu + H^T Qy H, the fixed point is the K0-projection of
+    -K0^{-1}(c + H^T Qy e) onto U, so ||u - u_tilde||_K0 <= ||K0^{-1/2} H^T Qy e||; with
+    z = x - x_u (x_u = -A^{-1} B u), ||A z|| <= a ||x|| + b ||u|| gives
+    ||z|| <= (a ||x_u|| + b ||u||) / (sigma_min(A) - a). Floating-point norms: an estimate of an
+    upper bound, not certified.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
+import warnings
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
-from scipy.optimize import minimize_scalar
 
 from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
+from .margins import complex_stability_radius, spectral_abscissa
 from .model import HybridFO, Sampling
 from .problem import FOProblem, Perturbation
-from .sets import Box
-from .validation import as_matrix
+from .sets import Ball, Box, InputSet, Polytope
 
 __all__ = [
-    "StabilityRadius",
-    "DirectionalMargin",
     "WorstCase",
     "TimerEffect",
-    "complex_stability_radius",
-    "directional_margin",
-    "direction_matrix",
+    "UpperBound",
     "perturbed_fixed_point",
     "asymptotic_error",
+    "error_upper_bound",
     "worst_case",
-    "TABLE1_MU",
 ]
 
-#: The values of mu in Table I of the paper.
-TABLE1_MU = (0.1, 0.3, 0.5, 0.7, 0.9)
+#: Largest number of polytope faces for which the fixed point is found by active-set enumeration.
+ENUMERATION_FACES = 24
+
+#: Relaxation of the complementarity constraint in the first IPOPT solve of each start (scaled).
+COMPLEMENTARITY_RELAXATION = 1e-6
 
 
-# -- margins -----------------------------------------------------------------------------------------
+# -- the perturbed fixed point -----------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class StabilityRadius:
-    """Complex stability radius r_C(A) = min_omega sigma_min(A - i omega I) (0 if A is not Hurwitz)."""
-
-    value: float
-    omega: float
-    method: str
-
-
-def _sigma_min(A: NDArray[np.float64], omega: float) -> float:
-    return float(np.linalg.svd(A - 1j * omega * np.eye(A.shape[0]), compute_uv=False)[-1])
-
-
-def _imaginary_frequencies(A: NDArray[np.float64], level: float) -> NDArray[np.float64]:
-    """Non-negative omega with i omega an eigenvalue of the Hamiltonian [[A, -level I], [level I, -A^T]]."""
-    n = A.shape[0]
-    hamiltonian = np.block([[A, -level * np.eye(n)], [level * np.eye(n), -A.T]])
-    eigenvalues = np.linalg.eigvals(hamiltonian)
-    scale = max(1.0, float(np.linalg.norm(hamiltonian, 2)))
-    on_axis = eigenvalues[np.abs(eigenvalues.real) <= 1e-8 * scale]
-    return np.unique(np.round(np.abs(on_axis.imag), 14))
-
-
-def complex_stability_radius(A: NDArray[np.float64], tol: float = 1e-10) -> StabilityRadius:
-    """The complex stability radius of A (Assumption 1 margin, spectral norm).
-
-    Boyd-Balakrishnan: start from the level g = min sigma_min at omega = 0 and |Im lambda(A)|;
-    the Hamiltonian at level (1 - 2 tol) g has imaginary eigenvalues i omega_k bounding the
-    intervals where sigma_min < g; the next level is the minimum at their midpoints. Stops when
-    no such interval remains, then polishes omega by a bounded scalar minimisation.
-
-    Examples
-    --------
-    >>> complex_stability_radius(np.diag([-1.0, -2.0])).value  # doctest: +ELLIPSIS
-    1.0...
-    """
-    A = as_matrix(A, "A")
-    eigenvalues = np.linalg.eigvals(A)
-    if np.max(eigenvalues.real) >= 0:
-        worst = eigenvalues[int(np.argmax(eigenvalues.real))]
-        return StabilityRadius(0.0, float(abs(worst.imag)), "A is not Hurwitz: radius 0")
-    candidates = np.unique(np.concatenate([[0.0], np.abs(eigenvalues.imag)]))
-    values = [_sigma_min(A, w) for w in candidates]
-    best = int(np.argmin(values))
-    level, omega = values[best], float(candidates[best])
-    for _ in range(100):
-        frequencies = _imaginary_frequencies(A, level * (1 - 2 * tol))
-        if frequencies.size < 2:
-            break
-        mids = np.concatenate([[0.0], 0.5 * (frequencies[:-1] + frequencies[1:])])
-        trial = [_sigma_min(A, w) for w in mids]
-        k = int(np.argmin(trial))
-        if trial[k] >= level * (1 - tol):
-            break
-        level, omega = trial[k], float(mids[k])
-    width = max(1e-3, 1e-2 * max(1.0, abs(omega)))
-    polish = minimize_scalar(
-        lambda w: _sigma_min(A, w),
-        bounds=(max(0.0, omega - width), omega + width),
-        method="bounded",
-        options={"xatol": 1e-12},
-    )
-    if polish.fun < level:
-        level, omega = float(polish.fun), float(polish.x)
-    return StabilityRadius(
-        float(level), omega, "Boyd-Balakrishnan level-set iteration (Hamiltonian eigenvalues) + bounded local polish"
-    )
-
-
-@dataclass(frozen=True)
-class DirectionalMargin:
-    """mu* = min{mu >= 0 : A + mu E not Hurwitz} for a direction E, and how it was found.
-
-    Attributes
-    ----------
-    mu_star
-        The margin (``inf`` if A + mu E is Hurwitz for every mu >= 0).
-    crossing
-        ``"real"`` (eigenvalue 0: det(A + mu E) = 0), ``"complex"`` (pair +- i omega) or ``"none"``.
-    omega
-        Frequency of the crossing eigenvalue.
-    structured_radius
-        mu* ||E||_2: the real structured stability radius along E.
-    mu_bisection
-        mu* from the independent bisection on the spectral abscissa (``None`` if not bracketed).
-    violating_table1
-        The mu of Table I (all >= mu*) for which A + mu E violates Assumption 1.
-    """
-
-    mu_star: float
-    crossing: str
-    omega: float
-    structured_radius: float
-    norm_E: float
-    mu_bisection: float | None
-    violating_table1: tuple[float, ...]
-    method: str
-
-
-def direction_matrix(spec: str | NDArray[np.float64], n: int) -> NDArray[np.float64]:
-    """The direction E: ``"ones"`` (all-ones J of Section VI) or an n x n matrix (validated)."""
-    if isinstance(spec, str):
-        if spec != "ones":
-            raise ProblemError(f'direction: expected "ones" or an {n} x {n} matrix, found {spec!r}')
-        return np.ones((n, n))
-    return as_matrix(spec, "direction", rows=n, cols=n)
-
-
-def _abscissa(M: NDArray[np.float64]) -> float:
-    return float(np.max(np.linalg.eigvals(M).real))
-
-
-def _crossing_candidates(A: NDArray[np.float64], E: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Real positive mu with (A + mu E) (+) (A + mu E) singular: eigenvalues of (A (+) A, -(E (+) E))."""
-    n = A.shape[0]
-    eye = np.eye(n)
-    kron_A = np.kron(A, eye) + np.kron(eye, A)
-    kron_E = np.kron(E, eye) + np.kron(eye, E)
-    with np.errstate(all="ignore"):
-        mus = scipy.linalg.eigvals(kron_A, -kron_E)
-    mus = mus[np.isfinite(mus)]
-    real = mus[np.abs(mus.imag) <= 1e-7 * np.maximum(1.0, np.abs(mus))].real
-    # det(A + mu E) = 0 directly (more accurate for the real crossing)
-    with np.errstate(all="ignore"):
-        direct = scipy.linalg.eigvals(A, -E)
-    direct = direct[np.isfinite(direct)]
-    direct = direct[np.abs(direct.imag) <= 1e-7 * np.maximum(1.0, np.abs(direct))].real
-    return np.unique(np.concatenate([real, direct])[np.concatenate([real, direct]) > 0])
-
-
-def _bisection_margin(A: NDArray[np.float64], E: NDArray[np.float64], upper: float) -> float | None:
-    """First mu in (0, upper] where the spectral abscissa of A + mu E reaches 0 (scan + bisection)."""
-    grid = np.linspace(0.0, upper, 401)
-    values = [_abscissa(A + mu * E) for mu in grid]
-    index = next((i for i, v in enumerate(values) if v >= 0), None)
-    if index is None or index == 0:
-        return None
-    lo, hi = grid[index - 1], grid[index]
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if _abscissa(A + mid * E) < 0:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-15 * max(1.0, hi):
-            break
-    return float(0.5 * (lo + hi))
-
-
-def directional_margin(A: NDArray[np.float64], E: NDArray[np.float64]) -> DirectionalMargin:
-    """mu* for A + mu E (see the module notes); A must be Hurwitz.
-
-    Examples
-    --------
-    Section VI: A = 3(N - I) (N the shift), E = J; 1^T A^-1 1 = -10/3, so mu* = 0.3.
-    """
-    A = as_matrix(A, "A")
-    E = direction_matrix(E, A.shape[0])
-    if _abscissa(A) >= 0:
-        raise ProblemError("A: expected a Hurwitz matrix for a stability margin (Assumption 1 fails already)")
-    norm_E = float(np.linalg.norm(E, 2))
-    scale = max(1.0, float(np.linalg.norm(A, 2)))
-    mu_star, crossing, omega = np.inf, "none", 0.0
-    for mu in _crossing_candidates(A, E):
-        eigenvalues = np.linalg.eigvals(A + mu * E)
-        on_axis = eigenvalues[np.abs(eigenvalues.real) <= 1e-6 * scale * max(1.0, mu * norm_E)]
-        if on_axis.size:
-            mu_star = float(mu)
-            w = float(np.max(np.abs(on_axis.imag)))
-            crossing = "real" if w <= 1e-6 * scale else "complex"
-            omega = 0.0 if crossing == "real" else w
-            break
-    method = "Kronecker-sum pencil (A(+)A, -(E(+)E)) and det(A + mu E) = 0 via eig(A, -E), confirmed on eig(A + mu E)"
-    upper = 2 * mu_star if np.isfinite(mu_star) else 10.0 * scale / max(norm_E, 1e-300)
-    mu_bisection = _bisection_margin(A, E, upper)
-    if mu_bisection is not None and mu_bisection < mu_star * (1 - 1e-6):
-        mu_star, method = mu_bisection, "bisection on the spectral abscissa (pencil candidates missed the crossing)"
-        eigenvalues = np.linalg.eigvals(A + mu_star * E)
-        top = eigenvalues[int(np.argmax(eigenvalues.real))]
-        omega = float(abs(top.imag))
-        crossing = "real" if omega <= 1e-6 * scale else "complex"
-    violating = tuple(mu for mu in TABLE1_MU if mu >= mu_star - 1e-12 and _abscissa(A + mu * E) >= -1e-12 * scale)
-    return DirectionalMargin(mu_star, crossing, omega, mu_star * norm_E, norm_E, mu_bisection, violating, method)
-
-
-# -- worst case --------------------------------------------------------------------------------------
-
-
-def _sample_gain(
+def _gradient_data(
     problem: FOProblem,
-    sampling: Sampling,
     A_hat: NDArray[np.float64],
     B_hat: NDArray[np.float64],
     H_hat: NDArray[np.float64],
-) -> NDArray[np.float64]:
-    plant = problem.plant
+    sampling: Sampling,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(K, c) with the perturbed gradient g(u) = K u + c at the steady state of input u."""
+    plant, objective = problem.plant, problem.objective
+    H = problem.H
     if sampling is Sampling.MEASURED:
-        return -plant.Psi @ np.linalg.solve(plant.A + A_hat, plant.B + B_hat)
-    return problem.H + H_hat
+        gain = -plant.Psi @ np.linalg.solve(plant.A + A_hat, plant.B + B_hat)
+    else:
+        gain = H + H_hat
+    K = objective.Qu + H.T @ objective.Qy @ gain
+    c = H.T @ objective.Qy @ (plant.d - objective.yhat)
+    return K, c
+
+
+def _polytope_faces(input_set: InputSet) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """(G, h) of a polytope or a box, else None."""
+    if isinstance(input_set, Box):
+        m = input_set.dim
+        return np.vstack([np.eye(m), -np.eye(m)]), np.concatenate([input_set.upper, -input_set.lower])
+    if isinstance(input_set, Polytope):
+        return input_set.G, input_set.h
+    return None
+
+
+def _enumerated_fixed_point(
+    K: NDArray[np.float64], c: NDArray[np.float64], G: NDArray[np.float64], h: NDArray[np.float64]
+) -> NDArray[np.float64] | None:
+    """The solution of the VI (K u + c, {G u <= h}) by its KKT conditions on every active set of at
+    most m faces (unique when sym K > 0); None if no active set satisfies them."""
+    m = K.shape[0]
+    scale = 1e-9 * (1 + float(np.max(np.abs(h))))
+    for size in range(min(m, G.shape[0]) + 1):
+        for active in itertools.combinations(range(G.shape[0]), size):
+            Ga = G[list(active)]
+            system = np.block([[K, Ga.T], [Ga, np.zeros((size, size))]])
+            try:
+                solution = np.linalg.solve(system, np.concatenate([-c, h[list(active)]]))
+            except np.linalg.LinAlgError:
+                continue
+            u, multipliers = solution[:m], solution[m:]
+            if np.all(G @ u <= h + scale) and np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))):
+                return u
+    return None
 
 
 def perturbed_fixed_point(
@@ -272,10 +127,12 @@ def perturbed_fixed_point(
     sampling: Sampling | str = Sampling.PRE_JUMP,
     max_iter: int = 200000,
 ) -> NDArray[np.float64]:
-    """u_inf = Pi_U[u_inf - t (K u_inf + c)] by projected fixed-point iteration (numpy).
+    """u_inf = Pi_U[u_inf - t (K u_inf + c)], the fixed point of the perturbed loop.
 
     K = Qu + H^T Qy H_s with H_s = H + H_hat (or the perturbed plant's DC gain for ``measured``),
-    c = H^T Qy (d - yhat); t = lambda_min(sym K) / ||K||^2 makes the map a contraction.
+    c = H^T Qy (d - yhat). For a polytope (or box) with at most :data:`ENUMERATION_FACES` faces
+    the KKT conditions are solved exactly on each active set; otherwise (and for a ball) the
+    projected iteration with t = lambda_min(sym K) / ||K||^2, a contraction, is run (numpy).
 
     Raises
     ------
@@ -283,12 +140,15 @@ def perturbed_fixed_point(
         If sym K is not positive definite (no unique fixed point guaranteed) or no convergence.
     """
     sampling = Sampling(sampling)
-    H, Qu, Qy = problem.H, problem.objective.Qu, problem.objective.Qy
-    K = Qu + H.T @ Qy @ _sample_gain(problem, sampling, A_hat, B_hat, H_hat)
-    c = H.T @ Qy @ (problem.plant.d - problem.objective.yhat)
+    K, c = _gradient_data(problem, A_hat, B_hat, H_hat, sampling)
     smallest = float(np.linalg.eigvalsh((K + K.T) / 2)[0])
     if smallest <= 0:
         raise SolverError("perturbed fixed point: Qu + H^T Qy H_s is not positive definite; no unique fixed point")
+    faces = _polytope_faces(problem.input_set)
+    if faces is not None and faces[0].shape[0] <= ENUMERATION_FACES:
+        u = _enumerated_fixed_point(K, c, *faces)
+        if u is not None:
+            return u
     step = smallest / float(np.linalg.norm(K, 2)) ** 2
     project = problem.input_set.project
     u = project(np.zeros(K.shape[0]))
@@ -313,6 +173,74 @@ def asymptotic_error(
     return float(np.linalg.norm(x - problem.optimum.x)), u, x
 
 
+# -- the upper bound ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class UpperBound:
+    """An upper bound of the worst asymptotic error (``inf`` when the analysis gives none)."""
+
+    value: float
+    certified: bool
+    method: str
+
+
+def _max_norm(input_set: InputSet) -> float:
+    """max ||u|| over U (vertices of a box or polytope; centre + radius of a ball)."""
+    if isinstance(input_set, Ball):
+        return float(np.linalg.norm(input_set.center) + input_set.radius)
+    return float(np.max(np.linalg.norm(input_set.vertices(), axis=1)))
+
+
+def error_upper_bound(problem: FOProblem, a: float, b: float, h: float, sampling: Sampling) -> UpperBound:
+    """The norm-bounded upper bound of the worst asymptotic error (module notes).
+
+    With s = sigma_min(A) > a, c1 = ||K0^{-1/2}|| ||K0^{-1/2} H^T Qy||, c2 = ||A^{-1} B K0^{-1/2}||
+    ||K0^{-1/2} H^T Qy|| and ||e|| <= h ||u|| (``measured``: e = Psi z, with its own coupling):
+
+        ||u - u_tilde|| <= du = c1 ||e||,  ||A^{-1} B (u - u_tilde)|| <= D1 = c2 ||e||,
+        ||z|| <= Z = (a (||x_tilde|| + D1) + b U) / (s - a),  error <= D1 + Z,
+
+    with U = min(max ||u|| over U, ||u_tilde|| + du) and the measured case solved for Z.
+    """
+    plant, objective = problem.plant, problem.objective
+    H = problem.H
+    sigma = float(np.linalg.svd(plant.A, compute_uv=False)[-1])
+    if a >= sigma:
+        return UpperBound(math.inf, False, "no bound: delta_A >= sigma_min(A)")
+    K0 = objective.Qu + H.T @ objective.Qy @ H
+    eigenvalues, vectors = np.linalg.eigh((K0 + K0.T) / 2)
+    root_inverse = vectors @ np.diag(eigenvalues**-0.5) @ vectors.T
+    coupling = float(np.linalg.norm(root_inverse @ H.T @ objective.Qy, 2))
+    c1 = float(eigenvalues[0] ** -0.5) * coupling
+    c2 = float(np.linalg.norm(np.linalg.solve(plant.A, plant.B) @ root_inverse, 2)) * coupling
+    x_norm, u_norm = float(np.linalg.norm(problem.optimum.x)), float(np.linalg.norm(problem.optimum.u))
+    u_max = _max_norm(problem.input_set)
+    if sampling is Sampling.MEASURED:
+        # e = Psi z: the coupling ||K0^{-1/2} H^T Qy Psi|| replaces ||K0^{-1/2} H^T Qy|| ||Psi||
+        psi = float(np.linalg.norm(root_inverse @ H.T @ objective.Qy @ plant.Psi, 2)) / max(coupling, 1e-300)
+        denominator = sigma - a - a * c2 * psi
+        if denominator <= 0:
+            return UpperBound(
+                math.inf, False, "no bound: the measured-output coupling a c2 ||Psi|| >= sigma_min(A) - a"
+            )
+        Z = (a * x_norm + b * u_max) / denominator
+        value = c2 * psi * Z + Z
+    else:
+        U = min(u_max, u_norm / (1 - c1 * h)) if c1 * h < 1 else u_max
+        D1 = c2 * h * U
+        value = D1 + (a * (x_norm + D1) + b * U) / (sigma - a)
+    return UpperBound(
+        float(value),
+        False,
+        "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||), floating-point "
+        "norms: an estimate of an upper bound, not certified",
+    )
+
+
+# -- results -----------------------------------------------------------------------------------------
+
+
 @dataclass(frozen=True, eq=False)
 class TimerEffect:
     """Effect of the problem's timer perturbations (kappa, theta) alone on H_FO^iota."""
@@ -326,10 +254,12 @@ class TimerEffect:
 
 @dataclass(frozen=True, eq=False)
 class WorstCase:
-    """The worst asymptotic error over the Frobenius-norm balls of A_hat, B_hat, H_hat.
+    """The worst asymptotic error over the Frobenius-norm balls of A_hat, B_hat, H_hat, bracketed.
 
-    ``error`` is ``None`` when ``unbounded`` (then ``A_hat`` is a destabilising perturbation).
-    ``converges`` is the sharp verdict (:func:`closed_loop_verdict`) for the maximiser.
+    ``error`` is the achieved value (re-evaluated independently at the maximiser ``A_hat``,
+    ``B_hat``, ``H_hat``), ``upper`` an upper bound of the true worst case; ``error`` is ``None``
+    when ``unbounded`` (then ``A_hat`` is a destabilising perturbation). ``converges`` is the sharp
+    verdict (:func:`closed_loop_verdict`) for the maximiser.
     """
 
     bounds: tuple[float, float, float]
@@ -349,11 +279,20 @@ class WorstCase:
     successful_solves: int
     sampling: Sampling
     method: str
+    upper: UpperBound = field(default_factory=lambda: UpperBound(math.inf, False, "not computed"))
+    best_start: str = ""
     timer: TimerEffect | None = None
     notes: tuple[str, ...] = field(default_factory=tuple)
 
+    @property
+    def ratio(self) -> float | None:
+        """upper / error (>= 1), or None without a finite bound or a positive error."""
+        if self.error is None or self.error <= 0 or not math.isfinite(self.upper.value):
+            return None
+        return self.upper.value / self.error
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready fields (the keys of issue 4)."""
+        """JSON-ready fields (the keys of issue 4, plus the bracket of issue 10)."""
         a, b, h = self.bounds
         timer = None
         if self.timer is not None:
@@ -365,12 +304,17 @@ class WorstCase:
                 "perturbed_converges": t.perturbed_converges,
                 "detail": t.detail,
             }
+        upper = self.upper.value if math.isfinite(self.upper.value) else None
         return {
             "delta_A": a,
             "delta_B": b,
             "delta_H": h,
             "unbounded": self.unbounded,
             "error": self.error,
+            "error_upper": upper,
+            "error_upper_certified": self.upper.certified,
+            "error_upper_method": self.upper.method,
+            "ratio": self.ratio,
             "nominal_error": self.nominal_error,
             "A_hat": self.A_hat.tolist(),
             "B_hat": self.B_hat.tolist(),
@@ -384,6 +328,7 @@ class WorstCase:
             "starts": self.starts,
             "solves": self.solves,
             "successful_solves": self.successful_solves,
+            "best_start": self.best_start,
             "sampling": self.sampling.value,
             "timer": timer,
             "method": self.method,
@@ -391,53 +336,102 @@ class WorstCase:
         }
 
 
-def _patterns(m: int) -> list[tuple[int, ...]]:
-    """Active-set patterns per input: 0 free, 1 at the lower bound, 2 at the upper bound."""
-    if 3**m <= 27:
-        return list(itertools.product((0, 1, 2), repeat=m))
-    return [(0,) * m]
+# -- the NLP -----------------------------------------------------------------------------------------
 
 
-def _pattern_of(u: NDArray[np.float64], box: Box) -> tuple[int, ...]:
-    tol = 1e-9 * (1 + np.abs(u))
-    return tuple(
-        1 if ui <= lo + t else 2 if ui >= hi - t else 0
-        for ui, lo, hi, t in zip(u, box.lower, box.upper, tol, strict=True)
-    )
+class _ReducedNLP:
+    """The reduced worst-case NLP (module notes), built once; :meth:`solve` from one start."""
+
+    def __init__(self, problem: FOProblem, sampling: Sampling, bounds: tuple[float, float, float]) -> None:
+        plant, objective = problem.plant, problem.objective
+        n, m, p = plant.n, plant.m, plant.p
+        H = problem.H
+        self.n, self.m, self.p = n, m, p
+        self.problem, self.sampling = problem, sampling
+        a, b, h = bounds
+        x, u = ca.SX.sym("x", n), ca.SX.sym("u", m)
+        v, w, e = ca.SX.sym("v", n), ca.SX.sym("w", n), ca.SX.sym("e", p)
+        relax = ca.SX.sym("relax")
+        if sampling is Sampling.MEASURED:
+            ys = ca.mtimes(plant.Psi, x) + plant.d
+        else:
+            ys = ca.mtimes(H, u) + e + plant.d
+        g = ca.mtimes(objective.Qu, u) + ca.mtimes(H.T @ objective.Qy, ys - objective.yhat)
+        faces = _polytope_faces(problem.input_set)
+        scale_x = 1 + float(np.linalg.norm(problem.optimum.x))
+        if faces is not None:
+            G, hU = faces
+            multiplier = ca.SX.sym("lambda", G.shape[0])
+            slack = hU - ca.mtimes(G, u)
+            set_constraints = [g + ca.mtimes(G.T, multiplier), slack, ca.dot(multiplier, slack) - relax]
+            kinds = [("eq", m), ("ge", G.shape[0]), ("le", 1)]
+        else:
+            ball = problem.input_set
+            assert isinstance(ball, Ball)
+            multiplier = ca.SX.sym("mu", 1)
+            gap = ball.radius**2 - ca.sumsqr(u - ball.center)
+            set_constraints = [g + multiplier * (u - ball.center), gap, multiplier * gap - relax]
+            kinds = [("eq", m), ("ge", 1), ("le", 1)]
+        self.k = multiplier.shape[0]
+        constraints = [
+            ca.mtimes(plant.A, x) + ca.mtimes(plant.B, u) + v + w,  # (A + A_hat) x + (B + B_hat) u = 0
+            ca.sumsqr(v) - a**2 * ca.sumsqr(x),
+            ca.sumsqr(w) - b**2 * ca.sumsqr(u),
+            ca.sumsqr(e) - h**2 * ca.sumsqr(u),
+            *set_constraints,
+        ]
+        kinds = [("eq", n), ("le", 1), ("le", 1), ("le", 1), *kinds]
+        big = 1e20
+        self.lbg = np.concatenate([np.zeros(k) if kind != "le" else -big * np.ones(k) for kind, k in kinds])
+        self.ubg = np.concatenate([np.zeros(k) if kind != "ge" else big * np.ones(k) for kind, k in kinds])
+        variables = ca.vertcat(x, u, v, w, e, multiplier)
+        self.lbx = np.concatenate([-big * np.ones(3 * n + m + p), np.zeros(self.k)])
+        self.ubx = big * np.ones(3 * n + m + p + self.k)
+        if sampling is Sampling.MEASURED or h == 0:
+            self.lbx[3 * n + m : 3 * n + m + p] = self.ubx[3 * n + m : 3 * n + m + p] = 0.0
+        error = (x - problem.optimum.x) / scale_x
+        nlp = {"x": variables, "p": relax, "f": -ca.sumsqr(error), "g": ca.vertcat(*constraints)}
+        options = {
+            "ipopt.print_level": 0,
+            "print_time": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": 500,
+            "ipopt.tol": 1e-10,
+            "ipopt.mu_strategy": "adaptive",
+        }
+        self.solver = ca.nlpsol("worst_case", "ipopt", nlp, options)
+        self.relaxation = COMPLEMENTARITY_RELAXATION * (1 + float(np.linalg.norm(problem.H.T @ objective.Qy, 2)))
+
+    def start(
+        self, mats: tuple[NDArray[np.float64], ...], u: NDArray[np.float64], x: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """The NLP point of the matrices (A_hat, B_hat, H_hat) and their fixed point (u, x)."""
+        A_hat, B_hat, H_hat = mats
+        e = H_hat @ u if self.sampling is not Sampling.MEASURED else np.zeros(self.p)
+        return np.concatenate([x, u, A_hat @ x, B_hat @ u, e, np.zeros(self.k)])
+
+    def solve(self, w0: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, bool]:
+        """Relaxed complementarity first, then (warm) the tight one; (point, IPOPT success)."""
+        w, success = w0, False
+        for relax in (self.relaxation, 0.0):
+            solution = self.solver(x0=w, p=relax, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+            success = bool(self.solver.stats()["success"])
+            w = np.asarray(solution["x"], dtype=float).ravel()
+        return (w if np.all(np.isfinite(w)) else None), success
+
+    def matrices(self, w: NDArray[np.float64], bounds: tuple[float, float, float]) -> tuple[NDArray[np.float64], ...]:
+        """A_hat = v x^T/||x||^2, B_hat = w u^T/||u||^2, H_hat = e u^T/||u||^2, scaled into the balls."""
+        n, m, p = self.n, self.m, self.p
+        x, u = w[:n], w[n : n + m]
+        v, wb, e = w[n + m : 2 * n + m], w[2 * n + m : 3 * n + m], w[3 * n + m : 3 * n + m + p]
+        xx, uu = max(float(x @ x), 1e-300), max(float(u @ u), 1e-300)
+        mats = (np.outer(v, x) / xx, np.outer(wb, u) / uu, np.outer(e, u) / uu)
+        return tuple(_into_ball(M, r) for M, r in zip(mats, bounds, strict=True))
 
 
-def _build_nlp(problem: FOProblem, sampling: Sampling) -> tuple[ca.Function, dict[str, Any]]:
-    """The NLP max ||x - x_tilde||^2 s.t. norm balls, (A + A_hat) x + (B + B_hat) u = 0, fixed point.
-
-    The fixed point of u = Pi_box[u - gamma g(u)] with a given active-set pattern (parameters
-    f, l, r in {0, 1}^m, f + l + r = 1) is: f g = 0 on free inputs, u = lower where l, u = upper
-    where r, with l g >= 0 and r g <= 0 (the gradient points out of the box), u in the box.
-    """
-    plant, objective = problem.plant, problem.objective
-    n, m, p = plant.n, plant.m, plant.p
-    H = problem.H
-    dA, dB, dH = ca.SX.sym("dA", n, n), ca.SX.sym("dB", n, m), ca.SX.sym("dH", p, m)
-    u, x = ca.SX.sym("u", m), ca.SX.sym("x", n)
-    free, low, up = ca.SX.sym("f", m), ca.SX.sym("l", m), ca.SX.sym("r", m)
-    box = problem.input_set
-    assert isinstance(box, Box)
-    ys = ca.mtimes(plant.Psi, x) + plant.d if sampling is Sampling.MEASURED else ca.mtimes(H + dH, u) + plant.d
-    g = ca.mtimes(objective.Qu, u) + ca.mtimes(H.T @ objective.Qy, ys - objective.yhat)
-    constraints = [
-        ca.sumsqr(dA),
-        ca.sumsqr(dB),
-        ca.sumsqr(dH),
-        ca.mtimes(plant.A + dA, x) + ca.mtimes(plant.B + dB, u),
-        free * g + low * (u - box.lower) + up * (u - box.upper),
-        low * g,
-        -up * g,
-    ]
-    w = ca.vertcat(ca.vec(dA), ca.vec(dB), ca.vec(dH), u, x)
-    error = x - problem.optimum.x
-    nlp = {"x": w, "p": ca.vertcat(free, low, up), "f": -ca.sumsqr(error), "g": ca.vertcat(*constraints)}
-    options = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.max_iter": 300, "ipopt.tol": 1e-10}
-    solver = ca.nlpsol("worst_case", "ipopt", nlp, options)
-    return solver, {"n": n, "m": m, "p": p}
+def _into_ball(M: NDArray[np.float64], radius: float) -> NDArray[np.float64]:
+    norm = float(np.linalg.norm(M))
+    return M * min(1.0, radius / norm) if norm > 0 else M
 
 
 def _sphere_point(rng: np.random.Generator, shape: tuple[int, int], radius: float) -> NDArray[np.float64]:
@@ -447,16 +441,32 @@ def _sphere_point(rng: np.random.Generator, shape: tuple[int, int], radius: floa
     return radius * sample / np.linalg.norm(sample)
 
 
-def _unpack(w: NDArray[np.float64], n: int, m: int, p: int):
-    sizes = np.cumsum([n * n, n * m, p * m])
-    A_hat = w[: sizes[0]].reshape((n, n), order="F")
-    B_hat = w[sizes[0] : sizes[1]].reshape((n, m), order="F")
-    H_hat = w[sizes[1] : sizes[2]].reshape((p, m), order="F")
-    return A_hat, B_hat, H_hat
+def _structured_starts(problem: FOProblem, bounds: tuple[float, float, float]) -> list[tuple[str, tuple]]:
+    """Rank-one starts along the smallest singular pairs of A (both signs), with B_hat and H_hat on
+    their bounds along the directions that move x and u most (both signs)."""
+    plant, objective = problem.plant, problem.objective
+    a, b, h = bounds
+    n, m, p = plant.n, plant.m, plant.p
+    U, s, Vt = np.linalg.svd(plant.A)
+    u_tilde = problem.optimum.u
+    u_dir = u_tilde / np.linalg.norm(u_tilde) if np.linalg.norm(u_tilde) > 0 else np.eye(m)[0]
+    K0 = objective.Qu + problem.H.T @ objective.Qy @ problem.H
+    sensitivity = np.linalg.solve(plant.A, plant.B) @ np.linalg.solve(K0, problem.H.T @ objective.Qy)
+    _, _, Wt = np.linalg.svd(sensitivity)
+    e_dir = Wt[0]
+    starts = []
+    for pair in range(min(2, n)):
+        for sign_a, sign_b, sign_h in itertools.product((-1.0, 1.0), repeat=3):
+            A_hat = sign_a * a * np.outer(U[:, -1 - pair], Vt[-1 - pair])
+            B_hat = sign_b * b * np.outer(U[:, -1 - pair], u_dir)
+            H_hat = sign_h * h * np.outer(e_dir, u_dir) if p else np.zeros((p, m))
+            label = f"rank-one along singular pair {n - pair} of A, signs {sign_a:+.0f}{sign_b:+.0f}{sign_h:+.0f}"
+            starts.append((label, (A_hat, B_hat, H_hat)))
+    return starts
 
 
 def _hurwitz(M: NDArray[np.float64]) -> bool:
-    return _abscissa(M) < -1e-12 * max(1.0, float(np.linalg.norm(M, 2)))
+    return spectral_abscissa(M) < -1e-12 * max(1.0, float(np.linalg.norm(M, 2)))
 
 
 def _timer_effect(problem: FOProblem, sampling: Sampling) -> TimerEffect | None:
@@ -502,6 +512,16 @@ def _verdict_for(
     return verdict.holds, verdict.detail, True
 
 
+def _validate_bounds(delta_A: float, delta_B: float, delta_H: float) -> tuple[float, float, float]:
+    bounds = []
+    for name, value in (("delta_A", delta_A), ("delta_B", delta_B), ("delta_H", delta_H)):
+        number = float(value)
+        if not np.isfinite(number) or number < 0:
+            raise ProblemError(f"{name}: expected a non-negative number, found {value!r}")
+        bounds.append(number)
+    return bounds[0], bounds[1], bounds[2]
+
+
 def worst_case(
     problem: FOProblem,
     delta_A: float,
@@ -515,25 +535,20 @@ def worst_case(
     """Worst asymptotic error ||x_inf - x_tilde|| over ||A_hat||_F <= a, ||B_hat||_F <= b, ||H_hat||_F <= h.
 
     If a >= sigma_min(A), A + A_hat can be made singular (A_hat = -sigma_min u v^T) and the worst
-    case is unbounded. Otherwise A + A_hat is invertible on the whole ball and one IPOPT NLP
-    (:func:`_build_nlp`) is solved from ``starts`` random points on the norm spheres, each with the
-    active-set pattern of its own fixed point, plus every pattern from the best start. Each IPOPT
-    result is re-evaluated with the numpy projected fixed-point iteration; the reported error is
-    that independent value.
+    case is unbounded. Otherwise the reduced NLP (module notes) is solved by IPOPT from the
+    structured starts and ``starts`` random points on the norm spheres; every result is
+    re-evaluated by :func:`asymptotic_error` and the largest is reported with the upper bound of
+    :func:`error_upper_bound`. Box, ball and polytope U are supported.
 
     Raises
     ------
     ProblemError
-        Negative bounds, or an input set other than a box.
+        Negative bounds.
+    SolverError
+        If no start gives a well-defined fixed point.
     """
     sampling = Sampling(sampling)
-    bounds = []
-    for name, value in (("delta_A", delta_A), ("delta_B", delta_B), ("delta_H", delta_H)):
-        number = float(value)
-        if not np.isfinite(number) or number < 0:
-            raise ProblemError(f"{name}: expected a non-negative number, found {value!r}")
-        bounds.append(number)
-    a, b, h = bounds
+    a, b, h = bounds = _validate_bounds(delta_A, delta_B, delta_H)
     plant = problem.plant
     n, m, p = plant.n, plant.m, plant.p
     zeros = (np.zeros((n, n)), np.zeros((n, m)), np.zeros((p, m)))
@@ -547,7 +562,7 @@ def worst_case(
             "(A_hat = -sigma_min u v^T); no steady state"
         )
         return WorstCase(
-            bounds=(a, b, h),
+            bounds=bounds,
             unbounded=True,
             error=None,
             A_hat=A_hat,
@@ -564,22 +579,15 @@ def worst_case(
             successful_solves=0,
             sampling=sampling,
             method="closed form: rank-one singularising perturbation (a >= sigma_min(A))",
+            upper=UpperBound(math.inf, False, "unbounded"),
             timer=timer,
         )
-    if not isinstance(problem.input_set, Box):
-        raise ProblemError("input_set: the worst-case NLP supports box input sets only")
-    solver, _ = _build_nlp(problem, sampling)
+    nlp = _ReducedNLP(problem, sampling, bounds)
     rng = np.random.default_rng(seed)
-    big = 1e20
-    lbx = np.concatenate([-big * np.ones(n * n + n * m + p * m), problem.input_set.lower, -big * np.ones(n)])
-    ubx = np.concatenate([big * np.ones(n * n + n * m + p * m), problem.input_set.upper, big * np.ones(n)])
-    for (lo, hi), radius in zip(
-        ((0, n * n), (n * n, n * n + n * m), (n * n + n * m, n * n + n * m + p * m)), bounds, strict=True
-    ):
-        if radius == 0:
-            lbx[lo:hi] = ubx[lo:hi] = 0.0
-    lbg = np.concatenate([-big * np.ones(3), np.zeros(n + m), np.zeros(2 * m)])
-    ubg = np.concatenate([[a**2, b**2, h**2], np.zeros(n + m), big * np.ones(2 * m)])
+    seeds = _structured_starts(problem, bounds)
+    for index in range(starts):
+        mats = (_sphere_point(rng, (n, n), a), _sphere_point(rng, (n, m), b), _sphere_point(rng, (p, m), h))
+        seeds.append((f"random start {index}", mats))
 
     def evaluate(mats) -> tuple[float, NDArray[np.float64], NDArray[np.float64]] | None:
         try:
@@ -587,48 +595,30 @@ def worst_case(
         except (SolverError, np.linalg.LinAlgError):
             return None
 
-    best: tuple[float, tuple, NDArray[np.float64], NDArray[np.float64]] | None = None
-    successes, runs = 0, 0
-
-    def solve(mats, pattern) -> None:
-        nonlocal best, successes, runs
-        result = evaluate(mats)
-        if result is None:
-            return
-        _, u0, x0 = result
-        params = np.concatenate(
-            [[1.0 * (k == 0) for k in pattern], [1.0 * (k == 1) for k in pattern], [1.0 * (k == 2) for k in pattern]]
-        )
-        w0 = np.concatenate([mats[0].ravel(order="F"), mats[1].ravel(order="F"), mats[2].ravel(order="F"), u0, x0])
-        sol = solver(x0=w0, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        runs += 1
-        if not solver.stats()["success"]:
-            return
-        w = np.asarray(sol["x"], dtype=float).ravel()
-        cand = _unpack(w, n, m, p)
-        norms = [np.linalg.norm(M) for M in cand]
-        # project back onto the balls (IPOPT tolerance), then evaluate independently
-        cand = tuple(M * min(1.0, r / nm) if nm > 0 else M for M, r, nm in zip(cand, bounds, norms, strict=True))
-        checked = evaluate(cand)
-        if checked is None:
-            return
-        successes += 1
-        if best is None or checked[0] > best[0]:
-            best = (checked[0], cand, checked[1], checked[2])
-
-    for _ in range(starts):
-        mats = (_sphere_point(rng, (n, n), a), _sphere_point(rng, (n, m), b), _sphere_point(rng, (p, m), h))
+    best: tuple[float, tuple, NDArray[np.float64], NDArray[np.float64], str] | None = None
+    runs = successes = 0
+    for label, mats in seeds:
         result = evaluate(mats)
         if result is None:
             continue
         if best is None or result[0] > best[0]:
-            best = (result[0], mats, result[1], result[2])
-        solve(mats, _pattern_of(result[1], problem.input_set))
+            best = (result[0], mats, result[1], result[2], label)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            w, success = nlp.solve(nlp.start(mats, result[1], result[2]))
+        runs += 1
+        if w is None:
+            continue
+        candidate = nlp.matrices(w, bounds)
+        checked = evaluate(candidate)
+        if checked is None:
+            continue
+        successes += success
+        if checked[0] > best[0]:
+            best = (checked[0], candidate, checked[1], checked[2], f"IPOPT from {label}")
     if best is None:
         raise SolverError("worst case: no start gave a well-defined fixed point")
-    for pattern in _patterns(m):
-        solve(best[1], pattern)
-    error, mats, u_inf, x_inf = best
+    error, mats, u_inf, x_inf, best_start = best
     notes = []
     r_C = complex_stability_radius(plant.A).value
     if a < r_C:
@@ -641,13 +631,15 @@ def worst_case(
             f"delta_A = {a:g} >= the complex stability radius {r_C:.6g} of A: some real perturbations of that size "
             "may make A + A_hat non-Hurwitz (the NLP does not exclude them); the maximiser's own spectrum is checked"
         )
+    upper = error_upper_bound(problem, a, b, h, sampling)
     converges, detail, hurwitz = _verdict_for(problem, sampling, *mats)
     method = (
-        f"multi-start IPOPT (CasADi nlpsol built once, {runs} solves) with the box projection as an active-set "
-        "pattern parameter; every result re-evaluated by a numpy projected fixed-point iteration"
+        f"reduced NLP in (x, u, A_hat x, B_hat u, H_hat u, KKT multipliers of U) solved by IPOPT (CasADi, built "
+        f"once) from {len(seeds) - starts} structured and {starts} random starts ({runs} solves); every result "
+        "re-evaluated independently (projected fixed-point iteration, or exact active-set KKT for polytopes)"
     )
     return WorstCase(
-        bounds=(a, b, h),
+        bounds=bounds,
         unbounded=False,
         error=float(error),
         A_hat=mats[0],
@@ -659,11 +651,13 @@ def worst_case(
         converges=converges,
         converges_detail=detail,
         perturbed_hurwitz=hurwitz,
-        starts=starts,
+        starts=len(seeds),
         solves=runs,
         successful_solves=successes,
         sampling=sampling,
         method=method,
+        upper=upper,
+        best_start=best_start,
         timer=timer,
         notes=tuple(notes),
     )

@@ -17,7 +17,8 @@ __all__ = ["register"]
 
 
 def _design_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
-    from ..design import design_prefeedback, tune_gamma, tune_timing
+    from ..design import design_prefeedback
+    from ..tuning import tune_gamma, tune_timing
 
     design = design_prefeedback(problem, args.eta, method=args.method)
     result = design.to_dict()

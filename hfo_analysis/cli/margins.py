@@ -19,7 +19,7 @@ __all__ = ["register", "load_direction"]
 
 def load_direction(spec: str, n: int) -> np.ndarray:
     """The --direction matrix: "ones" or a .npy file holding an n x n matrix."""
-    from ..worstcase import direction_matrix
+    from ..margins import direction_matrix
 
     if spec == "ones":
         return direction_matrix("ones", n)
@@ -31,7 +31,7 @@ def load_direction(spec: str, n: int) -> np.ndarray:
 
 
 def _margin_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
-    from ..worstcase import TABLE1_MU, complex_stability_radius, directional_margin
+    from ..margins import TABLE1_MU, complex_stability_radius, directional_margin
 
     A = problem.plant.A
     E = load_direction(args.direction, problem.plant.n)

@@ -146,7 +146,7 @@ class ProblemAnalysis:
 
 def _margins(problem: FOProblem) -> dict[str, Any]:
     """Complex stability radius of A and, with a [perturbation], the margin mu* along A_hat."""
-    from ..worstcase import complex_stability_radius, directional_margin
+    from ..margins import complex_stability_radius, directional_margin
 
     A = problem.plant.A
     radius = complex_stability_radius(A)

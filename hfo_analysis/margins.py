@@ -1,0 +1,240 @@
+"""Stability margins of A and worst-case model perturbations of H_FO^iota (Section V-B, issue 4).
+
+Margins (Assumption 1 for A + A_hat):
+
+* :func:`complex_stability_radius`: min over omega of sigma_min(A - i omega I), the smallest complex
+  perturbation (spectral norm) that moves an eigenvalue onto the imaginary axis. Computed by the
+  Boyd-Balakrishnan level-set iteration on the Hamiltonian [[A, -g I], [g I, -A^T]] (its
+  imaginary eigenvalues i omega are the frequencies where a singular value of A - i omega I equals
+  g) and refined by a bounded local minimisation over omega.
+* :func:`directional_margin`: mu* = the smallest mu >= 0 with A + mu E not Hurwitz. A crossing of
+  the imaginary axis means two eigenvalues with lambda_i + lambda_j = 0, i.e. the Kronecker sum
+  (A + mu E) (+) (A + mu E) is singular: mu* is among the real positive eigenvalues of the pencil
+  (A (+) A, -(E (+) E)) (this includes the real crossing det(A + mu E) = 0, generalised eigenvalues
+  of (A, -E)); each candidate is confirmed on the spectrum of A + mu E and the result is checked
+  against bisection on the spectral abscissa. Section VI: E = J gives mu* = 0.3 by the matrix
+  determinant lemma (1 + mu 1^T A^-1 1 = 0), so Table I's mu >= 0.3 violate Assumption 1.
+
+Worst case (:func:`worst_case`): over ||A_hat||_F <= a, ||B_hat||_F <= b, ||H_hat||_F <= h,
+maximise ||x_inf - x_tilde|| where u_inf is the fixed point of the perturbed loop
+u = Pi_U[u - gamma (Qu u + H^T Qy (y_s - yhat))] (y_s = (H + H_hat) u + d, or Psi x + d with the
+``measured`` sampling; the gradient keeps the nominal H, G_{1,iota}) and
+x_inf = -(A + A_hat)^-1 (B + B_hat) u_inf. One CasADi/IPOPT NLP is built and re-solved from several
+starts; the box projection is handled exactly by an active-set pattern passed as a parameter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+from scipy.optimize import minimize_scalar
+
+from .errors import ProblemError
+from .validation import as_matrix
+
+__all__ = [
+    "StabilityRadius",
+    "DirectionalMargin",
+    "complex_stability_radius",
+    "directional_margin",
+    "direction_matrix",
+    "spectral_abscissa",
+    "TABLE1_MU",
+]
+
+#: The values of mu in Table I of the paper.
+TABLE1_MU = (0.1, 0.3, 0.5, 0.7, 0.9)
+
+
+# -- complex stability radius -----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StabilityRadius:
+    """Complex stability radius r_C(A) = min_omega sigma_min(A - i omega I) (0 if A is not Hurwitz)."""
+
+    value: float
+    omega: float
+    method: str
+
+
+def _sigma_min(A: NDArray[np.float64], omega: float) -> float:
+    return float(np.linalg.svd(A - 1j * omega * np.eye(A.shape[0]), compute_uv=False)[-1])
+
+
+def _imaginary_frequencies(A: NDArray[np.float64], level: float) -> NDArray[np.float64]:
+    """Non-negative omega with i omega an eigenvalue of the Hamiltonian [[A, -level I], [level I, -A^T]]."""
+    n = A.shape[0]
+    hamiltonian = np.block([[A, -level * np.eye(n)], [level * np.eye(n), -A.T]])
+    eigenvalues = np.linalg.eigvals(hamiltonian)
+    scale = max(1.0, float(np.linalg.norm(hamiltonian, 2)))
+    on_axis = eigenvalues[np.abs(eigenvalues.real) <= 1e-8 * scale]
+    return np.unique(np.round(np.abs(on_axis.imag), 14))
+
+
+def complex_stability_radius(A: NDArray[np.float64], tol: float = 1e-10) -> StabilityRadius:
+    """The complex stability radius of A (Assumption 1 margin, spectral norm).
+
+    Boyd-Balakrishnan: start from the level g = min sigma_min at omega = 0 and |Im lambda(A)|;
+    the Hamiltonian at level (1 - 2 tol) g has imaginary eigenvalues i omega_k bounding the
+    intervals where sigma_min < g; the next level is the minimum at their midpoints. Stops when
+    no such interval remains, then polishes omega by a bounded scalar minimisation.
+
+    Examples
+    --------
+    >>> complex_stability_radius(np.diag([-1.0, -2.0])).value  # doctest: +ELLIPSIS
+    1.0...
+    """
+    A = as_matrix(A, "A")
+    eigenvalues = np.linalg.eigvals(A)
+    if np.max(eigenvalues.real) >= 0:
+        worst = eigenvalues[int(np.argmax(eigenvalues.real))]
+        return StabilityRadius(0.0, float(abs(worst.imag)), "A is not Hurwitz: radius 0")
+    candidates = np.unique(np.concatenate([[0.0], np.abs(eigenvalues.imag)]))
+    values = [_sigma_min(A, w) for w in candidates]
+    best = int(np.argmin(values))
+    level, omega = values[best], float(candidates[best])
+    for _ in range(100):
+        frequencies = _imaginary_frequencies(A, level * (1 - 2 * tol))
+        if frequencies.size < 2:
+            break
+        mids = np.concatenate([[0.0], 0.5 * (frequencies[:-1] + frequencies[1:])])
+        trial = [_sigma_min(A, w) for w in mids]
+        k = int(np.argmin(trial))
+        if trial[k] >= level * (1 - tol):
+            break
+        level, omega = trial[k], float(mids[k])
+    width = max(1e-3, 1e-2 * max(1.0, abs(omega)))
+    polish = minimize_scalar(
+        lambda w: _sigma_min(A, w),
+        bounds=(max(0.0, omega - width), omega + width),
+        method="bounded",
+        options={"xatol": 1e-12},
+    )
+    if polish.fun < level:
+        level, omega = float(polish.fun), float(polish.x)
+    return StabilityRadius(
+        float(level), omega, "Boyd-Balakrishnan level-set iteration (Hamiltonian eigenvalues) + bounded local polish"
+    )
+
+
+@dataclass(frozen=True)
+class DirectionalMargin:
+    """mu* = min{mu >= 0 : A + mu E not Hurwitz} for a direction E, and how it was found.
+
+    Attributes
+    ----------
+    mu_star
+        The margin (``inf`` if A + mu E is Hurwitz for every mu >= 0).
+    crossing
+        ``"real"`` (eigenvalue 0: det(A + mu E) = 0), ``"complex"`` (pair +- i omega) or ``"none"``.
+    omega
+        Frequency of the crossing eigenvalue.
+    structured_radius
+        mu* ||E||_2: the real structured stability radius along E.
+    mu_bisection
+        mu* from the independent bisection on the spectral abscissa (``None`` if not bracketed).
+    violating_table1
+        The mu of Table I (all >= mu*) for which A + mu E violates Assumption 1.
+    """
+
+    mu_star: float
+    crossing: str
+    omega: float
+    structured_radius: float
+    norm_E: float
+    mu_bisection: float | None
+    violating_table1: tuple[float, ...]
+    method: str
+
+
+def direction_matrix(spec: str | NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """The direction E: ``"ones"`` (all-ones J of Section VI) or an n x n matrix (validated)."""
+    if isinstance(spec, str):
+        if spec != "ones":
+            raise ProblemError(f'direction: expected "ones" or an {n} x {n} matrix, found {spec!r}')
+        return np.ones((n, n))
+    return as_matrix(spec, "direction", rows=n, cols=n)
+
+
+def spectral_abscissa(M: NDArray[np.float64]) -> float:
+    """max Re lambda(M)."""
+    return float(np.max(np.linalg.eigvals(M).real))
+
+
+def _crossing_candidates(A: NDArray[np.float64], E: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Real positive mu with (A + mu E) (+) (A + mu E) singular: eigenvalues of (A (+) A, -(E (+) E))."""
+    n = A.shape[0]
+    eye = np.eye(n)
+    kron_A = np.kron(A, eye) + np.kron(eye, A)
+    kron_E = np.kron(E, eye) + np.kron(eye, E)
+    with np.errstate(all="ignore"):
+        mus = scipy.linalg.eigvals(kron_A, -kron_E)
+    mus = mus[np.isfinite(mus)]
+    real = mus[np.abs(mus.imag) <= 1e-7 * np.maximum(1.0, np.abs(mus))].real
+    # det(A + mu E) = 0 directly (more accurate for the real crossing)
+    with np.errstate(all="ignore"):
+        direct = scipy.linalg.eigvals(A, -E)
+    direct = direct[np.isfinite(direct)]
+    direct = direct[np.abs(direct.imag) <= 1e-7 * np.maximum(1.0, np.abs(direct))].real
+    return np.unique(np.concatenate([real, direct])[np.concatenate([real, direct]) > 0])
+
+
+def _bisection_margin(A: NDArray[np.float64], E: NDArray[np.float64], upper: float) -> float | None:
+    """First mu in (0, upper] where the spectral abscissa of A + mu E reaches 0 (scan + bisection)."""
+    grid = np.linspace(0.0, upper, 401)
+    values = [spectral_abscissa(A + mu * E) for mu in grid]
+    index = next((i for i, v in enumerate(values) if v >= 0), None)
+    if index is None or index == 0:
+        return None
+    lo, hi = grid[index - 1], grid[index]
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if spectral_abscissa(A + mid * E) < 0:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-15 * max(1.0, hi):
+            break
+    return float(0.5 * (lo + hi))
+
+
+def directional_margin(A: NDArray[np.float64], E: NDArray[np.float64]) -> DirectionalMargin:
+    """mu* for A + mu E (see the module notes); A must be Hurwitz.
+
+    Examples
+    --------
+    Section VI: A = 3(N - I) (N the shift), E = J; 1^T A^-1 1 = -10/3, so mu* = 0.3.
+    """
+    A = as_matrix(A, "A")
+    E = direction_matrix(E, A.shape[0])
+    if spectral_abscissa(A) >= 0:
+        raise ProblemError("A: expected a Hurwitz matrix for a stability margin (Assumption 1 fails already)")
+    norm_E = float(np.linalg.norm(E, 2))
+    scale = max(1.0, float(np.linalg.norm(A, 2)))
+    mu_star, crossing, omega = np.inf, "none", 0.0
+    for mu in _crossing_candidates(A, E):
+        eigenvalues = np.linalg.eigvals(A + mu * E)
+        on_axis = eigenvalues[np.abs(eigenvalues.real) <= 1e-6 * scale * max(1.0, mu * norm_E)]
+        if on_axis.size:
+            mu_star = float(mu)
+            w = float(np.max(np.abs(on_axis.imag)))
+            crossing = "real" if w <= 1e-6 * scale else "complex"
+            omega = 0.0 if crossing == "real" else w
+            break
+    method = "Kronecker-sum pencil (A(+)A, -(E(+)E)) and det(A + mu E) = 0 via eig(A, -E), confirmed on eig(A + mu E)"
+    upper = 2 * mu_star if np.isfinite(mu_star) else 10.0 * scale / max(norm_E, 1e-300)
+    mu_bisection = _bisection_margin(A, E, upper)
+    if mu_bisection is not None and mu_bisection < mu_star * (1 - 1e-6):
+        mu_star, method = mu_bisection, "bisection on the spectral abscissa (pencil candidates missed the crossing)"
+        eigenvalues = np.linalg.eigvals(A + mu_star * E)
+        top = eigenvalues[int(np.argmax(eigenvalues.real))]
+        omega = float(abs(top.imag))
+        crossing = "real" if omega <= 1e-6 * scale else "complex"
+    violating = tuple(
+        mu for mu in TABLE1_MU if mu >= mu_star - 1e-12 and spectral_abscissa(A + mu * E) >= -1e-12 * scale
+    )
+    return DirectionalMargin(mu_star, crossing, omega, mu_star * norm_E, norm_E, mu_bisection, violating, method)

@@ -73,6 +73,12 @@ DESIGN_METHODS = ("auto", "lyapunov", "place", "lqr")
 #: Rates rho' of the Lyapunov family's scan, relative to the plant's natural rate.
 RATE_FACTORS = tuple(float(f) for f in np.geomspace(1e-3, 10.0, 13))
 
+#: Extra rates (each 3x the last) while r still falls at the fastest rate and is above TARGET_FRACTION eta.
+RATE_EXTENSIONS = 8
+
+#: The rate scan stops extending once the screened r is below this fraction of eta.
+TARGET_FRACTION = 0.5
+
 #: The Lyapunov SDP is solved at (1 + RATE_MARGIN) rho' so that a finite sigma certifies rho'.
 RATE_MARGIN = 1e-2
 
@@ -439,7 +445,12 @@ def _reference_rate(A: NDArray[np.float64]) -> float:
 
 
 def _lyapunov_family(
-    problem: FOProblem, screener: _Screener, reference: float, ceiling: float, report: Callable[[str], None]
+    problem: FOProblem,
+    screener: _Screener,
+    reference: float,
+    ceiling: float,
+    target: float,
+    report: Callable[[str], None],
 ) -> tuple[list[_Candidate], int]:
     """The Lyapunov rays K = -sigma B^T Q^{-1} over a scan of rho' then a bounded refinement."""
     A, B = problem.plant.A, problem.plant.B
@@ -486,6 +497,12 @@ def _lyapunov_family(
         values.append(ray(rate))
         if not math.isfinite(values[-1]) and len(values) > 1 and math.isfinite(min(values[:-1])):
             break
+    # r still falling at the fastest rate (e.g. normal plants): go on while above the target
+    for _ in range(RATE_EXTENSIONS):
+        if not values or int(np.argmin(values)) != len(values) - 1 or min(values) <= target or 3 * rates[-1] >= ceiling:
+            break
+        rates.append(3 * rates[-1])
+        values.append(ray(rates[-1]))
     report(f"Lyapunov family: {sdp.evaluations} SDP solves on the rate scan")
     if values and math.isfinite(min(values)):
         best = int(np.argmin(values))
@@ -768,7 +785,7 @@ def design_prefeedback(
     candidates: list[_Candidate] = []
     sdp_solves = 0
     if method in ("auto", "lyapunov"):
-        found, sdp_solves = _lyapunov_family(problem, screener, reference, ceiling, report)
+        found, sdp_solves = _lyapunov_family(problem, screener, reference, ceiling, TARGET_FRACTION * eta, report)
         candidates += found
     if method != "lyapunov":
         report(f"structured families ({method})")

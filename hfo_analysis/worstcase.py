@@ -10,9 +10,10 @@ The reduction
     over Euclidean balls: {A_hat x : ||A_hat||_F <= a} = {v : ||v|| <= a ||x||} (rank-one
     A_hat = v x^T / ||x||^2 attains every v). So the worst case is the NLP in (x, u, v, w, e, lambda)
 
-        max ||x - x_tilde||^2  s.t.  A x + B u + v + w = 0 (v = A_hat x, w = B_hat u),  ||v|| <= a ||x||,  ||w|| <= b ||u||,
-        ||e|| <= h ||u||,  and u solves the variational inequality of g(u) = Qu u + H^T Qy (y_s - yhat)
-        over U, y_s = H u + e + d (or Psi x + d),
+        max ||x - x_tilde||^2  s.t.  A x + B u + v + w = 0 (v = A_hat x, w = B_hat u),
+        ||v|| <= a ||x||,  ||w|| <= b ||u||,  ||e|| <= h ||u|| (e = H_hat u),
+        u solves the variational inequality of g(u) = Qu u + H^T Qy (y_s - yhat) over U,
+        y_s = H u + e + d (or Psi x + d),
 
     with n + m + n + n + p variables plus the multipliers of U's KKT conditions (polytope: g + G^T
     lambda = 0, lambda >= 0, lambda^T (h - G u) <= 0; ball: g + mu (u - c) = 0, mu >= 0,

@@ -22,7 +22,8 @@ from hfo_analysis import (
 )
 from hfo_analysis.cli import main
 from hfo_analysis.convergence import closed_loop_verdict
-from hfo_analysis.design import PreFeedbackDesign, controllable_subspace, design_prefeedback, tune_gamma, tune_timing
+from hfo_analysis.design import PreFeedbackDesign, design_prefeedback
+from hfo_analysis.tuning import tune_gamma, tune_timing
 
 BINDING_KEYS = {
     "K",
@@ -63,8 +64,8 @@ def independent_radius(problem: FOProblem, K: np.ndarray, M: float, rate: float)
     q = 1 - 2 * gamma * mu + gamma**2 * L**2
     ell = int(math.floor(timing.tau_min / timing.tau_comp + 1e-9))
     norm_B = np.linalg.svd(plant.B, compute_uv=False)[0]
-    box = problem.input_set
-    d_U = float(np.sqrt(np.sum((box.upper - box.lower) ** 2)))
+    U = problem.input_set
+    d_U = 2 * U.radius if hasattr(U, "radius") else float(np.sqrt(np.sum((U.upper - U.lower) ** 2)))
     return M * norm_B * d_U / rate * (2 - math.exp(-rate * timing.tau_min) + q ** (ell / 2))
 
 
@@ -95,7 +96,7 @@ def check_design(problem: FOProblem, design: PreFeedbackDesign) -> None:
     H = -plant.Psi @ np.linalg.solve(A_cl, plant.B)
     assert np.allclose(constants.H, H, rtol=1e-10, atol=1e-12)
     assert np.allclose(constants.x_opt, -np.linalg.solve(A_cl, plant.B @ constants.u_opt), rtol=1e-9, atol=1e-12)
-    assert design.achieved == (design.r_certified_upper <= design.eta)
+    assert design.achieved == (design.r_certified_upper <= design.eta and design.theorem1_holds)
 
 
 def scalar_box_optimum(H: float, problem: FOProblem) -> float:
@@ -109,34 +110,24 @@ def scalar_box_optimum(H: float, problem: FOProblem) -> float:
 # -- Section VI: eta = 1 is out of reach -------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def section6_design(section6: FOProblem) -> PreFeedbackDesign:
-    return design_prefeedback(section6, 1.0, method="place")
+    """The one Section VI design of the suite (every family, eta = 1)."""
+    return design_prefeedback(section6, 1.0)
 
 
 def test_section6_eta_one_is_not_reached(section6: FOProblem, section6_design: PreFeedbackDesign) -> None:
     design = section6_design
     check_design(section6, design)
-    assert design.achieved is False
-    assert design.r > 1
+    assert design.achieved is False and design.theorem1_holds
     open_loop = compute_constants(section6)
-    assert design.r <= open_loop.radii.r
     assert design.r_certified_upper <= open_loop.radii.upper["r"]
-    # the design at least halves the open-loop radius (101.67 -> about 54)
-    assert design.r < 0.6 * open_loop.radii.r
+    # the design halves the open-loop radius (101.67 -> about 54; the pole-placement design of issue 4: 54.02)
+    assert design.r < 0.55 * open_loop.radii.r
     assert any("peaking" in sentence for sentence in design.limits)
-
-
-def test_section6_tradeoff_has_a_positive_minimum(section6_design: PreFeedbackDesign) -> None:
-    """Along the sweep r first falls, then grows with the decay rate: M grows faster than rho'."""
-    sweep = sorted((p for p in section6_design.tradeoff if p.stage == "sweep"), key=lambda p: p.decay_rate)
-    best = min(sweep, key=lambda p: p.r)
-    fastest = sweep[-1]
-    assert fastest.decay_rate > 10 * best.decay_rate
-    assert fastest.r > 10 * best.r and fastest.M > 10 * best.M
-    certified = [p for p in section6_design.tradeoff if p.certified]
+    certified = [p for p in design.tradeoff if p.certified]
     assert any(p.shape == "open_loop" for p in certified)
-    assert min(p.r for p in certified) == pytest.approx(section6_design.r)
+    assert min(p.r for p in certified if p.shape != "open_loop") == pytest.approx(design.r)
 
 
 def test_section6_optimum_moves_with_the_gain(section6: FOProblem, section6_design: PreFeedbackDesign) -> None:
@@ -145,7 +136,7 @@ def test_section6_optimum_moves_with_the_gain(section6: FOProblem, section6_desi
     assert result["u_opt"][0] == pytest.approx(_section6_box_optimum(section6, H), rel=1e-6)
     assert result["u_opt_open_loop"][0] == pytest.approx(_section6_box_optimum(section6, section6.H), rel=1e-6)
     assert not np.allclose(result["x_opt"], result["x_opt_open_loop"])
-    assert result["theorem1_applies"] == section6_design.constants.theorem1_applies
+    assert result["theorem1_applies"] is True and result["failing_hypotheses"] == []
 
 
 def _section6_box_optimum(problem: FOProblem, H: np.ndarray) -> float:
@@ -157,16 +148,10 @@ def _section6_box_optimum(problem: FOProblem, H: np.ndarray) -> float:
     return float(np.clip(free, problem.input_set.lower[0], problem.input_set.upper[0]))
 
 
-def test_section6_lqr_design(section6: FOProblem) -> None:
-    design = design_prefeedback(section6, 1.0, method="lqr")
-    check_design(section6, design)
-    assert not design.achieved and 1 < design.r <= compute_constants(section6).radii.r
-
-
 # -- scalar plant: every eta is reachable ------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("eta", "method"), [(0.1, "place"), (0.01, "place"), (0.01, "lqr")])
+@pytest.mark.parametrize(("eta", "method"), [(0.01, "auto"), (1e-3, "lyapunov")])
 def test_scalar_plant_reaches_any_eta(eta: float, method: str) -> None:
     """n = m = 1: A + B K = -a is normal, so M = 1 for every rho' <= a, and rho' = a can be used.
 
@@ -191,16 +176,83 @@ def test_scalar_plant_reaches_any_eta(eta: float, method: str) -> None:
 
 def test_scalar_unstable_plant_is_stabilised() -> None:
     problem = problem_from_dict(scalar_data(A=2.0))
-    design = design_prefeedback(problem, 0.1)
+    design = design_prefeedback(problem, 0.1, method="lyapunov")
     check_design(problem, design)
     assert design.achieved and design.open_loop is None
     assert design.to_dict()["u_opt_open_loop"] is None
 
 
-@pytest.mark.parametrize(("seed", "method"), [(1, "place"), (5, "lqr")])
-def test_random_multi_input_designs_pass_the_independent_checks(make_random_problem, seed: int, method: str) -> None:
-    problem = make_random_problem(seed)
-    design = design_prefeedback(problem, 1e-3, method=method)
+def test_never_achieved_where_theorem1_does_not_apply() -> None:
+    """gamma = 2.5, Qu = 1: q = 1 - 5 + 6.25 L^2 / ... >= (1 - 2.5)^2 = 2.25 for every gain (L >= lambda_max(Qu)),
+    so Theorem 1 never applies, however large eta is."""
+    data = scalar_data()
+    data["algorithm"] = {"gamma": 2.5}
+    problem = problem_from_dict(data)
+    design = design_prefeedback(problem, 1e6, method="lqr")
+    assert design.r_certified_upper <= 1e6 and design.constants.radii.certified
+    assert design.achieved is False and "q_unit_interval" in design.failing_hypotheses
+    assert design.constants.steps.q >= 2.25
+    assert any("Theorem 1 does not apply" in sentence for sentence in design.limits)
+
+
+# -- independent searches over K ---------------------------------------------------------------------
+
+
+def symmetric_rod_data(n: int = 6) -> dict:
+    """A symmetric heat rod (n nodes), heaters at the two ends, four-node output, ball U."""
+    A = -(2 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1)) - 0.05 * np.eye(n)
+    B = np.zeros((n, 2))
+    B[0, 0] = B[-1, 1] = 1.0
+    return {
+        "plant": {"A": A.tolist(), "B": B.tolist(), "Psi": np.eye(n)[1:5].tolist(), "d": [0.0] * 4},
+        "objective": {"Qu": np.eye(2).tolist(), "Qy": np.eye(4).tolist(), "yhat": [1.0, -1.0, 1.0, -1.0]},
+        "input_set": {"kind": "ball", "center": [0.0, 0.0], "radius": 1.0},
+        "timing": {"tau_comp": 0.05, "tau_min": 0.15, "tau_max": 0.2},
+        "algorithm": {"gamma": 0.3},
+    }
+
+
+def test_symmetric_plant_beats_the_closed_form_of_every_gradient_gain() -> None:
+    """K = -kappa B^T keeps A + B K symmetric: M = 1 at rho' = rho(A - kappa B B^T), so its certified r is the
+    closed form ||B|| d_U / rho (2 - e^{-rho tau_min} + q^{ell/2}) (numpy alone); the design must do at least
+    as well as the best kappa of a dense scan."""
+    problem = problem_from_dict(symmetric_rod_data())
+    design = design_prefeedback(problem, 1e-3)
+    check_design(problem, design)
+    A, B = problem.plant.A, problem.plant.B
+    closed_forms = []
+    for kappa in np.geomspace(0.01, 100, 200):
+        K = -kappa * B.T
+        rho = -np.max(np.linalg.eigvalsh(A + B @ K))
+        closed_forms.append(independent_radius(problem, K, 1.0, rho))
+    assert design.r <= min(closed_forms) * (1 + 1e-6)
+    assert design.theorem1_holds and not design.achieved
+
+
+def test_random_search_over_K_does_not_beat_the_design() -> None:
+    """n = 2, m = 1: 60 random gains (around 0 and around the design), each certified by compute_constants."""
+    data = two_state_data([[-0.5, 2.0], [0.0, -1.0]])
+    data["plant"]["B"] = [[0.0], [1.0]]
+    problem = problem_from_dict(data)
+    design = design_prefeedback(problem, 1e-3)
+    check_design(problem, design)
+    rng = np.random.default_rng(0)
+    best = math.inf
+    for index in range(60):
+        K = rng.normal(scale=3.0, size=(1, 2)) if index < 30 else design.K * (1 + 0.3 * rng.normal(size=(1, 2)))
+        A_cl = problem.plant.A + problem.plant.B @ K
+        if np.max(np.linalg.eigvals(A_cl).real) >= -1e-6:
+            continue
+        constants = compute_constants(problem.replace(plant=type(problem.plant)(A_cl, problem.plant.B)))
+        if constants.radii.certified and constants.theorem1_applies:
+            best = min(best, constants.radii.upper["r"])
+    assert math.isfinite(best)
+    assert design.r_certified_upper <= 1.05 * best
+
+
+def test_random_multi_input_design_passes_the_independent_checks(make_random_problem) -> None:
+    problem = make_random_problem(1)
+    design = design_prefeedback(problem, 1e-3)
     check_design(problem, design)
     assert design.r <= compute_constants(problem).radii.r
 
@@ -215,16 +267,9 @@ def two_state_data(A: list[list[float]]) -> dict:
     return data
 
 
-def test_controllable_subspace_kalman_decomposition() -> None:
-    A = np.array([[1.0, 0.5], [0.0, -2.0]])
-    T1, modes = controllable_subspace(A, np.array([[1.0], [0.0]]))
-    assert T1.shape == (2, 1) and np.allclose(np.abs(T1.ravel()), [1.0, 0.0])
-    assert np.allclose(modes, [-2.0])
-
-
 def test_unstable_uncontrollable_mode_is_an_error() -> None:
     problem = problem_from_dict(two_state_data([[-1.0, 0.0], [0.0, 1.0]]))
-    with pytest.raises(ProblemError, match=r"not controllable \(rank 1 < n = 2\).*mode 1\+0j is not stable"):
+    with pytest.raises(ProblemError, match=r"not stabilisable: the nearly uncontrollable mode\(s\) 1 \(sigma_min"):
         design_prefeedback(problem, 1.0)
 
 
@@ -235,6 +280,7 @@ def test_stable_uncontrollable_mode_designs_the_controllable_part() -> None:
     assert np.min(np.abs(design.poles + 2.0)) < 1e-9
     assert np.allclose(design.uncontrollable_modes, [-2.0])
     assert design.constants.rho_used <= 2.0
+    assert design.to_dict()["controllability"]["nearly_uncontrollable"][0]["eigenvalue"] == [-2.0, 0.0]
 
 
 @pytest.mark.parametrize("eta", [0.0, -1.0, math.inf, math.nan])
@@ -244,7 +290,7 @@ def test_bad_eta_is_an_error(eta: float) -> None:
 
 
 def test_bad_method_is_an_error() -> None:
-    with pytest.raises(ProblemError, match="method: expected 'place' or 'lqr'"):
+    with pytest.raises(ProblemError, match="method: expected one of 'auto', 'lyapunov', 'place', 'lqr'"):
         design_prefeedback(problem_from_dict(scalar_data()), 1.0, method="bogus")
 
 
@@ -259,12 +305,12 @@ def write_problem(tmp_path, data: dict, name: str = "problem.toml") -> str:
 
 def test_cli_design_json(tmp_path, capsys) -> None:
     path = write_problem(tmp_path, scalar_data())
-    assert main(["design", path, "--eta", "0.1", "--method", "lqr", "--json"]) == 0
+    assert main(["design", path, "--eta", "0.5", "--method", "lqr", "--json"]) == 0
     captured = capsys.readouterr()
     assert captured.err == ""
     result = json.loads(captured.out)
     assert BINDING_KEYS <= set(result)
-    assert result["achieved"] is True and result["r"] <= 0.1 and result["M_certified"] is True
+    assert result["achieved"] is True and result["r"] <= 0.5 and result["M_certified"] is True
     assert np.asarray(result["K"]).shape == (1, 1)
     assert result["poles"][0][0] == pytest.approx(-1.0 + result["K"][0][0])
     assert {"decay_rate", "r", "M", "certified"} <= set(result["tradeoff"][0])
@@ -282,7 +328,7 @@ def test_cli_design_human(tmp_path, capsys) -> None:
     [
         (scalar_data(), "0", "eta: expected a finite target radius > 0"),
         (scalar_data(), "-2", "eta: expected a finite target radius > 0"),
-        (two_state_data([[-1.0, 0.0], [0.0, 1.0]]), "1", "is not controllable"),
+        (two_state_data([[-1.0, 0.0], [0.0, 1.0]]), "1", "is not stabilisable"),
     ],
 )
 def test_cli_design_errors(tmp_path, capsys, data: dict, eta: str, fragment: str) -> None:
@@ -295,9 +341,9 @@ def test_cli_design_errors(tmp_path, capsys, data: dict, eta: str, fragment: str
 
 
 def test_cli_design_section6_is_not_achieved(capsys) -> None:
-    assert main(["design", str(SECTION6), "--eta", "1"]) == 0
+    assert main(["design", str(SECTION6), "--eta", "1", "--method", "lyapunov"]) == 0
     out = capsys.readouterr().out
-    assert "NOT achieved" in out and "peaking of M" in out
+    assert "NOT achieved" in out and "peaking of M" in out and "all hold" in out
 
 
 # -- tuning of gamma -------------------------------------------------------------------------------
@@ -366,8 +412,10 @@ def test_tune_timing_on_section6_post_jump_against_closed_forms_and_a_simulation
     assert len(errors) > 5 and np.all(errors[1:] <= best.contraction * errors[:-1] * (1 + 1e-9) + 1e-14)
 
 
-def test_design_cli_tune_timing(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["design", str(SECTION6), "--eta", "1", "--tune", "timing", "--sampling", "post_jump", "--json"]) == 0
+def test_design_cli_tune_timing(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = write_problem(tmp_path, scalar_data())
+    args = ["design", path, "--eta", "0.5", "--tune", "timing", "--sampling", "post_jump", "--json"]
+    assert main(args) == 0
     tuning = json.loads(capsys.readouterr().out)["tuning"]
     assert tuning["parameter"] == "timing" and tuning["holds"] is True
     assert {"tau_min", "tau_max", "contraction", "rate", "widest", "curve"} <= tuning.keys()

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from ..design import DESIGN_METHODS
 from ..problem import FOProblem
 from .common import add_case3, add_json, add_sampling, format_vector
 
@@ -53,7 +54,24 @@ def _design_human(result: dict[str, Any]) -> str:
             f"  open loop: u_opt = {format_vector(result['u_opt_open_loop'])}, "
             f"x_opt = {format_vector(result['x_opt_open_loop'])}"
         )
-    lines.append(f"  explored {result['screen_evaluations']} gains, certified {result['certified_evaluations']}")
+    control = result["controllability"]
+    lines.append(
+        f"  controllability (PBH): smallest relative margin {control['margin']:.3g}; "
+        f"{len(control['nearly_uncontrollable'])} nearly uncontrollable mode(s)"
+        + "".join(
+            f", {re:.6g}{im:+.4g}j (sigma {mode['singular_value']:.3g})"
+            if im
+            else f", {re:.6g} (sigma {mode['singular_value']:.3g})"
+            for mode in control["nearly_uncontrollable"]
+            for re, im in [mode["eigenvalue"]]
+        )
+    )
+    failing = result["failing_hypotheses"]
+    lines.append(
+        f"  explored {result['screen_evaluations']} gains, certified {result['certified_evaluations']}; chosen family "
+        f"{result['family']}; Theorem 1's hypotheses for the pre-fed problem: "
+        + ("all hold" if not failing else "FAILING " + ", ".join(failing))
+    )
     lines += [f"  - {sentence}" for sentence in result["limits"]]
     if "tuning" in result:
         tuning = result["tuning"]
@@ -81,9 +99,10 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--eta", type=float, required=True, help="target radius eta > 0")
     parser.add_argument(
         "--method",
-        choices=["place", "lqr"],
-        default="place",
-        help="pole placement over pole shapes (default) or LQR with a prescribed degree of stability",
+        choices=list(DESIGN_METHODS),
+        default="auto",
+        help="auto (default): every family (Lyapunov-gain SDP rays, -kappa B^T, LQR weight sweeps, pole "
+        "placement); or one family: lyapunov, place, lqr",
     )
     parser.add_argument(
         "--tune",

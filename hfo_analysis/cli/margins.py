@@ -108,7 +108,18 @@ def _worst_case_human(result: dict[str, Any]) -> str:
         marks = {True: "converges", False: "does NOT converge", None: "undecided"}
         lines = [
             f"worst case over {bounds} (sampling={result['sampling']}):",
-            f"  largest ||x_inf - x_opt|| = {result['error']:.10g}  (nominal {result['nominal_error']:.3g})",
+            f"  largest ||x_inf - x_opt|| = {result['error']:.10g}  (nominal {result['nominal_error']:.3g}; "
+            f"found by {result['best_start']})",
+            "  upper bound               = "
+            + (
+                "none"
+                if result["error_upper"] is None
+                else f"{result['error_upper']:.10g}  (ratio "
+                + ("-" if result["ratio"] is None else f"{result['ratio']:.4g}")
+                + "; "
+                + ("certified" if result["error_upper_certified"] else "NOT certified")
+                + f": {result['error_upper_method']})"
+            ),
             f"  u_inf = {format_vector(result['u_inf'])}, x_inf = {format_vector(result['x_inf'])}",
             f"  maximiser norms (Frobenius): {format_vector(result['norms_F'])}",
             f"  closed loop at the maximiser: {marks[result['converges']]} - {result['converges_detail']}",
@@ -127,7 +138,9 @@ def _add_worst_case(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--delta-B", dest="delta_B", type=float, required=True, help="bound on ||B_hat||_F")
     parser.add_argument("--delta-H", dest="delta_H", type=float, required=True, help="bound on ||H_hat||_F")
     add_sampling(parser)
-    parser.add_argument("--starts", type=int, default=12, help="number of random IPOPT starts (default 12)")
+    parser.add_argument(
+        "--starts", type=int, default=12, help="number of random IPOPT starts beside the structured ones (default 12)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
     add_json(parser)
     parser.set_defaults(run=_worst_case_command, human=_worst_case_human)

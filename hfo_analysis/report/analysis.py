@@ -402,7 +402,10 @@ def _bottom_line(analysis: ProblemAnalysis) -> _Line:
 def _design(analysis: ProblemAnalysis) -> list[_Line]:
     if analysis.design is not None:
         d, r = analysis.design, analysis.constants.radii.r
-        best = "Best certified" if d.certified else "Best (NOT certified)"
+        if d.failing_hypotheses:
+            best = "Best (Theorem 1 does not apply: " + ", ".join(d.failing_hypotheses) + ")"
+        else:
+            best = "Best certified" if d.certified else "Best (NOT certified)"
         if d.achieved:
             verdict, verdict_tex = "achieved", "achieved"
         elif d.r <= d.eta:
@@ -413,7 +416,7 @@ def _design(analysis: ProblemAnalysis) -> list[_Line]:
             _Line(
                 f"{best} pre-feedback design (Remark tunerho): r = {d.r:.4g} against the target "
                 f"eta = {d.eta:.4g} ({verdict}; without feedback r = {r:.4g}).",
-                rf"{best} pre-feedback design (Remark tunerho): $r = {_math(d.r, 4)}$ against the target "
+                rf"{latex_escape(best)} pre-feedback design (Remark tunerho): $r = {_math(d.r, 4)}$ against the target "
                 rf"$\eta = {_math(d.eta, 4)}$ ({verdict_tex}; without feedback $r = {_math(r, 4)}$).",
             )
         ]

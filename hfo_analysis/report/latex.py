@@ -614,7 +614,9 @@ def design_table(
     """
     d, g = data, digits
     r_cert = bool(d["r_certified"])
-    method = "pole placement" if d["design_method"] == "place" else "LQR, prescribed degree of stability"
+    method = {"place": "pole placement", "lqr": "LQR weight sweep", "lyapunov": "Lyapunov-gain SDP"}.get(
+        d["design_method"], "best of the Lyapunov-gain SDP, LQR, gradient and pole-placement families"
+    )
     if not r_cert:
         how = r"$r$ not certified"
     else:

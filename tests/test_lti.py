@@ -1,0 +1,90 @@
+"""PBH controllability margins against closed forms (diagonal plants, the heat rod's sine modes)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hfo_analysis import problem_from_dict
+from hfo_analysis.hypotheses import check_hypotheses
+from hfo_analysis.lti import controllable_subspace, pbh_controllability
+
+
+def rod(n: int, nodes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Dirichlet heat rod A = -(2I - N - N^T) with unit heaters at the 1-based ``nodes``."""
+    A = -(2 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1))
+    B = np.zeros((n, len(nodes)))
+    for column, node in enumerate(nodes):
+        B[node - 1, column] = 1.0
+    return A, B
+
+
+def test_diagonal_plant_margins_are_the_input_gains() -> None:
+    """A = diag(-1, -2, -3): at lambda = -2 the PBH matrix has the row [0, 0, 0, B_2], so sigma <= |B_2|;
+    the other rows are at distance >= 1, so sigma >= |B_2| / sqrt(1 + ...) ~ |B_2| for tiny B_2."""
+    A = np.diag([-1.0, -2.0, -3.0])
+    B = np.array([[1.0], [1e-9], [1.0]])
+    report = pbh_controllability(A, B)
+    (weak,) = report.nearly_uncontrollable
+    assert weak.eigenvalue == pytest.approx(-2.0)
+    assert 0.5e-9 <= weak.singular_value <= 1e-9 * (1 + 1e-6)
+    assert not report.controllable and report.stabilisable
+    others = [mode for mode in report.modes if not mode.nearly_uncontrollable]
+    assert len(others) == 2 and all(mode.relative > 1e-3 for mode in others)
+
+
+def test_heat_rod_names_exactly_the_sine_modes_that_vanish_at_the_heaters() -> None:
+    """24 nodes, heaters at nodes 5 and 20: the modes sin(k pi j / 25) with k = 5, 10, 15, 20 vanish at both
+    (eigenvalues -(2 - 2 cos(k pi / 25))); the rank of the controllability matrix claims far more."""
+    import control
+
+    A, B = rod(24, (5, 20))
+    report = pbh_controllability(A, B)
+    expected = sorted(-(2 - 2 * np.cos(k * np.pi / 25)) for k in (5, 10, 15, 20))
+    found = sorted(mode.eigenvalue.real for mode in report.nearly_uncontrollable)
+    assert found == pytest.approx(expected, abs=1e-9)
+    assert report.stabilisable
+    singular = np.linalg.svd(control.ctrb(A, B), compute_uv=False)
+    numerical_rank = int(np.sum(singular > singular[0] * 24 * np.finfo(float).eps))
+    assert 24 - numerical_rank > 4  # the rank test would fix more modes than PBH finds
+    T1, modes = controllable_subspace(A, B, report)
+    assert T1.shape == (24, 20) and np.allclose(T1.T @ T1, np.eye(20), atol=1e-10)
+    assert np.linalg.norm(report.basis.T @ B) < 1e-10  # W^T B = 0
+    residual = A @ T1 - T1 @ (T1.T @ A @ T1)  # W^perp is A-invariant
+    assert np.linalg.norm(residual) < 1e-8
+    assert sorted(modes.real) == pytest.approx(expected, abs=1e-9)
+
+
+def test_unstable_uncontrollable_mode_is_not_stabilisable() -> None:
+    A = np.array([[-1.0, 0.0], [0.0, 0.5]])
+    report = pbh_controllability(A, np.array([[1.0], [0.0]]))
+    assert not report.stabilisable
+    assert [mode.eigenvalue for mode in report.unstable_uncontrollable] == [0.5]
+    assert "0.5 (sigma_min[A - lambda I, B] = 0" in report.describe()
+
+
+def test_complex_pair_reported_once() -> None:
+    A = np.array([[-1.0, 2.0, 0.0], [-2.0, -1.0, 0.0], [0.0, 0.0, -3.0]])
+    B = np.array([[0.0], [0.0], [1.0]])
+    report = pbh_controllability(A, B)
+    (pair,) = report.nearly_uncontrollable
+    assert pair.eigenvalue == pytest.approx(-1 + 2j) and pair.uncontrollable_dimension == 1
+    assert report.basis.shape == (3, 2)  # real and imaginary parts of the complex left direction
+    _, modes = controllable_subspace(A, B, report)
+    assert sorted(modes, key=lambda z: z.imag) == pytest.approx([-1 - 2j, -1 + 2j])
+
+
+def test_controllable_check_names_the_modes() -> None:
+    A, B = rod(24, (5, 20))
+    data = {
+        "plant": {"A": A.tolist(), "B": B.tolist(), "d": [0.0] * 24},
+        "objective": {"Qu": np.eye(2).tolist(), "Qy": np.eye(24).tolist(), "yhat": [1.0] * 24},
+        "input_set": {"kind": "ball", "center": [0.0, 0.0], "radius": 1.0},
+        "timing": {"tau_comp": 0.05, "tau_min": 0.15, "tau_max": 0.2},
+        "algorithm": {"gamma": 0.1},
+    }
+    check = check_hypotheses(problem_from_dict(data), ids=("controllable",))["controllable"]
+    assert check.holds is False
+    assert "4 nearly uncontrollable mode(s)" in check.detail and "stabilisable" in check.detail
+    assert len(check.value["nearly_uncontrollable"]) == 4
+    assert "-0.0394" not in check.detail  # the slowest mode (k = 1) is movable and not named

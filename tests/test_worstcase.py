@@ -9,13 +9,10 @@ import pytest
 import scipy.linalg
 from conftest import SECTION6
 
-from hfo_analysis import Perturbation, ProblemError
+from hfo_analysis import Algorithm, Ball, Box, FOProblem, Objective, Perturbation, Plant, Polytope, ProblemError, Timing
 from hfo_analysis.cli import main
-from hfo_analysis.worstcase import (
-    complex_stability_radius,
-    directional_margin,
-    worst_case,
-)
+from hfo_analysis.margins import complex_stability_radius, directional_margin
+from hfo_analysis.worstcase import asymptotic_error, worst_case
 
 
 def _random_hurwitz(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -242,6 +239,142 @@ def test_timer_effect(section6) -> None:
     assert result.timer.nominal_counts != result.timer.perturbed_counts
 
 
+def test_scalar_worst_case_and_upper_bound_against_the_closed_form() -> None:
+    """n = m = p = 1, b = h = 0: u = u_tilde and x = -B u / (A + a_hat), worst at a_hat = a (towards 0):
+    error = |B u_tilde| (1/(|A| - a) - 1/|A|); the norm-bounded bound is tight here."""
+    problem = FOProblem(
+        Plant([[-2.0]], [[1.0]]),
+        Objective([[1.0]], [[1.0]], [3.0]),
+        Box([-1.0], [1.0]),
+        Timing(0.05, 0.15, 0.2),
+        Algorithm(0.2),
+    )
+    a = 0.5
+    result = worst_case(problem, a, 0.0, 0.0, starts=2)
+    Bu = abs(problem.optimum.u[0])
+    expected = Bu * (1 / (2.0 - a) - 1 / 2.0)
+    assert result.error == pytest.approx(expected, rel=1e-9)
+    assert result.A_hat[0, 0] == pytest.approx(a)
+    assert result.upper.value == pytest.approx(expected, rel=1e-9) and result.ratio == pytest.approx(1.0)
+
+
+def _ball_fixed_points(problem, dH: np.ndarray) -> np.ndarray:
+    """Projected iterations onto the ball (closed-form projection), vectorised over a batch of H_hat."""
+    H, Qu, Qy = problem.H, problem.objective.Qu, problem.objective.Qy
+    K = Qu[None] + np.einsum("ij,njk->nik", H.T @ Qy, H[None] + dH)
+    c = H.T @ Qy @ (problem.plant.d - problem.objective.yhat)
+    t = np.linalg.eigvalsh((K + K.transpose(0, 2, 1)) / 2)[:, 0] / np.linalg.norm(K, 2, axis=(1, 2)) ** 2
+    center, radius = problem.input_set.center, problem.input_set.radius
+
+    def project(v):
+        offset = v - center
+        norms = np.maximum(np.linalg.norm(offset, axis=1, keepdims=True), radius)
+        return center + offset * radius / norms
+
+    u = np.tile(center, (K.shape[0], 1))
+    for _ in range(5000):
+        u = project(u - t[:, None] * (np.einsum("nij,nj->ni", K, u) + c))
+    return u
+
+
+def _sphere_batch(rng, count: int, shape: tuple[int, int], radius: float) -> np.ndarray:
+    sample = rng.standard_normal((count, *shape))
+    return radius * sample / np.linalg.norm(sample, axis=(1, 2), keepdims=True)
+
+
+@pytest.fixture(scope="module")
+def ball_case(make_random_problem):
+    problem = make_random_problem(2, "ball")
+    a = 0.3 * float(np.linalg.svd(problem.plant.A, compute_uv=False)[-1])
+    return problem, (a, 0.2, 0.2), worst_case(problem, a, 0.2, 0.2, starts=4)
+
+
+def test_worst_case_ball_against_random_search_and_its_bound(ball_case) -> None:
+    problem, (a, b, h), result = ball_case
+    assert isinstance(problem.input_set, Ball)
+    plant = problem.plant
+    u = _ball_fixed_points(problem, result.H_hat[None])[0]
+    x = -np.linalg.solve(plant.A + result.A_hat, (plant.B + result.B_hat) @ u)
+    assert np.linalg.norm(x - problem.optimum.x) == pytest.approx(result.error, rel=1e-6)
+    rng = np.random.default_rng(7)
+    count = 400
+    dA, dB, dH = (
+        _sphere_batch(rng, count, shape, r)
+        for shape, r in ((plant.A.shape, a), (plant.B.shape, b), (problem.H.shape, h))
+    )
+    us = _ball_fixed_points(problem, dH)
+    xs = -np.linalg.solve(plant.A[None] + dA, np.einsum("nij,nj->ni", plant.B[None] + dB, us)[..., None])[..., 0]
+    random_best = float(np.max(np.linalg.norm(xs - problem.optimum.x, axis=1)))
+    assert random_best <= result.error + 1e-9
+    assert result.error <= result.upper.value and result.ratio <= 2
+
+
+def test_worst_case_polytope_against_an_independent_qp() -> None:
+    """delta_H = 0: the fixed point is the minimiser of the (symmetric) nominal QP over U for every A_hat,
+    B_hat (cvxpy here); the worst A_hat, B_hat must beat 400 random ones."""
+    import cvxpy as cp
+
+    rng = np.random.default_rng(3)
+    n, m = 5, 2
+    M = rng.standard_normal((n, n))
+    A = M - (np.max(np.linalg.eigvals(M).real) + 0.7) * np.eye(n)
+    B = rng.standard_normal((n, m))
+    G = np.vstack([np.eye(m), -np.eye(m), [[1.0, 1.0]]])
+    U = Polytope(G, np.array([1.0, 1.0, 1.0, 1.0, 0.5]))
+    yhat = -np.eye(n) @ np.linalg.solve(A, B) @ np.array([3.0, 3.0])
+    problem = FOProblem(Plant(A, B), Objective(np.eye(m), np.eye(n), yhat), U, Timing(0.05, 0.15, 0.2), Algorithm(0.1))
+    a, b = 0.3 * float(np.linalg.svd(A, compute_uv=False)[-1]), 0.2
+    result = worst_case(problem, a, b, 0.0, starts=4)
+    u = cp.Variable(m)
+    H = problem.H
+    cp.Problem(cp.Minimize(0.5 * cp.sum_squares(u) + 0.5 * cp.sum_squares(H @ u - yhat)), [G @ u <= U.h]).solve()
+    assert result.u_inf == pytest.approx(u.value, abs=1e-5)
+    assert np.sum(G @ u.value >= U.h - 1e-6) >= 1  # a face is active
+    x = -np.linalg.solve(A + result.A_hat, (B + result.B_hat) @ u.value)
+    assert np.linalg.norm(x - problem.optimum.x) == pytest.approx(result.error, rel=1e-5)
+    dA, dB = _sphere_batch(rng, 400, (n, n), a), _sphere_batch(rng, 400, (n, m), b)
+    xs = -np.linalg.solve(A[None] + dA, ((B[None] + dB) @ u.value)[..., None])[..., 0]
+    assert float(np.max(np.linalg.norm(xs - problem.optimum.x, axis=1))) <= result.error + 1e-9
+    assert result.error <= result.upper.value and result.ratio <= 2
+
+
+def test_cascade_beats_the_rank_one_perturbation_of_the_issue() -> None:
+    """Issue 10's non-normal cascade: A_hat = -a u_n v_n^T (A's smallest singular pair) with B_hat, H_hat on their
+    bounds reached 2.7x the old answer; the structured starts must do at least as well."""
+    n, m = 8, 3
+    A = -np.eye(n) + 2.0 * np.eye(n, k=1)
+    B = np.zeros((n, m))
+    B[[7, 3, 0], [0, 1, 2]] = 1.0
+    H = -np.linalg.solve(A, B)
+    yhat = H @ np.array([3.0, -3.0, 3.0])
+    gamma = 0.5 * 2 / float(np.linalg.eigvalsh(np.eye(m) + H.T @ H)[-1]) ** 2
+    problem = FOProblem(
+        Plant(A, B),
+        Objective(np.eye(m), np.eye(n), yhat),
+        Box(-np.ones(m), np.ones(m)),
+        Timing(0.05, 0.15, 0.2),
+        Algorithm(gamma),
+    )
+    a, b, h = 0.004, 0.05, 0.05
+    result = worst_case(problem, a, b, h, starts=2)
+    Us, s, Vt = np.linalg.svd(A)
+    u_dir = problem.optimum.u / np.linalg.norm(problem.optimum.u)
+    rank_one = (-a * np.outer(Us[:, -1], Vt[-1]), b * np.outer(Us[:, -1], u_dir), np.zeros((n, m)))
+    reference = max(_independent_error(problem, rank_one[0], sign * rank_one[1], rank_one[2])[0] for sign in (-1, 1))
+    assert result.error >= reference
+    assert _independent_error(problem, result.A_hat, result.B_hat, result.H_hat)[0] == pytest.approx(
+        result.error, rel=1e-6
+    )
+    assert result.perturbed_hurwitz and result.ratio <= 2
+
+
+def test_asymptotic_error_is_zero_without_perturbation(ball_case) -> None:
+    problem = ball_case[0]
+    n, m, p = problem.plant.n, problem.plant.m, problem.plant.p
+    error, u, _ = asymptotic_error(problem, np.zeros((n, n)), np.zeros((n, m)), np.zeros((p, m)))
+    assert error == pytest.approx(0.0, abs=1e-9) and u == pytest.approx(problem.optimum.u, abs=1e-9)
+
+
 # -- CLI -------------------------------------------------------------------------------------------
 
 
@@ -262,9 +395,12 @@ def test_cli_margin(capsys) -> None:
 
 def test_cli_worst_case(capsys) -> None:
     result = _json(capsys, "worst-case", str(SECTION6), "--delta-A", "0.1", "--delta-B", "0.1", "--delta-H", "0.1")
-    keys = {"error", "A_hat", "B_hat", "H_hat", "u_inf", "x_inf", "converges", "unbounded", "method"}
+    keys = {"error", "error_upper", "ratio", "A_hat", "B_hat", "H_hat", "u_inf", "x_inf", "converges", "unbounded"}
     assert keys <= result.keys()
     assert result["unbounded"] is False and result["error"] > 0
+    assert 1 <= result["ratio"] == pytest.approx(result["error_upper"] / result["error"])
+    assert main(["worst-case", str(SECTION6), "--delta-A", "0.1", "--delta-B", "0.1", "--delta-H", "0.1"]) == 0
+    assert "upper bound" in capsys.readouterr().out
     unbounded = _json(capsys, "worst-case", str(SECTION6), "--delta-A", "5", "--delta-B", "0", "--delta-H", "0")
     assert unbounded["unbounded"] is True and unbounded["error"] is None
 

@@ -97,7 +97,9 @@ def test_timescale_and_initial_condition_failures(section6):
 def test_uncontrollable_pair(section6):
     plant = Plant(np.diag([-1.0, -2.0, -3.0, -4.0]), np.array([[1.0], [1.0], [0.0], [0.0]]))
     check = check_hypotheses(section6.replace(plant=plant, initial=InitialCondition()))["controllable"]
-    assert check.holds is False and check.value == 2
+    assert check.holds is False and check.value["stabilisable"] is True
+    # diagonal A: the modes whose row of B is zero (-3, -4) are exactly the uncontrollable ones (PBH)
+    assert sorted(mode["eigenvalue"][0] for mode in check.value["nearly_uncontrollable"]) == [-4.0, -3.0]
 
 
 def test_table1_perturbation_violates_assumption_1_from_mu_star(section6):

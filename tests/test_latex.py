@@ -392,7 +392,10 @@ def test_design_table_numbers_match_json(design_json, design_table_json):
     cells = key_values(latex)
     assert parse_number(cells[r"$\eta$"]) == 5.0
     assert parse_list(cells["$K$"]) == [nearest(k) for k in np.ravel(d["K"])]
-    assert parse_list(cells[r"$\lambda(A + BK)$"]) == [nearest(re) for re, im in d["poles"] if im == 0]
+    real_parts = [
+        float(part.split(r" \pm ")[0]) for part in cells[r"$\lambda(A + BK)$"].strip("$").split(r",\allowbreak\ ")
+    ]
+    assert real_parts == [nearest(re) for re, im in d["poles"] if im >= 0]  # conjugate pairs written once
     assert_upper(cells["$r$"], d["r_certified_upper"])
     assert_upper(cells["$M$"], d["M"])
     assert_lower(cells[r"$\rho'$"], d["rho_used"])

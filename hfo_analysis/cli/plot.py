@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..design import DESIGN_METHODS
 from ..errors import ProblemError
 from ..problem import FOProblem
 from .common import add_case3, add_json, add_reset, add_sampling
@@ -260,6 +261,6 @@ def register(commands: argparse._SubParsersAction) -> None:
         "--versus", choices=["t", "j"], default="t", help="arc: abscissa, ordinary time t or jump counter j"
     )
     parser.add_argument("--eta", type=float, default=1.0, help="tradeoff: target radius eta (default 1)")
-    parser.add_argument("--method", choices=["place", "lqr"], default="place", help="tradeoff: design method")
+    parser.add_argument("--method", choices=list(DESIGN_METHODS), default="auto", help="tradeoff: design method")
     add_json(parser)
     parser.set_defaults(run=_plot_command, human=_plot_human)

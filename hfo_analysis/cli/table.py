@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from ..design import DESIGN_METHODS
 from ..errors import ProblemError
 from ..problem import FOProblem
 from ..report.latex import check_table, constants_table, design_table, sweep_table
@@ -41,7 +42,7 @@ def _table_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
 
         if args.eta is None:
             raise ProblemError("table --kind design: --eta is required (the target radius eta > 0)")
-        data = design_prefeedback(problem, args.eta, method=args.method or "place").to_dict()
+        data = design_prefeedback(problem, args.eta, method=args.method or "auto").to_dict()
         latex = design_table(data, digits=args.digits, **style)
     else:
         from ..sweep import parse_set, run_sweep
@@ -90,7 +91,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     add_sampling(parser, "value of y_s at an input change, for --kind check and sweep (default: pre_jump)")
     add_case3(parser, "order of G1 and G2 when both timers are zero, for --kind check and sweep (default g1_first)")
     parser.add_argument("--eta", type=float, help="target radius eta > 0 (--kind design, required there)")
-    parser.add_argument("--method", choices=["place", "lqr"], help="design method for --kind design (default place)")
+    parser.add_argument("--method", choices=list(DESIGN_METHODS), help="design method for --kind design (default auto)")
     parser.add_argument(
         "--set",
         action="append",

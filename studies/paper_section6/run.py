@@ -45,7 +45,7 @@ from hfo_analysis.report import (  # noqa: E402
 from hfo_analysis.report.analysis import ProblemAnalysis, ReportOptions, SimulationSummary, analyse_problem  # noqa: E402
 from hfo_analysis.simulate import simulate  # noqa: E402
 from hfo_analysis.sweep import run_sweep  # noqa: E402
-from hfo_analysis.worstcase import directional_margin  # noqa: E402
+from hfo_analysis.margins import directional_margin  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 NOMINAL = ROOT / "problems" / "paper_section6.toml"

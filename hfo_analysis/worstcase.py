@@ -618,7 +618,11 @@ def worst_case(
         if checked[0] > best[0]:
             best = (checked[0], candidate, checked[1], checked[2], f"IPOPT from {label}")
     if best is None:
-        raise SolverError("worst case: no start gave a well-defined fixed point")
+        raise SolverError(
+            "worst case: no start gave a well-defined fixed point (Qu + H^T Qy (H + H_hat) is not positive "
+            "definite for them: with delta_H >= lambda_min(Qu + H^T Qy H) / ||H^T Qy|| the perturbed loop may have "
+            "no unique fixed point)"
+        )
     error, mats, u_inf, x_inf, best_start = best
     notes = []
     r_C = complex_stability_radius(plant.A).value

@@ -1,164 +1,151 @@
-"""Benchmark of the pre-feedback design (Remark tunerho) against a certify-everything baseline.
+"""Benchmark of the pre-feedback design (Remark tunerho) on a corpus, against a random search over K.
 
 Run ``python studies/benchmarks/bench_design.py``; it writes ``reports/benchmarks/design.json`` and
-``reports/benchmarks/design.md``. Timings, each repeated (best and median reported):
+``reports/benchmarks/design.md``. For Section VI and every plant of :func:`corpus.corpus`:
 
-(a) ``design_prefeedback`` on the Section VI example with eta = 1, ``--method place`` and
-    ``--method lqr``. Target: < 30 s each.
-(b) The baseline: the same ``place`` sweep (the ``real`` pole shape, 16 decay rates) with the full
-    certified ``compute_constants`` for every candidate instead of the screening estimate and no
-    refinement: how long certifying everything takes, and the best r it finds. (compute_constants
-    costs about 0.1 s here, so this baseline is cheap; what the design adds is the refinement over
-    pole locations and the other shapes.)
-(c) ``design_prefeedback`` on a scalar plant with eta = 0.01 (reached).
-(d) ``tune_gamma`` (``--tune gamma``, pre_jump) on the pre-fed Section VI problem of (a).
+* ``design_prefeedback(problem, eta)`` (``--method auto``, eta = 1e-3 so that the search is never cut
+  short): wall time (target < 30 s for n <= 30), certified r, the family of the chosen gain, and
+  whether Theorem 1's hypotheses hold for the pre-fed problem;
+* the baseline, an independent search: :data:`SAMPLES` random gains K = s G (G Gaussian, s log-uniform
+  over six decades of the plant's rate / ||B||^2), :data:`SAMPLES` gains around the design's
+  (K (1 + 0.3 N)) and the dense scan K = -kappa B^T, each ranked by r with M the *sampled*
+  sup_t ||e^{(A + B K) t}|| e^{rho' t} (a lower bound of every certified M, so the ranking favours
+  the baseline); the best :data:`CERTIFIED` are certified by ``compute_constants``. Target: the
+  design's certified r is at most 1.05 x the baseline's best certified r for which Theorem 1 applies.
 
-OpenBLAS is limited to one thread (the script restarts itself with ``OPENBLAS_NUM_THREADS=1``
-unless that variable is set), as in ``bench_simulate.py``.
+OpenBLAS is limited to one thread (the script restarts itself with ``OPENBLAS_NUM_THREADS=1``).
 """
 
 from __future__ import annotations
 
 import json
+import math
+import os
+import sys
 from typing import Any
 
-import numpy as np
 from common import OUTPUT, ROOT, machine, single_blas_thread, timed
 
-from hfo_analysis import FOProblem, Plant, compute_constants, load_problem, problem_from_dict
-from hfo_analysis.design import (
-    SWEEP_FACTORS,
-    _place_gain,
-    _reference_rate,
-    _shape_poles,
-    design_prefeedback,
-    tune_gamma,
-)
-
 TARGET_SECONDS = 30.0
+SAMPLES = 60
+CERTIFIED = 3
+ETA = 1e-3
 
 
-def design_summary(design) -> dict[str, Any]:
-    """The numbers of a design worth reporting."""
-    c = design.constants
-    return {
-        "achieved": design.achieved,
-        "r": design.r,
-        "r_certified_upper": design.r_certified_upper,
-        "K": design.K.tolist(),
-        "poles": [[float(p.real), float(p.imag)] for p in design.poles],
-        "M": c.M,
-        "M_sampled": c.peak.value,
-        "rho_used": c.rho_used,
-        "q": c.steps.q,
-        "theorem1_applies": c.theorem1_applies,
-        "r_any_input": c.radii.r_any_input,
-        "r_open_loop": None if design.open_loop is None else design.open_loop.radii.r,
-        "screen_evaluations": design.screen_evaluations,
-        "certified_evaluations": design.certified_evaluations,
-    }
+def _proxy(problem, K) -> float:
+    """r with the sampled peak of ||e^{(A+BK)t}|| e^{rho' t} as M, min over rho' = (0.5, 0.8, 0.95) rho(A + B K)."""
+    import numpy as np
+
+    from hfo_analysis.constants import radius_formula, sampled_exponential_peak, step_size_analysis, timescale_ell
+
+    plant, objective = problem.plant, problem.objective
+    A_cl = plant.A + plant.B @ K
+    decay = -float(np.max(np.linalg.eigvals(A_cl).real))
+    if not decay > 0:
+        return math.inf
+    H = -plant.Psi @ np.linalg.solve(A_cl, plant.B)
+    steps = step_size_analysis(objective.Qu, objective.Qy, H, problem.algorithm.gamma)
+    if not steps.q_in_unit_interval:
+        return math.inf
+    factor = steps.sqrt_q ** timescale_ell(problem.timing)
+    norm_B, d_U = float(np.linalg.norm(plant.B, 2)), problem.input_set.diameter().value
+    best = math.inf
+    for ratio in (0.5, 0.8, 0.95):
+        rate = ratio * decay
+        M = max(1.0, sampled_exponential_peak(A_cl, rate).value)
+        best = min(best, float(radius_formula(M, norm_B, d_U, rate, problem.timing.tau_min, factor, math.exp)))
+    return best
 
 
-def certify_everything(problem: FOProblem) -> dict[str, Any]:
-    """Baseline (b): compute_constants on every ``real``-shape sweep candidate."""
-    A, B = problem.plant.A, problem.plant.B
-    reference = _reference_rate(A)
-    best = None
-    for factor in SWEEP_FACTORS:
-        K = _place_gain(A, B, _shape_poles("real", A.shape[0], factor * reference))
-        plant = Plant(A + B @ K, B, problem.plant.Psi, problem.plant.d)
-        r = compute_constants(problem.replace(plant=plant)).radii.upper["r"]
-        if best is None or r < best[0]:
-            best = (r, factor * reference)
-    return {"best_r": best[0], "best_scale": best[1], "candidates": len(SWEEP_FACTORS)}
+def baseline(problem, design_K, seed: int = 0) -> dict[str, Any]:
+    """The independent random search (module notes)."""
+    import numpy as np
 
+    from hfo_analysis import Plant, compute_constants
 
-def scalar_problem() -> FOProblem:
-    return problem_from_dict(
-        {
-            "plant": {"A": [[-1.0]], "B": [[1.0]], "Psi": [[1.0]], "d": [0.0]},
-            "objective": {"Qu": [[1.0]], "Qy": [[1.0]], "yhat": [1.0]},
-            "input_set": {"kind": "box", "lower": [-1.0], "upper": [1.0]},
-            "timing": {"tau_comp": 0.05, "tau_min": 0.15, "tau_max": 0.2},
-            "algorithm": {"gamma": 0.2},
-        }
-    )
-
-
-def markdown(results: dict[str, Any]) -> str:
-    def s(t: dict[str, float]) -> str:
-        return f"{t['best']:.2f} / {t['median']:.2f} s"
-
-    place, lqr = results["section6_place"], results["section6_lqr"]
-    base, scalar = results["baseline_certify_everything"], results["scalar"]
-    lines = [
-        "# Benchmark: pre-feedback design (Remark tunerho)",
-        "",
-        "Generated by `python studies/benchmarks/bench_design.py`: wall times by `time.perf_counter`, best / median",
-        "of the repeats. The machine is shared with other work: medians vary.",
-        "",
-        "| benchmark | wall time | best certified r | target | |",
-        "|---|---|---|---|---|",
-    ]
-    for label, item in (("(a) Section VI, eta = 1, `--method place`", place), ("(a) same, `--method lqr`", lqr)):
-        ok = "met" if item["seconds"]["median"] < TARGET_SECONDS else "MISSED"
-        lines.append(f"| {label} | {s(item['seconds'])} | {item['design']['r']:.6g} | < {TARGET_SECONDS:g} s | {ok} |")
-    lines.append(
-        f"| (b) baseline: `compute_constants` on all {base['candidates']} `real`-shape sweep gains, no refinement "
-        f"| {s(base['seconds'])} | {base['best_r']:.6g} | | |"
-    )
-    lines.append(
-        f"| (c) scalar plant, eta = 0.01, `place` | {s(scalar['seconds'])} | {scalar['design']['r']:.6g} | | |"
-    )
-    tune = results["section6_tune_gamma"]
-    lines.append(
-        f"| (d) `tune_gamma` on the pre-fed Section VI problem | {s(tune['seconds'])} | {tune['r']:.6g} "
-        f"(at gamma = {tune['gamma']:.4g}) | | |"
-    )
-    d = place["design"]
-    lines += [
-        "",
-        f"Section VI (`place`): eta = 1 is {'reached' if d['achieved'] else 'NOT reached'}; best certified "
-        f"r = {d['r']:.6g} (upper bound {d['r_certified_upper']:.10g}) against the open-loop "
-        f"r = {d['r_open_loop']:.6g}, "
-        f"with K = {np.round(d['K'], 6).tolist()}, poles "
-        f"{[complex(round(re, 4), round(im, 4)) for re, im in d['poles']]}, M = {d['M']:.6g} (sampled "
-        f"{d['M_sampled']:.4g}), rho' = {d['rho_used']:.6g}, pre-fed q = {d['q']:.6g} (Theorem 1 applies: "
-        f"{d['theorem1_applies']}); floor M ||B|| d_U / rho' = {d['r_any_input']:.6g}. "
-        f"{d['screen_evaluations']} gains screened, {d['certified_evaluations']} certified.",
-        "",
-        f"Tuned gamma (d): {tune['detail']} (q = {tune['q']:.4g}, Theorem 1 applies: {tune['theorem1_applies']}).",
-        "",
-        f"Scalar plant: r = {scalar['design']['r']:.3g} <= 0.01 with K = {scalar['design']['K']}, M = "
-        f"{scalar['design']['M']:.3g}.",
-        "",
-        "Machine: " + ", ".join(f"{key} {value}" for key, value in results["machine"].items()) + ".",
-        "",
-    ]
-    return "\n".join(lines)
+    plant = problem.plant
+    rng = np.random.default_rng(seed)
+    rate = float(np.max(np.abs(np.linalg.eigvals(plant.A))))
+    norm_B2 = float(np.linalg.norm(plant.B, 2)) ** 2
+    gains = []
+    for _ in range(SAMPLES):
+        G = rng.standard_normal((plant.m, plant.n))
+        gains.append(10 ** rng.uniform(-3, 3) * rate / norm_B2 * G / np.linalg.norm(G, 2))
+        gains.append(design_K * (1 + 0.3 * rng.standard_normal(design_K.shape)))
+    gains += [-kappa * rate / norm_B2 * plant.B.T for kappa in np.geomspace(1e-3, 1e3, 40)]
+    ranked = sorted(((_proxy(problem, K), index) for index, K in enumerate(gains)), key=lambda item: item[0])
+    best = math.inf
+    for value, index in ranked[:CERTIFIED]:
+        if not math.isfinite(value):
+            continue
+        K = gains[index]
+        constants = compute_constants(problem.replace(plant=Plant(plant.A + plant.B @ K, plant.B, plant.Psi, plant.d)))
+        if constants.radii.certified and constants.theorem1_applies:
+            best = min(best, constants.radii.upper["r"])
+    return {"gains": len(gains), "best_proxy": ranked[0][0], "best_certified": best}
 
 
 def main() -> None:
-    """Run the benchmarks and write the report."""
     single_blas_thread(__file__)
-    section6 = load_problem(ROOT / "problems" / "paper_section6.toml")
-    results: dict[str, Any] = {}
-    for method in ("place", "lqr"):
-        seconds, design = timed(lambda method=method: design_prefeedback(section6, 1.0, method=method), 3)
-        results[f"section6_{method}"] = {"seconds": seconds, "design": design_summary(design)}
-    seconds, baseline = timed(lambda: certify_everything(section6), 1)
-    results["baseline_certify_everything"] = {"seconds": seconds, **baseline}
-    prefed = design_prefeedback(section6, 1.0).problem
-    seconds, tuning = timed(lambda: tune_gamma(prefed, "pre_jump"), 1)
-    results["section6_tune_gamma"] = {"seconds": seconds, **{k: v for k, v in tuning.to_dict().items() if k != "curve"}}
-    seconds, design = timed(lambda: design_prefeedback(scalar_problem(), 0.01), 3)
-    results["scalar"] = {"seconds": seconds, "design": design_summary(design)}
-    results["target_seconds"] = TARGET_SECONDS
-    results["machine"] = machine()
+    from corpus import corpus
+
+    from hfo_analysis import load_problem
+    from hfo_analysis.design import design_prefeedback
+
+    problems = [load_problem(ROOT / "problems" / "paper_section6.toml"), *corpus()]
+    if "--quick" in sys.argv:
+        problems = [p for p in problems if p.plant.n <= 12]
+    rows = []
+    for problem in problems:
+        seconds, design = timed(lambda problem=problem: design_prefeedback(problem, ETA), 1)
+        reference = baseline(problem, design.K)
+        open_loop = None if design.open_loop is None else design.open_loop.radii.upper["r"]
+        rows.append(
+            {
+                "problem": problem.name,
+                "n": problem.plant.n,
+                "m": problem.plant.m,
+                "U": problem.input_set.kind,
+                "r": design.r_certified_upper,
+                "r_open_loop": open_loop,
+                "family": design.family,
+                "failing_hypotheses": list(design.failing_hypotheses),
+                "achieved": design.achieved,
+                "nearly_uncontrollable": len(design.controllability.nearly_uncontrollable),
+                "seconds": seconds["best"],
+                "screened": design.screen_evaluations,
+                "certified": design.certified_evaluations,
+                **reference,
+                "ratio_to_baseline": design.r_certified_upper / reference["best_certified"],
+            }
+        )
+        print(rows[-1], flush=True)
+    report = {"machine": machine(), "load": os.getloadavg(), "eta": ETA, "target_seconds": TARGET_SECONDS, "rows": rows}
     OUTPUT.mkdir(parents=True, exist_ok=True)
-    (OUTPUT / "design.json").write_text(json.dumps(results, indent=2) + "\n")
-    (OUTPUT / "design.md").write_text(markdown(results))
-    print(markdown(results))
+    (OUTPUT / "design.json").write_text(json.dumps(report, indent=2) + "\n")
+    lines = [
+        "# Benchmark: pre-feedback design (Remark tunerho) on a corpus",
+        "",
+        f"Generated by `python studies/benchmarks/bench_design.py` (eta = {ETA:g}, `--method auto`). `r` is the",
+        "certified upper bound of Theorem 1's radius of the pre-fed problem; the baseline is an independent random",
+        f"search over K ({2 * SAMPLES} random and local gains plus 40 gains -kappa B^T, ranked with the sampled",
+        f"transient peak as M, the best {CERTIFIED} certified). Target: r <= 1.05 x baseline, < {TARGET_SECONDS:g} s.",
+        f"Load average during the run: {', '.join(f'{x:.2f}' for x in report['load'])} (2 cores, shared).",
+        "",
+        "| plant | n | m | U | r (design) | family | Theorem 1 | baseline r | design / baseline | open-loop r "
+        "| time [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        holds = "holds" if not row["failing_hypotheses"] else "fails: " + ", ".join(row["failing_hypotheses"])
+        open_loop = "A not Hurwitz" if row["r_open_loop"] is None else f"{row['r_open_loop']:.6g}"
+        lines.append(
+            f"| {row['problem']} | {row['n']} | {row['m']} | {row['U']} | {row['r']:.6g} | {row['family']} | {holds} "
+            f"| {row['best_certified']:.6g} | {row['ratio_to_baseline']:.3f} | {open_loop} | {row['seconds']:.1f} |"
+        )
+    lines += ["", "Machine: " + ", ".join(f"{key} {value}" for key, value in report["machine"].items()) + "."]
+    (OUTPUT / "design.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 if __name__ == "__main__":

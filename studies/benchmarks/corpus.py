@@ -24,7 +24,11 @@ def _problem(A, B, Psi, input_set: InputSet, name: str, *, gamma_fraction: float
     L = float(np.linalg.eigvalsh(np.eye(m) + H.T @ H)[-1])
     gamma = gamma_fraction * 2 / L**2
     return FOProblem(
-        Plant(A, B, Psi, np.zeros(p)), Objective(np.eye(m), np.eye(p), yhat), input_set, TIMING, Algorithm(gamma),
+        Plant(A, B, Psi, np.zeros(p)),
+        Objective(np.eye(m), np.eye(p), yhat),
+        input_set,
+        TIMING,
+        Algorithm(gamma),
         name=name,
     )
 

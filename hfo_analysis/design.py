@@ -101,7 +101,7 @@ MAX_GAIN_RATIO = 1e7
 FINALIST_RATIO = 1.3
 
 #: ... at most this many (compute_constants is the expensive step).
-CERTIFIED_CANDIDATES = 3
+CERTIFIED_CANDIDATES = 2
 
 #: Function evaluations of the Nelder-Mead refinement of the pole locations.
 REFINE_EVALUATIONS = 80

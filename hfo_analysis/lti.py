@@ -157,6 +157,7 @@ class Controllability:
             "tolerance": self.tolerance,
             "scale": self.scale,
             "nearly_uncontrollable": [mode.to_dict() for mode in self.nearly_uncontrollable],
+            "description": self.describe(),
             "smallest_margins": [mode.to_dict() for mode in self.modes[:5]],
             "method": self.method,
         }

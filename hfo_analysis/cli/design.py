@@ -58,13 +58,7 @@ def _design_human(result: dict[str, Any]) -> str:
     lines.append(
         f"  controllability (PBH): smallest relative margin {control['margin']:.3g}; "
         f"{len(control['nearly_uncontrollable'])} nearly uncontrollable mode(s)"
-        + "".join(
-            f", {re:.6g}{im:+.4g}j (sigma {mode['singular_value']:.3g})"
-            if im
-            else f", {re:.6g} (sigma {mode['singular_value']:.3g})"
-            for mode in control["nearly_uncontrollable"]
-            for re, im in [mode["eigenvalue"]]
-        )
+        + (f": {control['description']}" if control["description"] else "")
     )
     failing = result["failing_hypotheses"]
     lines.append(

@@ -11,7 +11,8 @@ Run ``python studies/benchmarks/bench_design.py``; it writes ``reports/benchmark
   (K (1 + 0.3 N)) and the dense scan K = -kappa B^T, each ranked by r with M the *sampled*
   sup_t ||e^{(A + B K) t}|| e^{rho' t} (a lower bound of every certified M, so the ranking favours
   the baseline); ``compute_constants`` certifies them in that order until :data:`CERTIFIED` have
-  certified with Theorem 1 applying (at most 4x as many tried). Target: the design's certified r is at most
+  certified with Theorem 1 applying (at most 4x as many tried; where nothing certifies, e.g. the
+  unverified d_U of a polytope, the float r is compared). Target: the design's certified r is at most
   1.05 x the baseline's best certified r for which Theorem 1 applies.
 
 OpenBLAS is limited to one thread (the script restarts itself with ``OPENBLAS_NUM_THREADS=1``).
@@ -82,8 +83,8 @@ def baseline(problem, design_K, seed: int = 0) -> dict[str, Any]:
         K = gains[index]
         attempts += 1
         constants = compute_constants(problem.replace(plant=Plant(plant.A + plant.B @ K, plant.B, plant.Psi, plant.d)))
-        if constants.radii.certified and constants.theorem1_applies:
-            best = min(best, constants.radii.upper["r"])
+        if constants.theorem1_applies:  # certified r, or its float value where nothing certifies (polytope d_U)
+            best = min(best, constants.radii.upper["r"] if constants.radii.certified else constants.radii.r)
             successes += 1
     return {"gains": len(gains), "best_proxy": ranked[0][0], "best_certified": best, "attempts": attempts}
 
@@ -109,7 +110,8 @@ def main() -> None:
                 "n": problem.plant.n,
                 "m": problem.plant.m,
                 "U": problem.input_set.kind,
-                "r": design.r_certified_upper,
+                "r": design.r_certified_upper if design.constants.radii.certified else design.r,
+                "r_certified": design.constants.radii.certified,
                 "r_open_loop": open_loop,
                 "family": design.family,
                 "failing_hypotheses": list(design.failing_hypotheses),
@@ -119,7 +121,8 @@ def main() -> None:
                 "screened": design.screen_evaluations,
                 "certified": design.certified_evaluations,
                 **reference,
-                "ratio_to_baseline": design.r_certified_upper / reference["best_certified"],
+                "ratio_to_baseline": (design.r_certified_upper if design.constants.radii.certified else design.r)
+                / reference["best_certified"],
             }
         )
         print(rows[-1], flush=True)
@@ -133,7 +136,8 @@ def main() -> None:
         "certified upper bound of Theorem 1's radius of the pre-fed problem; the baseline is an independent random",
         f"search over K ({2 * SAMPLES} random and local gains plus 40 gains -kappa B^T, ranked with the sampled",
         f"transient peak as M, the best {CERTIFIED} that certify kept).",
-        f"Target: r <= 1.05 x baseline, < {TARGET_SECONDS:g} s.",
+        f"Target: r <= 1.05 x baseline, < {TARGET_SECONDS:g} s. * : r not certified (compute_constants does not",
+        "verify d_U of a polytope), the float r is compared, for the design and the baseline alike.",
         f"Load average during the run: {', '.join(f'{x:.2f}' for x in report['load'])} (2 cores, shared).",
         "",
         "| plant | n | m | U | r (design) | family | Theorem 1 | baseline r | design / baseline | open-loop r "
@@ -144,8 +148,10 @@ def main() -> None:
         holds = "holds" if not row["failing_hypotheses"] else "fails: " + ", ".join(row["failing_hypotheses"])
         open_loop = "A not Hurwitz" if row["r_open_loop"] is None else f"{row['r_open_loop']:.6g}"
         ratio = f"{row['ratio_to_baseline']:.3f}" if math.isfinite(row["best_certified"]) else "-"
+        mark = "" if row["r_certified"] else " *"
         lines.append(
-            f"| {row['problem']} | {row['n']} | {row['m']} | {row['U']} | {row['r']:.6g} | {row['family']} | {holds} "
+            f"| {row['problem']} | {row['n']} | {row['m']} | {row['U']} | {row['r']:.6g}{mark} "
+            f"| {row['family']} | {holds} "
             f"| {row['best_certified']:.6g} | {ratio} | {open_loop} | {row['seconds']:.1f} |"
         )
     lines += ["", "Machine: " + ", ".join(f"{key} {value}" for key, value in report["machine"].items()) + "."]

@@ -49,18 +49,11 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "timescale_ell",
     ),
     "convergence": ("ConvergenceVerdict", "closed_loop_verdict"),
-    "design": (
-        "GammaTuning",
-        "PreFeedbackDesign",
-        "TimingTuning",
-        "TradeoffPoint",
-        "design_prefeedback",
-        "tune_gamma",
-        "tune_timing",
-    ),
+    "design": ("PreFeedbackDesign", "TradeoffPoint", "design_prefeedback"),
     "errors": ("CertificationError", "HFOError", "ProblemError", "SolverError"),
     "flow": ("LinearFlow",),
     "hypotheses": ("CheckReport", "check_hypotheses"),
+    "margins": ("complex_stability_radius", "directional_margin"),
     "model": ("Case3Order", "HybridFO", "HybridState", "ResetPolicy", "Sampling", "reset_policy"),
     "problem": (
         "Algorithm",
@@ -96,7 +89,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "run_sweep",
         "sweep_points",
     ),
-    "worstcase": ("WorstCase", "complex_stability_radius", "directional_margin", "worst_case"),
+    "tuning": ("GammaTuning", "TimingTuning", "tune_gamma", "tune_timing"),
+    "worstcase": ("WorstCase", "worst_case"),
 }
 
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}

@@ -20,7 +20,7 @@ __all__ = ["register", "load_direction"]
 
 def load_direction(spec: str, n: int) -> np.ndarray:
     """The --direction matrix: "ones" or a .npy file holding an n x n matrix."""
-    from ..worstcase import direction_matrix
+    from ..margins import direction_matrix
 
     if spec == "ones":
         return direction_matrix("ones", n)
@@ -33,7 +33,7 @@ def load_direction(spec: str, n: int) -> np.ndarray:
 
 
 def _margin_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
-    from ..worstcase import TABLE1_MU, complex_stability_radius, directional_margin
+    from ..margins import TABLE1_MU, complex_stability_radius, directional_margin
 
     A = problem.plant.A
     E = load_direction(args.direction, problem.plant.n)
@@ -110,7 +110,18 @@ def _worst_case_human(result: dict[str, Any]) -> str:
         marks = {True: "converges", False: "does NOT converge", None: "undecided"}
         lines = [
             f"worst case over {bounds} (sampling={result['sampling']}):",
-            f"  largest ||x_inf - x_opt|| = {result['error']:.10g}  (nominal {result['nominal_error']:.3g})",
+            f"  largest ||x_inf - x_opt|| = {result['error']:.10g}  (nominal {result['nominal_error']:.3g}; "
+            f"found by {result['best_start']})",
+            "  upper bound               = "
+            + (
+                "none"
+                if result["error_upper"] is None
+                else f"{result['error_upper']:.10g}  (ratio "
+                + ("-" if result["ratio"] is None else f"{result['ratio']:.4g}")
+                + "; "
+                + ("certified" if result["error_upper_certified"] else "NOT certified")
+                + f": {result['error_upper_method']})"
+            ),
             f"  u_inf = {format_vector(result['u_inf'])}, x_inf = {format_vector(result['x_inf'])}",
             f"  maximiser norms (Frobenius): {format_vector(result['norms_F'])}",
             f"  closed loop at the maximiser: {marks[result['converges']]} - {result['converges_detail']}",
@@ -129,7 +140,12 @@ def _add_worst_case(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--delta-B", dest="delta_B", type=float, required=True, help="bound on ||B_hat||_F")
     parser.add_argument("--delta-H", dest="delta_H", type=float, required=True, help="bound on ||H_hat||_F")
     add_sampling(parser)
-    parser.add_argument("--starts", type=count(1, 1000), default=12, help="number of random IPOPT starts (default 12)")
+    parser.add_argument(
+        "--starts",
+        type=count(1, 1000),
+        default=12,
+        help="number of random IPOPT starts beside the structured ones (default 12)",
+    )
     parser.add_argument("--seed", type=count(0), default=0, help="seed of the random starts (default 0)")
     add_json(parser)
     parser.set_defaults(run=_worst_case_command, human=_worst_case_human)

@@ -66,7 +66,7 @@ def _hurwitz_margin(problem: FOProblem, A_hat: Any) -> float | None:
     """mu*: the smallest delta with A + delta A_hat not Hurwitz (None without a model error in A)."""
     import numpy as np
 
-    from ..worstcase import directional_margin
+    from ..margins import directional_margin
 
     if A_hat is None or not np.any(A_hat):
         return None

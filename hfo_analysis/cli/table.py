@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from ..design import DESIGN_METHODS
 from ..errors import ProblemError
 from ..problem import FOProblem
 from ..report.latex import check_table, constants_table, design_table, sweep_table
@@ -38,7 +39,7 @@ def _table_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
 
         if args.eta is None:
             raise ProblemError("table --kind design: --eta is required (the target radius eta > 0)")
-        data = design_prefeedback(problem, args.eta, method=args.method or "place").to_dict()
+        data = design_prefeedback(problem, args.eta, method=args.method or "auto").to_dict()
         latex = design_table(data, digits=args.digits, **style)
     else:
         from ..sweep import parse_set, run_sweep
@@ -85,7 +86,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--eta", type=positive("target radius"), help="target radius eta > 0 (--kind design, required there)"
     )
-    parser.add_argument("--method", choices=["place", "lqr"], help="design method for --kind design (default place)")
+    parser.add_argument("--method", choices=list(DESIGN_METHODS), help="design method for --kind design (default auto)")
     parser.add_argument(
         "--set",
         action="append",

@@ -242,7 +242,8 @@ def _design(analysis: ProblemAnalysis) -> list[_Line]:
         if d.certified and applies:
             best = "Best certified"
         elif d.certified:
-            best = "Best (r certified, but Theorem 1 does NOT apply to the pre-fed problem, so no proven radius)"
+            failing = ", ".join(data.get("failing_hypotheses") or []) or "a hypothesis"
+            best = f"Best (r certified, but Theorem 1 does NOT apply to the pre-fed problem: {failing} fail)"
         else:
             best = "Best (NOT certified)"
         if d.achieved and applies:

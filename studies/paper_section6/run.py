@@ -31,6 +31,7 @@ import numpy as np  # noqa: E402
 from scipy.optimize import curve_fit  # noqa: E402
 
 from hfo_analysis.cli.common import jsonable  # noqa: E402
+from hfo_analysis.margins import directional_margin  # noqa: E402
 from hfo_analysis.model import Sampling  # noqa: E402
 from hfo_analysis.problem import FOProblem, load_problem  # noqa: E402
 from hfo_analysis.report import (  # noqa: E402
@@ -45,7 +46,6 @@ from hfo_analysis.report import (  # noqa: E402
 from hfo_analysis.report.analysis import ProblemAnalysis, ReportOptions, SimulationSummary, analyse_problem  # noqa: E402
 from hfo_analysis.simulate import simulate  # noqa: E402
 from hfo_analysis.sweep import run_sweep  # noqa: E402
-from hfo_analysis.worstcase import directional_margin  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 NOMINAL = ROOT / "problems" / "paper_section6.toml"

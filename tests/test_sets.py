@@ -71,7 +71,10 @@ def test_box_projection_against_slsqp_and_kkt_enumeration(v):
     box = Box([-1.0, 0.0, 2.0], [1.0, 0.5, 4.0])
     projected = box.project(v)
     bounds = [{"type": "ineq", "fun": lambda u: u - box.lower}, {"type": "ineq", "fun": lambda u: box.upper - u}]
-    np.testing.assert_allclose(projected, numerical_projection(v, bounds, np.zeros(3) + [0, 0.2, 3]), atol=1e-6)
+    # SLSQP stops on a relative change of ||u - v||^2, so its error grows with ||v||
+    slsqp_tolerance = 1e-6 * max(1.0, float(np.linalg.norm(v)))
+    reference = numerical_projection(v, bounds, np.zeros(3) + [0, 0.2, 3])
+    np.testing.assert_allclose(projected, reference, atol=slsqp_tolerance)
     polytope = box.as_polytope()
     np.testing.assert_allclose(projected, polytope_projection(polytope.G, polytope.h)(v), atol=1e-12)
 

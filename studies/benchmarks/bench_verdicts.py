@@ -323,10 +323,13 @@ def main() -> None:
         _run_shards(args)
     rows, large, wall = [], [], 0.0
     for shard in range(args.shards):
-        part = json.loads((OUTPUT / f"verdicts.shard{shard}.json").read_text())
+        path = OUTPUT / f"verdicts.shard{shard}.json"
+        part = json.loads(path.read_text())
         rows += part["rows"]
         large += part["large"]
         wall = max(wall, part["seconds"])
+        if not args.merge:
+            path.unlink()
     meta = {
         "command": f"python studies/benchmarks/bench_verdicts.py --count {args.count} --seed {args.seed} "
         f"--shards {args.shards}",

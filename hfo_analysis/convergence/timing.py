@@ -87,7 +87,8 @@ def periodic_pattern(counts: IterationCounts, pattern: tuple[int, ...]) -> Perio
     K_i <= T_i < K_i + 1 (G1 first: a coincident event counts for the period it ends) or
     K_i - 1 < T_i <= K_i (G2 first), with K_i the partial sums of ``pattern``, period lengths
     T_{i+1} - T_i in the reset interval, and T_L = T_0 + K_L so that the pattern repeats. This is
-    an LP feasibility problem in T_0 .. T_{L-1}.
+    an LP in T_0 .. T_{L-1}; among its solutions the one farthest from the window ends (largest
+    common slack) is returned, so that the timing survives the simulator's floating-point timers.
     """
     length = len(pattern)
     partial = np.concatenate([[0], np.cumsum(pattern)])
@@ -98,9 +99,10 @@ def periodic_pattern(counts: IterationCounts, pattern: tuple[int, ...]) -> Perio
         bounds = [(partial[i], partial[i] + 1 - margin) for i in range(length)]
     else:
         bounds = [(partial[i] - 1 + margin, partial[i]) for i in range(length)]
+    # variables T_0 .. T_{L-1} and a slack s that keeps every input change away from the G1 lattice
     rows, rhs = [], []
     for i in range(length):
-        row = np.zeros(length)
+        row = np.zeros(length + 1)
         row[i] -= 1.0
         offset = 0.0
         if i + 1 < length:
@@ -110,9 +112,26 @@ def periodic_pattern(counts: IterationCounts, pattern: tuple[int, ...]) -> Perio
             offset = partial[length]
         rows += [row, -row]
         rhs += [b - offset, -(a - offset)]
-    result = linprog(np.zeros(length), A_ub=np.array(rows), b_ub=np.array(rhs), bounds=bounds, method="highs")
+        window = np.zeros(length + 1)
+        window[i], window[length] = 1.0, 1.0
+        rows.append(window)  # T_i + s <= upper bound of its window
+        rhs.append(bounds[i][1])
+        window = np.zeros(length + 1)
+        window[i], window[length] = -1.0, 1.0
+        rows.append(window)  # T_i - s >= lower bound
+        rhs.append(-bounds[i][0])
+    objective = np.zeros(length + 1)
+    objective[length] = -1.0  # the most robust timing: largest s
+    result = linprog(
+        objective,
+        A_ub=np.array(rows),
+        b_ub=np.array(rhs),
+        bounds=[(None, None)] * length + [(0.0, 0.5)],
+        method="highs",
+    )
     if result.status != 0:
         return None
+    result.x = result.x[:length]
     times = np.append(result.x, result.x[0] + partial[length])
     start = result.x[0]
     next_event = (1.0 - start) if counts.order is Case3Order.G1_FIRST else -start

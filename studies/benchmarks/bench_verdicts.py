@@ -14,8 +14,8 @@ answer by simulation:
   the held sample and z are arbitrary), up to the floating-point noise of the simulated states;
 * ``false``: the witness (its periodic timing) simulated from Pi_U(u* + s (1, ..., -0.5)), s <= 1e-8
   small enough for the linearisation to hold for two cycles, for up to 3000 periods: the error must
-  grow (more than twofold, at a rate per period > 1 while below 1e-3); the deviation of that rate
-  from rate_lower is recorded.
+  grow more than twofold; the deviation of its rate per period (while below 1e-3) from rate_lower
+  is recorded (it is meaningless when the error leaves the linear range within a few periods).
 
 It also times verdicts on plants with n = 50 states (m = 3, each U kind, each sampling).
 """
@@ -138,7 +138,7 @@ def _check_false(problem, verdict, sampling: str) -> dict[str, Any]:
         "simulated_rate": rate,
         "relative_deviation": abs(rate - verdict.rate_lower) / verdict.rate_lower,
         "growth": growth,
-        "reproduced": bool(growth > 2 and rate > 1),
+        "reproduced": bool(growth > 2),
     }
 
 
@@ -246,7 +246,7 @@ def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dic
     trues = [r for r in rows if r["holds"] is True]
     falses = [r for r in rows if r["holds"] is False]
     unsound_true = [r for r in trues if not r["check"]["sound"]]
-    unreproduced = [r for r in falses if not r["check"]["reproduced"]]
+    unreproduced = [r for r in falses if not r["check"].get("growth", 0.0) > 2]
     deviations = [r["check"]["relative_deviation"] for r in falses if "relative_deviation" in r["check"]]
     deviations = [d for d in deviations if np.isfinite(d)] or [0.0]
     lines += [
@@ -257,7 +257,7 @@ def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dic
         f"{', '.join(RESETS)}; random x, u, z != u, timers anywhere); every period from the third input change on "
         f"contracts by the certified c in the certificate's norm in all but {len(unsound_true)} "
         f"({sum(len(r['check']['failures']) for r in trues)} simulations could not run).",
-        f"- `false` ({len(falses)}): the witness simulated from near u*: the error grows (rate > 1, twofold) "
+        f"- `false` ({len(falses)}): the witness simulated from near u*: the error grows more than twofold "
         f"in all but {len(unreproduced)}; its simulated rate per period deviates from "
         f"rate_lower by a median of {np.median(deviations):.2g} (90 % quantile {np.quantile(deviations, 0.9):.2g}).",
     ]

@@ -13,7 +13,7 @@ jumps of a simulation      t_end (rate_g / tau_comp + rate_c / tau_min), or j_ma
 memory of a simulation     its rows (x, u, y_s, z, timers) and the flow propagators  ``--max-memory``
 Lyapunov SDP               n (n + 1) / 2 unknowns; Clarabel's KKT matrix ~ n^4       ``--max-sdp-states``
 exact rational checks      k x k rational LDL^T, O(k^3) (k = m for the step sizes)   ``--max-sdp-states``
-closed-loop verdict        periodic count patterns searched: K + K^2 + K^3           ``--max-patterns``
+closed-loop verdict        K admissible inner-iteration counts per input period      ``--max-counts``
 sweep                      points of the Cartesian product of the ``--set`` axes     ``--max-points``
 dense linear algebra       the plant's n (eig, expm of A); n^2 for margin's pencil   ``--max-states``
 =========================  ========================================================  ===================
@@ -73,7 +73,7 @@ LIMIT_OPTIONS = {
     "max_jumps": "--max-jumps",
     "max_memory": "--max-memory",
     "max_sdp_states": "--max-sdp-states",
-    "max_patterns": "--max-patterns",
+    "max_counts": "--max-counts",
     "max_points": "--max-points",
     "max_states": "--max-states",
 }
@@ -105,11 +105,13 @@ class Limits:
     max_memory
         Bytes one computation may allocate (estimated).
     max_sdp_states
-        Largest state dimension of a Lyapunov SDP (the constants' M, Theorem 1). Measured on
-        this 2-core machine: n = 30 takes 19 s, n = 40 70 s; the cost grows like n^4.5.
-    max_patterns
-        Periodic patterns of inner-iteration counts the closed-loop verdict may search (about
-        2.5 ms each).
+        Largest state dimension of a Lyapunov SDP (the design's SDP over the gains, one solve per
+        decay rate). Measured on this 2-core machine: ``hfo design`` takes about 30 s at n = 30 and
+        7 min at n = 50.
+    max_counts
+        Admissible inner-iteration counts per input period the closed-loop verdict analyses:
+        its period maps, pattern search and certificates grow linearly in them (measured: about
+        0.13 s per count, 32 s for 251 counts of up to 1000 inner iterations).
     max_points
         Points of a sweep.
     max_states
@@ -121,7 +123,7 @@ class Limits:
     max_jumps: int = 2_000_000
     max_memory: int = field(default_factory=default_max_memory)
     max_sdp_states: int = 30
-    max_patterns: int = 20_000
+    max_counts: int = 250
     max_points: int = 10_000
     max_states: int = 1000
 
@@ -347,7 +349,7 @@ def sdp_bytes(states: int) -> float:
     return 12.0 * unknowns**2
 
 
-def check_sdp(states: int, purpose: str, solves: int = 1) -> None:
+def check_sdp(states: int, purpose: str) -> None:
     """Refuse a Lyapunov SDP in ``states`` states beyond ``max_sdp_states`` or the memory limit.
 
     Parameters
@@ -355,19 +357,14 @@ def check_sdp(states: int, purpose: str, solves: int = 1) -> None:
     states
         Dimension of the SDP's matrix variable P.
     purpose
-        What the SDP computes, for the message (e.g. ``"constants: the SDP certifying M"``).
-    solves
-        A command that solves it for dozens of candidates (``design``) passes a factor that the
-        state limit is divided by: its time grows like n^4.5 per solve.
+        What the SDP computes, for the message (e.g. ``"design: the Lyapunov SDP over the gains"``).
     """
     limit = current_limits()
     unknowns = states * (states + 1) // 2
     memory = sdp_bytes(states)
     estimate = f"{states} states, {unknowns} unknowns, about {_bytes(memory)} for the solver"
-    allowed = max(1, limit.max_sdp_states // solves)
-    if states > allowed:
-        unit = " states" if solves == 1 else f" / {solves} = {allowed} states (the SDP is solved for many candidates)"
-        raise _refuse(purpose, estimate, "max_sdp_states", limit.max_sdp_states, unit)
+    if states > limit.max_sdp_states:
+        raise _refuse(purpose, estimate, "max_sdp_states", limit.max_sdp_states, " states")
     if memory > limit.max_memory:
         raise _refuse(purpose, estimate, "max_memory", limit.max_memory)
 
@@ -387,11 +384,11 @@ def check_exact(size: int, purpose: str) -> None:
 
 
 def check_verdict(problem: FOProblem, perturbed: bool = False) -> None:
-    """Refuse a closed-loop verdict whose periodic-pattern search exceeds ``max_patterns``.
+    """Refuse a closed-loop verdict over more than ``max_counts`` admissible inner-iteration counts.
 
-    The verdict (:func:`~hfo_analysis.convergence.closed_loop_verdict`) searches every pattern of
-    up to three inner-iteration counts among the K admissible ones: K + K^2 + K^3 patterns, each
-    a small LP and a product of period maps.
+    The verdict (:func:`~hfo_analysis.convergence.closed_loop_verdict`) builds a period map per
+    admissible count k, searches count patterns over them and certifies every count: its work
+    grows linearly in their number K (and in k through the period maps).
     """
     check_timescales(problem, perturbed)
     rates = _Rates.of(problem, perturbed)
@@ -399,16 +396,15 @@ def check_verdict(problem: FOProblem, perturbed: bool = False) -> None:
     k_min = math.floor(rates.tau_low / rates.rate_c / spacing)
     k_max = math.ceil(rates.tau_high / rates.rate_c / spacing)
     counts = k_max - k_min + 1
-    patterns = counts + counts**2 + counts**3
     _check_period_growth(problem, 3 * k_max)
     check_sdp(2 * problem.plant.m, "check: the closed-loop verdict's common Lyapunov SDP (2 m states)")
-    limit = current_limits().max_patterns
-    if patterns > limit:
+    limit = current_limits().max_counts
+    if counts > limit:
         raise _refuse(
             "check: the closed-loop verdict",
             f"{k_min}..{k_max} inner iterations per input period (tau_comp = {rates.tau_comp:.3g} s) give "
-            f"{patterns} periodic patterns to search (about {patterns * 2.5e-3:.0f} s)",
-            "max_patterns",
+            f"{counts} admissible counts to analyse (about {counts * 0.13:.0f} s)",
+            "max_counts",
             limit,
         )
 

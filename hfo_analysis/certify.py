@@ -918,6 +918,14 @@ class ExponentialSamples:
         return best, where
 
 
+def _times_exp(factor: float, exponent: float) -> float:
+    """factor e^exponent for factor >= 0, ``inf`` (still an upper bound) where it exceeds double precision."""
+    if factor == 0.0:
+        return 0.0
+    logarithm = math.log(factor) + exponent
+    return math.exp(logarithm) if logarithm < 709.0 else math.inf
+
+
 def grid_exponential_bound(
     A: NDArray[np.float64], rate: float, *, estimate: float | None = None, max_steps: int = GRID_STEPS
 ) -> ExponentialBound:
@@ -985,7 +993,7 @@ def grid_exponential_bound(
         F, delta = ladder[-1]
         norm_F = spectral_norm_bound(F, power_norm_estimate(F, start, tolerance=1e-8)[0])
         norm = norm_F + delta
-        sups.append(sups[-1] * max(1.0, norm * math.exp(rate * h * 2**level)) * SAFETY)
+        sups.append(sups[-1] * max(1.0, _times_exp(norm, rate * h * 2**level)) * SAFETY)
         ladder.append((F @ F, (delta * (norm_F + norm) + product_error(F, F)) * SAFETY))
     target = max(1.0, (estimate or 1.0) * (1 + GRID_TARGET_SLACK))
     current, vector = np.eye(n), start
@@ -1000,7 +1008,7 @@ def grid_exponential_bound(
         local = delta * frobenius_upper(current) + product_error(F, current)
         current = F @ current
         units += 2**level
-        weight = math.exp(rate * units * h) * SAFETY
+        weight = _times_exp(1.0, rate * units * h) * SAFETY
         errors += weight * local * SAFETY
         drift = peak * errors * SAFETY  # every error propagated over a time already bounded by peak
         here = frobenius_upper(current) * weight + drift

@@ -117,11 +117,6 @@ RATE_REFINEMENTS = 8
 # -- results -----------------------------------------------------------------------------------------
 
 
-#: design solves its Lyapunov SDP for dozens of candidates: its state limit is --max-sdp-states divided
-#: by this (measured: 20 s at n = 8, 72 s at n = 12 on 2 shared cores).
-DESIGN_SDP_SHARE = 3
-
-
 @dataclass(frozen=True)
 class TradeoffPoint:
     """One explored design: its closed-loop decay rate and its radius.
@@ -783,7 +778,7 @@ def design_prefeedback(
     if method not in DESIGN_METHODS:
         raise ProblemError(f"method: expected one of {', '.join(repr(m) for m in DESIGN_METHODS)}, found {method!r}")
     check_timescales(problem)
-    check_sdp(problem.plant.n, "design: the Lyapunov SDP over the gains, one per decay rate", solves=DESIGN_SDP_SHARE)
+    check_sdp(problem.plant.n, "design: the Lyapunov SDP over the gains, one per decay rate")
     controllability = _check_stabilisable(problem)
     T1, modes = controllable_subspace(problem.plant.A, problem.plant.B, controllability)
     report = progress or (lambda message: None)

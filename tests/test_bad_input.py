@@ -247,7 +247,7 @@ CASES = [
     case("robustness-tau-1e9", f"robustness {S6} --tau 1e9 --eps 0.1", "--max-jumps"),
     case("many-entries", "check {dir}/many_entries.toml --max-states 1", "about 2e+05 array entries to parse"),
     case("exact-size", "constants {dir}/many_inputs.toml --max-sdp-states 4", "25 rows, beyond the limit"),
-    case("design-size", "design {dir}/bidiagonal150.toml --eta 1", "--max-sdp-states 30 / 3 = 10 states"),
+    case("design-size", "design {dir}/bidiagonal150.toml --eta 1", "beyond the limit --max-sdp-states 30 states"),
     case(
         "many-states",
         "simulate {dir}/bidiagonal150.toml --t-end 1 --max-states 100",
@@ -409,16 +409,16 @@ def test_an_eigenvalue_next_to_the_axis_is_not_called_nonnegative(capsys, corpus
 
 
 def test_a_long_verdict_search_is_refused_and_the_other_checks_run(capsys, corpus):
-    """tau_comp = 1e-3: 150..200 inner iterations, 51^3 patterns; the verdict names --max-patterns."""
+    """tau_comp = 1e-4: about 1500..2000 inner iterations, 500 counts; the verdict names --max-counts."""
     path = corpus / "fast_compute.toml"
-    path.write_text(TEXT.replace("tau_comp = 0.05", "tau_comp = 1e-3").replace("tau_g = 0.05", "tau_g = 1e-3"))
+    path.write_text(TEXT.replace("tau_comp = 0.05", "tau_comp = 1e-4").replace("tau_g = 0.05", "tau_g = 1e-4"))
     try:
         status, out, err, elapsed = run_in_process(capsys, ["check", str(path)])
     finally:
         path.unlink()
     assert status == 0, err
     verdict = next(line for line in out.splitlines() if "closed_loop_convergence" in line)
-    assert "undecided" in verdict and "150..200 inner iterations" in verdict and "--max-patterns" in verdict
+    assert "undecided" in verdict and "inner iterations per input period" in verdict and "--max-counts" in verdict
     assert "timescale" in out and elapsed < HANG_GUARD
 
 

@@ -193,7 +193,7 @@ def add_limits(parser: argparse.ArgumentParser) -> None:
     helps = {
         "max_jumps": f"jumps of one simulation and gradient steps per input period (default {default['max_jumps']})",
         "max_sdp_states": f"states of a Lyapunov SDP (default {default['max_sdp_states']})",
-        "max_patterns": f"periodic patterns of the closed-loop verdict's search (default {default['max_patterns']})",
+        "max_counts": f"inner-iteration counts the closed-loop verdict analyses (default {default['max_counts']})",
         "max_points": f"points of a sweep (default {default['max_points']})",
         "max_states": f"largest dense matrix: the plant's n, n^2 for margin (default {default['max_states']})",
     }

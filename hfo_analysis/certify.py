@@ -7,8 +7,8 @@ rational LDL^T factorisation: a symmetric matrix is positive definite iff every 
 Square roots and exponentials of the verified rationals are bounded with python-flint's ball
 arithmetic (``arb``) and rounded outward to floats.
 
-The main certificate is the exponential bound of eq. (expNorm), ||e^{At}|| <= M e^{-rho' t}
-(Theorem 1 and its proof, eq. (t1bound1)). It comes from a Lyapunov matrix P with
+The main certificate is the exponential bound of Theorem 1's exponential bound, ||e^{At}|| <= M e^{-rho' t}
+(Theorem 1 and its proof, the proof of Theorem 1). It comes from a Lyapunov matrix P with
 
     A^T P + P A + 2 rho' P <= 0,    s I <= P <= kappa I,
 
@@ -459,7 +459,7 @@ def verify_lyapunov_certificate(
 
     A, and P when given as floats, are converted to rationals exactly; the three inequalities
     -(A^T P + P A + 2 rate P) >= 0, P - lower I >= 0 and kappa I - P >= 0 (semidefinite, which
-    suffices for eq. (expNorm), see the module docstring) are decided by exact symmetric
+    suffices for Theorem 1's exponential bound, see the module docstring) are decided by exact symmetric
     elimination (:func:`is_positive_semidefinite_exact`).
     """
     A_q = as_fmpq_mat(A)
@@ -476,7 +476,7 @@ def verify_lyapunov_certificate(
 
 @dataclass(frozen=True, eq=False)
 class ExponentialBound:
-    """||e^{At}|| <= M e^{-rate t} for all t >= 0 (eq. (expNorm)), and how it was obtained.
+    """||e^{At}|| <= M e^{-rate t} for all t >= 0 (Theorem 1's exponential bound), and how it was obtained.
 
     Attributes
     ----------
@@ -549,7 +549,7 @@ def _verify_with_margins(
 
 
 def certify_lyapunov_bound(A: NDArray[np.float64], rate: float, sdp: LyapunovSDP | None = None) -> ExponentialBound:
-    """A verified Lyapunov bound ||e^{At}|| <= M e^{-rate'' t}, rate'' <= rate (eq. (expNorm)), small plants.
+    """A verified Lyapunov bound ||e^{At}|| <= M e^{-rate'' t}, rate'' <= rate (Theorem 1), small plants.
 
     Candidates, in order: P = I (M = 1, valid iff A + A^T + 2 rate I <= 0, i.e. the rate is at
     most minus the logarithmic norm of A), then the minimiser of the Lyapunov SDP
@@ -1039,7 +1039,7 @@ def grid_exponential_bound(
 def certify_exponential_bound(
     A: NDArray[np.float64], rate: float, sdp: LyapunovSDP | None = None, *, estimate: float | None = None
 ) -> ExponentialBound:
-    """A verified bound ||e^{At}|| <= M e^{-rate'' t} for all t >= 0, rate'' <= rate (eq. (expNorm)).
+    """A verified bound ||e^{At}|| <= M e^{-rate'' t} for all t >= 0, rate'' <= rate (Theorem 1's exponential bound).
 
     Up to :data:`EXACT_STATES` states: :func:`certify_lyapunov_bound` (P = I, else the Lyapunov SDP,
     decided in exact rationals). Larger plants: P = I when the verified logarithmic norm allows

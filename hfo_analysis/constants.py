@@ -1,19 +1,19 @@
 """The constants of Theorems 1 and 2: H, rho, M, L, q, ell, d_U and the radius r.
 
-Everything the bound (trackerror_complete) needs, computed for one :class:`FOProblem`, each number
+Everything the bound of Theorem 1 needs, computed for one :class:`FOProblem`, each number
 with how it was obtained (``method``) and whether it is verified (``certified``):
 
-* rho of eq. (rhodef), the slowest decay rate of A, and whether the eigenvalues on that real part
+* rho of rho's definition (Theorem 1), the slowest decay rate of A, and whether the eigenvalues on that real part
   are semisimple. If they are not (the Section VI matrix is one Jordan block), no finite M
   satisfies ||e^{At}|| <= M e^{-rho t}: a rate rho' < rho with its own M(rho') is used instead.
 * M(rho') from a certificate (:func:`~hfo_analysis.certify.certify_exponential_bound`): a Lyapunov
   SDP verified in exact rational arithmetic up to :data:`~hfo_analysis.certify.EXACT_STATES`
   states, the grid bound of sup_t ||e^{At}|| e^{rho' t} above; beside it the sampled supremum of
   ||e^{At}|| e^{rho' t} (an estimate, a lower bound of the best M). rho' minimises r.
-* L of eq. (L), mu_u = lambda_min(Qu), the paper's q of Lemma 2 ("inconvrate"), and a sound
+* L of the definition of L before Lemma 3, mu_u = lambda_min(Qu), the paper's q of Lemma 3, and a sound
   contraction factor ||I - gamma Qu||_2 of the inner iteration, which holds y_s constant.
 * ell of Assumption 2, d_U, and the radii: r as defined above Theorem 1 (e^{-rho tau_min}),
-  r_proof as the proof supports it (eq. (C1lastoneone), e^{-rho tau_max}), r_global of Theorem 2
+  r_proof as the proof supports it (the proof of Theorem 1, e^{-rho tau_max}), r_global of Theorem 2
   (e^{-2 rho tau_max}), plus r_sound and r_any_input (see :class:`Radii`), each with a rigorous
   upper bound evaluated in ball arithmetic.
 
@@ -106,14 +106,14 @@ SAMPLE_RESOLUTION = 0.2
 
 @dataclass(frozen=True, eq=False)
 class SpectralInfo:
-    """The slowest decay rate rho of eq. (rhodef) and the structure of A on that real part.
+    """The slowest decay rate rho of rho's definition (Theorem 1) and the structure of A on that real part.
 
     Attributes
     ----------
     eigenvalues
         All eigenvalues of A.
     rho
-        min_i |Re lambda_i(A)| (A Hurwitz), eq. (rhodef).
+        min_i |Re lambda_i(A)| (A Hurwitz), rho's definition (Theorem 1).
     slow_eigenvalues
         The eigenvalues whose real part is -rho (up to ``tolerance``).
     algebraic_multiplicity, geometric_multiplicity
@@ -165,7 +165,7 @@ def _check_hurwitz(A: NDArray[np.float64], eigenvalues: NDArray[np.complex128]) 
         singular = " (A is numerically singular, so H = -Psi A^-1 B does not exist either)"
     raise ProblemError(
         f"plant.A: not Hurwitz, eigenvalue {worst.real:.6g}{worst.imag:+.6g}j has real part {where}"
-        f"{singular}; Assumption 1 fails, so there is no decay rate rho (eq. (rhodef)) and "
+        f"{singular}; Assumption 1 fails, so there is no decay rate rho (rho's definition (Theorem 1)) and "
         "Theorems 1 and 2 do not apply"
     )
 
@@ -181,7 +181,7 @@ def _clusters(values: NDArray[np.complex128], tolerance: float) -> list[list[int
 
 
 def spectral_info(A: NDArray[np.float64]) -> SpectralInfo:
-    """rho of eq. (rhodef) and whether A is defective or strongly non-normal on its slowest part.
+    """rho of rho's definition (Theorem 1) and whether A is defective or strongly non-normal on its slowest part.
 
     Raises
     ------
@@ -320,20 +320,20 @@ def sampled_exponential_peak(
 
 @dataclass(frozen=True)
 class StepSizeAnalysis:
-    """The step-size constants of Lemma 2 ("inconvrate") and a sound replacement of sqrt(q).
+    """The step-size constants of Lemma 3 and a sound replacement of sqrt(q).
 
     Attributes
     ----------
     gamma
-        Step size of eq. (g1def).
+        Step size of the jump map G1.
     L
-        lambda_max(Qu + H^T Qy H), eq. (L).
+        lambda_max(Qu + H^T Qy H), the definition of L before Lemma 3.
     mu_u, lambda_max_Qu
         Extreme eigenvalues of Qu.
     q
         The paper's q = 1 - 2 gamma mu_u + gamma^2 L^2 (always >= 0).
     q_in_unit_interval
-        Whether 0 < q < 1, the hypothesis of Lemma 2 and Theorems 1 and 2.
+        Whether 0 < q < 1, the hypothesis of Lemma 3 and Theorems 1 and 2.
     contraction
         ||I - gamma Qu||_2 = max_i |1 - gamma lambda_i(Qu)|: between input changes y_s is held, so
         z -> Pi_U[z - gamma (Qu z + H^T Qy (y_s - yhat))] has Jacobian I - gamma Qu off the
@@ -361,7 +361,7 @@ class StepSizeAnalysis:
 
     @property
     def sqrt_q(self) -> float:
-        """The paper's per-iteration factor sqrt(q) (eq. (sqrtqbound))."""
+        """The paper's per-iteration factor sqrt(q) (the proof of Theorem 1)."""
         return math.sqrt(self.q)
 
     @property
@@ -373,7 +373,7 @@ class StepSizeAnalysis:
 def step_size_analysis(
     Qu: NDArray[np.float64], Qy: NDArray[np.float64], H: NDArray[np.float64], gamma: float
 ) -> StepSizeAnalysis:
-    """L (eq. (L)), mu_u, the paper's q (Lemma 2) and the sound contraction factor."""
+    """L (the definition of L before Lemma 3), mu_u, the paper's q (Lemma 3) and the sound contraction factor."""
     qu_eigenvalues = np.linalg.eigvalsh(Qu)
     mu_u, lambda_max_Qu = float(qu_eigenvalues[0]), float(qu_eigenvalues[-1])
     L = float(np.linalg.eigvalsh(Qu + H.T @ Qy @ H)[-1])
@@ -413,8 +413,8 @@ def radius_formula(
     One formula for every variant and every arithmetic (numpy arrays, CasADi symbols, arb balls):
 
     * r (above Theorem 1): tau = tau_min, factor = q^{ell/2};
-    * r_proof (eq. (C1lastoneone)): tau = tau_max, factor = q^{ell/2};
-    * r_global (Theorem 2, eq. (th2Lastone)): tau = 2 tau_max, factor = q^{ell/2};
+    * r_proof (the proof of Theorem 1): tau = tau_max, factor = q^{ell/2};
+    * r_global (Theorem 2, the proof of Theorem 2): tau = 2 tau_max, factor = q^{ell/2};
     * r_sound: tau = tau_max, factor = min(1, ||I - gamma Qu||)^ell.
     """
     return M * norm_B * d_U / rate * (2 - exp(-rate * tau) + factor)
@@ -679,10 +679,10 @@ class Radii:
     r
         As defined above Theorem 1: M ||B|| d_U / rho' (2 - e^{-rho' tau_min} + q^{ell/2}).
     r_proof
-        What the proof supports (eq. (C1lastoneone)): tau_max in place of tau_min. The bound
+        What the proof supports (the proof of Theorem 1): tau_max in place of tau_min. The bound
         (t1end) holds for the set A built with r_proof, not with r.
     r_global
-        Theorem 2 (eq. (th2Lastone)): e^{-2 rho' tau_max}.
+        Theorem 2 (the proof of Theorem 2): e^{-2 rho' tau_max}.
     r_sound
         The proof's chain with the sound factor min(1, ||I - gamma Qu||)^ell in place of
         q^{ell/2}; it needs no hypothesis on q.
@@ -812,7 +812,7 @@ class HFOConstants:
 
     @property
     def rho(self) -> float:
-        """min |Re lambda(A)|, eq. (rhodef)."""
+        """min |Re lambda(A)|, rho's definition (Theorem 1)."""
         return self.spectrum.rho
 
     @property
@@ -932,7 +932,7 @@ def _notes(
         )
     if not steps.q_in_unit_interval:
         notes.append(
-            f"q = {steps.q:.6g} is not in (0, 1): the hypothesis of Lemma 2 and Theorems 1-2 fails "
+            f"q = {steps.q:.6g} is not in (0, 1): the hypothesis of Lemma 3 and Theorems 1-2 fails "
             f"(q < 1 iff gamma < 2 mu_u / L^2 = {steps.gamma_max_q:.6g}; gamma = {steps.gamma:.6g}"
             + (
                 f" although gamma < 2/(mu_u + L) = {steps.gamma_max_paper:.6g} as the paper asks"
@@ -949,7 +949,7 @@ def _notes(
     if ell == 0:
         notes.append("Assumption 2 fails: tau_comp > tau_min, so no ell >= 1 with ell tau_comp <= tau_min")
     notes.append(
-        f"r uses e^(-rho' tau_min) as defined above Theorem 1; the proof (eq. (C1lastoneone)) "
+        f"r uses e^(-rho' tau_min) as defined above Theorem 1; the proof (the proof of Theorem 1) "
         f"supports r_proof = {radii.r_proof:.6g} (e^(-rho' tau_max)) >= r = {radii.r:.6g}"
     )
     notes.append(
@@ -1038,9 +1038,9 @@ def _provenance(
     )
     return {
         "H": Provenance("LU solve (numpy), H = -Psi A^-1 B (Section II-B); " + floating, False),
-        "u_opt": Provenance(optimum_method + "; problem (fo_genform)", False),
+        "u_opt": Provenance(optimum_method + "; the steady-state problem of Section II", False),
         "x_opt": Provenance("x_tilde = -A^-1 B u_tilde (numpy solve)", False),
-        "rho": Provenance(spectrum.method + "; min |Re lambda(A)|, eq. (rhodef)", False),
+        "rho": Provenance(spectrum.method + "; min |Re lambda(A)|, rho's definition (Theorem 1)", False),
         "defective": Provenance(spectrum.method, False),
         "rho_used": Provenance(f"{choice.method}; the certificate's rate ({bound.method})", bound.certified),
         "M": Provenance(bound.method, bound.certified),
@@ -1050,10 +1050,12 @@ def _provenance(
         "slow_eigenvalue_condition": Provenance("1/|y^H x| for unit left/right eigenvectors; " + floating, False),
         "log_norm": Provenance("lambda_max((A + A^T)/2), numpy eigvalsh; " + floating, False),
         "norm_B": Provenance("||B||_2 by SVD (numpy); " + floating, False),
-        "L": Provenance("lambda_max(Qu + H^T Qy H), eq. (L), numpy eigvalsh; " + floating, False),
+        "L": Provenance(
+            "lambda_max(Qu + H^T Qy H), the definition of L before Lemma 3, numpy eigvalsh; " + floating, False
+        ),
         "mu_u": Provenance("lambda_min(Qu), numpy eigvalsh; " + floating, False),
-        "q": Provenance("1 - 2 gamma mu_u + gamma^2 L^2 (Lemma 2); " + floating, False),
-        "sqrt_q": Provenance("sqrt(q), the paper's factor per iteration, eq. (sqrtqbound)", False),
+        "q": Provenance("1 - 2 gamma mu_u + gamma^2 L^2 (Lemma 3); " + floating, False),
+        "sqrt_q": Provenance("sqrt(q), the paper's factor per iteration, the proof of Theorem 1", False),
         "gamma_max_paper": Provenance("2/(mu_u + L), the step-size interval of Theorems 1-2", False),
         "gamma_max_q": Provenance("2 mu_u / L^2: q < 1 iff gamma < this", False),
         "gamma_max_contraction": Provenance("2 / lambda_max(Qu): ||I - gamma Qu|| < 1 iff gamma < this", False),
@@ -1130,13 +1132,13 @@ def theorem1_bound(
     contraction: Literal["paper", "sound"] = "paper",
     corrected: bool = False,
 ) -> NDArray[np.float64]:
-    """Right-hand side of Theorem 1, eq. (trackerror_complete) = (t1end), at times ``t``.
+    """Right-hand side of Theorem 1, the inequality of Theorem 1 = (t1end), at times ``t``.
 
     M e^{-rho t} d0 + M^2 ||B|| d_U/rho (2 - e^{-rho tau_max} + q^{ell/2}) e^{-rho t}
     - M ||B|| d_U/rho (1 + q^{ell/2} e^{rho tau_min}) e^{-rho t}, with rho = rho_used.
 
     It bounds ||phi(t, j)||_A = max(0, ||x(t, j) - x_tilde|| - r_A) where the radius of the set A
-    is ``constants.radii.r_proof``: with the paper's r (tau_min) eq. (boundwithr) leaves the
+    is ``constants.radii.r_proof``: with the paper's r (tau_min) the proof's bound in terms of the set A leaves the
     positive constant M ||B|| d_U/rho (e^{-rho tau_min} - e^{-rho tau_max}) that (t1end) drops.
     Valid only when the theorem applies (``constants.theorem1_applies``); with
     ``contraction="sound"`` q^{ell/2} is replaced by min(1, ||I - gamma Qu||)^ell.
@@ -1189,7 +1191,7 @@ def state_error_bound(
     theorem: Literal[1, 2] = 1,
     contraction: Literal["paper", "sound"] = "paper",
 ) -> NDArray[np.float64]:
-    """Bound on ||x(t, j) - x_tilde|| of eq. (C1lastoneone) (theorem=1) or (th2Lastone) (theorem=2).
+    """Bound on ||x(t, j) - x_tilde|| of the proof of Theorem 1 (theorem=1) or of Theorem 2 (theorem=2).
 
     M e^{-rho t} e0 + M ||B|| d_U/rho [1 - e^{-rho t}] + M ||B|| d_U q^{ell/2}/rho
     max(0, 1 - e^{rho tau_min} e^{-rho t}) + M ||B|| d_U/rho [1 - e^{-rho tau_max}] (tau_max doubled

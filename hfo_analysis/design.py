@@ -1,7 +1,7 @@
-"""Pre-feedback design (Remark "tunerho"): a gain K that makes the certified radius r small.
+"""Pre-feedback design (Remark 5): a gain K that makes the certified radius r small.
 
 With (A, B) stabilisable, the pre-feedback u = K x + v turns the plant into (A + B K, B, Psi, d)
-and the controller optimises over v in U with the same objective. Remark tunerho claims that pole
+and the controller optimises over v in U with the same objective. Remark 5 claims that pole
 placement makes the radius r of Theorem 1,
 
     r = M ||B|| d_U / rho' (2 - e^{-rho' tau_min} + q^{ell/2}),
@@ -157,7 +157,7 @@ class TradeoffPoint:
 
 @dataclass(frozen=True, eq=False)
 class PreFeedbackDesign:
-    """A pre-feedback gain K (u = K x + v, Remark tunerho) and the certified constants it gives.
+    """A pre-feedback gain K (u = K x + v, Remark 5) and the certified constants it gives.
 
     Attributes
     ----------
@@ -634,7 +634,7 @@ def _check_stabilisable(problem: FOProblem) -> Controllability:
         raise ProblemError(
             f"plant: (A, B) is not stabilisable: the nearly uncontrollable mode(s) "
             f"{report.describe(report.unstable_uncontrollable)} are not stable (PBH test), so no pre-feedback "
-            "u = K x + v makes A + B K Hurwitz (Remark tunerho needs (A, B) controllable)"
+            "u = K x + v makes A + B K Hurwitz (Remark 5 needs (A, B) controllable)"
         )
     if float(np.linalg.norm(B, 2)) == 0:
         raise ProblemError("plant.B: zero input matrix, so there is no pre-feedback to design")
@@ -719,7 +719,7 @@ def _limits(final: _Final, eta: float, points: Sequence[TradeoffPoint]) -> list[
                     f"peaking of M limits r: the smallest Lyapunov M over all gains grows from {best.M:.4g} at "
                     f"rho' = {best.rho_used:.4g} to {fast.M:.4g} at rho' = {fast.rho_used:.4g} (r ~ {fast.r:.4g}): M "
                     "grows faster than rho', so r has a positive minimum over the gains and moving the poles further "
-                    "left does not help (Remark tunerho's claim that any eta is reachable does not hold here)"
+                    "left does not help (Remark 5's claim that any eta is reachable does not hold here)"
                 )
     if not steps.q_in_unit_interval:
         sentences.append(
@@ -742,7 +742,7 @@ def design_prefeedback(
     method: DesignMethod = "auto",
     progress: Callable[[str], None] | None = None,
 ) -> PreFeedbackDesign:
-    """Find a pre-feedback gain K minimising the certified radius r of Theorem 1 (Remark tunerho).
+    """Find a pre-feedback gain K minimising the certified radius r of Theorem 1 (Remark 5).
 
     The pre-fed problem is ``problem`` with the plant (A + B K, B, Psi, d); its r, M, rho', H_K, L
     and q are those of :func:`~hfo_analysis.constants.compute_constants` on it. The search

@@ -1,4 +1,4 @@
-"""Exact flows of x' = A x + B u with u held constant (eq. (fwmap), Lemma 1).
+"""Exact flows of x' = A x + B u with u held constant (the flow map F, Lemma 1).
 
 Over a flow of length h with constant input u,
 x(h) = e^{A h} x(0) + (int_0^h e^{A s} ds) B u, and both matrices are blocks of one exponential:

@@ -9,15 +9,15 @@ says why.
 id                         hypothesis
 ========================== ==========================================================================
 ``hurwitz``                Assumption 1: A is Hurwitz
-``rho_semisimple``         a finite M with ||e^{At}|| <= M e^{-rho t} exists for rho of eq. (rhodef)
+``rho_semisimple``         a finite M with ||e^{At}|| <= M e^{-rho t} exists for rho of rho's definition (Theorem 1)
 ``timescale``              Assumption 2: ell tau_comp <= tau_min for some ell >= 1
-``stepsize``               gamma in (0, 2/(mu_u + L)) (Lemma 2, Theorems 1 and 2)
-``q_unit_interval``        q = 1 - 2 gamma mu_u + gamma^2 L^2 in (0, 1) (Lemma 2)
-``qu_spd``, ``qy_spd``     Qu, Qy symmetric positive definite (eq. (quadOBJ-AS))
+``stepsize``               gamma in (0, 2/(mu_u + L)) (Lemma 3, Theorems 1 and 2)
+``q_unit_interval``        q = 1 - 2 gamma mu_u + gamma^2 L^2 in (0, 1) (Lemma 3)
+``qu_spd``, ``qy_spd``     Qu, Qy symmetric positive definite (the quadratic objective of Section III)
 ``input_set``              U non-empty, compact, convex
-``initial_conditions``     eq. (initconds): tau_c in [tau_min, tau_max], tau_g = tau_comp, z = u
+``initial_conditions``     Theorem 1's initial conditions: tau_c in [tau_min, tau_max], tau_g = tau_comp, z = u
 ``well_posed``             Definition 1 / Lemma 1 and Proposition 1 (closed sets, compact reset interval)
-``controllable``           (A, B) controllable by the PBH test, needed by Remark "tunerho" (pre-feedback design)
+``controllable``           (A, B) controllable by the PBH test, needed by Remark 5 (pre-feedback design)
 ``closed_loop_convergence``every solution converges (:mod:`~hfo_analysis.convergence`)
 ``theorem1_inequality``    Theorem 1's inequality as stated is not contradicted at t = 0 (it is false otherwise)
 ``perturbed_hurwitz``      Assumption 1 for A + A_hat (only with a ``[perturbation]``)
@@ -184,10 +184,10 @@ class _Checker:
     def q_unit_interval(self) -> Check:
         s = self.steps
         if s.q_in_unit_interval:
-            detail = f"q = {s.q:.6g} lies in (0, 1): Lemma 2 contracts by sqrt(q) = {s.sqrt_q:.6g} per gradient step"
+            detail = f"q = {s.q:.6g} lies in (0, 1): Lemma 3 contracts by sqrt(q) = {s.sqrt_q:.6g} per gradient step"
             return Check("q_unit_interval", True, s.q, detail)
         detail = (
-            f"q = 1 - 2 gamma mu_u + gamma^2 L^2 = {s.q:.6g} is not in (0, 1), so Lemma 2 and Theorems 1-2 do "
+            f"q = 1 - 2 gamma mu_u + gamma^2 L^2 = {s.q:.6g} is not in (0, 1), so Lemma 3 and Theorems 1-2 do "
             f"not apply (q < 1 iff gamma < 2 mu_u / L^2 = {s.gamma_max_q:.6g}); the sound factor "
             f"||I - gamma Qu|| = {s.contraction:.6g} is what the held-output iteration actually contracts by"
         )
@@ -229,9 +229,12 @@ class _Checker:
             problems.append("z(0,0) differs from u(0,0)")
         value = {"tau_c": state["tau_c"], "tau_g": state["tau_g"]}
         if not problems:
-            detail = "the initial state satisfies eq. (initconds): tau_c in [tau_min, tau_max], tau_g = tau_comp, z = u"
+            detail = (
+                "the initial state satisfies Theorem 1's initial conditions: tau_c in [tau_min, tau_max], "
+                "tau_g = tau_comp, z = u"
+            )
             return Check("initial_conditions", True, value, detail)
-        detail = "eq. (initconds) fails (Theorem 1 needs it; Theorem 2 does not): " + "; ".join(problems)
+        detail = "Theorem 1's initial conditions fails (Theorem 1 needs it; Theorem 2 does not): " + "; ".join(problems)
         return Check("initial_conditions", False, value, detail)
 
     def well_posed(self) -> Check:
@@ -250,7 +253,7 @@ class _Checker:
         if report.controllable:
             weakest = report.modes[0]
             detail = (
-                f"(A, B) is controllable (PBH test): every mode can be moved by pre-feedback (Remark tunerho); the "
+                f"(A, B) is controllable (PBH test): every mode can be moved by pre-feedback (Remark 5); the "
                 f"smallest margin is sigma_min[A - lambda I, B] = {weakest.singular_value:.3g} (relative "
                 f"{weakest.relative:.3g}) at lambda = {format_eigenvalue(weakest.eigenvalue)}"
             )
@@ -259,7 +262,7 @@ class _Checker:
         detail = (
             f"(A, B) is not controllable (PBH test, relative tolerance {report.tolerance:g}): "
             f"{len(report.nearly_uncontrollable)} nearly uncontrollable mode(s) {report.describe()}; they are "
-            f"{stable}, and pre-feedback cannot move them (Remark tunerho's pole placement is limited to the others)"
+            f"{stable}, and pre-feedback cannot move them (Remark 5's pole placement is limited to the others)"
         )
         return Check("controllable", False, report.to_dict(), detail)
 
@@ -310,7 +313,7 @@ class _Checker:
         return self._verdict("perturbed_closed_loop_convergence", perturbed=True)
 
 
-#: Ids of the hypotheses of Theorem 1 (Assumptions 1 and 2, Lemma 2, eq. (quadOBJ-AS), eq. (initconds)).
+#: Ids of the hypotheses of Theorem 1 (Assumptions 1 and 2, Lemma 3, the quadratic objective, its initial conditions).
 THEOREM1_HYPOTHESES = (
     "hurwitz",
     "rho_semisimple",

@@ -1,14 +1,14 @@
-"""The hybrid system H_FO = (C, F, D, G) of eq. (hybridFO) and its perturbed version H_FO^iota.
+"""The hybrid system H_FO = (C, F, D, G) of H_FO's definition and its perturbed version H_FO^iota.
 
-The state is zeta = (x, u, y_s, z, tau_c, tau_g) of eq. (states). The data are
+The state is zeta = (x, u, y_s, z, tau_c, tau_g) of the state of H_FO (Section III). The data are
 
-* flow set C (Cdef): tau_c in [0, tau_max], tau_g in [0, tau_comp];
-* flow map F (fwmap): x' = A x + B u, tau_c' = tau_g' = -1, the rest constant;
+* flow set C (the flow set C): tau_c in [0, tau_max], tau_g in [0, tau_comp];
+* flow map F (the flow map F): x' = A x + B u, tau_c' = tau_g' = -1, the rest constant;
 * jump set D (jpset): tau_c = 0 or tau_g = 0;
-* jump map G (jpmap): G1 (g1def) one projected-gradient step, G2 (g2def) a new input and a new
+* jump map G (the jump map G): G1 one projected-gradient step, G2 a new input and a new
   sample, G3 = G1 u G2 when both timers are zero.
 
-The perturbed system H_FO^iota of Section V-B (eqs. (Crho), (HFOR)) replaces A, B by A + A_hat,
+The perturbed system H_FO^iota of Section V-B (C_iota and H_FO^iota's definition) replaces A, B by A + A_hat,
 B + B_hat, the sampled H by H + H_hat, the timer rates by -1 + kappa, the compute reset by
 tau_comp + theta_comp and the reset interval by [tau_min + theta_min, tau_max + theta_max]. The
 controller's gradient keeps the nominal H (G_{1,iota}).
@@ -48,9 +48,9 @@ SIMULTANEITY_TOLERANCE = 1e-9
 
 
 class Sampling(StrEnum):
-    """What y_s becomes at a Case (ii) jump (eq. (g2def) is ambiguous, DESIGN.md "Semantics").
+    """What y_s becomes at a Case (ii) jump (the jump map G2 is ambiguous, DESIGN.md "Semantics").
 
-    ``pre_jump``: y_s+ = H u + d with the input *before* the jump (eq. (g2def) read literally).
+    ``pre_jump``: y_s+ = H u + d with the input *before* the jump (the jump map G2 read literally).
     ``post_jump``: y_s+ = H u+ + d, the steady state of the newly applied input.
     ``measured``: y_s+ = Psi x + d, what a sensor returns.
     """
@@ -61,7 +61,7 @@ class Sampling(StrEnum):
 
 
 class Case3Order(StrEnum):
-    """Which jump of G3 = G1 u G2 (Case (iii), eq. (jpmap)) is taken first; the other follows."""
+    """Which jump of G3 = G1 u G2 (Case (iii), the jump map G) is taken first; the other follows."""
 
     G1_FIRST = "g1_first"
     G2_FIRST = "g2_first"
@@ -69,7 +69,7 @@ class Case3Order(StrEnum):
 
 @dataclass(frozen=True, eq=False)
 class HybridState:
-    """A point zeta = (x, u, y_s, z, tau_c, tau_g) of the state space X of eq. (states)."""
+    """A point zeta = (x, u, y_s, z, tau_c, tau_g) of the state space X of the state of H_FO (Section III)."""
 
     x: NDArray[np.float64]
     u: NDArray[np.float64]
@@ -84,7 +84,7 @@ class HybridState:
 
 
 class ResetPolicy:
-    """Chooses the value of tau_c in the reset interval [low, high] of G2 (eq. (g2def)).
+    """Chooses the value of tau_c in the reset interval [low, high] of G2 (the jump map G2).
 
     Parameters
     ----------
@@ -154,7 +154,7 @@ def _iteration_stack(step_matrix: NDArray[np.float64], gain: NDArray[np.float64]
 
 @dataclass(frozen=True, eq=False)
 class HybridFO:
-    """The data (C, F, D, G) of H_FO (eq. (hybridFO)) or of H_FO^iota (eq. (HFOR)).
+    """The data (C, F, D, G) of H_FO (H_FO's definition) or of H_FO^iota (H_FO^iota's definition).
 
     Build it with :meth:`from_problem`; the attributes are the matrices and constants that the
     flow and jump maps use.
@@ -234,17 +234,17 @@ class HybridFO:
     # -- C and D -------------------------------------------------------------------------------
 
     def in_flow_set(self, state: HybridState) -> bool:
-        """zeta in C (eq. (Cdef), or C_iota of eq. (Crho))."""
+        """zeta in C (the flow set C, or C_iota of C_iota)."""
         return 0.0 <= state.tau_c <= self.tau_c_high and 0.0 <= state.tau_g <= self.tau_comp
 
     def in_jump_set(self, state: HybridState) -> bool:
-        """zeta in D (eq. (jpset)); D_iota = D."""
+        """zeta in D (the jump set D); D_iota = D."""
         return state.tau_c == 0.0 or state.tau_g == 0.0
 
     # -- F ---------------------------------------------------------------------------------------
 
     def flow(self, state: HybridState) -> HybridState:
-        """F(zeta) of eq. (fwmap) (F_iota under perturbation), returned as a tangent vector."""
+        """F(zeta) of the flow map F (F_iota under perturbation), returned as a tangent vector."""
         m, p = self.B.shape[1], self.d.size
         return HybridState(
             self.A @ state.x + self.B @ state.u, np.zeros(m), np.zeros(p), np.zeros(m), -self.rate_c, -self.rate_g
@@ -253,7 +253,7 @@ class HybridFO:
     # -- G ---------------------------------------------------------------------------------------
 
     def gradient(self, z: NDArray[np.float64], ys: NDArray[np.float64]) -> NDArray[np.float64]:
-        """nabla_u Phi(z, y_s) = Qu z + H^T Qy (y_s - yhat) (eq. (ziterations)), nominal H."""
+        """nabla_u Phi(z, y_s) = Qu z + H^T Qy (y_s - yhat) (the gradient iteration of Section IV), nominal H."""
         return self.Qu @ z + self.H_gradient.T @ (self.Qy @ (ys - self.yhat))
 
     @cached_property
@@ -285,13 +285,13 @@ class HybridFO:
     def gradient_steps_matrix(self, k: int) -> NDArray[np.float64]:
         """[a^i, -(sum_{j<i} a^j) gamma H^T Qy] for i = 0 .. k, stacked in rows (a = I - gamma Qu).
 
-        While no projection is active, the G1 iterates (eq. (g1def)) with y_s held are
+        While no projection is active, the G1 iterates (the jump map G1) with y_s held are
         z_i = [a^i, -(sum_{j<i} a^j) gamma H^T Qy] (z_0, y_s - yhat).
         """
         return _iteration_stack(self.step_matrix, self._offset_gain, k + 1)
 
     def gradient_steps(self, z: NDArray[np.float64], ys: NDArray[np.float64], k: int) -> NDArray[np.float64]:
-        """z_0 = z and k steps of G1 (eq. (g1def)) with y_s held, each by :meth:`gradient_step`:
+        """z_0 = z and k steps of G1 (the jump map G1) with y_s held, each by :meth:`gradient_step`:
         the iterates as the rows of a (k + 1) x m array."""
         step, offset, iterates = self.gradient_stepper(), self.gradient_offset(ys), [z]
         for _ in range(k):
@@ -323,14 +323,14 @@ class HybridFO:
         return iterate
 
     def g1(self, state: HybridState) -> HybridState:
-        """Case (i), eq. (g1def): z+ = Pi_U[z - gamma grad], tau_g+ = tau_comp (+ theta_comp)."""
+        """Case (i), the jump map G1: z+ = Pi_U[z - gamma grad], tau_g+ = tau_comp (+ theta_comp)."""
         z = self.gradient_step(state.z, self.gradient_offset(state.ys))
         return HybridState(state.x, state.u, state.ys, z, state.tau_c, self.tau_comp)
 
     @cached_property
     def sampled(self) -> tuple[int, NDArray[np.float64]]:
         """What y_s is sampled from at a Case (ii) jump, per :attr:`sampling`: ``(i, S)`` with
-        y_s+ = S v_i + d and v = (x, u, z) before the jump, i.e. H u (pre_jump, eq. (g2def) as
+        y_s+ = S v_i + d and v = (x, u, z) before the jump, i.e. H u (pre_jump, the jump map G2 as
         written), H z (post_jump) or Psi x (measured)."""
         if self.sampling is Sampling.PRE_JUMP:
             return 1, self.H_sample
@@ -350,18 +350,18 @@ class HybridFO:
         return self.sample_values(state.x, state.u, state.z)
 
     def check_reset(self, tau_c: float) -> float:
-        """``tau_c`` if it lies in the reset interval of G2 (eq. (g2def)); raises otherwise."""
+        """``tau_c`` if it lies in the reset interval of G2 (the jump map G2); raises otherwise."""
         if not self.tau_c_low - 1e-12 <= tau_c <= self.tau_c_high + 1e-12:
             raise ProblemError(f"reset: tau_c = {tau_c:g} outside [{self.tau_c_low:g}, {self.tau_c_high:g}]")
         return tau_c
 
     def g2(self, state: HybridState, tau_c: float) -> HybridState:
-        """Case (ii), eq. (g2def): u+ = z, y_s+ sampled, tau_c+ = ``tau_c`` in the reset interval."""
+        """Case (ii), the jump map G2: u+ = z, y_s+ sampled, tau_c+ = ``tau_c`` in the reset interval."""
         tau_c = self.check_reset(tau_c)
         return HybridState(state.x, state.z.copy(), self.sample(state), state.z, tau_c, state.tau_g)
 
     def jump_kinds(self, state: HybridState, order: Case3Order = Case3Order.G1_FIRST) -> tuple[str, ...]:
-        """The maps of G (eq. (jpmap)) applicable at ``state`` in D, in the order taken.
+        """The maps of G (the jump map G) applicable at ``state`` in D, in the order taken.
 
         Case (i) gives ``("G1",)``, Case (ii) ``("G2",)``; Case (iii) gives both, ordered by
         ``order``: after the first the state is still in D and the second follows.

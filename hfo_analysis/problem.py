@@ -1,8 +1,8 @@
 """The feedback-optimization problem: plant, objective, input set, timing, algorithm.
 
-An :class:`FOProblem` holds everything the hybrid system H_FO of eq. (hybridFO) needs: the LTI
-plant (ltisystem), the quadratic objective (quadOBJ-AS), the input set U, the timer constants of
-eqs. (Cdef) and (g2def), the step size gamma of (g1def), an optional initial condition and an
+An :class:`FOProblem` holds everything the hybrid system H_FO of H_FO's definition needs: the LTI
+plant of Section II, the quadratic objective of Section III, the input set U, the timer constants of
+the flow set C and the jump map G2, the step size gamma of the jump map G1, an optional initial condition and an
 optional perturbation for H_FO^iota (Section V-B). Problems are read from and written to the TOML
 format of DESIGN.md; every malformed entry raises :class:`~hfo_analysis.errors.ProblemError`
 with one line naming the key.
@@ -50,7 +50,7 @@ __all__ = [
 
 @dataclass(frozen=True, eq=False)
 class Plant:
-    """The LTI plant x' = A x + B u, y = Psi x + d of eq. (ltisystem)."""
+    """The LTI plant x' = A x + B u, y = Psi x + d of the plant of Section II."""
 
     A: NDArray[np.float64]
     B: NDArray[np.float64]
@@ -112,7 +112,7 @@ class Plant:
 
 @dataclass(frozen=True, eq=False)
 class Objective:
-    """Phi(u, y) = 1/2 u^T Qu u + 1/2 (y - yhat)^T Qy (y - yhat) of eq. (quadOBJ-AS)."""
+    """Phi(u, y) = 1/2 u^T Qu u + 1/2 (y - yhat)^T Qy (y - yhat) of the quadratic objective of Section III."""
 
     Qu: NDArray[np.float64]
     Qy: NDArray[np.float64]
@@ -130,7 +130,7 @@ class Objective:
 
 @dataclass(frozen=True)
 class Timing:
-    """Timer constants: tau_comp = tau_{g,comp} (Cdef) and [tau_min, tau_max] = [tau_{c,min}, tau_{c,max}] (g2def)."""
+    """Timer constants: tau_comp = tau_{g,comp} (flow set C), [tau_min, tau_max] = [tau_{c,min}, tau_{c,max}] (G2)."""
 
     tau_comp: float
     tau_min: float
@@ -152,7 +152,7 @@ class Timing:
 
 @dataclass(frozen=True)
 class Algorithm:
-    """Projected-gradient step size gamma of eq. (g1def)."""
+    """Projected-gradient step size gamma of the jump map G1."""
 
     gamma: float
 
@@ -190,7 +190,7 @@ class InitialCondition:
 
 @dataclass(frozen=True, eq=False)
 class Perturbation:
-    """Perturbation data of H_FO^iota (Section V-B, eqs. (Crho), (newrhodef)).
+    """Perturbation data of H_FO^iota (Section V-B, C_iota and the definition of iota).
 
     ``A_hat``, ``B_hat``, ``H_hat`` are matrices, ``"ones"`` (the all-ones matrix J of Section VI)
     or ``None`` (zero); each is multiplied by ``scale`` (mu in Table I).
@@ -244,7 +244,7 @@ class Perturbation:
 
 @dataclass(frozen=True, eq=False)
 class SteadyStateOptimum:
-    """The solution (u_tilde, y_tilde) of problem (fo_genform) and x_tilde = -A^{-1} B u_tilde."""
+    """The solution (u_tilde, y_tilde) of the steady-state problem of Section II and x_tilde = -A^{-1} B u_tilde."""
 
     u: NDArray[np.float64]
     y: NDArray[np.float64]
@@ -255,7 +255,7 @@ class SteadyStateOptimum:
 
 @dataclass(frozen=True, eq=False)
 class FOProblem:
-    """A complete hybrid feedback-optimization problem (the data of H_FO, eq. (hybridFO))."""
+    """A complete hybrid feedback-optimization problem (the data of H_FO, H_FO's definition)."""
 
     plant: Plant
     objective: Objective
@@ -316,7 +316,7 @@ class FOProblem:
 
     @cached_property
     def optimum(self) -> SteadyStateOptimum:
-        """Solve problem (fo_genform) for the given U: a QP in u solved by cvxpy with Clarabel.
+        """Solve the steady-state problem of Section II for the given U: a QP in u solved by cvxpy with Clarabel.
 
         Raises
         ------
@@ -395,7 +395,7 @@ class FOProblem:
         """Build a problem from a continuous-time python-control ``StateSpace`` (A, B, C, D).
 
         The output matrix C is Psi. A non-zero feedthrough D is rejected: the plant of
-        eq. (ltisystem) has none.
+        the plant of Section II has none.
         """
         import control
 

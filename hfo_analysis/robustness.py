@@ -1,7 +1,7 @@
 """Sampled robustness margins of H_FO in the sense of Theorem 3 (th:robust) and Definition def:teclose.
 
 Theorem 3 says: for every tau, epsilon > 0 there is delta > 0 such that every solution of
-H_FO^{delta iota} (eq. (HFOR), with iota of eq. (newrhodef)) is (tau, epsilon)-close to *some*
+H_FO^{delta iota} (H_FO^iota's definition, with iota of the definition of iota) is (tau, epsilon)-close to *some*
 solution of H_FO. :func:`robustness_margin` estimates, along one perturbation direction iota, the
 largest delta for which this holds on a *sample* of solutions:
 
@@ -108,7 +108,7 @@ class PerturbationDirection:
     A_hat, B_hat, H_hat
         The model errors at delta = 1 (the file's ``scale`` included).
     kappa_c, kappa_g, theta_comp, theta_min, theta_max
-        The timer errors at delta = 1 (eq. (Crho) and the rates of F_iota).
+        The timer errors at delta = 1 (C_iota and the rates of F_iota).
     """
 
     name: str
@@ -150,7 +150,7 @@ class PerturbationDirection:
         whether the sup itself is admissible.
 
         Admissible: kappa delta < 1 (timers count down), theta delta > -tau for tau_comp, tau_min,
-        tau_max (eq. (Crho)), tau_min + delta theta_min <= tau_max + delta theta_max (a non-empty
+        tau_max (C_iota), tau_min + delta theta_min <= tau_max + delta theta_max (a non-empty
         reset interval, G_{2,iota}) and phi(0, 0) in C_iota. ``(inf, "", True)`` if every delta is.
         """
         timing, start = problem.timing, problem.initial_state()

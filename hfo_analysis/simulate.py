@@ -12,7 +12,7 @@ a Case (ii) jump (or the start) up to the next one (:class:`_Period`). A period 
 timers at its start, and with constant resets a few periods repeat over and over. Its state work
 is batched: u and y_s are held over it, so its x rows are e^{A o_i} x + Gamma(o_i) u at the offsets
 o_i of its flow ends (Lemma 1) and, while no projection is active, its G1 iterates are affine in
-(z, y_s) (:meth:`HybridFO.gradient_steps_matrix`); with the G2 jump closing it (eq. (g2def)), the
+(z, y_s) (:meth:`HybridFO.gradient_steps_matrix`); with the G2 jump closing it (the jump map G2), the
 whole period is then one affine map of the state w = (x, u, y_s, z, 1) opening it. A period met
 again is fused into that matrix (:class:`_FusedPeriod`, one product per period); any period of a
 large plant is propagated map by map (:class:`_SteppedPeriod`); a period met once (random resets
@@ -93,7 +93,7 @@ def simulate(
     case3: Case3Order | str = Case3Order.G1_FIRST,
     perturbed: bool = False,
 ) -> HybridArc:
-    """Simulate one solution of H_FO (eq. (hybridFO)) or H_FO^iota (eq. (HFOR)) exactly.
+    """Simulate one solution of H_FO (H_FO's definition) or H_FO^iota (H_FO^iota's definition) exactly.
 
     Parameters
     ----------
@@ -107,7 +107,7 @@ def simulate(
         ``j_max`` it flows until jump ``j_max + 1`` is due (or ``t_end``), like
         :meth:`HybridArc.restrict_j`.
     sampling
-        Value of y_s at a Case (ii) jump: ``"pre_jump"`` (eq. (g2def) as written), ``"post_jump"``
+        Value of y_s at a Case (ii) jump: ``"pre_jump"`` (the jump map G2 as written), ``"post_jump"``
         or ``"measured"`` (:class:`~hfo_analysis.model.Sampling`).
     reset
         Value tau_c is reset to in G2: ``"min"``, ``"max"``, ``"mid"``, ``"random"`` or explicit
@@ -234,8 +234,8 @@ class _Period:
 
 @dataclass(frozen=True)
 class _Clock:
-    """The timers of H_FO: tau_c, tau_g decrease at rate_c, rate_g (eq. (fwmap)); G1 resets tau_g
-    to tau_comp (eq. (g1def)); both reaching zero within ``tolerance`` of each other is Case (iii)."""
+    """The timers of H_FO: tau_c, tau_g decrease at rate_c, rate_g (the flow map F); G1 resets tau_g
+    to tau_comp (the jump map G1); both reaching zero within ``tolerance`` of each other is Case (iii)."""
 
     tau_comp: float
     rate_c: float
@@ -331,7 +331,7 @@ class _Maps:
         return matrix
 
     def after_g2(self, x: NDArray[np.float64], u: NDArray[np.float64], z: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The carry after the G2 jump (eq. (g2def)) closing a period that ends at (x, u, z):
+        """The carry after the G2 jump (the jump map G2) closing a period that ends at (x, u, z):
         u+ = z+ = z, y_s+ sampled (:meth:`HybridFO.sample_values`)."""
         return self.carry.pack(x, z, self.model.sample_values(x, u, z), z)
 
@@ -384,7 +384,7 @@ class _FusedPeriod:
     """A period as one affine map of its carry w while no projection is active (small plants).
 
     One product gives the x rows, the G1 iterates with y_s held
-    (:meth:`HybridFO.gradient_steps_matrix`) and the carry after the closing G2 jump (eq. (g2def):
+    (:meth:`HybridFO.gradient_steps_matrix`) and the carry after the closing G2 jump (the jump map G2:
     u+ = z+ = z_k, y_s+ from :attr:`HybridFO.sampled`). With u held, x after the i-th flow is
     e^{A o_i} x_0 + Gamma(o_i) u at the offset o_i of its end (Lemma 1), composed from the cached
     per-length pairs: e^{A o_i} = e^{A h_i} e^{A o_{i-1}}, Gamma(o_i) = e^{A h_i} Gamma(o_{i-1}) +

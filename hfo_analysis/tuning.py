@@ -34,7 +34,7 @@ class GammaPoint:
     Attributes
     ----------
     gamma
-        Step size of eq. (g1def).
+        Step size of the jump map G1.
     holds
         :func:`~hfo_analysis.convergence.closed_loop_verdict` ``holds`` (True, False or None).
     contraction
@@ -136,7 +136,7 @@ def tune_gamma(
     """Choose gamma so that the sharp closed-loop verdict holds with the fastest contraction.
 
     gamma is scanned on a geometric grid of :data:`GAMMA_GRID_POINTS` values in
-    (0, 2 / lambda_max(Qu)) (beyond it the inner iteration with y_s held, eq. (g1def), no longer
+    (0, 2 / lambda_max(Qu)) (beyond it the inner iteration with y_s held, the jump map G1, no longer
     contracts), each judged by :func:`~hfo_analysis.convergence.closed_loop_verdict`; the best one
     (certified global convergence first, then the smallest contraction per input period) is refined
     by bounded scalar minimisation (scipy) between its grid neighbours. Unlike the paper's interval

@@ -3,8 +3,8 @@
 It shares nothing with :mod:`hfo_analysis.simulate`, ``flow`` or ``model``: it reads only the raw
 numbers of an :class:`~hfo_analysis.FOProblem`, computes H = -Psi A^{-1} B with numpy, integrates
 (x, tau_c, tau_g) with ``scipy.integrate.solve_ivp`` (DOP853, rtol = atol = 1e-12) between jumps
-with terminal events on the two timers, and applies G1 (eq. (g1def)), G2 (eq. (g2def)) and
-G3 = G1 u G2 (eq. (jpmap)) and their perturbed versions (Section V-B) written out again from the
+with terminal events on the two timers, and applies G1 (the jump map G1), G2 (the jump map G2) and
+G3 = G1 u G2 (the jump map G) and their perturbed versions (Section V-B) written out again from the
 paper. Projections are closed forms for the box and the ball, and an exhaustive KKT active-set
 enumeration for polytopes.
 
@@ -219,14 +219,14 @@ def reset_values(reset: str | Sequence[float], low: float, high: float, seed: in
 
 
 def g1(system: ReferenceSystem, state: dict[str, Any]) -> dict[str, Any]:
-    """G1 (eq. (g1def)): z+ = Pi_U[z - gamma (Qu z + H^T Qy (ys - yhat))], tau_g+ = tau_comp."""
+    """G1 (the jump map G1): z+ = Pi_U[z - gamma (Qu z + H^T Qy (ys - yhat))], tau_g+ = tau_comp."""
     z, ys = state["z"], state["ys"]
     gradient = system.Qu @ z + system.H_gradient.T @ system.Qy @ (ys - system.yhat)
     return {**state, "z": system.project(z - system.gamma * gradient), "tau_g": system.tau_comp}
 
 
 def g2(system: ReferenceSystem, state: dict[str, Any], sampling: str, tau_c: float) -> dict[str, Any]:
-    """G2 (eq. (g2def)): u+ = z, ys+ sampled per ``sampling``, z+ = z, tau_c+ = ``tau_c``."""
+    """G2 (the jump map G2): u+ = z, ys+ sampled per ``sampling``, z+ = z, tau_c+ = ``tau_c``."""
     if sampling == "pre_jump":
         ys = system.H_sample @ state["u"] + system.d
     elif sampling == "post_jump":

@@ -1,4 +1,4 @@
-"""Exact verification primitives and the Lyapunov certificate of eq. (expNorm)."""
+"""Exact verification primitives and the Lyapunov certificate of Theorem 1's exponential bound."""
 
 from __future__ import annotations
 

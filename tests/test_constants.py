@@ -188,7 +188,7 @@ def test_bound_curves(section6_constants: HFOConstants) -> None:
     t = np.linspace(0.0, 60.0, 601)
     late = t >= c.timing.tau_min
     d0 = 2.0
-    # (t1end) is (C1lastoneone) rewritten for the set A of radius r_proof
+    # the end of the proof of Theorem 1 is its last bound rewritten for the set A of radius r_proof
     np.testing.assert_allclose(
         theorem1_bound(c, t[late], d0),
         state_error_bound(c, t[late], d0 + c.radii.r_proof) - c.radii.r_proof,

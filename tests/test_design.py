@@ -1,4 +1,4 @@
-"""Pre-feedback design (Remark tunerho): every design checked against independent computations."""
+"""Pre-feedback design (Remark 5): every design checked against independent computations."""
 
 from __future__ import annotations
 
@@ -157,7 +157,7 @@ def test_scalar_plant_reaches_any_eta(eta: float, method: str) -> None:
 
     H_K = -Psi B / (A + B K) = 1/a -> 0, so L -> Qu and q -> (1 - gamma Qu)^2 = 0.64 < 1: q stays
     bounded and r = |B| d_U / a (2 - e^{-a tau_min} + q^{ell/2}) <= 3 |B| d_U / a -> 0 as the pole
-    moves left. Remark tunerho's claim holds for scalar plants.
+    moves left. Remark 5's claim holds for scalar plants.
     """
     problem = problem_from_dict(scalar_data())
     design = design_prefeedback(problem, eta, method=method)

@@ -336,7 +336,7 @@ def test_check_table_lists_every_hypothesis(check_json):
         ("no finite M gives ||e^(At)|| <= M e^(-rho t)", r"no finite $M$ gives $\|e^{At}\| \le M e^{-\rho t}$"),
         ("ell = 3: 3 x tau_comp = 0.15", r"$\ell = 3$: $3 \times \tau_{g,\mathrm{comp}} = 0.15$"),
         ("(smallest eigenvalue 0.08)", r"(smallest eigenvalue $0.08$)"),
-        ("pre_jump: see Remark tunerho", r"pre\_jump: see Remark $4$"),
+        ("pre_jump: see Remark 5", r"pre\_jump: see Remark $5$"),
     ],
 )
 def test_plain_details_become_mathematics(text, expected):

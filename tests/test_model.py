@@ -19,13 +19,13 @@ from hfo_analysis import (
     reset_policy,
 )
 
-#: x(0, 0) and y_s(0, 0) of eq. (initconds1).
+#: x(0, 0) and y_s(0, 0) of the initial conditions of Section VI.
 X0 = np.array([0.0, 5.0, 10.0, 15.0])
 YS0 = np.array([0.2, 5.2, 10.2, 15.2])
 
 
 def state(**changes) -> HybridState:
-    """A Section VI state: eq. (initconds1) with ``changes``."""
+    """A Section VI state: the initial conditions of Section VI with ``changes``."""
     values = {"x": X0, "u": np.array([1.0]), "ys": YS0, "z": np.array([2.0]), "tau_c": 0.1, "tau_g": 0.02}
     values.update(changes)
     return HybridState(**values)
@@ -82,7 +82,7 @@ def test_flow_map(section6):
 
 
 def test_g1_by_hand(section6):
-    # eq. (g1def) at eq. (initconds1): grad = Qu z + H^T Qy (ys - yhat) = 0.3 * (-3.8 + 1.2 + 6.2 + 11.2).
+    # G1 at the initial conditions of Section VI: grad = Qu z + H^T Qy (ys - yhat) = 0.3 * (-3.8 + 1.2 + 6.2 + 11.2).
     model = HybridFO.from_problem(section6)
     after = model.g1(state(z=np.array([0.0]), tau_g=0.0))
     np.testing.assert_allclose(after.z, [-0.35 * 0.3 * 14.8], rtol=1e-14)
@@ -94,7 +94,7 @@ def test_g1_by_hand(section6):
 
 
 def g1_iterates(model: HybridFO, z: np.ndarray, ys: np.ndarray, k: int) -> np.ndarray:
-    """z_0 = z and k jumps G1 (:meth:`HybridFO.g1`, eq. (g1def)) with y_s held, as rows."""
+    """z_0 = z and k jumps G1 (:meth:`HybridFO.g1`, the jump map G1) with y_s held, as rows."""
     states = [state(z=z, ys=ys, tau_g=0.0)]
     for _ in range(k):
         states.append(model.g1(states[-1]))
@@ -102,7 +102,7 @@ def g1_iterates(model: HybridFO, z: np.ndarray, ys: np.ndarray, k: int) -> np.nd
 
 
 def test_gradient_steps_are_g1_repeated(section6):
-    # From z = 0 at eq. (initconds1): z+ = 0.972 z - 1.554, so z leaves U = [-5, 5] at the 4th step.
+    # From z = 0 at the initial conditions of Section VI: z+ = 0.972 z - 1.554, so z leaves U = [-5, 5] at the 4th step.
     model = HybridFO.from_problem(section6)
     z = np.array([0.0])
     expected = g1_iterates(model, z, YS0, 30)

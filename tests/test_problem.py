@@ -34,7 +34,7 @@ SECTION6_TABLES = tomllib.loads(SECTION6.read_text())
 
 
 def assert_section6_data(problem: FOProblem) -> None:
-    """The numbers of Section VI of the paper, eq. (initconds1) included."""
+    """The numbers of Section VI of the paper, the initial conditions of Section VI included."""
     A = -3.0 * np.eye(4) + 3.0 * np.eye(4, k=-1)
     np.testing.assert_array_equal(problem.plant.A, A)
     np.testing.assert_array_equal(problem.plant.B, [[3.0], [0.0], [0.0], [0.0]])

@@ -142,7 +142,7 @@ def test_latex_summary_is_typeset(section6):
     tex = (out / "report.tex").read_text()
     summary = tex[tex.index(r"\section{Summary}") : tex.index(r"\section{Constants")]
     assert r"$\|x - \tilde x\|$" in summary
-    assert r"$q \in (0, 1)$ (Lemma 2)" in summary  # the hypothesis statement, not its id
+    assert r"$q \in (0, 1)$ (Lemma 3)" in summary  # the hypothesis statement, not its id
     assert "||" not in summary and "q_unit_interval" not in summary and "x_tilde" not in summary
 
 

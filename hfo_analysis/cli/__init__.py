@@ -26,7 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("analysis", "simulate H_FO (or H_FO^iota) exactly"),
     "constants": ("analysis", "the constants of Theorems 1 and 2 (H, rho, M, L, q, ell, d_U, r)"),
     "check": ("analysis", "check every hypothesis of the theorems, and the closed-loop verdict"),
-    "design": ("design", "pre-feedback gain K making the certified r <= eta (Remark 4 of the paper)"),
+    "design": ("design", "pre-feedback gain K making the certified r <= eta (Remark 5 of the paper)"),
     "margin": ("margins", "stability radius of A and the margin mu* along a direction E"),
     "worst-case": ("margins", "worst asymptotic error over norm-bounded A_hat, B_hat, H_hat"),
     "sweep": (

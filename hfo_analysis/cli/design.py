@@ -1,4 +1,4 @@
-"""``hfo design``: pre-feedback gains (Remark 4 of the paper) and gamma / timing tuning."""
+"""``hfo design``: pre-feedback gains (Remark 5 of the paper) and gamma / timing tuning."""
 
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ def _design_human(result: dict[str, Any]) -> str:
     status = "ACHIEVED" if result["achieved"] else "NOT achieved"
     poles = ", ".join(f"{re:.6g}{im:+.4g}j" if im else f"{re:.6g}" for re, im in result["poles"])
     lines = [
-        f"pre-feedback design u = K x + v (Remark 4, --method {result['design_method']}): "
+        f"pre-feedback design u = K x + v (Remark 5, --method {result['design_method']}): "
         f"r <= eta = {g(result['eta'])} {status}",
         f"  K       = {[[float(f'{k:.6g}') for k in row] for row in np.atleast_2d(result['K'])]}",
         f"  poles   = [{poles}]",
@@ -92,7 +92,7 @@ def _design_human(result: dict[str, Any]) -> str:
 
 def register(commands: argparse._SubParsersAction) -> None:
     parser = commands.add_parser(
-        "design", help="pre-feedback gain K making the certified r <= eta (Remark 4 of the paper)"
+        "design", help="pre-feedback gain K making the certified r <= eta (Remark 5 of the paper)"
     )
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument("--eta", type=float, required=True, help="target radius eta > 0")

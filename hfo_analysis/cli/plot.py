@@ -240,7 +240,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         choices=KINDS,
         required=True,
         help="error: ||x - x_opt|| vs t with the Theorem 1/2 bounds and r (Figure 1); arc: the hybrid arc; "
-        "bound: r and M vs the rate rho'; tradeoff: r and M vs the closed-loop decay rate (Remark 4)",
+        "bound: r and M vs the rate rho'; tradeoff: r and M vs the closed-loop decay rate (Remark 5)",
     )
     add_output(parser, "-o", "--output", kind="figure", required=True, help="output file, .png or .pdf")
     parser.add_argument(

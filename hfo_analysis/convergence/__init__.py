@@ -231,7 +231,8 @@ def closed_loop_verdict(
     if rate_upper is not None and rate_upper < 1:
         detail = (
             f"converges for every solution: with {counts_text}, every input period contracts the distance of "
-            f"{_PERIOD_STATE[model.sampling]} to the fixed point (u* = {_fmt(lin.u)}) by at least {rate_upper:.6g} "
+            f"{_PERIOD_STATE[model.sampling]} to the fixed point (u* = {_fmt(lin.u)}) by a factor of at most "
+            f"{rate_upper:.6g} "
             f"for every sequence of counts ({method}); the slowest admissible periodic solution found contracts by "
             f"{lower_text} per period"
         )

@@ -3,7 +3,7 @@
 :func:`analyse_problem` runs, on one problem file, everything the toolkit knows: the constants of
 Theorems 1 and 2, every hypothesis with the sharp closed-loop verdict under each sampling semantics,
 an exact simulation per semantics, the stability margins of A and, unless ``quick``, the best
-pre-feedback design (Remark 4 of the paper). :mod:`hfo_analysis.report.summary` says in words
+pre-feedback design (Remark 5 of the paper). :mod:`hfo_analysis.report.summary` says in words
 what holds, what fails and what that means for the loop; the LaTeX document is assembled in
 :mod:`hfo_analysis.report.document`.
 """

@@ -360,7 +360,7 @@ def _body(analysis: ProblemAnalysis, tables: list[str], figures: list[str], comm
         ]
     if "design.tex" in tables:
         parts += [
-            r"\section{Pre-feedback design (Remark 4 of the paper)}",
+            r"\section{Pre-feedback design (Remark 5 of the paper)}",
             r"A gain $K$ with $u = v + Kx$ changes the plant to $(A + BK, B)$; Table~\ref{tab:design} gives the "
             rf"design with the smallest {_design_kind(analysis)} radius $r$, Figure~\ref{{fig:tradeoff}} the "
             "explored gains.",

@@ -17,7 +17,7 @@ Kinds:
   window of at most :data:`ARC_JUMPS` jumps, with the bounds of U and the optimal input.
 * ``bound``: r and M as functions of the rate rho' in (0, rho), with the chosen rho_used.
 * ``tradeoff``: r and M against the closed-loop decay rate of the pre-feedback gains explored by
-  :func:`~hfo_analysis.design.design_prefeedback` (Remark 4 of the paper).
+  :func:`~hfo_analysis.design.design_prefeedback` (Remark 5 of the paper).
 
 Every figure is :data:`FIGURE_SIZE` (the 16 cm text width of the report, included at
 ``\\linewidth``) with text of at least :data:`SMALL_FONT` points; every label is plain words or
@@ -744,7 +744,7 @@ def plot_bound(curve: RateCurve, constants: HFOConstants, path: str | Path, *, t
     return save_figure(bound_figure(curve, constants, title=title), path)
 
 
-# -- the pre-feedback design trade-off (Remark 4) --------------------------------------------------
+# -- the pre-feedback design trade-off (Remark 5) --------------------------------------------------
 
 
 def _clip_radius_axis(axis: Axes, design: PreFeedbackDesign, points: Sequence[TradeoffPoint]) -> str:
@@ -778,7 +778,7 @@ def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
     pole shape; certified points (:func:`~hfo_analysis.constants.compute_constants` of the pre-fed
     problem) are black squares drawn over the open-loop star (K = 0) and over the large ring
     marking the chosen design. The target eta and the open-loop r are horizontal lines. The
-    bottom panel shows the peaking of M that gives r a positive minimum over the gains (Remark 4
+    bottom panel shows the peaking of M that gives r a positive minimum over the gains (Remark 5
     of the paper does not account for it). The legend counts the designs as ``hfo design`` does.
 
     Returns

@@ -332,17 +332,6 @@ def _join_math(pieces: list[str]) -> str:
     return text.strip()
 
 
-#: The paper's LaTeX labels that the details of other modules may still quote, as its reader sees them.
-PAPER_NAMES = {
-    "Remark tunerho": "Remark 4",
-    "eq. (initconds)": "the initial conditions of Theorem 1",
-    "eq. (quadOBJ-AS)": "the quadratic objective of Section II",
-    "eq. (g2def)": "the jump map G2",
-    "eq. (g1def)": "the jump map G1",
-    "eq. (rhodef)": "the definition of rho",
-}
-
-
 def plain_math(text: str) -> str:
     r"""A plain-text detail (``hfo check``) as LaTeX: its formulas in math mode, its words escaped.
 
@@ -353,11 +342,9 @@ def plain_math(text: str) -> str:
 
     Examples
     --------
-    >>> plain_math("q = 1 - 2 gamma mu_u + gamma^2 L^2 is not in (0, 1), see Lemma 2")
-    '$q = 1 - 2 \\gamma \\lambda_{\\min}(Q_u) + \\gamma^2 L^2$ is not in $(0, 1)$, see Lemma $2$'
+    >>> plain_math("q = 1 - 2 gamma mu_u + gamma^2 L^2 is not in (0, 1), see Lemma 3")
+    '$q = 1 - 2 \\gamma \\lambda_{\\min}(Q_u) + \\gamma^2 L^2$ is not in $(0, 1)$, see Lemma $3$'
     """
-    for label, name in PAPER_NAMES.items():
-        text = text.replace(label, name)
     out: list[str] = []
     run: list[str] = []
     words: list[str] = []
@@ -626,7 +613,7 @@ def constants_table(
         LaTeX source. Rows: the optimum (ũ, x̃) of problem (4); rho = min |Re lambda(A)| and whether its
         eigenvalues are defective; the rate rho' and M with ||e^{At}|| <= M e^{-rho' t} (certified
         by a Lyapunov matrix verified in exact rationals); the sampled supremum of
-        ||e^{At}|| e^{rho' t}; ||B||; d_U; L of Theorem 1; lambda_min(Qu); gamma; q of Lemma 2; the sound
+        ||e^{At}|| e^{rho' t}; ||B||; d_U; L of Theorem 1; lambda_min(Qu); gamma; q of Lemma 3; the sound
         factor ||I - gamma Qu||; ell of Assumption 2; the timing; the radii r (above Theorem 1),
         r_proof (the limit of the bound of Theorem 1), r_global (Theorem 2), r_sound and
         r_any_input = M ||B|| d_U / rho'.
@@ -682,7 +669,7 @@ def constants_table(
         [
             r"$q$",
             number("q"),
-            rf"$1 - 2\gamma\lambda_{{\min}}(Q_u) + \gamma^2L^2$ (Lemma 2); in $(0,1)$: {q_ok} "
+            rf"$1 - 2\gamma\lambda_{{\min}}(Q_u) + \gamma^2L^2$ (Lemma 3); in $(0,1)$: {q_ok} "
             rf"(iff $\gamma < 2\lambda_{{\min}}(Q_u)/L^2 = {math_number(d['gamma_max_q'], g)}$)",
         ],
         [
@@ -731,7 +718,7 @@ CHECK_STATEMENTS = {
     "rho_semisimple": r"finite $M$ with $\|e^{At}\| \le M e^{-\rho t}$",
     "timescale": r"$\ell\,\tau_{g,\mathrm{comp}} \le \tau_{c,\min}$, $\ell \ge 1$ (Ass.~2)",
     "stepsize": r"$\gamma \in (0, 2/(\lambda_{\min}(Q_u) + L))$",
-    "q_unit_interval": r"$q \in (0, 1)$ (Lemma 2)",
+    "q_unit_interval": r"$q \in (0, 1)$ (Lemma 3)",
     "qu_spd": r"$Q_u \succ 0$",
     "qy_spd": r"$Q_y \succ 0$",
     "input_set": r"$\mathcal U$ non-empty, compact, convex",
@@ -796,7 +783,7 @@ def design_table(
     label: str | None = None,
     floating: bool = False,
 ) -> str:
-    """A pre-feedback design u = K x + v (Remark 4 of the paper): K, poles, certified r, rho', M, eta.
+    """A pre-feedback design u = K x + v (Remark 5 of the paper): K, poles, certified r, rho', M, eta.
 
     A gain with more than :data:`INLINE_ENTRIES` entries is summarised by its size and norm (the
     report prints it in full in its appendix, :func:`matrix_block`).

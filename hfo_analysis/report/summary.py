@@ -44,11 +44,11 @@ HYPOTHESIS_TEXT = {
     "rho_semisimple": "a finite M with ||e^(At)|| <= M e^(-rho t)",
     "timescale": "ell tau_g,comp <= tau_c,min with ell >= 1 (Assumption 2)",
     "stepsize": "gamma in (0, 2/(mu_u + L))",
-    "q_unit_interval": "q in (0, 1) (Lemma 2)",
+    "q_unit_interval": "q in (0, 1) (Lemma 3)",
     "qu_spd": "Qu positive definite",
     "qy_spd": "Qy positive definite",
     "input_set": "U non-empty, compact, convex",
-    "initial_conditions": "the initial conditions of Theorem 1",
+    "initial_conditions": "Theorem 1's initial conditions",
     "well_posed": "the hybrid basic conditions (Lemma 1)",
 }
 
@@ -257,9 +257,9 @@ def _design(analysis: ProblemAnalysis) -> list[_Line]:
         eta = math_number(d.eta, 4)
         return [
             _Line(
-                f"{best} pre-feedback design (Remark 4 of the paper): r {r_design.text} against the target "
+                f"{best} pre-feedback design (Remark 5 of the paper): r {r_design.text} against the target "
                 f"eta = {eta} ({verdict}; without feedback r {r_open.text}).",
-                rf"{latex_escape(best)} pre-feedback design (Remark~4 of the paper): $r {r_design.latex}$ against the "
+                rf"{latex_escape(best)} pre-feedback design (Remark~5 of the paper): $r {r_design.latex}$ against the "
                 rf"target $\eta = {eta}$ ({verdict_tex}; without feedback $r {r_open.latex}$).",
             )
         ]

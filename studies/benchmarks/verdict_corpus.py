@@ -2,7 +2,7 @@
 
 n in 2..8 states, m in 1..3 inputs; A random, symmetric or Jordan-type (made Hurwitz); U a box, a
 ball or a polytope (a box cut by random half-planes); gamma half of the time small enough for
-q < 1 (Lemma 2), otherwise up to the largest step that keeps I - gamma Qu a contraction.
+q < 1 (Lemma 3), otherwise up to the largest step that keeps I - gamma Qu a contraction.
 """
 
 from __future__ import annotations

@@ -366,7 +366,7 @@ untracked `{TIMING}`); every number below comes from that run (`results.json`), 
    ({f1["measured"]["late_min"]:.3g} .. {f1["measured"]["late_max"]:.3g}; radius {radius["measured"]:.4g}).
    Only `post_jump` (the steady state of the new input) gives the paper's {paper["nominal_error"]:.3g}.
    Command: `hfo check problems/paper_section6.toml` (and `--sampling measured`), table `verdicts.tex`.
-2. **The stated tuning violates Lemma 2.** q = 1 - 2 gamma mu_u + gamma^2 L^2 = {c["q"]:.4g} > 1 although
+2. **The stated tuning violates Lemma 3.** q = 1 - 2 gamma mu_u + gamma^2 L^2 = {c["q"]:.4g} > 1 although
    gamma = {c["gamma"]:g} < 2/(mu_u + L) = {c["gamma_max_paper"]:.4g}; q < 1 needs gamma < 2 mu_u/L^2 = {c["gamma_max_q"]:.4g}.
    A sound factor is ||I - gamma Qu|| = {c["contraction_factor"]:.4g}. Command: `hfo constants problems/paper_section6.toml`.
 3. **A is defective**, one Jordan block at -3 (algebraic multiplicity {c["algebraic_multiplicity"]}, geometric
@@ -393,7 +393,7 @@ untracked `{TIMING}`); every number below comes from that run (`results.json`), 
    we found, A + mu I (last column), deviates from the paper by at most {100 * fits["identity_max_relative_deviation"]:.1f}% over
    mu = {", ".join(f"{x:g}" for x in mu)}: close, not exact; until the authors' code is available, Table I is not reproducible
    from the paper's description. Commands: `{table_cmd}`; A + mu I: `{identity_cmd}`.
-7. **Remark 4's "any eta > 0" fails.** Pre-feedback design for eta = 1: {_design_text(results)}.
+7. **Remark 5's "any eta > 0" fails.** Pre-feedback design for eta = 1: {_design_text(results)}.
    Command: `hfo design problems/paper_section6.toml --eta 1`; figure `tradeoff.png`.
 8. **Theorem 1's inequality is false as stated.** Its proof bounds the settling term after the
    first input change by q^(ell/2) [1 - e^(rho tau_min) e^(-rho t)], negative for t < tau_min where the term is zero,

@@ -216,3 +216,15 @@ def test_perturbed_scalar_loop_gets_the_exact_global_verdict(section6):
     assert verdict.holds is True and verdict.global_contraction < 1
     arc = simulate(perturbed, 40.0, sampling="post_jump", reset="random", perturbed=True)
     assert abs(arc.u_final[0] - 4.56 / 1.4) < 1e-10
+
+
+def test_a_single_point_input_set_converges_under_every_sampling(section6):
+    """U = {2}: every input is 2, so x -> x_tilde = -A^-1 B 2 (closed form), also in simulation."""
+    point = section6.replace(input_set=Box([2.0], [2.0]), initial=InitialCondition(x=np.zeros(4), u=[2.0], z=[2.0]))
+    x_tilde = -np.linalg.solve(point.plant.A, point.plant.B @ [2.0])
+    np.testing.assert_allclose(point.optimum.x, x_tilde, atol=1e-9)
+    for sampling in ("pre_jump", "post_jump", "measured"):
+        verdict = closed_loop_verdict(point, sampling)
+        assert verdict.holds is True and verdict.rate_upper == 0.0, verdict.detail
+        arc = simulate(point, 30.0, sampling=sampling, reset="random")
+        assert _late_error(point, arc) < 1e-8

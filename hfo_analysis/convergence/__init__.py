@@ -43,6 +43,7 @@ from ..budget import check_verdict
 from ..certify import float_up
 from ..model import Case3Order, HybridFO, Sampling
 from ..problem import FOProblem
+from ..sets import InputSet
 from .incremental import IncrementalCertificate, incremental_certificate
 from .linear import (
     Linearization,
@@ -205,6 +206,13 @@ def closed_loop_verdict(
         "witness": witness,
         "certificate": local,
     }
+    if _is_single_point(problem.input_set):
+        common |= {"rate_upper": 0.0, "global_contraction": 0.0}
+        detail = (
+            f"converges for every solution: U = {{u*}} with u* = {_fmt(lin.u)} is a single point, so every input "
+            "is u* and x converges to x_tilde (A is Hurwitz)"
+        )
+        return ConvergenceVerdict(True, detail, **common)
     if witness is not None and witness.radius_per_period > 1 + 1e-9:
         detail = (
             f"diverges: an admissible solution, {witness.describe()} > 1, moves away from the optimum "
@@ -250,6 +258,12 @@ def closed_loop_verdict(
             f"linearised loop by {local.contraction:.4g} per period for every sequence of {counts_text} ({lin.scope})"
         )
     return ConvergenceVerdict(None, detail, **common)
+
+
+def _is_single_point(input_set: InputSet) -> bool:
+    """Whether U is one point (its diameter is exactly zero)."""
+    diameter = input_set.diameter()
+    return diameter.exact and diameter.value == 0.0
 
 
 #: The period state whose distance to the fixed point a certificate contracts.

@@ -54,6 +54,8 @@ def global_scalar_contraction(model: HybridFO, counts: IterationCounts) -> flint
     ratios = [q(h) / q(g) for g, h in zip(polytope.G[:, 0], polytope.h, strict=True)]
     lo = max(r for r, g in zip(ratios, polytope.G[:, 0], strict=True) if g < 0)
     hi = min(r for r, g in zip(ratios, polytope.G[:, 0], strict=True) if g > 0)
+    if lo == hi:  # U = {u*}: every period map is the constant u*
+        return flint.fmpq(0)
     gamma = q(model.gamma)
     H_g, H_s = exact_gains(model)
     Qy = as_fmpq_mat(model.Qy)

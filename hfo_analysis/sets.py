@@ -283,10 +283,31 @@ class _CompiledProjection:
     def __call__(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         self._solver.update(b=self._b0 + self._b_of_point @ v)
         solution = self._solver.solve()
-        if str(solution.status) not in ("Solved", "AlmostSolved"):
-            raise SolverError(f"input_set: projection QP not solved by Clarabel (status {solution.status})")
-        u = np.array(solution.x[self._column : self._column + self.G.shape[1]], dtype=float)
+        if str(solution.status) in ("Solved", "AlmostSolved"):
+            u = np.array(solution.x[self._column : self._column + self.G.shape[1]], dtype=float)
+        else:  # far from U the objective's scale defeats the tolerances (a spurious "infeasible")
+            u = self._scaled_solve(v, str(solution.status))
         return self._polish(v, u)
+
+    def _scaled_solve(self, v: NDArray[np.float64], status: str) -> NDArray[np.float64]:
+        """The projection QP with its objective divided by max(1, ||v||^2), built for this ``v`` (rare).
+
+        Only far from U, where the compiled QP's tolerances reject the unscaled objective; the answer
+        is then accurate to about 1e-8 of the distance ||v - u|| (the polish may not tighten it).
+        """
+        u = cp.Variable(self.G.shape[1])
+        objective = cp.Minimize(cp.sum_squares(u - v) / max(1.0, float(v @ v)))
+        problem = cp.Problem(objective, [self.G @ u <= self.h])
+        try:
+            problem.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError as error:
+            raise SolverError(f"input_set: projection QP not solved by Clarabel ({error})") from None
+        if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or u.value is None:
+            raise SolverError(
+                f"input_set: projection QP not solved by Clarabel (status {status}, then {problem.status} "
+                "with the objective scaled)"
+            )
+        return np.asarray(u.value, dtype=float)
 
     def _polish(self, v: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
         """The exact KKT point on the near-active set of ``u``; ``u`` itself if none is found.

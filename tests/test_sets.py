@@ -309,3 +309,19 @@ def test_projection_of_a_projection_is_exact():
     for v in 5.0 * np.random.default_rng(3).normal(size=(20, 2)):
         p = PENTAGON.project(v)
         np.testing.assert_allclose(PENTAGON.project(p), p, rtol=0, atol=1e-12)
+
+
+def test_polytope_projection_of_far_points_against_kkt_enumeration():
+    """Points 1e5 away from U (once a spurious 'infeasible' of the compiled QP): feasible and as close
+    to v as the exact KKT projection, to 1e-8 of the distance."""
+    rng = np.random.default_rng(80)
+    G = rng.normal(size=(8, 3))
+    polytope = Polytope(G, rng.uniform(0.5, 1.5, size=8))
+    reference = polytope_projection(polytope.G, polytope.h)
+    for _ in range(10):
+        v = 1e5 * rng.normal(size=3)
+        projected, exact = polytope.project(v), reference(v)
+        distance = np.linalg.norm(exact - v)
+        assert np.max(polytope.G @ projected - polytope.h) <= 1e-10 * distance
+        assert np.linalg.norm(projected - v) <= distance * (1 + 1e-8)
+        assert np.linalg.norm(projected - exact) <= 1e-7 * distance

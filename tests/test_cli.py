@@ -214,3 +214,21 @@ def test_python_dash_m(tmp_path):
     )
     assert bad.returncode == 2
     assert bad.stderr.count("\n") == 1 and bad.stderr.startswith("hfo: error: ") and "Traceback" not in bad.stderr
+
+
+def test_json_has_no_infinity_and_says_which_number_was_not_finite():
+    """JSON has no inf/NaN: null, with KEY_nonfinite beside it; strict JSON parsers accept the output."""
+    import json as json_module
+
+    from hfo_analysis.cli.common import jsonable
+
+    value = {"r": float("inf"), "M": np.float64("nan"), "x": np.array([1.0, -np.inf]), "ok": 2.5}
+    text = json_module.dumps(jsonable(value), allow_nan=False)
+    assert json_module.loads(text) == {
+        "r": None,
+        "r_nonfinite": "inf",
+        "M": None,
+        "M_nonfinite": "nan",
+        "x": [1.0, None],
+        "ok": 2.5,
+    }

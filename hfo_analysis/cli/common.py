@@ -42,9 +42,18 @@ OUTPUTS_DEFAULT = "output_options"
 
 
 def jsonable(value: Any) -> Any:
-    """Convert numpy values (recursively) into JSON-serialisable Python values."""
+    """Convert numpy values (recursively) into JSON-serialisable Python values.
+
+    JSON has no infinity or NaN: a non-finite number becomes ``null``; in an object the key
+    ``KEY_nonfinite`` beside it says which (``"inf"``, ``"-inf"`` or ``"nan"``).
+    """
     if isinstance(value, dict):
-        return {key: jsonable(item) for key, item in value.items()}
+        converted = {}
+        for key, item in value.items():
+            converted[key] = jsonable(item)
+            if _is_nonfinite(item):
+                converted[f"{key}_nonfinite"] = str(float(item))
+        return converted
     if isinstance(value, list | tuple):
         return [jsonable(item) for item in value]
     if isinstance(value, np.ndarray):
@@ -54,13 +63,16 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, np.integer):
         return int(value)
     if isinstance(value, float | np.floating):
-        number = float(value)
-        return number if np.isfinite(number) else str(number)
+        return None if _is_nonfinite(value) else float(value)
     return value
 
 
+def _is_nonfinite(value: Any) -> bool:
+    return isinstance(value, float | np.floating) and not np.isfinite(float(value))
+
+
 def emit(result: dict[str, Any], as_json: bool, human: Callable[[dict[str, Any]], str]) -> None:
-    print(json.dumps(jsonable(result)) if as_json else human(result))
+    print(json.dumps(jsonable(result), allow_nan=False) if as_json else human(result))
 
 
 def format_number(value: float, digits: int = 6, rounding: Rounding = "nearest") -> str:

@@ -167,6 +167,14 @@ def _format(value: Any) -> str:
     return str(value)
 
 
+def _cell(row: dict[str, Any], column: str) -> str:
+    """A table cell; a negative abscissa of a matrix that is not Hurwitz is zero within the tolerance."""
+    value = row.get(column)
+    if column == "spectral_abscissa" and row.get("hurwitz") is False and isinstance(value, float) and value < 0:
+        return f"0 (within tol., {value:.2g})"
+    return _format(value)
+
+
 def _sweep_human(result: dict[str, Any]) -> str:
     rows, keys, what = result["rows"], result["keys"], result["what"]
     columns = ["index", *keys]
@@ -178,9 +186,15 @@ def _sweep_human(result: dict[str, Any]) -> str:
     if what == "check":
         columns.append("all_hold")
     columns.append("status")
-    headers = {"index": "#", "spectral_abscissa": "abscissa", "closed_loop_convergence": "converges"}
+    headers = {
+        "index": "#",
+        "error": "late max error" if what == "simulate" else "error",
+        "error_final": "error at t_end",
+        "spectral_abscissa": "abscissa",
+        "closed_loop_convergence": "converges",
+    }
     table = [[headers.get(column, column) for column in columns]]
-    table += [[_format(row.get(column)) for column in columns] for row in rows]
+    table += [[_cell(row, column) for column in columns] for row in rows]
     widths = [max(len(line[i]) for line in table) for i in range(len(columns))]
     model = "H_FO^iota (perturbed)" if result["perturbed"] else "H_FO (nominal)"
     horizon = f", t_end = {result['t_end']:g}" if result["t_end"] is not None else ""

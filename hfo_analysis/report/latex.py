@@ -322,6 +322,10 @@ _TOKEN = re.compile(
 )
 
 
+#: Inline math longer than this many characters may break after its commas (long count patterns).
+_BREAKABLE_MATH = 40
+
+
 def _join_math(pieces: list[str]) -> str:
     """Math pieces joined, with a space where a control word would run into a letter."""
     text = ""
@@ -360,6 +364,8 @@ def plain_math(text: str) -> str:
         depth = 0
         body = _join_math(run)
         if body and any(piece not in _MATH_PUNCTUATION and not piece.isspace() for piece in run):
+            if len(body) > _BREAKABLE_MATH:  # a long list of numbers may break after its commas
+                body = body.replace(", ", r",\allowbreak ")
             out.append(f"${body}$")
         elif body:
             out.append(latex_escape(body))

@@ -833,7 +833,7 @@ class HFOConstants:
         return self.ell >= 1 and self.steps.q_in_unit_interval
 
     def to_dict(self) -> dict[str, Any]:
-        """The constants as the JSON object of ``hfo constants --json`` (DESIGN.md contract)."""
+        """The constants as the JSON object of ``hfo constants --json`` (the README's JSON contract)."""
         spectrum, steps, radii = self.spectrum, self.steps, self.radii
         return {
             "H": self.H,

@@ -13,8 +13,8 @@ B + B_hat, the sampled H by H + H_hat, the timer rates by -1 + kappa, the comput
 tau_comp + theta_comp and the reset interval by [tau_min + theta_min, tau_max + theta_max]. The
 controller's gradient keeps the nominal H (G_{1,iota}).
 
-Where the paper is set-valued or ambiguous the choice is an explicit option (DESIGN.md,
-"Semantics"): the output sampled at a Case (ii) jump (:class:`Sampling`), the order inside G3
+Where the paper is set-valued or ambiguous the choice is an explicit option (README,
+"Sampling semantics"): the output sampled at a Case (ii) jump (:class:`Sampling`), the order inside G3
 (:class:`Case3Order`) and the value tau_c is reset to (:class:`ResetPolicy`).
 """
 
@@ -48,7 +48,7 @@ SIMULTANEITY_TOLERANCE = 1e-9
 
 
 class Sampling(StrEnum):
-    """What y_s becomes at a Case (ii) jump (the jump map G2 is ambiguous, DESIGN.md "Semantics").
+    """What y_s becomes at a Case (ii) jump (the jump map G2 is ambiguous; README "Sampling semantics").
 
     ``pre_jump``: y_s+ = H u + d with the input *before* the jump (the jump map G2 read literally).
     ``post_jump``: y_s+ = H u+ + d, the steady state of the newly applied input.

@@ -4,7 +4,7 @@ An :class:`FOProblem` holds everything the hybrid system H_FO of H_FO's definiti
 plant of Section II, the quadratic objective of Section III, the input set U, the timer constants of
 the flow set C and the jump map G2, the step size gamma of the jump map G1, an optional initial condition and an
 optional perturbation for H_FO^iota (Section V-B). Problems are read from and written to the TOML
-format of DESIGN.md; every malformed entry raises :class:`~hfo_analysis.errors.ProblemError`
+format of the README's problem file reference; every malformed entry raises :class:`~hfo_analysis.errors.ProblemError`
 with one line naming the key.
 """
 
@@ -162,7 +162,7 @@ class Algorithm:
 
 @dataclass(frozen=True, eq=False)
 class InitialCondition:
-    """Initial hybrid state phi(0, 0); ``None`` entries take the defaults of DESIGN.md.
+    """Initial hybrid state phi(0, 0); ``None`` entries take the defaults of the README's problem file reference.
 
     Defaults: x = 0, u = z = Pi_U(0), ys = H u + d, tau_c = tau_max, tau_g = tau_comp.
     """
@@ -348,7 +348,7 @@ class FOProblem:
         )
 
     def initial_state(self) -> dict[str, NDArray[np.float64] | float]:
-        """The initial hybrid state with the defaults of DESIGN.md filled in."""
+        """The initial hybrid state with the README's defaults filled in."""
         init = self.initial
         u = init.u if init.u is not None else self.input_set.project(np.zeros(self.plant.m))
         z = init.z if init.z is not None else u
@@ -575,7 +575,7 @@ def read_problem_text(path: str | Path) -> str:
 
 
 def load_problem(path: str | Path) -> FOProblem:
-    """Read a problem file in the TOML format of DESIGN.md.
+    """Read a problem file in the TOML format of the README's problem file reference.
 
     Raises
     ------

@@ -1,6 +1,6 @@
 """The ``hfo`` command (also ``python -m hfo_analysis``).
 
-Every command takes a problem file (TOML, DESIGN.md) and ``--json`` for one JSON object on
+Every command takes a problem file (TOML, README's problem file reference) and ``--json`` for one JSON object on
 stdout. Bad input gives one line on stderr and exit status 2. Each sub-module of this package
 registers one group of sub-commands; only the one a command line needs is imported.
 """

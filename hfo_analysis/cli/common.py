@@ -116,7 +116,7 @@ def add_case3(
 
 
 def add_reset(parser: argparse.ArgumentParser, default: str = "min") -> None:
-    """``--reset`` (the set-valued reset of tau_c, DESIGN.md) and ``--seed`` of its ``random`` policy."""
+    """``--reset`` (the set-valued reset of tau_c of the jump map G2) and ``--seed`` of its ``random`` policy."""
     parser.add_argument(
         "--reset",
         default=default,

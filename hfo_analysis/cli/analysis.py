@@ -12,7 +12,17 @@ from ..constants import compute_constants
 from ..hypotheses import check_hypotheses
 from ..problem import FOProblem
 from ..simulate import simulate
-from .common import add_case3, add_json, add_output, add_reset, add_sampling, count, format_number, format_vector
+from .common import (
+    add_case3,
+    add_command,
+    add_json,
+    add_output,
+    add_reset,
+    add_sampling,
+    count,
+    format_number,
+    format_vector,
+)
 
 __all__ = ["register"]
 
@@ -104,7 +114,7 @@ def _simulate_human(result: dict[str, Any]) -> str:
 
 
 def _add_simulate(commands: argparse._SubParsersAction) -> None:
-    parser = commands.add_parser("simulate", help="simulate H_FO (or H_FO^iota) exactly")
+    parser = add_command(commands, "simulate")
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument("--t-end", type=float, required=True, help="final ordinary time")
     parser.add_argument("--j-max", type=count(0), default=None, help="maximum number of jumps")
@@ -219,7 +229,7 @@ def _constants_human(result: dict[str, Any]) -> str:
 
 
 def _add_constants(commands: argparse._SubParsersAction) -> None:
-    parser = commands.add_parser("constants", help="the constants of Theorems 1 and 2 (H, rho, M, L, q, ell, d_U, r)")
+    parser = add_command(commands, "constants")
     parser.add_argument("file", help="problem file (TOML)")
     add_json(parser)
     parser.set_defaults(run=_constants_command, human=_constants_human)
@@ -244,7 +254,7 @@ def _check_human(result: dict[str, Any]) -> str:
 
 
 def _add_check(commands: argparse._SubParsersAction) -> None:
-    parser = commands.add_parser("check", help="check every hypothesis of the theorems, and the closed-loop verdict")
+    parser = add_command(commands, "check")
     parser.add_argument("file", help="problem file (TOML)")
     add_sampling(parser)
     add_case3(parser)

@@ -18,6 +18,7 @@ from ..outputs import OutputFiles
 from ..rounding import Rounding, rounded_decimal
 
 __all__ = [
+    "add_command",
     "jsonable",
     "emit",
     "format_number",
@@ -100,6 +101,13 @@ def format_vector(values: Any, most: int = 4) -> str:
         return "[" + ", ".join(format_number(v) for v in entries) + "]"
     head = ", ".join(format_number(v, 4) for v in entries[:2])
     return f"[{head}, ...] ({entries.size} entries, norm {format_number(np.linalg.norm(entries), 4)})"
+
+
+def add_command(commands: argparse._SubParsersAction, name: str, **options: Any) -> argparse.ArgumentParser:
+    """Add the sub-command ``name`` with the one-line summary of :data:`hfo_analysis.cli.COMMANDS`."""
+    from . import COMMANDS
+
+    return commands.add_parser(name, help=COMMANDS[name][1], **options)
 
 
 def add_sampling(

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..design import DESIGN_METHODS
 from ..problem import FOProblem
-from .common import add_case3, add_json, add_sampling, format_vector
+from .common import add_case3, add_command, add_json, add_sampling, format_vector
 from .progress import progress
 
 __all__ = ["register"]
@@ -91,9 +91,7 @@ def _design_human(result: dict[str, Any]) -> str:
 
 
 def register(commands: argparse._SubParsersAction) -> None:
-    parser = commands.add_parser(
-        "design", help="pre-feedback gain K making the certified r <= eta (Remark 5 of the paper)"
-    )
+    parser = add_command(commands, "design")
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument("--eta", type=float, required=True, help="target radius eta > 0")
     parser.add_argument(

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import ProblemError
 from ..problem import FOProblem, read_regular_file
-from .common import add_json, add_sampling, count, format_vector
+from .common import add_command, add_json, add_sampling, count, format_vector
 
 __all__ = ["register", "load_direction"]
 
@@ -82,7 +82,7 @@ def _margin_human(result: dict[str, Any]) -> str:
 
 
 def _add_margin(commands: argparse._SubParsersAction) -> None:
-    parser = commands.add_parser("margin", help="stability radius of A and the margin mu* along a direction E")
+    parser = add_command(commands, "margin")
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument(
         "--direction", default="ones", help='direction E: "ones" (all-ones J, Section VI) or a .npy n x n matrix'
@@ -134,7 +134,7 @@ def _worst_case_human(result: dict[str, Any]) -> str:
 
 
 def _add_worst_case(commands: argparse._SubParsersAction) -> None:
-    parser = commands.add_parser("worst-case", help="worst asymptotic error over norm-bounded A_hat, B_hat, H_hat")
+    parser = add_command(commands, "worst-case")
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument("--delta-A", dest="delta_A", type=float, required=True, help="bound on ||A_hat||_F")
     parser.add_argument("--delta-B", dest="delta_B", type=float, required=True, help="bound on ||B_hat||_F")

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ProblemError
-from .common import add_json
+from .common import add_command, add_json
 
 __all__ = ["register", "template"]
 
@@ -165,7 +165,7 @@ def _new_human(result: dict[str, Any]) -> str:
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``new``."""
-    parser = commands.add_parser("new", help="write a commented problem-file template that loads as it is")
+    parser = add_command(commands, "new")
     parser.add_argument("file", help="the problem file to write (TOML)")
     parser.add_argument("--states", type=int, default=2, help="number of states n (default 2)")
     parser.add_argument("--inputs", type=int, default=1, help="number of inputs m <= n (default 1)")

@@ -15,7 +15,7 @@ import numpy as np
 from ..design import DESIGN_METHODS
 from ..errors import ProblemError
 from ..problem import FOProblem
-from .common import add_case3, add_json, add_output, add_reset, add_sampling, positive
+from .common import add_case3, add_command, add_json, add_output, add_reset, add_sampling, positive
 
 if TYPE_CHECKING:
     from ..arc import HybridArc
@@ -231,9 +231,7 @@ def _plot_human(result: dict[str, Any]) -> str:
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``plot``."""
-    parser = commands.add_parser(
-        "plot", help="figures: error vs the bounds of Theorems 1-2, hybrid arc, r(rho'), design trade-off"
-    )
+    parser = add_command(commands, "plot")
     parser.add_argument("file", help="problem file (TOML)")
     parser.add_argument(
         "--kind",

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..model import Sampling
 from ..problem import FOProblem
-from .common import add_json, add_output, positive
+from .common import add_command, add_json, add_output, positive
 from .progress import progress
 
 if TYPE_CHECKING:
@@ -74,9 +74,7 @@ def _report_human(result: dict[str, Any]) -> str:
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``report``."""
-    parser = commands.add_parser(
-        "report", help="the whole analysis as a LaTeX report (constants, hypotheses, verdicts, simulations, design)"
-    )
+    parser = add_command(commands, "report")
     parser.add_argument("file", help="problem file (TOML)")
     add_output(parser, "-o", "--output", kind="directory", required=True, help="output directory (created if missing)")
     parser.add_argument("--quick", action="store_true", help="skip the pre-feedback design; simulate to t = 10")

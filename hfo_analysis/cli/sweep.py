@@ -12,7 +12,7 @@ from typing import IO, Any
 from ..budget import check_simulation
 from ..problem import FOProblem
 from ..sweep import ROW_FIELDS, WHATS, SweepInterrupted, parse_set, run_sweep
-from .common import add_case3, add_json, add_output, add_reset, add_sampling, emit, non_negative, positive
+from .common import add_case3, add_command, add_json, add_output, add_reset, add_sampling, emit, non_negative, positive
 
 __all__ = ["register"]
 
@@ -213,9 +213,9 @@ def _sweep_human(result: dict[str, Any]) -> str:
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``sweep``."""
-    parser = commands.add_parser(
+    parser = add_command(
+        commands,
         "sweep",
-        help="evaluate the problem over a grid of --set values (simulate, constants, check, worst-case), on Dask",
         description=(
             "Evaluate the problem at every point of the Cartesian product of the --set axes. The perturbed model "
             "H_FO^iota is simulated and checked when the problem has a [perturbation] section (unless --nominal); "

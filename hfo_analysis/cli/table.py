@@ -9,7 +9,7 @@ from ..design import DESIGN_METHODS
 from ..errors import ProblemError
 from ..problem import FOProblem
 from ..report.latex import check_table, constants_table, design_table, sweep_table
-from .common import add_case3, add_json, add_output, add_sampling, count, positive
+from .common import add_case3, add_command, add_json, add_output, add_sampling, count, positive
 
 __all__ = ["register"]
 
@@ -67,9 +67,9 @@ def _table_human(result: dict[str, Any]) -> str:
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``table``."""
-    parser = commands.add_parser(
+    parser = add_command(
+        commands,
         "table",
-        help="a LaTeX booktabs table of the constants, the hypotheses, a design or a sweep",
         description="Print (or write with -o) a booktabs tabular; it needs \\usepackage{booktabs,array,amsmath}. "
         "Certified numbers carry a dagger and are rounded outward; sampled estimates an asterisk. Without "
         "--float, --caption and --label become '% caption:' / '% label:' comment lines.",

@@ -153,13 +153,21 @@ class SpectralInfo:
     method: str
 
 
+def hurwitz_gap(A: NDArray[np.float64], eigenvalues: NDArray[np.complex128]) -> tuple[complex, float, str | None]:
+    """Assumption 1's test: the slowest eigenvalue, the tolerance 1e-12 max(1, ||A||) and, unless A is
+    Hurwitz (every real part below -tolerance), where that eigenvalue's real part lies."""
+    tolerance = 1e-12 * max(1.0, float(np.linalg.norm(A, 2)))
+    worst = complex(eigenvalues[int(np.argmax(eigenvalues.real))])
+    if worst.real < -tolerance:
+        return worst, tolerance, None
+    return worst, tolerance, ">= 0" if worst.real >= 0 else f"within {tolerance:.1e} of 0 (numerically not negative)"
+
+
 def _check_hurwitz(A: NDArray[np.float64], eigenvalues: NDArray[np.complex128]) -> None:
     """Raise ProblemError unless every eigenvalue has a real part < 0 (Assumption 1)."""
-    tolerance = 1e-12 * max(1.0, float(np.linalg.norm(A, 2)))
-    worst = eigenvalues[int(np.argmax(eigenvalues.real))]
-    if worst.real < -tolerance:
+    worst, tolerance, where = hurwitz_gap(A, eigenvalues)
+    if where is None:
         return
-    where = ">= 0" if worst.real >= 0 else f"within {tolerance:.1e} of 0 (numerically not negative)"
     singular = ""
     if abs(worst) <= tolerance:
         singular = " (A is numerically singular, so H = -Psi A^-1 B does not exist either)"
@@ -596,7 +604,7 @@ def sampled_peak_from(samples: ExponentialSamples, bound: ExponentialBound) -> S
         return SampledPeak(1.0, 0.0, float(rate), "sup at t = 0 among the samples of ||e^(At)||: an estimate")
 
     def weighted(t: float) -> float:
-        return float(np.linalg.norm(scipy.linalg.expm((A + rate * np.eye(A.shape[0])) * t), 2))
+        return float(_weighted_norms(A, rate, np.array([t]))[0])
 
     where = found[1]
     result = minimize_scalar(

@@ -652,16 +652,14 @@ def _failing(problem: FOProblem, constants: HFOConstants) -> tuple[str, ...]:
     return tuple(check.id for check in report.checks if check.holds is not True)
 
 
-def _distinct(candidates: Sequence[_Candidate], count: int) -> list[_Candidate]:
-    """The best ``count`` finite candidates (:func:`_key`) whose gains differ by more than 1 %."""
+def _distinct(candidates: Sequence[_Candidate]) -> list[_Candidate]:
+    """The finite candidates, best first (:func:`_key`), whose gains differ by more than 1 %."""
     chosen: list[_Candidate] = []
     for candidate in sorted(candidates, key=_key):
         if not math.isfinite(candidate.screen.r):
             continue
         if all(np.linalg.norm(candidate.K - c.K) > 1e-2 * max(np.linalg.norm(c.K), 1e-300) for c in chosen):
             chosen.append(candidate)
-        if len(chosen) == count:
-            break
     return chosen
 
 
@@ -669,7 +667,7 @@ def _finalists(candidates: Sequence[_Candidate]) -> list[_Candidate]:
     """The best Lyapunov ray and the best gain of each other family, best first: those within
     :data:`FINALIST_RATIO` of the best screened r, at most :data:`CERTIFIED_CANDIDATES`."""
     best = {}
-    for candidate in _distinct(candidates, len(candidates)):
+    for candidate in _distinct(candidates):
         best.setdefault(candidate.family, candidate)
     ranked = sorted(best.values(), key=_key)
     if not ranked:

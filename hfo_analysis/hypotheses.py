@@ -35,7 +35,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .constants import HFOConstants, compute_constants, step_size_analysis, theorem1_constant, timescale_ell
+from .constants import (
+    HFOConstants,
+    compute_constants,
+    hurwitz_gap,
+    step_size_analysis,
+    theorem1_constant,
+    timescale_ell,
+)
 from .convergence import closed_loop_verdict
 from .errors import HFOError, ProblemError
 from .lti import format_eigenvalue, pbh_controllability
@@ -93,12 +100,10 @@ def spectral_abscissa_check(A: NDArray[np.float64], check_id: str, name: str) ->
     """
     eigenvalues = np.linalg.eigvals(A)
     abscissa = float(np.max(eigenvalues.real))
-    tolerance = 1e-12 * max(1.0, float(np.linalg.norm(A, 2)))
-    worst = eigenvalues[int(np.argmax(eigenvalues.real))]
-    if abscissa < -tolerance:
+    worst, _, where = hurwitz_gap(A, eigenvalues)
+    if where is None:
         detail = f"{name} is Hurwitz: every eigenvalue has real part <= {abscissa:.6g} (Assumption 1 holds)"
         return Check(check_id, True, abscissa, detail)
-    where = ">= 0" if worst.real >= 0 else f"within {tolerance:.1e} of 0 (numerically not negative)"
     detail = (
         f"{name} is not Hurwitz: eigenvalue {worst.real:.6g}{worst.imag:+.6g}j has real part {where}, so the "
         "plant has no steady state and Assumption 1 fails (stabilise it first, Remark 1)"

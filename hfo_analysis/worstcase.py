@@ -442,13 +442,15 @@ def _sphere_point(rng: np.random.Generator, shape: tuple[int, int], radius: floa
     return radius * sample / np.linalg.norm(sample)
 
 
-def _structured_starts(problem: FOProblem, bounds: tuple[float, float, float]) -> list[tuple[str, tuple]]:
-    """Rank-one starts along the smallest singular pairs of A (both signs), with B_hat and H_hat on
-    their bounds along the directions that move x and u most (both signs)."""
+def _structured_starts(
+    problem: FOProblem, bounds: tuple[float, float, float], svd_A: tuple[NDArray[np.float64], ...]
+) -> list[tuple[str, tuple]]:
+    """Rank-one starts along the smallest singular pairs of A (both signs; ``svd_A`` = (U, s, V^T)),
+    with B_hat and H_hat on their bounds along the directions that move x and u most (both signs)."""
     plant, objective = problem.plant, problem.objective
     a, b, h = bounds
     n, m, p = plant.n, plant.m, plant.p
-    U, s, Vt = np.linalg.svd(plant.A)
+    U, s, Vt = svd_A
     u_tilde = problem.optimum.u
     u_dir = u_tilde / np.linalg.norm(u_tilde) if np.linalg.norm(u_tilde) > 0 else np.eye(m)[0]
     K0 = objective.Qu + problem.H.T @ objective.Qy @ problem.H
@@ -585,7 +587,7 @@ def worst_case(
         )
     nlp = _ReducedNLP(problem, sampling, bounds)
     rng = np.random.default_rng(seed)
-    seeds = _structured_starts(problem, bounds)
+    seeds = _structured_starts(problem, bounds, (U, s, Vt))
     for index in range(starts):
         mats = (_sphere_point(rng, (n, n), a), _sphere_point(rng, (n, m), b), _sphere_point(rng, (p, m), h))
         seeds.append((f"random start {index}", mats))

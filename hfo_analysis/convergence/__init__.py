@@ -34,7 +34,7 @@ for it), ``True`` when the certified rate_upper < 1, ``None`` otherwise with bot
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -117,7 +117,6 @@ class ConvergenceVerdict:
     certificate: LyapunovCertificate | None = None
     global_certificate: IncrementalCertificate | None = None
     global_contraction: float | None = None
-    notes: tuple[str, ...] = field(default_factory=tuple)
 
     def to_dict(self) -> dict:
         """JSON-ready summary (the ``value`` of the ``closed_loop_convergence`` check)."""
@@ -191,9 +190,10 @@ def closed_loop_verdict(
         k: period_map(model, lin, k, min(max(k * counts.tau_comp, counts.period_low), counts.period_high))
         for k in counts.all
     }
-    max_constant = max(
-        spectral_radius(period_map(model, lin, k, k * counts.tau_comp)) for k in (counts.constant or counts.all)
+    constant_map = (  # the clamped period of ``maps`` differs from k tau_comp only under measured sampling
+        (lambda k: period_map(model, lin, k, k * counts.tau_comp)) if model.sampling is Sampling.MEASURED else maps.get
     )
+    max_constant = max(spectral_radius(constant_map(k)) for k in (counts.constant or counts.all))
     local = None if model.sampling is Sampling.MEASURED else local_common_lyapunov(model, lin, counts)
     witness = slowest_pattern(maps, counts, _pattern_evaluator(model, lin, maps), None if local is None else local.P)
     rate_lower = None if witness is None else witness.radius_per_period

@@ -48,6 +48,7 @@ from ..certify import (
     as_fmpq,
     as_fmpq_mat,
     fmpq_to_float,
+    rounded_fmpq_mat,
     sqrt_upper,
 )
 from ..model import HybridFO, Sampling
@@ -485,13 +486,6 @@ class CertificateSDP:
         return self.P.value, kappa, multipliers
 
 
-def rounded(matrix: NDArray[np.float64]) -> flint.fmpq_mat:
-    """The symmetric part of ``matrix`` rounded to dyadic rationals."""
-    scale = 2**ROUNDING_BITS
-    symmetric = (matrix + matrix.T) / 2
-    return flint.fmpq_mat([[flint.fmpq(int(round(v * scale)), scale) for v in row] for row in symmetric])
-
-
 def _dyadic(value: float) -> flint.fmpq:
     """A non-negative ``value`` rounded to a dyadic rational (tiny values to zero)."""
     scale = 2**ROUNDING_BITS
@@ -548,7 +542,7 @@ def verify_inequality(
 
 def verify_certificate(inequalities: list[PeriodInequality], solution, c2: flint.fmpq) -> bool:
     P_float, kappa_float, multipliers = solution
-    P = rounded(P_float)
+    P = rounded_fmpq_mat((P_float + P_float.T) / 2, ROUNDING_BITS)
     if is_negative_semidefinite(-P) is False or P.det() == 0:
         return False
     kappa = flint.fmpq(0)

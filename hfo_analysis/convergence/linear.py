@@ -82,9 +82,9 @@ class Linearization:
 
 def _fixed_point(problem: FOProblem, model: HybridFO) -> NDArray[np.float64]:
     """u_inf with u = Pi_U[u - gamma(Qu u + H_g^T Qy (H_s u + d - yhat))] (nominal: u_tilde)."""
-    H_s = _sample_gain(model)
     if not model.perturbed:
         return problem.optimum.u
+    H_s = _sample_gain(model)
     matrix = model.Qu + model.H_gradient.T @ model.Qy @ H_s
     offset = model.H_gradient.T @ model.Qy @ (model.d - model.yhat)
     step = 1.0 / np.linalg.norm(matrix, 2) ** 2 * float(np.min(np.linalg.eigvalsh((matrix + matrix.T) / 2)))

@@ -55,6 +55,7 @@ from .certify import (
     symmetric_eigenvalue_bounds,
 )
 from .errors import CertificationError, ProblemError
+from .lti import is_hurwitz
 from .model import SIMULTANEITY_TOLERANCE
 from .problem import FOProblem, Timing
 from .sets import Ball, Box, Diameter, InputSet
@@ -153,26 +154,16 @@ class SpectralInfo:
     method: str
 
 
-def hurwitz_gap(A: NDArray[np.float64], eigenvalues: NDArray[np.complex128]) -> tuple[complex, float, str | None]:
-    """Assumption 1's test: the slowest eigenvalue, the tolerance 1e-12 max(1, ||A||) and, unless A is
-    Hurwitz (every real part below -tolerance), where that eigenvalue's real part lies."""
-    tolerance = 1e-12 * max(1.0, float(np.linalg.norm(A, 2)))
-    worst = complex(eigenvalues[int(np.argmax(eigenvalues.real))])
-    if worst.real < -tolerance:
-        return worst, tolerance, None
-    return worst, tolerance, ">= 0" if worst.real >= 0 else f"within {tolerance:.1e} of 0 (numerically not negative)"
-
-
 def _check_hurwitz(A: NDArray[np.float64], eigenvalues: NDArray[np.complex128]) -> None:
     """Raise ProblemError unless every eigenvalue has a real part < 0 (Assumption 1)."""
-    worst, tolerance, where = hurwitz_gap(A, eigenvalues)
-    if where is None:
+    test = is_hurwitz(A, eigenvalues, "plant.A")
+    if test.holds:
         return
     singular = ""
-    if abs(worst) <= tolerance:
+    if abs(test.slowest) <= test.tolerance:
         singular = " (A is numerically singular, so H = -Psi A^-1 B does not exist either)"
     raise ProblemError(
-        f"plant.A: not Hurwitz, eigenvalue {worst.real:.6g}{worst.imag:+.6g}j has real part {where}"
+        f"plant.A: not Hurwitz, {test.reason}"
         f"{singular}; Assumption 1 fails, so there is no decay rate rho (rho's definition (Theorem 1)) and "
         "Theorems 1 and 2 do not apply"
     )

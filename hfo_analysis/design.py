@@ -54,7 +54,7 @@ from .budget import check_sdp, check_timescales
 from .constants import HFOConstants, compute_constants, radius_formula, step_size_analysis, timescale_ell
 from .errors import HFOError, ProblemError
 from .hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
-from .lti import Controllability, controllable_subspace, pbh_controllability
+from .lti import Controllability, controllable_subspace, dc_gain, is_hurwitz, pbh_controllability
 from .problem import FOProblem, Plant
 
 __all__ = [
@@ -383,8 +383,8 @@ class _Screener:
         """(q^{ell/2}, theorem 1 applies) for the pre-fed plant, or None if A_cl is singular."""
         plant, objective = self.problem.plant, self.problem.objective
         try:
-            H = -plant.Psi @ np.linalg.solve(A_cl, plant.B)
-        except np.linalg.LinAlgError:
+            H = dc_gain(A_cl, plant.B, plant.Psi)
+        except ProblemError:
             return None
         steps = step_size_analysis(objective.Qu, objective.Qy, H, self.problem.algorithm.gamma)
         return steps.sqrt_q**self.ell, bool(steps.q_in_unit_interval and self.ell >= 1)
@@ -395,9 +395,10 @@ class _Screener:
         A_cl = self.problem.plant.A + self.problem.plant.B @ K
         if not np.all(np.isfinite(A_cl)):
             return _NOT_HURWITZ
-        decay = float(-np.max(np.linalg.eigvals(A_cl).real))
-        if decay <= 1e-9 * max(1.0, float(np.linalg.norm(A_cl, 2))):
+        hurwitz = is_hurwitz(A_cl)
+        if not hurwitz.holds:
             return _NOT_HURWITZ
+        decay = -hurwitz.abscissa
         factor = self.factor(A_cl)
         if factor is None:
             return _NOT_HURWITZ

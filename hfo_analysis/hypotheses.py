@@ -38,14 +38,13 @@ from numpy.typing import NDArray
 from .constants import (
     HFOConstants,
     compute_constants,
-    hurwitz_gap,
     step_size_analysis,
     theorem1_constant,
     timescale_ell,
 )
 from .convergence import closed_loop_verdict
 from .errors import HFOError, ProblemError
-from .lti import format_eigenvalue, pbh_controllability
+from .lti import format_eigenvalue, is_hurwitz, pbh_controllability
 from .model import Case3Order, Sampling
 from .problem import FOProblem
 
@@ -96,19 +95,17 @@ class CheckReport:
 def spectral_abscissa_check(A: NDArray[np.float64], check_id: str, name: str) -> Check:
     """Assumption 1 for the matrix ``A``: every eigenvalue has a negative real part.
 
-    An eigenvalue within ``1e-12 max(1, ||A||)`` of the imaginary axis counts as on it (not Hurwitz).
+    The decision is :func:`~hfo_analysis.lti.is_hurwitz` (its tolerance relative to ||A||).
     """
-    eigenvalues = np.linalg.eigvals(A)
-    abscissa = float(np.max(eigenvalues.real))
-    worst, _, where = hurwitz_gap(A, eigenvalues)
-    if where is None:
-        detail = f"{name} is Hurwitz: every eigenvalue has real part <= {abscissa:.6g} (Assumption 1 holds)"
-        return Check(check_id, True, abscissa, detail)
+    test = is_hurwitz(A, name=name)
+    if test.holds:
+        detail = f"{name} is Hurwitz: every eigenvalue has real part <= {test.abscissa:.6g} (Assumption 1 holds)"
+        return Check(check_id, True, test.abscissa, detail)
     detail = (
-        f"{name} is not Hurwitz: eigenvalue {worst.real:.6g}{worst.imag:+.6g}j has real part {where}, so the "
+        f"{name} is not Hurwitz: {test.reason}, so the "
         "plant has no steady state and Assumption 1 fails (stabilise it first, Remark 1)"
     )
-    return Check(check_id, False, abscissa, detail)
+    return Check(check_id, False, test.abscissa, detail)
 
 
 def _undecided(check_id: str, error: HFOError) -> Check:

@@ -1,19 +1,36 @@
-"""Plant-level rules: controllability and stabilisability of (A, B) by the PBH test, as margins.
+"""Plant-level rules, each defined once: Assumption 1 (Hurwitz), the steady state and DC gain, the
+loop's projected fixed point, and controllability of (A, B) by the PBH test.
 
-The rank of the controllability matrix [B, A B, ..., A^{n-1} B] is numerically meaningless beyond a
-few states (its columns span twenty orders of magnitude on a 24-node heat rod, so "rank 12"
-appears where only two modes are hard to move). The Popov-Belevitch-Hautus test asks, per
-eigenvalue lambda of A, how far [A - lambda I, B] is from losing rank: its smallest singular value
-sigma(lambda). sigma(lambda) = 0 iff the mode lambda is uncontrollable, and a pre-feedback gain
-K needs ||K|| of order |shift| / sigma(lambda) to move that mode by |shift|. :func:`pbh_controllability`
-reports sigma for every distinct eigenvalue, relative to the plant's scale max(||A||, ||B||); a mode
-whose relative margin is at most :data:`PBH_TOLERANCE` is *nearly uncontrollable* and is named with
-its eigenvalue and margin. (A, B) is stabilisable iff every nearly uncontrollable mode is stable.
+Assumption 1. :func:`is_hurwitz` is the one Hurwitz decision of the package: A is Hurwitz iff its
+spectral abscissa max Re lambda(A) is below -:data:`HURWITZ_TOLERANCE` ||A||_2. An eigenvalue
+closer to the imaginary axis than that, relative to the plant's scale, is within the rounding of
+the eigenvalue computation and counts as on the axis: Section VI perturbed by mu = 0.3 along the
+all-ones direction of Table I makes A + 0.3 J singular, and its computed abscissa -8.9e-16 is
+"not Hurwitz" everywhere (checks, constants, margins, robustness, worst case, sweeps).
+
+Steady state. For a Hurwitz (invertible) A the input u holds the state at x = -A^-1 B u
+(:func:`steady_state`) and the output at H u + d with the DC gain H = -Psi A^-1 B
+(:func:`dc_gain`, Section II-B).
+
+Fixed point. :func:`projected_fixed_point` solves u = Pi_U[u - t (K u + c)] for a K with positive
+definite symmetric part: the loop's equilibrium (K = Qu + H^T Qy H_s, c = H^T Qy (d - yhat)).
+
+Controllability. The rank of the controllability matrix [B, A B, ..., A^{n-1} B] is numerically
+meaningless beyond a few states (its columns span twenty orders of magnitude on a 24-node heat rod,
+so "rank 12" appears where only two modes are hard to move). The Popov-Belevitch-Hautus test asks,
+per eigenvalue lambda of A, how far [A - lambda I, B] is from losing rank: its smallest singular
+value sigma(lambda). sigma(lambda) = 0 iff the mode lambda is uncontrollable, and a pre-feedback
+gain K needs ||K|| of order |shift| / sigma(lambda) to move that mode by |shift|.
+:func:`pbh_controllability` reports sigma for every distinct eigenvalue, relative to the plant's
+scale max(||A||, ||B||); a mode whose relative margin is at most :data:`PBH_TOLERANCE` is *nearly
+uncontrollable* and is named with its eigenvalue and margin. (A, B) is stabilisable iff every
+nearly uncontrollable mode is stable (by the Hurwitz tolerance above).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +38,18 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from .errors import ProblemError, SolverError
+from .validation import as_matrix
+
 __all__ = [
+    "HURWITZ_TOLERANCE",
+    "HurwitzTest",
+    "is_hurwitz",
+    "dc_gain",
+    "steady_state",
+    "FIXED_POINT_TOLERANCE",
+    "projected_fixed_point",
+    "projected_iteration",
     "PBH_TOLERANCE",
     "PBH_EXACT_STATES",
     "ModeMargin",
@@ -30,6 +58,12 @@ __all__ = [
     "controllable_subspace",
     "format_eigenvalue",
 ]
+
+#: A is Hurwitz iff max Re lambda(A) < -HURWITZ_TOLERANCE ||A||_2 (Assumption 1, module notes).
+HURWITZ_TOLERANCE = 1e-12
+
+#: The projected iteration has converged when a step moves u by at most this times 1 + ||u||.
+FIXED_POINT_TOLERANCE = 1e-14
 
 #: A mode is nearly uncontrollable when sigma_min([A - lambda I, B]) <= this times max(||A||, ||B||).
 PBH_TOLERANCE = 1e-6
@@ -40,6 +74,140 @@ PBH_EXACT_STATES = 120
 
 #: Modes whose modal input gain is below this times the scale get the exact PBH singular value (n large).
 MODAL_SCREEN = 1e-2
+
+
+@dataclass(frozen=True)
+class HurwitzTest:
+    """Assumption 1 for one matrix (:func:`is_hurwitz`).
+
+    Attributes
+    ----------
+    holds
+        Whether the matrix is Hurwitz: ``abscissa < -tolerance``.
+    abscissa
+        The spectral abscissa max Re lambda.
+    slowest
+        An eigenvalue with the largest real part.
+    tolerance
+        :data:`HURWITZ_TOLERANCE` times the matrix's spectral norm.
+    """
+
+    holds: bool
+    abscissa: float
+    slowest: complex
+    tolerance: float
+
+    @property
+    def reason(self) -> str:
+        """Why the matrix is not Hurwitz: its slowest eigenvalue and where that real part lies."""
+        where = ">= 0" if self.abscissa >= 0 else f"within {self.tolerance:.1e} of 0 (numerically not negative)"
+        return f"eigenvalue {self.slowest.real:.6g}{self.slowest.imag:+.6g}j has real part {where}"
+
+
+def is_hurwitz(
+    A: NDArray[np.float64], eigenvalues: NDArray[np.complex128] | None = None, name: str = "A"
+) -> HurwitzTest:
+    """Assumption 1: every eigenvalue of ``A`` has real part below -:data:`HURWITZ_TOLERANCE` ||A||_2.
+
+    Parameters
+    ----------
+    A
+        A square matrix (validated; ``name`` names it in errors).
+    eigenvalues
+        The eigenvalues of A when the caller has them already.
+
+    Examples
+    --------
+    >>> is_hurwitz(np.diag([-1.0, -2.0])).holds, is_hurwitz(np.array([[0.0, 1.0], [0.0, -1.0]])).holds
+    (True, False)
+    """
+    A = as_matrix(A, name, square=True)
+    values = np.linalg.eigvals(A) if eigenvalues is None else np.asarray(eigenvalues)
+    slowest = complex(values[int(np.argmax(values.real))])
+    tolerance = HURWITZ_TOLERANCE * float(np.linalg.norm(A, 2))
+    return HurwitzTest(bool(slowest.real < -tolerance), float(slowest.real), slowest, tolerance)
+
+
+def dc_gain(
+    A: NDArray[np.float64], B: NDArray[np.float64], Psi: NDArray[np.float64] | None = None, name: str = "A"
+) -> NDArray[np.float64]:
+    """The DC gain H = -Psi A^-1 B (Section II-B; Psi = I when ``None``).
+
+    Raises
+    ------
+    ProblemError
+        Naming ``name``, if A is exactly singular or the gain is not finite.
+    """
+    x = steady_state(A, B, name=name)
+    gain = x if Psi is None else Psi @ x
+    if not np.all(np.isfinite(gain)):
+        raise ProblemError(f"{name}: the DC gain H = -Psi A^-1 B is not finite")
+    return gain
+
+
+def steady_state(
+    A: NDArray[np.float64], B: NDArray[np.float64], u: NDArray[np.float64] | None = None, name: str = "A"
+) -> NDArray[np.float64]:
+    """The state x = -A^-1 B u at which the input u holds the plant (-A^-1 B when ``u`` is ``None``).
+
+    Raises
+    ------
+    ProblemError
+        Naming ``name``, if A is exactly singular (no steady state).
+    """
+    try:
+        return -np.linalg.solve(A, B if u is None else B @ u)
+    except np.linalg.LinAlgError:
+        raise ProblemError(f"{name}: singular, so there is no steady state x = -A^-1 B u") from None
+
+
+def projected_iteration(
+    K: NDArray[np.float64],
+    c: NDArray[np.float64],
+    project: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    start: NDArray[np.float64],
+    step: float,
+    max_iter: int,
+) -> tuple[NDArray[np.float64], bool]:
+    """u <- Pi_U[u - step (K u + c)] from ``start`` for at most ``max_iter`` steps, and whether a step
+    moved u by at most :data:`FIXED_POINT_TOLERANCE` (1 + ||u||) (converged)."""
+    u = start
+    for _ in range(max_iter):
+        new = project(u - step * (K @ u + c))
+        if np.linalg.norm(new - u) <= FIXED_POINT_TOLERANCE * (1 + np.linalg.norm(u)):
+            return new, True
+        u = new
+    return u, False
+
+
+def projected_fixed_point(
+    K: NDArray[np.float64],
+    c: NDArray[np.float64],
+    project: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    what: str,
+    matrix: str,
+    max_iter: int = 200000,
+) -> NDArray[np.float64]:
+    """The u with u = Pi_U[u - t (K u + c)]: the loop's fixed point (module notes).
+
+    With t = lambda_min(sym K) / ||K||_2^2 the step is a contraction (||I - t K||^2 <= 1 - t
+    lambda_min(sym K)) and Pi_U is non-expansive, so the iteration from Pi_U(0) converges to the
+    unique fixed point.
+
+    Raises
+    ------
+    SolverError
+        Prefixed by ``what`` (e.g. ``"loop fixed point"``), if sym K (named ``matrix`` in the
+        message) is not positive definite (no unique fixed point) or the iteration does not converge.
+    """
+    smallest = float(np.linalg.eigvalsh((K + K.T) / 2)[0])
+    if smallest <= 0:
+        raise SolverError(f"{what}: {matrix} is not positive definite; no unique fixed point")
+    step = smallest / float(np.linalg.norm(K, 2)) ** 2
+    u, converged = projected_iteration(K, c, project, project(np.zeros(K.shape[0])), step, max_iter)
+    if not converged:
+        raise SolverError(f"{what}: the projected iteration did not converge")
+    return u
 
 
 @dataclass(frozen=True)
@@ -101,7 +269,8 @@ class Controllability:
     tolerance
         The relative tolerance (:data:`PBH_TOLERANCE`).
     stability_tolerance
-        A mode with Re lambda >= -stability_tolerance counts as not stable.
+        A mode with Re lambda >= -stability_tolerance counts as not stable (the tolerance of
+        :func:`is_hurwitz`).
     basis
         Orthonormal real basis (n x k) of the nearly uncontrollable left directions (the left
         singular vectors of [A - lambda I, B] below the tolerance): W^T B ~ 0 and W^T A ~ Lambda W^T.
@@ -207,7 +376,8 @@ def pbh_controllability(
     >>> [complex(m.eigenvalue) for m in c.nearly_uncontrollable], c.stabilisable
     ([(-2+0j)], True)
     """
-    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    A = as_matrix(A, "A", square=True)
+    B = as_matrix(B, "B", rows=A.shape[0])
     n = A.shape[0]
     scale = max(float(np.linalg.norm(A, 2)), float(np.linalg.norm(B, 2)), np.finfo(float).tiny)
     threshold = tolerance * scale
@@ -239,7 +409,7 @@ def pbh_controllability(
         modes=tuple(sorted(modes, key=lambda mode: mode.relative)),
         scale=scale,
         tolerance=tolerance,
-        stability_tolerance=1e-9 * max(1.0, float(np.linalg.norm(A, 2))),
+        stability_tolerance=HURWITZ_TOLERANCE * float(np.linalg.norm(A, 2)),
         basis=basis,
         method=f"{how}; nearly uncontrollable below {tolerance:g} x max(||A||, ||B||) = {threshold:.3g}",
     )
@@ -265,7 +435,7 @@ def controllable_subspace(
     """
     report = controllability or pbh_controllability(A, B)
     W = report.basis
-    n = A.shape[0]
+    n = W.shape[0]
     if W.shape[1] == 0:
         T1 = np.eye(n)
     else:

@@ -34,6 +34,7 @@ from scipy.optimize import minimize_scalar
 
 from .budget import check_dense
 from .errors import ProblemError
+from .lti import is_hurwitz
 from .validation import as_matrix
 
 __all__ = [
@@ -42,7 +43,6 @@ __all__ = [
     "complex_stability_radius",
     "directional_margin",
     "direction_matrix",
-    "spectral_abscissa",
     "TABLE1_MU",
 ]
 
@@ -89,11 +89,11 @@ def complex_stability_radius(A: NDArray[np.float64], tol: float = 1e-10) -> Stab
     >>> complex_stability_radius(np.diag([-1.0, -2.0])).value  # doctest: +ELLIPSIS
     1.0...
     """
-    A = as_matrix(A, "A")
+    A = as_matrix(A, "A", square=True)
     eigenvalues = np.linalg.eigvals(A)
-    if np.max(eigenvalues.real) >= 0:
-        worst = eigenvalues[int(np.argmax(eigenvalues.real))]
-        return StabilityRadius(0.0, float(abs(worst.imag)), "A is not Hurwitz: radius 0")
+    hurwitz = is_hurwitz(A, eigenvalues)
+    if not hurwitz.holds:
+        return StabilityRadius(0.0, abs(hurwitz.slowest.imag), "A is not Hurwitz: radius 0")
     candidates = np.unique(np.concatenate([[0.0], np.abs(eigenvalues.imag)]))
     values = [_sigma_min(A, w) for w in candidates]
     best = int(np.argmin(values))
@@ -161,11 +161,6 @@ def direction_matrix(spec: str | NDArray[np.float64], n: int) -> NDArray[np.floa
     return as_matrix(spec, "direction", rows=n, cols=n)
 
 
-def spectral_abscissa(M: NDArray[np.float64]) -> float:
-    """max Re lambda(M)."""
-    return float(np.max(np.linalg.eigvals(M).real))
-
-
 def _crossing_candidates(A: NDArray[np.float64], E: NDArray[np.float64]) -> NDArray[np.float64]:
     """Real positive mu with (A + mu E) (+) (A + mu E) singular: eigenvalues of (A (+) A, -(E (+) E))."""
     n = A.shape[0]
@@ -188,14 +183,14 @@ def _crossing_candidates(A: NDArray[np.float64], E: NDArray[np.float64]) -> NDAr
 def _bisection_margin(A: NDArray[np.float64], E: NDArray[np.float64], upper: float) -> float | None:
     """First mu in (0, upper] where the spectral abscissa of A + mu E reaches 0 (scan + bisection)."""
     grid = np.linspace(0.0, upper, 401)
-    values = [spectral_abscissa(A + mu * E) for mu in grid]
-    index = next((i for i, v in enumerate(values) if v >= 0), None)
+    hurwitz = [is_hurwitz(A + mu * E).holds for mu in grid]
+    index = next((i for i, holds in enumerate(hurwitz) if not holds), None)
     if index is None or index == 0:
         return None
     lo, hi = grid[index - 1], grid[index]
     for _ in range(200):
         mid = 0.5 * (lo + hi)
-        if spectral_abscissa(A + mid * E) < 0:
+        if is_hurwitz(A + mid * E).holds:
             lo = mid
         else:
             hi = mid
@@ -211,9 +206,9 @@ def directional_margin(A: NDArray[np.float64], E: NDArray[np.float64]) -> Direct
     --------
     Section VI: A = 3(N - I) (N the shift), E = J; 1^T A^-1 1 = -10/3, so mu* = 0.3.
     """
-    A = as_matrix(A, "A")
+    A = as_matrix(A, "A", square=True)
     E = direction_matrix(E, A.shape[0])
-    if spectral_abscissa(A) >= 0:
+    if not is_hurwitz(A).holds:
         raise ProblemError("A: expected a Hurwitz matrix for a stability margin (Assumption 1 fails already)")
     norm_E = float(np.linalg.norm(E, 2))
     scale = max(1.0, float(np.linalg.norm(A, 2)))
@@ -236,7 +231,5 @@ def directional_margin(A: NDArray[np.float64], E: NDArray[np.float64]) -> Direct
         top = eigenvalues[int(np.argmax(eigenvalues.real))]
         omega = float(abs(top.imag))
         crossing = "real" if omega <= 1e-6 * scale else "complex"
-    violating = tuple(
-        mu for mu in TABLE1_MU if mu >= mu_star - 1e-12 and spectral_abscissa(A + mu * E) >= -1e-12 * scale
-    )
+    violating = tuple(mu for mu in TABLE1_MU if mu >= mu_star - 1e-12 and not is_hurwitz(A + mu * E).holds)
     return DirectionalMargin(mu_star, crossing, omega, mu_star * norm_E, norm_E, mu_bisection, violating, method)

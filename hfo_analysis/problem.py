@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from .budget import check_file_entries
 from .errors import ProblemError, SolverError
+from .lti import dc_gain, projected_iteration, steady_state
 from .outputs import file_kind
 from .sets import InputSet, input_set_from_dict
 from .validation import as_matrix, as_scalar, as_vector, check_symmetric_positive_definite
@@ -58,9 +59,7 @@ class Plant:
     d: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
-        A = as_matrix(self.A, "plant.A")
-        if A.shape[0] != A.shape[1]:
-            raise ProblemError(f"plant.A: expected a square matrix, found shape {A.shape}")
+        A = as_matrix(self.A, "plant.A", square=True)
         n = A.shape[0]
         B = as_matrix(self.B, "plant.B", rows=n)
         Psi = np.eye(n) if self.Psi is None else as_matrix(self.Psi, "plant.Psi", cols=n)
@@ -104,10 +103,7 @@ class Plant:
                 f"plant.A: singular (condition number {np.linalg.cond(self.A):.3g}); "
                 "the steady-state map H = -Psi A^-1 B does not exist"
             )
-        gain = -self.Psi @ np.linalg.solve(self.A, self.B)
-        if not np.all(np.isfinite(gain)):
-            raise ProblemError("plant.A: the DC gain H = -Psi A^-1 B is not finite")
-        return as_matrix(gain, "plant: the DC gain H = -Psi A^-1 B")
+        return as_matrix(dc_gain(self.A, self.B, self.Psi, "plant.A"), "plant: the DC gain H = -Psi A^-1 B")
 
 
 @dataclass(frozen=True, eq=False)
@@ -340,7 +336,7 @@ class FOProblem:
             raise SolverError(f"steady-state optimum: Clarabel returned status {problem.status!r}")
         u_opt = np.asarray(u.value, dtype=float)
         u_opt = _polish_optimum(u_opt, self.input_set, hessian, linear)
-        x_opt = -np.linalg.solve(self.plant.A, self.plant.B @ u_opt)
+        x_opt = steady_state(self.plant.A, self.plant.B, u_opt, "plant.A")
         y_opt = H @ u_opt + d
         value = 0.5 * u_opt @ Qu @ u_opt + 0.5 * (y_opt - yhat) @ Qy @ (y_opt - yhat)
         return SteadyStateOptimum(
@@ -458,9 +454,7 @@ def _polish_optimum(
     def residual(v: NDArray[np.float64]) -> float:
         return float(np.linalg.norm(v - input_set.project(v - step * (hessian @ v + linear))))
 
-    candidate = input_set.project(u)
-    for _ in range(50):
-        candidate = input_set.project(candidate - step * (hessian @ candidate + linear))
+    candidate, _ = projected_iteration(hessian, linear, input_set.project, input_set.project(u), step, 50)
     return candidate if residual(candidate) <= residual(u) else u
 
 

@@ -67,6 +67,7 @@ from numpy.typing import NDArray
 
 from .arc import HybridArc, closeness
 from .errors import ProblemError
+from .lti import is_hurwitz
 from .model import SIMULTANEITY_TOLERANCE, Case3Order, Sampling
 from .problem import FOProblem, Perturbation
 from .simulate import simulate
@@ -500,8 +501,7 @@ class _Evaluator:
                 best.append(nominal.closest(perturbed, self.tau, self.points))
         values, names, patterns = zip(*best, strict=True)
         A = self.problem.plant.A + delta * self.direction.A_hat
-        hurwitz = bool(np.max(np.linalg.eigvals(A).real) < 0)
-        return RobustnessPoint(delta, max(values), values, names, patterns, hurwitz)
+        return RobustnessPoint(delta, max(values), values, names, patterns, is_hurwitz(A, name="A + delta A_hat").holds)
 
 
 def robustness_margin(

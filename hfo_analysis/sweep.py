@@ -63,6 +63,7 @@ import numpy as np
 
 from .budget import check_points
 from .errors import HFOError, ProblemError, SolverError
+from .lti import is_hurwitz
 from .model import Case3Order, Sampling, reset_policy
 from .problem import FOProblem, problem_from_dict
 
@@ -393,15 +394,9 @@ def _one_line(error: BaseException) -> str:
 
 
 def _hurwitz(problem: FOProblem, perturbed: bool) -> tuple[bool, float]:
-    from .hypotheses import spectral_abscissa_check
-
-    A = problem.plant.A
-    if perturbed:
-        A = A + problem.perturbation_matrices()[0]
-        check = spectral_abscissa_check(A, "perturbed_hurwitz", "A + A_hat")
-    else:
-        check = spectral_abscissa_check(A, "hurwitz", "A")
-    return bool(check.holds), float(check.value)
+    A = problem.plant.A + problem.perturbation_matrices()[0] if perturbed else problem.plant.A
+    test = is_hurwitz(A)
+    return test.holds, test.abscissa
 
 
 def _simulate_fields(problem: FOProblem, options: SweepOptions, perturbed: bool) -> dict[str, Any]:

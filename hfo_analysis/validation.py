@@ -108,7 +108,9 @@ def as_numbers(value: Any, name: str, max_ndim: int) -> NDArray[np.float64]:
     return array
 
 
-def as_matrix(value: Any, name: str, rows: int | None = None, cols: int | None = None) -> NDArray[np.float64]:
+def as_matrix(
+    value: Any, name: str, rows: int | None = None, cols: int | None = None, *, square: bool = False
+) -> NDArray[np.float64]:
     """Return ``value`` as a finite 2-D float array, checking its shape.
 
     Parameters
@@ -119,6 +121,8 @@ def as_matrix(value: Any, name: str, rows: int | None = None, cols: int | None =
         Key used in error messages, e.g. ``"plant.A"``.
     rows, cols
         Expected shape; ``None`` accepts any size.
+    square
+        Whether the matrix must be square (a system matrix A).
 
     Raises
     ------
@@ -130,6 +134,8 @@ def as_matrix(value: Any, name: str, rows: int | None = None, cols: int | None =
         matrix = matrix.reshape(1, 1)
     if matrix.ndim != 2:
         raise ProblemError(f"{name}: expected a matrix (a list of rows), found a vector")
+    if square and matrix.shape[0] != matrix.shape[1]:
+        raise ProblemError(f"{name}: expected a square matrix, found shape {matrix.shape}")
     if rows is not None and matrix.shape[0] != rows:
         raise ProblemError(f"{name}: expected {rows} rows instead of {matrix.shape[0]}")
     if cols is not None and matrix.shape[1] != cols:

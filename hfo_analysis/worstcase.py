@@ -45,7 +45,8 @@ from numpy.typing import NDArray
 
 from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
-from .margins import complex_stability_radius, spectral_abscissa
+from .lti import dc_gain, is_hurwitz, projected_fixed_point, steady_state
+from .margins import complex_stability_radius
 from .model import HybridFO, Sampling
 from .problem import FOProblem, Perturbation
 from .sets import Ball, Box, InputSet, Polytope
@@ -81,7 +82,7 @@ def _gradient_data(
     plant, objective = problem.plant, problem.objective
     H = problem.H
     if sampling is Sampling.MEASURED:
-        gain = -plant.Psi @ np.linalg.solve(plant.A + A_hat, plant.B + B_hat)
+        gain = dc_gain(plant.A + A_hat, plant.B + B_hat, plant.Psi, "A + A_hat")
     else:
         gain = H + H_hat
     K = objective.Qu + H.T @ objective.Qy @ gain
@@ -150,15 +151,7 @@ def perturbed_fixed_point(
         u = _enumerated_fixed_point(K, c, *faces)
         if u is not None:
             return u
-    step = smallest / float(np.linalg.norm(K, 2)) ** 2
-    project = problem.input_set.project
-    u = project(np.zeros(K.shape[0]))
-    for _ in range(max_iter):
-        new = project(u - step * (K @ u + c))
-        if np.linalg.norm(new - u) <= 1e-15 * (1 + np.linalg.norm(u)):
-            return new
-        u = new
-    raise SolverError("perturbed fixed point: the projected iteration did not converge")
+    return projected_fixed_point(K, c, problem.input_set.project, "perturbed fixed point", "Qu + H^T Qy H_s", max_iter)
 
 
 def asymptotic_error(
@@ -170,7 +163,7 @@ def asymptotic_error(
 ) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
     """(||x_inf - x_tilde||, u_inf, x_inf) with x_inf = -(A + A_hat)^-1 (B + B_hat) u_inf."""
     u = perturbed_fixed_point(problem, A_hat, B_hat, H_hat, sampling)
-    x = -np.linalg.solve(problem.plant.A + A_hat, (problem.plant.B + B_hat) @ u)
+    x = steady_state(problem.plant.A + A_hat, problem.plant.B + B_hat, u, "A + A_hat")
     return float(np.linalg.norm(x - problem.optimum.x)), u, x
 
 
@@ -468,10 +461,6 @@ def _structured_starts(
     return starts
 
 
-def _hurwitz(M: NDArray[np.float64]) -> bool:
-    return spectral_abscissa(M) < -1e-12 * max(1.0, float(np.linalg.norm(M, 2)))
-
-
 def _timer_effect(problem: FOProblem, sampling: Sampling) -> TimerEffect | None:
     pert = problem.perturbation
     if pert is None:
@@ -506,7 +495,7 @@ def _verdict_for(
 ) -> tuple[bool | None, str, bool]:
     timers = problem.perturbation or Perturbation()
     perturbed = problem.replace(perturbation=replace(timers, A_hat=A_hat, B_hat=B_hat, H_hat=H_hat, scale=1.0))
-    if not _hurwitz(problem.plant.A + A_hat):
+    if not is_hurwitz(problem.plant.A + A_hat, name="A + A_hat").holds:
         return False, "x does not converge: A + A_hat is not Hurwitz (Assumption 1 fails)", False
     try:
         verdict = closed_loop_verdict(perturbed, sampling, perturbed=True)

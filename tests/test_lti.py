@@ -1,13 +1,27 @@
-"""PBH controllability margins against closed forms (diagonal plants, the heat rod's sine modes)."""
+"""PBH controllability margins against closed forms (diagonal plants, the heat rod's sine modes), and
+Assumption 1 decided alike by every entry point at Table I's boundary (A + 0.3 J singular)."""
 
 from __future__ import annotations
 
+import flint
 import numpy as np
 import pytest
 
-from hfo_analysis import problem_from_dict
+from hfo_analysis import (
+    FOProblem,
+    Perturbation,
+    ProblemError,
+    Sampling,
+    complex_stability_radius,
+    directional_margin,
+    problem_from_dict,
+    robustness_margin,
+    run_sweep,
+    spectral_info,
+    worstcase,
+)
 from hfo_analysis.hypotheses import check_hypotheses
-from hfo_analysis.lti import controllable_subspace, pbh_controllability
+from hfo_analysis.lti import controllable_subspace, is_hurwitz, pbh_controllability, steady_state
 
 
 def rod(n: int, nodes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -88,3 +102,59 @@ def test_controllable_check_names_the_modes() -> None:
     assert "4 nearly uncontrollable mode(s)" in check.detail and "stabilisable" in check.detail
     assert len(check.value["nearly_uncontrollable"]) == 4
     assert "-0.0394" not in check.detail  # the slowest mode (k = 1) is movable and not named
+
+
+# -- Assumption 1 at the boundary of Table I ---------------------------------------------------------------------------
+
+#: Table I's direction J reaches the boundary at mu* = -1 / (1^T A^-1 1) = 0.3 (A + 0.3 J singular); just inside it.
+BOUNDARY, INSIDE = 0.3, 0.3 * (1 - 1e-6)
+
+
+def _with_ones(problem: FOProblem, mu: float) -> FOProblem:
+    return problem.replace(perturbation=Perturbation(A_hat="ones", B_hat="ones", H_hat="ones", scale=mu))
+
+
+def test_table1_boundary_is_exactly_singular(section6: FOProblem) -> None:
+    """Independent of every tolerance: det(A + 3/10 J) = 0 in rational arithmetic, det(A + mu J) != 0 inside,
+    and the eigenvalue near 0 just inside is far from the rounding of the eigenvalue computation."""
+    A = section6.plant.A
+    exact = flint.fmpq_mat([[flint.fmpq(int(value) * 10 + 3, 10) for value in row] for row in A.tolist()])
+    assert A.tolist() == np.round(A).tolist() and exact.det() == 0
+    inside = np.linalg.eigvals(A + INSIDE * np.ones((4, 4))).real
+    assert -1e-5 < np.max(inside) < -1e-8
+
+
+@pytest.mark.parametrize(("mu", "hurwitz"), [(BOUNDARY, False), (INSIDE, True)])
+def test_every_entry_point_agrees_at_the_table1_boundary(section6: FOProblem, mu: float, hurwitz: bool) -> None:
+    """hypotheses, constants, margins, robustness, sweeps and the worst case all make is_hurwitz's decision."""
+    A, J = section6.plant.A, np.ones((4, 4))
+    test = is_hurwitz(A + mu * J)
+    assert test.holds is hurwitz and abs(test.abscissa) < 1e-5
+    perturbed = _with_ones(section6, mu)
+    assert check_hypotheses(perturbed, ids=("perturbed_hurwitz",))["perturbed_hurwitz"].holds is hurwitz
+    if hurwitz:
+        assert spectral_info(A + mu * J).rho == pytest.approx(-test.abscissa)
+    else:
+        with pytest.raises(ProblemError, match="plant.A: not Hurwitz"):
+            spectral_info(A + mu * J)
+    assert (complex_stability_radius(A + mu * J).value > 0) is hurwitz
+    assert (mu in directional_margin(A, "ones").violating_table1) is (not hurwitz)
+    curve = robustness_margin(
+        section6, 0.3, 1.0, "ones", deltas=[mu], refine=False, resets=("min",), random_solutions=0
+    ).curve
+    assert curve[-1].hurwitz is hurwitz
+    assert run_sweep(perturbed, [f"perturbation.scale={mu!r}"], what="constants")[0]["hurwitz"] is hurwitz
+    B_hat, H_hat = np.zeros((4, 1)), np.zeros((4, 1))
+    _, _, worst_case_hurwitz = worstcase._verdict_for(section6, Sampling.PRE_JUMP, mu * J, B_hat, H_hat)
+    assert worst_case_hurwitz is hurwitz
+
+
+def test_matrix_arguments_are_validated() -> None:
+    """A bare matrix of the wrong shape is a ProblemError naming the argument, never a numpy error."""
+    for call in (complex_stability_radius, is_hurwitz, lambda A: directional_margin(A, "ones")):
+        with pytest.raises(ProblemError, match=r"^A: expected a square matrix, found shape \(3, 4\)"):
+            call(np.ones((3, 4)))
+    with pytest.raises(ProblemError, match="^B: expected 2 rows instead of 3"):
+        pbh_controllability(-np.eye(2), np.ones((3, 1)))
+    with pytest.raises(ProblemError, match="^A: singular"):
+        steady_state(np.zeros((2, 2)), np.ones((2, 1)), np.ones(1))

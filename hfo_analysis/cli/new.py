@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ProblemError
+from ..lti import dc_gain
 from .common import add_command, add_json
 
 __all__ = ["register", "template"]
@@ -85,7 +86,7 @@ def template(states: int, inputs: int, input_set: str, name: str = "my-problem")
     A = -np.diag(np.arange(1.0, n + 1))
     B = np.eye(n, m)
     B[:, 0] = 1.0  # with the distinct eigenvalues of A, (A, B) is controllable
-    H = -np.linalg.solve(A, B)  # the steady-state gain -Psi A^-1 B with Psi = I
+    H = dc_gain(A, B)  # Psi = I
     L = float(np.linalg.eigvalsh(np.eye(m) + H.T @ H)[-1])
     gamma = float(f"{1.0 / L**2:.2g}")  # half of 2 mu_u / L^2 (mu_u = 1): q = 1 - 1/L^2 in (0, 1)
     yhat = H @ (2.0 * np.ones(m))  # the output of u = 2: outside U, so the projection is active

@@ -29,7 +29,7 @@ from ..certify import (
     rounded_fmpq_mat,
     sqrt_upper,
 )
-from ..errors import SolverError
+from ..lti import dc_gain, projected_fixed_point, steady_state
 from ..model import HybridFO, Sampling
 from ..problem import FOProblem
 from ..sets import Ball, Box, Polytope
@@ -87,16 +87,7 @@ def _fixed_point(problem: FOProblem, model: HybridFO) -> NDArray[np.float64]:
     H_s = _sample_gain(model)
     matrix = model.Qu + model.H_gradient.T @ model.Qy @ H_s
     offset = model.H_gradient.T @ model.Qy @ (model.d - model.yhat)
-    step = 1.0 / np.linalg.norm(matrix, 2) ** 2 * float(np.min(np.linalg.eigvalsh((matrix + matrix.T) / 2)))
-    if step <= 0:
-        raise SolverError("loop fixed point: Qu + H^T Qy (H + H_hat) is not positive definite; no unique fixed point")
-    u = model.input_set.project(np.zeros(matrix.shape[0]))
-    for _ in range(200000):
-        new = model.input_set.project(u - step * (matrix @ u + offset))
-        if np.linalg.norm(new - u) <= 1e-14 * (1 + np.linalg.norm(u)):
-            return new
-        u = new
-    raise SolverError("loop fixed point: projected iteration did not converge")
+    return projected_fixed_point(matrix, offset, model.input_set.project, "loop fixed point", "Qu + H^T Qy (H + H_hat)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,7 +155,7 @@ def exact_fixed_point(model: HybridFO, u: NDArray[np.float64]) -> ExactFixedPoin
 def _sample_gain(model: HybridFO) -> NDArray[np.float64]:
     """The steady-state gain the samples follow: H_s (pre/post) or the plant's own -Psi A^-1 B."""
     if model.sampling is Sampling.MEASURED:
-        return -model.Psi @ np.linalg.solve(model.A, model.B)
+        return dc_gain(model.A, model.B, model.Psi)
     return model.H_sample
 
 
@@ -182,7 +173,7 @@ def linearize(problem: FOProblem, model: HybridFO) -> Linearization:
     """Fixed point of the loop and the derivative of one G1 step there (see module notes)."""
     u = _fixed_point(problem, model)
     ys = _sample_gain(model) @ u + model.d
-    x = -np.linalg.solve(model.A, model.B @ u)
+    x = steady_state(model.A, model.B, u)
     v = u - model.gamma * model.gradient(u, ys)
     m = u.size
     input_set = model.input_set

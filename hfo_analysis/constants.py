@@ -59,6 +59,7 @@ from .lti import is_hurwitz
 from .model import SIMULTANEITY_TOLERANCE
 from .problem import FOProblem, Timing
 from .sets import Ball, Box, Diameter, InputSet
+from .validation import as_matrix
 
 if TYPE_CHECKING:
     import casadi as ca
@@ -187,7 +188,7 @@ def spectral_info(A: NDArray[np.float64]) -> SpectralInfo:
     ProblemError
         If A is not Hurwitz (Assumption 1 fails: there is no decay rate).
     """
-    A = np.atleast_2d(np.asarray(A, dtype=float))
+    A = as_matrix(A, "A", square=True)
     n = A.shape[0]
     eigenvalues, left, right = scipy.linalg.eig(A, left=True, right=True)
     _check_hurwitz(A, eigenvalues)

@@ -3,7 +3,8 @@
 Each :class:`Check` has an ``id``, ``holds`` (True, False, or None for "could not decide"), a
 ``value`` and a ``detail`` sentence. :func:`check_hypotheses` runs them all and never stops at a
 failing one: a check whose data cannot be computed (e.g. H for a singular A) reports ``None`` and
-says why.
+says why. The statement of each id, in plain text and LaTeX, is defined once in :data:`STATEMENTS`;
+the table below says where in the paper each comes from.
 
 ========================== ==========================================================================
 id                         hypothesis
@@ -48,7 +49,15 @@ from .lti import format_eigenvalue, is_hurwitz, pbh_controllability
 from .model import Case3Order, Sampling
 from .problem import FOProblem
 
-__all__ = ["THEOREM1_HYPOTHESES", "Check", "CheckReport", "check_hypotheses", "spectral_abscissa_check"]
+__all__ = [
+    "THEOREM1_HYPOTHESES",
+    "STATEMENTS",
+    "Statement",
+    "Check",
+    "CheckReport",
+    "check_hypotheses",
+    "spectral_abscissa_check",
+]
 
 
 @dataclass(frozen=True)
@@ -328,6 +337,51 @@ THEOREM1_HYPOTHESES = (
     "initial_conditions",
     "well_posed",
 )
+
+
+@dataclass(frozen=True)
+class Statement:
+    """How a hypothesis reads: in plain text (the summary, the CLI) and in LaTeX (the report's tables)."""
+
+    text: str
+    latex: str
+
+
+#: The statement of every check id, the one definition the summary and the report's tables read.
+STATEMENTS = {
+    "hurwitz": Statement("A Hurwitz (Assumption 1)", r"$A$ Hurwitz (Ass.~1)"),
+    "rho_semisimple": Statement(
+        "a finite M with ||e^(At)|| <= M e^(-rho t)", r"finite $M$ with $\|e^{At}\| \le M e^{-\rho t}$"
+    ),
+    "timescale": Statement(
+        "ell tau_g,comp <= tau_c,min with ell >= 1 (Assumption 2)",
+        r"$\ell\,\tau_{g,\mathrm{comp}} \le \tau_{c,\min}$, $\ell \ge 1$ (Ass.~2)",
+    ),
+    "stepsize": Statement("gamma in (0, 2/(mu_u + L))", r"$\gamma \in (0, 2/(\lambda_{\min}(Q_u) + L))$"),
+    "q_unit_interval": Statement("q in (0, 1) (Lemma 3)", r"$q \in (0, 1)$ (Lemma 3)"),
+    "qu_spd": Statement("Qu positive definite", r"$Q_u \succ 0$"),
+    "qy_spd": Statement("Qy positive definite", r"$Q_y \succ 0$"),
+    "input_set": Statement("U non-empty, compact, convex", r"$\mathcal U$ non-empty, compact, convex"),
+    "initial_conditions": Statement(
+        "Theorem 1's initial conditions",
+        r"initial conditions: $\tau_c \in [\tau_{c,\min}, \tau_{c,\max}]$, "
+        r"$\tau_g = \tau_{g,\mathrm{comp}}$, $z = u$",
+    ),
+    "well_posed": Statement("the hybrid basic conditions (Lemma 1)", "hybrid basic conditions (Def.~1, Lemma 1)"),
+    "controllable": Statement("(A, B) controllable (pre-feedback)", r"$(A, B)$ controllable (pre-feedback)"),
+    "closed_loop_convergence": Statement(
+        "every solution converges (sharp analysis)", "every solution converges (sharp analysis)"
+    ),
+    "theorem1_inequality": Statement(
+        "Theorem 1's inequality not contradicted at t = 0", r"Theorem~1's inequality not contradicted at $t = 0$"
+    ),
+    "perturbed_hurwitz": Statement(
+        "A + A_hat Hurwitz (Assumption 1 for H_FO^iota)", r"$A + \hat A$ Hurwitz (Ass.~1 for $\mathcal H_{FO}^{\iota}$)"
+    ),
+    "perturbed_closed_loop_convergence": Statement(
+        "every solution of H_FO^iota converges", r"every solution of $\mathcal H_{FO}^{\iota}$ converges"
+    ),
+}
 _NOMINAL = (*THEOREM1_HYPOTHESES, "controllable", "closed_loop_convergence", "theorem1_inequality")
 _PERTURBED = ("perturbed_hurwitz", "perturbed_closed_loop_convergence")
 

@@ -153,8 +153,10 @@ def steady_state(
     Raises
     ------
     ProblemError
-        Naming ``name``, if A is exactly singular (no steady state).
+        Naming ``name``, if A is not square or exactly singular (no steady state), or B has not n rows.
     """
+    A = as_matrix(A, name, square=True)
+    B = as_matrix(B, "B", rows=A.shape[0])
     try:
         return -np.linalg.solve(A, B if u is None else B @ u)
     except np.linalg.LinAlgError:

@@ -9,7 +9,9 @@ import pytest
 
 from hfo_analysis import Algorithm, InitialCondition, Perturbation, Plant, Timing
 from hfo_analysis.cli import main
-from hfo_analysis.hypotheses import check_hypotheses
+from hfo_analysis.hypotheses import STATEMENTS, THEOREM1_HYPOTHESES, check_hypotheses
+from hfo_analysis.report.latex import CHECK_STATEMENTS
+from hfo_analysis.report.summary import HYPOTHESIS_TEXT
 
 REQUIRED = (
     "hurwitz",
@@ -126,3 +128,13 @@ def test_check_cli_json_contract(section6, capsys):
     assert main(["check", "problems/paper_section6.toml"]) == 0
     out = capsys.readouterr().out
     assert "closed_loop_convergence" in out and "FAILS" in out
+
+
+def test_every_check_has_one_statement(section6):
+    """The summary's text and the report's LaTeX of a check are read from the one STATEMENTS table."""
+    perturbed = section6.replace(perturbation=Perturbation(A_hat="ones", scale=0.1))
+    ids = [check.id for check in check_hypotheses(perturbed, ids=tuple(STATEMENTS)).checks]
+    assert sorted(ids) == sorted(STATEMENTS)
+    assert CHECK_STATEMENTS == {i: STATEMENTS[i].latex for i in ids}
+    assert set(HYPOTHESIS_TEXT) == set(THEOREM1_HYPOTHESES) <= set(ids)
+    assert all(STATEMENTS[i].text and "$" not in STATEMENTS[i].text for i in ids)

@@ -151,7 +151,7 @@ def test_every_entry_point_agrees_at_the_table1_boundary(section6: FOProblem, mu
 
 def test_matrix_arguments_are_validated() -> None:
     """A bare matrix of the wrong shape is a ProblemError naming the argument, never a numpy error."""
-    for call in (complex_stability_radius, is_hurwitz, lambda A: directional_margin(A, "ones")):
+    for call in (complex_stability_radius, is_hurwitz, spectral_info, lambda A: directional_margin(A, "ones")):
         with pytest.raises(ProblemError, match=r"^A: expected a square matrix, found shape \(3, 4\)"):
             call(np.ones((3, 4)))
     with pytest.raises(ProblemError, match="^B: expected 2 rows instead of 3"):

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ProblemError, SolverError
+from ..hypotheses import STATEMENTS
 from ..rounding import Rounding, rounded_decimal
 
 __all__ = [
@@ -719,24 +720,7 @@ def constants_table(
 # -- check -----------------------------------------------------------------------------------------
 
 #: A readable statement of each hypothesis id of :func:`hfo_analysis.hypotheses.check_hypotheses`.
-CHECK_STATEMENTS = {
-    "hurwitz": r"$A$ Hurwitz (Ass.~1)",
-    "rho_semisimple": r"finite $M$ with $\|e^{At}\| \le M e^{-\rho t}$",
-    "timescale": r"$\ell\,\tau_{g,\mathrm{comp}} \le \tau_{c,\min}$, $\ell \ge 1$ (Ass.~2)",
-    "stepsize": r"$\gamma \in (0, 2/(\lambda_{\min}(Q_u) + L))$",
-    "q_unit_interval": r"$q \in (0, 1)$ (Lemma 3)",
-    "qu_spd": r"$Q_u \succ 0$",
-    "qy_spd": r"$Q_y \succ 0$",
-    "input_set": r"$\mathcal U$ non-empty, compact, convex",
-    "initial_conditions": r"initial conditions: $\tau_c \in [\tau_{c,\min}, \tau_{c,\max}]$, "
-    r"$\tau_g = \tau_{g,\mathrm{comp}}$, $z = u$",
-    "well_posed": "hybrid basic conditions (Def.~1, Lemma 1)",
-    "controllable": r"$(A, B)$ controllable (pre-feedback)",
-    "closed_loop_convergence": "every solution converges (sharp analysis)",
-    "theorem1_inequality": r"Theorem~1's inequality not contradicted at $t = 0$",
-    "perturbed_hurwitz": r"$A + \hat A$ Hurwitz (Ass.~1 for $\mathcal H_{FO}^{\iota}$)",
-    "perturbed_closed_loop_convergence": r"every solution of $\mathcal H_{FO}^{\iota}$ converges",
-}
+CHECK_STATEMENTS = {check_id: statement.latex for check_id, statement in STATEMENTS.items()}
 
 
 def check_table(

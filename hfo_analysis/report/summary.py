@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from ..hypotheses import STATEMENTS, THEOREM1_HYPOTHESES
 from .latex import CHECK_STATEMENTS, latex_escape, latex_number, math_number
 
 if TYPE_CHECKING:
@@ -39,18 +40,7 @@ def radius_text(radii: Radii, key: str = "r") -> _Line:
 
 
 #: Plain-text statements of Theorem 1's hypotheses (the LaTeX ones are ``latex.CHECK_STATEMENTS``).
-HYPOTHESIS_TEXT = {
-    "hurwitz": "A Hurwitz (Assumption 1)",
-    "rho_semisimple": "a finite M with ||e^(At)|| <= M e^(-rho t)",
-    "timescale": "ell tau_g,comp <= tau_c,min with ell >= 1 (Assumption 2)",
-    "stepsize": "gamma in (0, 2/(mu_u + L))",
-    "q_unit_interval": "q in (0, 1) (Lemma 3)",
-    "qu_spd": "Qu positive definite",
-    "qy_spd": "Qy positive definite",
-    "input_set": "U non-empty, compact, convex",
-    "initial_conditions": "Theorem 1's initial conditions",
-    "well_posed": "the hybrid basic conditions (Lemma 1)",
-}
+HYPOTHESIS_TEXT = {check_id: STATEMENTS[check_id].text for check_id in THEOREM1_HYPOTHESES}
 
 _VERDICT_WORDS = {True: "converges", False: "does NOT converge", None: "is undecided"}
 _VERDICT_TEX = {True: "converges", False: r"does \textbf{not} converge", None: r"is \textit{undecided}"}

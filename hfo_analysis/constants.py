@@ -377,7 +377,7 @@ def step_size_analysis(
     qu_eigenvalues = np.linalg.eigvalsh(Qu)
     mu_u, lambda_max_Qu = float(qu_eigenvalues[0]), float(qu_eigenvalues[-1])
     L = float(np.linalg.eigvalsh(Qu + H.T @ Qy @ H)[-1])
-    q = 1 - 2 * gamma * mu_u + gamma**2 * L**2
+    q = lemma3_q(gamma, mu_u, L)
     return StepSizeAnalysis(
         gamma=float(gamma),
         L=L,
@@ -420,6 +420,16 @@ def radius_formula(
     return M * norm_B * d_U / rate * (2 - exp(-rate * tau) + factor)
 
 
+def lemma3_q(gamma: Any, mu_u: Any, L: Any) -> Any:
+    """The paper's q = 1 - 2 gamma mu_u + gamma^2 L^2 (Lemma 3), in any arithmetic (floats, CasADi, rationals)."""
+    return 1 - 2 * gamma * mu_u + gamma**2 * L**2
+
+
+def paper_factor(q: Any, ell: Any, sqrt: Callable[[Any], Any] = math.sqrt) -> Any:
+    """Theorem 1's factor q^{ell/2} = sqrt(q)^ell, in the arithmetic of ``sqrt`` (math, CasADi, arb)."""
+    return sqrt(q) ** ell
+
+
 #: Inputs of :func:`radius_function`, in order.
 RADIUS_INPUTS = ("rate", "M", "norm_B", "d_U", "gamma", "mu_u", "L", "ell", "tau")
 
@@ -438,8 +448,7 @@ def radius_function() -> ca.Function:
 
     symbols = [ca.SX.sym(name) for name in RADIUS_INPUTS]
     rate, M, norm_B, d_U, gamma, mu_u, L, ell, tau = symbols
-    q = 1 - 2 * gamma * mu_u + gamma**2 * L**2
-    r = radius_formula(M, norm_B, d_U, rate, tau, ca.sqrt(q) ** ell, exp=ca.exp)
+    r = radius_formula(M, norm_B, d_U, rate, tau, paper_factor(lemma3_q(gamma, mu_u, L), ell, ca.sqrt), exp=ca.exp)
     gradient = ca.gradient(r, ca.vertcat(*symbols))
     return ca.Function("radius", symbols, [r, gradient], list(RADIUS_INPUTS), ["r", "gradient"])
 
@@ -661,7 +670,7 @@ def _step_bounds_exact(problem: FOProblem) -> _ExactStepBounds:
         how = "H enclosed in floating point with rigorous error bounds (dc_gain_enclosure)"
     mu_low, Lambda_up = symmetric_eigenvalue_bounds(Qu)
     gamma = flint.fmpq(*Fraction(problem.algorithm.gamma).as_integer_ratio())
-    q_up = 1 - 2 * gamma * mu_low + gamma**2 * L_up**2
+    q_up = lemma3_q(gamma, mu_low, L_up)
     contraction_up = max(abs(1 - gamma * mu_low), abs(1 - gamma * Lambda_up))
     return _ExactStepBounds(
         q_up,
@@ -722,7 +731,7 @@ def _radii(
     """
     timing = problem.timing
     M, rate = bound.M, bound.rate
-    paper, sound = steps.sqrt_q**ell, min(1.0, steps.contraction) ** ell
+    paper, sound = paper_factor(steps.q, ell), min(1.0, steps.contraction) ** ell
     variants = {
         "r": (timing.tau_min, paper),
         "r_proof": (timing.tau_max, paper),
@@ -760,7 +769,7 @@ def _radii_upper(
         arb = flint.arb
         M, B, D = arb(bound.M), arb(norm_B.value), arb(diameter.value)
         rate = arb(bound.rate)
-        factors = {"paper": arb(q_up).sqrt() ** ell, "sound": arb(c_up) ** ell}
+        factors = {"paper": paper_factor(arb(q_up), ell, arb.sqrt), "sound": arb(c_up) ** ell}
         upper = {}
         for name, (tau, _) in variants.items():
             f = factors["sound" if name == "r_sound" else "paper"]
@@ -981,7 +990,7 @@ def compute_constants(problem: FOProblem) -> HFOConstants:
     ell = timescale_ell(problem.timing)
     diameter = problem.input_set.diameter()
     norm_B = float(np.linalg.norm(plant.B, 2))
-    factor = steps.sqrt_q**ell
+    factor = paper_factor(steps.q, ell)
     if plant.n <= EXACT_STATES:
         sdp = LyapunovSDP(plant.A)
         choice = choose_rate(plant.A, spectrum, problem.timing.tau_min, factor, sdp)
@@ -1088,7 +1097,7 @@ def _provenance(
 
 def _factor(constants: HFOConstants, contraction: Literal["paper", "sound"]) -> float:
     if contraction == "paper":
-        return constants.steps.sqrt_q**constants.ell
+        return paper_factor(constants.steps.q, constants.ell)
     return min(1.0, constants.steps.contraction) ** constants.ell
 
 

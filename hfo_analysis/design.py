@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize, minimize_scalar
 
 from .budget import check_sdp, check_timescales
-from .constants import HFOConstants, compute_constants, radius_formula, step_size_analysis, timescale_ell
+from .constants import HFOConstants, compute_constants, paper_factor, radius_formula, step_size_analysis, timescale_ell
 from .errors import HFOError, ProblemError
 from .hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
 from .lti import Controllability, controllable_subspace, dc_gain, is_hurwitz, pbh_controllability
@@ -387,7 +387,7 @@ class _Screener:
         except ProblemError:
             return None
         steps = step_size_analysis(objective.Qu, objective.Qy, H, self.problem.algorithm.gamma)
-        return steps.sqrt_q**self.ell, bool(steps.q_in_unit_interval and self.ell >= 1)
+        return paper_factor(steps.q, self.ell), bool(steps.q_in_unit_interval and self.ell >= 1)
 
     def gain(self, K: NDArray[np.float64]) -> _Screen:
         """M = 1 below the logarithmic norm, else sqrt(cond P) with (A_K + rate I)^T P + P (A_K + rate I) = -I."""

@@ -45,6 +45,7 @@ __all__ = [
     "HURWITZ_TOLERANCE",
     "HurwitzTest",
     "is_hurwitz",
+    "spectral_abscissa",
     "dc_gain",
     "steady_state",
     "FIXED_POINT_TOLERANCE",
@@ -104,6 +105,11 @@ class HurwitzTest:
         return f"eigenvalue {self.slowest.real:.6g}{self.slowest.imag:+.6g}j has real part {where}"
 
 
+def spectral_abscissa(M: NDArray[np.float64]) -> float:
+    """max Re lambda(M), a continuous function of M (for root finding; the decision is :func:`is_hurwitz`)."""
+    return float(np.max(np.linalg.eigvals(M).real))
+
+
 def is_hurwitz(
     A: NDArray[np.float64], eigenvalues: NDArray[np.complex128] | None = None, name: str = "A"
 ) -> HurwitzTest:
@@ -128,23 +134,6 @@ def is_hurwitz(
     return HurwitzTest(bool(slowest.real < -tolerance), float(slowest.real), slowest, tolerance)
 
 
-def dc_gain(
-    A: NDArray[np.float64], B: NDArray[np.float64], Psi: NDArray[np.float64] | None = None, name: str = "A"
-) -> NDArray[np.float64]:
-    """The DC gain H = -Psi A^-1 B (Section II-B; Psi = I when ``None``).
-
-    Raises
-    ------
-    ProblemError
-        Naming ``name``, if A is exactly singular or the gain is not finite.
-    """
-    x = steady_state(A, B, name=name)
-    gain = x if Psi is None else Psi @ x
-    if not np.all(np.isfinite(gain)):
-        raise ProblemError(f"{name}: the DC gain H = -Psi A^-1 B is not finite")
-    return gain
-
-
 def steady_state(
     A: NDArray[np.float64], B: NDArray[np.float64], u: NDArray[np.float64] | None = None, name: str = "A"
 ) -> NDArray[np.float64]:
@@ -161,6 +150,19 @@ def steady_state(
         return -np.linalg.solve(A, B if u is None else B @ u)
     except np.linalg.LinAlgError:
         raise ProblemError(f"{name}: singular, so there is no steady state x = -A^-1 B u") from None
+
+
+def dc_gain(
+    A: NDArray[np.float64], B: NDArray[np.float64], Psi: NDArray[np.float64] | None = None, name: str = "A"
+) -> NDArray[np.float64]:
+    """The DC gain H = -Psi A^-1 B (Section II-B; Psi = I when ``None``): :func:`steady_state` per unit input,
+    seen through Psi. Raises :class:`~hfo_analysis.errors.ProblemError` naming ``name`` if A is singular
+    or the gain is not finite."""
+    x = steady_state(A, B, name=name)
+    gain = x if Psi is None else Psi @ x
+    if not np.all(np.isfinite(gain)):
+        raise ProblemError(f"{name}: the DC gain H = -Psi A^-1 B is not finite")
+    return gain
 
 
 def projected_iteration(

@@ -34,7 +34,7 @@ from scipy.optimize import minimize_scalar
 
 from .budget import check_dense
 from .errors import ProblemError
-from .lti import is_hurwitz
+from .lti import is_hurwitz, spectral_abscissa
 from .validation import as_matrix
 
 __all__ = [
@@ -183,14 +183,14 @@ def _crossing_candidates(A: NDArray[np.float64], E: NDArray[np.float64]) -> NDAr
 def _bisection_margin(A: NDArray[np.float64], E: NDArray[np.float64], upper: float) -> float | None:
     """First mu in (0, upper] where the spectral abscissa of A + mu E reaches 0 (scan + bisection)."""
     grid = np.linspace(0.0, upper, 401)
-    hurwitz = [is_hurwitz(A + mu * E).holds for mu in grid]
-    index = next((i for i, holds in enumerate(hurwitz) if not holds), None)
+    values = [spectral_abscissa(A + mu * E) for mu in grid]
+    index = next((i for i, v in enumerate(values) if v >= 0), None)
     if index is None or index == 0:
         return None
     lo, hi = grid[index - 1], grid[index]
     for _ in range(200):
         mid = 0.5 * (lo + hi)
-        if is_hurwitz(A + mid * E).holds:
+        if spectral_abscissa(A + mid * E) < 0:
             lo = mid
         else:
             hi = mid

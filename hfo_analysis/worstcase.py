@@ -584,7 +584,7 @@ def worst_case(
     def evaluate(mats) -> tuple[float, NDArray[np.float64], NDArray[np.float64]] | None:
         try:
             return asymptotic_error(problem, *mats, sampling=sampling)
-        except (SolverError, np.linalg.LinAlgError):
+        except (SolverError, ProblemError, np.linalg.LinAlgError):
             return None
 
     best: tuple[float, tuple, NDArray[np.float64], NDArray[np.float64], str] | None = None

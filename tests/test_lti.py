@@ -12,6 +12,7 @@ from hfo_analysis import (
     Perturbation,
     ProblemError,
     Sampling,
+    SolverError,
     complex_stability_radius,
     directional_margin,
     problem_from_dict,
@@ -21,7 +22,13 @@ from hfo_analysis import (
     worstcase,
 )
 from hfo_analysis.hypotheses import check_hypotheses
-from hfo_analysis.lti import controllable_subspace, is_hurwitz, pbh_controllability, steady_state
+from hfo_analysis.lti import (
+    controllable_subspace,
+    is_hurwitz,
+    pbh_controllability,
+    projected_fixed_point,
+    steady_state,
+)
 
 
 def rod(n: int, nodes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -158,3 +165,21 @@ def test_matrix_arguments_are_validated() -> None:
         pbh_controllability(-np.eye(2), np.ones((3, 1)))
     with pytest.raises(ProblemError, match="^A: singular"):
         steady_state(np.zeros((2, 2)), np.ones((2, 1)), np.ones(1))
+
+
+def test_projected_fixed_point_satisfies_the_box_kkt_conditions() -> None:
+    """A non-symmetric K with positive definite symmetric part: the fixed point of u = Pi_U[u - t (K u + c)] on a
+    box is the u whose gradient g = K u + c vanishes on free coordinates and points outwards on active ones."""
+    rng = np.random.default_rng(3)
+    S = rng.normal(size=(5, 5))
+    K = S @ S.T / 5 + np.eye(5) + 0.8 * (S - S.T)
+    c = 3 * rng.normal(size=5)
+    lower, upper = -np.ones(5), np.ones(5)
+    u = projected_fixed_point(K, c, lambda v: np.clip(v, lower, upper), "test", "K")
+    g = K @ u + c
+    at_lower, at_upper = np.isclose(u, lower, atol=1e-12), np.isclose(u, upper, atol=1e-12)
+    assert 0 < np.sum(at_lower | at_upper) < 5  # some, not all, bounds active: a real test of both cases
+    assert np.all(np.abs(g[~(at_lower | at_upper)]) < 1e-10)
+    assert np.all(g[at_lower] > 0) and np.all(g[at_upper] < 0)
+    with pytest.raises(SolverError, match="^test: K is not positive definite"):
+        projected_fixed_point(-K, c, lambda v: v, "test", "K")

@@ -49,6 +49,7 @@ from ..constants import (  # noqa: E402
     HFOConstants,
     Radii,
     exponential_samples,
+    paper_factor,
     radius_formula,
     sampled_exponential_peak,
     state_error_bound,
@@ -643,7 +644,7 @@ def radius_versus_rate(
         M = M_sampled = np.array([sampled(rate) for rate in rates])
         how = f"M = the sampled peak ({EXACT_STATES}+ states: no SDP; ExponentialSamples, not verified)"
     timing, steps = constants.timing, constants.steps
-    factor = steps.sqrt_q**constants.ell
+    factor = paper_factor(steps.q, constants.ell)
     scale = (constants.norm_B, constants.diameter.value)
 
     def radius(m: NDArray[np.float64], tau: float) -> NDArray[np.float64]:

@@ -172,13 +172,14 @@ def projected_iteration(
     start: NDArray[np.float64],
     step: float,
     max_iter: int,
+    tolerance: float = FIXED_POINT_TOLERANCE,
 ) -> tuple[NDArray[np.float64], bool]:
     """u <- Pi_U[u - step (K u + c)] from ``start`` for at most ``max_iter`` steps, and whether a step
-    moved u by at most :data:`FIXED_POINT_TOLERANCE` (1 + ||u||) (converged)."""
+    moved u by at most ``tolerance`` (1 + ||u||) (converged; 0 runs until u is a floating-point fixed point)."""
     u = start
     for _ in range(max_iter):
         new = project(u - step * (K @ u + c))
-        if np.linalg.norm(new - u) <= FIXED_POINT_TOLERANCE * (1 + np.linalg.norm(u)):
+        if np.linalg.norm(new - u) <= tolerance * (1 + np.linalg.norm(u)):
             return new, True
         u = new
     return u, False

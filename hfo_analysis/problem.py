@@ -454,7 +454,9 @@ def _polish_optimum(
     def residual(v: NDArray[np.float64]) -> float:
         return float(np.linalg.norm(v - input_set.project(v - step * (hessian @ v + linear))))
 
-    candidate, _ = projected_iteration(hessian, linear, input_set.project, input_set.project(u), step, 50)
+    candidate, _ = projected_iteration(
+        hessian, linear, input_set.project, input_set.project(u), step, 50, tolerance=0.0
+    )
     return candidate if residual(candidate) <= residual(u) else u
 
 

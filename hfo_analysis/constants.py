@@ -284,7 +284,7 @@ def sampled_exponential_peak(
         Horizon; by default (2n + 20) / max(rho - rate, 0.02 rho), beyond which the polynomial
         factors of e^{At} e^{rate t} have decayed.
     """
-    A = np.atleast_2d(np.asarray(A, dtype=float))
+    A = as_matrix(A, "A", square=True)
     rho = float(-np.max(np.linalg.eigvals(A).real))
     if t_max is None:
         t_max = (2 * A.shape[0] + 20) / max(rho - rate, 0.02 * rho)

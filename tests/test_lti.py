@@ -18,6 +18,7 @@ from hfo_analysis import (
     problem_from_dict,
     robustness_margin,
     run_sweep,
+    sampled_exponential_peak,
     spectral_info,
     worstcase,
 )
@@ -158,7 +159,8 @@ def test_every_entry_point_agrees_at_the_table1_boundary(section6: FOProblem, mu
 
 def test_matrix_arguments_are_validated() -> None:
     """A bare matrix of the wrong shape is a ProblemError naming the argument, never a numpy error."""
-    for call in (complex_stability_radius, is_hurwitz, spectral_info, lambda A: directional_margin(A, "ones")):
+    bare = (complex_stability_radius, is_hurwitz, spectral_info, lambda A: sampled_exponential_peak(A, 1.0))
+    for call in (*bare, lambda A: directional_margin(A, "ones")):
         with pytest.raises(ProblemError, match=r"^A: expected a square matrix, found shape \(3, 4\)"):
             call(np.ones((3, 4)))
     with pytest.raises(ProblemError, match="^B: expected 2 rows instead of 3"):

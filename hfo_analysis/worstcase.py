@@ -207,7 +207,7 @@ def error_upper_bound(problem: FOProblem, a: float, b: float, h: float, sampling
     root_inverse = vectors @ np.diag(eigenvalues**-0.5) @ vectors.T
     coupling = float(np.linalg.norm(root_inverse @ H.T @ objective.Qy, 2))
     c1 = float(eigenvalues[0] ** -0.5) * coupling
-    c2 = float(np.linalg.norm(np.linalg.solve(plant.A, plant.B) @ root_inverse, 2)) * coupling
+    c2 = float(np.linalg.norm(steady_state(plant.A, plant.B) @ root_inverse, 2)) * coupling
     x_norm, u_norm = float(np.linalg.norm(problem.optimum.x)), float(np.linalg.norm(problem.optimum.u))
     u_max = _max_norm(problem.input_set)
     if sampling is Sampling.MEASURED:
@@ -447,7 +447,7 @@ def _structured_starts(
     u_tilde = problem.optimum.u
     u_dir = u_tilde / np.linalg.norm(u_tilde) if np.linalg.norm(u_tilde) > 0 else np.eye(m)[0]
     K0 = objective.Qu + problem.H.T @ objective.Qy @ problem.H
-    sensitivity = np.linalg.solve(plant.A, plant.B) @ np.linalg.solve(K0, problem.H.T @ objective.Qy)
+    sensitivity = -steady_state(plant.A, plant.B) @ np.linalg.solve(K0, problem.H.T @ objective.Qy)
     _, _, Wt = np.linalg.svd(sensitivity)
     e_dir = Wt[0]
     starts = []

@@ -16,15 +16,15 @@ import sys
 import types
 from typing import Any
 
-#: The public names, by the module (relative to the package) that defines them.
+#: The public names, by the module (relative to the package) that defines them: what users call and
+#: the types of what it returns. Internals (the compiled SDPs, the flow maps, the sweep's helpers)
+#: stay importable from their modules but are not part of this list.
 _EXPORTS: dict[str, tuple[str, ...]] = {
     "arc": ("Closeness", "HybridArc", "closeness"),
     "certify": (
         "CertifiedBound",
         "ExponentialBound",
         "LyapunovCheck",
-        "LyapunovSDP",
-        "LyapunovSolution",
         "certify_exponential_bound",
         "verify_lyapunov_certificate",
     ),
@@ -49,11 +49,12 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "timescale_ell",
     ),
     "convergence": ("ConvergenceVerdict", "closed_loop_verdict"),
+    "convergence.timing": ("IterationCounts",),
     "design": ("PreFeedbackDesign", "TradeoffPoint", "design_prefeedback"),
     "errors": ("CertificationError", "HFOError", "ProblemError", "SolverError"),
-    "flow": ("LinearFlow",),
-    "hypotheses": ("CheckReport", "check_hypotheses"),
-    "margins": ("complex_stability_radius", "directional_margin"),
+    "hypotheses": ("Check", "CheckReport", "check_hypotheses"),
+    "lti": ("Controllability", "ModeMargin"),
+    "margins": ("DirectionalMargin", "StabilityRadius", "complex_stability_radius", "directional_margin"),
     "model": ("Case3Order", "HybridFO", "HybridState", "ResetPolicy", "Sampling", "reset_policy"),
     "problem": (
         "Algorithm",
@@ -83,14 +84,14 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "SweepAxis",
         "SweepInterrupted",
         "SweepOptions",
-        "apply_point",
         "evaluate_point",
         "parse_set",
         "run_sweep",
         "sweep_points",
     ),
-    "tuning": ("GammaTuning", "TimingTuning", "tune_gamma", "tune_timing"),
-    "worstcase": ("WorstCase", "worst_case"),
+    "serialise": ("to_json",),
+    "tuning": ("GammaPoint", "GammaTuning", "TimingPoint", "TimingTuning", "tune_gamma", "tune_timing"),
+    "worstcase": ("TimerEffect", "UpperBound", "WorstCase", "worst_case"),
 }
 
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}

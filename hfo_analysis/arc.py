@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from .errors import ProblemError
 from .flow import LinearFlow
+from .serialise import to_json
 
 __all__ = ["HybridArc", "Closeness", "closeness"]
 
@@ -278,10 +279,8 @@ class HybridArc:
         A number that is not finite (a diverging arc) is ``None``, and ``non_finite`` says how many.
         """
         arrays = {name: getattr(self, name) for name in ("t", "x", "u", "ys", "z", "tau_c", "tau_g")}
-        data: dict[str, Any] = {name: _finite_lists(values) for name, values in arrays.items()}
-        data["j"] = [int(v) for v in self.j]
         count = sum(int(np.count_nonzero(~np.isfinite(values))) for values in arrays.values())
-        return {**data, **self._metadata(), "non_finite": count}
+        return to_json({**arrays, "j": self.j, **self._metadata(), "non_finite": count})
 
     def to_npz(self, path: str | Path) -> None:
         """Save the export layout to a NumPy ``.npz`` file (:meth:`from_npz` reads it back)."""
@@ -389,12 +388,6 @@ class HybridArc:
             "rates": data["rates"],
         }
         return cls._from_parts(data, metadata)
-
-
-def _finite_lists(values: NDArray[np.float64]) -> list[Any]:
-    """``values.tolist()`` with every non-finite number replaced by ``None``."""
-    as_objects = np.where(np.isfinite(values), values, None) if np.any(~np.isfinite(values)) else values
-    return as_objects.tolist()
 
 
 @dataclass(frozen=True)

@@ -57,6 +57,8 @@ from .certify import (
 from .errors import CertificationError, ProblemError
 from .model import SIMULTANEITY_TOLERANCE
 from .problem import FOProblem, Timing
+from .provenance import CONSTANTS_PROVENANCE, FLOATING_POINT
+from .serialise import to_json
 from .sets import Ball, Box, Diameter, InputSet
 
 if TYPE_CHECKING:
@@ -843,69 +845,70 @@ class HFOConstants:
     def to_dict(self) -> dict[str, Any]:
         """The constants as the JSON object of ``hfo constants --json`` (the README's JSON contract)."""
         spectrum, steps, radii = self.spectrum, self.steps, self.radii
-        return {
-            "H": self.H,
-            "u_opt": self.u_opt,
-            "x_opt": self.x_opt,
-            "eigenvalues": [[float(v.real), float(v.imag)] for v in spectrum.eigenvalues],
-            "rho": spectrum.rho,
-            "defective": spectrum.defective,
-            "slow_eigenvalues": [[float(v.real), float(v.imag)] for v in spectrum.slow_eigenvalues],
-            "algebraic_multiplicity": spectrum.algebraic_multiplicity,
-            "geometric_multiplicity": spectrum.geometric_multiplicity,
-            "slow_eigenvalue_condition": spectrum.slow_condition,
-            "eigenvector_condition": spectrum.eigenvector_condition,
-            "strongly_nonnormal": spectrum.strongly_nonnormal,
-            "log_norm": spectrum.log_norm,
-            "rho_used": self.rho_used,
-            "rate_ratio": self.rho_used / spectrum.rho,
-            "M": self.M,
-            "M_certified": self.bound.certified,
-            "M_lyapunov": self.M,
-            "M_sampled": self.peak.value,
-            "M_sampled_t": self.peak.t,
-            "norm_B": self.norm_B,
-            "L": steps.L,
-            "mu_u": steps.mu_u,
-            "lambda_max_Qu": steps.lambda_max_Qu,
-            "gamma": steps.gamma,
-            "q": steps.q,
-            "q_in_unit_interval": steps.q_in_unit_interval,
-            "sqrt_q": steps.sqrt_q,
-            "contraction_factor": steps.contraction,
-            "contraction_inequality": (
-                "||Pi_U[z - gamma grad_u Phi(z, y_s)] - Pi_U[z' - gamma grad_u Phi(z', y_s)]|| <= "
-                "||I - gamma Qu||_2 ||z - z'|| (y_s held between input changes; Pi_U non-expansive)"
-            ),
-            "gamma_max_paper": steps.gamma_max_paper,
-            "gamma_max_q": steps.gamma_max_q,
-            "gamma_max_contraction": steps.gamma_max_contraction,
-            "gamma_in_paper_interval": steps.gamma_in_paper_interval,
-            "ell": self.ell,
-            "assumption2_holds": self.ell >= 1,
-            "tau_comp": self.timing.tau_comp,
-            "tau_min": self.timing.tau_min,
-            "tau_max": self.timing.tau_max,
-            "d_U": self.diameter.value,
-            "d_U_exact": self.diameter.exact,
-            "d_U_certified_upper": self.diameter_upper.value,
-            "norm_B_certified_upper": self.norm_B_upper.value,
-            "r": radii.r,
-            "r_proof": radii.r_proof,
-            "r_global": radii.r_global,
-            "r_sound": radii.r_sound,
-            "r_any_input": radii.r_any_input,
-            "r_certified": radii.certified,
-            "r_certified_upper": radii.upper["r"],
-            "r_proof_certified_upper": radii.upper["r_proof"],
-            "r_global_certified_upper": radii.upper["r_global"],
-            "r_sound_certified_upper": radii.upper["r_sound"],
-            "r_any_input_certified_upper": radii.upper["r_any_input"],
-            "r_gradient": dict(self.gradient),
-            "theorem1_applies": self.theorem1_applies,
-            "notes": list(self.notes),
-            "provenance": {key: {"method": p.method, "certified": p.certified} for key, p in self.provenance.items()},
-        }
+        return to_json(
+            {
+                "H": self.H,
+                "u_opt": self.u_opt,
+                "x_opt": self.x_opt,
+                "eigenvalues": spectrum.eigenvalues,
+                "rho": spectrum.rho,
+                "defective": spectrum.defective,
+                "slow_eigenvalues": spectrum.slow_eigenvalues,
+                "algebraic_multiplicity": spectrum.algebraic_multiplicity,
+                "geometric_multiplicity": spectrum.geometric_multiplicity,
+                "slow_eigenvalue_condition": spectrum.slow_condition,
+                "eigenvector_condition": spectrum.eigenvector_condition,
+                "strongly_nonnormal": spectrum.strongly_nonnormal,
+                "log_norm": spectrum.log_norm,
+                "rho_used": self.rho_used,
+                "rate_ratio": self.rho_used / spectrum.rho,
+                "M": self.M,
+                "M_certified": self.bound.certified,
+                "M_sampled": self.peak.value,
+                "M_sampled_t": self.peak.t,
+                "norm_B": self.norm_B,
+                "L": steps.L,
+                "mu_u": steps.mu_u,
+                "lambda_max_Qu": steps.lambda_max_Qu,
+                "gamma": steps.gamma,
+                "q": steps.q,
+                "q_in_unit_interval": steps.q_in_unit_interval,
+                "sqrt_q": steps.sqrt_q,
+                "contraction_factor": steps.contraction,
+                "contraction_inequality": (
+                    "||Pi_U[z - gamma grad_u Phi(z, y_s)] - Pi_U[z' - gamma grad_u Phi(z', y_s)]|| <= "
+                    "||I - gamma Qu||_2 ||z - z'|| (y_s held between input changes; Pi_U non-expansive)"
+                ),
+                "gamma_max_paper": steps.gamma_max_paper,
+                "gamma_max_q": steps.gamma_max_q,
+                "gamma_max_contraction": steps.gamma_max_contraction,
+                "gamma_in_paper_interval": steps.gamma_in_paper_interval,
+                "ell": self.ell,
+                "assumption2_holds": self.ell >= 1,
+                "tau_comp": self.timing.tau_comp,
+                "tau_min": self.timing.tau_min,
+                "tau_max": self.timing.tau_max,
+                "d_U": self.diameter.value,
+                "d_U_exact": self.diameter.exact,
+                "d_U_certified_upper": self.diameter_upper.value,
+                "norm_B_certified_upper": self.norm_B_upper.value,
+                "r": radii.r,
+                "r_proof": radii.r_proof,
+                "r_global": radii.r_global,
+                "r_sound": radii.r_sound,
+                "r_any_input": radii.r_any_input,
+                "r_certified": radii.certified,
+                "r_certified_upper": radii.upper["r"],
+                "r_proof_certified_upper": radii.upper["r_proof"],
+                "r_global_certified_upper": radii.upper["r_global"],
+                "r_sound_certified_upper": radii.upper["r_sound"],
+                "r_any_input_certified_upper": radii.upper["r_any_input"],
+                "r_gradient": self.gradient,
+                "theorem1_applies": self.theorem1_applies,
+                "notes": self.notes,
+                "provenance": self.provenance,
+            }
+        )
 
 
 def _gradient(
@@ -1004,10 +1007,9 @@ def compute_constants(problem: FOProblem) -> HFOConstants:
     diameter_upper = _diameter_upper(problem.input_set, diameter)
     radii = _radii(problem, bound, norm_B_upper, diameter_upper, steps, ell)
     notes = _notes(spectrum, steps, bound, radii, ell) + [f"certification retry after failure at {a}" for a in attempts]
-    provenance = _provenance(spectrum, choice, bound, peak, diameter, radii, optimum.method) | {
-        "d_U_certified_upper": Provenance(diameter_upper.method, diameter_upper.certified),
-        "norm_B_certified_upper": Provenance(norm_B_upper.method, norm_B_upper.certified),
-    }
+    provenance = _provenance(
+        spectrum, choice, bound, peak, diameter, radii, optimum.method, diameter_upper, norm_B_upper
+    )
     return HFOConstants(
         H=H,
         u_opt=optimum.u,
@@ -1038,57 +1040,39 @@ def _provenance(
     diameter: Diameter,
     radii: Radii,
     optimum_method: str,
+    diameter_upper: CertifiedBound,
+    norm_B_upper: CertifiedBound,
 ) -> dict[str, Provenance]:
-    floating = "floating point (numpy), not verified"
-    radius = (
-        "float evaluation of the formula with the reported rho_used, M, ||B||, d_U, q, ell; "
-        f"its rigorous upper bound is the matching *_certified_upper ({radii.method})"
-    )
-    return {
-        "H": Provenance("LU solve (numpy), H = -Psi A^-1 B (Section II-B); " + floating, False),
-        "u_opt": Provenance(optimum_method + "; the steady-state problem of Section II", False),
-        "x_opt": Provenance("x_tilde = -A^-1 B u_tilde (numpy solve)", False),
-        "rho": Provenance(spectrum.method + "; min |Re lambda(A)|, rho's definition (Theorem 1)", False),
-        "defective": Provenance(spectrum.method, False),
-        "rho_used": Provenance(f"{choice.method}; the certificate's rate ({bound.method})", bound.certified),
-        "M": Provenance(bound.method, bound.certified),
-        "M_lyapunov": Provenance(bound.method, bound.certified),
-        "M_sampled": Provenance(peak.method, False),
-        "eigenvector_condition": Provenance("numpy cond of the eigenvector basis (scipy eig); " + floating, False),
-        "slow_eigenvalue_condition": Provenance("1/|y^H x| for unit left/right eigenvectors; " + floating, False),
-        "log_norm": Provenance("lambda_max((A + A^T)/2), numpy eigvalsh; " + floating, False),
-        "norm_B": Provenance("||B||_2 by SVD (numpy); " + floating, False),
-        "L": Provenance(
-            "lambda_max(Qu + H^T Qy H), the definition of L before Lemma 3, numpy eigvalsh; " + floating, False
+    """Every number's :data:`~hfo_analysis.provenance.CONSTANTS_PROVENANCE` text, then how this
+    problem's value was obtained, and whether it is certified."""
+    data = "exact (the problem file)"
+    names = tuple(radii.upper)
+    details = {
+        "H": (FLOATING_POINT, False),
+        "u_opt": (optimum_method, False),
+        "x_opt": (FLOATING_POINT, False),
+        **dict.fromkeys(
+            ("eigenvalues", "rho", "defective", "slow_eigenvalues", "algebraic_multiplicity", "geometric_multiplicity"),
+            (spectrum.method, False),
         ),
-        "mu_u": Provenance("lambda_min(Qu), numpy eigvalsh; " + floating, False),
-        "q": Provenance("1 - 2 gamma mu_u + gamma^2 L^2 (Lemma 3); " + floating, False),
-        "sqrt_q": Provenance("sqrt(q), the paper's factor per iteration, the proof of Theorem 1", False),
-        "gamma_max_paper": Provenance("2/(mu_u + L), the step-size interval of Theorems 1-2", False),
-        "gamma_max_q": Provenance("2 mu_u / L^2: q < 1 iff gamma < this", False),
-        "gamma_max_contraction": Provenance("2 / lambda_max(Qu): ||I - gamma Qu|| < 1 iff gamma < this", False),
-        "r_gradient": Provenance("CasADi gradient of the symbolic r (radius_function), M held fixed", False),
-        "contraction_factor": Provenance("max_i |1 - gamma lambda_i(Qu)| = ||I - gamma Qu||_2; " + floating, False),
-        "ell": Provenance(
-            "largest integer with ell tau_comp <= tau_min, relative tolerance "
-            f"{SIMULTANEITY_TOLERANCE:g} of tau_comp (the simulator's); Assumption 2",
-            False,
-        ),
-        "d_U": Provenance(diameter.method + (" (exact)" if diameter.exact else " (upper bound)"), False),
-        "eigenvalues": Provenance(spectrum.method, False),
-        **{
-            key: Provenance(spectrum.method, False)
-            for key in ("slow_eigenvalues", "algebraic_multiplicity", "geometric_multiplicity")
-        },
-        "M_sampled_t": Provenance("where the sampled supremum M_sampled is attained", False),
-        "rate_ratio": Provenance("rho_used / rho", False),
-        "lambda_max_Qu": Provenance("lambda_max(Qu), numpy eigvalsh; " + floating, False),
-        **{name: Provenance(radius, False) for name in ("r", "r_proof", "r_global", "r_sound", "r_any_input")},
-        **{
-            f"{name}_certified_upper": Provenance(radii.method, radii.certified)
-            for name in ("r", "r_proof", "r_global", "r_sound", "r_any_input")
-        },
+        "rho_used": (f"{choice.method}; the certificate's rate ({bound.method})", bound.certified),
+        "M": (bound.method, bound.certified),
+        "M_sampled": (peak.method, False),
+        "ell": (f"relative tolerance {SIMULTANEITY_TOLERANCE:g} of tau_comp (the simulator's)", False),
+        "d_U": (diameter.method + (" (exact)" if diameter.exact else " (upper bound)"), False),
+        "d_U_certified_upper": (diameter_upper.method, diameter_upper.certified),
+        "norm_B_certified_upper": (norm_B_upper.method, norm_B_upper.certified),
+        **dict.fromkeys(("gamma", "tau_comp", "tau_min", "tau_max"), (data, True)),
+        **dict.fromkeys(names, (f"its rigorous upper bound is the matching *_certified_upper ({radii.method})", False)),
+        **dict.fromkeys((f"{name}_certified_upper" for name in names), (radii.method, radii.certified)),
     }
+    floating = ("eigenvector_condition", "slow_eigenvalue_condition", "log_norm", "norm_B", "L", "mu_u")
+    details |= dict.fromkeys(floating + ("lambda_max_Qu", "q", "contraction_factor"), (FLOATING_POINT, False))
+    provenance = {}
+    for key, how in CONSTANTS_PROVENANCE.items():
+        detail, certified = details.get(key, ("", False))
+        provenance[key] = Provenance(f"{how}; {detail}" if detail else how, certified)
+    return provenance
 
 
 # -- the right-hand sides of the bounds as functions of t ------------------------------------------

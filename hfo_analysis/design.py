@@ -56,6 +56,7 @@ from .errors import HFOError, ProblemError
 from .hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
 from .lti import Controllability, controllable_subspace, pbh_controllability
 from .problem import FOProblem, Plant
+from .serialise import to_json
 
 __all__ = [
     "DesignMethod",
@@ -152,7 +153,7 @@ class TradeoffPoint:
 
     def to_dict(self) -> dict[str, Any]:
         """The point as a JSON-ready dict."""
-        return dict(self.__dict__)
+        return to_json(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -234,50 +235,52 @@ class PreFeedbackDesign:
     def to_dict(self) -> dict[str, Any]:
         """The design as the JSON object of ``hfo design --json``."""
         c, ol = self.constants, self.open_loop
-        return {
-            "eta": self.eta,
-            "design_method": self.design_method,
-            "family": self.family,
-            "K": self.K,
-            "poles": [[float(p.real), float(p.imag)] for p in self.poles],
-            "r": c.radii.r,
-            "r_certified_upper": c.radii.upper["r"],
-            "r_certified": c.radii.certified,
-            "achieved": self.achieved,
-            "failing_hypotheses": list(self.failing_hypotheses),
-            "rho": c.rho,
-            "rho_used": c.rho_used,
-            "M": c.M,
-            "M_certified": c.bound.certified,
-            "M_sampled": c.peak.value,
-            "norm_B": c.norm_B,
-            "d_U": c.diameter.value,
-            "L": c.steps.L,
-            "q": c.steps.q,
-            "q_in_unit_interval": c.steps.q_in_unit_interval,
-            "ell": c.ell,
-            "r_any_input": c.radii.r_any_input,
-            "r_proof": c.radii.r_proof,
-            "r_sound": c.radii.r_sound,
-            "theorem1_applies": self.theorem1_holds,
-            "H": c.H,
-            "u_opt": c.u_opt,
-            "x_opt": c.x_opt,
-            "H_open_loop": None if ol is None else ol.H,
-            "u_opt_open_loop": None if ol is None else ol.u_opt,
-            "x_opt_open_loop": None if ol is None else ol.x_opt,
-            "r_open_loop": None if ol is None else ol.radii.r,
-            "r_open_loop_certified_upper": None if ol is None else ol.radii.upper["r"],
-            "controllability": self.controllability.to_dict(),
-            "uncontrollable_modes": [[float(p.real), float(p.imag)] for p in self.uncontrollable_modes],
-            "tradeoff": [point.to_dict() for point in self.tradeoff],
-            "limits": list(self.limits),
-            "notes": list(c.notes),
-            "screen_evaluations": self.screen_evaluations,
-            "certified_evaluations": self.certified_evaluations,
-            "method": self.method,
-            "certified": self.certified,
-        }
+        return to_json(
+            {
+                "eta": self.eta,
+                "design_method": self.design_method,
+                "family": self.family,
+                "K": self.K,
+                "poles": self.poles,
+                "r": c.radii.r,
+                "r_certified_upper": c.radii.upper["r"],
+                "r_certified": c.radii.certified,
+                "achieved": self.achieved,
+                "failing_hypotheses": list(self.failing_hypotheses),
+                "rho": c.rho,
+                "rho_used": c.rho_used,
+                "M": c.M,
+                "M_certified": c.bound.certified,
+                "M_sampled": c.peak.value,
+                "norm_B": c.norm_B,
+                "d_U": c.diameter.value,
+                "L": c.steps.L,
+                "q": c.steps.q,
+                "q_in_unit_interval": c.steps.q_in_unit_interval,
+                "ell": c.ell,
+                "r_any_input": c.radii.r_any_input,
+                "r_proof": c.radii.r_proof,
+                "r_sound": c.radii.r_sound,
+                "theorem1_applies": self.theorem1_holds,
+                "H": c.H,
+                "u_opt": c.u_opt,
+                "x_opt": c.x_opt,
+                "H_open_loop": None if ol is None else ol.H,
+                "u_opt_open_loop": None if ol is None else ol.u_opt,
+                "x_opt_open_loop": None if ol is None else ol.x_opt,
+                "r_open_loop": None if ol is None else ol.radii.r,
+                "r_open_loop_certified_upper": None if ol is None else ol.radii.upper["r"],
+                "controllability": self.controllability.to_dict(),
+                "uncontrollable_modes": self.uncontrollable_modes,
+                "tradeoff": self.tradeoff,
+                "limits": self.limits,
+                "notes": c.notes,
+                "screen_evaluations": self.screen_evaluations,
+                "certified_evaluations": self.certified_evaluations,
+                "method": self.method,
+                "certified": self.certified,
+            }
+        )
 
 
 # -- the Lyapunov family -------------------------------------------------------------------------------

@@ -48,6 +48,7 @@ from .errors import HFOError, ProblemError
 from .lti import format_eigenvalue, pbh_controllability
 from .model import Case3Order, Sampling
 from .problem import FOProblem
+from .serialise import to_json
 
 __all__ = ["THEOREM1_HYPOTHESES", "Check", "CheckReport", "check_hypotheses", "spectral_abscissa_check"]
 
@@ -62,7 +63,7 @@ class Check:
     detail: str
 
     def to_dict(self) -> dict[str, Any]:
-        return {"id": self.id, "holds": self.holds, "value": self.value, "detail": self.detail}
+        return to_json(self)
 
 
 @dataclass(frozen=True)
@@ -85,12 +86,9 @@ class CheckReport:
         raise KeyError(check_id)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "checks": [check.to_dict() for check in self.checks],
-            "all_hold": self.all_hold,
-            "sampling": self.sampling.value,
-            "case3": self.case3.value,
-        }
+        return to_json(
+            {"checks": self.checks, "all_hold": self.all_hold, "sampling": self.sampling, "case3": self.case3}
+        )
 
 
 def spectral_abscissa_check(A: NDArray[np.float64], check_id: str, name: str) -> Check:

@@ -21,6 +21,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from .serialise import to_json
+
 __all__ = [
     "PBH_TOLERANCE",
     "PBH_EXACT_STATES",
@@ -78,14 +80,16 @@ class ModeMargin:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields."""
-        return {
-            "eigenvalue": [float(self.eigenvalue.real), float(self.eigenvalue.imag)],
-            "multiplicity": self.multiplicity,
-            "singular_value": self.singular_value,
-            "relative": self.relative,
-            "nearly_uncontrollable": self.nearly_uncontrollable,
-            "exact": self.exact,
-        }
+        return to_json(
+            {
+                "eigenvalue": self.eigenvalue,
+                "multiplicity": self.multiplicity,
+                "singular_value": self.singular_value,
+                "relative": self.relative,
+                "nearly_uncontrollable": self.nearly_uncontrollable,
+                "exact": self.exact,
+            }
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,17 +154,19 @@ class Controllability:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields (the ``value`` of the ``controllable`` check)."""
-        return {
-            "controllable": self.controllable,
-            "stabilisable": self.stabilisable,
-            "margin": self.margin,
-            "tolerance": self.tolerance,
-            "scale": self.scale,
-            "nearly_uncontrollable": [mode.to_dict() for mode in self.nearly_uncontrollable],
-            "description": self.describe(),
-            "smallest_margins": [mode.to_dict() for mode in self.modes[:5]],
-            "method": self.method,
-        }
+        return to_json(
+            {
+                "controllable": self.controllable,
+                "stabilisable": self.stabilisable,
+                "margin": self.margin,
+                "tolerance": self.tolerance,
+                "scale": self.scale,
+                "nearly_uncontrollable": [mode.to_dict() for mode in self.nearly_uncontrollable],
+                "description": self.describe(),
+                "smallest_margins": [mode.to_dict() for mode in self.modes[:5]],
+                "method": self.method,
+            }
+        )
 
 
 def format_eigenvalue(value: complex) -> str:

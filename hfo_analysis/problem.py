@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from .budget import check_file_entries
 from .errors import ProblemError, SolverError
 from .outputs import file_kind
+from .serialise import to_json
 from .sets import InputSet, input_set_from_dict
 from .validation import as_matrix, as_scalar, as_vector, check_symmetric_positive_definite
 
@@ -232,14 +233,7 @@ class Perturbation:
 
     def to_dict(self) -> dict[str, Any]:
         """The ``[perturbation]`` table describing this perturbation."""
-        table: dict[str, Any] = {}
-        for name in ("A_hat", "B_hat", "H_hat"):
-            value = getattr(self, name)
-            if value is not None:
-                table[name] = value if isinstance(value, str) else value.tolist()
-        for name in ("scale", "kappa_c", "kappa_g", "theta_comp", "theta_min", "theta_max"):
-            table[name] = getattr(self, name)
-        return table
+        return _toml_table(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -410,25 +404,15 @@ class FOProblem:
 
     def to_dict(self) -> dict[str, Any]:
         """The problem as the nested tables of the TOML problem file."""
-        plant, objective = self.plant, self.objective
-        table: dict[str, Any] = {
-            "plant": {"A": plant.A.tolist(), "B": plant.B.tolist(), "Psi": plant.Psi.tolist(), "d": plant.d.tolist()},
-            "objective": {"Qu": objective.Qu.tolist(), "Qy": objective.Qy.tolist(), "yhat": objective.yhat.tolist()},
+        table: dict[str, Any] = {"name": self.name} if self.name else {}
+        table |= {
+            "plant": _toml_table(self.plant),
+            "objective": _toml_table(self.objective),
             "input_set": self.input_set.to_dict(),
-            "timing": {
-                "tau_comp": self.timing.tau_comp,
-                "tau_min": self.timing.tau_min,
-                "tau_max": self.timing.tau_max,
-            },
-            "algorithm": {"gamma": self.algorithm.gamma},
+            "timing": _toml_table(self.timing),
+            "algorithm": _toml_table(self.algorithm),
         }
-        if self.name:
-            table = {"name": self.name, **table}
-        initial = {}
-        for key in ("x", "u", "z", "ys", "tau_c", "tau_g"):
-            value = getattr(self.initial, key)
-            if value is not None:
-                initial[key] = value.tolist() if isinstance(value, np.ndarray) else value
+        initial = _toml_table(self.initial)
         if initial:
             table["initial"] = initial
         if self.perturbation is not None:
@@ -442,6 +426,12 @@ class FOProblem:
     def save(self, path: str | Path) -> None:
         """Write the problem to a TOML file."""
         Path(path).write_text(self.dumps())
+
+
+def _toml_table(part: Any) -> dict[str, Any]:
+    """A part of the problem as its table of the problem file: :func:`to_json` without the unset
+    (``None``) entries, which TOML cannot write."""
+    return {key: value for key, value in to_json(part).items() if value is not None}
 
 
 def _polish_optimum(

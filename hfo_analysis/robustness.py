@@ -59,7 +59,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -69,6 +69,7 @@ from .arc import HybridArc, closeness
 from .errors import ProblemError
 from .model import SIMULTANEITY_TOLERANCE, Case3Order, Sampling
 from .problem import FOProblem, Perturbation
+from .serialise import json_key, to_json
 from .simulate import simulate
 from .validation import as_scalar
 
@@ -184,13 +185,7 @@ class PerturbationDirection:
 
     def to_dict(self) -> dict[str, Any]:
         """The direction at delta = 1, JSON-ready."""
-        return {
-            "name": self.name,
-            "A_hat": self.A_hat.tolist(),
-            "B_hat": self.B_hat.tolist(),
-            "H_hat": self.H_hat.tolist(),
-            **{name: getattr(self, name) for name in _TIMERS},
-        }
+        return to_json(self)
 
 
 def perturbation_direction(problem: FOProblem, kind: str | None = None) -> PerturbationDirection:
@@ -278,22 +273,15 @@ class RobustnessPoint:
     """
 
     delta: float
-    epsilon: float
-    per_solution: tuple[float, ...]
-    nominal: tuple[str, ...]
-    patterns_match: tuple[bool, ...]
+    epsilon: float = field(metadata=json_key("eps"))
+    per_solution: tuple[float, ...] = field(metadata=json_key("eps_per_solution"))
+    nominal: tuple[str, ...] = field(metadata=json_key("nominal_candidate"))
+    patterns_match: tuple[bool, ...] = field(metadata=json_key("jump_patterns_match"))
     hurwitz: bool
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields."""
-        return {
-            "delta": self.delta,
-            "eps": self.epsilon,
-            "eps_per_solution": list(self.per_solution),
-            "nominal_candidate": list(self.nominal),
-            "jump_patterns_match": list(self.patterns_match),
-            "hurwitz": self.hurwitz,
-        }
+        return to_json(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -344,28 +332,30 @@ class RobustnessResult:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields (keys of ``hfo robustness --json``)."""
-        return {
-            "delta_max": self.delta_max,
-            "delta_fail": self.delta_fail,
-            "eps_at_delta_max": self.eps_at_delta_max,
-            "tau": self.tau,
-            "eps": self.eps,
-            "curve": [point.to_dict() for point in self.curve],
-            "deltas": [point.delta for point in self.curve],
-            "eps_curve": [point.epsilon for point in self.curve],
-            "solutions": [
-                {"label": s.label, "reset": s.reset, "seed": s.seed, "case3": s.case3} for s in self.solutions
-            ],
-            "direction": self.direction.to_dict(),
-            "delta_admissible": self.delta_admissible,
-            "sampling": self.sampling,
-            "case3": self.case3,
-            "points_per_interval": self.points,
-            "monotone": self.monotone,
-            "method": self.method,
-            "certified": self.certified,
-            "notes": list(self.notes),
-        }
+        return to_json(
+            {
+                "delta_max": self.delta_max,
+                "delta_fail": self.delta_fail,
+                "eps_at_delta_max": self.eps_at_delta_max,
+                "tau": self.tau,
+                "eps": self.eps,
+                "curve": self.curve,
+                "deltas": [point.delta for point in self.curve],
+                "eps_curve": [point.epsilon for point in self.curve],
+                "solutions": [
+                    {"label": s.label, "reset": s.reset, "seed": s.seed, "case3": s.case3} for s in self.solutions
+                ],
+                "direction": self.direction,
+                "delta_admissible": self.delta_admissible,
+                "sampling": self.sampling,
+                "case3": self.case3,
+                "points_per_interval": self.points,
+                "monotone": self.monotone,
+                "method": self.method,
+                "certified": self.certified,
+                "notes": self.notes,
+            }
+        )
 
 
 # -- nominal solutions with matched choices --------------------------------------------------------------

@@ -27,6 +27,7 @@ from scipy.optimize import linprog
 from scipy.spatial import HalfspaceIntersection
 
 from .errors import ProblemError, SolverError
+from .serialise import to_json
 from .validation import as_matrix, as_scalar, as_vector
 
 __all__ = ["InputSet", "Box", "Ball", "Polytope", "Diameter", "input_set_from_dict"]
@@ -99,9 +100,9 @@ class InputSet(ABC):
     def cvxpy_constraints(self, u: cp.Expression) -> list[cp.Constraint]:
         """Constraints stating ``u in U`` for a cvxpy expression ``u``."""
 
-    @abstractmethod
     def to_dict(self) -> dict[str, Any]:
-        """The ``[input_set]`` table of the problem file describing this set."""
+        """The ``[input_set]`` table of the problem file describing this set (``kind`` first)."""
+        return {"kind": self.kind} | to_json(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,9 +160,6 @@ class Box(InputSet):
     def cvxpy_constraints(self, u: cp.Expression) -> list[cp.Constraint]:
         return [u >= self.lower, u <= self.upper]
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"kind": "box", "lower": self.lower.tolist(), "upper": self.upper.tolist()}
-
     def as_polytope(self) -> Polytope:
         """The same set written as {u : G u <= h}."""
         eye = np.eye(self.dim)
@@ -213,9 +211,6 @@ class Ball(InputSet):
 
     def cvxpy_constraints(self, u: cp.Expression) -> list[cp.Constraint]:
         return [cp.norm(u - self.center, 2) <= self.radius]
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"kind": "ball", "center": self.center.tolist(), "radius": self.radius}
 
 
 def _lp_extent(G: NDArray[np.float64], h: NDArray[np.float64], direction: NDArray[np.float64]) -> float:
@@ -430,9 +425,6 @@ class Polytope(InputSet):
 
     def cvxpy_constraints(self, u: cp.Expression) -> list[cp.Constraint]:
         return [self.G @ u <= self.h]
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"kind": "polytope", "G": self.G.tolist(), "h": self.h.tolist()}
 
 
 def input_set_from_dict(table: dict[str, Any], dim: int | None = None) -> InputSet:

@@ -18,6 +18,7 @@ from .constants import compute_constants
 from .convergence import ConvergenceVerdict, closed_loop_verdict
 from .model import Case3Order, Sampling
 from .problem import Algorithm, FOProblem, Timing
+from .serialise import to_json
 
 __all__ = ["GammaPoint", "GammaTuning", "tune_gamma", "TimingPoint", "TimingTuning", "tune_timing"]
 
@@ -52,7 +53,7 @@ class GammaPoint:
 
     def to_dict(self) -> dict[str, Any]:
         """The point as a JSON-ready dict."""
-        return {"gamma": self.gamma, "holds": self.holds, "contraction": self.contraction, "certified": self.certified}
+        return to_json(self)
 
 
 @dataclass(frozen=True)
@@ -93,18 +94,7 @@ class GammaTuning:
 
     def to_dict(self) -> dict[str, Any]:
         """The tuning as a JSON-ready dict (key ``tuning`` of ``hfo design --tune gamma``)."""
-        return {
-            "gamma": self.gamma,
-            "holds": self.holds,
-            "contraction": self.contraction,
-            "certified": self.certified,
-            "detail": self.detail,
-            "curve": [point.to_dict() for point in self.curve],
-            "method": self.method,
-            "r": self.r,
-            "q": self.q,
-            "theorem1_applies": self.theorem1_applies,
-        }
+        return to_json(self)
 
 
 def _proven_contraction(verdict: ConvergenceVerdict) -> tuple[float, bool]:
@@ -215,7 +205,7 @@ class TimingPoint:
 
     def to_dict(self) -> dict[str, Any]:
         """The point as a JSON-ready dict."""
-        return dict(self.__dict__)
+        return to_json(self)
 
 
 def _timing_key(point: TimingPoint) -> tuple[int, float]:
@@ -251,13 +241,15 @@ class TimingTuning:
 
     def to_dict(self) -> dict[str, Any]:
         """The tuning as a JSON-ready dict (key ``tuning`` of ``hfo design --tune timing``)."""
-        return {
-            **self.best.to_dict(),
-            "detail": self.detail,
-            "widest": None if self.widest is None else self.widest.to_dict(),
-            "curve": [point.to_dict() for point in self.curve],
-            "method": self.method,
-        }
+        return to_json(
+            {
+                **self.best.to_dict(),
+                "detail": self.detail,
+                "widest": self.widest,
+                "curve": self.curve,
+                "method": self.method,
+            }
+        )
 
 
 def tune_timing(

@@ -48,6 +48,7 @@ from .errors import ProblemError, SolverError
 from .margins import complex_stability_radius, spectral_abscissa
 from .model import HybridFO, Sampling
 from .problem import FOProblem, Perturbation
+from .serialise import to_json
 from .sets import Ball, Box, InputSet, Polytope
 
 __all__ = [
@@ -299,42 +300,43 @@ class WorstCase:
         if self.timer is not None:
             t = self.timer
             timer = {
-                "nominal_iteration_counts": list(t.nominal_counts),
-                "perturbed_iteration_counts": list(t.perturbed_counts),
+                "nominal_iteration_counts": t.nominal_counts,
+                "perturbed_iteration_counts": t.perturbed_counts,
                 "nominal_converges": t.nominal_converges,
                 "perturbed_converges": t.perturbed_converges,
                 "detail": t.detail,
             }
-        upper = self.upper.value if math.isfinite(self.upper.value) else None
-        return {
-            "delta_A": a,
-            "delta_B": b,
-            "delta_H": h,
-            "unbounded": self.unbounded,
-            "error": self.error,
-            "error_upper": upper,
-            "error_upper_certified": self.upper.certified,
-            "error_upper_method": self.upper.method,
-            "ratio": self.ratio,
-            "nominal_error": self.nominal_error,
-            "A_hat": self.A_hat.tolist(),
-            "B_hat": self.B_hat.tolist(),
-            "H_hat": self.H_hat.tolist(),
-            "norms_F": [float(np.linalg.norm(m)) for m in (self.A_hat, self.B_hat, self.H_hat)],
-            "u_inf": None if self.u_inf is None else self.u_inf.tolist(),
-            "x_inf": None if self.x_inf is None else self.x_inf.tolist(),
-            "converges": self.converges,
-            "converges_detail": self.converges_detail,
-            "perturbed_hurwitz": self.perturbed_hurwitz,
-            "starts": self.starts,
-            "solves": self.solves,
-            "successful_solves": self.successful_solves,
-            "best_start": self.best_start,
-            "sampling": self.sampling.value,
-            "timer": timer,
-            "method": self.method,
-            "notes": list(self.notes),
-        }
+        return to_json(
+            {
+                "delta_A": a,
+                "delta_B": b,
+                "delta_H": h,
+                "unbounded": self.unbounded,
+                "error": self.error,
+                "error_upper": self.upper.value,
+                "error_upper_certified": self.upper.certified,
+                "error_upper_method": self.upper.method,
+                "ratio": self.ratio,
+                "nominal_error": self.nominal_error,
+                "A_hat": self.A_hat,
+                "B_hat": self.B_hat,
+                "H_hat": self.H_hat,
+                "norms_F": [float(np.linalg.norm(m)) for m in (self.A_hat, self.B_hat, self.H_hat)],
+                "u_inf": self.u_inf,
+                "x_inf": self.x_inf,
+                "converges": self.converges,
+                "converges_detail": self.converges_detail,
+                "perturbed_hurwitz": self.perturbed_hurwitz,
+                "starts": self.starts,
+                "solves": self.solves,
+                "successful_solves": self.successful_solves,
+                "best_start": self.best_start,
+                "sampling": self.sampling,
+                "timer": timer,
+                "method": self.method,
+                "notes": self.notes,
+            }
+        )
 
 
 # -- the NLP -----------------------------------------------------------------------------------------

@@ -147,7 +147,7 @@ def test_radii_recomputed_from_their_formulas(section6_constants: HFOConstants) 
     assert d["r_global"] == pytest.approx(K * (2 - math.exp(-2 * rate * d["tau_max"]) + paper), rel=1e-12)
     assert d["r_sound"] == pytest.approx(K * (2 - math.exp(-rate * d["tau_max"]) + sound), rel=1e-12)
     assert d["r_any_input"] == pytest.approx(K, rel=1e-12)
-    assert M == d["M_lyapunov"]
+    assert "M_lyapunov" not in d, "M is the one key of the certified M"
     assert d["r_any_input"] < d["r_sound"] < d["r"] < d["r_proof"] < d["r_global"]
 
 

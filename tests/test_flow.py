@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from hfo_analysis import LinearFlow
+from hfo_analysis.flow import LinearFlow
 
 
 def integrate(A: np.ndarray, B: np.ndarray, x0: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
+import re
 import subprocess
 import sys
 
@@ -21,11 +23,52 @@ def _imported_after(code: str, modules: tuple[str, ...] = HEAVY) -> list[str]:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def test_every_exported_name_resolves_once():
+def test_every_exported_name_is_the_object_its_module_defines():
     assert len(hfo_analysis.__all__) == len(set(hfo_analysis.__all__))
     for name in hfo_analysis.__all__:
-        assert getattr(hfo_analysis, name) is not None, name
+        module = importlib.import_module(f"hfo_analysis.{hfo_analysis._MODULE_OF[name]}")
+        value = getattr(hfo_analysis, name)
+        assert value is getattr(module, name), name
+        assert name in module.__all__, f"{name} is public in hfo_analysis but not in {module.__name__}.__all__"
+        defined_in = getattr(value, "__module__", module.__name__)
+        assert defined_in.startswith("hfo_analysis"), f"{name} is re-exported from {defined_in}"
     assert set(dir(hfo_analysis)) >= set(hfo_analysis.__all__)
+
+
+def test_internals_stay_out_of_the_top_level_but_importable():
+    from hfo_analysis.certify import LyapunovSDP
+    from hfo_analysis.flow import LinearFlow
+    from hfo_analysis.sweep import apply_point
+
+    for internal in (LinearFlow, LyapunovSDP, apply_point):
+        assert internal.__name__ not in hfo_analysis.__all__
+
+
+def _package_types(annotation: str, namespace: dict) -> set[str]:
+    """The names in a return annotation that are classes defined in hfo_analysis."""
+    names = set(re.findall(r"[A-Za-z_]\w*", annotation))
+    return {
+        name
+        for name in names
+        if isinstance(namespace.get(name), type) and namespace[name].__module__.startswith("hfo_analysis")
+    }
+
+
+def test_the_result_types_of_exported_functions_are_exported():
+    """Whoever can call an exported function can name (and isinstance-check) what it returns."""
+    missing = {}
+    for name in hfo_analysis.__all__:
+        value = getattr(hfo_analysis, name)
+        if not inspect.isfunction(value):
+            continue
+        annotation = inspect.signature(value).return_annotation
+        if annotation is inspect.Signature.empty:
+            continue
+        namespace = sys.modules[value.__module__].__dict__
+        absent = _package_types(str(annotation), namespace) - set(hfo_analysis.__all__)
+        if absent:
+            missing[name] = sorted(absent)
+    assert not missing, missing
 
 
 def test_importing_the_package_imports_no_heavy_module():

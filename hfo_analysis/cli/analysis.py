@@ -11,6 +11,7 @@ import numpy as np
 from ..constants import compute_constants
 from ..hypotheses import check_hypotheses
 from ..problem import FOProblem
+from ..provenance import CONSTANTS_PROVENANCE
 from ..simulate import simulate
 from .common import (
     add_case3,
@@ -149,6 +150,12 @@ def _first_clause(method: str) -> str:
     return method.split("; ")[0].split(": ")[0]
 
 
+def _how(provenance: dict[str, Any], key: str) -> str:
+    """The first clause of how this problem's ``key`` was computed (after the statement of
+    :data:`~hfo_analysis.provenance.CONSTANTS_PROVENANCE`)."""
+    return _first_clause(provenance[key]["method"].removeprefix(CONSTANTS_PROVENANCE[key] + "; "))
+
+
 def _constants_human(result: dict[str, Any]) -> str:
     def line(name: str, value: str, status: str, how: str) -> str:
         return f"  {name:<13} {value:<18} {status:<14} {how}"
@@ -157,10 +164,11 @@ def _constants_human(result: dict[str, Any]) -> str:
     provenance = result["provenance"]
     lines = [
         "constants of Theorems 1 and 2 (hfo constants; add --json for every field and its provenance)",
-        line("H", format_vector(result["H"]), "[float]", "-Psi A^-1 B (LU solve)"),
-        line("u_opt", format_vector(result["u_opt"]), "[float]", "problem (4), QP with cvxpy + Clarabel"),
-        line("x_opt", format_vector(result["x_opt"]), "[float]", "x_tilde = -A^-1 B u_tilde"),
-        line("rho", g(result["rho"]), "[float]", "min |Re lambda(A)| (the rate rho of Theorem 1)"),
+        *(
+            line(key, format_vector(result[key]), "[float]", CONSTANTS_PROVENANCE[key])
+            for key in ("H", "u_opt", "x_opt")
+        ),
+        line("rho", g(result["rho"]), "[float]", CONSTANTS_PROVENANCE["rho"]),
         line(
             "defective",
             "yes" if result["defective"] else "no",
@@ -178,7 +186,7 @@ def _constants_human(result: dict[str, Any]) -> str:
             "M",
             g(result["M"], rounding="up"),
             _status(result["M_certified"]),
-            _first_clause(provenance["M"]["method"]),
+            _how(provenance, "M"),
         ),
         line(
             "M_sampled",
@@ -186,9 +194,8 @@ def _constants_human(result: dict[str, Any]) -> str:
             "[estimate]",
             f"sup of ||e^(At)|| e^(rho' t) sampled (max at t = {g(result['M_sampled_t'], 4)}); lower bound of best M",
         ),
-        line("||B||", g(result["norm_B"]), "[float]", "spectral norm"),
-        line("L", g(result["L"]), "[float]", "lambda_max(Qu + H^T Qy H) (L of Theorem 1)"),
-        line("mu_u", g(result["mu_u"]), "[float]", "lambda_min(Qu)"),
+        line("||B||", g(result["norm_B"]), "[float]", CONSTANTS_PROVENANCE["norm_B"]),
+        *(line(key, g(result[key]), "[float]", CONSTANTS_PROVENANCE[key]) for key in ("L", "mu_u")),
         line(
             "q",
             g(result["q"]),

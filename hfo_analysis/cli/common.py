@@ -16,6 +16,8 @@ from ..errors import ProblemError
 from ..model import Case3Order, Sampling
 from ..outputs import OutputFiles
 from ..rounding import Rounding, rounded_decimal
+from ..serialise import restore_nonfinite
+from ..serialise import to_json as jsonable
 
 __all__ = [
     "add_command",
@@ -42,38 +44,8 @@ __all__ = [
 OUTPUTS_DEFAULT = "output_options"
 
 
-def jsonable(value: Any) -> Any:
-    """Convert numpy values (recursively) into JSON-serialisable Python values.
-
-    JSON has no infinity or NaN: a non-finite number becomes ``null``; in an object the key
-    ``KEY_nonfinite`` beside it says which (``"inf"``, ``"-inf"`` or ``"nan"``).
-    """
-    if isinstance(value, dict):
-        converted = {}
-        for key, item in value.items():
-            converted[key] = jsonable(item)
-            if _is_nonfinite(item):
-                converted[f"{key}_nonfinite"] = str(float(item))
-        return converted
-    if isinstance(value, list | tuple):
-        return [jsonable(item) for item in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return None if _is_nonfinite(value) else float(value)
-    return value
-
-
-def _is_nonfinite(value: Any) -> bool:
-    return isinstance(value, float | np.floating) and not np.isfinite(float(value))
-
-
 def emit(result: dict[str, Any], as_json: bool, human: Callable[[dict[str, Any]], str]) -> None:
-    print(json.dumps(jsonable(result), allow_nan=False) if as_json else human(result))
+    print(json.dumps(jsonable(result), allow_nan=False) if as_json else human(restore_nonfinite(result)))
 
 
 def format_number(value: float, digits: int = 6, rounding: Rounding = "nearest") -> str:

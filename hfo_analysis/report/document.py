@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ProblemError
+from ..serialise import to_json
 from ..version import toolkit_version
 from .analysis import ProblemAnalysis
 from .figures import plot_arc, plot_bound, plot_error, plot_tradeoff, radius_versus_rate
@@ -48,13 +49,7 @@ class ReportFiles:
     figures: tuple[Path, ...]
 
     def to_dict(self) -> dict[str, object]:
-        return {
-            "directory": str(self.directory),
-            "tex": str(self.tex),
-            "pdf": None if self.pdf is None else str(self.pdf),
-            "tables": [str(p) for p in self.tables],
-            "figures": [str(p) for p in self.figures],
-        }
+        return to_json(self)
 
 
 #: Float placement: top, bottom or a float page, with limits that let two figures share a page

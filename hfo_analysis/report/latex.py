@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ProblemError, SolverError
+from ..provenance import CONSTANTS_PROVENANCE
 from ..rounding import Rounding, rounded_decimal
 
 __all__ = [
@@ -644,8 +645,8 @@ def constants_table(
 
     q_ok = "yes" if d["q_in_unit_interval"] else r"\textbf{no}"
     rows = [
-        [r"$\tilde u$", vector_cell(d["u_opt"], g, r"\tilde u"), "solution of problem (4): QP, cvxpy + Clarabel"],
-        [r"$\tilde x$", vector_cell(d["x_opt"], g, r"\tilde x"), r"$\tilde x = -A^{-1}B\tilde u$"],
+        [r"$\tilde u$", vector_cell(d["u_opt"], g, r"\tilde u"), plain_math(CONSTANTS_PROVENANCE["u_opt"])],
+        [r"$\tilde x$", vector_cell(d["x_opt"], g, r"\tilde x"), plain_math(CONSTANTS_PROVENANCE["x_opt"])],
         [r"$\rho$", number("rho", unit=PER_SECOND), r"$\min_i |\mathrm{Re}\,\lambda_i(A)|$, LAPACK eigenvalues"],
         [
             r"slowest $\lambda(A)$",
@@ -656,7 +657,7 @@ def constants_table(
         [
             r"$\|B\|$",
             bound("norm_B"),
-            "spectral norm; bound verified exactly (Gram matrix)",
+            plain_math(CONSTANTS_PROVENANCE["norm_B_certified_upper"]),
         ],
         [
             r"$d_{\mathcal U}$",
@@ -665,8 +666,8 @@ def constants_table(
             + ("closed form (exact)" if d["d_U_exact"] else "upper bound")
             + ("" if proven("d_U_certified_upper") else ", not verified"),
         ],
-        [r"$L$", number("L"), r"$\lambda_{\max}(Q_u + H^\top Q_y H)$"],
-        [r"$\lambda_{\min}(Q_u)$", number("mu_u"), r"eigenvalues of $Q_u$"],
+        [r"$L$", number("L"), plain_math(CONSTANTS_PROVENANCE["L"])],
+        [r"$\lambda_{\min}(Q_u)$", number("mu_u"), plain_math(CONSTANTS_PROVENANCE["mu_u"])],
         [
             r"$\gamma$",
             number("gamma"),

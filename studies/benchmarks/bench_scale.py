@@ -39,7 +39,8 @@ import numpy as np  # noqa: E402
 import scipy.linalg  # noqa: E402
 from scale_plants import banded_plant, chain_plant  # noqa: E402
 
-from hfo_analysis import LinearFlow, check_hypotheses, compute_constants, radius_formula, simulate  # noqa: E402
+from hfo_analysis import check_hypotheses, compute_constants, radius_formula, simulate  # noqa: E402
+from hfo_analysis.flow import LinearFlow  # noqa: E402
 
 BANDED = (20, 50, 100, 200, 500)
 CHAIN = (50, 200, 500)

@@ -82,7 +82,7 @@ class ModeMargin:
         """JSON-ready fields."""
         return to_json(
             {
-                "eigenvalue": self.eigenvalue,
+                "eigenvalue": complex(self.eigenvalue),
                 "multiplicity": self.multiplicity,
                 "singular_value": self.singular_value,
                 "relative": self.relative,

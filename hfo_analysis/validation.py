@@ -14,14 +14,17 @@ overflow double precision.
 from __future__ import annotations
 
 from collections import deque
-from typing import Any
+from enum import Enum
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ProblemError
 
-__all__ = ["MAX_MAGNITUDE", "as_matrix", "as_vector", "as_scalar", "check_symmetric_positive_definite"]
+__all__ = ["MAX_MAGNITUDE", "as_choice", "as_matrix", "as_vector", "as_scalar", "check_symmetric_positive_definite"]
+
+E = TypeVar("E", bound=Enum)
 
 #: Largest absolute value of a problem number: products of four such numbers stay finite in doubles.
 MAX_MAGNITUDE = 1e75
@@ -108,7 +111,9 @@ def as_numbers(value: Any, name: str, max_ndim: int) -> NDArray[np.float64]:
     return array
 
 
-def as_matrix(value: Any, name: str, rows: int | None = None, cols: int | None = None) -> NDArray[np.float64]:
+def as_matrix(
+    value: Any, name: str, rows: int | None = None, cols: int | None = None, *, square: bool = False
+) -> NDArray[np.float64]:
     """Return ``value`` as a finite 2-D float array, checking its shape.
 
     Parameters
@@ -119,11 +124,23 @@ def as_matrix(value: Any, name: str, rows: int | None = None, cols: int | None =
         Key used in error messages, e.g. ``"plant.A"``.
     rows, cols
         Expected shape; ``None`` accepts any size.
+    square
+        Require as many rows as columns (a state matrix A).
 
     Raises
     ------
     ProblemError
         If the value is not numeric, not finite, out of range, ragged or of the wrong shape.
+
+    Examples
+    --------
+    >>> as_matrix([[1, 2], [3, 4]], "A", square=True)
+    array([[1., 2.],
+           [3., 4.]])
+    >>> as_matrix([[1, 2, 3]], "A", square=True)
+    Traceback (most recent call last):
+    ...
+    hfo_analysis.errors.ProblemError: A: expected a square matrix, found 1 rows and 3 columns
     """
     matrix = as_numbers(value, name, max_ndim=2)
     if matrix.ndim == 0:
@@ -136,6 +153,10 @@ def as_matrix(value: Any, name: str, rows: int | None = None, cols: int | None =
         raise ProblemError(f"{name}: expected {cols} columns instead of {matrix.shape[1]}")
     if matrix.size == 0:
         raise ProblemError(f"{name}: is empty")
+    if square and matrix.shape[0] != matrix.shape[1]:
+        raise ProblemError(
+            f"{name}: expected a square matrix, found {matrix.shape[0]} rows and {matrix.shape[1]} columns"
+        )
     return matrix
 
 
@@ -188,3 +209,28 @@ def check_symmetric_positive_definite(matrix: NDArray[np.float64], name: str) ->
     smallest = float(np.linalg.eigvalsh(matrix)[0])
     if smallest <= 0:
         raise ProblemError(f"{name}: expected a positive definite matrix (smallest eigenvalue {smallest:.3g})")
+
+
+def as_choice(value: Any, choices: type[E], name: str) -> E:
+    """``value`` as a member of the enum ``choices`` (a member or its value).
+
+    Raises
+    ------
+    ProblemError
+        Naming ``name``, the accepted values and what was found.
+
+    Examples
+    --------
+    >>> from hfo_analysis.model import Sampling
+    >>> as_choice("post_jump", Sampling, "sampling")
+    <Sampling.POST_JUMP: 'post_jump'>
+    >>> as_choice("bad", Sampling, "sampling")
+    Traceback (most recent call last):
+    ...
+    hfo_analysis.errors.ProblemError: sampling: expected one of pre_jump, post_jump, measured, found 'bad'
+    """
+    try:
+        return choices(value)
+    except ValueError:
+        accepted = ", ".join(str(member.value) for member in choices)
+        raise ProblemError(f"{name}: expected one of {accepted}, found {value!r}") from None

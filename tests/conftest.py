@@ -128,3 +128,26 @@ def section6_design(section6: FOProblem) -> PreFeedbackDesign:
     """The Section VI pre-feedback design for eta = 1 by pole placement, once per test run (the
     search is the most expensive computation of the suite: share it, do not repeat it)."""
     return design_prefeedback(section6, 1.0, method="place")
+
+
+def post_jump_steady_state_error(problem: FOProblem, scale: float) -> float:
+    """||x_inf - x_tilde|| of H_FO^iota with A_hat = B_hat = H_hat = scale J (Table I), in closed form.
+
+    Independent of the toolkit: numpy on the problem data, for one input and a box U (Section VI).
+    With ``post_jump`` sampling y_s = (H + H_hat) u + d at an input change while the gradient uses
+    the nominal H, so the loop settles where Qu u + H^T Qy ((H + H_hat) u + d - yhat) = 0, clipped
+    to U; the plant then rests at x_inf = -(A + A_hat)^-1 (B + B_hat) u. The optimum x_tilde is the
+    same formula with no perturbation.
+    """
+    plant, objective, box = problem.plant, problem.objective, problem.input_set
+    assert plant.B.shape[1] == 1 and isinstance(box, Box), "the closed form is for one input and a box"
+    H = -plant.Psi @ np.linalg.solve(plant.A, plant.B)
+    ones = np.ones_like
+
+    def rest(s: float) -> np.ndarray:
+        gain = H + s * ones(H)
+        u = -(H.T @ objective.Qy @ (plant.d - objective.yhat)) / (objective.Qu + H.T @ objective.Qy @ gain)
+        u = np.clip(u.ravel(), box.lower, box.upper)
+        return -np.linalg.solve(plant.A + s * ones(plant.A), (plant.B + s * ones(plant.B)) @ u)
+
+    return float(np.linalg.norm(rest(scale) - rest(0.0)))

@@ -140,7 +140,7 @@ def test_rho_used_minimises_r(section6_constants: HFOConstants) -> None:
 
 def test_radii_recomputed_from_their_formulas(section6_constants: HFOConstants) -> None:
     d = section6_constants.to_dict()
-    M, rate, K = d["M"], d["rho_used"], d["M"] * d["norm_B"] * d["d_U"] / d["rho_used"]
+    rate, K = d["rho_used"], d["M"] * d["norm_B"] * d["d_U"] / d["rho_used"]
     paper, sound = d["q"] ** (d["ell"] / 2), min(1.0, d["contraction_factor"]) ** d["ell"]
     assert d["r"] == pytest.approx(K * (2 - math.exp(-rate * d["tau_min"]) + paper), rel=1e-12)
     assert d["r_proof"] == pytest.approx(K * (2 - math.exp(-rate * d["tau_max"]) + paper), rel=1e-12)

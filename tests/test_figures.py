@@ -61,6 +61,17 @@ def design(section6):
     return design_prefeedback(section6, 1.0)
 
 
+def section6_radius(problem, M: float, rate: float) -> float:
+    """Theorem 1's r = K (2 - e^{-rho' tau_min} + q^{ell/2}), K = M ||B|| d_U / rho', by hand from
+    the Section VI data (||B|| = 3, d_U = 10, ell = tau_min / tau_comp = 3) at the given M and rate."""
+    A, B, Qu, Qy = problem.plant.A, problem.plant.B, problem.objective.Qu, problem.objective.Qy
+    H = -problem.plant.Psi @ np.linalg.solve(A, B)
+    L = np.max(np.linalg.eigvalsh(Qu + H.T @ Qy @ H))
+    gamma, mu = problem.algorithm.gamma, np.min(np.linalg.eigvalsh(Qu))
+    q = 1 - 2 * gamma * mu + gamma**2 * L**2
+    return M * 3.0 * 10.0 / rate * (2 - math.exp(-rate * 0.15) + q ** (3 / 2))
+
+
 def lines(axis, gid: str):
     found = [line for line in axis.get_lines() if line.get_gid() == gid]
     assert len(found) == 1, gid
@@ -109,7 +120,7 @@ def test_bound_lines_are_the_state_error_bounds(section6, constants, arc, contra
     M, rate = constants.M, constants.rho_used
     at_zero = M * error0 + M * 3.0 * 10.0 / rate * (1 - math.exp(-rate * 0.2))
     assert lines(axis, "theorem1").get_ydata()[0] == pytest.approx(at_zero, rel=1e-12)
-    assert lines(figure.axes[0], "r").get_ydata()[0] == pytest.approx(101.6665, rel=1e-6)
+    assert lines(figure.axes[0], "r").get_ydata()[0] == pytest.approx(section6_radius(section6, M, rate), rel=1e-12)
     assert lines(figure.axes[0], "theorem1").get_ydata()[0] == pytest.approx(at_zero, rel=1e-12)
     assert lines(axis, "r_proof").get_ydata()[0] == pytest.approx(constants.radii.r_proof)
 
@@ -182,7 +193,7 @@ def test_bound_figure_draws_the_curve_and_the_choice(constants, curve, tmp_path)
 # -- design trade-off ------------------------------------------------------------------------------
 
 
-def test_tradeoff_marks_certified_points_apart(design, tmp_path) -> None:
+def test_tradeoff_marks_certified_points_apart(section6, design, tmp_path) -> None:
     figure = tradeoff_figure(design)
     ax_r, ax_m = figure.axes
     certified = [p for p in design.tradeoff if p.certified and p.shape != "open_loop"]
@@ -193,7 +204,8 @@ def test_tradeoff_marks_certified_points_apart(design, tmp_path) -> None:
     assert collection(ax_r, "chosen").get_offsets().tolist() == [[design.constants.rho, design.r]]
     assert collection(ax_r, "open_loop").get_offsets().tolist() == [[3.0, design.open_loop.radii.r]]
     assert lines(ax_r, "eta").get_ydata()[0] == 1.0
-    assert lines(ax_r, "r_open_loop").get_ydata()[0] == pytest.approx(101.6665, rel=1e-6)
+    open_loop = section6_radius(section6, design.open_loop.M, design.open_loop.rho_used)
+    assert lines(ax_r, "r_open_loop").get_ydata()[0] == pytest.approx(open_loop, rel=1e-12)
     assert_figure_file(plot_tradeoff(design, tmp_path / "tradeoff.pdf"), b"%PDF")
 
 
@@ -207,7 +219,7 @@ def run_plot(capsys, *args: str) -> dict:
     return json.loads(captured.out)
 
 
-def test_cli_error_plot(capsys, tmp_path) -> None:
+def test_cli_error_plot(capsys, tmp_path, section6, constants) -> None:
     out = tmp_path / "error.png"
     result = run_plot(capsys, str(PERTURBED), "--kind", "error", "--sampling", "post_jump", "--both", "-o", str(out))
     assert result["path"] == str(out) and result["size_bytes"] == out.stat().st_size
@@ -215,7 +227,8 @@ def test_cli_error_plot(capsys, tmp_path) -> None:
     nominal, perturbed = result["runs"]
     assert not nominal["perturbed"] and perturbed["perturbed"]
     assert nominal["error_final"] < 1e-13 and perturbed["error_final"] > 1e-3
-    assert result["r"] == pytest.approx(101.6665, rel=1e-6) and result["theorem1_applies"] is False
+    radius = section6_radius(section6, constants.M, constants.rho_used)  # the perturbed file's nominal plant
+    assert result["r"] == pytest.approx(radius, rel=1e-12) and result["theorem1_applies"] is False
 
 
 def test_cli_arc_and_bound_plots(capsys, tmp_path) -> None:

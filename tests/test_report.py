@@ -18,6 +18,7 @@ from hfo_analysis import load_problem, simulate
 from hfo_analysis.cli import main
 from hfo_analysis.constants import compute_constants
 from hfo_analysis.convergence import closed_loop_verdict
+from hfo_analysis.hypotheses import THEOREM1_HYPOTHESES
 from hfo_analysis.model import Sampling
 
 PERTURBED = ROOT / "problems" / "paper_section6_perturbed.toml"
@@ -50,19 +51,6 @@ tau_max = 0.20
 [algorithm]
 gamma = 0.1
 """
-
-THEOREM1 = (
-    "hurwitz",
-    "rho_semisimple",
-    "timescale",
-    "stepsize",
-    "q_unit_interval",
-    "qu_spd",
-    "qy_spd",
-    "input_set",
-    "initial_conditions",
-    "well_posed",
-)
 
 needs_pdflatex = pytest.mark.skipif(
     shutil.which("pdflatex") is None, reason="pdflatex is not installed: hfo report writes no PDF"
@@ -203,9 +191,8 @@ def test_json_numbers_equal_independent_computations(section6):
         assert run["late_error_max"] == pytest.approx(np.max(late), rel=1e-9, abs=1e-15)
         assert run["error_final"] == pytest.approx(error[-1], rel=1e-9, abs=1e-15)
         assert run["jumps"] == arc.jumps
-    failing = [
-        c["id"] for c in result["checks"]["pre_jump"]["checks"] if c["id"] in THEOREM1 and c["holds"] is not True
-    ]
+    checks = result["checks"]["pre_jump"]["checks"]
+    failing = [c["id"] for c in checks if c["id"] in THEOREM1_HYPOTHESES and c["holds"] is not True]
     assert result["theorem1_failing"] == failing == ["rho_semisimple", "q_unit_interval"]
 
 
@@ -239,7 +226,7 @@ def test_theorem1_holds_summary_and_no_pdf(tmp_path, capsys):
     path.write_text(SCALAR)
     assert main(["check", str(path), "--json"]) == 0
     checks = json.loads(capsys.readouterr().out)["checks"]
-    assert all(c["holds"] is True for c in checks if c["id"] in THEOREM1)
+    assert all(c["holds"] is True for c in checks if c["id"] in THEOREM1_HYPOTHESES)
     out = tmp_path / "report"
     result = run_report(capsys, str(path), "-o", str(out), "--quick", "--no-pdf", "--t-end", "4")
     r = compute_constants(load_problem(path)).radii.r

@@ -16,7 +16,6 @@ from hfo_analysis import (
     FOProblem,
     HybridArc,
     InitialCondition,
-    LinearFlow,
     Objective,
     Perturbation,
     Plant,
@@ -25,6 +24,7 @@ from hfo_analysis import (
     load_problem,
     simulate,
 )
+from hfo_analysis.flow import LinearFlow
 
 #: The module (``hfo_analysis.simulate`` is also the name of the function).
 SIMULATE = importlib.import_module("hfo_analysis.simulate")

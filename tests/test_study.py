@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import post_jump_steady_state_error
 
 from hfo_analysis.problem import load_problem
 
@@ -48,16 +49,7 @@ def test_table1_under_the_stated_model_closed_form(study):
     """mu = 0.1, post_jump: the steady state of the perturbed loop, computed in closed form."""
     _, results = study
     mu = 0.1
-    A = np.array([[-3.0, 0, 0, 0], [3, -3, 0, 0], [0, 3, -3, 0], [0, 0, 3, -3]]) + mu * np.ones((4, 4))
-    b = np.array([3.0, 0, 0, 0]) + mu
-    d, yhat, Qu, Qy = np.full(4, 0.2), np.full(4, 4.0), 0.08, 0.3
-    H = -np.linalg.solve(np.array([[-3.0, 0, 0, 0], [3, -3, 0, 0], [0, 3, -3, 0], [0, 0, 3, -3]]), [3.0, 0, 0, 0])
-    Hs = H + mu  # y_s = (H + H_hat) u + d at an input change, the gradient uses the nominal H
-    u = np.clip(-(H @ (Qy * (d - yhat))) / (Qu + Qy * H @ Hs), -5, 5)
-    x_inf = -np.linalg.solve(A, b * u)
-    x_opt = np.array(results["constants"]["x_opt"])
-    expected = np.linalg.norm(x_inf - x_opt)
-    assert expected == pytest.approx(3.91, abs=0.005)
+    expected = post_jump_steady_state_error(load_problem(ROOT / "problems" / "paper_section6_perturbed.toml"), mu)
     rows = results["table1"]["post_jump"]["rows"]
     (row,) = [r for r in rows if r["perturbation.scale"] == mu and r["perturbation.kappa_c"] == -2]
     assert row["error"] == pytest.approx(expected, rel=1e-4)  # kappa = 0.5 (slower timers) has not settled by t = 10

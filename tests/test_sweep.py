@@ -9,7 +9,7 @@ import re
 
 import numpy as np
 import pytest
-from conftest import ROOT, SECTION6
+from conftest import ROOT, SECTION6, post_jump_steady_state_error
 
 from hfo_analysis import ProblemError, load_problem
 from hfo_analysis import sweep as sweep_module
@@ -182,8 +182,8 @@ def test_local_and_processes_give_identical_rows(table1_processes, perturbed):
 
 def test_asymptotic_error_of_table1_first_entry(perturbed):
     rows = run_sweep(perturbed, ["perturbation.scale=0.1"], sampling="post_jump", t_end=30.0)
-    # a regression value, not the paper's: Table I prints 0.86 here (README, reports/paper_section6)
-    assert rows[0]["error"] == pytest.approx(3.91, abs=5e-3)
+    # not the paper's: Table I prints 0.86 here (README, reports/paper_section6)
+    assert rows[0]["error"] == pytest.approx(post_jump_steady_state_error(perturbed, 0.1), rel=1e-4)
     nominal = run_sweep(perturbed, ["perturbation.scale=0.3"], t_end=5.0, nominal=True)[0]
     assert nominal["hurwitz"] is True  # --nominal: the model simulated is H_FO, with A alone
 

@@ -238,7 +238,7 @@ def vector_cell(values: Any, digits: int = 4, name: str = "v") -> str:
     Examples
     --------
     >>> vector_cell([1.0, 2.0])
-    '$(1,\allowbreak\ 2)$'
+    '$(1,\\allowbreak\\ 2)$'
     """
     array = np.ravel(np.asarray(values, dtype=float))
     if array.size <= FULL_VECTOR:

@@ -52,7 +52,7 @@ CONSTANTS_PROVENANCE: dict[str, str] = {
     "tau_max": "problem data ([timing] tau_max)",
     "d_U": "the diameter d_U of U",
     "d_U_certified_upper": "verified upper bound of d_U",
-    "norm_B_certified_upper": "verified upper bound of ||B||_2 (exact Gram-matrix test)",
+    "norm_B_certified_upper": "verified upper bound of ||B|| (exact Gram-matrix test)",
     "r": "Theorem 1's radius with e^(-rho' tau_min), as defined above the theorem; " + _RADIUS,
     "r_proof": "the radius with e^(-rho' tau_max), as the proof of Theorem 1 supports; " + _RADIUS,
     "r_global": "Theorem 2's radius, e^(-2 rho' tau_max); " + _RADIUS,

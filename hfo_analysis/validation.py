@@ -14,6 +14,7 @@ overflow double precision.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from enum import Enum
 from typing import Any, TypeVar
 
@@ -211,8 +212,9 @@ def check_symmetric_positive_definite(matrix: NDArray[np.float64], name: str) ->
         raise ProblemError(f"{name}: expected a positive definite matrix (smallest eigenvalue {smallest:.3g})")
 
 
-def as_choice(value: Any, choices: type[E], name: str) -> E:
-    """``value`` as a member of the enum ``choices`` (a member or its value).
+def as_choice(value: Any, choices: type[E] | Sequence[str], name: str) -> E | str:
+    """``value`` as one of ``choices``: a member of an enum (given the member or its value), or one
+    of a sequence of names.
 
     Raises
     ------
@@ -228,9 +230,16 @@ def as_choice(value: Any, choices: type[E], name: str) -> E:
     Traceback (most recent call last):
     ...
     hfo_analysis.errors.ProblemError: sampling: expected one of pre_jump, post_jump, measured, found 'bad'
+    >>> as_choice("ball", ("box", "ball", "polytope"), "input_set.kind")
+    'ball'
     """
-    try:
-        return choices(value)
-    except ValueError:
-        accepted = ", ".join(str(member.value) for member in choices)
-        raise ProblemError(f"{name}: expected one of {accepted}, found {value!r}") from None
+    if isinstance(choices, type) and issubclass(choices, Enum):
+        try:
+            return choices(value)
+        except ValueError:
+            accepted = [str(member.value) for member in choices]
+    elif isinstance(value, str) and value in choices:
+        return value
+    else:
+        accepted = list(choices)
+    raise ProblemError(f"{name}: expected one of {', '.join(accepted)}, found {value!r}")

@@ -80,16 +80,15 @@ class ModeMargin:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields."""
-        return to_json(
-            {
-                "eigenvalue": complex(self.eigenvalue),
-                "multiplicity": self.multiplicity,
-                "singular_value": self.singular_value,
-                "relative": self.relative,
-                "nearly_uncontrollable": self.nearly_uncontrollable,
-                "exact": self.exact,
-            }
-        )
+        data = {
+            "eigenvalue": complex(self.eigenvalue),
+            "multiplicity": self.multiplicity,
+            "singular_value": self.singular_value,
+            "relative": self.relative,
+            "nearly_uncontrollable": self.nearly_uncontrollable,
+            "exact": self.exact,
+        }
+        return to_json(data)
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,19 +153,18 @@ class Controllability:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields (the ``value`` of the ``controllable`` check)."""
-        return to_json(
-            {
-                "controllable": self.controllable,
-                "stabilisable": self.stabilisable,
-                "margin": self.margin,
-                "tolerance": self.tolerance,
-                "scale": self.scale,
-                "nearly_uncontrollable": [mode.to_dict() for mode in self.nearly_uncontrollable],
-                "description": self.describe(),
-                "smallest_margins": [mode.to_dict() for mode in self.modes[:5]],
-                "method": self.method,
-            }
-        )
+        data = {
+            "controllable": self.controllable,
+            "stabilisable": self.stabilisable,
+            "margin": self.margin,
+            "tolerance": self.tolerance,
+            "scale": self.scale,
+            "nearly_uncontrollable": [mode.to_dict() for mode in self.nearly_uncontrollable],
+            "description": self.describe(),
+            "smallest_margins": [mode.to_dict() for mode in self.modes[:5]],
+            "method": self.method,
+        }
+        return to_json(data)
 
 
 def format_eigenvalue(value: complex) -> str:

@@ -332,30 +332,29 @@ class RobustnessResult:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields (keys of ``hfo robustness --json``)."""
-        return to_json(
-            {
-                "delta_max": self.delta_max,
-                "delta_fail": self.delta_fail,
-                "eps_at_delta_max": self.eps_at_delta_max,
-                "tau": self.tau,
-                "eps": self.eps,
-                "curve": self.curve,
-                "deltas": [point.delta for point in self.curve],
-                "eps_curve": [point.epsilon for point in self.curve],
-                "solutions": [
-                    {"label": s.label, "reset": s.reset, "seed": s.seed, "case3": s.case3} for s in self.solutions
-                ],
-                "direction": self.direction,
-                "delta_admissible": self.delta_admissible,
-                "sampling": self.sampling,
-                "case3": self.case3,
-                "points_per_interval": self.points,
-                "monotone": self.monotone,
-                "method": self.method,
-                "certified": self.certified,
-                "notes": self.notes,
-            }
-        )
+        data = {
+            "delta_max": self.delta_max,
+            "delta_fail": self.delta_fail,
+            "eps_at_delta_max": self.eps_at_delta_max,
+            "tau": self.tau,
+            "eps": self.eps,
+            "curve": self.curve,
+            "deltas": [point.delta for point in self.curve],
+            "eps_curve": [point.epsilon for point in self.curve],
+            "solutions": [
+                {"label": s.label, "reset": s.reset, "seed": s.seed, "case3": s.case3} for s in self.solutions
+            ],
+            "direction": self.direction,
+            "delta_admissible": self.delta_admissible,
+            "sampling": self.sampling,
+            "case3": self.case3,
+            "points_per_interval": self.points,
+            "monotone": self.monotone,
+            "method": self.method,
+            "certified": self.certified,
+            "notes": self.notes,
+        }
+        return to_json(data)
 
 
 # -- nominal solutions with matched choices --------------------------------------------------------------

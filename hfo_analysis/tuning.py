@@ -241,15 +241,14 @@ class TimingTuning:
 
     def to_dict(self) -> dict[str, Any]:
         """The tuning as a JSON-ready dict (key ``tuning`` of ``hfo design --tune timing``)."""
-        return to_json(
-            {
-                **self.best.to_dict(),
-                "detail": self.detail,
-                "widest": self.widest,
-                "curve": self.curve,
-                "method": self.method,
-            }
-        )
+        data = {
+            **self.best.to_dict(),
+            "detail": self.detail,
+            "widest": self.widest,
+            "curve": self.curve,
+            "method": self.method,
+        }
+        return to_json(data)
 
 
 def tune_timing(

@@ -121,36 +121,35 @@ class ConvergenceVerdict:
 
     def to_dict(self) -> dict:
         """JSON-ready summary (the ``value`` of the ``closed_loop_convergence`` check)."""
-        return to_json(
-            {
-                "sampling": self.sampling,
-                "iteration_counts": self.counts.all,
-                "constant_counts": self.counts.constant,
-                "max_spectral_radius_constant_counts": self.max_constant_radius,
-                "rate_lower": self.rate_lower,
-                "rate_upper": self.rate_upper,
-                "witness": None
-                if self.witness is None
-                else {
-                    "counts": self.witness.counts,
-                    "periods": self.witness.periods,
-                    "tau_g_at_input_change": self.witness.pattern.tau_g_at_change,
-                    "spectral_radius_per_period": self.witness.radius_per_period,
-                },
-                "lyapunov_contraction": None if self.certificate is None else self.certificate.contraction,
-                "lyapunov_certified": None if self.certificate is None else self.certificate.certified,
-                "global_contraction": self.global_contraction,
-                "global_certificate": None
-                if self.global_certificate is None
-                else {
-                    "contraction": self.global_certificate.contraction,
-                    "certified": self.global_certificate.certified,
-                    "method": self.global_certificate.method,
-                },
-                "fixed_point_u": self.linearization.u,
-                "linearization_scope": self.linearization.scope,
-            }
-        )
+        data = {
+            "sampling": self.sampling,
+            "iteration_counts": self.counts.all,
+            "constant_counts": self.counts.constant,
+            "max_spectral_radius_constant_counts": self.max_constant_radius,
+            "rate_lower": self.rate_lower,
+            "rate_upper": self.rate_upper,
+            "witness": None
+            if self.witness is None
+            else {
+                "counts": self.witness.counts,
+                "periods": self.witness.periods,
+                "tau_g_at_input_change": self.witness.pattern.tau_g_at_change,
+                "spectral_radius_per_period": self.witness.radius_per_period,
+            },
+            "lyapunov_contraction": None if self.certificate is None else self.certificate.contraction,
+            "lyapunov_certified": None if self.certificate is None else self.certificate.certified,
+            "global_contraction": self.global_contraction,
+            "global_certificate": None
+            if self.global_certificate is None
+            else {
+                "contraction": self.global_certificate.contraction,
+                "certified": self.global_certificate.certified,
+                "method": self.global_certificate.method,
+            },
+            "fixed_point_u": self.linearization.u,
+            "linearization_scope": self.linearization.scope,
+        }
+        return to_json(data)
 
 
 def _pattern_evaluator(model: HybridFO, lin: Linearization, maps: dict[int, NDArray[np.float64]]):

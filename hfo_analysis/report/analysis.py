@@ -79,18 +79,17 @@ class SimulationSummary:
 
     def to_dict(self) -> dict[str, Any]:
         low, high = self.late_range
-        return to_json(
-            {
-                "sampling": self.sampling,
-                "perturbed": self.perturbed,
-                "t_end": self.arc.t_final,
-                "jumps": self.arc.jumps,
-                "error_final": self.error_final,
-                "late_error_min": low,
-                "late_error_max": high,
-                "late_window": self.late_window,
-            }
-        )
+        data = {
+            "sampling": self.sampling,
+            "perturbed": self.perturbed,
+            "t_end": self.arc.t_final,
+            "jumps": self.arc.jumps,
+            "error_final": self.error_final,
+            "late_error_min": low,
+            "late_error_max": high,
+            "late_window": self.late_window,
+        }
+        return to_json(data)
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,26 +121,25 @@ class ProblemAnalysis:
     def to_dict(self) -> dict[str, Any]:
         from .summary import summary_lines
 
-        return to_json(
-            {
-                "problem": self.problem.name,
-                "options": {
-                    "t_end": self.options.t_end,
-                    "reset": self.options.reset,
-                    "samplings": self.options.samplings,
-                    "eta": self.options.eta,
-                    "quick": self.options.quick,
-                },
-                "constants": self.constants.to_dict(),
-                "checks": {s.value: report for s, report in self.checks.items()},
-                "theorem1_failing": self.failing_hypotheses(),
-                "simulations": [s.to_dict() for s in self.simulations],
-                "margins": self.margins,
-                "design": None if self.design is None else self.design.to_dict(),
-                "design_error": self.design_error,
-                "summary": summary_lines(self),
-            }
-        )
+        data = {
+            "problem": self.problem.name,
+            "options": {
+                "t_end": self.options.t_end,
+                "reset": self.options.reset,
+                "samplings": self.options.samplings,
+                "eta": self.options.eta,
+                "quick": self.options.quick,
+            },
+            "constants": self.constants.to_dict(),
+            "checks": {s.value: report for s, report in self.checks.items()},
+            "theorem1_failing": self.failing_hypotheses(),
+            "simulations": [s.to_dict() for s in self.simulations],
+            "margins": self.margins,
+            "design": None if self.design is None else self.design.to_dict(),
+            "design_error": self.design_error,
+            "summary": summary_lines(self),
+        }
+        return to_json(data)
 
 
 def _margins(problem: FOProblem) -> dict[str, Any]:

@@ -1044,12 +1044,11 @@ def _provenance(
 ) -> dict[str, Provenance]:
     """Every number's :data:`~hfo_analysis.provenance.CONSTANTS_PROVENANCE` text, then how this
     problem's value was obtained, and whether it is certified."""
-    data = "exact (the problem file)"
     names = tuple(radii.upper)
+    floating = ("H", "x_opt", "eigenvector_condition", "slow_eigenvalue_condition", "log_norm", "norm_B", "L", "mu_u")
     details = {
-        "H": (FLOATING_POINT, False),
+        **dict.fromkeys((*floating, "lambda_max_Qu", "q", "contraction_factor"), (FLOATING_POINT, False)),
         "u_opt": (optimum_method, False),
-        "x_opt": (FLOATING_POINT, False),
         **dict.fromkeys(
             ("eigenvalues", "rho", "defective", "slow_eigenvalues", "algebraic_multiplicity", "geometric_multiplicity"),
             (spectrum.method, False),
@@ -1061,12 +1060,10 @@ def _provenance(
         "d_U": (diameter.method + (" (exact)" if diameter.exact else " (upper bound)"), False),
         "d_U_certified_upper": (diameter_upper.method, diameter_upper.certified),
         "norm_B_certified_upper": (norm_B_upper.method, norm_B_upper.certified),
-        **dict.fromkeys(("gamma", "tau_comp", "tau_min", "tau_max"), (data, True)),
+        **dict.fromkeys(("gamma", "tau_comp", "tau_min", "tau_max"), ("exact (the problem file)", True)),
         **dict.fromkeys(names, (f"its rigorous upper bound is the matching *_certified_upper ({radii.method})", False)),
         **dict.fromkeys((f"{name}_certified_upper" for name in names), (radii.method, radii.certified)),
     }
-    floating = ("eigenvector_condition", "slow_eigenvalue_condition", "log_norm", "norm_B", "L", "mu_u")
-    details |= dict.fromkeys(floating + ("lambda_max_Qu", "q", "contraction_factor"), (FLOATING_POINT, False))
     provenance = {}
     for key, how in CONSTANTS_PROVENANCE.items():
         detail, certified = details.get(key, ("", False))

@@ -30,7 +30,6 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     ),
     "constants": (
         "HFOConstants",
-        "Provenance",
         "Radii",
         "RateChoice",
         "SampledPeak",
@@ -89,6 +88,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "run_sweep",
         "sweep_points",
     ),
+    "provenance": ("CONSTANTS_PROVENANCE", "Provenance"),
     "serialise": ("to_json",),
     "tuning": ("GammaPoint", "GammaTuning", "TimingPoint", "TimingTuning", "tune_gamma", "tune_timing"),
     "worstcase": ("TimerEffect", "UpperBound", "WorstCase", "worst_case"),

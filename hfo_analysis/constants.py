@@ -57,7 +57,7 @@ from .certify import (
 from .errors import CertificationError, ProblemError
 from .model import SIMULTANEITY_TOLERANCE
 from .problem import FOProblem, Timing
-from .provenance import CONSTANTS_PROVENANCE, FLOATING_POINT
+from .provenance import CONSTANTS_PROVENANCE, FLOATING_POINT, Provenance
 from .serialise import to_json
 from .sets import Ball, Box, Diameter, InputSet
 
@@ -70,7 +70,6 @@ __all__ = [
     "StepSizeAnalysis",
     "RateChoice",
     "Radii",
-    "Provenance",
     "HFOConstants",
     "spectral_info",
     "sampled_exponential_peak",
@@ -787,14 +786,6 @@ def _radii_upper(
 
 
 # -- the whole set of constants --------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Provenance:
-    """How one reported number was obtained."""
-
-    method: str
-    certified: bool
 
 
 @dataclass(frozen=True, eq=False)

@@ -9,7 +9,18 @@ it is and the LaTeX tables through :func:`hfo_analysis.report.latex.plain_math`.
 
 from __future__ import annotations
 
-__all__ = ["CONSTANTS_PROVENANCE", "FLOATING_POINT"]
+from dataclasses import dataclass
+
+__all__ = ["CONSTANTS_PROVENANCE", "FLOATING_POINT", "Provenance"]
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """How one reported number was obtained (its JSON object ``{"method": ..., "certified": ...}``)."""
+
+    method: str
+    certified: bool
+
 
 #: The run-time detail of a number computed in floating point and not verified.
 FLOATING_POINT = "floating point (numpy), not verified"

@@ -56,6 +56,7 @@ from .errors import HFOError, ProblemError
 from .hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
 from .lti import Controllability, controllable_subspace, dc_gain, is_hurwitz, pbh_controllability
 from .problem import FOProblem, Plant
+from .serialise import to_json
 
 __all__ = [
     "DesignMethod",
@@ -152,7 +153,7 @@ class TradeoffPoint:
 
     def to_dict(self) -> dict[str, Any]:
         """The point as a JSON-ready dict."""
-        return dict(self.__dict__)
+        return to_json(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -234,12 +235,12 @@ class PreFeedbackDesign:
     def to_dict(self) -> dict[str, Any]:
         """The design as the JSON object of ``hfo design --json``."""
         c, ol = self.constants, self.open_loop
-        return {
+        data = {
             "eta": self.eta,
             "design_method": self.design_method,
             "family": self.family,
             "K": self.K,
-            "poles": [[float(p.real), float(p.imag)] for p in self.poles],
+            "poles": self.poles.astype(complex),
             "r": c.radii.r,
             "r_certified_upper": c.radii.upper["r"],
             "r_certified": c.radii.certified,
@@ -269,15 +270,16 @@ class PreFeedbackDesign:
             "r_open_loop": None if ol is None else ol.radii.r,
             "r_open_loop_certified_upper": None if ol is None else ol.radii.upper["r"],
             "controllability": self.controllability.to_dict(),
-            "uncontrollable_modes": [[float(p.real), float(p.imag)] for p in self.uncontrollable_modes],
-            "tradeoff": [point.to_dict() for point in self.tradeoff],
-            "limits": list(self.limits),
-            "notes": list(c.notes),
+            "uncontrollable_modes": self.uncontrollable_modes.astype(complex),
+            "tradeoff": self.tradeoff,
+            "limits": self.limits,
+            "notes": c.notes,
             "screen_evaluations": self.screen_evaluations,
             "certified_evaluations": self.certified_evaluations,
             "method": self.method,
             "certified": self.certified,
         }
+        return to_json(data)
 
 
 # -- the Lyapunov family -------------------------------------------------------------------------------

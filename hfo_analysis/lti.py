@@ -39,6 +39,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from .errors import ProblemError, SolverError
+from .serialise import to_json
 from .validation import as_matrix
 
 __all__ = [
@@ -251,14 +252,15 @@ class ModeMargin:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields."""
-        return {
-            "eigenvalue": [float(self.eigenvalue.real), float(self.eigenvalue.imag)],
+        data = {
+            "eigenvalue": complex(self.eigenvalue),
             "multiplicity": self.multiplicity,
             "singular_value": self.singular_value,
             "relative": self.relative,
             "nearly_uncontrollable": self.nearly_uncontrollable,
             "exact": self.exact,
         }
+        return to_json(data)
 
 
 @dataclass(frozen=True, eq=False)
@@ -324,7 +326,7 @@ class Controllability:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields (the ``value`` of the ``controllable`` check)."""
-        return {
+        data = {
             "controllable": self.controllable,
             "stabilisable": self.stabilisable,
             "margin": self.margin,
@@ -335,6 +337,7 @@ class Controllability:
             "smallest_margins": [mode.to_dict() for mode in self.modes[:5]],
             "method": self.method,
         }
+        return to_json(data)
 
 
 def format_eigenvalue(value: complex) -> str:

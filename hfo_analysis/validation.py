@@ -14,14 +14,18 @@ overflow double precision.
 from __future__ import annotations
 
 from collections import deque
-from typing import Any
+from collections.abc import Sequence
+from enum import Enum
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ProblemError
 
-__all__ = ["MAX_MAGNITUDE", "as_matrix", "as_vector", "as_scalar", "check_symmetric_positive_definite"]
+__all__ = ["MAX_MAGNITUDE", "as_choice", "as_matrix", "as_vector", "as_scalar", "check_symmetric_positive_definite"]
+
+E = TypeVar("E", bound=Enum)
 
 #: Largest absolute value of a problem number: products of four such numbers stay finite in doubles.
 MAX_MAGNITUDE = 1e75
@@ -128,6 +132,16 @@ def as_matrix(
     ------
     ProblemError
         If the value is not numeric, not finite, out of range, ragged or of the wrong shape.
+
+    Examples
+    --------
+    >>> as_matrix([[1, 2], [3, 4]], "A", square=True)
+    array([[1., 2.],
+           [3., 4.]])
+    >>> as_matrix([[1, 2, 3]], "A", square=True)
+    Traceback (most recent call last):
+    ...
+    hfo_analysis.errors.ProblemError: A: expected a square matrix, found shape (1, 3)
     """
     matrix = as_numbers(value, name, max_ndim=2)
     if matrix.ndim == 0:
@@ -194,3 +208,36 @@ def check_symmetric_positive_definite(matrix: NDArray[np.float64], name: str) ->
     smallest = float(np.linalg.eigvalsh(matrix)[0])
     if smallest <= 0:
         raise ProblemError(f"{name}: expected a positive definite matrix (smallest eigenvalue {smallest:.3g})")
+
+
+def as_choice(value: Any, choices: type[E] | Sequence[str], name: str) -> E | str:
+    """``value`` as one of ``choices``: a member of an enum (given the member or its value), or one
+    of a sequence of names.
+
+    Raises
+    ------
+    ProblemError
+        Naming ``name``, the accepted values and what was found.
+
+    Examples
+    --------
+    >>> from hfo_analysis.model import Sampling
+    >>> as_choice("post_jump", Sampling, "sampling")
+    <Sampling.POST_JUMP: 'post_jump'>
+    >>> as_choice("bad", Sampling, "sampling")
+    Traceback (most recent call last):
+    ...
+    hfo_analysis.errors.ProblemError: sampling: expected one of pre_jump, post_jump, measured, found 'bad'
+    >>> as_choice("ball", ("box", "ball", "polytope"), "input_set.kind")
+    'ball'
+    """
+    if isinstance(choices, type) and issubclass(choices, Enum):
+        try:
+            return choices(value)
+        except ValueError:
+            accepted = [str(member.value) for member in choices]
+    elif isinstance(value, str) and value in choices:
+        return value
+    else:
+        accepted = list(choices)
+    raise ProblemError(f"{name}: expected one of {', '.join(accepted)}, found {value!r}")

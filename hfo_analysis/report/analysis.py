@@ -22,6 +22,7 @@ from ..errors import HFOError
 from ..hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
 from ..model import Sampling
 from ..problem import FOProblem
+from ..serialise import to_json
 from ..simulate import simulate
 
 __all__ = ["ReportOptions", "SimulationSummary", "ProblemAnalysis", "analyse_problem"]
@@ -78,8 +79,8 @@ class SimulationSummary:
 
     def to_dict(self) -> dict[str, Any]:
         low, high = self.late_range
-        return {
-            "sampling": self.sampling.value,
+        data = {
+            "sampling": self.sampling,
             "perturbed": self.perturbed,
             "t_end": self.arc.t_final,
             "jumps": self.arc.jumps,
@@ -88,6 +89,7 @@ class SimulationSummary:
             "late_error_max": high,
             "late_window": self.late_window,
         }
+        return to_json(data)
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,12 +121,12 @@ class ProblemAnalysis:
     def to_dict(self) -> dict[str, Any]:
         from .summary import summary_lines
 
-        return {
+        data = {
             "problem": self.problem.name,
             "options": {
                 "t_end": self.options.t_end,
                 "reset": self.options.reset,
-                "samplings": [s.value for s in self.options.samplings],
+                "samplings": self.options.samplings,
                 "eta": self.options.eta,
                 "quick": self.options.quick,
             },
@@ -137,6 +139,7 @@ class ProblemAnalysis:
             "design_error": self.design_error,
             "summary": summary_lines(self),
         }
+        return to_json(data)
 
 
 def _margins(problem: FOProblem) -> dict[str, Any]:

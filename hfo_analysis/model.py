@@ -15,15 +15,14 @@ controller's gradient keeps the nominal H (G_{1,iota}).
 
 Where the paper is set-valued or ambiguous the choice is an explicit option (README,
 "Sampling semantics"): the output sampled at a Case (ii) jump (:class:`Sampling`), the order inside G3
-(:class:`Case3Order`) and the value tau_c is reset to (:class:`ResetPolicy`).
+(:class:`Case3Order`) and the value tau_c is reset to (:class:`ResetPolicy`), together a
+:class:`~hfo_analysis.semantics.Semantics` (re-exported here). The batched maps the simulator runs
+are in :mod:`hfo_analysis.kernels`.
 """
 
 from __future__ import annotations
 
-import itertools
-from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
-from enum import StrEnum
 from functools import cached_property
 
 import numpy as np
@@ -31,6 +30,7 @@ from numpy.typing import NDArray
 
 from .errors import ProblemError
 from .problem import FOProblem
+from .semantics import Case3Order, ResetPolicy, Sampling, Semantics, parse_semantics, reset_policy
 from .sets import InputSet
 
 __all__ = [
@@ -40,31 +40,13 @@ __all__ = [
     "HybridFO",
     "ResetPolicy",
     "reset_policy",
+    "Semantics",
+    "parse_semantics",
     "SIMULTANEITY_TOLERANCE",
 ]
 
 #: Timers reaching zero within this fraction of tau_comp of each other are simultaneous (Case (iii)).
 SIMULTANEITY_TOLERANCE = 1e-9
-
-
-class Sampling(StrEnum):
-    """What y_s becomes at a Case (ii) jump (the jump map G2 is ambiguous; README "Sampling semantics").
-
-    ``pre_jump``: y_s+ = H u + d with the input *before* the jump (the jump map G2 read literally).
-    ``post_jump``: y_s+ = H u+ + d, the steady state of the newly applied input.
-    ``measured``: y_s+ = Psi x + d, what a sensor returns.
-    """
-
-    PRE_JUMP = "pre_jump"
-    POST_JUMP = "post_jump"
-    MEASURED = "measured"
-
-
-class Case3Order(StrEnum):
-    """Which jump of G3 = G1 u G2 (Case (iii), the jump map G) is taken first; the other follows."""
-
-    G1_FIRST = "g1_first"
-    G2_FIRST = "g2_first"
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,75 +63,6 @@ class HybridState:
     def as_vector(self) -> NDArray[np.float64]:
         """zeta stacked as one vector of length n + 2m + p + 2."""
         return np.concatenate([self.x, self.u, self.ys, self.z, [self.tau_c, self.tau_g]])
-
-
-class ResetPolicy:
-    """Chooses the value of tau_c in the reset interval [low, high] of G2 (the jump map G2).
-
-    Parameters
-    ----------
-    kind
-        ``"min"``, ``"max"``, ``"mid"``, ``"random"`` (uniform, seeded) or ``"sequence"``.
-    seed
-        Seed of the random policy.
-    values
-        The explicit values of the ``"sequence"`` policy, used in order and then cyclically.
-    """
-
-    KINDS = ("min", "max", "mid", "random", "sequence")
-
-    def __init__(self, kind: str, seed: int = 0, values: Sequence[float] = ()) -> None:
-        if kind not in self.KINDS:
-            raise ProblemError(f"reset: expected one of {', '.join(self.KINDS)} or a list of numbers, found {kind!r}")
-        if kind == "sequence" and len(values) == 0:
-            raise ProblemError("reset: an explicit sequence needs at least one value")
-        self.kind, self.seed, self.values = kind, seed, tuple(float(v) for v in values)
-
-    def __repr__(self) -> str:
-        return self.kind if self.kind != "sequence" else f"sequence{list(self.values)}"
-
-    def chooser(self, low: float, high: float) -> Iterator[float]:
-        """A fresh stream of reset values in [low, high] (one per Case (ii) jump)."""
-        if self.kind == "min":
-            return itertools.repeat(low)
-        if self.kind == "max":
-            return itertools.repeat(high)
-        if self.kind == "mid":
-            return itertools.repeat(0.5 * (low + high))
-        if self.kind == "random":
-            generator = np.random.default_rng(self.seed)
-            return (float(generator.uniform(low, high)) for _ in itertools.count())
-        for value in self.values:
-            if not low - 1e-12 <= value <= high + 1e-12:
-                raise ProblemError(
-                    f"reset: sequence value {value:g} lies outside the reset interval [{low:g}, {high:g}]"
-                )
-        return itertools.cycle(self.values)
-
-
-def reset_policy(spec: str | Sequence[float] | ResetPolicy, seed: int = 0) -> ResetPolicy:
-    """Parse a reset specification: a policy name, a list of values, or a :class:`ResetPolicy`."""
-    if isinstance(spec, ResetPolicy):
-        return spec
-    if isinstance(spec, str):
-        if spec in ("min", "max", "mid", "random"):
-            return ResetPolicy(spec, seed)
-        try:
-            values = [float(v) for v in spec.split(",")]
-        except ValueError:
-            return ResetPolicy(spec, seed)  # raises the one-line error
-        return ResetPolicy("sequence", seed, values)
-    return ResetPolicy("sequence", seed, list(spec))
-
-
-def _iteration_stack(step_matrix: NDArray[np.float64], gain: NDArray[np.float64], count: int) -> NDArray[np.float64]:
-    """[a^i, -(sum_{j<i} a^j) ``gain``] for i = 0 .. ``count`` - 1 (a = ``step_matrix``), stacked in rows."""
-    eye = np.eye(step_matrix.shape[0])
-    powers, sums = [eye], [np.zeros_like(eye)]
-    for _ in range(count - 1):
-        powers.append(step_matrix @ powers[-1])
-        sums.append(step_matrix @ sums[-1] + eye)
-    return np.hstack([np.vstack(powers), -np.vstack(sums) @ gain])
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,15 +94,20 @@ class HybridFO:
 
     @classmethod
     def from_problem(
-        cls, problem: FOProblem, *, perturbed: bool = False, sampling: Sampling | str = Sampling.PRE_JUMP
+        cls,
+        problem: FOProblem,
+        *,
+        perturbed: bool = False,
+        sampling: Sampling | str | Semantics | None = None,
     ) -> HybridFO:
-        """The nominal H_FO of ``problem``, or H_FO^iota with its ``[perturbation]`` data."""
-        try:
-            sampling = Sampling(sampling)
-        except ValueError:
-            raise ProblemError(
-                f"sampling: expected one of {', '.join(s.value for s in Sampling)}, found {sampling!r}"
-            ) from None
+        """The nominal H_FO of ``problem``, or H_FO^iota with its ``[perturbation]`` data.
+
+        ``sampling`` is a :class:`Sampling` (or its name) or a :class:`Semantics` (its sampling is
+        used); the default is that of :data:`~hfo_analysis.semantics.DEFAULT_SEMANTICS`.
+        """
+        if isinstance(sampling, Semantics):
+            sampling = sampling.sampling
+        sampling = parse_semantics(sampling=sampling).sampling
         plant, objective, timing = problem.plant, problem.objective, problem.timing
         H = problem.H
         model = cls(
@@ -262,65 +180,25 @@ class HybridFO:
         return np.eye(self.Qu.shape[0]) - self.gamma * self.Qu
 
     @cached_property
-    def _offset_gain(self) -> NDArray[np.float64]:
+    def offset_gain(self) -> NDArray[np.float64]:
+        """gamma H^T Qy, with the nominal H."""
         return self.gamma * self.H_gradient.T @ self.Qy
 
     def gradient_offset(self, ys: NDArray[np.float64]) -> NDArray[np.float64]:
         """gamma H^T Qy (y_s - yhat): the part of gamma grad that is constant while y_s is held."""
-        return self._offset_gain @ (ys - self.yhat)
+        return self.offset_gain @ (ys - self.yhat)
 
     def gradient_step(self, z: NDArray[np.float64], offset: NDArray[np.float64]) -> NDArray[np.float64]:
         """Pi_U[z - gamma grad] = Pi_U[(I - gamma Qu) z - offset] with ``offset`` from :meth:`gradient_offset`."""
-        return self.gradient_stepper()(z, offset)
-
-    def gradient_stepper(self) -> Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]:
-        """:meth:`gradient_step` as a closure over its matrices (for the simulator's hot loop)."""
-        project, step_matrix = self.input_set.project, self.step_matrix
-
-        def step(z: NDArray[np.float64], offset: NDArray[np.float64]) -> NDArray[np.float64]:
-            return project(step_matrix @ z - offset)
-
-        return step
-
-    def gradient_steps_matrix(self, k: int) -> NDArray[np.float64]:
-        """[a^i, -(sum_{j<i} a^j) gamma H^T Qy] for i = 0 .. k, stacked in rows (a = I - gamma Qu).
-
-        While no projection is active, the G1 iterates (the jump map G1) with y_s held are
-        z_i = [a^i, -(sum_{j<i} a^j) gamma H^T Qy] (z_0, y_s - yhat).
-        """
-        return _iteration_stack(self.step_matrix, self._offset_gain, k + 1)
+        return self.input_set.project(self.step_matrix @ z - offset)
 
     def gradient_steps(self, z: NDArray[np.float64], ys: NDArray[np.float64], k: int) -> NDArray[np.float64]:
         """z_0 = z and k steps of G1 (the jump map G1) with y_s held, each by :meth:`gradient_step`:
-        the iterates as the rows of a (k + 1) x m array."""
-        step, offset, iterates = self.gradient_stepper(), self.gradient_offset(ys), [z]
+        the iterates as the rows of a (k + 1) x m array (batched in :func:`~hfo_analysis.kernels.gradient_iterator`)."""
+        project, step_matrix, offset, iterates = self.input_set.project, self.step_matrix, self.gradient_offset(ys), [z]
         for _ in range(k):
-            iterates.append(step(iterates[-1], offset))
+            iterates.append(project(step_matrix @ iterates[-1] - offset))
         return np.array(iterates)
-
-    def gradient_iterator(self) -> Callable[[NDArray[np.float64], NDArray[np.float64], int], NDArray[np.float64]]:
-        """:meth:`gradient_steps` batched: a closure for the simulator's hot loop.
-
-        The closure maps ``(z, ys, k)`` to the iterates z_0 = z, z_{i+1} = Pi_U[a z_i - b] (i < k)
-        with a = I - gamma Qu and b = gamma H^T Qy (y_s - yhat) (:meth:`gradient_offset`), as the
-        rows of a (k + 1) x m array. Without projection z_i = a^i z - (sum_{j<i} a^j) b, so all the
-        iterates come from one product with :meth:`gradient_steps_matrix` (stacked once, grown on
-        demand); they are the projected iterates when every one lies in U, Pi_U being then the
-        identity on each (:meth:`InputSet.contains_all`). Otherwise the k steps are taken one by
-        one with the projection (:meth:`gradient_steps`).
-        """
-        contains_all, target, m = self.input_set.contains_all, self.yhat, self.step_matrix.shape[0]
-        stack = self.gradient_steps_matrix(7)
-
-        def iterate(z: NDArray[np.float64], ys: NDArray[np.float64], k: int) -> NDArray[np.float64]:
-            nonlocal stack
-            rows = (k + 1) * m
-            if rows > stack.shape[0]:
-                stack = self.gradient_steps_matrix(2 * k + 1)
-            iterates = (stack[:rows] @ np.concatenate((z, ys - target))).reshape(k + 1, m)
-            return iterates if contains_all(iterates[1:]) else self.gradient_steps(z, ys, k)
-
-        return iterate
 
     def g1(self, state: HybridState) -> HybridState:
         """Case (i), the jump map G1: z+ = Pi_U[z - gamma grad], tau_g+ = tau_comp (+ theta_comp)."""

@@ -12,12 +12,12 @@ a Case (ii) jump (or the start) up to the next one (:class:`_Period`). A period 
 timers at its start, and with constant resets a few periods repeat over and over. Its state work
 is batched: u and y_s are held over it, so its x rows are e^{A o_i} x + Gamma(o_i) u at the offsets
 o_i of its flow ends (Lemma 1) and, while no projection is active, its G1 iterates are affine in
-(z, y_s) (:meth:`HybridFO.gradient_steps_matrix`); with the G2 jump closing it (the jump map G2), the
+(z, y_s) (:func:`~hfo_analysis.kernels.gradient_steps_matrix`); with the G2 jump closing it (the jump map G2), the
 whole period is then one affine map of the state w = (x, u, y_s, z, 1) opening it. A period met
-again is fused into that matrix (:class:`_FusedPeriod`, one product per period); any period of a
-large plant is propagated map by map (:class:`_SteppedPeriod`); a period met once (random resets
+again is fused into that matrix (:class:`FusedPeriod`, one product per period); any period of a
+large plant is propagated map by map (:class:`SteppedPeriod`); a period met once (random resets
 make every period new) takes its flows in the eigenbasis of A when that basis is well conditioned
-(:class:`_ModalPeriod`, no matrix exponential per new flow length), else map by map. When an
+(:class:`ModalPeriod`, no matrix exponential per new flow length), else map by map. When an
 iterate leaves U the G1 steps are taken one by one with the projection, the exact semantics.
 
 The timer arithmetic rounds: when the reset phase differs from the initial one, the timers that
@@ -43,10 +43,16 @@ from .arc import HybridArc
 from .budget import check_simulation
 from .errors import ProblemError
 from .flow import LinearFlow
-from .model import SIMULTANEITY_TOLERANCE, Case3Order, HybridFO, HybridState, ResetPolicy, Sampling, reset_policy
+from .kernels import Carry, FusedPeriod, ModalPeriod, PeriodMaps, Propagator, SteppedPeriod
+from .model import SIMULTANEITY_TOLERANCE, Case3Order, HybridFO, HybridState, ResetPolicy, Sampling, Semantics
 from .problem import FOProblem
+from .semantics import parse_semantics
 
-__all__ = ["simulate", "initial_hybrid_state"]
+__all__ = ["simulate", "initial_hybrid_state", "DEFAULT_T_END"]
+
+#: Final ordinary time of a simulation unless told otherwise (``hfo simulate``, ``hfo plot``,
+#: ``hfo sweep``, ``hfo report``): 20 s, the horizon of the paper's Figure 1.
+DEFAULT_T_END = 20.0
 
 #: Floats of cached exponentials (per-length pairs and the propagators of planned periods) that one
 #: simulation keeps: bounds the memory when flow lengths never repeat (random resets).
@@ -56,7 +62,7 @@ CACHE_FLOATS = 2**22
 TIMER_DIGITS = 15
 
 #: Plants with at most this many states fuse each repeated period into one matrix
-#: (:class:`_FusedPeriod`); larger ones propagate it map by map (:class:`_SteppedPeriod`), which
+#: (:class:`FusedPeriod`); larger ones propagate it map by map (:class:`SteppedPeriod`), which
 #: is faster for them (measured crossover on one core: about 100 states).
 FUSED_STATES = 64
 
@@ -85,13 +91,15 @@ def initial_hybrid_state(problem: FOProblem, model: HybridFO) -> HybridState:
 
 def simulate(
     problem: FOProblem,
-    t_end: float,
+    t_end: float = DEFAULT_T_END,
     j_max: int | None = None,
-    sampling: Sampling | str = Sampling.PRE_JUMP,
-    reset: str | Sequence[float] | ResetPolicy = "min",
-    seed: int = 0,
-    case3: Case3Order | str = Case3Order.G1_FIRST,
+    sampling: Sampling | str | None = None,
+    reset: str | Sequence[float] | ResetPolicy | None = None,
+    seed: int | None = None,
+    case3: Case3Order | str | None = None,
     perturbed: bool = False,
+    *,
+    semantics: Semantics | None = None,
 ) -> HybridArc:
     """Simulate one solution of H_FO (H_FO's definition) or H_FO^iota (H_FO^iota's definition) exactly.
 
@@ -100,25 +108,25 @@ def simulate(
     problem
         The problem; its ``[initial]`` table gives phi(0, 0).
     t_end
-        Final ordinary time. The arc ends when a flow reaches ``t_end``; jumps due exactly at
-        ``t_end`` are not taken.
+        Final ordinary time (default :data:`DEFAULT_T_END`). The arc ends when a flow reaches
+        ``t_end``; jumps due exactly at ``t_end`` are not taken.
     j_max
         Optional maximum number of jumps; the arc is the solution on j <= ``j_max``: after jump
         ``j_max`` it flows until jump ``j_max + 1`` is due (or ``t_end``), like
         :meth:`HybridArc.restrict_j`.
-    sampling
-        Value of y_s at a Case (ii) jump: ``"pre_jump"`` (the jump map G2 as written), ``"post_jump"``
-        or ``"measured"`` (:class:`~hfo_analysis.model.Sampling`).
-    reset
-        Value tau_c is reset to in G2: ``"min"``, ``"max"``, ``"mid"``, ``"random"`` or explicit
-        values (used cyclically).
-    seed
-        Seed of the ``"random"`` reset policy.
-    case3
-        Order of G1 and G2 when both timers are zero (Case (iii)): ``"g1_first"`` or ``"g2_first"``.
-        Timers reaching zero within ``1e-9 * tau_comp`` of each other are simultaneous.
+    sampling, reset, seed, case3
+        Fields of the semantics replacing those of ``semantics``
+        (:func:`~hfo_analysis.semantics.parse_semantics`): the value of y_s at a Case (ii) jump
+        (``"pre_jump"``, the jump map G2 as written, ``"post_jump"`` or ``"measured"``), the value
+        tau_c is reset to in G2 (``"min"``, ``"max"``, ``"mid"``, ``"random"`` or explicit values,
+        used cyclically), the seed of ``"random"``, and the order of G1 and G2 when both timers
+        are zero (Case (iii), ``"g1_first"`` or ``"g2_first"``; timers reaching zero within
+        ``1e-9 * tau_comp`` of each other are simultaneous).
     perturbed
         Simulate H_FO^iota with the problem's ``[perturbation]`` data.
+    semantics
+        The semantics (default :data:`~hfo_analysis.semantics.DEFAULT_SEMANTICS`: pre_jump,
+        g1_first, mid, seed 0).
 
     Returns
     -------
@@ -128,7 +136,7 @@ def simulate(
     Examples
     --------
     >>> from hfo_analysis import load_problem, simulate
-    >>> arc = simulate(load_problem("problems/paper_section6.toml"), 20.0, sampling="post_jump", reset="mid")
+    >>> arc = simulate(load_problem("problems/paper_section6.toml"), 20.0, sampling="post_jump")
     >>> bool(arc.error(load_problem("problems/paper_section6.toml").optimum.x)[-1] < 1e-10)
     True
     """
@@ -136,15 +144,12 @@ def simulate(
         raise ProblemError(f"t_end: expected a non-negative finite time, found {t_end}")
     if j_max is not None and j_max < 0:
         raise ProblemError(f"j_max: expected a non-negative integer, found {j_max}")
-    try:
-        order = Case3Order(case3)
-    except ValueError:
-        raise ProblemError(f"case3: expected 'g1_first' or 'g2_first', found {case3!r}") from None
+    chosen = parse_semantics(semantics, sampling=sampling, case3=case3, reset=reset, seed=seed)
     check_simulation(problem, float(t_end), j_max, perturbed)
-    model = HybridFO.from_problem(problem, perturbed=perturbed, sampling=sampling)
-    resets = reset_policy(reset, seed).chooser(model.tau_c_low, model.tau_c_high)
+    model = HybridFO.from_problem(problem, perturbed=perturbed, sampling=chosen.sampling)
+    resets = chosen.reset.chooser(model.tau_c_low, model.tau_c_high)
     state = initial_hybrid_state(problem, model)
-    return _run(model, state, float(t_end), j_max, order is Case3Order.G1_FIRST, resets)
+    return _run(model, state, float(t_end), j_max, chosen.g1_first, resets)
 
 
 @dataclass(frozen=True, eq=False)
@@ -299,138 +304,7 @@ class _Cut:
     termination: str
 
 
-class _Carry:
-    """Layout of the carry w = (x, u, y_s, z, 1): the state opening a period, as one vector; the
-    attributes ``x``, ``u``, ``ys``, ``z`` are the slices of w holding them."""
-
-    def __init__(self, n: int, m: int, p: int) -> None:
-        self.n, self.m, self.p, self.size = n, m, p, n + 2 * m + p + 1
-        self.x, self.u, self.ys, self.z = slice(0, n), slice(n, n + m), slice(n + m, n + m + p), slice(n + m + p, -1)
-
-    def pack(
-        self, x: NDArray[np.float64], u: NDArray[np.float64], ys: NDArray[np.float64], z: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """w of (x, u, y_s, z)."""
-        return np.concatenate((x, u, ys, z, [1.0]))
-
-
-class _Maps:
-    """What the propagators of the periods share: the model, its flows, its batched G1 steps
-    (:meth:`HybridFO.gradient_iterator`), the layout of the carry, and the G1 matrices
-    (:meth:`HybridFO.gradient_steps_matrix`) by number of steps."""
-
-    def __init__(self, model: HybridFO, flow: LinearFlow, carry: _Carry) -> None:
-        self.model, self.flow, self.carry, self.iterate = model, flow, carry, model.gradient_iterator()
-        self._steps: dict[int, NDArray[np.float64]] = {}
-
-    def steps_matrix(self, k: int) -> NDArray[np.float64]:
-        """:meth:`HybridFO.gradient_steps_matrix` of ``k`` steps."""
-        matrix = self._steps.get(k)
-        if matrix is None:
-            matrix = self._steps[k] = self.model.gradient_steps_matrix(k)
-        return matrix
-
-    def after_g2(self, x: NDArray[np.float64], u: NDArray[np.float64], z: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The carry after the G2 jump (the jump map G2) closing a period that ends at (x, u, z):
-        u+ = z+ = z, y_s+ sampled (:meth:`HybridFO.sample_values`)."""
-        return self.carry.pack(x, z, self.model.sample_values(x, u, z), z)
-
-
-class _SteppedPeriod:
-    """A period propagated map by map: its flows one by one with the cached pairs
-    (e^{A h}, Gamma(h)) (Lemma 1, u held; the drives Gamma(h_i) u from one product), its G1 steps
-    by :meth:`HybridFO.gradient_iterator`, then its G2 jump. Cheap to build (periods met once);
-    for large plants also faster than :class:`_FusedPeriod`, whose matrix would not stay in the
-    processor's cache."""
-
-    def __init__(self, maps: _Maps, period: _Period) -> None:
-        pairs = [maps.flow.matrices(length) for length in period.flows]
-        self.transitions = [transition for transition, _ in pairs]
-        self.gains = np.vstack([gain for _, gain in pairs]) if pairs else np.zeros((0, maps.carry.m))
-        self.size = sum(transition.size for transition in self.transitions) + self.gains.size
-        self.maps, self.g1_steps = maps, period.shape.g1_steps
-
-    def __call__(self, w: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """x after 0, 1, ... flows, the z iterates, and the carry after the closing G2, from ``w``."""
-        carry = self.maps.carry
-        x, u = w[carry.x], w[carry.u]
-        rows = [x]
-        for transition, drive in zip(self.transitions, (self.gains @ u).reshape(-1, carry.n), strict=True):
-            rows.append(transition @ rows[-1] + drive)
-        x_block = np.array(rows)
-        z_block = self.maps.iterate(w[carry.z], w[carry.ys], self.g1_steps)
-        return x_block, z_block, self.maps.after_g2(x_block[-1], u, z_block[-1])
-
-
-class _ModalPeriod:
-    """A period met for the first time, its flows taken in the eigenbasis of A
-    (:class:`~hfo_analysis.flow.ModalFlow`: no matrix exponential for its new flow lengths, which
-    random resets make the rule), its G1 steps by :meth:`HybridFO.gradient_iterator`, then its G2 jump."""
-
-    def __init__(self, maps: _Maps, period: _Period) -> None:
-        self.modal, self.lengths = maps.flow.modal, np.array(period.flows)
-        self.maps, self.g1_steps, self.size = maps, period.shape.g1_steps, self.lengths.size
-
-    def __call__(self, w: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """x after 0, 1, ... flows, the z iterates, and the carry after the closing G2, from ``w``."""
-        carry = self.maps.carry
-        u = w[carry.u]
-        x_block = self.modal.rows(w[carry.x], u, self.lengths)
-        z_block = self.maps.iterate(w[carry.z], w[carry.ys], self.g1_steps)
-        return x_block, z_block, self.maps.after_g2(x_block[-1], u, z_block[-1])
-
-
-class _FusedPeriod:
-    """A period as one affine map of its carry w while no projection is active (small plants).
-
-    One product gives the x rows, the G1 iterates with y_s held
-    (:meth:`HybridFO.gradient_steps_matrix`) and the carry after the closing G2 jump (the jump map G2:
-    u+ = z+ = z_k, y_s+ from :attr:`HybridFO.sampled`). With u held, x after the i-th flow is
-    e^{A o_i} x_0 + Gamma(o_i) u at the offset o_i of its end (Lemma 1), composed from the cached
-    per-length pairs: e^{A o_i} = e^{A h_i} e^{A o_{i-1}}, Gamma(o_i) = e^{A h_i} Gamma(o_{i-1}) +
-    Gamma(h_i). The iterates are those of G1 when every one lies in U (Pi_U is then the identity
-    on each); otherwise, non-finite values included, the G1 steps and G2 are taken map by map
-    (:meth:`HybridFO.gradient_steps`).
-    """
-
-    def __init__(self, maps: _Maps, period: _Period) -> None:
-        carry, model, k = maps.carry, maps.model, period.shape.g1_steps
-        n, m = carry.n, carry.m
-        x_end, z_end = (len(period.flows) + 1) * n, (len(period.flows) + 1) * n + (k + 1) * m
-        matrix = np.zeros((z_end + carry.size, carry.size))
-        matrix[:n, :n] = np.eye(n)
-        for row, length in zip(range(n, x_end, n), period.flows, strict=True):
-            transition, gain = maps.flow.matrices(length)
-            matrix[row : row + n, : n + m] = transition @ matrix[row - n : row, : n + m]
-            matrix[row : row + n, n : n + m] += gain
-        steps = maps.steps_matrix(k)
-        matrix[x_end:z_end, carry.z], matrix[x_end:z_end, carry.ys] = steps[:, :m], steps[:, m:]
-        matrix[x_end:z_end, -1] = -steps[:, m:] @ model.yhat
-        after, x_last, z_last = matrix[z_end:], matrix[x_end - n : x_end], matrix[z_end - m : z_end]
-        after[carry.x], after[carry.u], after[carry.z] = x_last, z_last, z_last
-        u_now = np.zeros((m, carry.size))
-        u_now[:, carry.u] = np.eye(m)
-        index, gain = model.sampled
-        after[carry.ys] = gain @ (after[carry.x], u_now, after[carry.z])[index]
-        after[carry.ys, -1] += model.d
-        after[-1, -1] = 1.0
-        self.matrix, self.x_end, self.z_end, self.size = matrix, x_end, z_end, matrix.size
-        self.maps, self.g1_steps, self.contains_all = maps, k, model.input_set.contains_all
-
-    def __call__(self, w: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """x after 0, 1, ... flows, the z iterates, and the carry after the closing G2, from ``w``."""
-        carry = self.maps.carry
-        values = self.matrix @ w
-        x_block = values[: self.x_end].reshape(-1, carry.n)
-        z_block = values[self.x_end : self.z_end].reshape(-1, carry.m)
-        if self.contains_all(z_block[1:]):
-            return x_block, z_block, values[self.z_end :]
-        z_block = self.maps.model.gradient_steps(w[carry.z], w[carry.ys], self.g1_steps)
-        return x_block, z_block, self.maps.after_g2(x_block[-1], w[carry.u], z_block[-1])
-
-
-_Propagator = _SteppedPeriod | _FusedPeriod | _ModalPeriod
-_Plan = tuple[_Period, _Propagator]
+_Plan = tuple[_Period, Propagator]
 
 
 def _rounded(timers: tuple[float, float]) -> tuple[float, float]:
@@ -443,15 +317,15 @@ class _Plans:
 
     :attr:`known` maps exact timers to plans; :meth:`plan` is asked on a miss. Timers met for the
     first time (up to :data:`TIMER_DIGITS` digits) get a period and a propagator cheap to build:
-    a :class:`_ModalPeriod` if A has a well-conditioned eigenbasis, else a :class:`_SteppedPeriod`
+    a :class:`ModalPeriod` if A has a well-conditioned eigenbasis, else a :class:`SteppedPeriod`
     (one exponential per new flow length); met again, the period enters :attr:`known`, fused
-    (:class:`_FusedPeriod`) if the plant has at most :data:`FUSED_STATES` states. At most
+    (:class:`FusedPeriod`) if the plant has at most :data:`FUSED_STATES` states. At most
     :data:`CACHE_FLOATS` floats of propagators are kept.
     """
 
-    def __init__(self, clock: _Clock, maps: _Maps) -> None:
+    def __init__(self, clock: _Clock, maps: PeriodMaps) -> None:
         self.clock, self.maps = clock, maps
-        self.preferred = _FusedPeriod if maps.carry.n <= FUSED_STATES else _SteppedPeriod
+        self.preferred = FusedPeriod if maps.carry.n <= FUSED_STATES else SteppedPeriod
         self.known: dict[tuple[float, float], _Plan] = {}
         self._met: dict[tuple[float, float], _Plan] = {}
         self._stored = 0
@@ -462,11 +336,11 @@ class _Plans:
         met = self._met.get(key)
         if met is None:
             period = self.clock.period(*timers)
-            first = _ModalPeriod if self.maps.flow.modal is not None else _SteppedPeriod
-            return self._remember(key, (period, first(self.maps, period)))
+            first = ModalPeriod if self.maps.flow.modal is not None else SteppedPeriod
+            return self._remember(key, (period, first(self.maps, period.flows, period.shape.g1_steps)))
         period, propagator = met
         if not isinstance(propagator, self.preferred):
-            met = self._remember(key, (period, self.preferred(self.maps, period)))
+            met = self._remember(key, (period, self.preferred(self.maps, period.flows, period.shape.g1_steps)))
         self.known[timers] = met
         return met
 
@@ -514,7 +388,7 @@ class _Rows:
         self.z_blocks.append(z_block)
         self.carries.append(w)
 
-    def arc(self, model: HybridFO, carry: _Carry, termination: str) -> HybridArc:
+    def arc(self, model: HybridFO, carry: Carry, termination: str) -> HybridArc:
         """The arc of the recorded rows."""
         shapes = self.shapes
         counts = np.array([len(shape.jumps) for shape in shapes])
@@ -556,14 +430,14 @@ def _run(
 ) -> HybridArc:
     """The event loop, one input period at a time (see the module docstring).
 
-    The maps are the model's own (:meth:`HybridFO.gradient_iterator`, :meth:`HybridFO.sample_values`
+    The maps are the model's own (:func:`~hfo_analysis.kernels.gradient_iterator`, :meth:`HybridFO.sample_values`
     and the matrices behind them, :meth:`HybridFO.check_reset`). The last period is computed whole,
     then cut (:meth:`_Clock.cut`): an arc cut at j_max is then exactly the restriction of a longer one.
     """
     n, m = model.B.shape
     flow = LinearFlow(model.A, model.B, cache_size=min(4096, max(16, CACHE_FLOATS // (n * (n + m)))))
-    carry = _Carry(n, m, model.d.size)
-    maps = _Maps(model, flow, carry)
+    carry = Carry(n, m, model.d.size)
+    maps = PeriodMaps(model, flow, carry)
     clock = _Clock(model.tau_comp, model.rate_c, model.rate_g, SIMULTANEITY_TOLERANCE * model.tau_comp, g1_first)
     plans, rows = _Plans(clock, maps), _Rows()
     known = plans.known

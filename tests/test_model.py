@@ -18,6 +18,8 @@ from hfo_analysis import (
     Sampling,
     reset_policy,
 )
+from hfo_analysis.kernels import gradient_iterator, gradient_steps_matrix
+from hfo_analysis.semantics import DEFAULT_SEMANTICS, Semantics, parse_semantics
 
 #: x(0, 0) and y_s(0, 0) of the initial conditions of Section VI.
 X0 = np.array([0.0, 5.0, 10.0, 15.0])
@@ -108,10 +110,10 @@ def test_gradient_steps_are_g1_repeated(section6):
     expected = g1_iterates(model, z, YS0, 30)
     assert expected[3, 0] > -5.0 and expected[4, 0] == -5.0
     np.testing.assert_array_equal(model.gradient_steps(z, YS0, 30), expected)
-    iterate = model.gradient_iterator()
+    iterate = gradient_iterator(model)
     for k in (0, 1, 3, 4, 30):  # 30 steps: more than the 8 powers stacked at first
         np.testing.assert_allclose(iterate(z, YS0, k), expected[: k + 1], rtol=0, atol=1e-13)
-    unconstrained = model.gradient_steps_matrix(3) @ np.concatenate([z, YS0 - section6.objective.yhat])
+    unconstrained = gradient_steps_matrix(model, 3) @ np.concatenate([z, YS0 - section6.objective.yhat])
     np.testing.assert_allclose(unconstrained[1:], -1.554 * np.cumsum(0.972 ** np.arange(3)), rtol=1e-14)
     np.testing.assert_allclose(unconstrained, expected[:4, 0], rtol=0, atol=1e-14)
 
@@ -120,7 +122,7 @@ def test_gradient_steps_are_g1_repeated(section6):
 def test_gradient_iterator_with_and_without_projection(make_random_problem, kind):
     problem = make_random_problem(7, kind)
     model, input_set, objective = HybridFO.from_problem(problem), problem.input_set, problem.objective
-    iterate, rng = model.gradient_iterator(), np.random.default_rng(3)
+    iterate, rng = gradient_iterator(model), np.random.default_rng(3)
     m, p = problem.plant.m, problem.plant.p
     z = 0.5 * (input_set.project(0.3 * rng.normal(size=m)) + input_set.project(0.3 * rng.normal(size=m)))
     # y_s making z a fixed point of G1 (zero gradient), then moved: by little the iterates stay in U
@@ -128,14 +130,14 @@ def test_gradient_iterator_with_and_without_projection(make_random_problem, kind
     fixed = objective.yhat + np.linalg.lstsq(model.H_gradient.T @ objective.Qy, -objective.Qu @ z, rcond=None)[0]
     for scale, inside in ((1e-4, True), (30.0, False)):
         ys = fixed + scale * rng.normal(size=p)
-        unconstrained = (model.gradient_steps_matrix(6) @ np.concatenate([z, ys - objective.yhat])).reshape(7, m)
+        unconstrained = (gradient_steps_matrix(model, 6) @ np.concatenate([z, ys - objective.yhat])).reshape(7, m)
         assert input_set.contains_all(unconstrained[1:]) is inside
         np.testing.assert_allclose(iterate(z, ys, 6), g1_iterates(model, z, ys, 6), rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("kind", ["box", "ball", "polytope"])
 def test_contains_all_is_exact_membership_of_every_row(make_random_problem, kind):
-    # The exact test that lets the batched G1 steps skip the projection (HybridFO.gradient_iterator).
+    # The exact test that lets the batched G1 steps skip the projection (kernels.gradient_iterator).
     input_set = make_random_problem(8, kind).input_set
     rng = np.random.default_rng(4)
     m = input_set.dim
@@ -225,10 +227,45 @@ def test_reset_policies():
 
 def test_reset_policy_errors():
     with pytest.raises(
-        ProblemError, match="reset: expected one of min, max, mid, random, sequence or a list of numbers, found 'soon'"
+        ProblemError, match="reset: expected one of min, max, mid, random or a list of numbers, found 'soon'"
     ):
         reset_policy("soon")
     with pytest.raises(ProblemError, match="reset: an explicit sequence needs at least one value"):
         ResetPolicy("sequence")
     with pytest.raises(ProblemError, match=r"reset: sequence value 0.4 lies outside the reset interval \[0.1, 0.3\]"):
         reset_policy([0.2, 0.4]).chooser(0.1, 0.3)
+
+
+def test_semantics_parse_once_with_one_set_of_defaults():
+    assert DEFAULT_SEMANTICS == Semantics() == parse_semantics()
+    assert DEFAULT_SEMANTICS.to_dict() == {"sampling": "pre_jump", "case3": "g1_first", "reset": "mid", "seed": 0}
+    chosen = parse_semantics(sampling="measured", case3="g2_first", reset="0.2,0.3", seed=4)
+    assert chosen.sampling is Sampling.MEASURED and chosen.case3 is Case3Order.G2_FIRST and not chosen.g1_first
+    assert chosen.reset == ResetPolicy("sequence", 4, (0.2, 0.3)) and chosen.reset.spec == "0.2,0.3"
+    assert parse_semantics(chosen) is chosen  # nothing replaced
+    reseeded = parse_semantics(chosen, seed=9)
+    assert reseeded.reset.seed == reseeded.seed == 9 and reseeded.reset.values == (0.2, 0.3)
+    assert parse_semantics(reset=ResetPolicy("random", 7)).seed == 7  # a policy keeps its own seed
+    stream = parse_semantics(reset="random", seed=42).reset.chooser(0.1, 0.3)
+    generator = np.random.default_rng(42)
+    assert first(stream, 3) == [generator.uniform(0.1, 0.3) for _ in range(3)]
+    with pytest.raises(AttributeError):
+        chosen.sampling = Sampling.PRE_JUMP  # frozen
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"sampling": "bad"}, "sampling: expected one of pre_jump, post_jump, measured, found 'bad'"),
+        ({"case3": "bad"}, "case3: expected one of g1_first, g2_first, found 'bad'"),
+        ({"reset": "soon"}, "reset: expected one of min, max, mid, random or a list of numbers"),
+        ({"reset": ["a"]}, "reset: expected a policy name or a list of numbers"),
+        ({"seed": -1}, "seed: expected a non-negative integer, found -1"),
+        ({"seed": 1.5}, "seed: expected a non-negative integer, found 1.5"),
+    ],
+)
+def test_semantics_errors_name_the_field(changes, message):
+    with pytest.raises(ProblemError, match=message):
+        parse_semantics(**changes)
+    with pytest.raises(ProblemError, match=message):
+        Semantics(**changes)

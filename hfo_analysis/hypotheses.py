@@ -46,7 +46,7 @@ from .constants import (
 from .convergence import closed_loop_verdict
 from .errors import HFOError, ProblemError
 from .lti import format_eigenvalue, pbh_controllability
-from .model import Case3Order, Sampling
+from .model import Case3Order, Sampling, Semantics, parse_semantics
 from .problem import FOProblem
 
 __all__ = ["THEOREM1_HYPOTHESES", "Check", "CheckReport", "check_hypotheses", "spectral_abscissa_check"]
@@ -349,6 +349,7 @@ def check_hypotheses(
     *,
     constants: HFOConstants | None = None,
     ids: Sequence[str] | None = None,
+    semantics: Semantics | None = None,
 ) -> CheckReport:
     """Run every check (module table) for ``problem`` under the given sampling semantics.
 
@@ -365,10 +366,8 @@ def check_hypotheses(
     >>> report["q_unit_interval"].holds, report["closed_loop_convergence"].holds
     (False, True)
     """
-    try:
-        sampling, case3 = Sampling(sampling), Case3Order(case3)
-    except ValueError as error:
-        raise ProblemError(f"check: {error}") from None
+    semantics = parse_semantics(semantics, sampling=sampling, case3=case3)
+    sampling, case3 = semantics.sampling, semantics.case3
     checker = _Checker(problem, sampling, case3, constants)
     available = _NOMINAL + (_PERTURBED if problem.perturbation is not None else ())
     unknown = set(ids or ()) - set(available)

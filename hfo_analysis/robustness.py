@@ -67,7 +67,7 @@ from numpy.typing import NDArray
 
 from .arc import HybridArc, closeness
 from .errors import ProblemError
-from .model import SIMULTANEITY_TOLERANCE, Case3Order, Sampling
+from .model import SIMULTANEITY_TOLERANCE, Case3Order, Sampling, parse_semantics
 from .problem import FOProblem, Perturbation
 from .simulate import simulate
 from .validation import as_scalar
@@ -380,7 +380,7 @@ class _Nominal:
         self.tau_comp, self.low, self.high = timing.tau_comp, timing.tau_min, timing.tau_max
         self.tau_c0, self.tau_g0 = float(start["tau_c"]), float(start["tau_g"])
         self.sampling, self.case3, self.t_end, self.j_max = sampling, case3, t_end, j_max
-        self.g1_first = Case3Order(case3) is Case3Order.G1_FIRST
+        self.g1_first = parse_semantics(case3=case3).g1_first
         self.tol = SIMULTANEITY_TOLERANCE * self.tau_comp
         self._arcs: dict[tuple[float, ...], HybridArc] = {}
 
@@ -588,10 +588,8 @@ def robustness_margin(
     for policy in resets:
         if policy not in ("min", "max", "mid"):
             raise ProblemError(f"resets: expected min, max or mid, found {policy!r}")
-    try:
-        sampling, case3 = Sampling(sampling).value, Case3Order(case3).value
-    except ValueError as error:
-        raise ProblemError(f"sampling/case3: {error}") from None
+    semantics = parse_semantics(sampling=sampling, case3=case3)
+    sampling, case3 = semantics.sampling.value, semantics.case3.value
     if not isinstance(direction, PerturbationDirection):
         direction = perturbation_direction(problem, direction)
     limit, binding, inclusive = direction.admissible_limit(problem)

@@ -32,6 +32,7 @@ __all__ = [
     "Semantics",
     "parse_semantics",
     "DEFAULT_SEMANTICS",
+    "DEFAULT_T_END",
 ]
 
 #: A value of the reset policy may lie this far outside the reset interval (rounding of its ends).
@@ -189,6 +190,10 @@ class Semantics:
 
 #: The semantics every entry point uses unless told otherwise.
 DEFAULT_SEMANTICS = Semantics()
+
+#: Final ordinary time of a simulation unless told otherwise (:func:`~hfo_analysis.simulate.simulate`,
+#: ``hfo simulate``, ``hfo plot``, ``hfo sweep``, ``hfo report``): 20 s, the horizon of the paper's Figure 1.
+DEFAULT_T_END = 20.0
 
 
 def parse_semantics(

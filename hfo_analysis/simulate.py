@@ -46,13 +46,9 @@ from .flow import LinearFlow
 from .kernels import Carry, FusedPeriod, ModalPeriod, PeriodMaps, Propagator, SteppedPeriod
 from .model import SIMULTANEITY_TOLERANCE, Case3Order, HybridFO, HybridState, ResetPolicy, Sampling, Semantics
 from .problem import FOProblem
-from .semantics import parse_semantics
+from .semantics import DEFAULT_T_END, parse_semantics
 
 __all__ = ["simulate", "initial_hybrid_state", "DEFAULT_T_END"]
-
-#: Final ordinary time of a simulation unless told otherwise (``hfo simulate``, ``hfo plot``,
-#: ``hfo sweep``, ``hfo report``): 20 s, the horizon of the paper's Figure 1.
-DEFAULT_T_END = 20.0
 
 #: Floats of cached exponentials (per-length pairs and the propagators of planned periods) that one
 #: simulation keeps: bounds the memory when flow lengths never repeat (random resets).

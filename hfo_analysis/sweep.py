@@ -1,6 +1,6 @@
 """Parameter sweeps over problem-file keys, evaluated point by point on Dask.
 
-A sweep is the Cartesian product of *axes*. Each axis comes from one ``--set`` specification
+A sweep is the Cartesian product of *axes*. Each axis comes from one axis specification (``hfo sweep --set``)
 ``KEY=v1,v2,...`` or, for keys tied to one value list, ``K1+K2=v1,v2,...``. A key is a dotted
 path into the tables of the problem file (``perturbation.scale``, ``timing.tau_max``,
 ``algorithm.gamma``); for ``what="worst-case"`` the bare keys ``delta_A``, ``delta_B`` and
@@ -10,7 +10,7 @@ Every point is evaluated on its own copy of the problem, rebuilt from the dict f
 file (:meth:`~hfo_analysis.problem.FOProblem.to_dict`, :func:`~hfo_analysis.problem.problem_from_dict`)
 so that it goes through the normal validation. Before any work starts every point is validated: a
 key or value that fails on every point it belongs to is a :class:`~hfo_analysis.errors.ProblemError`
-naming its ``--set`` specification; a combination that fails on some points only (``timing.tau_min``
+naming its axis specification; a combination that fails on some points only (``timing.tau_min``
 above ``timing.tau_max``, say) gives rows with ``status == "failed"`` and the sweep goes on.
 
 Rows (dicts, one per point, in point order):
@@ -44,14 +44,10 @@ The perturbed model H_FO^iota is simulated (and checked) when the point problem 
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
-import importlib
 import itertools
 import json
-import logging
 import math
-import os
 import tomllib
 import uuid
 from collections.abc import Callable, Mapping, Sequence
@@ -62,9 +58,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .budget import check_points
-from .errors import HFOError, ProblemError, SolverError
-from .model import Case3Order, Sampling, reset_policy
+from .errors import HFOError, ProblemError
 from .problem import FOProblem, problem_from_dict
+from .semantics import DEFAULT_SEMANTICS, DEFAULT_T_END, Semantics, parse_semantics
 
 if TYPE_CHECKING:
     from .constants import HFOConstants
@@ -90,21 +86,6 @@ WHATS = ("simulate", "constants", "check", "worst-case")
 #: Bare keys of ``what="worst-case"`` sweeping the bounds of :func:`~hfo_analysis.worstcase.worst_case`.
 OPTION_KEYS = ("delta_A", "delta_B", "delta_H")
 
-#: A chunk of a distributed sweep takes 1 / (this x worker threads) of the points still left.
-_TASKS_PER_WORKER = 2
-
-#: Points per task at most, so that rows keep streaming and an interrupt loses few finished points.
-_MAX_CHUNK = 8
-
-#: What a point evaluation imports; :func:`_warm_workers` imports it on every worker first.
-_EVALUATION_MODULES = (
-    "hfo_analysis.simulate",
-    "hfo_analysis.convergence",
-    "hfo_analysis.hypotheses",
-    "hfo_analysis.constants",
-    "hfo_analysis.worstcase",
-)
-
 #: The fields every row has, after the swept keys (see the module table).
 ROW_FIELDS = (
     "index",
@@ -120,13 +101,9 @@ ROW_FIELDS = (
 )
 
 
-#: Seconds to wait for a ``--scheduler tcp://...`` to answer.
-CONNECT_TIMEOUT = 10
-
-
 @dataclass(frozen=True)
 class SweepAxis:
-    """One ``--set`` specification: keys tied to one list of values.
+    """One axis specification: keys tied to one list of values.
 
     Attributes
     ----------
@@ -150,20 +127,23 @@ class SweepOptions:
     Attributes
     ----------
     sampling, case3, reset, seed
-        Semantics of the simulation and of the verdicts, as in :func:`~hfo_analysis.simulate.simulate`.
+        Semantics of the simulation and of the verdicts, as in :func:`~hfo_analysis.simulate.simulate`,
+        validated by :func:`~hfo_analysis.semantics.parse_semantics` and kept in the spelling of
+        :meth:`Semantics.to_dict` (what the workers receive); :attr:`semantics` is the parsed object.
     t_end
-        Final time of the simulation of ``what="simulate"``.
+        Final time of the simulation of ``what="simulate"`` (default
+        :data:`~hfo_analysis.simulate.DEFAULT_T_END`).
     nominal
         Simulate and check the nominal H_FO even when the problem has a ``[perturbation]``.
     delta_A, delta_B, delta_H, starts, worst_seed
         Arguments of :func:`~hfo_analysis.worstcase.worst_case` (``what="worst-case"``).
     """
 
-    sampling: str = "pre_jump"
-    case3: str = "g1_first"
-    reset: str = "min"
-    seed: int = 0
-    t_end: float = 30.0
+    sampling: str = DEFAULT_SEMANTICS.sampling.value
+    case3: str = DEFAULT_SEMANTICS.case3.value
+    reset: str = DEFAULT_SEMANTICS.reset.spec
+    seed: int = DEFAULT_SEMANTICS.seed
+    t_end: float = DEFAULT_T_END
     nominal: bool = False
     delta_A: float = 0.1
     delta_B: float = 0.1
@@ -172,18 +152,23 @@ class SweepOptions:
     worst_seed: int = 0
 
     def __post_init__(self) -> None:
+        semantics = parse_semantics(sampling=self.sampling, case3=self.case3, reset=self.reset, seed=self.seed)
+        for name, value in semantics.to_dict().items():
+            object.__setattr__(self, name, value)
         try:
-            object.__setattr__(self, "sampling", Sampling(self.sampling).value)
-            object.__setattr__(self, "case3", Case3Order(self.case3).value)
-        except ValueError as error:
-            raise ProblemError(f"sweep: {error}") from None
-        reset_policy(self.reset, self.seed)
-        t_end = float(self.t_end)
+            t_end = float(self.t_end)
+        except (TypeError, ValueError):
+            t_end = math.nan
         if not math.isfinite(t_end) or t_end <= 0:
-            raise ProblemError(f"--t-end: expected a positive finite time, found {self.t_end!r}")
+            raise ProblemError(f"t_end: expected a positive finite time, found {self.t_end!r}")
         object.__setattr__(self, "t_end", t_end)
         for name in OPTION_KEYS:
             object.__setattr__(self, name, _bound(name, getattr(self, name)))
+
+    @property
+    def semantics(self) -> Semantics:
+        """The semantics of the simulation and of the verdicts."""
+        return parse_semantics(sampling=self.sampling, case3=self.case3, reset=self.reset, seed=self.seed)
 
     def to_dict(self) -> dict[str, Any]:
         """The options as a plain dict (what the workers receive)."""
@@ -225,7 +210,7 @@ def _parse_value(text: str) -> Any:
 
 
 def parse_set(spec: str) -> SweepAxis:
-    """Parse one ``--set`` specification ``KEY=v1,v2,...`` or ``K1+K2=v1,v2,...``.
+    """Parse one axis specification ``KEY=v1,v2,...`` or ``K1+K2=v1,v2,...``.
 
     Parameters
     ----------
@@ -249,17 +234,17 @@ def parse_set(spec: str) -> SweepAxis:
     (('perturbation.kappa_c', 'perturbation.kappa_g'), (-2, -1.5))
     """
     if not isinstance(spec, str) or "=" not in spec:
-        raise ProblemError(f"--set {spec}: expected KEY=v1,v2,... (or K1+K2=v1,v2,...)")
+        raise ProblemError(f"sweep axis {spec!r}: expected KEY=v1,v2,... (or K1+K2=v1,v2,...)")
     left, right = spec.split("=", 1)
     keys = tuple(key.strip() for key in left.split("+"))
     for key in keys:
         if not key or any(not part for part in key.split(".")):
-            raise ProblemError(f"--set {spec}: expected a dotted key such as timing.tau_max, found {key!r}")
+            raise ProblemError(f"sweep axis {spec!r}: expected a dotted key such as timing.tau_max, found {key!r}")
     if len(set(keys)) != len(keys):
-        raise ProblemError(f"--set {spec}: a key appears twice")
+        raise ProblemError(f"sweep axis {spec!r}: a key appears twice")
     texts = [text.strip() for text in right.split(",")]
     if not right.strip() or any(not text for text in texts):
-        raise ProblemError(f"--set {spec}: expected comma-separated values after '=', found {right!r}")
+        raise ProblemError(f"sweep axis {spec!r}: expected comma-separated values after '=', found {right!r}")
     return SweepAxis(keys, tuple(_parse_value(text) for text in texts), spec)
 
 
@@ -281,7 +266,7 @@ def sweep_points(axes: Sequence[SweepAxis]) -> list[dict[str, Any]]:
     for axis in axes:
         for key in axis.keys:
             if key in seen:
-                raise ProblemError(f"--set {axis.spec}: key {key} is already swept by --set {seen[key]}")
+                raise ProblemError(f"sweep axis {axis.spec!r}: key {key} is already swept by axis {seen[key]!r}")
             seen[key] = axis.spec
     return [
         {key: value for axis, value in zip(axes, combination, strict=True) for key in axis.keys}
@@ -354,9 +339,9 @@ def _canonical(data: Mapping[str, Any]) -> str:
 # -- evaluation of one point ------------------------------------------------------------------------
 
 
-def _no_constants(error: BaseException) -> dict[str, Any]:
+def undecided_constants(error: BaseException) -> dict[str, Any]:
     """The :func:`nominal_constants` of a nominal problem whose constants could not be computed."""
-    return {"r": None, "theorem1_applies": None, "message": f"r not computable: {_one_line(error)}"}
+    return {"r": None, "theorem1_applies": None, "message": f"r not computable: {one_line(error)}"}
 
 
 @lru_cache(maxsize=64)
@@ -379,11 +364,11 @@ def nominal_constants(nominal: Mapping[str, Any]) -> dict[str, Any]:
     and ``message`` says why."""
     constants = _constants_cached(_canonical(nominal))
     if isinstance(constants, Exception):
-        return _no_constants(constants)
+        return undecided_constants(constants)
     return {"r": float(constants.radii.r), "theorem1_applies": bool(constants.theorem1_applies), "message": None}
 
 
-def _one_line(error: BaseException) -> str:
+def one_line(error: BaseException) -> str:
     """The first line of an error; prefixed by its type unless it is one of ours."""
     lines = str(error).strip().splitlines()
     text = lines[0] if lines else ""
@@ -407,15 +392,7 @@ def _hurwitz(problem: FOProblem, perturbed: bool) -> tuple[bool, float]:
 def _simulate_fields(problem: FOProblem, options: SweepOptions, perturbed: bool) -> dict[str, Any]:
     from .simulate import simulate
 
-    arc = simulate(
-        problem,
-        options.t_end,
-        sampling=options.sampling,
-        reset=options.reset,
-        seed=options.seed,
-        case3=options.case3,
-        perturbed=perturbed,
-    )
+    arc = simulate(problem, options.t_end, semantics=options.semantics, perturbed=perturbed)
     x_opt = problem.optimum.x
     with np.errstate(over="ignore", invalid="ignore"):
         late, final = arc.late_error(x_opt, problem.timing.tau_max)[1], float(arc.error(x_opt)[-1])
@@ -440,7 +417,7 @@ def _worst_case_fields(problem: FOProblem, options: SweepOptions, overrides: Map
 def _verdict(problem: FOProblem, options: SweepOptions, perturbed: bool) -> bool | None:
     from .convergence import closed_loop_verdict
 
-    return closed_loop_verdict(problem, options.sampling, options.case3, perturbed=perturbed).holds
+    return closed_loop_verdict(problem, perturbed=perturbed, semantics=options.semantics).holds
 
 
 def _measure(
@@ -465,7 +442,7 @@ def _measure(
         constants = _constants_cached(_canonical(_nominal_dict(data)))  # shared by every perturbation of the problem
         if isinstance(constants, Exception):
             constants = None  # check_hypotheses computes them again and reports the failure per check
-        report = check_hypotheses(problem, sampling=options.sampling, case3=options.case3, constants=constants)
+        report = check_hypotheses(problem, constants=constants, semantics=options.semantics)
         for check in report.checks:
             row[f"check.{check.id}"] = check.holds
         row["all_hold"] = report.all_hold
@@ -480,30 +457,30 @@ def _measure(
             convergence = _verdict(problem, options, perturbed)
         except HFOError as error:
             convergence = None
-            notes.append(f"closed_loop_convergence could not be decided: {_one_line(error)}")
+            notes.append(f"closed_loop_convergence could not be decided: {one_line(error)}")
     row |= {"hurwitz": hurwitz, "spectral_abscissa": abscissa, "closed_loop_convergence": convergence}
     row["notes"] = notes
     return row
 
 
-def _outcome(
+def measure_outcome(
     problem_dict: Mapping[str, Any], point: Mapping[str, Any], what: str, options: SweepOptions
 ) -> dict[str, Any] | str:
     """:func:`_measure`, or the one-line error of a failing point."""
     try:
         return _measure(problem_dict, point, what, options)
     except Exception as error:  # one failing point must not kill the sweep
-        return _one_line(error)
+        return one_line(error)
 
 
-def _row(
+def build_row(
     point: Mapping[str, Any],
     index: int,
     what: str,
     outcome: Mapping[str, Any] | str,
     summary: Mapping[str, Any] | None,
 ) -> dict[str, Any]:
-    """The row of a point from its :func:`_outcome` and its :func:`nominal_constants` (module table).
+    """The row of a point from its :func:`measure_outcome` and its :func:`nominal_constants` (module table).
 
     Every scheduler builds its rows here, so that they are the same whichever process measured the point.
     """
@@ -537,7 +514,7 @@ def evaluate_point(
     """Evaluate one sweep point; never raises for a failing point (``status == "failed"``).
 
     What the ``local`` scheduler runs per point; a distributed sweep measures chunks of points on the
-    workers (:func:`_measure_chunk`) and builds the same rows on the client.
+    workers (:func:`~hfo_analysis.execution.measure_chunk`) and builds the same rows on the client.
 
     Parameters
     ----------
@@ -561,28 +538,20 @@ def evaluate_point(
         The row (module table).
     """
     if what not in WHATS:
-        raise ProblemError(f"--what: expected one of {', '.join(WHATS)}, found {what!r}")
+        raise ProblemError(f"what: expected one of {', '.join(WHATS)}, found {what!r}")
     if not isinstance(options, SweepOptions):
         options = SweepOptions(**(options or {}))
-    outcome = _outcome(problem_dict, point, what, options)
+    outcome = measure_outcome(problem_dict, point, what, options)
     if nominal is None and not isinstance(outcome, str):
         nominal = nominal_constants(_nominal_dict(_apply_to_dict(problem_dict, _split_point(point)[0])))
-    return _row(point, index, what, outcome, nominal)
-
-
-def _measure_chunk(
-    problem_dict: Mapping[str, Any], chunk: Sequence[tuple[int, Mapping[str, Any]]], what: str, options: dict[str, Any]
-) -> list[tuple[int, dict[str, Any] | str]]:
-    """Dask task: ``(index, outcome)`` of every ``(index, point)`` of a chunk (see :func:`_outcome`)."""
-    settings = SweepOptions(**options)
-    return [(index, _outcome(problem_dict, point, what, settings)) for index, point in chunk]
+    return build_row(point, index, what, outcome, nominal)
 
 
 # -- the sweep ----------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class _Plan:
+class SweepPlan:
     """The validated work: points, their nominal-problem keys, and the distinct nominal problems."""
 
     problem_dict: dict[str, Any]
@@ -592,12 +561,14 @@ class _Plan:
     invalid: dict[int, str]
 
 
-def _plan(problem: FOProblem, axes: Sequence[SweepAxis], what: str) -> _Plan:
+def _plan(problem: FOProblem, axes: Sequence[SweepAxis], what: str) -> SweepPlan:
     """Validate every point before any work; reject keys or values that fail on all their points."""
     for axis in axes:
         for key in axis.keys:
             if key in OPTION_KEYS and what != "worst-case":
-                raise ProblemError(f"--set {axis.spec}: {key} is an option of --what worst-case, not a problem key")
+                raise ProblemError(
+                    f"sweep axis {axis.spec!r}: {key} is an option of what='worst-case', not a problem key"
+                )
     points = sweep_points(axes)
     base = problem.to_dict()
     nominal_of: list[str] = []
@@ -611,7 +582,7 @@ def _plan(problem: FOProblem, axes: Sequence[SweepAxis], what: str) -> _Plan:
             for name, value in overrides.items():
                 _bound(name, value)
         except ProblemError as error:
-            invalid[index] = _one_line(error)
+            invalid[index] = one_line(error)
             nominal_of.append("")
             continue
         nominal = _nominal_dict(data)
@@ -624,8 +595,8 @@ def _plan(problem: FOProblem, axes: Sequence[SweepAxis], what: str) -> _Plan:
             indices = [i for i, position in enumerate(positions) if position[k] == j]
             if all(i in invalid for i in indices):
                 message = invalid[indices[0]]
-                raise ProblemError(f"--set {_blamed(axes, message, axis).spec}: {message}")
-    return _Plan(base, points, nominal_of, nominals, invalid)
+                raise ProblemError(f"sweep axis {_blamed(axes, message, axis).spec!r}: {message}")
+    return SweepPlan(base, points, nominal_of, nominals, invalid)
 
 
 def _blamed(axes: Sequence[SweepAxis], message: str, default: SweepAxis) -> SweepAxis:
@@ -637,192 +608,29 @@ def _blamed(axes: Sequence[SweepAxis], message: str, default: SweepAxis) -> Swee
     return default
 
 
-def _run_local(
-    plan: _Plan, what: str, options: dict[str, Any], token: str, emit: Callable[[dict[str, Any]], None]
-) -> None:
-    """Dask's synchronous scheduler in this process, one point after the other in point order.
-
-    The distinct nominal problems are one graph computed first; each point is then its own small
-    graph, so that its row is streamed as soon as it finishes and an interrupt loses no finished row.
-    """
-    import dask
-
-    keys = list(plan.nominals)
-    summaries = dask.compute(
-        *(
-            dask.delayed(nominal_constants, pure=False)(plan.nominals[key], dask_key_name=f"nominal-{key}-{token}")
-            for key in keys
-        ),
-        scheduler="synchronous",
-    )
-    nominal = dict(zip(keys, summaries, strict=True))
-    for index, point in enumerate(plan.points):
-        if index in plan.invalid:
-            continue
-        task = dask.delayed(evaluate_point, pure=False)(
-            plan.problem_dict,
-            point,
-            what,
-            options,
-            nominal[plan.nominal_of[index]],
-            index,
-            dask_key_name=f"point-{index}-{token}",
-        )
-        emit(task.compute(scheduler="synchronous"))
-
-
-def _cluster() -> Any:
-    """A LocalCluster with one single-threaded worker process per core and one BLAS thread each."""
-    import dask
-    from distributed import LocalCluster
-
-    single = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    # pre-spawn: set before the worker interpreter starts (numpy reads it at import)
-    with dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in single.items()}):
-        return LocalCluster(
-            n_workers=os.cpu_count() or 1,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-            env=single,
-        )
-
-
-def _import_evaluation_modules() -> None:
-    """Import what a point evaluation imports (unpickling this function already imports the package)."""
-    for name in _EVALUATION_MODULES:
-        importlib.import_module(name)
-
-
-def _warm_workers(client: Any) -> None:
-    """Import the evaluation modules on every worker of ``client`` at once.
-
-    Otherwise the first task on each worker pays it (about 1.5 s: cvxpy, casadi, control, scipy); on
-    warm workers this is one round trip.
-    """
-    client.run(_import_evaluation_modules)
-
-
-def _chunks(items: Sequence[Any], workers: int) -> list[list[Any]]:
-    """``items`` cut into consecutive chunks of decreasing size (guided self-scheduling).
-
-    Each chunk takes ``1 / (_TASKS_PER_WORKER * workers)`` of the items still left, at least one and at
-    most ``_MAX_CHUNK``: the first chunks amortise the per-task cost, the last single points balance the
-    workers at the end (equal chunks would leave a worker idle for up to a whole chunk).
-
-    Examples
-    --------
-    >>> [len(chunk) for chunk in _chunks(list(range(25)), workers=2)]
-    [7, 5, 4, 3, 2, 1, 1, 1, 1]
-    """
-    chunks, start = [], 0
-    while start < len(items):
-        size = min(_MAX_CHUNK, math.ceil((len(items) - start) / (_TASKS_PER_WORKER * max(workers, 1))))
-        chunks.append(list(items[start : start + size]))
-        start += size
-    return chunks
-
-
-def _check_address(address: str) -> None:
-    """Reject a ``--scheduler`` that is not a Dask address before any work (and before ``Client``,
-    whose failed construction leaves a client that blocks the interpreter's exit for a minute)."""
-    if not isinstance(address, str) or "://" not in address:
-        raise ProblemError(f"--scheduler: expected local, processes or an address tcp://host:port, found {address!r}")
-    from distributed.comm.addressing import parse_address, parse_host_port
-    from distributed.comm.registry import get_backend
-
-    try:
-        scheme, location = parse_address(address, strict=True)
-        get_backend(scheme)
-        if scheme != "inproc":
-            parse_host_port(location)
-    except ValueError as error:
-        raise ProblemError(f"--scheduler {address}: expected an address such as tcp://host:port ({error})") from None
-
-
-def _run_distributed(
-    plan: _Plan,
-    what: str,
-    options: dict[str, Any],
-    token: str,
-    emit: Callable[[dict[str, Any]], None],
-    address: str | None,
-) -> None:
-    """A ``distributed`` client (a new LocalCluster, or the scheduler at ``address``); ``as_completed``.
-
-    The workers are warmed (:func:`_warm_workers`), the problem is scattered to all of them once, the
-    nominal constants are high-priority tasks, and the points go in :func:`_chunks` that measure
-    without waiting for the constants: the client assembles each row (:func:`_row`) and streams a
-    chunk's rows as soon as the chunk finishes.
-    """
-    from distributed import Client, as_completed
-
-    with contextlib.ExitStack() as stack:  # closes the client, then the cluster, also on error
-        try:
-            target = address or stack.enter_context(_cluster())
-        except RuntimeError as error:
-            raise SolverError(f"--scheduler processes: the local Dask cluster did not start ({error})") from None
-        try:
-            client = stack.enter_context(Client(target, set_as_default=False, timeout=CONNECT_TIMEOUT))
-        except Exception as error:  # OSError, TimeoutError, or garbage from a peer that is not a scheduler
-            raise ProblemError(f"--scheduler {address or 'processes'}: cannot connect ({error})") from None
-        _warm_workers(client)
-        problem_future = client.scatter(plan.problem_dict, broadcast=True, hash=False)
-        nominal_futures = {
-            key: client.submit(nominal_constants, nominal, key=f"nominal-{key}-{token}", priority=1)
-            for key, nominal in plan.nominals.items()
-        }
-        todo = [(index, point) for index, point in enumerate(plan.points) if index not in plan.invalid]
-        futures = {
-            client.submit(_measure_chunk, problem_future, chunk, what, options, key=f"points-{k}-{token}"): chunk
-            for k, chunk in enumerate(_chunks(todo, sum(client.nthreads().values())))
-        }
-        summaries: dict[str, dict[str, Any]] = {}
-
-        def summary(key: str) -> dict[str, Any]:
-            if key not in summaries:
-                try:
-                    summaries[key] = nominal_futures[key].result()
-                except Exception as error:  # a worker died or the task could not run
-                    summaries[key] = _no_constants(error)
-            return summaries[key]
-
-        try:
-            for future in as_completed(futures, loop=client.loop):  # the client is not the default
-                chunk = futures[future]
-                try:
-                    outcomes = dict(future.result())
-                except Exception as error:  # a worker died or the task could not run
-                    outcomes = {index: _one_line(error) for index, _ in chunk}
-                for index, point in chunk:
-                    emit(_row(point, index, what, outcomes[index], summary(plan.nominal_of[index])))
-        except BaseException:
-            client.cancel([*futures, *nominal_futures.values()], force=True)
-            raise
-
-
 def run_sweep(
     problem: FOProblem,
     sets: Sequence[str],
     what: str = "simulate",
-    sampling: str = "pre_jump",
+    sampling: str | None = None,
     scheduler: str = "local",
     on_row: Callable[[dict[str, Any]], None] | None = None,
     **options: Any,
 ) -> list[dict[str, Any]]:
-    """Evaluate ``problem`` at every point of the ``--set`` axes, on Dask.
+    """Evaluate ``problem`` at every point of the axes, on Dask.
 
     Parameters
     ----------
     problem
         The base problem.
     sets
-        ``--set`` specifications (:func:`parse_set`); their Cartesian product is swept.
+        Axis specifications (:func:`parse_set`); their Cartesian product is swept.
     what
         ``"simulate"``, ``"constants"``, ``"check"`` or ``"worst-case"`` (module table).
     sampling
-        Sampling semantics at a Case (ii) jump (:class:`~hfo_analysis.model.Sampling`).
+        Sampling semantics at a Case (ii) jump (:class:`~hfo_analysis.model.Sampling`; default that
+        of :data:`~hfo_analysis.semantics.DEFAULT_SEMANTICS`), as the other fields of the semantics
+        in ``options``.
     scheduler
         ``"local"`` (Dask's synchronous scheduler in this process), ``"processes"`` (a new
         ``distributed.LocalCluster``: one single-threaded worker process per core, one BLAS thread)
@@ -840,7 +648,7 @@ def run_sweep(
     Raises
     ------
     ProblemError
-        A bad ``--set`` specification, key, value or option, detected before any work starts.
+        A bad axis specification, key, value or option, detected before any work starts.
     SweepInterrupted
         On KeyboardInterrupt, with the rows that finished.
 
@@ -853,15 +661,19 @@ def run_sweep(
     [(0.1, True), (0.5, False)]
     """
     if what not in WHATS:
-        raise ProblemError(f"--what: expected one of {', '.join(WHATS)}, found {what!r}")
+        raise ProblemError(f"what: expected one of {', '.join(WHATS)}, found {what!r}")
     unknown = set(options) - {f.name for f in fields(SweepOptions)}
     if unknown:
         raise ProblemError(f"run_sweep: unknown option {sorted(unknown)[0]!r}")
-    settings = SweepOptions(sampling=sampling, **options).to_dict()
+    if sampling is not None:
+        options["sampling"] = sampling
+    settings = SweepOptions(**options).to_dict()
+    from .execution import check_address, run_distributed, run_local
+
     if scheduler not in ("local", "processes"):
-        _check_address(scheduler)
+        check_address(scheduler)
     if not sets:
-        raise ProblemError("--set: give at least one KEY=v1,v2,... to sweep")
+        raise ProblemError("sets: give at least one KEY=v1,v2,... to sweep")
     axes = [parse_set(spec) for spec in sets]
     check_points(math.prod(len(axis.values) for axis in axes))
     plan = _plan(problem, axes, what)
@@ -875,11 +687,11 @@ def run_sweep(
     token = uuid.uuid4().hex[:12]
     try:
         for index, message in plan.invalid.items():
-            emit(_row(plan.points[index], index, what, message, None))
+            emit(build_row(plan.points[index], index, what, message, None))
         if scheduler == "local":
-            _run_local(plan, what, settings, token, emit)
+            run_local(plan, what, settings, token, emit)
         else:
-            _run_distributed(plan, what, settings, token, emit, None if scheduler == "processes" else scheduler)
+            run_distributed(plan, what, settings, token, emit, None if scheduler == "processes" else scheduler)
     except KeyboardInterrupt:
         raise SweepInterrupted([rows[i] for i in sorted(rows)], len(plan.points)) from None
     return [rows[i] for i in sorted(rows)]

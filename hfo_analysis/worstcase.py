@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
 from .margins import complex_stability_radius, spectral_abscissa
-from .model import HybridFO, Sampling
+from .model import HybridFO, Sampling, parse_semantics
 from .problem import FOProblem, Perturbation
 from .sets import Ball, Box, InputSet, Polytope
 
@@ -140,7 +140,7 @@ def perturbed_fixed_point(
     SolverError
         If sym K is not positive definite (no unique fixed point guaranteed) or no convergence.
     """
-    sampling = Sampling(sampling)
+    sampling = parse_semantics(sampling=sampling).sampling
     K, c = _gradient_data(problem, A_hat, B_hat, H_hat, sampling)
     smallest = float(np.linalg.eigvalsh((K + K.T) / 2)[0])
     if smallest <= 0:
@@ -550,7 +550,7 @@ def worst_case(
     SolverError
         If no start gives a well-defined fixed point.
     """
-    sampling = Sampling(sampling)
+    sampling = parse_semantics(sampling=sampling).sampling
     a, b, h = bounds = _validate_bounds(delta_A, delta_B, delta_H)
     plant = problem.plant
     n, m, p = plant.n, plant.m, plant.p

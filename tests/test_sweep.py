@@ -84,7 +84,7 @@ def test_parse_set_values_and_tied_keys():
     ],
 )
 def test_parse_set_errors(spec, fragment):
-    with pytest.raises(ProblemError, match=re.escape(f"--set {spec}: {fragment}")):
+    with pytest.raises(ProblemError, match=re.escape(f"sweep axis {spec!r}: {fragment}")):
         parse_set(spec)
 
 
@@ -93,7 +93,7 @@ def test_sweep_points_product_first_axis_slowest():
     assert len(points) == 25
     assert points[1] == {"perturbation.scale": 0.1, "perturbation.kappa_c": -1.5, "perturbation.kappa_g": -1.5}
     assert [p["perturbation.scale"] for p in points[::5]] == list(MUS)
-    with pytest.raises(ProblemError, match="key a.b is already swept by --set a.b=1"):
+    with pytest.raises(ProblemError, match="key a.b is already swept by axis 'a.b=1'"):
         sweep_points([parse_set("a.b=1"), parse_set("a.b+a.c=2")])
 
 
@@ -114,14 +114,14 @@ def test_apply_point_validates_and_creates_sections(perturbed, section6):
 @pytest.mark.parametrize(
     ("spec", "fragment"),
     [
-        ("perturbation.scal=0.1,0.3", "--set perturbation.scal=0.1,0.3: perturbation.scal: unknown key"),
-        ("plants.A=1", "--set plants.A=1: plants: unknown top-level key"),
-        ("perturbation.kappa_c=0.5,3", "--set perturbation.kappa_c=0.5,3: perturbation.kappa_c: expected a number"),
-        ("algorithm.gamma=0.3,-1", "--set algorithm.gamma=0.3,-1: algorithm.gamma"),
-        ("delta_A=0.1", "delta_A is an option of --what worst-case"),
+        ("perturbation.scal=0.1,0.3", "sweep axis 'perturbation.scal=0.1,0.3': perturbation.scal: unknown key"),
+        ("plants.A=1", "sweep axis 'plants.A=1': plants: unknown top-level key"),
+        ("perturbation.kappa_c=0.5,3", "sweep axis 'perturbation.kappa_c=0.5,3': perturbation.kappa_c: expected a number"),
+        ("algorithm.gamma=0.3,-1", "sweep axis 'algorithm.gamma=0.3,-1': algorithm.gamma"),
+        ("delta_A=0.1", "delta_A is an option of what='worst-case'"),
         # values are matched by position, not by ==: nan != nan, and true == 1
-        ("algorithm.gamma=0.3,nan", "--set algorithm.gamma=0.3,nan: algorithm.gamma: expected a finite number"),
-        ("perturbation.scale=1,true", "--set perturbation.scale=1,true: perturbation.scale: expected a number"),
+        ("algorithm.gamma=0.3,nan", "sweep axis 'algorithm.gamma=0.3,nan': algorithm.gamma: expected a finite number"),
+        ("perturbation.scale=1,true", "sweep axis 'perturbation.scale=1,true': perturbation.scale: expected a number"),
     ],
 )
 def test_bad_key_or_value_is_rejected_before_work(perturbed, spec, fragment):
@@ -132,15 +132,15 @@ def test_bad_key_or_value_is_rejected_before_work(perturbed, spec, fragment):
 
 
 def test_bad_options_rejected(perturbed):
-    with pytest.raises(ProblemError, match="--what: expected one of"):
+    with pytest.raises(ProblemError, match="what: expected one of"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], what="plot")
-    with pytest.raises(ProblemError, match="--scheduler: expected local, processes or an address"):
+    with pytest.raises(ProblemError, match="scheduler: expected local, processes or an address"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], scheduler="cluster")
-    with pytest.raises(ProblemError, match="--scheduler foo://x:1: expected an address .*unknown address scheme"):
+    with pytest.raises(ProblemError, match="scheduler foo://x:1: expected an address .*unknown address scheme"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], scheduler="foo://x:1")
-    with pytest.raises(ProblemError, match="--scheduler tcp://localhost: expected an address .*missing port"):
+    with pytest.raises(ProblemError, match="scheduler tcp://localhost: expected an address .*missing port"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], scheduler="tcp://localhost")
-    with pytest.raises(ProblemError, match="--t-end: expected a positive finite time"):
+    with pytest.raises(ProblemError, match="t_end: expected a positive finite time"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], t_end=-1)
     with pytest.raises(ProblemError, match="unknown option 'tend'"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], tend=5)
@@ -337,7 +337,7 @@ def test_cli_errors_are_one_line(capsys):
     status = main(["sweep", str(SECTION6), "--set", "timing.tau_maxx=1,2"])
     captured = capsys.readouterr()
     assert status == 2 and captured.out == ""
-    assert captured.err == "hfo: error: --set timing.tau_maxx=1,2: timing.tau_maxx: unknown key\n"
+    assert captured.err == "hfo: error: sweep axis 'timing.tau_maxx=1,2': timing.tau_maxx: unknown key\n"
 
 
 def test_cli_latex(tmp_path, capsys):

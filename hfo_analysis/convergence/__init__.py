@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from ..budget import check_verdict
 from ..certify import float_up
-from ..model import Case3Order, HybridFO, Sampling
+from ..model import Case3Order, HybridFO, Sampling, Semantics, parse_semantics
 from ..problem import FOProblem
 from ..sets import InputSet
 from .incremental import IncrementalCertificate, incremental_certificate
@@ -172,6 +172,8 @@ def closed_loop_verdict(
     sampling: Sampling | str = Sampling.PRE_JUMP,
     case3: Case3Order | str = Case3Order.G1_FIRST,
     perturbed: bool = False,
+    *,
+    semantics: Semantics | None = None,
 ) -> ConvergenceVerdict:
     """Decide whether every solution of H_FO (or H_FO^iota) converges (see the package notes).
 
@@ -179,12 +181,13 @@ def closed_loop_verdict(
     ----------
     problem
         The problem; A must be Hurwitz and invertible.
-    sampling, case3, perturbed
-        The semantics, as in :func:`~hfo_analysis.simulate.simulate`.
+    sampling, case3, perturbed, semantics
+        The semantics, as in :func:`~hfo_analysis.simulate.simulate` (the reset policy plays no role).
     """
+    semantics = parse_semantics(semantics, sampling=sampling, case3=case3)
     check_verdict(problem, perturbed)
-    model = HybridFO.from_problem(problem, perturbed=perturbed, sampling=sampling)
-    counts = iteration_counts(model, case3)
+    model = HybridFO.from_problem(problem, perturbed=perturbed, sampling=semantics.sampling)
+    counts = iteration_counts(model, semantics.case3)
     lin = linearize(problem, model)
     maps = {
         k: period_map(model, lin, k, min(max(k * counts.tau_comp, counts.period_low), counts.period_high))

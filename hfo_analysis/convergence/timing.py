@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linprog
 
-from ..model import SIMULTANEITY_TOLERANCE, Case3Order, HybridFO
+from ..model import SIMULTANEITY_TOLERANCE, Case3Order, HybridFO, parse_semantics
 
 __all__ = ["IterationCounts", "iteration_counts", "PeriodicPattern", "periodic_pattern"]
 
@@ -57,7 +57,7 @@ def iteration_counts(model: HybridFO, order: Case3Order | str = Case3Order.G1_FI
     k_max = ceil(tau_max / tau_comp) (ratios within 1e-9 of an integer count as that integer,
     as coincident timers do in the simulator).
     """
-    order = Case3Order(order)
+    order = parse_semantics(case3=order).case3
     spacing = model.tau_comp / model.rate_g
     low, high = model.tau_c_low / model.rate_c, model.tau_c_high / model.rate_c
     tol = SIMULTANEITY_TOLERANCE

@@ -39,6 +39,7 @@ from common import OUTPUT, ROOT, machine, single_blas_thread
 
 single_blas_thread(__file__)
 
+from hfo_analysis import execution as execution_module  # noqa: E402
 from hfo_analysis import load_problem  # noqa: E402
 from hfo_analysis import sweep as sweep_module  # noqa: E402
 
@@ -117,12 +118,12 @@ def main() -> None:
     problem = load_problem(PROBLEM)
     results: dict[str, Any] = {"points": 25, "sets": SETS, "cases": CASES, "repeats": REPEATS, "sweeps": {}}
     start = time.perf_counter()
-    cluster = sweep_module._cluster()
+    cluster = execution_module.local_cluster()
     client = Client(cluster)
     client.wait_for_workers(len(cluster.workers))
     results["cluster_startup_seconds"] = time.perf_counter() - start
     start = time.perf_counter()
-    sweep_module._warm_workers(client)
+    execution_module.warm_workers(client)
     results["worker_warmup_seconds"] = time.perf_counter() - start
     results["workers"] = len(cluster.workers)
     address = cluster.scheduler_address

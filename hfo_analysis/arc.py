@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import re
 from dataclasses import dataclass, replace
 from functools import cached_property
@@ -116,13 +117,23 @@ class HybridArc:
         return np.linalg.norm(self.x - x_ref, axis=1)
 
     def late_error(self, x_ref: NDArray[np.float64], window: float) -> tuple[float, float]:
-        """min and max of ||x - x_ref|| over the rows with t >= t_final - ``window``.
-
-        With ``window`` = tau_max (one input period) the max is the asymptotic error that
-        ``hfo simulate``, ``hfo plot`` and ``hfo sweep`` report; NaN if a state there is NaN.
-        """
+        """min and max of ||x - x_ref|| over the rows with t >= t_final - ``window``; NaN if a state
+        there is NaN (:meth:`asymptotic_error` is the max over the last tau_max)."""
         late = self.error(x_ref)[self.t >= self.t_final - window]
         return float(np.min(late)), float(np.max(late))
+
+    def asymptotic_error(self, x_ref: NDArray[np.float64], tau_max: float) -> float:
+        """The asymptotic error: max ||x - x_ref|| over the last ``tau_max`` of ordinary time.
+
+        The one definition that ``hfo simulate``, ``hfo plot``, ``hfo sweep`` and ``hfo report``
+        report (key ``asymptotic_error``). ``tau_max`` is the problem's: every nominal input period
+        lasts at most tau_max, so the window always holds an input change, and on a limit cycle
+        whose period is one input period the max is its amplitude. A diverged arc (states
+        overflowing to NaN) has an infinite asymptotic error.
+        """
+        with np.errstate(over="ignore", invalid="ignore"):
+            high = self.late_error(x_ref, tau_max)[1]
+        return math.inf if math.isnan(high) else high
 
     # -- dense evaluation ----------------------------------------------------------------------
 

@@ -344,8 +344,8 @@ def _run(check_id: str, method: Callable[[], Check]) -> Check:
 
 def check_hypotheses(
     problem: FOProblem,
-    sampling: Sampling | str = Sampling.PRE_JUMP,
-    case3: Case3Order | str = Case3Order.G1_FIRST,
+    sampling: Sampling | str | None = None,
+    case3: Case3Order | str | None = None,
     *,
     constants: HFOConstants | None = None,
     ids: Sequence[str] | None = None,

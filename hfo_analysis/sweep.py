@@ -21,9 +21,11 @@ key                         value
 each swept key              the value of the point, under the key exactly as given
 ``index``                   point number (first axis slowest)
 ``what``                    ``"simulate"``, ``"constants"``, ``"check"`` or ``"worst-case"``
-``error``                   ``simulate``: max ||x - x_tilde|| over the last tau_max of a simulation
-                            to ``t_end``, x_tilde the nominal optimum; ``worst-case``: the worst
-                            asymptotic error (``inf`` when unbounded); otherwise ``None``
+``asymptotic_error``        ``simulate``: max ||x - x_tilde|| over the last tau_max of a simulation
+                            to ``t_end`` (:meth:`~hfo_analysis.arc.HybridArc.asymptotic_error`),
+                            x_tilde the nominal optimum; otherwise ``None``
+``fixed_point_error``       ``worst-case``: the worst ||x_inf - x_tilde|| of the perturbed fixed
+                            point (``inf`` when unbounded); otherwise ``None``
 ``error_final``             ``simulate``: ||x - x_tilde|| at ``t_end``; otherwise ``None``
 ``r``                       radius r of Theorem 1 of the nominal problem (``None`` if A is not
                             Hurwitz, say; ``message`` says why). Computed once per distinct
@@ -90,7 +92,8 @@ OPTION_KEYS = ("delta_A", "delta_B", "delta_H")
 ROW_FIELDS = (
     "index",
     "what",
-    "error",
+    "asymptotic_error",
+    "fixed_point_error",
     "error_final",
     "r",
     "hurwitz",
@@ -395,10 +398,13 @@ def _simulate_fields(problem: FOProblem, options: SweepOptions, perturbed: bool)
     arc = simulate(problem, options.t_end, semantics=options.semantics, perturbed=perturbed)
     x_opt = problem.optimum.x
     with np.errstate(over="ignore", invalid="ignore"):
-        late, final = arc.late_error(x_opt, problem.timing.tau_max)[1], float(arc.error(x_opt)[-1])
+        final = float(arc.error(x_opt)[-1])
     # a diverged run overflows to NaN states: its error is infinite
-    late, final = (math.inf if math.isnan(value) else value for value in (late, final))
-    return {"error": late, "error_final": final, "jumps": int(arc.jumps)}
+    return {
+        "asymptotic_error": arc.asymptotic_error(x_opt, problem.timing.tau_max),
+        "error_final": math.inf if math.isnan(final) else final,
+        "jumps": int(arc.jumps),
+    }
 
 
 def _worst_case_fields(problem: FOProblem, options: SweepOptions, overrides: Mapping[str, Any]) -> dict[str, Any]:
@@ -407,7 +413,7 @@ def _worst_case_fields(problem: FOProblem, options: SweepOptions, overrides: Map
     bounds = [_bound(name, overrides.get(name, getattr(options, name))) for name in OPTION_KEYS]
     result = worst_case(problem, *bounds, sampling=options.sampling, starts=options.starts, seed=options.worst_seed)
     return {
-        "error": math.inf if result.unbounded else float(result.error),
+        "fixed_point_error": math.inf if result.unbounded else float(result.error),
         "error_final": None,
         "worst_case.unbounded": bool(result.unbounded),
         "worst_case.converges": result.converges,
@@ -430,7 +436,7 @@ def _measure(
     perturbed = problem.perturbation is not None and not options.nominal
     notes: list[str] = []
     hurwitz, abscissa = _hurwitz(problem, perturbed)
-    row: dict[str, Any] = {"error": None, "error_final": None}
+    row: dict[str, Any] = {"asymptotic_error": None, "fixed_point_error": None, "error_final": None}
     if what == "simulate":
         row |= _simulate_fields(problem, options, perturbed)
     elif what == "worst-case":

@@ -13,6 +13,7 @@ from conftest import ROOT, SECTION6
 
 from hfo_analysis import HybridArc, Perturbation, simulate
 from hfo_analysis.cli import main
+from hfo_analysis.semantics import DEFAULT_SEMANTICS
 
 SIMULATE_KEYS = {
     "t_end",
@@ -72,11 +73,17 @@ def test_simulate_json_post_jump_converges(capsys, section6):
 
 
 def test_simulate_json_defaults_do_not_converge(capsys, section6):
-    result = run_json(capsys, "simulate", str(SECTION6), "--t-end", "20")
-    assert (result["sampling"], result["reset"]) == ("pre_jump", "min")
+    result = run_json(capsys, "simulate", str(SECTION6))  # the one set of defaults: t_end 20, pre_jump, mid
+    assert result["t_end"] == 20.0
+    assert {key: result[key] for key in ("sampling", "case3", "reset", "seed")} == DEFAULT_SEMANTICS.to_dict()
+    assert DEFAULT_SEMANTICS.to_dict() == {"sampling": "pre_jump", "case3": "g1_first", "reset": "mid", "seed": 0}
     x_final = np.array(result["x_final"])
     assert result["error_final"] == pytest.approx(np.linalg.norm(x_final - section6.optimum.x), rel=1e-12)
     assert result["error_final"] > 0.1
+    # the asymptotic error: the largest ||x - x_opt|| at the rows of the last tau_max = 0.2 s
+    arc = simulate(section6, 20.0, sampling="pre_jump", reset="mid")
+    late = np.linalg.norm(arc.x[arc.t >= 19.8] - section6.optimum.x, axis=1)
+    assert result["asymptotic_error"] == pytest.approx(np.max(late), rel=1e-12) and np.max(late) > 0.1
 
 
 def test_simulate_options_reach_the_simulator(capsys, section6):
@@ -150,9 +157,9 @@ def test_simulate_save(capsys, tmp_path, section6):
             ["simulate", str(SECTION6), "--t-end", "1", "--sampling", "later"],
             "argument --sampling: invalid choice: 'later'",
         ),
-        (["simulate", str(SECTION6), "--t-end", "soon"], "argument --t-end: invalid float value: 'soon'"),
-        (["simulate", str(SECTION6)], "the following arguments are required: --t-end"),
-        (["simulate", str(SECTION6), "--t-end", "-1"], "t_end: expected a non-negative finite time"),
+        (["simulate", str(SECTION6), "--t-end", "soon"], "argument --t-end: expected a number, found 'soon'"),
+        (["simulate", str(SECTION6), "--t-end", "-1"], "argument --t-end: expected a positive finite time, found -1"),
+        (["simulate", str(SECTION6), "--t-end", "inf"], "argument --t-end: expected a positive finite time, found inf"),
         (
             ["simulate", str(SECTION6), "--t-end", "1", "--perturbed"],
             "perturbed: the problem has no [perturbation] section",

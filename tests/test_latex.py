@@ -469,7 +469,7 @@ HAND_ROWS = [
         "algorithm.gamma": 0.05,
         "timing.tau_max": 0.2,
         "what": "simulate",
-        "error": 8.09e-15,
+        "asymptotic_error": 8.09e-15,
         "r": 91.74,
         "hurwitz": True,
         "closed_loop_convergence": None,
@@ -480,7 +480,7 @@ HAND_ROWS = [
         "algorithm.gamma": 0.35,
         "timing.tau_max": 0.1,
         "what": "simulate",
-        "error": None,
+        "asymptotic_error": None,
         "r": None,
         "hurwitz": False,
         "closed_loop_convergence": False,
@@ -507,7 +507,7 @@ def test_sweep_table_from_rows():
     assert r"100$\% \& \#$1$" in failed[6]
     assert "2 points, what = simulate" in latex
     # no status column when every point is ok; an all-None result column is left out
-    plain = sweep_table([{**HAND_ROWS[0], "error": None}], ["algorithm.gamma", "timing.tau_max"])
+    plain = sweep_table([{**HAND_ROWS[0], "asymptotic_error": None}], ["algorithm.gamma", "timing.tau_max"])
     assert "status" not in plain and "error" not in plain.split("\\midrule")[0]
 
 

@@ -196,11 +196,11 @@ def test_json_numbers_equal_independent_computations(section6):
         assert check["holds"] is closed_loop_verdict(problem, sampling).holds
         arc = simulate(problem, 10.0, sampling=sampling, reset="mid")
         error = arc.error(constants.x_opt)
-        late = error[arc.t >= arc.t_final - 5 * problem.timing.tau_max]
+        late = error[arc.t >= arc.t_final - problem.timing.tau_max]
         run = runs[sampling.value]
-        assert run["late_window"] == pytest.approx(1.0)
-        assert run["late_error_min"] == pytest.approx(np.min(late), rel=1e-9, abs=1e-15)
-        assert run["late_error_max"] == pytest.approx(np.max(late), rel=1e-9, abs=1e-15)
+        assert run["asymptotic_window"] == pytest.approx(0.2)
+        assert run["asymptotic_error_min"] == pytest.approx(np.min(late), rel=1e-9, abs=1e-15)
+        assert run["asymptotic_error"] == pytest.approx(np.max(late), rel=1e-9, abs=1e-15)
         assert run["error_final"] == pytest.approx(error[-1], rel=1e-9, abs=1e-15)
         assert run["jumps"] == arc.jumps
     failing = [
@@ -213,7 +213,7 @@ def test_stdout_summary_is_plain_text_and_says_what_it_means(section6):
     summary = section6[0]["summary"]
     assert summary[0].startswith("Problem paper-section6: n = 4, m = 1")
     assert any("Theorem 1 does NOT apply" in line and "[q_unit_interval]" in line for line in summary)
-    assert any(line.startswith("Simulated ||x - x_tilde|| over the last 1 s") for line in summary)
+    assert any(line.startswith("Simulated ||x - x_tilde|| over the last 0.2 s") for line in summary)
     assert summary[-1].startswith("For the loop: with pre_jump sampling it does NOT converge")
     assert all("\\" not in line and "$" not in line for line in summary)
 

@@ -60,7 +60,8 @@ def test_table1_under_the_stated_model_closed_form(study):
     assert expected == pytest.approx(3.91, abs=0.005)
     rows = results["table1"]["post_jump"]["rows"]
     (row,) = [r for r in rows if r["perturbation.scale"] == mu and r["perturbation.kappa_c"] == -2]
-    assert row["error"] == pytest.approx(expected, rel=1e-4)  # kappa = 0.5 (slower timers) has not settled by t = 10
+    # kappa = 0.5 (slower timers) has not settled by t = 10
+    assert row["asymptotic_error"] == pytest.approx(expected, rel=1e-4)
 
 
 def test_readme_states_the_findings_with_their_numbers(study):
@@ -90,7 +91,8 @@ def test_table1_fits_equal_independent_least_squares(study):
     assert (a, b) == pytest.approx(linear, rel=0.02)
     residual = np.max(np.abs(a * mu / (1 - b * mu) - error))
     assert fits["rational_max_residual"] == pytest.approx(residual, rel=1e-9) and residual < 0.005
-    identity = {row["perturbation.scale"]: row["error"] for row in results["table1"]["identity_post_jump"]["rows"]}
+    identity_rows = results["table1"]["identity_post_jump"]["rows"]
+    identity = {row["perturbation.scale"]: row["asymptotic_error"] for row in identity_rows}
     deviation = max(abs(identity[m] / e - 1) for m, e in zip(mu, error, strict=True) if m in identity)
     assert fits["identity_max_relative_deviation"] == pytest.approx(deviation, rel=1e-12)
     text = (out / "README.md").read_text()
@@ -112,5 +114,5 @@ def test_kappa_spread_is_computed_from_the_rows(study):
     _, results = study
     for sampling in ("pre_jump", "post_jump", "measured"):
         rows = [r for r in results["table1"][sampling]["rows"] if r["hurwitz"]]
-        errors = np.array([r["error"] for r in rows])
+        errors = np.array([r["asymptotic_error"] for r in rows])
         assert results["table1"][sampling]["kappa_spread"] == pytest.approx(np.ptp(errors) / np.max(errors))

@@ -116,7 +116,10 @@ def test_apply_point_validates_and_creates_sections(perturbed, section6):
     [
         ("perturbation.scal=0.1,0.3", "sweep axis 'perturbation.scal=0.1,0.3': perturbation.scal: unknown key"),
         ("plants.A=1", "sweep axis 'plants.A=1': plants: unknown top-level key"),
-        ("perturbation.kappa_c=0.5,3", "sweep axis 'perturbation.kappa_c=0.5,3': perturbation.kappa_c: expected a number"),
+        (
+            "perturbation.kappa_c=0.5,3",
+            "sweep axis 'perturbation.kappa_c=0.5,3': perturbation.kappa_c: expected a number",
+        ),
         ("algorithm.gamma=0.3,-1", "sweep axis 'algorithm.gamma=0.3,-1': algorithm.gamma"),
         ("delta_A=0.1", "delta_A is an option of what='worst-case'"),
         # values are matched by position, not by ==: nan != nan, and true == 1
@@ -166,11 +169,11 @@ def test_table1_processes_rows_and_hurwitz(table1_processes, perturbed):
         A_mu = perturbed.plant.A + mu * np.ones((4, 4))
         assert row["spectral_abscissa"] == pytest.approx(np.max(np.linalg.eigvals(A_mu).real), abs=1e-9)
         assert row["r"] == r  # the nominal problem is the same at every point
-        assert isinstance(row["error"], float) and row["error"] >= row["error_final"] - 1e-12
+        assert isinstance(row["asymptotic_error"], float) and row["asymptotic_error"] >= row["error_final"] - 1e-12
         if not row["hurwitz"]:
             assert row["closed_loop_convergence"] is False
-    diverging = [row["error"] for row in rows if row["perturbation.scale"] == 0.9]
-    assert min(diverging) > 10 * max(row["error"] for row in rows if row["perturbation.scale"] == 0.1)
+    diverging = [row["asymptotic_error"] for row in rows if row["perturbation.scale"] == 0.9]
+    assert min(diverging) > 10 * max(row["asymptotic_error"] for row in rows if row["perturbation.scale"] == 0.1)
 
 
 def test_local_and_processes_give_identical_rows(table1_processes, perturbed):
@@ -182,8 +185,16 @@ def test_local_and_processes_give_identical_rows(table1_processes, perturbed):
 
 def test_asymptotic_error_of_table1_first_entry(perturbed):
     rows = run_sweep(perturbed, ["perturbation.scale=0.1"], sampling="post_jump", t_end=30.0)
-    # a regression value, not the paper's: Table I prints 0.86 here (README, reports/paper_section6)
-    assert rows[0]["error"] == pytest.approx(3.91, abs=5e-3)
+    # Independently, in closed form: post_jump at mu = 0.1 converges to the fixed point of the
+    # perturbed loop, u = Pi_U[-H^T Qy (d - yhat) / (Qu + H^T Qy (H + H_hat))] (the gradient keeps
+    # the nominal H), x_inf = -(A + A_hat)^-1 (B + B_hat) u. Not the paper's 0.86 (README, Table I).
+    mu, plant, objective = 0.1, perturbed.plant, perturbed.objective
+    H = -np.linalg.solve(plant.A, plant.B)[:, 0]
+    gradient_gain = H @ objective.Qy
+    u = np.clip(-gradient_gain @ (plant.d - objective.yhat) / (objective.Qu[0, 0] + gradient_gain @ (H + mu)), -5, 5)
+    x_inf = -np.linalg.solve(plant.A + mu, (plant.B[:, 0] + mu) * u)
+    expected = np.linalg.norm(x_inf - perturbed.optimum.x)
+    assert rows[0]["asymptotic_error"] == pytest.approx(expected, rel=1e-6)
     nominal = run_sweep(perturbed, ["perturbation.scale=0.3"], t_end=5.0, nominal=True)[0]
     assert nominal["hurwitz"] is True  # --nominal: the model simulated is H_FO, with A alone
 
@@ -225,15 +236,16 @@ def test_check_rows_carry_every_hypothesis(perturbed):
         assert row["check.perturbed_hurwitz"] is row["hurwitz"]
         assert {"check.hurwitz", "check.q_unit_interval", "check.closed_loop_convergence"} <= row.keys()
         assert row["check.perturbed_closed_loop_convergence"] is row["closed_loop_convergence"]
-        assert row["error"] is None and row["all_hold"] is False
+        assert row["asymptotic_error"] is None and row["fixed_point_error"] is None and row["all_hold"] is False
     assert [row["hurwitz"] for row in rows] == [True, False]
 
 
 def test_worst_case_sweeps_its_bounds(perturbed):
     sigma_min = np.linalg.svd(perturbed.plant.A, compute_uv=False)[-1]
     rows = run_sweep(perturbed, [f"delta_A=0,{2 * sigma_min}"], what="worst-case", delta_B=0.0, delta_H=0.0)
-    assert rows[0]["status"] == "ok" and rows[0]["error"] < 1e-6  # no perturbation: the nominal fixed point
-    assert rows[1]["error"] == math.inf and rows[1]["worst_case.unbounded"] is True
+    assert rows[0]["status"] == "ok" and rows[0]["fixed_point_error"] < 1e-6  # no perturbation: the nominal fixed point
+    assert rows[1]["fixed_point_error"] == math.inf and rows[1]["worst_case.unbounded"] is True
+    assert rows[0]["asymptotic_error"] is None
 
 
 # -- failing points --------------------------------------------------------------------------------------
@@ -258,7 +270,7 @@ def test_point_failing_at_evaluation_does_not_kill_the_sweep(perturbed, monkeypa
     rows = run_sweep(perturbed, ["perturbation.scale=0.1,0.5,0.9"], t_end=2.0)
     assert [row["status"] for row in rows] == ["ok", "failed", "ok"]
     assert rows[1]["message"] == "RuntimeError: boom"
-    assert set(ROW_FIELDS) <= rows[1].keys() and rows[1]["error"] is None
+    assert set(ROW_FIELDS) <= rows[1].keys() and rows[1]["asymptotic_error"] is None
 
 
 def test_r_not_computable_is_reported(perturbed):

@@ -19,9 +19,11 @@ from .common import (
     add_output,
     add_reset,
     add_sampling,
+    add_t_end,
     count,
     format_number,
     format_vector,
+    semantics_from_args,
 )
 
 __all__ = ["register"]
@@ -34,16 +36,8 @@ SAVE_SUFFIXES = (".npz", ".csv", ".mat")
 
 
 def _simulate_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
-    arc = simulate(
-        problem,
-        args.t_end,
-        j_max=args.j_max,
-        sampling=args.sampling,
-        reset=args.reset,
-        seed=args.seed,
-        case3=args.case3,
-        perturbed=args.perturbed,
-    )
+    semantics = semantics_from_args(args)
+    arc = simulate(problem, args.t_end, j_max=args.j_max, perturbed=args.perturbed, semantics=semantics)
     x_opt = problem.optimum.x
     error = arc.error(x_opt)
     saved = None
@@ -53,8 +47,9 @@ def _simulate_command(args: argparse.Namespace, problem: FOProblem) -> dict[str,
     if args.plot:
         from ..report.figures import plot_arc
 
-        semantics = f"sampling={args.sampling}, reset={args.reset}" + (", perturbed" if args.perturbed else "")
-        title = f"{problem.name or args.file}: {semantics}"
+        text = f"sampling={semantics.sampling}, reset={semantics.reset.spec}"
+        text += ", perturbed" if args.perturbed else ""
+        title = f"{problem.name or args.file}: {text}"
         plot_arc(
             arc,
             x_opt,
@@ -76,11 +71,8 @@ def _simulate_command(args: argparse.Namespace, problem: FOProblem) -> dict[str,
         "x_opt": x_opt,
         "u_opt": problem.optimum.u,
         "error_final": float(error[-1]),
-        "error_max_last_period": arc.late_error(x_opt, problem.timing.tau_max)[1],
-        "sampling": args.sampling,
-        "reset": args.reset,
-        "seed": args.seed,
-        "case3": args.case3,
+        "asymptotic_error": arc.asymptotic_error(x_opt, problem.timing.tau_max),
+        **semantics.to_dict(),
         "perturbed": args.perturbed,
         "saved": saved,
         "plot": args.plot,
@@ -101,7 +93,7 @@ def _simulate_human(result: dict[str, Any]) -> str:
         f"  x_final = {format_vector(result['x_final'])}",
         f"  u_final = {format_vector(result['u_final'])}   (u_opt = {format_vector(result['u_opt'])})",
         f"  ||x - x_opt|| at the end: {result['error_final']:.3e}"
-        f" (largest over the last tau_max: {result['error_max_last_period']:.3e})",
+        f" (asymptotic error, the largest over the last tau_max: {result['asymptotic_error']:.3e})",
     ]
     if result["saved"]:
         lines.append(
@@ -116,7 +108,7 @@ def _simulate_human(result: dict[str, Any]) -> str:
 def _add_simulate(commands: argparse._SubParsersAction) -> None:
     parser = add_command(commands, "simulate")
     parser.add_argument("file", help="problem file (TOML)")
-    parser.add_argument("--t-end", type=float, required=True, help="final ordinary time")
+    add_t_end(parser)
     parser.add_argument("--j-max", type=count(0), default=None, help="maximum number of jumps")
     add_sampling(parser)
     add_reset(parser)
@@ -239,7 +231,7 @@ def _add_constants(commands: argparse._SubParsersAction) -> None:
 
 
 def _check_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
-    return check_hypotheses(problem, sampling=args.sampling, case3=args.case3).to_dict()
+    return check_hypotheses(problem, semantics=semantics_from_args(args)).to_dict()
 
 
 def _check_human(result: dict[str, Any]) -> str:

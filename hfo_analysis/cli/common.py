@@ -16,6 +16,7 @@ from ..errors import ProblemError
 from ..model import Case3Order, Sampling
 from ..outputs import OutputFiles
 from ..rounding import Rounding, rounded_decimal
+from ..semantics import DEFAULT_SEMANTICS, DEFAULT_T_END, Semantics, parse_semantics
 
 __all__ = [
     "add_command",
@@ -26,6 +27,8 @@ __all__ = [
     "add_sampling",
     "add_case3",
     "add_reset",
+    "add_t_end",
+    "semantics_from_args",
     "add_json",
     "add_output",
     "declare_outputs",
@@ -114,23 +117,47 @@ def add_sampling(
     parser: argparse.ArgumentParser,
     help: str = "value of y_s at an input change (default: pre_jump, the jump map G2 as written)",
 ) -> None:
-    parser.add_argument("--sampling", choices=[s.value for s in Sampling], default="pre_jump", help=help)
+    """``--sampling``, default that of :data:`~hfo_analysis.semantics.DEFAULT_SEMANTICS`."""
+    default = DEFAULT_SEMANTICS.sampling.value
+    parser.add_argument("--sampling", choices=[s.value for s in Sampling], default=default, help=help)
 
 
 def add_case3(
     parser: argparse.ArgumentParser, help: str = "order of G1 and G2 when both timers are zero (default g1_first)"
 ) -> None:
-    parser.add_argument("--case3", choices=[c.value for c in Case3Order], default="g1_first", help=help)
+    """``--case3``, default that of :data:`~hfo_analysis.semantics.DEFAULT_SEMANTICS`."""
+    default = DEFAULT_SEMANTICS.case3.value
+    parser.add_argument("--case3", choices=[c.value for c in Case3Order], default=default, help=help)
 
 
-def add_reset(parser: argparse.ArgumentParser, default: str = "min") -> None:
+def add_reset(parser: argparse.ArgumentParser) -> None:
     """``--reset`` (the set-valued reset of tau_c of the jump map G2) and ``--seed`` of its ``random`` policy."""
+    default = DEFAULT_SEMANTICS.reset.spec
     parser.add_argument(
         "--reset",
         default=default,
         help=f"tau_c reset: min, max, mid, random, or comma-separated values (default {default})",
     )
-    parser.add_argument("--seed", type=count(0), default=0, help="seed of --reset random (default 0)")
+    parser.add_argument(
+        "--seed", type=count(0), default=DEFAULT_SEMANTICS.seed, help="seed of --reset random (default 0)"
+    )
+
+
+def add_t_end(parser: argparse.ArgumentParser, scope: str = "") -> None:
+    """``--t-end``, the final time of the simulation (default :data:`~hfo_analysis.semantics.DEFAULT_T_END`)."""
+    parser.add_argument(
+        "--t-end",
+        type=positive("finite time"),
+        default=DEFAULT_T_END,
+        help=f"final ordinary time of the simulation ({scope}default {DEFAULT_T_END:g})",
+    )
+
+
+def semantics_from_args(args: argparse.Namespace) -> Semantics:
+    """The :class:`~hfo_analysis.semantics.Semantics` of the options :func:`add_sampling`,
+    :func:`add_case3` and :func:`add_reset` added (the defaults for those a command lacks)."""
+    given = {name: getattr(args, name, None) for name in ("sampling", "case3", "reset", "seed")}
+    return parse_semantics(**given)
 
 
 def add_json(parser: argparse.ArgumentParser) -> None:

@@ -15,7 +15,17 @@ import numpy as np
 from ..design import DESIGN_METHODS
 from ..errors import ProblemError
 from ..problem import FOProblem
-from .common import add_case3, add_command, add_json, add_output, add_reset, add_sampling, positive
+from .common import (
+    add_case3,
+    add_command,
+    add_json,
+    add_output,
+    add_reset,
+    add_sampling,
+    add_t_end,
+    positive,
+    semantics_from_args,
+)
 
 if TYPE_CHECKING:
     from ..arc import HybridArc
@@ -30,21 +40,14 @@ def _title(problem: FOProblem, args: argparse.Namespace) -> str:
 
 
 def _semantics(args: argparse.Namespace) -> str:
-    return f"sampling={args.sampling}, reset={args.reset}, case3={args.case3}"
+    semantics = semantics_from_args(args)
+    return f"sampling={semantics.sampling}, reset={semantics.reset.spec}, case3={semantics.case3}"
 
 
 def _simulate(problem: FOProblem, args: argparse.Namespace, perturbed: bool) -> HybridArc:
     from ..simulate import simulate
 
-    return simulate(
-        problem,
-        args.t_end,
-        sampling=args.sampling,
-        reset=args.reset,
-        seed=args.seed,
-        case3=args.case3,
-        perturbed=perturbed,
-    )
+    return simulate(problem, args.t_end, perturbed=perturbed, semantics=semantics_from_args(args))
 
 
 def _error(args: argparse.Namespace, problem: FOProblem, path: Path) -> dict[str, Any]:
@@ -76,7 +79,7 @@ def _error(args: argparse.Namespace, problem: FOProblem, path: Path) -> dict[str
                 "error_initial": float(error[0]),
                 "error_final": float(error[-1]),
                 "error_min": float(np.min(error)),
-                "error_max_last_period": arc.late_error(x_opt, problem.timing.tau_max)[1],
+                "asymptotic_error": arc.asymptotic_error(x_opt, problem.timing.tau_max),
                 "theorem1_bound_final": float(
                     state_error_bound(constants, t, float(error[0]), theorem=1, contraction=args.contraction)[0]
                 ),
@@ -241,15 +244,13 @@ def register(commands: argparse._SubParsersAction) -> None:
         "bound: r and M vs the rate rho'; tradeoff: r and M vs the closed-loop decay rate (Remark 5)",
     )
     add_output(parser, "-o", "--output", kind="figure", required=True, help="output file, .png or .pdf")
-    parser.add_argument(
-        "--t-end", type=positive("time"), default=20.0, help="final time of the simulation (error, arc; default 20)"
-    )
+    add_t_end(parser, "error, arc; ")
     add_sampling(
         parser,
         help="value of y_s at an input change (error, arc; default pre_jump, the jump map G2 as written, which ends in "
         "a limit cycle on Section VI; post_jump reproduces the paper's Figure 1)",
     )
-    add_reset(parser, default="mid")
+    add_reset(parser)
     add_case3(parser)
     parser.add_argument("--perturbed", action="store_true", help="simulate H_FO^iota with [perturbation]")
     parser.add_argument(

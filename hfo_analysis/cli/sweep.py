@@ -12,7 +12,18 @@ from typing import IO, Any
 from ..budget import check_simulation
 from ..problem import FOProblem
 from ..sweep import ROW_FIELDS, WHATS, SweepInterrupted, parse_set, run_sweep
-from .common import add_case3, add_command, add_json, add_output, add_reset, add_sampling, emit, non_negative, positive
+from .common import (
+    add_case3,
+    add_command,
+    add_json,
+    add_output,
+    add_reset,
+    add_sampling,
+    add_t_end,
+    emit,
+    non_negative,
+    semantics_from_args,
+)
 
 __all__ = ["register"]
 
@@ -104,10 +115,8 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
         progress.update(1)
 
     options = {
+        **semantics_from_args(args).to_dict(),
         "t_end": args.t_end,
-        "reset": args.reset,
-        "seed": args.seed,
-        "case3": args.case3,
         "nominal": args.nominal,
         "delta_A": args.delta_A,
         "delta_B": args.delta_B,
@@ -119,7 +128,6 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
             problem,
             args.set,
             what=args.what,
-            sampling=args.sampling,
             scheduler=args.scheduler,
             on_row=on_row,
             **options,
@@ -178,17 +186,18 @@ def _cell(row: dict[str, Any], column: str) -> str:
 def _sweep_human(result: dict[str, Any]) -> str:
     rows, keys, what = result["rows"], result["keys"], result["what"]
     columns = ["index", *keys]
-    if what in ("simulate", "worst-case"):
-        columns.append("error")
     if what == "simulate":
-        columns.append("error_final")
+        columns += ["asymptotic_error", "error_final"]
+    if what == "worst-case":
+        columns.append("fixed_point_error")
     columns += ["r", "hurwitz", "spectral_abscissa", "closed_loop_convergence"]
     if what == "check":
         columns.append("all_hold")
     columns.append("status")
     headers = {
         "index": "#",
-        "error": "late max error" if what == "simulate" else "error",
+        "asymptotic_error": "asymptotic error",
+        "fixed_point_error": "worst error",
         "error_final": "error at t_end",
         "spectral_abscissa": "abscissa",
         "closed_loop_convergence": "converges",
@@ -240,9 +249,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     add_sampling(parser)
     add_case3(parser)
-    parser.add_argument(
-        "--t-end", type=positive("finite time"), default=30.0, help="simulated time of --what simulate (default 30)"
-    )
+    add_t_end(parser, "--what simulate; ")
     add_reset(parser)
     parser.add_argument("--nominal", action="store_true", help="simulate and check H_FO even with a [perturbation]")
     for name in ("A", "B", "H"):

@@ -169,8 +169,8 @@ def _pattern_evaluator(model: HybridFO, lin: Linearization, maps: dict[int, NDAr
 
 def closed_loop_verdict(
     problem: FOProblem,
-    sampling: Sampling | str = Sampling.PRE_JUMP,
-    case3: Case3Order | str = Case3Order.G1_FIRST,
+    sampling: Sampling | str | None = None,
+    case3: Case3Order | str | None = None,
     perturbed: bool = False,
     *,
     semantics: Semantics | None = None,

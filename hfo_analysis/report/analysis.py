@@ -22,6 +22,7 @@ from ..errors import HFOError
 from ..hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
 from ..model import Sampling
 from ..problem import FOProblem
+from ..semantics import DEFAULT_SEMANTICS, DEFAULT_T_END, Semantics, parse_semantics
 from ..simulate import simulate
 
 __all__ = ["ReportOptions", "SimulationSummary", "ProblemAnalysis", "analyse_problem"]
@@ -34,9 +35,10 @@ class ReportOptions:
     Attributes
     ----------
     t_end
-        Final ordinary time of the simulations.
+        Final ordinary time of the simulations (default :data:`~hfo_analysis.semantics.DEFAULT_T_END`).
     reset
-        The tau_c reset policy of the simulations (``min``, ``max``, ``mid``, ``random``).
+        The tau_c reset policy of the simulations (``min``, ``max``, ``mid``, ``random`` or values;
+        default that of :data:`~hfo_analysis.semantics.DEFAULT_SEMANTICS`), validated on construction.
     samplings
         The sampling semantics analysed (the paper leaves the value of y_s at an input change open,
         so all three by default).
@@ -46,16 +48,29 @@ class ReportOptions:
         Skip the pre-feedback design and shorten the simulations (for CI and a first look).
     """
 
-    t_end: float = 20.0
-    reset: str = "mid"
+    t_end: float = DEFAULT_T_END
+    reset: str = DEFAULT_SEMANTICS.reset.spec
     samplings: tuple[Sampling, ...] = (Sampling.PRE_JUMP, Sampling.POST_JUMP, Sampling.MEASURED)
     eta: float | None = None
     quick: bool = False
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "reset", parse_semantics(reset=self.reset).reset.spec)
+        samplings = tuple(parse_semantics(sampling=s).sampling for s in self.samplings)
+        object.__setattr__(self, "samplings", samplings)
+
+    def semantics(self, sampling: Sampling) -> Semantics:
+        """The semantics of the analysis under ``sampling``."""
+        return parse_semantics(sampling=sampling, reset=self.reset)
+
 
 @dataclass(frozen=True, eq=False)
 class SimulationSummary:
-    """One exact simulation of H_FO (or H_FO^iota) and its error ||x - x_tilde||."""
+    """One exact simulation of H_FO (or H_FO^iota) and its error ||x - x_tilde||.
+
+    ``late_window`` is the window of the asymptotic error, the problem's tau_max
+    (:meth:`~hfo_analysis.arc.HybridArc.asymptotic_error`).
+    """
 
     sampling: Sampling
     perturbed: bool
@@ -76,17 +91,21 @@ class SimulationSummary:
         """min and max of ||x - x_tilde|| over the last ``late_window`` of ordinary time."""
         return self.arc.late_error(self.x_opt, self.late_window)
 
+    @property
+    def asymptotic_error(self) -> float:
+        """The asymptotic error (max of :attr:`late_range`, infinite for a diverged arc)."""
+        return self.arc.asymptotic_error(self.x_opt, self.late_window)
+
     def to_dict(self) -> dict[str, Any]:
-        low, high = self.late_range
         return {
             "sampling": self.sampling.value,
             "perturbed": self.perturbed,
             "t_end": self.arc.t_final,
             "jumps": self.arc.jumps,
             "error_final": self.error_final,
-            "late_error_min": low,
-            "late_error_max": high,
-            "late_window": self.late_window,
+            "asymptotic_error": self.asymptotic_error,
+            "asymptotic_error_min": self.late_range[0],
+            "asymptotic_window": self.late_window,
         }
 
 
@@ -181,18 +200,19 @@ def analyse_problem(
     checks = {}
     for sampling in options.samplings:
         step(f"hypotheses and verdict, {sampling.value}")
-        checks[sampling] = check_hypotheses(problem, sampling=sampling, constants=constants).to_dict()
-    window = problem.timing.tau_max * 5
+        semantics = options.semantics(sampling)
+        checks[sampling] = check_hypotheses(problem, constants=constants, semantics=semantics).to_dict()
+    window = problem.timing.tau_max  # the window of the asymptotic error (HybridArc.asymptotic_error)
     step("simulations")
     simulations = [
         SimulationSummary(
-            s, False, simulate(problem, options.t_end, sampling=s, reset=options.reset), constants.x_opt, window
+            s, False, simulate(problem, options.t_end, semantics=options.semantics(s)), constants.x_opt, window
         )
         for s in options.samplings
     ]
     if problem.perturbation is not None:
         main = options.samplings[0]  # ProblemAnalysis.main_sampling
-        arc = simulate(problem, options.t_end, sampling=main, reset=options.reset, perturbed=True)
+        arc = simulate(problem, options.t_end, semantics=options.semantics(main), perturbed=True)
         simulations.append(SimulationSummary(main, True, arc, constants.x_opt, window))
     design, design_error = None, None
     if not options.quick:

@@ -499,7 +499,7 @@ def error_figure(
         Titles of the runs (perturbed ones) for which the nominal bounds are a reference only;
         their panel title says so.
     late_window
-        Length of the final window of the error range (default 5 tau_max, as ``hfo report``).
+        Length of the final window of the error range (default tau_max, as ``hfo report``).
 
     Returns
     -------
@@ -509,7 +509,7 @@ def error_figure(
     """
     if not runs:
         raise ProblemError("error figure: expected at least one run")
-    window = late_window if late_window is not None else 5 * constants.timing.tau_max
+    window = late_window if late_window is not None else constants.timing.tau_max
     figure, axes = plt.subplots(
         2,
         len(runs),

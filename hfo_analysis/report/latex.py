@@ -882,7 +882,8 @@ SWEEP_HEADERS = {
     "delta_H": r"$\delta_H$",
 }
 _RESULT_COLUMNS = {
-    "error": "error",
+    "asymptotic_error": "error",
+    "fixed_point_error": "error",
     "r": "$r$",
     "hurwitz": "Hurwitz",
     "closed_loop_convergence": "converges",
@@ -953,7 +954,7 @@ def sweep_table(
         body.append(cells)
     whats = sorted({str(row["what"]) for row in rows if row.get("what") is not None})
     notes = [f"{len(rows)} points" + (f", what = {latex_escape(', '.join(whats))}" if whats else "")]
-    if "error" in results:
+    if {"asymptotic_error", "fixed_point_error"} & set(results):
         notes += [_ERROR_NOTES[what] for what in whats if what in _ERROR_NOTES]
     colspec = "@{}" + "l" * (len(header) - (1 if failed else 0)) + (_P % "4.5cm" if failed else "") + "@{}"
     tabular = _tabular(colspec, header, body, notes, "sweep")

@@ -88,7 +88,7 @@ def _error_by_mu(rows: list[dict[str, Any]]) -> dict[float, dict[str, Any]]:
     result: dict[float, dict[str, Any]] = {}
     for row in rows:
         entry = result.setdefault(row["perturbation.scale"], {"errors": [], "hurwitz": row["hurwitz"]})
-        entry["errors"].append(row["error"])
+        entry["errors"].append(row["asymptotic_error"])
     for entry in result.values():
         entry.update(min=float(np.min(entry["errors"])), max=float(np.max(entry["errors"])))
     return result
@@ -118,7 +118,7 @@ def _write(path: Path, text: str) -> None:
 def _figure1(analysis: ProblemAnalysis, perturbed: FOProblem, out: Path) -> dict[str, Any]:
     """Figure 1 under ``post_jump`` (which reproduces the caption) and under the default ``pre_jump``.
 
-    Returns the final and late errors (over the last 5 tau_max) of every nominal run and of the
+    Returns the final and late errors (over the last tau_max) of every nominal run and of the
     perturbed runs of the figures.
     """
     constants, t_end = analysis.constants, analysis.options.t_end

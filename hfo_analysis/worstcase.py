@@ -21,7 +21,7 @@ The reduction
     IPOPT from structured starts (A_hat = -/+ a u_n v_n^T along the smallest singular pairs of A,
     B_hat and H_hat on their bounds along the directions that move x and u most, both signs)
     and seeded random starts. Every IPOPT point is turned back into matrices and re-evaluated
-    independently (:func:`asymptotic_error`: the fixed point by the projected iteration, or an
+    independently (:func:`fixed_point_error`: the fixed point by the projected iteration, or an
     exact active-set KKT solve for polytopes).
 The upper bound
     :func:`error_upper_bound`: with K0 = Qu + H^T Qy H, the fixed point is the K0-projection of
@@ -55,7 +55,7 @@ __all__ = [
     "TimerEffect",
     "UpperBound",
     "perturbed_fixed_point",
-    "asymptotic_error",
+    "fixed_point_error",
     "error_upper_bound",
     "worst_case",
 ]
@@ -161,7 +161,7 @@ def perturbed_fixed_point(
     raise SolverError("perturbed fixed point: the projected iteration did not converge")
 
 
-def asymptotic_error(
+def fixed_point_error(
     problem: FOProblem,
     A_hat: NDArray[np.float64],
     B_hat: NDArray[np.float64],
@@ -368,7 +368,8 @@ class _ReducedNLP:
             kinds = [("eq", m), ("ge", G.shape[0]), ("le", 1)]
         else:
             ball = problem.input_set
-            assert isinstance(ball, Ball)
+            if not isinstance(ball, Ball):
+                raise ProblemError(f"input_set: expected a box, ball or polytope, found {type(ball).__name__}")
             multiplier = ca.SX.sym("mu", 1)
             gap = ball.radius**2 - ca.sumsqr(u - ball.center)
             set_constraints = [g + multiplier * (u - ball.center), gap, multiplier * gap - relax]
@@ -540,7 +541,7 @@ def worst_case(
     If a >= sigma_min(A), A + A_hat can be made singular (A_hat = -sigma_min u v^T) and the worst
     case is unbounded. Otherwise the reduced NLP (module notes) is solved by IPOPT from the
     structured starts and ``starts`` random points on the norm spheres; every result is
-    re-evaluated by :func:`asymptotic_error` and the largest is reported with the upper bound of
+    re-evaluated by :func:`fixed_point_error` and the largest is reported with the upper bound of
     :func:`error_upper_bound`. Box, ball and polytope U are supported.
 
     Raises
@@ -555,7 +556,7 @@ def worst_case(
     plant = problem.plant
     n, m, p = plant.n, plant.m, plant.p
     zeros = (np.zeros((n, n)), np.zeros((n, m)), np.zeros((p, m)))
-    nominal_error = asymptotic_error(problem, *zeros, sampling=sampling)[0]
+    nominal_error = fixed_point_error(problem, *zeros, sampling=sampling)[0]
     timer = _timer_effect(problem, sampling)
     U, s, Vt = np.linalg.svd(plant.A)
     if a >= s[-1]:
@@ -594,7 +595,7 @@ def worst_case(
 
     def evaluate(mats) -> tuple[float, NDArray[np.float64], NDArray[np.float64]] | None:
         try:
-            return asymptotic_error(problem, *mats, sampling=sampling)
+            return fixed_point_error(problem, *mats, sampling=sampling)
         except (SolverError, np.linalg.LinAlgError):
             return None
 

@@ -12,7 +12,7 @@ from conftest import SECTION6
 from hfo_analysis import Algorithm, Ball, Box, FOProblem, Objective, Perturbation, Plant, Polytope, ProblemError, Timing
 from hfo_analysis.cli import main
 from hfo_analysis.margins import complex_stability_radius, directional_margin
-from hfo_analysis.worstcase import asymptotic_error, worst_case
+from hfo_analysis.worstcase import fixed_point_error, worst_case
 
 
 def _random_hurwitz(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -368,10 +368,10 @@ def test_cascade_beats_the_rank_one_perturbation_of_the_issue() -> None:
     assert result.perturbed_hurwitz and result.ratio <= 2
 
 
-def test_asymptotic_error_is_zero_without_perturbation(ball_case) -> None:
+def test_fixed_point_error_is_zero_without_perturbation(ball_case) -> None:
     problem = ball_case[0]
     n, m, p = problem.plant.n, problem.plant.m, problem.plant.p
-    error, u, _ = asymptotic_error(problem, np.zeros((n, n)), np.zeros((n, m)), np.zeros((p, m)))
+    error, u, _ = fixed_point_error(problem, np.zeros((n, n)), np.zeros((n, m)), np.zeros((p, m)))
     assert error == pytest.approx(0.0, abs=1e-9) and u == pytest.approx(problem.optimum.u, abs=1e-9)
 
 

@@ -51,6 +51,7 @@ from ..certify import (
     rounded_fmpq_mat,
     sqrt_upper,
 )
+from ..errors import ProblemError
 from ..model import HybridFO, Sampling
 from ..sets import Ball, Box, InputSet, Polytope
 from .linear import exact_fixed_point, exact_step_data
@@ -306,7 +307,8 @@ def _exact_interval_bounds(input_set: InputSet) -> list[tuple[flint.fmpq, flint.
     if isinstance(input_set, Ball):
         center, radius = as_fmpq(input_set.center[0]), as_fmpq(input_set.radius)
         return [(center - radius, center + radius)]
-    assert isinstance(input_set, Polytope) and input_set.dim == 1
+    if not (isinstance(input_set, Polytope) and input_set.dim == 1):
+        raise ProblemError(f"input_set: expected a box, or an interval in one dimension, found {input_set!r}")
     ratios = [(as_fmpq(h) / as_fmpq(g), g) for g, h in zip(input_set.G[:, 0], input_set.h, strict=True)]
     return [(max(r for r, g in ratios if g < 0), min(r for r, g in ratios if g > 0))]
 

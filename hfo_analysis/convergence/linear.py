@@ -29,7 +29,7 @@ from ..certify import (
     rounded_fmpq_mat,
     sqrt_upper,
 )
-from ..errors import SolverError
+from ..errors import ProblemError, SolverError
 from ..model import HybridFO, Sampling
 from ..problem import FOProblem
 from ..sets import Ball, Box, Polytope
@@ -200,7 +200,8 @@ def linearize(problem: FOProblem, model: HybridFO) -> Linearization:
             u, ys, x, jacobian, None, "optimum on the sphere: derivative of the projection", False, False
         )
     polytope = input_set.as_polytope() if isinstance(input_set, Box) else input_set
-    assert isinstance(polytope, Polytope)
+    if not isinstance(polytope, Polytope):
+        raise ProblemError(f"input_set: expected a box, ball or polytope, found {type(input_set).__name__}")
     slack = polytope.h - polytope.G @ u
     active = slack <= tol * (1 + np.abs(polytope.h))
     if not np.any(active):

@@ -7,7 +7,7 @@ with a = 0.3 sigma_min(A), b = 0.1 ||B||_F, h = 0.1 ||H||_F:
 * ``worst_case`` (12 random starts beside the structured ones): wall time, the achieved error, the
   upper bound and their ratio. Target: < 20 s for n <= 30.
 * an independent optimiser over the full matrices (A_hat, B_hat, H_hat): scipy SLSQP with the norm balls
-  as constraints, objective the projected fixed point of :func:`asymptotic_error`, from the best of a
+  as constraints, objective the projected fixed point of :func:`fixed_point_error`, from the best of a
   random search on the norm spheres (n <= 12; larger plants get the random search only). Target: the
   worst case is within 1 % of it (error >= 0.99 x baseline).
 
@@ -33,7 +33,7 @@ def baseline(problem, bounds: tuple[float, float, float], seed: int = 5) -> dict
     from scipy.optimize import minimize
 
     from hfo_analysis.errors import SolverError
-    from hfo_analysis.worstcase import asymptotic_error
+    from hfo_analysis.worstcase import fixed_point_error
 
     n, m, p = problem.plant.n, problem.plant.m, problem.plant.p
     shapes = ((n, n), (n, m), (p, m))
@@ -45,7 +45,7 @@ def baseline(problem, bounds: tuple[float, float, float], seed: int = 5) -> dict
 
     def error(z) -> float:
         try:
-            return asymptotic_error(problem, *unpack(z))[0]
+            return fixed_point_error(problem, *unpack(z))[0]
         except (SolverError, np.linalg.LinAlgError):
             return 0.0
 

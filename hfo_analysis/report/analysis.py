@@ -1,4 +1,4 @@
-"""The whole analysis of one problem, as data and as a plain-language summary (``hfo report``).
+"""The whole analysis of one problem, as data (``hfo report``; its words are in :mod:`.summary`).
 
 :func:`analyse_problem` runs, on one problem file, everything the toolkit knows: the constants of
 Theorems 1 and 2, every hypothesis with the sharp closed-loop verdict under each sampling semantics,

@@ -614,6 +614,21 @@ def _blamed(axes: Sequence[SweepAxis], message: str, default: SweepAxis) -> Swee
     return default
 
 
+def _sweep_settings(what: str, sampling: str | None, scheduler: str, options: dict[str, Any]) -> dict[str, Any]:
+    """The validated :class:`SweepOptions` of :func:`run_sweep` as the workers receive them; the
+    scheduler checked before any work."""
+    from .execution import check_address
+
+    if what not in WHATS:
+        raise ProblemError(f"what: expected one of {', '.join(WHATS)}, found {what!r}")
+    unknown = set(options) - {f.name for f in fields(SweepOptions)}
+    if unknown:
+        raise ProblemError(f"run_sweep: unknown option {sorted(unknown)[0]!r}")
+    if scheduler not in ("local", "processes"):
+        check_address(scheduler)
+    return SweepOptions(**({**options, "sampling": sampling} if sampling is not None else options)).to_dict()
+
+
 def run_sweep(
     problem: FOProblem,
     sets: Sequence[str],
@@ -666,18 +681,9 @@ def run_sweep(
     >>> [(row["perturbation.scale"], row["hurwitz"]) for row in rows]
     [(0.1, True), (0.5, False)]
     """
-    if what not in WHATS:
-        raise ProblemError(f"what: expected one of {', '.join(WHATS)}, found {what!r}")
-    unknown = set(options) - {f.name for f in fields(SweepOptions)}
-    if unknown:
-        raise ProblemError(f"run_sweep: unknown option {sorted(unknown)[0]!r}")
-    if sampling is not None:
-        options["sampling"] = sampling
-    settings = SweepOptions(**options).to_dict()
-    from .execution import check_address, run_distributed, run_local
+    from .execution import run_distributed, run_local
 
-    if scheduler not in ("local", "processes"):
-        check_address(scheduler)
+    settings = _sweep_settings(what, sampling, scheduler, options)
     if not sets:
         raise ProblemError("sets: give at least one KEY=v1,v2,... to sweep")
     axes = [parse_set(spec) for spec in sets]

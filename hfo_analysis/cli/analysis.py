@@ -17,8 +17,8 @@ from .common import (
     add_command,
     add_json,
     add_output,
-    add_reset,
     add_sampling,
+    add_semantics,
     add_t_end,
     count,
     format_number,
@@ -110,9 +110,7 @@ def _add_simulate(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("file", help="problem file (TOML)")
     add_t_end(parser)
     parser.add_argument("--j-max", type=count(0), default=None, help="maximum number of jumps")
-    add_sampling(parser)
-    add_reset(parser)
-    add_case3(parser)
+    add_semantics(parser)
     parser.add_argument("--perturbed", action="store_true", help="simulate H_FO^iota with [perturbation]")
     add_output(
         parser,

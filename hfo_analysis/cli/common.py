@@ -28,6 +28,7 @@ __all__ = [
     "add_case3",
     "add_reset",
     "add_t_end",
+    "add_semantics",
     "semantics_from_args",
     "add_json",
     "add_output",
@@ -151,6 +152,13 @@ def add_t_end(parser: argparse.ArgumentParser, scope: str = "") -> None:
         default=DEFAULT_T_END,
         help=f"final ordinary time of the simulation ({scope}default {DEFAULT_T_END:g})",
     )
+
+
+def add_semantics(parser: argparse.ArgumentParser, sampling_help: str | None = None) -> None:
+    """``--sampling``, ``--reset``, ``--seed`` and ``--case3``: every field of the semantics of a simulation."""
+    add_sampling(parser, *(() if sampling_help is None else (sampling_help,)))
+    add_reset(parser)
+    add_case3(parser)
 
 
 def semantics_from_args(args: argparse.Namespace) -> Semantics:

@@ -16,12 +16,10 @@ from ..design import DESIGN_METHODS
 from ..errors import ProblemError
 from ..problem import FOProblem
 from .common import (
-    add_case3,
     add_command,
     add_json,
     add_output,
-    add_reset,
-    add_sampling,
+    add_semantics,
     add_t_end,
     positive,
     semantics_from_args,
@@ -245,13 +243,11 @@ def register(commands: argparse._SubParsersAction) -> None:
     )
     add_output(parser, "-o", "--output", kind="figure", required=True, help="output file, .png or .pdf")
     add_t_end(parser, "error, arc; ")
-    add_sampling(
+    add_semantics(
         parser,
-        help="value of y_s at an input change (error, arc; default pre_jump, the jump map G2 as written, which ends in "
+        "value of y_s at an input change (error, arc; default pre_jump, the jump map G2 as written, which ends in "
         "a limit cycle on Section VI; post_jump reproduces the paper's Figure 1)",
     )
-    add_reset(parser)
-    add_case3(parser)
     parser.add_argument("--perturbed", action="store_true", help="simulate H_FO^iota with [perturbation]")
     parser.add_argument(
         "--both", action="store_true", help="error: nominal and perturbed runs side by side (Figure 1 of the paper)"

@@ -13,12 +13,10 @@ from ..budget import check_simulation
 from ..problem import FOProblem
 from ..sweep import ROW_FIELDS, WHATS, SweepInterrupted, parse_set, run_sweep
 from .common import (
-    add_case3,
     add_command,
     add_json,
     add_output,
-    add_reset,
-    add_sampling,
+    add_semantics,
     add_t_end,
     emit,
     non_negative,
@@ -247,10 +245,8 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="local (in-process Dask, default), processes (a local Dask cluster, one worker per core) "
         "or the address tcp://host:port of a running Dask scheduler",
     )
-    add_sampling(parser)
-    add_case3(parser)
+    add_semantics(parser)
     add_t_end(parser, "--what simulate; ")
-    add_reset(parser)
     parser.add_argument("--nominal", action="store_true", help="simulate and check H_FO even with a [perturbation]")
     for name in ("A", "B", "H"):
         parser.add_argument(

@@ -194,14 +194,14 @@ CASES = [
         f"simulate {S6} --t-end 1 --reset random --seed -1",
         "argument --seed: expected an integer >= 0",
     ),
-    case("t-end-nan", f"simulate {S6} --t-end nan", "t_end: expected a non-negative finite time"),
+    case("t-end-nan", f"simulate {S6} --t-end nan", "argument --t-end: expected a positive finite time, found nan"),
     case("digits-huge", f"table {S6} --kind constants --digits 1e9", "argument --digits: expected an integer <= 17"),
     case("max-jumps-zero", f"simulate {S6} --t-end 1 --max-jumps 0", "argument --max-jumps: expected an integer >= 1"),
     case("max-memory-word", f"simulate {S6} --t-end 1 --max-memory lots", "argument --max-memory: expected a size"),
     case(
         "sweep-blames-its-set",
         f"sweep {S6} --set perturbation.scale=0.1,0.2 --set gamma=0.1,0.2",
-        "--set gamma=0.1,0.2: gamma: unknown top-level key",
+        "sweep axis 'gamma=0.1,0.2': gamma: unknown top-level key",
     ),
     # -- output targets, checked before any work
     case("save-missing-dir", f"simulate {S6} --t-end 1 --save {{dir}}/missing/arc.npz", "directory '"),

@@ -156,7 +156,7 @@ def test_bad_input(perturbed6, section6):
         ({"grid": 1}, "grid: expected an integer >= 2"),
         ({"delta_range": (1.0, 0.1)}, "delta_range: expected low <= high"),
         ({"delta_range": (0.0, 0.1)}, "delta_range: expected a positive number"),
-        ({"sampling": "sometimes"}, "sampling/case3:"),
+        ({"sampling": "sometimes"}, "sampling: expected one of pre_jump, post_jump, measured"),
         ({"deltas": []}, "deltas: expected at least one value"),
         ({"deltas": [float("nan")]}, "deltas: expected a finite number"),
     ]:

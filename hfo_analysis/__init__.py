@@ -54,7 +54,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "flow": ("LinearFlow",),
     "hypotheses": ("CheckReport", "check_hypotheses"),
     "margins": ("complex_stability_radius", "directional_margin"),
-    "model": ("Case3Order", "HybridFO", "HybridState", "ResetPolicy", "Sampling", "reset_policy"),
+    "model": ("HybridFO", "HybridState"),
+    "semantics": ("Case3Order", "ResetPolicy", "Sampling", "Semantics", "parse_semantics", "reset_policy"),
     "problem": (
         "Algorithm",
         "FOProblem",

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..model import Sampling
 from ..problem import FOProblem
+from ..semantics import DEFAULT_SEMANTICS, DEFAULT_T_END
 from .common import add_command, add_json, add_output, positive
 from .progress import progress
 
@@ -28,7 +29,7 @@ def _report_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, A
     from ..report.analysis import ReportOptions, analyse_problem
     from ..report.document import write_report
 
-    t_end = args.t_end if args.t_end is not None else (10.0 if args.quick else 20.0)
+    t_end = args.t_end if args.t_end is not None else (10.0 if args.quick else DEFAULT_T_END)
     options = ReportOptions(
         t_end=t_end, reset=args.reset, samplings=_samplings(args.sampling), eta=args.eta, quick=args.quick
     )
@@ -90,7 +91,8 @@ def register(commands: argparse._SubParsersAction) -> None:
         default=None,
         help="final time of the simulations (default 20; 10 with --quick)",
     )
-    parser.add_argument("--reset", default="mid", help="tau_c reset policy of the simulations (default mid)")
+    reset = DEFAULT_SEMANTICS.reset.spec
+    parser.add_argument("--reset", default=reset, help=f"tau_c reset policy of the simulations (default {reset})")
     parser.add_argument(
         "--eta", type=positive("target radius"), default=None, help="target radius of the design (default r / 2)"
     )

@@ -269,3 +269,40 @@ def test_semantics_errors_name_the_field(changes, message):
         parse_semantics(**changes)
     with pytest.raises(ProblemError, match=message):
         Semantics(**changes)
+
+
+def test_every_entry_point_parses_its_semantics_once(section6):
+    # Bad values raise the one parser's ProblemError naming the argument, not a bare ValueError.
+    from hfo_analysis import (
+        ReportOptions,
+        SweepOptions,
+        check_hypotheses,
+        closed_loop_verdict,
+        robustness_margin,
+        simulate,
+        worst_case,
+    )
+    from hfo_analysis.convergence import iteration_counts
+
+    sampling, case3 = "sampling: expected one of pre_jump", "case3: expected one of g1_first, g2_first"
+    calls = [
+        (lambda: worst_case(section6, 0.1, 0.1, 0.1, sampling="bad"), sampling),
+        (lambda: closed_loop_verdict(section6, case3="bad"), case3),
+        (lambda: check_hypotheses(section6, sampling="bad"), sampling),
+        (lambda: simulate(section6, 1.0, reset="soon"), "reset: expected one of min, max, mid, random"),
+        (lambda: robustness_margin(section6, 1.0, 0.1, case3="bad"), case3),
+        (lambda: HybridFO.from_problem(section6, sampling="bad"), sampling),
+        (lambda: iteration_counts(HybridFO.from_problem(section6), "bad"), case3),
+        (lambda: SweepOptions(seed=-2), "seed: expected a non-negative integer"),
+        (lambda: ReportOptions(reset="median"), "reset: expected one of"),
+    ]
+    for call, message in calls:
+        with pytest.raises(ProblemError, match=message):
+            call()
+    # a Semantics given whole wins over the keyword defaults; a keyword given replaces its field
+    chosen = Semantics(sampling="post_jump", reset="min")
+    arc = simulate(section6, 1.0, semantics=chosen)
+    np.testing.assert_array_equal(arc.x, simulate(section6, 1.0, sampling="post_jump", reset="min").x)
+    assert closed_loop_verdict(section6, semantics=chosen).sampling is Sampling.POST_JUMP
+    assert check_hypotheses(section6, ids=["hurwitz"], semantics=chosen).sampling is Sampling.POST_JUMP
+    assert closed_loop_verdict(section6, "measured", semantics=chosen).sampling is Sampling.MEASURED

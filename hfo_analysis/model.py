@@ -30,7 +30,15 @@ from numpy.typing import NDArray
 
 from .errors import ProblemError
 from .problem import FOProblem
-from .semantics import Case3Order, ResetPolicy, Sampling, Semantics, parse_semantics, reset_policy
+from .semantics import (
+    RESET_TOLERANCE,
+    Case3Order,
+    ResetPolicy,
+    Sampling,
+    Semantics,
+    parse_semantics,
+    reset_policy,
+)
 from .sets import InputSet
 
 __all__ = [
@@ -229,7 +237,7 @@ class HybridFO:
 
     def check_reset(self, tau_c: float) -> float:
         """``tau_c`` if it lies in the reset interval of G2 (the jump map G2); raises otherwise."""
-        if not self.tau_c_low - 1e-12 <= tau_c <= self.tau_c_high + 1e-12:
+        if not self.tau_c_low - RESET_TOLERANCE <= tau_c <= self.tau_c_high + RESET_TOLERANCE:
             raise ProblemError(f"reset: tau_c = {tau_c:g} outside [{self.tau_c_low:g}, {self.tau_c_high:g}]")
         return tau_c
 

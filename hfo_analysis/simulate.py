@@ -12,11 +12,12 @@ a Case (ii) jump (or the start) up to the next one (:class:`_Period`). A period 
 timers at its start, and with constant resets a few periods repeat over and over. Its state work
 is batched: u and y_s are held over it, so its x rows are e^{A o_i} x + Gamma(o_i) u at the offsets
 o_i of its flow ends (Lemma 1) and, while no projection is active, its G1 iterates are affine in
-(z, y_s) (:func:`~hfo_analysis.kernels.gradient_steps_matrix`); with the G2 jump closing it (the jump map G2), the
-whole period is then one affine map of the state w = (x, u, y_s, z, 1) opening it. A period met
-again is fused into that matrix (:class:`FusedPeriod`, one product per period); any period of a
-large plant is propagated map by map (:class:`SteppedPeriod`); a period met once (random resets
-make every period new) takes its flows in the eigenbasis of A when that basis is well conditioned
+(z, y_s) (:func:`~hfo_analysis.kernels.gradient_steps_matrix`); with the G2 jump closing it (the
+jump map G2), the whole period is then one affine map of the state w = (x, u, y_s, z, 1) opening
+it (the propagators are the kernels of :mod:`hfo_analysis.kernels`). A period met again is fused
+into that matrix (:class:`FusedPeriod`, one product per period); any period of a large plant is
+propagated map by map (:class:`SteppedPeriod`); a period met once (random resets make every period
+new) takes its flows in the eigenbasis of A when that basis is well conditioned
 (:class:`ModalPeriod`, no matrix exponential per new flow length), else map by map. When an
 iterate leaves U the G1 steps are taken one by one with the projection, the exact semantics.
 

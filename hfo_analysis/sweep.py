@@ -135,7 +135,7 @@ class SweepOptions:
         :meth:`Semantics.to_dict` (what the workers receive); :attr:`semantics` is the parsed object.
     t_end
         Final time of the simulation of ``what="simulate"`` (default
-        :data:`~hfo_analysis.simulate.DEFAULT_T_END`).
+        :data:`~hfo_analysis.semantics.DEFAULT_T_END`).
     nominal
         Simulate and check the nominal H_FO even when the problem has a ``[perturbation]``.
     delta_A, delta_B, delta_H, starts, worst_seed

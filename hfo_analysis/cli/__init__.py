@@ -23,7 +23,7 @@ __all__ = ["main", "run", "build_parser", "COMMANDS"]
 #: it and the one-line summary it registers (shown by ``hfo --help`` without importing the module).
 COMMANDS: dict[str, tuple[str, str]] = {
     "report": ("report", "the whole analysis as a LaTeX report (constants, hypotheses, verdicts, simulations, design)"),
-    "simulate": ("analysis", "simulate H_FO (or H_FO^iota) exactly"),
+    "simulate": ("simulate", "simulate H_FO (or H_FO^iota) exactly"),
     "constants": ("analysis", "the constants of Theorems 1 and 2 (H, rho, M, L, q, ell, d_U, r)"),
     "check": ("analysis", "check every hypothesis of the theorems, and the closed-loop verdict"),
     "design": ("design", "pre-feedback gain K making the certified r <= eta (Remark 5 of the paper)"),

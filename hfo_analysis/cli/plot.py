@@ -191,7 +191,8 @@ def _plot_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any
         raise ProblemError(f"{flag}: the problem file has no [perturbation] section (needed for H_FO^iota)")
     staged = args.outputs.staged(args.output)
     result = COMMANDS[args.kind](args, problem, staged)
-    return {"path": args.output, "kind": args.kind, "size_bytes": staged.stat().st_size, **result}
+    simulated = semantics_from_args(args).to_dict() if args.kind in ("error", "arc") else {}
+    return {"path": args.output, "kind": args.kind, "size_bytes": staged.stat().st_size, **result, **simulated}
 
 
 def _plot_human(result: dict[str, Any]) -> str:

@@ -112,8 +112,9 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
             stream.add(row)
         progress.update(1)
 
+    semantics = semantics_from_args(args).to_dict()
     options = {
-        **semantics_from_args(args).to_dict(),
+        **semantics,
         "t_end": args.t_end,
         "nominal": args.nominal,
         "delta_A": args.delta_A,
@@ -149,7 +150,7 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
         "finished": len(rows),
         "failed": sum(row["status"] == "failed" for row in rows),
         "interrupted": interrupted,
-        "sampling": args.sampling,
+        **semantics,
         "perturbed": problem.perturbation is not None and not args.nominal,
         "t_end": args.t_end if args.what == "simulate" else None,
     }

@@ -67,7 +67,7 @@ from numpy.typing import NDArray
 
 from .arc import HybridArc, closeness
 from .errors import ProblemError
-from .model import SIMULTANEITY_TOLERANCE, Case3Order, Sampling, parse_semantics
+from .model import SIMULTANEITY_TOLERANCE, Case3Order, Sampling, Semantics, parse_semantics
 from .problem import FOProblem, Perturbation
 from .simulate import simulate
 from .validation import as_scalar
@@ -510,8 +510,8 @@ def robustness_margin(
     eps: float,
     direction: str | PerturbationDirection | None = None,
     *,
-    sampling: Sampling | str = Sampling.PRE_JUMP,
-    case3: Case3Order | str = Case3Order.G1_FIRST,
+    sampling: Sampling | str | None = None,
+    case3: Case3Order | str | None = None,
     deltas: Sequence[float] | None = None,
     delta_range: tuple[float, float] = (1e-4, 1.0),
     grid: int = 9,
@@ -522,6 +522,7 @@ def robustness_margin(
     random_solutions: int = 3,
     seed: int = 0,
     points: int = 5,
+    semantics: Semantics | None = None,
 ) -> RobustnessResult:
     """Estimate the largest delta with sampled solutions of H_FO^{delta iota} (tau, eps)-close to H_FO.
 
@@ -543,9 +544,9 @@ def robustness_margin(
         :class:`PerturbationDirection`, or ``None`` (``"problem"`` if the problem has a
         perturbation, else ``"ones"``). delta multiplies the whole direction: model matrices and
         the timer errors kappa, theta alike (delta = 1 is the file's perturbation).
-    sampling, case3
-        Semantics of both systems (:class:`~hfo_analysis.model.Sampling`,
-        :class:`~hfo_analysis.model.Case3Order`).
+    sampling, case3, semantics
+        Semantics of both systems (:func:`~hfo_analysis.semantics.parse_semantics`; the reset
+        policies are those sampled, ``resets`` and ``random_solutions``).
     deltas
         Explicit values of delta (>= 0) instead of the automatic grid.
     delta_range, grid
@@ -588,7 +589,7 @@ def robustness_margin(
     for policy in resets:
         if policy not in ("min", "max", "mid"):
             raise ProblemError(f"resets: expected min, max or mid, found {policy!r}")
-    semantics = parse_semantics(sampling=sampling, case3=case3)
+    semantics = parse_semantics(semantics, sampling=sampling, case3=case3)  # its reset policies are sampled here
     sampling, case3 = semantics.sampling.value, semantics.case3.value
     if not isinstance(direction, PerturbationDirection):
         direction = perturbation_direction(problem, direction)

@@ -411,7 +411,7 @@ def _worst_case_fields(problem: FOProblem, options: SweepOptions, overrides: Map
     from .worstcase import worst_case
 
     bounds = [_bound(name, overrides.get(name, getattr(options, name))) for name in OPTION_KEYS]
-    result = worst_case(problem, *bounds, sampling=options.sampling, starts=options.starts, seed=options.worst_seed)
+    result = worst_case(problem, *bounds, starts=options.starts, seed=options.worst_seed, semantics=options.semantics)
     return {
         "fixed_point_error": math.inf if result.unbounded else float(result.error),
         "error_final": None,

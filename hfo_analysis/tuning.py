@@ -16,7 +16,7 @@ from scipy.optimize import minimize_scalar
 
 from .constants import compute_constants
 from .convergence import ConvergenceVerdict, closed_loop_verdict
-from .model import Case3Order, Sampling
+from .model import Case3Order, Sampling, Semantics, parse_semantics
 from .problem import Algorithm, FOProblem, Timing
 
 __all__ = ["GammaPoint", "GammaTuning", "tune_gamma", "TimingPoint", "TimingTuning", "tune_timing"]
@@ -131,7 +131,11 @@ def _gamma_key(point: GammaPoint) -> tuple[int, float]:
 
 
 def tune_gamma(
-    problem: FOProblem, sampling: Sampling | str = Sampling.PRE_JUMP, case3: Case3Order | str = Case3Order.G1_FIRST
+    problem: FOProblem,
+    sampling: Sampling | str | None = None,
+    case3: Case3Order | str | None = None,
+    *,
+    semantics: Semantics | None = None,
 ) -> GammaTuning:
     """Choose gamma so that the sharp closed-loop verdict holds with the fastest contraction.
 
@@ -146,9 +150,11 @@ def tune_gamma(
     ----------
     problem
         The problem (e.g. the pre-fed problem of :func:`design_prefeedback`).
-    sampling, case3
-        The semantics of the verdict.
+    sampling, case3, semantics
+        The semantics of the verdict (:func:`~hfo_analysis.semantics.parse_semantics`).
     """
+    semantics = parse_semantics(semantics, sampling=sampling, case3=case3)
+    sampling, case3 = semantics.sampling, semantics.case3
     gamma_max = 2 / float(np.linalg.eigvalsh(problem.objective.Qu)[-1])
     grid = gamma_max * np.geomspace(1e-3, 0.999, GAMMA_GRID_POINTS)
     evaluated: dict[float, tuple[GammaPoint, str]] = {}
@@ -262,9 +268,11 @@ class TimingTuning:
 
 def tune_timing(
     problem: FOProblem,
-    sampling: Sampling | str = Sampling.PRE_JUMP,
-    case3: Case3Order | str = Case3Order.G1_FIRST,
+    sampling: Sampling | str | None = None,
+    case3: Case3Order | str | None = None,
     max_iterations: int = MAX_TIMING_ITERATIONS,
+    *,
+    semantics: Semantics | None = None,
 ) -> TimingTuning:
     """Choose [tau_min, tau_max], tau_comp given, so the sharp verdict holds with the fastest decay.
 
@@ -279,11 +287,13 @@ def tune_timing(
     ----------
     problem
         The problem (e.g. the pre-fed problem of :func:`design_prefeedback`); its tau_comp is kept.
-    sampling, case3
-        The semantics of the verdict.
+    sampling, case3, semantics
+        The semantics of the verdict (:func:`~hfo_analysis.semantics.parse_semantics`).
     max_iterations
         Largest k_max considered.
     """
+    semantics = parse_semantics(semantics, sampling=sampling, case3=case3)
+    sampling, case3 = semantics.sampling, semantics.case3
     tau = problem.timing.tau_comp
     points, details = [], {}
     for k_min in range(1, max_iterations + 1):

@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
 from .margins import complex_stability_radius, spectral_abscissa
-from .model import HybridFO, Sampling, parse_semantics
+from .model import HybridFO, Sampling, Semantics, parse_semantics
 from .problem import FOProblem, Perturbation
 from .sets import Ball, Box, InputSet, Polytope
 
@@ -532,9 +532,10 @@ def worst_case(
     delta_B: float,
     delta_H: float,
     *,
-    sampling: Sampling | str = Sampling.PRE_JUMP,
+    sampling: Sampling | str | None = None,
     starts: int = 12,
     seed: int = 0,
+    semantics: Semantics | None = None,
 ) -> WorstCase:
     """Worst asymptotic error ||x_inf - x_tilde|| over ||A_hat||_F <= a, ||B_hat||_F <= b, ||H_hat||_F <= h.
 
@@ -551,7 +552,7 @@ def worst_case(
     SolverError
         If no start gives a well-defined fixed point.
     """
-    sampling = parse_semantics(sampling=sampling).sampling
+    sampling = parse_semantics(semantics, sampling=sampling).sampling
     a, b, h = bounds = _validate_bounds(delta_A, delta_B, delta_H)
     plant = problem.plant
     n, m, p = plant.n, plant.m, plant.p

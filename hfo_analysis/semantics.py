@@ -155,7 +155,8 @@ class Semantics:
     """How H_FO's open choices are resolved: sampling, Case (iii) order, reset policy and its seed.
 
     The fields are validated and normalised on construction (strings become the enums, a reset
-    specification its :class:`ResetPolicy` seeded by ``seed``); a bad value raises a
+    specification its :class:`ResetPolicy` seeded by ``seed``: one seed, the semantics' own, so a
+    policy given with another seed is reseeded); a bad value raises a
     :class:`~hfo_analysis.errors.ProblemError` naming the field.
 
     Examples
@@ -192,7 +193,8 @@ class Semantics:
 DEFAULT_SEMANTICS = Semantics()
 
 #: Final ordinary time of a simulation unless told otherwise (:func:`~hfo_analysis.simulate.simulate`,
-#: ``hfo simulate``, ``hfo plot``, ``hfo sweep``, ``hfo report``): 20 s, the horizon of the paper's Figure 1.
+#: ``hfo simulate``, ``hfo plot``, ``hfo sweep``, ``hfo report``): 20 s, by when the paper's Figure 1
+#: example (Section VI, post_jump) has reached its rounding level (the paper states no horizon).
 DEFAULT_T_END = 20.0
 
 

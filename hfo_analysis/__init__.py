@@ -54,7 +54,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "hypotheses": ("Check", "CheckReport", "check_hypotheses"),
     "lti": ("Controllability", "HurwitzTest", "ModeMargin", "dc_gain", "is_hurwitz", "steady_state"),
     "margins": ("DirectionalMargin", "StabilityRadius", "complex_stability_radius", "directional_margin"),
-    "model": ("Case3Order", "HybridFO", "HybridState", "ResetPolicy", "Sampling", "reset_policy"),
+    "model": ("HybridFO", "HybridState"),
+    "semantics": ("Case3Order", "ResetPolicy", "Sampling", "Semantics", "parse_semantics", "reset_policy"),
     "problem": (
         "Algorithm",
         "FOProblem",

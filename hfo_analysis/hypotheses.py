@@ -46,7 +46,7 @@ from .constants import (
 from .convergence import closed_loop_verdict
 from .errors import HFOError, ProblemError
 from .lti import format_eigenvalue, is_hurwitz, pbh_controllability
-from .model import Case3Order, Sampling
+from .model import Case3Order, Sampling, Semantics, parse_semantics
 from .problem import FOProblem
 from .serialise import to_json
 
@@ -393,11 +393,12 @@ def _run(check_id: str, method: Callable[[], Check]) -> Check:
 
 def check_hypotheses(
     problem: FOProblem,
-    sampling: Sampling | str = Sampling.PRE_JUMP,
-    case3: Case3Order | str = Case3Order.G1_FIRST,
+    sampling: Sampling | str | None = None,
+    case3: Case3Order | str | None = None,
     *,
     constants: HFOConstants | None = None,
     ids: Sequence[str] | None = None,
+    semantics: Semantics | None = None,
 ) -> CheckReport:
     """Run every check (module table) for ``problem`` under the given sampling semantics.
 
@@ -414,10 +415,8 @@ def check_hypotheses(
     >>> report["q_unit_interval"].holds, report["closed_loop_convergence"].holds
     (False, True)
     """
-    try:
-        sampling, case3 = Sampling(sampling), Case3Order(case3)
-    except ValueError as error:
-        raise ProblemError(f"check: {error}") from None
+    semantics = parse_semantics(semantics, sampling=sampling, case3=case3)
+    sampling, case3 = semantics.sampling, semantics.case3
     checker = _Checker(problem, sampling, case3, constants)
     available = _NOMINAL + (_PERTURBED if problem.perturbation is not None else ())
     unknown = set(ids or ()) - set(available)

@@ -21,7 +21,7 @@ The reduction
     IPOPT from structured starts (A_hat = -/+ a u_n v_n^T along the smallest singular pairs of A,
     B_hat and H_hat on their bounds along the directions that move x and u most, both signs)
     and seeded random starts. Every IPOPT point is turned back into matrices and re-evaluated
-    independently (:func:`asymptotic_error`: the fixed point by the projected iteration, or an
+    independently (:func:`fixed_point_error`: the fixed point by the projected iteration, or an
     exact active-set KKT solve for polytopes).
 The upper bound
     :func:`error_upper_bound`: with K0 = Qu + H^T Qy H, the fixed point is the K0-projection of
@@ -47,7 +47,7 @@ from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
 from .lti import dc_gain, is_hurwitz, projected_fixed_point, steady_state
 from .margins import complex_stability_radius
-from .model import HybridFO, Sampling
+from .model import HybridFO, Sampling, Semantics, parse_semantics
 from .problem import FOProblem, Perturbation
 from .serialise import to_json
 from .sets import Ball, Box, InputSet, Polytope
@@ -57,7 +57,7 @@ __all__ = [
     "TimerEffect",
     "UpperBound",
     "perturbed_fixed_point",
-    "asymptotic_error",
+    "fixed_point_error",
     "error_upper_bound",
     "worst_case",
 ]
@@ -142,7 +142,7 @@ def perturbed_fixed_point(
     SolverError
         If sym K is not positive definite (no unique fixed point guaranteed) or no convergence.
     """
-    sampling = Sampling(sampling)
+    sampling = parse_semantics(sampling=sampling).sampling
     K, c = _gradient_data(problem, A_hat, B_hat, H_hat, sampling)
     smallest = float(np.linalg.eigvalsh((K + K.T) / 2)[0])
     if smallest <= 0:
@@ -155,7 +155,7 @@ def perturbed_fixed_point(
     return projected_fixed_point(K, c, problem.input_set.project, "perturbed fixed point", "Qu + H^T Qy H_s", max_iter)
 
 
-def asymptotic_error(
+def fixed_point_error(
     problem: FOProblem,
     A_hat: NDArray[np.float64],
     B_hat: NDArray[np.float64],
@@ -362,7 +362,8 @@ class _ReducedNLP:
             kinds = [("eq", m), ("ge", G.shape[0]), ("le", 1)]
         else:
             ball = problem.input_set
-            assert isinstance(ball, Ball)
+            if not isinstance(ball, Ball):
+                raise ProblemError(f"input_set: expected a box, ball or polytope, found {type(ball).__name__}")
             multiplier = ca.SX.sym("mu", 1)
             gap = ball.radius**2 - ca.sumsqr(u - ball.center)
             set_constraints = [g + multiplier * (u - ball.center), gap, multiplier * gap - relax]
@@ -521,16 +522,17 @@ def worst_case(
     delta_B: float,
     delta_H: float,
     *,
-    sampling: Sampling | str = Sampling.PRE_JUMP,
+    sampling: Sampling | str | None = None,
     starts: int = 12,
     seed: int = 0,
+    semantics: Semantics | None = None,
 ) -> WorstCase:
     """Worst asymptotic error ||x_inf - x_tilde|| over ||A_hat||_F <= a, ||B_hat||_F <= b, ||H_hat||_F <= h.
 
     If a >= sigma_min(A), A + A_hat can be made singular (A_hat = -sigma_min u v^T) and the worst
     case is unbounded. Otherwise the reduced NLP (module notes) is solved by IPOPT from the
     structured starts and ``starts`` random points on the norm spheres; every result is
-    re-evaluated by :func:`asymptotic_error` and the largest is reported with the upper bound of
+    re-evaluated by :func:`fixed_point_error` and the largest is reported with the upper bound of
     :func:`error_upper_bound`. Box, ball and polytope U are supported.
 
     Raises
@@ -540,12 +542,12 @@ def worst_case(
     SolverError
         If no start gives a well-defined fixed point.
     """
-    sampling = Sampling(sampling)
+    sampling = parse_semantics(semantics, sampling=sampling).sampling
     a, b, h = bounds = _validate_bounds(delta_A, delta_B, delta_H)
     plant = problem.plant
     n, m, p = plant.n, plant.m, plant.p
     zeros = (np.zeros((n, n)), np.zeros((n, m)), np.zeros((p, m)))
-    nominal_error = asymptotic_error(problem, *zeros, sampling=sampling)[0]
+    nominal_error = fixed_point_error(problem, *zeros, sampling=sampling)[0]
     timer = _timer_effect(problem, sampling)
     U, s, Vt = np.linalg.svd(plant.A)
     if a >= s[-1]:
@@ -584,7 +586,7 @@ def worst_case(
 
     def evaluate(mats) -> tuple[float, NDArray[np.float64], NDArray[np.float64]] | None:
         try:
-            return asymptotic_error(problem, *mats, sampling=sampling)
+            return fixed_point_error(problem, *mats, sampling=sampling)
         except (SolverError, ProblemError, np.linalg.LinAlgError):
             return None
 

@@ -84,7 +84,7 @@ def test_parse_set_values_and_tied_keys():
     ],
 )
 def test_parse_set_errors(spec, fragment):
-    with pytest.raises(ProblemError, match=re.escape(f"--set {spec}: {fragment}")):
+    with pytest.raises(ProblemError, match=re.escape(f"sweep axis {spec!r}: {fragment}")):
         parse_set(spec)
 
 
@@ -93,7 +93,7 @@ def test_sweep_points_product_first_axis_slowest():
     assert len(points) == 25
     assert points[1] == {"perturbation.scale": 0.1, "perturbation.kappa_c": -1.5, "perturbation.kappa_g": -1.5}
     assert [p["perturbation.scale"] for p in points[::5]] == list(MUS)
-    with pytest.raises(ProblemError, match="key a.b is already swept by --set a.b=1"):
+    with pytest.raises(ProblemError, match="key a.b is already swept by axis 'a.b=1'"):
         sweep_points([parse_set("a.b=1"), parse_set("a.b+a.c=2")])
 
 
@@ -114,14 +114,17 @@ def test_apply_point_validates_and_creates_sections(perturbed, section6):
 @pytest.mark.parametrize(
     ("spec", "fragment"),
     [
-        ("perturbation.scal=0.1,0.3", "--set perturbation.scal=0.1,0.3: perturbation.scal: unknown key"),
-        ("plants.A=1", "--set plants.A=1: plants: unknown top-level key"),
-        ("perturbation.kappa_c=0.5,3", "--set perturbation.kappa_c=0.5,3: perturbation.kappa_c: expected a number"),
-        ("algorithm.gamma=0.3,-1", "--set algorithm.gamma=0.3,-1: algorithm.gamma"),
-        ("delta_A=0.1", "delta_A is an option of --what worst-case"),
+        ("perturbation.scal=0.1,0.3", "sweep axis 'perturbation.scal=0.1,0.3': perturbation.scal: unknown key"),
+        ("plants.A=1", "sweep axis 'plants.A=1': plants: unknown top-level key"),
+        (
+            "perturbation.kappa_c=0.5,3",
+            "sweep axis 'perturbation.kappa_c=0.5,3': perturbation.kappa_c: expected a number",
+        ),
+        ("algorithm.gamma=0.3,-1", "sweep axis 'algorithm.gamma=0.3,-1': algorithm.gamma"),
+        ("delta_A=0.1", "delta_A is an option of what='worst-case'"),
         # values are matched by position, not by ==: nan != nan, and true == 1
-        ("algorithm.gamma=0.3,nan", "--set algorithm.gamma=0.3,nan: algorithm.gamma: expected a finite number"),
-        ("perturbation.scale=1,true", "--set perturbation.scale=1,true: perturbation.scale: expected a number"),
+        ("algorithm.gamma=0.3,nan", "sweep axis 'algorithm.gamma=0.3,nan': algorithm.gamma: expected a finite number"),
+        ("perturbation.scale=1,true", "sweep axis 'perturbation.scale=1,true': perturbation.scale: expected a number"),
     ],
 )
 def test_bad_key_or_value_is_rejected_before_work(perturbed, spec, fragment):
@@ -132,15 +135,15 @@ def test_bad_key_or_value_is_rejected_before_work(perturbed, spec, fragment):
 
 
 def test_bad_options_rejected(perturbed):
-    with pytest.raises(ProblemError, match="--what: expected one of"):
+    with pytest.raises(ProblemError, match="what: expected one of"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], what="plot")
-    with pytest.raises(ProblemError, match="--scheduler: expected local, processes or an address"):
+    with pytest.raises(ProblemError, match="scheduler: expected local, processes or an address"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], scheduler="cluster")
-    with pytest.raises(ProblemError, match="--scheduler foo://x:1: expected an address .*unknown address scheme"):
+    with pytest.raises(ProblemError, match="scheduler foo://x:1: expected an address .*unknown address scheme"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], scheduler="foo://x:1")
-    with pytest.raises(ProblemError, match="--scheduler tcp://localhost: expected an address .*missing port"):
+    with pytest.raises(ProblemError, match="scheduler tcp://localhost: expected an address .*missing port"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], scheduler="tcp://localhost")
-    with pytest.raises(ProblemError, match="--t-end: expected a positive finite time"):
+    with pytest.raises(ProblemError, match="t_end: expected a positive finite time"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], t_end=-1)
     with pytest.raises(ProblemError, match="unknown option 'tend'"):
         run_sweep(perturbed, ["algorithm.gamma=0.3"], tend=5)
@@ -166,11 +169,11 @@ def test_table1_processes_rows_and_hurwitz(table1_processes, perturbed):
         A_mu = perturbed.plant.A + mu * np.ones((4, 4))
         assert row["spectral_abscissa"] == pytest.approx(np.max(np.linalg.eigvals(A_mu).real), abs=1e-9)
         assert row["r"] == r  # the nominal problem is the same at every point
-        assert isinstance(row["error"], float) and row["error"] >= row["error_final"] - 1e-12
+        assert isinstance(row["asymptotic_error"], float) and row["asymptotic_error"] >= row["error_final"] - 1e-12
         if not row["hurwitz"]:
             assert row["closed_loop_convergence"] is False
-    diverging = [row["error"] for row in rows if row["perturbation.scale"] == 0.9]
-    assert min(diverging) > 10 * max(row["error"] for row in rows if row["perturbation.scale"] == 0.1)
+    diverging = [row["asymptotic_error"] for row in rows if row["perturbation.scale"] == 0.9]
+    assert min(diverging) > 10 * max(row["asymptotic_error"] for row in rows if row["perturbation.scale"] == 0.1)
 
 
 def test_local_and_processes_give_identical_rows(table1_processes, perturbed):
@@ -183,7 +186,7 @@ def test_local_and_processes_give_identical_rows(table1_processes, perturbed):
 def test_asymptotic_error_of_table1_first_entry(perturbed):
     rows = run_sweep(perturbed, ["perturbation.scale=0.1"], sampling="post_jump", t_end=30.0)
     # not the paper's: Table I prints 0.86 here (README, reports/paper_section6)
-    assert rows[0]["error"] == pytest.approx(post_jump_steady_state_error(perturbed, 0.1), rel=1e-4)
+    assert rows[0]["asymptotic_error"] == pytest.approx(post_jump_steady_state_error(perturbed, 0.1), rel=1e-4)
     nominal = run_sweep(perturbed, ["perturbation.scale=0.3"], t_end=5.0, nominal=True)[0]
     assert nominal["hurwitz"] is True  # --nominal: the model simulated is H_FO, with A alone
 
@@ -225,15 +228,16 @@ def test_check_rows_carry_every_hypothesis(perturbed):
         assert row["check.perturbed_hurwitz"] is row["hurwitz"]
         assert {"check.hurwitz", "check.q_unit_interval", "check.closed_loop_convergence"} <= row.keys()
         assert row["check.perturbed_closed_loop_convergence"] is row["closed_loop_convergence"]
-        assert row["error"] is None and row["all_hold"] is False
+        assert row["asymptotic_error"] is None and row["fixed_point_error"] is None and row["all_hold"] is False
     assert [row["hurwitz"] for row in rows] == [True, False]
 
 
 def test_worst_case_sweeps_its_bounds(perturbed):
     sigma_min = np.linalg.svd(perturbed.plant.A, compute_uv=False)[-1]
     rows = run_sweep(perturbed, [f"delta_A=0,{2 * sigma_min}"], what="worst-case", delta_B=0.0, delta_H=0.0)
-    assert rows[0]["status"] == "ok" and rows[0]["error"] < 1e-6  # no perturbation: the nominal fixed point
-    assert rows[1]["error"] == math.inf and rows[1]["worst_case.unbounded"] is True
+    assert rows[0]["status"] == "ok" and rows[0]["fixed_point_error"] < 1e-6  # no perturbation: the nominal fixed point
+    assert rows[1]["fixed_point_error"] == math.inf and rows[1]["worst_case.unbounded"] is True
+    assert rows[0]["asymptotic_error"] is None
 
 
 # -- failing points --------------------------------------------------------------------------------------
@@ -258,7 +262,7 @@ def test_point_failing_at_evaluation_does_not_kill_the_sweep(perturbed, monkeypa
     rows = run_sweep(perturbed, ["perturbation.scale=0.1,0.5,0.9"], t_end=2.0)
     assert [row["status"] for row in rows] == ["ok", "failed", "ok"]
     assert rows[1]["message"] == "RuntimeError: boom"
-    assert set(ROW_FIELDS) <= rows[1].keys() and rows[1]["error"] is None
+    assert set(ROW_FIELDS) <= rows[1].keys() and rows[1]["asymptotic_error"] is None
 
 
 def test_r_not_computable_is_reported(perturbed):
@@ -337,7 +341,7 @@ def test_cli_errors_are_one_line(capsys):
     status = main(["sweep", str(SECTION6), "--set", "timing.tau_maxx=1,2"])
     captured = capsys.readouterr()
     assert status == 2 and captured.out == ""
-    assert captured.err == "hfo: error: --set timing.tau_maxx=1,2: timing.tau_maxx: unknown key\n"
+    assert captured.err == "hfo: error: sweep axis 'timing.tau_maxx=1,2': timing.tau_maxx: unknown key\n"
 
 
 def test_cli_latex(tmp_path, capsys):

@@ -12,7 +12,16 @@ from typing import IO, Any
 from ..budget import check_simulation
 from ..problem import FOProblem
 from ..sweep import ROW_FIELDS, WHATS, SweepInterrupted, parse_set, run_sweep
-from .common import add_case3, add_command, add_json, add_output, add_reset, add_sampling, emit, non_negative, positive
+from .common import (
+    add_command,
+    add_json,
+    add_output,
+    add_semantics,
+    add_t_end,
+    emit,
+    non_negative,
+    semantics_from_args,
+)
 
 __all__ = ["register"]
 
@@ -103,11 +112,10 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
             stream.add(row)
         progress.update(1)
 
+    semantics = semantics_from_args(args).to_dict()
     options = {
+        **semantics,
         "t_end": args.t_end,
-        "reset": args.reset,
-        "seed": args.seed,
-        "case3": args.case3,
         "nominal": args.nominal,
         "delta_A": args.delta_A,
         "delta_B": args.delta_B,
@@ -119,7 +127,6 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
             problem,
             args.set,
             what=args.what,
-            sampling=args.sampling,
             scheduler=args.scheduler,
             on_row=on_row,
             **options,
@@ -143,7 +150,7 @@ def _sweep_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, An
         "finished": len(rows),
         "failed": sum(row["status"] == "failed" for row in rows),
         "interrupted": interrupted,
-        "sampling": args.sampling,
+        **semantics,
         "perturbed": problem.perturbation is not None and not args.nominal,
         "t_end": args.t_end if args.what == "simulate" else None,
     }
@@ -178,17 +185,18 @@ def _cell(row: dict[str, Any], column: str) -> str:
 def _sweep_human(result: dict[str, Any]) -> str:
     rows, keys, what = result["rows"], result["keys"], result["what"]
     columns = ["index", *keys]
-    if what in ("simulate", "worst-case"):
-        columns.append("error")
     if what == "simulate":
-        columns.append("error_final")
+        columns += ["asymptotic_error", "error_final"]
+    if what == "worst-case":
+        columns.append("fixed_point_error")
     columns += ["r", "hurwitz", "spectral_abscissa", "closed_loop_convergence"]
     if what == "check":
         columns.append("all_hold")
     columns.append("status")
     headers = {
         "index": "#",
-        "error": "late max error" if what == "simulate" else "error",
+        "asymptotic_error": "asymptotic error",
+        "fixed_point_error": "worst error",
         "error_final": "error at t_end",
         "spectral_abscissa": "abscissa",
         "closed_loop_convergence": "converges",
@@ -238,12 +246,8 @@ def register(commands: argparse._SubParsersAction) -> None:
         help="local (in-process Dask, default), processes (a local Dask cluster, one worker per core) "
         "or the address tcp://host:port of a running Dask scheduler",
     )
-    add_sampling(parser)
-    add_case3(parser)
-    parser.add_argument(
-        "--t-end", type=positive("finite time"), default=30.0, help="simulated time of --what simulate (default 30)"
-    )
-    add_reset(parser)
+    add_semantics(parser)
+    add_t_end(parser, "--what simulate; ")
     parser.add_argument("--nominal", action="store_true", help="simulate and check H_FO even with a [perturbation]")
     for name in ("A", "B", "H"):
         parser.add_argument(

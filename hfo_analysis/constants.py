@@ -57,7 +57,7 @@ from .certify import (
 from .errors import CertificationError, ProblemError
 from .model import SIMULTANEITY_TOLERANCE
 from .problem import FOProblem, Timing
-from .sets import Ball, Box, Diameter, InputSet
+from .sets import Ball, Box, Diameter, InputSet, Polytope
 
 if TYPE_CHECKING:
     import casadi as ca
@@ -628,12 +628,14 @@ def sampled_peak_from(samples: ExponentialSamples, bound: ExponentialBound) -> S
 
 
 def _diameter_upper(input_set: InputSet, diameter: Diameter) -> CertifiedBound:
-    """A verified upper bound of d_U where the set allows it (box, ball)."""
+    """A verified upper bound of d_U where the set allows it (box, ball, polytope)."""
     if isinstance(input_set, Box):
         exact = sum((Fraction(u) - Fraction(lo)) ** 2 for lo, u in zip(input_set.lower, input_set.upper, strict=True))
         return CertifiedBound(sqrt_upper(exact), True, "sqrt of the exact sum of squared box widths, rounded up (arb)")
     if isinstance(input_set, Ball):
         return CertifiedBound(2.0 * input_set.radius, True, "2 * radius (exact in floats)")
+    if isinstance(input_set, Polytope) and (bracket := input_set.certified_diameter()).certified:
+        return CertifiedBound(bracket.upper, True, bracket.method)
     return CertifiedBound(diameter.value, False, f"not verified: {diameter.method}")
 
 

@@ -12,6 +12,7 @@ parameter data and re-solves Clarabel, then polishes the result on its active se
 from __future__ import annotations
 
 import itertools
+import math
 import operator
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -20,19 +21,24 @@ from typing import Any
 
 import clarabel
 import cvxpy as cp
+import flint
 import numpy as np
 import scipy.sparse as sparse
 from numpy.typing import NDArray
 from scipy.optimize import linprog
 from scipy.spatial import HalfspaceIntersection
 
+from .certify import as_fmpq_mat, float_down, sqrt_upper
 from .errors import ProblemError, SolverError
 from .validation import as_matrix, as_scalar, as_vector
 
-__all__ = ["InputSet", "Box", "Ball", "Polytope", "Diameter", "input_set_from_dict"]
+__all__ = ["InputSet", "Box", "Ball", "Polytope", "Diameter", "DiameterBracket", "input_set_from_dict"]
 
 #: Polytopes of at most this dimension have their vertices enumerated.
 MAX_VERTEX_DIMENSION = 6
+
+#: Largest number of m-subsets of the faces for which the certified diameter enumerates vertices exactly.
+EXACT_VERTEX_SUBSETS = 5000
 
 #: Up to this many coordinates, :meth:`Box.contains_all` compares Python floats.
 _SMALL = 64
@@ -59,6 +65,29 @@ class Diameter:
     def __post_init__(self) -> None:
         if not np.isfinite(self.value):
             raise ProblemError(f"input_set: the diameter d_U is not finite ({self.method} gives {self.value})")
+
+
+@dataclass(frozen=True)
+class DiameterBracket:
+    """lower <= d_U <= upper for a polytope, both verified in exact rational arithmetic.
+
+    Attributes
+    ----------
+    lower
+        The distance of two points of U (checked to lie in U exactly), rounded down.
+    upper
+        A rigorous upper bound of d_U, rounded up; equals ``lower`` up to rounding when every vertex
+        was enumerated exactly.
+    certified
+        True when ``upper`` is verified (always, unless no dual certificate could be repaired).
+    method
+        One sentence saying how the bounds were obtained.
+    """
+
+    lower: float
+    upper: float
+    certified: bool
+    method: str
 
 
 class InputSet(ABC):
@@ -334,6 +363,228 @@ class _CompiledProjection:
         return u
 
 
+# -- the certified diameter of a polytope ------------------------------------------------------------
+
+_Exact = list[flint.fmpq]
+
+
+def _exact_rows(matrix: NDArray[np.float64]) -> list[_Exact]:
+    exact = as_fmpq_mat(matrix)
+    return [[exact[i, j] for j in range(exact.ncols())] for i in range(exact.nrows())]
+
+
+def _exact_dot(a: _Exact, b: _Exact) -> flint.fmpq:
+    return sum((x * y for x, y in zip(a, b, strict=True)), flint.fmpq(0))
+
+
+def _squared_distance(a: _Exact, b: _Exact) -> flint.fmpq:
+    return sum(((x - y) ** 2 for x, y in zip(a, b, strict=True)), flint.fmpq(0))
+
+
+def _sqrt_lower(value: flint.fmpq) -> float:
+    """A float <= sqrt(value) (math.sqrt rounds correctly, one step down covers it)."""
+    return max(0.0, math.nextafter(math.sqrt(float_down(value)), 0.0))
+
+
+class _ExactFaces:
+    """{G u <= h} with its rows as exact rationals (binary floats are rationals)."""
+
+    def __init__(self, G: NDArray[np.float64], h: NDArray[np.float64]) -> None:
+        self.G, self.h = G, h
+        self.rows, self.rhs = _exact_rows(G), _exact_rows(h[:, None])
+        self.rhs = [row[0] for row in self.rhs]
+
+    def contains(self, u: _Exact) -> bool:
+        return all(_exact_dot(row, u) <= bound for row, bound in zip(self.rows, self.rhs, strict=True))
+
+    def basic_solution(self, subset: tuple[int, ...] | list[int]) -> _Exact | None:
+        """The exact solution of G_S u = h_S (None if G_S is singular)."""
+        system = flint.fmpq_mat([self.rows[i] for i in subset])
+        try:
+            solution = system.solve(flint.fmpq_mat([[self.rhs[i]] for i in subset]))
+        except ZeroDivisionError:
+            return None
+        return [solution[i, 0] for i in range(solution.nrows())]
+
+    def vertices(self) -> list[_Exact] | None:
+        """Every vertex in exact rationals: the feasible basic solutions of the m-subsets of faces
+        (a bounded polytope's vertices are exactly these); None above :data:`EXACT_VERTEX_SUBSETS`.
+
+        A float solve discards a subset only when it is well conditioned (cond < 1e6, so its float
+        error is below 1e-9 ||u||) and violates a face by far more than that error.
+        """
+        k, m = self.G.shape
+        if math.comb(k, m) > EXACT_VERTEX_SUBSETS:
+            return None
+        row_norms = np.linalg.norm(self.G, axis=1)
+        found: dict[tuple[flint.fmpq, ...], _Exact] = {}
+        for subset in itertools.combinations(range(k), m):
+            G_s = self.G[list(subset)]
+            if np.linalg.cond(G_s) < 1e6:
+                u = np.linalg.solve(G_s, self.h[list(subset)])
+                margin = 1e-6 * (np.abs(self.h) + row_norms * float(np.linalg.norm(u)))
+                if np.any(self.G @ u > self.h + margin):
+                    continue
+            vertex = self.basic_solution(subset)
+            if vertex is not None and self.contains(vertex):
+                found.setdefault(tuple(vertex), vertex)
+        return list(found.values())
+
+    def support_upper(
+        self, direction: NDArray[np.float64], exact_direction: _Exact
+    ) -> tuple[flint.fmpq | None, _Exact | None]:
+        """(upper bound of max d^T u over U with an exact dual certificate, an exact point of U near the max).
+
+        LP duality: any y >= 0 with G^T y = d exactly gives d^T u = y^T G u <= y^T h on U. The LP's
+        duals name the rows; y is re-solved exactly on them (on its support alone when that spans d,
+        else on a basis of m rows) and accepted only if non-negative. The point is the exact basic
+        solution of the LP's active rows when it lies in U. Either may be None.
+        """
+        m = self.G.shape[1]
+        result = linprog(-direction, A_ub=self.G, b_ub=self.h, bounds=[(None, None)] * m, method="highs")
+        if result.status != 0:
+            raise SolverError(f"input_set: LP for the polytope's support function failed: {result.message}")
+        duals = -np.asarray(result.ineqlin.marginals, dtype=float)
+        slack = self.h - self.G @ result.x
+        order = sorted(range(self.G.shape[0]), key=lambda i: (-duals[i], slack[i]))
+        support = [i for i in order if duals[i] > 1e-12 * max(1.0, float(duals.max()))]
+        basis: list[int] = []
+        for i in order:
+            if np.linalg.matrix_rank(self.G[basis + [i]]) == len(basis) + 1:
+                basis.append(i)
+            if len(basis) == m:
+                break
+        upper = None
+        for rows in (support, basis):
+            y = self._exact_dual(rows, exact_direction)
+            if y is not None:
+                upper = sum((yi * self.rhs[i] for yi, i in zip(y, rows, strict=True)), flint.fmpq(0))
+                break
+        point = self.basic_solution(basis) if len(basis) == m else None
+        return upper, point if point is not None and self.contains(point) else None
+
+    def _exact_dual(self, rows: list[int], direction: _Exact) -> list[flint.fmpq] | None:
+        """y >= 0 with sum_i y_i G_i = d exactly over ``rows`` (normal equations), or None."""
+        if not rows:
+            return None
+        G_s = flint.fmpq_mat([self.rows[i] for i in rows])
+        try:
+            y = (G_s * G_s.transpose()).solve(G_s * flint.fmpq_mat([[v] for v in direction]))
+        except ZeroDivisionError:
+            return None
+        values = [y[i, 0] for i in range(len(rows))]
+        combined = G_s.transpose() * y
+        if any(v < 0 for v in values) or [combined[j, 0] for j in range(len(direction))] != list(direction):
+            return None
+        return values
+
+
+def _householder_rows(direction: NDArray[np.float64]) -> list[_Exact]:
+    """The rows of the exactly orthogonal I - 2 v v^T / v^T v (v = e_1 - d / ||d||, rounded to rationals),
+    whose first row is close to d / ||d||."""
+    m = direction.size
+    v = np.eye(m)[0] - direction / np.linalg.norm(direction)
+    if np.linalg.norm(v) < 1e-8:
+        return _exact_rows(np.eye(m))
+    exact = _exact_rows(v[None, :])[0]
+    norm2 = _exact_dot(exact, exact)
+    return [[(1 if i == j else 0) - 2 * exact[i] * exact[j] / norm2 for j in range(m)] for i in range(m)]
+
+
+def _width_bound(faces: _ExactFaces, basis: list[_Exact]) -> tuple[flint.fmpq | None, list[_Exact]]:
+    """(sum_j w_j^2 with w_j a certified width of U along the orthonormal row q_j, the exact points found).
+
+    ||u1 - u2||^2 = sum_j (q_j^T (u1 - u2))^2 <= sum_j w_j^2 for an exactly orthogonal basis."""
+    total, points = flint.fmpq(0), []
+    for row in basis:
+        floats = np.array([float(x) for x in row])
+        high, top = faces.support_upper(floats, row)
+        low, bottom = faces.support_upper(-floats, [-x for x in row])
+        points += [p for p in (top, bottom) if p is not None]
+        if high is None or low is None:
+            return None, points
+        total += (high + low) ** 2
+    return total, points
+
+
+def _diameter_of_points(points: list[_Exact]) -> tuple[flint.fmpq, tuple[_Exact, _Exact] | None]:
+    """The largest exact squared distance between the points (float screening, exact on the candidates)."""
+    if len(points) < 2:
+        return flint.fmpq(0), None
+    floats = np.array([[float(x) for x in p] for p in points])
+    gaps = np.sum((floats[:, None, :] - floats[None, :, :]) ** 2, axis=-1)
+    margin = 1e-9 * (1.0 + 4.0 * float(np.max(np.sum(floats**2, axis=1))))
+    best, pair = flint.fmpq(0), None
+    for i, j in zip(*np.nonzero(gaps >= gaps.max() - margin), strict=True):
+        if i < j:
+            value = _squared_distance(points[i], points[j])
+            if value > best:
+                best, pair = value, (points[i], points[j])
+    return best, pair
+
+
+def _exact_near(faces: _ExactFaces, point: NDArray[np.float64]) -> _Exact | None:
+    """The exact vertex whose active rows are those the float ``point`` nearly meets, if it lies in U."""
+    slack = faces.h - faces.G @ point
+    order = np.argsort(slack)
+    basis: list[int] = []
+    for i in order[slack[order] <= 1e-7 * (1.0 + np.abs(faces.h[order]))]:
+        if np.linalg.matrix_rank(faces.G[basis + [int(i)]]) == len(basis) + 1:
+            basis.append(int(i))
+    if len(basis) < faces.G.shape[1]:
+        return None
+    vertex = faces.basic_solution(basis)
+    return vertex if vertex is not None and faces.contains(vertex) else None
+
+
+def certified_polytope_diameter(
+    G: NDArray[np.float64], h: NDArray[np.float64], float_vertices: NDArray[np.float64] | None = None
+) -> DiameterBracket:
+    """A certified bracket lower <= d_U <= upper of the polytope {G u <= h} (non-empty, bounded).
+
+    With at most :data:`EXACT_VERTEX_SUBSETS` m-subsets of faces, every vertex is enumerated in
+    exact rationals and d_U (the largest vertex distance) is exact. Otherwise d_U^2 <= sum_j w_j^2
+    over an exactly orthogonal basis, each width w_j from two LPs with exact dual certificates
+    (:meth:`_ExactFaces.support_upper`), in the coordinate basis and in a Householder basis aligned
+    with the longest pair found, whichever is smaller; the lower bound is the largest distance
+    between the exact LP vertices and the exact vertices behind ``float_vertices`` (floating-point
+    vertices, e.g. from a half-space intersection: only candidates, each checked exactly).
+    """
+    faces = _ExactFaces(np.asarray(G, dtype=float), np.asarray(h, dtype=float))
+    vertices = faces.vertices()
+    if vertices is not None:
+        squared, _ = _diameter_of_points(vertices)
+        return DiameterBracket(
+            _sqrt_lower(squared),
+            sqrt_upper(squared),
+            True,
+            f"exact: the largest distance between the {len(vertices)} vertices, enumerated in exact rationals",
+        )
+    m = faces.G.shape[1]
+    axis, points = _width_bound(faces, _exact_rows(np.eye(m)))
+    near = [] if float_vertices is None else [_exact_near(faces, v) for v in float_vertices]
+    points += [v for v in near if v is not None]
+    squared, pair = _diameter_of_points(points)
+    candidates = [] if axis is None else [(axis, "coordinate axes")]
+    if pair is not None:
+        direction = np.array([float(x - y) for x, y in zip(*pair, strict=True)])
+        aligned, more = _width_bound(faces, _householder_rows(direction))
+        if aligned is not None:
+            candidates.append((aligned, "a Householder basis along the longest pair found"))
+        squared, _ = _diameter_of_points(points + more)
+    lower = _sqrt_lower(squared)
+    if not candidates:
+        return DiameterBracket(lower, math.inf, False, "not certified: no LP dual certificate could be made exact")
+    bound, basis = min(candidates, key=lambda item: item[0])
+    return DiameterBracket(
+        lower,
+        sqrt_upper(bound),
+        True,
+        f"upper: sqrt of the sum of squared widths along {basis}, each width from LPs with dual certificates "
+        "checked in exact rationals; lower: the largest distance between LP vertices checked to lie in U exactly",
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class Polytope(InputSet):
     """The polytope {u : G u <= h}; must be non-empty and bounded (checked by LPs)."""
@@ -418,6 +669,18 @@ class Polytope(InputSet):
         halfspaces = np.column_stack([self.G, -self.h])
         points = HalfspaceIntersection(halfspaces, center).intersections
         return np.unique(np.round(points, 12), axis=0)
+
+    def certified_diameter(self) -> DiameterBracket:
+        """lower <= d_U <= upper verified in exact rationals (:func:`certified_polytope_diameter`)."""
+        return self._certified_diameter
+
+    @cached_property
+    def _certified_diameter(self) -> DiameterBracket:
+        try:
+            floats = self.vertices()
+        except ProblemError:
+            floats = None
+        return certified_polytope_diameter(self.G, self.h, floats)
 
     def diameter(self) -> Diameter:
         try:

@@ -325,3 +325,61 @@ def test_polytope_projection_of_far_points_against_kkt_enumeration():
         assert np.max(polytope.G @ projected - polytope.h) <= 1e-10 * distance
         assert np.linalg.norm(projected - v) <= distance * (1 + 1e-8)
         assert np.linalg.norm(projected - exact) <= 1e-7 * distance
+
+
+# -- the certified diameter of a polytope -----------------------------------------------------------
+
+
+def _sampled_points(polytope: Polytope, count: int, seed: int) -> np.ndarray:
+    """Points of U: random convex combinations of the brute-force vertices."""
+    vertices = brute_force_vertices(polytope.G, polytope.h)
+    weights = np.random.default_rng(seed).dirichlet(np.full(len(vertices), 0.2), size=count)
+    return weights @ vertices
+
+
+RANDOM_POLYTOPES = {
+    f"random-{m}x{k}": Polytope(
+        np.random.default_rng(m).standard_normal((k, m)), 1.0 + np.random.default_rng(k).random(k)
+    )
+    for m, k in ((2, 7), (3, 10), (4, 12))
+}
+
+
+@pytest.mark.parametrize("name", [*POLYTOPES, *RANDOM_POLYTOPES])
+def test_certified_polytope_diameter_brackets_the_brute_force_diameter(name, monkeypatch):
+    polytope = {**POLYTOPES, **RANDOM_POLYTOPES}[name]
+    truth = max_pairwise_distance(brute_force_vertices(polytope.G, polytope.h))
+    exact = polytope.certified_diameter()
+    assert exact.certified and "exact" in exact.method
+    assert exact.lower <= truth * (1 + 1e-12) and truth <= exact.upper * (1 + 1e-12)
+    assert exact.upper - exact.lower <= 1e-12 * truth
+    # the LP route (no vertex enumeration): still a certified bracket, and no looser than the bounding box
+    monkeypatch.setattr("hfo_analysis.sets.EXACT_VERTEX_SUBSETS", 0)
+    from hfo_analysis.sets import certified_polytope_diameter
+
+    bracket = certified_polytope_diameter(polytope.G, polytope.h)
+    assert bracket.certified and "dual certificates" in bracket.method
+    assert bracket.lower <= truth * (1 + 1e-12) <= bracket.upper * (1 + 2e-12)
+    assert bracket.upper <= polytope.bounding_box().diameter().value * (1 + 1e-9)
+    points = _sampled_points(polytope, 200, seed=3)
+    sampled = max(float(np.linalg.norm(a - b)) for a, b in itertools.combinations(points, 2))
+    assert sampled <= bracket.upper
+
+
+def test_certified_diameter_of_the_seven_dimensional_cross_polytope():
+    cross = Polytope(np.array(list(itertools.product([-1.0, 1.0], repeat=7))), np.ones(128))  # l1 ball
+    bracket = cross.certified_diameter()
+    assert bracket.certified
+    assert bracket.lower == pytest.approx(2.0, abs=1e-12)  # +-e_i, checked to lie in U exactly
+    assert 2.0 <= bracket.upper <= 2.0 * np.sqrt(7.0) * (1 + 1e-12)  # the widths of [-1, 1]^7
+
+
+def test_constants_certify_r_for_a_polytope_input_set(section6):
+    from hfo_analysis import compute_constants
+
+    assert section6.plant.m == 1
+    interval = Polytope([[3.0], [-1.0], [1.0]], [0.3, 1.0, 5.0])  # -1 <= u <= 0.1, one redundant face
+    constants = compute_constants(section6.replace(input_set=interval))
+    truth = 1.1
+    assert constants.diameter_upper.certified and constants.radii.certified
+    assert truth <= constants.diameter_upper.value <= truth * (1 + 1e-12)

@@ -186,56 +186,157 @@ class UpperBound:
     method: str
 
 
-def _max_norm(input_set: InputSet) -> float:
-    """max ||u|| over U (vertices of a box or polytope; centre + radius of a ball)."""
+def _extreme_points(input_set: InputSet) -> NDArray[np.float64] | None:
+    """The vertices of a box or polytope when they can be listed (a convex function's max over U is at one)."""
     if isinstance(input_set, Ball):
-        return float(np.linalg.norm(input_set.center) + input_set.radius)
-    return float(np.max(np.linalg.norm(input_set.vertices(), axis=1)))
+        return None
+    try:
+        return input_set.vertices()
+    except ProblemError:
+        return None
+
+
+def _max_over_set(input_set: InputSet, T: NDArray[np.float64], offset: NDArray[np.float64]) -> float:
+    """max ||T u - offset|| over U: at a vertex (box, polytope), ||T c - offset|| + R ||T|| on a ball, else
+    ||T c - offset|| + ||T|| max ||u - c|| over U's bounding box (c its centre)."""
+    vertices = _extreme_points(input_set)
+    if vertices is not None:
+        return float(np.max(np.linalg.norm(vertices @ T.T - offset, axis=1)))
+    if isinstance(input_set, Ball):
+        center, radius = input_set.center, input_set.radius
+    else:
+        box = input_set.bounding_box()
+        center, radius = (box.lower + box.upper) / 2, float(np.linalg.norm(box.upper - box.lower)) / 2
+    return float(np.linalg.norm(T @ center - offset)) + float(np.linalg.norm(T, 2)) * radius
+
+
+#: Largest number of active sets whose face projectors the upper bound enumerates.
+ACTIVE_SET_LIMIT = 4096
+
+
+def _face_projectors(input_set: InputSet, K0: NDArray[np.float64]) -> list[NDArray[np.float64]] | None:
+    """The K0-orthogonal projectors P_S = I - K0^-1 G_S^T (G_S K0^-1 G_S^T)^-1 G_S onto the faces' directions.
+
+    For a polyhedral U the K0-projection is piecewise affine with these Jacobians, so
+    Pi(w1) - Pi(w2) = (sum_S theta_S P_S)(w1 - w2), a convex combination (mean value theorem along the
+    segment). Box: one per set of fixed coordinates; polytope: one per independent set of at most m faces.
+    None for a ball or above :data:`ACTIVE_SET_LIMIT` sets.
+    """
+    faces = _polytope_faces(input_set)
+    if faces is None:
+        return None
+    G = faces[0] if not isinstance(input_set, Box) else np.eye(input_set.dim)
+    m = G.shape[1]
+    if sum(math.comb(G.shape[0], size) for size in range(m + 1)) > ACTIVE_SET_LIMIT:
+        return None
+    inverse = np.linalg.inv(K0)
+    projectors = []
+    for size in range(m + 1):
+        for active in itertools.combinations(range(G.shape[0]), size):
+            G_s = G[list(active)]
+            if size and np.linalg.matrix_rank(G_s) < size:
+                continue
+            gram = G_s @ inverse @ G_s.T
+            projectors.append(np.eye(m) - inverse @ G_s.T @ np.linalg.solve(gram, G_s) if size else np.eye(m))
+    return projectors
+
+
+@dataclass(frozen=True)
+class _Ingredients:
+    """The floating-point numbers the norm-bounded analysis combines (:func:`_combine`).
+
+    ``e`` is the gradient's perturbation: H_hat u (pre/post-jump) or z = x - x_u (measured, through Psi).
+    """
+
+    sigma: float  # sigma_min(A)
+    x_norm: float  # ||x_tilde||
+    u_norm: float  # ||u_tilde||
+    u_max: float  # max ||u|| over U
+    x_max: float  # max ||A^-1 B u|| over U
+    d_max: float  # max ||A^-1 B (u - u_tilde)|| over U
+    du_per_e: float  # ||u - u_tilde|| <= du_per_e ||e||
+    dx_per_e: float  # ||A^-1 B (u - u_tilde)|| <= dx_per_e ||e||
+    feedback: float  # measured: ||x - x_tilde|| <= feedback ||s|| / (1 - a / sigma) (inf when not available)
+
+
+def _ingredients(problem: FOProblem, sampling: Sampling) -> _Ingredients:
+    plant, objective = problem.plant, problem.objective
+    H = problem.H
+    T = np.linalg.solve(plant.A, plant.B)
+    K0 = objective.Qu + H.T @ objective.Qy @ H
+    K0 = (K0 + K0.T) / 2
+    eigenvalues, vectors = np.linalg.eigh(K0)
+    root_inverse = vectors @ np.diag(eigenvalues**-0.5) @ vectors.T
+    feed = H.T @ objective.Qy @ (plant.Psi if sampling is Sampling.MEASURED else np.eye(plant.p))
+    coupling = float(np.linalg.norm(root_inverse @ feed, 2))  # ||u - u_tilde||_K0 <= coupling ||e||
+    du, dx, feedback = (
+        float(eigenvalues[0] ** -0.5) * coupling,
+        float(np.linalg.norm(T @ root_inverse, 2)) * coupling,
+        math.inf,
+    )
+    projectors = _face_projectors(problem.input_set, K0)
+    if projectors is not None:
+        # u - u_tilde = -J K0^-1 feed e with J in the convex hull of the P_S: norms are convex in J
+        response = np.linalg.solve(K0, feed)
+        du = min(du, max(float(np.linalg.norm(P @ response, 2)) for P in projectors))
+        dx = min(dx, max(float(np.linalg.norm(T @ P @ response, 2)) for P in projectors))
+        if sampling is Sampling.MEASURED:
+            # x - x_tilde = z - T (u - u_tilde) = (I + T J K0^-1 feed) z and z = -(A + A_hat)^-1 s with
+            # ||s|| <= a ||x_u|| + b ||u||: ||(I + T J K0^-1 feed) A^-1|| ||s|| / (1 - a / sigma) bounds it
+            inverse = np.linalg.inv(plant.A)
+            feedback = max(float(np.linalg.norm(inverse + T @ (P @ (response @ inverse)), 2)) for P in projectors)
+    x_tilde, u_tilde = problem.optimum.x, problem.optimum.u
+    return _Ingredients(
+        sigma=float(np.linalg.svd(plant.A, compute_uv=False)[-1]),
+        x_norm=float(np.linalg.norm(x_tilde)),
+        u_norm=float(np.linalg.norm(u_tilde)),
+        u_max=_max_over_set(problem.input_set, np.eye(plant.m), np.zeros(plant.m)),
+        x_max=_max_over_set(problem.input_set, T, np.zeros(plant.n)),
+        d_max=_max_over_set(problem.input_set, T, T @ u_tilde),
+        du_per_e=du,
+        dx_per_e=dx,
+        feedback=feedback,
+    )
+
+
+def _combine(k: _Ingredients, a: float, b: float, h: float, sampling: Sampling) -> float:
+    """The bound from the ingredients, with every cap that U gives.
+
+    u - u_tilde is the K0-projection's displacement, so ||u - u_tilde|| <= du ||e|| and
+    ||A^-1 B (u - u_tilde)|| <= D = min(dx ||e||, d_max); z = x - x_u (x_u = -A^-1 B u) solves
+    (A + A_hat) z = -(A_hat x_u + B_hat u), so ||z|| <= (a ||x_u|| + b ||u||) / (sigma - a) with
+    ||x_u|| <= min(x_max, ||x_tilde|| + D). Pre/post-jump: ||e|| <= h ||u||, error <= D + ||z||.
+    Measured: e = z (through Psi), ||z|| solved from the linear inequality, error <= min(D + ||z||,
+    feedback sigma ||z||) (``feedback`` bounds the error per unit ||s|| / (1 - a / sigma) = ||z|| sigma).
+    """
+    gap = k.sigma - a
+    if sampling is not Sampling.MEASURED:
+        U = min(k.u_max, k.u_norm / (1 - k.du_per_e * h)) if k.du_per_e * h < 1 else k.u_max
+        D = min(k.dx_per_e * h * U, k.d_max)
+        return D + (a * min(k.x_max, k.x_norm + D) + b * U) / gap
+    candidates = [(a * k.x_max + b * k.u_max) / gap]
+    for x_loop, u_loop in itertools.product((False, True), repeat=2):
+        slope = a * k.dx_per_e * x_loop + b * k.du_per_e * u_loop
+        if (x_loop or u_loop) and slope < gap:
+            constant = a * (k.x_norm if x_loop else k.x_max) + b * (k.u_norm if u_loop else k.u_max)
+            candidates.append(constant / (gap - slope))
+    z = min(candidates)
+    return min(min(k.dx_per_e * z, k.d_max) + z, k.feedback * k.sigma * z)
 
 
 def error_upper_bound(problem: FOProblem, a: float, b: float, h: float, sampling: Sampling) -> UpperBound:
-    """The norm-bounded upper bound of the worst asymptotic error (module notes).
+    """The norm-bounded upper bound of the worst asymptotic error (module notes, :func:`_combine`).
 
-    With s = sigma_min(A) > a, c1 = ||K0^{-1/2}|| ||K0^{-1/2} H^T Qy||, c2 = ||A^{-1} B K0^{-1/2}||
-    ||K0^{-1/2} H^T Qy|| and ||e|| <= h ||u|| (``measured``: e = Psi z, with its own coupling):
-
-        ||u - u_tilde|| <= du = c1 ||e||,  ||A^{-1} B (u - u_tilde)|| <= D1 = c2 ||e||,
-        ||z|| <= Z = (a (||x_tilde|| + D1) + b U) / (s - a),  error <= D1 + Z,
-
-    with U = min(max ||u|| over U, ||u_tilde|| + du) and the measured case solved for Z.
+    Floating-point norms: an estimate of an upper bound, not certified.
     """
-    plant, objective = problem.plant, problem.objective
-    H = problem.H
-    sigma = float(np.linalg.svd(plant.A, compute_uv=False)[-1])
-    if a >= sigma:
+    ingredients = _ingredients(problem, sampling)
+    if a >= ingredients.sigma:
         return UpperBound(math.inf, False, "no bound: delta_A >= sigma_min(A)")
-    K0 = objective.Qu + H.T @ objective.Qy @ H
-    eigenvalues, vectors = np.linalg.eigh((K0 + K0.T) / 2)
-    root_inverse = vectors @ np.diag(eigenvalues**-0.5) @ vectors.T
-    coupling = float(np.linalg.norm(root_inverse @ H.T @ objective.Qy, 2))
-    c1 = float(eigenvalues[0] ** -0.5) * coupling
-    c2 = float(np.linalg.norm(np.linalg.solve(plant.A, plant.B) @ root_inverse, 2)) * coupling
-    x_norm, u_norm = float(np.linalg.norm(problem.optimum.x)), float(np.linalg.norm(problem.optimum.u))
-    u_max = _max_norm(problem.input_set)
-    if sampling is Sampling.MEASURED:
-        # e = Psi z: the coupling ||K0^{-1/2} H^T Qy Psi|| replaces ||K0^{-1/2} H^T Qy|| ||Psi||
-        psi = float(np.linalg.norm(root_inverse @ H.T @ objective.Qy @ plant.Psi, 2)) / max(coupling, 1e-300)
-        denominator = sigma - a - a * c2 * psi
-        if denominator <= 0:
-            return UpperBound(
-                math.inf, False, "no bound: the measured-output coupling a c2 ||Psi|| >= sigma_min(A) - a"
-            )
-        Z = (a * x_norm + b * u_max) / denominator
-        value = c2 * psi * Z + Z
-    else:
-        U = min(u_max, u_norm / (1 - c1 * h)) if c1 * h < 1 else u_max
-        D1 = c2 * h * U
-        value = D1 + (a * (x_norm + D1) + b * U) / (sigma - a)
     return UpperBound(
-        float(value),
+        _combine(ingredients, a, b, h, sampling),
         False,
-        "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||), floating-point "
-        "norms: an estimate of an upper bound, not certified",
+        "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||, capped by U), "
+        "floating-point norms: an estimate of an upper bound, not certified",
     )
 
 
@@ -368,7 +469,8 @@ class _ReducedNLP:
             kinds = [("eq", m), ("ge", G.shape[0]), ("le", 1)]
         else:
             ball = problem.input_set
-            assert isinstance(ball, Ball)
+            if not isinstance(ball, Ball):
+                raise ProblemError(f"input_set: the worst case supports box, ball and polytope U, found {ball.kind!r}")
             multiplier = ca.SX.sym("mu", 1)
             gap = ball.radius**2 - ca.sumsqr(u - ball.center)
             set_constraints = [g + multiplier * (u - ball.center), gap, multiplier * gap - relax]
@@ -525,6 +627,96 @@ def _validate_bounds(delta_A: float, delta_B: float, delta_H: float) -> tuple[fl
     return bounds[0], bounds[1], bounds[2]
 
 
+def _unbounded(
+    problem: FOProblem, bounds: tuple[float, float, float], svd_A: tuple, common: dict[str, Any]
+) -> WorstCase:
+    """a >= sigma_min(A): the rank-one A_hat = -sigma_min u v^T makes A + A_hat singular."""
+    U, s, Vt = svd_A
+    plant = problem.plant
+    detail = (
+        f"unbounded: ||A_hat||_F = {bounds[0]:g} >= sigma_min(A) = {s[-1]:.6g}, so A + A_hat can be singular "
+        "(A_hat = -sigma_min u v^T); no steady state"
+    )
+    return WorstCase(
+        bounds=bounds,
+        unbounded=True,
+        error=None,
+        A_hat=-s[-1] * np.outer(U[:, -1], Vt[-1]),
+        B_hat=np.zeros((plant.n, plant.m)),
+        H_hat=np.zeros((plant.p, plant.m)),
+        u_inf=None,
+        x_inf=None,
+        converges=False,
+        converges_detail=detail,
+        perturbed_hurwitz=False,
+        starts=0,
+        solves=0,
+        successful_solves=0,
+        method="closed form: rank-one singularising perturbation (a >= sigma_min(A))",
+        upper=UpperBound(math.inf, False, "unbounded"),
+        **common,
+    )
+
+
+@dataclass
+class _Search:
+    """The best point found so far: (error, matrices, u_inf, x_inf, label) and the solve counts."""
+
+    best: tuple[float, tuple, NDArray[np.float64], NDArray[np.float64], str] | None = None
+    runs: int = 0
+    successes: int = 0
+
+    def offer(self, result: tuple[float, NDArray[np.float64], NDArray[np.float64]], mats: tuple, label: str) -> None:
+        if self.best is None or result[0] > self.best[0]:
+            self.best = (result[0], mats, result[1], result[2], label)
+
+
+def _search(
+    problem: FOProblem, sampling: Sampling, bounds: tuple[float, float, float], seeds: list[tuple[str, tuple]]
+) -> _Search:
+    """Evaluate every start, run IPOPT from it, re-evaluate the IPOPT point independently; keep the best."""
+    nlp = _ReducedNLP(problem, sampling, bounds)
+
+    def evaluate(mats) -> tuple[float, NDArray[np.float64], NDArray[np.float64]] | None:
+        try:
+            return asymptotic_error(problem, *mats, sampling=sampling)
+        except (SolverError, np.linalg.LinAlgError):
+            return None
+
+    search = _Search()
+    for label, mats in seeds:
+        result = evaluate(mats)
+        if result is None:
+            continue
+        search.offer(result, mats, label)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            w, success = nlp.solve(nlp.start(mats, result[1], result[2]))
+        search.runs += 1
+        if w is None:
+            continue
+        candidate = nlp.matrices(w, bounds)
+        checked = evaluate(candidate)
+        if checked is None:
+            continue
+        search.successes += success
+        search.offer(checked, candidate, f"IPOPT from {label}")
+    return search
+
+
+def _assumption1_note(A: NDArray[np.float64], a: float) -> str:
+    r_C = complex_stability_radius(A).value
+    if a < r_C:
+        return (
+            f"delta_A = {a:g} < the complex stability radius {r_C:.6g} of A (<= ||A_hat||_2 <= ||A_hat||_F): "
+            "A + A_hat is Hurwitz for every admissible A_hat, so Assumption 1 holds on the whole ball"
+        )
+    return (
+        f"delta_A = {a:g} >= the complex stability radius {r_C:.6g} of A: some real perturbations of that size "
+        "may make A + A_hat non-Hurwitz (the NLP does not exclude them); the maximiser's own spectrum is checked"
+    )
+
+
 def worst_case(
     problem: FOProblem,
     delta_A: float,
@@ -534,6 +726,7 @@ def worst_case(
     sampling: Sampling | str = Sampling.PRE_JUMP,
     starts: int = 12,
     seed: int = 0,
+    verdict: bool = True,
 ) -> WorstCase:
     """Worst asymptotic error ||x_inf - x_tilde|| over ||A_hat||_F <= a, ||B_hat||_F <= b, ||H_hat||_F <= h.
 
@@ -541,7 +734,9 @@ def worst_case(
     case is unbounded. Otherwise the reduced NLP (module notes) is solved by IPOPT from the
     structured starts and ``starts`` random points on the norm spheres; every result is
     re-evaluated by :func:`asymptotic_error` and the largest is reported with the upper bound of
-    :func:`error_upper_bound`. Box, ball and polytope U are supported.
+    :func:`error_upper_bound`. Box, ball and polytope U are supported. ``verdict=False`` skips the
+    closed-loop verdict at the maximiser (``converges`` is then None), which can cost far more than the
+    search (an SDP per contraction level with the ``measured`` sampling).
 
     Raises
     ------
@@ -555,95 +750,36 @@ def worst_case(
     plant = problem.plant
     n, m, p = plant.n, plant.m, plant.p
     zeros = (np.zeros((n, n)), np.zeros((n, m)), np.zeros((p, m)))
-    nominal_error = asymptotic_error(problem, *zeros, sampling=sampling)[0]
-    timer = _timer_effect(problem, sampling)
-    U, s, Vt = np.linalg.svd(plant.A)
-    if a >= s[-1]:
-        A_hat = -s[-1] * np.outer(U[:, -1], Vt[-1])
-        detail = (
-            f"unbounded: ||A_hat||_F = {a:g} >= sigma_min(A) = {s[-1]:.6g}, so A + A_hat can be singular "
-            "(A_hat = -sigma_min u v^T); no steady state"
-        )
-        return WorstCase(
-            bounds=bounds,
-            unbounded=True,
-            error=None,
-            A_hat=A_hat,
-            B_hat=zeros[1],
-            H_hat=zeros[2],
-            u_inf=None,
-            x_inf=None,
-            nominal_error=nominal_error,
-            converges=False,
-            converges_detail=detail,
-            perturbed_hurwitz=False,
-            starts=0,
-            solves=0,
-            successful_solves=0,
-            sampling=sampling,
-            method="closed form: rank-one singularising perturbation (a >= sigma_min(A))",
-            upper=UpperBound(math.inf, False, "unbounded"),
-            timer=timer,
-        )
-    nlp = _ReducedNLP(problem, sampling, bounds)
+    common = {
+        "nominal_error": asymptotic_error(problem, *zeros, sampling=sampling)[0],
+        "sampling": sampling,
+        "timer": _timer_effect(problem, sampling),
+    }
+    svd_A = np.linalg.svd(plant.A)
+    if a >= svd_A[1][-1]:
+        return _unbounded(problem, bounds, svd_A, common)
     rng = np.random.default_rng(seed)
-    seeds = _structured_starts(problem, bounds, (U, s, Vt))
+    seeds = _structured_starts(problem, bounds, svd_A)
     for index in range(starts):
         mats = (_sphere_point(rng, (n, n), a), _sphere_point(rng, (n, m), b), _sphere_point(rng, (p, m), h))
         seeds.append((f"random start {index}", mats))
-
-    def evaluate(mats) -> tuple[float, NDArray[np.float64], NDArray[np.float64]] | None:
-        try:
-            return asymptotic_error(problem, *mats, sampling=sampling)
-        except (SolverError, np.linalg.LinAlgError):
-            return None
-
-    best: tuple[float, tuple, NDArray[np.float64], NDArray[np.float64], str] | None = None
-    runs = successes = 0
-    for label, mats in seeds:
-        result = evaluate(mats)
-        if result is None:
-            continue
-        if best is None or result[0] > best[0]:
-            best = (result[0], mats, result[1], result[2], label)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            w, success = nlp.solve(nlp.start(mats, result[1], result[2]))
-        runs += 1
-        if w is None:
-            continue
-        candidate = nlp.matrices(w, bounds)
-        checked = evaluate(candidate)
-        if checked is None:
-            continue
-        successes += success
-        if checked[0] > best[0]:
-            best = (checked[0], candidate, checked[1], checked[2], f"IPOPT from {label}")
-    if best is None:
+    search = _search(problem, sampling, bounds, seeds)
+    if search.best is None:
         raise SolverError(
             "worst case: no start gave a well-defined fixed point (Qu + H^T Qy (H + H_hat) is not positive "
             "definite for them: with delta_H >= lambda_min(Qu + H^T Qy H) / ||H^T Qy|| the perturbed loop may have "
             "no unique fixed point)"
         )
-    error, mats, u_inf, x_inf, best_start = best
-    notes = []
-    r_C = complex_stability_radius(plant.A).value
-    if a < r_C:
-        notes.append(
-            f"delta_A = {a:g} < the complex stability radius {r_C:.6g} of A (<= ||A_hat||_2 <= ||A_hat||_F): "
-            "A + A_hat is Hurwitz for every admissible A_hat, so Assumption 1 holds on the whole ball"
-        )
+    error, mats, u_inf, x_inf, best_start = search.best
+    if verdict:
+        converges, detail, hurwitz = _verdict_for(problem, sampling, *mats)
     else:
-        notes.append(
-            f"delta_A = {a:g} >= the complex stability radius {r_C:.6g} of A: some real perturbations of that size "
-            "may make A + A_hat non-Hurwitz (the NLP does not exclude them); the maximiser's own spectrum is checked"
-        )
-    upper = error_upper_bound(problem, a, b, h, sampling)
-    converges, detail, hurwitz = _verdict_for(problem, sampling, *mats)
+        converges, detail = None, "not decided: the closed-loop verdict was skipped (verdict=False)"
+        hurwitz = _hurwitz(plant.A + mats[0])
     method = (
         f"reduced NLP in (x, u, A_hat x, B_hat u, H_hat u, KKT multipliers of U) solved by IPOPT (CasADi, built "
-        f"once) from {len(seeds) - starts} structured and {starts} random starts ({runs} solves); every result "
-        "re-evaluated independently (projected fixed-point iteration, or exact active-set KKT for polytopes)"
+        f"once) from {len(seeds) - starts} structured and {starts} random starts ({search.runs} solves); every "
+        "result re-evaluated independently (projected fixed-point iteration, or exact active-set KKT for polytopes)"
     )
     return WorstCase(
         bounds=bounds,
@@ -654,17 +790,15 @@ def worst_case(
         H_hat=mats[2],
         u_inf=u_inf,
         x_inf=x_inf,
-        nominal_error=nominal_error,
         converges=converges,
         converges_detail=detail,
         perturbed_hurwitz=hurwitz,
         starts=len(seeds),
-        solves=runs,
-        successful_solves=successes,
-        sampling=sampling,
+        solves=search.runs,
+        successful_solves=search.successes,
         method=method,
-        upper=upper,
+        upper=error_upper_bound(problem, a, b, h, sampling),
         best_start=best_start,
-        timer=timer,
-        notes=tuple(notes),
+        notes=(_assumption1_note(plant.A, a),),
+        **common,
     )

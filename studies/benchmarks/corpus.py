@@ -102,3 +102,12 @@ def corpus() -> list[FOProblem]:
         random_plant(4, 30, 3, 5, "box"),
         heat_rod(30, "box"),
     ]
+
+
+def full_triangle(n: int = 50, seed: int = 0) -> FOProblem:
+    """A = -diag(U(1, 3)) + a full random upper triangle N(0, 1) (strongly non-normal, issue 11); B and Psi
+    random / sqrt(n), m = 2, p = 3, box U."""
+    rng = np.random.default_rng(seed)
+    A = -np.diag(rng.uniform(1.0, 3.0, size=n)) + np.triu(rng.normal(size=(n, n)), 1)
+    B, Psi = rng.normal(size=(n, 2)) / np.sqrt(n), rng.normal(size=(3, n)) / np.sqrt(n)
+    return _problem(A, B, Psi, Box(-np.ones(2), np.ones(2)), f"full-triangle-{n}", seed=seed)

@@ -1,6 +1,4 @@
-"""Stability margins of A and worst-case model perturbations of H_FO^iota (Section V-B, issue 4).
-
-Margins (Assumption 1 for A + A_hat):
+"""Stability margins of A: how far A + A_hat stays Hurwitz (Assumption 1).
 
 * :func:`complex_stability_radius`: min over omega of sigma_min(A - i omega I), the smallest complex
   perturbation (spectral norm) that moves an eigenvalue onto the imaginary axis. Computed by the
@@ -13,14 +11,9 @@ Margins (Assumption 1 for A + A_hat):
   (A (+) A, -(E (+) E)) (this includes the real crossing det(A + mu E) = 0, generalised eigenvalues
   of (A, -E)); each candidate is confirmed on the spectrum of A + mu E and the result is checked
   against bisection on the spectral abscissa. Section VI: E = J gives mu* = 0.3 by the matrix
-  determinant lemma (1 + mu 1^T A^-1 1 = 0), so Table I's mu >= 0.3 violate Assumption 1.
+  determinant lemma (1 + mu 1^T A^-1 1 = 0).
 
-Worst case (:func:`worst_case`): over ||A_hat||_F <= a, ||B_hat||_F <= b, ||H_hat||_F <= h,
-maximise ||x_inf - x_tilde|| where u_inf is the fixed point of the perturbed loop
-u = Pi_U[u - gamma (Qu u + H^T Qy (y_s - yhat))] (y_s = (H + H_hat) u + d, or Psi x + d with the
-``measured`` sampling; the gradient keeps the nominal H, G_{1,iota}) and
-x_inf = -(A + A_hat)^-1 (B + B_hat) u_inf. One CasADi/IPOPT NLP is built and re-solved from several
-starts; the box projection is handled exactly by an active-set pattern passed as a parameter.
+The worst-case perturbations themselves are in :mod:`hfo_analysis.worstcase`.
 """
 
 from __future__ import annotations
@@ -43,11 +36,7 @@ __all__ = [
     "directional_margin",
     "direction_matrix",
     "spectral_abscissa",
-    "TABLE1_MU",
 ]
-
-#: The values of mu in Table I of the paper.
-TABLE1_MU = (0.1, 0.3, 0.5, 0.7, 0.9)
 
 
 # -- complex stability radius -----------------------------------------------------------------------------------------
@@ -138,8 +127,6 @@ class DirectionalMargin:
         mu* ||E||_2: the real structured stability radius along E.
     mu_bisection
         mu* from the independent bisection on the spectral abscissa (``None`` if not bracketed).
-    violating_table1
-        The mu of Table I (all >= mu*) for which A + mu E violates Assumption 1.
     """
 
     mu_star: float
@@ -148,7 +135,6 @@ class DirectionalMargin:
     structured_radius: float
     norm_E: float
     mu_bisection: float | None
-    violating_table1: tuple[float, ...]
     method: str
 
 
@@ -236,7 +222,4 @@ def directional_margin(A: NDArray[np.float64], E: NDArray[np.float64]) -> Direct
         top = eigenvalues[int(np.argmax(eigenvalues.real))]
         omega = float(abs(top.imag))
         crossing = "real" if omega <= 1e-6 * scale else "complex"
-    violating = tuple(
-        mu for mu in TABLE1_MU if mu >= mu_star - 1e-12 and spectral_abscissa(A + mu * E) >= -1e-12 * scale
-    )
-    return DirectionalMargin(mu_star, crossing, omega, mu_star * norm_E, norm_E, mu_bisection, violating, method)
+    return DirectionalMargin(mu_star, crossing, omega, mu_star * norm_E, norm_E, mu_bisection, method)

@@ -82,7 +82,9 @@ def test_section6_margins(section6) -> None:
     assert margin.mu_star == pytest.approx(_abscissa_bisection(A, np.ones((4, 4)), 1.0), abs=1e-9)
     assert margin.crossing == "real"
     assert margin.structured_radius == pytest.approx(0.3 * 4.0, abs=1e-11)
-    assert margin.violating_table1 == (0.3, 0.5, 0.7, 0.9)
+    # Table I's mu >= mu* leave Assumption 1: the spectral abscissa of A + mu J reaches 0
+    abscissa = [float(np.max(np.linalg.eigvals(A + mu * np.ones((4, 4))).real)) for mu in (0.1, 0.3, 0.5, 0.7, 0.9)]
+    assert abscissa[0] < 0 and all(value >= -1e-12 for value in abscissa[1:])
     sigma_min = float(np.linalg.svd(A, compute_uv=False)[-1])
     assert complex_stability_radius(A).value <= sigma_min + 1e-12
 
@@ -108,7 +110,7 @@ def test_margin_random_against_bisection(seed: int) -> None:
 def test_margin_infinite() -> None:
     A = _random_hurwitz(np.random.default_rng(8), 4)
     margin = directional_margin(A, -np.eye(4))  # A - mu I stays Hurwitz for every mu >= 0
-    assert margin.mu_star == np.inf and margin.crossing == "none" and margin.violating_table1 == ()
+    assert margin.mu_star == np.inf and margin.crossing == "none"
 
 
 # -- worst case ------------------------------------------------------------------------------------
@@ -390,7 +392,7 @@ def test_cli_margin(capsys) -> None:
     assert {"complex_stability_radius", "mu_star", "real_structured_radius", "mu_star_method"} <= result.keys()
     assert result["mu_star"] == pytest.approx(0.3)
     assert main(["margin", str(SECTION6)]) == 0
-    assert "violates Assumption 1" in capsys.readouterr().out
+    assert "mu*                     0.3" in capsys.readouterr().out
 
 
 def test_cli_worst_case(capsys) -> None:

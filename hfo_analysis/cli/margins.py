@@ -33,7 +33,7 @@ def load_direction(spec: str, n: int) -> np.ndarray:
 
 
 def _margin_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, Any]:
-    from ..margins import TABLE1_MU, complex_stability_radius, directional_margin
+    from ..margins import complex_stability_radius, directional_margin
 
     A = problem.plant.A
     E = load_direction(args.direction, problem.plant.n)
@@ -52,14 +52,11 @@ def _margin_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, A
         "mu_star_bisection": margin.mu_bisection,
         "mu_star_method": margin.method,
         "real_structured_radius": margin.structured_radius,
-        "table1_mu": list(TABLE1_MU),
-        "table1_mu_violating_assumption1": list(margin.violating_table1),
     }
 
 
 def _margin_human(result: dict[str, Any]) -> str:
     g = "{:.10g}".format
-    violating = result["table1_mu_violating_assumption1"]
     lines = [
         "stability margins of A (Assumption 1):",
         f"  complex stability radius  {g(result['complex_stability_radius'])} at omega = "
@@ -71,13 +68,6 @@ def _margin_human(result: dict[str, Any]) -> str:
         f"    real structured radius  {g(result['real_structured_radius'])}  (mu* ||E||_2)",
         f"    method: {result['mu_star_method']}",
     ]
-    if violating:
-        lines.append(
-            "  Table I's mu in {0.1, 0.3, 0.5, 0.7, 0.9}: A + mu E violates Assumption 1 (not Hurwitz) for mu = "
-            + ", ".join(f"{mu:g}" for mu in violating)
-        )
-    else:
-        lines.append("  Table I's mu in {0.1, 0.3, 0.5, 0.7, 0.9}: A + mu E is Hurwitz for all of them")
     return "\n".join(lines)
 
 

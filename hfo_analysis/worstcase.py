@@ -42,6 +42,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import brentq
 
 from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
@@ -120,6 +121,28 @@ def _enumerated_fixed_point(
     return None
 
 
+def _ball_fixed_point(K: NDArray[np.float64], c: NDArray[np.float64], ball: Ball) -> NDArray[np.float64] | None:
+    """The solution of the VI (K u + c, ball) by its KKT conditions: u = -K^-1 c if it lies in the ball, else
+    u = c0 + w(mu) with (K + mu I) w = -(c + K c0) and ||w(mu)|| = R, the one root mu > 0 (unique when
+    sym K > 0; bracketed by mu <= ||K|| + ||c + K c0|| / R, found by Brent's method). None if not found."""
+    inside = -np.linalg.solve(K, c)
+    if ball.contains(inside, tol=0.0):
+        return inside
+    residual, eye = c + K @ ball.center, np.eye(K.shape[0])
+    if ball.radius == 0:
+        return ball.center.copy()
+
+    def gap(mu: float) -> float:
+        return float(np.linalg.norm(np.linalg.solve(K + mu * eye, residual))) - ball.radius
+
+    high = float(np.linalg.norm(K, 2)) + float(np.linalg.norm(residual)) / ball.radius
+    try:
+        mu = brentq(gap, 0.0, high, xtol=1e-15 * max(1.0, high), rtol=4 * np.finfo(float).eps)
+    except ValueError:
+        return None
+    return ball.center - np.linalg.solve(K + mu * eye, residual)
+
+
 def perturbed_fixed_point(
     problem: FOProblem,
     A_hat: NDArray[np.float64],
@@ -132,8 +155,9 @@ def perturbed_fixed_point(
 
     K = Qu + H^T Qy H_s with H_s = H + H_hat (or the perturbed plant's DC gain for ``measured``),
     c = H^T Qy (d - yhat). For a polytope (or box) with at most :data:`ENUMERATION_FACES` faces
-    the KKT conditions are solved exactly on each active set; otherwise (and for a ball) the
-    projected iteration with t = lambda_min(sym K) / ||K||^2, a contraction, is run (numpy).
+    the KKT conditions are solved exactly on each active set, for a ball by a scalar root in the
+    multiplier (:func:`_ball_fixed_point`); otherwise the projected iteration with
+    t = lambda_min(sym K) / ||K||^2, a contraction, is run (numpy).
 
     Raises
     ------
@@ -148,6 +172,10 @@ def perturbed_fixed_point(
     faces = _polytope_faces(problem.input_set)
     if faces is not None and faces[0].shape[0] <= ENUMERATION_FACES:
         u = _enumerated_fixed_point(K, c, *faces)
+        if u is not None:
+            return u
+    if isinstance(problem.input_set, Ball):
+        u = _ball_fixed_point(K, c, problem.input_set)
         if u is not None:
             return u
     step = smallest / float(np.linalg.norm(K, 2)) ** 2

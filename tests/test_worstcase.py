@@ -260,6 +260,40 @@ def test_scalar_worst_case_and_upper_bound_against_the_closed_form() -> None:
     assert result.upper.value == pytest.approx(expected, rel=1e-9) and result.ratio == pytest.approx(1.0)
 
 
+def _measured_errors(problem, dA: np.ndarray, dB: np.ndarray) -> np.ndarray:
+    """Errors of the measured-output loop for a batch of (A_hat, B_hat), box U: the gradient sees the perturbed
+    plant's DC gain, K = Qu + H^T Qy (-Psi (A + A_hat)^-1 (B + B_hat)); projected iterations written out here,
+    NaN where sym K is not positive definite (no unique fixed point guaranteed, as the worst case excludes)."""
+    plant, H, Qu, Qy = problem.plant, problem.H, problem.objective.Qu, problem.objective.Qy
+    T = np.linalg.solve(plant.A[None] + dA, plant.B[None] + dB)
+    K = Qu[None] + np.einsum("ij,njk->nik", H.T @ Qy, -np.einsum("ij,njk->nik", plant.Psi, T))
+    c = H.T @ Qy @ (plant.d - problem.objective.yhat)
+    sym_min = np.linalg.eigvalsh((K + K.transpose(0, 2, 1)) / 2)[:, 0]
+    safe = np.where(sym_min > 0, sym_min, 1.0)
+    t = safe / np.linalg.norm(K, 2, axis=(1, 2)) ** 2
+    lower, upper = problem.input_set.lower, problem.input_set.upper
+    u = np.zeros((K.shape[0], K.shape[1]))
+    for _ in range(20000):
+        u = np.clip(u - t[:, None] * (np.einsum("nij,nj->ni", K, u) + c), lower, upper)
+    errors = np.linalg.norm(-np.einsum("nij,nj->ni", T, u) - problem.optimum.x, axis=1)
+    return np.where(sym_min > 0, errors, np.nan)
+
+
+@pytest.mark.parametrize("seed", [0, 5])
+def test_measured_worst_case_and_its_bound_against_random_search(make_random_problem, seed: int) -> None:
+    problem = make_random_problem(seed, "box")
+    plant = problem.plant
+    a, b = 0.3 * float(np.linalg.svd(plant.A, compute_uv=False)[-1]), 0.3
+    result = worst_case(problem, a, b, 0.0, sampling="measured", starts=4, verdict=False)
+    assert result.converges is None and "skipped" in result.converges_detail
+    assert _measured_errors(problem, result.A_hat[None], result.B_hat[None])[0] == pytest.approx(result.error, rel=1e-6)
+    rng = np.random.default_rng(seed + 200)
+    dA, dB = _sphere_batch(rng, 600, plant.A.shape, a), _sphere_batch(rng, 600, plant.B.shape, b)
+    sampled = _measured_errors(problem, dA, dB)
+    assert np.nanmax(sampled) <= result.error + 1e-9
+    assert result.error <= result.upper.value and np.isfinite(result.upper.value)
+
+
 def _ball_fixed_points(problem, dH: np.ndarray) -> np.ndarray:
     """Projected iterations onto the ball (closed-form projection), vectorised over a batch of H_hat."""
     H, Qu, Qy = problem.H, problem.objective.Qu, problem.objective.Qy

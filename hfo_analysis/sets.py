@@ -273,7 +273,8 @@ class _CompiledProjection:
         self.point = cp.Parameter(m, name="point")
         self.variable = cp.Variable(m, name="u")
         self.problem = cp.Problem(cp.Minimize(cp.sum_squares(self.variable - self.point)), [G @ self.variable <= h])
-        assert self.problem.is_dpp(), "the projection QP must be DPP to be compiled once"
+        if not self.problem.is_dpp():
+            raise SolverError("input_set: the projection QP is not DPP, so it cannot be compiled once")
         data, _, _ = self.problem.get_problem_data(cp.CLARABEL)
         program = data[cp.settings.PARAM_PROB]
         self._program = program

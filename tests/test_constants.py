@@ -311,8 +311,8 @@ def test_assumption2_failure_is_reported() -> None:
     [
         (Box([-1.0, 0.0], [2.0, 4.0]), 5.0, True),
         (Ball([0.3, -0.2], 0.7), 1.4, True),
-        (Polytope(np.vstack([np.eye(2), -np.eye(2)]), np.ones(4)), 2 * math.sqrt(2), False),
-        (Polytope(np.array([[-1.0, 0.0], [0.0, -1.0], [1.0, 1.0]]), np.array([0.0, 0.0, 1.0])), math.sqrt(2), False),
+        (Polytope(np.vstack([np.eye(2), -np.eye(2)]), np.ones(4)), 2 * math.sqrt(2), True),
+        (Polytope(np.array([[-1.0, 0.0], [0.0, -1.0], [1.0, 1.0]]), np.array([0.0, 0.0, 1.0])), math.sqrt(2), True),
     ],
 )
 def test_diameter(input_set, diameter: float, certified: bool) -> None:

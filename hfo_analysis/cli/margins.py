@@ -85,7 +85,14 @@ def _worst_case_command(args: argparse.Namespace, problem: FOProblem) -> dict[st
     from ..worstcase import worst_case
 
     result = worst_case(
-        problem, args.delta_A, args.delta_B, args.delta_H, sampling=args.sampling, starts=args.starts, seed=args.seed
+        problem,
+        args.delta_A,
+        args.delta_B,
+        args.delta_H,
+        sampling=args.sampling,
+        starts=args.starts,
+        seed=args.seed,
+        verdict=not args.no_verdict,
     )
     return result.to_dict()
 
@@ -137,6 +144,11 @@ def _add_worst_case(commands: argparse._SubParsersAction) -> None:
         help="number of random IPOPT starts beside the structured ones (default 12)",
     )
     parser.add_argument("--seed", type=count(0), default=0, help="seed of the random starts (default 0)")
+    parser.add_argument(
+        "--no-verdict",
+        action="store_true",
+        help="skip the closed-loop verdict at the maximiser (with --sampling measured it can cost minutes)",
+    )
     add_json(parser)
     parser.set_defaults(run=_worst_case_command, human=_worst_case_human)
 

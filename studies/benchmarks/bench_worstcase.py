@@ -1,15 +1,22 @@
-"""Benchmark of the worst case (``hfo worst-case``) and the margins on a corpus of plants.
+"""Benchmark of the worst case (``hfo worst-case``), its upper bound and the certified polytope d_U.
 
 Run ``python studies/benchmarks/bench_worstcase.py``; it writes ``reports/benchmarks/worstcase.json``
-and ``reports/benchmarks/worstcase.md``. For every plant of :func:`corpus.corpus` (and Section VI),
-with a = 0.3 sigma_min(A), b = 0.1 ||B||_F, h = 0.1 ||H||_F:
+and ``reports/benchmarks/worstcase.md``. For every plant of :func:`corpus.corpus` (and Section VI,
+and the n = 50 full-triangle plant of issue 11), with a = 0.3 sigma_min(A), b = 0.1 ||B||_F,
+h = 0.3 lambda_min(K0) / ||H^T Qy||, under the ``pre_jump`` and the ``measured`` sampling:
 
 * ``worst_case`` (12 random starts beside the structured ones): wall time, the achieved error, the
-  upper bound and their ratio. Target: < 20 s for n <= 30.
+  upper bound and their ratio. Target: < 20 s for n <= 30, < 30 s for n = 50, ratio <= 2. The
+  ``pre_jump`` rows include the closed-loop verdict at the maximiser (as ``hfo worst-case`` does);
+  the ``measured`` rows skip it (``verdict=False``): its SDP certificate belongs to the convergence
+  module and is timed separately once.
 * an independent optimiser over the full matrices (A_hat, B_hat, H_hat): scipy SLSQP with the norm balls
-  as constraints, objective the projected fixed point of :func:`asymptotic_error`, from the best of a
-  random search on the norm spheres (n <= 12; larger plants get the random search only). Target: the
-  worst case is within 1 % of it (error >= 0.99 x baseline).
+  as constraints, objective the fixed point of :func:`asymptotic_error`, from the best of a random search
+  on the norm spheres (n <= 12; larger plants get the random search only). Target: the worst case is
+  within 1 % of it (error >= 0.99 x baseline).
+* the certified diameter bracket lower <= d_U <= upper of the corpus's polytopes and of random ones
+  (exact vertex enumeration where the m-subsets of faces are few, LP widths with exact dual certificates
+  otherwise), against the float vertex enumeration where it exists.
 
 OpenBLAS is limited to one thread (the script restarts itself with ``OPENBLAS_NUM_THREADS=1``).
 """
@@ -18,16 +25,19 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from typing import Any
 
 from common import OUTPUT, ROOT, machine, single_blas_thread, timed
 
 TARGET_SECONDS = 20.0
+TARGET_SECONDS_50 = 30.0
 RANDOM_SAMPLES = 300
 SLSQP_STATES = 12
+SAMPLINGS = ("pre_jump", "measured")
 
 
-def baseline(problem, bounds: tuple[float, float, float], seed: int = 5) -> dict[str, Any]:
+def baseline(problem, bounds: tuple[float, float, float], sampling: str, seed: int = 5) -> dict[str, Any]:
     """Random search on the norm spheres, then SLSQP over the full matrices from its best point."""
     import numpy as np
     from scipy.optimize import minimize
@@ -45,7 +55,7 @@ def baseline(problem, bounds: tuple[float, float, float], seed: int = 5) -> dict
 
     def error(z) -> float:
         try:
-            return asymptotic_error(problem, *unpack(z))[0]
+            return asymptotic_error(problem, *unpack(z), sampling=sampling)[0]
         except (SolverError, np.linalg.LinAlgError):
             return 0.0
 
@@ -81,67 +91,159 @@ def baseline(problem, bounds: tuple[float, float, float], seed: int = 5) -> dict
     return {"random_best": random_best, "baseline_best": best, "slsqp": n <= SLSQP_STATES}
 
 
-def main() -> None:
-    single_blas_thread(__file__)
+def bench_bounds(problem) -> tuple[float, float, float]:
+    """a = 0.3 sigma_min(A), b = 0.1 ||B||_F, h = 0.3 lambda_min(K0) / ||H^T Qy|| (the fixed point stays unique)."""
     import numpy as np
-    from corpus import corpus
 
-    from hfo_analysis import load_problem
+    plant = problem.plant
+    a = 0.3 * float(np.linalg.svd(plant.A, compute_uv=False)[-1])
+    K0 = problem.objective.Qu + problem.H.T @ problem.objective.Qy @ problem.H
+    h = 0.3 * float(np.linalg.eigvalsh(K0)[0]) / float(np.linalg.norm(problem.H.T @ problem.objective.Qy, 2))
+    return a, 0.1 * float(np.linalg.norm(plant.B)), h
+
+
+def worst_case_rows(problems) -> list[dict[str, Any]]:
     from hfo_analysis.worstcase import worst_case
 
-    problems = [load_problem(ROOT / "problems" / "paper_section6.toml"), *corpus()]
     rows = []
     for problem in problems:
         plant = problem.plant
-        a = 0.3 * float(np.linalg.svd(plant.A, compute_uv=False)[-1])
-        K0 = problem.objective.Qu + problem.H.T @ problem.objective.Qy @ problem.H
-        h = 0.3 * float(np.linalg.eigvalsh(K0)[0]) / float(np.linalg.norm(problem.H.T @ problem.objective.Qy, 2))
-        bounds = (a, 0.1 * float(np.linalg.norm(plant.B)), h)
-        seconds, result = timed(lambda problem=problem, bounds=bounds: worst_case(problem, *bounds), 1)
-        reference = baseline(problem, bounds)
+        bounds = bench_bounds(problem)
+        for sampling in SAMPLINGS:
+            verdict = sampling == "pre_jump"
+            seconds, result = timed(
+                lambda problem=problem, bounds=bounds, sampling=sampling, verdict=verdict: worst_case(
+                    problem, *bounds, sampling=sampling, verdict=verdict
+                ),
+                1,
+            )
+            reference = baseline(problem, bounds, sampling)
+            rows.append(
+                {
+                    "problem": problem.name,
+                    "n": plant.n,
+                    "m": plant.m,
+                    "U": problem.input_set.kind,
+                    "sampling": sampling,
+                    "verdict": verdict,
+                    "bounds": bounds,
+                    "error": result.error,
+                    "error_upper": result.upper.value,
+                    "ratio": result.ratio,
+                    "best_start": result.best_start,
+                    "solves": result.solves,
+                    "seconds": seconds["best"],
+                    **reference,
+                    "within_1_percent": bool(result.error >= 0.99 * reference["baseline_best"]),
+                }
+            )
+            print(rows[-1], flush=True)
+    return rows
+
+
+def diameter_rows(problems) -> list[dict[str, Any]]:
+    import numpy as np
+
+    from hfo_analysis import Polytope
+    from hfo_analysis.errors import ProblemError
+
+    sets = [(p.name, p.input_set) for p in problems if p.input_set.kind == "polytope"]
+    for m, k in ((2, 10), (4, 20), (5, 30), (8, 40)):
+        rng = np.random.default_rng(100 + m)
+        sets.append((f"random polytope m = {m}, {k} faces", Polytope(rng.standard_normal((k, m)), 1 + rng.random(k))))
+    rows = []
+    for name, polytope in sets:
+        start = time.perf_counter()
+        bracket = polytope.certified_diameter()
+        seconds = time.perf_counter() - start
+        try:
+            vertices = polytope.vertices()
+            gaps = vertices[:, None, :] - vertices[None, :, :]
+            floating = float(np.max(np.linalg.norm(gaps, axis=-1)))
+        except ProblemError:
+            floating = None
         rows.append(
             {
-                "problem": problem.name,
-                "n": plant.n,
-                "m": plant.m,
-                "U": problem.input_set.kind,
-                "bounds": bounds,
-                "error": result.error,
-                "error_upper": result.upper.value,
-                "ratio": result.ratio,
-                "best_start": result.best_start,
-                "solves": result.solves,
-                "seconds": seconds["best"],
-                **reference,
-                "within_1_percent": bool(result.error >= 0.99 * reference["baseline_best"]),
+                "set": name,
+                "m": polytope.dim,
+                "faces": polytope.G.shape[0],
+                "lower": bracket.lower,
+                "upper": bracket.upper,
+                "certified": bracket.certified,
+                "float_vertices": floating,
+                "bounding_box": polytope.bounding_box().diameter().value,
+                "method": bracket.method,
+                "seconds": seconds,
             }
         )
         print(rows[-1], flush=True)
-    report = {"machine": machine(), "load": os.getloadavg(), "target_seconds": TARGET_SECONDS, "rows": rows}
-    OUTPUT.mkdir(parents=True, exist_ok=True)
-    (OUTPUT / "worstcase.json").write_text(json.dumps(report, indent=2) + "\n")
+    return rows
+
+
+def markdown(report: dict[str, Any]) -> list[str]:
     lines = [
         "# Benchmark: worst-case perturbations on a corpus",
         "",
         "Generated by `python studies/benchmarks/bench_worstcase.py`. Bounds a = 0.3 sigma_min(A), b = 0.1 ||B||_F,",
         "h = 0.3 lambda_min(K0) / ||H^T Qy|| (K0 = Qu + H^T Qy H: the fixed point stays unique); `error` is the",
-        "achieved worst error (re-evaluated independently at the maximiser),",
-        "`upper` the norm-bounded upper bound (floating point, not certified). Baseline: random search on the norm",
-        f"spheres ({RANDOM_SAMPLES} samples) then scipy SLSQP over the full matrices (n <= {SLSQP_STATES}).",
+        "achieved worst error (re-evaluated independently at the maximiser), `upper` the norm-bounded upper bound",
+        "(floating point, not certified). Baseline: random search on the norm spheres",
+        f"({RANDOM_SAMPLES} samples) then scipy SLSQP over the full matrices (n <= {SLSQP_STATES}). `pre_jump` rows",
+        "include the closed-loop verdict at the maximiser; `measured` rows skip it (`verdict=False`).",
         f"Load average during the run: {', '.join(f'{x:.2f}' for x in report['load'])} (2 cores, shared).",
         "",
-        "| plant | n | m | U | error | upper | upper/error | baseline | random | within 1 % | time [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| plant | n | m | U | sampling | error | upper | upper/error | baseline | random | within 1 % | time [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for row in rows:
+    for row in report["rows"]:
         ratio = "-" if row["ratio"] is None else f"{row['ratio']:.3f}"
         kind = "" if row["slsqp"] else " (random only)"
         lines.append(
-            f"| {row['problem']} | {row['n']} | {row['m']} | {row['U']} | {row['error']:.6g} "
+            f"| {row['problem']} | {row['n']} | {row['m']} | {row['U']} | {row['sampling']} | {row['error']:.6g} "
             f"| {row['error_upper']:.6g} | {ratio} | {row['baseline_best']:.6g}{kind} | {row['random_best']:.6g} "
             f"| {'yes' if row['within_1_percent'] else 'NO'} | {row['seconds']:.2f} |"
         )
+    lines += [
+        "",
+        "## Certified polytope diameter d_U",
+        "",
+        "`lower` and `upper` are verified in exact rationals (`Polytope.certified_diameter`); `float` is the maximum",
+        "distance between the floating-point vertices (half-space intersection, m <= 6), `box` the bounding-box",
+        "diameter (the old unverified fallback).",
+        "",
+        "| set | m | faces | lower | upper | upper/lower | float | box | method | time [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in report["diameters"]:
+        floating = "-" if row["float_vertices"] is None else f"{row['float_vertices']:.10g}"
+        method = "exact vertices" if row["method"].startswith("exact") else "LP widths, exact duals"
+        lines.append(
+            f"| {row['set']} | {row['m']} | {row['faces']} | {row['lower']:.10g} | {row['upper']:.10g} "
+            f"| {row['upper'] / row['lower']:.4f} | {floating} | {row['bounding_box']:.6g} | {method} "
+            f"| {row['seconds']:.3f} |"
+        )
     lines += ["", "Machine: " + ", ".join(f"{key} {value}" for key, value in report["machine"].items()) + "."]
+    return lines
+
+
+def main() -> None:
+    single_blas_thread(__file__)
+    from corpus import corpus, full_triangle
+
+    from hfo_analysis import load_problem
+
+    problems = [load_problem(ROOT / "problems" / "paper_section6.toml"), *corpus(), full_triangle(50)]
+    report = {
+        "machine": machine(),
+        "target_seconds": TARGET_SECONDS,
+        "target_seconds_n50": TARGET_SECONDS_50,
+        "rows": worst_case_rows(problems),
+        "diameters": diameter_rows(problems),
+        "load": os.getloadavg(),
+    }
+    OUTPUT.mkdir(parents=True, exist_ok=True)
+    (OUTPUT / "worstcase.json").write_text(json.dumps(report, indent=2) + "\n")
+    lines = markdown(report)
     (OUTPUT / "worstcase.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -42,7 +42,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq
+from scipy.optimize import brentq, minimize_scalar
 
 from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
@@ -352,6 +352,65 @@ def _combine(k: _Ingredients, a: float, b: float, h: float, sampling: Sampling) 
     return min(min(k.dx_per_e * z, k.d_max) + z, k.feedback * k.sigma * z)
 
 
+#: Grid of the loop gain kappa in the single-input bound (refined around the best point).
+KAPPA_GRID = 4001
+
+
+def _single_input_bound(problem: FOProblem, k: _Ingredients, a: float, b: float, h: float, sampling: Sampling) -> float:
+    """m = 1: the bound as a scalar maximisation over the loop gain.
+
+    With x_u = -T u, z = x - x_u = u q where q = (A + A_hat)^-1 (A_hat T - B_hat), ||q|| <= rho =
+    (a ||T|| + b) / (sigma - a). The perturbed gradient is K0 u + c + K0 kappa u with kappa = f . eta,
+    eta = H_hat's column (||eta|| <= h, pre/post-jump) or eta = q (measured), f = H^T Qy (Psi) / K0; the
+    fixed point is unique iff 1 + kappa > 0 and then u = clip_U(w_tilde / (1 + kappa)) (w_tilde = -c / K0).
+    The error is ||-T (u - u_tilde) + u q||; for each kappa its maximum over the q allowed is closed form
+    (pre/post-jump: q in the whole ball, ||T|| |u - u_tilde| + |u| rho; measured: q in the ball on the
+    hyperplane f . q = kappa). The maximum over kappa is taken on a grid of :data:`KAPPA_GRID` points and
+    refined by a bounded scalar search (floating point: an estimate, like the rest of the bound).
+    """
+    plant, objective = problem.plant, problem.objective
+    H = problem.H
+    T = np.linalg.solve(plant.A, plant.B)[:, 0]
+    K0 = float((objective.Qu + H.T @ objective.Qy @ H)[0, 0])
+    box = problem.input_set.bounding_box()
+    lo, hi = float(box.lower[0]), float(box.upper[0])
+    w_tilde = -float((H.T @ objective.Qy @ (plant.d - objective.yhat))[0]) / K0
+    u_tilde, norm_T = float(problem.optimum.u[0]), float(np.linalg.norm(T))
+    rho = (a * norm_T + b) / (k.sigma - a)
+    measured = sampling is Sampling.MEASURED
+    f = (H.T @ objective.Qy @ (plant.Psi if measured else np.eye(plant.p)))[0] / K0
+    norm_f = float(np.linalg.norm(f))
+    reach = norm_f * (rho if measured else h)
+    if norm_f == 0 or reach == 0:
+        return norm_T * 0.0 + abs(u_tilde) * rho
+    f_unit = f / norm_f
+
+    def error(kappa: float) -> float:
+        u = min(max(w_tilde / (1.0 + kappa), lo), hi)
+        v = -T * (u - u_tilde)
+        if not measured:
+            return norm_T * abs(u - u_tilde) + abs(u) * rho
+        along = kappa / norm_f  # q = along f_unit + d, d orthogonal to f, ||d|| <= sqrt(rho^2 - along^2)
+        spare = math.sqrt(max(rho**2 - along**2, 0.0))
+        w = v + u * along * f_unit
+        parallel = float(w @ f_unit)
+        orthogonal = math.sqrt(max(float(w @ w) - parallel**2, 0.0))
+        return math.sqrt(parallel**2 + (orthogonal + abs(u) * spare) ** 2)
+
+    low = max(-reach, -1.0 + 1e-12)
+    grid = np.linspace(low, reach, KAPPA_GRID)
+    values = [error(kappa) for kappa in grid]
+    best = int(np.argmax(values))
+    step = grid[1] - grid[0]
+    polish = minimize_scalar(
+        lambda kappa: -error(kappa),
+        bounds=(max(low, grid[best] - step), min(reach, grid[best] + step)),
+        method="bounded",
+        options={"xatol": 1e-14 * max(1.0, reach)},
+    )
+    return max(values[best], -float(polish.fun))
+
+
 def error_upper_bound(problem: FOProblem, a: float, b: float, h: float, sampling: Sampling) -> UpperBound:
     """The norm-bounded upper bound of the worst asymptotic error (module notes, :func:`_combine`).
 
@@ -360,8 +419,11 @@ def error_upper_bound(problem: FOProblem, a: float, b: float, h: float, sampling
     ingredients = _ingredients(problem, sampling)
     if a >= ingredients.sigma:
         return UpperBound(math.inf, False, "no bound: delta_A >= sigma_min(A)")
+    value = _combine(ingredients, a, b, h, sampling)
+    if problem.plant.m == 1:
+        value = min(value, _single_input_bound(problem, ingredients, a, b, h, sampling))
     return UpperBound(
-        _combine(ingredients, a, b, h, sampling),
+        value,
         False,
         "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||, capped by U), "
         "floating-point norms: an estimate of an upper bound, not certified",
@@ -699,10 +761,22 @@ class _Search:
             self.best = (result[0], mats, result[1], result[2], label)
 
 
+#: Random points on the norm spheres screened (one fixed-point evaluation each) for the random starts.
+SCREENED_SAMPLES = 200
+
+#: Scalings tried, in turn, on a start or IPOPT point whose fixed point is not well defined.
+BACKOFF = (0.9, 0.75, 0.5, 0.25)
+
+
 def _search(
     problem: FOProblem, sampling: Sampling, bounds: tuple[float, float, float], seeds: list[tuple[str, tuple]]
 ) -> _Search:
-    """Evaluate every start, run IPOPT from it, re-evaluate the IPOPT point independently; keep the best."""
+    """Evaluate every start, run IPOPT from it, re-evaluate the IPOPT point independently; keep the best.
+
+    A start or IPOPT point without a well-defined fixed point (sym K not positive definite, which the
+    ``measured`` sampling meets often: the DC gain itself moves) is pulled back towards the start (IPOPT
+    point) or towards zero (start) by the factors :data:`BACKOFF` until one evaluates.
+    """
     nlp = _ReducedNLP(problem, sampling, bounds)
 
     def evaluate(mats) -> tuple[float, NDArray[np.float64], NDArray[np.float64]] | None:
@@ -711,9 +785,19 @@ def _search(
         except (SolverError, np.linalg.LinAlgError):
             return None
 
-    search = _Search()
-    for label, mats in seeds:
+    def evaluate_back(mats, anchor) -> tuple[tuple | None, tuple]:
         result = evaluate(mats)
+        for factor in BACKOFF if result is None else ():
+            mats = tuple(o + factor * (m - o) for m, o in zip(mats, anchor, strict=True))
+            result = evaluate(mats)
+            if result is not None:
+                break
+        return result, mats
+
+    search = _Search()
+    zero = tuple(np.zeros_like(m) for m in seeds[0][1])
+    for label, mats in seeds:
+        result, mats = evaluate_back(mats, zero)
         if result is None:
             continue
         search.offer(result, mats, label)
@@ -723,13 +807,35 @@ def _search(
         search.runs += 1
         if w is None:
             continue
-        candidate = nlp.matrices(w, bounds)
-        checked = evaluate(candidate)
+        checked, candidate = evaluate_back(nlp.matrices(w, bounds), mats)
         if checked is None:
             continue
         search.successes += success
         search.offer(checked, candidate, f"IPOPT from {label}")
     return search
+
+
+def _random_starts(
+    problem: FOProblem, sampling: Sampling, bounds: tuple[float, float, float], starts: int, seed: int
+) -> list[tuple[str, tuple]]:
+    """The ``starts`` best of :data:`SCREENED_SAMPLES` random points on the norm spheres (by their error)."""
+    plant = problem.plant
+    n, m, p = plant.n, plant.m, plant.p
+    a, b, h = bounds
+    rng = np.random.default_rng(seed)
+    scored = []
+    for index in range(max(starts, SCREENED_SAMPLES)):
+        mats = (_sphere_point(rng, (n, n), a), _sphere_point(rng, (n, m), b), _sphere_point(rng, (p, m), h))
+        try:
+            value = asymptotic_error(problem, *mats, sampling=sampling)[0]
+        except (SolverError, np.linalg.LinAlgError):
+            value = -math.inf
+        scored.append((value, index, mats))
+    scored.sort(key=lambda item: (-item[0], item[1]))
+    return [
+        (f"random start {index} (best {rank + 1} of {len(scored)})", mats)
+        for rank, (_, index, mats) in enumerate(scored[:starts])
+    ]
 
 
 def _assumption1_note(A: NDArray[np.float64], a: float) -> str:
@@ -760,7 +866,8 @@ def worst_case(
 
     If a >= sigma_min(A), A + A_hat can be made singular (A_hat = -sigma_min u v^T) and the worst
     case is unbounded. Otherwise the reduced NLP (module notes) is solved by IPOPT from the
-    structured starts and ``starts`` random points on the norm spheres; every result is
+    structured starts and the ``starts`` best of :data:`SCREENED_SAMPLES` random points on the norm
+    spheres; every result is
     re-evaluated by :func:`asymptotic_error` and the largest is reported with the upper bound of
     :func:`error_upper_bound`. Box, ball and polytope U are supported. ``verdict=False`` skips the
     closed-loop verdict at the maximiser (``converges`` is then None), which can cost far more than the
@@ -786,11 +893,7 @@ def worst_case(
     svd_A = np.linalg.svd(plant.A)
     if a >= svd_A[1][-1]:
         return _unbounded(problem, bounds, svd_A, common)
-    rng = np.random.default_rng(seed)
-    seeds = _structured_starts(problem, bounds, svd_A)
-    for index in range(starts):
-        mats = (_sphere_point(rng, (n, n), a), _sphere_point(rng, (n, m), b), _sphere_point(rng, (p, m), h))
-        seeds.append((f"random start {index}", mats))
+    seeds = _structured_starts(problem, bounds, svd_A) + _random_starts(problem, sampling, bounds, starts, seed)
     search = _search(problem, sampling, bounds, seeds)
     if search.best is None:
         raise SolverError(
@@ -806,7 +909,8 @@ def worst_case(
         hurwitz = _hurwitz(plant.A + mats[0])
     method = (
         f"reduced NLP in (x, u, A_hat x, B_hat u, H_hat u, KKT multipliers of U) solved by IPOPT (CasADi, built "
-        f"once) from {len(seeds) - starts} structured and {starts} random starts ({search.runs} solves); every "
+        f"once) from {len(seeds) - starts} structured and the {starts} best of {max(starts, SCREENED_SAMPLES)} random "
+        f"starts ({search.runs} solves); every "
         "result re-evaluated independently (projected fixed-point iteration, or exact active-set KKT for polytopes)"
     )
     return WorstCase(

@@ -392,8 +392,8 @@ class _ExactFaces:
 
     def __init__(self, G: NDArray[np.float64], h: NDArray[np.float64]) -> None:
         self.G, self.h = G, h
-        self.rows, self.rhs = _exact_rows(G), _exact_rows(h[:, None])
-        self.rhs = [row[0] for row in self.rhs]
+        self.rows = _exact_rows(G)
+        self.rhs = [row[0] for row in _exact_rows(h[:, None])]
 
     def contains(self, u: _Exact) -> bool:
         return all(_exact_dot(row, u) <= bound for row, bound in zip(self.rows, self.rhs, strict=True))

@@ -21,14 +21,17 @@ The reduction
     IPOPT from structured starts (A_hat = -/+ a u_n v_n^T along the smallest singular pairs of A,
     B_hat and H_hat on their bounds along the directions that move x and u most, both signs)
     and seeded random starts. Every IPOPT point is turned back into matrices and re-evaluated
-    independently (:func:`asymptotic_error`: the fixed point by the projected iteration, or an
-    exact active-set KKT solve for polytopes).
+    independently (:func:`asymptotic_error`: the fixed point by an exact active-set KKT solve for
+    boxes and polytopes, a root in the multiplier for balls, else the projected iteration).
 The upper bound
     :func:`error_upper_bound`: with K0 = Qu + H^T Qy H, the fixed point is the K0-projection of
-    -K0^{-1}(c + H^T Qy e) onto U, so ||u - u_tilde||_K0 <= ||K0^{-1/2} H^T Qy e||; with
-    z = x - x_u (x_u = -A^{-1} B u), ||A z|| <= a ||x|| + b ||u|| gives
-    ||z|| <= (a ||x_u|| + b ||u||) / (sigma_min(A) - a). Floating-point norms: an estimate of an
-    upper bound, not certified.
+    -K0^{-1}(c + H^T Qy e) onto U (e = H_hat u, or Psi z with the ``measured`` sampling), so
+    ||u - u_tilde||_K0 <= ||K0^{-1/2} H^T Qy e||, sharpened for a box or polytope by the Jacobians of
+    the projection (K0-orthogonal projectors onto the faces' directions); with z = x - x_u
+    (x_u = -A^{-1} B u), (A + A_hat) z = -(A_hat x_u + B_hat u) gives ||z|| <= (a ||x_u|| + b ||u||) /
+    (sigma_min(A) - a); every norm is capped by its maximum over U, and a single input gets a scalar
+    maximisation over the loop gain (:func:`_single_input_bound`). Floating-point norms: an estimate
+    of an upper bound, not certified.
 """
 
 from __future__ import annotations
@@ -764,8 +767,12 @@ class _Search:
 #: Random points on the norm spheres screened (one fixed-point evaluation each) for the random starts.
 SCREENED_SAMPLES = 200
 
-#: Scalings tried, in turn, on a start or IPOPT point whose fixed point is not well defined.
-BACKOFF = (0.9, 0.75, 0.5, 0.25)
+#: IPOPT is re-run from this many of the best points it reached, for at most this many rounds.
+RESTARTS = 4
+RESTART_ROUNDS = 4
+
+#: Bisection steps towards the start (or zero) from a point whose fixed point is not well defined.
+BACKOFF_STEPS = 12
 
 
 def _search(
@@ -775,7 +782,7 @@ def _search(
 
     A start or IPOPT point without a well-defined fixed point (sym K not positive definite, which the
     ``measured`` sampling meets often: the DC gain itself moves) is pulled back towards the start (IPOPT
-    point) or towards zero (start) by the factors :data:`BACKOFF` until one evaluates.
+    point) or towards zero (start) by :data:`BACKOFF_STEPS` bisection steps, the best evaluated point kept.
     """
     nlp = _ReducedNLP(problem, sampling, bounds)
 
@@ -787,15 +794,25 @@ def _search(
 
     def evaluate_back(mats, anchor) -> tuple[tuple | None, tuple]:
         result = evaluate(mats)
-        for factor in BACKOFF if result is None else ():
-            mats = tuple(o + factor * (m - o) for m, o in zip(mats, anchor, strict=True))
-            result = evaluate(mats)
-            if result is not None:
-                break
-        return result, mats
+        if result is not None:
+            return result, mats
+        # bisection on the segment anchor -> mats for the last point with a well-defined fixed point
+        low, high, best = 0.0, 1.0, (None, mats)
+        for _ in range(BACKOFF_STEPS):
+            middle = (low + high) / 2
+            trial = tuple(o + middle * (m - o) for m, o in zip(mats, anchor, strict=True))
+            checked = evaluate(trial)
+            if checked is None:
+                high = middle
+                continue
+            low = middle
+            if best[0] is None or checked[0] > best[0][0]:
+                best = (checked, trial)
+        return best
 
     search = _Search()
     zero = tuple(np.zeros_like(m) for m in seeds[0][1])
+    found = []
     for label, mats in seeds:
         result, mats = evaluate_back(mats, zero)
         if result is None:
@@ -812,6 +829,24 @@ def _search(
             continue
         search.successes += success
         search.offer(checked, candidate, f"IPOPT from {label}")
+        found.append((checked, candidate, label))
+    # IPOPT again from the best points it reached (after a back-off they are not its KKT points), in
+    # rounds while they improve
+    for _ in range(RESTART_ROUNDS):
+        improved = []
+        for checked, mats, label in sorted(found, key=lambda item: -item[0][0])[:RESTARTS]:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                w, success = nlp.solve(nlp.start(mats, checked[1], checked[2]))
+            search.runs += 1
+            again, candidate = (None, mats) if w is None else evaluate_back(nlp.matrices(w, bounds), mats)
+            if again is not None and again[0] > checked[0] * (1 + 1e-9):
+                search.successes += success
+                search.offer(again, candidate, f"IPOPT restarted from {label}")
+                improved.append((again, candidate, label))
+        if not improved:
+            break
+        found = improved
     return search
 
 
@@ -911,7 +946,7 @@ def worst_case(
         f"reduced NLP in (x, u, A_hat x, B_hat u, H_hat u, KKT multipliers of U) solved by IPOPT (CasADi, built "
         f"once) from {len(seeds) - starts} structured and the {starts} best of {max(starts, SCREENED_SAMPLES)} random "
         f"starts ({search.runs} solves); every "
-        "result re-evaluated independently (projected fixed-point iteration, or exact active-set KKT for polytopes)"
+        "result re-evaluated independently (active-set KKT for boxes and polytopes, the multiplier root for balls)"
     )
     return WorstCase(
         bounds=bounds,

@@ -12,7 +12,8 @@ from conftest import SECTION6
 from hfo_analysis import Algorithm, Ball, Box, FOProblem, Objective, Perturbation, Plant, Polytope, ProblemError, Timing
 from hfo_analysis.cli import main
 from hfo_analysis.margins import complex_stability_radius, directional_margin
-from hfo_analysis.worstcase import asymptotic_error, worst_case
+from hfo_analysis.model import Sampling
+from hfo_analysis.worstcase import asymptotic_error, error_upper_bound, worst_case
 
 
 def _random_hurwitz(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -454,3 +455,18 @@ def test_cli_errors(capsys, tmp_path) -> None:
     bad = tmp_path / "bad.npy"
     np.save(bad, np.ones((3, 3)))
     _one_line_error(capsys, ["margin", str(SECTION6), "--direction", str(bad)], "direction: expected 4 rows")
+
+
+def test_single_input_bounds_hold_against_random_search(section6) -> None:
+    """m = 1 (the scalar loop-gain bound): above every sampled error, for both samplings."""
+    plant = section6.plant
+    a, b, h = 0.3 * float(np.linalg.svd(plant.A, compute_uv=False)[-1]), 0.3, 0.3
+    rng = np.random.default_rng(11)
+    dA, dB = _sphere_batch(rng, 400, plant.A.shape, a), _sphere_batch(rng, 400, plant.B.shape, b)
+    measured = error_upper_bound(section6, a, b, 0.0, Sampling.MEASURED).value
+    assert np.nanmax(_measured_errors(section6, dA, dB)) <= measured
+    dH = _sphere_batch(rng, 400, section6.H.shape, h)
+    us = _random_fixed_points(section6, dH)
+    xs = -np.linalg.solve(plant.A[None] + dA, np.einsum("nij,nj->ni", plant.B[None] + dB, us)[..., None])[..., 0]
+    sampled = float(np.max(np.linalg.norm(xs - section6.optimum.x, axis=1)))
+    assert sampled <= error_upper_bound(section6, a, b, h, Sampling.PRE_JUMP).value

@@ -203,7 +203,17 @@ def markdown(report: dict[str, Any]) -> list[str]:
             f"| {row['error_upper']:.6g} | {ratio} | {row['baseline_best']:.6g}{kind} | {row['random_best']:.6g} "
             f"| {'yes' if row['within_1_percent'] else 'NO'} | {row['seconds']:.2f} |"
         )
+    loose = [row for row in report["rows"] if row["ratio"] is not None and row["ratio"] > 2]
     lines += [
+        "",
+        f"upper/error <= 2 in {len(report['rows']) - len(loose)} of {len(report['rows'])} rows. Above 2: "
+        + (", ".join(f"{row['problem']} ({row['sampling']}, {row['ratio']:.2f})" for row in loose) or "none")
+        + ". With the `measured` sampling the controller sees the perturbed plant, so its correction",
+        "u - u_tilde partly cancels z = x - x_u; the bound keeps the cancellation only through the Jacobians",
+        "of the K0-projection (box and polytope U; a ball gets the product of norms), and it does not use the",
+        "restriction sym K > 0 (unique fixed point) that the worst case imposes and that the measured worst",
+        "cases sit against. The achieved `measured` value also varies with the seed of the random starts",
+        "(cascade-8-box: 20.6 to 39.8 over seeds 0, 3, 7), so part of the gap is the search's.",
         "",
         "## Certified polytope diameter d_U",
         "",

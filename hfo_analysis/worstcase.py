@@ -39,6 +39,7 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -104,12 +105,23 @@ def _polytope_faces(input_set: InputSet) -> tuple[NDArray[np.float64], NDArray[n
 
 
 def _enumerated_fixed_point(
-    K: NDArray[np.float64], c: NDArray[np.float64], G: NDArray[np.float64], h: NDArray[np.float64]
+    K: NDArray[np.float64],
+    c: NDArray[np.float64],
+    G: NDArray[np.float64],
+    h: NDArray[np.float64],
+    project: Callable[[NDArray[np.float64]], NDArray[np.float64]],
 ) -> NDArray[np.float64] | None:
     """The solution of the VI (K u + c, {G u <= h}) by its KKT conditions on every active set of at
-    most m faces (unique when sym K > 0); None if no active set satisfies them."""
+    most m faces (unique when sym K > 0); None if no active set satisfies them.
+
+    The first active set passing the KKT test with tight tolerances is returned; failing that (an
+    ill-conditioned K blurs the signs), the one with the smallest relative violation, if it is below
+    1e-7 and its point is a fixed point of u -> Pi_U[u - (K u + c) / ||K||] (``project`` = Pi_U) to 1e-9.
+    """
     m = K.shape[0]
-    scale = 1e-9 * (1 + float(np.max(np.abs(h))))
+    h_scale = 1 + float(np.max(np.abs(h)))
+    gradient_scale = 1 + float(np.linalg.norm(K, 2)) * (1 + float(np.linalg.norm(c)))
+    best: tuple[float, NDArray[np.float64]] | None = None
     for size in range(min(m, G.shape[0]) + 1):
         for active in itertools.combinations(range(G.shape[0]), size):
             Ga = G[list(active)]
@@ -119,9 +131,17 @@ def _enumerated_fixed_point(
             except np.linalg.LinAlgError:
                 continue
             u, multipliers = solution[:m], solution[m:]
-            if np.all(G @ u <= h + scale) and np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))):
+            primal = float(np.max(G @ u - h, initial=0.0)) / h_scale
+            dual = float(np.max(-multipliers, initial=0.0)) / gradient_scale
+            if primal <= 1e-9 and np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))):
                 return u
-    return None
+            if np.isfinite(primal + dual) and (best is None or max(primal, dual) < best[0]):
+                best = (max(primal, dual), u)
+    if best is None or best[0] > 1e-7:
+        return None
+    u = best[1]
+    residual = float(np.linalg.norm(u - project(u - (K @ u + c) / float(np.linalg.norm(K, 2)))))
+    return u if residual <= 1e-9 * (1 + float(np.linalg.norm(u))) else None
 
 
 def _ball_fixed_point(K: NDArray[np.float64], c: NDArray[np.float64], ball: Ball) -> NDArray[np.float64] | None:
@@ -174,7 +194,7 @@ def perturbed_fixed_point(
         raise SolverError("perturbed fixed point: Qu + H^T Qy H_s is not positive definite; no unique fixed point")
     faces = _polytope_faces(problem.input_set)
     if faces is not None and faces[0].shape[0] <= ENUMERATION_FACES:
-        u = _enumerated_fixed_point(K, c, *faces)
+        u = _enumerated_fixed_point(K, c, *faces, problem.input_set.project)
         if u is not None:
             return u
     if isinstance(problem.input_set, Ball):

@@ -405,7 +405,7 @@ def _single_input_bound(problem: FOProblem, k: _Ingredients, a: float, b: float,
     norm_f = float(np.linalg.norm(f))
     reach = norm_f * (rho if measured else h)
     if norm_f == 0 or reach == 0:
-        return norm_T * 0.0 + abs(u_tilde) * rho
+        return abs(u_tilde) * rho  # u = u_tilde: the error is ||u_tilde q||
     f_unit = f / norm_f
 
     def error(kappa: float) -> float:

@@ -287,9 +287,13 @@ def test_constants_table_marks_and_method_column(constants_json):
     assert latex.count(r"\begin{tabular}") == 1 and r"\begin{table}" not in latex and r"\toprule" in latex
 
 
-def test_constants_table_marks_only_what_is_certified(make_random_problem):
+def test_constants_table_marks_only_what_is_certified(make_random_problem, monkeypatch):
     from hfo_analysis.constants import compute_constants
+    from hfo_analysis.sets import DiameterBracket, Polytope
 
+    # a polytope whose d_U has no exact certificate (as when its LP duals cannot be made exact)
+    uncertified = DiameterBracket(0.0, float("inf"), False, "not certified")
+    monkeypatch.setattr(Polytope, "certified_diameter", lambda self: uncertified)
     data = compute_constants(make_random_problem(3, "polytope")).to_dict()
     assert not data["r_certified"] and not data["provenance"]["d_U_certified_upper"]["certified"]
     rows = {row[0]: row for row in body_rows(constants_table(data))}

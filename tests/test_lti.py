@@ -146,7 +146,7 @@ def test_every_entry_point_agrees_at_the_table1_boundary(section6: FOProblem, mu
         with pytest.raises(ProblemError, match="plant.A: not Hurwitz"):
             spectral_info(A + mu * J)
     assert (complex_stability_radius(A + mu * J).value > 0) is hurwitz
-    assert (mu in directional_margin(A, "ones").violating_table1) is (not hurwitz)
+    assert (directional_margin(A, "ones").mu_star > mu) is hurwitz
     curve = robustness_margin(
         section6, 0.3, 1.0, "ones", deltas=[mu], refine=False, resets=("min",), random_solutions=0
     ).curve

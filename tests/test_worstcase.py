@@ -12,7 +12,8 @@ from conftest import SECTION6
 from hfo_analysis import Algorithm, Ball, Box, FOProblem, Objective, Perturbation, Plant, Polytope, ProblemError, Timing
 from hfo_analysis.cli import main
 from hfo_analysis.margins import complex_stability_radius, directional_margin
-from hfo_analysis.worstcase import fixed_point_error, worst_case
+from hfo_analysis.model import Sampling
+from hfo_analysis.worstcase import error_upper_bound, fixed_point_error, worst_case
 
 
 def _random_hurwitz(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -82,7 +83,9 @@ def test_section6_margins(section6) -> None:
     assert margin.mu_star == pytest.approx(_abscissa_bisection(A, np.ones((4, 4)), 1.0), abs=1e-9)
     assert margin.crossing == "real"
     assert margin.structured_radius == pytest.approx(0.3 * 4.0, abs=1e-11)
-    assert margin.violating_table1 == (0.3, 0.5, 0.7, 0.9)
+    # Table I's mu >= mu* leave Assumption 1: the spectral abscissa of A + mu J reaches 0
+    abscissa = [float(np.max(np.linalg.eigvals(A + mu * np.ones((4, 4))).real)) for mu in (0.1, 0.3, 0.5, 0.7, 0.9)]
+    assert abscissa[0] < 0 and all(value >= -1e-12 for value in abscissa[1:])
     sigma_min = float(np.linalg.svd(A, compute_uv=False)[-1])
     assert complex_stability_radius(A).value <= sigma_min + 1e-12
 
@@ -108,7 +111,7 @@ def test_margin_random_against_bisection(seed: int) -> None:
 def test_margin_infinite() -> None:
     A = _random_hurwitz(np.random.default_rng(8), 4)
     margin = directional_margin(A, -np.eye(4))  # A - mu I stays Hurwitz for every mu >= 0
-    assert margin.mu_star == np.inf and margin.crossing == "none" and margin.violating_table1 == ()
+    assert margin.mu_star == np.inf and margin.crossing == "none"
 
 
 # -- worst case ------------------------------------------------------------------------------------
@@ -258,6 +261,40 @@ def test_scalar_worst_case_and_upper_bound_against_the_closed_form() -> None:
     assert result.upper.value == pytest.approx(expected, rel=1e-9) and result.ratio == pytest.approx(1.0)
 
 
+def _measured_errors(problem, dA: np.ndarray, dB: np.ndarray) -> np.ndarray:
+    """Errors of the measured-output loop for a batch of (A_hat, B_hat), box U: the gradient sees the perturbed
+    plant's DC gain, K = Qu + H^T Qy (-Psi (A + A_hat)^-1 (B + B_hat)); projected iterations written out here,
+    NaN where sym K is not positive definite (no unique fixed point guaranteed, as the worst case excludes)."""
+    plant, H, Qu, Qy = problem.plant, problem.H, problem.objective.Qu, problem.objective.Qy
+    T = np.linalg.solve(plant.A[None] + dA, plant.B[None] + dB)
+    K = Qu[None] + np.einsum("ij,njk->nik", H.T @ Qy, -np.einsum("ij,njk->nik", plant.Psi, T))
+    c = H.T @ Qy @ (plant.d - problem.objective.yhat)
+    sym_min = np.linalg.eigvalsh((K + K.transpose(0, 2, 1)) / 2)[:, 0]
+    safe = np.where(sym_min > 0, sym_min, 1.0)
+    t = safe / np.linalg.norm(K, 2, axis=(1, 2)) ** 2
+    lower, upper = problem.input_set.lower, problem.input_set.upper
+    u = np.zeros((K.shape[0], K.shape[1]))
+    for _ in range(20000):
+        u = np.clip(u - t[:, None] * (np.einsum("nij,nj->ni", K, u) + c), lower, upper)
+    errors = np.linalg.norm(-np.einsum("nij,nj->ni", T, u) - problem.optimum.x, axis=1)
+    return np.where(sym_min > 0, errors, np.nan)
+
+
+@pytest.mark.parametrize("seed", [0, 5])
+def test_measured_worst_case_and_its_bound_against_random_search(make_random_problem, seed: int) -> None:
+    problem = make_random_problem(seed, "box")
+    plant = problem.plant
+    a, b = 0.3 * float(np.linalg.svd(plant.A, compute_uv=False)[-1]), 0.3
+    result = worst_case(problem, a, b, 0.0, sampling="measured", starts=4, verdict=False)
+    assert result.converges is None and "skipped" in result.converges_detail
+    assert _measured_errors(problem, result.A_hat[None], result.B_hat[None])[0] == pytest.approx(result.error, rel=1e-6)
+    rng = np.random.default_rng(seed + 200)
+    dA, dB = _sphere_batch(rng, 600, plant.A.shape, a), _sphere_batch(rng, 600, plant.B.shape, b)
+    sampled = _measured_errors(problem, dA, dB)
+    assert np.nanmax(sampled) <= result.error + 1e-9
+    assert result.error <= result.upper.value and np.isfinite(result.upper.value)
+
+
 def _ball_fixed_points(problem, dH: np.ndarray) -> np.ndarray:
     """Projected iterations onto the ball (closed-form projection), vectorised over a batch of H_hat."""
     H, Qu, Qy = problem.H, problem.objective.Qu, problem.objective.Qy
@@ -390,7 +427,7 @@ def test_cli_margin(capsys) -> None:
     assert {"complex_stability_radius", "mu_star", "real_structured_radius", "mu_star_method"} <= result.keys()
     assert result["mu_star"] == pytest.approx(0.3)
     assert main(["margin", str(SECTION6)]) == 0
-    assert "violates Assumption 1" in capsys.readouterr().out
+    assert "mu*                     0.3" in capsys.readouterr().out
 
 
 def test_cli_worst_case(capsys) -> None:
@@ -418,3 +455,18 @@ def test_cli_errors(capsys, tmp_path) -> None:
     bad = tmp_path / "bad.npy"
     np.save(bad, np.ones((3, 3)))
     _one_line_error(capsys, ["margin", str(SECTION6), "--direction", str(bad)], "direction: expected 4 rows")
+
+
+def test_single_input_bounds_hold_against_random_search(section6) -> None:
+    """m = 1 (the scalar loop-gain bound): above every sampled error, for both samplings."""
+    plant = section6.plant
+    a, b, h = 0.3 * float(np.linalg.svd(plant.A, compute_uv=False)[-1]), 0.3, 0.3
+    rng = np.random.default_rng(11)
+    dA, dB = _sphere_batch(rng, 400, plant.A.shape, a), _sphere_batch(rng, 400, plant.B.shape, b)
+    measured = error_upper_bound(section6, a, b, 0.0, Sampling.MEASURED).value
+    assert np.nanmax(_measured_errors(section6, dA, dB)) <= measured
+    dH = _sphere_batch(rng, 400, section6.H.shape, h)
+    us = _random_fixed_points(section6, dH)
+    xs = -np.linalg.solve(plant.A[None] + dA, np.einsum("nij,nj->ni", plant.B[None] + dB, us)[..., None])[..., 0]
+    sampled = float(np.max(np.linalg.norm(xs - section6.optimum.x, axis=1)))
+    assert sampled <= error_upper_bound(section6, a, b, h, Sampling.PRE_JUMP).value

@@ -217,7 +217,9 @@ def perturbation_direction(problem: FOProblem, kind: str | None = None) -> Pertu
             "ones", np.ones((plant.n, plant.n)), np.ones((plant.n, plant.m)), np.ones((plant.p, plant.m))
         )
     if problem.perturbation is None:
-        raise ProblemError(f"direction {kind!r}: the problem has no [perturbation] section (use --direction ones)")
+        raise ProblemError(
+            f"direction {kind!r}: the problem has no [perturbation] section (direction 'ones' needs none)"
+        )
     pert = problem.perturbation
     A_hat, B_hat, H_hat = problem.perturbation_matrices()
     timers = {name: getattr(pert, name) for name in _TIMERS}
@@ -515,8 +517,8 @@ def robustness_margin(
 ) -> RobustnessResult:
     """Estimate the largest delta with sampled solutions of H_FO^{delta iota} (tau, eps)-close to H_FO.
 
-    A sampled estimate of the delta of Theorem 3 (th:robust) along one direction iota, with the
-    (tau, epsilon)-closeness of Definition def:teclose computed by
+    A sampled estimate of the delta of Theorem 3 along one direction iota, with the
+    (tau, epsilon)-closeness of the paper computed by
     :func:`~hfo_analysis.arc.closeness`; see the module docstring for the method and its limits.
     It is not a certificate (``certified = False``).
 
@@ -570,14 +572,9 @@ def robustness_margin(
     >>> result.delta_max, result.delta_fail, result.certified
     (0.001, 0.01, False)
     """
+    # Long only by its signature and docstring (15 documented options); the body is the steps in order.
     tau, eps = as_scalar(tau, "tau", positive=True), as_scalar(eps, "eps", positive=True)
-    if not isinstance(points, int) or points < 2:
-        raise ProblemError(f"points: expected an integer >= 2, found {points!r}")
-    if not isinstance(random_solutions, int) or random_solutions < 0:
-        raise ProblemError(f"random_solutions: expected a non-negative integer, found {random_solutions!r}")
-    for policy in resets:
-        if policy not in ("min", "max", "mid"):
-            raise ProblemError(f"resets: expected min, max or mid, found {policy!r}")
+    _check_sampling(points, random_solutions, resets)
     semantics = parse_semantics(semantics, sampling=sampling, case3=case3)  # its reset policies are sampled here
     sampling, case3 = semantics.sampling.value, semantics.case3.value
     if not isinstance(direction, PerturbationDirection):
@@ -585,11 +582,7 @@ def robustness_margin(
     limit, binding, inclusive = direction.admissible_limit(problem)
     if limit <= 0:
         raise ProblemError(f"direction {direction.name!r}: every delta > 0 violates {binding}")
-    solutions = tuple(SampledSolution(policy, None, case3) for policy in resets) + tuple(
-        SampledSolution("random", seed + i, case3) for i in range(random_solutions)
-    )
-    if not solutions:
-        raise ProblemError("solutions: expected at least one reset policy or random solution")
+    solutions = _sampled_solutions(resets, random_solutions, seed, case3)
     nominal = _Nominal(problem, sampling, case3, tau + 1.0, math.floor(tau) + 1)
     evaluate = _Evaluator(problem, direction, tau, solutions, sampling, points, nominal)
     notes: list[str] = []
@@ -598,8 +591,7 @@ def robustness_margin(
         evaluate, grid_values, eps, 0.999 * limit if deltas is None else None, refine, rtol, max_refinements
     )
     curve = tuple(sorted(evaluate.cache.values(), key=lambda p: p.delta))
-    values = [point.epsilon for point in curve]
-    monotone = all(b >= a * (1 - 1e-9) for a, b in itertools.pairwise(values))
+    monotone = all(b.epsilon >= a.epsilon * (1 - 1e-9) for a, b in itertools.pairwise(curve))
     notes += _notes(curve, lo, hi, eps, monotone, refine, rtol)
     return RobustnessResult(
         delta_max=lo,
@@ -617,6 +609,29 @@ def robustness_margin(
         method=_METHOD,
         notes=tuple(notes),
     )
+
+
+def _check_sampling(points: int, random_solutions: int, resets: Sequence[str]) -> None:
+    """Raise :class:`ProblemError` unless the sampling options of :func:`robustness_margin` are valid."""
+    if not isinstance(points, int) or points < 2:
+        raise ProblemError(f"points: expected an integer >= 2, found {points!r}")
+    if not isinstance(random_solutions, int) or random_solutions < 0:
+        raise ProblemError(f"random_solutions: expected a non-negative integer, found {random_solutions!r}")
+    for policy in resets:
+        if policy not in ("min", "max", "mid"):
+            raise ProblemError(f"resets: expected min, max or mid, found {policy!r}")
+
+
+def _sampled_solutions(
+    resets: Sequence[str], random_solutions: int, seed: int, case3: str
+) -> tuple[SampledSolution, ...]:
+    """One solution per reset policy, then ``random_solutions`` random ones with seeds seed, seed + 1, ..."""
+    solutions = tuple(SampledSolution(policy, None, case3) for policy in resets) + tuple(
+        SampledSolution("random", seed + i, case3) for i in range(random_solutions)
+    )
+    if not solutions:
+        raise ProblemError("solutions: expected at least one reset policy or random solution")
+    return solutions
 
 
 def _grid(

@@ -248,7 +248,7 @@ def write_report(
     """
     out = Path(directory)
     if out.exists() and not out.is_dir():
-        raise ProblemError(f"-o: {str(out)!r} exists and is not a directory")
+        raise ProblemError(f"directory: {str(out)!r} exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
     c, main = analysis.constants, analysis.main_sampling
     name = analysis.problem.name or "problem"

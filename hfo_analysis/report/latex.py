@@ -21,7 +21,6 @@ Conventions
 
 from __future__ import annotations
 
-import functools
 import math
 import re
 import shutil
@@ -356,59 +355,16 @@ def plain_math(text: str) -> str:
     words: list[str] = []
     depth = 0
     previous = ""
-
-    def flush() -> None:
-        nonlocal depth
-        trailing: list[str] = []
-        while run and (run[-1].isspace() or run[-1] in (",", "(", "[", "-")) and depth == 0:
-            trailing.append(run.pop())
-        run.extend("}" * depth)
-        depth = 0
-        body = _join_math(run)
-        if body and any(piece not in _MATH_PUNCTUATION and not piece.isspace() for piece in run):
-            if len(body) > _BREAKABLE_MATH:  # a long list of numbers may break after its commas
-                body = body.replace(", ", r",\allowbreak ")
-            out.append(f"${body}$")
-        elif body:
-            out.append(latex_escape(body))
-        words.extend(reversed(trailing))
-        run.clear()
-
     for match in _TOKEN.finditer(text):
         kind, token = match.lastgroup or "other", match.group(0)
-        math: str | None = None
         if kind == "space":
             (run if run else words).append(" ")
             continue
-        if kind == "number":
-            math = "{" + token + "}" if run and run[-1] == "^" and len(token) > 1 else token
-        elif kind == "norm":
-            math = r"\|"
-        elif kind == "op":
-            math = _OPERATORS[token]
-        elif kind == "group" and run:
-            depth += 1
-            math = "^{"
-        elif kind == "word":
-            if token in _SYMBOLS:
-                math = _SYMBOLS[token]
-            elif token == "x" and previous[:1].isdigit():
-                math = r"\times"
-            elif depth or (len(token) == 1 and token in _LETTERS):
-                math = token
-        elif token == ")" and depth:
-            depth -= 1
-            math = "}"
-        elif token == "^" and run:
-            math = "^"
-        elif token in ")]":
-            opening = "(" if token == ")" else "["
-            math = token if run and run.count(opening) > run.count(token) else None
-        elif token in _MATH_PUNCTUATION and (run or token not in ","):
-            math = token
+        math, depth = _token_math(kind, token, run, depth, previous)
         if math is None:
             if run:
-                flush()
+                _flush_math(run, depth, out, words)
+                depth = 0
             words.append(token)
         else:
             if not run:
@@ -417,9 +373,61 @@ def plain_math(text: str) -> str:
             run.append(math)
         previous = token
     if run:
-        flush()
+        _flush_math(run, depth, out, words)
     out.append(latex_escape("".join(words)))
     return "".join(out)
+
+
+def _token_math(kind: str, token: str, run: list[str], depth: int, previous: str) -> tuple[str | None, int]:
+    """The math-mode form of one token of :func:`plain_math` (``None``: text) and the new ``^(`` depth.
+
+    ``run`` is the math run so far, ``depth`` the open ``^(...)`` groups, ``previous`` the last token.
+    """
+    if kind == "number":
+        return ("{" + token + "}" if run and run[-1] == "^" and len(token) > 1 else token), depth
+    if kind == "norm":
+        return r"\|", depth
+    if kind == "op":
+        return _OPERATORS[token], depth
+    if kind == "group":
+        return ("^{", depth + 1) if run else (None, depth)
+    if kind == "word":
+        if token in _SYMBOLS:
+            return _SYMBOLS[token], depth
+        if token == "x" and previous[:1].isdigit():
+            return r"\times", depth
+        return (token if depth or (len(token) == 1 and token in _LETTERS) else None), depth
+    if token == ")" and depth:
+        return "}", depth - 1
+    if token == "^" and run:
+        return "^", depth
+    if token in ")]":
+        opening = "(" if token == ")" else "["
+        return (token if run and run.count(opening) > run.count(token) else None), depth
+    if token in _MATH_PUNCTUATION and (run or token not in ","):
+        return token, depth
+    return None, depth
+
+
+def _flush_math(run: list[str], depth: int, out: list[str], words: list[str]) -> None:
+    """End the math run of :func:`plain_math`: close its ``depth`` groups, append it to ``out``, empty it.
+
+    Trailing spaces and openers (``,``, ``(``, ``[``, ``-``) go back to the text ``words``; a run of
+    punctuation only is text.
+    """
+    trailing: list[str] = []
+    while run and (run[-1].isspace() or run[-1] in (",", "(", "[", "-")) and depth == 0:
+        trailing.append(run.pop())
+    run.extend("}" * depth)
+    body = _join_math(run)
+    if body and any(piece not in _MATH_PUNCTUATION and not piece.isspace() for piece in run):
+        if len(body) > _BREAKABLE_MATH:  # a long list of numbers may break after its commas
+            body = body.replace(", ", r",\allowbreak ")
+        out.append(f"${body}$")
+    elif body:
+        out.append(latex_escape(body))
+    words.extend(reversed(trailing))
+    run.clear()
 
 
 # -- table assembly --------------------------------------------------------------------------------
@@ -594,6 +602,131 @@ def verdict_details(checks: Mapping[str, Mapping[str, Any]]) -> list[str]:
 # -- constants -------------------------------------------------------------------------------------
 
 
+def _proven(d: Mapping[str, Any], key: str) -> bool:
+    """``key`` is present and its provenance says certified (no provenance: not certified)."""
+    return key in d and bool(d.get("provenance", {}).get(key, {}).get("certified", False))
+
+
+def _bound(d: Mapping[str, Any], key: str, digits: int, certified: bool = True) -> str:
+    """The certified upper bound of ``key`` if there is one (rounded up, marked), else its float."""
+    upper = f"{key}_certified_upper"
+    certified = certified and _proven(d, upper)
+    return _certified(d[upper] if certified else d[key], certified, digits)
+
+
+def _provenance_row(symbol: str, value: str, key: str) -> list[str]:
+    """A row whose method is the provenance text of ``key`` (:data:`CONSTANTS_PROVENANCE`)."""
+    return [symbol, value, plain_math(CONSTANTS_PROVENANCE[key])]
+
+
+def _optimum_rows(d: Mapping[str, Any], g: int) -> list[list[str]]:
+    """The optimum (u tilde, x tilde) of problem (4)."""
+    return [
+        _provenance_row(r"$\tilde u$", vector_cell(d["u_opt"], g, r"\tilde u"), "u_opt"),
+        _provenance_row(r"$\tilde x$", vector_cell(d["x_opt"], g, r"\tilde x"), "x_opt"),
+    ]
+
+
+def _plant_rows(d: Mapping[str, Any], g: int) -> list[list[str]]:
+    """rho, the slowest eigenvalue, the decay bound of e^{At}, ||B|| and d_U."""
+    return [
+        [
+            r"$\rho$",
+            latex_number(d["rho"], g, unit=PER_SECOND),
+            r"$\min_i |\mathrm{Re}\,\lambda_i(A)|$, LAPACK eigenvalues",
+        ],
+        [
+            r"slowest $\lambda(A)$",
+            "defective" if d["defective"] else "semisimple",
+            f"algebraic multiplicity {d['algebraic_multiplicity']}, geometric {d['geometric_multiplicity']} (SVD rank)",
+        ],
+        *_decay_rows(d, g, "A"),
+        _provenance_row(r"$\|B\|$", _bound(d, "norm_B", g), "norm_B_certified_upper"),
+        [
+            r"$d_{\mathcal U}$",
+            _bound(d, "d_U", g),
+            r"diameter of $\mathcal U$, "
+            + ("closed form (exact)" if d["d_U_exact"] else "upper bound")
+            + ("" if _proven(d, "d_U_certified_upper") else ", not verified"),
+        ],
+    ]
+
+
+def _gain_rows(d: Mapping[str, Any], g: int) -> list[list[str]]:
+    """L, lambda_min(Qu), gamma, q of Lemma 3 and the sound contraction factor."""
+    q_ok = "yes" if d["q_in_unit_interval"] else r"\textbf{no}"
+    return [
+        _provenance_row(r"$L$", latex_number(d["L"], g), "L"),
+        _provenance_row(r"$\lambda_{\min}(Q_u)$", latex_number(d["mu_u"], g), "mu_u"),
+        [
+            r"$\gamma$",
+            latex_number(d["gamma"], g),
+            rf"data; the paper asks $\gamma < 2/(\lambda_{{\min}}(Q_u)+L) = {math_number(d['gamma_max_paper'], g)}$",
+        ],
+        [
+            r"$q$",
+            latex_number(d["q"], g),
+            rf"$1 - 2\gamma\lambda_{{\min}}(Q_u) + \gamma^2L^2$ (Lemma 3); in $(0,1)$: {q_ok} "
+            rf"(iff $\gamma < 2\lambda_{{\min}}(Q_u)/L^2 = {math_number(d['gamma_max_q'], g)}$)",
+        ],
+        [
+            r"$\|I - \gamma Q_u\|$",
+            latex_number(d["contraction_factor"], g),
+            rf"sound contraction per gradient step, $y_s$ held ($\sqrt q = {math_number(d['sqrt_q'], g)}$)",
+        ],
+    ]
+
+
+def _timing_rows(d: Mapping[str, Any], g: int) -> list[list[str]]:
+    """ell of Assumption 2 and the timing data."""
+    return [
+        [
+            r"$\ell$",
+            latex_number(d["ell"], g),
+            r"largest $\ell$ with $\ell\,\tau_{g,\mathrm{comp}} \le \tau_{c,\min}$ (Ass. 2)",
+        ],
+        [r"$\tau_{g,\mathrm{comp}}$", latex_number(d["tau_comp"], g, unit=SECONDS), "data"],
+        [r"$\tau_{c,\min}$", latex_number(d["tau_min"], g, unit=SECONDS), "data"],
+        [r"$\tau_{c,\max}$", latex_number(d["tau_max"], g, unit=SECONDS), "data"],
+    ]
+
+
+def _radius_rows(d: Mapping[str, Any], g: int) -> list[list[str]]:
+    """The radii r, r_proof, r_global, r_sound, r_any_input and whether Theorem 1 applies."""
+    r_cert = bool(d["r_certified"])
+
+    def radius(key: str) -> str:
+        return _bound(d, key, g, certified=r_cert)
+
+    return [
+        [
+            r"$r$",
+            radius("r"),
+            r"Theorem 1, with $e^{-\rho'\tau_{c,\min}}$ as defined"
+            + ("" if r_cert else r"; \textbf{radii not certified}"),
+        ],
+        [r"$r_{\mathrm{proof}}$", radius("r_proof"), r"with $e^{-\rho'\tau_{c,\max}}$, as the proof supports"],
+        [r"$r_{\mathrm{global}}$", radius("r_global"), r"Theorem 2, $e^{-2\rho'\tau_{c,\max}}$"],
+        [
+            r"$r_{\mathrm{sound}}$",
+            radius("r_sound"),
+            r"sound factor $\min(1, \|I-\gamma Q_u\|)^{\ell}$ for $q^{\ell/2}$",
+        ],
+        [
+            r"$r_{\mathrm{any}}$",
+            radius("r_any_input"),
+            r"$M\|B\|d_{\mathcal U}/\rho'$: what any input sequence in $\mathcal U$ gives",
+        ],
+        [
+            "Theorem 1",
+            "applies" if d["theorem1_applies"] else r"\textbf{does not apply}",
+            "its hypotheses hold"
+            if d["theorem1_applies"]
+            else "a hypothesis fails (check table): the radii are formulas only",
+        ],
+    ]
+
+
 def constants_table(
     data: Mapping[str, Any],
     *,
@@ -626,94 +759,12 @@ def constants_table(
         r_proof (the limit of the bound of Theorem 1), r_global (Theorem 2), r_sound and
         r_any_input = M ||B|| d_U / rho'.
     """
-    d, g = data, digits
-    r_cert = bool(d["r_certified"])
-
-    def number(key: str, **options: Any) -> str:
-        return latex_number(d[key], g, **options)
-
-    def proven(key: str) -> bool:
-        """``key`` is present and its provenance says certified (no provenance: not certified)."""
-        return key in d and bool(d.get("provenance", {}).get(key, {}).get("certified", False))
-
-    def bound(key: str, certified: bool = True) -> str:
-        """The certified upper bound of ``key`` if there is one (rounded up, marked), else its float."""
-        upper = f"{key}_certified_upper"
-        certified = certified and proven(upper)
-        return _certified(d[upper] if certified else d[key], certified, g)
-
-    radius = functools.partial(bound, certified=r_cert)
-
-    q_ok = "yes" if d["q_in_unit_interval"] else r"\textbf{no}"
     rows = [
-        [r"$\tilde u$", vector_cell(d["u_opt"], g, r"\tilde u"), plain_math(CONSTANTS_PROVENANCE["u_opt"])],
-        [r"$\tilde x$", vector_cell(d["x_opt"], g, r"\tilde x"), plain_math(CONSTANTS_PROVENANCE["x_opt"])],
-        [r"$\rho$", number("rho", unit=PER_SECOND), r"$\min_i |\mathrm{Re}\,\lambda_i(A)|$, LAPACK eigenvalues"],
-        [
-            r"slowest $\lambda(A)$",
-            "defective" if d["defective"] else "semisimple",
-            f"algebraic multiplicity {d['algebraic_multiplicity']}, geometric {d['geometric_multiplicity']} (SVD rank)",
-        ],
-        *_decay_rows(d, g, "A"),
-        [
-            r"$\|B\|$",
-            bound("norm_B"),
-            plain_math(CONSTANTS_PROVENANCE["norm_B_certified_upper"]),
-        ],
-        [
-            r"$d_{\mathcal U}$",
-            bound("d_U"),
-            r"diameter of $\mathcal U$, "
-            + ("closed form (exact)" if d["d_U_exact"] else "upper bound")
-            + ("" if proven("d_U_certified_upper") else ", not verified"),
-        ],
-        [r"$L$", number("L"), plain_math(CONSTANTS_PROVENANCE["L"])],
-        [r"$\lambda_{\min}(Q_u)$", number("mu_u"), plain_math(CONSTANTS_PROVENANCE["mu_u"])],
-        [
-            r"$\gamma$",
-            number("gamma"),
-            rf"data; the paper asks $\gamma < 2/(\lambda_{{\min}}(Q_u)+L) = {math_number(d['gamma_max_paper'], g)}$",
-        ],
-        [
-            r"$q$",
-            number("q"),
-            rf"$1 - 2\gamma\lambda_{{\min}}(Q_u) + \gamma^2L^2$ (Lemma 3); in $(0,1)$: {q_ok} "
-            rf"(iff $\gamma < 2\lambda_{{\min}}(Q_u)/L^2 = {math_number(d['gamma_max_q'], g)}$)",
-        ],
-        [
-            r"$\|I - \gamma Q_u\|$",
-            number("contraction_factor"),
-            rf"sound contraction per gradient step, $y_s$ held ($\sqrt q = {math_number(d['sqrt_q'], g)}$)",
-        ],
-        [r"$\ell$", number("ell"), r"largest $\ell$ with $\ell\,\tau_{g,\mathrm{comp}} \le \tau_{c,\min}$ (Ass. 2)"],
-        [r"$\tau_{g,\mathrm{comp}}$", number("tau_comp", unit=SECONDS), "data"],
-        [r"$\tau_{c,\min}$", number("tau_min", unit=SECONDS), "data"],
-        [r"$\tau_{c,\max}$", number("tau_max", unit=SECONDS), "data"],
-        [
-            r"$r$",
-            radius("r"),
-            r"Theorem 1, with $e^{-\rho'\tau_{c,\min}}$ as defined"
-            + ("" if r_cert else r"; \textbf{radii not certified}"),
-        ],
-        [r"$r_{\mathrm{proof}}$", radius("r_proof"), r"with $e^{-\rho'\tau_{c,\max}}$, as the proof supports"],
-        [r"$r_{\mathrm{global}}$", radius("r_global"), r"Theorem 2, $e^{-2\rho'\tau_{c,\max}}$"],
-        [
-            r"$r_{\mathrm{sound}}$",
-            radius("r_sound"),
-            r"sound factor $\min(1, \|I-\gamma Q_u\|)^{\ell}$ for $q^{\ell/2}$",
-        ],
-        [
-            r"$r_{\mathrm{any}}$",
-            radius("r_any_input"),
-            r"$M\|B\|d_{\mathcal U}/\rho'$: what any input sequence in $\mathcal U$ gives",
-        ],
-        [
-            "Theorem 1",
-            "applies" if d["theorem1_applies"] else r"\textbf{does not apply}",
-            "its hypotheses hold"
-            if d["theorem1_applies"]
-            else "a hypothesis fails (check table): the radii are formulas only",
-        ],
+        *_optimum_rows(data, digits),
+        *_plant_rows(data, digits),
+        *_gain_rows(data, digits),
+        *_timing_rows(data, digits),
+        *_radius_rows(data, digits),
     ]
     return _quantity_table(rows, ("3.4cm", "7.6cm"), "constants", caption, label, floating)
 

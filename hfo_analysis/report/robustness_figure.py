@@ -11,10 +11,11 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from ..robustness import RobustnessResult
+from ..robustness import RobustnessPoint, RobustnessResult
 from .figures import FIGURE_SIZE, SMALL_FONT, TITLE_FONT, save_figure
 from .latex import math_number
 
@@ -53,6 +54,29 @@ def robustness_figure(result: RobustnessResult, *, mu_star: float | None = None)
     curve = [point for point in result.curve if point.delta > 0]
     deltas = np.array([point.delta for point in curve])
     figure, axis = plt.subplots(figsize=FIGURE_SIZE, layout="constrained")
+    _draw_solutions(axis, result, curve, deltas)
+    eps_curve = _drawable(np.array([point.epsilon for point in curve]))
+    _draw_epsilon(axis, curve, deltas, eps_curve)
+    _shade_unstable(axis, curve, deltas, mu_star)
+    _draw_thresholds(axis, result)
+    axis.set_xscale("log")
+    axis.set_yscale("log")
+    axis.set_xlabel(r"perturbation scale $\delta$")
+    axis.set_ylabel(r"sampled $(\tau, \varepsilon)$-closeness $\varepsilon(\delta)$")
+    figure.suptitle(
+        f"robustness along '{result.direction.name}' ($\\tau = {math_number(result.tau, 4)}$, "
+        f"sampling {result.sampling}): a sampled estimate, not certified",
+        fontsize=TITLE_FONT,
+    )
+    axis.grid(True, which="major", alpha=0.3)
+    figure.legend(loc="outside lower center", ncol=3, fontsize=SMALL_FONT, frameon=False)
+    return figure
+
+
+def _draw_solutions(
+    axis: Axes, result: RobustnessResult, curve: list[RobustnessPoint], deltas: NDArray[np.float64]
+) -> None:
+    """The thin grey lines: each sampled solution's epsilon against delta (one legend entry)."""
     per_solution = np.array([point.per_solution for point in curve]).reshape(len(curve), len(result.solutions))
     for index, solution in enumerate(result.solutions):
         axis.plot(
@@ -64,7 +88,12 @@ def robustness_figure(result: RobustnessResult, *, mu_star: float | None = None)
             label=f"each of the {len(result.solutions)} sampled solutions" if index == 0 else None,
             gid=f"solution:{solution.label}",
         )
-    eps_curve = _drawable(np.array([point.epsilon for point in curve]))
+
+
+def _draw_epsilon(
+    axis: Axes, curve: list[RobustnessPoint], deltas: NDArray[np.float64], eps_curve: NDArray[np.float64]
+) -> None:
+    """The thick line eps(delta), with the points whose jump sequences differ circled."""
     axis.plot(
         deltas,
         eps_curve,
@@ -88,6 +117,12 @@ def robustness_figure(result: RobustnessResult, *, mu_star: float | None = None)
             label="jump sequences differ",
             gid="patterns",
         )
+
+
+def _shade_unstable(
+    axis: Axes, curve: list[RobustnessPoint], deltas: NDArray[np.float64], mu_star: float | None
+) -> None:
+    """Shade the deltas where A + delta A_hat is not Hurwitz: from mu_star, else the first such delta."""
     unstable = [point.delta for point in curve if not point.hurwitz]
     start = mu_star if mu_star is not None and np.isfinite(mu_star) else (min(unstable) if unstable else None)
     if start is not None and deltas.size and start <= deltas.max():
@@ -100,35 +135,16 @@ def robustness_figure(result: RobustnessResult, *, mu_star: float | None = None)
             gid="unstable",
             label=rf"$A + \delta\hat A$ not Hurwitz (from {origin})",
         )
-    axis.axhline(
-        result.eps,
-        color="tab:blue",
-        ls="--",
-        lw=1.2,
-        label=rf"target $\varepsilon = {math_number(result.eps, 4)}$",
-        gid="target",
-    )
+
+
+def _draw_thresholds(axis: Axes, result: RobustnessResult) -> None:
+    """The target eps (horizontal) and, when positive, delta_max (vertical) as dashed lines."""
+    lines = [(axis.axhline, result.eps, "tab:blue", rf"target $\varepsilon = {math_number(result.eps, 4)}$", "target")]
     if result.delta_max > 0:
-        axis.axvline(
-            result.delta_max,
-            color="tab:green",
-            ls="--",
-            lw=1.2,
-            label=rf"$\delta_{{\max}} = {math_number(result.delta_max, 4)}$",
-            gid="delta_max",
-        )
-    axis.set_xscale("log")
-    axis.set_yscale("log")
-    axis.set_xlabel(r"perturbation scale $\delta$")
-    axis.set_ylabel(r"sampled $(\tau, \varepsilon)$-closeness $\varepsilon(\delta)$")
-    figure.suptitle(
-        f"robustness along '{result.direction.name}' ($\\tau = {math_number(result.tau, 4)}$, "
-        f"sampling {result.sampling}): a sampled estimate, not certified",
-        fontsize=TITLE_FONT,
-    )
-    axis.grid(True, which="major", alpha=0.3)
-    figure.legend(loc="outside lower center", ncol=3, fontsize=SMALL_FONT, frameon=False)
-    return figure
+        delta_label = rf"$\delta_{{\max}} = {math_number(result.delta_max, 4)}$"
+        lines.append((axis.axvline, result.delta_max, "tab:green", delta_label, "delta_max"))
+    for draw, value, color, label, gid in lines:
+        draw(value, color=color, ls="--", lw=1.2, label=label, gid=gid)
 
 
 def plot_robustness(result: RobustnessResult, path: str | Path, *, mu_star: float | None = None) -> Path:

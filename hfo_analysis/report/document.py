@@ -217,6 +217,47 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
+def _write_tables(analysis: ProblemAnalysis, out: Path) -> list[Path]:
+    """The constants, verdict, check and (with a design) design tables, written to ``out``."""
+    main = analysis.main_sampling
+    tables = [
+        _write(out / "constants.tex", constants_table(analysis.constants.to_dict())),
+        _write(out / "verdicts.tex", verdict_table({s.value: r for s, r in analysis.checks.items()})),
+        _write(out / f"check_{main.value}.tex", check_table(analysis.checks[main])),
+    ]
+    if analysis.design is not None:
+        tables.append(_write(out / "design.tex", design_table(analysis.design.to_dict())))
+    return tables
+
+
+def _write_figures(analysis: ProblemAnalysis, out: Path) -> list[Path]:
+    """The error, arc and rate figures, the perturbed error and the design trade-off where they apply."""
+    c, main, problem = analysis.constants, analysis.main_sampling, analysis.problem
+    name = problem.name or "problem"
+    nominal = {rf"$\mathcal{{H}}_{{FO}}$, {s.sampling.value}": s.arc for s in analysis.simulations if not s.perturbed}
+    window = analysis.simulations[0].late_window
+    error_title = f"{name}: reset {analysis.options.reset}"
+    figures = [plot_error(nominal, c.x_opt, c, out / "error.pdf", title=error_title, late_window=window)]
+    main_run = next(s for s in analysis.simulations if s.sampling == main and not s.perturbed)
+    arc_title = f"{name}: sampling {main.value}"
+    figures.append(
+        plot_arc(main_run.arc, c.x_opt, out / "arc.pdf", title=arc_title, u_opt=c.u_opt, input_set=problem.input_set)
+    )
+    figures.append(plot_bound(radius_versus_rate(problem.plant.A, c), c, out / "rate.pdf", title=name))
+    perturbed = [s for s in analysis.simulations if s.perturbed]
+    if perturbed:
+        runs = {
+            rf"$\mathcal{{H}}_{{FO}}$, {main.value}": main_run.arc,
+            rf"$\mathcal{{H}}_{{FO}}^{{\iota}}$, {main.value}": perturbed[0].arc,
+        }
+        reference = frozenset(list(runs)[1:])
+        path = out / "perturbed.pdf"
+        figures.append(plot_error(runs, c.x_opt, c, path, title=name, reference=reference, late_window=window))
+    if analysis.design is not None:
+        figures.append(plot_tradeoff(analysis.design, out / "tradeoff.pdf", title=name))
+    return figures
+
+
 def write_report(
     analysis: ProblemAnalysis, directory: str | Path, *, compile_pdf: bool = True, command: str | None = None
 ) -> ReportFiles:
@@ -250,52 +291,10 @@ def write_report(
     if out.exists() and not out.is_dir():
         raise ProblemError(f"directory: {str(out)!r} exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
-    c, main = analysis.constants, analysis.main_sampling
-    name = analysis.problem.name or "problem"
-    tables = [
-        _write(out / "constants.tex", constants_table(c.to_dict())),
-        _write(out / "verdicts.tex", verdict_table({s.value: r for s, r in analysis.checks.items()})),
-        _write(out / f"check_{main.value}.tex", check_table(analysis.checks[main])),
-    ]
-    nominal = {rf"$\mathcal{{H}}_{{FO}}$, {s.sampling.value}": s.arc for s in analysis.simulations if not s.perturbed}
-    window = analysis.simulations[0].late_window
-    problem = analysis.problem
-    error_title = f"{name}: reset {analysis.options.reset}"
-    figures = [plot_error(nominal, c.x_opt, c, out / "error.pdf", title=error_title, late_window=window)]
-    main_run = next(s for s in analysis.simulations if s.sampling == main and not s.perturbed)
-    figures.append(
-        plot_arc(
-            main_run.arc,
-            c.x_opt,
-            out / "arc.pdf",
-            title=f"{name}: sampling {main.value}",
-            u_opt=c.u_opt,
-            input_set=problem.input_set,
-        )
-    )
-    figures.append(plot_bound(radius_versus_rate(problem.plant.A, c), c, out / "rate.pdf", title=name))
-    perturbed = [s for s in analysis.simulations if s.perturbed]
-    if perturbed:
-        runs = {
-            rf"$\mathcal{{H}}_{{FO}}$, {main.value}": main_run.arc,
-            rf"$\mathcal{{H}}_{{FO}}^{{\iota}}$, {main.value}": perturbed[0].arc,
-        }
-        figures.append(
-            plot_error(
-                runs,
-                c.x_opt,
-                c,
-                out / "perturbed.pdf",
-                title=name,
-                reference=frozenset(list(runs)[1:]),
-                late_window=window,
-            )
-        )
-    if analysis.design is not None:
-        tables.append(_write(out / "design.tex", design_table(analysis.design.to_dict())))
-        figures.append(plot_tradeoff(analysis.design, out / "tradeoff.pdf", title=name))
+    tables, figures = _write_tables(analysis, out), _write_figures(analysis, out)
     body = _body(analysis, [p.name for p in tables], [p.name for p in figures], command)
-    tex = _write(out / "report.tex", latex_document(body, title=f"hfo report: {name}"))
+    title = f"hfo report: {analysis.problem.name or 'problem'}"
+    tex = _write(out / "report.tex", latex_document(body, title=title))
     pdf = out / compile_latex(tex).name if compile_pdf and pdflatex_available() else None
     return ReportFiles(out, tex, pdf, tuple(tables), tuple(figures))
 

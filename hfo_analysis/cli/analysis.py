@@ -11,8 +11,8 @@ from ..problem import FOProblem
 from ..provenance import CONSTANTS_PROVENANCE
 from .common import (
     add_case3,
-    add_command,
     add_json,
+    add_problem_command,
     add_sampling,
     format_number,
     format_vector,
@@ -123,8 +123,7 @@ def _constants_human(result: dict[str, Any]) -> str:
 
 
 def _add_constants(commands: argparse._SubParsersAction) -> None:
-    parser = add_command(commands, "constants")
-    parser.add_argument("file", help="problem file (TOML)")
+    parser = add_problem_command(commands, "constants")
     add_json(parser)
     parser.set_defaults(run=_constants_command, human=_constants_human)
 
@@ -148,8 +147,7 @@ def _check_human(result: dict[str, Any]) -> str:
 
 
 def _add_check(commands: argparse._SubParsersAction) -> None:
-    parser = add_command(commands, "check")
-    parser.add_argument("file", help="problem file (TOML)")
+    parser = add_problem_command(commands, "check")
     add_sampling(parser)
     add_case3(parser)
     add_json(parser)

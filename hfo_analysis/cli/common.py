@@ -86,6 +86,13 @@ def add_command(commands: argparse._SubParsersAction, name: str, **options: Any)
     return commands.add_parser(name, help=COMMANDS[name][1], **options)
 
 
+def add_problem_command(commands: argparse._SubParsersAction, name: str) -> argparse.ArgumentParser:
+    """:func:`add_command` for a sub-command that reads one problem file, its positional ``file``."""
+    parser = add_command(commands, name)
+    parser.add_argument("file", help="problem file (TOML)")
+    return parser
+
+
 def add_sampling(
     parser: argparse.ArgumentParser,
     help: str = "value of y_s at an input change (default: pre_jump, the jump map G2 as written)",

@@ -16,9 +16,9 @@ from ..design import DESIGN_METHODS
 from ..errors import ProblemError
 from ..problem import FOProblem
 from .common import (
-    add_command,
     add_json,
     add_output,
+    add_problem_command,
     add_semantics,
     add_t_end,
     positive,
@@ -233,8 +233,7 @@ def _plot_human(result: dict[str, Any]) -> str:
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``plot``."""
-    parser = add_command(commands, "plot")
-    parser.add_argument("file", help="problem file (TOML)")
+    parser = add_problem_command(commands, "plot")
     parser.add_argument(
         "--kind",
         choices=KINDS,

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 from ..model import Sampling
 from ..problem import FOProblem
 from ..semantics import DEFAULT_SEMANTICS, DEFAULT_T_END
-from .common import add_command, add_json, add_output, positive
+from .common import add_json, add_output, add_problem_command, positive
 from .progress import progress
 
 if TYPE_CHECKING:
@@ -75,8 +75,7 @@ def _report_human(result: dict[str, Any]) -> str:
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``report``."""
-    parser = add_command(commands, "report")
-    parser.add_argument("file", help="problem file (TOML)")
+    parser = add_problem_command(commands, "report")
     add_output(parser, "-o", "--output", kind="directory", required=True, help="output directory (created if missing)")
     parser.add_argument("--quick", action="store_true", help="skip the pre-feedback design; simulate to t = 10")
     parser.add_argument(

@@ -8,7 +8,7 @@ from typing import Any
 
 from ..errors import ProblemError
 from ..problem import FOProblem
-from .common import add_case3, add_command, add_json, add_output, add_sampling, count, positive
+from .common import add_case3, add_json, add_output, add_problem_command, add_sampling, count, positive
 from .progress import progress
 
 __all__ = ["register"]
@@ -108,8 +108,7 @@ def _robustness_human(result: dict[str, Any]) -> str:
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add ``robustness``."""
-    parser = add_command(commands, "robustness")
-    parser.add_argument("file", help="problem file (TOML)")
+    parser = add_problem_command(commands, "robustness")
     parser.add_argument(
         "--tau", type=positive(), required=True, help="hybrid-time horizon: compare points with t + j <= tau"
     )

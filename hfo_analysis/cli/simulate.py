@@ -11,9 +11,9 @@ import numpy as np
 from ..problem import FOProblem
 from ..simulate import simulate
 from .common import (
-    add_command,
     add_json,
     add_output,
+    add_problem_command,
     add_semantics,
     add_t_end,
     count,
@@ -98,8 +98,7 @@ def _simulate_human(result: dict[str, Any]) -> str:
 
 
 def _add_simulate(commands: argparse._SubParsersAction) -> None:
-    parser = add_command(commands, "simulate")
-    parser.add_argument("file", help="problem file (TOML)")
+    parser = add_problem_command(commands, "simulate")
     add_t_end(parser)
     parser.add_argument("--j-max", type=count(0), default=None, help="maximum number of jumps")
     add_semantics(parser)

@@ -52,6 +52,8 @@ from .serialise import to_json
 
 __all__ = [
     "THEOREM1_HYPOTHESES",
+    "NOMINAL_CHECKS",
+    "PERTURBED_CHECKS",
     "STATEMENTS",
     "Statement",
     "Check",
@@ -380,8 +382,10 @@ STATEMENTS = {
         "every solution of H_FO^iota converges", r"every solution of $\mathcal H_{FO}^{\iota}$ converges"
     ),
 }
-_NOMINAL = (*THEOREM1_HYPOTHESES, "controllable", "closed_loop_convergence", "theorem1_inequality")
-_PERTURBED = ("perturbed_hurwitz", "perturbed_closed_loop_convergence")
+#: Ids of every check of a problem, in the order :func:`check_hypotheses` runs them.
+NOMINAL_CHECKS = (*THEOREM1_HYPOTHESES, "controllable", "closed_loop_convergence", "theorem1_inequality")
+#: Ids of the checks of H_FO^iota, run when the problem has a ``[perturbation]``.
+PERTURBED_CHECKS = ("perturbed_hurwitz", "perturbed_closed_loop_convergence")
 
 
 def _run(check_id: str, method: Callable[[], Check]) -> Check:
@@ -418,7 +422,7 @@ def check_hypotheses(
     semantics = parse_semantics(semantics, sampling=sampling, case3=case3)
     sampling, case3 = semantics.sampling, semantics.case3
     checker = _Checker(problem, sampling, case3, constants)
-    available = _NOMINAL + (_PERTURBED if problem.perturbation is not None else ())
+    available = NOMINAL_CHECKS + (PERTURBED_CHECKS if problem.perturbation is not None else ())
     unknown = set(ids or ()) - set(available)
     if unknown:
         raise ProblemError(f"check: unknown check id(s) {', '.join(sorted(unknown))}")

@@ -9,28 +9,16 @@ import pytest
 
 from hfo_analysis import Algorithm, InitialCondition, Perturbation, Plant, Timing
 from hfo_analysis.cli import main
-from hfo_analysis.hypotheses import STATEMENTS, THEOREM1_HYPOTHESES, check_hypotheses
+from hfo_analysis.hypotheses import NOMINAL_CHECKS, PERTURBED_CHECKS, STATEMENTS, THEOREM1_HYPOTHESES, check_hypotheses
 from hfo_analysis.report.latex import CHECK_STATEMENTS
 from hfo_analysis.report.summary import HYPOTHESIS_TEXT
-
-REQUIRED = (
-    "hurwitz",
-    "timescale",
-    "stepsize",
-    "q_unit_interval",
-    "qu_spd",
-    "qy_spd",
-    "input_set",
-    "initial_conditions",
-    "closed_loop_convergence",
-)
 
 
 @pytest.mark.parametrize(("sampling", "converges"), [("pre_jump", False), ("post_jump", True), ("measured", False)])
 def test_section6_checks(section6, sampling, converges):
     report = check_hypotheses(section6, sampling=sampling)
     holds = {check.id: check.holds for check in report.checks}
-    assert set(REQUIRED) <= holds.keys()
+    assert tuple(holds) == NOMINAL_CHECKS  # no [perturbation]: every nominal check, in order
     expected = {
         "hurwitz": True,
         "rho_semisimple": False,
@@ -122,7 +110,7 @@ def test_check_cli_json_contract(section6, capsys):
     result = json.loads(capsys.readouterr().out)
     assert result["all_hold"] is False and result["sampling"] == "post_jump"
     ids = [check["id"] for check in result["checks"]]
-    assert set(REQUIRED) <= set(ids)
+    assert ids == list(NOMINAL_CHECKS)
     for check in result["checks"]:
         assert set(check) == {"id", "holds", "value", "detail"} and check["detail"]
     assert main(["check", "problems/paper_section6.toml"]) == 0
@@ -134,7 +122,7 @@ def test_every_check_has_one_statement(section6):
     """The summary's text and the report's LaTeX of a check are read from the one STATEMENTS table."""
     perturbed = section6.replace(perturbation=Perturbation(A_hat="ones", scale=0.1))
     ids = [check.id for check in check_hypotheses(perturbed, ids=tuple(STATEMENTS)).checks]
-    assert sorted(ids) == sorted(STATEMENTS)
+    assert ids == [*NOMINAL_CHECKS, *PERTURBED_CHECKS] and sorted(ids) == sorted(STATEMENTS)
     assert CHECK_STATEMENTS == {i: STATEMENTS[i].latex for i in ids}
     assert set(HYPOTHESIS_TEXT) == set(THEOREM1_HYPOTHESES) <= set(ids)
     assert all(STATEMENTS[i].text and "$" not in STATEMENTS[i].text for i in ids)

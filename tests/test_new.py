@@ -13,7 +13,7 @@ import pytest
 from hfo_analysis import load_problem
 from hfo_analysis.cli import main
 from hfo_analysis.cli.progress import progress
-from hfo_analysis.hypotheses import check_hypotheses
+from hfo_analysis.hypotheses import NOMINAL_CHECKS, check_hypotheses
 
 
 @pytest.mark.parametrize(("states", "inputs", "kind"), [(2, 1, "box"), (5, 3, "ball"), (4, 2, "polytope")])
@@ -41,7 +41,7 @@ def test_template_loads_and_satisfies_the_step_size_hypotheses(tmp_path, capsys,
     assert 0 < 1 - 2 * gamma * mu + gamma**2 * L**2 < 1
     assert np.linalg.matrix_rank(np.hstack([np.linalg.matrix_power(A, k) @ B for k in range(states)])) == states
     report = check_hypotheses(problem, sampling="post_jump")
-    for check in ("hurwitz", "rho_semisimple", "timescale", "stepsize", "q_unit_interval", "controllable"):
+    for check in NOMINAL_CHECKS:
         assert report[check].holds is True, check
     assert "-0," not in text and "-0]" not in text
 

@@ -785,66 +785,6 @@ def _method_name(design: PreFeedbackDesign) -> str:
     return "pole placement" if design.design_method == "place" else "LQR"
 
 
-#: A group of points of the trade-off figure: gid, points, scatter style.
-_TradeoffGroup = tuple[str, list["TradeoffPoint"], dict[str, object]]
-
-
-def _tradeoff_groups(points: Sequence[TradeoffPoint]) -> list[_TradeoffGroup]:
-    """The screening estimates (one group per pole shape), the open loop and the certified points."""
-    shapes = sorted({p.shape for p in points if not p.certified})
-    groups: list[_TradeoffGroup] = [
-        (
-            f"screen_{shape}",
-            [p for p in points if not p.certified and p.shape == shape],
-            {"s": 9, "color": _color(index), "alpha": 0.7, "label": f"screening estimate ({shape})", "zorder": 2},
-        )
-        for index, shape in enumerate(shapes)
-    ]
-    return groups + [
-        (
-            "open_loop",
-            [p for p in points if p.shape == "open_loop"],
-            {"s": 80, "marker": "*", "color": _COLORS[4], "edgecolor": "k", "lw": 0.5, "label": "open loop $K = 0$"},
-        ),
-        (
-            "certified",
-            [p for p in points if p.certified and p.shape != "open_loop"],
-            {"s": 22, "marker": "s", "color": "k", "label": "certified", "zorder": 5},
-        ),
-    ]
-
-
-def _tradeoff_panel(axis: Axes, key: str, chosen: HFOConstants, groups: Sequence[_TradeoffGroup]) -> None:
-    """One panel (``key`` ``"r"`` or ``"M"``) on log axes: the chosen design's ring, then the groups."""
-    axis.scatter(
-        [chosen.rho],
-        [chosen.radii.r if key == "r" else chosen.M],
-        s=170,
-        marker="o",
-        facecolor="none",
-        edgecolor=_COLORS[3],
-        lw=2,
-        label="chosen: " + _radius_label(chosen.radii),
-        gid="chosen",
-        zorder=4,
-    )
-    for gid, group, style in groups:
-        axis.scatter([p.decay_rate for p in group], [getattr(p, key) for p in group], gid=gid, **style)
-    axis.set_xscale("log")
-    axis.set_yscale("log")
-    axis.grid(True, which="major", alpha=0.3)
-
-
-def _tradeoff_targets(ax_r: Axes, design: PreFeedbackDesign) -> None:
-    """The target eta and, when known, the open-loop r as horizontal lines of the radius panel."""
-    eta_label = rf"target $\eta = {math_number(design.eta, 4)}$"
-    ax_r.axhline(design.eta, color=_COLORS[3], ls="--", lw=1.2, label=eta_label, gid="eta")
-    if design.open_loop is not None:
-        r_open = design.open_loop.radii
-        r_label = f"open-loop $r = {radius_math(r_open)}$"
-        ax_r.axhline(r_open.r, color=_COLORS[4], ls=":", lw=1.2, label=r_label, gid="r_open_loop")
-
-
 def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
     """r (top) and M (bottom) against the closed-loop decay rate rho(A + B K) of the gains explored.
 
@@ -863,14 +803,64 @@ def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
     """
     points = [p for p in design.tradeoff if math.isfinite(p.r) and math.isfinite(p.M) and p.decay_rate > 0]
     figure, (ax_r, ax_m) = plt.subplots(2, 1, figsize=FIGURE_SIZE, sharex=True, layout="constrained")
+    shapes = sorted({p.shape for p in points if not p.certified})
     chosen = design.constants
-    groups = _tradeoff_groups(points)
+    certified = [p for p in points if p.certified and p.shape != "open_loop"]
+    groups = [
+        (
+            f"screen_{shape}",
+            [p for p in points if not p.certified and p.shape == shape],
+            {"s": 9, "color": _color(index), "alpha": 0.7, "label": f"screening estimate ({shape})", "zorder": 2},
+        )
+        for index, shape in enumerate(shapes)
+    ]
+    groups += [
+        (
+            "open_loop",
+            [p for p in points if p.shape == "open_loop"],
+            {"s": 80, "marker": "*", "color": _COLORS[4], "edgecolor": "k", "lw": 0.5, "label": "open loop $K = 0$"},
+        ),
+        (
+            "certified",
+            certified,
+            {"s": 22, "marker": "s", "color": "k", "label": "certified", "zorder": 5},
+        ),
+    ]
+    decay_rates = [p.decay_rate for p in points] + [chosen.rho]
     for axis, key in ((ax_r, "r"), (ax_m, "M")):
-        _tradeoff_panel(axis, key, chosen, groups)
-    ax_m.set_xlim(*_log_limits([p.decay_rate for p in points] + [chosen.rho], 1.3))
+        axis.scatter(
+            [chosen.rho],
+            [chosen.radii.r if key == "r" else chosen.M],
+            s=170,
+            marker="o",
+            facecolor="none",
+            edgecolor=_COLORS[3],
+            lw=2,
+            label="chosen: " + _radius_label(chosen.radii),
+            gid="chosen",
+            zorder=4,
+        )
+        for gid, group, style in groups:
+            axis.scatter([p.decay_rate for p in group], [getattr(p, key) for p in group], gid=gid, **style)
+        axis.set_xscale("log")
+        axis.set_yscale("log")
+        axis.grid(True, which="major", alpha=0.3)
+    ax_m.set_xlim(*_log_limits(decay_rates, 1.3))
     ax_m.set_ylim(*_log_limits([p.M for p in points] + [chosen.M]))
     off_scale = _clip_radius_axis(ax_r, design, points)
-    _tradeoff_targets(ax_r, design)
+    ax_r.axhline(
+        design.eta, color=_COLORS[3], ls="--", lw=1.2, label=rf"target $\eta = {math_number(design.eta, 4)}$", gid="eta"
+    )
+    if design.open_loop is not None:
+        r_open = design.open_loop.radii
+        ax_r.axhline(
+            r_open.r,
+            color=_COLORS[4],
+            ls=":",
+            lw=1.2,
+            label=f"open-loop $r = {radius_math(r_open)}$",
+            gid="r_open_loop",
+        )
     ax_r.set_ylabel("radius $r$")
     ax_m.set_ylabel(r"$M$ (peaking)")
     ax_m.set_xlabel(r"closed-loop decay rate $\rho(A + BK)$ (s$^{-1}$)")

@@ -674,6 +674,11 @@ def radius_versus_rate(
     )
 
 
+def _sampled_curve(axis: Axes, x: NDArray[np.float64], y: NDArray[np.float64], label: str, gid: str) -> None:
+    """A sampled (estimated, not certified) curve on a log y axis: dotted grey."""
+    axis.semilogy(x, y, color="0.45", ls=":", lw=1.4, label=label, gid=gid)
+
+
 def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") -> Figure:
     """Why rho' was chosen: r(rho') (top) and M(rho') (bottom), log axes, with rho_used marked.
 
@@ -701,14 +706,8 @@ def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") 
     excess = float(np.max(curve.r_proof[finite] / curve.r[finite] - 1)) if np.any(finite) else math.nan
     proof = rf"; $r_{{\mathrm{{proof}}}}$ at most {100 * excess:.2g}% above" if math.isfinite(excess) else ""
     ax_r.semilogy(rates, curve.r, color=_COLORS[0], lw=1.5, label=rf"$r(\rho')$ with the Lyapunov $M${proof}", gid="r")
-    ax_r.semilogy(
-        rates,
-        curve.r_sampled,
-        color="0.45",
-        ls=":",
-        lw=1.4,
-        label=r"$r(\rho')$ with the sampled $M$: no certificate gives less",
-        gid="r_sampled",
+    _sampled_curve(
+        ax_r, rates, curve.r_sampled, r"$r(\rho')$ with the sampled $M$: no certificate gives less", "r_sampled"
     )
     radii = constants.radii
     certified = constants.bound.certified
@@ -716,15 +715,7 @@ def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") 
     chosen = rf"chosen $\rho' = {rate_text}$: {_radius_label(radii)}"
     ax_r.plot([constants.rho_used], [radii.r], "o", color=_COLORS[3], ms=6, label=chosen, gid="r_chosen")
     ax_m.semilogy(rates, curve.M, color=_COLORS[1], lw=1.5, label=r"$M(\rho') = \sqrt{\kappa}$ (Lyapunov SDP)", gid="M")
-    ax_m.semilogy(
-        rates,
-        curve.M_sampled,
-        color="0.45",
-        ls=":",
-        lw=1.4,
-        label=r"$\sup_t\,\|e^{At}\|\,e^{\rho' t}$ (sampled)",
-        gid="M_sampled",
-    )
+    _sampled_curve(ax_m, rates, curve.M_sampled, r"$\sup_t\,\|e^{At}\|\,e^{\rho' t}$ (sampled)", "M_sampled")
     M_label = rf"$M = {math_number(constants.M, 4, 'up' if certified else 'nearest')}$ " + (
         "(certified)" if certified else "(NOT certified)"
     )

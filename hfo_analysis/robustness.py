@@ -572,7 +572,7 @@ def robustness_margin(
     >>> result.delta_max, result.delta_fail, result.certified
     (0.001, 0.01, False)
     """
-    # Long only by its signature and docstring (15 documented options); the body is the steps in order.
+    # Long only by its signature and docstring (17 documented parameters); the body is the steps in order.
     tau, eps = as_scalar(tau, "tau", positive=True), as_scalar(eps, "eps", positive=True)
     _check_sampling(points, random_solutions, resets)
     semantics = parse_semantics(semantics, sampling=sampling, case3=case3)  # its reset policies are sampled here

@@ -217,6 +217,11 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
+def _problem_name(analysis: ProblemAnalysis) -> str:
+    """The problem's name in titles (``problem`` when the file gives none)."""
+    return analysis.problem.name or "problem"
+
+
 def _write_tables(analysis: ProblemAnalysis, out: Path) -> list[Path]:
     """The constants, verdict, check and (with a design) design tables, written to ``out``."""
     main = analysis.main_sampling
@@ -233,7 +238,7 @@ def _write_tables(analysis: ProblemAnalysis, out: Path) -> list[Path]:
 def _write_figures(analysis: ProblemAnalysis, out: Path) -> list[Path]:
     """The error, arc and rate figures, the perturbed error and the design trade-off where they apply."""
     c, main, problem = analysis.constants, analysis.main_sampling, analysis.problem
-    name = problem.name or "problem"
+    name = _problem_name(analysis)
     nominal = {rf"$\mathcal{{H}}_{{FO}}$, {s.sampling.value}": s.arc for s in analysis.simulations if not s.perturbed}
     window = analysis.simulations[0].late_window
     error_title = f"{name}: reset {analysis.options.reset}"
@@ -293,8 +298,7 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     tables, figures = _write_tables(analysis, out), _write_figures(analysis, out)
     body = _body(analysis, [p.name for p in tables], [p.name for p in figures], command)
-    title = f"hfo report: {analysis.problem.name or 'problem'}"
-    tex = _write(out / "report.tex", latex_document(body, title=title))
+    tex = _write(out / "report.tex", latex_document(body, title=f"hfo report: {_problem_name(analysis)}"))
     pdf = out / compile_latex(tex).name if compile_pdf and pdflatex_available() else None
     return ReportFiles(out, tex, pdf, tuple(tables), tuple(figures))
 

@@ -602,6 +602,48 @@ def verdict_details(checks: Mapping[str, Mapping[str, Any]]) -> list[str]:
 # -- constants -------------------------------------------------------------------------------------
 
 
+def constants_table(
+    data: Mapping[str, Any],
+    *,
+    digits: int = 4,
+    caption: str | None = None,
+    label: str | None = None,
+    floating: bool = False,
+) -> str:
+    r"""The constants of Theorems 1 and 2, one row each with its value and how it was obtained.
+
+    Parameters
+    ----------
+    data
+        ``compute_constants(problem).to_dict()`` (or the JSON of ``hfo constants``).
+    digits
+        Significant figures.
+    caption, label
+        LaTeX source, inserted verbatim (a ``% caption:`` / ``% label:`` comment unless ``floating``).
+    floating
+        Wrap the tabular in a ``table`` float.
+
+    Returns
+    -------
+    str
+        LaTeX source. Rows: the optimum (ũ, x̃) of problem (4); rho = min |Re lambda(A)| and whether its
+        eigenvalues are defective; the rate rho' and M with ||e^{At}|| <= M e^{-rho' t} (certified
+        by a Lyapunov matrix verified in exact rationals); the sampled supremum of
+        ||e^{At}|| e^{rho' t}; ||B||; d_U; L of Theorem 1; lambda_min(Qu); gamma; q of Lemma 3; the sound
+        factor ||I - gamma Qu||; ell of Assumption 2; the timing; the radii r (above Theorem 1),
+        r_proof (the limit of the bound of Theorem 1), r_global (Theorem 2), r_sound and
+        r_any_input = M ||B|| d_U / rho'.
+    """
+    rows = [
+        *_optimum_rows(data, digits),
+        *_plant_rows(data, digits),
+        *_gain_rows(data, digits),
+        *_timing_rows(data, digits),
+        *_radius_rows(data, digits),
+    ]
+    return _quantity_table(rows, ("3.4cm", "7.6cm"), "constants", caption, label, floating)
+
+
 def _proven(d: Mapping[str, Any], key: str) -> bool:
     """``key`` is present and its provenance says certified (no provenance: not certified)."""
     return key in d and bool(d.get("provenance", {}).get(key, {}).get("certified", False))
@@ -725,48 +767,6 @@ def _radius_rows(d: Mapping[str, Any], g: int) -> list[list[str]]:
             else "a hypothesis fails (check table): the radii are formulas only",
         ],
     ]
-
-
-def constants_table(
-    data: Mapping[str, Any],
-    *,
-    digits: int = 4,
-    caption: str | None = None,
-    label: str | None = None,
-    floating: bool = False,
-) -> str:
-    r"""The constants of Theorems 1 and 2, one row each with its value and how it was obtained.
-
-    Parameters
-    ----------
-    data
-        ``compute_constants(problem).to_dict()`` (or the JSON of ``hfo constants``).
-    digits
-        Significant figures.
-    caption, label
-        LaTeX source, inserted verbatim (a ``% caption:`` / ``% label:`` comment unless ``floating``).
-    floating
-        Wrap the tabular in a ``table`` float.
-
-    Returns
-    -------
-    str
-        LaTeX source. Rows: the optimum (ũ, x̃) of problem (4); rho = min |Re lambda(A)| and whether its
-        eigenvalues are defective; the rate rho' and M with ||e^{At}|| <= M e^{-rho' t} (certified
-        by a Lyapunov matrix verified in exact rationals); the sampled supremum of
-        ||e^{At}|| e^{rho' t}; ||B||; d_U; L of Theorem 1; lambda_min(Qu); gamma; q of Lemma 3; the sound
-        factor ||I - gamma Qu||; ell of Assumption 2; the timing; the radii r (above Theorem 1),
-        r_proof (the limit of the bound of Theorem 1), r_global (Theorem 2), r_sound and
-        r_any_input = M ||B|| d_U / rho'.
-    """
-    rows = [
-        *_optimum_rows(data, digits),
-        *_plant_rows(data, digits),
-        *_gain_rows(data, digits),
-        *_timing_rows(data, digits),
-        *_radius_rows(data, digits),
-    ]
-    return _quantity_table(rows, ("3.4cm", "7.6cm"), "constants", caption, label, floating)
 
 
 # -- check -----------------------------------------------------------------------------------------

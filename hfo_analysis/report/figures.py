@@ -37,6 +37,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.artist import Artist  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
@@ -460,6 +461,32 @@ def _error_panels(
     return (float(np.min(error[positive])) if np.any(positive) else math.inf), highest
 
 
+def _error_grid(columns: int) -> tuple[Figure, NDArray[np.object_]]:
+    """The 2 x ``columns`` axes of :func:`error_figure`: log panels on top, linear ones below."""
+    return plt.subplots(
+        2,
+        columns,
+        figsize=FIGURE_SIZE,
+        sharex="col",
+        sharey="row",
+        layout="constrained",
+        squeeze=False,
+        gridspec_kw={"height_ratios": [2.2, 1]},
+    )
+
+
+def _unique_legend_entries(axes: Sequence[Axes]) -> tuple[list[Artist], list[str]]:
+    """The legend handles and labels of ``axes``, in order, each label once."""
+    handles: list[Artist] = []
+    labels: list[str] = []
+    for axis in axes:
+        for handle, text in zip(*axis.get_legend_handles_labels(), strict=True):
+            if text not in labels:
+                handles.append(handle)
+                labels.append(text)
+    return handles, labels
+
+
 def error_figure(
     runs: Mapping[str, HybridArc],
     x_opt: NDArray[np.float64],
@@ -511,16 +538,7 @@ def error_figure(
     if not runs:
         raise ProblemError("error figure: expected at least one run")
     window = late_window if late_window is not None else constants.timing.tau_max
-    figure, axes = plt.subplots(
-        2,
-        len(runs),
-        figsize=FIGURE_SIZE,
-        sharex="col",
-        sharey="row",
-        layout="constrained",
-        squeeze=False,
-        gridspec_kw={"height_ratios": [2.2, 1]},
-    )
+    figure, axes = _error_grid(len(runs))
     lowest, highest = math.inf, 0.0
     for column, (label, arc) in enumerate(runs.items()):
         low, high = _error_panels((axes[0, column], axes[1, column]), arc, x_opt, constants, contraction)
@@ -534,12 +552,7 @@ def error_figure(
     if math.isfinite(lowest):
         axes[0, 0].set_ylim(lowest / 10, highest * 5)
     _log_ticks(axes[0, 0])
-    handles, labels = [], []
-    for axis in (axes[0, 0], axes[1, 0]):
-        for handle, text in zip(*axis.get_legend_handles_labels(), strict=True):
-            if text not in labels:
-                handles.append(handle)
-                labels.append(text)
+    handles, labels = _unique_legend_entries((axes[0, 0], axes[1, 0]))
     figure.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=SMALL_FONT, frameon=False)
     note = _hypotheses_note(constants)
     heading = (_plain(title) + "\n" if title else "") + "bounds with " + _rate_note(constants)
@@ -661,6 +674,11 @@ def radius_versus_rate(
     )
 
 
+def _sampled_curve(axis: Axes, x: NDArray[np.float64], y: NDArray[np.float64], label: str, gid: str) -> None:
+    """A sampled (estimated, not certified) curve on a log y axis: dotted grey."""
+    axis.semilogy(x, y, color="0.45", ls=":", lw=1.4, label=label, gid=gid)
+
+
 def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") -> Figure:
     """Why rho' was chosen: r(rho') (top) and M(rho') (bottom), log axes, with rho_used marked.
 
@@ -688,14 +706,8 @@ def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") 
     excess = float(np.max(curve.r_proof[finite] / curve.r[finite] - 1)) if np.any(finite) else math.nan
     proof = rf"; $r_{{\mathrm{{proof}}}}$ at most {100 * excess:.2g}% above" if math.isfinite(excess) else ""
     ax_r.semilogy(rates, curve.r, color=_COLORS[0], lw=1.5, label=rf"$r(\rho')$ with the Lyapunov $M${proof}", gid="r")
-    ax_r.semilogy(
-        rates,
-        curve.r_sampled,
-        color="0.45",
-        ls=":",
-        lw=1.4,
-        label=r"$r(\rho')$ with the sampled $M$: no certificate gives less",
-        gid="r_sampled",
+    _sampled_curve(
+        ax_r, rates, curve.r_sampled, r"$r(\rho')$ with the sampled $M$: no certificate gives less", "r_sampled"
     )
     radii = constants.radii
     certified = constants.bound.certified
@@ -703,15 +715,7 @@ def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") 
     chosen = rf"chosen $\rho' = {rate_text}$: {_radius_label(radii)}"
     ax_r.plot([constants.rho_used], [radii.r], "o", color=_COLORS[3], ms=6, label=chosen, gid="r_chosen")
     ax_m.semilogy(rates, curve.M, color=_COLORS[1], lw=1.5, label=r"$M(\rho') = \sqrt{\kappa}$ (Lyapunov SDP)", gid="M")
-    ax_m.semilogy(
-        rates,
-        curve.M_sampled,
-        color="0.45",
-        ls=":",
-        lw=1.4,
-        label=r"$\sup_t\,\|e^{At}\|\,e^{\rho' t}$ (sampled)",
-        gid="M_sampled",
-    )
+    _sampled_curve(ax_m, rates, curve.M_sampled, r"$\sup_t\,\|e^{At}\|\,e^{\rho' t}$ (sampled)", "M_sampled")
     M_label = rf"$M = {math_number(constants.M, 4, 'up' if certified else 'nearest')}$ " + (
         "(certified)" if certified else "(NOT certified)"
     )

@@ -70,6 +70,7 @@ __all__ = [
     "preconditioned",
     "blocks",
     "bisect_contraction",
+    "ContractionSearch",
     "certify",
     "verify_certificate",
     "is_negative_semidefinite",
@@ -81,11 +82,28 @@ MAX_LAG = 4
 #: Margin (relative to P >= I) asked of every strict inequality, so that rounding keeps them.
 MARGIN = 1e-7
 
-#: Contractions tried, as fractions of the gap between the lower bound and 1, until one fails.
-GAP_FRACTIONS = (0.999, 0.3, 0.1, 0.03, 0.01, 1e-3)
 
-#: Bisection steps between the last contraction that failed and the best one found.
-REFINE_STEPS = 3
+@dataclass(frozen=True)
+class ContractionSearch:
+    """Which contractions c the SDP is solved at (:func:`bisect_contraction`).
+
+    Attributes
+    ----------
+    fractions
+        Contractions tried, as fractions of the gap between the lower bound and 1, until one fails.
+    refine_steps
+        Bisection steps between the last contraction that failed and the best one found.
+    growth_bounds
+        Contractions >= 1 tried when none below 1 is feasible (a bound of the growth per period).
+    """
+
+    fractions: tuple[float, ...] = (0.999, 0.3, 0.1, 0.03, 0.01, 1e-3)
+    refine_steps: int = 3
+    growth_bounds: tuple[float, ...] = (1.0 + 1e-9, 1.5, 4.0)
+
+
+#: The search of the held-sample certificates (small SDPs).
+THOROUGH = ContractionSearch()
 
 #: Contractions tried above the bisection's best value when the exact verification fails.
 BACKOFFS = (1e-4, 1e-3, 1e-2)
@@ -197,13 +215,12 @@ def held_sample_lifting(model: HybridFO) -> PeriodLifting:
 
 @dataclass(frozen=True)
 class PeriodInequality:
-    """growth ||x+||_P^2 + robust kappa ||x||^2 - c^2 ||x||_P^2 + sum_l lambda_l g_l(zeta) <= 0, one count k.
+    """||x+||_P^2 - c^2 ||x||_P^2 + sum_l lambda_l g_l(zeta) <= 0, one count k.
 
     ``new_state`` and ``state`` map zeta to x+ and x. Each constraint g_l(zeta) >= 0 is
     sum_{r in l} (p_r zeta)(q_r zeta) over rows r of ``left`` and ``right`` whose ``groups`` entry
     is l. ``balances`` are linear conditions sum lambda[incoming] <= sum lambda[outgoing] under which
-    a family of the constraints may be used (module notes). ``growth`` and ``robust`` (with kappa
-    >= lambda_max(P)) cover a new state known only up to a norm-bounded error (measured sampling).
+    a family of the constraints may be used (module notes).
     """
 
     count: int
@@ -213,8 +230,6 @@ class PeriodInequality:
     right: flint.fmpq_mat
     groups: tuple[int, ...]
     balances: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...] = ()
-    growth: flint.fmpq = flint.fmpq(1)
-    robust: flint.fmpq = flint.fmpq(0)
 
     @property
     def dim(self) -> int:
@@ -448,17 +463,12 @@ class CertificateSDP:
         self.inequalities = inequalities
         self.c2 = cp.Parameter(nonneg=True)
         self.P = cp.Variable((state_dim, state_dim), symmetric=True)
-        self.kappa = cp.Variable(nonneg=True)
         self.lam = [cp.Variable(max(ineq.multipliers, 1), nonneg=True) for ineq in inequalities]
         constraints = [self.P >> np.eye(state_dim)]
-        if any(ineq.robust != 0 for ineq in inequalities):
-            constraints.append(self.P << self.kappa * np.eye(state_dim))
         for ineq, lam in zip(inequalities, self.lam, strict=True):
             dim = ineq.dim
             new, old = to_float(ineq.new_state), to_float(ineq.state)
-            total = fmpq_to_float(ineq.growth) * (new.T @ self.P @ new) - self.c2 * (old.T @ self.P @ old)
-            if ineq.robust != 0:
-                total = total + fmpq_to_float(ineq.robust) * self.kappa * (old.T @ old)
+            total = new.T @ self.P @ new - self.c2 * (old.T @ self.P @ old)
             if ineq.groups:
                 spread = np.zeros((len(ineq.groups), ineq.multipliers))
                 spread[np.arange(len(ineq.groups)), ineq.groups] = 1.0
@@ -470,8 +480,8 @@ class CertificateSDP:
                     constraints.append(cp.sum(lam[list(incoming)]) <= cp.sum(lam[list(outgoing)]))
         self.problem = cp.Problem(cp.Minimize(0), constraints)
 
-    def solve(self, c: float) -> tuple[NDArray[np.float64], float, list[NDArray[np.float64]]] | None:
-        """(P, kappa, multipliers) at contraction ``c``, or ``None`` when the solver finds none."""
+    def solve(self, c: float) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]] | None:
+        """(P, multipliers) at contraction ``c``, or ``None`` when the solver finds none."""
         self.c2.value = c * c
         try:
             with warnings.catch_warnings():
@@ -481,9 +491,8 @@ class CertificateSDP:
             return None
         if self.problem.status != cp.OPTIMAL or self.P.value is None:
             return None
-        kappa = float(self.kappa.value) if self.kappa.value is not None else 0.0
         multipliers = [np.zeros(lam.shape) if lam.value is None else np.maximum(lam.value, 0.0) for lam in self.lam]
-        return self.P.value, kappa, multipliers
+        return self.P.value, multipliers
 
 
 def _dyadic(value: float) -> flint.fmpq:
@@ -518,19 +527,15 @@ def is_negative_semidefinite(matrix: flint.fmpq_mat) -> bool:
 
 
 def verify_inequality(
-    ineq: PeriodInequality, P: flint.fmpq_mat, kappa: flint.fmpq, multipliers: NDArray[np.float64], c2: flint.fmpq
+    ineq: PeriodInequality, P: flint.fmpq_mat, multipliers: NDArray[np.float64], c2: flint.fmpq
 ) -> bool:
-    """Decide one inequality exactly for rational P, kappa and the multipliers rounded to dyadics."""
+    """Decide one inequality exactly for rational P and the multipliers rounded to dyadics."""
     lam = [_dyadic(value) for value in multipliers]
     for incoming, outgoing in ineq.balances:
         deficit = sum((lam[i] for i in incoming), flint.fmpq(0)) - sum((lam[i] for i in outgoing), flint.fmpq(0))
         if deficit > 0:  # rounding: the sector multiplier (outgoing[0], no incoming part) takes it up
             lam[outgoing[0]] += deficit
-    total = ineq.growth * (ineq.new_state.transpose() * P * ineq.new_state) - c2 * (
-        ineq.state.transpose() * P * ineq.state
-    )
-    if ineq.robust != 0:
-        total += (ineq.robust * kappa) * (ineq.state.transpose() * ineq.state)
+    total = ineq.new_state.transpose() * P * ineq.new_state - c2 * (ineq.state.transpose() * P * ineq.state)
     if ineq.groups:
         scaled = flint.fmpq_mat(
             [[lam[group] * v for v in row] for group, row in zip(ineq.groups, ineq.right.table(), strict=True)]
@@ -541,29 +546,26 @@ def verify_inequality(
 
 
 def verify_certificate(inequalities: list[PeriodInequality], solution, c2: flint.fmpq) -> bool:
-    P_float, kappa_float, multipliers = solution
+    P_float, multipliers = solution
     P = rounded_fmpq_mat((P_float + P_float.T) / 2, ROUNDING_BITS)
     if is_negative_semidefinite(-P) is False or P.det() == 0:
         return False
-    kappa = flint.fmpq(0)
-    if any(ineq.robust != 0 for ineq in inequalities):
-        kappa = as_fmpq(kappa_float) * (1 + flint.fmpq(1, 2**20))
-        if not is_negative_semidefinite(P - kappa * blocks([[1]], [P.nrows()], [P.nrows()])):
-            return False
-    return all(verify_inequality(ineq, P, kappa, lam, c2) for ineq, lam in zip(inequalities, multipliers, strict=True))
+    return all(verify_inequality(ineq, P, lam, c2) for ineq, lam in zip(inequalities, multipliers, strict=True))
 
 
-def bisect_contraction(feasible: Callable[[float], object | None], low: float) -> tuple[float, object] | None:
+def bisect_contraction(
+    feasible: Callable[[float], object | None], low: float, search: ContractionSearch = THOROUGH
+) -> tuple[float, object] | None:
     """A small c with ``feasible(c)``, searched above the lower bound ``low`` of every such c.
 
-    Below 1 the gap to ``low`` is shrunk geometrically (GAP_FRACTIONS) until infeasible; without a
-    certificate below 1, growth bounds 1, 1.5 and 4 are tried; either way REFINE_STEPS bisection
-    steps follow. ``None`` if there is none up to 4.
+    Below 1 the gap to ``low`` is shrunk geometrically (``search.fractions``) until infeasible;
+    without a certificate below 1, the growth bounds are tried; either way ``search.refine_steps``
+    bisection steps follow. ``None`` if there is none up to the largest growth bound.
     """
     low = min(max(low, 0.0), 1.0)
     best, below = None, low
     if low < 1.0:
-        for fraction in GAP_FRACTIONS:
+        for fraction in search.fractions:
             c = low + fraction * (1.0 - low)
             solution = feasible(c)
             if solution is None:
@@ -571,20 +573,20 @@ def bisect_contraction(feasible: Callable[[float], object | None], low: float) -
                 break
             best = (c, solution)
         if best is not None:
-            return _refine(feasible, below, best)
+            return _refine(feasible, below, best, search.refine_steps)
     below = 1.0
-    for c in (1.0 + 1e-9, 1.5, 4.0):
+    for c in search.growth_bounds:
         solution = feasible(c)
         if solution is not None:
             best = (c, solution)
             break
         below = c
-    return None if best is None else _refine(feasible, below, best)
+    return None if best is None else _refine(feasible, below, best, search.refine_steps)
 
 
-def _refine(feasible: Callable[[float], object | None], below: float, best: tuple[float, object]):
-    """REFINE_STEPS bisection steps between an infeasible ``below`` and the feasible ``best``."""
-    for _ in range(REFINE_STEPS):
+def _refine(feasible: Callable[[float], object | None], below: float, best: tuple[float, object], steps: int):
+    """``steps`` bisection steps between an infeasible ``below`` and the feasible ``best``."""
+    for _ in range(steps):
         if best[0] - below <= 1e-6 * best[0]:
             break
         middle = 0.5 * (below + best[0])
@@ -620,7 +622,11 @@ def incremental_certificate(
 
 
 def certify(
-    inequalities: list[PeriodInequality], state_dim: int, rate_lower: float, method: str
+    inequalities: list[PeriodInequality],
+    state_dim: int,
+    rate_lower: float,
+    method: str,
+    search: ContractionSearch = THOROUGH,
 ) -> IncrementalCertificate | None:
     """Solve the inequalities (smallest c found, :func:`bisect_contraction`) and verify them exactly.
 
@@ -628,7 +634,7 @@ def certify(
     it; a certificate that fails every verification is returned with ``certified=False``.
     """
     sdp = CertificateSDP(inequalities, state_dim)
-    found = bisect_contraction(sdp.solve, rate_lower)
+    found = bisect_contraction(sdp.solve, rate_lower, search)
     if found is None:
         return None
     high, solution = found

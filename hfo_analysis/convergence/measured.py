@@ -17,10 +17,10 @@ exponential at r_j (a rational), F'_j = E_j [A, B] (d/dr [E, Gamma] = E(r) [A, B
   mu = max(0, lambda_max((A + A^T)/2)) (||e^{A s}|| <= e^{mu s}), all bounds verified exactly.
 
 The first-order part spans the segment between F_j - h_j F'_j and F_j + h_j F'_j, and each
-inequality is convex in the map, so both ends are imposed. With the remainder,
-||x_{p+1}||_P^2 <= (1 + eta) ||(F x, w_k)||_P^2 + (1 + 1/eta) kappa delta_j^2 ||x||^2 for any eta > 0
-and kappa >= lambda_max(P), which enters each inequality of :mod:`.incremental` for every count a
-period of the cell can hold.
+inequality is convex in the map, so both ends are imposed. The remainder enters as one more
+unknown of the S-procedure: xi_{p+1} = F x + rho with ||rho|| <= delta_j ||x||, i.e. the constraint
+delta_j^2 ||x||^2 - ||rho||^2 >= 0 with its own multiplier, in each inequality of :mod:`.incremental`
+for every count a period of the cell can hold.
 """
 
 from __future__ import annotations
@@ -42,9 +42,11 @@ from ..certify import (
 )
 from ..model import SIMULTANEITY_TOLERANCE, HybridFO
 from .incremental import (
+    ContractionSearch,
     IncrementalCertificate,
     PeriodInequality,
     PeriodLifting,
+    ProjectionFacts,
     blocks,
     certify,
     period_inequality,
@@ -56,11 +58,12 @@ from .timing import IterationCounts
 
 __all__ = ["measured_certificate", "measured_lifting"]
 
-#: Cells per tau_comp of the reset interval.
-CELLS_PER_STEP = 1
+#: Cells per tau_comp of the reset interval, and most cells, of each cover tried in turn (a finer
+#: cover only when the coarser one proves no contraction below 1).
+COVERS = ((1, 3), (4, 8))
 
-#: Most cells used.
-MAX_CELLS = 3
+#: Contractions tried (the SDPs are large: few solves, no growth bound above 1).
+MEASURED_SEARCH = ContractionSearch(fractions=(0.999, 0.1), refine_steps=1, growth_bounds=())
 
 #: Largest lifted dimension n + m (k_max + 1) certified (beyond it the SDP takes too long).
 MAX_LIFTED_DIMENSION = 48
@@ -86,12 +89,12 @@ def measured_lifting(model: HybridFO) -> PeriodLifting:
     )
 
 
-def _cells(counts: IterationCounts) -> list[tuple[float, float]]:
-    """(centre, half width) of the cells covering [period_low, period_high]."""
+def _cells(counts: IterationCounts, per_step: int, most: int) -> list[tuple[float, float]]:
+    """(centre, half width) of cells covering [period_low, period_high]: ``per_step`` per tau_comp, at most ``most``."""
     low, high = counts.period_low, counts.period_high
     if high <= low:
         return [(low, 0.0)]
-    number = min(MAX_CELLS, max(1, math.ceil(CELLS_PER_STEP * (high - low) / counts.tau_comp)))
+    number = min(most, max(1, math.ceil(per_step * (high - low) / counts.tau_comp)))
     width = (high - low) / number
     return [(low + (i + 0.5) * width, 0.5 * width * (1 + 1e-12)) for i in range(number)]
 
@@ -147,23 +150,45 @@ class _Exponentials:
             return arb_upper(second + first)
 
 
-def _cell_inequalities(model: HybridFO, counts: IterationCounts, lift: PeriodLifting, facts, rate: float):
+def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq) -> PeriodInequality:
+    """``ineq`` on (zeta, rho) with xi+ increased by rho and the constraint radius^2 ||x||^2 - ||rho||^2 >= 0."""
+    width, N = ineq.dim, ineq.state.nrows()
+    dims = [width, n]
+    rho = blocks([[0, 1]], [n], dims)
+    state = blocks([[ineq.state, 0]], [N], dims)
+    new_state = blocks([[ineq.new_state, 0]], [N], dims) + blocks([[0, 1], [0, 0]], [n, N - n], [width, n])
+    extended = [blocks([[rows, 0]], [rows.nrows()], dims) for rows in (ineq.left, ineq.right)]
+    group = ineq.multipliers
+    return replace(
+        ineq,
+        new_state=new_state,
+        state=state,
+        left=flint.fmpq_mat(extended[0].table() + (radius * state).table() + rho.table()),
+        right=flint.fmpq_mat(extended[1].table() + (radius * state).table() + (-rho).table()),
+        groups=ineq.groups + (group,) * (N + n),
+    )
+
+
+def _cell_inequalities(
+    exponentials: _Exponentials,
+    cells: list[tuple[float, float]],
+    counts: IterationCounts,
+    lift: PeriodLifting,
+    facts: ProjectionFacts,
+    rate: float,
+) -> list[PeriodInequality]:
     """Per cell, per count it can hold, and per end of the cell's first-order segment F~ +- h F~'."""
-    exponentials = _Exponentials(model)
     n, m = exponentials.n, exponentials.m
     inequalities: list[PeriodInequality] = []
-    for centre, half in _cells(counts):
+    for centre, half in cells:
         F, derivative, rounding = exponentials.centre(centre)
-        radius = exponentials.remainder(centre, half, rounding)
-        eta = as_fmpq(max(3.0 * radius, 1e-12))
-        growth = 1 + eta
-        robust = (1 + 1 / eta) * as_fmpq(radius) ** 2
+        radius = as_fmpq(exponentials.remainder(centre, half, rounding))
         ends = [F] if half == 0 else [F + as_fmpq(half) * derivative, F - as_fmpq(half) * derivative]
         for end in ends:
             cell = replace(lift, keep=blocks([[end], [0]], [n, m], [n + m]))
             for k in _cell_counts(counts, centre, half):
                 ineq = preconditioned(period_inequality(cell, k, facts, MEASURED_LAG), cell, rate)
-                inequalities.append(replace(ineq, growth=growth, robust=robust))
+                inequalities.append(with_remainder(ineq, n, radius))
     return inequalities
 
 
@@ -173,16 +198,24 @@ def measured_certificate(
     """The smallest contraction c found on (xi, e) over every period length and count, verified.
 
     As :func:`~hfo_analysis.convergence.incremental.incremental_certificate`, with the norm-bounded
-    cover of the period maps of the module notes; ``None`` (not attempted) when the lifted
-    dimension n + m (k_max + 1) exceeds MAX_LIFTED_DIMENSION.
+    cover of the period maps of the module notes, on the covers of COVERS in turn (the first that
+    certifies c < 1, otherwise the last); ``None`` (not attempted) when the lifted dimension
+    n + m (k_max + 1) exceeds MAX_LIFTED_DIMENSION, or when no c < 1 is feasible.
     """
     if model.A.shape[0] + model.Qu.shape[0] * (counts.k_max + 1) > MAX_LIFTED_DIMENSION:
         return None
     lift = measured_lifting(model)
     facts = projection_facts(model, lift, u)
-    inequalities = _cell_inequalities(model, counts, lift, facts, rate_lower)
-    method = (
-        "measured samples over every period length (grid with rigorous exponential bounds) and "
-        "the projection inequalities between steps"
-    )
-    return certify(inequalities, lift.state_dim, rate_lower, method)
+    exponentials = _Exponentials(model)
+    certificate = None
+    for per_step, most in COVERS:
+        cells = _cells(counts, per_step, most)
+        inequalities = _cell_inequalities(exponentials, cells, counts, lift, facts, rate_lower)
+        method = (
+            f"measured samples over every period length ({len(cells)} cells with rigorous exponential bounds) and "
+            "the projection inequalities between steps"
+        )
+        certificate = certify(inequalities, lift.state_dim, rate_lower, method, MEASURED_SEARCH)
+        if certificate is not None and certificate.certified and certificate.contraction < 1:
+            return certificate
+    return certificate

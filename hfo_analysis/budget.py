@@ -43,6 +43,7 @@ import numpy as np
 from .errors import ProblemError
 
 if TYPE_CHECKING:
+    from .convergence.timing import IterationCounts
     from .problem import FOProblem
 
 __all__ = [
@@ -383,27 +384,25 @@ def check_exact(size: int, purpose: str) -> None:
         )
 
 
-def check_verdict(problem: FOProblem, perturbed: bool = False) -> None:
+def check_verdict(problem: FOProblem, counts: IterationCounts, perturbed: bool = False) -> None:
     """Refuse a closed-loop verdict over more than ``max_counts`` admissible inner-iteration counts.
 
     The verdict (:func:`~hfo_analysis.convergence.closed_loop_verdict`) builds a period map per
-    admissible count k, searches count patterns over them and certifies every count: its work
-    grows linearly in their number K (and in k through the period maps).
+    admissible count k (``counts``, from :func:`~hfo_analysis.convergence.iteration_counts`),
+    searches count patterns over them and certifies every count: its work grows linearly in their
+    number K (and in k through the period maps).
     """
     check_timescales(problem, perturbed)
-    rates = _Rates.of(problem, perturbed)
-    spacing = rates.tau_comp / rates.rate_g
-    k_min = math.floor(rates.tau_low / rates.rate_c / spacing)
-    k_max = math.ceil(rates.tau_high / rates.rate_c / spacing)
-    counts = k_max - k_min + 1
+    k_min, k_max = counts.k_min, counts.k_max
+    number = len(counts.all)
     _check_period_growth(problem, 3 * k_max)
     check_sdp(2 * problem.plant.m, "check: the closed-loop verdict's common Lyapunov SDP (2 m states)")
     limit = current_limits().max_counts
-    if counts > limit:
+    if number > limit:
         raise _refuse(
             "check: the closed-loop verdict",
-            f"{k_min}..{k_max} inner iterations per input period (tau_comp = {rates.tau_comp:.3g} s) give "
-            f"{counts} admissible counts to analyse (about {counts * 0.13:.0f} s)",
+            f"{k_min}..{k_max} inner iterations per input period (tau_comp = {counts.tau_comp:.3g} s) give "
+            f"{number} admissible counts to analyse (about {number * 0.13:.0f} s)",
             "max_counts",
             limit,
         )

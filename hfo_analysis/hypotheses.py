@@ -43,7 +43,7 @@ from .constants import (
     theorem1_constant,
     timescale_ell,
 )
-from .convergence import closed_loop_verdict
+from .convergence import Verdict, closed_loop_verdict
 from .errors import HFOError, ProblemError
 from .lti import format_eigenvalue, pbh_controllability
 from .model import Case3Order, Sampling
@@ -60,6 +60,7 @@ class Check:
     holds: bool | None
     value: Any
     detail: str
+    status: Verdict | None = None  # verdict checks, an uncomputed or inapplicable one: what its holds means
 
     def to_dict(self) -> dict[str, Any]:
         return {"id": self.id, "holds": self.holds, "value": self.value, "detail": self.detail}
@@ -88,6 +89,7 @@ class CheckReport:
         return {
             "checks": [check.to_dict() for check in self.checks],
             "all_hold": self.all_hold,
+            "not_holding": [c.id for c in self.checks if c.holds is not True and c.status != Verdict.NOT_APPLICABLE],
             "sampling": self.sampling.value,
             "case3": self.case3.value,
         }
@@ -112,7 +114,7 @@ def spectral_abscissa_check(A: NDArray[np.float64], check_id: str, name: str) ->
 
 
 def _undecided(check_id: str, error: HFOError) -> Check:
-    return Check(check_id, None, None, f"could not decide: {error}")
+    return Check(check_id, None, None, f"could not decide: {error}", Verdict.NOT_COMPUTED)
 
 
 class _Checker:
@@ -273,7 +275,8 @@ class _Checker:
 
     def _verdict(self, check_id: str, perturbed: bool) -> Check:
         verdict = closed_loop_verdict(self.problem, self.sampling, self.case3, perturbed=perturbed)
-        return Check(check_id, verdict.holds, verdict.to_dict(), f"{self.sampling.value}: {verdict.detail}")
+        detail = f"{self.sampling.value}: {verdict.detail}"
+        return Check(check_id, verdict.holds, verdict.to_dict(), detail, verdict.status)
 
     def closed_loop_convergence(self) -> Check:
         hurwitz = self.hurwitz()
@@ -287,7 +290,7 @@ class _Checker:
         value = {"constant_term": constant, "M": c.M, "rho_used": c.rho_used, "applies": c.theorem1_applies}
         if not c.theorem1_applies:
             detail = "Theorem 1's hypotheses fail, so its inequality is not claimed for this problem"
-            return Check("theorem1_inequality", None, value, detail)
+            return Check("theorem1_inequality", None, value, detail, Verdict.NOT_APPLICABLE)
         if constant >= 0:
             detail = (
                 f"the constant term of Theorem 1's inequality at t = 0 is {constant:.4g} >= 0, so it is not "

@@ -460,6 +460,7 @@ def _measure(
         row |= _worst_case_fields(problem, options, overrides)
     convergence: bool | None
     if what == "check":
+        from .convergence import Verdict
         from .hypotheses import check_hypotheses
 
         constants = _constants_cached(_canonical(_nominal_dict(data)))  # shared by every perturbation of the problem
@@ -471,7 +472,7 @@ def _measure(
         row["all_hold"] = report.all_hold
         verdict = report["perturbed_closed_loop_convergence" if perturbed else "closed_loop_convergence"]
         convergence = verdict.holds
-        if convergence is None and verdict.detail.startswith("could not decide"):
+        if verdict.status is Verdict.NOT_COMPUTED:
             notes.append(f"closed_loop_convergence {verdict.detail}")
     elif not hurwitz:
         convergence = False

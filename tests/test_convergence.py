@@ -17,6 +17,7 @@ from hfo_analysis import (
     simulate,
 )
 from hfo_analysis.convergence import (
+    Verdict,
     closed_loop_verdict,
     iteration_counts,
     linearize,
@@ -66,11 +67,11 @@ def _brute_period_map(problem: FOProblem, sampling: str, k: int, e: float = 1e-6
 
 
 def test_section6_verdicts_match_the_issue(section6):
-    assert closed_loop_verdict(section6, "pre_jump").holds is False
-    assert closed_loop_verdict(section6, "post_jump").holds is True
-    assert closed_loop_verdict(section6, "measured").holds is False
+    assert closed_loop_verdict(section6, "pre_jump").status is Verdict.DIVERGES
+    assert closed_loop_verdict(section6, "post_jump").status is Verdict.CONVERGES
+    assert closed_loop_verdict(section6, "measured").status is Verdict.DIVERGES
     slow = section6.replace(timing=Timing(0.05, 0.15, 0.25))
-    assert closed_loop_verdict(slow, "post_jump").holds is False
+    assert closed_loop_verdict(slow, "post_jump").status is Verdict.DIVERGES
 
 
 def test_pre_jump_spectral_radius_is_the_companion_root(section6):
@@ -106,7 +107,7 @@ def test_divergent_verdicts_are_confirmed_by_long_simulations(section6):
 @pytest.mark.parametrize("reset", ["min", "max", "mid", "random"])
 @pytest.mark.parametrize("case3", ["g1_first", "g2_first"])
 def test_convergent_verdict_is_confirmed_by_long_simulations(section6, reset, case3):
-    assert closed_loop_verdict(section6, "post_jump", case3=case3).holds is True
+    assert closed_loop_verdict(section6, "post_jump", case3=case3).status is Verdict.CONVERGES
     arc = simulate(section6, 40.0, sampling="post_jump", reset=reset, case3=case3, seed=3)
     assert _late_error(section6, arc) < 1e-10
 
@@ -176,7 +177,7 @@ def test_boundary_optimum_of_a_box_is_linearised_on_the_face(section6):
     verdict = closed_loop_verdict(far, "post_jump")
     assert "face" in verdict.linearization.scope
     assert np.allclose(verdict.linearization.step_jacobian, 0.0)
-    assert verdict.holds is True
+    assert verdict.status is Verdict.CONVERGES
     arc = simulate(far, 20.0, sampling="post_jump", reset="random")
     assert _late_error(far, arc) < 1e-10
 
@@ -192,7 +193,7 @@ def test_common_lyapunov_certificate_for_two_inputs_is_verified_independently():
     for k in verdict.counts.all:
         T = period_map(model, verdict.linearization, k)
         assert np.linalg.eigvalsh(certificate.contraction**2 * P - T.T @ P @ T)[0] > -1e-9
-    assert verdict.holds is True and verdict.rate_lower <= verdict.rate_upper < 1
+    assert verdict.status is Verdict.CONVERGES and verdict.rate_lower <= verdict.rate_upper < 1
     arc = simulate(problem, 30.0, sampling="post_jump", reset="random")
     assert _late_error(problem, arc) < 1e-9
 
@@ -213,7 +214,7 @@ def test_perturbed_scalar_loop_gets_the_exact_global_verdict(section6):
     perturbed = section6.replace(perturbation=Perturbation(A_hat="ones", B_hat="ones", H_hat="ones", scale=0.1))
     verdict = closed_loop_verdict(perturbed, "post_jump", perturbed=True)
     assert verdict.linearization.u[0] == pytest.approx(4.56 / 1.4)
-    assert verdict.holds is True and verdict.global_contraction < 1
+    assert verdict.status is Verdict.CONVERGES and verdict.global_contraction < 1
     arc = simulate(perturbed, 40.0, sampling="post_jump", reset="random", perturbed=True)
     assert abs(arc.u_final[0] - 4.56 / 1.4) < 1e-10
 
@@ -225,6 +226,12 @@ def test_a_single_point_input_set_converges_under_every_sampling(section6):
     np.testing.assert_allclose(point.optimum.x, x_tilde, atol=1e-9)
     for sampling in ("pre_jump", "post_jump", "measured"):
         verdict = closed_loop_verdict(point, sampling)
-        assert verdict.holds is True and verdict.rate_upper == 0.0, verdict.detail
+        assert verdict.status is Verdict.CONVERGES and verdict.rate_upper == 0.0, verdict.detail
         arc = simulate(point, 30.0, sampling=sampling, reset="random")
         assert _late_error(point, arc) < 1e-8
+
+
+def test_verdict_members_map_to_the_json_contract():
+    """true / false / null for the check's holds; only a certified convergence is certified."""
+    assert [member.holds for member in Verdict] == [True, False, None, None, None]
+    assert [member for member in Verdict if member.certified] == [Verdict.CONVERGES]

@@ -20,7 +20,14 @@ from hfo_analysis import (
     Timing,
     simulate,
 )
-from hfo_analysis.convergence import closed_loop_verdict, iteration_counts, linearize, period_map, periodic_pattern
+from hfo_analysis.convergence import (
+    Verdict,
+    closed_loop_verdict,
+    iteration_counts,
+    linearize,
+    period_map,
+    periodic_pattern,
+)
 from hfo_analysis.convergence.linear import spectral_radius
 from hfo_analysis.model import HybridFO
 
@@ -95,7 +102,7 @@ def test_cascade_lower_bound_is_a_pattern_longer_than_three(cascade_verdict):
     short = _slowest_short_pattern(problem, "post_jump")
     assert len(verdict.witness.counts) > 3
     assert verdict.rate_lower > short * (1 + 1e-4)
-    assert verdict.holds is True and verdict.rate_lower <= verdict.rate_upper < 1
+    assert verdict.status is Verdict.CONVERGES and verdict.rate_lower <= verdict.rate_upper < 1
 
 
 def test_cascade_witness_rate_is_reproduced_by_simulation(cascade_verdict):
@@ -107,7 +114,7 @@ def test_cascade_witness_rate_is_reproduced_by_simulation(cascade_verdict):
 def test_divergent_cascade_witness_diverges_in_simulation():
     problem = _cascade(0.1)
     verdict = closed_loop_verdict(problem, "post_jump")
-    assert verdict.holds is False and verdict.rate_lower > _slowest_short_pattern(problem, "post_jump")
+    assert verdict.status is Verdict.DIVERGES and verdict.rate_lower > _slowest_short_pattern(problem, "post_jump")
     rate = _simulated_rate(problem, verdict, "post_jump", cycles=4, size=1e-12)
     assert rate == pytest.approx(verdict.rate_lower, rel=1e-2)
 
@@ -139,7 +146,7 @@ def test_global_certificate_holds_on_sampled_period_maps(name):
     problem, sampling = CERTIFIED[name]
     verdict = closed_loop_verdict(problem, sampling)
     certificate = verdict.global_certificate
-    assert verdict.holds is True and certificate.certified, verdict.detail
+    assert verdict.status is Verdict.CONVERGES and certificate.certified, verdict.detail
     assert verdict.rate_lower <= verdict.rate_upper < 1
     model = HybridFO.from_problem(problem, sampling=sampling)
     u_star, m = verdict.linearization.u, problem.plant.m
@@ -167,7 +174,7 @@ def test_global_certificate_holds_on_sampled_period_maps(name):
 def test_uncertified_numbers_never_make_the_verdict_true():
     problem = two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=1.5)
     verdict = closed_loop_verdict(problem, "post_jump")
-    assert verdict.holds is not True
+    assert verdict.status is not Verdict.CONVERGES
     if verdict.rate_upper is not None:
         assert verdict.rate_upper >= 1
 

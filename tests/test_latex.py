@@ -319,7 +319,8 @@ def test_check_table_lists_every_hypothesis(check_json):
         assert check["id"] in CHECK_STATEMENTS, f"no readable statement for {check['id']}"
         assert row[0].startswith(CHECK_STATEMENTS[check["id"]])
         assert rf"\texttt{{{latex_escape(check['id'])}}}" in row[0]
-        assert row[1] == status[check["holds"]]
+        applicable = check["holds"] is not None or check["id"] in check_json["not_holding"]
+        assert row[1] == (status[check["holds"]] if applicable else r"\textit{not applicable}")
         detail = row[2].removeprefix(r"\footnotesize ")
         assert detail == plain_math(check["detail"])  # in full: no truncation by default
     short = body_rows(check_table(check_json, detail_chars=40))

@@ -87,3 +87,17 @@ def test_corrected_inequality_holds_on_random_problems(seed):
         bound = theorem1_bound(constants, t, float(distance[0]), corrected=True)
         assert np.all(distance <= bound + 1e-9), reset
         assert seed % 2 == 0 or distance[0] == pytest.approx(constants.radii.r_proof)
+
+
+def test_inequality_is_not_applicable_where_a_hypothesis_fails():
+    """q >= 1 (gamma above Lemma 3's limit): Theorem 1 makes no claim, so its inequality is not listed as failing."""
+    from hfo_analysis.cli.analysis import _check_human
+    from hfo_analysis.convergence import Verdict
+
+    problem = _problem(3, 1.5, 0.0)
+    report = check_hypotheses(problem)
+    assert report["q_unit_interval"].holds is False
+    check = report["theorem1_inequality"]
+    assert check.holds is None and check.status is Verdict.NOT_APPLICABLE
+    listing = _check_human(report.to_dict()).splitlines()[-1]
+    assert "q_unit_interval" in listing and "theorem1_inequality" not in listing

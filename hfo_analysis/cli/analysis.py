@@ -246,8 +246,9 @@ def _check_human(result: dict[str, Any]) -> str:
     marks = {True: "holds", False: "FAILS", None: "undecided"}
     lines = [f"hypotheses (hfo check, sampling={result['sampling']}, case3={result['case3']}):"]
     for check in result["checks"]:
-        lines.append(f"  {check['id']:<34} {marks[check['holds']]:<9} {check['detail']}")
-    failing = [c["id"] for c in result["checks"] if c["holds"] is not True]
+        mark = marks[check["holds"]] if check["holds"] is not None or check["id"] in result["not_holding"] else "n/a"
+        lines.append(f"  {check['id']:<34} {mark:<9} {check['detail']}")
+    failing = result["not_holding"]
     verdict = "every hypothesis holds" if result["all_hold"] else "not all hold: " + ", ".join(failing)
     lines.append(f"  => {verdict}")
     return "\n".join(lines)

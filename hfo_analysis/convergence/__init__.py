@@ -28,8 +28,9 @@ The verdict brackets the worst asymptotic rate per input period over all solutio
   maps of :mod:`.scalar`); ``measured`` sampling over the whole interval of period lengths
   (:mod:`.measured`).
 
-``False`` when rate_lower > 1 (a divergent admissible periodic solution: the optimum is unstable
-for it), ``True`` when the certified rate_upper < 1, ``None`` otherwise with both numbers.
+:class:`Verdict` DIVERGES when rate_lower > 1 (a divergent admissible periodic solution: the
+optimum is unstable for it), CONVERGES when the certified rate_upper < 1, UNDECIDED otherwise with
+both numbers; its ``holds`` (true / false / null) is the JSON value of the check.
 """
 
 from __future__ import annotations
@@ -56,12 +57,14 @@ from .linear import (
 from .measured import measured_certificate
 from .patterns import PatternWitness, slowest_pattern
 from .scalar import global_scalar_contraction
+from .status import Verdict
 from .timing import IterationCounts, PeriodicPattern, iteration_counts, periodic_pattern
 
 __all__ = [
     "IterationCounts",
     "Linearization",
     "ConvergenceVerdict",
+    "Verdict",
     "iteration_counts",
     "PeriodicPattern",
     "PatternWitness",
@@ -78,9 +81,9 @@ class ConvergenceVerdict:
 
     Attributes
     ----------
-    holds
-        True (certified rate_upper < 1), False (rate_lower > 1: a divergent admissible solution)
-        or None (both numbers in ``detail``).
+    status
+        CONVERGES (certified rate_upper < 1), DIVERGES (rate_lower > 1: a divergent admissible
+        solution) or UNDECIDED (both numbers in ``detail``).
     detail
         One or two sentences a control engineer understands.
     counts
@@ -94,7 +97,7 @@ class ConvergenceVerdict:
     rate_upper
         Certified global contraction per period (``global_contraction``), ``None`` without one.
     witness
-        The slowest admissible periodic solution found (divergent when ``holds`` is False).
+        The slowest admissible periodic solution found (divergent when the status is DIVERGES).
     certificate
         The common quadratic Lyapunov function of the linearisation (local), when found.
     global_certificate
@@ -105,7 +108,7 @@ class ConvergenceVerdict:
         |F_k(u) - u*| / |u - u*| over U.
     """
 
-    holds: bool | None
+    status: Verdict
     detail: str
     sampling: Sampling
     counts: IterationCounts
@@ -118,9 +121,15 @@ class ConvergenceVerdict:
     global_certificate: IncrementalCertificate | None = None
     global_contraction: float | None = None
 
+    @property
+    def holds(self) -> bool | None:
+        """The status as the check's JSON value: true, false or null."""
+        return self.status.holds
+
     def to_dict(self) -> dict:
         """JSON-ready summary (the ``value`` of the ``closed_loop_convergence`` check)."""
         return {
+            "status": self.status.value,
             "sampling": self.sampling.value,
             "iteration_counts": list(self.counts.all),
             "constant_counts": list(self.counts.constant),
@@ -182,9 +191,9 @@ def closed_loop_verdict(
     sampling, case3, perturbed
         The semantics, as in :func:`~hfo_analysis.simulate.simulate`.
     """
-    check_verdict(problem, perturbed)
     model = HybridFO.from_problem(problem, perturbed=perturbed, sampling=sampling)
     counts = iteration_counts(model, case3)
+    check_verdict(problem, counts, perturbed)
     lin = linearize(problem, model)
     maps = {
         k: period_map(model, lin, k, min(max(k * counts.tau_comp, counts.period_low), counts.period_high))
@@ -212,7 +221,7 @@ def closed_loop_verdict(
             f"converges for every solution: U = {{u*}} with u* = {_fmt(lin.u)} is a single point, so every input "
             "is u* and x converges to x_tilde (A is Hurwitz)"
         )
-        return ConvergenceVerdict(True, detail, **common)
+        return ConvergenceVerdict(Verdict.CONVERGES, detail, **common)
     if witness is not None and witness.radius_per_period > 1 + 1e-9:
         detail = (
             f"diverges: an admissible solution, {witness.describe()} > 1, moves away from the optimum "
@@ -220,7 +229,7 @@ def closed_loop_verdict(
         )
         if lin.degenerate:
             detail += " (degenerate active set: the linearisation is one-sided)"
-        return ConvergenceVerdict(False, detail, **common)
+        return ConvergenceVerdict(Verdict.DIVERGES, detail, **common)
     counts_text = f"{counts.k_min}..{counts.k_max} inner iterations per input period"
     lower_text = "none admissible" if rate_lower is None else f"{rate_lower:.6g}"
     certificate_of = measured_certificate if model.sampling is Sampling.MEASURED else incremental_certificate
@@ -244,7 +253,7 @@ def closed_loop_verdict(
             f"for every sequence of counts ({method}); the slowest admissible periodic solution found contracts by "
             f"{lower_text} per period"
         )
-        return ConvergenceVerdict(True, detail, **common)
+        return ConvergenceVerdict(Verdict.CONVERGES, detail, **common)
     bracket = (
         f"worst rate per input period in [{lower_text}, {'unbounded' if rate_upper is None else f'{rate_upper:.6g}'}]"
     )
@@ -257,7 +266,7 @@ def closed_loop_verdict(
             f"; locally exponentially stable: a common quadratic Lyapunov function ({status}) contracts the "
             f"linearised loop by {local.contraction:.4g} per period for every sequence of {counts_text} ({lin.scope})"
         )
-    return ConvergenceVerdict(None, detail, **common)
+    return ConvergenceVerdict(Verdict.UNDECIDED, detail, **common)
 
 
 def _is_single_point(input_set: InputSet) -> bool:

@@ -67,6 +67,7 @@ __all__ = [
     "componentwise_projection",
     "ProjectionFacts",
     "projection_facts",
+    "exact_interval_bounds",
     "preconditioned",
     "blocks",
     "bisect_contraction",
@@ -293,7 +294,7 @@ def projection_facts(model: HybridFO, lift: PeriodLifting, u: NDArray[np.float64
             active = [r for r in range(G.nrows()) if residual[r, 0] == 0]
             cone = flint.fmpq_mat(_rows(G, active)) if active else None
         return ProjectionFacts(False, True, (flint.fmpq(0),), (all(v == 0 for v in normal),), cone)
-    bounds = _exact_interval_bounds(model.input_set)
+    bounds = exact_interval_bounds(model.input_set)
     lower = [low - fixed.u[c, 0] for c, (low, _) in enumerate(bounds)]
     upper = [high - fixed.u[c, 0] for c, (_, high) in enumerate(bounds)]
     reach = [max(-lo, hi) for lo, hi in zip(lower, upper, strict=True)]
@@ -314,7 +315,7 @@ def projection_facts(model: HybridFO, lift: PeriodLifting, u: NDArray[np.float64
     return ProjectionFacts(True, True, tuple(sectors), tuple(v == 0 for v in normal), cone)
 
 
-def _exact_interval_bounds(input_set: InputSet) -> list[tuple[flint.fmpq, flint.fmpq]]:
+def exact_interval_bounds(input_set: InputSet) -> list[tuple[flint.fmpq, flint.fmpq]]:
     """Per coordinate (l_c, h_c) of a box, or of U in one dimension, in exact rationals."""
     if isinstance(input_set, Box):
         return [(as_fmpq(lo), as_fmpq(hi)) for lo, hi in zip(input_set.lower, input_set.upper, strict=True)]

@@ -40,7 +40,7 @@ __all__ = [
     "LyapunovCertificate",
     "linearize",
     "period_map",
-    "exact_period_map",
+    "exact_period_maps",
     "exact_step_data",
     "exact_gains",
     "spectral_radius",
@@ -289,20 +289,22 @@ def period_map(
     return np.vstack([block[:n, :], new_input])
 
 
-def exact_period_map(model: HybridFO, linearization: Linearization, k: int) -> flint.fmpq_mat | None:
-    """The post_jump / pre_jump period map in exact rational arithmetic (None if J is irrational)."""
+def exact_period_maps(
+    model: HybridFO, linearization: Linearization, counts: tuple[int, ...]
+) -> dict[int, flint.fmpq_mat] | None:
+    """The post_jump / pre_jump period maps of ``counts`` in exact rationals (None if J is irrational)."""
     J = linearization.step_jacobian_exact
     if J is None:
         return None
     a, coupling = exact_step_data(model)
     m = model.Qu.shape[0]
     if model.sampling is Sampling.POST_JUMP:
-        return _iterate(J, a, coupling, identity_fmpq_mat(m), k)
+        return {k: _iterate(J, a, coupling, identity_fmpq_mat(m), k) for k in counts}
     zero = flint.fmpq_mat(m, m)
     eye = identity_fmpq_mat(m)
     first = _hstack_q(eye, zero)
-    new_input = _iterate(J, a, coupling * _hstack_q(zero, eye), first, k)
-    return _vstack_q(new_input, first)
+    old = coupling * _hstack_q(zero, eye)
+    return {k: _vstack_q(_iterate(J, a, old, first, k), first) for k in counts}
 
 
 def _hstack_q(left: flint.fmpq_mat, right: flint.fmpq_mat) -> flint.fmpq_mat:
@@ -363,14 +365,14 @@ def local_common_lyapunov(
             upper = middle
         else:
             lower = middle
-    exact_maps = [exact_period_map(model, linearization, k) for k in counts.all]
+    exact_maps = exact_period_maps(model, linearization, counts.all)
     for attempt in range(6):
         c = upper + (1.0 - upper) * (0.02 * 2**attempt if attempt else 0.01)
         c = min(c, 1.0 - 1e-9)
         candidate = feasible(c)
         if candidate is None:
             continue
-        if any(T is None for T in exact_maps):
+        if exact_maps is None:
             return LyapunovCertificate(
                 c, candidate, False, "SDP (cvxpy + Clarabel), not verified: irrational projection derivative"
             )
@@ -379,7 +381,7 @@ def local_common_lyapunov(
         if c2 >= 1:
             continue
         if is_positive_definite_exact(P_q) and all(
-            is_positive_definite_exact(c2 * P_q - T.transpose() * P_q * T) for T in exact_maps
+            is_positive_definite_exact(c2 * P_q - T.transpose() * P_q * T) for T in exact_maps.values()
         ):
             c_bound = sqrt_upper(c2)
             return LyapunovCertificate(

@@ -73,7 +73,7 @@ MEASURED_LAG = 2
 
 
 def measured_lifting(model: HybridFO) -> PeriodLifting:
-    """The lifting of ``measured`` sampling at r = 0 (``keep`` is replaced per cell)."""
+    """The lifting of ``measured`` sampling without the plant's flow (``keep`` = 0: each cell adds its own)."""
     n, m = model.A.shape[0], model.Qu.shape[0]
     gamma = as_fmpq(model.gamma)
     H_g, _ = exact_gains(model)
@@ -83,7 +83,7 @@ def measured_lifting(model: HybridFO) -> PeriodLifting:
         a,
         blocks([[coupling, 0]], [m], [n, m]),
         blocks([[0, 1]], [m], [n, m]),
-        blocks([[1, 0], [0, 0]], [n, m], [n, m]),
+        blocks([[0, 0], [0, 0]], [n, m], [n, m]),
         blocks([[0], [1]], [n, m], [m]),
         (blocks([[0, 1]], [m], [n, m]),),
     )
@@ -177,17 +177,22 @@ def _cell_inequalities(
     facts: ProjectionFacts,
     rate: float,
 ) -> list[PeriodInequality]:
-    """Per cell, per count it can hold, and per end of the cell's first-order segment F~ +- h F~'."""
+    """Per cell, per count it can hold, and per end of the cell's first-order segment F~ +- h F~'.
+
+    The inequality of a count is built once (on the lifting without the flow, whose new state
+    is linear in ``keep``); each end adds its flow ``end`` x to the new state.
+    """
     n, m = exponentials.n, exponentials.m
+    base = {k: preconditioned(period_inequality(lift, k, facts, MEASURED_LAG), lift, rate) for k in counts.all}
     inequalities: list[PeriodInequality] = []
     for centre, half in cells:
         F, derivative, rounding = exponentials.centre(centre)
         radius = as_fmpq(exponentials.remainder(centre, half, rounding))
         ends = [F] if half == 0 else [F + as_fmpq(half) * derivative, F - as_fmpq(half) * derivative]
         for end in ends:
-            cell = replace(lift, keep=blocks([[end], [0]], [n, m], [n + m]))
+            keep = blocks([[end], [0]], [n, m], [n + m])
             for k in _cell_counts(counts, centre, half):
-                ineq = preconditioned(period_inequality(cell, k, facts, MEASURED_LAG), cell, rate)
+                ineq = replace(base[k], new_state=base[k].new_state + keep * base[k].state)
                 inequalities.append(with_remainder(ineq, n, radius))
     return inequalities
 

@@ -11,7 +11,8 @@ import flint
 
 from ..certify import as_fmpq, as_fmpq_mat
 from ..model import HybridFO, Sampling
-from ..sets import Ball, Box
+from ..sets import Ball
+from .incremental import exact_interval_bounds
 from .linear import exact_gains
 from .timing import IterationCounts
 
@@ -49,11 +50,8 @@ def global_scalar_contraction(model: HybridFO, counts: IterationCounts) -> flint
     input_set = model.input_set
     if model.sampling is not Sampling.POST_JUMP or isinstance(input_set, Ball):
         return None
-    polytope = input_set.as_polytope() if isinstance(input_set, Box) else input_set
     q = as_fmpq
-    ratios = [q(h) / q(g) for g, h in zip(polytope.G[:, 0], polytope.h, strict=True)]
-    lo = max(r for r, g in zip(ratios, polytope.G[:, 0], strict=True) if g < 0)
-    hi = min(r for r, g in zip(ratios, polytope.G[:, 0], strict=True) if g > 0)
+    ((lo, hi),) = exact_interval_bounds(input_set)
     if lo == hi:  # U = {u*}: every period map is the constant u*
         return flint.fmpq(0)
     gamma = q(model.gamma)

@@ -763,6 +763,8 @@ def check_table(
     for check in data["checks"]:
         statement = CHECK_STATEMENTS.get(check["id"], latex_escape(check["id"].replace("_", " ")))
         status = {True: "holds", False: r"\textbf{fails}", None: r"\textit{undecided}"}[check["holds"]]
+        applicable = check["holds"] is not None or check["id"] in data.get("not_holding", [check["id"]])
+        status = status if applicable else r"\textit{not applicable}"
         rows.append(
             [
                 rf"{statement} \newline {{\footnotesize\texttt{{{latex_escape(check['id'])}}}}}",

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import itertools
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -117,6 +119,44 @@ def test_divergent_cascade_witness_diverges_in_simulation():
     assert verdict.status is Verdict.DIVERGES and verdict.rate_lower > _slowest_short_pattern(problem, "post_jump")
     rate = _simulated_rate(problem, verdict, "post_jump", cycles=4, size=1e-12)
     assert rate == pytest.approx(verdict.rate_lower, rel=1e-2)
+
+
+def _issue_cascade() -> FOProblem:
+    """Issue 9's 8-state non-normal cascade (the corpus plant x_i' = -x_i + 2 x_{i+1}, 3 inputs, box U).
+
+    The issue recorded only the plant, U and the counts 6..8 of its witness (6, 7, 8, 6, 8, 7, 6, 8);
+    here tau_comp = 0.025 s with periods in [0.15, 0.2] s admit exactly those counts, the optimum is
+    inside U and Qy = 0.01 I, gamma = 4e-4 keep the loop slow (rates near 0.997 per period).
+    """
+    sys.path.insert(0, str(Path(__file__).parents[1] / "studies" / "benchmarks"))
+    from corpus import cascade
+
+    problem = cascade()
+    H = -problem.plant.Psi @ np.linalg.solve(problem.plant.A, problem.plant.B)
+    objective = Objective(np.eye(3), 0.01 * np.eye(8), H @ np.array([0.3, -0.2, 0.1]))
+    return problem.replace(timing=Timing(0.025, 0.15, 0.2), algorithm=Algorithm(4e-4), objective=objective)
+
+
+ISSUE_PATTERN = (6, 7, 8, 6, 8, 7, 6, 8)
+
+
+def test_issue_cascade_search_reaches_the_issue_pattern_and_is_sound():
+    """rate_lower >= the issue's pattern and every short pattern (brute force) >= 0.99370; the
+    certificate bounds it; the simulated witness and random solutions agree with the bracket."""
+    problem = _issue_cascade()
+    verdict = closed_loop_verdict(problem, "pre_jump")
+    model = HybridFO.from_problem(problem, sampling="pre_jump")
+    counts, lin = iteration_counts(model), linearize(problem, model)
+    assert counts.all == (6, 7, 8) and periodic_pattern(counts, ISSUE_PATTERN) is not None
+    product = np.eye(2 * problem.plant.m)
+    for k in ISSUE_PATTERN:
+        product = period_map(model, lin, k) @ product
+    issue_rate = spectral_radius(product) ** (1.0 / len(ISSUE_PATTERN))
+    assert 0.99370 <= issue_rate <= verdict.rate_lower
+    assert verdict.rate_lower >= _slowest_short_pattern(problem, "pre_jump") * (1 - 1e-12)
+    assert verdict.status is Verdict.CONVERGES and verdict.rate_lower <= verdict.rate_upper < 1
+    rate = _simulated_rate(problem, verdict, "pre_jump", cycles=200, size=1e-3)
+    assert rate == pytest.approx(verdict.rate_lower, abs=2e-5)
 
 
 def _nonlinear_period(model: HybridFO, state: np.ndarray, k: int) -> np.ndarray:

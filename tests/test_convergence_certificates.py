@@ -22,15 +22,9 @@ from hfo_analysis import (
     Timing,
     simulate,
 )
-from hfo_analysis.convergence import (
-    Verdict,
-    closed_loop_verdict,
-    iteration_counts,
-    linearize,
-    period_map,
-    periodic_pattern,
-)
+from hfo_analysis.convergence import closed_loop_verdict, iteration_counts, linearize, period_map, periodic_pattern
 from hfo_analysis.convergence.linear import spectral_radius
+from hfo_analysis.convergence.status import Verdict
 from hfo_analysis.model import HybridFO
 
 

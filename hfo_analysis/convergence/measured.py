@@ -62,8 +62,8 @@ __all__ = ["measured_certificate", "measured_lifting"]
 #: cover only when the coarser one proves no contraction below 1).
 COVERS = ((1, 3), (4, 8))
 
-#: Contractions tried (the SDPs are large: few solves, no growth bound above 1).
-MEASURED_SEARCH = ContractionSearch(fractions=(0.999, 0.1), refine_steps=1, growth_bounds=())
+#: Contractions tried: one SDP solve, just below 1, decides (the SDPs are large; no growth bound above 1).
+MEASURED_SEARCH = ContractionSearch(fractions=(0.999,), refine_steps=0, growth_bounds=())
 
 #: Largest lifted dimension n + m (k_max + 1) certified (beyond it the SDP takes too long).
 MAX_LIFTED_DIMENSION = 48

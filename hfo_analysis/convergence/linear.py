@@ -298,13 +298,16 @@ def exact_period_maps(
         return None
     a, coupling = exact_step_data(model)
     m = model.Qu.shape[0]
-    if model.sampling is Sampling.POST_JUMP:
-        return {k: _iterate(J, a, coupling, identity_fmpq_mat(m), k) for k in counts}
-    zero = flint.fmpq_mat(m, m)
-    eye = identity_fmpq_mat(m)
-    first = _hstack_q(eye, zero)
-    old = coupling * _hstack_q(zero, eye)
-    return {k: _vstack_q(_iterate(J, a, old, first, k), first) for k in counts}
+    post_jump = model.sampling is Sampling.POST_JUMP
+    zero, eye = flint.fmpq_mat(m, m), identity_fmpq_mat(m)
+    first = eye if post_jump else _hstack_q(eye, zero)
+    to_state = coupling if post_jump else coupling * _hstack_q(zero, eye)
+    maps, Z = {}, first
+    for k in range(max(counts) + 1):  # one pass: Z_k for every k up to the largest count
+        if k in counts:
+            maps[k] = Z if post_jump else _vstack_q(Z, first)
+        Z = _iterate(J, a, to_state, Z, 1)
+    return maps
 
 
 def _hstack_q(left: flint.fmpq_mat, right: flint.fmpq_mat) -> flint.fmpq_mat:

@@ -29,7 +29,7 @@ id                         hypothesis
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
@@ -43,12 +43,12 @@ from .constants import (
     theorem1_constant,
     timescale_ell,
 )
-from .convergence import closed_loop_verdict
+from .convergence import Verdict, closed_loop_verdict
 from .errors import HFOError, ProblemError
 from .lti import format_eigenvalue, is_hurwitz, pbh_controllability
 from .model import Case3Order, Sampling, Semantics, parse_semantics
 from .problem import FOProblem
-from .serialise import to_json
+from .serialise import NOT_IN_JSON, to_json
 
 __all__ = [
     "THEOREM1_HYPOTHESES",
@@ -71,6 +71,8 @@ class Check:
     holds: bool | None
     value: Any
     detail: str
+    # verdict checks, an uncomputed or inapplicable one: what its holds means (its JSON is value.status)
+    status: Verdict | None = field(default=None, metadata=NOT_IN_JSON)
 
     def to_dict(self) -> dict[str, Any]:
         return to_json(self)
@@ -89,6 +91,13 @@ class CheckReport:
         """True only if every check holds (None counts as not holding)."""
         return all(check.holds is True for check in self.checks)
 
+    @property
+    def not_holding(self) -> list[str]:
+        """The ids of the checks that do not hold (false or undecided), the not-applicable ones left out."""
+        return [
+            check.id for check in self.checks if check.holds is not True and check.status is not Verdict.NOT_APPLICABLE
+        ]
+
     def __getitem__(self, check_id: str) -> Check:
         for check in self.checks:
             if check.id == check_id:
@@ -97,7 +106,13 @@ class CheckReport:
 
     def to_dict(self) -> dict[str, Any]:
         return to_json(
-            {"checks": self.checks, "all_hold": self.all_hold, "sampling": self.sampling, "case3": self.case3}
+            {
+                "checks": self.checks,
+                "all_hold": self.all_hold,
+                "not_holding": self.not_holding,
+                "sampling": self.sampling,
+                "case3": self.case3,
+            }
         )
 
 
@@ -118,7 +133,7 @@ def spectral_abscissa_check(A: NDArray[np.float64], check_id: str, name: str) ->
 
 
 def _undecided(check_id: str, error: HFOError) -> Check:
-    return Check(check_id, None, None, f"could not decide: {error}")
+    return Check(check_id, None, None, f"could not decide: {error}", Verdict.NOT_COMPUTED)
 
 
 class _Checker:
@@ -279,7 +294,8 @@ class _Checker:
 
     def _verdict(self, check_id: str, perturbed: bool) -> Check:
         verdict = closed_loop_verdict(self.problem, self.sampling, self.case3, perturbed=perturbed)
-        return Check(check_id, verdict.holds, verdict.to_dict(), f"{self.sampling.value}: {verdict.detail}")
+        detail = f"{self.sampling.value}: {verdict.detail}"
+        return Check(check_id, verdict.holds, verdict.to_dict(), detail, verdict.status)
 
     def closed_loop_convergence(self) -> Check:
         hurwitz = self.hurwitz()
@@ -293,7 +309,7 @@ class _Checker:
         value = {"constant_term": constant, "M": c.M, "rho_used": c.rho_used, "applies": c.theorem1_applies}
         if not c.theorem1_applies:
             detail = "Theorem 1's hypotheses fail, so its inequality is not claimed for this problem"
-            return Check("theorem1_inequality", None, value, detail)
+            return Check("theorem1_inequality", None, value, detail, Verdict.NOT_APPLICABLE)
         if constant >= 0:
             detail = (
                 f"the constant term of Theorem 1's inequality at t = 0 is {constant:.4g} >= 0, so it is not "

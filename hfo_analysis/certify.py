@@ -88,6 +88,10 @@ EIGENVALUE_MARGINS = (0.0, 1e-14, 1e-12, 1e-9, 1e-6, 1e-3)
 #: Largest relative rate reduction accepted for the trivial certificate P = I (M = 1).
 IDENTITY_BACKOFF = 1e-9
 
+#: Clarabel's options for every Lyapunov SDP: the supernodal ``faer`` factorisation on one thread
+#: (measured 4-6x faster than the default ``qdldl`` at 30-40 states; more threads only contend).
+SDP_SOLVER_OPTIONS = {"direct_solve_method": "faer", "max_threads": 1}
+
 #: Bits kept when a floating-point certificate is rounded to a dyadic grid before verification.
 CERTIFICATE_BITS = 40
 
@@ -329,9 +333,10 @@ class LyapunovSolution:
     rate
         The decay rate rho' of the LMI A^T P + P A + 2 rho' P <= 0.
     P
-        The Lyapunov matrix (symmetric, P >= I up to solver tolerance); ``None`` if not solved.
+        The SDP's matrix X (symmetric, X >= I up to solver tolerance): the Lyapunov matrix P of
+        A, or Q of the design's gains; ``None`` if not solved.
     kappa
-        The minimised bound P <= kappa I (``inf`` if not solved); sqrt(kappa) estimates M(rho').
+        The minimised bound X <= kappa I (at least 1) (``inf`` if not solved); sqrt(kappa) estimates M(rho').
     status
         The cvxpy status, or ``"solver_error"``.
     """
@@ -348,61 +353,78 @@ class LyapunovSolution:
 
 
 class LyapunovSDP:
-    """min kappa s.t. A^T P + P A + 2 rho' P <= 0, I <= P <= kappa I, compiled once for A.
+    """min kappa s.t. N^T (F X + X F^T + 2 rho' X) N <= 0, I <= X <= kappa I, compiled once.
 
-    The rate rho' is a cvxpy ``Parameter``; rho' P is a parameter times a variable, which DPP
+    The one Lyapunov SDP of the package, in two uses:
+
+    * the exponential bound of A (``B`` omitted): F = A^T, N = I and X = P, so
+      A^T P + P A + 2 rho' P <= 0 and ||e^{At}|| <= sqrt(kappa) e^{-rho' t} (module notes);
+    * the best gain of the pre-feedback design (``B`` given, :mod:`~hfo_analysis.design`):
+      F = A, X = Q and N a basis of ker B^T; by Finsler's lemma some K = -sigma B^T Q^{-1}
+      satisfies (A + B K) Q + Q (A + B K)^T + 2 rho' Q <= 0, so sqrt(kappa) is the smallest
+      Lyapunov M(rho') over all gains.
+
+    The rate rho' is a cvxpy ``Parameter``; rho' X is a parameter times a variable, which DPP
     allows, so cvxpy canonicalises the problem once and each :meth:`solve` only updates the
-    parameter and calls Clarabel. A is scaled by its spectral norm (P is invariant under a time
-    scaling) to keep the conic data of order one.
+    parameter and calls Clarabel (its supernodal ``faer`` factorisation, one thread: about 5x
+    faster than the default at 30 states). A is scaled by its spectral norm (X is invariant under
+    a time scaling) to keep the conic data of order one.
 
     Parameters
     ----------
     A
-        The (Hurwitz) system matrix.
+        The system matrix (Hurwitz for the exponential bound).
+    B
+        The input matrix for the design's SDP over the gains; ``None`` for the exponential bound.
+    max_states
+        Largest n accepted (the conic form has about n^4 entries); ``None``: no limit (the caller
+        checked the budget, :func:`~hfo_analysis.budget.check_sdp`).
     """
 
-    def __init__(self, A: NDArray[np.float64]) -> None:
+    def __init__(
+        self, A: NDArray[np.float64], B: NDArray[np.float64] | None = None, *, max_states: int | None = EXACT_STATES
+    ) -> None:
         import cvxpy as cp
 
         self.A = np.atleast_2d(np.asarray(A, dtype=float))
         n = self.A.shape[0]
-        if n > EXACT_STATES:
+        if max_states is not None and n > max_states:
             raise CertificationError(
-                f"Lyapunov SDP: {n} states exceed EXACT_STATES = {EXACT_STATES} (its conic form grows like n^4); "
+                f"Lyapunov SDP: {n} states exceed EXACT_STATES = {max_states} (its conic form grows like n^4); "
                 "use certify_exponential_bound, which switches to the grid bound"
             )
         self.scale = max(float(np.linalg.norm(self.A, 2)), np.finfo(float).tiny)
-        scaled = self.A / self.scale
+        F = self.A.T / self.scale if B is None else self.A / self.scale
+        N = np.eye(n) if B is None else scipy.linalg.null_space(np.atleast_2d(B).T)
         self._rate = cp.Parameter(nonneg=True, name="rate")
-        self._P = cp.Variable((n, n), symmetric=True, name="P")
+        self._X = cp.Variable((n, n), symmetric=True, name="X")
         self._kappa = cp.Variable(name="kappa")
-        decay = scaled.T @ self._P + self._P @ scaled + 2 * self._rate * self._P
-        constraints = [
-            (decay + decay.T) / 2 << 0,
-            self._P >> np.eye(n),
-            self._P << self._kappa * np.eye(n),
-        ]
+        constraints = [self._X >> np.eye(n), self._X << self._kappa * np.eye(n)]
+        if N.shape[1]:
+            decay = N.T @ (F @ self._X + self._X @ F.T + 2 * self._rate * self._X) @ N
+            constraints.append((decay + decay.T) / 2 << 0)
         self.problem = cp.Problem(cp.Minimize(self._kappa), constraints)
         if not self.problem.is_dpp():
             raise CertificationError("Lyapunov SDP: expected a DPP problem in the rate")
+        self.evaluations = 0
 
     def solve(self, rate: float) -> LyapunovSolution:
         """Solve the SDP at decay rate ``rate`` (an unsolved result if Clarabel fails)."""
         import cvxpy as cp
 
         self._rate.value = float(rate) / self.scale
+        self.evaluations += 1
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)  # status is reported instead
-                self.problem.solve(solver=cp.CLARABEL)
+                self.problem.solve(solver=cp.CLARABEL, **SDP_SOLVER_OPTIONS)
         except cp.error.SolverError:
             return LyapunovSolution(float(rate), None, math.inf, "solver_error")
         status = str(self.problem.status)
-        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._P.value is None:
+        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._X.value is None:
             return LyapunovSolution(float(rate), None, math.inf, status)
-        P = np.asarray(self._P.value, dtype=float)
-        P = (P + P.T) / 2
-        return LyapunovSolution(float(rate), P, float(self._kappa.value), status)
+        X = np.asarray(self._X.value, dtype=float)
+        return LyapunovSolution(float(rate), (X + X.T) / 2, max(float(self._kappa.value), 1.0), status)
 
 
 # -- exact verification ----------------------------------------------------------------------------

@@ -43,15 +43,23 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import control
-import cvxpy as cp
 import numpy as np
 import scipy.linalg
 import scipy.signal
 from numpy.typing import NDArray
 from scipy.optimize import minimize, minimize_scalar
 
-from .budget import check_sdp, check_timescales
-from .constants import HFOConstants, compute_constants, radius_formula, step_size_analysis, timescale_ell
+from .budget import check_sdp, check_timescales, current_limits
+from .certify import EXACT_STATES, ExponentialSamples, LyapunovSDP, LyapunovSolution
+from .constants import (
+    HFOConstants,
+    compute_constants,
+    exponential_samples,
+    radius_formula,
+    spectral_info,
+    step_size_analysis,
+    timescale_ell,
+)
 from .errors import HFOError, ProblemError
 from .hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
 from .lti import Controllability, controllable_subspace, pbh_controllability
@@ -62,7 +70,7 @@ __all__ = [
     "DESIGN_METHODS",
     "TradeoffPoint",
     "PreFeedbackDesign",
-    "LyapunovGainSDP",
+    "sigma_min",
     "design_prefeedback",
 ]
 
@@ -107,11 +115,27 @@ CERTIFIED_CANDIDATES = 2
 #: Function evaluations of the Nelder-Mead refinement of the pole locations.
 REFINE_EVALUATIONS = 80
 
+#: Rounds of the local search around the best certified gain (plants above EXACT_STATES states) ...
+LOCAL_ROUNDS = 3
+
+#: ... gains K (1 + s N) per round (N standard normal entries, seeded) ...
+LOCAL_GAINS = 12
+
+#: ... and the relative step s of the first round (halved each round).
+LOCAL_STEP = 0.3
+
+#: Ratios rho'/rho(A + B K) and largest number of samples of the local search's sampled r.
+LOCAL_RATIOS = (0.3, 0.5, 0.7, 0.85, 0.95)
+LOCAL_SAMPLES = 600
+
 #: The finite stand-in for an infeasible point in scipy's scalar and simplex searches.
 _PENALTY = 1e300
 
-#: Function evaluations of the bounded refinement of rho' in the Lyapunov family.
-RATE_REFINEMENTS = 8
+#: Function evaluations of the bounded refinement of rho' in the Lyapunov family ...
+RATE_REFINEMENTS = 5
+
+#: ... and its tolerance in log rho'.
+RATE_TOLERANCE = 1e-2
 
 
 # -- results -----------------------------------------------------------------------------------------
@@ -280,74 +304,6 @@ class PreFeedbackDesign:
         }
 
 
-# -- the Lyapunov family -------------------------------------------------------------------------------
-
-
-class LyapunovGainSDP:
-    """min kappa s.t. N^T (A Q + Q A^T + 2 rho' Q) N <= 0, I <= Q <= kappa I (N spans ker B^T).
-
-    Compiled once for (A, B) with rho' a cvxpy ``Parameter`` (DPP); A is scaled by its spectral
-    norm. For every sigma >= :meth:`sigma_min`, K = -sigma B^T Q^{-1} satisfies
-    (A + B K) Q + Q (A + B K)^T + 2 rho' Q <= 0, so ||e^{(A + B K) t}|| <= sqrt(kappa) e^{-rho' t}
-    (module notes). The value sqrt(kappa) is a floating-point estimate until certified.
-    """
-
-    def __init__(self, A: NDArray[np.float64], B: NDArray[np.float64]) -> None:
-        self.A, self.B = A, B
-        n = A.shape[0]
-        self.scale = max(float(np.linalg.norm(A, 2)), np.finfo(float).tiny)
-        self._rate = cp.Parameter(nonneg=True, name="rate")
-        self._Q = cp.Variable((n, n), symmetric=True, name="Q")
-        self._kappa = cp.Variable(name="kappa")
-        N = scipy.linalg.null_space(B.T)
-        constraints = [self._Q >> np.eye(n), self._Q << self._kappa * np.eye(n)]
-        if N.shape[1]:
-            scaled = A / self.scale
-            decay = N.T @ (scaled @ self._Q + self._Q @ scaled.T + 2 * self._rate * self._Q) @ N
-            constraints.append((decay + decay.T) / 2 << 0)
-        self.problem = cp.Problem(cp.Minimize(self._kappa), constraints)
-        self.evaluations = 0
-
-    def solve(self, rate: float) -> tuple[float, NDArray[np.float64] | None]:
-        """(kappa, Q) at ``rate`` (with the margin :data:`RATE_MARGIN`); (inf, None) if infeasible."""
-        self._rate.value = (1 + RATE_MARGIN) * rate / self.scale
-        self.evaluations += 1
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError:
-            return math.inf, None
-        if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._Q.value is None:
-            return math.inf, None
-        Q = np.asarray(self._Q.value, dtype=float)
-        return max(float(self._kappa.value), 1.0), (Q + Q.T) / 2
-
-    def sigma_min(self, Q: NDArray[np.float64], rate: float) -> float:
-        """The smallest sigma with A Q + Q A^T + 2 rate Q - 2 sigma B B^T <= 0 (bisection; inf if none)."""
-        S = self.A @ Q + Q @ self.A.T + 2 * rate * Q
-        BB = self.B @ self.B.T
-        tolerance = 1e-12 * float(np.linalg.norm(S, 2))
-
-        def feasible(sigma: float) -> bool:
-            return float(np.linalg.eigvalsh(S - 2 * sigma * BB)[-1]) <= tolerance
-
-        if feasible(0.0):
-            return 0.0
-        high = 1.0
-        while not feasible(high):
-            high *= 4
-            if high > 1e16:
-                return math.inf
-        low = 0.0
-        for _ in range(60):
-            mid = 0.5 * (low + high)
-            low, high = (low, mid) if feasible(mid) else (mid, high)
-            if high - low <= 1e-6 * high:
-                break
-        return high
-
-
 # -- screening -------------------------------------------------------------------------------------------
 
 
@@ -445,77 +401,166 @@ def _reference_rate(A: NDArray[np.float64]) -> float:
     return magnitude if magnitude > 0 else max(float(np.linalg.norm(A, 2)), 1.0)
 
 
+def sigma_min(A: NDArray[np.float64], B: NDArray[np.float64], Q: NDArray[np.float64], rate: float) -> float:
+    """The smallest sigma with A Q + Q A^T + 2 rate Q - 2 sigma B B^T <= 0 (bisection; inf if none).
+
+    For Q of the Lyapunov-gain SDP (:class:`~hfo_analysis.certify.LyapunovSDP` with B), every
+    K = -sigma B^T Q^{-1} with sigma at least this certifies the rate with M = sqrt(cond Q).
+    """
+    S = A @ Q + Q @ A.T + 2 * rate * Q
+    BB = B @ B.T
+    tolerance = 1e-12 * float(np.linalg.norm(S, 2))
+
+    def feasible(sigma: float) -> bool:
+        return float(np.linalg.eigvalsh(S - 2 * sigma * BB)[-1]) <= tolerance
+
+    if feasible(0.0):
+        return 0.0
+    high = 1.0
+    while not feasible(high):
+        high *= 4
+        if high > 1e16:
+            return math.inf
+    low = 0.0
+    for _ in range(60):
+        mid = 0.5 * (low + high)
+        low, high = (low, mid) if feasible(mid) else (mid, high)
+        if high - low <= 1e-6 * high:
+            break
+    return high
+
+
+def _ray(problem: FOProblem, screener: _Screener, solution: LyapunovSolution, reference: float) -> list[_Candidate]:
+    """The gains K = sigma B^T Q^{-1} of one solved Lyapunov-gain SDP, sigma = the multiples
+    :data:`SIGMA_FACTORS` of sigma_min, each screened with M = sqrt(kappa) and its own q."""
+    A, B = problem.plant.A, problem.plant.B
+    rate, M = solution.rate / (1 + RATE_MARGIN), math.sqrt(solution.kappa)
+    sigma0 = sigma_min(A, B, solution.P, rate)
+    if not math.isfinite(sigma0):
+        return []
+    direction = -B.T @ np.linalg.inv(solution.P)
+    floor = max(sigma0, 1e-9 * reference / max(float(np.linalg.norm(direction, 2)), 1e-300))
+    candidates = []
+    for factor in SIGMA_FACTORS:
+        K = factor * floor * direction
+        A_cl = A + B @ K
+        screened = screener.factor(A_cl)
+        if screened is None or np.linalg.norm(K, 2) > MAX_GAIN_RATIO * reference:
+            continue
+        decay = float(-np.max(np.linalg.eigvals(A_cl).real))
+        r = screener.radius(M, rate, screened[0])
+        candidates.append(_Candidate(K, _Screen(r, M, rate, decay, screened[1]), "lyapunov", rate))
+    return candidates
+
+
+def _ray_choice(ray: Sequence[_Candidate]) -> _Candidate:
+    """The smallest gain on the ray within :data:`SIGMA_TOLERANCE` of its best screened r (larger
+    gains only stiffen A + B K)."""
+    top = min(ray, key=_key)
+    return next(
+        c
+        for c in ray
+        if c.screen.theorem1 == top.screen.theorem1 and c.screen.r <= (1 + SIGMA_TOLERANCE) * top.screen.r
+    )
+
+
+def _objective(candidate: _Candidate | None) -> float:
+    """The value a rate search minimises: r, times 1e6 where Theorem 1 does not apply; inf if none."""
+    if candidate is None:
+        return math.inf
+    return candidate.screen.r if candidate.screen.theorem1 else 1e6 * candidate.screen.r
+
+
+def _floor(screener: _Screener, rate: float) -> float:
+    """A lower bound of the screened r of every Lyapunov ray at ``rate`` (M >= 1, q^{ell/2} >= 0)."""
+    return screener.radius(1.0, rate, 0.0)
+
+
+class _RateSearch:
+    """The Lyapunov rays over rho': one compiled SDP, a screened ray per solved rate."""
+
+    def __init__(self, problem: FOProblem, screener: _Screener, reference: float, known: float) -> None:
+        self.problem, self.screener, self.reference = problem, screener, reference
+        self.sdp = LyapunovSDP(problem.plant.A, problem.plant.B, max_states=None)
+        self.best = known
+        self.chosen: list[_Candidate] = []
+        self.values: dict[float, float] = {}
+
+    def value(self, rate: float) -> float:
+        """The screened r of the ray at ``rate`` (inf if none), without an SDP where the floor
+        M = 1, q = 0 already exceeds the best r known (:data:`_PENALTY` then)."""
+        if rate in self.values:
+            return self.values[rate]
+        if _floor(self.screener, rate) >= self.best:
+            return _PENALTY
+        solution = self.sdp.solve((1 + RATE_MARGIN) * rate)
+        ray = _ray(self.problem, self.screener, solution, self.reference) if solution.solved else []
+        value = math.inf
+        if ray:
+            choice = _ray_choice(ray)
+            self.chosen.append(choice)
+            value = _objective(choice)
+            self.best = min(self.best, value)
+        self.values[rate] = value
+        return value
+
+    def scan(self, rates: list[float], ceiling: float, target: float) -> list[float]:
+        """The rates scanned in increasing order: stops at the first unsolved rate after a solved
+        one and two rates past the minimum (M(rho') only grows with rho'); extended by factors of 3
+        (at most :data:`RATE_EXTENSIONS`) while r still falls at the fastest rate and is above ``target``."""
+        scanned: list[float] = []
+        for rate in rates:
+            value = self.value(rate)
+            if value == _PENALTY:
+                continue
+            scanned.append(rate)
+            values = [self.values[r] for r in scanned]
+            solved = any(math.isfinite(v) for v in values[:-1])
+            if (solved and not math.isfinite(value)) or len(values) - int(np.argmin(values)) > 2:
+                return scanned
+        for _ in range(RATE_EXTENSIONS):
+            values = [self.values[r] for r in scanned]
+            if not values or int(np.argmin(values)) != len(values) - 1 or min(values) <= target:
+                break
+            if 3 * scanned[-1] >= ceiling:
+                break
+            scanned.append(3 * scanned[-1])
+            self.value(scanned[-1])
+        return scanned
+
+    def refine(self, scanned: list[float], ceiling: float) -> None:
+        """Bounded scalar minimisation of log rho' between the neighbours of the best scanned rate."""
+        values = [self.values[r] for r in scanned]
+        if not values or not math.isfinite(min(values)):
+            return
+        best = int(np.argmin(values))
+        low = scanned[best - 1] if best > 0 else scanned[0] / 4
+        high = scanned[best + 1] if best + 1 < len(values) else min(4 * scanned[best], ceiling)
+        minimize_scalar(
+            lambda log_rate: min(self.value(math.exp(log_rate)), _PENALTY),
+            bounds=(math.log(low), math.log(high)),
+            method="bounded",
+            options={"maxiter": RATE_REFINEMENTS, "xatol": RATE_TOLERANCE},
+        )
+
+
 def _lyapunov_family(
     problem: FOProblem,
     screener: _Screener,
     reference: float,
     ceiling: float,
     target: float,
+    known: float,
     report: Callable[[str], None],
 ) -> tuple[list[_Candidate], int]:
-    """The Lyapunov rays K = -sigma B^T Q^{-1} over a scan of rho' then a bounded refinement."""
-    A, B = problem.plant.A, problem.plant.B
-    sdp = LyapunovGainSDP(A, B)
-    candidates: list[_Candidate] = []
-
-    def ray(rate: float) -> float:
-        kappa, Q = sdp.solve(rate)
-        if Q is None:
-            return math.inf
-        sigma0 = sdp.sigma_min(Q, rate)
-        if not math.isfinite(sigma0):
-            return math.inf
-        P = np.linalg.inv(Q)
-        direction = -B.T @ P
-        ray_candidates = []
-        floor = max(sigma0, 1e-9 * reference / max(float(np.linalg.norm(direction, 2)), 1e-300))
-        for factor in SIGMA_FACTORS:
-            K = factor * floor * direction
-            A_cl = A + B @ K
-            screened = screener.factor(A_cl)
-            if screened is None or np.linalg.norm(K, 2) > MAX_GAIN_RATIO * reference:
-                continue
-            decay = float(-np.max(np.linalg.eigvals(A_cl).real))
-            r = screener.radius(math.sqrt(kappa), rate, screened[0])
-            ray_candidates.append(
-                _Candidate(K, _Screen(r, math.sqrt(kappa), rate, decay, screened[1]), "lyapunov", rate)
-            )
-        if not ray_candidates:
-            return math.inf
-        top = min(ray_candidates, key=_key)
-        # the smallest gain on the ray within SIGMA_TOLERANCE of the best r (larger gains only stiffen A + B K)
-        best = next(
-            c
-            for c in ray_candidates
-            if c.screen.theorem1 == top.screen.theorem1 and c.screen.r <= (1 + SIGMA_TOLERANCE) * top.screen.r
-        )
-        candidates.append(best)
-        return best.screen.r if best.screen.theorem1 else 1e6 * best.screen.r
-
+    """The Lyapunov rays K = -sigma B^T Q^{-1} over a scan of rho' then a bounded refinement;
+    ``known`` is the best screened r found so far (rates that cannot beat it take no SDP)."""
+    search = _RateSearch(problem, screener, reference, known)
     rates = [f * reference for f in RATE_FACTORS if f * reference < ceiling]
-    values = []
-    for rate in rates:
-        values.append(ray(rate))
-        if not math.isfinite(values[-1]) and len(values) > 1 and math.isfinite(min(values[:-1])):
-            break
-    # r still falling at the fastest rate (e.g. normal plants): go on while above the target
-    for _ in range(RATE_EXTENSIONS):
-        if not values or int(np.argmin(values)) != len(values) - 1 or min(values) <= target or 3 * rates[-1] >= ceiling:
-            break
-        rates.append(3 * rates[-1])
-        values.append(ray(rates[-1]))
-    report(f"Lyapunov family: {sdp.evaluations} SDP solves on the rate scan")
-    if values and math.isfinite(min(values)):
-        best = int(np.argmin(values))
-        low = rates[best - 1] if best > 0 else rates[0] / 4
-        high = rates[best + 1] if best + 1 < len(values) else min(4 * rates[best], ceiling)
-        minimize_scalar(
-            lambda log_rate: min(ray(math.exp(log_rate)), _PENALTY),
-            bounds=(math.log(low), math.log(high)),
-            method="bounded",
-            options={"maxiter": RATE_REFINEMENTS, "xatol": 1e-3},
-        )
-    return candidates, sdp.evaluations
+    scanned = search.scan(rates, ceiling, target)
+    report(f"Lyapunov family: {search.sdp.evaluations} SDP solves on the rate scan")
+    search.refine(scanned, ceiling)
+    return search.chosen, search.sdp.evaluations
 
 
 def _shape_poles(shape: str, n: int, s: float) -> NDArray[np.complex128]:
@@ -683,6 +728,7 @@ class _Final:
     constants: HFOConstants
     failing: tuple[str, ...]
     family: str
+    prefed: FOProblem
 
     @property
     def key(self) -> tuple[bool, bool, float]:
@@ -724,6 +770,45 @@ def _limits(final: _Final, eta: float, points: Sequence[TradeoffPoint]) -> list[
             f"the pre-fed q = {steps.q:.6g} is not in (0, 1): Theorem 1 does not apply to the pre-fed problem"
         )
     return sentences
+
+
+def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float64]) -> float:
+    """min over rho' = :data:`LOCAL_RATIOS` rho(A + B K) of r with M the sampled peak of
+    ||e^{(A + B K) t}|| e^{rho' t} (:class:`~hfo_analysis.certify.ExponentialSamples`, at most
+    :data:`LOCAL_SAMPLES` samples, shared by the rates): what compute_constants certifies within a
+    few percent above EXACT_STATES states. inf where A + B K is not Hurwitz or Theorem 1's q fails."""
+    A_cl = problem.plant.A + problem.plant.B @ K
+    factor = screener.factor(A_cl) if np.all(np.isfinite(A_cl)) else None
+    if factor is None or not factor[1]:
+        return math.inf
+    try:
+        spectrum = spectral_info(A_cl)
+    except HFOError:
+        return math.inf
+    samples = ExponentialSamples(A_cl, exponential_samples(A_cl, spectrum).step, LOCAL_SAMPLES)
+    best = math.inf
+    for ratio in LOCAL_RATIOS:
+        peak = samples.peak(ratio * spectrum.rho)
+        if peak is not None:
+            best = min(best, screener.radius(peak[0], ratio * spectrum.rho, factor[0]))
+    return best
+
+
+def _local_search(problem: FOProblem, screener: _Screener, start: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """A (1 + lambda) search over K itself from ``start``: :data:`LOCAL_ROUNDS` rounds of
+    :data:`LOCAL_GAINS` gains K (1 + s N), s halved each round, ranked by :func:`_sampled_radius`;
+    the best gain found if it beats ``start``, else None."""
+    rng = np.random.default_rng(0)
+    best, value, step = start, _sampled_radius(problem, screener, start), LOCAL_STEP
+    improved = False
+    for _ in range(LOCAL_ROUNDS):
+        trials = [best * (1 + step * rng.standard_normal(best.shape)) for _ in range(LOCAL_GAINS)]
+        values = [_sampled_radius(problem, screener, K) for K in trials]
+        index = int(np.argmin(values))
+        if values[index] < value:
+            best, value, improved = trials[index], values[index], True
+        step /= 2
+    return best if improved else None
 
 
 def _point(constants: HFOConstants, family: str, parameter: float) -> TradeoffPoint:
@@ -776,37 +861,98 @@ def design_prefeedback(
     if method not in DESIGN_METHODS:
         raise ProblemError(f"method: expected one of {', '.join(repr(m) for m in DESIGN_METHODS)}, found {method!r}")
     check_timescales(problem)
-    check_sdp(problem.plant.n, "design: the Lyapunov SDP over the gains, one per decay rate")
+    with_sdp = method == "lyapunov" or (method == "auto" and problem.plant.n <= current_limits().max_sdp_states)
+    if with_sdp:
+        check_sdp(problem.plant.n, "design: the Lyapunov SDP over the gains, one per decay rate")
     controllability = _check_stabilisable(problem)
-    T1, modes = controllable_subspace(problem.plant.A, problem.plant.B, controllability)
     report = progress or (lambda message: None)
+    search = _search(problem, method, controllability, with_sdp, TARGET_FRACTION * eta, report)
+    try:
+        open_loop = compute_constants(problem)
+    except ProblemError:
+        open_loop = None
+    finals, points = _certify(problem, search, open_loop, report)
+    best = min(finals, key=lambda final: final.key)
+    radii = best.constants.radii
+    return PreFeedbackDesign(
+        K=best.K,
+        poles=np.linalg.eigvals(best.prefed.plant.A),
+        eta=eta,
+        achieved=bool(radii.certified and radii.upper["r"] <= eta and not best.failing),
+        failing_hypotheses=best.failing,
+        constants=best.constants,
+        open_loop=open_loop,
+        problem=best.prefed,
+        tradeoff=tuple(points),
+        limits=tuple(_limits(best, eta, points)),
+        method=_how(method, search, len(finals), with_sdp),
+        certified=bool(radii.certified and best.constants.bound.certified),
+        screen_evaluations=len(search.candidates),
+        certified_evaluations=len(finals),
+        design_method=method,
+        controllability=controllability,
+        family=best.family,
+        uncontrollable_modes=search.modes,
+    )
+
+
+@dataclass(frozen=True)
+class _Search:
+    """The screened candidates of every family, and how many gains and SDPs that took."""
+
+    candidates: list[_Candidate]
+    sdp_solves: int
+    screened: int
+    modes: NDArray[np.complex128]
+    screener: _Screener
+
+
+def _search(
+    problem: FOProblem,
+    method: DesignMethod,
+    controllability: Controllability,
+    with_sdp: bool,
+    target: float,
+    report: Callable[[str], None],
+) -> _Search:
+    """Screen the structured families, then the Lyapunov rays (whose rates that cannot beat the
+    best structured gain take no SDP)."""
+    T1, modes = controllable_subspace(problem.plant.A, problem.plant.B, controllability)
     screener = _Screener(problem)
     reference = _reference_rate(T1.T @ problem.plant.A @ T1)
     ceiling = min((-mode.real for mode in modes), default=math.inf)
     candidates: list[_Candidate] = []
-    sdp_solves = 0
-    if method in ("auto", "lyapunov"):
-        found, sdp_solves = _lyapunov_family(problem, screener, reference, ceiling, TARGET_FRACTION * eta, report)
-        candidates += found
     if method != "lyapunov":
         report(f"structured families ({method})")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # python-control place: "convergence was not reached"
             candidates += _structured_families(problem, method, T1, screener, reference)
+    screened, sdp_solves = screener.evaluations, 0
+    if with_sdp:
+        known = min((_objective(c) for c in candidates), default=math.inf)
+        found, sdp_solves = _lyapunov_family(problem, screener, reference, ceiling, target, known, report)
+        candidates += found
+    return _Search(candidates, sdp_solves, screened, modes, screener)
+
+
+def _certify(
+    problem: FOProblem,
+    search: _Search,
+    open_loop: HFOConstants | None,
+    report: Callable[[str], None],
+) -> tuple[list[_Final], list[TradeoffPoint]]:
+    """compute_constants of K = 0 (if A is Hurwitz), of the finalists and, above EXACT_STATES
+    states, of the best gain of a local search around the best of them; with the trade-off points."""
+    candidates, screener = search.candidates, search.screener
     points = [
         TradeoffPoint(c.screen.decay_rate, c.screen.r, c.screen.M, c.screen.rate, False, "sweep", c.family, c.parameter)
         for c in candidates
         if math.isfinite(c.screen.r)
     ]
     finals: list[_Final] = []
-    try:
-        open_loop = compute_constants(problem)
-    except ProblemError:
-        open_loop = None
     if open_loop is not None:
-        finals.append(
-            _Final(np.zeros((problem.plant.m, problem.plant.n)), open_loop, _failing(problem, open_loop), "open_loop")
-        )
+        K = np.zeros((problem.plant.m, problem.plant.n))
+        finals.append(_Final(K, open_loop, _failing(problem, open_loop), "open_loop", problem))
         points.append(_point(open_loop, "open_loop", 0.0))
     for candidate in _finalists(candidates):
         report(f"certifying a {candidate.family} gain with screened r = {candidate.screen.r:.6g}")
@@ -815,36 +961,37 @@ def design_prefeedback(
             constants = compute_constants(prefed)
         except HFOError:
             continue
-        finals.append(_Final(candidate.K, constants, _failing(prefed, constants), candidate.family))
+        finals.append(_Final(candidate.K, constants, _failing(prefed, constants), candidate.family, prefed))
         points.append(_point(constants, candidate.family, candidate.parameter))
     if not finals:
         raise ProblemError("design: no candidate gain gave a Hurwitz A + B K with computable constants")
-    best = min(finals, key=lambda final: final.key)
-    radii = best.constants.radii
-    achieved = bool(radii.certified and radii.upper["r"] <= eta and not best.failing)
-    how = (
-        f"{method}: {sdp_solves} Lyapunov-gain SDP solves (cvxpy + Clarabel, min cond(Q) over all gains at each "
-        f"rate rho', K = -sigma B^T Q^-1), {screener.evaluations} structured gains screened "
-        f"(M = 1 below the logarithmic norm, else a Lyapunov equation); {len(finals)} certified by compute_constants "
+    top = min(finals, key=lambda final: final.key)
+    if problem.plant.n > EXACT_STATES and top.family != "open_loop" and not top.failing:
+        report("local search over K around the best certified gain")
+        K = _local_search(problem, screener, top.K)
+        prefed = None if K is None else _prefed(problem, K)
+        with contextlib.suppress(HFOError):
+            constants = None if prefed is None else compute_constants(prefed)
+            if constants is not None:
+                family = f"{top.family}+local"
+                finals.append(_Final(K, constants, _failing(prefed, constants), family, prefed))
+                points.append(_point(constants, family, math.nan))
+    return finals, points
+
+
+def _how(method: DesignMethod, search: _Search, certified: int, with_sdp: bool) -> str:
+    """The design's ``method`` sentence."""
+    if with_sdp:
+        lyapunov = (
+            f"{search.sdp_solves} Lyapunov-gain SDP solves (cvxpy + Clarabel, min cond(Q) over all gains at each "
+            "rate rho', K = -sigma B^T Q^-1; rates whose floor M = 1 cannot beat the best gain skipped)"
+        )
+    elif method == "auto":
+        lyapunov = "no Lyapunov-gain SDP (n above the budget's max_sdp_states)"
+    else:
+        lyapunov = "no Lyapunov-gain SDP"
+    return (
+        f"{method}: {lyapunov}, {search.screened} structured gains screened "
+        f"(M = 1 below the logarithmic norm, else a Lyapunov equation); {certified} certified by compute_constants "
         "(M verified in exact rationals, r in ball arithmetic); the best certified design for which Theorem 1 applies"
-    )
-    return PreFeedbackDesign(
-        K=best.K,
-        poles=np.linalg.eigvals(problem.plant.A + problem.plant.B @ best.K),
-        eta=eta,
-        achieved=achieved,
-        failing_hypotheses=best.failing,
-        constants=best.constants,
-        open_loop=open_loop,
-        problem=_prefed(problem, best.K),
-        tradeoff=tuple(points),
-        limits=tuple(_limits(best, eta, points)),
-        method=how,
-        certified=bool(radii.certified and best.constants.bound.certified),
-        screen_evaluations=len(candidates),
-        certified_evaluations=len(finals),
-        design_method=method,
-        controllability=controllability,
-        family=best.family,
-        uncontrollable_modes=modes,
     )

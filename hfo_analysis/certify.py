@@ -949,7 +949,12 @@ def _times_exp(factor: float, exponent: float) -> float:
 
 
 def grid_exponential_bound(
-    A: NDArray[np.float64], rate: float, *, estimate: float | None = None, max_steps: int = GRID_STEPS
+    A: NDArray[np.float64],
+    rate: float,
+    *,
+    estimate: float | None = None,
+    max_steps: int = GRID_STEPS,
+    log_norm: float | None = None,
 ) -> ExponentialBound:
     """A certified M with ||e^{At}|| <= M e^{-rate t} for all t >= 0, close to the true supremum.
 
@@ -981,6 +986,8 @@ def grid_exponential_bound(
         A float estimate of the peak (e.g. :meth:`ExponentialSamples.peak`), to size the steps.
     max_steps
         Largest number of products before giving up (``certified`` false).
+    log_norm
+        :func:`log_norm_upper` of A when the caller has it (computed otherwise).
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     n = A.shape[0]
@@ -997,7 +1004,7 @@ def grid_exponential_bound(
             float(rate),
         )
 
-    growth = log_norm_upper(A) + rate
+    growth = (log_norm_upper(A) if log_norm is None else log_norm) + rate
     if not math.isfinite(growth):
         return failed("the logarithmic norm of A is not verified")
     if growth <= 0:
@@ -1075,7 +1082,8 @@ def certify_exponential_bound(
     A = np.atleast_2d(np.asarray(A, dtype=float))
     if A.shape[0] <= EXACT_STATES:
         return certify_lyapunov_bound(A, rate, sdp)
-    identity_rate = -log_norm_upper(A)
+    log_norm = log_norm_upper(A)
+    identity_rate = -log_norm
     if identity_rate >= rate * (1 - FLOAT_IDENTITY_BACKOFF):
         certified_rate = min(float(rate), identity_rate)
         return ExponentialBound(
@@ -1089,7 +1097,7 @@ def certify_exponential_bound(
             1.0,
             float(rate),
         )
-    bound = grid_exponential_bound(A, rate, estimate=estimate)
+    bound = grid_exponential_bound(A, rate, estimate=estimate, log_norm=log_norm)
     if bound.certified:
         return bound
     fallback = lyapunov_equation_bound(A, rate)

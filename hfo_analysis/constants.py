@@ -68,6 +68,9 @@ __all__ = [
     "StepSizeAnalysis",
     "RateChoice",
     "Radii",
+    "RadiusVariant",
+    "RADIUS_VARIANTS",
+    "RateCurve",
     "Provenance",
     "HFOConstants",
     "spectral_info",
@@ -76,6 +79,9 @@ __all__ = [
     "timescale_ell",
     "radius_formula",
     "radius_function",
+    "contraction_factor",
+    "identity_certifies",
+    "rate_curve",
     "choose_rate",
     "compute_constants",
     "theorem1_bound",
@@ -428,6 +434,62 @@ def radius_formula(
     return M * norm_B * d_U / rate * (2 - exp(-rate * tau) + factor)
 
 
+Contraction = Literal["paper", "sound"]
+
+
+def contraction_factor(steps: StepSizeAnalysis, ell: int, contraction: Contraction = "paper") -> float:
+    """The factor of the radius: the paper's q^{ell/2}, or the sound min(1, ||I - gamma Qu||)^ell."""
+    if contraction == "paper":
+        return steps.sqrt_q**ell
+    return min(1.0, steps.contraction) ** ell
+
+
+@dataclass(frozen=True)
+class RadiusVariant:
+    """One radius of Theorems 1 and 2 (:func:`radius_formula`): which tau and which factor.
+
+    Attributes
+    ----------
+    name
+        The key in :class:`Radii` and in the JSON (``r``, ``r_proof``, ``r_global``, ``r_sound``).
+    tau
+        ``"tau_min"`` or ``"tau_max"``, multiplied by ``tau_multiple``.
+    tau_multiple
+        1, or 2 for Theorem 2's e^{-2 rho' tau_max}.
+    contraction
+        The factor (:func:`contraction_factor`).
+    """
+
+    name: str
+    tau: Literal["tau_min", "tau_max"]
+    tau_multiple: int
+    contraction: Contraction
+
+    def tau_of(self, timing: Timing) -> float:
+        """The tau of this radius for ``timing``."""
+        return self.tau_multiple * getattr(timing, self.tau)
+
+
+#: The radii, declared once: r (above Theorem 1), r_proof (the proof of Theorem 1, the set A of
+#: its inequality), r_global (Theorem 2) and r_sound (the proof's chain with the sound factor).
+RADIUS_VARIANTS = {
+    variant.name: variant
+    for variant in (
+        RadiusVariant("r", "tau_min", 1, "paper"),
+        RadiusVariant("r_proof", "tau_max", 1, "paper"),
+        RadiusVariant("r_global", "tau_max", 2, "paper"),
+        RadiusVariant("r_sound", "tau_max", 1, "sound"),
+    )
+}
+
+
+def identity_certifies(rate: float, log_norm: float) -> bool:
+    """Whether M = 1 (P = I) bounds ||e^{At}|| e^{rho' t}: rho' <= -log_norm(A) (up to
+    :data:`IDENTITY_TOLERANCE`); the rule of the rate choice, the rate curve and the design's screen.
+    Elsewhere M comes from the Lyapunov SDP, the sampled or the grid bound."""
+    return rate <= -log_norm * (1 + IDENTITY_TOLERANCE)
+
+
 #: Inputs of :func:`radius_function`, in order.
 RADIUS_INPUTS = ("rate", "M", "norm_B", "d_U", "gamma", "mu_u", "L", "ell", "tau")
 
@@ -521,7 +583,7 @@ def choose_rate(
         return radius_formula(1.0, 1.0, 1.0, ratio * rho, tau, factor, math.exp)
 
     def kappa(ratio: float, cap: float = math.inf) -> float:
-        if ratio * rho <= -spectrum.log_norm * (1 + IDENTITY_TOLERANCE):
+        if identity_certifies(ratio * rho, spectrum.log_norm):
             return 1.0
         if ratio not in cache:
             if large:
@@ -622,6 +684,111 @@ def sampled_peak_from(samples: ExponentialSamples, bound: ExponentialBound) -> S
         "refined by bounded scalar maximisation with SVD norms: an estimate (lower bound of the best M), "
         "not certified",
     )
+
+
+# -- r and M against the rate rho' ---------------------------------------------------------------------
+
+#: Default grid of rho'/rho of :func:`rate_curve` (M(rho') blows up as rho' -> rho).
+RATE_RATIOS = tuple(float(s) for s in np.concatenate([np.linspace(0.01, 0.97, 49), [0.98, 0.99, 0.995]]))
+
+
+@dataclass(frozen=True, eq=False)
+class RateCurve:
+    """The radius r and the constant M as functions of the decay rate rho' (why rho_used was chosen).
+
+    Attributes
+    ----------
+    rates
+        The rates rho' (increasing, in (0, rho]).
+    M
+        M(rho') = sqrt(kappa(rho')) of the Lyapunov SDP (:class:`~hfo_analysis.certify.LyapunovSDP`,
+        floating point, 1 where rho' <= -log_norm(A)); ``inf`` where the SDP is not solved.
+    M_sampled
+        sup_t ||e^{At}|| e^{rho' t} sampled (:func:`~hfo_analysis.constants.sampled_exponential_peak`):
+        a lower bound of the best M(rho').
+    r
+        The radius above Theorem 1 with M(rho'): M ||B|| d_U / rho' (2 - e^{-rho' tau_min} + q^{ell/2}),
+        the objective :func:`~hfo_analysis.constants.choose_rate` minimises.
+    r_proof
+        The same with e^{-rho' tau_max} (the limit of the bound of Theorem 1).
+    r_sampled
+        r with M_sampled: no certificate of ||e^{At}|| <= M e^{-rho' t} gives a smaller r at rho'.
+    method
+        How the curves were computed.
+    """
+
+    rates: NDArray[np.float64]
+    M: NDArray[np.float64]
+    M_sampled: NDArray[np.float64]
+    r: NDArray[np.float64]
+    r_proof: NDArray[np.float64]
+    r_sampled: NDArray[np.float64]
+    method: str
+
+
+def rate_curve(
+    A: NDArray[np.float64], constants: HFOConstants, ratios: ArrayLike | None = None, *, peak_points: int = 400
+) -> RateCurve:
+    """r(rho') and M(rho') on a grid of rho'/rho, with the same SDP and formula as :func:`choose_rate`
+    (the curve of the report's rate figure).
+
+    Parameters
+    ----------
+    A
+        The system matrix the constants were computed for.
+    constants
+        :func:`~hfo_analysis.constants.compute_constants` of the problem (rho, ||B||, d_U, q, ell, timing).
+    ratios
+        Values of rho'/rho in (0, 1]; by default :data:`RATE_RATIOS` (plus 1 when A is not
+        defective) plus the chosen ratio ``constants.choice.ratio``.
+    peak_points
+        Uniform samples of each :func:`~hfo_analysis.constants.sampled_exponential_peak`.
+    """
+    spectrum = constants.spectrum
+    if ratios is None:
+        extra = [constants.choice.ratio] + ([] if spectrum.defective else [1.0])
+        ratios = np.union1d(RATE_RATIOS, extra)
+    ratios = np.asarray(ratios, dtype=float)
+    if ratios.ndim != 1 or ratios.size == 0 or np.any(ratios <= 0) or np.any(ratios > 1):
+        raise ProblemError("ratios: expected a non-empty vector of values in (0, 1]")
+    rates = np.sort(ratios) * spectrum.rho
+    if A.shape[0] <= EXACT_STATES:
+        sdp = LyapunovSDP(A)
+        M = np.array([_sdp_estimate(sdp, rate, spectrum) for rate in rates])
+        M_sampled = np.array([sampled_exponential_peak(A, rate, points=peak_points).value for rate in rates])
+        how = "M = sqrt(kappa) of the Lyapunov SDP (cvxpy + Clarabel, floats, not verified)"
+    else:  # no SDP for large plants: M is the sampled peak of one set of samples of ||e^(At)||
+        samples = exponential_samples(A, spectrum)
+        M = M_sampled = np.array([_sampled_estimate(samples, rate, spectrum) for rate in rates])
+        how = f"M = the sampled peak ({EXACT_STATES}+ states: no SDP; ExponentialSamples, not verified)"
+    timing, factor = constants.timing, contraction_factor(constants.steps, constants.ell)
+    scale = (constants.norm_B, constants.diameter.value)
+
+    def radius(m: NDArray[np.float64], variant: str) -> NDArray[np.float64]:
+        return radius_formula(m, *scale, rates, RADIUS_VARIANTS[variant].tau_of(timing), factor)
+
+    return RateCurve(
+        rates=rates,
+        M=M,
+        M_sampled=M_sampled,
+        r=radius(M, "r"),
+        r_proof=radius(M, "r_proof"),
+        r_sampled=radius(M_sampled, "r"),
+        method=f"{rates.size} rates; {how}, M_sampled = sampled sup ||e^(At)|| e^(rho' t); r from radius_formula",
+    )
+
+
+def _sdp_estimate(sdp: LyapunovSDP, rate: float, spectrum: SpectralInfo) -> float:
+    """M(rho') of a small plant: 1 where :func:`identity_certifies`, else sqrt(kappa) of the SDP."""
+    return 1.0 if identity_certifies(rate, spectrum.log_norm) else math.sqrt(sdp.solve(rate).kappa)
+
+
+def _sampled_estimate(samples: ExponentialSamples, rate: float, spectrum: SpectralInfo) -> float:
+    """M(rho') of a large plant: 1 where :func:`identity_certifies`, else the sampled peak (inf if not reached)."""
+    if identity_certifies(rate, spectrum.log_norm):
+        return 1.0
+    peak = samples.peak(rate)
+    return math.inf if peak is None else peak[0]
 
 
 # -- certified ingredients and radii -----------------------------------------------------------------
@@ -728,21 +895,18 @@ def _radii(
 
     ``norm_B`` and ``diameter`` are the verified upper bounds used by the ball-arithmetic part.
     """
-    timing = problem.timing
     M, rate = bound.M, bound.rate
-    paper, sound = steps.sqrt_q**ell, min(1.0, steps.contraction) ** ell
-    variants = {
-        "r": (timing.tau_min, paper),
-        "r_proof": (timing.tau_max, paper),
-        "r_global": (2 * timing.tau_max, paper),
-        "r_sound": (timing.tau_max, sound),
-    }
     norm, width = float(np.linalg.norm(problem.plant.B, 2)), problem.input_set.diameter().value
     values = {
-        name: float(radius_formula(M, norm, width, rate, tau, f, math.exp)) for name, (tau, f) in variants.items()
+        name: float(
+            radius_formula(
+                M, norm, width, rate, v.tau_of(problem.timing), contraction_factor(steps, ell, v.contraction), math.exp
+            )
+        )
+        for name, v in RADIUS_VARIANTS.items()
     }
     values["r_any_input"] = M * norm * width / rate
-    upper, certified, method = _radii_upper(problem, bound, norm_B, diameter, steps, ell, variants)
+    upper, certified, method = _radii_upper(problem, bound, norm_B, diameter, steps, ell)
     return Radii(**values, upper=upper, certified=certified, method=method)
 
 
@@ -753,7 +917,6 @@ def _radii_upper(
     diameter: CertifiedBound,
     steps: StepSizeAnalysis,
     ell: int,
-    variants: Mapping[str, tuple[float, float]],
 ) -> tuple[dict[str, float], bool, str]:
     """Evaluate every radius in ball arithmetic from verified upper bounds of its ingredients."""
     missing = [name for name, ok in (("M", bound.certified), ("d_U", diameter.certified)) if not ok]
@@ -770,9 +933,9 @@ def _radii_upper(
         rate = arb(bound.rate)
         factors = {"paper": arb(q_up).sqrt() ** ell, "sound": arb(c_up) ** ell}
         upper = {}
-        for name, (tau, _) in variants.items():
-            f = factors["sound" if name == "r_sound" else "paper"]
-            upper[name] = arb_upper(radius_formula(M, B, D, rate, arb(tau), f, lambda x: x.exp()))
+        for name, variant in RADIUS_VARIANTS.items():
+            tau = arb(variant.tau_of(problem.timing))
+            upper[name] = arb_upper(radius_formula(M, B, D, rate, tau, factors[variant.contraction], lambda x: x.exp()))
         upper["r_any_input"] = arb_upper(M * B * D / rate)
     certified = not missing and math.isfinite(bound.M)
     method = (
@@ -989,7 +1152,7 @@ def compute_constants(problem: FOProblem) -> HFOConstants:
     ell = timescale_ell(problem.timing)
     diameter = problem.input_set.diameter()
     norm_B = float(np.linalg.norm(plant.B, 2))
-    factor = steps.sqrt_q**ell
+    factor = contraction_factor(steps, ell)
     if plant.n <= EXACT_STATES:
         sdp = LyapunovSDP(plant.A)
         choice = choose_rate(plant.A, spectrum, problem.timing.tau_min, factor, sdp)
@@ -1094,22 +1257,16 @@ def _provenance(
 # -- the right-hand sides of the bounds as functions of t ------------------------------------------
 
 
-def _factor(constants: HFOConstants, contraction: Literal["paper", "sound"]) -> float:
-    if contraction == "paper":
-        return constants.steps.sqrt_q**constants.ell
-    return min(1.0, constants.steps.contraction) ** constants.ell
-
-
 def _bound_rhs(
     constants: HFOConstants,
     t: ArrayLike,
     distance0: float,
     tau_last: float,
-    contraction: Literal["paper", "sound"],
+    contraction: Contraction,
     corrected: bool,
 ) -> NDArray[np.float64]:
     t = np.asarray(t, dtype=float)
-    M, rho, f = constants.M, constants.rho_used, _factor(constants, contraction)
+    M, rho, f = constants.M, constants.rho_used, contraction_factor(constants.steps, constants.ell, contraction)
     K = constants.norm_B * constants.diameter.value / rho
     decay = np.exp(-rho * t)
     settling = np.exp(rho * (constants.timing.tau_min - t))
@@ -1121,7 +1278,7 @@ def _bound_rhs(
     return np.maximum(0.0, value) if corrected else value
 
 
-def theorem1_constant(constants: HFOConstants, *, contraction: Literal["paper", "sound"] = "paper") -> float:
+def theorem1_constant(constants: HFOConstants, *, contraction: Contraction = "paper") -> float:
     """The constant term of Theorem 1's inequality at t = 0 (the paper's form):
     M^2 K (2 - e^{-rho tau_max} + q^{ell/2}) - M K (1 + q^{ell/2} e^{rho tau_min}), K = ||B|| d_U / rho.
 
@@ -1137,7 +1294,7 @@ def theorem1_bound(
     t: ArrayLike,
     distance0: float,
     *,
-    contraction: Literal["paper", "sound"] = "paper",
+    contraction: Contraction = "paper",
     corrected: bool = False,
 ) -> NDArray[np.float64]:
     """Right-hand side of Theorem 1, the inequality of Theorem 1 = (t1end), at times ``t``.
@@ -1173,7 +1330,8 @@ def theorem1_bound(
     distance0
         ||phi(0, 0)||_A.
     """
-    return _bound_rhs(constants, t, distance0, constants.timing.tau_max, contraction, corrected)
+    tau_last = RADIUS_VARIANTS["r_proof"].tau_of(constants.timing)
+    return _bound_rhs(constants, t, distance0, tau_last, contraction, corrected)
 
 
 def theorem2_bound(
@@ -1181,14 +1339,15 @@ def theorem2_bound(
     t: ArrayLike,
     distance0: float,
     *,
-    contraction: Literal["paper", "sound"] = "paper",
+    contraction: Contraction = "paper",
     corrected: bool = False,
 ) -> NDArray[np.float64]:
     """Right-hand side of Theorem 2 ("GCHC"): as :func:`theorem1_bound` with e^{-2 rho tau_max}.
 
     The set A has radius ``constants.radii.r_global``; valid from every initial condition.
     """
-    return _bound_rhs(constants, t, distance0, 2 * constants.timing.tau_max, contraction, corrected)
+    tau_last = RADIUS_VARIANTS["r_global"].tau_of(constants.timing)
+    return _bound_rhs(constants, t, distance0, tau_last, contraction, corrected)
 
 
 def state_error_bound(
@@ -1197,7 +1356,7 @@ def state_error_bound(
     error0: float,
     *,
     theorem: Literal[1, 2] = 1,
-    contraction: Literal["paper", "sound"] = "paper",
+    contraction: Contraction = "paper",
 ) -> NDArray[np.float64]:
     """Bound on ||x(t, j) - x_tilde|| of the proof of Theorem 1 (theorem=1) or of Theorem 2 (theorem=2).
 
@@ -1208,9 +1367,9 @@ def state_error_bound(
     it tends to r_proof (r_global).
     """
     t = np.asarray(t, dtype=float)
-    M, rho, f = constants.M, constants.rho_used, _factor(constants, contraction)
+    M, rho, f = constants.M, constants.rho_used, contraction_factor(constants.steps, constants.ell, contraction)
     K = M * constants.norm_B * constants.diameter.value / rho
-    tau_last = constants.timing.tau_max * (1 if theorem == 1 else 2)
+    tau_last = RADIUS_VARIANTS["r_proof" if theorem == 1 else "r_global"].tau_of(constants.timing)
     decay = np.exp(-rho * t)
     settling = np.maximum(0.0, 1 - math.exp(rho * constants.timing.tau_min) * decay)
     return M * decay * error0 + K * (1 - decay) + K * f * settling + K * (1 - math.exp(-rho * tau_last))

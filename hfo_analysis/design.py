@@ -16,19 +16,27 @@ The Lyapunov family (the search's backbone)
     2 rho' Q <= 0 (Y = K Q), and cond(Q) = cond(P). Eliminating Y (Finsler's lemma) leaves
     N^T (A Q + Q A^T + 2 rho' Q) N <= 0 with N a basis of ker B^T, and every gain
     K = -sigma B^T Q^{-1} with sigma >= sigma_min is certified by the same Q: M(rho') = sqrt(cond Q)
-    for the whole ray. :class:`LyapunovGainSDP` solves min cond(Q) (one cvxpy problem, rho' a
-    parameter); the search scans rho' (then refines it by bounded scalar minimisation) and, on
-    each ray, chooses sigma to minimise q (so Theorem 1 applies where it can). This settles the
-    M / rho' trade-off optimally among quadratic Lyapunov certificates; the rest of r (q) is
-    optimised along the ray.
+    for the whole ray. :class:`~hfo_analysis.certify.LyapunovSDP` with B solves min cond(Q) (one
+    cvxpy problem compiled once, rho' a DPP parameter); the search scans rho' upwards, skipping
+    the rates at which even M = 1, q = 0 cannot beat the best structured gain (no SDP there) and
+    stopping two rates past the minimum (M(rho') only grows with rho'), then refines rho' by
+    bounded scalar minimisation and, on each ray, chooses sigma to minimise q (so Theorem 1
+    applies where it can). This settles the M / rho' trade-off optimally among quadratic
+    Lyapunov certificates; the rest of r (q) is optimised along the ray. Above the budget's
+    ``max_sdp_states`` (:mod:`~hfo_analysis.budget`) the ``auto`` search goes without it.
 Structured families
     K = -kappa B^T; LQR with Q = q I or Q = Psi^T Qy Psi + eps I and R = rho I (output-aware);
     pole placement over pole shapes (real, spread, Butterworth) scaled by s with a Nelder-Mead
     refinement of the pole locations. Each gain is screened by a cheap upper estimate of r (M = 1
     below the logarithmic norm, else sqrt(cond P) of a Lyapunov equation).
+Local search
+    Above :data:`~hfo_analysis.certify.EXACT_STATES` states, where compute_constants certifies M
+    within a few percent of the sampled peak, a (1 + lambda) search over K itself around the best
+    certified gain, ranked by r with the sampled peak as M.
 Certification
     :func:`~hfo_analysis.constants.compute_constants` of the pre-fed problem (M certified in exact
-    rationals, r in ball arithmetic) for the best candidates of each family and for K = 0. The
+    rationals, r in ball arithmetic) for the best candidates of each family, the local search's
+    gain and K = 0. The
     reported design is the best certified one for which every hypothesis of Theorem 1 holds;
     ``achieved`` says whether its certified r is at most eta.
 """
@@ -52,9 +60,12 @@ from scipy.optimize import minimize, minimize_scalar
 from .budget import check_sdp, check_timescales, current_limits
 from .certify import EXACT_STATES, ExponentialSamples, LyapunovSDP, LyapunovSolution
 from .constants import (
+    RADIUS_VARIANTS,
     HFOConstants,
     compute_constants,
+    contraction_factor,
     exponential_samples,
+    identity_certifies,
     radius_formula,
     spectral_info,
     step_size_analysis,
@@ -329,7 +340,7 @@ class _Screener:
         self.norm_B = float(np.linalg.norm(problem.plant.B, 2))
         self.d_U = problem.input_set.diameter().value
         self.ell = timescale_ell(problem.timing)
-        self.tau = problem.timing.tau_min
+        self.tau = RADIUS_VARIANTS["r"].tau_of(problem.timing)
         self.evaluations = 0
 
     def radius(self, M: float, rate: float, factor: float) -> float:
@@ -343,7 +354,7 @@ class _Screener:
         except np.linalg.LinAlgError:
             return None
         steps = step_size_analysis(objective.Qu, objective.Qy, H, self.problem.algorithm.gamma)
-        return steps.sqrt_q**self.ell, bool(steps.q_in_unit_interval and self.ell >= 1)
+        return contraction_factor(steps, self.ell), bool(steps.q_in_unit_interval and self.ell >= 1)
 
     def gain(self, K: NDArray[np.float64]) -> _Screen:
         """M = 1 below the logarithmic norm, else sqrt(cond P) with (A_K + rate I)^T P + P (A_K + rate I) = -I."""
@@ -362,7 +373,7 @@ class _Screener:
         n = A_cl.shape[0]
         for ratio in SCREEN_RATIOS:
             rate = ratio * decay
-            if rate <= -log_norm:
+            if identity_certifies(rate, log_norm):
                 M = 1.0
             else:
                 try:

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
@@ -41,19 +40,17 @@ from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
-from numpy.typing import ArrayLike, NDArray  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
 
 from ..arc import HybridArc  # noqa: E402
-from ..certify import EXACT_STATES, LyapunovSDP  # noqa: E402
 from ..constants import (  # noqa: E402
     HFOConstants,
     Radii,
-    exponential_samples,
-    radius_formula,
-    sampled_exponential_peak,
+    RateCurve,
     state_error_bound,
     theorem1_constant,
 )
+from ..constants import rate_curve as radius_versus_rate  # noqa: E402
 from ..errors import ProblemError  # noqa: E402
 from ..sets import Box, InputSet  # noqa: E402
 from .latex import math_number  # noqa: E402
@@ -101,9 +98,6 @@ ARC_JUMPS = 80
 
 #: Decades of r above the best design shown by the ``tradeoff`` figure (slow designs reach r ~ 1e20).
 TRADEOFF_DECADES = 4
-
-#: Default grid of rho'/rho of :func:`radius_versus_rate` (M(rho') blows up as rho' -> rho).
-RATE_RATIOS = tuple(float(s) for s in np.concatenate([np.linspace(0.01, 0.97, 49), [0.98, 0.99, 0.995]]))
 
 _COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
@@ -564,100 +558,7 @@ def plot_error(
     return save_figure(figure, path)
 
 
-# -- r and M against the rate rho' --------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class RateCurve:
-    """The radius r and the constant M as functions of the decay rate rho' (why rho_used was chosen).
-
-    Attributes
-    ----------
-    rates
-        The rates rho' (increasing, in (0, rho]).
-    M
-        M(rho') = sqrt(kappa(rho')) of the Lyapunov SDP (:class:`~hfo_analysis.certify.LyapunovSDP`,
-        floating point, 1 where rho' <= -log_norm(A)); ``inf`` where the SDP is not solved.
-    M_sampled
-        sup_t ||e^{At}|| e^{rho' t} sampled (:func:`~hfo_analysis.constants.sampled_exponential_peak`):
-        a lower bound of the best M(rho').
-    r
-        The radius above Theorem 1 with M(rho'): M ||B|| d_U / rho' (2 - e^{-rho' tau_min} + q^{ell/2}),
-        the objective :func:`~hfo_analysis.constants.choose_rate` minimises.
-    r_proof
-        The same with e^{-rho' tau_max} (the limit of the bound of Theorem 1).
-    r_sampled
-        r with M_sampled: no certificate of ||e^{At}|| <= M e^{-rho' t} gives a smaller r at rho'.
-    method
-        How the curves were computed.
-    """
-
-    rates: NDArray[np.float64]
-    M: NDArray[np.float64]
-    M_sampled: NDArray[np.float64]
-    r: NDArray[np.float64]
-    r_proof: NDArray[np.float64]
-    r_sampled: NDArray[np.float64]
-    method: str
-
-
-def radius_versus_rate(
-    A: NDArray[np.float64], constants: HFOConstants, ratios: ArrayLike | None = None, *, peak_points: int = 400
-) -> RateCurve:
-    """r(rho') and M(rho') on a grid of rho'/rho, with the same SDP and formula as ``choose_rate``.
-
-    Parameters
-    ----------
-    A
-        The system matrix the constants were computed for.
-    constants
-        :func:`~hfo_analysis.constants.compute_constants` of the problem (rho, ||B||, d_U, q, ell, timing).
-    ratios
-        Values of rho'/rho in (0, 1]; by default :data:`RATE_RATIOS` (plus 1 when A is not
-        defective) plus the chosen ratio ``constants.choice.ratio``.
-    peak_points
-        Uniform samples of each :func:`~hfo_analysis.constants.sampled_exponential_peak`.
-    """
-    spectrum = constants.spectrum
-    if ratios is None:
-        extra = [constants.choice.ratio] + ([] if spectrum.defective else [1.0])
-        ratios = np.union1d(RATE_RATIOS, extra)
-    ratios = np.asarray(ratios, dtype=float)
-    if ratios.ndim != 1 or ratios.size == 0 or np.any(ratios <= 0) or np.any(ratios > 1):
-        raise ProblemError("ratios: expected a non-empty vector of values in (0, 1]")
-    rates = np.sort(ratios) * spectrum.rho
-    if A.shape[0] <= EXACT_STATES:
-        sdp = LyapunovSDP(A)
-        M = np.array([1.0 if rate <= -spectrum.log_norm else math.sqrt(sdp.solve(rate).kappa) for rate in rates])
-        M_sampled = np.array([sampled_exponential_peak(A, rate, points=peak_points).value for rate in rates])
-        how = "M = sqrt(kappa) of the Lyapunov SDP (cvxpy + Clarabel, floats, not verified)"
-    else:  # no SDP for large plants: M is the sampled peak of one set of samples of ||e^(At)||
-        samples = exponential_samples(A, spectrum)
-
-        def sampled(rate: float) -> float:
-            if rate <= -spectrum.log_norm:
-                return 1.0
-            peak = samples.peak(rate)
-            return math.inf if peak is None else peak[0]
-
-        M = M_sampled = np.array([sampled(rate) for rate in rates])
-        how = f"M = the sampled peak ({EXACT_STATES}+ states: no SDP; ExponentialSamples, not verified)"
-    timing, steps = constants.timing, constants.steps
-    factor = steps.sqrt_q**constants.ell
-    scale = (constants.norm_B, constants.diameter.value)
-
-    def radius(m: NDArray[np.float64], tau: float) -> NDArray[np.float64]:
-        return radius_formula(m, *scale, rates, tau, factor)
-
-    return RateCurve(
-        rates=rates,
-        M=M,
-        M_sampled=M_sampled,
-        r=radius(M, timing.tau_min),
-        r_proof=radius(M, timing.tau_max),
-        r_sampled=radius(M_sampled, timing.tau_min),
-        method=f"{rates.size} rates; {how}, M_sampled = sampled sup ||e^(At)|| e^(rho' t); r from radius_formula",
-    )
+# -- r and M against the rate rho' (computed by constants.rate_curve) ---------------------------------
 
 
 def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") -> Figure:

@@ -59,8 +59,8 @@ def _proxy(problem, K) -> float:
     return best
 
 
-def baseline(problem, design_K, seed: int = 0) -> dict[str, Any]:
-    """The independent random search (module notes)."""
+def baseline(problem, design_K, seed: int = 0, samples: int = SAMPLES) -> dict[str, Any]:
+    """The independent random search (module notes), ``samples`` random and local gains each."""
     import numpy as np
 
     from hfo_analysis import Plant, compute_constants
@@ -70,7 +70,7 @@ def baseline(problem, design_K, seed: int = 0) -> dict[str, Any]:
     rate = float(np.max(np.abs(np.linalg.eigvals(plant.A))))
     norm_B2 = float(np.linalg.norm(plant.B, 2)) ** 2
     gains = []
-    for _ in range(SAMPLES):
+    for _ in range(samples):
         G = rng.standard_normal((plant.m, plant.n))
         gains.append(10 ** rng.uniform(-3, 3) * rate / norm_B2 * G / np.linalg.norm(G, 2))
         gains.append(design_K * (1 + 0.3 * rng.standard_normal(design_K.shape)))

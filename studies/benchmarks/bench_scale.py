@@ -18,8 +18,12 @@ Run ``python studies/benchmarks/bench_scale.py``; it writes ``reports/benchmarks
     200: < 1.5 s.
 (e) start-up: ``import hfo_analysis``, ``hfo --help`` (target < 0.5 s) and ``hfo constants`` on
     Section VI (target < 1.5 s), wall time of fresh interpreters.
+(f) ``design_prefeedback`` (eta = 1e-3, ``auto``) on the banded family for n = 30, 50 (target n = 50
+    < 60 s), its certified r beside the open-loop r and the independent random search of
+    ``bench_design.baseline`` (:data:`DESIGN_SAMPLES` random and local gains each, plus 40 gains
+    -kappa B^T). ``--design`` re-runs (f) only and rewrites the report from the stored other parts.
 
-Design and worst case at n = 50 are not timed here: their modules belong to other open issues.
+The worst case at n = 50 is not timed here: its module belongs to another open issue.
 """
 
 from __future__ import annotations
@@ -47,6 +51,9 @@ CHECK = (20, 50, 100, 200)
 SIMULATE = (50, 100, 200, 500)
 TARGETS = {"banded_50": 3.0, "banded_200": 20.0, "banded_500": 120.0, "chain_500": 10.0, "check_200": 10.0}
 RATIO_WITHIN = 1.3
+DESIGN = (30, 50)
+DESIGN_SAMPLES = 20
+DESIGN_TARGET = 60.0
 
 
 def sampled_best_r(problem, constants, step: float = 0.05, horizon: float = 60.0) -> dict[str, float]:
@@ -116,6 +123,30 @@ def exponential_per_flow(n: int, modal_arc) -> dict[str, Any]:
     return {"seconds": seconds, "same_jumps_and_times": bool(same_jumps), "final_state_relative_difference": difference}
 
 
+def design_row(n: int) -> dict[str, Any]:
+    """(f): the design on the banded plant of n states, against the random-search baseline."""
+    from bench_design import baseline
+
+    from hfo_analysis.design import design_prefeedback
+
+    problem = banded_plant(n)
+    seconds, design = timed(lambda: design_prefeedback(problem, 1e-3), 1)
+    r = design.r_certified_upper if design.constants.radii.certified else design.r
+    reference = baseline(problem, design.K, samples=DESIGN_SAMPLES)
+    return {
+        "n": n,
+        "seconds": seconds,
+        "r": r,
+        "r_certified": design.constants.radii.certified,
+        "family": design.family,
+        "failing_hypotheses": list(design.failing_hypotheses),
+        "r_open_loop": None if design.open_loop is None else design.open_loop.radii.upper["r"],
+        "method": design.method,
+        "baseline": reference,
+        "ratio_to_baseline": r / reference["best_certified"],
+    }
+
+
 def wall(arguments: list[str], repeats: int) -> float:
     """Best wall time of a fresh interpreter running ``arguments``."""
     best = math.inf
@@ -145,7 +176,9 @@ def figure(report: dict[str, Any]) -> None:
         ax.loglog([r["n"] for r in rows], [value(r) for r in rows], style, label=label)
     baseline = report["exponential_per_flow_200"]["seconds"]["best"]
     ax.loglog([200], [baseline], "kx", markersize=9, label="simulate random, one expm per flow (before)")
-    ax.set_xticks(sorted({*BANDED, *CHAIN, *CHECK, *SIMULATE}))
+    design = report.get("design", [])
+    ax.loglog([r["n"] for r in design], [r["seconds"]["best"] for r in design], "P-", label="design, banded (auto)")
+    ax.set_xticks(sorted({*BANDED, *CHAIN, *CHECK, *SIMULATE, *DESIGN}))
     ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
     ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_xlabel("number of states n")
@@ -157,7 +190,25 @@ def figure(report: dict[str, Any]) -> None:
     fig.savefig(OUTPUT / "scale.png", dpi=130)
 
 
+def design_only() -> None:
+    """Re-run (f) only; the other parts are read from the stored scale.json."""
+    report = json.loads((OUTPUT / "scale.json").read_text())
+    report["design_load_average"] = {"before": list(__import__("os").getloadavg())}
+    report["design"] = []
+    for n in DESIGN:
+        report["design"].append(design_row(n))
+        print(f"design n = {n}: {report['design'][-1]['seconds']['best']:.1f} s, r = {report['design'][-1]['r']:.5g}")
+    report["design_load_average"]["after"] = list(__import__("os").getloadavg())
+    (OUTPUT / "scale.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
+    figure(report)
+    (OUTPUT / "scale.md").write_text(markdown(report))
+    print(markdown(report))
+
+
 def main() -> None:
+    if "--design" in sys.argv:
+        design_only()
+        return
     load = {"before": list(__import__("os").getloadavg())}
     banded = []
     for n in BANDED:
@@ -193,6 +244,7 @@ def main() -> None:
     for row in simulations:
         row.pop("mid_arc")
         row.pop("random_arc")
+    design = [design_row(n) for n in DESIGN]
     startup = {
         "import_hfo_analysis": wall(["-c", "import hfo_analysis"], 5),
         "hfo_help": wall(["-m", "hfo_analysis", "--help"], 5),
@@ -211,6 +263,7 @@ def main() -> None:
         "simulate": simulations,
         "exponential_per_flow_200": baseline,
         "startup_wall": startup,
+        "design": design,
     }
     OUTPUT.mkdir(parents=True, exist_ok=True)
     (OUTPUT / "scale.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
@@ -300,7 +353,35 @@ def markdown(report: dict[str, Any]) -> str:
         "`hfo constants` needs python-control (H via dcgain) and cvxpy (the QP of problem (4)), which "
         "`hfo_analysis.problem` imports at module level: about 1.5-3 s of imports on this machine.",
     ]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + _design_lines(report)) + "\n"
+
+
+def _design_lines(report: dict[str, Any]) -> list[str]:
+    """(f): the design table."""
+    if not report.get("design"):
+        return []
+    load = report.get("design_load_average", report["load_average"])
+    lines = [
+        "",
+        "## Pre-feedback design, banded family (eta = 1e-3, `--method auto`)",
+        "",
+        f"Load average {load['before'][0]:.1f} before, {load['after'][0]:.1f} after. The baseline is the random "
+        f"search of `bench_design.py` ({2 * DESIGN_SAMPLES} random and local gains plus 40 gains -kappa B^T, ranked "
+        "by r with the sampled peak as M, the best 3 that certify kept). Above the budget's max_sdp_states = 30 the "
+        f"design has no Lyapunov-gain SDP. Target n = 50: < {DESIGN_TARGET:g} s.",
+        "",
+        "| n | time [s] | r (design, certified upper) | family | Theorem 1 | baseline r | design / baseline "
+        "| open-loop r |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in report["design"]:
+        holds = "holds" if not row["failing_hypotheses"] else "fails: " + ", ".join(row["failing_hypotheses"])
+        lines.append(
+            f"| {row['n']} | {row['seconds']['best']:.1f} | {row['r']:.6g}{'' if row['r_certified'] else ' *'} "
+            f"| {row['family']} | {holds} | {row['baseline']['best_certified']:.6g} | {row['ratio_to_baseline']:.3f} "
+            f"| {row['r_open_loop']:.6g} |"
+        )
+    return lines
 
 
 if __name__ == "__main__":

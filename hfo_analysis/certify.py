@@ -948,6 +948,22 @@ def _times_exp(factor: float, exponent: float) -> float:
     return math.exp(logarithm) if logarithm < 709.0 else math.inf
 
 
+def _ladder(
+    transition: NDArray[np.float64], error: float, rate: float, h: float, start: NDArray[np.float64]
+) -> tuple[list[tuple[NDArray[np.float64], float]], list[float]]:
+    """The grid bound's steps: (E_j, delta_j) with ||e^{A 2^j h} - E_j|| <= delta_j by repeated
+    squaring of the enclosure (E_0, delta_0) of e^{A h}, and sups[j] >= sup_{s <= 2^j h} ||e^{A_s s}||."""
+    ladder = [(transition, error)]
+    sups = [math.exp(GRID_TOLERANCE) * SAFETY]
+    for level in range(LADDER_LEVELS - 1):
+        F, delta = ladder[-1]
+        norm_F = spectral_norm_bound(F, power_norm_estimate(F, start, tolerance=1e-8)[0])
+        norm = norm_F + delta
+        sups.append(sups[-1] * max(1.0, _times_exp(norm, rate * h * 2**level)) * SAFETY)
+        ladder.append((F @ F, (delta * (norm_F + norm) + product_error(F, F)) * SAFETY))
+    return ladder, sups
+
+
 def grid_exponential_bound(
     A: NDArray[np.float64],
     rate: float,
@@ -1015,15 +1031,8 @@ def grid_exponential_bound(
     transition, error = exponential_enclosure(A, h)
     if not math.isfinite(error):
         return failed("the enclosure of e^(A h) is not finite")
-    ladder = [(transition, error)]
-    sups = [math.exp(GRID_TOLERANCE) * SAFETY]
     start = np.random.default_rng(0).normal(size=n)
-    for level in range(LADDER_LEVELS - 1):
-        F, delta = ladder[-1]
-        norm_F = spectral_norm_bound(F, power_norm_estimate(F, start, tolerance=1e-8)[0])
-        norm = norm_F + delta
-        sups.append(sups[-1] * max(1.0, _times_exp(norm, rate * h * 2**level)) * SAFETY)
-        ladder.append((F @ F, (delta * (norm_F + norm) + product_error(F, F)) * SAFETY))
+    ladder, sups = _ladder(transition, error, rate, h, start)
     target = max(1.0, (estimate or 1.0) * (1 + GRID_TARGET_SLACK))
     current, vector = np.eye(n), start
     here, peak, units, errors, tight = 1.0, 1.0, 0, 0.0, 0

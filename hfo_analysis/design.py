@@ -143,10 +143,10 @@ LOCAL_SAMPLES = 600
 _PENALTY = 1e300
 
 #: Function evaluations of the bounded refinement of rho' in the Lyapunov family ...
-RATE_REFINEMENTS = 5
+RATE_REFINEMENTS = 8
 
 #: ... and its tolerance in log rho'.
-RATE_TOLERANCE = 1e-2
+RATE_TOLERANCE = 1e-3
 
 
 # -- results -----------------------------------------------------------------------------------------
@@ -539,14 +539,15 @@ class _RateSearch:
             self.value(scanned[-1])
         return scanned
 
-    def refine(self, scanned: list[float], ceiling: float) -> None:
-        """Bounded scalar minimisation of log rho' between the neighbours of the best scanned rate."""
-        values = [self.values[r] for r in scanned]
-        if not values or not math.isfinite(min(values)):
+    def refine(self, rates: list[float], ceiling: float) -> None:
+        """Bounded scalar minimisation of log rho' between the grid neighbours of the best rate
+        (``rates``: the scan's grid and its extensions, skipped rates included)."""
+        solved = [rate for rate in rates if math.isfinite(self.values.get(rate, math.inf))]
+        if not solved:
             return
-        best = int(np.argmin(values))
-        low = scanned[best - 1] if best > 0 else scanned[0] / 4
-        high = scanned[best + 1] if best + 1 < len(values) else min(4 * scanned[best], ceiling)
+        best = rates.index(min(solved, key=self.values.__getitem__))
+        low = rates[best - 1] if best > 0 else rates[0] / 4
+        high = rates[best + 1] if best + 1 < len(rates) else min(4 * rates[best], ceiling)
         minimize_scalar(
             lambda log_rate: min(self.value(math.exp(log_rate)), _PENALTY),
             bounds=(math.log(low), math.log(high)),
@@ -570,7 +571,7 @@ def _lyapunov_family(
     rates = [f * reference for f in RATE_FACTORS if f * reference < ceiling]
     scanned = search.scan(rates, ceiling, target)
     report(f"Lyapunov family: {search.sdp.evaluations} SDP solves on the rate scan")
-    search.refine(scanned, ceiling)
+    search.refine(sorted({*rates, *scanned}), ceiling)
     return search.chosen, search.sdp.evaluations
 
 

@@ -166,6 +166,26 @@ def test_lyapunov_sdp_is_dpp_and_kappa_grows_with_the_rate() -> None:
     assert not sdp.solve(3.5).solved  # beyond rho = 3: infeasible
 
 
+def test_gain_sdp_beats_the_open_loop_and_its_ray_keeps_the_bound() -> None:
+    """With B, the SDP minimises cond(Q) over all gains: its kappa is at most that of K = 0 (the
+    SDP without B), and K = -sigma_min B^T Q^-1 has a sampled sup ||e^{(A + B K) t}|| e^{rate t}
+    (brute force, independent of the SDP) at most sqrt(kappa)."""
+    from hfo_analysis.design import RATE_MARGIN, sigma_min
+
+    B = np.array([[1.0], [0.0], [0.0], [0.0]])
+    gains, analysis = LyapunovSDP(JORDAN, B), LyapunovSDP(JORDAN)
+    assert gains.problem.is_dpp()
+    for rate in (1.0, 2.5, 4.0):
+        solution = gains.solve((1 + RATE_MARGIN) * rate)  # as the design: a finite sigma certifies the rate
+        assert solution.solved
+        assert solution.kappa <= analysis.solve((1 + RATE_MARGIN) * rate).kappa * (1 + 1e-6)  # inf beyond rho = 3
+        sigma = sigma_min(JORDAN, B, solution.P, rate)
+        assert math.isfinite(sigma)
+        K = -sigma * B.T @ np.linalg.inv(solution.P)
+        sampled = _sampled_sup(JORDAN + B @ K, rate, t_max=20.0 / rate, points=2001)
+        assert sampled <= math.sqrt(solution.kappa) * (1 + 1e-4)
+
+
 @pytest.mark.parametrize("rate", [0.5, 1.2, 2.0, 2.5])
 def test_certified_bound_dominates_brute_force_sampling(rate: float) -> None:
     bound = certify_exponential_bound(JORDAN, rate)

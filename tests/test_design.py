@@ -174,6 +174,21 @@ def test_scalar_plant_reaches_any_eta(eta: float, method: str) -> None:
     assert design.open_loop is not None and design.open_loop.radii.r > eta
 
 
+def test_above_max_sdp_states_auto_designs_without_the_sdp_and_lyapunov_refuses(
+    section6: FOProblem, section6_design: PreFeedbackDesign
+) -> None:
+    from hfo_analysis.budget import Limits, limits
+
+    with limits(Limits(max_sdp_states=3)):
+        design = design_prefeedback(section6, 1.0)  # auto: the structured families only
+        with pytest.raises(ProblemError, match="max.sdp.states"):
+            design_prefeedback(section6, 1.0, method="lyapunov")
+    check_design(section6, design)
+    assert "no Lyapunov-gain SDP" in design.method
+    assert design.open_loop is not None and design.r_certified_upper < design.open_loop.radii.upper["r"]
+    assert section6_design.r_certified_upper <= design.r_certified_upper  # the SDP family helps there
+
+
 def test_scalar_unstable_plant_is_stabilised() -> None:
     problem = problem_from_dict(scalar_data(A=2.0))
     design = design_prefeedback(problem, 0.1, method="lyapunov")

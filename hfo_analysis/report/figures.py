@@ -672,26 +672,10 @@ def _method_name(design: PreFeedbackDesign) -> str:
     return "pole placement" if design.design_method == "place" else "LQR"
 
 
-def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
-    """r (top) and M (bottom) against the closed-loop decay rate rho(A + B K) of the gains explored.
-
-    Screening estimates (sweep and refinement, not verified) are small markers, one colour per
-    pole shape; certified points (:func:`~hfo_analysis.constants.compute_constants` of the pre-fed
-    problem) are black squares drawn over the open-loop star (K = 0) and over the large ring
-    marking the chosen design. The target eta and the open-loop r are horizontal lines. The
-    bottom panel shows the peaking of M that gives r a positive minimum over the gains (Remark 5
-    of the paper does not account for it). The legend counts the designs as ``hfo design`` does.
-
-    Returns
-    -------
-    Figure
-        Per panel, scatter collections with gids ``screen_<shape>``, ``certified``, ``open_loop``,
-        ``chosen`` and lines ``eta``, ``r_open_loop`` (top).
-    """
-    points = [p for p in design.tradeoff if math.isfinite(p.r) and math.isfinite(p.M) and p.decay_rate > 0]
-    figure, (ax_r, ax_m) = plt.subplots(2, 1, figsize=FIGURE_SIZE, sharex=True, layout="constrained")
+def _tradeoff_groups(points: Sequence[TradeoffPoint]) -> list[tuple[str, list[TradeoffPoint], dict]]:
+    """(gid, points, scatter style) of the trade-off figure: screening estimates per shape, the
+    open loop, the certified designs."""
     shapes = sorted({p.shape for p in points if not p.certified})
-    chosen = design.constants
     certified = [p for p in points if p.certified and p.shape != "open_loop"]
     groups = [
         (
@@ -713,6 +697,46 @@ def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
             {"s": 22, "marker": "s", "color": "k", "label": "certified", "zorder": 5},
         ),
     ]
+    return groups
+
+
+def _tradeoff_lines(axis: Axes, design: PreFeedbackDesign) -> None:
+    """The target eta and the open-loop r as horizontal lines."""
+    axis.axhline(
+        design.eta, color=_COLORS[3], ls="--", lw=1.2, label=rf"target $\eta = {math_number(design.eta, 4)}$", gid="eta"
+    )
+    if design.open_loop is not None:
+        r_open = design.open_loop.radii
+        axis.axhline(
+            r_open.r,
+            color=_COLORS[4],
+            ls=":",
+            lw=1.2,
+            label=f"open-loop $r = {radius_math(r_open)}$",
+            gid="r_open_loop",
+        )
+
+
+def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
+    """r (top) and M (bottom) against the closed-loop decay rate rho(A + B K) of the gains explored.
+
+    Screening estimates (sweep and refinement, not verified) are small markers, one colour per
+    pole shape; certified points (:func:`~hfo_analysis.constants.compute_constants` of the pre-fed
+    problem) are black squares drawn over the open-loop star (K = 0) and over the large ring
+    marking the chosen design. The target eta and the open-loop r are horizontal lines. The
+    bottom panel shows the peaking of M that gives r a positive minimum over the gains (Remark 5
+    of the paper does not account for it). The legend counts the designs as ``hfo design`` does.
+
+    Returns
+    -------
+    Figure
+        Per panel, scatter collections with gids ``screen_<shape>``, ``certified``, ``open_loop``,
+        ``chosen`` and lines ``eta``, ``r_open_loop`` (top).
+    """
+    points = [p for p in design.tradeoff if math.isfinite(p.r) and math.isfinite(p.M) and p.decay_rate > 0]
+    figure, (ax_r, ax_m) = plt.subplots(2, 1, figsize=FIGURE_SIZE, sharex=True, layout="constrained")
+    chosen = design.constants
+    groups = _tradeoff_groups(points)
     decay_rates = [p.decay_rate for p in points] + [chosen.rho]
     for axis, key in ((ax_r, "r"), (ax_m, "M")):
         axis.scatter(
@@ -735,19 +759,7 @@ def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
     ax_m.set_xlim(*_log_limits(decay_rates, 1.3))
     ax_m.set_ylim(*_log_limits([p.M for p in points] + [chosen.M]))
     off_scale = _clip_radius_axis(ax_r, design, points)
-    ax_r.axhline(
-        design.eta, color=_COLORS[3], ls="--", lw=1.2, label=rf"target $\eta = {math_number(design.eta, 4)}$", gid="eta"
-    )
-    if design.open_loop is not None:
-        r_open = design.open_loop.radii
-        ax_r.axhline(
-            r_open.r,
-            color=_COLORS[4],
-            ls=":",
-            lw=1.2,
-            label=f"open-loop $r = {radius_math(r_open)}$",
-            gid="r_open_loop",
-        )
+    _tradeoff_lines(ax_r, design)
     ax_r.set_ylabel("radius $r$")
     ax_m.set_ylabel(r"$M$ (peaking)")
     ax_m.set_xlabel(r"closed-loop decay rate $\rho(A + BK)$ (s$^{-1}$)")

@@ -171,7 +171,8 @@ class TradeoffPoint:
     stage
         ``"sweep"``, ``"refine"`` or ``"certified"``.
     shape
-        The family: ``lyapunov``, ``gradient``, ``lqr-qI``, ``lqr-output``, a pole shape, or ``open_loop``.
+        The family: ``lyapunov``, ``gradient``, ``lqr-qI``, ``lqr-output``, a pole shape, or
+        ``open_loop``; ``<family>+local`` for the local search's gain around the best of ``<family>``.
     parameter
         The family's parameter (rho', kappa, the LQR weight, the pole scale); nan after refinement.
     """
@@ -229,7 +230,7 @@ class PreFeedbackDesign:
     controllability
         The PBH margins of (A, B) (:func:`~hfo_analysis.lti.pbh_controllability`).
     family
-        The family of the chosen gain.
+        The family of the chosen gain (``<family>+local`` if the local search improved it).
     """
 
     K: NDArray[np.float64]
@@ -883,7 +884,7 @@ def design_prefeedback(
         open_loop = compute_constants(problem)
     except ProblemError:
         open_loop = None
-    finals, points = _certify(problem, search, open_loop, report)
+    finals, points, searched = _certify(problem, search, open_loop, report)
     best = min(finals, key=lambda final: final.key)
     radii = best.constants.radii
     return PreFeedbackDesign(
@@ -897,7 +898,7 @@ def design_prefeedback(
         problem=best.prefed,
         tradeoff=tuple(points),
         limits=tuple(_limits(best, eta, points)),
-        method=_how(method, search, len(finals), with_sdp),
+        method=_how(method, search, len(finals), with_sdp, searched),
         certified=bool(radii.certified and best.constants.bound.certified),
         screen_evaluations=len(search.candidates),
         certified_evaluations=len(finals),
@@ -952,9 +953,10 @@ def _certify(
     search: _Search,
     open_loop: HFOConstants | None,
     report: Callable[[str], None],
-) -> tuple[list[_Final], list[TradeoffPoint]]:
+) -> tuple[list[_Final], list[TradeoffPoint], bool]:
     """compute_constants of K = 0 (if A is Hurwitz), of the finalists and, above EXACT_STATES
-    states, of the best gain of a local search around the best of them; with the trade-off points."""
+    states, of the best gain of a local search around the best of them; with the trade-off points
+    and whether the local search ran."""
     candidates, screener = search.candidates, search.screener
     points = [
         TradeoffPoint(c.screen.decay_rate, c.screen.r, c.screen.M, c.screen.rate, False, "sweep", c.family, c.parameter)
@@ -978,20 +980,30 @@ def _certify(
     if not finals:
         raise ProblemError("design: no candidate gain gave a Hurwitz A + B K with computable constants")
     top = min(finals, key=lambda final: final.key)
-    if problem.plant.n > EXACT_STATES and top.family != "open_loop" and not top.failing:
+    searched = problem.plant.n > EXACT_STATES and top.family != "open_loop" and not top.failing
+    if searched:
         report("local search over K around the best certified gain")
-        K = _local_search(problem, screener, top.K)
-        prefed = None if K is None else _prefed(problem, K)
-        with contextlib.suppress(HFOError):
-            constants = None if prefed is None else compute_constants(prefed)
-            if constants is not None:
-                family = f"{top.family}+local"
-                finals.append(_Final(K, constants, _failing(prefed, constants), family, prefed))
-                points.append(_point(constants, family, math.nan))
-    return finals, points
+        local = _local_final(problem, screener, top)
+        if local is not None:
+            finals.append(local)
+            points.append(_point(local.constants, local.family, math.nan))
+    return finals, points, searched
 
 
-def _how(method: DesignMethod, search: _Search, certified: int, with_sdp: bool) -> str:
+def _local_final(problem: FOProblem, screener: _Screener, top: _Final) -> _Final | None:
+    """The certified local-search gain around ``top`` (:func:`_local_search`), if it found one."""
+    K = _local_search(problem, screener, top.K)
+    if K is None:
+        return None
+    prefed = _prefed(problem, K)
+    try:
+        constants = compute_constants(prefed)
+    except HFOError:
+        return None
+    return _Final(K, constants, _failing(prefed, constants), f"{top.family}+local", prefed)
+
+
+def _how(method: DesignMethod, search: _Search, certified: int, with_sdp: bool, local: bool) -> str:
     """The design's ``method`` sentence."""
     if with_sdp:
         lyapunov = (
@@ -1004,6 +1016,8 @@ def _how(method: DesignMethod, search: _Search, certified: int, with_sdp: bool) 
         lyapunov = "no Lyapunov-gain SDP"
     return (
         f"{method}: {lyapunov}, {search.screened} structured gains screened "
-        f"(M = 1 below the logarithmic norm, else a Lyapunov equation); {certified} certified by compute_constants "
+        f"(M = 1 below the logarithmic norm, else a Lyapunov equation); "
+        + (f"a local search over K ({LOCAL_ROUNDS} x {LOCAL_GAINS} gains, r with the sampled peak); " if local else "")
+        + f"{certified} certified by compute_constants "
         "(M verified in exact rationals, r in ball arithmetic); the best certified design for which Theorem 1 applies"
     )

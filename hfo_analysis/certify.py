@@ -390,7 +390,8 @@ class LyapunovSDP:
         n = self.A.shape[0]
         if max_states is not None and n > max_states:
             raise CertificationError(
-                f"Lyapunov SDP: {n} states exceed EXACT_STATES = {max_states} (its conic form grows like n^4); "
+                f"Lyapunov SDP: {n} states exceed max_states = {max_states} (EXACT_STATES by default; its conic "
+                "form grows like n^4); "
                 "use certify_exponential_bound, which switches to the grid bound"
             )
         self.scale = max(float(np.linalg.norm(self.A, 2)), np.finfo(float).tiny)

@@ -126,6 +126,10 @@ CERTIFIED_CANDIDATES = 2
 #: Function evaluations of the Nelder-Mead refinement of the pole locations.
 REFINE_EVALUATIONS = 80
 
+#: Rates rho' (times the plant's natural rate) and weights w of the shifted-LQR family ...
+SHIFT_FACTORS = tuple(float(f) for f in np.geomspace(0.01, 1.0, 9))
+SHIFT_WEIGHTS = tuple(float(w) for w in np.geomspace(1e-4, 1e2, 7))
+
 #: Rounds of the local search around the best certified gain (plants above EXACT_STATES states) ...
 LOCAL_ROUNDS = 3
 
@@ -675,6 +679,30 @@ def _structured_families(
     return candidates
 
 
+def _shifted_lqr(
+    problem: FOProblem, T1: NDArray[np.float64], screener: _Screener, reference: float
+) -> list[_Candidate]:
+    """The best gain K = -B^T P / w with P of the Riccati equation of (A + rho' I, B, I, w I)
+    (:data:`SHIFT_FACTORS`, :data:`SHIFT_WEIGHTS`), ranked by :func:`_sampled_radius`.
+
+    A + B K + rho' I is Hurwitz with (A + B K + rho' I)^T P + P (A + B K + rho' I) <= -I, so the
+    gain certifies rho' with M <= sqrt(cond P): the -kappa B^T P family of a Lyapunov P. Used above
+    EXACT_STATES states, where the sampled peak is what compute_constants certifies."""
+    A1, B1 = T1.T @ problem.plant.A @ T1, T1.T @ problem.plant.B
+    eye, inputs = np.eye(A1.shape[0]), np.eye(B1.shape[1])
+    best: _Candidate | None = None
+    for rate in (factor * reference for factor in SHIFT_FACTORS):
+        for weight in SHIFT_WEIGHTS:
+            with contextlib.suppress(ValueError, np.linalg.LinAlgError):
+                P = scipy.linalg.solve_continuous_are(A1 + rate * eye, B1, eye, weight * inputs)
+                K = -(B1.T @ P / weight) @ T1.T
+                r = _sampled_radius(problem, screener, K)
+                if math.isfinite(r) and (best is None or r < best.screen.r):
+                    decay = float(-np.max(np.linalg.eigvals(problem.plant.A + problem.plant.B @ K).real))
+                    best = _Candidate(K, _Screen(r, math.nan, rate, decay, True), "lqr-shifted", rate)
+    return [] if best is None else [best]
+
+
 # -- the design --------------------------------------------------------------------------------------
 
 
@@ -918,6 +946,7 @@ class _Search:
     screened: int
     modes: NDArray[np.complex128]
     screener: _Screener
+    extra: list[_Candidate]
 
 
 def _search(
@@ -931,6 +960,7 @@ def _search(
     """Screen the structured families, then the Lyapunov rays (whose rates that cannot beat the
     best structured gain take no SDP)."""
     T1, modes = controllable_subspace(problem.plant.A, problem.plant.B, controllability)
+    large = problem.plant.n > EXACT_STATES
     screener = _Screener(problem)
     reference = _reference_rate(T1.T @ problem.plant.A @ T1)
     ceiling = min((-mode.real for mode in modes), default=math.inf)
@@ -941,11 +971,12 @@ def _search(
             warnings.simplefilter("ignore", UserWarning)  # python-control place: "convergence was not reached"
             candidates += _structured_families(problem, method, T1, screener, reference)
     screened, sdp_solves = screener.evaluations, 0
+    shifted = _shifted_lqr(problem, T1, screener, reference) if large and method in ("auto", "lqr") else []
     if with_sdp:
         known = min((_objective(c) for c in candidates), default=math.inf)
         found, sdp_solves = _lyapunov_family(problem, screener, reference, ceiling, target, known, report)
         candidates += found
-    return _Search(candidates, sdp_solves, screened, modes, screener)
+    return _Search(candidates, sdp_solves, screened, modes, screener, shifted)
 
 
 def _certify(
@@ -960,7 +991,7 @@ def _certify(
     candidates, screener = search.candidates, search.screener
     points = [
         TradeoffPoint(c.screen.decay_rate, c.screen.r, c.screen.M, c.screen.rate, False, "sweep", c.family, c.parameter)
-        for c in candidates
+        for c in [*candidates, *search.extra]
         if math.isfinite(c.screen.r)
     ]
     finals: list[_Final] = []
@@ -968,7 +999,7 @@ def _certify(
         K = np.zeros((problem.plant.m, problem.plant.n))
         finals.append(_Final(K, open_loop, _failing(problem, open_loop), "open_loop", problem))
         points.append(_point(open_loop, "open_loop", 0.0))
-    for candidate in _finalists(candidates):
+    for candidate in _finalists(candidates) + search.extra:
         report(f"certifying a {candidate.family} gain with screened r = {candidate.screen.r:.6g}")
         prefed = _prefed(problem, candidate.K)
         try:

@@ -29,6 +29,10 @@ Structured families
     pole placement over pole shapes (real, spread, Butterworth) scaled by s with a Nelder-Mead
     refinement of the pole locations. Each gain is screened by a cheap upper estimate of r (M = 1
     below the logarithmic norm, else sqrt(cond P) of a Lyapunov equation).
+Shifted LQR
+    Above :data:`~hfo_analysis.certify.EXACT_STATES` states, K = -B^T P / w with P of the Riccati
+    equation of (A + rho' I, B, I, w I) over a grid of (rho', w), ranked by r with the sampled
+    peak as M; its best gain is certified beside the finalists.
 Local search
     Above :data:`~hfo_analysis.certify.EXACT_STATES` states, where compute_constants certifies M
     within a few percent of the sampled peak, a (1 + lambda) search over K itself around the best

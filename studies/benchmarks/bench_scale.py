@@ -164,7 +164,7 @@ def figure(report: dict[str, Any]) -> None:
     import matplotlib.pyplot as plt
     import matplotlib.ticker
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    fig, ax = plt.subplots(figsize=(6.4, 5.4))
     series = [
         ("constants, banded non-normal", report["banded"], lambda r: r["seconds"]["best"], "o-"),
         ("constants, symmetric chain", report["chain"], lambda r: r["seconds"]["best"], "s-"),
@@ -185,7 +185,7 @@ def figure(report: dict[str, Any]) -> None:
     ax.set_ylabel("wall time [s] (best of repeats, one BLAS thread)")
     ax.set_title("hfo_analysis at scale")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     fig.tight_layout()
     fig.savefig(OUTPUT / "scale.png", dpi=130)
 

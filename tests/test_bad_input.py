@@ -247,7 +247,11 @@ CASES = [
     case("robustness-tau-1e9", f"robustness {S6} --tau 1e9 --eps 0.1", "--max-jumps"),
     case("many-entries", "check {dir}/many_entries.toml --max-states 1", "about 2e+05 array entries to parse"),
     case("exact-size", "constants {dir}/many_inputs.toml --max-sdp-states 4", "25 rows, beyond the limit"),
-    case("design-size", "design {dir}/bidiagonal150.toml --eta 1", "beyond the limit --max-sdp-states 30 states"),
+    case(
+        "design-size",
+        "design {dir}/bidiagonal150.toml --eta 1 --method lyapunov",
+        "beyond the limit --max-sdp-states 30 states",
+    ),
     case(
         "many-states",
         "simulate {dir}/bidiagonal150.toml --t-end 1 --max-states 100",

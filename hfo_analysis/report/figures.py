@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
@@ -42,20 +41,17 @@ from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
-from numpy.typing import ArrayLike, NDArray  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
 
 from ..arc import HybridArc  # noqa: E402
-from ..certify import EXACT_STATES, LyapunovSDP  # noqa: E402
 from ..constants import (  # noqa: E402
     HFOConstants,
     Radii,
-    exponential_samples,
-    paper_factor,
-    radius_formula,
-    sampled_exponential_peak,
+    RateCurve,
     state_error_bound,
     theorem1_constant,
 )
+from ..constants import rate_curve as radius_versus_rate  # noqa: E402
 from ..errors import ProblemError  # noqa: E402
 from ..sets import Box, InputSet  # noqa: E402
 from .latex import math_number  # noqa: E402
@@ -103,9 +99,6 @@ ARC_JUMPS = 80
 
 #: Decades of r above the best design shown by the ``tradeoff`` figure (slow designs reach r ~ 1e20).
 TRADEOFF_DECADES = 4
-
-#: Default grid of rho'/rho of :func:`radius_versus_rate` (M(rho') blows up as rho' -> rho).
-RATE_RATIOS = tuple(float(s) for s in np.concatenate([np.linspace(0.01, 0.97, 49), [0.98, 0.99, 0.995]]))
 
 _COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
@@ -578,100 +571,7 @@ def plot_error(
     return save_figure(figure, path)
 
 
-# -- r and M against the rate rho' --------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class RateCurve:
-    """The radius r and the constant M as functions of the decay rate rho' (why rho_used was chosen).
-
-    Attributes
-    ----------
-    rates
-        The rates rho' (increasing, in (0, rho]).
-    M
-        M(rho') = sqrt(kappa(rho')) of the Lyapunov SDP (:class:`~hfo_analysis.certify.LyapunovSDP`,
-        floating point, 1 where rho' <= -log_norm(A)); ``inf`` where the SDP is not solved.
-    M_sampled
-        sup_t ||e^{At}|| e^{rho' t} sampled (:func:`~hfo_analysis.constants.sampled_exponential_peak`):
-        a lower bound of the best M(rho').
-    r
-        The radius above Theorem 1 with M(rho'): M ||B|| d_U / rho' (2 - e^{-rho' tau_min} + q^{ell/2}),
-        the objective :func:`~hfo_analysis.constants.choose_rate` minimises.
-    r_proof
-        The same with e^{-rho' tau_max} (the limit of the bound of Theorem 1).
-    r_sampled
-        r with M_sampled: no certificate of ||e^{At}|| <= M e^{-rho' t} gives a smaller r at rho'.
-    method
-        How the curves were computed.
-    """
-
-    rates: NDArray[np.float64]
-    M: NDArray[np.float64]
-    M_sampled: NDArray[np.float64]
-    r: NDArray[np.float64]
-    r_proof: NDArray[np.float64]
-    r_sampled: NDArray[np.float64]
-    method: str
-
-
-def radius_versus_rate(
-    A: NDArray[np.float64], constants: HFOConstants, ratios: ArrayLike | None = None, *, peak_points: int = 400
-) -> RateCurve:
-    """r(rho') and M(rho') on a grid of rho'/rho, with the same SDP and formula as ``choose_rate``.
-
-    Parameters
-    ----------
-    A
-        The system matrix the constants were computed for.
-    constants
-        :func:`~hfo_analysis.constants.compute_constants` of the problem (rho, ||B||, d_U, q, ell, timing).
-    ratios
-        Values of rho'/rho in (0, 1]; by default :data:`RATE_RATIOS` (plus 1 when A is not
-        defective) plus the chosen ratio ``constants.choice.ratio``.
-    peak_points
-        Uniform samples of each :func:`~hfo_analysis.constants.sampled_exponential_peak`.
-    """
-    spectrum = constants.spectrum
-    if ratios is None:
-        extra = [constants.choice.ratio] + ([] if spectrum.defective else [1.0])
-        ratios = np.union1d(RATE_RATIOS, extra)
-    ratios = np.asarray(ratios, dtype=float)
-    if ratios.ndim != 1 or ratios.size == 0 or np.any(ratios <= 0) or np.any(ratios > 1):
-        raise ProblemError("ratios: expected a non-empty vector of values in (0, 1]")
-    rates = np.sort(ratios) * spectrum.rho
-    if A.shape[0] <= EXACT_STATES:
-        sdp = LyapunovSDP(A)
-        M = np.array([1.0 if rate <= -spectrum.log_norm else math.sqrt(sdp.solve(rate).kappa) for rate in rates])
-        M_sampled = np.array([sampled_exponential_peak(A, rate, points=peak_points).value for rate in rates])
-        how = "M = sqrt(kappa) of the Lyapunov SDP (cvxpy + Clarabel, floats, not verified)"
-    else:  # no SDP for large plants: M is the sampled peak of one set of samples of ||e^(At)||
-        samples = exponential_samples(A, spectrum)
-
-        def sampled(rate: float) -> float:
-            if rate <= -spectrum.log_norm:
-                return 1.0
-            peak = samples.peak(rate)
-            return math.inf if peak is None else peak[0]
-
-        M = M_sampled = np.array([sampled(rate) for rate in rates])
-        how = f"M = the sampled peak ({EXACT_STATES}+ states: no SDP; ExponentialSamples, not verified)"
-    timing, steps = constants.timing, constants.steps
-    factor = paper_factor(steps.q, constants.ell)
-    scale = (constants.norm_B, constants.diameter.value)
-
-    def radius(m: NDArray[np.float64], tau: float) -> NDArray[np.float64]:
-        return radius_formula(m, *scale, rates, tau, factor)
-
-    return RateCurve(
-        rates=rates,
-        M=M,
-        M_sampled=M_sampled,
-        r=radius(M, timing.tau_min),
-        r_proof=radius(M, timing.tau_max),
-        r_sampled=radius(M_sampled, timing.tau_min),
-        method=f"{rates.size} rates; {how}, M_sampled = sampled sup ||e^(At)|| e^(rho' t); r from radius_formula",
-    )
+# -- r and M against the rate rho' (computed by constants.rate_curve) ---------------------------------
 
 
 def _sampled_curve(axis: Axes, x: NDArray[np.float64], y: NDArray[np.float64], label: str, gid: str) -> None:
@@ -776,26 +676,10 @@ def _method_name(design: PreFeedbackDesign) -> str:
     return "pole placement" if design.design_method == "place" else "LQR"
 
 
-def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
-    """r (top) and M (bottom) against the closed-loop decay rate rho(A + B K) of the gains explored.
-
-    Screening estimates (sweep and refinement, not verified) are small markers, one colour per
-    pole shape; certified points (:func:`~hfo_analysis.constants.compute_constants` of the pre-fed
-    problem) are black squares drawn over the open-loop star (K = 0) and over the large ring
-    marking the chosen design. The target eta and the open-loop r are horizontal lines. The
-    bottom panel shows the peaking of M that gives r a positive minimum over the gains (Remark 5
-    of the paper does not account for it). The legend counts the designs as ``hfo design`` does.
-
-    Returns
-    -------
-    Figure
-        Per panel, scatter collections with gids ``screen_<shape>``, ``certified``, ``open_loop``,
-        ``chosen`` and lines ``eta``, ``r_open_loop`` (top).
-    """
-    points = [p for p in design.tradeoff if math.isfinite(p.r) and math.isfinite(p.M) and p.decay_rate > 0]
-    figure, (ax_r, ax_m) = plt.subplots(2, 1, figsize=FIGURE_SIZE, sharex=True, layout="constrained")
+def _tradeoff_groups(points: Sequence[TradeoffPoint]) -> list[tuple[str, list[TradeoffPoint], dict]]:
+    """(gid, points, scatter style) of the trade-off figure: screening estimates per shape, the
+    open loop, the certified designs."""
     shapes = sorted({p.shape for p in points if not p.certified})
-    chosen = design.constants
     certified = [p for p in points if p.certified and p.shape != "open_loop"]
     groups = [
         (
@@ -817,6 +701,46 @@ def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
             {"s": 22, "marker": "s", "color": "k", "label": "certified", "zorder": 5},
         ),
     ]
+    return groups
+
+
+def _tradeoff_lines(axis: Axes, design: PreFeedbackDesign) -> None:
+    """The target eta and the open-loop r as horizontal lines."""
+    axis.axhline(
+        design.eta, color=_COLORS[3], ls="--", lw=1.2, label=rf"target $\eta = {math_number(design.eta, 4)}$", gid="eta"
+    )
+    if design.open_loop is not None:
+        r_open = design.open_loop.radii
+        axis.axhline(
+            r_open.r,
+            color=_COLORS[4],
+            ls=":",
+            lw=1.2,
+            label=f"open-loop $r = {radius_math(r_open)}$",
+            gid="r_open_loop",
+        )
+
+
+def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
+    """r (top) and M (bottom) against the closed-loop decay rate rho(A + B K) of the gains explored.
+
+    Screening estimates (sweep and refinement, not verified) are small markers, one colour per
+    pole shape; certified points (:func:`~hfo_analysis.constants.compute_constants` of the pre-fed
+    problem) are black squares drawn over the open-loop star (K = 0) and over the large ring
+    marking the chosen design. The target eta and the open-loop r are horizontal lines. The
+    bottom panel shows the peaking of M that gives r a positive minimum over the gains (Remark 5
+    of the paper does not account for it). The legend counts the designs as ``hfo design`` does.
+
+    Returns
+    -------
+    Figure
+        Per panel, scatter collections with gids ``screen_<shape>``, ``certified``, ``open_loop``,
+        ``chosen`` and lines ``eta``, ``r_open_loop`` (top).
+    """
+    points = [p for p in design.tradeoff if math.isfinite(p.r) and math.isfinite(p.M) and p.decay_rate > 0]
+    figure, (ax_r, ax_m) = plt.subplots(2, 1, figsize=FIGURE_SIZE, sharex=True, layout="constrained")
+    chosen = design.constants
+    groups = _tradeoff_groups(points)
     decay_rates = [p.decay_rate for p in points] + [chosen.rho]
     for axis, key in ((ax_r, "r"), (ax_m, "M")):
         axis.scatter(
@@ -839,19 +763,7 @@ def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
     ax_m.set_xlim(*_log_limits(decay_rates, 1.3))
     ax_m.set_ylim(*_log_limits([p.M for p in points] + [chosen.M]))
     off_scale = _clip_radius_axis(ax_r, design, points)
-    ax_r.axhline(
-        design.eta, color=_COLORS[3], ls="--", lw=1.2, label=rf"target $\eta = {math_number(design.eta, 4)}$", gid="eta"
-    )
-    if design.open_loop is not None:
-        r_open = design.open_loop.radii
-        ax_r.axhline(
-            r_open.r,
-            color=_COLORS[4],
-            ls=":",
-            lw=1.2,
-            label=f"open-loop $r = {radius_math(r_open)}$",
-            gid="r_open_loop",
-        )
+    _tradeoff_lines(ax_r, design)
     ax_r.set_ylabel("radius $r$")
     ax_m.set_ylabel(r"$M$ (peaking)")
     ax_m.set_xlabel(r"closed-loop decay rate $\rho(A + BK)$ (s$^{-1}$)")

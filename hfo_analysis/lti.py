@@ -407,7 +407,8 @@ def pbh_controllability(
         modes.append(ModeMargin(value, len(group), sigma, sigma / scale, near.shape[1], exact))
         directions.append(near)
     stacked = np.hstack([np.hstack([d.real, d.imag]) for d in directions]) if directions else np.zeros((n, 0))
-    basis = _orthonormal_columns(stacked)
+    # orthonormal basis of their span (SVD, relative rank tolerance 1e-8)
+    basis = scipy.linalg.orth(stacked, rcond=1e-8) if stacked.shape[1] else stacked
     how = (
         "PBH test: sigma_min([A - lambda I, B]) by SVD for each distinct eigenvalue"
         if exact_all
@@ -421,14 +422,6 @@ def pbh_controllability(
         basis=basis,
         method=f"{how}; nearly uncontrollable below {tolerance:g} x max(||A||, ||B||) = {threshold:.3g}",
     )
-
-
-def _orthonormal_columns(matrix: NDArray[np.float64], tolerance: float = 1e-8) -> NDArray[np.float64]:
-    """An orthonormal basis of the column space of ``matrix`` (SVD, relative rank tolerance)."""
-    if matrix.shape[1] == 0:
-        return matrix
-    left, singular, _ = np.linalg.svd(matrix, full_matrices=False)
-    return left[:, singular > tolerance * max(singular[0], np.finfo(float).tiny)]
 
 
 def controllable_subspace(

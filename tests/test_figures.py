@@ -16,7 +16,7 @@ from matplotlib.text import Text
 import hfo_analysis.design
 from hfo_analysis import load_problem, simulate
 from hfo_analysis.cli import main
-from hfo_analysis.constants import compute_constants, state_error_bound
+from hfo_analysis.constants import compute_constants, rate_curve, state_error_bound
 from hfo_analysis.design import design_prefeedback
 from hfo_analysis.errors import ProblemError
 from hfo_analysis.report.figures import (
@@ -28,7 +28,6 @@ from hfo_analysis.report.figures import (
     plot_bound,
     plot_error,
     plot_tradeoff,
-    radius_versus_rate,
     tradeoff_figure,
 )
 
@@ -53,7 +52,7 @@ def arc(section6):
 
 @pytest.fixture(scope="module")
 def curve(section6, constants):
-    return radius_versus_rate(section6.plant.A, constants)
+    return rate_curve(section6.plant.A, constants)
 
 
 @pytest.fixture(scope="module")

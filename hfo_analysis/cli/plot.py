@@ -129,11 +129,11 @@ def _arc(args: argparse.Namespace, problem: FOProblem, path: Path) -> dict[str, 
 
 
 def _bound(args: argparse.Namespace, problem: FOProblem, path: Path) -> dict[str, Any]:
-    from ..constants import compute_constants
-    from ..report.figures import plot_bound, radius_versus_rate
+    from ..constants import compute_constants, rate_curve
+    from ..report.figures import plot_bound
 
     constants = compute_constants(problem)
-    curve = radius_versus_rate(problem.plant.A, constants)
+    curve = rate_curve(problem.plant.A, constants)
     plot_bound(curve, constants, path, title=_title(problem, args))
     best = int(np.argmin(curve.r))
     return {

@@ -10,7 +10,6 @@ from .figures import (
     plot_bound,
     plot_error,
     plot_tradeoff,
-    radius_versus_rate,
     save_figure,
     tradeoff_figure,
 )
@@ -52,7 +51,6 @@ __all__ = [
     "plot_bound",
     "plot_error",
     "plot_tradeoff",
-    "radius_versus_rate",
     "save_figure",
     "sweep_table",
     "tradeoff_figure",

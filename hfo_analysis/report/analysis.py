@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..arc import HybridArc
-from ..constants import HFOConstants, compute_constants
+from ..constants import HFOConstants, RateCurve, compute_constants, rate_curve
 from ..errors import HFOError
 from ..hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
 from ..model import Sampling
@@ -121,6 +121,7 @@ class ProblemAnalysis:
     checks: dict[Sampling, dict[str, Any]]
     simulations: tuple[SimulationSummary, ...]
     margins: dict[str, Any]
+    rate_curve: RateCurve
     design: Any = None
     design_error: str | None = None
 
@@ -234,6 +235,7 @@ def analyse_problem(
         checks=checks,
         simulations=tuple(simulations),
         margins=_margins(problem),
+        rate_curve=rate_curve(problem.plant.A, constants),
         design=design,
         design_error=design_error,
     )

@@ -17,7 +17,7 @@ from ..errors import ProblemError
 from ..serialise import to_json
 from ..version import toolkit_version
 from .analysis import ProblemAnalysis
-from .figures import plot_arc, plot_bound, plot_error, plot_tradeoff, radius_versus_rate
+from .figures import plot_arc, plot_bound, plot_error, plot_tradeoff
 from .latex import (
     INLINE_ENTRIES,
     check_table,
@@ -248,7 +248,7 @@ def _write_figures(analysis: ProblemAnalysis, out: Path) -> list[Path]:
     figures.append(
         plot_arc(main_run.arc, c.x_opt, out / "arc.pdf", title=arc_title, u_opt=c.u_opt, input_set=problem.input_set)
     )
-    figures.append(plot_bound(radius_versus_rate(problem.plant.A, c), c, out / "rate.pdf", title=name))
+    figures.append(plot_bound(analysis.rate_curve, c, out / "rate.pdf", title=name))
     perturbed = [s for s in analysis.simulations if s.perturbed]
     if perturbed:
         runs = {

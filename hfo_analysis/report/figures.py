@@ -4,9 +4,9 @@ Every figure exists in two forms: ``<kind>_figure(...) -> Figure`` draws it from
 objects (an arc, :class:`~hfo_analysis.constants.HFOConstants`, a
 :class:`~hfo_analysis.design.PreFeedbackDesign`) and returns the open figure, so that callers and
 tests can inspect what is drawn (every data artist carries a ``gid``); ``plot_<kind>(..., path)
--> Path`` draws and saves it (PNG at :data:`DPI`, or PDF) and closes it. Only
-:func:`radius_versus_rate` computes something: the curve r(rho') of the ``bound`` figure, from
-the same Lyapunov SDP and radius formula as :func:`~hfo_analysis.constants.choose_rate`.
+-> Path`` draws and saves it (PNG at :data:`DPI`, or PDF) and closes it. Figures compute
+nothing: the curve r(rho') of the ``bound`` figure is :func:`~hfo_analysis.constants.rate_curve`,
+held by the report's analysis.
 
 Kinds:
 
@@ -51,7 +51,6 @@ from ..constants import (  # noqa: E402
     state_error_bound,
     theorem1_constant,
 )
-from ..constants import rate_curve as radius_versus_rate  # noqa: E402
 from ..errors import ProblemError  # noqa: E402
 from ..sets import Box, InputSet  # noqa: E402
 from .latex import math_number  # noqa: E402
@@ -63,8 +62,6 @@ __all__ = [
     "DPI",
     "FIGURE_SIZE",
     "FIGURE_SUFFIXES",
-    "RateCurve",
-    "radius_versus_rate",
     "check_figure_path",
     "save_figure",
     "arc_figure",
@@ -588,7 +585,7 @@ def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") 
     Parameters
     ----------
     curve
-        From :func:`radius_versus_rate`.
+        From :func:`~hfo_analysis.constants.rate_curve`.
     constants
         The constants whose rho_used, certified M and r are marked.
     title

@@ -69,7 +69,7 @@ __all__ = [
     "parse_memory",
 ]
 
-#: The CLI option lifting each limit.
+#: The option of ``hfo`` lifting each limit (a refusal names it beside the :class:`Limits` field).
 LIMIT_OPTIONS = {
     "max_jumps": "--max-jumps",
     "max_memory": "--max-memory",
@@ -132,7 +132,7 @@ class Limits:
         for item in fields(self):
             value = getattr(self, item.name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ProblemError(f"{LIMIT_OPTIONS[item.name]}: expected a positive integer, found {value!r}")
+                raise ProblemError(f"{item.name}: expected a positive integer, found {value!r}")
 
 
 _LIMITS: ContextVar[Limits | None] = ContextVar("hfo_limits", default=None)
@@ -160,8 +160,8 @@ class LimitError(ProblemError):
 def _refuse(what: str, estimate: str, name: str, limit: float, unit: str = "") -> LimitError:
     shown = _bytes(limit) if name == "max_memory" else f"{limit}{unit}"
     return LimitError(
-        f"{what}: {estimate}, beyond the limit {LIMIT_OPTIONS[name]} {shown}"
-        f" (raise {LIMIT_OPTIONS[name]} to run it anyway)"
+        f"{what}: {estimate}, beyond the limit {name} = {shown}"
+        f" (raise it to run anyway: Limits({name}=...) in Python, the option {LIMIT_OPTIONS[name]} of hfo)"
     )
 
 
@@ -330,7 +330,7 @@ def check_simulation(problem: FOProblem, t_end: float, j_max: int | None = None,
         )
         raise _refuse(
             "simulate",
-            f"about {jumps:.3g} jumps up to t = {t_end:.6g} ({cause}; --j-max or a shorter --t-end bounds them)",
+            f"about {jumps:.3g} jumps up to t = {t_end:.6g} ({cause}; j_max or a shorter t_end bounds them)",
             "max_jumps",
             limit.max_jumps,
         )
@@ -433,11 +433,11 @@ def check_points(points: int) -> None:
     """Refuse a sweep of more than ``max_points`` points."""
     limit = current_limits().max_points
     if points > limit:
-        raise _refuse("sweep", f"{points} points (the product of the --set axes)", "max_points", limit)
+        raise _refuse("sweep", f"{points} points (the product of the sweep axes)", "max_points", limit)
 
 
 def parse_memory(text: str) -> int:
-    """Bytes of a ``--max-memory`` value such as ``2G``, ``500M``, ``1.5e9``.
+    """Bytes of a memory size such as ``2G``, ``500M``, ``1.5e9`` (the ``--max-memory`` option of ``hfo``).
 
     Raises
     ------
@@ -451,7 +451,7 @@ def parse_memory(text: str) -> int:
     try:
         size = float(number) * factor
     except ValueError:
-        raise ProblemError(f"--max-memory: expected a size such as 4G or 500M, found {text!r}") from None
+        raise ProblemError(f"max_memory: expected a size such as 4G or 500M, found {text!r}") from None
     if not math.isfinite(size) or size < 1:
-        raise ProblemError(f"--max-memory: expected a positive size, found {text!r}")
+        raise ProblemError(f"max_memory: expected a positive size, found {text!r}")
     return int(size)

@@ -250,7 +250,7 @@ CASES = [
     case(
         "design-size",
         "design {dir}/bidiagonal150.toml --eta 1 --method lyapunov",
-        "beyond the limit --max-sdp-states 30 states",
+        "beyond the limit max_sdp_states = 30 states",
     ),
     case(
         "many-states",
@@ -427,7 +427,7 @@ def test_a_long_verdict_search_is_refused_and_the_other_checks_run(capsys, corpu
 
 
 def test_limits_are_context_scoped_and_lift_a_refusal(section6):
-    with pytest.raises(LimitError, match="--max-jumps 10"):
+    with pytest.raises(LimitError, match=r"max_jumps = 10 .*the option --max-jumps"):
         with limits(Limits(max_jumps=10)):
             check_simulation(section6, 20.0)
     check_simulation(section6, 20.0)  # the defaults again

@@ -215,7 +215,7 @@ def _memory(text: str) -> int:
     try:
         return parse_memory(text)
     except ProblemError as error:
-        raise argparse.ArgumentTypeError(str(error).removeprefix("--max-memory: ")) from None
+        raise argparse.ArgumentTypeError(str(error).removeprefix("max_memory: ")) from None
 
 
 def add_limits(parser: argparse.ArgumentParser) -> None:

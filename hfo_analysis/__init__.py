@@ -55,6 +55,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
     "lti": ("Controllability", "HurwitzTest", "ModeMargin", "dc_gain", "is_hurwitz", "steady_state"),
     "margins": ("DirectionalMargin", "StabilityRadius", "complex_stability_radius", "directional_margin"),
     "model": ("HybridFO", "HybridState"),
+    "optimum": ("SteadyStateOptimum", "steady_state_optimum"),
     "semantics": ("Case3Order", "ResetPolicy", "Sampling", "Semantics", "parse_semantics", "reset_policy"),
     "problem": (
         "Algorithm",
@@ -63,7 +64,6 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "Objective",
         "Perturbation",
         "Plant",
-        "SteadyStateOptimum",
         "Timing",
         "load_problem",
         "problem_from_dict",

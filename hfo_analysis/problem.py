@@ -18,14 +18,14 @@ from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import cvxpy as cp
 import numpy as np
 import tomli_w
 from numpy.typing import NDArray
 
 from .budget import check_file_entries
-from .errors import ProblemError, SolverError
-from .lti import dc_gain, projected_iteration, steady_state
+from .errors import ProblemError
+from .lti import dc_gain
+from .optimum import SteadyStateOptimum, steady_state_optimum
 from .outputs import file_kind
 from .serialise import to_json
 from .sets import InputSet, input_set_from_dict
@@ -41,7 +41,6 @@ __all__ = [
     "Algorithm",
     "InitialCondition",
     "Perturbation",
-    "SteadyStateOptimum",
     "FOProblem",
     "load_problem",
     "read_problem_text",
@@ -233,17 +232,6 @@ class Perturbation:
 
 
 @dataclass(frozen=True, eq=False)
-class SteadyStateOptimum:
-    """The solution (u_tilde, y_tilde) of the steady-state problem of Section II and x_tilde = -A^{-1} B u_tilde."""
-
-    u: NDArray[np.float64]
-    y: NDArray[np.float64]
-    x: NDArray[np.float64]
-    value: float
-    method: str
-
-
-@dataclass(frozen=True, eq=False)
 class FOProblem:
     """A complete hybrid feedback-optimization problem (the data of H_FO, H_FO's definition)."""
 
@@ -306,36 +294,14 @@ class FOProblem:
 
     @cached_property
     def optimum(self) -> SteadyStateOptimum:
-        """Solve the steady-state problem of Section II for the given U: a QP in u solved by cvxpy with Clarabel.
+        """The steady-state optimum of Section II for the given U (:func:`~hfo_analysis.optimum.steady_state_optimum`).
 
         Raises
         ------
         SolverError
             If Clarabel does not report an optimal solution.
         """
-        H, d = self.H, self.plant.d
-        Qu, Qy, yhat = self.objective.Qu, self.objective.Qy, self.objective.yhat
-        hessian, linear = Qu + H.T @ Qy @ H, H.T @ Qy @ (d - yhat)
-        # Phi(u, H u + d) = 1/2 u^T K u + c^T u + const; divided by its largest coefficient, so that
-        # data of any magnitude reaches Clarabel with coefficients of order one.
-        scale = max(float(np.max(np.abs(hessian))), float(np.max(np.abs(linear))))
-        u = cp.Variable(self.plant.m)
-        cost = 0.5 * cp.quad_form(u, cp.psd_wrap(hessian / scale)) + (linear / scale) @ u
-        problem = cp.Problem(cp.Minimize(cost), self.input_set.cvxpy_constraints(u))
-        try:
-            problem.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError as error:
-            raise SolverError(f"steady-state optimum: the QP solver Clarabel failed ({error})") from None
-        if problem.status != cp.OPTIMAL:
-            raise SolverError(f"steady-state optimum: Clarabel returned status {problem.status!r}")
-        u_opt = np.asarray(u.value, dtype=float)
-        u_opt = _polish_optimum(u_opt, self.input_set, hessian, linear)
-        x_opt = steady_state(self.plant.A, self.plant.B, u_opt, "plant.A")
-        y_opt = H @ u_opt + d
-        value = 0.5 * u_opt @ Qu @ u_opt + 0.5 * (y_opt - yhat) @ Qy @ (y_opt - yhat)
-        return SteadyStateOptimum(
-            u_opt, y_opt, x_opt, float(value), "QP (cvxpy + Clarabel), polished by projected Newton steps"
-        )
+        return steady_state_optimum(self.plant, self.objective, self.input_set)
 
     def initial_state(self) -> dict[str, NDArray[np.float64] | float]:
         """The initial hybrid state with the README's defaults filled in."""
@@ -428,26 +394,6 @@ def _toml_table(part: Any) -> dict[str, Any]:
     """A part of the problem as its table of the problem file: :func:`to_json` without the unset
     (``None``) entries, which TOML cannot write."""
     return {key: value for key, value in to_json(part).items() if value is not None}
-
-
-def _polish_optimum(
-    u: NDArray[np.float64], input_set: InputSet, hessian: NDArray[np.float64], linear: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Refine a QP solution with a few exact projected-gradient steps (fixed-point iteration).
-
-    The minimiser of 1/2 u^T K u + c^T u over U is the fixed point of u -> Pi_U[u - t (K u + c)]
-    for t = 1/lambda_max(K); a few steps remove the interior-point tolerance. Kept only if it
-    lowers the fixed-point residual.
-    """
-    step = 1.0 / float(np.linalg.eigvalsh(hessian)[-1])
-
-    def residual(v: NDArray[np.float64]) -> float:
-        return float(np.linalg.norm(v - input_set.project(v - step * (hessian @ v + linear))))
-
-    candidate, _ = projected_iteration(
-        hessian, linear, input_set.project, input_set.project(u), step, 50, tolerance=0.0
-    )
-    return candidate if residual(candidate) <= residual(u) else u
 
 
 _TOP_LEVEL = {"name", "plant", "objective", "input_set", "timing", "algorithm", "initial", "perturbation"}

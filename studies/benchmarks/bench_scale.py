@@ -351,8 +351,8 @@ def markdown(report: dict[str, Any]) -> str:
         f"| `hfo --help` | {report['startup_wall']['hfo_help']:.3f} | 0.5 |",
         f"| `hfo constants problems/paper_section6.toml` | {startup['hfo_constants_section6']:.3f} | 1.5 |",
         "",
-        "`hfo constants` needs python-control (H via dcgain) and cvxpy (the QP of problem (4)), which "
-        "`hfo_analysis.problem` imports at module level: about 1.5-3 s of imports on this machine.",
+        "`hfo constants` imports cvxpy for the QP of the steady-state optimum (`hfo_analysis.optimum`), "
+        "most of its wall time on this machine; `hfo --help` and `import hfo_analysis` import none of it.",
     ]
     return "\n".join(lines + _design_lines(report)) + "\n"
 

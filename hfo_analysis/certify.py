@@ -965,6 +965,11 @@ def _ladder(
     return ladder, sups
 
 
+def _grid_bound(M: float, rate: float, certified: bool, method: str) -> ExponentialBound:
+    """An :class:`ExponentialBound` of the grid bound (no Lyapunov matrix, no kappa)."""
+    return ExponentialBound(M, float(rate), certified, method, None, math.nan, math.nan, float(rate))
+
+
 def grid_exponential_bound(
     A: NDArray[np.float64],
     rate: float,
@@ -1006,28 +1011,19 @@ def grid_exponential_bound(
     log_norm
         :func:`log_norm_upper` of A when the caller has it (computed otherwise).
     """
+    # The loop below is one rigorous induction over the products (bound so far, propagated error,
+    # current product): its state stays together in one function.
     A = np.atleast_2d(np.asarray(A, dtype=float))
     n = A.shape[0]
 
     def failed(why: str) -> ExponentialBound:
-        return ExponentialBound(
-            math.inf,
-            float(rate),
-            False,
-            f"grid bound of sup ||e^(At)|| e^(rho' t): {why}",
-            None,
-            math.nan,
-            math.nan,
-            float(rate),
-        )
+        return _grid_bound(math.inf, rate, False, f"grid bound of sup ||e^(At)|| e^(rho' t): {why}")
 
     growth = (log_norm_upper(A) if log_norm is None else log_norm) + rate
     if not math.isfinite(growth):
         return failed("the logarithmic norm of A is not verified")
     if growth <= 0:
-        return ExponentialBound(
-            1.0, float(rate), True, "verified log-norm(A) + rho' <= 0, so M = 1", None, math.nan, math.nan, float(rate)
-        )
+        return _grid_bound(1.0, rate, True, "verified log-norm(A) + rho' <= 0, so M = 1")
     h = GRID_TOLERANCE / growth
     transition, error = exponential_enclosure(A, h)
     if not math.isfinite(error):
@@ -1059,18 +1055,14 @@ def grid_exponential_bound(
         if not math.isfinite(here):
             return failed("a bound is not finite")
         if here <= 1.0:
-            return ExponentialBound(
+            return _grid_bound(
                 peak * SAFETY,
-                float(rate),
+                rate,
                 True,
                 f"grid bound of sup ||e^(At)|| e^(rho' t) up to t = {units * h:.4g} where it is <= 1 ({steps} "
                 f"products, {tight} verified norms): e^(A h) enclosed by ball arithmetic (python-flint), "
                 "products and norms with rigorous floating-point error bounds, between grid points "
                 "e^((log-norm + rho') h); certified",
-                None,
-                math.nan,
-                math.nan,
-                float(rate),
             )
     return failed(f"the weighted norm is still above 1 after {max_steps} products (t = {units * h:.4g})")
 

@@ -608,14 +608,7 @@ def choose_rate(
         floor = math.sqrt(kappa(ratio)) * weight(1.0)
         if not math.isfinite(values[-1]) or floor >= min(values):
             break
-    best = int(np.argmin(values))
-    ratio, value = grid[best], values[best]
-    if math.isfinite(value):
-        low = grid[best - 1] if best > 0 else grid[0] / 2
-        high = grid[best + 1] if best + 1 < len(grid) else grid[best]
-        result = minimize_scalar(objective, bounds=(low, high), method="bounded", options={"xatol": 1e-3})
-        if result.fun < value:
-            ratio, value = float(result.x), float(result.fun)
+    ratio, value = _refine_ratio(objective, grid, values)
     source = (
         f"the sampled peak of ||e^(At)|| e^(rho' t) ({len(samples.norms)} samples, power iteration)"
         if large
@@ -632,6 +625,19 @@ def choose_rate(
             f"minimisation (scipy); M(rho') from {source}"
         ),
     )
+
+
+def _refine_ratio(objective: Callable[[float], float], grid: list[float], values: list[float]) -> tuple[float, float]:
+    """The best grid ratio, refined by bounded scalar minimisation between its grid neighbours."""
+    best = int(np.argmin(values))
+    ratio, value = grid[best], values[best]
+    if math.isfinite(value):
+        low = grid[best - 1] if best > 0 else grid[0] / 2
+        high = grid[best + 1] if best + 1 < len(grid) else grid[best]
+        result = minimize_scalar(objective, bounds=(low, high), method="bounded", options={"xatol": 1e-3})
+        if result.fun < value:
+            ratio, value = float(result.x), float(result.fun)
+    return ratio, value
 
 
 def _certify_choice(

@@ -18,11 +18,12 @@ import itertools
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
 from .errors import ProblemError
+from .validation import as_choice
 
 __all__ = [
     "Sampling",
@@ -57,18 +58,6 @@ class Case3Order(StrEnum):
 
     G1_FIRST = "g1_first"
     G2_FIRST = "g2_first"
-
-
-_Choice = TypeVar("_Choice", Sampling, Case3Order)
-
-
-def _choice(kind: type[_Choice], name: str, value: Any) -> _Choice:
-    """``value`` as a member of ``kind``; a :class:`ProblemError` naming ``name`` otherwise."""
-    try:
-        return kind(value)
-    except ValueError:
-        names = ", ".join(item.value for item in kind)
-        raise ProblemError(f"{name}: expected one of {names}, found {value!r}") from None
 
 
 @dataclass(frozen=True)
@@ -171,8 +160,8 @@ class Semantics:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "sampling", _choice(Sampling, "sampling", self.sampling))
-        object.__setattr__(self, "case3", _choice(Case3Order, "case3", self.case3))
+        object.__setattr__(self, "sampling", as_choice(self.sampling, Sampling, "sampling"))
+        object.__setattr__(self, "case3", as_choice(self.case3, Case3Order, "case3"))
         policy = reset_policy(self.reset, self.seed)
         if policy.seed != self.seed:  # one seed: the semantics' own
             policy = replace(policy, seed=self.seed)

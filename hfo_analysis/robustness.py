@@ -72,7 +72,7 @@ from .model import SIMULTANEITY_TOLERANCE, Case3Order, Sampling, Semantics, pars
 from .problem import FOProblem, Perturbation
 from .serialise import json_key, to_json
 from .simulate import simulate
-from .validation import as_scalar
+from .validation import as_choice, as_scalar
 
 __all__ = [
     "DIRECTIONS",
@@ -209,8 +209,7 @@ def perturbation_direction(problem: FOProblem, kind: str | None = None) -> Pertu
     """
     if kind is None:
         kind = "problem" if problem.perturbation is not None else "ones"
-    if kind not in DIRECTIONS:
-        raise ProblemError(f"direction: expected one of {', '.join(DIRECTIONS)}, found {kind!r}")
+    kind = as_choice(kind, DIRECTIONS, "direction")
     plant = problem.plant
     if kind == "ones":
         return PerturbationDirection(

@@ -31,7 +31,7 @@ from scipy.spatial import HalfspaceIntersection
 from .certify import as_fmpq_mat, float_down, sqrt_upper
 from .errors import ProblemError, SolverError
 from .serialise import to_json
-from .validation import as_matrix, as_scalar, as_vector
+from .validation import as_choice, as_matrix, as_scalar, as_vector
 
 __all__ = ["InputSet", "Box", "Ball", "Polytope", "Diameter", "DiameterBracket", "input_set_from_dict"]
 
@@ -705,8 +705,7 @@ def input_set_from_dict(table: dict[str, Any], dim: int | None = None) -> InputS
     table = dict(table)
     kind = table.pop("kind", None)
     expected = {"box": {"lower", "upper"}, "ball": {"center", "radius"}, "polytope": {"G", "h"}}
-    if not isinstance(kind, str) or kind not in expected:
-        raise ProblemError(f"input_set.kind: expected one of 'box', 'ball', 'polytope', found {kind!r}")
+    kind = as_choice(kind, tuple(expected), "input_set.kind")
     missing = expected[kind] - table.keys()
     if missing:
         raise ProblemError(f"input_set: a {kind} needs the key {sorted(missing)[0]!r}")

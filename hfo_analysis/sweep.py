@@ -64,6 +64,7 @@ from .errors import HFOError, ProblemError
 from .lti import is_hurwitz
 from .problem import FOProblem, problem_from_dict
 from .semantics import DEFAULT_SEMANTICS, DEFAULT_T_END, Semantics, parse_semantics
+from .validation import as_choice
 
 if TYPE_CHECKING:
     from .constants import HFOConstants
@@ -539,8 +540,7 @@ def evaluate_point(
     dict
         The row (module table).
     """
-    if what not in WHATS:
-        raise ProblemError(f"what: expected one of {', '.join(WHATS)}, found {what!r}")
+    what = as_choice(what, WHATS, "what")
     if not isinstance(options, SweepOptions):
         options = SweepOptions(**(options or {}))
     outcome = measure_outcome(problem_dict, point, what, options)
@@ -615,8 +615,7 @@ def _sweep_settings(what: str, sampling: str | None, scheduler: str, options: di
     scheduler checked before any work."""
     from .execution import check_address
 
-    if what not in WHATS:
-        raise ProblemError(f"what: expected one of {', '.join(WHATS)}, found {what!r}")
+    what = as_choice(what, WHATS, "what")
     unknown = set(options) - {f.name for f in fields(SweepOptions)}
     if unknown:
         raise ProblemError(f"run_sweep: unknown option {sorted(unknown)[0]!r}")

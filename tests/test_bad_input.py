@@ -175,7 +175,7 @@ CASES = [
     case("huge-d", "check {dir}/huge_d.toml", "plant.d[0]: 1e+300 is out of range"),
     case("huge-a-b", "constants {dir}/huge_ab.toml", "plant.A[0][0]: -3e+300 is out of range"),
     case("tiny-a", "simulate {dir}/tiny_a.toml --t-end 1", "the DC gain H = -Psi A^-1 B[0][0]: 1e+300 is out of range"),
-    case("kind-list", "check {dir}/kind_list.toml", "input_set.kind: expected one of 'box', 'ball', 'polytope'"),
+    case("kind-list", "check {dir}/kind_list.toml", "input_set.kind: expected one of box, ball, polytope"),
     case(
         "tau-comp-denormal", "check {dir}/tau_comp_denormal.toml", "tau_max / tau_comp = 0.2 / 4.94066e-324 overflows"
     ),

@@ -269,8 +269,8 @@ def test_to_dict_round_trip(input_set):
 @pytest.mark.parametrize(
     ("table", "message"),
     [
-        ({"kind": "sphere"}, "input_set.kind: expected one of 'box', 'ball', 'polytope', found 'sphere'"),
-        ({"lower": [0.0]}, "input_set.kind: expected one of 'box', 'ball', 'polytope', found None"),
+        ({"kind": "sphere"}, "input_set.kind: expected one of box, ball, polytope, found 'sphere'"),
+        ({"lower": [0.0]}, "input_set.kind: expected one of box, ball, polytope, found None"),
         ({"kind": "box", "lower": [0.0]}, "input_set: a box needs the key 'upper'"),
         (
             {"kind": "ball", "center": [0.0], "radius": 1.0, "lower": [0.0]},

@@ -1001,6 +1001,7 @@ class HFOConstants:
 
     def to_dict(self) -> dict[str, Any]:
         """The constants as the JSON object of ``hfo constants --json`` (the README's JSON contract)."""
+        # a view, not a field walk: the contract is one flat object over the nested parts, keys renamed
         spectrum, steps, radii = self.spectrum, self.steps, self.radii
         data = {
             "H": self.H,

@@ -82,6 +82,8 @@ class Check:
 class CheckReport:
     """All checks of one problem under one sampling semantics."""
 
+    __json_attributes__ = ("checks", "all_hold", "not_holding", "sampling", "case3")
+
     checks: tuple[Check, ...]
     sampling: Sampling
     case3: Case3Order
@@ -105,15 +107,7 @@ class CheckReport:
         raise KeyError(check_id)
 
     def to_dict(self) -> dict[str, Any]:
-        return to_json(
-            {
-                "checks": self.checks,
-                "all_hold": self.all_hold,
-                "not_holding": self.not_holding,
-                "sampling": self.sampling,
-                "case3": self.case3,
-            }
-        )
+        return to_json(self)
 
 
 def spectral_abscissa_check(A: NDArray[np.float64], check_id: str, name: str) -> Check:

@@ -238,6 +238,8 @@ class ModeMargin:
         Whether ``singular_value`` is the PBH singular value.
     """
 
+    __json_attributes__ = ("eigenvalue", "multiplicity", "singular_value", "relative", "nearly_uncontrollable", "exact")
+
     eigenvalue: complex
     multiplicity: int
     singular_value: float
@@ -252,15 +254,7 @@ class ModeMargin:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields."""
-        data = {
-            "eigenvalue": complex(self.eigenvalue),
-            "multiplicity": self.multiplicity,
-            "singular_value": self.singular_value,
-            "relative": self.relative,
-            "nearly_uncontrollable": self.nearly_uncontrollable,
-            "exact": self.exact,
-        }
-        return to_json(data)
+        return to_json(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -282,6 +276,18 @@ class Controllability:
         Orthonormal real basis (n x k) of the nearly uncontrollable left directions (the left
         singular vectors of [A - lambda I, B] below the tolerance): W^T B ~ 0 and W^T A ~ Lambda W^T.
     """
+
+    __json_attributes__ = (
+        "controllable",
+        "stabilisable",
+        "margin",
+        "tolerance",
+        "scale",
+        "nearly_uncontrollable",
+        "description",
+        "smallest_margins",
+        "method",
+    )
 
     modes: tuple[ModeMargin, ...]
     scale: float
@@ -315,6 +321,16 @@ class Controllability:
         """The smallest relative PBH margin over all modes (inf without modes)."""
         return self.modes[0].relative if self.modes else math.inf
 
+    @property
+    def smallest_margins(self) -> tuple[ModeMargin, ...]:
+        """The five modes with the smallest relative margins."""
+        return self.modes[:5]
+
+    @property
+    def description(self) -> str:
+        """The nearly uncontrollable modes in words (:meth:`describe`)."""
+        return self.describe()
+
     def describe(self, modes: tuple[ModeMargin, ...] | None = None) -> str:
         """The named modes as 'lambda (sigma = s)' items, joined by commas."""
         chosen = self.nearly_uncontrollable if modes is None else modes
@@ -326,18 +342,7 @@ class Controllability:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields (the ``value`` of the ``controllable`` check)."""
-        data = {
-            "controllable": self.controllable,
-            "stabilisable": self.stabilisable,
-            "margin": self.margin,
-            "tolerance": self.tolerance,
-            "scale": self.scale,
-            "nearly_uncontrollable": [mode.to_dict() for mode in self.nearly_uncontrollable],
-            "description": self.describe(),
-            "smallest_margins": [mode.to_dict() for mode in self.modes[:5]],
-            "method": self.method,
-        }
-        return to_json(data)
+        return to_json(self)
 
 
 def format_eigenvalue(value: complex) -> str:

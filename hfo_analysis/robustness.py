@@ -242,6 +242,8 @@ def perturbation_direction(problem: FOProblem, kind: str | None = None) -> Pertu
 class SampledSolution:
     """One sampled solution of H_FO^{delta iota}: its reset policy (and seed) and Case (iii) order."""
 
+    __json_attributes__ = ("label", "reset", "seed", "case3")
+
     reset: str
     seed: int | None
     case3: str
@@ -306,11 +308,34 @@ class RobustnessResult:
         The sampled solutions of H_FO^{delta iota} (the same at every delta).
     direction
         The direction iota; ``delta_admissible`` is the sup of the admissible delta along it.
+    points_per_interval
+        Closeness grid points per flow interval.
     monotone
         Whether eps(delta) is non-decreasing over the curve (up to 1e-9 relative).
     method, certified, notes
         How the numbers were obtained; ``certified`` is always false.
     """
+
+    __json_attributes__ = (
+        "delta_max",
+        "delta_fail",
+        "eps_at_delta_max",
+        "tau",
+        "eps",
+        "curve",
+        "deltas",
+        "eps_curve",
+        "solutions",
+        "direction",
+        "delta_admissible",
+        "sampling",
+        "case3",
+        "points_per_interval",
+        "monotone",
+        "method",
+        "certified",
+        "notes",
+    )
 
     delta_max: float
     delta_fail: float | None
@@ -322,7 +347,7 @@ class RobustnessResult:
     delta_admissible: float
     sampling: str
     case3: str
-    points: int
+    points_per_interval: int
     monotone: bool
     method: str
     notes: tuple[str, ...]
@@ -333,31 +358,19 @@ class RobustnessResult:
         """eps(delta_max) (0.0 when delta_max = 0)."""
         return next((p.epsilon for p in self.curve if p.delta == self.delta_max), 0.0)
 
+    @property
+    def deltas(self) -> list[float]:
+        """The evaluated deltas, increasing."""
+        return [point.delta for point in self.curve]
+
+    @property
+    def eps_curve(self) -> list[float]:
+        """eps(delta) at :attr:`deltas`."""
+        return [point.epsilon for point in self.curve]
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields (keys of ``hfo robustness --json``)."""
-        data = {
-            "delta_max": self.delta_max,
-            "delta_fail": self.delta_fail,
-            "eps_at_delta_max": self.eps_at_delta_max,
-            "tau": self.tau,
-            "eps": self.eps,
-            "curve": self.curve,
-            "deltas": [point.delta for point in self.curve],
-            "eps_curve": [point.epsilon for point in self.curve],
-            "solutions": [
-                {"label": s.label, "reset": s.reset, "seed": s.seed, "case3": s.case3} for s in self.solutions
-            ],
-            "direction": self.direction,
-            "delta_admissible": self.delta_admissible,
-            "sampling": self.sampling,
-            "case3": self.case3,
-            "points_per_interval": self.points,
-            "monotone": self.monotone,
-            "method": self.method,
-            "certified": self.certified,
-            "notes": self.notes,
-        }
-        return to_json(data)
+        return to_json(self)
 
 
 # -- nominal solutions with matched choices --------------------------------------------------------------
@@ -604,7 +617,7 @@ def robustness_margin(
         delta_admissible=limit,
         sampling=sampling,
         case3=case3,
-        points=points,
+        points_per_interval=points,
         monotone=monotone,
         method=_METHOD,
         notes=tuple(notes),

@@ -2,8 +2,11 @@
 
 A result dataclass is written field by field (:func:`dataclasses.fields`), under the field's name
 or the key declared once in its metadata (:func:`json_key`); fields marked :data:`NOT_IN_JSON`
-are left out. numpy arrays become (nested) lists, numpy scalars Python numbers, a complex number
-the pair ``[real, imag]``, an enum its value and a path its string.
+are left out, and the JSON object of a field marked :data:`INLINE` is merged into its parent's.
+A class whose JSON holds computed values (properties) declares, once, the attributes written,
+fields and properties alike, in their order: ``__json_attributes__ = ("checks", "all_hold", ...)``;
+its fields not named there are left out. numpy arrays become (nested) lists, numpy scalars
+Python numbers, a complex number the pair ``[real, imag]``, an enum its value and a path its string.
 
 JSON has no infinity or NaN: a non-finite number becomes ``null``; in an object the key
 ``KEY_nonfinite`` beside it says which (``"inf"``, ``"-inf"`` or ``"nan"``), never a string in
@@ -29,10 +32,13 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["NOT_IN_JSON", "json_key", "restore_nonfinite", "to_json"]
+__all__ = ["INLINE", "NOT_IN_JSON", "json_key", "restore_nonfinite", "to_json"]
 
 #: Field metadata of a field that is not part of the JSON object (``field(metadata=NOT_IN_JSON)``).
 NOT_IN_JSON: Mapping[str, Any] = {"json": False}
+
+#: Field metadata of a field whose JSON object is merged into its parent's (``field(metadata=INLINE)``).
+INLINE: Mapping[str, Any] = {"json_inline": True}
 
 
 def json_key(key: str) -> dict[str, Any]:
@@ -43,11 +49,7 @@ def json_key(key: str) -> dict[str, Any]:
 def to_json(value: Any) -> Any:
     """``value`` as JSON-ready Python values (dict, list, str, int, float, bool, None), recursively."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return _json_object(
-            (field.metadata.get("json_key", field.name), getattr(value, field.name))
-            for field in dataclasses.fields(value)
-            if field.metadata.get("json", True)
-        )
+        return _json_object(_dataclass_items(value))
     if isinstance(value, Mapping):
         return _json_object(value.items())
     if isinstance(value, Enum):
@@ -67,6 +69,20 @@ def to_json(value: Any) -> Any:
     if isinstance(value, PurePath):
         return str(value)
     return value
+
+
+def _dataclass_items(value: Any) -> Iterable[tuple[str, Any]]:
+    """(key, value) of a dataclass: its ``__json_attributes__`` if declared, else its fields."""
+    fields = {field.name: field for field in dataclasses.fields(value)}
+    names = getattr(value, "__json_attributes__", None)
+    if names is None:
+        names = [name for name, field in fields.items() if field.metadata.get("json", True)]
+    for name in names:
+        metadata = fields[name].metadata if name in fields else {}
+        if metadata.get("json_inline", False):
+            yield from to_json(getattr(value, name)).items()
+        else:
+            yield metadata.get("json_key", name), getattr(value, name)
 
 
 def _json_object(items: Iterable[tuple[str, Any]]) -> dict[str, Any]:

@@ -8,7 +8,7 @@ contraction (typically on the pre-fed problem of :func:`~hfo_analysis.design.des
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -18,7 +18,7 @@ from .constants import compute_constants
 from .convergence import ConvergenceVerdict, closed_loop_verdict
 from .model import Case3Order, Sampling, Semantics, parse_semantics
 from .problem import Algorithm, FOProblem, Timing
-from .serialise import to_json
+from .serialise import INLINE, to_json
 
 __all__ = ["GammaPoint", "GammaTuning", "tune_gamma", "TimingPoint", "TimingTuning", "tune_timing"]
 
@@ -227,34 +227,28 @@ class TimingTuning:
     Attributes
     ----------
     best
-        The interval with the fastest guaranteed decay (global certificates first).
+        The interval with the fastest guaranteed decay (global certificates first); its keys are
+        the top-level keys of the JSON object.
+    detail
+        The verdict's explanation for ``best``.
     widest
         The widest interval whose verdict holds (every solution converges), or ``None``: the most
         tolerance to timing indeterminacy the loop admits.
     curve
         Every interval evaluated.
-    detail
-        The verdict's explanation for ``best``.
     method
         How the intervals were chosen.
     """
 
-    best: TimingPoint
+    best: TimingPoint = field(metadata=INLINE)
+    detail: str
     widest: TimingPoint | None
     curve: tuple[TimingPoint, ...]
-    detail: str
     method: str
 
     def to_dict(self) -> dict[str, Any]:
         """The tuning as a JSON-ready dict (key ``tuning`` of ``hfo design --tune timing``)."""
-        data = {
-            **self.best.to_dict(),
-            "detail": self.detail,
-            "widest": self.widest,
-            "curve": self.curve,
-            "method": self.method,
-        }
-        return to_json(data)
+        return to_json(self)
 
 
 def tune_timing(

@@ -54,7 +54,7 @@ from .lti import dc_gain, is_hurwitz, projected_fixed_point, steady_state
 from .margins import complex_stability_radius
 from .model import HybridFO, Sampling, Semantics, parse_semantics
 from .problem import FOProblem, Perturbation
-from .serialise import to_json
+from .serialise import json_key, to_json
 from .sets import Ball, Box, InputSet, Polytope
 
 __all__ = [
@@ -454,8 +454,8 @@ def error_upper_bound(problem: FOProblem, a: float, b: float, h: float, sampling
 class TimerEffect:
     """Effect of the problem's timer perturbations (kappa, theta) alone on H_FO^iota."""
 
-    nominal_counts: tuple[int, ...]
-    perturbed_counts: tuple[int, ...]
+    nominal_counts: tuple[int, ...] = field(metadata=json_key("nominal_iteration_counts"))
+    perturbed_counts: tuple[int, ...] = field(metadata=json_key("perturbed_iteration_counts"))
     nominal_converges: bool | None
     perturbed_converges: bool | None
     detail: str
@@ -502,17 +502,8 @@ class WorstCase:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready fields (the keys of issue 4, plus the bracket of issue 10)."""
+        # a view, not a field walk: the JSON contract flattens the bounds triple and the bracket `upper`
         a, b, h = self.bounds
-        timer = None
-        if self.timer is not None:
-            t = self.timer
-            timer = {
-                "nominal_iteration_counts": t.nominal_counts,
-                "perturbed_iteration_counts": t.perturbed_counts,
-                "nominal_converges": t.nominal_converges,
-                "perturbed_converges": t.perturbed_converges,
-                "detail": t.detail,
-            }
         data = {
             "delta_A": a,
             "delta_B": b,
@@ -538,7 +529,7 @@ class WorstCase:
             "successful_solves": self.successful_solves,
             "best_start": self.best_start,
             "sampling": self.sampling,
-            "timer": timer,
+            "timer": self.timer,
             "method": self.method,
             "notes": self.notes,
         }

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hfo_analysis.serialise import NOT_IN_JSON, json_key, restore_nonfinite, to_json
+from hfo_analysis.serialise import INLINE, NOT_IN_JSON, json_key, restore_nonfinite, to_json
 
 
 class _Colour(Enum):
@@ -39,6 +39,36 @@ def test_a_dataclass_is_written_field_by_field_under_its_declared_keys():
         "where": "out/x.tex",
         "counts": [2, 3],
     }
+
+
+@dataclass(frozen=True)
+class _Summary:
+    """A result whose JSON holds computed values between its fields and one inlined part."""
+
+    __json_attributes__ = ("best", "total", "values", "count")
+
+    best: _Result = field(metadata=INLINE)
+    values: tuple[float, ...]
+    hidden: str = "not written: not named in __json_attributes__"
+
+    @property
+    def total(self) -> float:
+        return sum(self.values)
+
+    @property
+    def count(self) -> int:
+        return len(self.values)
+
+
+def test_declared_attributes_are_written_in_their_order_and_an_inline_part_is_merged():
+    best = _Result(1.0, 0.5, np.array([-2.0]))
+    written = to_json(_Summary(best, (1.0, math.inf)))
+    assert list(written) == ["value", "eps", "poles", "colour", "where", "counts", "total", "total_nonfinite"] + [
+        "values",
+        "count",
+    ]
+    assert written["total"] is None and written["total_nonfinite"] == "inf"
+    assert written["values"] == [1.0, None] and written["count"] == 2 and written["eps"] == 0.5
 
 
 def test_output_is_strict_json_and_nonfinite_numbers_are_never_strings():

@@ -11,7 +11,7 @@ what holds, what fails and what that means for the loop; the LaTeX document is a
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -23,7 +23,7 @@ from ..hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
 from ..model import Sampling
 from ..problem import FOProblem
 from ..semantics import DEFAULT_SEMANTICS, DEFAULT_T_END, Semantics, parse_semantics
-from ..serialise import to_json
+from ..serialise import json_key, to_json
 from ..simulate import simulate
 
 __all__ = ["ReportOptions", "SimulationSummary", "ProblemAnalysis", "analyse_problem"]
@@ -73,11 +73,30 @@ class SimulationSummary:
     (:meth:`~hfo_analysis.arc.HybridArc.asymptotic_error`).
     """
 
+    __json_attributes__ = (
+        "sampling",
+        "perturbed",
+        "t_end",
+        "jumps",
+        "error_final",
+        "asymptotic_error",
+        "asymptotic_error_min",
+        "late_window",
+    )
+
     sampling: Sampling
     perturbed: bool
     arc: HybridArc
     x_opt: np.ndarray
-    late_window: float
+    late_window: float = field(metadata=json_key("asymptotic_window"))
+
+    @property
+    def t_end(self) -> float:
+        return self.arc.t_final
+
+    @property
+    def jumps(self) -> int:
+        return self.arc.jumps
 
     @property
     def error(self) -> np.ndarray:
@@ -97,18 +116,13 @@ class SimulationSummary:
         """The asymptotic error (max of :attr:`late_range`, infinite for a diverged arc)."""
         return self.arc.asymptotic_error(self.x_opt, self.late_window)
 
+    @property
+    def asymptotic_error_min(self) -> float:
+        """The min of :attr:`late_range`."""
+        return self.late_range[0]
+
     def to_dict(self) -> dict[str, Any]:
-        data = {
-            "sampling": self.sampling,
-            "perturbed": self.perturbed,
-            "t_end": self.arc.t_final,
-            "jumps": self.arc.jumps,
-            "error_final": self.error_final,
-            "asymptotic_error": self.asymptotic_error,
-            "asymptotic_error_min": self.late_range[0],
-            "asymptotic_window": self.late_window,
-        }
-        return to_json(data)
+        return to_json(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,6 +153,7 @@ class ProblemAnalysis:
         return [c["id"] for c in checks if c["id"] in THEOREM1_HYPOTHESES and c["holds"] is not True]
 
     def to_dict(self) -> dict[str, Any]:
+        # a view, not a field walk: the report names the problem, picks options and adds the summary prose
         from .summary import summary_lines
 
         data = {

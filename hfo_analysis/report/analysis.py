@@ -92,10 +92,12 @@ class SimulationSummary:
 
     @property
     def t_end(self) -> float:
+        """The ordinary time the simulation reached."""
         return self.arc.t_final
 
     @property
     def jumps(self) -> int:
+        """The number of jumps of the simulation."""
         return self.arc.jumps
 
     @property

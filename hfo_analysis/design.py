@@ -75,6 +75,7 @@ from .constants import (
     step_size_analysis,
     timescale_ell,
 )
+from .design_nlp import NLP_MAX_STATES, NLPRefinement, refine_gain
 from .errors import HFOError, ProblemError
 from .hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
 from .lti import Controllability, controllable_subspace, dc_gain, is_hurwitz, pbh_controllability
@@ -919,7 +920,7 @@ def design_prefeedback(
         open_loop = compute_constants(problem)
     except ProblemError:
         open_loop = None
-    finals, points, searched = _certify(problem, search, open_loop, report)
+    finals, points, searched, refinement = _certify(problem, search, open_loop, report)
     best = min(finals, key=lambda final: final.key)
     radii = best.constants.radii
     return PreFeedbackDesign(
@@ -933,7 +934,7 @@ def design_prefeedback(
         problem=best.prefed,
         tradeoff=tuple(points),
         limits=tuple(_limits(best, eta, points)),
-        method=_how(method, search, len(finals), with_sdp, searched),
+        method=_how(method, search, len(finals), with_sdp, searched, refinement, problem.plant.n),
         certified=bool(radii.certified and best.constants.bound.certified),
         screen_evaluations=len(search.candidates),
         certified_evaluations=len(finals),
@@ -991,10 +992,11 @@ def _certify(
     search: _Search,
     open_loop: HFOConstants | None,
     report: Callable[[str], None],
-) -> tuple[list[_Final], list[TradeoffPoint], bool]:
-    """compute_constants of K = 0 (if A is Hurwitz), of the finalists and, above EXACT_STATES
-    states, of the best gain of a local search around the best of them; with the trade-off points
-    and whether the local search ran."""
+) -> tuple[list[_Final], list[TradeoffPoint], bool, NLPRefinement | None]:
+    """compute_constants of K = 0 (if A is Hurwitz), of the finalists and of a refinement of the
+    best of them (for which Theorem 1 applies): up to NLP_MAX_STATES states the NLP over (K, P, rho')
+    (:func:`~hfo_analysis.design_nlp.refine_gain`), above EXACT_STATES states the local search; with
+    the trade-off points, whether the local search ran and the NLP's outcome (None if it did not run)."""
     candidates, screener = search.candidates, search.screener
     points = [
         TradeoffPoint(c.screen.decay_rate, c.screen.r, c.screen.M, c.screen.rate, False, "sweep", c.family, c.parameter)
@@ -1025,7 +1027,27 @@ def _certify(
         if local is not None:
             finals.append(local)
             points.append(_point(local.constants, local.family, math.nan))
-    return finals, points, searched
+    refinement = None
+    if problem.plant.n <= NLP_MAX_STATES and not top.failing:
+        report("NLP refinement over (K, P, rho') from the best certified gain (CasADi + IPOPT)")
+        refinement = refine_gain(problem, top.K, top.constants.bound)
+        refined = _refined_final(problem, top, refinement)
+        if refined is not None:
+            finals.append(refined)
+            points.append(_point(refined.constants, refined.family, math.nan))
+    return finals, points, searched, refinement
+
+
+def _refined_final(problem: FOProblem, top: _Final, refinement: NLPRefinement) -> _Final | None:
+    """The certified NLP gain (family ``<family>+nlp``), if the NLP returned a feasible gain."""
+    if refinement.K is None:
+        return None
+    prefed = _prefed(problem, refinement.K)
+    try:
+        constants = compute_constants(prefed)
+    except HFOError:
+        return None
+    return _Final(refinement.K, constants, _failing(prefed, constants), f"{top.family}+nlp", prefed)
 
 
 def _local_final(problem: FOProblem, screener: _Screener, top: _Final) -> _Final | None:
@@ -1041,7 +1063,15 @@ def _local_final(problem: FOProblem, screener: _Screener, top: _Final) -> _Final
     return _Final(K, constants, _failing(prefed, constants), f"{top.family}+local", prefed)
 
 
-def _how(method: DesignMethod, search: _Search, certified: int, with_sdp: bool, local: bool) -> str:
+def _how(
+    method: DesignMethod,
+    search: _Search,
+    certified: int,
+    with_sdp: bool,
+    local: bool,
+    refinement: NLPRefinement | None,
+    states: int,
+) -> str:
     """The design's ``method`` sentence."""
     if with_sdp:
         lyapunov = (
@@ -1056,6 +1086,22 @@ def _how(method: DesignMethod, search: _Search, certified: int, with_sdp: bool, 
         f"{method}: {lyapunov}, {search.screened} structured gains screened "
         f"(M = 1 below the logarithmic norm, else a Lyapunov equation); "
         + (f"a local search over K ({LOCAL_ROUNDS} x {LOCAL_GAINS} gains, r with the sampled peak); " if local else "")
+        + _nlp_sentence(states, refinement)
         + f"{certified} certified by compute_constants "
         "(M verified in exact rationals, r in ball arithmetic); the best certified design for which Theorem 1 applies"
+    )
+
+
+def _nlp_sentence(n: int, refinement: NLPRefinement | None) -> str:
+    """What the NLP refinement did (or why it did not run), for the ``method`` sentence."""
+    if refinement is None:
+        if n > NLP_MAX_STATES:
+            return (
+                f"no NLP refinement over K (n above {NLP_MAX_STATES} states, where M is not a Lyapunov certificate); "
+            )
+        return "no NLP refinement over K (the best certified design is K = 0 or Theorem 1 does not apply to it); "
+    outcome = f"NLP r = {refinement.r:.6g}" if refinement.K is not None else "no feasible gain"
+    return (
+        f"an NLP refinement over (K, P, rho') from the best certified gain (CasADi + IPOPT, {refinement.iterations} "
+        f"iterations, {refinement.status}: {outcome}, re-certified, kept only if the certified r is smaller); "
     )

@@ -1,0 +1,252 @@
+"""Local refinement of a pre-feedback gain over K itself (Remark 5): one CasADi NLP, IPOPT.
+
+From a certified gain K0 (its Lyapunov matrix P0 and rate rho'_0) the NLP minimises Theorem 1's
+radius of the pre-fed problem,
+
+    r(K) = M ||B|| d_U / rho' (2 - e^{-rho' tau_min} + q^{ell/2}),   q = 1 - 2 gamma mu_u + gamma^2 L^2,
+
+over (K, P, rho') with every nonsmooth quantity written as an equality with a Cholesky-type factor
+(lower-triangular unknowns), so that the NLP is smooth:
+
+* the Lyapunov inequality (A + B K)^T P + P (A + B K) + 2 rho' P <= 0 as
+  -((A + B K)^T P + P (A + B K) + 2 rho' P) = W W^T (bilinear in K and P);
+* P = I + S S^T and t I - P = R R^T, so that I <= P <= t I and M = sqrt(t) bounds
+  ||e^{(A + B K) t}|| e^{rho' t} (the same certificate as :class:`~hfo_analysis.certify.LyapunovSDP`);
+* the DC gain of the pre-fed plant H_K = -Psi X with (A + B K) X = B;
+* L = lambda_max(Qu + H_K^T Qy H_K) as L I - (Qu + H_K^T Qy H_K) = V V^T;
+* Theorem 1's step-size hypotheses as inequalities: q <= 1 - :data:`Q_MARGIN` and
+  gamma (mu_u + L) <= 2 (1 - :data:`Q_MARGIN`).
+
+r itself is :func:`~hfo_analysis.constants.radius_function` (the one CasADi form of the radius).
+The result is a candidate only: the caller re-certifies it with
+:func:`~hfo_analysis.constants.compute_constants` and keeps it only if that certifies a smaller r.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+from .certify import EXACT_STATES, ExponentialBound
+from .constants import RADIUS_VARIANTS, radius_function, timescale_ell
+from .problem import FOProblem
+
+__all__ = ["NLPRefinement", "refine_gain", "NLP_MAX_STATES"]
+
+#: The refinement runs up to this many states: there compute_constants certifies M by a quadratic
+#: Lyapunov certificate, the NLP's M = sqrt(t); above, M is a grid bound of the transient peak, which
+#: sqrt(cond P) overestimates, and the NLP (3 n^2 / 2 unknowns) takes longer than the design's budget.
+NLP_MAX_STATES = EXACT_STATES
+
+#: Theorem 1's q and gamma (mu_u + L) / 2 are kept at most 1 - Q_MARGIN (strictly inside the hypotheses).
+Q_MARGIN = 1e-6
+
+#: Relative jitter added before a Cholesky factorisation of the start's PSD matrices.
+FACTOR_JITTER = 1e-9
+
+
+#: IPOPT's caps: iterations and wall time in seconds (a solve takes < 2 s at n = 12).
+MAX_ITERATIONS = 300
+MAX_SECONDS = 5.0
+
+
+@dataclass(frozen=True)
+class NLPRefinement:
+    """The outcome of :func:`refine_gain`.
+
+    Attributes
+    ----------
+    K
+        The refined gain (the NLP's last iterate if it is feasible), ``None`` otherwise.
+    r
+        The NLP's r at ``K`` (an estimate: M = sqrt(t) of an unverified P), inf if ``K`` is None.
+    r_start
+        The NLP's r at the start (K0, P0, rho'_0).
+    rate
+        The NLP's rho'.
+    status
+        IPOPT's return status.
+    iterations
+        IPOPT iterations.
+    seconds
+        Wall time of building and solving.
+    """
+
+    K: NDArray[np.float64] | None
+    r: float
+    r_start: float
+    rate: float
+    status: str
+    iterations: int
+    seconds: float
+
+
+def _lower(X: Any) -> Any:
+    """The lower triangle (diagonal included) of a square CasADi matrix, as a column."""
+    import casadi as ca
+
+    n = X.shape[0]
+    return ca.vertcat(*[X[i, j] for j in range(n) for i in range(j, n)])
+
+
+def _triangular(v: Any, n: int) -> Any:
+    """The n x n lower-triangular CasADi matrix whose lower triangle (column-major) is ``v``."""
+    import casadi as ca
+
+    T = ca.SX.zeros(n, n)
+    k = 0
+    for j in range(n):
+        for i in range(j, n):
+            T[i, j] = v[k]
+            k += 1
+    return T
+
+
+def _factor(X: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A lower-triangular F with F F^T ~ X for symmetric X >~ 0 (negative eigenvalues clipped)."""
+    X = (X + X.T) / 2
+    values, vectors = np.linalg.eigh(X)
+    scale = max(float(np.max(np.abs(values))), 1e-300)
+    clipped = (vectors * np.maximum(values, 0)) @ vectors.T + FACTOR_JITTER * scale * np.eye(X.shape[0])
+    return np.linalg.cholesky((clipped + clipped.T) / 2)
+
+
+def _tril(F: NDArray[np.float64]) -> NDArray[np.float64]:
+    n = F.shape[0]
+    return np.array([F[i, j] for j in range(n) for i in range(j, n)])
+
+
+def _start_certificate(A_cl: NDArray[np.float64], bound: ExponentialBound) -> tuple[NDArray[np.float64], float]:
+    """(P0 with lambda_min(P0) = 1, rho'_0): the certified P of ``bound``, else a Lyapunov equation's."""
+    n = A_cl.shape[0]
+    rate = bound.rate
+    P = bound.P
+    if P is None:
+        P = scipy.linalg.solve_continuous_lyapunov((A_cl + rate * np.eye(n)).T, -np.eye(n))
+    P = (P + P.T) / 2
+    return P / float(np.linalg.eigvalsh(P)[0]), rate
+
+
+def refine_gain(
+    problem: FOProblem,
+    K0: NDArray[np.float64],
+    bound: ExponentialBound,
+    *,
+    max_iterations: int = MAX_ITERATIONS,
+    max_seconds: float = MAX_SECONDS,
+) -> NLPRefinement:
+    """Minimise Theorem 1's r of the pre-fed problem over (K, P, rho') from (K0, ``bound``) (module notes).
+
+    Parameters
+    ----------
+    problem
+        The original problem (the pre-fed plant is (A + B K, B, Psi, d)).
+    K0
+        The start gain, A + B K0 Hurwitz.
+    bound
+        The exponential bound of A + B K0 (its P, if any, and its rate start the NLP).
+    max_iterations, max_seconds
+        IPOPT's caps (``max_iter``, ``max_wall_time``).
+    """
+    import casadi as ca
+
+    started = time.perf_counter()
+    plant, objective = problem.plant, problem.objective
+    A, B, Psi = plant.A, plant.B, plant.Psi
+    Qu, Qy, gamma = objective.Qu, objective.Qy, problem.algorithm.gamma
+    n, m = B.shape
+    mu_u = float(np.linalg.eigvalsh(Qu)[0])
+    fixed = (
+        float(np.linalg.norm(B, 2)),
+        problem.input_set.diameter().value,
+        gamma,
+        mu_u,
+    )
+    ell, tau = timescale_ell(problem.timing), RADIUS_VARIANTS["r"].tau_of(problem.timing)
+    radius = radius_function()
+
+    A_cl0 = A + B @ K0
+    P0, rate0 = _start_certificate(A_cl0, bound)
+    t0 = float(np.linalg.eigvalsh(P0)[-1]) * (1 + 1e-9)
+    X0 = np.linalg.solve(A_cl0, B)
+    G0 = Qu + X0.T @ Psi.T @ Qy @ Psi @ X0
+    L0 = float(np.linalg.eigvalsh(G0)[-1]) * (1 + 1e-9)
+    gain_scale = max(float(np.linalg.norm(K0, 2)), float(np.linalg.norm(A, 2)) / max(fixed[0], 1e-300), 1e-300)
+
+    triangle = n * (n + 1) // 2
+    dK, s, w, R, X = (
+        ca.SX.sym("dK", m, n),
+        ca.SX.sym("s", triangle),
+        ca.SX.sym("w", triangle),
+        ca.SX.sym("R", triangle),
+        ca.SX.sym("X", n, m),
+    )
+    v, log_t, log_rate, L = ca.SX.sym("v", m * (m + 1) // 2), ca.SX.sym("log_t"), ca.SX.sym("log_rate"), ca.SX.sym("L")
+    K = K0 + gain_scale * dK
+    S, W, Rm, V = _triangular(s, n), _triangular(w, n), _triangular(R, n), _triangular(v, m)
+    t, rate = ca.exp(log_t), rate0 * ca.exp(log_rate)
+    P = ca.SX.eye(n) + S @ S.T
+    A_cl = A + B @ K
+    lyapunov = -(A_cl.T @ P + P @ A_cl + 2 * rate * P) / rate0 - W @ W.T
+    ceiling = t * ca.SX.eye(n) - P - Rm @ Rm.T
+    H = -Psi @ X
+    lipschitz = L * ca.SX.eye(m) - (Qu + H.T @ Qy @ H) - V @ V.T
+    q = 1 - 2 * gamma * mu_u + gamma**2 * L**2
+    r = radius(rate, ca.sqrt(t), *fixed, L, ell, tau)[0]
+    r0 = float(radius(rate0, math.sqrt(t0), *fixed, L0, ell, tau)[0])
+
+    x = ca.vertcat(ca.vec(dK), s, w, R, ca.vec(X), v, log_t, log_rate, L)
+    equalities = ca.vertcat(_lower(lyapunov), _lower(ceiling) / t0, ca.vec(A_cl @ X - B), _lower(lipschitz) / L0)
+    inequalities = ca.vertcat(q, gamma * (mu_u + L) / 2)
+    g = ca.vertcat(equalities, inequalities)
+    solver = ca.nlpsol(
+        "refine",
+        "ipopt",
+        {"x": x, "f": r / r0, "g": g},
+        {
+            "print_time": False,
+            "ipopt": {
+                "print_level": 0,
+                "sb": "yes",
+                "max_iter": max_iterations,
+                "max_wall_time": max_seconds,
+                "tol": 1e-8,
+                "acceptable_tol": 1e-5,
+            },
+        },
+    )
+    residual0 = -(A_cl0.T @ P0 + P0 @ A_cl0 + 2 * rate0 * P0) / rate0
+    x0 = np.concatenate(
+        [
+            np.zeros(m * n),
+            _tril(_factor(P0 - np.eye(n))),
+            _tril(_factor(residual0)),
+            _tril(_factor(t0 * np.eye(n) - P0)),
+            X0.flatten(order="F"),
+            _tril(_factor(L0 * np.eye(m) - G0)),
+            [math.log(t0), 0.0, L0],
+        ]
+    )
+    count = equalities.shape[0]
+    upper = np.concatenate([np.zeros(count), [1 - Q_MARGIN, 1 - Q_MARGIN]])
+    lower = np.concatenate([np.zeros(count), [-np.inf, -np.inf]])
+    solution = solver(x0=x0, lbg=lower, ubg=upper)
+    stats = solver.stats()
+    values = np.asarray(solution["x"]).ravel()
+    feasible = float(np.max(np.abs(np.asarray(solution["g"]).ravel()[:count]))) <= 1e-6
+    K_new = K0 + gain_scale * values[: m * n].reshape((m, n), order="F")
+    return NLPRefinement(
+        K=K_new if feasible and np.all(np.isfinite(K_new)) else None,
+        r=float(solution["f"]) * r0 if feasible else math.inf,
+        r_start=r0,
+        rate=rate0 * math.exp(float(values[-2])),
+        status=str(stats.get("return_status", "")),
+        iterations=int(stats.get("iter_count", 0)),
+        seconds=time.perf_counter() - started,
+    )

@@ -1039,8 +1039,8 @@ def _certify(
 
 
 def _refined_final(problem: FOProblem, top: _Final, refinement: NLPRefinement) -> _Final | None:
-    """The certified NLP gain (family ``<family>+nlp``), if the NLP returned a feasible gain."""
-    if refinement.K is None:
+    """The certified NLP gain (family ``<family>+nlp``), if the NLP returned a gain with A + B K Hurwitz."""
+    if refinement.K is None or not is_hurwitz(problem.plant.A + problem.plant.B @ refinement.K).holds:
         return None
     prefed = _prefed(problem, refinement.K)
     try:
@@ -1100,7 +1100,7 @@ def _nlp_sentence(n: int, refinement: NLPRefinement | None) -> str:
                 f"no NLP refinement over K (n above {NLP_MAX_STATES} states, where M is not a Lyapunov certificate); "
             )
         return "no NLP refinement over K (the best certified design is K = 0 or Theorem 1 does not apply to it); "
-    outcome = f"NLP r = {refinement.r:.6g}" if refinement.K is not None else "no feasible gain"
+    outcome = f"NLP r = {refinement.r:.6g}" + ("" if refinement.feasible else " at an infeasible iterate")
     return (
         f"an NLP refinement over (K, P, rho') from the best certified gain (CasADi + IPOPT, {refinement.iterations} "
         f"iterations, {refinement.status}: {outcome}, re-certified, kept only if the certified r is smaller); "

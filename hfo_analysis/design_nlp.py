@@ -47,6 +47,12 @@ NLP_MAX_STATES = EXACT_STATES
 #: Theorem 1's q and gamma (mu_u + L) / 2 are kept at most 1 - Q_MARGIN (strictly inside the hypotheses).
 Q_MARGIN = 1e-6
 
+#: log rho' stays within RATE_RANGE of log rho'_0, log t at most RATE_RANGE above log t_0 (no overflow).
+RATE_RANGE = math.log(1e3)
+
+#: The start's relative distance from the boundary of each factored inequality.
+START_SLACK = 0.05
+
 #: Relative jitter added before a Cholesky factorisation of the start's PSD matrices.
 FACTOR_JITTER = 1e-9
 
@@ -63,9 +69,12 @@ class NLPRefinement:
     Attributes
     ----------
     K
-        The refined gain (the NLP's last iterate if it is feasible), ``None`` otherwise.
+        The NLP's last gain (``None`` if not finite); a candidate whatever the status, since
+        compute_constants certifies any gain on its own.
     r
-        The NLP's r at ``K`` (an estimate: M = sqrt(t) of an unverified P), inf if ``K`` is None.
+        The NLP's r at its last iterate (an estimate: M = sqrt(t) of an unverified P).
+    feasible
+        Whether the last iterate satisfies the NLP's equalities within 1e-6.
     r_start
         The NLP's r at the start (K0, P0, rho'_0).
     rate
@@ -80,6 +89,7 @@ class NLPRefinement:
 
     K: NDArray[np.float64] | None
     r: float
+    feasible: bool
     r_start: float
     rate: float
     status: str
@@ -173,10 +183,10 @@ def refine_gain(
 
     A_cl0 = A + B @ K0
     P0, rate0 = _start_certificate(A_cl0, bound)
-    t0 = float(np.linalg.eigvalsh(P0)[-1]) * (1 + 1e-9)
+    t0 = float(np.linalg.eigvalsh(P0)[-1])
     X0 = np.linalg.solve(A_cl0, B)
     G0 = Qu + X0.T @ Psi.T @ Qy @ Psi @ X0
-    L0 = float(np.linalg.eigvalsh(G0)[-1]) * (1 + 1e-9)
+    L0 = float(np.linalg.eigvalsh(G0)[-1])
     gain_scale = max(float(np.linalg.norm(K0, 2)), float(np.linalg.norm(A, 2)) / max(fixed[0], 1e-300), 1e-300)
 
     triangle = n * (n + 1) // 2
@@ -217,33 +227,42 @@ def refine_gain(
                 "max_iter": max_iterations,
                 "max_wall_time": max_seconds,
                 "tol": 1e-8,
-                "acceptable_tol": 1e-5,
+                "acceptable_tol": 1e-4,
+                "acceptable_iter": 5,
             },
         },
     )
-    residual0 = -(A_cl0.T @ P0 + P0 @ A_cl0 + 2 * rate0 * P0) / rate0
+    # The start lies strictly inside every factored inequality (a zero factor has a singular Jacobian):
+    # P = (1 + slack) P0, t = (1 + slack)^2 t0, rho' = (1 - slack) rho'_0, L slightly above lambda_max.
+    slack = START_SLACK
+    P_start, t_start, L_start = (1 + slack) * P0, (1 + slack) ** 2 * t0, L0 * (1 + slack**2)
+    residual0 = -(A_cl0.T @ P_start + P_start @ A_cl0 + 2 * (1 - slack) * rate0 * P_start) / rate0
     x0 = np.concatenate(
         [
             np.zeros(m * n),
-            _tril(_factor(P0 - np.eye(n))),
+            _tril(_factor(P_start - np.eye(n))),
             _tril(_factor(residual0)),
-            _tril(_factor(t0 * np.eye(n) - P0)),
+            _tril(_factor(t_start * np.eye(n) - P_start)),
             X0.flatten(order="F"),
-            _tril(_factor(L0 * np.eye(m) - G0)),
-            [math.log(t0), 0.0, L0],
+            _tril(_factor(L_start * np.eye(m) - G0)),
+            [math.log(t_start), math.log(1 - slack), L_start],
         ]
     )
     count = equalities.shape[0]
     upper = np.concatenate([np.zeros(count), [1 - Q_MARGIN, 1 - Q_MARGIN]])
     lower = np.concatenate([np.zeros(count), [-np.inf, -np.inf]])
-    solution = solver(x0=x0, lbg=lower, ubg=upper)
+    low_x, high_x = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
+    low_x[-3:-1] = (0.0, -RATE_RANGE)
+    high_x[-3:-1] = (math.log(t0) + RATE_RANGE, RATE_RANGE)
+    solution = solver(x0=x0, lbg=lower, ubg=upper, lbx=low_x, ubx=high_x)
     stats = solver.stats()
     values = np.asarray(solution["x"]).ravel()
     feasible = float(np.max(np.abs(np.asarray(solution["g"]).ravel()[:count]))) <= 1e-6
     K_new = K0 + gain_scale * values[: m * n].reshape((m, n), order="F")
     return NLPRefinement(
-        K=K_new if feasible and np.all(np.isfinite(K_new)) else None,
-        r=float(solution["f"]) * r0 if feasible else math.inf,
+        K=K_new if np.all(np.isfinite(K_new)) else None,
+        r=float(solution["f"]) * r0,
+        feasible=feasible,
         r_start=r0,
         rate=rate0 * math.exp(float(values[-2])),
         status=str(stats.get("return_status", "")),

@@ -433,3 +433,36 @@ def test_design_cli_tune_timing(tmp_path, capsys: pytest.CaptureFixture[str]) ->
     tuning = json.loads(capsys.readouterr().out)["tuning"]
     assert tuning["parameter"] == "timing" and tuning["holds"] is True
     assert {"tau_min", "tau_max", "contraction", "rate", "widest", "curve"} <= tuning.keys()
+
+
+# -- the NLP refinement over (K, P, rho') ------------------------------------------------------------
+
+
+def test_nlp_refinement_lowers_the_certified_r_of_a_structured_gain(make_random_problem) -> None:
+    """From K0 = -B^T the NLP's gain certifies a smaller r, and its certified M bounds the dense
+    sampled sup ||e^{(A + B K) t}|| e^{rho' t} (direct expm, independent of the certificate)."""
+    from hfo_analysis.design_nlp import refine_gain
+
+    problem = make_random_problem(2)
+    plant = problem.plant
+    K0 = -plant.B.T
+    start = compute_constants(problem.replace(plant=type(plant)(plant.A + plant.B @ K0, plant.B, plant.Psi, plant.d)))
+    refinement = refine_gain(problem, K0, start.bound)
+    assert refinement.K is not None and refinement.r < refinement.r_start
+    A_cl = plant.A + plant.B @ refinement.K
+    refined = compute_constants(problem.replace(plant=type(plant)(A_cl, plant.B, plant.Psi, plant.d)))
+    assert refined.radii.certified and refined.bound.certified and refined.theorem1_applies
+    assert refined.radii.upper["r"] < start.radii.upper["r"]
+    rate, decay = refined.rho_used, -np.max(np.linalg.eigvals(A_cl).real)
+    assert dense_transient_peak(A_cl, rate, 30.0 / (decay - rate)) <= refined.M * (1 + 1e-12)
+    assert independent_radius(problem, refinement.K, refined.M, rate) == pytest.approx(refined.radii.r, rel=1e-9)
+
+
+def test_section6_design_is_refined_and_passes_the_independent_checks(section6: FOProblem) -> None:
+    """The NLP refinement runs on Section VI (n = 4) and its certified design passes check_design."""
+    design = design_prefeedback(section6, 1.0, method="lyapunov")
+    assert "NLP refinement over (K, P, rho')" in design.method
+    assert design.family == "lyapunov+nlp"
+    check_design(section6, design)
+    lyapunov = min(p.r for p in design.tradeoff if p.certified and p.shape == "lyapunov")
+    assert design.r <= lyapunov

@@ -37,10 +37,15 @@ Local search
     Above :data:`~hfo_analysis.certify.EXACT_STATES` states, where compute_constants certifies M
     within a few percent of the sampled peak, a (1 + lambda) search over K itself around the best
     certified gain, ranked by r with the sampled peak as M.
+NLP refinement
+    Up to :data:`~hfo_analysis.design_nlp.NLP_MAX_STATES` states, where compute_constants certifies M
+    by a quadratic Lyapunov certificate, a CasADi NLP over (K, P, rho') from the best certified gain
+    (:func:`~hfo_analysis.design_nlp.refine_gain`: the bilinear Lyapunov inequality, M = sqrt(cond P)
+    and H_K, L, q of the pre-fed problem, r as objective, IPOPT with capped iterations and time).
 Certification
     :func:`~hfo_analysis.constants.compute_constants` of the pre-fed problem (M certified in exact
-    rationals, r in ball arithmetic) for the best candidates of each family, the local search's
-    gain and K = 0. The
+    rationals, r in ball arithmetic) for the best candidates of each family, the local search's or
+    the NLP's gain and K = 0. The
     reported design is the best certified one for which every hypothesis of Theorem 1 holds;
     ``achieved`` says whether its certified r is at most eta.
 """
@@ -182,7 +187,8 @@ class TradeoffPoint:
         ``"sweep"``, ``"refine"`` or ``"certified"``.
     shape
         The family: ``lyapunov``, ``gradient``, ``lqr-qI``, ``lqr-output``, a pole shape, or
-        ``open_loop``; ``<family>+local`` for the local search's gain around the best of ``<family>``.
+        ``open_loop``; ``<family>+local`` for the local search's gain around the best of ``<family>``,
+        ``<family>+nlp`` for the NLP refinement's.
     parameter
         The family's parameter (rho', kappa, the LQR weight, the pole scale); nan after refinement.
     """
@@ -240,7 +246,8 @@ class PreFeedbackDesign:
     controllability
         The PBH margins of (A, B) (:func:`~hfo_analysis.lti.pbh_controllability`).
     family
-        The family of the chosen gain (``<family>+local`` if the local search improved it).
+        The family of the chosen gain (``<family>+local`` or ``<family>+nlp`` if the local search or
+        the NLP refinement improved it).
     """
 
     K: NDArray[np.float64]
@@ -1097,9 +1104,10 @@ def _nlp_sentence(n: int, refinement: NLPRefinement | None) -> str:
     if refinement is None:
         if n > NLP_MAX_STATES:
             return (
-                f"no NLP refinement over K (n above {NLP_MAX_STATES} states, where M is not a Lyapunov certificate); "
+                f"no NLP refinement over K (n above {NLP_MAX_STATES} states: compute_constants bounds M by a grid "
+                "there, not by the Lyapunov matrix the NLP optimises); "
             )
-        return "no NLP refinement over K (the best certified design is K = 0 or Theorem 1 does not apply to it); "
+        return "no NLP refinement over K (Theorem 1 does not apply to the best certified design); "
     outcome = f"NLP r = {refinement.r:.6g}" + ("" if refinement.feasible else " at an infeasible iterate")
     return (
         f"an NLP refinement over (K, P, rho') from the best certified gain (CasADi + IPOPT, {refinement.iterations} "

@@ -34,7 +34,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from .certify import EXACT_STATES, ExponentialBound
-from .constants import RADIUS_VARIANTS, radius_function, timescale_ell
+from .constants import RADIUS_VARIANTS, lemma3_q, radius_function, timescale_ell
 from .problem import FOProblem
 
 __all__ = ["NLPRefinement", "refine_gain", "NLP_MAX_STATES"]
@@ -207,7 +207,7 @@ def refine_gain(
     ceiling = t * ca.SX.eye(n) - P - Rm @ Rm.T
     H = -Psi @ X
     lipschitz = L * ca.SX.eye(m) - (Qu + H.T @ Qy @ H) - V @ V.T
-    q = 1 - 2 * gamma * mu_u + gamma**2 * L**2
+    q = lemma3_q(gamma, mu_u, L)
     r = radius(rate, ca.sqrt(t), *fixed, L, ell, tau)[0]
     r0 = float(radius(rate0, math.sqrt(t0), *fixed, L0, ell, tau)[0])
 

@@ -13,7 +13,9 @@ Run ``python studies/benchmarks/bench_design.py``; it writes ``reports/benchmark
   the baseline); ``compute_constants`` certifies them in that order until :data:`CERTIFIED` have
   certified with Theorem 1 applying (at most 4x as many tried; where nothing certifies, e.g. the
   unverified d_U of a polytope, the float r is compared). Target: the design's certified r is at most
-  1.05 x the baseline's best certified r for which Theorem 1 applies.
+  1.05 x the baseline's best certified r for which Theorem 1 applies;
+* up to :data:`~hfo_analysis.design_nlp.NLP_MAX_STATES` states, the same design without the NLP
+  refinement over (K, P, rho') (run back to back): its certified r and time, the refinement's A/B.
 
 OpenBLAS is limited to one thread (the script restarts itself with ``OPENBLAS_NUM_THREADS=1``).
 """
@@ -91,10 +93,13 @@ def baseline(problem, design_K, seed: int = 0, samples: int = SAMPLES) -> dict[s
 
 def main() -> None:
     single_blas_thread(__file__)
+    from unittest import mock
+
     from corpus import corpus
 
     from hfo_analysis import load_problem
     from hfo_analysis.design import design_prefeedback
+    from hfo_analysis.design_nlp import NLP_MAX_STATES
 
     problems = [load_problem(ROOT / "problems" / "paper_section6.toml"), *corpus()]
     if "--quick" in sys.argv:
@@ -103,6 +108,14 @@ def main() -> None:
     for problem in problems:
         seconds, design = timed(lambda problem=problem: design_prefeedback(problem, ETA), 1)
         reference = baseline(problem, design.K)
+        before = {"r_without_nlp": None, "seconds_without_nlp": None}
+        if problem.plant.n <= NLP_MAX_STATES:
+            with mock.patch("hfo_analysis.design.NLP_MAX_STATES", 0):
+                plain_seconds, plain = timed(lambda problem=problem: design_prefeedback(problem, ETA), 1)
+            before = {
+                "r_without_nlp": plain.r_certified_upper if plain.constants.radii.certified else plain.r,
+                "seconds_without_nlp": plain_seconds["best"],
+            }
         open_loop = None if design.open_loop is None else design.open_loop.radii.upper["r"]
         rows.append(
             {
@@ -121,6 +134,7 @@ def main() -> None:
                 "screened": design.screen_evaluations,
                 "certified": design.certified_evaluations,
                 **reference,
+                **before,
                 "ratio_to_baseline": (design.r_certified_upper if design.constants.radii.certified else design.r)
                 / reference["best_certified"],
             }
@@ -138,21 +152,28 @@ def main() -> None:
         f"transient peak as M, the best {CERTIFIED} that certify kept).",
         f"Target: r <= 1.05 x baseline, < {TARGET_SECONDS:g} s. * : r not certified (compute_constants does not",
         "verify d_U of a polytope), the float r is compared, for the design and the baseline alike.",
+        f"Without NLP: the same design without the NLP refinement over (K, P, rho') (run up to {NLP_MAX_STATES} "
+        "states; above, - ).",
         f"Load average during the run: {', '.join(f'{x:.2f}' for x in report['load'])} (2 cores, shared).",
         "",
         "| plant | n | m | U | r (design) | family | Theorem 1 | baseline r | design / baseline | open-loop r "
-        "| time [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| time [s] | r without NLP | time without NLP [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         holds = "holds" if not row["failing_hypotheses"] else "fails: " + ", ".join(row["failing_hypotheses"])
         open_loop = "A not Hurwitz" if row["r_open_loop"] is None else f"{row['r_open_loop']:.6g}"
         ratio = f"{row['ratio_to_baseline']:.3f}" if math.isfinite(row["best_certified"]) else "-"
         mark = "" if row["r_certified"] else " *"
+        plain = (
+            "- | -"
+            if row["r_without_nlp"] is None
+            else f"{row['r_without_nlp']:.6g} | {row['seconds_without_nlp']:.1f}"
+        )
         lines.append(
             f"| {row['problem']} | {row['n']} | {row['m']} | {row['U']} | {row['r']:.6g}{mark} "
             f"| {row['family']} | {holds} "
-            f"| {row['best_certified']:.6g} | {ratio} | {open_loop} | {row['seconds']:.1f} |"
+            f"| {row['best_certified']:.6g} | {ratio} | {open_loop} | {row['seconds']:.1f} | {plain} |"
         )
     lines += ["", "Machine: " + ", ".join(f"{key} {value}" for key, value in report["machine"].items()) + "."]
     (OUTPUT / "design.md").write_text("\n".join(lines) + "\n")

@@ -14,8 +14,9 @@ over (K, P, rho') with every nonsmooth quantity written as an equality with a Ch
   ||e^{(A + B K) t}|| e^{rho' t} (the same certificate as :class:`~hfo_analysis.certify.LyapunovSDP`);
 * the DC gain of the pre-fed plant H_K = -Psi X with (A + B K) X = B;
 * L = lambda_max(Qu + H_K^T Qy H_K) as L I - (Qu + H_K^T Qy H_K) = V V^T;
-* Theorem 1's step-size hypotheses as inequalities: q <= 1 - :data:`Q_MARGIN` and
-  gamma (mu_u + L) <= 2 (1 - :data:`Q_MARGIN`).
+* Theorem 1's step-size hypotheses q < 1 and gamma (mu_u + L) / 2 < 1 as inequalities, each
+  capped halfway between its value at the start and 1 (structured gains often leave q within
+  1e-8 of 1).
 
 r itself is :func:`~hfo_analysis.constants.radius_function` (the one CasADi form of the radius).
 The result is a candidate only: the caller re-certifies it with
@@ -43,9 +44,6 @@ __all__ = ["NLPRefinement", "refine_gain", "NLP_MAX_STATES"]
 #: Lyapunov certificate, the NLP's M = sqrt(t); above, M is a grid bound of the transient peak, which
 #: sqrt(cond P) overestimates, and the NLP (3 n^2 / 2 unknowns) takes longer than the design's budget.
 NLP_MAX_STATES = EXACT_STATES
-
-#: Theorem 1's q and gamma (mu_u + L) / 2 are kept at most 1 - Q_MARGIN (strictly inside the hypotheses).
-Q_MARGIN = 1e-6
 
 #: log rho' stays within RATE_RANGE of log rho'_0, log t at most RATE_RANGE above log t_0 (no overflow).
 RATE_RANGE = math.log(1e3)
@@ -233,9 +231,12 @@ def refine_gain(
         },
     )
     # The start lies strictly inside every factored inequality (a zero factor has a singular Jacobian):
-    # P = (1 + slack) P0, t = (1 + slack)^2 t0, rho' = (1 - slack) rho'_0, L slightly above lambda_max.
+    # P = (1 + slack) P0, t = (1 + slack)^2 t0, rho' = (1 - slack) rho'_0, L between lambda_max and its caps.
     slack = START_SLACK
-    P_start, t_start, L_start = (1 + slack) * P0, (1 + slack) ** 2 * t0, L0 * (1 + slack**2)
+    caps = np.array([(1 + float(lemma3_q(gamma, mu_u, L0))) / 2, (1 + gamma * (mu_u + L0) / 2) / 2])
+    L_high = min(math.sqrt(max(caps[0] - 1 + 2 * gamma * mu_u, 0.0)) / gamma, 2 * caps[1] / gamma - mu_u)
+    P_start, t_start = (1 + slack) * P0, (1 + slack) ** 2 * t0
+    L_start = L0 + slack * max(L_high - L0, 0.0)
     residual0 = -(A_cl0.T @ P_start + P_start @ A_cl0 + 2 * (1 - slack) * rate0 * P_start) / rate0
     x0 = np.concatenate(
         [
@@ -249,7 +250,7 @@ def refine_gain(
         ]
     )
     count = equalities.shape[0]
-    upper = np.concatenate([np.zeros(count), [1 - Q_MARGIN, 1 - Q_MARGIN]])
+    upper = np.concatenate([np.zeros(count), caps])
     lower = np.concatenate([np.zeros(count), [-np.inf, -np.inf]])
     low_x, high_x = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
     low_x[-3:-1] = (0.0, -RATE_RANGE)

@@ -669,10 +669,6 @@ def _log_limits(values: Sequence[float], pad: float = 1.6) -> tuple[float, float
     return min(drawn) / pad, max(drawn) * pad
 
 
-def _method_name(design: PreFeedbackDesign) -> str:
-    return "pole placement" if design.design_method == "place" else "LQR"
-
-
 def _tradeoff_groups(points: Sequence[TradeoffPoint]) -> list[tuple[str, list[TradeoffPoint], dict]]:
     """(gid, points, scatter style) of the trade-off figure: screening estimates per shape, the
     open loop, the certified designs."""
@@ -771,7 +767,7 @@ def tradeoff_figure(design: PreFeedbackDesign, *, title: str = "") -> Figure:
     figure.legend(handles, labels, loc="outside lower center", ncol=2, fontsize=SMALL_FONT, frameon=False)
     verdict = "reached" if design.achieved else "not reached"
     heading = (_plain(title) + ": " if title else "") + (
-        f"{_method_name(design)}, {design.screen_evaluations} gains screened; target $r \\leq \\eta$ {verdict}"
+        f"{design.family}, {design.screen_evaluations} gains screened; target $r \\leq \\eta$ {verdict}"
     )
     figure.suptitle(heading, fontsize=TITLE_FONT)
     return figure

@@ -47,7 +47,6 @@ from numpy.typing import NDArray
 from ..certify import (
     as_fmpq,
     as_fmpq_mat,
-    fmpq_to_float,
     rounded_fmpq_mat,
     sqrt_upper,
 )
@@ -453,8 +452,8 @@ def preconditioned(ineq: PeriodInequality, lift: PeriodLifting, rate: float) -> 
 
 
 def to_float(matrix: flint.fmpq_mat) -> NDArray[np.float64]:
-    """A rational matrix rounded to floats."""
-    return np.array([[fmpq_to_float(v) for v in row] for row in matrix.table()], dtype=float).reshape(
+    """A rational matrix rounded to the nearest floats (Python's int division is correctly rounded)."""
+    return np.array([int(v.p) / int(v.q) for v in matrix.entries()], dtype=float).reshape(
         matrix.nrows(), matrix.ncols()
     )
 

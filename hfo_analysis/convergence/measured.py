@@ -7,18 +7,20 @@ delta_i = a w_i - gamma H^T Qy Psi xi_p, and
     xi_{p+1} = E(r) xi_p + Gamma(r) e_p,    e_{p+1} = w_k,
 
 with E(r) = e^{A r} and Gamma(r) = int_0^r e^{A s} ds B (the top block row of the exponential of
-[[A, B], [0, 0]] r). The reset interval [r_low, r_high] is cut into cells of centre r_j and half
-width h_j. In a cell, [E(r), Gamma(r)] = F_j + (r - r_j) F'_j + D with F_j the floating-point
-exponential at r_j (a rational), F'_j = E_j [A, B] (d/dr [E, Gamma] = E(r) [A, B]) and
-||D||_2 <= delta_j, where delta_j adds
+[[A, B], [0, 0]] r). The reset interval [r_low, r_high] is cut at vertices r_0 < ... < r_J into
+cells [r_j, r_{j+1}] of half width h_j. In a cell, F(r) = [E(r), Gamma(r)] is the chord
+theta F~_j + (1 - theta) F~_{j+1} (theta in [0, 1]) plus D with F~_j the floating-point exponential
+at r_j (a rational) and ||D||_2 <= delta_j, where delta_j adds
 
-* the rounding of F_j and F'_j, bounded with ball arithmetic (python-flint ``arb_mat.exp``), and
-* the Taylor remainder h_j^2 / 2 ||A|| ||[A, B]|| e^{mu (r_j + h_j)} with
-  mu = max(0, lambda_max((A + A^T)/2)) (||e^{A s}|| <= e^{mu s}), all bounds verified exactly.
+* the rounding of F~_j and F~_{j+1}, bounded with ball arithmetic (python-flint ``arb_mat.exp``), and
+* the interpolation remainder h_j^2 / 2 sup ||F''|| <= h_j^2 / 2 ||A|| ||[A, B]|| e^{mu r_{j+1}}
+  (F'' = E(r) A [A, B]; mu = max(0, lambda_max((A + A^T)/2)), ||e^{A s}|| <= e^{mu s}), all bounds
+  verified exactly.
 
-The first-order part spans the segment between F_j - h_j F'_j and F_j + h_j F'_j, and each
-inequality is convex in the map, so both ends are imposed. The remainder enters as one more
-unknown of the S-procedure: xi_{p+1} = F x + rho with ||rho|| <= delta_j ||x||, i.e. the constraint
+Each inequality is convex in the map, so it is imposed at the vertices only: a vertex serves both
+cells it ends (with the larger delta of those that hold the count), J + 1 maps per count instead
+of the 2 J ends of tangent segments. The remainder enters as one more unknown of the S-procedure:
+xi_{p+1} = F x + rho with ||rho|| <= delta_j ||x||, i.e. the constraint
 delta_j^2 ||x||^2 - ||rho||^2 >= 0 with its own multiplier, in each inequality of :mod:`.incremental`
 for every count a period of the cell can hold.
 """
@@ -89,14 +91,14 @@ def measured_lifting(model: HybridFO) -> PeriodLifting:
     )
 
 
-def _cells(counts: IterationCounts, per_step: int, most: int) -> list[tuple[float, float]]:
-    """(centre, half width) of cells covering [period_low, period_high]: ``per_step`` per tau_comp, at most ``most``."""
+def _vertices(counts: IterationCounts, per_step: int, most: int) -> list[float]:
+    """Vertices r_0 = period_low < ... < r_J = period_high of cells: ``per_step`` per tau_comp, at most ``most``."""
     low, high = counts.period_low, counts.period_high
     if high <= low:
-        return [(low, 0.0)]
+        return [low]
     number = min(most, max(1, math.ceil(per_step * (high - low) / counts.tau_comp)))
     width = (high - low) / number
-    return [(low + (i + 0.5) * width, 0.5 * width * (1 + 1e-12)) for i in range(number)]
+    return [low + i * width for i in range(number)] + [high]
 
 
 def _cell_counts(counts: IterationCounts, centre: float, half: float) -> list[int]:
@@ -122,32 +124,28 @@ class _Exponentials:
         self.norm_AB = spectral_norm_upper(np.hstack([model.A, model.B])).value
         self.norm_A = spectral_norm_upper(model.A).value
 
-    def centre(self, r: float) -> tuple[flint.fmpq_mat, flint.fmpq_mat, float]:
-        """(F~, F~', eps): F~ the float exponential as a rational, F~' = E~ [A, B] (E~ its first n
-        columns) and ||F(r) - F~||_2 <= eps, ||F'(r) - F~'||_2 <= eps ||[A, B]||_2 (ball arithmetic)."""
+    def vertex(self, r: float) -> tuple[flint.fmpq_mat, float]:
+        """(F~, eps): F~ the float exponential at r as a rational and ||F(r) - F~||_2 <= eps (ball arithmetic)."""
         top = scipy.linalg.expm(self.augmented * r)[: self.n]
         F = as_fmpq_mat(top)
-        derivative = as_fmpq_mat(top[:, : self.n]) * as_fmpq_mat(np.hstack([self.A, self.B]))
         with flint.ctx.workprec(ARB_PRECISION):
-            exact = flint.arb_mat([[flint.arb(as_fmpq(v * r)) for v in row] for row in self.augmented]).exp()
+            length = flint.arb(as_fmpq(r))
+            exact = flint.arb_mat([[flint.arb(as_fmpq(v)) * length for v in row] for row in self.augmented]).exp()
             total = flint.arb(0)
             for i in range(self.n):
                 for j in range(self.n + self.m):
                     total += (exact[i, j] - flint.arb(F[i, j])) ** 2
-            return F, derivative, arb_upper(total.sqrt())
+            return F, arb_upper(total.sqrt())
 
-    def remainder(self, r: float, half: float, rounding: float) -> float:
-        """A bound of ||F(s) - F~ - (s - r) F~'||_2 for |s - r| <= half.
-
-        Taylor: F(s) - F(r) - (s - r) F'(r) has norm <= half^2 / 2 sup ||F''||, F'' = E(s) A [A, B]
-        with ||E(s)|| <= e^{mu s}; plus the rounding of F~ and of F~' (times half).
-        """
+    def remainder(self, low: float, high: float, rounding: float) -> float:
+        """A bound of ||F(s) - theta F~(low) - (1 - theta) F~(high)||_2 for s in [low, high], given
+        the rounding bound of both vertices: h^2 / 2 sup ||F''|| (h = (high - low) / 2, the linear
+        interpolation error), F'' = E(s) A [A, B] with ||E(s)|| <= e^{mu s}, plus ``rounding``."""
         with flint.ctx.workprec(ARB_PRECISION):
-            h = flint.arb(as_fmpq(half))
-            growth = (flint.arb(self.mu) * flint.arb(as_fmpq(r + half))).exp()
+            h = (flint.arb(as_fmpq(high)) - flint.arb(as_fmpq(low))) / 2
+            growth = (flint.arb(self.mu) * flint.arb(as_fmpq(high))).exp()
             second = h * h / 2 * flint.arb(as_fmpq(self.norm_A)) * flint.arb(as_fmpq(self.norm_AB)) * growth
-            first = flint.arb(as_fmpq(rounding)) * (1 + h * flint.arb(as_fmpq(self.norm_AB)))
-            return arb_upper(second + first)
+            return arb_upper(second + flint.arb(as_fmpq(rounding)))
 
 
 def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq) -> PeriodInequality:
@@ -169,31 +167,35 @@ def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq) -> Period
     )
 
 
-def _cell_inequalities(
+def _vertex_inequalities(
     exponentials: _Exponentials,
-    cells: list[tuple[float, float]],
+    vertices: list[float],
     counts: IterationCounts,
     lift: PeriodLifting,
     facts: ProjectionFacts,
     rate: float,
 ) -> list[PeriodInequality]:
-    """Per cell, per count it can hold, and per end of the cell's first-order segment F~ +- h F~'.
+    """Per count and per vertex of a cell that can hold it, with the largest remainder of those cells.
 
     The inequality of a count is built once (on the lifting without the flow, whose new state
-    is linear in ``keep``); each end adds its flow ``end`` x to the new state.
+    is linear in ``keep``); each vertex adds its flow F~ x to the new state.
     """
     n, m = exponentials.n, exponentials.m
     base = {k: preconditioned(period_inequality(lift, k, facts, MEASURED_LAG), lift, rate) for k in counts.all}
+    maps, roundings = zip(*(exponentials.vertex(r) for r in vertices), strict=True)
+    radius: dict[tuple[int, int], flint.fmpq] = {}  # (count, vertex) -> remainder bound
+    if len(vertices) == 1:
+        radius = {(k, 0): as_fmpq(roundings[0]) for k in _cell_counts(counts, vertices[0], 0.0)}
+    for j, (low, high) in enumerate(zip(vertices[:-1], vertices[1:], strict=True)):
+        bound = as_fmpq(exponentials.remainder(low, high, max(roundings[j], roundings[j + 1])))
+        for k in _cell_counts(counts, 0.5 * (low + high), 0.5 * (high - low) * (1 + 1e-12)):
+            for vertex in (j, j + 1):
+                radius[k, vertex] = max(radius.get((k, vertex), bound), bound)
     inequalities: list[PeriodInequality] = []
-    for centre, half in cells:
-        F, derivative, rounding = exponentials.centre(centre)
-        radius = as_fmpq(exponentials.remainder(centre, half, rounding))
-        ends = [F] if half == 0 else [F + as_fmpq(half) * derivative, F - as_fmpq(half) * derivative]
-        for end in ends:
-            keep = blocks([[end], [0]], [n, m], [n + m])
-            for k in _cell_counts(counts, centre, half):
-                ineq = replace(base[k], new_state=base[k].new_state + keep * base[k].state)
-                inequalities.append(with_remainder(ineq, n, radius))
+    for (k, vertex), bound in sorted(radius.items()):
+        keep = blocks([[maps[vertex]], [0]], [n, m], [n + m])
+        ineq = replace(base[k], new_state=base[k].new_state + keep * base[k].state)
+        inequalities.append(with_remainder(ineq, n, bound))
     return inequalities
 
 
@@ -214,10 +216,11 @@ def measured_certificate(
     exponentials = _Exponentials(model)
     certificate = None
     for per_step, most in COVERS:
-        cells = _cells(counts, per_step, most)
-        inequalities = _cell_inequalities(exponentials, cells, counts, lift, facts, rate_lower)
+        vertices = _vertices(counts, per_step, most)
+        inequalities = _vertex_inequalities(exponentials, vertices, counts, lift, facts, rate_lower)
         method = (
-            f"measured samples over every period length ({len(cells)} cells with rigorous exponential bounds) and "
+            f"measured samples over every period length ({max(1, len(vertices) - 1)} cells with rigorous "
+            "exponential bounds) and "
             "the projection inequalities between steps"
         )
         certificate = certify(inequalities, lift.state_dim, rate_lower, method, MEASURED_SEARCH)

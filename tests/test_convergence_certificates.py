@@ -218,3 +218,40 @@ def test_rate_bracket_is_in_the_json(cascade_verdict):
     value = verdict.to_dict()
     assert value["rate_lower"] == verdict.rate_lower and value["rate_upper"] == verdict.rate_upper
     assert value["witness"]["counts"] == list(verdict.witness.counts)
+
+
+@pytest.mark.parametrize("remainder", ["S-procedure", "Young"])
+def test_measured_certificate_holds_on_sampled_periods(remainder, monkeypatch):
+    """Measured sampling: ||(xi+, e+)||_P <= c ||(xi, e)||_P for sampled states, period lengths in
+    [period_low, period_high] and the counts each length admits, with the exact period (matrix
+    exponential of the plant, the projected gradient steps), for both bounds of the exponential's
+    remainder (Young's inequality forced by a zero block limit)."""
+    from scipy.linalg import expm
+
+    from hfo_analysis.convergence import measured
+
+    if remainder == "Young":
+        monkeypatch.setattr(measured, "MAX_BLOCK_DIMENSION", 0)
+    problem = two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2)
+    verdict = closed_loop_verdict(problem, "measured")
+    certificate = verdict.global_certificate
+    assert verdict.status is Verdict.CONVERGES and certificate.certified, verdict.detail
+    assert verdict.rate_lower <= verdict.rate_upper < 1
+    model = HybridFO.from_problem(problem, sampling="measured")
+    lin, counts = verdict.linearization, verdict.counts
+    n, m = problem.plant.n, problem.plant.m
+    augmented = np.block([[model.A, model.B], [np.zeros((m, n + m))]])
+    rng = np.random.default_rng(3)
+    P, c = certificate.P, verdict.rate_upper
+    worst = 0.0
+    for _ in range(300):
+        x = lin.x + rng.normal(size=n)
+        u = problem.input_set.project(rng.uniform(-1.5, 1.5, m))
+        r = rng.uniform(counts.period_low, counts.period_high)
+        flow = expm(augmented * r)[:n]
+        for k in {int(np.floor(r / counts.tau_comp)), int(np.ceil(r / counts.tau_comp))} & set(counts.all):
+            z = model.gradient_steps(u, model.Psi @ x + model.d, k)[-1]
+            before = np.concatenate([x - lin.x, u - lin.u])
+            after = np.concatenate([flow @ np.concatenate([x, u]) - lin.x, z - lin.u])
+            worst = max(worst, np.sqrt((after @ P @ after) / (before @ P @ before)))
+    assert worst <= c * (1 + 1e-9)

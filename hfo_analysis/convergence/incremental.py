@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 from ..certify import (
     as_fmpq,
     as_fmpq_mat,
+    fmpq_to_float,
     rounded_fmpq_mat,
     sqrt_upper,
 )
@@ -218,7 +219,9 @@ def held_sample_lifting(model: HybridFO) -> PeriodLifting:
 class PeriodInequality:
     """||x+||_P^2 - c^2 ||x||_P^2 + sum_l lambda_l g_l(zeta) <= 0, one count k.
 
-    ``new_state`` and ``state`` map zeta to x+ and x. Each constraint g_l(zeta) >= 0 is
+    ``new_state`` and ``state`` map zeta to x+ and x; with a ``remainder`` w > 0 the inequality reads
+    growth ||x+||_P^2 + w p ||x||^2 - c^2 ||x||_P^2 + ... <= 0 with p >= lambda_max(P) one more
+    unknown (a term added to x+ bounded by Young's inequality, :mod:`.measured`). Each constraint g_l(zeta) >= 0 is
     sum_{r in l} (p_r zeta)(q_r zeta) over rows r of ``left`` and ``right`` whose ``groups`` entry
     is l. ``balances`` are linear conditions sum lambda[incoming] <= sum lambda[outgoing] under which
     a family of the constraints may be used (module notes).
@@ -231,6 +234,8 @@ class PeriodInequality:
     right: flint.fmpq_mat
     groups: tuple[int, ...]
     balances: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...] = ()
+    growth: flint.fmpq = flint.fmpq(1)
+    remainder: flint.fmpq = flint.fmpq(0)
 
     @property
     def dim(self) -> int:
@@ -466,11 +471,16 @@ class CertificateSDP:
         self.c2 = cp.Parameter(nonneg=True)
         self.P = cp.Variable((state_dim, state_dim), symmetric=True)
         self.lam = [cp.Variable(max(ineq.multipliers, 1), nonneg=True) for ineq in inequalities]
+        self.p = cp.Variable(nonneg=True)  # >= lambda_max(P), where an inequality has a remainder
         constraints = [self.P >> np.eye(state_dim)]
+        if any(ineq.remainder > 0 for ineq in inequalities):
+            constraints.append(self.P << self.p * np.eye(state_dim))
         for ineq, lam in zip(inequalities, self.lam, strict=True):
             dim = ineq.dim
             new, old = to_float(ineq.new_state), to_float(ineq.state)
-            total = new.T @ self.P @ new - self.c2 * (old.T @ self.P @ old)
+            total = fmpq_to_float(ineq.growth) * (new.T @ self.P @ new) - self.c2 * (old.T @ self.P @ old)
+            if ineq.remainder > 0:
+                total = total + (fmpq_to_float(ineq.remainder) * self.p) * (old.T @ old)
             if ineq.groups:
                 spread = np.zeros((len(ineq.groups), ineq.multipliers))
                 spread[np.arange(len(ineq.groups)), ineq.groups] = 1.0
@@ -482,8 +492,8 @@ class CertificateSDP:
                     constraints.append(cp.sum(lam[list(incoming)]) <= cp.sum(lam[list(outgoing)]))
         self.problem = cp.Problem(cp.Minimize(0), constraints)
 
-    def solve(self, c: float) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]] | None:
-        """(P, multipliers) at contraction ``c``, or ``None`` when the solver finds none."""
+    def solve(self, c: float) -> tuple[NDArray[np.float64], list[NDArray[np.float64]], float] | None:
+        """(P, multipliers, p) at contraction ``c``, or ``None`` when the solver finds none."""
         self.c2.value = c * c
         try:
             with warnings.catch_warnings():
@@ -494,7 +504,7 @@ class CertificateSDP:
         if self.problem.status != cp.OPTIMAL or self.P.value is None:
             return None
         multipliers = [np.zeros(lam.shape) if lam.value is None else np.maximum(lam.value, 0.0) for lam in self.lam]
-        return self.P.value, multipliers
+        return self.P.value, multipliers, 0.0 if self.p.value is None else float(self.p.value)
 
 
 def _dyadic(value: float) -> flint.fmpq:
@@ -529,15 +539,18 @@ def is_negative_semidefinite(matrix: flint.fmpq_mat) -> bool:
 
 
 def verify_inequality(
-    ineq: PeriodInequality, P: flint.fmpq_mat, multipliers: NDArray[np.float64], c2: flint.fmpq
+    ineq: PeriodInequality, P: flint.fmpq_mat, multipliers: NDArray[np.float64], c2: flint.fmpq, p: flint.fmpq
 ) -> bool:
-    """Decide one inequality exactly for rational P and the multipliers rounded to dyadics."""
+    """Decide one inequality exactly for rational P, p >= lambda_max(P) and the multipliers rounded to dyadics."""
     lam = [_dyadic(value) for value in multipliers]
     for incoming, outgoing in ineq.balances:
         deficit = sum((lam[i] for i in incoming), flint.fmpq(0)) - sum((lam[i] for i in outgoing), flint.fmpq(0))
         if deficit > 0:  # rounding: the sector multiplier (outgoing[0], no incoming part) takes it up
             lam[outgoing[0]] += deficit
-    total = ineq.new_state.transpose() * P * ineq.new_state - c2 * (ineq.state.transpose() * P * ineq.state)
+    state, new_state = ineq.state, ineq.new_state
+    total = ineq.growth * (new_state.transpose() * P * new_state) - c2 * (state.transpose() * P * state)
+    if ineq.remainder > 0:
+        total += ineq.remainder * p * (state.transpose() * state)
     if ineq.groups:
         scaled = flint.fmpq_mat(
             [[lam[group] * v for v in row] for group, row in zip(ineq.groups, ineq.right.table(), strict=True)]
@@ -548,11 +561,16 @@ def verify_inequality(
 
 
 def verify_certificate(inequalities: list[PeriodInequality], solution, c2: flint.fmpq) -> bool:
-    P_float, multipliers = solution
+    """Decide exactly that P > 0, p I - P >= 0 (where a remainder uses p) and every inequality holds."""
+    P_float, multipliers, p_float = solution
     P = rounded_fmpq_mat((P_float + P_float.T) / 2, ROUNDING_BITS)
     if is_negative_semidefinite(-P) is False or P.det() == 0:
         return False
-    return all(verify_inequality(ineq, P, lam, c2) for ineq, lam in zip(inequalities, multipliers, strict=True))
+    p = as_fmpq(p_float * (1 + 1e-9))
+    identity = blocks([[1]], [P.nrows()], [P.nrows()])
+    if any(ineq.remainder > 0 for ineq in inequalities) and not is_negative_semidefinite(P - p * identity):
+        return False
+    return all(verify_inequality(ineq, P, lam, c2, p) for ineq, lam in zip(inequalities, multipliers, strict=True))
 
 
 def bisect_contraction(

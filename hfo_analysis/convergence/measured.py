@@ -22,7 +22,13 @@ cells it ends (with the larger delta of those that hold the count), J + 1 maps p
 of the 2 J ends of tangent segments. The remainder enters as one more unknown of the S-procedure:
 xi_{p+1} = F x + rho with ||rho|| <= delta_j ||x||, i.e. the constraint
 delta_j^2 ||x||^2 - ||rho||^2 >= 0 with its own multiplier, in each inequality of :mod:`.incremental`
-for every count a period of the cell can hold.
+for every count a period of the cell can hold. That enlarges each LMI block by n; Clarabel's cost
+grows like the sixth power of the block dimension (a 75 x 75 block for n = 30 costs minutes), so
+beyond MAX_BLOCK_DIMENSION the remainder is bounded instead by Young's inequality,
+||x~ + (rho, 0)||_P^2 <= (1 + eps) ||x~||_P^2 + (1 + 1/eps) p delta_j^2 ||x||^2 for any eps > 0 and
+p >= lambda_max(P) (one more unknown, with P <= p I): the inequality holds with ``growth`` 1 + eps and
+``remainder`` (1 + 1/eps) delta_j^2, and its block keeps the dimension n + m + m k. With
+eps = YOUNG_RATIO delta_j the loss is O(delta_j) as with the multiplier, but with a larger constant.
 """
 
 from __future__ import annotations
@@ -72,6 +78,12 @@ MAX_LIFTED_DIMENSION = 48
 
 #: Steps paired in the constraints between steps (fewer than for held samples: more inequalities).
 MEASURED_LAG = 2
+
+#: Largest LMI block with the remainder as an S-procedure unknown (beyond it: Young's inequality).
+MAX_BLOCK_DIMENSION = 48
+
+#: eps / delta_j in Young's inequality (module notes; about sqrt(p) balances its two terms).
+YOUNG_RATIO = 4
 
 
 def measured_lifting(model: HybridFO) -> PeriodLifting:
@@ -149,8 +161,14 @@ class _Exponentials:
 
 
 def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq) -> PeriodInequality:
-    """``ineq`` on (zeta, rho) with xi+ increased by rho and the constraint radius^2 ||x||^2 - ||rho||^2 >= 0."""
+    """``ineq`` with xi+ increased by rho, ||rho|| <= radius ||x||: on (zeta, rho) with the constraint
+    radius^2 ||x||^2 - ||rho||^2 >= 0, or beyond MAX_BLOCK_DIMENSION through Young's inequality."""
     width, N = ineq.dim, ineq.state.nrows()
+    if width + n > MAX_BLOCK_DIMENSION:
+        if radius == 0:
+            return ineq
+        eps = YOUNG_RATIO * radius
+        return replace(ineq, growth=1 + eps, remainder=(1 + 1 / eps) * radius * radius)
     dims = [width, n]
     rho = blocks([[0, 1]], [n], dims)
     state = blocks([[ineq.state, 0]], [N], dims)

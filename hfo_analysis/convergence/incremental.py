@@ -475,18 +475,17 @@ class CertificateSDP:
         constraints = [self.P >> np.eye(state_dim)]
         if any(ineq.remainder > 0 for ineq in inequalities):
             constraints.append(self.P << self.p * np.eye(state_dim))
+        P_vec = cp.vec(self.P, order="F")
         for ineq, lam in zip(inequalities, self.lam, strict=True):
             dim = ineq.dim
             new, old = to_float(ineq.new_state), to_float(ineq.state)
-            total = fmpq_to_float(ineq.growth) * (new.T @ self.P @ new) - self.c2 * (old.T @ self.P @ old)
+            total = fmpq_to_float(ineq.growth) * (_congruence(new) @ P_vec) - self.c2 * (_congruence(old) @ P_vec)
             if ineq.remainder > 0:
-                total = total + (fmpq_to_float(ineq.remainder) * self.p) * (old.T @ old)
+                total = total + (fmpq_to_float(ineq.remainder) * self.p) * (old.T @ old).ravel(order="F")
             if ineq.groups:
-                spread = np.zeros((len(ineq.groups), ineq.multipliers))
-                spread[np.arange(len(ineq.groups)), ineq.groups] = 1.0
-                left, right = to_float(ineq.left), to_float(ineq.right)
-                total = total + left.T @ cp.diag(spread @ lam) @ right
-            constraints.append((total + total.T) / 2 << -MARGIN * np.eye(dim))
+                total = total + _multiplier_map(to_float(ineq.left), to_float(ineq.right), ineq) @ lam
+            matrix = cp.reshape(total, (dim, dim), order="F")
+            constraints.append((matrix + matrix.T) / 2 << -MARGIN * np.eye(dim))
             for incoming, outgoing in ineq.balances:
                 if incoming:
                     constraints.append(cp.sum(lam[list(incoming)]) <= cp.sum(lam[list(outgoing)]))
@@ -505,6 +504,25 @@ class CertificateSDP:
             return None
         multipliers = [np.zeros(lam.shape) if lam.value is None else np.maximum(lam.value, 0.0) for lam in self.lam]
         return self.P.value, multipliers, 0.0 if self.p.value is None else float(self.p.value)
+
+
+def _congruence(X: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The matrix of P -> X^T P X on column-major vectors: vec(X^T P X) = (X^T kron X^T) vec(P).
+
+    One constant matrix per inequality compiles far faster in cvxpy than the product of expressions."""
+    return np.kron(X.T, X.T)
+
+
+def _multiplier_map(
+    left: NDArray[np.float64], right: NDArray[np.float64], ineq: PeriodInequality
+) -> NDArray[np.float64]:
+    """The matrix of lambda -> vec(sym(sum_r lambda_{group(r)} left_r^T right_r)) (column-major)."""
+    dim = left.shape[1]
+    outer = np.einsum("ri,rj->rij", left, right)
+    outer = 0.5 * (outer + outer.transpose(0, 2, 1))
+    grouped = np.zeros((ineq.multipliers, dim, dim))
+    np.add.at(grouped, np.asarray(ineq.groups), outer)
+    return grouped.transpose(0, 2, 1).reshape(ineq.multipliers, dim * dim).T
 
 
 def _dyadic(value: float) -> flint.fmpq:

@@ -476,10 +476,15 @@ class CertificateSDP:
         if any(ineq.remainder > 0 for ineq in inequalities):
             constraints.append(self.P << self.p * np.eye(state_dim))
         P_vec = cp.vec(self.P, order="F")
+        old_maps: dict[int, tuple] = {}  # one map per state matrix (the vertices of a count share it)
         for ineq, lam in zip(inequalities, self.lam, strict=True):
             dim = ineq.dim
-            new, old = to_float(ineq.new_state), to_float(ineq.state)
-            total = fmpq_to_float(ineq.growth) * (_congruence(new) @ P_vec) - self.c2 * (_congruence(old) @ P_vec)
+            if id(ineq.state) not in old_maps:
+                old = to_float(ineq.state)
+                old_maps[id(ineq.state)] = (old, _congruence(old) @ P_vec)
+            old, old_form = old_maps[id(ineq.state)]
+            new = to_float(ineq.new_state)
+            total = fmpq_to_float(ineq.growth) * (_congruence(new) @ P_vec) - self.c2 * old_form
             if ineq.remainder > 0:
                 total = total + (fmpq_to_float(ineq.remainder) * self.p) * (old.T @ old).ravel(order="F")
             if ineq.groups:

@@ -142,7 +142,7 @@ def _check_false(problem, verdict, sampling: str) -> dict[str, Any]:
     }
 
 
-def _run_corpus(count: int, seed: int, shard: int, shards: int) -> list[dict[str, Any]]:
+def _run_corpus(count: int, seed: int, shard: int, shards: int, samplings: tuple[str, ...]) -> list[dict[str, Any]]:
     from verdict_corpus import corpus
 
     from hfo_analysis import HFOError
@@ -150,7 +150,7 @@ def _run_corpus(count: int, seed: int, shard: int, shards: int) -> list[dict[str
 
     rows = []
     for description, problem in corpus(count, seed)[shard::shards]:
-        for sampling in SAMPLINGS:
+        for sampling in samplings:
             start = time.perf_counter()
             try:
                 verdict = closed_loop_verdict(problem, sampling)
@@ -180,7 +180,7 @@ def _run_corpus(count: int, seed: int, shard: int, shards: int) -> list[dict[str
     return rows
 
 
-def _large_plants() -> list[dict[str, Any]]:
+def _large_plants(samplings: tuple[str, ...]) -> list[dict[str, Any]]:
     """Verdict times with n = 50, m = 3."""
     from verdict_corpus import KINDS_U, random_problem
 
@@ -189,7 +189,7 @@ def _large_plants() -> list[dict[str, Any]]:
     rows = []
     for index, kind_U in enumerate(KINDS_U):
         problem = random_problem(900 + index, "random", kind_U, 3, n=50)
-        for sampling in SAMPLINGS:
+        for sampling in samplings:
             start = time.perf_counter()
             verdict = closed_loop_verdict(problem, sampling)
             rows.append(
@@ -211,7 +211,12 @@ def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dic
     lines = [
         "# Closed-loop verdicts on a random corpus (issue 9)",
         "",
-        f"Command: `{meta['command']}` ({meta['wall_seconds']:.0f} s wall time, load average {meta['load']}).",
+        f"Command: `{meta['command']}` ({meta['wall_seconds']:.0f} s wall time, load average {meta['load']})"
+        + "".join(
+            f"; then `{r['command']}` ({r['wall_seconds']:.0f} s, load average {r['load']})"
+            for r in meta.get("reruns", [])
+        )
+        + ".",
         f"Corpus: {meta['count']} problems (seed {meta['seed']}), n 2-8, m 1-3, A random / symmetric / Jordan-type, "
         "U box / ball / polytope, gamma half of the time below the q < 1 limit; every problem under every sampling.",
         "",
@@ -288,10 +293,10 @@ def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dic
     return "\n".join(lines) + "\n"
 
 
-def _shard(count: int, seed: int, shard: int, shards: int) -> None:
+def _shard(count: int, seed: int, shard: int, shards: int, samplings: tuple[str, ...]) -> None:
     start = time.perf_counter()
-    rows = _run_corpus(count, seed, shard, shards)
-    large = _large_plants() if shard == shards - 1 else []
+    rows = _run_corpus(count, seed, shard, shards, samplings)
+    large = _large_plants(samplings) if shard == shards - 1 else []
     part = {"rows": rows, "large": large, "seconds": time.perf_counter() - start}
     (OUTPUT / f"verdicts.shard{shard}.json").write_text(json.dumps(part) + "\n")
 
@@ -301,7 +306,9 @@ def _run_shards(args) -> None:
     from multiprocessing import Process
 
     OUTPUT.mkdir(parents=True, exist_ok=True)
-    processes = [Process(target=_shard, args=(args.count, args.seed, i, args.shards)) for i in range(args.shards)]
+    processes = [
+        Process(target=_shard, args=(args.count, args.seed, i, args.shards, args.samplings)) for i in range(args.shards)
+    ]
     for process in processes:
         process.start()
     for process in processes:
@@ -317,6 +324,12 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--shards", type=int, default=1, help="run in this many processes (one per core)")
     parser.add_argument("--merge", action="store_true", help="only merge the shards' results into the report")
+    parser.add_argument(
+        "--samplings",
+        type=lambda text: tuple(text.split(",")),
+        default=SAMPLINGS,
+        help="re-run only these (comma-separated); the other samplings' rows are kept from verdicts.json",
+    )
     args = parser.parse_args()
     start = time.perf_counter()
     if not args.merge:
@@ -339,6 +352,14 @@ def main() -> None:
         "load": " ".join(f"{x:.2f}" for x in os.getloadavg()),
         "machine": machine(),
     }
+    if set(args.samplings) != set(SAMPLINGS):
+        previous = json.loads((OUTPUT / "verdicts.json").read_text())
+        kept = [r for r in previous["rows"] if r["sampling"] not in args.samplings]
+        kept_large = [r for r in previous["large"] if r["sampling"] not in args.samplings]
+        rerun = {key: meta[key] for key in ("wall_seconds", "load")}
+        rerun["command"] = meta["command"] + " --samplings " + ",".join(args.samplings)
+        meta = previous["meta"] | {"reruns": [*previous["meta"].get("reruns", []), rerun]}
+        rows, large = kept + rows, kept_large + large
     (OUTPUT / "verdicts.json").write_text(json.dumps({"meta": meta, "rows": rows, "large": large}, indent=1) + "\n")
     (OUTPUT / "verdicts.md").write_text(_markdown(rows, large, meta))
 

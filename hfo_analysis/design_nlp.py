@@ -141,6 +141,121 @@ def _start_certificate(A_cl: NDArray[np.float64], bound: ExponentialBound) -> tu
     return P / float(np.linalg.eigvalsh(P)[0]), rate
 
 
+@dataclass(frozen=True, eq=False)
+class _Start:
+    """The certified start of the NLP and the data of the pre-fed problem that do not depend on K."""
+
+    K0: NDArray[np.float64]
+    P0: NDArray[np.float64]
+    rate0: float
+    t0: float
+    X0: NDArray[np.float64]
+    G0: NDArray[np.float64]
+    L0: float
+    gain_scale: float
+    fixed: tuple[float, float, float, float]  # ||B||, d_U, gamma, mu_u
+    ell: int
+    tau: float
+
+
+def _start(problem: FOProblem, K0: NDArray[np.float64], bound: ExponentialBound) -> _Start:
+    plant, objective = problem.plant, problem.objective
+    A, B, Psi = plant.A, plant.B, plant.Psi
+    Qu, Qy = objective.Qu, objective.Qy
+    fixed = (
+        float(np.linalg.norm(B, 2)),
+        problem.input_set.diameter().value,
+        problem.algorithm.gamma,
+        float(np.linalg.eigvalsh(Qu)[0]),
+    )
+    A_cl0 = A + B @ K0
+    P0, rate0 = _start_certificate(A_cl0, bound)
+    X0 = np.linalg.solve(A_cl0, B)
+    G0 = Qu + X0.T @ Psi.T @ Qy @ Psi @ X0
+    return _Start(
+        K0=K0,
+        P0=P0,
+        rate0=rate0,
+        t0=float(np.linalg.eigvalsh(P0)[-1]),
+        X0=X0,
+        G0=G0,
+        L0=float(np.linalg.eigvalsh(G0)[-1]),
+        gain_scale=max(float(np.linalg.norm(K0, 2)), float(np.linalg.norm(A, 2)) / max(fixed[0], 1e-300), 1e-300),
+        fixed=fixed,
+        ell=timescale_ell(problem.timing),
+        tau=RADIUS_VARIANTS["r"].tau_of(problem.timing),
+    )
+
+
+def _caps(start: _Start) -> NDArray[np.float64]:
+    """Upper limits of q and gamma (mu_u + L) / 2: halfway between their start values and 1."""
+    gamma, mu_u = start.fixed[2], start.fixed[3]
+    return np.array([(1 + float(lemma3_q(gamma, mu_u, start.L0))) / 2, (1 + gamma * (mu_u + start.L0) / 2) / 2])
+
+
+def _model(problem: FOProblem, start: _Start) -> tuple[Any, Any, Any, int, float]:
+    """(x, f, g, number of equalities, r at the start) of the NLP (module notes), f = r / r_start."""
+    import casadi as ca
+
+    plant, objective = problem.plant, problem.objective
+    A, B, Psi, Qu, Qy = plant.A, plant.B, plant.Psi, objective.Qu, objective.Qy
+    n, m = B.shape
+    gamma, mu_u = start.fixed[2], start.fixed[3]
+    radius = radius_function()
+    triangle = n * (n + 1) // 2
+    dK, s, w, R, X = (
+        ca.SX.sym("dK", m, n),
+        ca.SX.sym("s", triangle),
+        ca.SX.sym("w", triangle),
+        ca.SX.sym("R", triangle),
+        ca.SX.sym("X", n, m),
+    )
+    v, log_t, log_rate, L = ca.SX.sym("v", m * (m + 1) // 2), ca.SX.sym("log_t"), ca.SX.sym("log_rate"), ca.SX.sym("L")
+    K = start.K0 + start.gain_scale * dK
+    S, W, Rm, V = _triangular(s, n), _triangular(w, n), _triangular(R, n), _triangular(v, m)
+    t, rate = ca.exp(log_t), start.rate0 * ca.exp(log_rate)
+    P = ca.SX.eye(n) + S @ S.T
+    A_cl = A + B @ K
+    lyapunov = -(A_cl.T @ P + P @ A_cl + 2 * rate * P) / start.rate0 - W @ W.T
+    ceiling = t * ca.SX.eye(n) - P - Rm @ Rm.T
+    H = -Psi @ X
+    lipschitz = L * ca.SX.eye(m) - (Qu + H.T @ Qy @ H) - V @ V.T
+    q = lemma3_q(gamma, mu_u, L)
+    r = radius(rate, ca.sqrt(t), *start.fixed, L, start.ell, start.tau)[0]
+    r0 = float(radius(start.rate0, math.sqrt(start.t0), *start.fixed, start.L0, start.ell, start.tau)[0])
+    x = ca.vertcat(ca.vec(dK), s, w, R, ca.vec(X), v, log_t, log_rate, L)
+    equalities = ca.vertcat(
+        _lower(lyapunov), _lower(ceiling) / start.t0, ca.vec(A_cl @ X - B), _lower(lipschitz) / start.L0
+    )
+    g = ca.vertcat(equalities, q, gamma * (mu_u + L) / 2)
+    return x, r / r0, g, int(equalities.shape[0]), r0
+
+
+def _initial_point(problem: FOProblem, start: _Start) -> NDArray[np.float64]:
+    """The start strictly inside every factored inequality (a zero factor has a singular Jacobian):
+    P = (1 + slack) P0, t = (1 + slack)^2 t0, rho' = (1 - slack) rho'_0, L between lambda_max and its caps."""
+    A, B = problem.plant.A, problem.plant.B
+    n, m = B.shape
+    gamma, mu_u = start.fixed[2], start.fixed[3]
+    slack, caps = START_SLACK, _caps(start)
+    L_high = min(math.sqrt(max(caps[0] - 1 + 2 * gamma * mu_u, 0.0)) / gamma, 2 * caps[1] / gamma - mu_u)
+    P_start, t_start = (1 + slack) * start.P0, (1 + slack) ** 2 * start.t0
+    L_start = start.L0 + slack * max(L_high - start.L0, 0.0)
+    A_cl0 = A + B @ start.K0
+    residual0 = -(A_cl0.T @ P_start + P_start @ A_cl0 + 2 * (1 - slack) * start.rate0 * P_start) / start.rate0
+    return np.concatenate(
+        [
+            np.zeros(m * n),
+            _tril(_factor(P_start - np.eye(n))),
+            _tril(_factor(residual0)),
+            _tril(_factor(t_start * np.eye(n) - P_start)),
+            start.X0.flatten(order="F"),
+            _tril(_factor(L_start * np.eye(m) - start.G0)),
+            [math.log(t_start), math.log(1 - slack), L_start],
+        ]
+    )
+
+
 def refine_gain(
     problem: FOProblem,
     K0: NDArray[np.float64],
@@ -165,107 +280,29 @@ def refine_gain(
     import casadi as ca
 
     started = time.perf_counter()
-    plant, objective = problem.plant, problem.objective
-    A, B, Psi = plant.A, plant.B, plant.Psi
-    Qu, Qy, gamma = objective.Qu, objective.Qy, problem.algorithm.gamma
-    n, m = B.shape
-    mu_u = float(np.linalg.eigvalsh(Qu)[0])
-    fixed = (
-        float(np.linalg.norm(B, 2)),
-        problem.input_set.diameter().value,
-        gamma,
-        mu_u,
-    )
-    ell, tau = timescale_ell(problem.timing), RADIUS_VARIANTS["r"].tau_of(problem.timing)
-    radius = radius_function()
-
-    A_cl0 = A + B @ K0
-    P0, rate0 = _start_certificate(A_cl0, bound)
-    t0 = float(np.linalg.eigvalsh(P0)[-1])
-    X0 = np.linalg.solve(A_cl0, B)
-    G0 = Qu + X0.T @ Psi.T @ Qy @ Psi @ X0
-    L0 = float(np.linalg.eigvalsh(G0)[-1])
-    gain_scale = max(float(np.linalg.norm(K0, 2)), float(np.linalg.norm(A, 2)) / max(fixed[0], 1e-300), 1e-300)
-
-    triangle = n * (n + 1) // 2
-    dK, s, w, R, X = (
-        ca.SX.sym("dK", m, n),
-        ca.SX.sym("s", triangle),
-        ca.SX.sym("w", triangle),
-        ca.SX.sym("R", triangle),
-        ca.SX.sym("X", n, m),
-    )
-    v, log_t, log_rate, L = ca.SX.sym("v", m * (m + 1) // 2), ca.SX.sym("log_t"), ca.SX.sym("log_rate"), ca.SX.sym("L")
-    K = K0 + gain_scale * dK
-    S, W, Rm, V = _triangular(s, n), _triangular(w, n), _triangular(R, n), _triangular(v, m)
-    t, rate = ca.exp(log_t), rate0 * ca.exp(log_rate)
-    P = ca.SX.eye(n) + S @ S.T
-    A_cl = A + B @ K
-    lyapunov = -(A_cl.T @ P + P @ A_cl + 2 * rate * P) / rate0 - W @ W.T
-    ceiling = t * ca.SX.eye(n) - P - Rm @ Rm.T
-    H = -Psi @ X
-    lipschitz = L * ca.SX.eye(m) - (Qu + H.T @ Qy @ H) - V @ V.T
-    q = lemma3_q(gamma, mu_u, L)
-    r = radius(rate, ca.sqrt(t), *fixed, L, ell, tau)[0]
-    r0 = float(radius(rate0, math.sqrt(t0), *fixed, L0, ell, tau)[0])
-
-    x = ca.vertcat(ca.vec(dK), s, w, R, ca.vec(X), v, log_t, log_rate, L)
-    equalities = ca.vertcat(_lower(lyapunov), _lower(ceiling) / t0, ca.vec(A_cl @ X - B), _lower(lipschitz) / L0)
-    inequalities = ca.vertcat(q, gamma * (mu_u + L) / 2)
-    g = ca.vertcat(equalities, inequalities)
-    solver = ca.nlpsol(
-        "refine",
-        "ipopt",
-        {"x": x, "f": r / r0, "g": g},
-        {
-            "print_time": False,
-            "ipopt": {
-                "print_level": 0,
-                "sb": "yes",
-                "max_iter": max_iterations,
-                "max_wall_time": max_seconds,
-                "tol": 1e-8,
-                "acceptable_tol": 1e-4,
-                "acceptable_iter": 5,
-            },
-        },
-    )
-    # The start lies strictly inside every factored inequality (a zero factor has a singular Jacobian):
-    # P = (1 + slack) P0, t = (1 + slack)^2 t0, rho' = (1 - slack) rho'_0, L between lambda_max and its caps.
-    slack = START_SLACK
-    caps = np.array([(1 + float(lemma3_q(gamma, mu_u, L0))) / 2, (1 + gamma * (mu_u + L0) / 2) / 2])
-    L_high = min(math.sqrt(max(caps[0] - 1 + 2 * gamma * mu_u, 0.0)) / gamma, 2 * caps[1] / gamma - mu_u)
-    P_start, t_start = (1 + slack) * P0, (1 + slack) ** 2 * t0
-    L_start = L0 + slack * max(L_high - L0, 0.0)
-    residual0 = -(A_cl0.T @ P_start + P_start @ A_cl0 + 2 * (1 - slack) * rate0 * P_start) / rate0
-    x0 = np.concatenate(
-        [
-            np.zeros(m * n),
-            _tril(_factor(P_start - np.eye(n))),
-            _tril(_factor(residual0)),
-            _tril(_factor(t_start * np.eye(n) - P_start)),
-            X0.flatten(order="F"),
-            _tril(_factor(L_start * np.eye(m) - G0)),
-            [math.log(t_start), math.log(1 - slack), L_start],
-        ]
-    )
-    count = equalities.shape[0]
-    upper = np.concatenate([np.zeros(count), caps])
+    start = _start(problem, K0, bound)
+    x, f, g, count, r0 = _model(problem, start)
+    options = {"print_level": 0, "sb": "yes", "max_iter": max_iterations, "max_wall_time": max_seconds}
+    options |= {"tol": 1e-8, "acceptable_tol": 1e-4, "acceptable_iter": 5}
+    solver = ca.nlpsol("refine", "ipopt", {"x": x, "f": f, "g": g}, {"print_time": False, "ipopt": options})
+    x0 = _initial_point(problem, start)
+    upper = np.concatenate([np.zeros(count), _caps(start)])
     lower = np.concatenate([np.zeros(count), [-np.inf, -np.inf]])
     low_x, high_x = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
     low_x[-3:-1] = (0.0, -RATE_RANGE)
-    high_x[-3:-1] = (math.log(t0) + RATE_RANGE, RATE_RANGE)
+    high_x[-3:-1] = (math.log(start.t0) + RATE_RANGE, RATE_RANGE)
     solution = solver(x0=x0, lbg=lower, ubg=upper, lbx=low_x, ubx=high_x)
     stats = solver.stats()
     values = np.asarray(solution["x"]).ravel()
     feasible = float(np.max(np.abs(np.asarray(solution["g"]).ravel()[:count]))) <= 1e-6
-    K_new = K0 + gain_scale * values[: m * n].reshape((m, n), order="F")
+    m, n = K0.shape
+    K_new = K0 + start.gain_scale * values[: m * n].reshape((m, n), order="F")
     return NLPRefinement(
         K=K_new if np.all(np.isfinite(K_new)) else None,
         r=float(solution["f"]) * r0,
         feasible=feasible,
         r_start=r0,
-        rate=rate0 * math.exp(float(values[-2])),
+        rate=start.rate0 * math.exp(float(values[-2])),
         status=str(stats.get("return_status", "")),
         iterations=int(stats.get("iter_count", 0)),
         seconds=time.perf_counter() - started,

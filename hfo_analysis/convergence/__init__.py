@@ -178,6 +178,44 @@ def _pattern_evaluator(model: HybridFO, lin: Linearization, maps: dict[int, NDAr
     return evaluate
 
 
+def _linear_analysis(
+    model: HybridFO, lin: Linearization, counts: IterationCounts
+) -> tuple[float, LyapunovCertificate | None, PatternWitness | None]:
+    """(largest spectral radius of the constant-count period maps, the local common Lyapunov
+    certificate (not under measured sampling), the slowest admissible count pattern found)."""
+    maps = {
+        k: period_map(model, lin, k, min(max(k * counts.tau_comp, counts.period_low), counts.period_high))
+        for k in counts.all
+    }
+    constant_map = (  # the clamped period of ``maps`` differs from k tau_comp only under measured sampling
+        (lambda k: period_map(model, lin, k, k * counts.tau_comp)) if model.sampling is Sampling.MEASURED else maps.get
+    )
+    max_constant = max(spectral_radius(constant_map(k)) for k in (counts.constant or counts.all))
+    local = None if model.sampling is Sampling.MEASURED else local_common_lyapunov(model, lin, counts)
+    witness = slowest_pattern(maps, counts, _pattern_evaluator(model, lin, maps), None if local is None else local.P)
+    return max_constant, local, witness
+
+
+def _global_rate(
+    problem: FOProblem, model: HybridFO, counts: IterationCounts, lin: Linearization, rate_lower: float | None
+) -> tuple[float | None, str | None, IncrementalCertificate | None]:
+    """(rate_upper, how, the global certificate tried): the smallest certified global contraction per
+    input period, from the global certificate or, for m = 1, the exact scalar period maps."""
+    certificate_of = measured_certificate if model.sampling is Sampling.MEASURED else incremental_certificate
+    global_certificate = certificate_of(model, counts, lin.u, rate_lower or 0.0)
+    upper_candidates = []
+    if global_certificate is not None and global_certificate.certified:
+        upper_candidates.append((global_certificate.contraction, global_certificate.method))
+    if problem.plant.m == 1:
+        exact = global_scalar_contraction(model, counts)
+        if exact is not None:
+            upper_candidates.append(
+                (float_up(exact), "exact piecewise-linear period maps of the interval U (rational arithmetic)")
+            )
+    rate_upper, method = min(upper_candidates, default=(None, None))
+    return rate_upper, method, global_certificate
+
+
 def closed_loop_verdict(
     problem: FOProblem,
     sampling: Sampling | str | None = None,
@@ -200,16 +238,7 @@ def closed_loop_verdict(
     counts = iteration_counts(model, semantics.case3)
     check_verdict(problem, counts, perturbed)
     lin = linearize(problem, model)
-    maps = {
-        k: period_map(model, lin, k, min(max(k * counts.tau_comp, counts.period_low), counts.period_high))
-        for k in counts.all
-    }
-    constant_map = (  # the clamped period of ``maps`` differs from k tau_comp only under measured sampling
-        (lambda k: period_map(model, lin, k, k * counts.tau_comp)) if model.sampling is Sampling.MEASURED else maps.get
-    )
-    max_constant = max(spectral_radius(constant_map(k)) for k in (counts.constant or counts.all))
-    local = None if model.sampling is Sampling.MEASURED else local_common_lyapunov(model, lin, counts)
-    witness = slowest_pattern(maps, counts, _pattern_evaluator(model, lin, maps), None if local is None else local.P)
+    max_constant, local, witness = _linear_analysis(model, lin, counts)
     rate_lower = None if witness is None else witness.radius_per_period
     common = {
         "sampling": model.sampling,
@@ -237,18 +266,7 @@ def closed_loop_verdict(
         return ConvergenceVerdict(Verdict.DIVERGES, detail, **common)
     counts_text = f"{counts.k_min}..{counts.k_max} inner iterations per input period"
     lower_text = "none admissible" if rate_lower is None else f"{rate_lower:.6g}"
-    certificate_of = measured_certificate if model.sampling is Sampling.MEASURED else incremental_certificate
-    global_certificate = certificate_of(model, counts, lin.u, rate_lower or 0.0)
-    upper_candidates = []
-    if global_certificate is not None and global_certificate.certified:
-        upper_candidates.append((global_certificate.contraction, global_certificate.method))
-    if problem.plant.m == 1:
-        exact = global_scalar_contraction(model, counts)
-        if exact is not None:
-            upper_candidates.append(
-                (float_up(exact), "exact piecewise-linear period maps of the interval U (rational arithmetic)")
-            )
-    rate_upper, method = min(upper_candidates, default=(None, None))
+    rate_upper, method, global_certificate = _global_rate(problem, model, counts, lin, rate_lower)
     common |= {"rate_upper": rate_upper, "global_certificate": global_certificate, "global_contraction": rate_upper}
     if rate_upper is not None and rate_upper < 1:
         detail = (

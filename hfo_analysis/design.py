@@ -910,8 +910,10 @@ def design_prefeedback(
 
     Examples
     --------
-    >>> design = design_prefeedback(problem, 1.0)  # doctest: +SKIP
-    >>> design.achieved, design.r, design.K  # doctest: +SKIP
+    >>> from hfo_analysis import load_problem
+    >>> design = design_prefeedback(load_problem("problems/paper_section6.toml"), 1.0)
+    >>> design.achieved, round(design.r, 2), design.family  # Section VI: eta = 1 is out of reach
+    (False, 54.01, 'lyapunov+nlp')
     """
     eta = _validate_eta(eta)
     if method not in DESIGN_METHODS:

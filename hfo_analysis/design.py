@@ -35,8 +35,9 @@ Shifted LQR
     peak as M; its best gain is certified beside the finalists.
 Local search
     Above :data:`~hfo_analysis.certify.EXACT_STATES` states, where compute_constants certifies M
-    within a few percent of the sampled peak, a (1 + lambda) search over K itself around the best
-    certified gain, ranked by r with the sampled peak as M.
+    within a few percent of the sampled peak, a (1 + lambda) search over K itself around each of
+    the best few certified gains (adaptive relative step), ranked by r with the sampled peak as M;
+    the best few gains it finds are certified.
 NLP refinement
     Up to :data:`~hfo_analysis.design_nlp.NLP_MAX_STATES` states, where compute_constants certifies M
     by a quadratic Lyapunov certificate, a CasADi NLP over (K, P, rho') from the best certified gain
@@ -141,18 +142,26 @@ REFINE_EVALUATIONS = 80
 SHIFT_FACTORS = tuple(float(f) for f in np.geomspace(0.01, 1.0, 9))
 SHIFT_WEIGHTS = tuple(float(w) for w in np.geomspace(1e-4, 1e2, 7))
 
-#: Rounds of the local search around the best certified gain (plants above EXACT_STATES states) ...
-LOCAL_ROUNDS = 3
+#: Starts of the local search (plants above EXACT_STATES states): the best certified gains for which
+#: Theorem 1 applies, at most this many ...
+LOCAL_STARTS = 2
 
-#: ... gains K (1 + s N) per round (N standard normal entries, seeded) ...
-LOCAL_GAINS = 12
+#: ... each improved over LOCAL_ROUNDS rounds of LOCAL_GAINS gains K (1 + s N) (N standard normal
+#: entries, seeded) ...
+LOCAL_ROUNDS = 4
+LOCAL_GAINS = 10
 
-#: ... and the relative step s of the first round (halved each round).
+#: ... with the relative step s starting at LOCAL_STEP, grown by LOCAL_GROWTH after a round that
+#: improves its start and halved after one that does not ...
 LOCAL_STEP = 0.3
+LOCAL_GROWTH = 1.5
+
+#: ... and the best LOCAL_CERTIFIED gains found (by the sampled r), apart from the starts, certified.
+LOCAL_CERTIFIED = 4
 
 #: Ratios rho'/rho(A + B K) and largest number of samples of the local search's sampled r.
 LOCAL_RATIOS = (0.3, 0.5, 0.7, 0.85, 0.95)
-LOCAL_SAMPLES = 600
+LOCAL_SAMPLES = 4000
 
 #: The finite stand-in for an infeasible point in scipy's scalar and simplex searches.
 _PENALTY = 1e300
@@ -850,21 +859,35 @@ def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float
     return best
 
 
-def _local_search(problem: FOProblem, screener: _Screener, start: NDArray[np.float64]) -> NDArray[np.float64] | None:
-    """A (1 + lambda) search over K itself from ``start``: :data:`LOCAL_ROUNDS` rounds of
-    :data:`LOCAL_GAINS` gains K (1 + s N), s halved each round, ranked by :func:`_sampled_radius`;
-    the best gain found if it beats ``start``, else None."""
+def _local_search(
+    problem: FOProblem, screener: _Screener, starts: Sequence[NDArray[np.float64]]
+) -> list[NDArray[np.float64]]:
+    """A (1 + lambda) search over K itself from each of ``starts``: :data:`LOCAL_ROUNDS` rounds of
+    :data:`LOCAL_GAINS` gains K (1 + s N) around the best gain of that start so far, ranked by
+    :func:`_sampled_radius`, s adapted (:data:`LOCAL_STEP`, :data:`LOCAL_GROWTH`); the best
+    :data:`LOCAL_CERTIFIED` distinct gains found that beat the sampled r of every start, best first."""
     rng = np.random.default_rng(0)
-    best, value, step = start, _sampled_radius(problem, screener, start), LOCAL_STEP
-    improved = False
-    for _ in range(LOCAL_ROUNDS):
-        trials = [best * (1 + step * rng.standard_normal(best.shape)) for _ in range(LOCAL_GAINS)]
-        values = [_sampled_radius(problem, screener, K) for K in trials]
-        index = int(np.argmin(values))
-        if values[index] < value:
-            best, value, improved = trials[index], values[index], True
-        step /= 2
-    return best if improved else None
+    values = [_sampled_radius(problem, screener, K) for K in starts]
+    floor = min(values, default=math.inf)
+    found: list[tuple[float, NDArray[np.float64]]] = []
+    for best, value in zip(starts, values, strict=True):
+        step = LOCAL_STEP
+        for _ in range(LOCAL_ROUNDS):
+            trials = [best * (1 + step * rng.standard_normal(best.shape)) for _ in range(LOCAL_GAINS)]
+            trial_values = [_sampled_radius(problem, screener, K) for K in trials]
+            found += [(v, K) for v, K in zip(trial_values, trials, strict=True) if v < floor]
+            index = int(np.argmin(trial_values))
+            if trial_values[index] < value:
+                best, value, step = trials[index], trial_values[index], step * LOCAL_GROWTH
+            else:
+                step /= 2
+    chosen: list[NDArray[np.float64]] = []
+    for _, K in sorted(found, key=lambda item: item[0]):
+        if len(chosen) == LOCAL_CERTIFIED:
+            break
+        if all(np.linalg.norm(K - c) > 1e-2 * np.linalg.norm(c) for c in chosen):
+            chosen.append(K)
+    return chosen
 
 
 def _point(constants: HFOConstants, family: str, parameter: float) -> TradeoffPoint:
@@ -1029,9 +1052,8 @@ def _certify(
     top = min(finals, key=lambda final: final.key)
     searched = problem.plant.n > EXACT_STATES and top.family != "open_loop" and not top.failing
     if searched:
-        report("local search over K around the best certified gain")
-        local = _local_final(problem, screener, top)
-        if local is not None:
+        report("local search over K around the best certified gains")
+        for local in _local_finals(problem, screener, finals):
             finals.append(local)
             points.append(_point(local.constants, local.family, math.nan))
     refinement = None
@@ -1057,17 +1079,21 @@ def _refined_final(problem: FOProblem, top: _Final, refinement: NLPRefinement) -
     return _Final(refinement.K, constants, _failing(prefed, constants), f"{top.family}+nlp", prefed)
 
 
-def _local_final(problem: FOProblem, screener: _Screener, top: _Final) -> _Final | None:
-    """The certified local-search gain around ``top`` (:func:`_local_search`), if it found one."""
-    K = _local_search(problem, screener, top.K)
-    if K is None:
-        return None
-    prefed = _prefed(problem, K)
-    try:
-        constants = compute_constants(prefed)
-    except HFOError:
-        return None
-    return _Final(K, constants, _failing(prefed, constants), f"{top.family}+local", prefed)
+def _local_finals(problem: FOProblem, screener: _Screener, finals: Sequence[_Final]) -> list[_Final]:
+    """The certified local-search gains (:func:`_local_search`) from the best :data:`LOCAL_STARTS`
+    certified gains of ``finals`` for which Theorem 1 applies (family ``<family>+local``, the family
+    of the best start)."""
+    starts = sorted((f for f in finals if f.family != "open_loop" and not f.failing), key=lambda f: f.key)
+    starts = starts[:LOCAL_STARTS]
+    local = []
+    for K in _local_search(problem, screener, [start.K for start in starts]):
+        prefed = _prefed(problem, K)
+        try:
+            constants = compute_constants(prefed)
+        except HFOError:
+            continue
+        local.append(_Final(K, constants, _failing(prefed, constants), f"{starts[0].family}+local", prefed))
+    return local
 
 
 def _how(
@@ -1092,7 +1118,12 @@ def _how(
     return (
         f"{method}: {lyapunov}, {search.screened} structured gains screened "
         f"(M = 1 below the logarithmic norm, else a Lyapunov equation); "
-        + (f"a local search over K ({LOCAL_ROUNDS} x {LOCAL_GAINS} gains, r with the sampled peak); " if local else "")
+        + (
+            f"a local search over K from the best {LOCAL_STARTS} certified gains ({LOCAL_ROUNDS} x {LOCAL_GAINS} "
+            f"gains each, adaptive step, r with the sampled peak, the best {LOCAL_CERTIFIED} certified); "
+            if local
+            else ""
+        )
         + _nlp_sentence(states, refinement)
         + f"{certified} certified by compute_constants "
         "(M verified in exact rationals, r in ball arithmetic); the best certified design for which Theorem 1 applies"

@@ -160,8 +160,8 @@ LOCAL_GROWTH = 1.5
 LOCAL_CERTIFIED = 4
 
 #: Ratios rho'/rho(A + B K) and largest number of samples of the local search's sampled r.
-LOCAL_RATIOS = (0.3, 0.5, 0.7, 0.85, 0.95)
-LOCAL_SAMPLES = 4000
+LOCAL_RATIOS = (0.3, 0.5, 0.65, 0.8, 0.9)
+LOCAL_SAMPLES = 3000
 
 #: The finite stand-in for an infeasible point in scipy's scalar and simplex searches.
 _PENALTY = 1e300

@@ -163,6 +163,10 @@ LOCAL_CERTIFIED = 4
 LOCAL_RATIOS = (0.3, 0.5, 0.65, 0.8, 0.9)
 LOCAL_SAMPLES = 3000
 
+#: ... spaced at least LOCAL_HORIZON / ((1 - max LOCAL_RATIOS) rho) / LOCAL_SAMPLES, so that they reach the
+#: time at which the slowest weighted rate has decayed by e^-LOCAL_HORIZON (stiff plants: fast and slow modes).
+LOCAL_HORIZON = 10.0
+
 #: The finite stand-in for an infeasible point in scipy's scalar and simplex searches.
 _PENALTY = 1e300
 
@@ -840,8 +844,9 @@ def _limits(final: _Final, eta: float, points: Sequence[TradeoffPoint]) -> list[
 def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float64]) -> float:
     """min over rho' = :data:`LOCAL_RATIOS` rho(A + B K) of r with M the sampled peak of
     ||e^{(A + B K) t}|| e^{rho' t} (:class:`~hfo_analysis.certify.ExponentialSamples`, at most
-    :data:`LOCAL_SAMPLES` samples, shared by the rates): what compute_constants certifies within a
-    few percent above EXACT_STATES states. inf where A + B K is not Hurwitz or Theorem 1's q fails."""
+    :data:`LOCAL_SAMPLES` samples spaced for :data:`LOCAL_HORIZON`, shared by the rates): what
+    compute_constants certifies within a few percent above EXACT_STATES states. inf where A + B K
+    is not Hurwitz or Theorem 1's q fails."""
     A_cl = problem.plant.A + problem.plant.B @ K
     factor = screener.factor(A_cl) if np.all(np.isfinite(A_cl)) else None
     if factor is None or not factor[1]:
@@ -850,7 +855,9 @@ def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float
         spectrum = spectral_info(A_cl)
     except HFOError:
         return math.inf
-    samples = ExponentialSamples(A_cl, exponential_samples(A_cl, spectrum).step, LOCAL_SAMPLES)
+    horizon = LOCAL_HORIZON / ((1 - max(LOCAL_RATIOS)) * spectrum.rho)
+    step = max(exponential_samples(A_cl, spectrum).step, horizon / LOCAL_SAMPLES)
+    samples = ExponentialSamples(A_cl, step, LOCAL_SAMPLES)
     best = math.inf
     for ratio in LOCAL_RATIOS:
         peak = samples.peak(ratio * spectrum.rho)

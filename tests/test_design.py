@@ -467,3 +467,24 @@ def test_section6_design_is_refined_and_passes_the_independent_checks(section6: 
     check_design(section6, design)
     lyapunov = min(p.r for p in design.tradeoff if p.certified and p.shape == "lyapunov")
     assert design.r <= lyapunov
+
+
+def test_sampled_radius_of_a_slow_non_normal_loop_matches_a_dense_grid() -> None:
+    """The local search's r (sampled peak as M, min over its rates) of a loop with a fast mode and a
+    slow, non-normal chain (decay 0.05 against ||A|| = 40): the samples must reach the slow peak."""
+    from hfo_analysis.design import LOCAL_RATIOS, _sampled_radius, _Screener
+
+    A = [[-40.0, 30.0, 0.0], [0.0, -0.05, 1.0], [0.0, 0.0, -0.06]]
+    data = {
+        "plant": {"A": A, "B": [[1.0], [0.0], [0.1]], "Psi": [[0.0, 0.0, 0.01]], "d": [0.0]},
+        "objective": {"Qu": [[1.0]], "Qy": [[1.0]], "yhat": [1.0]},
+        "input_set": {"kind": "box", "lower": [-1.0], "upper": [1.0]},
+        "timing": {"tau_comp": 0.05, "tau_min": 0.15, "tau_max": 0.2},
+        "algorithm": {"gamma": 0.5},
+    }
+    problem = problem_from_dict(data)
+    K = np.zeros((1, 3))
+    rates = [ratio * 0.05 for ratio in LOCAL_RATIOS]  # rho(A) = 0.05
+    peaks = [dense_transient_peak(problem.plant.A, rate, 40.0 / (0.05 - rate)) for rate in rates]
+    expected = min(independent_radius(problem, K, peak, rate) for peak, rate in zip(peaks, rates, strict=True))
+    assert _sampled_radius(problem, _Screener(problem), K) == pytest.approx(expected, rel=0.02)

@@ -810,19 +810,20 @@ def power_norm_estimate(
     if norm == 0.0:
         return 0.0, start
     v, value = start / norm, 0.0
-    for _ in range(iterations):
-        w = X @ v
-        previous, value = value, float(np.linalg.norm(w))
-        if value == 0.0:
-            return 0.0, start
-        v = X.T @ w
-        length = float(np.linalg.norm(v))
-        if not 0.0 < length < math.inf:
-            return value, start
-        v /= length
-        if abs(value - previous) <= tolerance * value:
-            break
-    return float(np.linalg.norm(X @ v)), v
+    with np.errstate(over="ignore", invalid="ignore"):  # a huge X: the non-finite length ends the loop
+        for _ in range(iterations):
+            w = X @ v
+            previous, value = value, float(np.linalg.norm(w))
+            if value == 0.0:
+                return 0.0, start
+            v = X.T @ w
+            length = float(np.linalg.norm(v))
+            if not 0.0 < length < math.inf:
+                return value, start
+            v /= length
+            if abs(value - previous) <= tolerance * value:
+                break
+        return float(np.linalg.norm(X @ v)), v
 
 
 def exponential_enclosure(A: NDArray[np.float64], h: float) -> tuple[NDArray[np.float64], float]:

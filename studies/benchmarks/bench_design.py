@@ -150,8 +150,8 @@ def main() -> None:
         "certified upper bound of Theorem 1's radius of the pre-fed problem; the baseline is an independent random",
         f"search over K ({2 * SAMPLES} random and local gains plus 40 gains -kappa B^T, ranked with the sampled",
         f"transient peak as M, the best {CERTIFIED} that certify kept).",
-        f"Target: r <= 1.05 x baseline, < {TARGET_SECONDS:g} s. * : r not certified (compute_constants does not",
-        "verify d_U of a polytope), the float r is compared, for the design and the baseline alike.",
+        f"Target: r <= 1.05 x baseline, < {TARGET_SECONDS:g} s. * : r not certified, the float r is compared, for",
+        "the design and the baseline alike.",
         f"Without NLP: the same design without the NLP refinement over (K, P, rho') (run up to {NLP_MAX_STATES} "
         "states; above, - ).",
         f"Load average during the run: {', '.join(f'{x:.2f}' for x in report['load'])} (2 cores, shared).",

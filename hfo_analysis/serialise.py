@@ -58,6 +58,8 @@ def to_json(value: Any) -> Any:
         return to_json(value.tolist())
     if isinstance(value, list | tuple):
         return [to_json(item) for item in value]
+    if isinstance(value, set | frozenset):
+        return [to_json(item) for item in sorted(value, key=repr)]
     if isinstance(value, bool | np.bool_):
         return bool(value)
     if isinstance(value, int | np.integer):
@@ -88,6 +90,9 @@ def _dataclass_items(value: Any) -> Iterable[tuple[str, Any]]:
 def _json_object(items: Iterable[tuple[str, Any]]) -> dict[str, Any]:
     converted: dict[str, Any] = {}
     for key, item in items:
+        key = str(to_json(key))  # JSON keys are strings (an enum, a numpy integer as a key)
+        if isinstance(item, np.ndarray) and item.ndim == 0:
+            item = item[()]
         converted[key] = to_json(item)
         if isinstance(item, float | np.floating) and not math.isfinite(item):
             converted[f"{key}_nonfinite"] = str(float(item))

@@ -83,3 +83,9 @@ def test_serialising_twice_changes_nothing_and_restore_gives_the_numbers_back():
     assert to_json(once) == once
     restored = restore_nonfinite(once)
     assert restored["r"] == math.inf and restored["inner"]["M"] == -math.inf and restored["inner"]["ok"] == 1.5
+
+
+def test_zero_dimensional_arrays_sets_and_non_string_keys_become_json() -> None:
+    """Written by hand: what json.dumps(allow_nan=False) accepts, the non-finite reason kept."""
+    data = to_json({"a": np.array(np.inf), np.int64(3): 1, "b": {2, 1}})
+    assert json.loads(json.dumps(data, allow_nan=False)) == {"a": None, "a_nonfinite": "inf", "3": 1, "b": [1, 2]}

@@ -72,6 +72,7 @@ __all__ = [
     "StepSizeAnalysis",
     "RateChoice",
     "Radii",
+    "RadiusScale",
     "RadiusVariant",
     "RADIUS_VARIANTS",
     "RateCurve",
@@ -484,6 +485,29 @@ RADIUS_VARIANTS = {
         RadiusVariant("r_sound", "tau_max", 1, "sound"),
     )
 }
+
+
+@dataclass(frozen=True)
+class RadiusScale:
+    """The parts of the radius r above Theorem 1 that a pre-feedback gain K does not change.
+
+    ||B|| (u = K x + v leaves B as it is), d_U, ell and the tau of r (tau_min); the screen of the
+    design and its NLP refinement evaluate r of many gains with them.
+    """
+
+    norm_B: float
+    d_U: float
+    ell: int
+    tau: float
+
+    @classmethod
+    def of(cls, problem: FOProblem) -> RadiusScale:
+        return cls(
+            norm_B=float(np.linalg.norm(problem.plant.B, 2)),
+            d_U=problem.input_set.diameter().value,
+            ell=timescale_ell(problem.timing),
+            tau=RADIUS_VARIANTS["r"].tau_of(problem.timing),
+        )
 
 
 def identity_certifies(rate: float, log_norm: float) -> bool:

@@ -70,8 +70,8 @@ from scipy.optimize import minimize, minimize_scalar
 from .budget import check_sdp, check_timescales, current_limits
 from .certify import EXACT_STATES, ExponentialSamples, LyapunovSDP, LyapunovSolution
 from .constants import (
-    RADIUS_VARIANTS,
     HFOConstants,
+    RadiusScale,
     compute_constants,
     contraction_factor,
     exponential_samples,
@@ -79,7 +79,6 @@ from .constants import (
     radius_formula,
     spectral_info,
     step_size_analysis,
-    timescale_ell,
 )
 from .design_nlp import NLP_MAX_STATES, NLPRefinement, refine_gain
 from .errors import HFOError, ProblemError
@@ -369,14 +368,12 @@ class _Screener:
 
     def __init__(self, problem: FOProblem) -> None:
         self.problem = problem
-        self.norm_B = float(np.linalg.norm(problem.plant.B, 2))
-        self.d_U = problem.input_set.diameter().value
-        self.ell = timescale_ell(problem.timing)
-        self.tau = RADIUS_VARIANTS["r"].tau_of(problem.timing)
+        self.scale = RadiusScale.of(problem)
         self.evaluations = 0
 
     def radius(self, M: float, rate: float, factor: float) -> float:
-        return float(radius_formula(M, self.norm_B, self.d_U, rate, self.tau, factor, math.exp))
+        scale = self.scale
+        return float(radius_formula(M, scale.norm_B, scale.d_U, rate, scale.tau, factor, math.exp))
 
     def factor(self, A_cl: NDArray[np.float64]) -> tuple[float, bool] | None:
         """(q^{ell/2}, theorem 1 applies) for the pre-fed plant, or None if A_cl is singular."""
@@ -386,7 +383,8 @@ class _Screener:
         except ProblemError:
             return None
         steps = step_size_analysis(objective.Qu, objective.Qy, H, self.problem.algorithm.gamma)
-        return contraction_factor(steps, self.ell), bool(steps.q_in_unit_interval and self.ell >= 1)
+        ell = self.scale.ell
+        return contraction_factor(steps, ell), bool(steps.q_in_unit_interval and ell >= 1)
 
     def gain(self, K: NDArray[np.float64]) -> _Screen:
         """M = 1 below the logarithmic norm, else sqrt(cond P) with (A_K + rate I)^T P + P (A_K + rate I) = -I."""
@@ -1068,7 +1066,7 @@ def _certify(
     refinement = None
     if problem.plant.n <= NLP_MAX_STATES and not top.failing:
         report("NLP refinement over (K, P, rho') from the best certified gain (CasADi + IPOPT)")
-        refinement = refine_gain(problem, top.K, top.constants.bound)
+        refinement = refine_gain(problem, top.K, top.constants.bound, scale=screener.scale)
         refined = _refined_final(problem, top, refinement)
         if refined is not None:
             finals.append(refined)

@@ -35,7 +35,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from .certify import EXACT_STATES, ExponentialBound
-from .constants import RADIUS_VARIANTS, lemma3_q, radius_function, timescale_ell
+from .constants import RadiusScale, lemma3_q, radius_function
 from .problem import FOProblem
 
 __all__ = ["NLPRefinement", "refine_gain", "NLP_MAX_STATES"]
@@ -158,16 +158,11 @@ class _Start:
     tau: float
 
 
-def _start(problem: FOProblem, K0: NDArray[np.float64], bound: ExponentialBound) -> _Start:
+def _start(problem: FOProblem, K0: NDArray[np.float64], bound: ExponentialBound, scale: RadiusScale) -> _Start:
     plant, objective = problem.plant, problem.objective
     A, B, Psi = plant.A, plant.B, plant.Psi
     Qu, Qy = objective.Qu, objective.Qy
-    fixed = (
-        float(np.linalg.norm(B, 2)),
-        problem.input_set.diameter().value,
-        problem.algorithm.gamma,
-        float(np.linalg.eigvalsh(Qu)[0]),
-    )
+    fixed = (scale.norm_B, scale.d_U, problem.algorithm.gamma, float(np.linalg.eigvalsh(Qu)[0]))
     A_cl0 = A + B @ K0
     P0, rate0 = _start_certificate(A_cl0, bound)
     X0 = np.linalg.solve(A_cl0, B)
@@ -182,8 +177,8 @@ def _start(problem: FOProblem, K0: NDArray[np.float64], bound: ExponentialBound)
         L0=float(np.linalg.eigvalsh(G0)[-1]),
         gain_scale=max(float(np.linalg.norm(K0, 2)), float(np.linalg.norm(A, 2)) / max(fixed[0], 1e-300), 1e-300),
         fixed=fixed,
-        ell=timescale_ell(problem.timing),
-        tau=RADIUS_VARIANTS["r"].tau_of(problem.timing),
+        ell=scale.ell,
+        tau=scale.tau,
     )
 
 
@@ -263,6 +258,7 @@ def refine_gain(
     *,
     max_iterations: int = MAX_ITERATIONS,
     max_seconds: float = MAX_SECONDS,
+    scale: RadiusScale | None = None,
 ) -> NLPRefinement:
     """Minimise Theorem 1's r of the pre-fed problem over (K, P, rho') from (K0, ``bound``) (module notes).
 
@@ -276,11 +272,13 @@ def refine_gain(
         The exponential bound of A + B K0 (its P, if any, and its rate start the NLP).
     max_iterations, max_seconds
         IPOPT's caps (``max_iter``, ``max_wall_time``).
+    scale
+        :class:`~hfo_analysis.constants.RadiusScale` of ``problem`` when the caller has it.
     """
     import casadi as ca
 
     started = time.perf_counter()
-    start = _start(problem, K0, bound)
+    start = _start(problem, K0, bound, scale or RadiusScale.of(problem))
     x, f, g, count, r0 = _model(problem, start)
     options = {"print_level": 0, "sb": "yes", "max_iter": max_iterations, "max_wall_time": max_seconds}
     options |= {"tol": 1e-8, "acceptable_tol": 1e-4, "acceptable_iter": 5}

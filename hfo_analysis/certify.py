@@ -108,8 +108,20 @@ ENCLOSURE_PRECISION = 64
 #: (log-norm + rho') h of the grid bound: the bound's excess between grid points is e^{this}.
 GRID_TOLERANCE = 0.02
 
-#: The grid bound takes the longest step whose bound stays this much (relative) above the estimate.
-GRID_TARGET_SLACK = 0.05
+#: The grid bound's tolerance up to FINE_GRID_STATES states, where its products cost little
+#: (Section VI: M within 0.2 % of the sampled peak instead of 4.5 %).
+FINE_GRID_TOLERANCE = 0.001
+
+#: Largest plant given FINE_GRID_TOLERANCE.
+FINE_GRID_STATES = 60
+
+#: Most products of a grid bound at FINE_GRID_TOLERANCE (a stiff A, whose weighted norm stays near its
+#: peak for many fine steps, then takes GRID_TOLERANCE).
+FINE_GRID_STEPS = 600
+
+#: The grid bound takes the longest step whose bound stays this multiple of its tolerance
+#: (relative) above the estimate.
+GRID_TARGET_SLACK = 2.5
 
 #: Steps h, 2h, 4h, ... available to the grid bound.
 LADDER_LEVELS = 16
@@ -951,12 +963,13 @@ def _times_exp(factor: float, exponent: float) -> float:
 
 
 def _ladder(
-    transition: NDArray[np.float64], error: float, rate: float, h: float, start: NDArray[np.float64]
+    transition: NDArray[np.float64], error: float, rate: float, h: float, start: NDArray[np.float64], tolerance: float
 ) -> tuple[list[tuple[NDArray[np.float64], float]], list[float]]:
     """The grid bound's steps: (E_j, delta_j) with ||e^{A 2^j h} - E_j|| <= delta_j by repeated
-    squaring of the enclosure (E_0, delta_0) of e^{A h}, and sups[j] >= sup_{s <= 2^j h} ||e^{A_s s}||."""
+    squaring of the enclosure (E_0, delta_0) of e^{A h}, and sups[j] >= sup_{s <= 2^j h} ||e^{A_s s}||
+    (sups[0] = e^{tolerance}, tolerance = (log-norm + rate) h)."""
     ladder = [(transition, error)]
-    sups = [math.exp(GRID_TOLERANCE) * SAFETY]
+    sups = [math.exp(tolerance) * SAFETY]
     for level in range(LADDER_LEVELS - 1):
         F, delta = ladder[-1]
         norm_F = spectral_norm_bound(F, power_norm_estimate(F, start, tolerance=1e-8)[0])
@@ -978,6 +991,7 @@ def grid_exponential_bound(
     estimate: float | None = None,
     max_steps: int = GRID_STEPS,
     log_norm: float | None = None,
+    tolerance: float | None = None,
 ) -> ExponentialBound:
     """A certified M with ||e^{At}|| <= M e^{-rate t} for all t >= 0, close to the true supremum.
 
@@ -986,7 +1000,7 @@ def grid_exponential_bound(
     the norm never exceeds its maximum on [0, T] (e^{A_s t} = e^{A_s s} (e^{A_s T})^q). Rigour:
 
     * e^{A h} is enclosed by ball arithmetic (:func:`exponential_enclosure`), with h chosen so that
-      sup_{s <= h} ||e^{A_s s}|| <= e^{(mu + rate) h} = e^{GRID_TOLERANCE}, mu a verified upper bound
+      sup_{s <= h} ||e^{A_s s}|| <= e^{(mu + rate) h} = e^{tolerance}, mu a verified upper bound
       of the logarithmic norm (:func:`log_norm_upper`); squaring gives e^{A 2^j h} with propagated
       error bounds and sup_{s <= 2^{j+1} h} <= sup_{s <= 2^j h} max(1, ||e^{A_s 2^j h}||);
     * the products E_{k+1} = fl(e^{A H_k} E_k) carry local errors rho_i bounded by rounding_gamma
@@ -996,8 +1010,8 @@ def grid_exponential_bound(
     * ||E_k|| is bounded by its Frobenius norm or, near the peak, by the verified
       :func:`spectral_norm_bound` of a power-iteration estimate.
 
-    The interval length H = 2^j h is the largest whose bound stays below ``estimate`` (5 % above it),
-    so the steps are fine only near the peak.
+    The interval length H = 2^j h is the largest whose bound stays below ``estimate`` (GRID_TARGET_SLACK
+    tolerances above it), so the steps are fine only near the peak.
 
     Parameters
     ----------
@@ -1011,6 +1025,10 @@ def grid_exponential_bound(
         Largest number of products before giving up (``certified`` false).
     log_norm
         :func:`log_norm_upper` of A when the caller has it (computed otherwise).
+    tolerance
+        (log-norm + rate) h, the bound's relative excess near the peak is about e^{tolerance};
+        by default FINE_GRID_TOLERANCE up to FINE_GRID_STATES states (GRID_TOLERANCE if that needs
+        more than FINE_GRID_STEPS products), GRID_TOLERANCE above.
     """
     # The loop below is one rigorous induction over the products (bound so far, propagated error,
     # current product): its state stays together in one function.
@@ -1025,13 +1043,26 @@ def grid_exponential_bound(
         return failed("the logarithmic norm of A is not verified")
     if growth <= 0:
         return _grid_bound(1.0, rate, True, "verified log-norm(A) + rho' <= 0, so M = 1")
-    h = GRID_TOLERANCE / growth
+    if tolerance is None:  # fine first where products are cheap; coarse if it needs too many
+        if n <= FINE_GRID_STATES:
+            fine = grid_exponential_bound(
+                A,
+                rate,
+                estimate=estimate,
+                max_steps=min(max_steps, FINE_GRID_STEPS),
+                log_norm=growth - rate,
+                tolerance=FINE_GRID_TOLERANCE,
+            )
+            if fine.certified:
+                return fine
+        tolerance = GRID_TOLERANCE
+    h = tolerance / growth
     transition, error = exponential_enclosure(A, h)
     if not math.isfinite(error):
         return failed("the enclosure of e^(A h) is not finite")
     start = np.random.default_rng(0).normal(size=n)
-    ladder, sups = _ladder(transition, error, rate, h, start)
-    target = max(1.0, (estimate or 1.0) * (1 + GRID_TARGET_SLACK))
+    ladder, sups = _ladder(transition, error, rate, h, start, tolerance)
+    target = max(1.0, (estimate or 1.0) * (1 + GRID_TARGET_SLACK * tolerance))
     current, vector = np.eye(n), start
     here, peak, units, errors, tight = 1.0, 1.0, 0, 0.0, 0
     for steps in range(1, max_steps + 1):
@@ -1073,18 +1104,29 @@ def certify_exponential_bound(
 ) -> ExponentialBound:
     """A verified bound ||e^{At}|| <= M e^{-rate'' t} for all t >= 0, rate'' <= rate (Theorem 1's exponential bound).
 
-    Up to :data:`EXACT_STATES` states: :func:`certify_lyapunov_bound` (P = I, else the Lyapunov SDP,
-    decided in exact rationals). Larger plants: P = I when the verified logarithmic norm allows
-    it (M = 1, the rate lowered by at most :data:`FLOAT_IDENTITY_BACKOFF`), else the grid bound
-    :func:`grid_exponential_bound` (close to the true supremum), else the Lyapunov-equation bound
-    :func:`lyapunov_equation_bound`; no SDP, nothing of size n^4.
+    M = 1 when P = I proves it (decided exactly up to :data:`EXACT_STATES` states, by floating-point
+    Cholesky with rigorous error bounds above, the rate lowered by at most
+    :data:`FLOAT_IDENTITY_BACKOFF`). Otherwise the grid bound :func:`grid_exponential_bound`, close
+    to the true supremum sup_t ||e^{At}|| e^{rate t}; up to :data:`EXACT_STATES` states also the
+    Lyapunov SDP's sqrt(kappa) verified exactly (:func:`certify_lyapunov_bound`), and the smaller
+    certified M of the two is kept (any quadratic Lyapunov function overestimates the transient
+    of a non-normal A: on Section VI's Jordan chain at rho' = 0.98, sqrt(kappa) = 1.410 against a
+    sampled peak of 1.248 and a grid bound of 1.273). Above EXACT_STATES, the Lyapunov-equation bound
+    :func:`lyapunov_equation_bound` is the fall-back; no SDP, nothing of size n^4.
 
     ``A``, ``rate`` and ``sdp`` (small plants only) are those of :func:`certify_lyapunov_bound`;
-    ``estimate``, a float estimate of sup_t ||e^{At}|| e^{rate t}, sizes the grid steps of a large plant.
+    ``estimate``, a float estimate of sup_t ||e^{At}|| e^{rate t}, sizes the grid steps.
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     if A.shape[0] <= EXACT_STATES:
-        return certify_lyapunov_bound(A, rate, sdp)
+        lyapunov = certify_lyapunov_bound(A, rate, sdp)
+        if lyapunov.certified and lyapunov.M == 1.0:
+            return lyapunov
+        grid = grid_exponential_bound(A, rate, estimate=estimate)
+        certified = [bound for bound in (grid, lyapunov) if bound.certified]
+        if certified:
+            return min(certified, key=lambda bound: bound.M)
+        return replace(lyapunov, method=f"{lyapunov.method}; {grid.method}")
     log_norm = log_norm_upper(A)
     identity_rate = -log_norm
     if identity_rate >= rate * (1 - FLOAT_IDENTITY_BACKOFF):

@@ -6,10 +6,11 @@ with how it was obtained (``method``) and whether it is verified (``certified``)
 * rho of rho's definition (Theorem 1), the slowest decay rate of A, and whether the eigenvalues on that real part
   are semisimple. If they are not (the Section VI matrix is one Jordan block), no finite M
   satisfies ||e^{At}|| <= M e^{-rho t}: a rate rho' < rho with its own M(rho') is used instead.
-* M(rho') from a certificate (:func:`~hfo_analysis.certify.certify_exponential_bound`): a Lyapunov
-  SDP verified in exact rational arithmetic up to :data:`~hfo_analysis.certify.EXACT_STATES`
-  states, the grid bound of sup_t ||e^{At}|| e^{rho' t} above; beside it the sampled supremum of
-  ||e^{At}|| e^{rho' t} (an estimate, a lower bound of the best M). rho' minimises r.
+* M(rho') from a certificate (:func:`~hfo_analysis.certify.certify_exponential_bound`): P = I, or
+  the grid bound of sup_t ||e^{At}|| e^{rho' t} (close to the supremum), or, up to
+  :data:`~hfo_analysis.certify.EXACT_STATES` states, a Lyapunov SDP verified in exact rational
+  arithmetic, whichever is smaller; beside it the sampled supremum of ||e^{At}|| e^{rho' t} (an
+  estimate, a lower bound of the best M). rho' minimises r with the sampled supremum as M(rho').
 * L of the definition of L before Lemma 3, mu_u = lambda_min(Qu), the paper's q of Lemma 3, and a sound
   contraction factor ||I - gamma Qu||_2 of the inner iteration, which holds y_s constant.
 * ell of Assumption 2, d_U, and the radii: r as defined above Theorem 1 (e^{-rho tau_min}),
@@ -551,12 +552,11 @@ class RateChoice:
     ratio
         rho' / rho.
     kappa
-        M(rho')^2 of the search (floating point): the SDP's kappa(rho'), or the squared sampled peak
-        for a plant above :data:`~hfo_analysis.certify.EXACT_STATES` states.
+        M(rho')^2 of the search (floating point): the squared sampled peak.
     objective
         sqrt(kappa)/rho' (2 - e^{-rho' tau_min} + factor), proportional to r.
     evaluations
-        Number of SDP solves (or sampled peaks) of the search.
+        Number of sampled peaks of the search.
     method
         How the rate was chosen.
     """
@@ -580,30 +580,23 @@ def choose_rate(
     spectrum: SpectralInfo,
     tau: float,
     factor: float,
-    sdp: LyapunovSDP | None = None,
     samples: ExponentialSamples | None = None,
 ) -> RateChoice:
     """Choose rho' in (0, rho] minimising r(rho') = M(rho') ||B|| d_U / rho' (2 - e^{-rho' tau} + f).
 
-    M(rho') is 1 when rho' <= -log_norm(A). Otherwise, up to
-    :data:`~hfo_analysis.certify.EXACT_STATES` states, M(rho') = sqrt(kappa(rho')) of the
-    Lyapunov SDP (:class:`LyapunovSDP`, one compiled problem re-solved per rate); for larger
-    plants it is the sampled peak sup_t ||e^{At}|| e^{rho' t} of one set of samples of ||e^{At}||
-    (:class:`~hfo_analysis.certify.ExponentialSamples`, shared by every rate: no matrix work per
-    rate), and ratios whose peak the samples do not reach are skipped. The ratio rho'/rho is
+    M(rho') is 1 when rho' <= -log_norm(A), else the sampled peak sup_t ||e^{At}|| e^{rho' t} of
+    one set of samples of ||e^{At}|| (:class:`~hfo_analysis.certify.ExponentialSamples`, shared by
+    every rate: no matrix work per rate), which the certified grid bound follows within a few
+    percent; ratios whose peak the samples do not reach are skipped. The ratio rho'/rho is
     scanned on :data:`RATE_GRID` (without 1 if A is defective, where M(rho) is infinite), in
     increasing order and stopped once no larger ratio can win (M is non-decreasing in rho' and
     (2 - e^{-x tau} + f)/x decreasing in x; a sampled peak stops as soon as it shows its ratio
     cannot win), then refined by bounded scalar minimisation between the neighbours of the best
     grid point.
     """
-    large = A.shape[0] > EXACT_STATES
     rho = spectrum.rho
     cache: dict[float, float] = {}
-    if large:
-        samples = samples or exponential_samples(A, spectrum)
-    else:
-        sdp = sdp or LyapunovSDP(A)
+    samples = samples or exponential_samples(A, spectrum)
 
     def weight(ratio: float) -> float:
         return radius_formula(1.0, 1.0, 1.0, ratio * rho, tau, factor, math.exp)
@@ -612,11 +605,8 @@ def choose_rate(
         if identity_certifies(ratio * rho, spectrum.log_norm):
             return 1.0
         if ratio not in cache:
-            if large:
-                peak = samples.peak(ratio * rho, cap)
-                cache[ratio] = math.inf if peak is None else peak[0] ** 2
-            else:
-                cache[ratio] = sdp.solve(ratio * rho).kappa
+            peak = samples.peak(ratio * rho, cap)
+            cache[ratio] = math.inf if peak is None else peak[0] ** 2
         return cache[ratio]
 
     def objective(ratio: float, cap: float = math.inf) -> float:
@@ -633,11 +623,7 @@ def choose_rate(
         if not math.isfinite(values[-1]) or floor >= min(values):
             break
     ratio, value = _refine_ratio(objective, grid, values)
-    source = (
-        f"the sampled peak of ||e^(At)|| e^(rho' t) ({len(samples.norms)} samples, power iteration)"
-        if large
-        else f"{len(cache)} Lyapunov SDP solves (cvxpy + Clarabel)"
-    )
+    source = f"the sampled peak of ||e^(At)|| e^(rho' t) ({len(samples.norms)} samples, power iteration)"
     return RateChoice(
         rate=ratio * rho,
         ratio=ratio,
@@ -665,15 +651,17 @@ def _refine_ratio(objective: Callable[[float], float], grid: list[float], values
 
 
 def _certify_choice(
-    A: NDArray[np.float64], choice: RateChoice, sdp: LyapunovSDP | None, samples: ExponentialSamples | None = None
+    A: NDArray[np.float64], choice: RateChoice, samples: ExponentialSamples
 ) -> tuple[ExponentialBound, list[str]]:
     """Certify M at the chosen rate; if that fails, retry at slightly smaller rates.
 
-    For a large plant the sampled peak at each rate sizes the grid bound's steps."""
+    The sampled peak at each rate sizes the grid bound's steps; one Lyapunov SDP (small plants) is
+    compiled once for every rate tried."""
     attempts: list[str] = []
+    sdp = LyapunovSDP(A) if A.shape[0] <= EXACT_STATES and choice.kappa != 1.0 else None
 
     def certify(rate: float) -> ExponentialBound:
-        if samples is None or choice.kappa == 1.0:  # small plant, or M = 1 expected: no samples needed
+        if choice.kappa == 1.0:  # M = 1 expected: no samples needed
             return certify_exponential_bound(A, rate, sdp)
         peak = samples.peak(rate)
         return certify_exponential_bound(A, rate, sdp, estimate=None if peak is None else peak[0])
@@ -733,35 +721,29 @@ class RateCurve:
     rates
         The rates rho' (increasing, in (0, rho]).
     M
-        M(rho') = sqrt(kappa(rho')) of the Lyapunov SDP (:class:`~hfo_analysis.certify.LyapunovSDP`,
-        floating point, 1 where rho' <= -log_norm(A)); ``inf`` where the SDP is not solved.
-    M_sampled
-        sup_t ||e^{At}|| e^{rho' t} sampled (:func:`~hfo_analysis.constants.sampled_exponential_peak`):
-        a lower bound of the best M(rho').
+        M(rho'): 1 where rho' <= -log_norm(A), else the sampled sup_t ||e^{At}|| e^{rho' t} of
+        :class:`~hfo_analysis.certify.ExponentialSamples` (an estimate: a lower bound of the best
+        M(rho'), which the certified grid bound follows within a few percent); ``inf`` where the
+        samples do not reach the peak.
     r
         The radius above Theorem 1 with M(rho'): M ||B|| d_U / rho' (2 - e^{-rho' tau_min} + q^{ell/2}),
-        the objective :func:`~hfo_analysis.constants.choose_rate` minimises.
+        the objective :func:`~hfo_analysis.constants.choose_rate` minimises; no certificate of
+        ||e^{At}|| <= M e^{-rho' t} gives a smaller r at rho'.
     r_proof
         The same with e^{-rho' tau_max} (the limit of the bound of Theorem 1).
-    r_sampled
-        r with M_sampled: no certificate of ||e^{At}|| <= M e^{-rho' t} gives a smaller r at rho'.
     method
         How the curves were computed.
     """
 
     rates: NDArray[np.float64]
     M: NDArray[np.float64]
-    M_sampled: NDArray[np.float64]
     r: NDArray[np.float64]
     r_proof: NDArray[np.float64]
-    r_sampled: NDArray[np.float64]
     method: str
 
 
-def rate_curve(
-    A: NDArray[np.float64], constants: HFOConstants, ratios: ArrayLike | None = None, *, peak_points: int = 400
-) -> RateCurve:
-    """r(rho') and M(rho') on a grid of rho'/rho, with the same SDP and formula as :func:`choose_rate`
+def rate_curve(A: NDArray[np.float64], constants: HFOConstants, ratios: ArrayLike | None = None) -> RateCurve:
+    """r(rho') and M(rho') on a grid of rho'/rho, with the same samples and formula as :func:`choose_rate`
     (the curve of the report's rate figure).
 
     Parameters
@@ -773,8 +755,6 @@ def rate_curve(
     ratios
         Values of rho'/rho in (0, 1]; by default :data:`RATE_RATIOS` (plus 1 when A is not
         defective) plus the chosen ratio ``constants.choice.ratio``.
-    peak_points
-        Uniform samples of each :func:`~hfo_analysis.constants.sampled_exponential_peak`.
     """
     spectrum = constants.spectrum
     if ratios is None:
@@ -784,15 +764,8 @@ def rate_curve(
     if ratios.ndim != 1 or ratios.size == 0 or np.any(ratios <= 0) or np.any(ratios > 1):
         raise ProblemError("ratios: expected a non-empty vector of values in (0, 1]")
     rates = np.sort(ratios) * spectrum.rho
-    if A.shape[0] <= EXACT_STATES:
-        sdp = LyapunovSDP(A)
-        M = np.array([_sdp_estimate(sdp, rate, spectrum) for rate in rates])
-        M_sampled = np.array([sampled_exponential_peak(A, rate, points=peak_points).value for rate in rates])
-        how = "M = sqrt(kappa) of the Lyapunov SDP (cvxpy + Clarabel, floats, not verified)"
-    else:  # no SDP for large plants: M is the sampled peak of one set of samples of ||e^(At)||
-        samples = exponential_samples(A, spectrum)
-        M = M_sampled = np.array([_sampled_estimate(samples, rate, spectrum) for rate in rates])
-        how = f"M = the sampled peak ({EXACT_STATES}+ states: no SDP; ExponentialSamples, not verified)"
+    samples = exponential_samples(A, spectrum)
+    M = np.array([_sampled_estimate(samples, rate, spectrum) for rate in rates])
     timing, factor = constants.timing, contraction_factor(constants.steps, constants.ell)
     scale = (constants.norm_B, constants.diameter.value)
 
@@ -802,21 +775,14 @@ def rate_curve(
     return RateCurve(
         rates=rates,
         M=M,
-        M_sampled=M_sampled,
         r=radius(M, "r"),
         r_proof=radius(M, "r_proof"),
-        r_sampled=radius(M_sampled, "r"),
-        method=f"{rates.size} rates; {how}, M_sampled = sampled sup ||e^(At)|| e^(rho' t); r from radius_formula",
+        method=f"{rates.size} rates; M = the sampled peak of ExponentialSamples (not verified); r from radius_formula",
     )
 
 
-def _sdp_estimate(sdp: LyapunovSDP, rate: float, spectrum: SpectralInfo) -> float:
-    """M(rho') of a small plant: 1 where :func:`identity_certifies`, else sqrt(kappa) of the SDP."""
-    return 1.0 if identity_certifies(rate, spectrum.log_norm) else math.sqrt(sdp.solve(rate).kappa)
-
-
 def _sampled_estimate(samples: ExponentialSamples, rate: float, spectrum: SpectralInfo) -> float:
-    """M(rho') of a large plant: 1 where :func:`identity_certifies`, else the sampled peak (inf if not reached)."""
+    """M(rho'): 1 where :func:`identity_certifies`, else the sampled peak (inf if not reached)."""
     if identity_certifies(rate, spectrum.log_norm):
         return 1.0
     peak = samples.peak(rate)
@@ -1180,16 +1146,10 @@ def compute_constants(problem: FOProblem) -> HFOConstants:
     diameter = problem.input_set.diameter()
     norm_B = float(np.linalg.norm(plant.B, 2))
     factor = contraction_factor(steps, ell)
-    if plant.n <= EXACT_STATES:
-        sdp = LyapunovSDP(plant.A)
-        choice = choose_rate(plant.A, spectrum, problem.timing.tau_min, factor, sdp)
-        bound, attempts = _certify_choice(plant.A, choice, sdp)
-        peak = sampled_exponential_peak(plant.A, bound.rate)
-    else:
-        samples = exponential_samples(plant.A, spectrum)
-        choice = choose_rate(plant.A, spectrum, problem.timing.tau_min, factor, samples=samples)
-        bound, attempts = _certify_choice(plant.A, choice, None, samples)
-        peak = sampled_peak_from(samples, bound)
+    samples = exponential_samples(plant.A, spectrum)
+    choice = choose_rate(plant.A, spectrum, problem.timing.tau_min, factor, samples)
+    bound, attempts = _certify_choice(plant.A, choice, samples)
+    peak = sampled_peak_from(samples, bound)
     norm_B_upper = spectral_norm_upper(plant.B)
     diameter_upper = _diameter_upper(problem.input_set, diameter)
     radii = _radii(problem, bound, norm_B_upper, diameter_upper, steps, ell)

@@ -34,15 +34,15 @@ Shifted LQR
     equation of (A + rho' I, B, I, w I) over a grid of (rho', w), ranked by r with the sampled
     peak as M; its best gain is certified beside the finalists.
 Local search
-    Above :data:`~hfo_analysis.certify.EXACT_STATES` states, where compute_constants certifies M
-    within a few percent of the sampled peak, a (1 + lambda) search over K itself around each of
-    the best few certified gains (adaptive relative step), ranked by r with the sampled peak as M;
-    the best few gains it finds are certified.
+    Last (after the NLP), since compute_constants certifies M close to the sampled peak (the grid
+    bound, 0.2 % to 5 % above it): a (1 + lambda) search over K itself around each of the best
+    few certified gains (adaptive relative step), ranked by r with the sampled peak as M; the best
+    few gains it finds are certified.
 NLP refinement
-    Up to :data:`~hfo_analysis.design_nlp.NLP_MAX_STATES` states, where compute_constants certifies M
-    by a quadratic Lyapunov certificate, a CasADi NLP over (K, P, rho') from the best certified gain
-    (:func:`~hfo_analysis.design_nlp.refine_gain`: the bilinear Lyapunov inequality, M = sqrt(cond P)
-    and H_K, L, q of the pre-fed problem, r as objective, IPOPT with capped iterations and time).
+    Up to :data:`~hfo_analysis.design_nlp.NLP_MAX_STATES` states, a CasADi NLP over (K, P, rho') from
+    the best certified gain (:func:`~hfo_analysis.design_nlp.refine_gain`: the bilinear Lyapunov
+    inequality, M = sqrt(cond P) and H_K, L, q of the pre-fed problem, r as objective, IPOPT with
+    capped iterations and time).
 Certification
     :func:`~hfo_analysis.constants.compute_constants` of the pre-fed problem (M certified in exact
     rationals, r in ball arithmetic) for the best candidates of each family, the local search's or
@@ -141,7 +141,7 @@ REFINE_EVALUATIONS = 80
 SHIFT_FACTORS = tuple(float(f) for f in np.geomspace(0.01, 1.0, 9))
 SHIFT_WEIGHTS = tuple(float(w) for w in np.geomspace(1e-4, 1e2, 7))
 
-#: Starts of the local search (plants above EXACT_STATES states): the best certified gains for which
+#: Starts of the local search: the best certified gains for which
 #: Theorem 1 applies, at most this many ...
 LOCAL_STARTS = 2
 
@@ -713,7 +713,7 @@ def _shifted_lqr(
 
     A + B K + rho' I is Hurwitz with (A + B K + rho' I)^T P + P (A + B K + rho' I) <= -I, so the
     gain certifies rho' with M <= sqrt(cond P): the -kappa B^T P family of a Lyapunov P. Used above
-    EXACT_STATES states, where the sampled peak is what compute_constants certifies."""
+    EXACT_STATES states, where it stands in for the Lyapunov-gain SDP."""
     A1, B1 = T1.T @ problem.plant.A @ T1, T1.T @ problem.plant.B
     eye, inputs = np.eye(A1.shape[0]), np.eye(B1.shape[1])
     best: _Candidate | None = None
@@ -843,7 +843,7 @@ def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float
     """min over rho' = :data:`LOCAL_RATIOS` rho(A + B K) of r with M the sampled peak of
     ||e^{(A + B K) t}|| e^{rho' t} (:class:`~hfo_analysis.certify.ExponentialSamples`, at most
     :data:`LOCAL_SAMPLES` samples spaced for :data:`LOCAL_HORIZON`, shared by the rates): what
-    compute_constants certifies within a few percent above EXACT_STATES states. inf where A + B K
+    compute_constants certifies within 0.2 % to 5 % (the grid bound). inf where A + B K
     is not Hurwitz or Theorem 1's q fails."""
     A_cl = problem.plant.A + problem.plant.B @ K
     factor = screener.factor(A_cl) if np.all(np.isfinite(A_cl)) else None
@@ -941,7 +941,7 @@ def design_prefeedback(
     >>> from hfo_analysis import load_problem
     >>> design = design_prefeedback(load_problem("problems/paper_section6.toml"), 1.0)
     >>> design.achieved, round(design.r, 2), design.family  # Section VI: eta = 1 is out of reach
-    (False, 54.01, 'lyapunov+nlp')
+    (False, 41.9, 'lyapunov+nlp+local')
     """
     eta = _validate_eta(eta)
     if method not in DESIGN_METHODS:
@@ -1032,8 +1032,8 @@ def _certify(
 ) -> tuple[list[_Final], list[TradeoffPoint], bool, NLPRefinement | None]:
     """compute_constants of K = 0 (if A is Hurwitz), of the finalists and of a refinement of the
     best of them (for which Theorem 1 applies): up to NLP_MAX_STATES states the NLP over (K, P, rho')
-    (:func:`~hfo_analysis.design_nlp.refine_gain`), above EXACT_STATES states the local search; with
-    the trade-off points, whether the local search ran and the NLP's outcome (None if it did not run)."""
+    (:func:`~hfo_analysis.design_nlp.refine_gain`), then the local search; with the trade-off
+    points, whether the local search ran and the NLP's outcome (None if it did not run)."""
     candidates, screener = search.candidates, search.screener
     points = [
         TradeoffPoint(c.screen.decay_rate, c.screen.r, c.screen.M, c.screen.rate, False, "sweep", c.family, c.parameter)
@@ -1057,12 +1057,6 @@ def _certify(
     if not finals:
         raise ProblemError("design: no candidate gain gave a Hurwitz A + B K with computable constants")
     top = min(finals, key=lambda final: final.key)
-    searched = problem.plant.n > EXACT_STATES and top.family != "open_loop" and not top.failing
-    if searched:
-        report("local search over K around the best certified gains")
-        for local in _local_finals(problem, screener, finals):
-            finals.append(local)
-            points.append(_point(local.constants, local.family, math.nan))
     refinement = None
     if problem.plant.n <= NLP_MAX_STATES and not top.failing:
         report("NLP refinement over (K, P, rho') from the best certified gain (CasADi + IPOPT)")
@@ -1071,6 +1065,12 @@ def _certify(
         if refined is not None:
             finals.append(refined)
             points.append(_point(refined.constants, refined.family, math.nan))
+    searched = top.family != "open_loop" and not top.failing
+    if searched:
+        report("local search over K around the best certified gains")
+        for local in _local_finals(problem, screener, finals):
+            finals.append(local)
+            points.append(_point(local.constants, local.family, math.nan))
     return finals, points, searched, refinement
 
 

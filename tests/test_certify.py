@@ -15,6 +15,7 @@ from hfo_analysis.certify import (
     arb_upper,
     as_fmpq_mat,
     certify_exponential_bound,
+    certify_lyapunov_bound,
     dc_gain_enclosure,
     exact_dc_gain,
     exponential_enclosure,
@@ -187,8 +188,8 @@ def test_gain_sdp_beats_the_open_loop_and_its_ray_keeps_the_bound() -> None:
 
 
 @pytest.mark.parametrize("rate", [0.5, 1.2, 2.0, 2.5])
-def test_certified_bound_dominates_brute_force_sampling(rate: float) -> None:
-    bound = certify_exponential_bound(JORDAN, rate)
+def test_lyapunov_bound_dominates_brute_force_sampling(rate: float) -> None:
+    bound = certify_lyapunov_bound(JORDAN, rate)
     assert bound.certified
     assert rate * (1 - 1e-3) <= bound.rate <= rate
     assert _sampled_sup(JORDAN, bound.rate, t_max=40 / (3 - bound.rate)) <= bound.M
@@ -209,8 +210,20 @@ def test_certified_bound_on_random_non_normal_matrices(seed: int) -> None:
     assert _sampled_sup(A, bound.rate, t_max=60 / (rho - bound.rate)) <= bound.M
 
 
+@pytest.mark.parametrize("rate", [1.2, 2.0, 2.5])
+def test_certified_bound_is_the_smaller_of_grid_and_lyapunov(rate: float) -> None:
+    """Small plants: the certified M is at most the exactly verified Lyapunov M and at least the
+    brute-force sampled supremum; on the non-normal Jordan chain the grid bound wins, within 5 %."""
+    sampled = _sampled_sup(JORDAN, rate, t_max=40 / (3 - rate))
+    bound = certify_exponential_bound(JORDAN, rate, estimate=sampled)  # the estimate sizes the grid steps
+    lyapunov = certify_lyapunov_bound(JORDAN, rate)
+    assert bound.certified and lyapunov.certified
+    assert sampled <= bound.M <= lyapunov.M
+    assert bound.M <= 1.05 * sampled < lyapunov.M
+
+
 def test_tampered_certificates_are_rejected() -> None:
-    bound = certify_exponential_bound(JORDAN, 1.5)
+    bound = certify_lyapunov_bound(JORDAN, 1.5)
     P, rate, kappa, lower = bound.P, bound.rate, bound.kappa, bound.lower
     assert verify_lyapunov_certificate(JORDAN, P, rate, kappa, lower).holds
     scaled = verify_lyapunov_certificate(JORDAN, 0.5 * P, rate, kappa, 1)

@@ -72,7 +72,8 @@ def independent_radius(problem: FOProblem, K: np.ndarray, M: float, rate: float)
 def dense_transient_peak(A_cl: np.ndarray, rate: float, t_end: float, points: int = 4000) -> float:
     """max over a dense grid of ||expm(A_cl t)||_2 e^{rate t} (direct expm at each time)."""
     times = np.linspace(0.0, t_end, points)
-    return max(np.linalg.norm(scipy.linalg.expm(A_cl * t), 2) * math.exp(rate * t) for t in times)
+    shifted = A_cl + rate * np.eye(A_cl.shape[0])  # ||e^{A t}|| e^{rate t} = ||e^{(A + rate I) t}||
+    return max(np.linalg.norm(scipy.linalg.expm(shifted * t), 2) for t in times)
 
 
 def check_design(problem: FOProblem, design: PreFeedbackDesign) -> None:
@@ -186,8 +187,9 @@ def test_above_max_sdp_states_auto_designs_without_the_sdp_and_lyapunov_refuses(
     check_design(section6, design)
     assert "no Lyapunov-gain SDP" in design.method
     assert design.open_loop is not None and design.r_certified_upper < design.open_loop.radii.upper["r"]
-    # the SDP family helps there; the NLP refinement takes both starts to the same minimum (within 1e-5)
-    assert section6_design.r_certified_upper <= design.r_certified_upper * (1 + 1e-5)
+    # with or without the SDP family, the NLP and the local search end within the issue's 1.05 of each other
+    assert section6_design.r_certified_upper <= design.r_certified_upper * 1.05
+    assert design.r_certified_upper <= section6_design.r_certified_upper * 1.05
 
 
 def test_scalar_unstable_plant_is_stabilised() -> None:
@@ -455,7 +457,7 @@ def test_nlp_refinement_lowers_the_certified_r_of_a_structured_gain(make_random_
     assert refined.radii.certified and refined.bound.certified and refined.theorem1_applies
     assert refined.radii.upper["r"] < start.radii.upper["r"]
     rate, decay = refined.rho_used, -np.max(np.linalg.eigvals(A_cl).real)
-    assert dense_transient_peak(A_cl, rate, 30.0 / (decay - rate)) <= refined.M * (1 + 1e-12)
+    assert dense_transient_peak(A_cl, rate, 30.0 / max(decay - rate, 0.02 * decay)) <= refined.M * (1 + 1e-12)
     assert independent_radius(problem, refinement.K, refined.M, rate) == pytest.approx(refined.radii.r, rel=1e-9)
 
 
@@ -463,7 +465,7 @@ def test_section6_design_is_refined_and_passes_the_independent_checks(section6: 
     """The NLP refinement runs on Section VI (n = 4) and its certified design passes check_design."""
     design = design_prefeedback(section6, 1.0, method="lyapunov")
     assert "NLP refinement over (K, P, rho')" in design.method
-    assert design.family == "lyapunov+nlp"
+    assert design.family.startswith("lyapunov+")
     check_design(section6, design)
     lyapunov = min(p.r for p in design.tradeoff if p.certified and p.shape == "lyapunov")
     assert design.r <= lyapunov

@@ -9,6 +9,7 @@ import re
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+import scipy.linalg
 from conftest import ROOT, SECTION6
 from matplotlib.lines import Line2D
 from matplotlib.text import Text
@@ -161,20 +162,30 @@ def test_arc_is_drawn_versus_t_or_j(section6, arc, versus, tmp_path) -> None:
 # -- r and M against rho' ------------------------------------------------------------------------------
 
 
-def test_rate_curve_is_minimised_at_rho_used(constants, curve) -> None:
+def test_rate_curve_is_minimised_at_rho_used(section6, constants, curve) -> None:
     rates = curve.rates
     best = int(np.argmin(curve.r))
     spacing = max(np.diff(rates)[max(best - 1, 0) : best + 1])
     assert abs(rates[best] - constants.rho_used) <= spacing
-    assert curve.r[best] == pytest.approx(constants.radii.r, rel=1e-5)
+    assert curve.r[best] <= constants.radii.r <= 1.005 * curve.r[best]  # certified M: the grid bound, 0.5 % above
     assert np.all(rates > 0) and np.all(rates < constants.rho)  # A is defective: rho itself is excluded
     # r = M ||B|| d_U / rho' (2 - e^{-rho' tau_min} + q^{ell/2}), Section VI data by hand
     q = 1 - 2 * 0.35 * 0.08 + 0.35**2 * constants.steps.L**2
     finite = np.isfinite(curve.M)
     expected = curve.M * 30.0 / rates * (2 - np.exp(-0.15 * rates) + q**1.5)
     np.testing.assert_allclose(curve.r[finite], expected[finite], rtol=1e-12)
-    # the sampled peak is attained, so it never exceeds a valid M (SDP tolerance aside)
-    assert np.all(curve.M_sampled[finite] <= curve.M[finite] * (1 + 1e-6))
+    # M(rho') is a sampled sup: at most the certified M at rho_used, and within 2 % of a dense
+    # brute-force sampling (direct expm, SVD norms) at every rate
+    chosen = int(np.argmin(np.abs(rates - constants.rho_used)))
+    assert curve.M[chosen] <= constants.M * (1 + 1e-9)
+    for index in range(0, rates.size, 10):
+        shifted = section6.plant.A + rates[index] * np.eye(4)
+        horizon = 40.0 / (3.0 - rates[index])  # the polynomial factors of the Jordan block have decayed
+        step, power, dense = scipy.linalg.expm(shifted * horizon / 4000), np.eye(4), 1.0
+        for _ in range(4000):  # powers of one expm, SVD norms
+            power = step @ power
+            dense = max(dense, np.linalg.norm(power, 2))
+        assert 0.98 * dense <= curve.M[index] <= 1.001 * dense
     assert curve.M[0] == 1.0  # rho' <= -log_norm(A): P = I
 
 

@@ -20,6 +20,7 @@ from hfo_analysis.constants import compute_constants
 from hfo_analysis.convergence import closed_loop_verdict
 from hfo_analysis.hypotheses import THEOREM1_HYPOTHESES
 from hfo_analysis.model import Sampling
+from hfo_analysis.rounding import rounded_decimal
 
 PERTURBED = ROOT / "problems" / "paper_section6_perturbed.toml"
 
@@ -146,7 +147,8 @@ def test_section6_pdf_pages_and_key_numbers(section6):
     # problem + summary, constants, hypotheses, verdicts + error figure, arc + rate figures, appendices
     assert pdf_pages(pdf) == 7
     text = pdf_text(pdf)
-    assert "r ≤ 101.7" in text and "101.667" not in text  # one rounding of r everywhere
+    r = result["constants"]["r_certified_upper"]
+    assert f"r ≤ {rounded_decimal(r, 4, 'up')}" in text and f"{r:.6g}" not in text  # one rounding of r everywhere
     assert "hfo report" in text and "hfo_analysis 0.1.0" in text and " UTC " in text  # how to reproduce it
     assert "DESIGN.md" not in text and "tunerho" not in text and "…" not in text and "gammaˆ2" not in text
     assert "Theorem 1 does not apply" in text

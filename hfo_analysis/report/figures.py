@@ -571,11 +571,6 @@ def plot_error(
 # -- r and M against the rate rho' (computed by constants.rate_curve) ---------------------------------
 
 
-def _sampled_curve(axis: Axes, x: NDArray[np.float64], y: NDArray[np.float64], label: str, gid: str) -> None:
-    """A sampled (estimated, not certified) curve on a log y axis: dotted grey."""
-    axis.semilogy(x, y, color="0.45", ls=":", lw=1.4, label=label, gid=gid)
-
-
 def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") -> Figure:
     """Why rho' was chosen: r(rho') (top) and M(rho') (bottom), log axes, with rho_used marked.
 
@@ -594,25 +589,22 @@ def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") 
     Returns
     -------
     Figure
-        Lines with gids ``r``, ``r_sampled`` (top), ``M``, ``M_sampled`` (bottom) and markers
-        ``r_chosen``, ``M_chosen``.
+        Lines with gids ``r`` (top), ``M`` (bottom) and markers ``r_chosen``, ``M_chosen``.
     """
     figure, (ax_r, ax_m) = plt.subplots(2, 1, figsize=FIGURE_SIZE, sharex=True, layout="constrained")
     rates = curve.rates
     finite = np.isfinite(curve.r) & np.isfinite(curve.r_proof)
     excess = float(np.max(curve.r_proof[finite] / curve.r[finite] - 1)) if np.any(finite) else math.nan
     proof = rf"; $r_{{\mathrm{{proof}}}}$ at most {100 * excess:.2g}% above" if math.isfinite(excess) else ""
-    ax_r.semilogy(rates, curve.r, color=_COLORS[0], lw=1.5, label=rf"$r(\rho')$ with the Lyapunov $M${proof}", gid="r")
-    _sampled_curve(
-        ax_r, rates, curve.r_sampled, r"$r(\rho')$ with the sampled $M$: no certificate gives less", "r_sampled"
-    )
+    ax_r.semilogy(rates, curve.r, color=_COLORS[0], lw=1.5, label=rf"$r(\rho')$ with the sampled $M${proof}", gid="r")
     radii = constants.radii
     certified = constants.bound.certified
     rate_text = math_number(constants.rho_used, 4, "down" if certified else "nearest")
     chosen = rf"chosen $\rho' = {rate_text}$: {_radius_label(radii)}"
     ax_r.plot([constants.rho_used], [radii.r], "o", color=_COLORS[3], ms=6, label=chosen, gid="r_chosen")
-    ax_m.semilogy(rates, curve.M, color=_COLORS[1], lw=1.5, label=r"$M(\rho') = \sqrt{\kappa}$ (Lyapunov SDP)", gid="M")
-    _sampled_curve(ax_m, rates, curve.M_sampled, r"$\sup_t\,\|e^{At}\|\,e^{\rho' t}$ (sampled)", "M_sampled")
+    ax_m.semilogy(
+        rates, curve.M, color=_COLORS[1], lw=1.5, label=r"$\sup_t\,\|e^{At}\|\,e^{\rho' t}$ (sampled)", gid="M"
+    )
     M_label = rf"$M = {math_number(constants.M, 4, 'up' if certified else 'nearest')}$ " + (
         "(certified)" if certified else "(NOT certified)"
     )
@@ -627,7 +619,7 @@ def bound_figure(curve: RateCurve, constants: HFOConstants, *, title: str = "") 
         _legend_above(axis, columns=2)
     finite_r = curve.r[np.isfinite(curve.r)]
     if finite_r.size:  # the minimum matters, not the blow-up as rho' -> rho: show two decades above it
-        low = min(float(np.min(curve.r_sampled)), float(np.min(finite_r)), radii.r)
+        low = min(float(np.min(finite_r)), radii.r)
         ax_r.set_ylim(0.6 * low, min(100 * low, 3 * float(np.max(finite_r))))
     ax_r.set_ylabel(r"radius $r$")
     ax_m.set_ylabel("$M$")

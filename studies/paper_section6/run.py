@@ -371,7 +371,7 @@ untracked `{TIMING}`); every number below comes from that run (`results.json`), 
    A sound factor is ||I - gamma Qu|| = {c["contraction_factor"]:.4g}. Command: `hfo constants problems/paper_section6.toml`.
 3. **A is defective**, one Jordan block at -3 (algebraic multiplicity {c["algebraic_multiplicity"]}, geometric
    {c["geometric_multiplicity"]}): no finite M gives ||e^(At)|| <= M e^(-3t). We use rho' = {c["rho_used"]:.4g}, the rho'
-   that minimises r, with M = {c["M"]:.4g} ({"certified in exact rational arithmetic" if c["M_certified"] else "NOT certified"}; sampled sup {c["M_sampled"]:.4g}, an estimate).
+   that minimises r, with M = {c["M"]:.4g} ({"certified" if c["M_certified"] else "NOT certified"}: {c["provenance"]["M"]["method"].split("; ")[1].split(":")[0]}; sampled sup {c["M_sampled"]:.4g}, an estimate).
    Command: `hfo constants problems/paper_section6.toml`, `hfo plot problems/paper_section6.toml --kind bound -o rate.png`.
 4. **r says little about the observed error.** r = {c["r"]:.4g} (r_proof = {c["r_proof"]:.4g}, the radius the proof supports with
    tau_max; r_any_input = {c["r_any_input"]:.4g}, what any input sequence in U would give; all certified upper bounds) against a

@@ -23,9 +23,10 @@ Exact elimination and the SDP (about n^4 conic entries) stop scaling at a few do
 checks (a Cholesky factorisation with Rump's error bound, :func:`is_positive_definite_float`) and
 the grid bound :func:`grid_exponential_bound` of sup_t ||e^{At}|| e^{rho' t}: a ball-arithmetic
 enclosure of one exponential e^{Ah}, products with rounding-error bounds, verified norms near the
-peak, and the logarithmic norm between grid points. It is certified and within a few percent of
-the sampled peak, where a Lyapunov matrix P gives only sqrt(cond P) (:func:`lyapunov_equation_bound`,
-kept as a fall-back).
+peak, and a chord bound (or the logarithmic norm) between grid points. It is certified and within
+about 0.2 % of the sampled peak, where a Lyapunov matrix P gives only sqrt(cond P)
+(:func:`lyapunov_equation_bound`, kept as a fall-back); :func:`certify_exponential_bound` uses it
+at every size.
 """
 
 from __future__ import annotations
@@ -105,19 +106,9 @@ FLOAT_IDENTITY_BACKOFF = 1e-4
 #: Working precision (bits) of the ball-arithmetic enclosure of e^{A h}.
 ENCLOSURE_PRECISION = 64
 
-#: (log-norm + rho') h of the grid bound: the bound's excess between grid points is e^{this}.
-GRID_TOLERANCE = 0.02
-
-#: The grid bound's tolerance up to FINE_GRID_STATES states, where its products cost little
-#: (Section VI: M within 0.2 % of the sampled peak instead of 4.5 %).
-FINE_GRID_TOLERANCE = 0.001
-
-#: Largest plant given FINE_GRID_TOLERANCE.
-FINE_GRID_STATES = 60
-
-#: Most products of a grid bound at FINE_GRID_TOLERANCE (a stiff A, whose weighted norm stays near its
-#: peak for many fine steps, then takes GRID_TOLERANCE).
-FINE_GRID_STEPS = 600
+#: (log-norm + rho') h of the grid bound: its smallest step's excess is e^{this}; the chord bound
+#: keeps the excess of longer steps below GRID_TARGET_SLACK times this (relative).
+GRID_TOLERANCE = 0.001
 
 #: The grid bound takes the longest step whose bound stays this multiple of its tolerance
 #: (relative) above the estimate.
@@ -723,7 +714,10 @@ def is_positive_definite_float(S: NDArray[np.float64], radius: float = 0.0) -> b
     diagonal = np.diag(S)
     if np.any(diagonal <= 0):
         return False
-    scale = math.ldexp(1.0, -math.frexp(float(diagonal.max()))[1])
+    exponent = math.frexp(float(diagonal.max()))[1]
+    if exponent < -1000:  # a (sub)normal diagonal this small cannot be scaled to one: undecided
+        return False
+    scale = math.ldexp(1.0, -exponent)
     scaled, radius = S * scale, radius * scale
     gamma = rounding_gamma(n + 1)
     alpha = gamma / (1.0 - 2.0 * gamma)
@@ -984,6 +978,26 @@ def _grid_bound(M: float, rate: float, certified: bool, method: str) -> Exponent
     return ExponentialBound(M, float(rate), certified, method, None, math.nan, math.nan, float(rate))
 
 
+def _second_derivative_bound(
+    shift: NDArray[np.float64],
+    norm_shift: float,
+    rate: float,
+    current: NDArray[np.float64],
+    weight: float,
+    drift: float,
+) -> float:
+    """A float >= ||(A + rate I)^2 X|| for the weighted product X = e^{(A + rate I) t} (the true one),
+    given its computed ``current`` (X ~ weight current, within ``drift``), ``shift`` = fl(A + rate I)
+    and ``norm_shift`` >= ||A + rate I||: the products' rounding bounded by :func:`product_error`,
+    fl(A + rate I)'s by u rate per diagonal entry."""
+    first = shift @ current
+    second = shift @ first
+    norm_fl = norm_shift + UNIT_ROUNDOFF * rate
+    computed = frobenius_upper(second) + product_error(shift, first) + norm_fl * product_error(shift, current)
+    shift_error = (norm_shift + norm_fl) * UNIT_ROUNDOFF * rate * frobenius_upper(current)
+    return ((computed + shift_error) * weight + norm_shift**2 * drift) * SAFETY
+
+
 def grid_exponential_bound(
     A: NDArray[np.float64],
     rate: float,
@@ -991,13 +1005,18 @@ def grid_exponential_bound(
     estimate: float | None = None,
     max_steps: int = GRID_STEPS,
     log_norm: float | None = None,
-    tolerance: float | None = None,
+    tolerance: float = GRID_TOLERANCE,
 ) -> ExponentialBound:
     """A certified M with ||e^{At}|| <= M e^{-rate t} for all t >= 0, close to the true supremum.
 
     With A_s = A + rate I, sup_t ||e^{A_s t}|| is bounded on consecutive intervals [t, t + H] by
-    ||e^{A_s t}|| sup_{s <= H} ||e^{A_s s}||, until a time T with ||e^{A_s T}|| <= 1, after which
-    the norm never exceeds its maximum on [0, T] (e^{A_s t} = e^{A_s s} (e^{A_s T})^q). Rigour:
+    the smaller of ||e^{A_s t}|| sup_{s <= H} ||e^{A_s s}|| and the chord bound
+    max(||X||, ||e^{A_s H} X||) + H^2 / 8 sup_{s <= H} ||e^{A_s s}|| ||A_s^2 X|| (X = e^{A_s t}:
+    f(s) = e^{A_s s} X is within H^2 / 8 sup ||f''|| of its chord, whose norm is at most that of its
+    ends by convexity, and f'' = e^{A_s s} A_s^2 X), until a time T with ||e^{A_s T}|| <= 1, after which
+    the norm never exceeds its maximum on [0, T] (e^{A_s t} = e^{A_s s} (e^{A_s T})^q). The chord bound
+    lets the steps near the peak be long, about sqrt(8 tolerance / ||A_s^2 X||), where the first needs
+    tolerance / (log-norm + rate). Rigour:
 
     * e^{A h} is enclosed by ball arithmetic (:func:`exponential_enclosure`), with h chosen so that
       sup_{s <= h} ||e^{A_s s}|| <= e^{(mu + rate) h} = e^{tolerance}, mu a verified upper bound
@@ -1026,9 +1045,9 @@ def grid_exponential_bound(
     log_norm
         :func:`log_norm_upper` of A when the caller has it (computed otherwise).
     tolerance
-        (log-norm + rate) h, the bound's relative excess near the peak is about e^{tolerance};
-        by default FINE_GRID_TOLERANCE up to FINE_GRID_STATES states (GRID_TOLERANCE if that needs
-        more than FINE_GRID_STEPS products), GRID_TOLERANCE above.
+        (log-norm + rate) h; the bound's relative excess over the supremum is about
+        GRID_TARGET_SLACK tolerance (0.07 % to 0.2 % on the banded plants of 50 to 500 states, the
+        Section VI chain and its pre-fed loops).
     """
     # The loop below is one rigorous induction over the products (bound so far, propagated error,
     # current product): its state stays together in one function.
@@ -1043,19 +1062,6 @@ def grid_exponential_bound(
         return failed("the logarithmic norm of A is not verified")
     if growth <= 0:
         return _grid_bound(1.0, rate, True, "verified log-norm(A) + rho' <= 0, so M = 1")
-    if tolerance is None:  # fine first where products are cheap; coarse if it needs too many
-        if n <= FINE_GRID_STATES:
-            fine = grid_exponential_bound(
-                A,
-                rate,
-                estimate=estimate,
-                max_steps=min(max_steps, FINE_GRID_STEPS),
-                log_norm=growth - rate,
-                tolerance=FINE_GRID_TOLERANCE,
-            )
-            if fine.certified:
-                return fine
-        tolerance = GRID_TOLERANCE
     h = tolerance / growth
     transition, error = exponential_enclosure(A, h)
     if not math.isfinite(error):
@@ -1063,21 +1069,28 @@ def grid_exponential_bound(
     start = np.random.default_rng(0).normal(size=n)
     ladder, sups = _ladder(transition, error, rate, h, start, tolerance)
     target = max(1.0, (estimate or 1.0) * (1 + GRID_TARGET_SLACK * tolerance))
+    shift = A + rate * np.eye(n)
+    norm_shift = (spectral_norm_bound(A, power_norm_estimate(A, start)[0]) + rate) * SAFETY
     current, vector = np.eye(n), start
-    here, peak, units, errors, tight = 1.0, 1.0, 0, 0.0, 0
+    here, peak, units, errors, tight, weight, drift = 1.0, 1.0, 0, 0.0, 0, 1.0, 0.0
     for steps in range(1, max_steps + 1):
+        curvature = _second_derivative_bound(shift, norm_shift, rate, current, weight, drift)
+        allowance = GRID_TARGET_SLACK * tolerance * target  # the chord bound's excess kept below this
+
+        def chord_excess(level: int, curvature: float = curvature) -> float:
+            return (2**level * h) ** 2 / 8 * sups[level] * curvature * SAFETY
+
         level = 0
-        while level + 1 < LADDER_LEVELS and here * sups[level + 1] <= target:
+        while level + 1 < LADDER_LEVELS and (here * sups[level + 1] <= target or chord_excess(level + 1) <= allowance):
             level += 1
-        peak = max(peak, here * sups[level])
-        target = max(target, peak)
+        previous, covered = here, max(peak, here * sups[level])  # covered: a bound up to the next point
         F, delta = ladder[level]
         local = delta * frobenius_upper(current) + product_error(F, current)
         current = F @ current
         units += 2**level
         weight = _times_exp(1.0, rate * units * h) * SAFETY
         errors += weight * local * SAFETY
-        drift = peak * errors * SAFETY  # every error propagated over a time already bounded by peak
+        drift = covered * errors * SAFETY  # every error propagated over a time already bounded by covered
         here = frobenius_upper(current) * weight + drift
         if here > 1.0:
             estimate_here, vector = power_norm_estimate(current, vector, tolerance=1e-8)
@@ -1086,6 +1099,8 @@ def grid_exponential_bound(
                 tight += 1
         if not math.isfinite(here):
             return failed("a bound is not finite")
+        peak = max(peak, min(previous * sups[level], max(previous, here) + chord_excess(level)))
+        target = max(target, peak)
         if here <= 1.0:
             return _grid_bound(
                 peak * SAFETY,
@@ -1094,7 +1109,7 @@ def grid_exponential_bound(
                 f"grid bound of sup ||e^(At)|| e^(rho' t) up to t = {units * h:.4g} where it is <= 1 ({steps} "
                 f"products, {tight} verified norms): e^(A h) enclosed by ball arithmetic (python-flint), "
                 "products and norms with rigorous floating-point error bounds, between grid points "
-                "e^((log-norm + rho') h); certified",
+                "the chord bound or e^((log-norm + rho') h); certified",
             )
     return failed(f"the weighted norm is still above 1 after {max_steps} products (t = {units * h:.4g})")
 
@@ -1111,7 +1126,7 @@ def certify_exponential_bound(
     Lyapunov SDP's sqrt(kappa) verified exactly (:func:`certify_lyapunov_bound`), and the smaller
     certified M of the two is kept (any quadratic Lyapunov function overestimates the transient
     of a non-normal A: on Section VI's Jordan chain at rho' = 0.98, sqrt(kappa) = 1.410 against a
-    sampled peak of 1.248 and a grid bound of 1.273). Above EXACT_STATES, the Lyapunov-equation bound
+    dense sampled peak of 1.2455 and a grid bound of 1.2477). Above EXACT_STATES, the Lyapunov-equation bound
     :func:`lyapunov_equation_bound` is the fall-back; no SDP, nothing of size n^4.
 
     ``A``, ``rate`` and ``sdp`` (small plants only) are those of :func:`certify_lyapunov_bound`;

@@ -35,7 +35,7 @@ Shifted LQR
     peak as M; its best gain is certified beside the finalists.
 Local search
     Last (after the NLP), since compute_constants certifies M close to the sampled peak (the grid
-    bound, 0.2 % to 5 % above it): a (1 + lambda) search over K itself around each of the best
+    bound, within about 0.2 % of it): a (1 + lambda) search over K itself around each of the best
     few certified gains (adaptive relative step), ranked by r with the sampled peak as M; the best
     few gains it finds are certified.
 NLP refinement
@@ -843,7 +843,7 @@ def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float
     """min over rho' = :data:`LOCAL_RATIOS` rho(A + B K) of r with M the sampled peak of
     ||e^{(A + B K) t}|| e^{rho' t} (:class:`~hfo_analysis.certify.ExponentialSamples`, at most
     :data:`LOCAL_SAMPLES` samples spaced for :data:`LOCAL_HORIZON`, shared by the rates): what
-    compute_constants certifies within 0.2 % to 5 % (the grid bound). inf where A + B K
+    compute_constants certifies within about 0.2 % (the grid bound). inf where A + B K
     is not Hurwitz or Theorem 1's q fails."""
     A_cl = problem.plant.A + problem.plant.B @ K
     factor = screener.factor(A_cl) if np.all(np.isfinite(A_cl)) else None

@@ -213,13 +213,13 @@ def test_certified_bound_on_random_non_normal_matrices(seed: int) -> None:
 @pytest.mark.parametrize("rate", [1.2, 2.0, 2.5])
 def test_certified_bound_is_the_smaller_of_grid_and_lyapunov(rate: float) -> None:
     """Small plants: the certified M is at most the exactly verified Lyapunov M and at least the
-    brute-force sampled supremum; on the non-normal Jordan chain the grid bound wins, within 5 %."""
+    brute-force sampled supremum; on the non-normal Jordan chain the grid bound wins, within 1 %."""
     sampled = _sampled_sup(JORDAN, rate, t_max=40 / (3 - rate))
     bound = certify_exponential_bound(JORDAN, rate, estimate=sampled)  # the estimate sizes the grid steps
     lyapunov = certify_lyapunov_bound(JORDAN, rate)
     assert bound.certified and lyapunov.certified
     assert sampled <= bound.M <= lyapunov.M
-    assert bound.M <= 1.05 * sampled < lyapunov.M
+    assert bound.M <= 1.01 * sampled < lyapunov.M
 
 
 def test_tampered_certificates_are_rejected() -> None:
@@ -334,7 +334,7 @@ def test_grid_bound_dominates_dense_sampling_and_is_close_to_it(n: int, ratio: f
     for _ in times:
         sampled.append(np.linalg.norm(power, 2))
         power = step @ power
-    assert max(sampled) <= bound.M <= 1.1 * max(sampled)
+    assert max(sampled) <= bound.M <= 1.01 * max(sampled)
 
 
 def test_grid_bound_of_a_normal_matrix_is_one() -> None:

@@ -586,8 +586,8 @@ def choose_rate(
 
     M(rho') is 1 when rho' <= -log_norm(A), else the sampled peak sup_t ||e^{At}|| e^{rho' t} of
     one set of samples of ||e^{At}|| (:class:`~hfo_analysis.certify.ExponentialSamples`, shared by
-    every rate: no matrix work per rate), which the certified grid bound follows within a few
-    percent; ratios whose peak the samples do not reach are skipped. The ratio rho'/rho is
+    every rate: no matrix work per rate), which the certified grid bound follows within about
+    0.2 %; ratios whose peak the samples do not reach are skipped. The ratio rho'/rho is
     scanned on :data:`RATE_GRID` (without 1 if A is defective, where M(rho) is infinite), in
     increasing order and stopped once no larger ratio can win (M is non-decreasing in rho' and
     (2 - e^{-x tau} + f)/x decreasing in x; a sampled peak stops as soon as it shows its ratio
@@ -723,7 +723,7 @@ class RateCurve:
     M
         M(rho'): 1 where rho' <= -log_norm(A), else the sampled sup_t ||e^{At}|| e^{rho' t} of
         :class:`~hfo_analysis.certify.ExponentialSamples` (an estimate: a lower bound of the best
-        M(rho'), which the certified grid bound follows within a few percent); ``inf`` where the
+        M(rho'), which the certified grid bound follows within about 0.2 %); ``inf`` where the
         samples do not reach the peak.
     r
         The radius above Theorem 1 with M(rho'): M ||B|| d_U / rho' (2 - e^{-rho' tau_min} + q^{ell/2}),

@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..certify import (
+    SDP_SOLVER_OPTIONS,
     as_fmpq,
     as_fmpq_mat,
     fmpq_to_float,
@@ -502,7 +503,7 @@ class CertificateSDP:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)  # an inaccurate status counts as infeasible
-                self.problem.solve(solver=cp.CLARABEL)
+                self.problem.solve(solver=cp.CLARABEL, **SDP_SOLVER_OPTIONS)
         except cp.SolverError:
             return None
         if self.problem.status != cp.OPTIMAL or self.P.value is None:

@@ -77,6 +77,12 @@ __all__ = [
     "certify",
     "verify_certificate",
     "is_negative_semidefinite",
+    "congruence",
+    "multiplier_map",
+    "multiplier_term",
+    "rounded_multipliers",
+    "inequality_matrix",
+    "to_float",
 ]
 
 #: Steps j paired with step i in the constraints between steps: |i - j| <= MAX_LAG.
@@ -482,14 +488,14 @@ class CertificateSDP:
             dim = ineq.dim
             if id(ineq.state) not in old_maps:
                 old = to_float(ineq.state)
-                old_maps[id(ineq.state)] = (old, _congruence(old) @ P_vec)
+                old_maps[id(ineq.state)] = (old, congruence(old) @ P_vec)
             old, old_form = old_maps[id(ineq.state)]
             new = to_float(ineq.new_state)
-            total = fmpq_to_float(ineq.growth) * (_congruence(new) @ P_vec) - self.c2 * old_form
+            total = fmpq_to_float(ineq.growth) * (congruence(new) @ P_vec) - self.c2 * old_form
             if ineq.remainder > 0:
                 total = total + (fmpq_to_float(ineq.remainder) * self.p) * (old.T @ old).ravel(order="F")
             if ineq.groups:
-                total = total + _multiplier_map(to_float(ineq.left), to_float(ineq.right), ineq) @ lam
+                total = total + multiplier_map(ineq.left, ineq.right, ineq.groups, ineq.multipliers) @ lam
             matrix = cp.reshape(total, (dim, dim), order="F")
             constraints.append((matrix + matrix.T) / 2 << -MARGIN * np.eye(dim))
             for incoming, outgoing in ineq.balances:
@@ -511,24 +517,30 @@ class CertificateSDP:
         multipliers = [np.zeros(lam.shape) if lam.value is None else np.maximum(lam.value, 0.0) for lam in self.lam]
         return self.P.value, multipliers, 0.0 if self.p.value is None else float(self.p.value)
 
+    def verify(self, solution, c2: flint.fmpq) -> bool:
+        """:func:`verify_certificate` of these inequalities."""
+        return verify_certificate(self.inequalities, solution, c2)
 
-def _congruence(X: NDArray[np.float64]) -> NDArray[np.float64]:
+
+def congruence(X: NDArray[np.float64]) -> NDArray[np.float64]:
     """The matrix of P -> X^T P X on column-major vectors: vec(X^T P X) = (X^T kron X^T) vec(P).
 
     One constant matrix per inequality compiles far faster in cvxpy than the product of expressions."""
     return np.kron(X.T, X.T)
 
 
-def _multiplier_map(
-    left: NDArray[np.float64], right: NDArray[np.float64], ineq: PeriodInequality
+def multiplier_map(
+    left: flint.fmpq_mat, right: flint.fmpq_mat, groups: tuple[int, ...], count: int
 ) -> NDArray[np.float64]:
-    """The matrix of lambda -> vec(sym(sum_r lambda_{group(r)} left_r^T right_r)) (column-major)."""
+    """The matrix of lambda -> vec(sym(sum_r lambda_{group(r)} left_r^T right_r)) (column-major, ``count``
+    multipliers), in floating point."""
+    left, right = to_float(left), to_float(right)
     dim = left.shape[1]
     outer = np.einsum("ri,rj->rij", left, right)
     outer = 0.5 * (outer + outer.transpose(0, 2, 1))
-    grouped = np.zeros((ineq.multipliers, dim, dim))
-    np.add.at(grouped, np.asarray(ineq.groups), outer)
-    return grouped.transpose(0, 2, 1).reshape(ineq.multipliers, dim * dim).T
+    grouped = np.zeros((count, dim, dim))
+    np.add.at(grouped, np.asarray(groups), outer)
+    return grouped.transpose(0, 2, 1).reshape(count, dim * dim).T
 
 
 def _dyadic(value: float) -> flint.fmpq:
@@ -562,26 +574,46 @@ def is_negative_semidefinite(matrix: flint.fmpq_mat) -> bool:
     return all(coefficient >= 0 for coefficient in flint.fmpz_mat(rows).charpoly().coeffs())
 
 
-def verify_inequality(
-    ineq: PeriodInequality, P: flint.fmpq_mat, multipliers: NDArray[np.float64], c2: flint.fmpq, p: flint.fmpq
-) -> bool:
-    """Decide one inequality exactly for rational P, p >= lambda_max(P) and the multipliers rounded to dyadics."""
+def rounded_multipliers(
+    multipliers: NDArray[np.float64], balances: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]
+) -> list[flint.fmpq]:
+    """The multipliers rounded to dyadics, each balance restored exactly where rounding broke it (the
+    sector multiplier, outgoing[0] with no incoming part, takes up the deficit)."""
     lam = [_dyadic(value) for value in multipliers]
-    for incoming, outgoing in ineq.balances:
+    for incoming, outgoing in balances:
         deficit = sum((lam[i] for i in incoming), flint.fmpq(0)) - sum((lam[i] for i in outgoing), flint.fmpq(0))
-        if deficit > 0:  # rounding: the sector multiplier (outgoing[0], no incoming part) takes it up
+        if deficit > 0:
             lam[outgoing[0]] += deficit
+    return lam
+
+
+def multiplier_term(
+    left: flint.fmpq_mat, right: flint.fmpq_mat, groups: tuple[int, ...], lam: list[flint.fmpq]
+) -> flint.fmpq_mat:
+    """sym(sum_r lam_{group(r)} left_r^T right_r) in exact rationals."""
+    if not groups:
+        return flint.fmpq_mat(left.ncols(), left.ncols())
+    scaled = flint.fmpq_mat([[lam[group] * v for v in row] for group, row in zip(groups, right.table(), strict=True)])
+    cross = left.transpose() * scaled
+    return (cross + cross.transpose()) * flint.fmpq(1, 2)
+
+
+def inequality_matrix(
+    ineq: PeriodInequality, P: flint.fmpq_mat, lam: list[flint.fmpq], c2: flint.fmpq, p: flint.fmpq
+) -> flint.fmpq_mat:
+    """The matrix of the inequality for rational P, p >= lambda_max(P) and multipliers (exact)."""
     state, new_state = ineq.state, ineq.new_state
     total = ineq.growth * (new_state.transpose() * P * new_state) - c2 * (state.transpose() * P * state)
     if ineq.remainder > 0:
         total += ineq.remainder * p * (state.transpose() * state)
-    if ineq.groups:
-        scaled = flint.fmpq_mat(
-            [[lam[group] * v for v in row] for group, row in zip(ineq.groups, ineq.right.table(), strict=True)]
-        )
-        cross = ineq.left.transpose() * scaled
-        total += (cross + cross.transpose()) * flint.fmpq(1, 2)
-    return is_negative_semidefinite(total)
+    return total + multiplier_term(ineq.left, ineq.right, ineq.groups, lam)
+
+
+def verify_inequality(
+    ineq: PeriodInequality, P: flint.fmpq_mat, multipliers: NDArray[np.float64], c2: flint.fmpq, p: flint.fmpq
+) -> bool:
+    """Decide one inequality exactly for rational P, p >= lambda_max(P) and the multipliers rounded to dyadics."""
+    return is_negative_semidefinite(inequality_matrix(ineq, P, rounded_multipliers(multipliers, ineq.balances), c2, p))
 
 
 def verify_certificate(inequalities: list[PeriodInequality], solution, c2: flint.fmpq) -> bool:
@@ -662,22 +694,17 @@ def incremental_certificate(
         if any(facts.free)
         else "sector and firm nonexpansiveness of the projection between steps"
     )
-    return certify(inequalities, lift.state_dim, rate_lower, method)
+    return certify(CertificateSDP(inequalities, lift.state_dim), rate_lower, method)
 
 
-def certify(
-    inequalities: list[PeriodInequality],
-    state_dim: int,
-    rate_lower: float,
-    method: str,
-    search: ContractionSearch = THOROUGH,
-) -> IncrementalCertificate | None:
-    """Solve the inequalities (smallest c found, :func:`bisect_contraction`) and verify them exactly.
+def certify(sdp, rate_lower: float, method: str, search: ContractionSearch = THOROUGH) -> IncrementalCertificate | None:
+    """Solve ``sdp`` (smallest c found, :func:`bisect_contraction`) and verify the solution exactly.
 
-    The solution at the best c is verified first, then re-solved at the contractions BACKOFFS above
-    it; a certificate that fails every verification is returned with ``certified=False``.
+    ``sdp`` has ``solve(c)`` (a solution with P first, or ``None``) and ``verify(solution, c^2)``
+    (:class:`CertificateSDP`, :class:`~.chain.ChainSDP`). The solution at the best c is verified
+    first, then re-solved at the contractions BACKOFFS above it; a certificate that fails every
+    verification is returned with ``certified=False``.
     """
-    sdp = CertificateSDP(inequalities, state_dim)
     found = bisect_contraction(sdp.solve, rate_lower, search)
     if found is None:
         return None
@@ -688,7 +715,7 @@ def certify(
         if attempt is None:
             continue
         c2 = as_fmpq(c * c)
-        if verify_certificate(inequalities, attempt, c2):
+        if sdp.verify(attempt, c2):
             return IncrementalCertificate(
                 sqrt_upper(c2), attempt[0], True, method + " (S-procedure SDP, verified exactly in rationals)"
             )

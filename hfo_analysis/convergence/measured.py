@@ -49,6 +49,7 @@ from ..certify import (
     symmetric_eigenvalue_bounds,
 )
 from ..model import SIMULTANEITY_TOLERANCE, HybridFO
+from .chain import ChainSDP, CountChain, count_chain
 from .incremental import (
     ContractionSearch,
     IncrementalCertificate,
@@ -68,13 +69,10 @@ __all__ = ["measured_certificate", "measured_lifting"]
 
 #: Cells per tau_comp of the reset interval, and most cells, of each cover tried in turn (a finer
 #: cover only when the coarser one proves no contraction below 1).
-COVERS = ((1, 3), (4, 8))
+COVERS = ((4, 8),)
 
 #: Contractions tried: one SDP solve, just below 1, decides (the SDPs are large; no growth bound above 1).
 MEASURED_SEARCH = ContractionSearch(fractions=(0.999,), refine_steps=0, growth_bounds=())
-
-#: Largest lifted dimension n + m (k_max + 1) certified (beyond it the SDP takes too long).
-MAX_LIFTED_DIMENSION = 48
 
 #: Steps paired in the constraints between steps (fewer than for held samples: more inequalities).
 MEASURED_LAG = 2
@@ -160,9 +158,10 @@ class _Exponentials:
             return arb_upper(second + flint.arb(as_fmpq(rounding)))
 
 
-def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq) -> PeriodInequality:
+def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq, group: int) -> PeriodInequality:
     """``ineq`` with xi+ increased by rho, ||rho|| <= radius ||x||: on (zeta, rho) with the constraint
-    radius^2 ||x||^2 - ||rho||^2 >= 0, or beyond MAX_BLOCK_DIMENSION through Young's inequality."""
+    radius^2 ||x||^2 - ||rho||^2 >= 0 (multiplier ``group``), or beyond MAX_BLOCK_DIMENSION through
+    Young's inequality."""
     width, N = ineq.dim, ineq.state.nrows()
     if width + n > MAX_BLOCK_DIMENSION:
         if radius == 0:
@@ -174,7 +173,6 @@ def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq) -> Period
     state = blocks([[ineq.state, 0]], [N], dims)
     new_state = blocks([[ineq.new_state, 0]], [N], dims) + blocks([[0, 1], [0, 0]], [n, N - n], [width, n])
     extended = [blocks([[rows, 0]], [rows.nrows()], dims) for rows in (ineq.left, ineq.right)]
-    group = ineq.multipliers
     return replace(
         ineq,
         new_state=new_state,
@@ -185,23 +183,10 @@ def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq) -> Period
     )
 
 
-def _vertex_inequalities(
-    exponentials: _Exponentials,
-    vertices: list[float],
-    counts: IterationCounts,
-    lift: PeriodLifting,
-    facts: ProjectionFacts,
-    rate: float,
-) -> list[PeriodInequality]:
-    """Per count and per vertex of a cell that can hold it, with the largest remainder of those cells.
-
-    The inequality of a count is built once (on the lifting without the flow, whose new state
-    is linear in ``keep``); each vertex adds its flow F~ x to the new state.
-    """
-    n, m = exponentials.n, exponentials.m
-    base = {k: preconditioned(period_inequality(lift, k, facts, MEASURED_LAG), lift, rate) for k in counts.all}
-    maps, roundings = zip(*(exponentials.vertex(r) for r in vertices), strict=True)
-    radius: dict[tuple[int, int], flint.fmpq] = {}  # (count, vertex) -> remainder bound
+def _remainders(exponentials: _Exponentials, vertices: list[float], counts: IterationCounts) -> dict:
+    """(count, vertex) -> the largest remainder bound of the cells at the vertex that can hold the count."""
+    roundings = [exponentials.vertex(r)[1] for r in vertices]
+    radius: dict[tuple[int, int], flint.fmpq] = {}
     if len(vertices) == 1:
         radius = {(k, 0): as_fmpq(roundings[0]) for k in _cell_counts(counts, vertices[0], 0.0)}
     for j, (low, high) in enumerate(zip(vertices[:-1], vertices[1:], strict=True)):
@@ -209,12 +194,46 @@ def _vertex_inequalities(
         for k in _cell_counts(counts, 0.5 * (low + high), 0.5 * (high - low) * (1 + 1e-12)):
             for vertex in (j, j + 1):
                 radius[k, vertex] = max(radius.get((k, vertex), bound), bound)
-    inequalities: list[PeriodInequality] = []
-    for (k, vertex), bound in sorted(radius.items()):
-        keep = blocks([[maps[vertex]], [0]], [n, m], [n + m])
-        ineq = replace(base[k], new_state=base[k].new_state + keep * base[k].state)
-        inequalities.append(with_remainder(ineq, n, bound))
-    return inequalities
+    return radius
+
+
+def _count_chains(
+    exponentials: _Exponentials,
+    vertices: list[float],
+    counts: IterationCounts,
+    lift: PeriodLifting,
+    facts: ProjectionFacts,
+    rate: float,
+) -> list[CountChain]:
+    """Per count, its chain (:mod:`.chain`) with one closure per vertex of a cell that can hold it,
+    with the largest remainder of those cells.
+
+    The constraints of a count are built once (on the lifting without the flow, whose new state
+    is linear in ``keep``); each vertex adds its flow F~ x to the new state.
+    """
+    n, m = exponentials.n, exponentials.m
+    maps = [exponentials.vertex(r)[0] for r in vertices]
+    radius = _remainders(exponentials, vertices, counts)
+    chains = []
+    for k in sorted({k for k, _ in radius}):
+        base = preconditioned(period_inequality(lift, k, facts, MEASURED_LAG), lift, rate)
+        ends = [vertex for count, vertex in sorted(radius) if count == k]
+        empty = flint.fmpq_mat(0, base.dim)
+        objectives = []
+        for vertex in ends:
+            keep = blocks([[maps[vertex]], [0]], [n, m], [n + m])
+            objectives.append(
+                replace(
+                    base, new_state=base.new_state + keep * base.state, left=empty, right=empty, groups=(), balances=()
+                )
+            )
+        chain = count_chain(base, objectives, lift.state_dim, m)
+        closures = tuple(
+            with_remainder(end, n, radius[k, vertex], chain.multipliers + i)
+            for i, (end, vertex) in enumerate(zip(chain.closures, ends, strict=True))
+        )
+        chains.append(replace(chain, closures=closures, multipliers=chain.multipliers + len(closures)))
+    return chains
 
 
 def measured_certificate(
@@ -224,24 +243,22 @@ def measured_certificate(
 
     As :func:`~hfo_analysis.convergence.incremental.incremental_certificate`, with the norm-bounded
     cover of the period maps of the module notes, on the covers of COVERS in turn (the first that
-    certifies c < 1, otherwise the last); ``None`` (not attempted) when the lifted dimension
-    n + m (k_max + 1) exceeds MAX_LIFTED_DIMENSION, or when no c < 1 is feasible.
+    certifies c < 1, otherwise the last), each count's inequalities as a chain (:mod:`.chain`);
+    ``None`` when no c < 1 is feasible.
     """
-    if model.A.shape[0] + model.Qu.shape[0] * (counts.k_max + 1) > MAX_LIFTED_DIMENSION:
-        return None
     lift = measured_lifting(model)
     facts = projection_facts(model, lift, u)
     exponentials = _Exponentials(model)
     certificate = None
     for per_step, most in COVERS:
         vertices = _vertices(counts, per_step, most)
-        inequalities = _vertex_inequalities(exponentials, vertices, counts, lift, facts, rate_lower)
+        chains = _count_chains(exponentials, vertices, counts, lift, facts, rate_lower)
         method = (
             f"measured samples over every period length ({max(1, len(vertices) - 1)} cells with rigorous "
             "exponential bounds) and "
             "the projection inequalities between steps"
         )
-        certificate = certify(inequalities, lift.state_dim, rate_lower, method, MEASURED_SEARCH)
+        certificate = certify(ChainSDP(chains, lift.state_dim), rate_lower, method, MEASURED_SEARCH)
         if certificate is not None and certificate.certified and certificate.contraction < 1:
             return certificate
     return certificate

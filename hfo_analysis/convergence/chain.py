@@ -1,0 +1,302 @@
+"""The lifted period inequalities as chains of small LMIs: blocks independent of the count.
+
+The inequality of count k (:mod:`.incremental`) is a quadratic form M(P, lambda) in
+zeta = (x, eta_1, ..., eta_k), one block of columns per step (after the preconditioning the step
+blocks still enter each constraint only through that step's increment). Every constraint g_l
+involves at most L + 1 consecutive step blocks (the constraints between steps pair steps at most
+a lag apart; L is read off the data) and x only through y = B x, B a basis of the rows the
+constraints apply to x (the inner iterations see x only through the held input and the sample,
+rank r <= 2 m, found exactly by row reduction); the objective ||x+||_P^2 - c^2 ||x||_P^2 involves x
+and the last step only (plus the remainder's columns, :mod:`.measured`). The sparsity graph is
+thus chordal with the cliques C_j = y + steps {j, ..., j + L}, j = 1, ..., J = max(1, k - L), and
+the closure x + step k, on a path; by the chordal decomposition of negative semidefinite matrices
+(Agler, Helton, McCullough and Rodman 1988; Grone, Johnson, Sa and Wolkowicz 1984; Vandenberghe
+and Andersen 2015, Sec. 9) M <= 0 iff M is a sum of negative semidefinite matrices each supported
+on one clique. With the constraints split among the cliques (each to the first clique holding it,
+Q_j their sum) that reads: there are storage matrices S_j on the separators (S_0 = 0; S_j on
+y + steps {j + 1, ..., j + L} for j < J, S_J on y + step k) with
+
+    Q_j + S_j - S_{j-1} <= 0 on C_j  (the links, j = 1..J),
+    ||x+||_P^2 - c^2 ||x||_P^2 - S_J(B x, eta_k) <= 0 on x + step k  (the closure),
+
+a dissipation inequality per step with the storage V_j = S_j. Embedded in zeta (y = B x), the
+storages telescope: the sum of all blocks is M, so each block <= 0 implies M <= 0 (this is what the
+exact verification checks, block by block, with the same rational S_j on both sides). For one
+count and one objective the chain is equivalent to the lifted LMI; the vertices of
+:mod:`.measured` differ only in the objective (their flow and remainder), so the vertices of a
+count share its links, storages and multipliers, and each adds only its closure (a small
+restriction: in the lifted form each vertex had its own multipliers). The links have dimension
+r + (L + 1) m and the closures N + m (+ n for a remainder), whatever k.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import cvxpy as cp
+import flint
+import numpy as np
+import scipy.sparse
+
+from ..certify import SDP_SOLVER_OPTIONS, as_fmpq, fmpq_to_float, rounded_fmpq_mat
+from .incremental import (
+    MARGIN,
+    ROUNDING_BITS,
+    PeriodInequality,
+    blocks,
+    congruence,
+    inequality_matrix,
+    is_negative_semidefinite,
+    multiplier_map,
+    multiplier_term,
+    rounded_multipliers,
+    to_float,
+)
+
+__all__ = ["Link", "CountChain", "count_chain", "ChainSDP"]
+
+
+@dataclass(frozen=True)
+class Link:
+    """One link of a chain: sum_l lambda_l g_l over its constraints, plus S_j - S_{j-1}.
+
+    ``left``, ``right`` and ``groups`` are those of :class:`~.incremental.PeriodInequality` on the
+    link's coordinates (y, its steps), the groups indexing the count's multipliers; ``passed`` and
+    ``received`` are the link coordinates of the storage it passes on (S_j) and of the one it
+    receives (S_{j-1}, ``None`` for the first link).
+    """
+
+    dim: int
+    left: flint.fmpq_mat
+    right: flint.fmpq_mat
+    groups: tuple[int, ...]
+    passed: tuple[int, ...]
+    received: tuple[int, ...] | None
+
+
+@dataclass(frozen=True)
+class CountChain:
+    """The chain of one count: its links, and one closure per objective (module notes).
+
+    ``closures`` are inequalities on (x, last step, their own columns) with their own groups
+    (indices after the links' ones, ``multipliers`` in all); each receives the last storage through
+    ``received``, the map from (x, last step) to the storage's coordinates (y = B x, the last step).
+    """
+
+    count: int
+    multipliers: int
+    balances: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]
+    links: tuple[Link, ...]
+    closures: tuple[PeriodInequality, ...]
+    received: flint.fmpq_mat
+
+
+def _step_blocks(ineq: PeriodInequality, N: int, m: int) -> tuple[list[int], list[int]]:
+    """Per group, the first and last step block (1..k) its rows touch (0 for x alone)."""
+    k = ineq.count
+    first, last = [k + 1] * ineq.multipliers, [0] * ineq.multipliers
+    for rows in (ineq.left, ineq.right):
+        for r, group in enumerate(ineq.groups):
+            for b in range(1, k + 1):
+                if any(rows[r, c] != 0 for c in range(N + (b - 1) * m, N + b * m)):
+                    first[group], last[group] = min(first[group], b), max(last[group], b)
+    return [f if f <= k else 0 for f in first], last
+
+
+def _columns(matrix: flint.fmpq_mat, columns: list[int], rows: list[int] | None = None) -> flint.fmpq_mat:
+    rows = range(matrix.nrows()) if rows is None else rows
+    table = [[matrix[r, c] for c in columns] for r in rows]
+    return flint.fmpq_mat(table) if table else flint.fmpq_mat(0, len(columns))
+
+
+def _plant_basis(ineq: PeriodInequality, N: int) -> tuple[flint.fmpq_mat, list[int]]:
+    """(B, pivots): the reduced row echelon basis of the rows the constraints apply to x, and its pivot
+    columns (a row v of that space is exactly sum_i v[pivots[i]] B_i)."""
+    rows = _columns(ineq.left, list(range(N))).table() + _columns(ineq.right, list(range(N))).table()
+    if not rows:
+        return flint.fmpq_mat(0, N), []
+    echelon, rank = flint.fmpq_mat(rows).rref()
+    basis = _columns(echelon, list(range(N)), list(range(rank)))
+    pivots = [next(c for c in range(N) if basis[i, c] != 0) for i in range(rank)]
+    return basis, pivots
+
+
+def count_chain(base: PeriodInequality, closures: list[PeriodInequality], N: int, m: int) -> CountChain:
+    """The chain of ``base`` (the constraints of one count on (x, step blocks)) with one closure per
+    objective in ``closures`` (inequalities without base's constraints, on base's columns and possibly
+    more after the step blocks, with their own groups numbered from base's count on).
+
+    Raises ``ValueError`` when an objective involves a step other than the last.
+    """
+    k = base.count
+    first, last = _step_blocks(base, N, m)
+    span = max((hi - lo for lo, hi in zip(first, last, strict=True) if lo > 0), default=0)
+    J = max(1, k - span)
+    clique = [min(max(lo, 1), J) for lo in first]
+    basis, pivots = _plant_basis(base, N)
+    r = len(pivots)
+
+    def coordinates(j: int) -> tuple[list[int], list[int]]:
+        """(columns of zeta, reduced columns): y by its pivots, then the steps of link j."""
+        steps = [N + (b - 1) * m + c for b in range(j, min(j + span, k) + 1) for c in range(m)]
+        return pivots + steps, steps
+
+    def local(j: int, steps: range) -> tuple[int, ...]:
+        return tuple(range(r)) + tuple(r + (b - j) * m + c for b in steps for c in range(m))
+
+    links = []
+    for j in range(1, J + 1):
+        rows = [i for i, group in enumerate(base.groups) if clique[group] == j]
+        columns, _ = coordinates(j)
+        links.append(
+            Link(
+                len(columns),
+                _columns(base.left, columns, rows),
+                _columns(base.right, columns, rows),
+                tuple(base.groups[i] for i in rows),
+                local(j, range(j + 1, j + span + 1)) if j < J else local(j, range(k, k + 1)),
+                local(j, range(j, j + span)) if j > 1 else None,
+            )
+        )
+    ends = [_closure(ineq, base.dim, N, m) for ineq in closures]
+    received = blocks([[basis, 0, 0], [0, 1, 0]], [r, m], [N, m, ends[0].dim - N - m])
+    multipliers = max(base.multipliers, *(ineq.multipliers for ineq in closures))
+    return CountChain(k, multipliers, base.balances, tuple(links), tuple(ends), received)
+
+
+def _closure(ineq: PeriodInequality, width: int, N: int, m: int) -> PeriodInequality:
+    """``ineq`` restricted to x, the last step block and its own extra columns."""
+    columns = list(range(N)) + list(range(width - m, ineq.dim))
+    outside = range(N, width - m)
+    for matrix in (ineq.new_state, ineq.left, ineq.right):
+        if any(matrix[i, c] != 0 for i in range(matrix.nrows()) for c in outside):
+            raise ValueError("count_chain: an objective involves a step other than the last")
+    return PeriodInequality(
+        ineq.count,
+        _columns(ineq.new_state, columns),
+        _columns(ineq.state, columns),
+        _columns(ineq.left, columns),
+        _columns(ineq.right, columns),
+        ineq.groups,
+        (),
+        ineq.growth,
+        ineq.remainder,
+    )
+
+
+def _embedding(positions: tuple[int, ...], dim: int) -> scipy.sparse.csr_matrix:
+    """The matrix of S -> vec(E^T S E) (column-major) with E selecting ``positions`` of ``dim``."""
+    size = len(positions)
+    rows = [positions[a] + dim * positions[b] for b in range(size) for a in range(size)]
+    return scipy.sparse.csr_matrix((np.ones(size * size), (rows, range(size * size))), shape=(dim * dim, size * size))
+
+
+def _embedded(S: flint.fmpq_mat, positions: tuple[int, ...], dim: int) -> flint.fmpq_mat:
+    """E^T S E in exact rationals."""
+    table = [[flint.fmpq(0)] * dim for _ in range(dim)]
+    for a, i in enumerate(positions):
+        for b, j in enumerate(positions):
+            table[i][j] = S[a, b]
+    return flint.fmpq_mat(table)
+
+
+class ChainSDP:
+    """Find P >= I, multipliers and storages for every chain; c^2 a parameter (compiled once).
+
+    The blocks are small already: Clarabel's chordal decomposition is off (it only adds cones)."""
+
+    def __init__(self, chains: list[CountChain], state_dim: int) -> None:
+        self.chains = chains
+        self.c2 = cp.Parameter(nonneg=True)
+        self.P = cp.Variable((state_dim, state_dim), symmetric=True)
+        self.p = cp.Variable(nonneg=True)
+        self.lam = [cp.Variable(chain.multipliers, nonneg=True) for chain in chains]
+        self.storage = [
+            [cp.Variable((len(link.passed), len(link.passed)), symmetric=True) for link in chain.links]
+            for chain in chains
+        ]
+        constraints = [self.P >> np.eye(state_dim)]
+        if any(end.remainder > 0 for chain in chains for end in chain.closures):
+            constraints.append(self.P << self.p * np.eye(state_dim))
+        P_vec = cp.vec(self.P, order="F")
+        for chain, lam, storage in zip(chains, self.lam, self.storage, strict=True):
+            vecs = [cp.vec(S, order="F") for S in storage]
+            for j, link in enumerate(chain.links):
+                total = _embedding(link.passed, link.dim) @ vecs[j]
+                if link.received is not None:
+                    total = total - _embedding(link.received, link.dim) @ vecs[j - 1]
+                if link.groups:
+                    total = total + multiplier_map(link.left, link.right, link.groups, lam.size) @ lam
+                constraints.append(_negative(total, link.dim))
+            for end in chain.closures:
+                total = self._objective(end, P_vec) - congruence(to_float(_received(chain, end.dim))) @ vecs[-1]
+                if end.groups:
+                    total = total + multiplier_map(end.left, end.right, end.groups, lam.size) @ lam
+                constraints.append(_negative(total, end.dim))
+            for incoming, outgoing in chain.balances:
+                if incoming:
+                    constraints.append(cp.sum(lam[list(incoming)]) <= cp.sum(lam[list(outgoing)]))
+        self.problem = cp.Problem(cp.Minimize(0), constraints)
+
+    def _objective(self, end: PeriodInequality, P_vec):
+        """vec(growth new^T P new - c^2 old^T P old + remainder p old^T old)."""
+        old, new = to_float(end.state), to_float(end.new_state)
+        total = fmpq_to_float(end.growth) * (congruence(new) @ P_vec) - self.c2 * (congruence(old) @ P_vec)
+        if end.remainder > 0:
+            total = total + (fmpq_to_float(end.remainder) * self.p) * (old.T @ old).ravel(order="F")
+        return total
+
+    def solve(self, c: float):
+        """(P, multipliers, p, storages) at contraction ``c``, or ``None`` when the solver finds none."""
+        self.c2.value = c * c
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # an inaccurate status counts as infeasible
+                self.problem.solve(solver=cp.CLARABEL, **SDP_SOLVER_OPTIONS, chordal_decomposition_enable=False)
+        except cp.SolverError:
+            return None
+        if self.problem.status != cp.OPTIMAL or self.P.value is None:
+            return None
+        multipliers = [np.zeros(lam.shape) if lam.value is None else np.maximum(lam.value, 0.0) for lam in self.lam]
+        storages = [[S.value for S in storage] for storage in self.storage]
+        return self.P.value, multipliers, 0.0 if self.p.value is None else float(self.p.value), storages
+
+    def verify(self, solution, c2: flint.fmpq) -> bool:
+        """Decide exactly that P > 0, p I >= P (with a remainder) and every block of every chain is <= 0."""
+        P_float, multipliers, p_float, storages = solution
+        P = rounded_fmpq_mat((P_float + P_float.T) / 2, ROUNDING_BITS)
+        if not is_negative_semidefinite(-P) or P.det() == 0:
+            return False
+        p = as_fmpq(p_float * (1 + 1e-9))
+        if any(end.remainder > 0 for chain in self.chains for end in chain.closures):
+            if not is_negative_semidefinite(P - p * blocks([[1]], [P.nrows()], [P.nrows()])):
+                return False
+        for chain, values, storage in zip(self.chains, multipliers, storages, strict=True):
+            lam = rounded_multipliers(values, chain.balances)
+            S = [rounded_fmpq_mat((value + value.T) / 2, ROUNDING_BITS) for value in storage]
+            for j, link in enumerate(chain.links):
+                total = multiplier_term(link.left, link.right, link.groups, lam)
+                total += _embedded(S[j], link.passed, link.dim)
+                if link.received is not None:
+                    total -= _embedded(S[j - 1], link.received, link.dim)
+                if not is_negative_semidefinite(total):
+                    return False
+            for end in chain.closures:
+                received = _received(chain, end.dim)
+                last = received.transpose() * S[-1] * received
+                if not is_negative_semidefinite(inequality_matrix(end, P, lam, c2, p) - last):
+                    return False
+        return True
+
+
+def _received(chain: CountChain, dim: int) -> flint.fmpq_mat:
+    """The map from a closure's coordinates to the last storage's: ``chain.received`` and zeros on the
+    closure's own columns beyond it."""
+    rows, columns = chain.received.nrows(), chain.received.ncols()
+    return blocks([[chain.received, 0]], [rows], [columns, dim - columns])
+
+
+def _negative(total, dim: int):
+    matrix = cp.reshape(total, (dim, dim), order="F")
+    return (matrix + matrix.T) / 2 << -MARGIN * np.eye(dim)

@@ -164,12 +164,16 @@ class ConvergenceVerdict:
 def _pattern_evaluator(model: HybridFO, lin: Linearization, maps: dict[int, NDArray[np.float64]]):
     """Spectral radius per period of a timed pattern (measured: the maps at the pattern's own periods)."""
 
+    measured: dict[tuple[int, float], NDArray[np.float64]] = {}  # patterns repeat periods (bounds of the LP)
+
     def evaluate(timing: PeriodicPattern) -> float:
-        factors = (
-            [period_map(model, lin, k, r) for k, r in zip(timing.counts, timing.periods, strict=True)]
-            if model.sampling is Sampling.MEASURED
-            else [maps[k] for k in timing.counts]
-        )
+        if model.sampling is Sampling.MEASURED:
+            for k, r in zip(timing.counts, timing.periods, strict=True):
+                if (k, r) not in measured:
+                    measured[k, r] = period_map(model, lin, k, r)
+            factors = [measured[k, r] for k, r in zip(timing.counts, timing.periods, strict=True)]
+        else:
+            factors = [maps[k] for k in timing.counts]
         product = factors[0]
         for factor in factors[1:]:
             product = factor @ product

@@ -118,9 +118,9 @@ def slowest_pattern(
     best: PatternWitness | None = None
     checks = 0
 
-    def consider(pattern: tuple[int, ...], product: NDArray[np.float64]) -> None:
+    def consider(pattern: tuple[int, ...], radius: float) -> None:
+        """Accept ``pattern`` (of linearised radius ``radius`` per period) if it beats the best and is admissible."""
         nonlocal best, checks
-        radius = spectral_radius(product) ** (1.0 / len(pattern))
         if (best is not None and radius <= best.radius_per_period * (1 + 1e-12)) or checks >= MAX_TIMING_CHECKS:
             return
         checks += 1
@@ -131,7 +131,7 @@ def slowest_pattern(
                 best = PatternWitness(timing, exact)
 
     for k in counts.constant or counts.all:
-        consider((k,), scaled[k])
+        consider((k,), spectral_radius(scaled[k]))
     level = []
     for k in counts.all:
         interval = step(start, k)
@@ -146,15 +146,16 @@ def slowest_pattern(
                 following = step(interval, k)
                 if following is None:
                     continue
-                child = scaled[k] @ product
-                children.append(((*pattern, k), child, following))
+                children.append(((*pattern, k), scaled[k] @ product, following))
         if not children:
             break
-        for pattern, product, _ in children:
+        products = np.stack([product for _, product, _ in children])  # batched: one LAPACK call per level
+        bounds = np.linalg.norm(products, 2, axis=(1, 2)) ** (1.0 / length)
+        radii = np.max(np.abs(np.linalg.eigvals(products)), axis=1) ** (1.0 / length)
+        for (pattern, _, _), radius in zip(children, radii, strict=True):
             if len(set(pattern)) > 1:
-                consider(pattern, product)
+                consider(pattern, float(radius))
         floor = 0.0 if best is None else best.radius_per_period
-        bounds = np.array([np.linalg.norm(product, 2) ** (1.0 / length) for _, product, _ in children])
         keep = np.flatnonzero(bounds > floor * (1 + 1e-9))
         if keep.size > beam:
             keep = keep[np.argsort(-bounds[keep])[:beam]]

@@ -255,3 +255,73 @@ def test_measured_certificate_holds_on_sampled_periods(remainder, monkeypatch):
             after = np.concatenate([flow @ np.concatenate([x, u]) - lin.x, z - lin.u])
             worst = max(worst, np.sqrt((after @ P @ after) / (before @ P @ before)))
     assert worst <= c * (1 + 1e-9)
+
+
+def test_measured_chain_blocks_add_up_to_the_lifted_inequalities():
+    """The chain form (convergence/chain.py): for arbitrary rational P, p, multipliers and storages,
+    its links and each closure, embedded back in zeta (y = B x), add up exactly to the lifted
+    inequality of that vertex built directly by period_inequality (the telescoping argument)."""
+    import dataclasses
+
+    import flint
+
+    from hfo_analysis.convergence import measured
+    from hfo_analysis.convergence.chain import chain_blocks
+    from hfo_analysis.convergence.incremental import blocks, inequality_matrix, period_inequality, preconditioned
+
+    problem = dataclasses.replace(
+        two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2), timing=Timing(0.05, 0.4, 0.45)
+    )
+    model = HybridFO.from_problem(problem, sampling="measured")
+    counts, lin = iteration_counts(model), linearize(problem, model)
+    lift = measured.measured_lifting(model)
+    facts = measured.projection_facts(model, lift, lin.u)
+    exponentials = measured._Exponentials(model)
+    vertices = measured._vertices(counts, 1, 2)
+    chains = measured._count_chains(exponentials, vertices, counts, lift, facts, 0.9, True)
+    rng = np.random.default_rng(5)
+    N, m, n = lift.state_dim, lift.m, problem.plant.n
+
+    def rational(rows, cols, symmetric=False):
+        values = rng.integers(-9, 10, (rows, cols))
+        values = values + values.T if symmetric else values
+        return flint.fmpq_mat([[flint.fmpq(int(v), 8) for v in row] for row in values])
+
+    maps = [exponentials.vertex(r)[0] for r in vertices]
+    radius = measured._remainders(exponentials, vertices, counts)
+    assert max(len(chain.links) for chain in chains) >= 3  # long counts: a real chain
+    for chain in chains:
+        k = chain.count
+        base = preconditioned(period_inequality(lift, k, facts, measured.MEASURED_LAG), lift, 0.9)
+        lam = [flint.fmpq(int(v), 16) for v in rng.integers(0, 20, chain.multipliers)]
+        S = [rational(len(link.passed), len(link.passed), True) for link in chain.links]
+        P, p, c2 = rational(N, N, True), flint.fmpq(3), flint.fmpq(81, 100)
+        links, closures = chain_blocks(chain, P, lam, S, c2, p)
+        r = chain.received.nrows() - m
+        B = chain.received
+        ends = sorted(vertex for count, vertex in radius if count == k)
+        for i, (vertex, closure) in enumerate(zip(ends, closures, strict=True)):
+            keep = blocks([[maps[vertex]], [0]], [n, m], [N])
+            full = measured.with_remainder(
+                dataclasses.replace(base, new_state=base.new_state + keep * base.state),
+                n,
+                radius[k, vertex],
+                base.multipliers + i,
+            )
+            width = full.dim
+            total = flint.fmpq_mat(width, width)
+            for j, (link, matrix) in enumerate(zip(chain.links, links, strict=True)):
+                embedding = flint.fmpq_mat(link.dim, width)
+                for a in range(r):
+                    for c in range(N):
+                        embedding[a, c] = B[a, c]
+                for a in range(link.dim - r):  # the link's steps j + 1, j + 2, ...
+                    embedding[r + a, N + j * m + a] = 1
+                total += embedding.transpose() * matrix * embedding
+            embedding = flint.fmpq_mat(closure.nrows(), width)
+            for a in range(N):
+                embedding[a, a] = 1
+            for a in range(closure.nrows() - N):  # the last step, then the remainder's columns
+                embedding[N + a, N + (k - 1) * m + a] = 1
+            total += embedding.transpose() * closure * embedding
+            assert total == inequality_matrix(full, P, lam, c2, p)

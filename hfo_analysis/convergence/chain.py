@@ -54,7 +54,7 @@ from .incremental import (
     to_float,
 )
 
-__all__ = ["Link", "CountChain", "count_chain", "ChainSDP"]
+__all__ = ["Link", "CountChain", "count_chain", "ChainSDP", "chain_blocks"]
 
 
 @dataclass(frozen=True)
@@ -275,19 +275,34 @@ class ChainSDP:
         for chain, values, storage in zip(self.chains, multipliers, storages, strict=True):
             lam = rounded_multipliers(values, chain.balances)
             S = [rounded_fmpq_mat((value + value.T) / 2, ROUNDING_BITS) for value in storage]
-            for j, link in enumerate(chain.links):
-                total = multiplier_term(link.left, link.right, link.groups, lam)
-                total += _embedded(S[j], link.passed, link.dim)
-                if link.received is not None:
-                    total -= _embedded(S[j - 1], link.received, link.dim)
-                if not is_negative_semidefinite(total):
-                    return False
-            for end in chain.closures:
-                received = _received(chain, end.dim)
-                last = received.transpose() * S[-1] * received
-                if not is_negative_semidefinite(inequality_matrix(end, P, lam, c2, p) - last):
-                    return False
+            links, closures = chain_blocks(chain, P, lam, S, c2, p)
+            if not all(is_negative_semidefinite(block) for block in links + closures):
+                return False
         return True
+
+
+def chain_blocks(
+    chain: CountChain,
+    P: flint.fmpq_mat,
+    lam: list[flint.fmpq],
+    S: list[flint.fmpq_mat],
+    c2: flint.fmpq,
+    p: flint.fmpq,
+) -> tuple[list[flint.fmpq_mat], list[flint.fmpq_mat]]:
+    """(the links' matrices, the closures' matrices) in exact rationals for P, p, the multipliers and
+    the storages S_1..S_J (module notes: embedded in zeta, each closure plus all links is the lifted
+    inequality of its vertex)."""
+    links = []
+    for j, link in enumerate(chain.links):
+        total = multiplier_term(link.left, link.right, link.groups, lam) + _embedded(S[j], link.passed, link.dim)
+        if link.received is not None:
+            total -= _embedded(S[j - 1], link.received, link.dim)
+        links.append(total)
+    closures = []
+    for end in chain.closures:
+        received = _received(chain, end.dim)
+        closures.append(inequality_matrix(end, P, lam, c2, p) - received.transpose() * S[-1] * received)
+    return links, closures
 
 
 def _received(chain: CountChain, dim: int) -> flint.fmpq_mat:

@@ -22,12 +22,19 @@ cells it ends (with the larger delta of those that hold the count), J + 1 maps p
 of the 2 J ends of tangent segments. The remainder enters as one more unknown of the S-procedure:
 xi_{p+1} = F x + rho with ||rho|| <= delta_j ||x||, i.e. the constraint
 delta_j^2 ||x||^2 - ||rho||^2 >= 0 with its own multiplier, in each inequality of :mod:`.incremental`
-for every count a period of the cell can hold. That enlarges each LMI block by n; Clarabel's cost
-grows like the sixth power of the block dimension (a 75 x 75 block for n = 30 costs minutes), so
-beyond MAX_BLOCK_DIMENSION the remainder is bounded instead by Young's inequality,
+for every count a period of the cell can hold.
+
+Each count's inequalities are solved as a chain (:mod:`.chain`): links of dimension r + (L + 1) m
+(r <= 2 m) shared by the count's vertices, and per vertex a closure on (x, last step, rho) of
+dimension n + 2 m + n, whatever the count (the lifted form had n + m (k + 1) + n). Sharing the
+links and multipliers among a count's vertices is a restriction (on some loops it loses the
+certificate); ATTEMPTS then retries with one chain per count and vertex, which is exactly the
+lifted inequality of each vertex. The remainder enlarges the closure by n; Clarabel's cost grows
+like the sixth power of the block dimension, so beyond MAX_BLOCK_DIMENSION the remainder is
+bounded instead by Young's inequality,
 ||x~ + (rho, 0)||_P^2 <= (1 + eps) ||x~||_P^2 + (1 + 1/eps) p delta_j^2 ||x||^2 for any eps > 0 and
 p >= lambda_max(P) (one more unknown, with P <= p I): the inequality holds with ``growth`` 1 + eps and
-``remainder`` (1 + 1/eps) delta_j^2, and its block keeps the dimension n + m + m k. With
+``remainder`` (1 + 1/eps) delta_j^2, and its block keeps the dimension n + 2 m. With
 eps = YOUNG_RATIO delta_j the loss is O(delta_j) as with the multiplier, but with a larger constant.
 """
 
@@ -67,9 +74,9 @@ from .timing import IterationCounts
 
 __all__ = ["measured_certificate", "measured_lifting"]
 
-#: Cells per tau_comp of the reset interval, and most cells, of each cover tried in turn (a finer
-#: cover only when the coarser one proves no contraction below 1).
-COVERS = ((4, 8),)
+#: The attempts in turn, until one proves a contraction below 1: cells per tau_comp of the reset
+#: interval and most cells of the cover, and whether the vertices of a count share its chain.
+ATTEMPTS = (((4, 8), True), ((4, 8), False))
 
 #: Contractions tried: one SDP solve, just below 1, decides (the SDPs are large; no growth bound above 1).
 MEASURED_SEARCH = ContractionSearch(fractions=(0.999,), refine_steps=0, growth_bounds=())
@@ -77,7 +84,7 @@ MEASURED_SEARCH = ContractionSearch(fractions=(0.999,), refine_steps=0, growth_b
 #: Steps paired in the constraints between steps (fewer than for held samples: more inequalities).
 MEASURED_LAG = 2
 
-#: Largest LMI block with the remainder as an S-procedure unknown (beyond it: Young's inequality).
+#: Largest closure block with the remainder as an S-procedure unknown (beyond it: Young's inequality).
 MAX_BLOCK_DIMENSION = 48
 
 #: eps / delta_j in Young's inequality (module notes; about sqrt(p) balances its two terms).
@@ -204,9 +211,11 @@ def _count_chains(
     lift: PeriodLifting,
     facts: ProjectionFacts,
     rate: float,
+    shared: bool,
 ) -> list[CountChain]:
     """Per count, its chain (:mod:`.chain`) with one closure per vertex of a cell that can hold it,
-    with the largest remainder of those cells.
+    with the largest remainder of those cells; ``shared`` False: one chain per count and vertex
+    instead (its own multipliers and storages, exactly the lifted inequality of the vertex).
 
     The constraints of a count are built once (on the lifting without the flow, whose new state
     is linear in ``keep``); each vertex adds its flow F~ x to the new state.
@@ -232,7 +241,12 @@ def _count_chains(
             with_remainder(end, n, radius[k, vertex], chain.multipliers + i)
             for i, (end, vertex) in enumerate(zip(chain.closures, ends, strict=True))
         )
-        chains.append(replace(chain, closures=closures, multipliers=chain.multipliers + len(closures)))
+        if shared:
+            chains.append(replace(chain, closures=closures, multipliers=chain.multipliers + len(closures)))
+        else:
+            chains += [
+                replace(chain, closures=(end,), multipliers=chain.multipliers + len(closures)) for end in closures
+            ]
     return chains
 
 
@@ -242,17 +256,17 @@ def measured_certificate(
     """The smallest contraction c found on (xi, e) over every period length and count, verified.
 
     As :func:`~hfo_analysis.convergence.incremental.incremental_certificate`, with the norm-bounded
-    cover of the period maps of the module notes, on the covers of COVERS in turn (the first that
-    certifies c < 1, otherwise the last), each count's inequalities as a chain (:mod:`.chain`);
+    cover of the period maps of the module notes, each count's inequalities as a chain
+    (:mod:`.chain`), in the ATTEMPTS in turn (the first that certifies c < 1, otherwise the last);
     ``None`` when no c < 1 is feasible.
     """
     lift = measured_lifting(model)
     facts = projection_facts(model, lift, u)
     exponentials = _Exponentials(model)
     certificate = None
-    for per_step, most in COVERS:
+    for (per_step, most), shared in ATTEMPTS:
         vertices = _vertices(counts, per_step, most)
-        chains = _count_chains(exponentials, vertices, counts, lift, facts, rate_lower)
+        chains = _count_chains(exponentials, vertices, counts, lift, facts, rate_lower, shared)
         method = (
             f"measured samples over every period length ({max(1, len(vertices) - 1)} cells with rigorous "
             "exponential bounds) and "

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import cvxpy as cp
 import flint
 import numpy as np
+import scipy.linalg
 import scipy.sparse
 
 from ..certify import SDP_SOLVER_OPTIONS, as_fmpq, fmpq_to_float, rounded_fmpq_mat
@@ -111,14 +112,22 @@ def _columns(matrix: flint.fmpq_mat, columns: list[int], rows: list[int] | None 
 
 
 def _plant_basis(ineq: PeriodInequality, N: int) -> tuple[flint.fmpq_mat, list[int]]:
-    """(B, pivots): the reduced row echelon basis of the rows the constraints apply to x, and its pivot
-    columns (a row v of that space is exactly sum_i v[pivots[i]] B_i)."""
+    """(B, pivots): a reduced row echelon basis of the rows the constraints apply to x, and its pivot
+    columns (a row v of that space is exactly sum_i v[pivots[i]] B_i).
+
+    The columns are ordered by a pivoted QR of the rows first (largest first), so that the echelon
+    form pivots on large entries and B stays well scaled (plain column order gave entries 1e6)."""
     rows = _columns(ineq.left, list(range(N))).table() + _columns(ineq.right, list(range(N))).table()
     if not rows:
         return flint.fmpq_mat(0, N), []
-    echelon, rank = flint.fmpq_mat(rows).rref()
-    basis = _columns(echelon, list(range(N)), list(range(rank)))
-    pivots = [next(c for c in range(N) if basis[i, c] != 0) for i in range(rank)]
+    data = flint.fmpq_mat(rows)
+    order = [int(c) for c in scipy.linalg.qr(to_float(data), mode="r", pivoting=True)[1]]
+    echelon, rank = _columns(data, order).rref()
+    basis = flint.fmpq_mat(rank, N)
+    for i in range(rank):
+        for j, column in enumerate(order):
+            basis[i, column] = echelon[i, j]
+    pivots = [order[next(j for j in range(N) if echelon[i, j] != 0)] for i in range(rank)]
     return basis, pivots
 
 

@@ -108,7 +108,8 @@ class Limits:
     max_sdp_states
         Largest state dimension of a Lyapunov SDP (the design's SDP over the gains, one solve per
         decay rate). Measured on this 2-core machine: ``hfo design`` takes about 30 s at n = 30 and
-        7 min at n = 50.
+        7 min at n = 50. The ``measured`` closed-loop certificate (P on n + m states) is not
+        attempted beyond it (n = 20, m = 3: 15 to 60 s on a loaded machine; n = 30: over 3 min).
     max_counts
         Admissible inner-iteration counts per input period the closed-loop verdict analyses:
         its period maps, pattern search and certificates grow linearly in them (measured: about

@@ -325,3 +325,13 @@ def test_measured_chain_blocks_add_up_to_the_lifted_inequalities():
                 embedding[N + a, N + (k - 1) * m + a] = 1
             total += embedding.transpose() * closure * embedding
             assert total == inequality_matrix(full, P, lam, c2, p)
+
+
+def test_measured_certificate_is_not_attempted_beyond_the_sdp_state_limit():
+    """n + m above Limits.max_sdp_states: no measured certificate, so no true verdict from it."""
+    from hfo_analysis.budget import Limits, limits
+
+    problem = two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2)  # n + m = 5
+    with limits(Limits(max_sdp_states=4)):
+        verdict = closed_loop_verdict(problem, "measured")
+    assert verdict.global_certificate is None and verdict.status is not Verdict.CONVERGES

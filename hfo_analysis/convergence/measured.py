@@ -47,6 +47,7 @@ import flint
 import numpy as np
 import scipy.linalg
 
+from ..budget import current_limits
 from ..certify import (
     ARB_PRECISION,
     arb_upper,
@@ -85,7 +86,9 @@ MEASURED_SEARCH = ContractionSearch(fractions=(0.999,), refine_steps=0, growth_b
 MEASURED_LAG = 2
 
 #: Largest closure block with the remainder as an S-procedure unknown (beyond it: Young's inequality).
-MAX_BLOCK_DIMENSION = 48
+#: The closure holds n + 2 m + n; at n = 20, m = 3 (46) Young's inequality certified the same c two to
+#: three times faster (16 s instead of 35 to 74 s on a loaded machine).
+MAX_BLOCK_DIMENSION = 32
 
 #: eps / delta_j in Young's inequality (module notes; about sqrt(p) balances its two terms).
 YOUNG_RATIO = 4
@@ -258,8 +261,12 @@ def measured_certificate(
     As :func:`~hfo_analysis.convergence.incremental.incremental_certificate`, with the norm-bounded
     cover of the period maps of the module notes, each count's inequalities as a chain
     (:mod:`.chain`), in the ATTEMPTS in turn (the first that certifies c < 1, otherwise the last);
-    ``None`` when no c < 1 is feasible.
+    ``None`` when no c < 1 is feasible, or (not attempted) when n + m exceeds the
+    ``max_sdp_states`` of :class:`~hfo_analysis.budget.Limits`: every closure holds the whole
+    Lyapunov matrix P (a 30-state plant with 3 inputs took over 3 minutes).
     """
+    if model.A.shape[0] + model.Qu.shape[0] > current_limits().max_sdp_states:
+        return None
     lift = measured_lifting(model)
     facts = projection_facts(model, lift, u)
     exponentials = _Exponentials(model)

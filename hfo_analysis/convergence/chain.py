@@ -24,9 +24,16 @@ storages telescope: the sum of all blocks is M, so each block <= 0 implies M <= 
 exact verification checks, block by block, with the same rational S_j on both sides). For one
 count and one objective the chain is equivalent to the lifted LMI; the vertices of
 :mod:`.measured` differ only in the objective (their flow and remainder), so the vertices of a
-count share its links, storages and multipliers, and each adds only its closure (a small
-restriction: in the lifted form each vertex had its own multipliers). The links have dimension
-r + (L + 1) m and the closures N + m (+ n for a remainder), whatever k.
+count may share its links, storages and multipliers, each adding only its closure (a restriction:
+in the lifted form each vertex had its own multipliers; on 4 of the 173 certified corpus loops it
+loses the certificate, and :mod:`.measured` then solves one chain per count and vertex). The
+links have dimension r + (L + 1) m and the closures N + m (+ n for a remainder), whatever k.
+
+Numbers (corpus of studies/benchmarks/verdict_corpus.py, loaded 2-core machine): for
+``measured`` the chain halves the mean verdict time (173 certified, the same c as the lifted
+form); for ``post_jump`` the lifted form with Clarabel's own chordal decomposition is 2 to 12 times
+faster (x is only the held input, the links are barely smaller than the lifted blocks and the
+storages add unknowns), so :mod:`.incremental` keeps it.
 """
 
 from __future__ import annotations

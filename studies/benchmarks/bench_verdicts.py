@@ -17,7 +17,7 @@ answer by simulation:
   grow more than twofold; the deviation of its rate per period (while below 1e-3) from rate_lower
   is recorded (it is meaningless when the error leaves the linear range within a few periods).
 
-It also times verdicts on plants with n = 50 states (m = 3, each U kind, each sampling).
+It also times verdicts on plants with n = 20 and 50 states (m = 3, each U kind, each sampling).
 """
 
 from __future__ import annotations
@@ -32,6 +32,9 @@ from common import OUTPUT, machine, single_blas_thread
 
 SAMPLINGS = ("post_jump", "pre_jump", "measured")
 RESETS = ("min", "max", "mid", "random")
+
+#: State dimensions of the large plants timed (m = 3; measured is attempted up to Limits.max_sdp_states).
+LARGE_STATES = (20, 50)
 
 
 def _period_states(arc, sampling: str, n: int, m: int):
@@ -181,27 +184,29 @@ def _run_corpus(count: int, seed: int, shard: int, shards: int, samplings: tuple
 
 
 def _large_plants(samplings: tuple[str, ...]) -> list[dict[str, Any]]:
-    """Verdict times with n = 50, m = 3."""
+    """Verdict times with n = LARGE_STATES states, m = 3."""
     from verdict_corpus import KINDS_U, random_problem
 
     from hfo_analysis.convergence import closed_loop_verdict
 
     rows = []
-    for index, kind_U in enumerate(KINDS_U):
-        problem = random_problem(900 + index, "random", kind_U, 3, n=50)
-        for sampling in samplings:
-            start = time.perf_counter()
-            verdict = closed_loop_verdict(problem, sampling)
-            rows.append(
-                {
-                    "U": kind_U,
-                    "sampling": sampling,
-                    "holds": verdict.holds,
-                    "seconds": time.perf_counter() - start,
-                    "rate_lower": verdict.rate_lower,
-                    "rate_upper": verdict.rate_upper,
-                }
-            )
+    for n in LARGE_STATES:
+        for index, kind_U in enumerate(KINDS_U):
+            problem = random_problem(900 + index, "random", kind_U, 3, n=n)
+            for sampling in samplings:
+                start = time.perf_counter()
+                verdict = closed_loop_verdict(problem, sampling)
+                rows.append(
+                    {
+                        "n": n,
+                        "U": kind_U,
+                        "sampling": sampling,
+                        "holds": verdict.holds,
+                        "seconds": time.perf_counter() - start,
+                        "rate_lower": verdict.rate_lower,
+                        "rate_upper": verdict.rate_upper,
+                    }
+                )
     return rows
 
 
@@ -281,14 +286,16 @@ def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dic
         f"{np.median(gaps):.3g} (90 % quantile {np.quantile(gaps, 0.9):.3g}). Of the {len(bracketed)} verdicts "
         f"with both bounds, {len(inverted)} have rate_lower > rate_upper (a contradiction: none is expected).",
         "",
-        "## n = 50 states, m = 3",
+        "## Large plants, m = 3",
         "",
-        "| U | sampling | verdict | seconds | rate_lower | rate_upper |",
-        "|---|---|---|---|---|---|",
+        "| n | U | sampling | verdict | seconds | rate_lower | rate_upper |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in large:
         bracket = f"{r['rate_lower']} | {r['rate_upper']}"
-        lines.append(f"| {r['U']} | {r['sampling']} | {r['holds']} | {r['seconds']:.2f} | {bracket} |")
+        lines.append(
+            f"| {r.get('n', 50)} | {r['U']} | {r['sampling']} | {r['holds']} | {r['seconds']:.2f} | {bracket} |"
+        )
     lines += ["", f"Machine: {meta['machine']['cpu']}, {meta['machine']['cores']} cores, shared with other jobs."]
     return "\n".join(lines) + "\n"
 

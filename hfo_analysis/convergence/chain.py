@@ -153,10 +153,9 @@ def count_chain(base: PeriodInequality, closures: list[PeriodInequality], N: int
     basis, pivots = _plant_basis(base, N)
     r = len(pivots)
 
-    def coordinates(j: int) -> tuple[list[int], list[int]]:
-        """(columns of zeta, reduced columns): y by its pivots, then the steps of link j."""
-        steps = [N + (b - 1) * m + c for b in range(j, min(j + span, k) + 1) for c in range(m)]
-        return pivots + steps, steps
+    def coordinates(j: int) -> list[int]:
+        """The columns of zeta link j reads: y by its pivots, then its steps."""
+        return pivots + [N + (b - 1) * m + c for b in range(j, min(j + span, k) + 1) for c in range(m)]
 
     def local(j: int, steps: range) -> tuple[int, ...]:
         return tuple(range(r)) + tuple(r + (b - j) * m + c for b in steps for c in range(m))
@@ -164,7 +163,7 @@ def count_chain(base: PeriodInequality, closures: list[PeriodInequality], N: int
     links = []
     for j in range(1, J + 1):
         rows = [i for i, group in enumerate(base.groups) if clique[group] == j]
-        columns, _ = coordinates(j)
+        columns = coordinates(j)
         links.append(
             Link(
                 len(columns),
@@ -185,7 +184,7 @@ def _closure(ineq: PeriodInequality, width: int, N: int, m: int) -> PeriodInequa
     """``ineq`` restricted to x, the last step block and its own extra columns."""
     columns = list(range(N)) + list(range(width - m, ineq.dim))
     outside = range(N, width - m)
-    for matrix in (ineq.new_state, ineq.left, ineq.right):
+    for matrix in (ineq.new_state, ineq.state, ineq.left, ineq.right):
         if any(matrix[i, c] != 0 for i in range(matrix.nrows()) for c in outside):
             raise ValueError("count_chain: an objective involves a step other than the last")
     return PeriodInequality(

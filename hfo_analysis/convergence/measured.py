@@ -143,9 +143,16 @@ class _Exponentials:
         self.mu = max(mu, flint.fmpq(0))
         self.norm_AB = spectral_norm_upper(np.hstack([model.A, model.B])).value
         self.norm_A = spectral_norm_upper(model.A).value
+        self._vertices: dict[float, tuple[flint.fmpq_mat, float]] = {}
 
     def vertex(self, r: float) -> tuple[flint.fmpq_mat, float]:
-        """(F~, eps): F~ the float exponential at r as a rational and ||F(r) - F~||_2 <= eps (ball arithmetic)."""
+        """(F~, eps): F~ the float exponential at r as a rational and ||F(r) - F~||_2 <= eps (ball
+        arithmetic); computed once per r."""
+        if r not in self._vertices:
+            self._vertices[r] = self._vertex(r)
+        return self._vertices[r]
+
+    def _vertex(self, r: float) -> tuple[flint.fmpq_mat, float]:
         top = scipy.linalg.expm(self.augmented * r)[: self.n]
         F = as_fmpq_mat(top)
         with flint.ctx.workprec(ARB_PRECISION):

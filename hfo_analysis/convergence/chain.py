@@ -331,5 +331,5 @@ def _received(chain: CountChain, dim: int) -> flint.fmpq_mat:
 
 
 def _negative(total, dim: int):
-    matrix = cp.reshape(total, (dim, dim), order="F")
-    return (matrix + matrix.T) / 2 << -MARGIN * np.eye(dim)
+    """sym(M) <= -MARGIN I for M = reshape(total) (cvxpy's PSD constraint reads the symmetric part)."""
+    return cp.reshape(total, (dim, dim), order="F") << -MARGIN * np.eye(dim)

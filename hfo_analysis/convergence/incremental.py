@@ -496,8 +496,8 @@ class CertificateSDP:
                 total = total + (fmpq_to_float(ineq.remainder) * self.p) * (old.T @ old).ravel(order="F")
             if ineq.groups:
                 total = total + multiplier_map(ineq.left, ineq.right, ineq.groups, ineq.multipliers) @ lam
-            matrix = cp.reshape(total, (dim, dim), order="F")
-            constraints.append((matrix + matrix.T) / 2 << -MARGIN * np.eye(dim))
+            # cvxpy's PSD constraint reads the symmetric part of the matrix (every term is symmetric here)
+            constraints.append(cp.reshape(total, (dim, dim), order="F") << -MARGIN * np.eye(dim))
             for incoming, outgoing in ineq.balances:
                 if incoming:
                     constraints.append(cp.sum(lam[list(incoming)]) <= cp.sum(lam[list(outgoing)]))

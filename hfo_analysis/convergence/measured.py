@@ -22,12 +22,19 @@ cells it ends (with the larger delta of those that hold the count), J + 1 maps p
 of the 2 J ends of tangent segments. The remainder enters as one more unknown of the S-procedure:
 xi_{p+1} = F x + rho with ||rho|| <= delta_j ||x||, i.e. the constraint
 delta_j^2 ||x||^2 - ||rho||^2 >= 0 with its own multiplier, in each inequality of :mod:`.incremental`
-for every count a period of the cell can hold. That enlarges each LMI block by n; Clarabel's cost
-grows like the sixth power of the block dimension (a 75 x 75 block for n = 30 costs minutes), so
-beyond MAX_BLOCK_DIMENSION the remainder is bounded instead by Young's inequality,
+for every count a period of the cell can hold.
+
+Each count's inequalities are solved as a chain (:mod:`.chain`): links of dimension r + (L + 1) m
+(r <= 2 m) shared by the count's vertices, and per vertex a closure on (x, last step, rho) of
+dimension n + 2 m + n, whatever the count (the lifted form had n + m (k + 1) + n). Sharing the
+links and multipliers among a count's vertices is a restriction (on some loops it loses the
+certificate); ATTEMPTS then retries with one chain per count and vertex, which is exactly the
+lifted inequality of each vertex. The remainder enlarges the closure by n; Clarabel's cost grows
+like the sixth power of the block dimension, so beyond MAX_BLOCK_DIMENSION the remainder is
+bounded instead by Young's inequality,
 ||x~ + (rho, 0)||_P^2 <= (1 + eps) ||x~||_P^2 + (1 + 1/eps) p delta_j^2 ||x||^2 for any eps > 0 and
 p >= lambda_max(P) (one more unknown, with P <= p I): the inequality holds with ``growth`` 1 + eps and
-``remainder`` (1 + 1/eps) delta_j^2, and its block keeps the dimension n + m + m k. With
+``remainder`` (1 + 1/eps) delta_j^2, and its block keeps the dimension n + 2 m. With
 eps = YOUNG_RATIO delta_j the loss is O(delta_j) as with the multiplier, but with a larger constant.
 """
 
@@ -40,6 +47,7 @@ import flint
 import numpy as np
 import scipy.linalg
 
+from ..budget import current_limits
 from ..certify import (
     ARB_PRECISION,
     arb_upper,
@@ -49,6 +57,7 @@ from ..certify import (
     symmetric_eigenvalue_bounds,
 )
 from ..model import SIMULTANEITY_TOLERANCE, HybridFO
+from .chain import ChainSDP, CountChain, count_chain
 from .incremental import (
     ContractionSearch,
     IncrementalCertificate,
@@ -66,21 +75,20 @@ from .timing import IterationCounts
 
 __all__ = ["measured_certificate", "measured_lifting"]
 
-#: Cells per tau_comp of the reset interval, and most cells, of each cover tried in turn (a finer
-#: cover only when the coarser one proves no contraction below 1).
-COVERS = ((1, 3), (4, 8))
+#: The attempts in turn, until one proves a contraction below 1: cells per tau_comp of the reset
+#: interval and most cells of the cover, and whether the vertices of a count share its chain.
+ATTEMPTS = (((4, 8), True), ((4, 8), False))
 
 #: Contractions tried: one SDP solve, just below 1, decides (the SDPs are large; no growth bound above 1).
 MEASURED_SEARCH = ContractionSearch(fractions=(0.999,), refine_steps=0, growth_bounds=())
 
-#: Largest lifted dimension n + m (k_max + 1) certified (beyond it the SDP takes too long).
-MAX_LIFTED_DIMENSION = 48
-
 #: Steps paired in the constraints between steps (fewer than for held samples: more inequalities).
 MEASURED_LAG = 2
 
-#: Largest LMI block with the remainder as an S-procedure unknown (beyond it: Young's inequality).
-MAX_BLOCK_DIMENSION = 48
+#: Largest closure block with the remainder as an S-procedure unknown (beyond it: Young's inequality).
+#: The closure holds n + 2 m + n; at n = 20, m = 3 (46) Young's inequality certified the same c two to
+#: three times faster (16 s instead of 35 to 74 s on a loaded machine).
+MAX_BLOCK_DIMENSION = 32
 
 #: eps / delta_j in Young's inequality (module notes; about sqrt(p) balances its two terms).
 YOUNG_RATIO = 4
@@ -135,9 +143,16 @@ class _Exponentials:
         self.mu = max(mu, flint.fmpq(0))
         self.norm_AB = spectral_norm_upper(np.hstack([model.A, model.B])).value
         self.norm_A = spectral_norm_upper(model.A).value
+        self._vertices: dict[float, tuple[flint.fmpq_mat, float]] = {}
 
     def vertex(self, r: float) -> tuple[flint.fmpq_mat, float]:
-        """(F~, eps): F~ the float exponential at r as a rational and ||F(r) - F~||_2 <= eps (ball arithmetic)."""
+        """(F~, eps): F~ the float exponential at r as a rational and ||F(r) - F~||_2 <= eps (ball
+        arithmetic); computed once per r."""
+        if r not in self._vertices:
+            self._vertices[r] = self._vertex(r)
+        return self._vertices[r]
+
+    def _vertex(self, r: float) -> tuple[flint.fmpq_mat, float]:
         top = scipy.linalg.expm(self.augmented * r)[: self.n]
         F = as_fmpq_mat(top)
         with flint.ctx.workprec(ARB_PRECISION):
@@ -160,9 +175,10 @@ class _Exponentials:
             return arb_upper(second + flint.arb(as_fmpq(rounding)))
 
 
-def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq) -> PeriodInequality:
+def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq, group: int) -> PeriodInequality:
     """``ineq`` with xi+ increased by rho, ||rho|| <= radius ||x||: on (zeta, rho) with the constraint
-    radius^2 ||x||^2 - ||rho||^2 >= 0, or beyond MAX_BLOCK_DIMENSION through Young's inequality."""
+    radius^2 ||x||^2 - ||rho||^2 >= 0 (multiplier ``group``), or beyond MAX_BLOCK_DIMENSION through
+    Young's inequality."""
     width, N = ineq.dim, ineq.state.nrows()
     if width + n > MAX_BLOCK_DIMENSION:
         if radius == 0:
@@ -174,7 +190,6 @@ def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq) -> Period
     state = blocks([[ineq.state, 0]], [N], dims)
     new_state = blocks([[ineq.new_state, 0]], [N], dims) + blocks([[0, 1], [0, 0]], [n, N - n], [width, n])
     extended = [blocks([[rows, 0]], [rows.nrows()], dims) for rows in (ineq.left, ineq.right)]
-    group = ineq.multipliers
     return replace(
         ineq,
         new_state=new_state,
@@ -185,23 +200,10 @@ def with_remainder(ineq: PeriodInequality, n: int, radius: flint.fmpq) -> Period
     )
 
 
-def _vertex_inequalities(
-    exponentials: _Exponentials,
-    vertices: list[float],
-    counts: IterationCounts,
-    lift: PeriodLifting,
-    facts: ProjectionFacts,
-    rate: float,
-) -> list[PeriodInequality]:
-    """Per count and per vertex of a cell that can hold it, with the largest remainder of those cells.
-
-    The inequality of a count is built once (on the lifting without the flow, whose new state
-    is linear in ``keep``); each vertex adds its flow F~ x to the new state.
-    """
-    n, m = exponentials.n, exponentials.m
-    base = {k: preconditioned(period_inequality(lift, k, facts, MEASURED_LAG), lift, rate) for k in counts.all}
-    maps, roundings = zip(*(exponentials.vertex(r) for r in vertices), strict=True)
-    radius: dict[tuple[int, int], flint.fmpq] = {}  # (count, vertex) -> remainder bound
+def _remainders(exponentials: _Exponentials, vertices: list[float], counts: IterationCounts) -> dict:
+    """(count, vertex) -> the largest remainder bound of the cells at the vertex that can hold the count."""
+    roundings = [exponentials.vertex(r)[1] for r in vertices]
+    radius: dict[tuple[int, int], flint.fmpq] = {}
     if len(vertices) == 1:
         radius = {(k, 0): as_fmpq(roundings[0]) for k in _cell_counts(counts, vertices[0], 0.0)}
     for j, (low, high) in enumerate(zip(vertices[:-1], vertices[1:], strict=True)):
@@ -209,12 +211,53 @@ def _vertex_inequalities(
         for k in _cell_counts(counts, 0.5 * (low + high), 0.5 * (high - low) * (1 + 1e-12)):
             for vertex in (j, j + 1):
                 radius[k, vertex] = max(radius.get((k, vertex), bound), bound)
-    inequalities: list[PeriodInequality] = []
-    for (k, vertex), bound in sorted(radius.items()):
-        keep = blocks([[maps[vertex]], [0]], [n, m], [n + m])
-        ineq = replace(base[k], new_state=base[k].new_state + keep * base[k].state)
-        inequalities.append(with_remainder(ineq, n, bound))
-    return inequalities
+    return radius
+
+
+def _count_chains(
+    exponentials: _Exponentials,
+    vertices: list[float],
+    counts: IterationCounts,
+    lift: PeriodLifting,
+    facts: ProjectionFacts,
+    rate: float,
+    shared: bool,
+) -> list[CountChain]:
+    """Per count, its chain (:mod:`.chain`) with one closure per vertex of a cell that can hold it,
+    with the largest remainder of those cells; ``shared`` False: one chain per count and vertex
+    instead (its own multipliers and storages, exactly the lifted inequality of the vertex).
+
+    The constraints of a count are built once (on the lifting without the flow, whose new state
+    is linear in ``keep``); each vertex adds its flow F~ x to the new state.
+    """
+    n, m = exponentials.n, exponentials.m
+    maps = [exponentials.vertex(r)[0] for r in vertices]
+    radius = _remainders(exponentials, vertices, counts)
+    chains = []
+    for k in sorted({k for k, _ in radius}):
+        base = preconditioned(period_inequality(lift, k, facts, MEASURED_LAG), lift, rate)
+        ends = [vertex for count, vertex in sorted(radius) if count == k]
+        empty = flint.fmpq_mat(0, base.dim)
+        objectives = []
+        for vertex in ends:
+            keep = blocks([[maps[vertex]], [0]], [n, m], [n + m])
+            objectives.append(
+                replace(
+                    base, new_state=base.new_state + keep * base.state, left=empty, right=empty, groups=(), balances=()
+                )
+            )
+        chain = count_chain(base, objectives, lift.state_dim, m)
+        closures = tuple(
+            with_remainder(end, n, radius[k, vertex], chain.multipliers + i)
+            for i, (end, vertex) in enumerate(zip(chain.closures, ends, strict=True))
+        )
+        if shared:
+            chains.append(replace(chain, closures=closures, multipliers=chain.multipliers + len(closures)))
+        else:
+            chains += [
+                replace(chain, closures=(end,), multipliers=chain.multipliers + len(closures)) for end in closures
+            ]
+    return chains
 
 
 def measured_certificate(
@@ -223,25 +266,27 @@ def measured_certificate(
     """The smallest contraction c found on (xi, e) over every period length and count, verified.
 
     As :func:`~hfo_analysis.convergence.incremental.incremental_certificate`, with the norm-bounded
-    cover of the period maps of the module notes, on the covers of COVERS in turn (the first that
-    certifies c < 1, otherwise the last); ``None`` (not attempted) when the lifted dimension
-    n + m (k_max + 1) exceeds MAX_LIFTED_DIMENSION, or when no c < 1 is feasible.
+    cover of the period maps of the module notes, each count's inequalities as a chain
+    (:mod:`.chain`), in the ATTEMPTS in turn (the first that certifies c < 1, otherwise the last);
+    ``None`` when no c < 1 is feasible, or (not attempted) when n + m exceeds the
+    ``max_sdp_states`` of :class:`~hfo_analysis.budget.Limits`: every closure holds the whole
+    Lyapunov matrix P (a 30-state plant with 3 inputs took over 3 minutes).
     """
-    if model.A.shape[0] + model.Qu.shape[0] * (counts.k_max + 1) > MAX_LIFTED_DIMENSION:
+    if model.A.shape[0] + model.Qu.shape[0] > current_limits().max_sdp_states:
         return None
     lift = measured_lifting(model)
     facts = projection_facts(model, lift, u)
     exponentials = _Exponentials(model)
     certificate = None
-    for per_step, most in COVERS:
+    for (per_step, most), shared in ATTEMPTS:
         vertices = _vertices(counts, per_step, most)
-        inequalities = _vertex_inequalities(exponentials, vertices, counts, lift, facts, rate_lower)
+        chains = _count_chains(exponentials, vertices, counts, lift, facts, rate_lower, shared)
         method = (
             f"measured samples over every period length ({max(1, len(vertices) - 1)} cells with rigorous "
             "exponential bounds) and "
             "the projection inequalities between steps"
         )
-        certificate = certify(inequalities, lift.state_dim, rate_lower, method, MEASURED_SEARCH)
+        certificate = certify(ChainSDP(chains, lift.state_dim), rate_lower, method, MEASURED_SEARCH)
         if certificate is not None and certificate.certified and certificate.contraction < 1:
             return certificate
     return certificate

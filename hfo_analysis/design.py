@@ -941,7 +941,7 @@ def design_prefeedback(
     >>> from hfo_analysis import load_problem
     >>> design = design_prefeedback(load_problem("problems/paper_section6.toml"), 1.0)
     >>> design.achieved, round(design.r, 2), design.family  # Section VI: eta = 1 is out of reach
-    (False, 41.9, 'lyapunov+nlp+local')
+    (False, 39.97, 'lyapunov+nlp+local')
     """
     eta = _validate_eta(eta)
     if method not in DESIGN_METHODS:
@@ -1018,7 +1018,7 @@ def _search(
     screened, sdp_solves = screener.evaluations, 0
     shifted = _shifted_lqr(problem, T1, screener, reference) if large and method in ("auto", "lqr") else []
     if with_sdp:
-        known = min((_objective(c) for c in candidates), default=math.inf)
+        known = min((_objective(c) for c in [*candidates, *shifted]), default=math.inf)
         found, sdp_solves = _lyapunov_family(problem, screener, reference, ceiling, target, known, report)
         candidates += found
     return _Search(candidates, sdp_solves, screened, modes, screener, shifted)

@@ -998,6 +998,15 @@ def _second_derivative_bound(
     return ((computed + shift_error) * weight + norm_shift**2 * drift) * SAFETY
 
 
+def _grid_level(here: float, sups: list[float], excesses: list[float], target: float, allowance: float) -> int:
+    """The grid bound's next step 2^level h: the longest whose bound here * sups[level] stays below
+    ``target`` or whose chord bound's excess stays below ``allowance``."""
+    level = 0
+    while level + 1 < len(sups) and (here * sups[level + 1] <= target or excesses[level + 1] <= allowance):
+        level += 1
+    return level
+
+
 def grid_exponential_bound(
     A: NDArray[np.float64],
     rate: float,
@@ -1075,14 +1084,8 @@ def grid_exponential_bound(
     here, peak, units, errors, tight, weight, drift = 1.0, 1.0, 0, 0.0, 0, 1.0, 0.0
     for steps in range(1, max_steps + 1):
         curvature = _second_derivative_bound(shift, norm_shift, rate, current, weight, drift)
-        allowance = GRID_TARGET_SLACK * tolerance * target  # the chord bound's excess kept below this
-
-        def chord_excess(level: int, curvature: float = curvature) -> float:
-            return (2**level * h) ** 2 / 8 * sups[level] * curvature * SAFETY
-
-        level = 0
-        while level + 1 < LADDER_LEVELS and (here * sups[level + 1] <= target or chord_excess(level + 1) <= allowance):
-            level += 1
+        excesses = [(2**j * h) ** 2 / 8 * sups[j] * curvature * SAFETY for j in range(LADDER_LEVELS)]
+        level = _grid_level(here, sups, excesses, target, GRID_TARGET_SLACK * tolerance * target)
         previous, covered = here, max(peak, here * sups[level])  # covered: a bound up to the next point
         F, delta = ladder[level]
         local = delta * frobenius_upper(current) + product_error(F, current)
@@ -1099,7 +1102,7 @@ def grid_exponential_bound(
                 tight += 1
         if not math.isfinite(here):
             return failed("a bound is not finite")
-        peak = max(peak, min(previous * sups[level], max(previous, here) + chord_excess(level)))
+        peak = max(peak, min(previous * sups[level], max(previous, here) + excesses[level]))
         target = max(target, peak)
         if here <= 1.0:
             return _grid_bound(

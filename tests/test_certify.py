@@ -337,6 +337,17 @@ def test_grid_bound_dominates_dense_sampling_and_is_close_to_it(n: int, ratio: f
     assert max(sampled) <= bound.M <= 1.01 * max(sampled)
 
 
+def test_grid_bound_of_a_stiff_non_normal_loop_is_sound_and_tight() -> None:
+    """Section VI pre-fed by a gain with a pole at -131 (a long plateau of the weighted norm, where
+    the chord bound between grid points matters): above a dense brute-force sampling, within 1 %."""
+    B = np.array([[3.0], [0.0], [0.0], [0.0]])
+    A = JORDAN + B @ np.array([[-43.628, -38.1658, -18.7482, -6.4736]])
+    rate = 2.23
+    sampled = _sampled_sup(A, rate, t_max=6.0, points=6001)
+    bound = grid_exponential_bound(A, rate, estimate=sampled)
+    assert bound.certified and sampled <= bound.M <= 1.01 * sampled
+
+
 def test_grid_bound_of_a_normal_matrix_is_one() -> None:
     Q, _ = np.linalg.qr(np.random.default_rng(4).normal(size=(20, 20)))
     A = Q @ np.diag(-np.linspace(1.0, 5.0, 20)) @ Q.T

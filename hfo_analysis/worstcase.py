@@ -39,23 +39,23 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import minimize_scalar
 
 from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
-from .lti import dc_gain, is_hurwitz, projected_fixed_point, steady_state
+from .lti import dc_gain, is_hurwitz, steady_state
 from .margins import complex_stability_radius
 from .model import HybridFO, Sampling, Semantics, parse_semantics
 from .problem import FOProblem, Perturbation
 from .serialise import json_key, to_json
-from .sets import Ball, Box, InputSet, Polytope
+from .sets import Ball, Box, InputSet
+from .variational import polytope_faces, solve_vi
 
 __all__ = [
     "WorstCase",
@@ -66,9 +66,6 @@ __all__ = [
     "error_upper_bound",
     "worst_case",
 ]
-
-#: Largest number of polytope faces for which the fixed point is found by active-set enumeration.
-ENUMERATION_FACES = 24
 
 #: Relaxation of the complementarity constraint in the first IPOPT solve of each start (scaled).
 COMPLEMENTARITY_RELAXATION = 1e-6
@@ -96,78 +93,6 @@ def _gradient_data(
     return K, c
 
 
-def _polytope_faces(input_set: InputSet) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    """(G, h) of a polytope or a box, else None."""
-    if isinstance(input_set, Box):
-        m = input_set.dim
-        return np.vstack([np.eye(m), -np.eye(m)]), np.concatenate([input_set.upper, -input_set.lower])
-    if isinstance(input_set, Polytope):
-        return input_set.G, input_set.h
-    return None
-
-
-def _enumerated_fixed_point(
-    K: NDArray[np.float64],
-    c: NDArray[np.float64],
-    G: NDArray[np.float64],
-    h: NDArray[np.float64],
-    project: Callable[[NDArray[np.float64]], NDArray[np.float64]],
-) -> NDArray[np.float64] | None:
-    """The solution of the VI (K u + c, {G u <= h}) by its KKT conditions on every active set of at
-    most m faces (unique when sym K > 0); None if no active set satisfies them.
-
-    The first active set passing the KKT test with tight tolerances is returned; failing that (an
-    ill-conditioned K blurs the signs), the one with the smallest relative violation, if it is below
-    1e-7 and its point is a fixed point of u -> Pi_U[u - (K u + c) / ||K||] (``project`` = Pi_U) to 1e-9.
-    """
-    m = K.shape[0]
-    h_scale = 1 + float(np.max(np.abs(h)))
-    gradient_scale = 1 + float(np.linalg.norm(K, 2)) * (1 + float(np.linalg.norm(c)))
-    best: tuple[float, NDArray[np.float64]] | None = None
-    for size in range(min(m, G.shape[0]) + 1):
-        for active in itertools.combinations(range(G.shape[0]), size):
-            Ga = G[list(active)]
-            system = np.block([[K, Ga.T], [Ga, np.zeros((size, size))]])
-            try:
-                solution = np.linalg.solve(system, np.concatenate([-c, h[list(active)]]))
-            except np.linalg.LinAlgError:
-                continue
-            u, multipliers = solution[:m], solution[m:]
-            primal = float(np.max(G @ u - h, initial=0.0)) / h_scale
-            dual = float(np.max(-multipliers, initial=0.0)) / gradient_scale
-            if primal <= 1e-9 and np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))):
-                return u
-            if np.isfinite(primal + dual) and (best is None or max(primal, dual) < best[0]):
-                best = (max(primal, dual), u)
-    if best is None or best[0] > 1e-7:
-        return None
-    u = best[1]
-    residual = float(np.linalg.norm(u - project(u - (K @ u + c) / float(np.linalg.norm(K, 2)))))
-    return u if residual <= 1e-9 * (1 + float(np.linalg.norm(u))) else None
-
-
-def _ball_fixed_point(K: NDArray[np.float64], c: NDArray[np.float64], ball: Ball) -> NDArray[np.float64] | None:
-    """The solution of the VI (K u + c, ball) by its KKT conditions: u = -K^-1 c if it lies in the ball, else
-    u = c0 + w(mu) with (K + mu I) w = -(c + K c0) and ||w(mu)|| = R, the one root mu > 0 (unique when
-    sym K > 0; bracketed by mu <= ||K|| + ||c + K c0|| / R, found by Brent's method). None if not found."""
-    inside = -np.linalg.solve(K, c)
-    if ball.contains(inside, tol=0.0):
-        return inside
-    residual, eye = c + K @ ball.center, np.eye(K.shape[0])
-    if ball.radius == 0:
-        return ball.center.copy()
-
-    def gap(mu: float) -> float:
-        return float(np.linalg.norm(np.linalg.solve(K + mu * eye, residual))) - ball.radius
-
-    high = float(np.linalg.norm(K, 2)) + float(np.linalg.norm(residual)) / ball.radius
-    try:
-        mu = brentq(gap, 0.0, high, xtol=1e-15 * max(1.0, high), rtol=4 * np.finfo(float).eps)
-    except ValueError:
-        return None
-    return ball.center - np.linalg.solve(K + mu * eye, residual)
-
-
 def perturbed_fixed_point(
     problem: FOProblem,
     A_hat: NDArray[np.float64],
@@ -179,10 +104,7 @@ def perturbed_fixed_point(
     """u_inf = Pi_U[u_inf - t (K u_inf + c)], the fixed point of the perturbed loop.
 
     K = Qu + H^T Qy H_s with H_s = H + H_hat (or the perturbed plant's DC gain for ``measured``),
-    c = H^T Qy (d - yhat). For a polytope (or box) with at most :data:`ENUMERATION_FACES` faces
-    the KKT conditions are solved exactly on each active set, for a ball by a scalar root in the
-    multiplier (:func:`_ball_fixed_point`); otherwise the projected iteration with
-    t = lambda_min(sym K) / ||K||^2, a contraction, is run (numpy).
+    c = H^T Qy (d - yhat), solved by :func:`~hfo_analysis.variational.solve_vi`.
 
     Raises
     ------
@@ -191,19 +113,7 @@ def perturbed_fixed_point(
     """
     sampling = parse_semantics(sampling=sampling).sampling
     K, c = _gradient_data(problem, A_hat, B_hat, H_hat, sampling)
-    smallest = float(np.linalg.eigvalsh((K + K.T) / 2)[0])
-    if smallest <= 0:
-        raise SolverError("perturbed fixed point: Qu + H^T Qy H_s is not positive definite; no unique fixed point")
-    faces = _polytope_faces(problem.input_set)
-    if faces is not None and faces[0].shape[0] <= ENUMERATION_FACES:
-        u = _enumerated_fixed_point(K, c, *faces, problem.input_set.project)
-        if u is not None:
-            return u
-    if isinstance(problem.input_set, Ball):
-        u = _ball_fixed_point(K, c, problem.input_set)
-        if u is not None:
-            return u
-    return projected_fixed_point(K, c, problem.input_set.project, "perturbed fixed point", "Qu + H^T Qy H_s", max_iter)
+    return solve_vi(K, c, problem.input_set, max_iter)
 
 
 def fixed_point_error(
@@ -267,7 +177,7 @@ def _face_projectors(input_set: InputSet, K0: NDArray[np.float64]) -> list[NDArr
     segment). Box: one per set of fixed coordinates; polytope: one per independent set of at most m faces.
     None for a ball or above :data:`ACTIVE_SET_LIMIT` sets.
     """
-    faces = _polytope_faces(input_set)
+    faces = polytope_faces(input_set)
     if faces is None:
         return None
     G = faces[0] if not isinstance(input_set, Box) else np.eye(input_set.dim)
@@ -557,7 +467,7 @@ class _ReducedNLP:
         else:
             ys = ca.mtimes(H, u) + e + plant.d
         g = ca.mtimes(objective.Qu, u) + ca.mtimes(H.T @ objective.Qy, ys - objective.yhat)
-        faces = _polytope_faces(problem.input_set)
+        faces = polytope_faces(problem.input_set)
         scale_x = 1 + float(np.linalg.norm(problem.optimum.x))
         if faces is not None:
             G, hU = faces

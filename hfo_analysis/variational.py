@@ -1,0 +1,125 @@
+"""The variational inequality VI(K u + c, U) of a loop's fixed point u = Pi_U[u - t (K u + c)].
+
+Its solution is unique when sym K > 0; it is found exactly by the KKT conditions on every active set
+(boxes and polytopes with few faces), by a scalar root in the multiplier (balls), else by the
+projected iteration, a contraction.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+
+from .errors import SolverError
+from .lti import projected_fixed_point
+from .sets import Ball, Box, InputSet, Polytope
+
+__all__ = ["ENUMERATION_FACES", "ball_fixed_point", "enumerated_fixed_point", "polytope_faces", "solve_vi"]
+
+#: Largest number of polytope faces for which the fixed point is found by active-set enumeration.
+ENUMERATION_FACES = 24
+
+
+def polytope_faces(input_set: InputSet) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """(G, h) of a polytope or a box, else None."""
+    if isinstance(input_set, Box):
+        m = input_set.dim
+        return np.vstack([np.eye(m), -np.eye(m)]), np.concatenate([input_set.upper, -input_set.lower])
+    if isinstance(input_set, Polytope):
+        return input_set.G, input_set.h
+    return None
+
+
+def enumerated_fixed_point(
+    K: NDArray[np.float64],
+    c: NDArray[np.float64],
+    G: NDArray[np.float64],
+    h: NDArray[np.float64],
+    project: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+) -> NDArray[np.float64] | None:
+    """The solution of the VI (K u + c, {G u <= h}) by its KKT conditions on every active set of at
+    most m faces (unique when sym K > 0); None if no active set satisfies them.
+
+    The first active set passing the KKT test with tight tolerances is returned; failing that (an
+    ill-conditioned K blurs the signs), the one with the smallest relative violation, if it is below
+    1e-7 and its point is a fixed point of u -> Pi_U[u - (K u + c) / ||K||] (``project`` = Pi_U) to 1e-9.
+    """
+    m = K.shape[0]
+    h_scale = 1 + float(np.max(np.abs(h)))
+    gradient_scale = 1 + float(np.linalg.norm(K, 2)) * (1 + float(np.linalg.norm(c)))
+    best: tuple[float, NDArray[np.float64]] | None = None
+    for size in range(min(m, G.shape[0]) + 1):
+        for active in itertools.combinations(range(G.shape[0]), size):
+            Ga = G[list(active)]
+            system = np.block([[K, Ga.T], [Ga, np.zeros((size, size))]])
+            try:
+                solution = np.linalg.solve(system, np.concatenate([-c, h[list(active)]]))
+            except np.linalg.LinAlgError:
+                continue
+            u, multipliers = solution[:m], solution[m:]
+            primal = float(np.max(G @ u - h, initial=0.0)) / h_scale
+            dual = float(np.max(-multipliers, initial=0.0)) / gradient_scale
+            if primal <= 1e-9 and np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))):
+                return u
+            if np.isfinite(primal + dual) and (best is None or max(primal, dual) < best[0]):
+                best = (max(primal, dual), u)
+    if best is None or best[0] > 1e-7:
+        return None
+    u = best[1]
+    residual = float(np.linalg.norm(u - project(u - (K @ u + c) / float(np.linalg.norm(K, 2)))))
+    return u if residual <= 1e-9 * (1 + float(np.linalg.norm(u))) else None
+
+
+def ball_fixed_point(K: NDArray[np.float64], c: NDArray[np.float64], ball: Ball) -> NDArray[np.float64] | None:
+    """The solution of the VI (K u + c, ball) by its KKT conditions: u = -K^-1 c if it lies in the ball, else
+    u = c0 + w(mu) with (K + mu I) w = -(c + K c0) and ||w(mu)|| = R, the one root mu > 0 (unique when
+    sym K > 0; bracketed by mu <= ||K|| + ||c + K c0|| / R, found by Brent's method). None if not found."""
+    inside = -np.linalg.solve(K, c)
+    if ball.contains(inside, tol=0.0):
+        return inside
+    residual, eye = c + K @ ball.center, np.eye(K.shape[0])
+    if ball.radius == 0:
+        return ball.center.copy()
+
+    def gap(mu: float) -> float:
+        return float(np.linalg.norm(np.linalg.solve(K + mu * eye, residual))) - ball.radius
+
+    high = float(np.linalg.norm(K, 2)) + float(np.linalg.norm(residual)) / ball.radius
+    try:
+        mu = brentq(gap, 0.0, high, xtol=1e-15 * max(1.0, high), rtol=4 * np.finfo(float).eps)
+    except ValueError:
+        return None
+    return ball.center - np.linalg.solve(K + mu * eye, residual)
+
+
+def solve_vi(
+    K: NDArray[np.float64], c: NDArray[np.float64], input_set: InputSet, max_iter: int = 200000
+) -> NDArray[np.float64]:
+    """The solution of the VI (K u + c, U): u = Pi_U[u - t (K u + c)], unique when sym K > 0.
+
+    For a polytope (or box) with at most :data:`ENUMERATION_FACES` faces the KKT conditions are solved
+    exactly on each active set, for a ball by a scalar root in the multiplier (:func:`ball_fixed_point`);
+    otherwise the projected iteration with t = lambda_min(sym K) / ||K||^2, a contraction, is run.
+
+    Raises
+    ------
+    SolverError
+        If sym K is not positive definite (no unique solution guaranteed) or no convergence.
+    """
+    smallest = float(np.linalg.eigvalsh((K + K.T) / 2)[0])
+    if smallest <= 0:
+        raise SolverError("perturbed fixed point: Qu + H^T Qy H_s is not positive definite; no unique fixed point")
+    faces = polytope_faces(input_set)
+    if faces is not None and faces[0].shape[0] <= ENUMERATION_FACES:
+        u = enumerated_fixed_point(K, c, *faces, input_set.project)
+        if u is not None:
+            return u
+    if isinstance(input_set, Ball):
+        u = ball_fixed_point(K, c, input_set)
+        if u is not None:
+            return u
+    return projected_fixed_point(K, c, input_set.project, "perturbed fixed point", "Qu + H^T Qy H_s", max_iter)

@@ -14,11 +14,19 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from .errors import SolverError
+from .errors import ProblemError, SolverError
 from .lti import projected_fixed_point
 from .sets import Ball, Box, InputSet, Polytope
 
-__all__ = ["ENUMERATION_FACES", "ball_fixed_point", "enumerated_fixed_point", "polytope_faces", "solve_vi"]
+__all__ = [
+    "ENUMERATION_FACES",
+    "ball_fixed_point",
+    "enumerated_fixed_point",
+    "extreme_points",
+    "max_over_set",
+    "polytope_faces",
+    "solve_vi",
+]
 
 #: Largest number of polytope faces for which the fixed point is found by active-set enumeration.
 ENUMERATION_FACES = 24
@@ -123,3 +131,27 @@ def solve_vi(
         if u is not None:
             return u
     return projected_fixed_point(K, c, input_set.project, "perturbed fixed point", "Qu + H^T Qy H_s", max_iter)
+
+
+def extreme_points(input_set: InputSet) -> NDArray[np.float64] | None:
+    """The vertices of a box or polytope when they can be listed (a convex function's max over U is at one)."""
+    if isinstance(input_set, Ball):
+        return None
+    try:
+        return input_set.vertices()
+    except ProblemError:
+        return None
+
+
+def max_over_set(input_set: InputSet, T: NDArray[np.float64], offset: NDArray[np.float64]) -> float:
+    """max ||T u - offset|| over U: at a vertex (box, polytope), ||T c - offset|| + R ||T|| on a ball, else
+    ||T c - offset|| + ||T|| max ||u - c|| over U's bounding box (c its centre)."""
+    vertices = extreme_points(input_set)
+    if vertices is not None:
+        return float(np.max(np.linalg.norm(vertices @ T.T - offset, axis=1)))
+    if isinstance(input_set, Ball):
+        center, radius = input_set.center, input_set.radius
+    else:
+        box = input_set.bounding_box()
+        center, radius = (box.lower + box.upper) / 2, float(np.linalg.norm(box.upper - box.lower)) / 2
+    return float(np.linalg.norm(T @ center - offset)) + float(np.linalg.norm(T, 2)) * radius

@@ -55,7 +55,8 @@ from .model import HybridFO, Sampling, Semantics, parse_semantics
 from .problem import FOProblem, Perturbation
 from .serialise import json_key, to_json
 from .sets import Ball, Box, InputSet
-from .variational import polytope_faces, solve_vi
+from .variational import max_over_set, polytope_faces, solve_vi
+from .worstcase_measured import measured_upper_bound
 
 __all__ = [
     "WorstCase",
@@ -141,30 +142,6 @@ class UpperBound:
     method: str
 
 
-def _extreme_points(input_set: InputSet) -> NDArray[np.float64] | None:
-    """The vertices of a box or polytope when they can be listed (a convex function's max over U is at one)."""
-    if isinstance(input_set, Ball):
-        return None
-    try:
-        return input_set.vertices()
-    except ProblemError:
-        return None
-
-
-def _max_over_set(input_set: InputSet, T: NDArray[np.float64], offset: NDArray[np.float64]) -> float:
-    """max ||T u - offset|| over U: at a vertex (box, polytope), ||T c - offset|| + R ||T|| on a ball, else
-    ||T c - offset|| + ||T|| max ||u - c|| over U's bounding box (c its centre)."""
-    vertices = _extreme_points(input_set)
-    if vertices is not None:
-        return float(np.max(np.linalg.norm(vertices @ T.T - offset, axis=1)))
-    if isinstance(input_set, Ball):
-        center, radius = input_set.center, input_set.radius
-    else:
-        box = input_set.bounding_box()
-        center, radius = (box.lower + box.upper) / 2, float(np.linalg.norm(box.upper - box.lower)) / 2
-    return float(np.linalg.norm(T @ center - offset)) + float(np.linalg.norm(T, 2)) * radius
-
-
 #: Largest number of active sets whose face projectors the upper bound enumerates.
 ACTIVE_SET_LIMIT = 4096
 
@@ -245,9 +222,9 @@ def _ingredients(problem: FOProblem, sampling: Sampling) -> _Ingredients:
         sigma=float(np.linalg.svd(plant.A, compute_uv=False)[-1]),
         x_norm=float(np.linalg.norm(x_tilde)),
         u_norm=float(np.linalg.norm(u_tilde)),
-        u_max=_max_over_set(problem.input_set, np.eye(plant.m), np.zeros(plant.m)),
-        x_max=_max_over_set(problem.input_set, T, np.zeros(plant.n)),
-        d_max=_max_over_set(problem.input_set, T, T @ u_tilde),
+        u_max=max_over_set(problem.input_set, np.eye(plant.m), np.zeros(plant.m)),
+        x_max=max_over_set(problem.input_set, T, np.zeros(plant.n)),
+        d_max=max_over_set(problem.input_set, T, T @ u_tilde),
         du_per_e=du,
         dx_per_e=dx,
         feedback=feedback,
@@ -338,10 +315,14 @@ def _single_input_bound(problem: FOProblem, k: _Ingredients, a: float, b: float,
     return max(values[best], -float(polish.fun))
 
 
-def error_upper_bound(problem: FOProblem, a: float, b: float, h: float, sampling: Sampling) -> UpperBound:
-    """The norm-bounded upper bound of the worst asymptotic error (module notes, :func:`_combine`).
+def error_upper_bound(
+    problem: FOProblem, a: float, b: float, h: float, sampling: Sampling, target: float = 0.0
+) -> UpperBound:
+    """An upper bound of the worst asymptotic error: the norm-bounded analysis (module notes,
+    :func:`_combine`), and with the ``measured`` sampling the smaller of it and the branch-and-bound
+    over s = F z (:func:`~hfo_analysis.worstcase_measured.measured_upper_bound`, stopped at ``target``).
 
-    Floating-point norms: an estimate of an upper bound, not certified.
+    Floating-point arithmetic: an estimate of an upper bound, not certified.
     """
     ingredients = _ingredients(problem, sampling)
     if a >= ingredients.sigma:
@@ -349,11 +330,17 @@ def error_upper_bound(problem: FOProblem, a: float, b: float, h: float, sampling
     value = _combine(ingredients, a, b, h, sampling)
     if problem.plant.m == 1:
         value = min(value, _single_input_bound(problem, ingredients, a, b, h, sampling))
+    method = "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||, capped by U)"
+    if sampling is Sampling.MEASURED:
+        searched = measured_upper_bound(problem, a, b, target=target)
+        if searched.value < value:
+            value = searched.value
+            method = (
+                f"branch-and-bound over s = F z ({searched.cells} cells: the fixed point u = P(s), an affine map "
+                "on each cell with a fixed active set, and a Lagrangian dual bound of ||x - x_tilde|| per cell)"
+            )
     return UpperBound(
-        value,
-        False,
-        "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||, capped by U), "
-        "floating-point norms: an estimate of an upper bound, not certified",
+        value, False, method + "; floating-point arithmetic: an ESTIMATE of an upper bound, not certified"
     )
 
 
@@ -675,6 +662,9 @@ class _Search:
             self.best = (result[0], mats, result[1], result[2], label)
 
 
+#: The measured branch-and-bound stops once its bound is within this factor of the achieved error.
+BOUND_TARGET = 1.05
+
 #: Random points on the norm spheres screened (one fixed-point evaluation each) for the random starts.
 SCREENED_SAMPLES = 200
 
@@ -876,7 +866,7 @@ def worst_case(
         solves=search.runs,
         successful_solves=search.successes,
         method=method,
-        upper=error_upper_bound(problem, a, b, h, sampling),
+        upper=error_upper_bound(problem, a, b, h, sampling, target=BOUND_TARGET * error),
         best_start=best_start,
         notes=(_assumption1_note(plant.A, a),),
         **common,

@@ -39,6 +39,7 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -54,9 +55,10 @@ from .margins import complex_stability_radius
 from .model import HybridFO, Sampling, Semantics, parse_semantics
 from .problem import FOProblem, Perturbation
 from .serialise import json_key, to_json
-from .sets import Ball, Box, InputSet
+from .sets import Box, InputSet
 from .variational import max_over_set, polytope_faces, solve_vi
 from .worstcase_measured import measured_upper_bound
+from .worstcase_unique import UniqueNLP, set_kkt
 
 __all__ = [
     "WorstCase",
@@ -454,22 +456,8 @@ class _ReducedNLP:
         else:
             ys = ca.mtimes(H, u) + e + plant.d
         g = ca.mtimes(objective.Qu, u) + ca.mtimes(H.T @ objective.Qy, ys - objective.yhat)
-        faces = polytope_faces(problem.input_set)
         scale_x = 1 + float(np.linalg.norm(problem.optimum.x))
-        if faces is not None:
-            G, hU = faces
-            multiplier = ca.SX.sym("lambda", G.shape[0])
-            slack = hU - ca.mtimes(G, u)
-            set_constraints = [g + ca.mtimes(G.T, multiplier), slack, ca.dot(multiplier, slack) - relax]
-            kinds = [("eq", m), ("ge", G.shape[0]), ("le", 1)]
-        else:
-            ball = problem.input_set
-            if not isinstance(ball, Ball):
-                raise ProblemError(f"input_set: the worst case supports box, ball and polytope U, found {ball.kind!r}")
-            multiplier = ca.SX.sym("mu", 1)
-            gap = ball.radius**2 - ca.sumsqr(u - ball.center)
-            set_constraints = [g + multiplier * (u - ball.center), gap, multiplier * gap - relax]
-            kinds = [("eq", m), ("ge", 1), ("le", 1)]
+        set_constraints, kinds, multiplier = set_kkt(problem, u, g, relax)
         self.k = multiplier.shape[0]
         constraints = [
             ca.mtimes(plant.A, x) + ca.mtimes(plant.B, u) + v + w,  # (A + A_hat) x + (B + B_hat) u = 0
@@ -672,20 +660,16 @@ SCREENED_SAMPLES = 200
 RESTARTS = 4
 RESTART_ROUNDS = 4
 
+#: The full-matrix NLP keeping sym K > 0 (``measured`` sampling) runs from this many of the best points.
+POLISH_STARTS = 4
+
 #: Bisection steps towards the start (or zero) from a point whose fixed point is not well defined.
 BACKOFF_STEPS = 12
 
 
-def _search(
-    problem: FOProblem, sampling: Sampling, bounds: tuple[float, float, float], seeds: list[tuple[str, tuple]]
-) -> _Search:
-    """Evaluate every start, run IPOPT from it, re-evaluate the IPOPT point independently; keep the best.
-
-    A start or IPOPT point without a well-defined fixed point (sym K not positive definite, which the
-    ``measured`` sampling meets often: the DC gain itself moves) is pulled back towards the start (IPOPT
-    point) or towards zero (start) by :data:`BACKOFF_STEPS` bisection steps, the best evaluated point kept.
-    """
-    nlp = _ReducedNLP(problem, sampling, bounds)
+def _evaluator(problem: FOProblem, sampling: Sampling) -> Callable[[tuple, tuple], tuple[tuple | None, tuple]]:
+    """evaluate_back(mats, anchor): (fixed_point_error at mats, mats), or, without a well-defined fixed point
+    there, the best of :data:`BACKOFF_STEPS` bisection steps on the segment anchor -> mats."""
 
     def evaluate(mats) -> tuple[float, NDArray[np.float64], NDArray[np.float64]] | None:
         try:
@@ -697,7 +681,6 @@ def _search(
         result = evaluate(mats)
         if result is not None:
             return result, mats
-        # bisection on the segment anchor -> mats for the last point with a well-defined fixed point
         low, high, best = 0.0, 1.0, (None, mats)
         for _ in range(BACKOFF_STEPS):
             middle = (low + high) / 2
@@ -711,6 +694,22 @@ def _search(
                 best = (checked, trial)
         return best
 
+    return evaluate_back
+
+
+def _search(
+    problem: FOProblem, sampling: Sampling, bounds: tuple[float, float, float], seeds: list[tuple[str, tuple]]
+) -> _Search:
+    """Evaluate every start, run IPOPT from it, re-evaluate the IPOPT point independently; keep the best.
+
+    A start or IPOPT point without a well-defined fixed point (sym K not positive definite, which the
+    ``measured`` sampling meets often: the DC gain itself moves) is pulled back towards the start (IPOPT
+    point) or towards zero (start) by :data:`BACKOFF_STEPS` bisection steps, the best evaluated point kept.
+    IPOPT is then restarted from the best points in rounds while they improve, and with the ``measured``
+    sampling the full-matrix NLP that keeps sym K > 0 (:func:`_polish_unique`) runs from the best ones.
+    """
+    nlp = _ReducedNLP(problem, sampling, bounds)
+    evaluate_back = _evaluator(problem, sampling)
     search = _Search()
     zero = tuple(np.zeros_like(m) for m in seeds[0][1])
     found = []
@@ -719,6 +718,7 @@ def _search(
         if result is None:
             continue
         search.offer(result, mats, label)
+        found.append((result, mats, label))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             w, success = nlp.solve(nlp.start(mats, result[1], result[2]))
@@ -730,25 +730,62 @@ def _search(
             continue
         search.successes += success
         search.offer(checked, candidate, f"IPOPT from {label}")
-        found.append((checked, candidate, label))
-    # IPOPT again from the best points it reached (after a back-off they are not its KKT points), in
-    # rounds while they improve
+        found.append((checked, candidate, f"IPOPT from {label}"))
+    pool = list(found)
     for _ in range(RESTART_ROUNDS):
-        improved = []
-        for checked, mats, label in sorted(found, key=lambda item: -item[0][0])[:RESTARTS]:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                w, success = nlp.solve(nlp.start(mats, checked[1], checked[2]))
-            search.runs += 1
-            again, candidate = (None, mats) if w is None else evaluate_back(nlp.matrices(w, bounds), mats)
-            if again is not None and again[0] > checked[0] * (1 + 1e-9):
-                search.successes += success
-                search.offer(again, candidate, f"IPOPT restarted from {label}")
-                improved.append((again, candidate, label))
-        if not improved:
+        found = _restart(nlp, bounds, evaluate_back, search, found)
+        pool += found
+        if not found:
             break
-        found = improved
+    if sampling is Sampling.MEASURED:
+        _polish_unique(problem, bounds, nlp.relaxation, evaluate_back, search, pool)
     return search
+
+
+def _restart(nlp: _ReducedNLP, bounds: tuple, evaluate_back: Callable, search: _Search, found: list) -> list:
+    """IPOPT again from the :data:`RESTARTS` best points it reached (after a back-off they are not its KKT
+    points); the ones that improved."""
+    improved = []
+    for checked, mats, label in sorted(found, key=lambda item: -item[0][0])[:RESTARTS]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            w, success = nlp.solve(nlp.start(mats, checked[1], checked[2]))
+        search.runs += 1
+        again, candidate = (None, mats) if w is None else evaluate_back(nlp.matrices(w, bounds), mats)
+        if again is not None and again[0] > checked[0] * (1 + 1e-9):
+            search.successes += success
+            search.offer(again, candidate, f"IPOPT restarted from {label}")
+            improved.append((again, candidate, label))
+    return improved
+
+
+def _polish_unique(
+    problem: FOProblem, bounds: tuple, relaxation: float, evaluate_back: Callable, search: _Search, pool: list
+) -> None:
+    """The full-matrix NLP with sym K >= eps I (:class:`~hfo_analysis.worstcase_unique.UniqueNLP`) from the
+    :data:`POLISH_STARTS` best distinct points of ``pool``, each result re-evaluated independently."""
+    nlp = UniqueNLP(problem, bounds, relaxation)
+    seen: list[float] = []
+    for checked, mats, label in sorted(pool, key=lambda item: -item[0][0]):
+        if len(seen) == POLISH_STARTS:
+            break
+        if any(abs(checked[0] - value) <= 1e-6 * max(value, 1e-300) for value in seen):
+            continue
+        seen.append(checked[0])
+        start = nlp.start(mats, checked[1])
+        if start is None:
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            solved = nlp.solve(start)
+        search.runs += 1
+        if solved is None:
+            continue
+        candidate = tuple(_into_ball(M, r) for M, r in zip((*solved, mats[2]), bounds, strict=True))
+        again, candidate = evaluate_back(candidate, mats)
+        if again is not None:
+            search.successes += 1
+            search.offer(again, candidate, f"full-matrix NLP (sym K > 0 kept) from {label}")
 
 
 def _random_starts(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -470,3 +471,127 @@ def test_single_input_bounds_hold_against_random_search(section6) -> None:
     xs = -np.linalg.solve(plant.A[None] + dA, np.einsum("nij,nj->ni", plant.B[None] + dB, us)[..., None])[..., 0]
     sampled = float(np.max(np.linalg.norm(xs - section6.optimum.x, axis=1)))
     assert sampled <= error_upper_bound(section6, a, b, h, Sampling.PRE_JUMP).value
+
+
+# -- the measured sampling: branch-and-bound bound and the full-matrix search ----------------------
+
+
+def _box_vi_by_patterns(K: np.ndarray, c: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The solution of VI(K u + c, box) for a batch of K by brute force over the 3^m patterns (each input at its
+    lower bound, its upper bound or free): the pattern whose u is in the box with multipliers of the right sign."""
+    count, m = K.shape[0], K.shape[1]
+    u_out = np.full((count, m), np.nan)
+    for pattern in itertools.product((-1, 0, 1), repeat=m):
+        state = np.array(pattern)
+        free = state == 0
+        u = np.where(state < 0, lower, upper)[None].repeat(count, 0).astype(float)
+        if free.any():
+            rhs = -(c[None, free] + np.einsum("nij,nj->ni", K[:, free][:, :, ~free], u[:, ~free]))
+            u[:, free] = np.linalg.solve(K[:, free][:, :, free], rhs[..., None])[..., 0]
+        g = np.einsum("nij,nj->ni", K, u) + c
+        scale = 1e-9 * (1 + np.abs(g).max(axis=1, keepdims=True))
+        ok = np.all((u >= lower - 1e-12) & (u <= upper + 1e-12), axis=1)
+        ok &= np.all(np.where(state < 0, g >= -scale, True) & np.where(state > 0, g <= scale, True), axis=1)
+        u_out[ok] = u[ok]
+    return u_out
+
+
+def _measured_errors_any(problem, dA: np.ndarray, dB: np.ndarray) -> np.ndarray:
+    """The measured loop's errors for a batch of (A_hat, B_hat), box U (:func:`_box_vi_by_patterns`) or ball U
+    (projected iteration, closed-form projection); NaN where sym K is not positive definite."""
+    plant, H, Qu, Qy = problem.plant, problem.H, problem.objective.Qu, problem.objective.Qy
+    T = np.linalg.solve(plant.A[None] + dA, plant.B[None] + dB)
+    K = Qu[None] - np.einsum("ij,njk->nik", H.T @ Qy @ plant.Psi, T)
+    c = H.T @ Qy @ (plant.d - problem.objective.yhat)
+    sym_min = np.linalg.eigvalsh((K + K.transpose(0, 2, 1)) / 2)[:, 0]
+    U = problem.input_set
+    if isinstance(U, Ball):
+        t = np.where(sym_min > 0, sym_min, 1.0) / np.linalg.norm(K, 2, axis=(1, 2)) ** 2
+        u = np.tile(U.center, (K.shape[0], 1))
+        for _ in range(3000):
+            v = u - t[:, None] * (np.einsum("nij,nj->ni", K, u) + c) - U.center
+            u = U.center + v * U.radius / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), U.radius)
+    else:
+        u = _box_vi_by_patterns(K, c, U.lower, U.upper)
+    errors = np.linalg.norm(-np.einsum("nij,nj->ni", T, u) - problem.optimum.x, axis=1)
+    return np.where(sym_min > 0, errors, np.nan)
+
+
+def _rank_one_batch(rng, plant, count: int, a: float, b: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rank-one A_hat along A's singular pairs (random signs and mixtures) and B_hat on its sphere."""
+    U, _, Vt = np.linalg.svd(plant.A)
+    n = plant.A.shape[0]
+    mix = rng.standard_normal((count, n, 2)) * np.array([1.0, 0.2])[None, None, :] ** np.arange(n)[None, ::-1, None]
+    left = np.einsum("ij,nj->ni", U, mix[..., 0])
+    right = np.einsum("ij,nj->ni", Vt.T, mix[..., 1])
+    dA = np.einsum("ni,nj->nij", left, right)
+    dA *= a / np.linalg.norm(dA, axis=(1, 2), keepdims=True)
+    return dA, _sphere_batch(rng, count, plant.B.shape, b)
+
+
+@pytest.mark.parametrize(("seed", "kind"), [(4, "box"), (8, "box"), (2, "ball")])
+def test_measured_bound_is_above_dense_sampling(make_random_problem, seed: int, kind: str) -> None:
+    """The branch-and-bound bound over s = F z is above every sampled error (spheres, inner points, rank-one)."""
+    from hfo_analysis.worstcase_measured import measured_upper_bound
+
+    problem = make_random_problem(seed, kind)
+    plant = problem.plant
+    a, b = 0.3 * float(np.linalg.svd(plant.A, compute_uv=False)[-1]), 0.2
+    rng = np.random.default_rng(seed + 300)
+    dA, dB = _sphere_batch(rng, 1000, plant.A.shape, a), _sphere_batch(rng, 1000, plant.B.shape, b)
+    inner = rng.random((1000, 1, 1)) ** 0.5
+    rA, rB = _rank_one_batch(rng, plant, 1000, a, b)
+    sampled = _measured_errors_any(problem, np.concatenate([dA, inner * dA, rA]), np.concatenate([dB, dB, rB]))
+    bound = measured_upper_bound(problem, a, b, budget=60).value
+    assert np.nanmax(sampled) <= bound
+
+
+def test_measured_affine_map_matches_an_independent_projection(make_random_problem) -> None:
+    """Where the cell keeps its active set, u = u_c + L (s - s_c) equals the brute-force VI solution at s."""
+    from hfo_analysis.variational import solve_vi
+    from hfo_analysis.worstcase_measured import _affine_map, _data
+
+    problem = make_random_problem(4, "box")
+    data = _data(problem, 0.1, 0.1)
+    box, K0, c = problem.input_set, data.K0, data.c
+    rng = np.random.default_rng(9)
+    checked = 0
+    for _ in range(30):
+        center, half = 3 * rng.standard_normal(problem.plant.m), 0.2 * rng.random(problem.plant.m)
+        u_c = solve_vi(K0, c + center, box)
+        affine = _affine_map(data, u_c, center, half)
+        if affine is None:
+            continue
+        s = center + half * rng.uniform(-1, 1, size=(4, center.size))
+        u = np.array([_box_vi_by_patterns(K0[None], c + row, box.lower, box.upper)[0] for row in s])
+        np.testing.assert_allclose(u_c + (s - center) @ affine[1].T, u, atol=1e-8)
+        checked += 1
+    assert checked >= 5
+
+
+def test_measured_worst_case_keeps_a_unique_fixed_point() -> None:
+    """A non-normal cascade (n = 4, m = 2, box U): the maximiser has sym K > 0 (checked here), its error
+    re-evaluated by the brute-force VI solution written out here, above a dense random search, below the bound."""
+    n = 4
+    A = -np.eye(n) + 2.0 * np.eye(n, k=1)
+    B = np.zeros((n, 2))
+    B[-1, 0] = B[0, 1] = 1.0
+    H = -np.linalg.solve(A, B)
+    problem = FOProblem(
+        Plant(A, B, np.eye(n), np.zeros(n)),
+        Objective(np.eye(2), np.eye(n), H @ np.array([3.0, -3.0])),
+        Box(-np.ones(2), np.ones(2)),
+        Timing(tau_comp=0.05, tau_min=0.15, tau_max=0.2),
+        Algorithm(0.05),
+    )
+    a, b = 0.3 * float(np.linalg.svd(A, compute_uv=False)[-1]), 0.1 * float(np.linalg.norm(B))
+    result = worst_case(problem, a, b, 0.0, sampling="measured", starts=4, verdict=False)
+    Tp = -np.linalg.solve(A + result.A_hat, B + result.B_hat)
+    K = np.eye(2) + H.T @ Tp
+    assert np.linalg.eigvalsh((K + K.T) / 2)[0] > 0
+    assert np.linalg.norm(result.A_hat) <= a * (1 + 1e-12) and np.linalg.norm(result.B_hat) <= b * (1 + 1e-12)
+    assert _measured_errors_any(problem, result.A_hat[None], result.B_hat[None])[0] == pytest.approx(result.error)
+    rng = np.random.default_rng(3)
+    dA, dB = _rank_one_batch(rng, problem.plant, 3000, a, b)
+    assert np.nanmax(_measured_errors_any(problem, dA, dB)) <= result.error * (1 + 1e-9)
+    assert result.error <= result.upper.value and not result.upper.certified

@@ -29,6 +29,7 @@ The search
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -137,14 +138,21 @@ def _basis(data: _Data, key: tuple, L: NDArray[np.float64] | None) -> _Basis:
     return data.bases[key]
 
 
-def _affine_map(
-    data: _Data, u_c: NDArray[np.float64], center: NDArray[np.float64], half: NDArray[np.float64]
-) -> tuple[tuple, NDArray[np.float64]] | None:
-    """(active set, L = du/ds) if the active set of U at u_c is optimal on the whole cell, else None.
+#: Most active sets a cell may hold before it falls back to the K0-ball enclosure of u.
+ACTIVE_SET_CANDIDATES = 16
 
-    On an active set S (independent faces G_S u = h_S) the KKT system [K0 G_S^T; G_S 0] [u; lambda] =
-    [-c - s; h_S] is affine in s; it is the VI's solution on the cell iff lambda >= 0 and G_i u <= h_i
-    for the other faces at every s of the cell (checked at the worst corner, |slope| eps).
+
+def _active_sets(
+    data: _Data, u_c: NDArray[np.float64], center: NDArray[np.float64], half: NDArray[np.float64], r_c: float
+) -> list[tuple[tuple, NDArray[np.float64], NDArray[np.float64]]] | None:
+    """Every active set S whose region may meet the cell, as (S, L_S = du/ds, u_S(s_c)); None for a ball
+    or above :data:`ACTIVE_SET_CANDIDATES` sets.
+
+    On S (independent faces G_S u = h_S) the KKT system [K0 G_S^T; G_S 0] [u; lambda] = [-c - s; h_S] is
+    affine in s, and at each s of the cell u(s) = u_S(s) for the S of its positive multipliers. Only faces
+    within ||G_i K0^-1/2|| r_c of u_c can be active in the cell; S is kept unless its multipliers or the
+    other faces fail at every s of the cell (interval test at the worst corner, |slope| eps): a superset.
+    If one S passes the same test for every s of the cell, it is the only one.
     """
     faces = polytope_faces(data.problem.input_set)
     if faces is None:
@@ -152,21 +160,28 @@ def _affine_map(
     G, h = faces
     m = u_c.shape[0]
     slack = h - G @ u_c
-    active = np.flatnonzero(slack <= ACTIVE_TOLERANCE * (1 + np.abs(h)))
-    G_s = G[active]
-    if active.size > m or (active.size and np.linalg.matrix_rank(G_s) < active.size):
+    tolerance = ACTIVE_TOLERANCE * (1 + np.abs(h))
+    reach = np.linalg.norm(G @ data.root_inverse, axis=1) * r_c + tolerance
+    near = np.flatnonzero(slack <= reach)
+    subsets = [S for size in range(min(m, near.size) + 1) for S in itertools.combinations(near.tolist(), size)]
+    if len(subsets) > ACTIVE_SET_CANDIDATES * 4:
         return None
-    system = np.block([[data.K0, G_s.T], [G_s, np.zeros((active.size, active.size))]])
-    inverse = np.linalg.inv(system)
-    L = -inverse[:m, :m]
-    multipliers = inverse[m:, :] @ np.concatenate([-data.c - center, h[active]])
-    d_multipliers = -inverse[m:, :m]
-    if np.any(multipliers - np.abs(d_multipliers) @ half < 0):
-        return None
-    inactive = np.setdiff1d(np.arange(G.shape[0]), active)
-    if np.any(slack[inactive] - np.abs(G[inactive] @ L) @ half < 0):
-        return None
-    return tuple(active.tolist()), L
+    candidates = []
+    for S in subsets:
+        G_s = G[list(S)]
+        if S and np.linalg.matrix_rank(G_s) < len(S):
+            continue
+        inverse = np.linalg.inv(np.block([[data.K0, G_s.T], [G_s, np.zeros((len(S), len(S)))]]))
+        solution = inverse @ np.concatenate([-data.c - center, h[list(S)]])
+        L, u_S = -inverse[:m, :m], solution[:m]
+        spread_lambda, spread_faces = np.abs(inverse[m:, :m]) @ half, np.abs(G @ L) @ half
+        if np.any(solution[m:] + spread_lambda < 0) or np.any(G @ u_S - spread_faces > h + tolerance):
+            continue
+        others = np.setdiff1d(np.arange(G.shape[0]), S)
+        if np.all(solution[m:] - spread_lambda >= 0) and np.all((G @ u_S + spread_faces)[others] <= h[others]):
+            return [(S, L, u_S)]  # S is optimal on the whole cell: u = u_S(s) everywhere
+        candidates.append((S, L, u_S))
+    return candidates if len(candidates) <= ACTIVE_SET_CANDIDATES else None
 
 
 def _dual(multipliers: NDArray[np.float64], basis: _Basis, parts: tuple) -> tuple[float, NDArray[np.float64]]:
@@ -244,27 +259,52 @@ def _cell(
 
     ``x_bound`` bounds ||x|| over the cell's fixed points (the parent's, or the global cap).
     """
-    a, b = data.a, data.b
     u_c = solve_vi(data.K0, data.c + center, data.problem.input_set)
     r_c = _column_sum(data.root_inverse, half)
     if _curvature_upper(data, u_c, center, r_c, half) < 0:
         return 0.0, u_c, data.T @ u_c, 0.0
-    affine = _affine_map(data, u_c, center, half)
-    if affine is None:
-        basis, x0 = _basis(data, ("ball",), None), data.T @ u_c
-        spread, u_top = _enclosure(data, u_c, r_c)
-    else:
-        key, L = affine
-        basis, x0 = _basis(data, key, L), data.T @ (u_c - L @ center)
-        spread = 0.0
-        u_top = min(float(np.linalg.norm(u_c)) + _column_sum(L, half), data.u_max)
-    beta, cell = a * spread + b * u_top, (center, half)
+    candidates = _active_sets(data, u_c, center, half, r_c)
+    if candidates is not None and len(candidates) == 1:
+        return _affine_piece(data, candidates[0], center, half, x_bound, u_c)
+    spread, u_top = _enclosure(data, u_c, r_c)
+    ball = _piece(data, (_basis(data, ("ball",), None), data.T @ u_c, spread, u_top), (center, half), x_bound)
+    if candidates is None:
+        return ball[0], u_c, ball[2], ball[3]
+    if not candidates:
+        return 0.0, u_c, data.T @ u_c, 0.0
+    best, x_top = (-math.inf, u_c, data.T @ u_c, 0.0), 0.0
+    for candidate in candidates:
+        result = _affine_piece(data, candidate, center, half, x_bound, u_c)
+        x_top = max(x_top, result[3])
+        best = max(best, result, key=lambda item: item[0])
+        if best[0] >= ball[0]:  # the enclosure's bound is the smaller one
+            return ball[0], u_c, ball[2], ball[3]
+    return best[0], u_c, best[2], min(x_top, ball[3])
+
+
+def _affine_piece(
+    data: _Data, candidate: tuple, center: NDArray[np.float64], half: NDArray[np.float64], x_bound: float, u_c
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
+    """:func:`_piece` for the active set ``candidate`` = (S, L_S, u_S(s_c)): x = (I + T L_S F) z + x0, no spread."""
+    key, L, u_S = candidate
+    u_top = min(float(np.linalg.norm(u_S)) + _column_sum(L, half), data.u_max)
+    result = _piece(data, (_basis(data, key, L), data.T @ (u_S - L @ center), 0.0, u_top), (center, half), x_bound)
+    return result[0], u_c, result[2], result[3]
+
+
+def _piece(
+    data: _Data, piece: tuple, cell: tuple[NDArray[np.float64], NDArray[np.float64]], x_bound: float
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
+    """The bound of one affine piece x = C z + x0 (``piece`` = (basis, x0, spread D_c, U_c)) over the cell."""
+    basis, x0, spread, u_top = piece
+    a, b = data.a, data.b
+    beta = a * spread + b * u_top
     x_top = x_bound + spread
     for _ in range(X_ROUNDS):
         x_top = min(x_top, _maximise(data, basis, x0, x0, (beta, x_top, a), cell)[0])
     value, y = _maximise(data, basis, x0 - data.x_tilde, x0, (beta, x_top, a), cell)
     z = np.linalg.solve(data.problem.plant.A, y)
-    return value + spread, u_c, basis.C @ z + x0, x_top + spread
+    return value + spread, x0, basis.C @ z + x0, x_top + spread
 
 
 def _curvature_upper(

@@ -546,27 +546,28 @@ def test_measured_bound_is_above_dense_sampling(make_random_problem, seed: int, 
     assert np.nanmax(sampled) <= bound
 
 
-def test_measured_affine_map_matches_an_independent_projection(make_random_problem) -> None:
-    """Where the cell keeps its active set, u = u_c + L (s - s_c) equals the brute-force VI solution at s."""
+def test_measured_active_sets_cover_the_brute_force_solution(make_random_problem) -> None:
+    """In every cell, the VI solution at random s (brute force here) is u_S + L_S (s - s_c) for one of the
+    active sets the branch-and-bound keeps; a single kept set holds on the whole cell."""
     from hfo_analysis.variational import solve_vi
-    from hfo_analysis.worstcase_measured import _affine_map, _data
+    from hfo_analysis.worstcase_measured import _active_sets, _column_sum, _data
 
-    problem = make_random_problem(4, "box")
+    problem = make_random_problem(5, "box")
     data = _data(problem, 0.1, 0.1)
     box, K0, c = problem.input_set, data.K0, data.c
     rng = np.random.default_rng(9)
-    checked = 0
+    kinds = set()
     for _ in range(30):
-        center, half = 3 * rng.standard_normal(problem.plant.m), 0.2 * rng.random(problem.plant.m)
+        center, half = 3 * rng.standard_normal(problem.plant.m), rng.random(problem.plant.m)
         u_c = solve_vi(K0, c + center, box)
-        affine = _affine_map(data, u_c, center, half)
-        if affine is None:
-            continue
-        s = center + half * rng.uniform(-1, 1, size=(4, center.size))
-        u = np.array([_box_vi_by_patterns(K0[None], c + row, box.lower, box.upper)[0] for row in s])
-        np.testing.assert_allclose(u_c + (s - center) @ affine[1].T, u, atol=1e-8)
-        checked += 1
-    assert checked >= 5
+        candidates = _active_sets(data, u_c, center, half, _column_sum(data.root_inverse, half))
+        assert candidates
+        kinds.add(len(candidates) == 1)
+        for s in center + half * rng.uniform(-1, 1, size=(4, center.size)):
+            u = _box_vi_by_patterns(K0[None], c + s, box.lower, box.upper)[0]
+            gaps = [np.max(np.abs(u_S + L @ (s - center) - u)) for _, L, u_S in candidates]
+            assert min(gaps) <= 1e-8
+    assert kinds == {True, False}
 
 
 def test_measured_worst_case_keeps_a_unique_fixed_point() -> None:

@@ -137,11 +137,13 @@ def fixed_point_error(
 
 @dataclass(frozen=True)
 class UpperBound:
-    """An upper bound of the worst asymptotic error (``inf`` when the analysis gives none)."""
+    """An upper bound of the worst asymptotic error (``inf`` when the analysis gives none); ``point`` is the
+    (u, x) where the measured branch-and-bound's best cell peaks (a start for the search), else None."""
 
     value: float
     certified: bool
     method: str
+    point: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
 
 #: Largest number of active sets whose face projectors the upper bound enumerates.
@@ -333,8 +335,10 @@ def error_upper_bound(
     if problem.plant.m == 1:
         value = min(value, _single_input_bound(problem, ingredients, a, b, h, sampling))
     method = "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||, capped by U)"
+    point = None
     if sampling is Sampling.MEASURED:
         searched = measured_upper_bound(problem, a, b, target=target)
+        point = (searched.u, searched.x)
         if searched.value < value:
             value = searched.value
             method = (
@@ -342,7 +346,7 @@ def error_upper_bound(
                 "on each cell with a fixed active set, and a Lagrangian dual bound of ||x - x_tilde|| per cell)"
             )
     return UpperBound(
-        value, False, method + "; floating-point arithmetic: an ESTIMATE of an upper bound, not certified"
+        value, False, method + "; floating-point arithmetic: an ESTIMATE of an upper bound, not certified", point
     )
 
 
@@ -553,6 +557,20 @@ def _structured_starts(
     return starts
 
 
+def _point_matrices(
+    problem: FOProblem, bounds: tuple[float, float, float], u: NDArray[np.float64], x: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], ...]:
+    """Rank-one (A_hat, B_hat, 0) with (A + A_hat) x + (B + B_hat) u = 0, the residual split in proportion to
+    a ||x|| and b ||u||, scaled into the balls (a start: its fixed point need not be (u, x))."""
+    plant = problem.plant
+    a, b, _ = bounds
+    residual = -(plant.A @ x + plant.B @ u)
+    xx, uu = max(float(x @ x), 1e-300), max(float(u @ u), 1e-300)
+    share = a * math.sqrt(xx) / max(a * math.sqrt(xx) + b * math.sqrt(uu), 1e-300)
+    mats = (np.outer(share * residual, x) / xx, np.outer((1 - share) * residual, u) / uu)
+    return (*(_into_ball(M, r) for M, r in zip(mats, bounds[:2], strict=True)), np.zeros((plant.p, plant.m)))
+
+
 def _timer_effect(problem: FOProblem, sampling: Sampling) -> TimerEffect | None:
     pert = problem.perturbation
     if pert is None:
@@ -650,9 +668,6 @@ class _Search:
             self.best = (result[0], mats, result[1], result[2], label)
 
 
-#: The measured branch-and-bound stops once its bound is within this factor of the achieved error.
-BOUND_TARGET = 1.05
-
 #: Random points on the norm spheres screened (one fixed-point evaluation each) for the random starts.
 SCREENED_SAMPLES = 200
 
@@ -661,7 +676,8 @@ RESTARTS = 4
 RESTART_ROUNDS = 4
 
 #: The full-matrix NLP keeping sym K > 0 (``measured`` sampling) runs from this many of the best points.
-POLISH_STARTS = 4
+POLISH_STARTS = 2
+POLISH_SEEDS = 2
 
 #: Bisection steps towards the start (or zero) from a point whose fixed point is not well defined.
 BACKOFF_STEPS = 12
@@ -759,19 +775,27 @@ def _restart(nlp: _ReducedNLP, bounds: tuple, evaluate_back: Callable, search: _
     return improved
 
 
+def _distinct(items: list, count: int) -> list:
+    """The first ``count`` items of ``items`` whose errors differ (relative 1e-6)."""
+    chosen: list = []
+    for item in items:
+        if len(chosen) == count:
+            break
+        if all(abs(item[0][0] - other[0][0]) > 1e-6 * max(other[0][0], 1e-300) for other in chosen):
+            chosen.append(item)
+    return chosen
+
+
 def _polish_unique(
     problem: FOProblem, bounds: tuple, relaxation: float, evaluate_back: Callable, search: _Search, pool: list
 ) -> None:
     """The full-matrix NLP with sym K >= eps I (:class:`~hfo_analysis.worstcase_unique.UniqueNLP`) from the
-    :data:`POLISH_STARTS` best distinct points of ``pool``, each result re-evaluated independently."""
+    :data:`POLISH_STARTS` best distinct points of ``pool`` and the :data:`POLISH_SEEDS` best of its starts (before
+    the reduced NLP), each result re-evaluated independently."""
     nlp = UniqueNLP(problem, bounds, relaxation)
-    seen: list[float] = []
-    for checked, mats, label in sorted(pool, key=lambda item: -item[0][0]):
-        if len(seen) == POLISH_STARTS:
-            break
-        if any(abs(checked[0] - value) <= 1e-6 * max(value, 1e-300) for value in seen):
-            continue
-        seen.append(checked[0])
+    ranked = sorted(pool, key=lambda item: -item[0][0])
+    starts = [item for item in ranked if not item[2].startswith("IPOPT")]
+    for checked, mats, label in _distinct(ranked, POLISH_STARTS) + _distinct(starts, POLISH_SEEDS):
         start = nlp.start(mats, checked[1])
         if start is None:
             continue
@@ -867,7 +891,10 @@ def worst_case(
     svd_A = np.linalg.svd(plant.A)
     if a >= svd_A[1][-1]:
         return _unbounded(problem, bounds, svd_A, common)
+    upper = error_upper_bound(problem, a, b, h, sampling)
     seeds = _structured_starts(problem, bounds, svd_A) + _random_starts(problem, sampling, bounds, starts, seed)
+    if upper.point is not None:
+        seeds.append(("the branch-and-bound's best cell", _point_matrices(problem, bounds, *upper.point)))
     search = _search(problem, sampling, bounds, seeds)
     if search.best is None:
         raise SolverError(
@@ -903,7 +930,7 @@ def worst_case(
         solves=search.runs,
         successful_solves=search.successes,
         method=method,
-        upper=error_upper_bound(problem, a, b, h, sampling, target=BOUND_TARGET * error),
+        upper=upper,
         best_start=best_start,
         notes=(_assumption1_note(plant.A, a),),
         **common,

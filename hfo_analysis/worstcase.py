@@ -23,6 +23,12 @@ The reduction
     and seeded random starts. Every IPOPT point is turned back into matrices and re-evaluated
     independently (:func:`fixed_point_error`: the fixed point by an exact active-set KKT solve for
     boxes and polytopes, a root in the multiplier for balls, else the projected iteration).
+The ``measured`` sampling
+    The reduced NLP ignores whether the fixed point is unique (sym K > 0, K = Qu + H^T Qy of the
+    perturbed gain), which decides the measured worst case: its best points are polished by the
+    full-matrix NLP that keeps sym K >= eps I (:mod:`hfo_analysis.worstcase_unique`), from the best
+    points found and the best starts; the branch-and-bound of the bound runs first and its best
+    cell is one more start.
 The upper bound
     :func:`error_upper_bound`: with K0 = Qu + H^T Qy H, the fixed point is the K0-projection of
     -K0^{-1}(c + H^T Qy e) onto U (e = H_hat u, or Psi z with the ``measured`` sampling), so
@@ -30,8 +36,11 @@ The upper bound
     the projection (K0-orthogonal projectors onto the faces' directions); with z = x - x_u
     (x_u = -A^{-1} B u), (A + A_hat) z = -(A_hat x_u + B_hat u) gives ||z|| <= (a ||x_u|| + b ||u||) /
     (sigma_min(A) - a); every norm is capped by its maximum over U, and a single input gets a scalar
-    maximisation over the loop gain (:func:`_single_input_bound`). Floating-point norms: an estimate
-    of an upper bound, not certified.
+    maximisation over the loop gain (:func:`_single_input_bound`). With the ``measured`` sampling the
+    branch-and-bound over s = F z of :mod:`hfo_analysis.worstcase_measured` (exact affine pieces of the
+    fixed point per cell, a Lagrangian dual bound per piece) replaces it when smaller. Floating point
+    throughout: an ESTIMATE of an upper bound, not certified (``certified`` is False and the method
+    says so; rigorous versions would need the per-cell duals and SVDs in ball arithmetic).
 """
 
 from __future__ import annotations

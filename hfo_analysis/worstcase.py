@@ -685,7 +685,7 @@ RESTARTS = 4
 RESTART_ROUNDS = 4
 
 #: The full-matrix NLP keeping sym K > 0 (``measured`` sampling) runs from this many of the best points.
-POLISH_STARTS = 2
+POLISH_STARTS = 3
 POLISH_SEEDS = 2
 
 #: Bisection steps towards the start (or zero) from a point whose fixed point is not well defined.

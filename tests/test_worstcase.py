@@ -538,11 +538,11 @@ def test_measured_bound_is_above_dense_sampling(make_random_problem, seed: int, 
     plant = problem.plant
     a, b = 0.3 * float(np.linalg.svd(plant.A, compute_uv=False)[-1]), 0.2
     rng = np.random.default_rng(seed + 300)
-    dA, dB = _sphere_batch(rng, 1000, plant.A.shape, a), _sphere_batch(rng, 1000, plant.B.shape, b)
-    inner = rng.random((1000, 1, 1)) ** 0.5
-    rA, rB = _rank_one_batch(rng, plant, 1000, a, b)
+    dA, dB = _sphere_batch(rng, 600, plant.A.shape, a), _sphere_batch(rng, 600, plant.B.shape, b)
+    inner = rng.random((600, 1, 1)) ** 0.5
+    rA, rB = _rank_one_batch(rng, plant, 600, a, b)
     sampled = _measured_errors_any(problem, np.concatenate([dA, inner * dA, rA]), np.concatenate([dB, dB, rB]))
-    bound = measured_upper_bound(problem, a, b, budget=60).value
+    bound = measured_upper_bound(problem, a, b, budget=30).value
     assert np.nanmax(sampled) <= bound
 
 

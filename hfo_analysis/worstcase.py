@@ -23,6 +23,12 @@ The reduction
     and seeded random starts. Every IPOPT point is turned back into matrices and re-evaluated
     independently (:func:`fixed_point_error`: the fixed point by an exact active-set KKT solve for
     boxes and polytopes, a root in the multiplier for balls, else the projected iteration).
+The ``measured`` sampling
+    The reduced NLP ignores whether the fixed point is unique (sym K > 0, K = Qu + H^T Qy of the
+    perturbed gain), which decides the measured worst case: its best points are polished by the
+    full-matrix NLP that keeps sym K >= eps I (:mod:`hfo_analysis.worstcase_unique`), from the best
+    points found and the best starts; the branch-and-bound of the bound runs first and its best
+    cell is one more start.
 The upper bound
     :func:`error_upper_bound`: with K0 = Qu + H^T Qy H, the fixed point is the K0-projection of
     -K0^{-1}(c + H^T Qy e) onto U (e = H_hat u, or Psi z with the ``measured`` sampling), so
@@ -30,8 +36,11 @@ The upper bound
     the projection (K0-orthogonal projectors onto the faces' directions); with z = x - x_u
     (x_u = -A^{-1} B u), (A + A_hat) z = -(A_hat x_u + B_hat u) gives ||z|| <= (a ||x_u|| + b ||u||) /
     (sigma_min(A) - a); every norm is capped by its maximum over U, and a single input gets a scalar
-    maximisation over the loop gain (:func:`_single_input_bound`). Floating-point norms: an estimate
-    of an upper bound, not certified.
+    maximisation over the loop gain (:func:`_single_input_bound`). With the ``measured`` sampling the
+    branch-and-bound over s = F z of :mod:`hfo_analysis.worstcase_measured` (exact affine pieces of the
+    fixed point per cell, a Lagrangian dual bound per piece) replaces it when smaller. Floating point
+    throughout: an ESTIMATE of an upper bound, not certified (``certified`` is False and the method
+    says so; rigorous versions would need the per-cell duals and SVDs in ball arithmetic).
 """
 
 from __future__ import annotations
@@ -46,16 +55,19 @@ from typing import Any
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import minimize_scalar
 
 from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
-from .lti import dc_gain, is_hurwitz, projected_fixed_point, steady_state
+from .lti import dc_gain, is_hurwitz, steady_state
 from .margins import complex_stability_radius
 from .model import HybridFO, Sampling, Semantics, parse_semantics
 from .problem import FOProblem, Perturbation
 from .serialise import json_key, to_json
-from .sets import Ball, Box, InputSet, Polytope
+from .sets import Box, InputSet
+from .variational import max_over_set, polytope_faces, solve_vi
+from .worstcase_measured import measured_upper_bound
+from .worstcase_unique import UniqueNLP, set_kkt
 
 __all__ = [
     "WorstCase",
@@ -66,9 +78,6 @@ __all__ = [
     "error_upper_bound",
     "worst_case",
 ]
-
-#: Largest number of polytope faces for which the fixed point is found by active-set enumeration.
-ENUMERATION_FACES = 24
 
 #: Relaxation of the complementarity constraint in the first IPOPT solve of each start (scaled).
 COMPLEMENTARITY_RELAXATION = 1e-6
@@ -96,78 +105,6 @@ def _gradient_data(
     return K, c
 
 
-def _polytope_faces(input_set: InputSet) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    """(G, h) of a polytope or a box, else None."""
-    if isinstance(input_set, Box):
-        m = input_set.dim
-        return np.vstack([np.eye(m), -np.eye(m)]), np.concatenate([input_set.upper, -input_set.lower])
-    if isinstance(input_set, Polytope):
-        return input_set.G, input_set.h
-    return None
-
-
-def _enumerated_fixed_point(
-    K: NDArray[np.float64],
-    c: NDArray[np.float64],
-    G: NDArray[np.float64],
-    h: NDArray[np.float64],
-    project: Callable[[NDArray[np.float64]], NDArray[np.float64]],
-) -> NDArray[np.float64] | None:
-    """The solution of the VI (K u + c, {G u <= h}) by its KKT conditions on every active set of at
-    most m faces (unique when sym K > 0); None if no active set satisfies them.
-
-    The first active set passing the KKT test with tight tolerances is returned; failing that (an
-    ill-conditioned K blurs the signs), the one with the smallest relative violation, if it is below
-    1e-7 and its point is a fixed point of u -> Pi_U[u - (K u + c) / ||K||] (``project`` = Pi_U) to 1e-9.
-    """
-    m = K.shape[0]
-    h_scale = 1 + float(np.max(np.abs(h)))
-    gradient_scale = 1 + float(np.linalg.norm(K, 2)) * (1 + float(np.linalg.norm(c)))
-    best: tuple[float, NDArray[np.float64]] | None = None
-    for size in range(min(m, G.shape[0]) + 1):
-        for active in itertools.combinations(range(G.shape[0]), size):
-            Ga = G[list(active)]
-            system = np.block([[K, Ga.T], [Ga, np.zeros((size, size))]])
-            try:
-                solution = np.linalg.solve(system, np.concatenate([-c, h[list(active)]]))
-            except np.linalg.LinAlgError:
-                continue
-            u, multipliers = solution[:m], solution[m:]
-            primal = float(np.max(G @ u - h, initial=0.0)) / h_scale
-            dual = float(np.max(-multipliers, initial=0.0)) / gradient_scale
-            if primal <= 1e-9 and np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))):
-                return u
-            if np.isfinite(primal + dual) and (best is None or max(primal, dual) < best[0]):
-                best = (max(primal, dual), u)
-    if best is None or best[0] > 1e-7:
-        return None
-    u = best[1]
-    residual = float(np.linalg.norm(u - project(u - (K @ u + c) / float(np.linalg.norm(K, 2)))))
-    return u if residual <= 1e-9 * (1 + float(np.linalg.norm(u))) else None
-
-
-def _ball_fixed_point(K: NDArray[np.float64], c: NDArray[np.float64], ball: Ball) -> NDArray[np.float64] | None:
-    """The solution of the VI (K u + c, ball) by its KKT conditions: u = -K^-1 c if it lies in the ball, else
-    u = c0 + w(mu) with (K + mu I) w = -(c + K c0) and ||w(mu)|| = R, the one root mu > 0 (unique when
-    sym K > 0; bracketed by mu <= ||K|| + ||c + K c0|| / R, found by Brent's method). None if not found."""
-    inside = -np.linalg.solve(K, c)
-    if ball.contains(inside, tol=0.0):
-        return inside
-    residual, eye = c + K @ ball.center, np.eye(K.shape[0])
-    if ball.radius == 0:
-        return ball.center.copy()
-
-    def gap(mu: float) -> float:
-        return float(np.linalg.norm(np.linalg.solve(K + mu * eye, residual))) - ball.radius
-
-    high = float(np.linalg.norm(K, 2)) + float(np.linalg.norm(residual)) / ball.radius
-    try:
-        mu = brentq(gap, 0.0, high, xtol=1e-15 * max(1.0, high), rtol=4 * np.finfo(float).eps)
-    except ValueError:
-        return None
-    return ball.center - np.linalg.solve(K + mu * eye, residual)
-
-
 def perturbed_fixed_point(
     problem: FOProblem,
     A_hat: NDArray[np.float64],
@@ -179,10 +116,7 @@ def perturbed_fixed_point(
     """u_inf = Pi_U[u_inf - t (K u_inf + c)], the fixed point of the perturbed loop.
 
     K = Qu + H^T Qy H_s with H_s = H + H_hat (or the perturbed plant's DC gain for ``measured``),
-    c = H^T Qy (d - yhat). For a polytope (or box) with at most :data:`ENUMERATION_FACES` faces
-    the KKT conditions are solved exactly on each active set, for a ball by a scalar root in the
-    multiplier (:func:`_ball_fixed_point`); otherwise the projected iteration with
-    t = lambda_min(sym K) / ||K||^2, a contraction, is run (numpy).
+    c = H^T Qy (d - yhat), solved by :func:`~hfo_analysis.variational.solve_vi`.
 
     Raises
     ------
@@ -191,19 +125,7 @@ def perturbed_fixed_point(
     """
     sampling = parse_semantics(sampling=sampling).sampling
     K, c = _gradient_data(problem, A_hat, B_hat, H_hat, sampling)
-    smallest = float(np.linalg.eigvalsh((K + K.T) / 2)[0])
-    if smallest <= 0:
-        raise SolverError("perturbed fixed point: Qu + H^T Qy H_s is not positive definite; no unique fixed point")
-    faces = _polytope_faces(problem.input_set)
-    if faces is not None and faces[0].shape[0] <= ENUMERATION_FACES:
-        u = _enumerated_fixed_point(K, c, *faces, problem.input_set.project)
-        if u is not None:
-            return u
-    if isinstance(problem.input_set, Ball):
-        u = _ball_fixed_point(K, c, problem.input_set)
-        if u is not None:
-            return u
-    return projected_fixed_point(K, c, problem.input_set.project, "perturbed fixed point", "Qu + H^T Qy H_s", max_iter)
+    return solve_vi(K, c, problem.input_set, max_iter)
 
 
 def fixed_point_error(
@@ -224,35 +146,13 @@ def fixed_point_error(
 
 @dataclass(frozen=True)
 class UpperBound:
-    """An upper bound of the worst asymptotic error (``inf`` when the analysis gives none)."""
+    """An upper bound of the worst asymptotic error (``inf`` when the analysis gives none); ``point`` is the
+    (u, x) where the measured branch-and-bound's best cell peaks (a start for the search), else None."""
 
     value: float
     certified: bool
     method: str
-
-
-def _extreme_points(input_set: InputSet) -> NDArray[np.float64] | None:
-    """The vertices of a box or polytope when they can be listed (a convex function's max over U is at one)."""
-    if isinstance(input_set, Ball):
-        return None
-    try:
-        return input_set.vertices()
-    except ProblemError:
-        return None
-
-
-def _max_over_set(input_set: InputSet, T: NDArray[np.float64], offset: NDArray[np.float64]) -> float:
-    """max ||T u - offset|| over U: at a vertex (box, polytope), ||T c - offset|| + R ||T|| on a ball, else
-    ||T c - offset|| + ||T|| max ||u - c|| over U's bounding box (c its centre)."""
-    vertices = _extreme_points(input_set)
-    if vertices is not None:
-        return float(np.max(np.linalg.norm(vertices @ T.T - offset, axis=1)))
-    if isinstance(input_set, Ball):
-        center, radius = input_set.center, input_set.radius
-    else:
-        box = input_set.bounding_box()
-        center, radius = (box.lower + box.upper) / 2, float(np.linalg.norm(box.upper - box.lower)) / 2
-    return float(np.linalg.norm(T @ center - offset)) + float(np.linalg.norm(T, 2)) * radius
+    point: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
 
 #: Largest number of active sets whose face projectors the upper bound enumerates.
@@ -267,7 +167,7 @@ def _face_projectors(input_set: InputSet, K0: NDArray[np.float64]) -> list[NDArr
     segment). Box: one per set of fixed coordinates; polytope: one per independent set of at most m faces.
     None for a ball or above :data:`ACTIVE_SET_LIMIT` sets.
     """
-    faces = _polytope_faces(input_set)
+    faces = polytope_faces(input_set)
     if faces is None:
         return None
     G = faces[0] if not isinstance(input_set, Box) else np.eye(input_set.dim)
@@ -335,9 +235,9 @@ def _ingredients(problem: FOProblem, sampling: Sampling) -> _Ingredients:
         sigma=float(np.linalg.svd(plant.A, compute_uv=False)[-1]),
         x_norm=float(np.linalg.norm(x_tilde)),
         u_norm=float(np.linalg.norm(u_tilde)),
-        u_max=_max_over_set(problem.input_set, np.eye(plant.m), np.zeros(plant.m)),
-        x_max=_max_over_set(problem.input_set, T, np.zeros(plant.n)),
-        d_max=_max_over_set(problem.input_set, T, T @ u_tilde),
+        u_max=max_over_set(problem.input_set, np.eye(plant.m), np.zeros(plant.m)),
+        x_max=max_over_set(problem.input_set, T, np.zeros(plant.n)),
+        d_max=max_over_set(problem.input_set, T, T @ u_tilde),
         du_per_e=du,
         dx_per_e=dx,
         feedback=feedback,
@@ -428,10 +328,14 @@ def _single_input_bound(problem: FOProblem, k: _Ingredients, a: float, b: float,
     return max(values[best], -float(polish.fun))
 
 
-def error_upper_bound(problem: FOProblem, a: float, b: float, h: float, sampling: Sampling) -> UpperBound:
-    """The norm-bounded upper bound of the worst asymptotic error (module notes, :func:`_combine`).
+def error_upper_bound(
+    problem: FOProblem, a: float, b: float, h: float, sampling: Sampling, target: float = 0.0
+) -> UpperBound:
+    """An upper bound of the worst asymptotic error: the norm-bounded analysis (module notes,
+    :func:`_combine`), and with the ``measured`` sampling the smaller of it and the branch-and-bound
+    over s = F z (:func:`~hfo_analysis.worstcase_measured.measured_upper_bound`, stopped at ``target``).
 
-    Floating-point norms: an estimate of an upper bound, not certified.
+    Floating-point arithmetic: an estimate of an upper bound, not certified.
     """
     ingredients = _ingredients(problem, sampling)
     if a >= ingredients.sigma:
@@ -439,11 +343,19 @@ def error_upper_bound(problem: FOProblem, a: float, b: float, h: float, sampling
     value = _combine(ingredients, a, b, h, sampling)
     if problem.plant.m == 1:
         value = min(value, _single_input_bound(problem, ingredients, a, b, h, sampling))
+    method = "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||, capped by U)"
+    point = None
+    if sampling is Sampling.MEASURED:
+        searched = measured_upper_bound(problem, a, b, target=target)
+        point = (searched.u, searched.x)
+        if searched.value < value:
+            value = searched.value
+            method = (
+                f"branch-and-bound over s = F z ({searched.cells} cells: the fixed point u = P(s), an affine map "
+                "on each cell with a fixed active set, and a Lagrangian dual bound of ||x - x_tilde|| per cell)"
+            )
     return UpperBound(
-        value,
-        False,
-        "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||, capped by U), "
-        "floating-point norms: an estimate of an upper bound, not certified",
+        value, False, method + "; floating-point arithmetic: an ESTIMATE of an upper bound, not certified", point
     )
 
 
@@ -557,22 +469,8 @@ class _ReducedNLP:
         else:
             ys = ca.mtimes(H, u) + e + plant.d
         g = ca.mtimes(objective.Qu, u) + ca.mtimes(H.T @ objective.Qy, ys - objective.yhat)
-        faces = _polytope_faces(problem.input_set)
         scale_x = 1 + float(np.linalg.norm(problem.optimum.x))
-        if faces is not None:
-            G, hU = faces
-            multiplier = ca.SX.sym("lambda", G.shape[0])
-            slack = hU - ca.mtimes(G, u)
-            set_constraints = [g + ca.mtimes(G.T, multiplier), slack, ca.dot(multiplier, slack) - relax]
-            kinds = [("eq", m), ("ge", G.shape[0]), ("le", 1)]
-        else:
-            ball = problem.input_set
-            if not isinstance(ball, Ball):
-                raise ProblemError(f"input_set: the worst case supports box, ball and polytope U, found {ball.kind!r}")
-            multiplier = ca.SX.sym("mu", 1)
-            gap = ball.radius**2 - ca.sumsqr(u - ball.center)
-            set_constraints = [g + multiplier * (u - ball.center), gap, multiplier * gap - relax]
-            kinds = [("eq", m), ("ge", 1), ("le", 1)]
+        set_constraints, kinds, multiplier = set_kkt(problem, u, g, relax)
         self.k = multiplier.shape[0]
         constraints = [
             ca.mtimes(plant.A, x) + ca.mtimes(plant.B, u) + v + w,  # (A + A_hat) x + (B + B_hat) u = 0
@@ -666,6 +564,20 @@ def _structured_starts(
             label = f"rank-one along singular pair {n - pair} of A, signs {sign_a:+.0f}{sign_b:+.0f}{sign_h:+.0f}"
             starts.append((label, (A_hat, B_hat, H_hat)))
     return starts
+
+
+def _point_matrices(
+    problem: FOProblem, bounds: tuple[float, float, float], u: NDArray[np.float64], x: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], ...]:
+    """Rank-one (A_hat, B_hat, 0) with (A + A_hat) x + (B + B_hat) u = 0, the residual split in proportion to
+    a ||x|| and b ||u||, scaled into the balls (a start: its fixed point need not be (u, x))."""
+    plant = problem.plant
+    a, b, _ = bounds
+    residual = -(plant.A @ x + plant.B @ u)
+    xx, uu = max(float(x @ x), 1e-300), max(float(u @ u), 1e-300)
+    share = a * math.sqrt(xx) / max(a * math.sqrt(xx) + b * math.sqrt(uu), 1e-300)
+    mats = (np.outer(share * residual, x) / xx, np.outer((1 - share) * residual, u) / uu)
+    return (*(_into_ball(M, r) for M, r in zip(mats, bounds[:2], strict=True)), np.zeros((plant.p, plant.m)))
 
 
 def _timer_effect(problem: FOProblem, sampling: Sampling) -> TimerEffect | None:
@@ -772,20 +684,17 @@ SCREENED_SAMPLES = 200
 RESTARTS = 4
 RESTART_ROUNDS = 4
 
+#: The full-matrix NLP keeping sym K > 0 (``measured`` sampling) runs from this many of the best points.
+POLISH_STARTS = 3
+POLISH_SEEDS = 2
+
 #: Bisection steps towards the start (or zero) from a point whose fixed point is not well defined.
 BACKOFF_STEPS = 12
 
 
-def _search(
-    problem: FOProblem, sampling: Sampling, bounds: tuple[float, float, float], seeds: list[tuple[str, tuple]]
-) -> _Search:
-    """Evaluate every start, run IPOPT from it, re-evaluate the IPOPT point independently; keep the best.
-
-    A start or IPOPT point without a well-defined fixed point (sym K not positive definite, which the
-    ``measured`` sampling meets often: the DC gain itself moves) is pulled back towards the start (IPOPT
-    point) or towards zero (start) by :data:`BACKOFF_STEPS` bisection steps, the best evaluated point kept.
-    """
-    nlp = _ReducedNLP(problem, sampling, bounds)
+def _evaluator(problem: FOProblem, sampling: Sampling) -> Callable[[tuple, tuple], tuple[tuple | None, tuple]]:
+    """evaluate_back(mats, anchor): (fixed_point_error at mats, mats), or, without a well-defined fixed point
+    there, the best of :data:`BACKOFF_STEPS` bisection steps on the segment anchor -> mats."""
 
     def evaluate(mats) -> tuple[float, NDArray[np.float64], NDArray[np.float64]] | None:
         try:
@@ -797,7 +706,6 @@ def _search(
         result = evaluate(mats)
         if result is not None:
             return result, mats
-        # bisection on the segment anchor -> mats for the last point with a well-defined fixed point
         low, high, best = 0.0, 1.0, (None, mats)
         for _ in range(BACKOFF_STEPS):
             middle = (low + high) / 2
@@ -811,6 +719,22 @@ def _search(
                 best = (checked, trial)
         return best
 
+    return evaluate_back
+
+
+def _search(
+    problem: FOProblem, sampling: Sampling, bounds: tuple[float, float, float], seeds: list[tuple[str, tuple]]
+) -> _Search:
+    """Evaluate every start, run IPOPT from it, re-evaluate the IPOPT point independently; keep the best.
+
+    A start or IPOPT point without a well-defined fixed point (sym K not positive definite, which the
+    ``measured`` sampling meets often: the DC gain itself moves) is pulled back towards the start (IPOPT
+    point) or towards zero (start) by :data:`BACKOFF_STEPS` bisection steps, the best evaluated point kept.
+    IPOPT is then restarted from the best points in rounds while they improve, and with the ``measured``
+    sampling the full-matrix NLP that keeps sym K > 0 (:func:`_polish_unique`) runs from the best ones.
+    """
+    nlp = _ReducedNLP(problem, sampling, bounds)
+    evaluate_back = _evaluator(problem, sampling)
     search = _Search()
     zero = tuple(np.zeros_like(m) for m in seeds[0][1])
     found = []
@@ -819,6 +743,7 @@ def _search(
         if result is None:
             continue
         search.offer(result, mats, label)
+        found.append((result, mats, label))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             w, success = nlp.solve(nlp.start(mats, result[1], result[2]))
@@ -830,25 +755,70 @@ def _search(
             continue
         search.successes += success
         search.offer(checked, candidate, f"IPOPT from {label}")
-        found.append((checked, candidate, label))
-    # IPOPT again from the best points it reached (after a back-off they are not its KKT points), in
-    # rounds while they improve
+        found.append((checked, candidate, f"IPOPT from {label}"))
+    pool = list(found)
     for _ in range(RESTART_ROUNDS):
-        improved = []
-        for checked, mats, label in sorted(found, key=lambda item: -item[0][0])[:RESTARTS]:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                w, success = nlp.solve(nlp.start(mats, checked[1], checked[2]))
-            search.runs += 1
-            again, candidate = (None, mats) if w is None else evaluate_back(nlp.matrices(w, bounds), mats)
-            if again is not None and again[0] > checked[0] * (1 + 1e-9):
-                search.successes += success
-                search.offer(again, candidate, f"IPOPT restarted from {label}")
-                improved.append((again, candidate, label))
-        if not improved:
+        found = _restart(nlp, bounds, evaluate_back, search, found)
+        pool += found
+        if not found:
             break
-        found = improved
+    if sampling is Sampling.MEASURED:
+        _polish_unique(problem, bounds, nlp.relaxation, evaluate_back, search, pool)
     return search
+
+
+def _restart(nlp: _ReducedNLP, bounds: tuple, evaluate_back: Callable, search: _Search, found: list) -> list:
+    """IPOPT again from the :data:`RESTARTS` best points it reached (after a back-off they are not its KKT
+    points); the ones that improved."""
+    improved = []
+    for checked, mats, label in sorted(found, key=lambda item: -item[0][0])[:RESTARTS]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            w, success = nlp.solve(nlp.start(mats, checked[1], checked[2]))
+        search.runs += 1
+        again, candidate = (None, mats) if w is None else evaluate_back(nlp.matrices(w, bounds), mats)
+        if again is not None and again[0] > checked[0] * (1 + 1e-9):
+            search.successes += success
+            search.offer(again, candidate, f"IPOPT restarted from {label}")
+            improved.append((again, candidate, label))
+    return improved
+
+
+def _distinct(items: list, count: int) -> list:
+    """The first ``count`` items of ``items`` whose errors differ (relative 1e-6)."""
+    chosen: list = []
+    for item in items:
+        if len(chosen) == count:
+            break
+        if all(abs(item[0][0] - other[0][0]) > 1e-6 * max(other[0][0], 1e-300) for other in chosen):
+            chosen.append(item)
+    return chosen
+
+
+def _polish_unique(
+    problem: FOProblem, bounds: tuple, relaxation: float, evaluate_back: Callable, search: _Search, pool: list
+) -> None:
+    """The full-matrix NLP with sym K >= eps I (:class:`~hfo_analysis.worstcase_unique.UniqueNLP`) from the
+    :data:`POLISH_STARTS` best distinct points of ``pool`` and the :data:`POLISH_SEEDS` best of its starts (before
+    the reduced NLP), each result re-evaluated independently."""
+    nlp = UniqueNLP(problem, bounds, relaxation)
+    ranked = sorted(pool, key=lambda item: -item[0][0])
+    starts = [item for item in ranked if not item[2].startswith("IPOPT")]
+    for checked, mats, label in _distinct(ranked, POLISH_STARTS) + _distinct(starts, POLISH_SEEDS):
+        start = nlp.start(mats, checked[1])
+        if start is None:
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            solved = nlp.solve(start)
+        search.runs += 1
+        if solved is None:
+            continue
+        candidate = tuple(_into_ball(M, r) for M, r in zip((*solved, mats[2]), bounds, strict=True))
+        again, candidate = evaluate_back(candidate, mats)
+        if again is not None:
+            search.successes += 1
+            search.offer(again, candidate, f"full-matrix NLP (sym K > 0 kept) from {label}")
 
 
 def _random_starts(
@@ -930,7 +900,10 @@ def worst_case(
     svd_A = np.linalg.svd(plant.A)
     if a >= svd_A[1][-1]:
         return _unbounded(problem, bounds, svd_A, common)
+    upper = error_upper_bound(problem, a, b, h, sampling)
     seeds = _structured_starts(problem, bounds, svd_A) + _random_starts(problem, sampling, bounds, starts, seed)
+    if upper.point is not None:
+        seeds.append(("the branch-and-bound's best cell", _point_matrices(problem, bounds, *upper.point)))
     search = _search(problem, sampling, bounds, seeds)
     if search.best is None:
         raise SolverError(
@@ -966,7 +939,7 @@ def worst_case(
         solves=search.runs,
         successful_solves=search.successes,
         method=method,
-        upper=error_upper_bound(problem, a, b, h, sampling),
+        upper=upper,
         best_start=best_start,
         notes=(_assumption1_note(plant.A, a),),
         **common,

@@ -120,6 +120,13 @@ LADDER_LEVELS = 16
 #: Largest number of matrix products of one grid bound.
 GRID_STEPS = 5000
 
+#: Plants up to this many states take :class:`ExponentialSamples` in batches of SAMPLE_BATCH, with
+#: batched SVD norms.
+SAMPLE_BATCH_STATES = 40
+
+#: Samples added at once by a small plant's :class:`ExponentialSamples`.
+SAMPLE_BATCH = 64
+
 #: Largest number of samples of :class:`ExponentialSamples`.
 SAMPLE_STEPS = 4000
 
@@ -574,6 +581,25 @@ def _verify_with_margins(
     return None
 
 
+def _identity_bound(A: NDArray[np.float64], rate: float) -> ExponentialBound | None:
+    """M = 1 (P = I) when A + A^T + 2 rate'' I <= 0 is verified exactly with rate'' within
+    IDENTITY_BACKOFF of ``rate``; ``None`` otherwise."""
+    identity = np.eye(A.shape[0])
+    verified = _verify_with_margins(A, identity, rate)
+    if verified is None or verified[0] < rate * (1 - IDENTITY_BACKOFF):
+        return None
+    return ExponentialBound(
+        1.0,
+        verified[0],
+        True,
+        "P = I: A + A^T + 2 rho' I <= 0 verified exactly (rho' <= -log-norm of A), so M = 1",
+        identity,
+        1.0,
+        1.0,
+        float(rate),
+    )
+
+
 def certify_lyapunov_bound(A: NDArray[np.float64], rate: float, sdp: LyapunovSDP | None = None) -> ExponentialBound:
     """A verified Lyapunov bound ||e^{At}|| <= M e^{-rate'' t}, rate'' <= rate (Theorem 1), small plants.
 
@@ -600,20 +626,9 @@ def certify_lyapunov_bound(A: NDArray[np.float64], rate: float, sdp: LyapunovSDP
         candidate passes; ``method`` says what failed.
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
-    n = A.shape[0]
-    identity = np.eye(n)
-    verified = _verify_with_margins(A, identity, rate)
-    if verified is not None and verified[0] >= rate * (1 - IDENTITY_BACKOFF):
-        return ExponentialBound(
-            1.0,
-            verified[0],
-            True,
-            "P = I: A + A^T + 2 rho' I <= 0 verified exactly (rho' <= -log-norm of A), so M = 1",
-            identity,
-            1.0,
-            1.0,
-            float(rate),
-        )
+    identity = _identity_bound(A, rate)
+    if identity is not None:
+        return identity
     solution = (sdp or LyapunovSDP(A)).solve(rate)
     if not solution.solved:
         return ExponentialBound(
@@ -669,6 +684,10 @@ def certify_lyapunov_bound(A: NDArray[np.float64], rate: float, sdp: LyapunovSDP
 
 #: Unit roundoff of IEEE binary64.
 UNIT_ROUNDOFF = 2.0**-53
+
+#: A grid bound within this (relative) of the sampled peak skips the Lyapunov SDP of a small plant:
+#: its sqrt(kappa) is at least the supremum, hence at least the sampled peak.
+LYAPUNOV_WORTHWHILE = 0.005
 
 #: Relative inflation applied to every floating-point bound (covers the bound's own rounding).
 SAFETY = 1.0 + 2.0**-26
@@ -892,10 +911,11 @@ def lyapunov_equation_bound(A: NDArray[np.float64], rate: float) -> CertifiedBou
 
 
 class ExponentialSamples:
-    """Float samples of ||e^{A t}||_2 at t = k h, for the rate search of large plants.
+    """Float samples of ||e^{A t}||_2 at t = k h, for the rate search (every plant size).
 
     One matrix exponential e^{A h} and repeated products give e^{A k h}; the norms are power
-    iteration estimates warm-started from the previous sample (lower bounds of the norms). Since
+    iteration estimates warm-started from the previous sample (lower bounds of the norms), or SVD
+    norms in batches up to SAMPLE_BATCH_STATES states. Since
     ||e^{At}|| e^{rho' t} = ||e^{(A + rho' I) t}||, the same samples serve every rate rho': the
     sampled peak of a rate is a maximum over stored numbers. Samples are added lazily, up to
     ``max_steps``, until the weighted norm of the rate asked for is back at or below 1, after which
@@ -920,11 +940,26 @@ class ExponentialSamples:
         self.norms: list[float] = [1.0]
 
     def _extend(self) -> bool:
+        """Add one sample (power iteration), or SAMPLE_BATCH of them with batched SVD norms for a
+        small plant (a few microseconds each instead of a power iteration's Python loop)."""
         if len(self.norms) > self.max_steps:
             return False
-        self._current = self._propagator @ self._current
-        value, self._vector = power_norm_estimate(self._current, self._vector)
-        self.norms.append(value)
+        if self.A.shape[0] > SAMPLE_BATCH_STATES:
+            self._current = self._propagator @ self._current
+            value, self._vector = power_norm_estimate(self._current, self._vector)
+            self.norms.append(value)
+            return True
+        powers = []
+        for _ in range(SAMPLE_BATCH):
+            self._current = self._propagator @ self._current
+            powers.append(self._current)
+        with np.errstate(over="ignore", invalid="ignore"):
+            stacked = np.array(powers)
+            finite = np.all(np.isfinite(stacked), axis=(1, 2))
+            norms = np.full(SAMPLE_BATCH, np.inf)
+            if np.any(finite):
+                norms[finite] = np.linalg.norm(stacked[finite], 2, axis=(1, 2))
+        self.norms.extend(float(v) for v in norms)
         return True
 
     def peak(self, rate: float, cap: float = math.inf) -> tuple[float, float] | None:
@@ -937,7 +972,7 @@ class ExponentialSamples:
             if k >= len(self.norms) and not self._extend():
                 return None
             t = k * self.step
-            value = self.norms[k] * math.exp(rate * t)
+            value = _times_exp(self.norms[k], rate * t)
             if not math.isfinite(value):
                 return None
             if value > best:
@@ -1126,8 +1161,9 @@ def certify_exponential_bound(
     Cholesky with rigorous error bounds above, the rate lowered by at most
     :data:`FLOAT_IDENTITY_BACKOFF`). Otherwise the grid bound :func:`grid_exponential_bound`, close
     to the true supremum sup_t ||e^{At}|| e^{rate t}; up to :data:`EXACT_STATES` states also the
-    Lyapunov SDP's sqrt(kappa) verified exactly (:func:`certify_lyapunov_bound`), and the smaller
-    certified M of the two is kept (any quadratic Lyapunov function overestimates the transient
+    Lyapunov SDP's sqrt(kappa) verified exactly (:func:`certify_lyapunov_bound`; not solved when the
+    grid bound is within LYAPUNOV_WORTHWHILE of ``estimate``), and the smaller certified M of the
+    two is kept (any quadratic Lyapunov function overestimates the transient
     of a non-normal A: on Section VI's Jordan chain at rho' = 0.98, sqrt(kappa) = 1.410 against a
     dense sampled peak of 1.2455 and a grid bound of 1.2477). Above EXACT_STATES, the Lyapunov-equation bound
     :func:`lyapunov_equation_bound` is the fall-back; no SDP, nothing of size n^4.
@@ -1137,10 +1173,13 @@ def certify_exponential_bound(
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     if A.shape[0] <= EXACT_STATES:
-        lyapunov = certify_lyapunov_bound(A, rate, sdp)
-        if lyapunov.certified and lyapunov.M == 1.0:
-            return lyapunov
+        identity = _identity_bound(A, rate)
+        if identity is not None:
+            return identity
         grid = grid_exponential_bound(A, rate, estimate=estimate)
+        if grid.certified and estimate is not None and grid.M <= estimate * (1 + LYAPUNOV_WORTHWHILE):
+            return grid  # sqrt(kappa) >= sup_t ||e^{At}|| e^{rate t} >= estimate: no SDP can win more
+        lyapunov = certify_lyapunov_bound(A, rate, sdp)
         certified = [bound for bound in (grid, lyapunov) if bound.certified]
         if certified:
             return min(certified, key=lambda bound: bound.M)

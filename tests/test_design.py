@@ -70,10 +70,14 @@ def independent_radius(problem: FOProblem, K: np.ndarray, M: float, rate: float)
 
 
 def dense_transient_peak(A_cl: np.ndarray, rate: float, t_end: float, points: int = 4000) -> float:
-    """max over a dense grid of ||expm(A_cl t)||_2 e^{rate t} (direct expm at each time)."""
-    times = np.linspace(0.0, t_end, points)
-    shifted = A_cl + rate * np.eye(A_cl.shape[0])  # ||e^{A t}|| e^{rate t} = ||e^{(A + rate I) t}||
-    return max(np.linalg.norm(scipy.linalg.expm(shifted * t), 2) for t in times)
+    """max over a dense uniform grid of ||expm(A_cl t)||_2 e^{rate t} = ||e^{(A_cl + rate I) t}||_2
+    (powers of one scipy expm step, batched SVD norms)."""
+    shifted = A_cl + rate * np.eye(A_cl.shape[0])
+    step = scipy.linalg.expm(shifted * (t_end / (points - 1)))
+    powers = [np.eye(A_cl.shape[0])]
+    for _ in range(points - 1):
+        powers.append(step @ powers[-1])
+    return float(np.max(np.linalg.norm(np.array(powers), 2, axis=(1, 2))))
 
 
 def check_design(problem: FOProblem, design: PreFeedbackDesign) -> None:

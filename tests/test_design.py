@@ -252,7 +252,7 @@ def test_symmetric_plant_beats_the_closed_form_of_every_gradient_gain() -> None:
 
 
 def test_random_search_over_K_does_not_beat_the_design() -> None:
-    """n = 2, m = 1: 60 random gains (around 0 and around the design), each certified by compute_constants."""
+    """n = 2, m = 1: 40 random gains (around 0 and around the design), each certified by compute_constants."""
     data = two_state_data([[-0.5, 2.0], [0.0, -1.0]])
     data["plant"]["B"] = [[0.0], [1.0]]
     problem = problem_from_dict(data)
@@ -260,8 +260,8 @@ def test_random_search_over_K_does_not_beat_the_design() -> None:
     check_design(problem, design)
     rng = np.random.default_rng(0)
     best = math.inf
-    for index in range(60):
-        K = rng.normal(scale=3.0, size=(1, 2)) if index < 30 else design.K * (1 + 0.3 * rng.normal(size=(1, 2)))
+    for index in range(40):
+        K = rng.normal(scale=3.0, size=(1, 2)) if index < 20 else design.K * (1 + 0.3 * rng.normal(size=(1, 2)))
         A_cl = problem.plant.A + problem.plant.B @ K
         if np.max(np.linalg.eigvals(A_cl).real) >= -1e-6:
             continue

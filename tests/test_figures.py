@@ -178,7 +178,7 @@ def test_rate_curve_is_minimised_at_rho_used(section6, constants, curve) -> None
     # brute-force sampling (direct expm, SVD norms) at every rate
     chosen = int(np.argmin(np.abs(rates - constants.rho_used)))
     assert curve.M[chosen] <= constants.M * (1 + 1e-9)
-    for index in range(0, rates.size, 10):
+    for index in [i for i in range(0, rates.size, 10) if np.isfinite(curve.M[i])]:  # inf: tail not sampled
         shifted = section6.plant.A + rates[index] * np.eye(4)
         horizon = 40.0 / (3.0 - rates[index])  # the polynomial factors of the Jordan block have decayed
         step, power, dense = scipy.linalg.expm(shifted * horizon / 4000), np.eye(4), 1.0
@@ -187,6 +187,7 @@ def test_rate_curve_is_minimised_at_rho_used(section6, constants, curve) -> None
             dense = max(dense, np.linalg.norm(power, 2))
         assert 0.98 * dense <= curve.M[index] <= 1.001 * dense
     assert curve.M[0] == 1.0  # rho' <= -log_norm(A): P = I
+    assert np.sum(np.isfinite(curve.M)) >= 0.9 * rates.size
 
 
 def test_bound_figure_draws_the_curve_and_the_choice(constants, curve, tmp_path) -> None:

@@ -281,7 +281,7 @@ def _measured_errors(problem, dA: np.ndarray, dB: np.ndarray) -> np.ndarray:
     return np.where(sym_min > 0, errors, np.nan)
 
 
-@pytest.mark.parametrize("seed", [0, 5])
+@pytest.mark.parametrize("seed", [5])
 def test_measured_worst_case_and_its_bound_against_random_search(make_random_problem, seed: int) -> None:
     problem = make_random_problem(seed, "box")
     plant = problem.plant

@@ -950,10 +950,10 @@ class ExponentialSamples:
             self.norms.append(value)
             return True
         powers = []
-        for _ in range(SAMPLE_BATCH):
-            self._current = self._propagator @ self._current
-            powers.append(self._current)
-        with np.errstate(over="ignore", invalid="ignore"):
+        with np.errstate(over="ignore", invalid="ignore"):  # a huge transient: its norms become inf
+            for _ in range(SAMPLE_BATCH):
+                self._current = self._propagator @ self._current
+                powers.append(self._current)
             stacked = np.array(powers)
             finite = np.all(np.isfinite(stacked), axis=(1, 2))
             norms = np.full(SAMPLE_BATCH, np.inf)

@@ -644,7 +644,9 @@ def _refine_ratio(objective: Callable[[float], float], grid: list[float], values
     if math.isfinite(value):
         low = grid[best - 1] if best > 0 else grid[0] / 2
         high = grid[best + 1] if best + 1 < len(grid) else grid[best]
-        result = minimize_scalar(objective, bounds=(low, high), method="bounded", options={"xatol": 1e-3})
+        result = minimize_scalar(  # capped: an inf (M not sampled to its tail) would make the step nan
+            lambda ratio: min(objective(ratio), 1e300), bounds=(low, high), method="bounded", options={"xatol": 1e-3}
+        )
         if result.fun < value:
             ratio, value = float(result.x), float(result.fun)
     return ratio, value

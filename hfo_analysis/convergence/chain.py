@@ -38,7 +38,6 @@ storages add unknowns), so :mod:`.incremental` keeps it.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -47,19 +46,22 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from ..certify import SDP_SOLVER_OPTIONS, as_fmpq, fmpq_to_float, rounded_fmpq_mat
+from ..certify import rounded_fmpq_mat
 from .incremental import (
     MARGIN,
     ROUNDING_BITS,
     PeriodInequality,
     blocks,
     congruence,
+    inequality_form,
     inequality_matrix,
     is_negative_semidefinite,
     multiplier_map,
     multiplier_term,
     rounded_multipliers,
+    solved,
     to_float,
+    verified_norm,
 )
 
 __all__ = ["Link", "CountChain", "count_chain", "ChainSDP", "chain_blocks"]
@@ -235,7 +237,8 @@ class ChainSDP:
             for chain in chains
         ]
         constraints = [self.P >> np.eye(state_dim)]
-        if any(end.remainder > 0 for chain in chains for end in chain.closures):
+        self.bounds_p = any(end.remainder > 0 for chain in chains for end in chain.closures)  # p >= lambda_max(P)
+        if self.bounds_p:
             constraints.append(self.P << self.p * np.eye(state_dim))
         P_vec = cp.vec(self.P, order="F")
         for chain, lam, storage in zip(chains, self.lam, self.storage, strict=True):
@@ -248,7 +251,9 @@ class ChainSDP:
                     total = total + multiplier_map(link.left, link.right, link.groups, lam.size) @ lam
                 constraints.append(_negative(total, link.dim))
             for end in chain.closures:
-                total = self._objective(end, P_vec) - congruence(to_float(_received(chain, end.dim))) @ vecs[-1]
+                total = inequality_form(end, P_vec, self.c2, self.p) - (
+                    congruence(to_float(_received(chain, end.dim))) @ vecs[-1]
+                )
                 if end.groups:
                     total = total + multiplier_map(end.left, end.right, end.groups, lam.size) @ lam
                 constraints.append(_negative(total, end.dim))
@@ -257,24 +262,10 @@ class ChainSDP:
                     constraints.append(cp.sum(lam[list(incoming)]) <= cp.sum(lam[list(outgoing)]))
         self.problem = cp.Problem(cp.Minimize(0), constraints)
 
-    def _objective(self, end: PeriodInequality, P_vec):
-        """vec(growth new^T P new - c^2 old^T P old + remainder p old^T old)."""
-        old, new = to_float(end.state), to_float(end.new_state)
-        total = fmpq_to_float(end.growth) * (congruence(new) @ P_vec) - self.c2 * (congruence(old) @ P_vec)
-        if end.remainder > 0:
-            total = total + (fmpq_to_float(end.remainder) * self.p) * (old.T @ old).ravel(order="F")
-        return total
-
     def solve(self, c: float):
         """(P, multipliers, p, storages) at contraction ``c``, or ``None`` when the solver finds none."""
         self.c2.value = c * c
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # an inaccurate status counts as infeasible
-                self.problem.solve(solver=cp.CLARABEL, **SDP_SOLVER_OPTIONS, **CHAIN_SOLVER_OPTIONS)
-        except cp.SolverError:
-            return None
-        if self.problem.status != cp.OPTIMAL or self.P.value is None:
+        if not solved(self.problem, **CHAIN_SOLVER_OPTIONS) or self.P.value is None:
             return None
         multipliers = [np.zeros(lam.shape) if lam.value is None else np.maximum(lam.value, 0.0) for lam in self.lam]
         storages = [[S.value for S in storage] for storage in self.storage]
@@ -283,13 +274,10 @@ class ChainSDP:
     def verify(self, solution, c2: flint.fmpq) -> bool:
         """Decide exactly that P > 0, p I >= P (with a remainder) and every block of every chain is <= 0."""
         P_float, multipliers, p_float, storages = solution
-        P = rounded_fmpq_mat((P_float + P_float.T) / 2, ROUNDING_BITS)
-        if not is_negative_semidefinite(-P) or P.det() == 0:
+        norm = verified_norm(P_float, p_float, self.bounds_p)
+        if norm is None:
             return False
-        p = as_fmpq(p_float * (1 + 1e-9))
-        if any(end.remainder > 0 for chain in self.chains for end in chain.closures):
-            if not is_negative_semidefinite(P - p * blocks([[1]], [P.nrows()], [P.nrows()])):
-                return False
+        P, p = norm
         for chain, values, storage in zip(self.chains, multipliers, storages, strict=True):
             lam = rounded_multipliers(values, chain.balances)
             S = [rounded_fmpq_mat((value + value.T) / 2, ROUNDING_BITS) for value in storage]

@@ -82,6 +82,9 @@ __all__ = [
     "multiplier_term",
     "rounded_multipliers",
     "inequality_matrix",
+    "inequality_form",
+    "solved",
+    "verified_norm",
     "to_float",
 ]
 
@@ -489,11 +492,7 @@ class CertificateSDP:
             if id(ineq.state) not in old_maps:
                 old = to_float(ineq.state)
                 old_maps[id(ineq.state)] = (old, congruence(old) @ P_vec)
-            old, old_form = old_maps[id(ineq.state)]
-            new = to_float(ineq.new_state)
-            total = fmpq_to_float(ineq.growth) * (congruence(new) @ P_vec) - self.c2 * old_form
-            if ineq.remainder > 0:
-                total = total + (fmpq_to_float(ineq.remainder) * self.p) * (old.T @ old).ravel(order="F")
+            total = inequality_form(ineq, P_vec, self.c2, self.p, old_maps[id(ineq.state)])
             if ineq.groups:
                 total = total + multiplier_map(ineq.left, ineq.right, ineq.groups, ineq.multipliers) @ lam
             # cvxpy's PSD constraint reads the symmetric part of the matrix (every term is symmetric here)
@@ -506,13 +505,7 @@ class CertificateSDP:
     def solve(self, c: float) -> tuple[NDArray[np.float64], list[NDArray[np.float64]], float] | None:
         """(P, multipliers, p) at contraction ``c``, or ``None`` when the solver finds none."""
         self.c2.value = c * c
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # an inaccurate status counts as infeasible
-                self.problem.solve(solver=cp.CLARABEL, **SDP_SOLVER_OPTIONS)
-        except cp.SolverError:
-            return None
-        if self.problem.status != cp.OPTIMAL or self.P.value is None:
+        if not solved(self.problem) or self.P.value is None:
             return None
         multipliers = [np.zeros(lam.shape) if lam.value is None else np.maximum(lam.value, 0.0) for lam in self.lam]
         return self.P.value, multipliers, 0.0 if self.p.value is None else float(self.p.value)
@@ -520,6 +513,31 @@ class CertificateSDP:
     def verify(self, solution, c2: flint.fmpq) -> bool:
         """:func:`verify_certificate` of these inequalities."""
         return verify_certificate(self.inequalities, solution, c2)
+
+
+def inequality_form(ineq: PeriodInequality, P_vec, c2, p, old: tuple | None = None):
+    """vec(growth new^T P new - c^2 old^T P old + remainder p old^T old), a cvxpy expression in
+    vec(P) and p; ``old`` = (the float state map, its congruence(old) @ P_vec) where the caller shares it."""
+    if old is None:
+        state = to_float(ineq.state)
+        old = (state, congruence(state) @ P_vec)
+    state, old_form = old
+    total = fmpq_to_float(ineq.growth) * (congruence(to_float(ineq.new_state)) @ P_vec) - c2 * old_form
+    if ineq.remainder > 0:
+        total = total + (fmpq_to_float(ineq.remainder) * p) * (state.T @ state).ravel(order="F")
+    return total
+
+
+def solved(problem: cp.Problem, **options) -> bool:
+    """Solve a certificate SDP with Clarabel (SDP_SOLVER_OPTIONS and ``options``): whether it is OPTIMAL
+    (a solver error or an inaccurate status counts as infeasible)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=cp.CLARABEL, **SDP_SOLVER_OPTIONS, **options)
+    except cp.SolverError:
+        return False
+    return problem.status == cp.OPTIMAL
 
 
 def congruence(X: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -616,16 +634,27 @@ def verify_inequality(
     return is_negative_semidefinite(inequality_matrix(ineq, P, rounded_multipliers(multipliers, ineq.balances), c2, p))
 
 
+def verified_norm(
+    P_float: NDArray[np.float64], p_float: float, bounds_p: bool
+) -> tuple[flint.fmpq_mat, flint.fmpq] | None:
+    """(P, p): the solver's P rounded to dyadic rationals and p >= its p, with P > 0 and, where an
+    inequality uses p (``bounds_p``), p I - P >= 0 decided exactly; ``None`` if a check fails."""
+    P = rounded_fmpq_mat((P_float + P_float.T) / 2, ROUNDING_BITS)
+    if not is_negative_semidefinite(-P) or P.det() == 0:
+        return None
+    p = as_fmpq(p_float * (1 + 1e-9))
+    if bounds_p and not is_negative_semidefinite(P - p * blocks([[1]], [P.nrows()], [P.nrows()])):
+        return None
+    return P, p
+
+
 def verify_certificate(inequalities: list[PeriodInequality], solution, c2: flint.fmpq) -> bool:
     """Decide exactly that P > 0, p I - P >= 0 (where a remainder uses p) and every inequality holds."""
     P_float, multipliers, p_float = solution
-    P = rounded_fmpq_mat((P_float + P_float.T) / 2, ROUNDING_BITS)
-    if is_negative_semidefinite(-P) is False or P.det() == 0:
+    norm = verified_norm(P_float, p_float, any(ineq.remainder > 0 for ineq in inequalities))
+    if norm is None:
         return False
-    p = as_fmpq(p_float * (1 + 1e-9))
-    identity = blocks([[1]], [P.nrows()], [P.nrows()])
-    if any(ineq.remainder > 0 for ineq in inequalities) and not is_negative_semidefinite(P - p * identity):
-        return False
+    P, p = norm
     return all(verify_inequality(ineq, P, lam, c2, p) for ineq, lam in zip(inequalities, multipliers, strict=True))
 
 

@@ -605,8 +605,7 @@ def choose_rate(
         if identity_certifies(ratio * rho, spectrum.log_norm):
             return 1.0
         if ratio not in cache:
-            peak = samples.peak(ratio * rho, cap)
-            cache[ratio] = math.inf if peak is None else peak[0] ** 2
+            cache[ratio] = _sampled_estimate(samples, ratio * rho, spectrum, cap) ** 2
         return cache[ratio]
 
     def objective(ratio: float, cap: float = math.inf) -> float:
@@ -783,11 +782,12 @@ def rate_curve(A: NDArray[np.float64], constants: HFOConstants, ratios: ArrayLik
     )
 
 
-def _sampled_estimate(samples: ExponentialSamples, rate: float, spectrum: SpectralInfo) -> float:
-    """M(rho'): 1 where :func:`identity_certifies`, else the sampled peak (inf if not reached)."""
+def _sampled_estimate(samples: ExponentialSamples, rate: float, spectrum: SpectralInfo, cap: float = math.inf) -> float:
+    """M(rho'): 1 where :func:`identity_certifies`, else the sampled peak (inf if not reached; a lower
+    bound of it once above ``cap``, :meth:`~hfo_analysis.certify.ExponentialSamples.peak`)."""
     if identity_certifies(rate, spectrum.log_norm):
         return 1.0
-    peak = samples.peak(rate)
+    peak = samples.peak(rate, cap)
     return math.inf if peak is None else peak[0]
 
 

@@ -1121,7 +1121,8 @@ def grid_exponential_bound(
         curvature = _second_derivative_bound(shift, norm_shift, rate, current, weight, drift)
         excesses = [(2**j * h) ** 2 / 8 * sups[j] * curvature * SAFETY for j in range(LADDER_LEVELS)]
         level = _grid_level(here, sups, excesses, target, GRID_TARGET_SLACK * tolerance * target)
-        previous, covered = here, max(peak, here * sups[level])  # covered: a bound up to the next point
+        previous, coarse = here, here * sups[level]  # coarse: a bound of the step's interval
+        covered = max(peak, coarse)  # a bound up to the next point
         F, delta = ladder[level]
         local = delta * frobenius_upper(current) + product_error(F, current)
         current = F @ current
@@ -1137,7 +1138,7 @@ def grid_exponential_bound(
                 tight += 1
         if not math.isfinite(here):
             return failed("a bound is not finite")
-        peak = max(peak, min(previous * sups[level], max(previous, here) + excesses[level]))
+        peak = max(peak, min(coarse, max(previous, here) + excesses[level]))
         target = max(target, peak)
         if here <= 1.0:
             return _grid_bound(

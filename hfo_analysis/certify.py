@@ -958,9 +958,19 @@ class ExponentialSamples:
             finite = np.all(np.isfinite(stacked), axis=(1, 2))
             norms = np.full(SAMPLE_BATCH, np.inf)
             if np.any(finite):
-                norms[finite] = np.linalg.norm(stacked[finite], 2, axis=(1, 2))
+                norms[finite] = _batched_norms(stacked[finite])
         self.norms.extend(float(v) for v in norms)
         return True
+
+    def leading_peak(self, rate: float, count: int) -> float:
+        """max_{k <= count} ||e^{A k h}|| e^{rate k h}: the early transient only, whether or not the
+        weighted norm has decayed by then (inf where a sample overflows)."""
+        while len(self.norms) <= count and self._extend():
+            pass
+        norms = np.asarray(self.norms[: count + 1])
+        with np.errstate(over="ignore", invalid="ignore"):
+            weighted = norms * np.exp(rate * self.step * np.arange(norms.size))
+        return float(np.max(weighted))
 
     def peak(self, rate: float, cap: float = math.inf) -> tuple[float, float] | None:
         """(max_k ||e^{A k h}|| e^{rate k h}, its time) over the samples up to the first k >= 1 whose
@@ -981,6 +991,14 @@ class ExponentialSamples:
                 return best, where
             k += 1
         return best, where
+
+
+def _batched_norms(stacked: NDArray[np.float64]) -> NDArray[np.float64]:
+    """||X_k||_2 of a stack of square matrices: the square root of the largest eigenvalue of the Gram
+    matrix X_k^T X_k (LAPACK syevd, batched; about 25 % faster than a batched SVD at 30 states, and
+    accurate to a few units of roundoff relative to ||X_k||, which is all that is used)."""
+    gram = np.matmul(stacked.transpose(0, 2, 1), stacked)
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(gram)[:, -1], 0.0))
 
 
 def _times_exp(factor: float, exponent: float) -> float:

@@ -569,10 +569,15 @@ class RateChoice:
     method: str
 
 
+def sample_step(spectrum: SpectralInfo) -> float:
+    """The spacing :data:`SAMPLE_RESOLUTION` / (max(log-norm, 0) + rho) of the samples of ||e^{At}||:
+    fine enough for the initial growth (the log-norm) and the decay (rho)."""
+    return SAMPLE_RESOLUTION / (max(spectrum.log_norm, 0.0) + spectrum.rho)
+
+
 def exponential_samples(A: NDArray[np.float64], spectrum: SpectralInfo) -> ExponentialSamples:
-    """The samples of ||e^{At}|| that choose the rate of a large plant (spacing
-    :data:`SAMPLE_RESOLUTION` / (max(log-norm, 0) + rho))."""
-    return ExponentialSamples(A, SAMPLE_RESOLUTION / (max(spectrum.log_norm, 0.0) + spectrum.rho))
+    """The samples of ||e^{At}|| that choose the rate (spacing :func:`sample_step`)."""
+    return ExponentialSamples(A, sample_step(spectrum))
 
 
 def choose_rate(

@@ -72,11 +72,12 @@ from .certify import EXACT_STATES, ExponentialSamples, LyapunovSDP, LyapunovSolu
 from .constants import (
     HFOConstants,
     RadiusScale,
+    SpectralInfo,
     compute_constants,
     contraction_factor,
-    exponential_samples,
     identity_certifies,
     radius_formula,
+    sample_step,
     spectral_info,
     step_size_analysis,
 )
@@ -166,6 +167,15 @@ LOCAL_SAMPLES = 3000
 #: time at which the slowest weighted rate has decayed by e^-LOCAL_HORIZON (stiff plants: fast and slow modes).
 LOCAL_HORIZON = 10.0
 
+#: Where that spacing is coarser than the constants' (:func:`~hfo_analysis.constants.sample_step`), the
+#: early transient is sampled at the fine spacing too, over this many samples (a stiff loop's fast
+#: non-normal modes peak within a few fine steps, between two coarse samples).
+LOCAL_EARLY_SAMPLES = 400
+
+#: ... or over the first LOCAL_EARLY_SPAN coarse steps if that is fewer samples (the coarse samples
+#: follow the slower part of the transient).
+LOCAL_EARLY_SPAN = 8
+
 #: The finite stand-in for an infeasible point in scipy's scalar and simplex searches.
 _PENALTY = 1e300
 
@@ -174,6 +184,10 @@ RATE_REFINEMENTS = 8
 
 #: ... and its tolerance in log rho'.
 RATE_TOLERANCE = 1e-3
+
+#: The refinement runs only where the scan's best r is within this factor of the best r known (the
+#: refinement between grid neighbours lowered the scan's best by at most 8 % on the benchmark corpus).
+RATE_REFINEMENT_REACH = 1.25
 
 
 # -- results -----------------------------------------------------------------------------------------
@@ -596,13 +610,15 @@ def _lyapunov_family(
     known: float,
     report: Callable[[str], None],
 ) -> tuple[list[_Candidate], int]:
-    """The Lyapunov rays K = -sigma B^T Q^{-1} over a scan of rho' then a bounded refinement;
-    ``known`` is the best screened r found so far (rates that cannot beat it take no SDP)."""
+    """The Lyapunov rays K = -sigma B^T Q^{-1} over a scan of rho' then a bounded refinement (where
+    the scan comes within :data:`RATE_REFINEMENT_REACH` of ``known``); ``known`` is the best screened r
+    found so far (rates that cannot beat it take no SDP)."""
     search = _RateSearch(problem, screener, reference, known)
     rates = [f * reference for f in RATE_FACTORS if f * reference < ceiling]
     scanned = search.scan(rates, ceiling, target)
     report(f"Lyapunov family: {search.sdp.evaluations} SDP solves on the rate scan")
-    search.refine(sorted({*rates, *scanned}), ceiling)
+    if min(search.values.values(), default=math.inf) <= RATE_REFINEMENT_REACH * known:
+        search.refine(sorted({*rates, *scanned}), ceiling)
     return search.chosen, search.sdp.evaluations
 
 
@@ -839,12 +855,29 @@ def _limits(final: _Final, eta: float, points: Sequence[TradeoffPoint]) -> list[
     return sentences
 
 
+def _sampled_peaks(A_cl: NDArray[np.float64], spectrum: SpectralInfo) -> list[tuple[float, float]]:
+    """(rho', sampled sup_t ||e^{A_cl t}|| e^{rho' t}) for rho' = :data:`LOCAL_RATIOS` rho(A_cl)
+    whose samples reach the tail: :data:`LOCAL_SAMPLES` samples spaced for :data:`LOCAL_HORIZON`
+    (:class:`~hfo_analysis.certify.ExponentialSamples`, shared by the rates), and where that spacing
+    is coarser than the constants' (:func:`~hfo_analysis.constants.sample_step`) the early transient
+    at the constants' spacing too (:data:`LOCAL_EARLY_SAMPLES`, :data:`LOCAL_EARLY_SPAN`)."""
+    fine = sample_step(spectrum)
+    coarse = LOCAL_HORIZON / ((1 - max(LOCAL_RATIOS)) * spectrum.rho) / LOCAL_SAMPLES
+    samples = ExponentialSamples(A_cl, max(fine, coarse), LOCAL_SAMPLES)
+    early_count = min(LOCAL_EARLY_SAMPLES, math.ceil(LOCAL_EARLY_SPAN * coarse / fine))
+    early = ExponentialSamples(A_cl, fine, early_count) if fine < coarse else None
+    peaks = []
+    for rate in (ratio * spectrum.rho for ratio in LOCAL_RATIOS):
+        peak = samples.peak(rate)
+        if peak is not None:
+            peaks.append((rate, peak[0] if early is None else max(peak[0], early.leading_peak(rate, early_count))))
+    return peaks
+
+
 def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float64]) -> float:
-    """min over rho' = :data:`LOCAL_RATIOS` rho(A + B K) of r with M the sampled peak of
-    ||e^{(A + B K) t}|| e^{rho' t} (:class:`~hfo_analysis.certify.ExponentialSamples`, at most
-    :data:`LOCAL_SAMPLES` samples spaced for :data:`LOCAL_HORIZON`, shared by the rates): what
-    compute_constants certifies within about 0.2 % (the grid bound). inf where A + B K
-    is not Hurwitz or Theorem 1's q fails."""
+    """min over the rates of :func:`_sampled_peaks` of r with M the sampled peak of
+    ||e^{(A + B K) t}|| e^{rho' t}: what compute_constants certifies within about 0.2 % (the grid
+    bound). inf where A + B K is not Hurwitz or Theorem 1's q fails."""
     A_cl = problem.plant.A + problem.plant.B @ K
     factor = screener.factor(A_cl) if np.all(np.isfinite(A_cl)) else None
     if factor is None or not factor[1]:
@@ -853,15 +886,7 @@ def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float
         spectrum = spectral_info(A_cl)
     except HFOError:
         return math.inf
-    horizon = LOCAL_HORIZON / ((1 - max(LOCAL_RATIOS)) * spectrum.rho)
-    step = max(exponential_samples(A_cl, spectrum).step, horizon / LOCAL_SAMPLES)
-    samples = ExponentialSamples(A_cl, step, LOCAL_SAMPLES)
-    best = math.inf
-    for ratio in LOCAL_RATIOS:
-        peak = samples.peak(ratio * spectrum.rho)
-        if peak is not None:
-            best = min(best, screener.radius(peak[0], ratio * spectrum.rho, factor[0]))
-    return best
+    return min((screener.radius(M, rate, factor[0]) for rate, M in _sampled_peaks(A_cl, spectrum)), default=math.inf)
 
 
 def _local_search(

@@ -475,12 +475,20 @@ def test_section6_design_is_refined_and_passes_the_independent_checks(section6: 
     assert design.r <= lyapunov
 
 
-def test_sampled_radius_of_a_slow_non_normal_loop_matches_a_dense_grid() -> None:
-    """The local search's r (sampled peak as M, min over its rates) of a loop with a fast mode and a
-    slow, non-normal chain (decay 0.05 against ||A|| = 40): the samples must reach the slow peak."""
+@pytest.mark.parametrize(
+    "A",
+    [
+        [[-40.0, 30.0, 0.0], [0.0, -0.05, 1.0], [0.0, 0.0, -0.06]],  # a slow non-normal chain
+        [[-40.0, 400.0, 0.0], [0.0, -50.0, 0.0], [0.0, 0.0, -0.05]],  # a fast non-normal pair: early peak
+    ],
+    ids=["slow-chain", "fast-early-peak"],
+)
+def test_sampled_radius_of_a_stiff_non_normal_loop_matches_a_dense_grid(A: list[list[float]]) -> None:
+    """The local search's r (sampled peak as M, min over its rates) of a loop with decay 0.05 against
+    ||A|| >= 40 matches dense grids over the early transient and the slow tail: the samples must reach
+    the slow peak of a non-normal chain and resolve a fast pair's peak near t = 0.02."""
     from hfo_analysis.design import LOCAL_RATIOS, _sampled_radius, _Screener
 
-    A = [[-40.0, 30.0, 0.0], [0.0, -0.05, 1.0], [0.0, 0.0, -0.06]]
     data = {
         "plant": {"A": A, "B": [[1.0], [0.0], [0.1]], "Psi": [[0.0, 0.0, 0.01]], "d": [0.0]},
         "objective": {"Qu": [[1.0]], "Qy": [[1.0]], "yhat": [1.0]},
@@ -491,6 +499,12 @@ def test_sampled_radius_of_a_slow_non_normal_loop_matches_a_dense_grid() -> None
     problem = problem_from_dict(data)
     K = np.zeros((1, 3))
     rates = [ratio * 0.05 for ratio in LOCAL_RATIOS]  # rho(A) = 0.05
-    peaks = [dense_transient_peak(problem.plant.A, rate, 40.0 / (0.05 - rate)) for rate in rates]
+    peaks = [
+        max(
+            dense_transient_peak(problem.plant.A, rate, 0.5),
+            dense_transient_peak(problem.plant.A, rate, 40.0 / (0.05 - rate)),
+        )
+        for rate in rates
+    ]
     expected = min(independent_radius(problem, K, peak, rate) for peak, rate in zip(peaks, rates, strict=True))
     assert _sampled_radius(problem, _Screener(problem), K) == pytest.approx(expected, rel=0.02)

@@ -127,7 +127,11 @@ SAMPLE_BATCH_STATES = 40
 #: Samples added at once by a small plant's :class:`ExponentialSamples`.
 SAMPLE_BATCH = 64
 
-#: Largest number of samples of :class:`ExponentialSamples`.
+#: Spacing, in steps h, of the samples of :class:`ExponentialSamples` beyond its first max_steps.
+SAMPLE_TAIL_FACTOR = 16
+
+#: Largest number of samples of :class:`ExponentialSamples` at spacing h (as many again follow at the
+#: tail's spacing).
 SAMPLE_STEPS = 4000
 
 #: :class:`ExponentialSamples` stops once the weighted norm is this far below 1 (its norms are
@@ -911,85 +915,118 @@ def lyapunov_equation_bound(A: NDArray[np.float64], rate: float) -> CertifiedBou
 
 
 class ExponentialSamples:
-    """Float samples of ||e^{A t}||_2 at t = k h, for the rate search (every plant size).
+    """Float samples of ||e^{A t}||_2 at times t_k, for the rate search (every plant size).
 
-    One matrix exponential e^{A h} and repeated products give e^{A k h}; the norms are power
+    One matrix exponential e^{A h} and repeated products give e^{A t_k}; the norms are power
     iteration estimates warm-started from the previous sample (lower bounds of the norms), or SVD
     norms in batches up to SAMPLE_BATCH_STATES states. Since
     ||e^{At}|| e^{rho' t} = ||e^{(A + rho' I) t}||, the same samples serve every rate rho': the
-    sampled peak of a rate is a maximum over stored numbers. Samples are added lazily, up to
-    ``max_steps``, until the weighted norm of the rate asked for is back at or below 1, after which
+    sampled peak of a rate is a maximum over stored numbers. Samples are added lazily, in levels of
+    equal spacing, until the weighted norm of the rate asked for is back at or below 1, after which
     it never exceeds its maximum so far (e^{(A + rho' I) t} = e^{(A + rho' I) s} e^{(A + rho' I) T}^q).
+    By default ``max_steps`` samples at spacing h, then ``max_steps`` more at spacing
+    :data:`SAMPLE_TAIL_FACTOR` h (a slow tail after a fast transient: rates close to rho need long
+    horizons); with ``level``, the spacing doubles after every ``level`` samples, up to ``max_steps``
+    in all (relative resolution 1/``level`` from the fastest to the slowest time scale).
 
     Parameters
     ----------
     A
         Hurwitz system matrix.
     step
-        Spacing h of the samples.
+        Spacing h of the first samples.
     max_steps
-        Largest number of samples.
+        Samples per level by default; in all with ``level``.
+    level
+        Samples per spacing of a geometric schedule (``None``: the default two levels).
     """
 
-    def __init__(self, A: NDArray[np.float64], step: float, max_steps: int = SAMPLE_STEPS) -> None:
+    def __init__(
+        self, A: NDArray[np.float64], step: float, max_steps: int = SAMPLE_STEPS, level: int | None = None
+    ) -> None:
         self.A = np.atleast_2d(np.asarray(A, dtype=float))
         self.step, self.max_steps = float(step), int(max_steps)
+        self._level = self.max_steps if level is None else int(level)
+        self._growth = SAMPLE_TAIL_FACTOR if level is None else 2
+        self._limit = 2 * self.max_steps if level is None else self.max_steps
         self._propagator = scipy.linalg.expm(self.A * self.step)
         self._current = np.eye(self.A.shape[0])
         self._vector = np.random.default_rng(0).normal(size=self.A.shape[0])
+        self._spacing, self._left = self.step, self._level
         self.norms: list[float] = [1.0]
+        self.times: list[float] = [0.0]
 
     def _extend(self) -> bool:
-        """Add one sample (power iteration), or SAMPLE_BATCH of them with batched SVD norms for a
-        small plant (a few microseconds each instead of a power iteration's Python loop)."""
-        if len(self.norms) > self.max_steps:
+        """Add one sample (power iteration), or up to SAMPLE_BATCH of them with batched SVD norms
+        for a small plant (a few microseconds each instead of a power iteration's Python loop), at
+        the spacing of the current level."""
+        if len(self.norms) > self._limit:
             return False
+        if self._left == 0:
+            self._spacing *= self._growth
+            self._propagator = np.linalg.matrix_power(self._propagator, self._growth)
+            self._left = self._level
         if self.A.shape[0] > SAMPLE_BATCH_STATES:
             self._current = self._propagator @ self._current
             value, self._vector = power_norm_estimate(self._current, self._vector)
             self.norms.append(value)
+            self.times.append(self.times[-1] + self._spacing)
+            self._left -= 1
             return True
+        count = min(SAMPLE_BATCH, self._left)
         powers = []
         with np.errstate(over="ignore", invalid="ignore"):  # a huge transient: its norms become inf
-            for _ in range(SAMPLE_BATCH):
+            for _ in range(count):
                 self._current = self._propagator @ self._current
                 powers.append(self._current)
             stacked = np.array(powers)
             finite = np.all(np.isfinite(stacked), axis=(1, 2))
-            norms = np.full(SAMPLE_BATCH, np.inf)
+            norms = np.full(count, np.inf)
             if np.any(finite):
                 norms[finite] = _batched_norms(stacked[finite])
         self.norms.extend(float(v) for v in norms)
+        self.times.extend((self.times[-1] + self._spacing * np.arange(1, count + 1)).tolist())
+        self._left -= count
         return True
 
-    def leading_peak(self, rate: float, count: int) -> float:
-        """max_{k <= count} ||e^{A k h}|| e^{rate k h}: the early transient only, whether or not the
-        weighted norm has decayed by then (inf where a sample overflows)."""
+    def leading_peak(self, rate: float, count: int) -> tuple[float, float]:
+        """(max_{k <= count} ||e^{A k h}|| e^{rate k h}, its time k h): the early transient only,
+        whether or not the weighted norm has decayed by then (inf where a sample overflows)."""
         while len(self.norms) <= count and self._extend():
             pass
-        norms = np.asarray(self.norms[: count + 1])
+        norms, times = np.asarray(self.norms[: count + 1]), np.asarray(self.times[: count + 1])
         with np.errstate(over="ignore", invalid="ignore"):
-            weighted = norms * np.exp(rate * self.step * np.arange(norms.size))
-        return float(np.max(weighted))
+            weighted = norms * np.exp(rate * times)
+        k = int(np.argmax(weighted))
+        return float(weighted[k]), float(times[k])
 
     def peak(self, rate: float, cap: float = math.inf) -> tuple[float, float] | None:
-        """(max_k ||e^{A k h}|| e^{rate k h}, its time) over the samples up to the first k >= 1 whose
-        weighted norm is <= :data:`SAMPLE_TAIL`; ``None`` if that does not happen within ``max_steps``
-        samples. Once the maximum exceeds ``cap`` it is returned at once (then only a lower bound of
-        the sampled peak), without adding the samples the rest would need."""
+        """(max_k ||e^{A t_k}|| e^{rate t_k}, its time) over the samples up to the first k >= 1 whose
+        weighted norm is <= :data:`SAMPLE_TAIL`; ``None`` if that does not happen within the samples
+        allowed, or a weighted norm overflows. Once the maximum exceeds ``cap`` it is returned at once
+        (then only a lower bound of the sampled peak), without adding the samples the rest would need.
+        The stored samples are scanned in numpy blocks; samples are added SAMPLE_BATCH at a time."""
         best, where, k = 1.0, 0.0, 1
         while best <= cap:
-            if k >= len(self.norms) and not self._extend():
+            if k >= len(self.norms):
+                if not self._extend():
+                    return None
+                while len(self.norms) - k < SAMPLE_BATCH and self._extend():
+                    pass
+            times = np.asarray(self.times[k:])
+            with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+                exponents = np.log(np.asarray(self.norms[k:])) + rate * times
+                weighted = np.where(exponents < 709.0, np.exp(exponents), np.inf)
+            stops = np.flatnonzero(~np.isfinite(weighted) | (weighted <= SAMPLE_TAIL) | (weighted > cap))
+            end = int(stops[0]) + 1 if stops.size else weighted.size
+            top = int(np.argmax(weighted[:end]))
+            if not np.isfinite(weighted[end - 1]):
                 return None
-            t = k * self.step
-            value = _times_exp(self.norms[k], rate * t)
-            if not math.isfinite(value):
-                return None
-            if value > best:
-                best, where = value, t
-            if value <= SAMPLE_TAIL:
+            if weighted[top] > best:
+                best, where = float(weighted[top]), float(times[top])
+            if stops.size and weighted[end - 1] <= SAMPLE_TAIL:
                 return best, where
-            k += 1
+            k += end
         return best, where
 
 

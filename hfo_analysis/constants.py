@@ -569,15 +569,15 @@ class RateChoice:
     method: str
 
 
-def sample_step(spectrum: SpectralInfo) -> float:
+def sample_step(rho: float, log_norm: float) -> float:
     """The spacing :data:`SAMPLE_RESOLUTION` / (max(log-norm, 0) + rho) of the samples of ||e^{At}||:
-    fine enough for the initial growth (the log-norm) and the decay (rho)."""
-    return SAMPLE_RESOLUTION / (max(spectrum.log_norm, 0.0) + spectrum.rho)
+    fine enough for the initial growth (the log-norm of A) and the decay (rho of A)."""
+    return SAMPLE_RESOLUTION / (max(log_norm, 0.0) + rho)
 
 
 def exponential_samples(A: NDArray[np.float64], spectrum: SpectralInfo) -> ExponentialSamples:
     """The samples of ||e^{At}|| that choose the rate (spacing :func:`sample_step`)."""
-    return ExponentialSamples(A, sample_step(spectrum))
+    return ExponentialSamples(A, sample_step(spectrum.rho, spectrum.log_norm))
 
 
 def choose_rate(

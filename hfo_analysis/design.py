@@ -68,19 +68,18 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize, minimize_scalar
 
 from .budget import check_sdp, check_timescales, current_limits
-from .certify import EXACT_STATES, ExponentialSamples, LyapunovSDP, LyapunovSolution
+from .certify import EXACT_STATES, LyapunovSDP, LyapunovSolution
 from .constants import (
     HFOConstants,
     RadiusScale,
-    SpectralInfo,
     compute_constants,
     contraction_factor,
     identity_certifies,
     radius_formula,
-    sample_step,
     spectral_info,
     step_size_analysis,
 )
+from .design_local import polish_gain, sampled_peaks
 from .design_nlp import NLP_MAX_STATES, NLPRefinement, refine_gain
 from .errors import HFOError, ProblemError
 from .hypotheses import THEOREM1_HYPOTHESES, check_hypotheses
@@ -158,23 +157,6 @@ LOCAL_GROWTH = 1.5
 
 #: ... and the best LOCAL_CERTIFIED gains found (by the sampled r), apart from the starts, certified.
 LOCAL_CERTIFIED = 4
-
-#: Ratios rho'/rho(A + B K) and largest number of samples of the local search's sampled r.
-LOCAL_RATIOS = (0.3, 0.5, 0.65, 0.8, 0.9)
-LOCAL_SAMPLES = 3000
-
-#: ... spaced at least LOCAL_HORIZON / ((1 - max LOCAL_RATIOS) rho) / LOCAL_SAMPLES, so that they reach the
-#: time at which the slowest weighted rate has decayed by e^-LOCAL_HORIZON (stiff plants: fast and slow modes).
-LOCAL_HORIZON = 10.0
-
-#: Where that spacing is coarser than the constants' (:func:`~hfo_analysis.constants.sample_step`), the
-#: early transient is sampled at the fine spacing too, over this many samples (a stiff loop's fast
-#: non-normal modes peak within a few fine steps, between two coarse samples).
-LOCAL_EARLY_SAMPLES = 400
-
-#: ... or over the first LOCAL_EARLY_SPAN coarse steps if that is fewer samples (the coarse samples
-#: follow the slower part of the transient).
-LOCAL_EARLY_SPAN = 8
 
 #: The finite stand-in for an infeasible point in scipy's scalar and simplex searches.
 _PENALTY = 1e300
@@ -855,27 +837,8 @@ def _limits(final: _Final, eta: float, points: Sequence[TradeoffPoint]) -> list[
     return sentences
 
 
-def _sampled_peaks(A_cl: NDArray[np.float64], spectrum: SpectralInfo) -> list[tuple[float, float]]:
-    """(rho', sampled sup_t ||e^{A_cl t}|| e^{rho' t}) for rho' = :data:`LOCAL_RATIOS` rho(A_cl)
-    whose samples reach the tail: :data:`LOCAL_SAMPLES` samples spaced for :data:`LOCAL_HORIZON`
-    (:class:`~hfo_analysis.certify.ExponentialSamples`, shared by the rates), and where that spacing
-    is coarser than the constants' (:func:`~hfo_analysis.constants.sample_step`) the early transient
-    at the constants' spacing too (:data:`LOCAL_EARLY_SAMPLES`, :data:`LOCAL_EARLY_SPAN`)."""
-    fine = sample_step(spectrum)
-    coarse = LOCAL_HORIZON / ((1 - max(LOCAL_RATIOS)) * spectrum.rho) / LOCAL_SAMPLES
-    samples = ExponentialSamples(A_cl, max(fine, coarse), LOCAL_SAMPLES)
-    early_count = min(LOCAL_EARLY_SAMPLES, math.ceil(LOCAL_EARLY_SPAN * coarse / fine))
-    early = ExponentialSamples(A_cl, fine, early_count) if fine < coarse else None
-    peaks = []
-    for rate in (ratio * spectrum.rho for ratio in LOCAL_RATIOS):
-        peak = samples.peak(rate)
-        if peak is not None:
-            peaks.append((rate, peak[0] if early is None else max(peak[0], early.leading_peak(rate, early_count))))
-    return peaks
-
-
 def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float64]) -> float:
-    """min over the rates of :func:`_sampled_peaks` of r with M the sampled peak of
+    """min over the rates of :func:`~hfo_analysis.design_local.sampled_peaks` of r with M the sampled peak of
     ||e^{(A + B K) t}|| e^{rho' t}: what compute_constants certifies within about 0.2 % (the grid
     bound). inf where A + B K is not Hurwitz or Theorem 1's q fails."""
     A_cl = problem.plant.A + problem.plant.B @ K
@@ -886,7 +849,8 @@ def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float
         spectrum = spectral_info(A_cl)
     except HFOError:
         return math.inf
-    return min((screener.radius(M, rate, factor[0]) for rate, M in _sampled_peaks(A_cl, spectrum)), default=math.inf)
+    peaks = sampled_peaks(A_cl, spectrum.rho, spectrum.log_norm)
+    return min((screener.radius(M, rate, factor[0]) for rate, M in peaks), default=math.inf)
 
 
 def _local_search(
@@ -966,7 +930,7 @@ def design_prefeedback(
     >>> from hfo_analysis import load_problem
     >>> design = design_prefeedback(load_problem("problems/paper_section6.toml"), 1.0)
     >>> design.achieved, round(design.r, 2), design.family  # Section VI: eta = 1 is out of reach
-    (False, 39.97, 'lyapunov+nlp+local')
+    (False, 38.65, 'lyapunov+nlp+local+bfgs')
     """
     eta = _validate_eta(eta)
     if method not in DESIGN_METHODS:
@@ -1096,7 +1060,26 @@ def _certify(
         for local in _local_finals(problem, screener, finals):
             finals.append(local)
             points.append(_point(local.constants, local.family, math.nan))
+        report("BFGS polish of the best certified gain over (K, rho')")
+        polished = _polished_final(problem, screener, min(finals, key=lambda final: final.key))
+        if polished is not None:
+            finals.append(polished)
+            points.append(_point(polished.constants, polished.family, math.nan))
     return finals, points, searched, refinement
+
+
+def _polished_final(problem: FOProblem, screener: _Screener, best: _Final) -> _Final | None:
+    """The certified BFGS polish of ``best`` (:func:`~hfo_analysis.design_local.polish_gain`, family
+    ``<family>+bfgs``), if the polish moved and compute_constants accepts the gain."""
+    polish = polish_gain(problem, best.K, best.constants.rho_used, screener.scale)
+    if polish is None or polish.iterations == 0:
+        return None
+    prefed = _prefed(problem, polish.K)
+    try:
+        constants = compute_constants(prefed)
+    except HFOError:
+        return None
+    return _Final(polish.K, constants, _failing(prefed, constants), f"{best.family}+bfgs", prefed)
 
 
 def _refined_final(problem: FOProblem, top: _Final, refinement: NLPRefinement) -> _Final | None:
@@ -1152,7 +1135,9 @@ def _how(
         f"(M = 1 below the logarithmic norm, else a Lyapunov equation); "
         + (
             f"a local search over K from the best {LOCAL_STARTS} certified gains ({LOCAL_ROUNDS} x {LOCAL_GAINS} "
-            f"gains each, adaptive step, r with the sampled peak, the best {LOCAL_CERTIFIED} certified); "
+            f"gains each, adaptive step, r with the sampled peak, the best {LOCAL_CERTIFIED} certified), then "
+            "a BFGS polish of the best certified gain over (K, rho') (exact gradient of r with the sampled peak "
+            "as M, Danskin's theorem and the Frechet derivative of expm); "
             if local
             else ""
         )

@@ -487,7 +487,8 @@ def test_sampled_radius_of_a_stiff_non_normal_loop_matches_a_dense_grid(A: list[
     """The local search's r (sampled peak as M, min over its rates) of a loop with decay 0.05 against
     ||A|| >= 40 matches dense grids over the early transient and the slow tail: the samples must reach
     the slow peak of a non-normal chain and resolve a fast pair's peak near t = 0.02."""
-    from hfo_analysis.design import LOCAL_RATIOS, _sampled_radius, _Screener
+    from hfo_analysis.design import _sampled_radius, _Screener
+    from hfo_analysis.design_local import LOCAL_RATIOS
 
     data = {
         "plant": {"A": A, "B": [[1.0], [0.0], [0.1]], "Psi": [[0.0, 0.0, 0.01]], "d": [0.0]},

@@ -1036,13 +1036,10 @@ def _certify(
         points.append(_point(open_loop, "open_loop", 0.0))
     for candidate in _finalists(candidates) + search.extra:
         report(f"certifying a {candidate.family} gain with screened r = {candidate.screen.r:.6g}")
-        prefed = _prefed(problem, candidate.K)
-        try:
-            constants = compute_constants(prefed)
-        except HFOError:
-            continue
-        finals.append(_Final(candidate.K, constants, _failing(prefed, constants), candidate.family, prefed))
-        points.append(_point(constants, candidate.family, candidate.parameter))
+        final = _certified_final(problem, candidate.K, candidate.family)
+        if final is not None:
+            finals.append(final)
+            points.append(_point(final.constants, candidate.family, candidate.parameter))
     if not finals:
         raise ProblemError("design: no candidate gain gave a Hurwitz A + B K with computable constants")
     top = min(finals, key=lambda final: final.key)
@@ -1074,24 +1071,24 @@ def _polished_final(problem: FOProblem, screener: _Screener, best: _Final) -> _F
     polish = polish_gain(problem, best.K, best.constants.rho_used, screener.scale)
     if polish is None or polish.iterations == 0:
         return None
-    prefed = _prefed(problem, polish.K)
+    return _certified_final(problem, polish.K, f"{best.family}+bfgs")
+
+
+def _certified_final(problem: FOProblem, K: NDArray[np.float64], family: str) -> _Final | None:
+    """The gain K certified by compute_constants on the pre-fed problem (``None`` if that fails)."""
+    prefed = _prefed(problem, K)
     try:
         constants = compute_constants(prefed)
     except HFOError:
         return None
-    return _Final(polish.K, constants, _failing(prefed, constants), f"{best.family}+bfgs", prefed)
+    return _Final(K, constants, _failing(prefed, constants), family, prefed)
 
 
 def _refined_final(problem: FOProblem, top: _Final, refinement: NLPRefinement) -> _Final | None:
     """The certified NLP gain (family ``<family>+nlp``), if the NLP returned a gain with A + B K Hurwitz."""
     if refinement.K is None or not is_hurwitz(problem.plant.A + problem.plant.B @ refinement.K).holds:
         return None
-    prefed = _prefed(problem, refinement.K)
-    try:
-        constants = compute_constants(prefed)
-    except HFOError:
-        return None
-    return _Final(refinement.K, constants, _failing(prefed, constants), f"{top.family}+nlp", prefed)
+    return _certified_final(problem, refinement.K, f"{top.family}+nlp")
 
 
 def _local_finals(problem: FOProblem, screener: _Screener, finals: Sequence[_Final]) -> list[_Final]:
@@ -1100,15 +1097,11 @@ def _local_finals(problem: FOProblem, screener: _Screener, finals: Sequence[_Fin
     of the best start)."""
     starts = sorted((f for f in finals if f.family != "open_loop" and not f.failing), key=lambda f: f.key)
     starts = starts[:LOCAL_STARTS]
-    local = []
-    for K in _local_search(problem, screener, [start.K for start in starts]):
-        prefed = _prefed(problem, K)
-        try:
-            constants = compute_constants(prefed)
-        except HFOError:
-            continue
-        local.append(_Final(K, constants, _failing(prefed, constants), f"{starts[0].family}+local", prefed))
-    return local
+    found = (
+        _certified_final(problem, K, f"{starts[0].family}+local")
+        for K in _local_search(problem, screener, [start.K for start in starts])
+    )
+    return [final for final in found if final is not None]
 
 
 def _how(

@@ -101,6 +101,14 @@ DEFECTIVE_CONDITION = 1e8
 #: Eigenvector-basis condition numbers above this are reported as strong non-normality.
 NONNORMAL_CONDITION = 1e3
 
+#: Factors of the chosen rate at which M is certified in turn while the certificate fails or is loose ...
+RATE_SHRINKS = (1.0, 0.99, 0.95, 0.9, 0.75, 0.5)
+
+#: ... loose: more than this (relative) above the sampled peak (at most LOOSE_RETRIES more rates are
+#: tried after a loose certificate).
+LOOSE_CERTIFICATE = 0.05
+LOOSE_RETRIES = 2
+
 #: Coarse grid of rho'/rho on which M(rho') is computed before the local refinement.
 RATE_GRID = (0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.995, 1.0)
 
@@ -657,27 +665,42 @@ def _refine_ratio(objective: Callable[[float], float], grid: list[float], values
 
 
 def _certify_choice(
-    A: NDArray[np.float64], choice: RateChoice, samples: ExponentialSamples
+    A: NDArray[np.float64], choice: RateChoice, samples: ExponentialSamples, tau: float, factor: float
 ) -> tuple[ExponentialBound, list[str]]:
-    """Certify M at the chosen rate; if that fails, retry at slightly smaller rates.
+    """Certify M at the chosen rate; if that fails or is loose, also at slightly smaller rates.
 
     The sampled peak at each rate sizes the grid bound's steps; one Lyapunov SDP (small plants) is
-    compiled once for every rate tried."""
+    compiled once for every rate tried. A certified M more than :data:`LOOSE_CERTIFICATE` above the
+    sampled peak (the grid bound ran out of steps on a slow tail and a Lyapunov bound took over)
+    does not end the search: the next rates of :data:`RATE_SHRINKS` are tried until a tight one (at
+    most :data:`LOOSE_RETRIES` more), and the certified bound with the smallest r (tau, factor: those
+    of r) is kept."""
     attempts: list[str] = []
     sdp = LyapunovSDP(A) if A.shape[0] <= EXACT_STATES and choice.kappa != 1.0 else None
-
-    def certify(rate: float) -> ExponentialBound:
+    best: tuple[float, ExponentialBound] | None = None
+    certified = 0
+    for shrink in RATE_SHRINKS:
+        rate = choice.rate * shrink
         if choice.kappa == 1.0:  # M = 1 expected: no samples needed
-            return certify_exponential_bound(A, rate, sdp)
-        peak = samples.peak(rate)
-        return certify_exponential_bound(A, rate, sdp, estimate=None if peak is None else peak[0])
-
-    for shrink in (1.0, 0.99, 0.95, 0.9, 0.75, 0.5):
-        bound = certify(choice.rate * shrink)
-        if bound.certified:
-            return bound, attempts
-        attempts.append(f"rho' = {choice.rate * shrink:.6g}: {bound.method}")
-    return certify(choice.rate), attempts
+            bound, estimate = certify_exponential_bound(A, rate, sdp), 1.0
+        else:
+            peak = samples.peak(rate)
+            estimate = None if peak is None else peak[0]
+            bound = certify_exponential_bound(A, rate, sdp, estimate=estimate)
+        if not bound.certified:
+            attempts.append(f"rho' = {rate:.6g}: {bound.method}")
+            continue
+        value = float(radius_formula(bound.M, 1.0, 1.0, bound.rate, tau, factor, math.exp))
+        if best is None or value < best[0]:
+            best = (value, bound)
+        certified += 1
+        if estimate is not None and bound.M <= (1 + LOOSE_CERTIFICATE) * estimate or certified > LOOSE_RETRIES:
+            break
+        against = "an unsampled peak" if estimate is None else f"the sampled {estimate:.6g}"
+        attempts.append(f"rho' = {rate:.6g}: certified M = {bound.M:.6g} may be loose against {against}")
+    if best is None:
+        return certify_exponential_bound(A, choice.rate, sdp), attempts
+    return best[1], attempts
 
 
 def sampled_peak_from(samples: ExponentialSamples, bound: ExponentialBound) -> SampledPeak:
@@ -1155,7 +1178,7 @@ def compute_constants(problem: FOProblem) -> HFOConstants:
     factor = contraction_factor(steps, ell)
     samples = exponential_samples(plant.A, spectrum)
     choice = choose_rate(plant.A, spectrum, problem.timing.tau_min, factor, samples)
-    bound, attempts = _certify_choice(plant.A, choice, samples)
+    bound, attempts = _certify_choice(plant.A, choice, samples, problem.timing.tau_min, factor)
     peak = sampled_peak_from(samples, bound)
     norm_B_upper = spectral_norm_upper(plant.B)
     diameter_upper = _diameter_upper(problem.input_set, diameter)

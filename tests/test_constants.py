@@ -425,3 +425,33 @@ def test_large_symmetric_plant_gets_M_one_without_an_sdp() -> None:
     c = compute_constants(_problem(A))
     assert c.M == 1.0 and c.bound.certified and c.radii.certified and c.peak.value == 1.0
     assert c.rho * (1 - 1e-4) <= c.rho_used <= c.rho
+
+
+def test_a_loose_certificate_on_a_slow_tail_is_retried_at_a_smaller_rate() -> None:
+    """Seven lightly damped non-normal oscillators (n = 14 > EXACT_STATES, rho = 0.01): at
+    rho' = 0.99 rho the grid bound runs out of steps on the slow tail and only a loose Lyapunov bound
+    certifies (the old result); the retry at 0.98 rho certifies the grid bound, which lies above the
+    exact norms of a dense grid and gives a smaller r."""
+    from hfo_analysis.constants import RateChoice, _certify_choice, exponential_samples, radius_formula
+
+    blocks = [np.array([[-0.01 * (1 + k / 7), 2.0 * (1 + k / 3)], [-0.4, -0.01 * (1 + k / 7)]]) for k in range(7)]
+    T = np.eye(14) + 0.1 * np.random.default_rng(0).standard_normal((14, 14))
+    A = T @ scipy.linalg.block_diag(*blocks) @ np.linalg.inv(T)
+    spectrum = spectral_info(A)
+    choice = RateChoice(0.99 * spectrum.rho, 0.99, 10.0, 0.0, 0, "test")
+    tau, factor = 0.15, 0.5
+    first = certify_exponential_bound(A, choice.rate)
+    bound, attempts = _certify_choice(A, choice, exponential_samples(A, spectrum), tau, factor)
+    assert bound.certified and "grid bound" in bound.method and attempts
+    times = np.linspace(0.0, 200.0, 4001)
+    step = scipy.linalg.expm((A + bound.rate * np.eye(14)) * times[1])
+    power, dense = np.eye(14), 1.0
+    for _ in times[1:]:
+        power = step @ power
+        dense = max(dense, float(np.linalg.norm(power, 2)))
+    assert dense <= bound.M <= 1.05 * dense
+
+    def r(M: float, rate: float) -> float:
+        return radius_formula(M, 1.0, 1.0, rate, tau, factor, math.exp)
+
+    assert r(bound.M, bound.rate) < 0.5 * r(first.M, first.rate)

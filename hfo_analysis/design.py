@@ -156,7 +156,7 @@ LOCAL_STEP = 0.3
 LOCAL_GROWTH = 1.5
 
 #: ... and the best LOCAL_CERTIFIED gains found (by the sampled r), apart from the starts, certified.
-LOCAL_CERTIFIED = 4
+LOCAL_CERTIFIED = 2
 
 #: The finite stand-in for an infeasible point in scipy's scalar and simplex searches.
 _PENALTY = 1e300

@@ -56,16 +56,16 @@ LOCAL_RATIOS = (0.3, 0.5, 0.65, 0.8, 0.9)
 LOCAL_LEVEL = 64
 LOCAL_SAMPLES = 3000
 
-#: Iterations and evaluations of J of the BFGS polish; it stops early once r fell by less than
-#: POLISH_TOLERANCE (relative) over the last POLISH_STALL iterations.
+#: Iterations and evaluations of J of the BFGS polish; it stops early once J = log r fell by less than
+#: POLISH_TOLERANCE over the last POLISH_STALL iterations.
 POLISH_ITERATIONS = 150
 POLISH_EVALUATIONS = 300
+POLISH_STALL = 10
+POLISH_TOLERANCE = 1e-4
 
 #: The evaluations of J above :data:`~hfo_analysis.certify.EXACT_STATES` states (each costs
 #: about n^3 per sample: at 30 states the polish gains most of its decrease in its first 60).
 POLISH_EVALUATIONS_LARGE = 80
-POLISH_STALL = 10
-POLISH_TOLERANCE = 1e-4
 
 #: Local maxima of the sampled transient within this (relative) of the largest are refined, the
 #: largest PEAK_CANDIDATES of them.
@@ -97,7 +97,7 @@ def transient_samples(A_cl: NDArray[np.float64], rho: float, log_norm: float) ->
 
 @dataclass(frozen=True)
 class _Point:
-    """J and its gradient at x = (vec K, log rho')."""
+    """J and its gradient at x = (vec K, s)."""
 
     value: float
     gradient: NDArray[np.float64]

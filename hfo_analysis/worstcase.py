@@ -66,7 +66,7 @@ from .problem import FOProblem, Perturbation
 from .serialise import json_key, to_json
 from .sets import Box, InputSet
 from .variational import max_over_set, polytope_faces, solve_vi
-from .worstcase_measured import measured_upper_bound
+from .worstcase_measured import BranchAndBound
 from .worstcase_unique import UniqueNLP, set_kkt
 
 __all__ = [
@@ -147,12 +147,14 @@ def fixed_point_error(
 @dataclass(frozen=True)
 class UpperBound:
     """An upper bound of the worst asymptotic error (``inf`` when the analysis gives none); ``point`` is the
-    (u, x) where the measured branch-and-bound's best cell peaks (a start for the search), else None."""
+    (u, x) where the measured branch-and-bound's best cell peaks (a start for the search), else None, and
+    ``search`` that branch-and-bound (resumable: :func:`refined_upper_bound`) when its bound is the value."""
 
     value: float
     certified: bool
     method: str
     point: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+    search: BranchAndBound | None = None
 
 
 #: Largest number of active sets whose face projectors the upper bound enumerates.
@@ -344,19 +346,42 @@ def error_upper_bound(
     if problem.plant.m == 1:
         value = min(value, _single_input_bound(problem, ingredients, a, b, h, sampling))
     method = "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||, capped by U)"
-    point = None
+    bound = UpperBound(value, False, method + ESTIMATE)
     if sampling is Sampling.MEASURED:
-        searched = measured_upper_bound(problem, a, b, target=target)
+        search = BranchAndBound(problem, a, b)
+        searched = search.run(target)
         point = (searched.u, searched.x)
+        bound = replace(bound, point=point)
         if searched.value < value:
-            value = searched.value
-            method = (
-                f"branch-and-bound over s = F z ({searched.cells} cells: the fixed point u = P(s), an affine map "
-                "on each cell with a fixed active set, and a Lagrangian dual bound of ||x - x_tilde|| per cell)"
-            )
-    return UpperBound(
-        value, False, method + "; floating-point arithmetic: an ESTIMATE of an upper bound, not certified", point
+            return UpperBound(searched.value, False, _branch_and_bound_method(searched.cells), point, search)
+    return bound
+
+
+#: The text every floating-point bound's method ends with.
+ESTIMATE = "; floating-point arithmetic: an ESTIMATE of an upper bound, not certified"
+
+
+def _branch_and_bound_method(cells: int) -> str:
+    return (
+        f"branch-and-bound over s = F z ({cells} cells: the fixed point u = P(s), an affine map on each cell with "
+        "a fixed active set, and a Lagrangian dual bound of ||x - x_tilde|| per cell)" + ESTIMATE
     )
+
+
+#: The measured branch-and-bound is resumed after the search while its bound exceeds REFINE_RATIO times the
+#: achieved error, for at most REFINE_CELLS more cells.
+REFINE_RATIO = 2.0
+REFINE_CELLS = 200
+
+
+def refined_upper_bound(upper: UpperBound, error: float) -> UpperBound:
+    """``upper`` with its branch-and-bound (if any) resumed until its bound is at most :data:`REFINE_RATIO`
+    ``error``, :data:`REFINE_CELLS` more cells are spent or it stalls; the search is dropped from the result."""
+    search = upper.search
+    if search is None or upper.value <= REFINE_RATIO * error:
+        return replace(upper, search=None)
+    searched = search.run(REFINE_RATIO * error, search.cells + REFINE_CELLS)
+    return replace(upper, value=searched.value, method=_branch_and_bound_method(searched.cells), search=None)
 
 
 # -- results -----------------------------------------------------------------------------------------
@@ -912,6 +937,7 @@ def worst_case(
             "no unique fixed point)"
         )
     error, mats, u_inf, x_inf, best_start = search.best
+    upper = refined_upper_bound(upper, error)
     if verdict:
         converges, detail, hurwitz = _verdict_for(problem, sampling, *mats)
     else:

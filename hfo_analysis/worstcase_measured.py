@@ -17,12 +17,15 @@ A cell of s
     (y = A z), and max ||G y + q||^2 (G = C A^-1) over that ball and F A^-1 y in S_c is bounded by the
     Lagrangian dual lambda rho_c^2 - nu^T s_c + |nu|^T eps + ||q||^2 + p^T (lambda I - G^T G)^-1 p,
     p = G^T q + A^-T F^T nu / 2, valid for EVERY lambda > ||G||^2 and nu (weak duality; exact for
-    eps = 0, one quadratic constraint). The multipliers are optimised by L-BFGS-B. X_c starts at a
-    global cap and is lowered :data:`X_ROUNDS` times to the same dual bound of max ||x||.
+    eps = 0, one quadratic constraint). The dual is convex; it is minimised by orthant-wise Newton steps
+    in (log(lambda - lambda_low), nu) (:func:`_minimise_dual`), started from the parent cell's multipliers
+    of the same piece. X_c starts at a global cap and is lowered :data:`X_ROUNDS` times to the same dual
+    bound of max ||x||.
 The search
     Best-first: the cell with the largest bound is split in two along the coordinate that moves u
-    most, until the bound is at most ``target`` or ``budget`` cells are spent; the bound is the
-    largest over the leaves. Floating point (an SVD per active set, the VI solves): an estimate of an
+    most, until the bound is at most ``target``, ``budget`` cells are spent or the bound stalls
+    (:data:`STALL_CELLS`); the bound is the largest over the leaves. The search can be resumed
+    (:class:`BranchAndBound`). Floating point (an SVD per active set, the VI solves): an estimate of an
     upper bound, not certified.
 """
 
@@ -35,17 +38,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize
 
 from .errors import SolverError
 from .lti import steady_state
 from .problem import FOProblem
 from .variational import extreme_points, max_over_set, polytope_faces, solve_vi
 
-__all__ = ["CELL_BUDGET", "MeasuredBound", "measured_upper_bound"]
+__all__ = ["CELL_BUDGET", "BranchAndBound", "MeasuredBound", "measured_upper_bound"]
 
 #: Largest number of cells of s evaluated by the branch-and-bound.
 CELL_BUDGET = 200
+
+#: The search stops when the last STALL_CELLS cells lowered the bound by less than STALL_FRACTION (relative).
+STALL_CELLS = 50
+STALL_FRACTION = 1e-3
 
 #: Rounds of the tightening of X_c (the bound of ||x|| in rho_c, inherited from the parent cell) by the same dual.
 X_ROUNDS = 1
@@ -58,6 +64,7 @@ ACTIVE_TOLERANCE = 1e-9
 class _Basis:
     """G = C A^-1 = U diag(sigma) W^T with W^T A^-T F^T, for one affine map of the cell (C = I + T L F)."""
 
+    key: tuple  # the active set (or "ball")
     sigma2: NDArray[np.float64]
     US: NDArray[np.float64]  # (U diag(sigma))^T: q -> diag(sigma) U^T q
     WE: NDArray[np.float64]  # W^T A^-T F^T
@@ -134,7 +141,7 @@ def _basis(data: _Data, key: tuple, L: NDArray[np.float64] | None) -> _Basis:
         C = np.eye(n) if L is None else np.eye(n) + data.T @ L @ data.F
         Ug, sigma, Wt = np.linalg.svd(np.linalg.solve(A.T, C.T).T)
         E = np.linalg.solve(A.T, data.F.T)
-        data.bases[key] = _Basis(sigma**2, (Ug * sigma).T, Wt @ E, Wt.T, C)
+        data.bases[key] = _Basis(key, sigma**2, (Ug * sigma).T, Wt @ E, Wt.T, C)
     return data.bases[key]
 
 
@@ -184,18 +191,112 @@ def _active_sets(
     return candidates if len(candidates) <= ACTIVE_SET_CANDIDATES else None
 
 
-def _dual(multipliers: NDArray[np.float64], basis: _Basis, parts: tuple) -> tuple[float, NDArray[np.float64]]:
-    """The dual function (module notes) and its gradient in (lambda, nu+, nu-), nu = nu+ - nu-."""
-    P0, P1, q2, kappa, alpha, center, half = parts
-    m = center.shape[0]
-    lam, nu = multipliers[0], multipliers[1 : m + 1] - multipliers[m + 1 :]
-    p = P0 + lam * P1 + basis.WE @ nu / 2
-    slope = 1 - alpha * basis.sigma2
-    ratio = p / (lam * slope - basis.sigma2)
-    value = lam * kappa - nu @ center + multipliers[1:] @ np.concatenate([half, half]) + q2 + p @ ratio
-    d_lam = kappa + 2 * ratio @ P1 - (ratio**2) @ slope
-    d_nu = -center + basis.WE.T @ ratio
-    return float(value), np.concatenate([[d_lam], d_nu + half, -d_nu + half])
+#: Newton steps of the dual minimisation per piece of a cell, and its stopping tolerance (Newton decrement).
+DUAL_STEPS = 15
+DUAL_TOLERANCE = 1e-10
+
+#: A start has lambda - lambda_low >= START_GAP lambda_low (the Newton steps leave the boundary slowly).
+START_GAP = 0.1
+
+#: Largest step of t = log(lambda - lambda_low) per Newton step.
+LOG_STEP = 2.0
+
+
+@dataclass(frozen=True)
+class _Dual:
+    """The dual function of one piece on one cell (module notes) in (t, nu), lambda = lambda_low + e^t:
+    f = lambda kappa - nu^T s_c + |nu|^T eps + ||q||^2 + p^T D^-1 p, D = lambda (1 - alpha sigma^2) - sigma^2.
+
+    t keeps lambda above lambda_low (where D > 0) and scales the Newton steps of the terms p_i^2 / D_i,
+    which blow up there. Every (t, nu) gives a valid bound (weak duality).
+    """
+
+    basis: _Basis
+    P0: NDArray[np.float64]
+    P1: NDArray[np.float64]
+    q2: float
+    kappa: float
+    slope: NDArray[np.float64]  # 1 - alpha sigma^2
+    low: float
+    center: NDArray[np.float64]
+    half: NDArray[np.float64]
+
+    def value(self, x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        """(f(x), D^-1 p) at x = (t, nu)."""
+        lam, nu = self.low + math.exp(x[0]), x[1:]
+        p = self.P0 + lam * self.P1 + self.basis.WE @ nu / 2
+        ratio = p / (lam * self.slope - self.basis.sigma2)
+        return float(lam * self.kappa - nu @ self.center + self.half @ np.abs(nu) + self.q2 + p @ ratio), ratio
+
+    def derivatives(
+        self, x: NDArray[np.float64], ratio: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Gradient and Hessian of f - |nu|^T eps at x = (t, nu): in (lambda, nu) the Hessian is 2 J^T D^-1 J,
+        J = [P1 - (1 - alpha sigma^2) D^-1 p, W^T A^-T F^T / 2] (f is convex), then the chain rule for t."""
+        shift = math.exp(x[0])
+        lam = self.low + shift
+        J = np.column_stack([self.P1 - self.slope * ratio, self.basis.WE / 2])
+        gradient = np.concatenate(
+            [[self.kappa + 2 * ratio @ self.P1 - (ratio**2) @ self.slope], self.basis.WE.T @ ratio - self.center]
+        )
+        hessian = 2 * J.T @ (J / (lam * self.slope - self.basis.sigma2)[:, None])
+        hessian[0, 0] = shift**2 * hessian[0, 0] + shift * gradient[0]
+        hessian[0, 1:] *= shift
+        hessian[1:, 0] *= shift
+        gradient[0] *= shift
+        return gradient, hessian
+
+
+def _orthant(
+    nu: NDArray[np.float64], gradient: NDArray[np.float64], half: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(orthant signs, pseudo-gradient in nu) of g + |nu|^T eps: a zero nu_i moves only where |dg/dnu_i| > eps_i."""
+    signs = np.sign(nu)
+    at_zero = signs == 0
+    signs[at_zero] = -np.sign(gradient[at_zero]) * (np.abs(gradient[at_zero]) > half[at_zero])
+    return signs, np.where(signs == 0, 0.0, gradient + half * signs)
+
+
+def _newton_step(
+    hessian: NDArray[np.float64], pseudo: NDArray[np.float64], free: NDArray[np.bool_]
+) -> NDArray[np.float64]:
+    """The Newton step on the free coordinates (diagonally scaled, eigenvalues floored: a descent direction)."""
+    step = np.zeros_like(pseudo)
+    H = hessian[free][:, free]
+    scale = np.sqrt(np.maximum(np.abs(np.diag(H)), 1e-300))
+    eigenvalues, vectors = np.linalg.eigh(H / np.outer(scale, scale))
+    eigenvalues = np.maximum(eigenvalues, 1e-8 * max(eigenvalues[-1], 1e-300))
+    step[free] = -(vectors @ ((vectors.T @ (pseudo[free] / scale)) / eigenvalues)) / scale
+    return step
+
+
+def _minimise_dual(dual: _Dual, x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """(f, D^-1 p, (t, nu)) after orthant-wise Newton steps on the dual from ``x``: |nu|^T eps is linear on an
+    orthant, a step stops where a nu_i reaches 0, then a backtracking (Armijo) line search."""
+    value, ratio = dual.value(x)
+    for _ in range(DUAL_STEPS):
+        gradient, hessian = dual.derivatives(x, ratio)
+        signs, pseudo_nu = _orthant(x[1:], gradient[1:], dual.half)
+        pseudo = np.concatenate([[gradient[0]], pseudo_nu])
+        step = _newton_step(hessian, pseudo, np.concatenate([[True], signs != 0]))
+        step[1:][(x[1:] == 0) & (step[1:] * signs < 0)] = 0.0
+        if -(step @ pseudo) <= DUAL_TOLERANCE * (1 + abs(value)):
+            break
+        length = min(1.0, LOG_STEP / max(abs(step[0]), 1e-300))
+        crossing = (x[1:] != 0) & (step[1:] * signs < 0)
+        if np.any(crossing):
+            length = min(length, float(np.min(-x[1:][crossing] / step[1:][crossing])))
+        while length > 1e-10:
+            trial = x + length * step
+            trial[1:] = np.where(trial[1:] * signs > 1e-12 * np.abs(x[1:]), trial[1:], 0.0)
+            trial_value, trial_ratio = dual.value(trial)
+            if trial_value <= value + 1e-4 * pseudo @ (trial - x):
+                break
+            length /= 2
+        else:
+            break
+        x, value, ratio = trial, trial_value, trial_ratio
+    return value, ratio, x
 
 
 def _maximise(
@@ -205,35 +306,33 @@ def _maximise(
     x0: NDArray[np.float64],
     bounds: tuple[float, float, float],
     cell: tuple[NDArray[np.float64], NDArray[np.float64]],
+    duals: tuple[dict, dict, str],
 ) -> tuple[float, NDArray[np.float64]]:
     """(dual bound of max ||G y + q||, the inner maximiser y) over the cell's fixed points.
 
     ``bounds`` = (beta, X, a): ||y|| <= a ||G y + x0|| + beta with ||G y + x0|| <= X, squared as
     ||y||^2 - a^2 ||G y + x0||^2 <= 2 a beta X + beta^2 when a ||G|| < 1, else ||y|| <= a X + beta.
+    ``duals`` = (the parent cell's multipliers, this cell's, the role): the Newton steps start from the
+    parent's multipliers of the same piece and role, and this cell's are stored for its children.
     """
     beta, x_top, a = bounds
     center, half = cell
-    m = center.shape[0]
     if a**2 * basis.sigma2[0] < 1 - 1e-9:
         alpha, kappa = a**2, 2 * a * beta * x_top + beta**2 + a**2 * float(x0 @ x0)
     else:
         alpha, kappa = 0.0, (a * x_top + beta) ** 2
-    parts = (basis.US @ q, alpha * (basis.US @ x0), float(q @ q), kappa, alpha, center, half)
-    low = float(np.max(basis.sigma2 / (1 - alpha * basis.sigma2))) * (1 + 1e-9) + 1e-300
-    result = minimize(
-        _dual,
-        np.concatenate([[2 * low + 1e-12], np.zeros(2 * m)]),
-        args=(basis, parts),
-        jac=True,
-        method="L-BFGS-B",
-        bounds=[(low, None)] + [(0.0, None)] * (2 * m),
-        options={"maxiter": 60, "ftol": 1e-7},
-    )
-    value, _ = _dual(result.x, basis, parts)  # any feasible multipliers give a valid bound
-    lam, nu = result.x[0], result.x[1 : m + 1] - result.x[m + 1 :]
-    p = parts[0] + lam * parts[1] + basis.WE @ nu / 2
-    y = basis.W @ (p / (lam * (1 - alpha * basis.sigma2) - basis.sigma2))
-    return math.sqrt(max(value, 0.0)), y
+    slope = 1 - alpha * basis.sigma2
+    low = float(np.max(basis.sigma2 / slope)) * (1 + 1e-9) + 1e-300
+    dual = _Dual(basis, basis.US @ q, alpha * (basis.US @ x0), float(q @ q), kappa, slope, low, center, half)
+    starts, solved, role = duals
+    start = np.concatenate([[math.log(START_GAP * low)], np.zeros(center.shape[0])])
+    warm = starts.get((basis.key, role))
+    if warm is not None:
+        warm = np.concatenate([[max(warm[0], math.log(START_GAP * low))], warm[1:]])
+        if dual.value(warm)[0] < dual.value(start)[0]:
+            start = warm
+    value, ratio, solved[basis.key, role] = _minimise_dual(dual, start)
+    return math.sqrt(max(value, 0.0)), basis.W @ ratio
 
 
 def _column_sum(M: NDArray[np.float64], half: NDArray[np.float64]) -> float:
@@ -253,11 +352,12 @@ def _enclosure(data: _Data, u_c: NDArray[np.float64], r_c: float) -> tuple[float
 
 
 def _cell(
-    data: _Data, center: NDArray[np.float64], half: NDArray[np.float64], x_bound: float
+    data: _Data, center: NDArray[np.float64], half: NDArray[np.float64], x_bound: float, duals: tuple[dict, dict]
 ) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
     """(bound, u_c, the maximiser x of the dual, a bound of ||x||) of one cell of s (module notes).
 
-    ``x_bound`` bounds ||x|| over the cell's fixed points (the parent's, or the global cap).
+    ``x_bound`` bounds ||x|| over the cell's fixed points (the parent's, or the global cap); ``duals`` =
+    (the parent's dual multipliers, a dict receiving this cell's) as in :func:`_maximise`.
     """
     u_c = solve_vi(data.K0, data.c + center, data.problem.input_set)
     r_c = _column_sum(data.root_inverse, half)
@@ -265,16 +365,16 @@ def _cell(
         return 0.0, u_c, data.T @ u_c, 0.0
     candidates = _active_sets(data, u_c, center, half, r_c)
     if candidates is not None and len(candidates) == 1:
-        return _affine_piece(data, candidates[0], center, half, x_bound, u_c)
+        return _affine_piece(data, candidates[0], (center, half), x_bound, duals, u_c)
     spread, u_top = _enclosure(data, u_c, r_c)
-    ball = _piece(data, (_basis(data, ("ball",), None), data.T @ u_c, spread, u_top), (center, half), x_bound)
+    ball = _piece(data, (_basis(data, ("ball",), None), data.T @ u_c, spread, u_top), (center, half), x_bound, duals)
     if candidates is None:
         return ball[0], u_c, ball[2], ball[3]
     if not candidates:
         return 0.0, u_c, data.T @ u_c, 0.0
     best, x_top = (-math.inf, u_c, data.T @ u_c, 0.0), 0.0
     for candidate in candidates:
-        result = _affine_piece(data, candidate, center, half, x_bound, u_c)
+        result = _affine_piece(data, candidate, (center, half), x_bound, duals, u_c)
         x_top = max(x_top, result[3])
         best = max(best, result, key=lambda item: item[0])
         if best[0] >= ball[0]:  # the enclosure's bound is the smaller one
@@ -283,17 +383,18 @@ def _cell(
 
 
 def _affine_piece(
-    data: _Data, candidate: tuple, center: NDArray[np.float64], half: NDArray[np.float64], x_bound: float, u_c
+    data: _Data, candidate: tuple, cell: tuple, x_bound: float, duals: tuple[dict, dict], u_c: NDArray[np.float64]
 ) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
     """:func:`_piece` for the active set ``candidate`` = (S, L_S, u_S(s_c)): x = (I + T L_S F) z + x0, no spread."""
     key, L, u_S = candidate
+    center, half = cell
     u_top = min(float(np.linalg.norm(u_S)) + _column_sum(L, half), data.u_max)
-    result = _piece(data, (_basis(data, key, L), data.T @ (u_S - L @ center), 0.0, u_top), (center, half), x_bound)
+    result = _piece(data, (_basis(data, key, L), data.T @ (u_S - L @ center), 0.0, u_top), cell, x_bound, duals)
     return result[0], u_c, result[2], result[3]
 
 
 def _piece(
-    data: _Data, piece: tuple, cell: tuple[NDArray[np.float64], NDArray[np.float64]], x_bound: float
+    data: _Data, piece: tuple, cell: tuple[NDArray[np.float64], NDArray[np.float64]], x_bound: float, duals: tuple
 ) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
     """The bound of one affine piece x = C z + x0 (``piece`` = (basis, x0, spread D_c, U_c)) over the cell."""
     basis, x0, spread, u_top = piece
@@ -301,8 +402,8 @@ def _piece(
     beta = a * spread + b * u_top
     x_top = x_bound + spread
     for _ in range(X_ROUNDS):
-        x_top = min(x_top, _maximise(data, basis, x0, x0, (beta, x_top, a), cell)[0])
-    value, y = _maximise(data, basis, x0 - data.x_tilde, x0, (beta, x_top, a), cell)
+        x_top = min(x_top, _maximise(data, basis, x0, x0, (beta, x_top, a), cell, (*duals, "x"))[0])
+    value, y = _maximise(data, basis, x0 - data.x_tilde, x0, (beta, x_top, a), cell, (*duals, "error"))
     z = np.linalg.solve(data.problem.plant.A, y)
     return value + spread, x0, basis.C @ z + x0, x_top + spread
 
@@ -335,41 +436,74 @@ def _root_half_widths(data: _Data, sigma: float) -> NDArray[np.float64]:
     return np.minimum(through_A, np.linalg.norm(data.F, axis=1) * z_max)
 
 
-def measured_upper_bound(
-    problem: FOProblem, a: float, b: float, target: float = 0.0, budget: int = CELL_BUDGET
-) -> MeasuredBound:
-    """The branch-and-bound bound of the worst ``measured`` error (module notes), floating point.
-
-    The search stops when the bound is at most ``target`` (e.g. a multiple of the achieved error) or
-    after ``budget`` cells.
+class BranchAndBound:
+    """The best-first branch-and-bound over s = F z (module notes), resumable: :meth:`run` splits cells until
+    the bound is at most a target, a cell budget is spent or the bound stalls; :attr:`value` is the bound.
 
     Raises
     ------
     SolverError
         If a < sigma_min(A) fails (no bound) or a VI solve fails.
     """
-    sigma = float(np.linalg.svd(problem.plant.A, compute_uv=False)[-1])
-    if a >= sigma:
-        raise SolverError("measured bound: delta_A >= sigma_min(A), no bound")
-    data = _data(problem, a, b)
-    half = _root_half_widths(data, sigma)
-    weights = np.linalg.norm(data.root_inverse, axis=0)
-    center = np.zeros_like(half)
-    bound, u_c, x_c, x_bound = _cell(data, center, half, data.x_cap)
-    heap = [(-bound, 0, center, half, u_c, x_c, x_bound)]
-    cells = 1
-    while cells < budget and -heap[0][0] > target:
-        parent, _, center, half, _, _, x_bound = heapq.heappop(heap)
-        parent = -parent
-        axis = int(np.argmax(half * weights))
-        for sign in (-1.0, 1.0):
-            child_half = half.copy()
-            child_half[axis] /= 2
-            child_center = center.copy()
-            child_center[axis] += sign * child_half[axis]
-            bound, u_c, x_c, child_x = _cell(data, child_center, child_half, x_bound)
-            bound = min(bound, parent)  # the parent's bound covers the child's cell
-            cells += 1
-            heapq.heappush(heap, (-bound, cells, child_center, child_half, u_c, x_c, min(child_x, x_bound)))
-    top = heap[0]
-    return MeasuredBound(-top[0], cells, top[4], top[5])
+
+    def __init__(self, problem: FOProblem, a: float, b: float) -> None:
+        sigma = float(np.linalg.svd(problem.plant.A, compute_uv=False)[-1])
+        if a >= sigma:
+            raise SolverError("measured bound: delta_A >= sigma_min(A), no bound")
+        self.data = _data(problem, a, b)
+        half = _root_half_widths(self.data, sigma)
+        self.weights = np.linalg.norm(self.data.root_inverse, axis=0)
+        center = np.zeros_like(half)
+        solved: dict = {}
+        bound, u_c, x_c, x_bound = _cell(self.data, center, half, self.data.x_cap, ({}, solved))
+        self.heap = [(-bound, 0, center, half, u_c, x_c, x_bound, solved)]
+        self.history = [bound]  # the bound after each cell
+
+    @property
+    def cells(self) -> int:
+        """Cells evaluated so far."""
+        return len(self.history)
+
+    @property
+    def value(self) -> float:
+        """The bound: the largest over the leaves."""
+        return -self.heap[0][0]
+
+    def stalled(self) -> bool:
+        """Whether the last :data:`STALL_CELLS` cells lowered the bound by less than :data:`STALL_FRACTION`."""
+        return self.cells > STALL_CELLS and self.value >= (1 - STALL_FRACTION) * self.history[-1 - STALL_CELLS]
+
+    def run(self, target: float = 0.0, budget: int = CELL_BUDGET) -> MeasuredBound:
+        """Split the cell with the largest bound in two, along the coordinate that moves u most, until the
+        bound is at most ``target``, ``budget`` cells are spent in all or the bound stalls (:meth:`stalled`)."""
+        data = self.data
+        while self.cells < budget and self.value > target and not self.stalled():
+            parent, _, center, half, _, _, x_bound, starts = heapq.heappop(self.heap)
+            axis = int(np.argmax(half * self.weights))
+            for sign in (-1.0, 1.0):
+                child_half = half.copy()
+                child_half[axis] /= 2
+                child_center = center.copy()
+                child_center[axis] += sign * child_half[axis]
+                solved: dict = {}
+                bound, u_c, x_c, child_x = _cell(data, child_center, child_half, x_bound, (starts, solved))
+                bound = min(bound, -parent)  # the parent's bound covers the child's cell
+                entry = (-bound, self.cells, child_center, child_half, u_c, x_c, min(child_x, x_bound))
+                heapq.heappush(self.heap, (*entry, {**starts, **solved}))
+                self.history.append(self.value)
+        top = self.heap[0]
+        return MeasuredBound(self.value, self.cells, top[4], top[5])
+
+
+def measured_upper_bound(
+    problem: FOProblem, a: float, b: float, target: float = 0.0, budget: int = CELL_BUDGET
+) -> MeasuredBound:
+    """The branch-and-bound bound of the worst ``measured`` error (module notes, :class:`BranchAndBound`),
+    floating point, stopped at ``target``, after ``budget`` cells or when it stalls.
+
+    Raises
+    ------
+    SolverError
+        If a < sigma_min(A) fails (no bound) or a VI solve fails.
+    """
+    return BranchAndBound(problem, a, b).run(target, budget)

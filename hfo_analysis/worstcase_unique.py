@@ -143,12 +143,15 @@ class UniqueNLP:
         return multiplier
 
     def solve(self, w0: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-        """(A_hat, B_hat) after the relaxed then the tight solve, None if not finite."""
+        """(A_hat, B_hat) after the relaxed solve, and the tight one from there when the relaxed one did not
+        converge (the caller re-evaluates the matrices exactly either way); None if not finite."""
         w = w0
         for relax in (self.relaxation, 0.0):
             w = np.asarray(
                 self.solver(x0=w, p=relax, lbx=self.lbx, lbg=self.lbg, ubg=self.ubg)["x"], dtype=float
             ).ravel()
+            if self.solver.stats()["success"]:
+                break
         if not np.all(np.isfinite(w)):
             return None
         n, m = self.n, self.m

@@ -30,10 +30,11 @@ from ..certify import (
     sqrt_upper,
 )
 from ..errors import ProblemError
-from ..lti import dc_gain, projected_fixed_point, steady_state
+from ..lti import dc_gain, steady_state
 from ..model import HybridFO, Sampling
 from ..problem import FOProblem
 from ..sets import Ball, Box, Polytope
+from ..variational import solve_vi
 from .timing import IterationCounts
 
 __all__ = [
@@ -82,13 +83,15 @@ class Linearization:
 
 
 def _fixed_point(problem: FOProblem, model: HybridFO) -> NDArray[np.float64]:
-    """u_inf with u = Pi_U[u - gamma(Qu u + H_g^T Qy (H_s u + d - yhat))] (nominal: u_tilde)."""
+    """u_inf with u = Pi_U[u - gamma(Qu u + H_g^T Qy (H_s u + d - yhat))] (nominal: u_tilde), by
+    :func:`~hfo_analysis.variational.solve_vi` (the KKT conditions on each active set of a box or polytope,
+    the multiplier root of a ball, else the projected iteration)."""
     if not model.perturbed:
         return problem.optimum.u
     H_s = _sample_gain(model)
     matrix = model.Qu + model.H_gradient.T @ model.Qy @ H_s
     offset = model.H_gradient.T @ model.Qy @ (model.d - model.yhat)
-    return projected_fixed_point(matrix, offset, model.input_set.project, "loop fixed point", "Qu + H^T Qy (H + H_hat)")
+    return solve_vi(matrix, offset, model.input_set)
 
 
 @dataclass(frozen=True, eq=False)

@@ -103,7 +103,14 @@ class UniqueNLP:
         self.lbx[-self.k :] = 0.0
         scale_x = 1 + float(np.linalg.norm(problem.optimum.x))
         objective_value = -ca.sumsqr((ca.mtimes(Tp, u) - problem.optimum.x) / scale_x)
-        options = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.max_iter": 300, "ipopt.tol": 1e-9}
+        options = {
+            "ipopt.print_level": 0,
+            "print_time": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": 300,
+            "ipopt.tol": 1e-9,
+            "ipopt.mu_strategy": "adaptive",
+        }
         nlp = {"x": variables, "p": relax, "f": objective_value, "g": ca.vertcat(*constraints)}
         self.solver = ca.nlpsol("worst_case_unique", "ipopt", nlp, options)
         self.relaxation = relaxation

@@ -13,6 +13,8 @@ A cell of s
     on the cell by the affine KKT map), u = u_c + L (s - s_c) exactly, so x = C z + x0 with
     C = I + T L F; otherwise P is 1-Lipschitz from the K0^-1- to the K0-norm, u lies within
     r_c = sum_i eps_i ||K0^-1/2 e_i|| of u_c, and x = T u_c + z up to D_c = ||T (u - u_c)|| (capped over U).
+    For a ball U the sphere's multiplier is bounded below on the cell, which shrinks the enclosure of u
+    (:func:`_ball_spread`).
     With ||x|| <= X_c and ||u|| <= U_c the constraint becomes ||y|| <= rho_c = a X_c + a D_c + b U_c
     (y = A z), and max ||G y + q||^2 (G = C A^-1) over that ball and F A^-1 y in S_c is bounded by the
     Lagrangian dual lambda rho_c^2 - nu^T s_c + |nu|^T eps + ||q||^2 + p^T (lambda I - G^T G)^-1 p,
@@ -42,6 +44,7 @@ from numpy.typing import NDArray
 from .errors import SolverError
 from .lti import steady_state
 from .problem import FOProblem
+from .sets import Ball
 from .variational import extreme_points, max_over_set, polytope_faces, solve_vi
 
 __all__ = ["CELL_BUDGET", "BranchAndBound", "MeasuredBound", "measured_upper_bound"]
@@ -87,6 +90,8 @@ class _Data:
     root_inverse: NDArray[np.float64]  # K0^-1/2
     t_K: float  # ||T K0^-1/2||
     k_K: float  # ||K0^-1/2||
+    t_2: float  # ||T||
+    k0_range: tuple[float, float]  # lambda_min(K0), lambda_max(K0)
     x_cap: float  # max ||x|| over every fixed point
     u_max: float  # max ||u|| over U
     vertices: NDArray[np.float64] | None
@@ -127,6 +132,8 @@ def _data(problem: FOProblem, a: float, b: float) -> _Data:
         root_inverse=root_inverse,
         t_K=float(np.linalg.norm(T @ root_inverse, 2)),
         k_K=float(np.linalg.norm(root_inverse, 2)),
+        t_2=float(np.linalg.norm(T, 2)),
+        k0_range=(float(eigenvalues[0]), float(eigenvalues[-1])),
         x_cap=x_max + (a * x_max + b * u_max) / (sigma - a),
         u_max=u_max,
         vertices=extreme_points(U),
@@ -340,15 +347,39 @@ def _column_sum(M: NDArray[np.float64], half: NDArray[np.float64]) -> float:
     return float(np.linalg.norm(M, axis=0) @ half)
 
 
-def _enclosure(data: _Data, u_c: NDArray[np.float64], r_c: float) -> tuple[float, float]:
+def _enclosure(
+    data: _Data, u_c: NDArray[np.float64], r_c: float, cell: tuple[NDArray[np.float64], NDArray[np.float64]]
+) -> tuple[float, float]:
     """(D_c, U_c): max ||T (u - u_c)|| and max ||u|| over ||u - u_c||_K0 <= r_c within U (at U's vertices
-    when they are listed, else over the bounding ball of :func:`max_over_set`)."""
+    when they are listed, else over the bounding ball of :func:`max_over_set`), and for a ball U over
+    ||u - u_c|| <= :func:`_ball_spread`."""
     offset = data.T @ u_c
     if data.vertices is not None:
         over_U = float(np.max(np.linalg.norm(data.vertices @ data.T.T - offset, axis=1)))
     else:
         over_U = max_over_set(data.problem.input_set, data.T, offset)
-    return min(data.t_K * r_c, over_U), min(float(np.linalg.norm(u_c)) + data.k_K * r_c, data.u_max)
+    spread, u_norm = data.t_K * r_c, float(np.linalg.norm(u_c))
+    u_top = u_norm + data.k_K * r_c
+    if isinstance(data.problem.input_set, Ball):
+        radius = _ball_spread(data, cell)
+        spread, u_top = min(spread, data.t_2 * radius), min(u_top, u_norm + radius)
+    return min(spread, over_U), min(u_top, data.u_max)
+
+
+def _ball_spread(data: _Data, cell: tuple[NDArray[np.float64], NDArray[np.float64]]) -> float:
+    """max ||u(s) - u(s_c)|| over the cell for a ball U = {||u - u0|| <= R}: ||half|| / (lambda_min(K0) + mu0).
+
+    The KKT conditions K0 u + c + s + mu (u - u0) = 0 give ||v|| = ||(K0 + mu I)(u - u0)|| <= (lambda_max(K0)
+    + mu) R with v = K0 u0 + c + s, so mu >= mu0 = max(0, min_cell ||v|| / R - lambda_max(K0)) on the whole
+    cell; there u(s) also solves the VI of (K0 + mu0 I) u + c + s - mu0 u0 (multiplier mu - mu0 >= 0), which
+    is strongly monotone with modulus lambda_min(K0) + mu0: ||u(s) - u(s')|| <= ||s - s'|| / (lambda_min + mu0).
+    """
+    center, half = cell
+    ball = data.problem.input_set
+    low, high = data.k0_range
+    v_min = float(np.linalg.norm(data.K0 @ ball.center + data.c + center)) - float(np.linalg.norm(half))
+    mu0 = max(0.0, v_min / ball.radius - high)
+    return float(np.linalg.norm(half)) / (low + mu0)
 
 
 def _cell(
@@ -366,7 +397,7 @@ def _cell(
     candidates = _active_sets(data, u_c, center, half, r_c)
     if candidates is not None and len(candidates) == 1:
         return _affine_piece(data, candidates[0], (center, half), x_bound, duals, u_c)
-    spread, u_top = _enclosure(data, u_c, r_c)
+    spread, u_top = _enclosure(data, u_c, r_c, (center, half))
     ball = _piece(data, (_basis(data, ("ball",), None), data.T @ u_c, spread, u_top), (center, half), x_bound, duals)
     if candidates is None:
         return ball[0], u_c, ball[2], ball[3]

@@ -6,10 +6,8 @@ and the n = 50 full-triangle plant of issue 11), with a = 0.3 sigma_min(A), b = 
 h = 0.3 lambda_min(K0) / ||H^T Qy||, under the ``pre_jump`` and the ``measured`` sampling:
 
 * ``worst_case`` (12 random starts beside the structured ones): wall time, the achieved error, the
-  upper bound and their ratio. Target: < 20 s for n <= 30, < 30 s for n = 50, ratio <= 2. The
-  ``pre_jump`` rows include the closed-loop verdict at the maximiser (as ``hfo worst-case`` does);
-  the ``measured`` rows skip it (``verdict=False``): its SDP certificate belongs to the convergence
-  module and is timed separately once.
+  upper bound and their ratio. Target: < 20 s for n <= 30, < 30 s for n = 50, ratio <= 2. Every row
+  includes the closed-loop verdict at the maximiser (as ``hfo worst-case`` does by default).
 * an independent optimiser over the full matrices (A_hat, B_hat, H_hat): scipy SLSQP with the norm balls
   as constraints, objective the fixed point of :func:`fixed_point_error`, from the best of a random search
   on the norm spheres (n <= 12; larger plants get the random search only). Target: the worst case is
@@ -35,6 +33,7 @@ TARGET_SECONDS_50 = 30.0
 RANDOM_SAMPLES = 300
 SLSQP_STATES = 12
 SAMPLINGS = ("pre_jump", "measured")
+VERDICTS = {True: "yes", False: "no", None: "?"}
 
 
 def baseline(problem, bounds: tuple[float, float, float], sampling: str, seed: int = 5) -> dict[str, Any]:
@@ -110,10 +109,9 @@ def worst_case_rows(problems) -> list[dict[str, Any]]:
         plant = problem.plant
         bounds = bench_bounds(problem)
         for sampling in SAMPLINGS:
-            verdict = sampling == "pre_jump"
             seconds, result = timed(
-                lambda problem=problem, bounds=bounds, sampling=sampling, verdict=verdict: worst_case(
-                    problem, *bounds, sampling=sampling, verdict=verdict
+                lambda problem=problem, bounds=bounds, sampling=sampling: worst_case(
+                    problem, *bounds, sampling=sampling
                 ),
                 1,
             )
@@ -125,7 +123,7 @@ def worst_case_rows(problems) -> list[dict[str, Any]]:
                     "m": plant.m,
                     "U": problem.input_set.kind,
                     "sampling": sampling,
-                    "verdict": verdict,
+                    "converges": result.converges,
                     "bounds": bounds,
                     "error": result.error,
                     "error_upper": result.upper.value,
@@ -189,12 +187,14 @@ def markdown(report: dict[str, Any]) -> list[str]:
         "achieved worst error (re-evaluated independently at the maximiser), `upper` the upper bound (the norm-bounded",
         "analysis; `measured`: the smaller of it and the branch-and-bound over s = F z of `worstcase_measured`), in",
         "floating point: an ESTIMATE of an upper bound, not certified. Baseline: random search on the norm spheres",
-        f"({RANDOM_SAMPLES} samples) then scipy SLSQP over the full matrices (n <= {SLSQP_STATES}). `pre_jump` rows",
-        "include the closed-loop verdict at the maximiser; `measured` rows skip it (`verdict=False`).",
+        f"({RANDOM_SAMPLES} samples) then scipy SLSQP over the full matrices (n <= {SLSQP_STATES}). Every row",
+        "includes the closed-loop verdict at the maximiser (`converges`: yes, no, or ? when undecided), as",
+        "`hfo worst-case` does by default.",
         f"Load average during the run: {', '.join(f'{x:.2f}' for x in report['load'])} (2 cores, shared).",
         "",
-        "| plant | n | m | U | sampling | error | upper | upper/error | baseline | random | within 1 % | time [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| plant | n | m | U | sampling | error | upper | upper/error | baseline | random | within 1 % | converges "
+        "| time [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in report["rows"]:
         ratio = "-" if row["ratio"] is None else f"{row['ratio']:.3f}"
@@ -202,7 +202,7 @@ def markdown(report: dict[str, Any]) -> list[str]:
         lines.append(
             f"| {row['problem']} | {row['n']} | {row['m']} | {row['U']} | {row['sampling']} | {row['error']:.6g} "
             f"| {row['error_upper']:.6g} | {ratio} | {row['baseline_best']:.6g}{kind} | {row['random_best']:.6g} "
-            f"| {'yes' if row['within_1_percent'] else 'NO'} | {row['seconds']:.2f} |"
+            f"| {'yes' if row['within_1_percent'] else 'NO'} | {VERDICTS[row['converges']]} | {row['seconds']:.2f} |"
         )
     loose = [row for row in report["rows"] if row["ratio"] is not None and row["ratio"] > 2]
     lines += [
@@ -210,9 +210,10 @@ def markdown(report: dict[str, Any]) -> list[str]:
         f"upper/error <= 2 in {len(report['rows']) - len(loose)} of {len(report['rows'])} rows. Above 2: "
         + (", ".join(f"{row['problem']} ({row['sampling']}, {row['ratio']:.2f})" for row in loose) or "none")
         + ". The `measured` bound drops the uniqueness of the fixed point (sym K > 0) except for the cut",
-        "u^T K u > 0, and for a ball U it encloses the fixed point of a cell in a K0-ball (no affine pieces), so",
-        "it converges slowly there. The `measured` search ends with the full-matrix NLP that keeps sym K > 0",
-        "(`worstcase_unique`).",
+        "u^T K u > 0; it is refined after the search while upper/error > 2 and stops when it stalls. For a ball U",
+        "a cell's fixed points are enclosed in a ball around u(s_c) whose radius uses a lower bound of the",
+        "sphere's multiplier (no affine pieces). The `measured` search ends with the full-matrix NLP that keeps",
+        "sym K > 0 (`worstcase_unique`).",
         "",
         "## Certified polytope diameter d_U",
         "",

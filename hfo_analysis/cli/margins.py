@@ -147,7 +147,7 @@ def _add_worst_case(commands: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--no-verdict",
         action="store_true",
-        help="skip the closed-loop verdict at the maximiser (with --sampling measured it costs 20-60 s at 30 states)",
+        help="skip the closed-loop verdict at the maximiser (measured sampling: its SDPs take ~10 s at 24 states)",
     )
     add_json(parser)
     parser.set_defaults(run=_worst_case_command, human=_worst_case_human)

@@ -20,7 +20,7 @@ A cell of s
     Lagrangian dual lambda rho_c^2 - nu^T s_c + |nu|^T eps + ||q||^2 + p^T (lambda I - G^T G)^-1 p,
     p = G^T q + A^-T F^T nu / 2, valid for EVERY lambda > ||G||^2 and nu (weak duality; exact for
     eps = 0, one quadratic constraint). The dual is convex; it is minimised by orthant-wise Newton steps
-    in (log(lambda - lambda_low), nu) (:func:`_minimise_dual`), started from the parent cell's multipliers
+    in (log(lambda - lambda_low), nu) (:func:`_orthant_newton`), started from the parent cell's multipliers
     of the same piece. X_c starts at a global cap and is lowered :data:`X_ROUNDS` times to the same dual
     bound of max ||x||.
 The search
@@ -37,6 +37,7 @@ import heapq
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -227,6 +228,7 @@ class _Dual:
     low: float
     center: NDArray[np.float64]
     half: NDArray[np.float64]
+    smooth: ClassVar[int] = 1  # t, outside |nu|^T eps
 
     def value(self, x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
         """(f(x), D^-1 p) at x = (t, nu)."""
@@ -277,33 +279,86 @@ def _newton_step(
     return step
 
 
-def _minimise_dual(dual: _Dual, x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
-    """(f, D^-1 p, (t, nu)) after orthant-wise Newton steps on the dual from ``x``: |nu|^T eps is linear on an
-    orthant, a step stops where a nu_i reaches 0, then a backtracking (Armijo) line search."""
-    value, ratio = dual.value(x)
+@dataclass(frozen=True)
+class _Recession:
+    """The dual's recession function h(w) = kappa - w^T s_c + |w|^T eps + r^T diag(1 - alpha sigma^2)^-1 r,
+    r = P1 + W^T A^-T F^T w / 2: along lambda -> inf, nu = lambda w the dual is lambda h(w) + O(1), so one w
+    with h(w) < 0 shows the dual unbounded below (the cell's relaxation holds no point: the bound is 0)."""
+
+    dual: _Dual
+    smooth: ClassVar[int] = 0  # no coordinate outside |w|^T eps
+
+    @property
+    def half(self) -> NDArray[np.float64]:
+        return self.dual.half
+
+    def value(self, w: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        """(h(w), r)."""
+        d = self.dual
+        r = d.P1 + d.basis.WE @ w / 2
+        return float(d.kappa - w @ d.center + d.half @ np.abs(w) + r @ (r / d.slope)), r
+
+    def derivatives(
+        self, w: NDArray[np.float64], r: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Gradient and (constant) Hessian of h - |w|^T eps."""
+        WE, slope = self.dual.basis.WE, self.dual.slope
+        return WE.T @ (r / slope) - self.dual.center, WE.T @ (WE / slope[:, None]) / 2
+
+
+def _orthant_newton(
+    problem: _Dual | _Recession, x: NDArray[np.float64], stop: float = -math.inf
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """(value, its by-product, x) after orthant-wise Newton steps from ``x`` on a convex g(x) + |x_k:|^T eps
+    (k = ``problem.smooth`` leading coordinates without the l1 term, each moved by at most :data:`LOG_STEP`):
+    |x_k:|^T eps is linear on an orthant, a step stops where a coordinate reaches 0, then a backtracking
+    (Armijo) line search; it ends early once the value is below ``stop``."""
+    k = problem.smooth
+    value, aux = problem.value(x)
     for _ in range(DUAL_STEPS):
-        gradient, hessian = dual.derivatives(x, ratio)
-        signs, pseudo_nu = _orthant(x[1:], gradient[1:], dual.half)
-        pseudo = np.concatenate([[gradient[0]], pseudo_nu])
-        step = _newton_step(hessian, pseudo, np.concatenate([[True], signs != 0]))
-        step[1:][(x[1:] == 0) & (step[1:] * signs < 0)] = 0.0
-        if -(step @ pseudo) <= DUAL_TOLERANCE * (1 + abs(value)):
+        gradient, hessian = problem.derivatives(x, aux)
+        signs, pseudo_l1 = _orthant(x[k:], gradient[k:], problem.half)
+        pseudo = np.concatenate([gradient[:k], pseudo_l1])
+        free = np.concatenate([np.ones(k, dtype=bool), signs != 0])
+        if not np.any(free):
             break
-        length = min(1.0, LOG_STEP / max(abs(step[0]), 1e-300))
-        crossing = (x[1:] != 0) & (step[1:] * signs < 0)
+        step = _newton_step(hessian, pseudo, free)
+        step[k:][(x[k:] == 0) & (step[k:] * signs < 0)] = 0.0
+        if -(step @ pseudo) <= DUAL_TOLERANCE * (1 + abs(value)) or value < stop:
+            break
+        length = min(1.0, LOG_STEP / max(float(np.max(np.abs(step[:k]), initial=0.0)), 1e-300))
+        crossing = (x[k:] != 0) & (step[k:] * signs < 0)
         if np.any(crossing):
-            length = min(length, float(np.min(-x[1:][crossing] / step[1:][crossing])))
+            length = min(length, float(np.min(-x[k:][crossing] / step[k:][crossing])))
         while length > 1e-10:
             trial = x + length * step
-            trial[1:] = np.where(trial[1:] * signs > 1e-12 * np.abs(x[1:]), trial[1:], 0.0)
-            trial_value, trial_ratio = dual.value(trial)
+            trial[k:] = np.where(trial[k:] * signs > 1e-12 * np.abs(x[k:]), trial[k:], 0.0)
+            trial_value, trial_aux = problem.value(trial)
             if trial_value <= value + 1e-4 * pseudo @ (trial - x):
                 break
             length /= 2
         else:
             break
-        x, value, ratio = trial, trial_value, trial_ratio
-    return value, ratio, x
+        x, value, aux = trial, trial_value, trial_aux
+    return value, aux, x
+
+
+def _dual_of(
+    basis: _Basis,
+    q: NDArray[np.float64],
+    x0: NDArray[np.float64],
+    bounds: tuple[float, float, float],
+    cell: tuple[NDArray[np.float64], NDArray[np.float64]],
+) -> _Dual:
+    """The dual of max ||G y + q|| over the cell's fixed points (``bounds`` as in :func:`_maximise`)."""
+    beta, x_top, a = bounds
+    if a**2 * basis.sigma2[0] < 1 - 1e-9:
+        alpha, kappa = a**2, 2 * a * beta * x_top + beta**2 + a**2 * float(x0 @ x0)
+    else:
+        alpha, kappa = 0.0, (a * x_top + beta) ** 2
+    slope = 1 - alpha * basis.sigma2
+    low = float(np.max(basis.sigma2 / slope)) * (1 + 1e-9) + 1e-300
+    return _Dual(basis, basis.US @ q, alpha * (basis.US @ x0), float(q @ q), kappa, slope, low, *cell)
 
 
 def _maximise(
@@ -322,15 +377,8 @@ def _maximise(
     ``duals`` = (the parent cell's multipliers, this cell's, the role): the Newton steps start from the
     parent's multipliers of the same piece and role, and this cell's are stored for its children.
     """
-    beta, x_top, a = bounds
-    center, half = cell
-    if a**2 * basis.sigma2[0] < 1 - 1e-9:
-        alpha, kappa = a**2, 2 * a * beta * x_top + beta**2 + a**2 * float(x0 @ x0)
-    else:
-        alpha, kappa = 0.0, (a * x_top + beta) ** 2
-    slope = 1 - alpha * basis.sigma2
-    low = float(np.max(basis.sigma2 / slope)) * (1 + 1e-9) + 1e-300
-    dual = _Dual(basis, basis.US @ q, alpha * (basis.US @ x0), float(q @ q), kappa, slope, low, center, half)
+    dual = _dual_of(basis, q, x0, bounds, cell)
+    center, half, low = dual.center, dual.half, dual.low
     starts, solved, role = duals
     start = np.concatenate([[math.log(START_GAP * low)], np.zeros(center.shape[0])])
     warm = starts.get((basis.key, role))
@@ -338,7 +386,9 @@ def _maximise(
         warm = np.concatenate([[max(warm[0], math.log(START_GAP * low))], warm[1:]])
         if dual.value(warm)[0] < dual.value(start)[0]:
             start = warm
-    value, ratio, solved[basis.key, role] = _minimise_dual(dual, start)
+    value, ratio, solved[basis.key, role] = _orthant_newton(dual, start)
+    if value > 0 and _orthant_newton(_Recession(dual), np.zeros_like(half), stop=0.0)[0] < 0:
+        value = 0.0  # the dual is unbounded below: no point of this piece in the cell
     return math.sqrt(max(value, 0.0)), basis.W @ ratio
 
 

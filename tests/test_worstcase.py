@@ -629,3 +629,49 @@ def test_measured_ball_spread_against_the_projected_iteration(make_random_proble
         tighter += radius < 0.5 * np.linalg.norm(half)
         attained += moved > radius / 3
     assert tighter >= 10 and attained >= 1
+
+
+def _dual_minimum_by_cvxpy(dual) -> float:
+    """min over lambda > lambda_low, nu of a per-cell Lagrangian dual of ``worstcase_measured`` (its module notes:
+    lambda kappa - nu^T s_c + |nu|^T eps + ||q||^2 + sum_i p_i^2 / D_i), by Clarabel (-inf when unbounded below)."""
+    import cvxpy as cp
+
+    lam, nu = cp.Variable(), cp.Variable(dual.center.shape[0])
+    p = dual.P0 + lam * dual.P1 + dual.basis.WE @ nu / 2
+    D = lam * dual.slope - dual.basis.sigma2
+    terms = cp.hstack([cp.quad_over_lin(p[i], D[i]) for i in range(p.shape[0])])
+    objective = lam * dual.kappa - nu @ dual.center + dual.half @ cp.abs(nu) + dual.q2 + cp.sum(terms)
+    problem = cp.Problem(cp.Minimize(objective), [D >= 1e-12])
+    problem.solve(solver="CLARABEL")
+    return float(problem.value)
+
+
+@pytest.mark.parametrize("seed", [5, 10])
+def test_measured_dual_bound_against_cvxpy(make_random_problem, seed: int) -> None:
+    """The per-cell dual bound (Newton steps, the unboundedness test) against the dual's minimum by cvxpy on
+    random cells: never below it, 0 where cvxpy finds the dual unbounded below (the cell holds no point), and
+    within 1e-3 of it on most cells."""
+    from hfo_analysis.worstcase_measured import _basis, _data, _dual_of, _maximise, _root_half_widths
+
+    problem = make_random_problem(seed, "box")
+    plant = problem.plant
+    sigma = float(np.linalg.svd(plant.A, compute_uv=False)[-1])
+    a = 0.3 * sigma
+    data = _data(problem, a, 0.2)
+    root = _root_half_widths(data, sigma)
+    basis = _basis(data, ("ball",), None)
+    rng = np.random.default_rng(seed)
+    excess, empty = [], 0
+    for _ in range(16):
+        cell = (root * rng.uniform(-0.3, 0.3, root.shape), root * rng.uniform(0.01, 0.5, root.shape))
+        x0 = data.T @ rng.uniform(-1, 1, plant.m)
+        bounds = (a * rng.random() + 0.2, data.x_cap * rng.uniform(0.5, 1), a)
+        bound = _maximise(data, basis, x0 - data.x_tilde, x0, bounds, cell, ({}, {}, "error"))[0] ** 2
+        reference = _dual_minimum_by_cvxpy(_dual_of(basis, x0 - data.x_tilde, x0, bounds, cell))
+        if reference == -np.inf:
+            empty += 1
+            assert bound == 0.0
+            continue
+        assert bound >= max(reference, 0.0) * (1 - 1e-6) - 1e-9
+        excess.append((bound - max(reference, 0.0)) / max(reference, 1e-9))
+    assert empty >= 1 and np.median(excess) <= 1e-3

@@ -203,8 +203,10 @@ def _active_sets(
 DUAL_STEPS = 15
 DUAL_TOLERANCE = 1e-10
 
-#: A start has lambda - lambda_low >= START_GAP lambda_low (the Newton steps leave the boundary slowly).
+#: A start has START_GAP lambda_low <= lambda - lambda_low <= e^WARM_SPAN lambda_low (the Newton steps leave
+#: the boundary slowly; the cap keeps e^t finite along a chain of warm starts where the dual is unbounded).
 START_GAP = 0.1
+WARM_SPAN = 30.0
 
 #: Largest step of t = log(lambda - lambda_low) per Newton step.
 LOG_STEP = 2.0
@@ -383,7 +385,8 @@ def _maximise(
     start = np.concatenate([[math.log(START_GAP * low)], np.zeros(center.shape[0])])
     warm = starts.get((basis.key, role))
     if warm is not None:
-        warm = np.concatenate([[max(warm[0], math.log(START_GAP * low))], warm[1:]])
+        t = min(max(warm[0], math.log(START_GAP * low)), math.log(low) + WARM_SPAN)
+        warm = np.concatenate([[t], warm[1:]])
         if dual.value(warm)[0] < dual.value(start)[0]:
             start = warm
     value, ratio, solved[basis.key, role] = _orthant_newton(dual, start)

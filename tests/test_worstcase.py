@@ -596,3 +596,82 @@ def test_measured_worst_case_keeps_a_unique_fixed_point() -> None:
     dA, dB = _rank_one_batch(rng, problem.plant, 3000, a, b)
     assert np.nanmax(_measured_errors_any(problem, dA, dB)) <= result.error * (1 + 1e-9)
     assert result.error <= result.upper.value and not result.upper.certified
+
+
+def test_measured_ball_spread_against_the_projected_iteration(make_random_problem) -> None:
+    """For a ball U, every VI solution u(s) of (K0 u + c + s, U) over a cell of s lies within the multiplier-based
+    radius of u(s_c) (``_ball_spread``; random K0 > 0 of condition ~10), checked by projected iterations with the
+    closed-form ball projection; the radius is below half the plain strong-monotonicity one ||eps|| / lambda_min
+    on most cells (not vacuous), and attained within a factor 3 on some."""
+    from dataclasses import replace
+
+    from hfo_analysis.worstcase_measured import _ball_spread, _data
+
+    problem = make_random_problem(4, "ball")
+    ball, m = problem.input_set, problem.plant.m
+    assert m == 3
+    rng = np.random.default_rng(11)
+    Q = np.linalg.qr(rng.standard_normal((m, m)))[0]
+    K0 = Q @ np.diag(np.linspace(1.0, 10.0, m)) @ Q.T
+    data = replace(_data(problem, 0.1, 0.1), K0=K0, c=rng.standard_normal(m), k0_range=(1.0, 10.0))
+    step = 1.0 / 10.0**2
+    tighter = attained = 0
+    for _ in range(20):
+        center, half = 40 * rng.standard_normal(m), 5 * rng.random(m)
+        corners = center + half * np.sign(rng.standard_normal((8, m)))
+        s = np.vstack([center, center + half * rng.uniform(-1, 1, size=(40, m)), corners])
+        u = np.tile(ball.center, (s.shape[0], 1))
+        for _ in range(3000):
+            v = u - step * (u @ K0 + data.c + s) - ball.center
+            u = ball.center + v * ball.radius / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), ball.radius)
+        radius, moved = _ball_spread(data, (center, half)), float(np.max(np.linalg.norm(u - u[0], axis=1)))
+        assert moved <= radius * (1 + 1e-9) + 1e-12
+        tighter += radius < 0.5 * np.linalg.norm(half)
+        attained += moved > radius / 3
+    assert tighter >= 10 and attained >= 1
+
+
+def _dual_minimum_by_cvxpy(dual) -> float:
+    """min over lambda > lambda_low, nu of a per-cell Lagrangian dual of ``worstcase_measured`` (its module notes:
+    lambda kappa - nu^T s_c + |nu|^T eps + ||q||^2 + sum_i p_i^2 / D_i), by Clarabel (-inf when unbounded below)."""
+    import cvxpy as cp
+
+    lam, nu = cp.Variable(), cp.Variable(dual.center.shape[0])
+    p = dual.P0 + lam * dual.P1 + dual.basis.WE @ nu / 2
+    D = lam * dual.slope - dual.basis.sigma2
+    terms = cp.hstack([cp.quad_over_lin(p[i], D[i]) for i in range(p.shape[0])])
+    objective = lam * dual.kappa - nu @ dual.center + dual.half @ cp.abs(nu) + dual.q2 + cp.sum(terms)
+    problem = cp.Problem(cp.Minimize(objective), [D >= 1e-12])
+    problem.solve(solver="CLARABEL")
+    return float(problem.value)
+
+
+@pytest.mark.parametrize("seed", [5, 10])
+def test_measured_dual_bound_against_cvxpy(make_random_problem, seed: int) -> None:
+    """The per-cell dual bound (Newton steps, the unboundedness test) against the dual's minimum by cvxpy on
+    random cells: never below it, 0 where cvxpy finds the dual unbounded below (the cell holds no point), and
+    within 1e-3 of it on most cells."""
+    from hfo_analysis.worstcase_measured import _basis, _data, _dual_of, _maximise, _root_half_widths
+
+    problem = make_random_problem(seed, "box")
+    plant = problem.plant
+    sigma = float(np.linalg.svd(plant.A, compute_uv=False)[-1])
+    a = 0.3 * sigma
+    data = _data(problem, a, 0.2)
+    root = _root_half_widths(data, sigma)
+    basis = _basis(data, ("ball",), None)
+    rng = np.random.default_rng(seed)
+    excess, empty = [], 0
+    for _ in range(16):
+        cell = (root * rng.uniform(-0.3, 0.3, root.shape), root * rng.uniform(0.01, 0.5, root.shape))
+        x0 = data.T @ rng.uniform(-1, 1, plant.m)
+        bounds = (a * rng.random() + 0.2, data.x_cap * rng.uniform(0.5, 1), a)
+        bound = _maximise(data, basis, x0 - data.x_tilde, x0, bounds, cell, ({}, {}, "error"))[0] ** 2
+        reference = _dual_minimum_by_cvxpy(_dual_of(basis, x0 - data.x_tilde, x0, bounds, cell))
+        if reference == -np.inf:
+            empty += 1
+            assert bound == 0.0
+            continue
+        assert bound >= max(reference, 0.0) * (1 - 1e-6) - 1e-9
+        excess.append((bound - max(reference, 0.0)) / max(reference, 1e-9))
+    assert empty >= 1 and np.median(excess) <= 1e-3

@@ -38,33 +38,34 @@ storages add unknowns), so :mod:`.incremental` keeps it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-import cvxpy as cp
+import clarabel
 import flint
 import numpy as np
 import scipy.linalg
 import scipy.sparse
+from numpy.typing import NDArray
 
-from ..certify import rounded_fmpq_mat
+from ..certify import SDP_SOLVER_OPTIONS, rounded_fmpq_mat
 from .incremental import (
     MARGIN,
     ROUNDING_BITS,
     PeriodInequality,
     blocks,
     congruence,
-    inequality_form,
+    form_coefficients,
     inequality_matrix,
     is_negative_semidefinite,
     multiplier_map,
     multiplier_term,
     rounded_multipliers,
-    solved,
     to_float,
     verified_norm,
 )
 
-__all__ = ["Link", "CountChain", "count_chain", "ChainSDP", "chain_blocks"]
+__all__ = ["Link", "CountChain", "count_chain", "ChainSDP", "chain_blocks", "INFEASIBLE"]
 
 #: Clarabel settings of the chain SDPs: no chordal decomposition (the blocks are small already; it
 #: only adds cones) and infeasibility declared at 1e-5 instead of 1e-8 (undecided corpus loops
@@ -223,53 +224,219 @@ def _embedded(S: flint.fmpq_mat, positions: tuple[int, ...], dim: int) -> flint.
     return flint.fmpq_mat(table)
 
 
+def _triangle(dim: int) -> list[tuple[int, int]]:
+    """The entries (i, j), i <= j, of a symmetric matrix in Clarabel's order (upper triangle by columns)."""
+    return [(i, j) for j in range(dim) for i in range(j + 1)]
+
+
+def _symmetric_basis(dim: int) -> scipy.sparse.csr_matrix:
+    """The matrix of the upper triangle's entries (:func:`_triangle`) -> vec(S) of the symmetric S."""
+    entries = _triangle(dim)
+    rows = [i + dim * j for i, j in entries] + [j + dim * i for i, j in entries if i != j]
+    columns = list(range(len(entries))) + [q for q, (i, j) in enumerate(entries) if i != j]
+    return scipy.sparse.csr_matrix((np.ones(len(rows)), (rows, columns)), shape=(dim * dim, len(entries)))
+
+
+def _scaled_triangle(dim: int) -> scipy.sparse.csr_matrix:
+    """The matrix of vec(M) -> Clarabel's PSD triangle of sym(M): the upper triangle by columns, the
+    off-diagonal entries (M_ij + M_ji) / sqrt(2)."""
+    rows, columns, values = [], [], []
+    for q, (i, j) in enumerate(_triangle(dim)):
+        weight = 1.0 if i == j else 0.5 * math.sqrt(2.0)
+        for position in {i + dim * j, j + dim * i}:
+            rows.append(q)
+            columns.append(position)
+            values.append(weight)
+    return scipy.sparse.csr_matrix((values, (rows, columns)), shape=(dim * (dim + 1) // 2, dim * dim))
+
+
+#: Clarabel's statuses that come with a certificate of infeasibility (its dual iterate).
+INFEASIBLE = ("PrimalInfeasible", "AlmostPrimalInfeasible")
+
+
+@dataclass(frozen=True)
+class _Cone:
+    """One semidefinite block sym(M(x)) <= -bound I, M(x) = fixed x + c^2 scaled x as maps to vec(M)
+    (column-major; ``scaled`` ``None`` when c does not enter), x the SDP's unknowns."""
+
+    dim: int
+    fixed: scipy.sparse.csr_matrix
+    scaled: scipy.sparse.csr_matrix | None = None
+    bound: float = MARGIN
+    closure: bool = False
+
+
+def _placed(pieces: list[tuple[int, object]], rows: int, width: int) -> scipy.sparse.csr_matrix:
+    """The sum of the matrices of ``pieces`` (column offset, matrix) as columns of a rows x width matrix."""
+    parts = [(offset, scipy.sparse.coo_matrix(matrix)) for offset, matrix in pieces]
+    parts = [(offset, part) for offset, part in parts if part.nnz]
+    if not parts:
+        return scipy.sparse.csr_matrix((rows, width))
+    return scipy.sparse.csr_matrix(
+        (
+            np.concatenate([part.data for _, part in parts]),
+            (
+                np.concatenate([part.row for _, part in parts]),
+                np.concatenate([part.col + offset for offset, part in parts]),
+            ),
+        ),
+        shape=(rows, width),
+    )
+
+
+def _closure_weights(cones: list[_Cone], dual: NDArray[np.float64], start: int) -> list[float]:
+    """Per closure cone, the norm of its block of the dual vector (the cones' blocks follow ``start``
+    linear rows), relative to the largest (0 where all vanish)."""
+    norms, offset = [], start
+    for cone in cones:
+        size = cone.dim * (cone.dim + 1) // 2
+        if cone.closure:
+            norms.append(float(np.linalg.norm(dual[offset : offset + size])))
+        offset += size
+    largest = max(norms, default=0.0)
+    return [value / largest if largest > 0 else 0.0 for value in norms]
+
+
 class ChainSDP:
-    """Find P >= I, multipliers and storages for every chain; c^2 a parameter (compiled once)."""
+    """Find P >= I, multipliers and storages for every chain at a contraction c, as one Clarabel
+    problem built directly (no modelling layer: compiling it in cvxpy took a third of a verdict).
+
+    The unknowns x are the upper triangle of P, p (>= lambda_max(P), where a closure has a
+    remainder), each chain's multipliers and the upper triangles of its storages; every block is
+    linear in x with c^2 entering only the closures' c^2 ||x||_P^2 terms. After each solve,
+    ``contraction`` is its c, ``status`` Clarabel's status and ``closure_weights`` (when it proved
+    the problem infeasible, or nearly) the norm of the infeasibility certificate's block at each
+    closure, relative to the largest: which closures the proof uses.
+    """
 
     def __init__(self, chains: list[CountChain], state_dim: int) -> None:
-        self.chains = chains
-        self.c2 = cp.Parameter(nonneg=True)
-        self.P = cp.Variable((state_dim, state_dim), symmetric=True)
-        self.p = cp.Variable(nonneg=True)
-        self.lam = [cp.Variable(chain.multipliers, nonneg=True) for chain in chains]
-        self.storage = [
-            [cp.Variable((len(link.passed), len(link.passed)), symmetric=True) for link in chain.links]
-            for chain in chains
-        ]
-        constraints = [self.P >> np.eye(state_dim)]
+        self.chains, self.state_dim = chains, state_dim
         self.bounds_p = any(end.remainder > 0 for chain in chains for end in chain.closures)  # p >= lambda_max(P)
+        offset = state_dim * (state_dim + 1) // 2 + 1  # P, then p
+        self.lam, self.storage = [], []
+        for chain in chains:
+            self.lam.append(slice(offset, offset + chain.multipliers))
+            offset += chain.multipliers
+            slices = []
+            for link in chain.links:
+                size = len(link.passed) * (len(link.passed) + 1) // 2
+                slices.append(slice(offset, offset + size))
+                offset += size
+            self.storage.append(slices)
+        self.width = offset
+        self.status: str | None = None
+        self.contraction: float | None = None
+        self.closure_weights: list[float] | None = None
+        self.cones = self._norm_cones() + [cone for index in range(len(chains)) for cone in self._chain_cones(index)]
+        self.linear = self._linear_rows()
+
+    def _norm_cones(self) -> list[_Cone]:
+        """P >= I (-P <= -I) and, with a remainder, P - p I <= 0."""
+        N = self.state_dim
+        basis = _symmetric_basis(N)
+        eye = np.eye(N).ravel(order="F")[:, None]
+        cones = [_Cone(N, -_placed([(0, basis)], N * N, self.width), bound=1.0)]
         if self.bounds_p:
-            constraints.append(self.P << self.p * np.eye(state_dim))
-        P_vec = cp.vec(self.P, order="F")
-        for chain, lam, storage in zip(chains, self.lam, self.storage, strict=True):
-            vecs = [cp.vec(S, order="F") for S in storage]
-            for j, link in enumerate(chain.links):
-                total = _embedding(link.passed, link.dim) @ vecs[j]
-                if link.received is not None:
-                    total = total - _embedding(link.received, link.dim) @ vecs[j - 1]
-                if link.groups:
-                    total = total + multiplier_map(link.left, link.right, link.groups, lam.size) @ lam
-                constraints.append(_negative(total, link.dim))
-            for end in chain.closures:
-                total = inequality_form(end, P_vec, self.c2, self.p) - (
-                    congruence(to_float(_received(chain, end.dim))) @ vecs[-1]
-                )
-                if end.groups:
-                    total = total + multiplier_map(end.left, end.right, end.groups, lam.size) @ lam
-                constraints.append(_negative(total, end.dim))
+            cones.append(_Cone(N, _placed([(0, basis), (basis.shape[1], -eye)], N * N, self.width), bound=0.0))
+        return cones
+
+    def _chain_cones(self, index: int) -> list[_Cone]:
+        """The links' and closures' blocks of chain ``index`` (module notes), as maps of x."""
+        chain, lam, storage = self.chains[index], self.lam[index], self.storage[index]
+        N = self.state_dim
+        P_basis = _symmetric_basis(N)
+        bases = [_symmetric_basis(len(link.passed)) for link in chain.links]
+        cones = []
+        for j, link in enumerate(chain.links):
+            pieces = [(storage[j].start, _embedding(link.passed, link.dim) @ bases[j])]
+            if link.received is not None:
+                pieces.append((storage[j - 1].start, -(_embedding(link.received, link.dim) @ bases[j - 1])))
+            if link.groups:
+                pieces.append((lam.start, multiplier_map(link.left, link.right, link.groups, chain.multipliers)))
+            cones.append(_Cone(link.dim, _placed(pieces, link.dim**2, self.width)))
+        for end in chain.closures:
+            state = to_float(end.state)
+            new, remainder = form_coefficients(end, state)
+            received = congruence(to_float(_received(chain, end.dim)))
+            pieces = [(0, new @ P_basis), (storage[-1].start, -(received @ bases[-1]))]
+            if remainder is not None:
+                pieces.append((P_basis.shape[1], remainder[:, None]))
+            if end.groups:
+                pieces.append((lam.start, multiplier_map(end.left, end.right, end.groups, chain.multipliers)))
+            scaled = _placed([(0, -(congruence(state) @ P_basis))], end.dim**2, self.width)
+            cones.append(_Cone(end.dim, _placed(pieces, end.dim**2, self.width), scaled, closure=True))
+        return cones
+
+    def _linear_rows(self) -> scipy.sparse.csr_matrix:
+        """G with G x <= 0: p >= 0, every multiplier >= 0 and the balances of each chain."""
+        rows: list[dict[int, float]] = [{self.state_dim * (self.state_dim + 1) // 2: -1.0}]
+        for chain, lam in zip(self.chains, self.lam, strict=True):
+            rows += [{lam.start + i: -1.0} for i in range(chain.multipliers)]
             for incoming, outgoing in chain.balances:
                 if incoming:
-                    constraints.append(cp.sum(lam[list(incoming)]) <= cp.sum(lam[list(outgoing)]))
-        self.problem = cp.Problem(cp.Minimize(0), constraints)
+                    row: dict[int, float] = {}
+                    for i, sign in [(i, 1.0) for i in incoming] + [(i, -1.0) for i in outgoing]:
+                        row[lam.start + i] = row.get(lam.start + i, 0.0) + sign
+                    rows.append(row)
+        entries = [(r, c, v) for r, row in enumerate(rows) for c, v in row.items()]
+        r, c, v = zip(*entries, strict=True)
+        return scipy.sparse.csr_matrix((v, (r, c)), shape=(len(rows), self.width))
+
+    def problem(self, c2: float) -> tuple[scipy.sparse.csc_matrix, NDArray[np.float64], list]:
+        """(A, b, cones) of Clarabel's A x + s = b, s in the cones, at contraction c^2."""
+        matrices, offsets, cones = (
+            [self.linear],
+            [np.zeros(self.linear.shape[0])],
+            [clarabel.NonnegativeConeT(self.linear.shape[0])],
+        )
+        for cone in self.cones:  # s = -bound I - M(x) in the PSD cone
+            total = cone.fixed if cone.scaled is None else cone.fixed + c2 * cone.scaled
+            triangle = _scaled_triangle(cone.dim)
+            matrices.append(triangle @ total)
+            offsets.append(-cone.bound * (triangle @ np.eye(cone.dim).ravel(order="F")))
+            cones.append(clarabel.PSDTriangleConeT(cone.dim))
+        return scipy.sparse.vstack(matrices, format="csc"), np.concatenate(offsets), cones
 
     def solve(self, c: float):
-        """(P, multipliers, p, storages) at contraction ``c``, or ``None`` when the solver finds none."""
-        self.c2.value = c * c
-        if not solved(self.problem, **CHAIN_SOLVER_OPTIONS) or self.P.value is None:
+        """(P, multipliers, p, storages) at contraction ``c``, or ``None`` unless the solver reports
+        the problem solved."""
+        self.contraction = c
+        A, b, cones = self.problem(c * c)
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        for name, value in {**SDP_SOLVER_OPTIONS, **CHAIN_SOLVER_OPTIONS}.items():
+            setattr(settings, name, value)
+        try:
+            solution = clarabel.DefaultSolver(
+                scipy.sparse.csc_matrix((self.width, self.width)), np.zeros(self.width), A, b, cones, settings
+            ).solve()
+        except BaseException as error:  # a Rust panic surfaces as a BaseException
+            if isinstance(error, KeyboardInterrupt | SystemExit):
+                raise
             return None
-        multipliers = [np.zeros(lam.shape) if lam.value is None else np.maximum(lam.value, 0.0) for lam in self.lam]
-        storages = [[S.value for S in storage] for storage in self.storage]
-        return self.P.value, multipliers, 0.0 if self.p.value is None else float(self.p.value), storages
+        self.status = str(solution.status)
+        self.closure_weights = (
+            _closure_weights(self.cones, np.asarray(solution.z), self.linear.shape[0])
+            if self.status in INFEASIBLE
+            else None
+        )
+        if self.status != "Solved":
+            return None
+        P, multipliers, p, storages = self.decode(np.asarray(solution.x))
+        return P, [np.maximum(values, 0.0) for values in multipliers], p, storages
+
+    def decode(self, x: NDArray[np.float64]):
+        """(P, multipliers, p, storages) of the unknowns ``x``."""
+        N = self.state_dim
+        P = (_symmetric_basis(N) @ x[: N * (N + 1) // 2]).reshape((N, N), order="F")
+        storages = [
+            [
+                (_symmetric_basis(len(link.passed)) @ x[part]).reshape((len(link.passed),) * 2, order="F")
+                for link, part in zip(chain.links, slices, strict=True)
+            ]
+            for chain, slices in zip(self.chains, self.storage, strict=True)
+        ]
+        return P, [x[lam] for lam in self.lam], float(x[N * (N + 1) // 2]), storages
 
     def verify(self, solution, c2: flint.fmpq) -> bool:
         """Decide exactly that P > 0, p I >= P (with a remainder) and every block of every chain is <= 0."""
@@ -316,8 +483,3 @@ def _received(chain: CountChain, dim: int) -> flint.fmpq_mat:
     closure's own columns beyond it."""
     rows, columns = chain.received.nrows(), chain.received.ncols()
     return blocks([[chain.received, 0]], [rows], [columns, dim - columns])
-
-
-def _negative(total, dim: int):
-    """sym(M) <= -MARGIN I for M = reshape(total) (cvxpy's PSD constraint reads the symmetric part)."""
-    return cp.reshape(total, (dim, dim), order="F") << -MARGIN * np.eye(dim)

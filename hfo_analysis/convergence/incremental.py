@@ -83,6 +83,7 @@ __all__ = [
     "rounded_multipliers",
     "inequality_matrix",
     "inequality_form",
+    "form_coefficients",
     "solved",
     "verified_norm",
     "to_float",
@@ -522,10 +523,23 @@ def inequality_form(ineq: PeriodInequality, P_vec, c2, p, old: tuple | None = No
         state = to_float(ineq.state)
         old = (state, congruence(state) @ P_vec)
     state, old_form = old
-    total = fmpq_to_float(ineq.growth) * (congruence(to_float(ineq.new_state)) @ P_vec) - c2 * old_form
-    if ineq.remainder > 0:
-        total = total + (fmpq_to_float(ineq.remainder) * p) * (state.T @ state).ravel(order="F")
+    new, remainder = form_coefficients(ineq, state)
+    total = new @ P_vec - c2 * old_form
+    if remainder is not None:
+        total = total + remainder * p
     return total
+
+
+def form_coefficients(
+    ineq: PeriodInequality, state: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """(the matrix of vec(P) -> vec(growth new^T P new), vec(remainder old^T old) or ``None`` without a
+    remainder) in floating point, ``state`` the float state map: the terms of :func:`inequality_form`
+    other than c^2 old^T P old."""
+    new = fmpq_to_float(ineq.growth) * congruence(to_float(ineq.new_state))
+    if ineq.remainder <= 0:
+        return new, None
+    return new, fmpq_to_float(ineq.remainder) * (state.T @ state).ravel(order="F")
 
 
 def solved(problem: cp.Problem, **options) -> bool:

@@ -220,32 +220,31 @@ def test_rate_bracket_is_in_the_json(cascade_verdict):
     assert value["witness"]["counts"] == list(verdict.witness.counts)
 
 
-@pytest.mark.parametrize("remainder", ["S-procedure", "Young"])
-def test_measured_certificate_holds_on_sampled_periods(remainder, monkeypatch):
-    """Measured sampling: ||(xi+, e+)||_P <= c ||(xi, e)||_P for sampled states, period lengths in
-    [period_low, period_high] and the counts each length admits, with the exact period (matrix
-    exponential of the plant, the projected gradient steps), for both bounds of the exponential's
-    remainder (Young's inequality forced by a zero block limit)."""
+def _fast_plant_problem() -> FOProblem:
+    """The two-input problem with a plant five times faster (same steady-state gain) and a slow inner
+    loop: the plant settles within a period, where the certificate of convergence/separated.py holds."""
+    import dataclasses
+
+    problem = two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.03)
+    plant = problem.plant
+    return dataclasses.replace(problem, plant=Plant(5 * plant.A, 5 * plant.B, plant.Psi, plant.d))
+
+
+def _measured_worst_ratio(problem: FOProblem, verdict) -> float:
+    """The largest ||(xi+, e+)||_P / ||(xi, e)||_P of the certificate's P over sampled states, period
+    lengths in [period_low, period_high] and the counts each length admits, with the exact period
+    (matrix exponential of the plant, the projected gradient steps)."""
     from scipy.linalg import expm
 
-    from hfo_analysis.convergence import measured
-
-    if remainder == "Young":
-        monkeypatch.setattr(measured, "MAX_BLOCK_DIMENSION", 0)
-    problem = two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2)
-    verdict = closed_loop_verdict(problem, "measured")
-    certificate = verdict.global_certificate
-    assert verdict.status is Verdict.CONVERGES and certificate.certified, verdict.detail
-    assert verdict.rate_lower <= verdict.rate_upper < 1
     model = HybridFO.from_problem(problem, sampling="measured")
     lin, counts = verdict.linearization, verdict.counts
     n, m = problem.plant.n, problem.plant.m
     augmented = np.block([[model.A, model.B], [np.zeros((m, n + m))]])
     rng = np.random.default_rng(3)
-    P, c = certificate.P, verdict.rate_upper
+    P = verdict.global_certificate.P
     worst = 0.0
     for _ in range(300):
-        x = lin.x + rng.normal(size=n)
+        x = lin.x + rng.normal(size=n) * rng.choice([1e-3, 1.0])
         u = problem.input_set.project(rng.uniform(-1.5, 1.5, m))
         r = rng.uniform(counts.period_low, counts.period_high)
         flow = expm(augmented * r)[:n]
@@ -254,7 +253,130 @@ def test_measured_certificate_holds_on_sampled_periods(remainder, monkeypatch):
             before = np.concatenate([x - lin.x, u - lin.u])
             after = np.concatenate([flow @ np.concatenate([x, u]) - lin.x, z - lin.u])
             worst = max(worst, np.sqrt((after @ P @ after) / (before @ P @ before)))
-    assert worst <= c * (1 + 1e-9)
+    return worst
+
+
+@pytest.mark.parametrize("remainder", ["S-procedure", "Young"])
+def test_measured_certificate_holds_on_sampled_periods(remainder, monkeypatch):
+    """Measured sampling, the certificate over cells: ||(xi+, e+)||_P <= c ||(xi, e)||_P on sampled
+    periods, for both bounds of the exponential's remainder (Young's inequality forced by a zero
+    block limit); the separated certificate is switched off so that the cells are used."""
+    from hfo_analysis.convergence import measured
+
+    monkeypatch.setattr(measured, "separated_certificate", lambda *args: None)
+    if remainder == "Young":
+        monkeypatch.setattr(measured, "MAX_BLOCK_DIMENSION", 0)
+    problem = two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2)
+    verdict = closed_loop_verdict(problem, "measured")
+    certificate = verdict.global_certificate
+    assert verdict.status is Verdict.CONVERGES and certificate.certified, verdict.detail
+    assert "cells" in certificate.method
+    assert verdict.rate_lower <= verdict.rate_upper < 1
+    assert _measured_worst_ratio(problem, verdict) <= verdict.rate_upper * (1 + 1e-9)
+
+
+def test_separated_certificate_holds_on_sampled_periods():
+    """The certificate of convergence/separated.py (the only one tried beyond max_sdp_states): its
+    norm V = beta ||xi - X e||_W^2 + ||e||_P^2 contracts by c on sampled exact periods."""
+    from hfo_analysis.budget import Limits, limits
+
+    problem = _fast_plant_problem()  # n + m = 5
+    with limits(Limits(max_sdp_states=4)):
+        verdict = closed_loop_verdict(problem, "measured")
+    certificate = verdict.global_certificate
+    assert verdict.status is Verdict.CONVERGES and certificate.certified, verdict.detail
+    assert "transient" in certificate.method
+    assert verdict.rate_lower <= verdict.rate_upper < 1
+    assert _measured_worst_ratio(problem, verdict) <= verdict.rate_upper * (1 + 1e-9)
+
+
+def test_plant_decay_bounds_hold_on_samples():
+    """PlantDecay (convergence/separated.py): ||e^{A r} d||_W^2 <= eps^2 ||d||_W^2 for sampled
+    r >= r_low and d, ||K d||^2 <= sigma^2 ||d||_W^2, and X = -A^{-1} B, against numpy / scipy."""
+    from scipy.linalg import eigh, expm
+
+    from hfo_analysis.convergence import measured, separated
+    from hfo_analysis.convergence.incremental import to_float
+
+    problem = _fast_plant_problem()
+    model = HybridFO.from_problem(problem, sampling="measured")
+    counts = iteration_counts(model)
+    decay = separated.plant_decay(model, measured.sample_map(model), counts.period_low)
+    W, K = to_float(decay.W), to_float(decay.K)
+    eps2, sigma2 = float(decay.eps2), float(decay.sigma2)
+    assert eps2 < 1
+    np.testing.assert_allclose(to_float(decay.X), -np.linalg.solve(model.A, model.B), rtol=1e-12, atol=1e-14)
+    gamma_K = model.gamma * model.H_gradient.T @ model.Qy @ model.Psi
+    np.testing.assert_allclose(K, gamma_K, rtol=1e-9, atol=1e-14)
+    assert eigh(K.T @ K, W, eigvals_only=True)[-1] <= sigma2
+    rng = np.random.default_rng(11)
+    for r in rng.uniform(counts.period_low, 4 * counts.period_low, 20):
+        E = expm(model.A * r)
+        for d in rng.normal(size=(10, problem.plant.n)):
+            assert (E @ d) @ W @ (E @ d) <= eps2 * (d @ W @ d) * (1 + 1e-12)
+
+
+def test_chain_sdp_data_are_the_exact_chain_blocks():
+    """ChainSDP's Clarabel data (convergence/chain.py, built directly): at random unknowns x, each
+    semidefinite block s = b - A x, unpacked from Clarabel's scaled triangle, is -MARGIN I minus the
+    chain's block computed exactly by chain_blocks (the exact verification's matrices) at the P,
+    multipliers, p and storages x decodes to."""
+    import dataclasses
+
+    import flint
+
+    from hfo_analysis.convergence import measured
+    from hfo_analysis.convergence.chain import ChainSDP, chain_blocks
+    from hfo_analysis.convergence.incremental import MARGIN, to_float
+
+    problem = dataclasses.replace(
+        two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2), timing=Timing(0.05, 0.4, 0.45)
+    )
+    model = HybridFO.from_problem(problem, sampling="measured")
+    counts, lin = iteration_counts(model), linearize(problem, model)
+    lift = measured.measured_lifting(model)
+    facts = measured.projection_facts(model, lift, lin.u)
+    vertices = measured._vertices(counts, 1, 2)
+    chains = measured._count_chains(measured._Exponentials(model), vertices, counts, lift, facts, 0.9, True)
+    sdp = ChainSDP(chains, lift.state_dim)
+    rng = np.random.default_rng(2)
+    x = rng.integers(-8, 9, sdp.width) / 8.0  # dyadic: exact as rationals
+    A, b, cones = sdp.problem(0.81)
+    s = b - A @ x
+    P, lam, p, storages = sdp.decode(x)
+    exact = [flint.fmpq_mat([[flint.fmpq(int(v * 8), 8) for v in row] for row in np.atleast_2d(M)]) for M in (P,)]
+    blocks_found = []
+    offset = A.shape[0] - sum(cone.dim * (cone.dim + 1) // 2 for cone in sdp.cones)
+    for cone in sdp.cones:
+        size = cone.dim * (cone.dim + 1) // 2
+        triangle = s[offset : offset + size]
+        offset += size
+        matrix = np.zeros((cone.dim, cone.dim))
+        q = 0
+        for j in range(cone.dim):
+            for i in range(j + 1):
+                matrix[i, j] = matrix[j, i] = triangle[q] / (1.0 if i == j else np.sqrt(2.0))
+                q += 1
+        blocks_found.append(matrix)
+    first = 2 if sdp.bounds_p else 1
+    np.testing.assert_allclose(blocks_found[0], P - np.eye(P.shape[0]), atol=1e-12)
+    if sdp.bounds_p:
+        np.testing.assert_allclose(blocks_found[1], p * np.eye(P.shape[0]) - P, atol=1e-12)
+    expected = []
+    for chain, values, S in zip(chains, lam, storages, strict=True):
+        links, closures = chain_blocks(
+            chain,
+            exact[0],
+            [flint.fmpq(int(v * 8), 8) for v in values],
+            [flint.fmpq_mat([[flint.fmpq(int(v * 8), 8) for v in row] for row in M]) for M in S],
+            flint.fmpq(81, 100),
+            flint.fmpq(int(p * 8), 8),
+        )
+        expected += [to_float(block) for block in links + closures]
+    assert len(expected) == len(blocks_found) - first
+    for found, block in zip(blocks_found[first:], expected, strict=True):
+        scale = 1 + np.max(np.abs(block))
+        np.testing.assert_allclose(found, -MARGIN * np.eye(block.shape[0]) - block, atol=1e-10 * scale)
 
 
 def test_measured_chain_blocks_add_up_to_the_lifted_inequalities():
@@ -327,10 +449,16 @@ def test_measured_chain_blocks_add_up_to_the_lifted_inequalities():
             assert total == inequality_matrix(full, P, lam, c2, p)
 
 
-def test_measured_certificate_is_not_attempted_beyond_the_sdp_state_limit():
-    """n + m above Limits.max_sdp_states: no measured certificate, so no true verdict from it."""
+def test_measured_cells_are_not_attempted_beyond_the_sdp_state_limit(monkeypatch):
+    """n + m above Limits.max_sdp_states: only the separated certificate is tried (no chain SDP is
+    built); on the two-input problem it does not prove convergence, so no true verdict."""
     from hfo_analysis.budget import Limits, limits
+    from hfo_analysis.convergence import measured
 
+    def refuse(*args):
+        raise AssertionError("a chain SDP was built beyond the state limit")
+
+    monkeypatch.setattr(measured, "ChainSDP", refuse)
     problem = two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2)  # n + m = 5
     with limits(Limits(max_sdp_states=4)):
         verdict = closed_loop_verdict(problem, "measured")

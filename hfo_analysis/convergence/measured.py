@@ -28,8 +28,8 @@ Each count's inequalities are solved as a chain (:mod:`.chain`): links of dimens
 (r <= 2 m) shared by the count's vertices, and per vertex a closure on (x, last step, rho) of
 dimension n + 2 m + n, whatever the count (the lifted form had n + m (k + 1) + n). Sharing the
 links and multipliers among a count's vertices is a restriction (on some loops it loses the
-certificate); ATTEMPTS then retries with one chain per count and vertex, which is exactly the
-lifted inequality of each vertex. The remainder enlarges the closure by n; Clarabel's cost grows
+certificate); :func:`measured_certificate` then retries with one chain per count and vertex, which
+is exactly the lifted inequality of each vertex. The remainder enlarges the closure by n; Clarabel's cost grows
 like the sixth power of the block dimension, so beyond MAX_BLOCK_DIMENSION the remainder is
 bounded instead by Young's inequality,
 ||x~ + (rho, 0)||_P^2 <= (1 + eps) ||x~||_P^2 + (1 + 1/eps) p delta_j^2 ||x||^2 for any eps > 0 and
@@ -71,13 +71,17 @@ from .incremental import (
     projection_facts,
 )
 from .linear import exact_gains
+from .separated import separated_certificate
 from .timing import IterationCounts
 
 __all__ = ["measured_certificate", "measured_lifting"]
 
-#: The attempts in turn, until one proves a contraction below 1: cells per tau_comp of the reset
-#: interval and most cells of the cover, and whether the vertices of a count share its chain.
-ATTEMPTS = (((4, 8), True), ((4, 8), False))
+#: Cells per tau_comp of the reset interval and most cells of the cover.
+CELLS = (4, 8)
+
+#: The closures (count, vertex) whose block of the shared chains' infeasibility certificate is at
+#: least this fraction of the largest make up the relaxation tried before the unshared chains.
+PROBE_WEIGHT = 0.5
 
 #: Contractions tried: one SDP solve, just below 1, decides (the SDPs are large; no growth bound above 1).
 MEASURED_SEARCH = ContractionSearch(fractions=(0.999,), refine_steps=0, growth_bounds=())
@@ -94,16 +98,19 @@ MAX_BLOCK_DIMENSION = 32
 YOUNG_RATIO = 4
 
 
+def sample_map(model: HybridFO) -> flint.fmpq_mat:
+    """K = gamma H_g^T Qy Psi: the sampled state's effect on the inner iterations (exact)."""
+    H_g, _ = exact_gains(model)
+    return as_fmpq(model.gamma) * H_g.transpose() * as_fmpq_mat(model.Qy) * as_fmpq_mat(model.Psi)
+
+
 def measured_lifting(model: HybridFO) -> PeriodLifting:
     """The lifting of ``measured`` sampling without the plant's flow (``keep`` = 0: each cell adds its own)."""
     n, m = model.A.shape[0], model.Qu.shape[0]
-    gamma = as_fmpq(model.gamma)
-    H_g, _ = exact_gains(model)
-    a = blocks([[1]], [m], [m]) - gamma * as_fmpq_mat(model.Qu)
-    coupling = gamma * H_g.transpose() * as_fmpq_mat(model.Qy) * as_fmpq_mat(model.Psi)
+    a = blocks([[1]], [m], [m]) - as_fmpq(model.gamma) * as_fmpq_mat(model.Qu)
     return PeriodLifting(
         a,
-        blocks([[coupling, 0]], [m], [n, m]),
+        blocks([[sample_map(model), 0]], [m], [n, m]),
         blocks([[0, 1]], [m], [n, m]),
         blocks([[0, 0], [0, 0]], [n, m], [n, m]),
         blocks([[0], [1]], [n, m], [m]),
@@ -260,33 +267,59 @@ def _count_chains(
     return chains
 
 
+def _proves(certificate: IncrementalCertificate | None) -> bool:
+    """Whether ``certificate`` is verified with a contraction below 1."""
+    return certificate is not None and certificate.certified and certificate.contraction < 1
+
+
+def _relaxation_infeasible(shared: ChainSDP, single: list[CountChain], state_dim: int) -> bool:
+    """Whether the unshared chains ``single`` are proved infeasible (by the solver) at the contraction
+    the ``shared`` SDP last failed at, through a relaxation: only the chains of the closures its
+    infeasibility certificate weighs at least PROBE_WEIGHT of the largest (``False`` when that is
+    every chain, or without such a certificate)."""
+    weights = shared.closure_weights
+    if weights is None or shared.contraction is None:
+        return False
+    picked = [chain for chain, weight in zip(single, weights, strict=True) if weight >= PROBE_WEIGHT]
+    if len(picked) == len(single):
+        return False
+    probe = ChainSDP(picked, state_dim)
+    return probe.solve(shared.contraction) is None and probe.status == "PrimalInfeasible"
+
+
 def measured_certificate(
     model: HybridFO, counts: IterationCounts, u: np.ndarray, rate_lower: float = 0.0
 ) -> IncrementalCertificate | None:
     """The smallest contraction c found on (xi, e) over every period length and count, verified.
 
-    As :func:`~hfo_analysis.convergence.incremental.incremental_certificate`, with the norm-bounded
-    cover of the period maps of the module notes, each count's inequalities as a chain
-    (:mod:`.chain`), in the ATTEMPTS in turn (the first that certifies c < 1, otherwise the last);
-    ``None`` when no c < 1 is feasible, or (not attempted) when n + m exceeds the
-    ``max_sdp_states`` of :class:`~hfo_analysis.budget.Limits`: every closure holds the whole
-    Lyapunov matrix P (a 30-state plant with 3 inputs took over 3 minutes).
+    First the certificate of :mod:`.separated` (the plant's transient in one norm: small LMIs
+    whatever n); then, when n + m is at most the ``max_sdp_states`` of
+    :class:`~hfo_analysis.budget.Limits` (every closure holds the whole Lyapunov matrix P: a
+    30-state plant with 3 inputs took over 3 minutes; raise the limit to try larger plants), as
+    :func:`~hfo_analysis.convergence.incremental.incremental_certificate` with the norm-bounded
+    cover of the period maps of the module notes (CELLS), each count's inequalities as a chain
+    (:mod:`.chain`) shared by the count's vertices, and if that fails one chain per count and
+    vertex (the lifted form), unless a relaxation of it is already infeasible
+    (:func:`_relaxation_infeasible`: on the corpus of studies/benchmarks the unshared chains never
+    succeeded where the shared ones were proved infeasible). The first certificate with c < 1, or
+    the last one tried; ``None`` when no c < 1 is feasible.
     """
-    if model.A.shape[0] + model.Qu.shape[0] > current_limits().max_sdp_states:
-        return None
+    separated = separated_certificate(model, counts, u, rate_lower, sample_map(model), MEASURED_LAG, MEASURED_SEARCH)
+    if _proves(separated) or model.A.shape[0] + model.Qu.shape[0] > current_limits().max_sdp_states:
+        return separated
     lift = measured_lifting(model)
     facts = projection_facts(model, lift, u)
     exponentials = _Exponentials(model)
-    certificate = None
-    for (per_step, most), shared in ATTEMPTS:
-        vertices = _vertices(counts, per_step, most)
-        chains = _count_chains(exponentials, vertices, counts, lift, facts, rate_lower, shared)
-        method = (
-            f"measured samples over every period length ({max(1, len(vertices) - 1)} cells with rigorous "
-            "exponential bounds) and "
-            "the projection inequalities between steps"
-        )
-        certificate = certify(ChainSDP(chains, lift.state_dim), rate_lower, method, MEASURED_SEARCH)
-        if certificate is not None and certificate.certified and certificate.contraction < 1:
-            return certificate
-    return certificate
+    vertices = _vertices(counts, *CELLS)
+    method = (
+        f"measured samples over every period length ({max(1, len(vertices) - 1)} cells with rigorous "
+        "exponential bounds) and the projection inequalities between steps"
+    )
+    shared = ChainSDP(_count_chains(exponentials, vertices, counts, lift, facts, rate_lower, True), lift.state_dim)
+    certificate = certify(shared, rate_lower, method, MEASURED_SEARCH)
+    if _proves(certificate):
+        return certificate
+    single = _count_chains(exponentials, vertices, counts, lift, facts, rate_lower, False)
+    if _relaxation_infeasible(shared, single, lift.state_dim):
+        return certificate
+    return certify(ChainSDP(single, lift.state_dim), rate_lower, method, MEASURED_SEARCH)

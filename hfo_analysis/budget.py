@@ -52,6 +52,7 @@ __all__ = [
     "LIMIT_OPTIONS",
     "limits",
     "current_limits",
+    "lift_hint",
     "default_max_memory",
     "check_dense",
     "check_file_entries",
@@ -158,12 +159,14 @@ class LimitError(ProblemError):
     """A computation was refused because its estimated work exceeds a :class:`Limits` field."""
 
 
+def lift_hint(name: str) -> str:
+    """How to raise the limit ``name`` (a field of :class:`Limits`), in parentheses."""
+    return f"(raise it to run anyway: Limits({name}=...) in Python, the option {LIMIT_OPTIONS[name]} of hfo)"
+
+
 def _refuse(what: str, estimate: str, name: str, limit: float, unit: str = "") -> LimitError:
     shown = _bytes(limit) if name == "max_memory" else f"{limit}{unit}"
-    return LimitError(
-        f"{what}: {estimate}, beyond the limit {name} = {shown}"
-        f" (raise it to run anyway: Limits({name}=...) in Python, the option {LIMIT_OPTIONS[name]} of hfo)"
-    )
+    return LimitError(f"{what}: {estimate}, beyond the limit {name} = {shown} {lift_hint(name)}")
 
 
 def _bytes(count: float) -> str:

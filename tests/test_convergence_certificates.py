@@ -337,7 +337,7 @@ def test_chain_sdp_data_are_the_exact_chain_blocks():
     lift = measured.measured_lifting(model)
     facts = measured.projection_facts(model, lift, lin.u)
     vertices = measured._vertices(counts, 1, 2)
-    chains = measured._count_chains(measured._Exponentials(model), vertices, counts, lift, facts, 0.9, True)
+    chains = measured._count_chains(measured._Exponentials(model), vertices, counts, lift, facts, 0.9)
     sdp = ChainSDP(chains, lift.state_dim)
     rng = np.random.default_rng(2)
     x = rng.integers(-8, 9, sdp.width) / 8.0  # dyadic: exact as rationals
@@ -400,7 +400,7 @@ def test_measured_chain_blocks_add_up_to_the_lifted_inequalities():
     facts = measured.projection_facts(model, lift, lin.u)
     exponentials = measured._Exponentials(model)
     vertices = measured._vertices(counts, 1, 2)
-    chains = measured._count_chains(exponentials, vertices, counts, lift, facts, 0.9, True)
+    chains = measured._count_chains(exponentials, vertices, counts, lift, facts, 0.9)
     rng = np.random.default_rng(5)
     N, m, n = lift.state_dim, lift.m, problem.plant.n
 
@@ -451,7 +451,8 @@ def test_measured_chain_blocks_add_up_to_the_lifted_inequalities():
 
 def test_measured_cells_are_not_attempted_beyond_the_sdp_state_limit(monkeypatch):
     """n + m above Limits.max_sdp_states: only the separated certificate is tried (no chain SDP is
-    built); on the two-input problem it does not prove convergence, so no true verdict."""
+    built); on the two-input problem it does not prove convergence, so the verdict is undecided and
+    says which limit to raise."""
     from hfo_analysis.budget import Limits, limits
     from hfo_analysis.convergence import measured
 
@@ -462,4 +463,5 @@ def test_measured_cells_are_not_attempted_beyond_the_sdp_state_limit(monkeypatch
     problem = two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2)  # n + m = 5
     with limits(Limits(max_sdp_states=4)):
         verdict = closed_loop_verdict(problem, "measured")
-    assert verdict.global_certificate is None and verdict.status is not Verdict.CONVERGES
+    assert verdict.global_certificate is None and verdict.status is Verdict.UNDECIDED
+    assert "max_sdp_states = 4" in verdict.detail and "--max-sdp-states" in verdict.detail

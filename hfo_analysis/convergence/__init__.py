@@ -55,7 +55,7 @@ from .linear import (
     period_map,
     spectral_radius,
 )
-from .measured import measured_certificate
+from .measured import cells_not_attempted, measured_certificate
 from .patterns import PatternWitness, slowest_pattern
 from .scalar import global_scalar_contraction
 from .status import Verdict
@@ -287,6 +287,9 @@ def closed_loop_verdict(
     if global_certificate is not None and not global_certificate.certified:
         bracket += f" (a numerical, unverified global certificate gives {global_certificate.contraction:.6g})"
     detail = f"undecided: {bracket}: no divergent admissible periodic solution found, no global certificate below 1"
+    skipped = cells_not_attempted(model) if model.sampling is Sampling.MEASURED else None
+    if skipped is not None:
+        detail += f" ({skipped})"
     if local is not None and local.contraction < 1:
         status = "exactly verified" if local.certified else "numerical, not verified"
         detail += (

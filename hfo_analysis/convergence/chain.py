@@ -68,9 +68,19 @@ from .incremental import (
 __all__ = ["Link", "CountChain", "count_chain", "ChainSDP", "chain_blocks", "INFEASIBLE"]
 
 #: Clarabel settings of the chain SDPs: no chordal decomposition (the blocks are small already; it
-#: only adds cones) and infeasibility declared at 1e-5 instead of 1e-8 (undecided corpus loops
-#: 15-25 % faster, the same certificates; a solution is verified exactly anyway).
-CHAIN_SOLVER_OPTIONS = {"chordal_decomposition_enable": False, "tol_infeas_abs": 1e-5, "tol_infeas_rel": 1e-5}
+#: only adds cones), infeasibility declared at 1e-5 instead of 1e-8 (undecided corpus loops
+#: 15-25 % faster, the same certificates), and a duality gap of 1e-4 instead of 1e-8 without
+#: presolve (a feasibility problem: the gap only measures the zero objective's dual; the iterate is
+#: strictly feasible once the residuals are small, 10 instead of 12 iterations and 10-15 % less
+#: time on the slowest certified corpus loops). A solution is verified exactly anyway.
+CHAIN_SOLVER_OPTIONS = {
+    "chordal_decomposition_enable": False,
+    "tol_infeas_abs": 1e-5,
+    "tol_infeas_rel": 1e-5,
+    "tol_gap_abs": 1e-4,
+    "tol_gap_rel": 1e-4,
+    "presolve_enable": False,
+}
 
 
 @dataclass(frozen=True)

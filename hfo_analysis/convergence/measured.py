@@ -47,7 +47,7 @@ import flint
 import numpy as np
 import scipy.linalg
 
-from ..budget import current_limits
+from ..budget import current_limits, lift_hint
 from ..certify import (
     ARB_PRECISION,
     arb_upper,
@@ -57,7 +57,7 @@ from ..certify import (
     symmetric_eigenvalue_bounds,
 )
 from ..model import SIMULTANEITY_TOLERANCE, HybridFO
-from .chain import ChainSDP, CountChain, count_chain
+from .chain import INFEASIBLE, ChainSDP, CountChain, count_chain
 from .incremental import (
     ContractionSearch,
     IncrementalCertificate,
@@ -74,7 +74,7 @@ from .linear import exact_gains
 from .separated import separated_certificate
 from .timing import IterationCounts
 
-__all__ = ["measured_certificate", "measured_lifting"]
+__all__ = ["measured_certificate", "measured_lifting", "cells_not_attempted", "sample_map"]
 
 #: Cells per tau_comp of the reset interval and most cells of the cover.
 CELLS = (4, 8)
@@ -228,11 +228,9 @@ def _count_chains(
     lift: PeriodLifting,
     facts: ProjectionFacts,
     rate: float,
-    shared: bool,
 ) -> list[CountChain]:
     """Per count, its chain (:mod:`.chain`) with one closure per vertex of a cell that can hold it,
-    with the largest remainder of those cells; ``shared`` False: one chain per count and vertex
-    instead (its own multipliers and storages, exactly the lifted inequality of the vertex).
+    with the largest remainder of those cells (:func:`_unshared` splits it per vertex).
 
     The constraints of a count are built once (on the lifting without the flow, whose new state
     is linear in ``keep``); each vertex adds its flow F~ x to the new state.
@@ -258,13 +256,14 @@ def _count_chains(
             with_remainder(end, n, radius[k, vertex], chain.multipliers + i)
             for i, (end, vertex) in enumerate(zip(chain.closures, ends, strict=True))
         )
-        if shared:
-            chains.append(replace(chain, closures=closures, multipliers=chain.multipliers + len(closures)))
-        else:
-            chains += [
-                replace(chain, closures=(end,), multipliers=chain.multipliers + len(closures)) for end in closures
-            ]
+        chains.append(replace(chain, closures=closures, multipliers=chain.multipliers + len(closures)))
     return chains
+
+
+def _unshared(chains: list[CountChain]) -> list[CountChain]:
+    """One chain per count and vertex (its own multipliers and storages: exactly the lifted
+    inequality of the vertex), in the order of the closures of ``chains``."""
+    return [replace(chain, closures=(end,)) for chain in chains for end in chain.closures]
 
 
 def _proves(certificate: IncrementalCertificate | None) -> bool:
@@ -273,18 +272,35 @@ def _proves(certificate: IncrementalCertificate | None) -> bool:
 
 
 def _relaxation_infeasible(shared: ChainSDP, single: list[CountChain], state_dim: int) -> bool:
-    """Whether the unshared chains ``single`` are proved infeasible (by the solver) at the contraction
-    the ``shared`` SDP last failed at, through a relaxation: only the chains of the closures its
-    infeasibility certificate weighs at least PROBE_WEIGHT of the largest (``False`` when that is
-    every chain, or without such a certificate)."""
-    weights = shared.closure_weights
-    if weights is None or shared.contraction is None:
+    """Whether the unshared chains ``single`` are found infeasible (the solver's certificate of
+    infeasibility, possibly at its reduced accuracy) at the contraction the ``shared`` SDP last
+    failed at, through a relaxation (a subset of the chains): those of the
+    closures the shared SDP's infeasibility certificate weighs at least PROBE_WEIGHT of the largest,
+    or without such a certificate the chain of each count's shortest period. ``False`` when the
+    subset is every chain (the relaxation is the problem itself)."""
+    if shared.contraction is None:
         return False
-    picked = [chain for chain, weight in zip(single, weights, strict=True) if weight >= PROBE_WEIGHT]
+    weights = shared.closure_weights
+    if weights is None:
+        picked = [chain for i, chain in enumerate(single) if i == 0 or single[i - 1].count != chain.count]
+    else:
+        picked = [chain for chain, weight in zip(single, weights, strict=True) if weight >= PROBE_WEIGHT]
     if len(picked) == len(single):
         return False
     probe = ChainSDP(picked, state_dim)
-    return probe.solve(shared.contraction) is None and probe.status == "PrimalInfeasible"
+    return probe.solve(shared.contraction) is None and probe.status in INFEASIBLE
+
+
+def cells_not_attempted(model: HybridFO) -> str | None:
+    """Why the certificate over cells is not attempted (n + m above ``max_sdp_states``, and how to
+    raise it), or ``None`` when it is."""
+    states, limit = model.A.shape[0] + model.Qu.shape[0], current_limits().max_sdp_states
+    if states <= limit:
+        return None
+    return (
+        f"the measured certificate over cells of the period lengths was not attempted: n + m = {states} "
+        f"states, beyond the limit max_sdp_states = {limit} {lift_hint('max_sdp_states')}"
+    )
 
 
 def measured_certificate(
@@ -292,34 +308,38 @@ def measured_certificate(
 ) -> IncrementalCertificate | None:
     """The smallest contraction c found on (xi, e) over every period length and count, verified.
 
-    First the certificate of :mod:`.separated` (the plant's transient in one norm: small LMIs
-    whatever n); then, when n + m is at most the ``max_sdp_states`` of
-    :class:`~hfo_analysis.budget.Limits` (every closure holds the whole Lyapunov matrix P: a
-    30-state plant with 3 inputs took over 3 minutes; raise the limit to try larger plants), as
+    When n + m is at most the ``max_sdp_states`` of :class:`~hfo_analysis.budget.Limits` (every
+    closure holds the whole Lyapunov matrix P: a 30-state plant with 3 inputs took over 3 minutes;
+    raise the limit to try larger plants): as
     :func:`~hfo_analysis.convergence.incremental.incremental_certificate` with the norm-bounded
     cover of the period maps of the module notes (CELLS), each count's inequalities as a chain
-    (:mod:`.chain`) shared by the count's vertices, and if that fails one chain per count and
-    vertex (the lifted form), unless a relaxation of it is already infeasible
-    (:func:`_relaxation_infeasible`: on the corpus of studies/benchmarks the unshared chains never
-    succeeded where the shared ones were proved infeasible). The first certificate with c < 1, or
-    the last one tried; ``None`` when no c < 1 is feasible.
+    (:mod:`.chain`) shared by the count's vertices. Then (and alone above the limit) the certificate
+    of :mod:`.separated` (the plant's transient in one norm: small LMIs whatever n; tried second
+    because it fails on most loops, and costs up to 0.7 s on the slowest of the corpus of
+    studies/benchmarks). Then one chain per count and vertex (the lifted form), unless a relaxation
+    of it is already infeasible (:func:`_relaxation_infeasible`; on that corpus the unshared
+    chains succeed on 4 loops, all where the shared ones stopped on a numerical error, and their
+    relaxations were feasible there). The first certificate with c < 1, or the last one tried;
+    ``None`` when no c < 1 is feasible.
     """
-    separated = separated_certificate(model, counts, u, rate_lower, sample_map(model), MEASURED_LAG, MEASURED_SEARCH)
-    if _proves(separated) or model.A.shape[0] + model.Qu.shape[0] > current_limits().max_sdp_states:
-        return separated
+    if cells_not_attempted(model) is not None:
+        return separated_certificate(model, counts, u, rate_lower, sample_map(model), MEASURED_LAG, MEASURED_SEARCH)
     lift = measured_lifting(model)
     facts = projection_facts(model, lift, u)
-    exponentials = _Exponentials(model)
     vertices = _vertices(counts, *CELLS)
     method = (
         f"measured samples over every period length ({max(1, len(vertices) - 1)} cells with rigorous "
         "exponential bounds) and the projection inequalities between steps"
     )
-    shared = ChainSDP(_count_chains(exponentials, vertices, counts, lift, facts, rate_lower, True), lift.state_dim)
+    chains = _count_chains(_Exponentials(model), vertices, counts, lift, facts, rate_lower)
+    shared = ChainSDP(chains, lift.state_dim)
     certificate = certify(shared, rate_lower, method, MEASURED_SEARCH)
     if _proves(certificate):
         return certificate
-    single = _count_chains(exponentials, vertices, counts, lift, facts, rate_lower, False)
+    separated = separated_certificate(model, counts, u, rate_lower, sample_map(model), MEASURED_LAG, MEASURED_SEARCH)
+    if _proves(separated):
+        return separated
+    single = _unshared(chains)
     if _relaxation_infeasible(shared, single, lift.state_dim):
         return certificate
     return certify(ChainSDP(single, lift.state_dim), rate_lower, method, MEASURED_SEARCH)

@@ -17,7 +17,7 @@ answer by simulation:
   grow more than twofold; the deviation of its rate per period (while below 1e-3) from rate_lower
   is recorded (it is meaningless when the error leaves the linear range within a few periods).
 
-It also times verdicts on plants with n = 20 and 50 states (m = 3, each U kind, each sampling).
+It also times verdicts on plants with n = 20, 35 and 50 states (m = 3, each U kind, each sampling).
 """
 
 from __future__ import annotations
@@ -33,8 +33,9 @@ from common import OUTPUT, machine, single_blas_thread
 SAMPLINGS = ("post_jump", "pre_jump", "measured")
 RESETS = ("min", "max", "mid", "random")
 
-#: State dimensions of the large plants timed (m = 3; measured is attempted up to Limits.max_sdp_states).
-LARGE_STATES = (20, 50)
+#: State dimensions of the large plants timed (m = 3; measured: the certificate over cells up to
+#: Limits.max_sdp_states, the separated one at every n).
+LARGE_STATES = (20, 35, 50)
 
 
 def _period_states(arc, sampling: str, n: int, m: int):

@@ -256,36 +256,28 @@ def _measured_worst_ratio(problem: FOProblem, verdict) -> float:
     return worst
 
 
-@pytest.mark.parametrize("remainder", ["S-procedure", "Young"])
-def test_measured_certificate_holds_on_sampled_periods(remainder, monkeypatch):
-    """Measured sampling, the certificate over cells: ||(xi+, e+)||_P <= c ||(xi, e)||_P on sampled
-    periods, for both bounds of the exponential's remainder (Young's inequality forced by a zero
-    block limit); the separated certificate is switched off so that the cells are used."""
+@pytest.mark.parametrize("kind", ["S-procedure", "Young", "separated"])
+def test_measured_certificate_holds_on_sampled_periods(kind, monkeypatch):
+    """Measured sampling: ||(xi+, e+)||_P <= c ||(xi, e)||_P on sampled exact periods, for the
+    certificate over cells with both bounds of the exponential's remainder (Young's inequality
+    forced by a zero block limit; the separated certificate switched off so that the cells are
+    used), and for the separated one (convergence/separated.py: V = beta ||xi - X e||_W^2 + e^T P e,
+    the only one tried beyond max_sdp_states) on a fast plant."""
+    from hfo_analysis.budget import Limits, limits
     from hfo_analysis.convergence import measured
 
-    monkeypatch.setattr(measured, "separated_certificate", lambda *args: None)
-    if remainder == "Young":
-        monkeypatch.setattr(measured, "MAX_BLOCK_DIMENSION", 0)
-    problem = two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2)
-    verdict = closed_loop_verdict(problem, "measured")
-    certificate = verdict.global_certificate
-    assert verdict.status is Verdict.CONVERGES and certificate.certified, verdict.detail
-    assert "cells" in certificate.method
-    assert verdict.rate_lower <= verdict.rate_upper < 1
-    assert _measured_worst_ratio(problem, verdict) <= verdict.rate_upper * (1 + 1e-9)
-
-
-def test_separated_certificate_holds_on_sampled_periods():
-    """The certificate of convergence/separated.py (the only one tried beyond max_sdp_states): its
-    norm V = beta ||xi - X e||_W^2 + ||e||_P^2 contracts by c on sampled exact periods."""
-    from hfo_analysis.budget import Limits, limits
-
-    problem = _fast_plant_problem()  # n + m = 5
-    with limits(Limits(max_sdp_states=4)):
+    if kind == "separated":
+        problem, state_limit, method = _fast_plant_problem(), 4, "transient"  # n + m = 5
+    else:
+        monkeypatch.setattr(measured, "separated_certificate", lambda *args: None)
+        if kind == "Young":
+            monkeypatch.setattr(measured, "MAX_BLOCK_DIMENSION", 0)
+        problem, state_limit, method = two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2), 30, "cells"
+    with limits(Limits(max_sdp_states=state_limit)):
         verdict = closed_loop_verdict(problem, "measured")
     certificate = verdict.global_certificate
     assert verdict.status is Verdict.CONVERGES and certificate.certified, verdict.detail
-    assert "transient" in certificate.method
+    assert method in certificate.method
     assert verdict.rate_lower <= verdict.rate_upper < 1
     assert _measured_worst_ratio(problem, verdict) <= verdict.rate_upper * (1 + 1e-9)
 
@@ -316,18 +308,12 @@ def test_plant_decay_bounds_hold_on_samples():
             assert (E @ d) @ W @ (E @ d) <= eps2 * (d @ W @ d) * (1 + 1e-12)
 
 
-def test_chain_sdp_data_are_the_exact_chain_blocks():
-    """ChainSDP's Clarabel data (convergence/chain.py, built directly): at random unknowns x, each
-    semidefinite block s = b - A x, unpacked from Clarabel's scaled triangle, is -MARGIN I minus the
-    chain's block computed exactly by chain_blocks (the exact verification's matrices) at the P,
-    multipliers, p and storages x decodes to."""
+def _long_period_chains():
+    """The two-input problem with long periods (long counts: real chains) under measured sampling:
+    (model, counts, lift, facts, exponentials, vertices, the shared chains at rate 0.9)."""
     import dataclasses
 
-    import flint
-
     from hfo_analysis.convergence import measured
-    from hfo_analysis.convergence.chain import ChainSDP, chain_blocks
-    from hfo_analysis.convergence.incremental import MARGIN, to_float
 
     problem = dataclasses.replace(
         two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2), timing=Timing(0.05, 0.4, 0.45)
@@ -336,8 +322,24 @@ def test_chain_sdp_data_are_the_exact_chain_blocks():
     counts, lin = iteration_counts(model), linearize(problem, model)
     lift = measured.measured_lifting(model)
     facts = measured.projection_facts(model, lift, lin.u)
+    exponentials = measured._Exponentials(model)
     vertices = measured._vertices(counts, 1, 2)
-    chains = measured._count_chains(measured._Exponentials(model), vertices, counts, lift, facts, 0.9)
+    chains = measured._count_chains(exponentials, vertices, counts, lift, facts, 0.9)
+    return model, counts, lift, facts, exponentials, vertices, chains
+
+
+def test_chain_sdp_data_are_the_exact_chain_blocks():
+    """ChainSDP's Clarabel data (convergence/chain.py, built directly): at random unknowns x, each
+    semidefinite block s = b - A x, unpacked from Clarabel's scaled triangle, is -MARGIN I minus the
+    chain's block computed exactly by chain_blocks (the exact verification's matrices) at the P,
+    multipliers, p and storages x decodes to."""
+
+    import flint
+
+    from hfo_analysis.convergence.chain import ChainSDP, chain_blocks
+    from hfo_analysis.convergence.incremental import MARGIN, to_float
+
+    model, counts, lift, facts, exponentials, vertices, chains = _long_period_chains()
     sdp = ChainSDP(chains, lift.state_dim)
     rng = np.random.default_rng(2)
     x = rng.integers(-8, 9, sdp.width) / 8.0  # dyadic: exact as rationals
@@ -391,18 +393,9 @@ def test_measured_chain_blocks_add_up_to_the_lifted_inequalities():
     from hfo_analysis.convergence.chain import chain_blocks
     from hfo_analysis.convergence.incremental import blocks, inequality_matrix, period_inequality, preconditioned
 
-    problem = dataclasses.replace(
-        two_input_problem(Box(-np.ones(2), np.ones(2)), gamma=0.2), timing=Timing(0.05, 0.4, 0.45)
-    )
-    model = HybridFO.from_problem(problem, sampling="measured")
-    counts, lin = iteration_counts(model), linearize(problem, model)
-    lift = measured.measured_lifting(model)
-    facts = measured.projection_facts(model, lift, lin.u)
-    exponentials = measured._Exponentials(model)
-    vertices = measured._vertices(counts, 1, 2)
-    chains = measured._count_chains(exponentials, vertices, counts, lift, facts, 0.9)
+    model, counts, lift, facts, exponentials, vertices, chains = _long_period_chains()
     rng = np.random.default_rng(5)
-    N, m, n = lift.state_dim, lift.m, problem.plant.n
+    N, m, n = lift.state_dim, lift.m, model.A.shape[0]
 
     def rational(rows, cols, symmetric=False):
         values = rng.integers(-9, 10, (rows, cols))

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cache
 
 import clarabel
 import flint
@@ -239,17 +240,20 @@ def _triangle(dim: int) -> list[tuple[int, int]]:
     return [(i, j) for j in range(dim) for i in range(j + 1)]
 
 
+@cache
 def _symmetric_basis(dim: int) -> scipy.sparse.csr_matrix:
-    """The matrix of the upper triangle's entries (:func:`_triangle`) -> vec(S) of the symmetric S."""
+    """The matrix of the upper triangle's entries (:func:`_triangle`) -> vec(S) of the symmetric S
+    (cached: shared, never modified)."""
     entries = _triangle(dim)
     rows = [i + dim * j for i, j in entries] + [j + dim * i for i, j in entries if i != j]
     columns = list(range(len(entries))) + [q for q, (i, j) in enumerate(entries) if i != j]
     return scipy.sparse.csr_matrix((np.ones(len(rows)), (rows, columns)), shape=(dim * dim, len(entries)))
 
 
+@cache
 def _scaled_triangle(dim: int) -> scipy.sparse.csr_matrix:
     """The matrix of vec(M) -> Clarabel's PSD triangle of sym(M): the upper triangle by columns, the
-    off-diagonal entries (M_ij + M_ji) / sqrt(2)."""
+    off-diagonal entries (M_ij + M_ji) / sqrt(2) (cached: shared, never modified)."""
     rows, columns, values = [], [], []
     for q, (i, j) in enumerate(_triangle(dim)):
         weight = 1.0 if i == j else 0.5 * math.sqrt(2.0)

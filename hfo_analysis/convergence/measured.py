@@ -29,9 +29,9 @@ Each count's inequalities are solved as a chain (:mod:`.chain`): links of dimens
 dimension n + 2 m + n, whatever the count (the lifted form had n + m (k + 1) + n). Sharing the
 links and multipliers among a count's vertices is a restriction (on some loops it loses the
 certificate); :func:`measured_certificate` then retries with one chain per count and vertex, which
-is exactly the lifted inequality of each vertex. The remainder enlarges the closure by n; Clarabel's cost grows
-like the sixth power of the block dimension, so beyond MAX_BLOCK_DIMENSION the remainder is
-bounded instead by Young's inequality,
+is exactly the lifted inequality of each vertex. The remainder enlarges the closure by n;
+Clarabel's cost grows like the sixth power of the block dimension, so beyond MAX_BLOCK_DIMENSION
+the remainder is bounded instead by Young's inequality,
 ||x~ + (rho, 0)||_P^2 <= (1 + eps) ||x~||_P^2 + (1 + 1/eps) p delta_j^2 ||x||^2 for any eps > 0 and
 p >= lambda_max(P) (one more unknown, with P <= p I): the inequality holds with ``growth`` 1 + eps and
 ``remainder`` (1 + 1/eps) delta_j^2, and its block keeps the dimension n + 2 m. With
@@ -274,10 +274,10 @@ def _proves(certificate: IncrementalCertificate | None) -> bool:
 def _relaxation_infeasible(shared: ChainSDP, single: list[CountChain], state_dim: int) -> bool:
     """Whether the unshared chains ``single`` are found infeasible (the solver's certificate of
     infeasibility, possibly at its reduced accuracy) at the contraction the ``shared`` SDP last
-    failed at, through a relaxation (a subset of the chains): those of the
-    closures the shared SDP's infeasibility certificate weighs at least PROBE_WEIGHT of the largest,
-    or without such a certificate the chain of each count's shortest period. ``False`` when the
-    subset is every chain (the relaxation is the problem itself)."""
+    failed at, through a relaxation (a subset of the chains): those of the closures the shared SDP's
+    infeasibility certificate weighs at least PROBE_WEIGHT of the largest, or without such a
+    certificate the chain of each count's shortest period. ``False`` when the subset is every chain
+    (the relaxation is the problem itself)."""
     if shared.contraction is None:
         return False
     weights = shared.closure_weights

@@ -155,13 +155,11 @@ def _run_corpus(count: int, seed: int, shard: int, shards: int, samplings: tuple
     rows = []
     for description, problem in corpus(count, seed)[shard::shards]:
         for sampling in samplings:
-            start = time.perf_counter()
             try:
-                verdict = closed_loop_verdict(problem, sampling)
+                verdict, seconds, cpu = _timed(closed_loop_verdict, problem, sampling)
             except HFOError as error:
                 rows.append({**description, "sampling": sampling, "holds": "error", "error": str(error)})
                 continue
-            seconds = time.perf_counter() - start
             row = {
                 **description,
                 "n": problem.plant.n,
@@ -170,6 +168,7 @@ def _run_corpus(count: int, seed: int, shard: int, shards: int, samplings: tuple
                 "rate_lower": verdict.rate_lower,
                 "rate_upper": verdict.rate_upper,
                 "seconds": seconds,
+                "cpu_seconds": cpu,
             }
             if verdict.holds is True:
                 row["check"] = _check_true(problem, verdict, sampling, seed=description["index"])
@@ -184,6 +183,14 @@ def _run_corpus(count: int, seed: int, shard: int, shards: int, samplings: tuple
     return rows
 
 
+def _timed(function, *args):
+    """(function(*args), its wall time, its CPU time in this process): the CPU time is what a loaded
+    machine barely changes (the SDP solvers run on one thread)."""
+    start, cpu = time.perf_counter(), time.process_time()
+    value = function(*args)
+    return value, time.perf_counter() - start, time.process_time() - cpu
+
+
 def _large_plants(samplings: tuple[str, ...]) -> list[dict[str, Any]]:
     """Verdict times with n = LARGE_STATES states, m = 3."""
     from verdict_corpus import KINDS_U, random_problem
@@ -195,15 +202,15 @@ def _large_plants(samplings: tuple[str, ...]) -> list[dict[str, Any]]:
         for index, kind_U in enumerate(KINDS_U):
             problem = random_problem(900 + index, "random", kind_U, 3, n=n)
             for sampling in samplings:
-                start = time.perf_counter()
-                verdict = closed_loop_verdict(problem, sampling)
+                verdict, seconds, cpu = _timed(closed_loop_verdict, problem, sampling)
                 rows.append(
                     {
                         "n": n,
                         "U": kind_U,
                         "sampling": sampling,
                         "holds": verdict.holds,
-                        "seconds": time.perf_counter() - start,
+                        "seconds": seconds,
+                        "cpu_seconds": cpu,
                         "rate_lower": verdict.rate_lower,
                         "rate_upper": verdict.rate_upper,
                     }
@@ -242,17 +249,20 @@ def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dic
             lines.append(f"| {m} | {kind} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "| sampling | true | false | null | error | null % | median s | 90 % s | max s |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| sampling | true | false | null | error | null % | median s | 90 % s | max s | 90 % CPU s | max CPU s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for sampling in SAMPLINGS:
         subset = [r for r in rows if r["sampling"] == sampling]
         tally = Counter(r["holds"] for r in subset)
         seconds = np.array([r["seconds"] for r in subset if "seconds" in r])
+        cpu = np.array([r["cpu_seconds"] for r in subset if "cpu_seconds" in r])
+        cpu_text = f"{np.quantile(cpu, 0.9):.2f} | {cpu.max():.2f}" if cpu.size else "- | -"
         lines.append(
             f"| {sampling} | {tally[True]} | {tally[False]} | {tally[None]} | {tally['error']} | "
             f"{100 * tally[None] / len(subset):.1f} | "
-            f"{np.median(seconds):.2f} | {np.quantile(seconds, 0.9):.2f} | {seconds.max():.2f} |"
+            f"{np.median(seconds):.2f} | {np.quantile(seconds, 0.9):.2f} | {seconds.max():.2f} | "
+            f"{cpu_text} |"
         )
     trues = [r for r in rows if r["holds"] is True]
     falses = [r for r in rows if r["holds"] is False]
@@ -289,15 +299,22 @@ def _markdown(rows: list[dict[str, Any]], large: list[dict[str, Any]], meta: dic
         "",
         "## Large plants, m = 3",
         "",
-        "| n | U | sampling | verdict | seconds | rate_lower | rate_upper |",
-        "|---|---|---|---|---|---|---|",
+        "| n | U | sampling | verdict | seconds | CPU s | rate_lower | rate_upper |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in large:
         bracket = f"{r['rate_lower']} | {r['rate_upper']}"
+        cpu_text = f"{r['cpu_seconds']:.2f}" if "cpu_seconds" in r else "-"
         lines.append(
-            f"| {r.get('n', 50)} | {r['U']} | {r['sampling']} | {r['holds']} | {r['seconds']:.2f} | {bracket} |"
+            f"| {r.get('n', 50)} | {r['U']} | {r['sampling']} | {r['holds']} | {r['seconds']:.2f} | {cpu_text} | "
+            f"{bracket} |"
         )
-    lines += ["", f"Machine: {meta['machine']['cpu']}, {meta['machine']['cores']} cores, shared with other jobs."]
+    lines += [
+        "",
+        f"Machine: {meta['machine']['cpu']}, {meta['machine']['cores']} cores, shared with other jobs. "
+        "CPU s: the verdict's CPU time in its own process (single-threaded solvers), which the other jobs' "
+        "load changes far less than the wall time.",
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -87,7 +87,9 @@ PROBE_WEIGHT = 0.5
 MEASURED_SEARCH = ContractionSearch(fractions=(0.999,), refine_steps=0, growth_bounds=())
 
 #: Steps paired in the constraints between steps (fewer than for held samples: more inequalities).
-MEASURED_LAG = 2
+#: 1 instead of 2 certified the same corpus loops (175 of 300) with links of r + 3 m instead of
+#: r + 4 m, 10-15 % faster on the slowest.
+MEASURED_LAG = 1
 
 #: Largest closure block with the remainder as an S-procedure unknown (beyond it: Young's inequality).
 #: The closure holds n + 2 m + n; at n = 20, m = 3 (46) Young's inequality certified the same c two to

@@ -313,7 +313,7 @@ def _closure_weights(cones: list[_Cone], dual: NDArray[np.float64], start: int) 
 
 class ChainSDP:
     """Find P >= I, multipliers and storages for every chain at a contraction c, as one Clarabel
-    problem built directly (no modelling layer: compiling it in cvxpy took a third of a verdict).
+    problem built directly (no modelling layer: compiling it in cvxpy took 0.5 to 0.8 s of a 3 to 5 s verdict).
 
     The unknowns x are the upper triangle of P, p (>= lambda_max(P), where a closure has a
     remainder), each chain's multipliers and the upper triangles of its storages; every block is

@@ -458,3 +458,29 @@ def test_measured_cells_are_not_attempted_beyond_the_sdp_state_limit(monkeypatch
         verdict = closed_loop_verdict(problem, "measured")
     assert verdict.global_certificate is None and verdict.status is Verdict.UNDECIDED
     assert "max_sdp_states = 4" in verdict.detail and "--max-sdp-states" in verdict.detail
+
+
+def test_relaxation_probe_agrees_with_the_unshared_chains(monkeypatch):
+    """measured._relaxation_infeasible: below the pattern lower bound (c = 0.5 < rate_lower) the
+    shared chains are infeasible, the probe (here the one unshared chain of the closure the shared
+    infeasibility certificate weighs most: PROBE_WEIGHT 1) says so, and the whole unshared problem
+    is infeasible too; without an infeasibility certificate the probe is each count's first chain
+    (its shortest period)."""
+    from hfo_analysis.convergence import measured
+    from hfo_analysis.convergence.chain import ChainSDP
+
+    monkeypatch.setattr(measured, "PROBE_WEIGHT", 1.0)
+    model, counts, lift, facts, exponentials, vertices, chains = _long_period_chains()
+    single = measured._unshared(chains)
+    assert [end for chain in chains for end in chain.closures] == [chain.closures[0] for chain in single]
+    shared = ChainSDP(chains, lift.state_dim)
+    assert shared.solve(0.5) is None and shared.closure_weights is not None
+    assert measured._relaxation_infeasible(shared, single, lift.state_dim)
+    assert ChainSDP(single, lift.state_dim).solve(0.5) is None
+    probes = []
+    monkeypatch.setattr(measured, "ChainSDP", lambda picked, dim: probes.append(picked) or ChainSDP(picked, dim))
+    shared.closure_weights = None  # as after a numerical error
+    assert measured._relaxation_infeasible(shared, single, lift.state_dim)
+    assert [chain.count for chain in probes[0]] == sorted({chain.count for chain in single})
+    first = {chain.count: chain for chain in reversed(single)}
+    assert all(chain is first[chain.count] for chain in probes[0])

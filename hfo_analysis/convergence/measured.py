@@ -28,10 +28,10 @@ Each count's inequalities are solved as a chain (:mod:`.chain`): links of dimens
 (r <= 2 m) shared by the count's vertices, and per vertex a closure on (x, last step, rho) of
 dimension n + 2 m + n, whatever the count (the lifted form had n + m (k + 1) + n). Sharing the
 links and multipliers among a count's vertices is a restriction (on some loops it loses the
-certificate); ATTEMPTS then retries with one chain per count and vertex, which is exactly the
-lifted inequality of each vertex. The remainder enlarges the closure by n; Clarabel's cost grows
-like the sixth power of the block dimension, so beyond MAX_BLOCK_DIMENSION the remainder is
-bounded instead by Young's inequality,
+certificate); :func:`measured_certificate` then retries with one chain per count and vertex, which
+is exactly the lifted inequality of each vertex. The remainder enlarges the closure by n;
+Clarabel's cost grows like the sixth power of the block dimension, so beyond MAX_BLOCK_DIMENSION
+the remainder is bounded instead by Young's inequality,
 ||x~ + (rho, 0)||_P^2 <= (1 + eps) ||x~||_P^2 + (1 + 1/eps) p delta_j^2 ||x||^2 for any eps > 0 and
 p >= lambda_max(P) (one more unknown, with P <= p I): the inequality holds with ``growth`` 1 + eps and
 ``remainder`` (1 + 1/eps) delta_j^2, and its block keeps the dimension n + 2 m. With
@@ -47,7 +47,7 @@ import flint
 import numpy as np
 import scipy.linalg
 
-from ..budget import current_limits
+from ..budget import current_limits, lift_hint
 from ..certify import (
     ARB_PRECISION,
     arb_upper,
@@ -57,7 +57,7 @@ from ..certify import (
     symmetric_eigenvalue_bounds,
 )
 from ..model import SIMULTANEITY_TOLERANCE, HybridFO
-from .chain import ChainSDP, CountChain, count_chain
+from .chain import INFEASIBLE, ChainSDP, CountChain, count_chain
 from .incremental import (
     ContractionSearch,
     IncrementalCertificate,
@@ -71,19 +71,25 @@ from .incremental import (
     projection_facts,
 )
 from .linear import exact_gains
+from .separated import separated_certificate
 from .timing import IterationCounts
 
-__all__ = ["measured_certificate", "measured_lifting"]
+__all__ = ["measured_certificate", "measured_lifting", "cells_not_attempted", "sample_map"]
 
-#: The attempts in turn, until one proves a contraction below 1: cells per tau_comp of the reset
-#: interval and most cells of the cover, and whether the vertices of a count share its chain.
-ATTEMPTS = (((4, 8), True), ((4, 8), False))
+#: Cells per tau_comp of the reset interval and most cells of the cover.
+CELLS = (4, 8)
+
+#: The closures (count, vertex) whose block of the shared chains' infeasibility certificate is at
+#: least this fraction of the largest make up the relaxation tried before the unshared chains.
+PROBE_WEIGHT = 0.5
 
 #: Contractions tried: one SDP solve, just below 1, decides (the SDPs are large; no growth bound above 1).
 MEASURED_SEARCH = ContractionSearch(fractions=(0.999,), refine_steps=0, growth_bounds=())
 
 #: Steps paired in the constraints between steps (fewer than for held samples: more inequalities).
-MEASURED_LAG = 2
+#: 1 instead of 2 certified the same corpus loops (175 of 300) with links of r + 3 m instead of
+#: r + 4 m, 10-15 % faster on the slowest.
+MEASURED_LAG = 1
 
 #: Largest closure block with the remainder as an S-procedure unknown (beyond it: Young's inequality).
 #: The closure holds n + 2 m + n; at n = 20, m = 3 (46) Young's inequality certified the same c two to
@@ -94,16 +100,19 @@ MAX_BLOCK_DIMENSION = 32
 YOUNG_RATIO = 4
 
 
+def sample_map(model: HybridFO) -> flint.fmpq_mat:
+    """K = gamma H_g^T Qy Psi: the sampled state's effect on the inner iterations (exact)."""
+    H_g, _ = exact_gains(model)
+    return as_fmpq(model.gamma) * H_g.transpose() * as_fmpq_mat(model.Qy) * as_fmpq_mat(model.Psi)
+
+
 def measured_lifting(model: HybridFO) -> PeriodLifting:
     """The lifting of ``measured`` sampling without the plant's flow (``keep`` = 0: each cell adds its own)."""
     n, m = model.A.shape[0], model.Qu.shape[0]
-    gamma = as_fmpq(model.gamma)
-    H_g, _ = exact_gains(model)
-    a = blocks([[1]], [m], [m]) - gamma * as_fmpq_mat(model.Qu)
-    coupling = gamma * H_g.transpose() * as_fmpq_mat(model.Qy) * as_fmpq_mat(model.Psi)
+    a = blocks([[1]], [m], [m]) - as_fmpq(model.gamma) * as_fmpq_mat(model.Qu)
     return PeriodLifting(
         a,
-        blocks([[coupling, 0]], [m], [n, m]),
+        blocks([[sample_map(model), 0]], [m], [n, m]),
         blocks([[0, 1]], [m], [n, m]),
         blocks([[0, 0], [0, 0]], [n, m], [n, m]),
         blocks([[0], [1]], [n, m], [m]),
@@ -221,11 +230,9 @@ def _count_chains(
     lift: PeriodLifting,
     facts: ProjectionFacts,
     rate: float,
-    shared: bool,
 ) -> list[CountChain]:
     """Per count, its chain (:mod:`.chain`) with one closure per vertex of a cell that can hold it,
-    with the largest remainder of those cells; ``shared`` False: one chain per count and vertex
-    instead (its own multipliers and storages, exactly the lifted inequality of the vertex).
+    with the largest remainder of those cells (:func:`_unshared` splits it per vertex).
 
     The constraints of a count are built once (on the lifting without the flow, whose new state
     is linear in ``keep``); each vertex adds its flow F~ x to the new state.
@@ -251,13 +258,51 @@ def _count_chains(
             with_remainder(end, n, radius[k, vertex], chain.multipliers + i)
             for i, (end, vertex) in enumerate(zip(chain.closures, ends, strict=True))
         )
-        if shared:
-            chains.append(replace(chain, closures=closures, multipliers=chain.multipliers + len(closures)))
-        else:
-            chains += [
-                replace(chain, closures=(end,), multipliers=chain.multipliers + len(closures)) for end in closures
-            ]
+        chains.append(replace(chain, closures=closures, multipliers=chain.multipliers + len(closures)))
     return chains
+
+
+def _unshared(chains: list[CountChain]) -> list[CountChain]:
+    """One chain per count and vertex (its own multipliers and storages: exactly the lifted
+    inequality of the vertex), in the order of the closures of ``chains``."""
+    return [replace(chain, closures=(end,)) for chain in chains for end in chain.closures]
+
+
+def _proves(certificate: IncrementalCertificate | None) -> bool:
+    """Whether ``certificate`` is verified with a contraction below 1."""
+    return certificate is not None and certificate.certified and certificate.contraction < 1
+
+
+def _relaxation_infeasible(shared: ChainSDP, single: list[CountChain], state_dim: int) -> bool:
+    """Whether the unshared chains ``single`` are found infeasible (the solver's certificate of
+    infeasibility, possibly at its reduced accuracy) at the contraction the ``shared`` SDP last
+    failed at, through a relaxation (a subset of the chains): those of the closures the shared SDP's
+    infeasibility certificate weighs at least PROBE_WEIGHT of the largest, or without such a
+    certificate the chain of each count's shortest period. ``False`` when the subset is every chain
+    (the relaxation is the problem itself)."""
+    if shared.contraction is None:
+        return False
+    weights = shared.closure_weights
+    if weights is None:
+        picked = [chain for i, chain in enumerate(single) if i == 0 or single[i - 1].count != chain.count]
+    else:
+        picked = [chain for chain, weight in zip(single, weights, strict=True) if weight >= PROBE_WEIGHT]
+    if len(picked) == len(single):
+        return False
+    probe = ChainSDP(picked, state_dim)
+    return probe.solve(shared.contraction) is None and probe.status in INFEASIBLE
+
+
+def cells_not_attempted(model: HybridFO) -> str | None:
+    """Why the certificate over cells is not attempted (n + m above ``max_sdp_states``, and how to
+    raise it), or ``None`` when it is."""
+    states, limit = model.A.shape[0] + model.Qu.shape[0], current_limits().max_sdp_states
+    if states <= limit:
+        return None
+    return (
+        f"the measured certificate over cells of the period lengths was not attempted: n + m = {states} "
+        f"states, beyond the limit max_sdp_states = {limit} {lift_hint('max_sdp_states')}"
+    )
 
 
 def measured_certificate(
@@ -265,28 +310,38 @@ def measured_certificate(
 ) -> IncrementalCertificate | None:
     """The smallest contraction c found on (xi, e) over every period length and count, verified.
 
-    As :func:`~hfo_analysis.convergence.incremental.incremental_certificate`, with the norm-bounded
-    cover of the period maps of the module notes, each count's inequalities as a chain
-    (:mod:`.chain`), in the ATTEMPTS in turn (the first that certifies c < 1, otherwise the last);
-    ``None`` when no c < 1 is feasible, or (not attempted) when n + m exceeds the
-    ``max_sdp_states`` of :class:`~hfo_analysis.budget.Limits`: every closure holds the whole
-    Lyapunov matrix P (a 30-state plant with 3 inputs took over 3 minutes).
+    When n + m is at most the ``max_sdp_states`` of :class:`~hfo_analysis.budget.Limits` (every
+    closure holds the whole Lyapunov matrix P: a 30-state plant with 3 inputs took over 3 minutes;
+    raise the limit to try larger plants): as
+    :func:`~hfo_analysis.convergence.incremental.incremental_certificate` with the norm-bounded
+    cover of the period maps of the module notes (CELLS), each count's inequalities as a chain
+    (:mod:`.chain`) shared by the count's vertices. Then (and alone above the limit) the certificate
+    of :mod:`.separated` (the plant's transient in one norm: small LMIs whatever n; tried second
+    because it fails on most loops, and costs up to 0.7 s on the slowest of the corpus of
+    studies/benchmarks). Then one chain per count and vertex (the lifted form), unless a relaxation
+    of it is already infeasible (:func:`_relaxation_infeasible`; on that corpus the unshared
+    chains succeed on 4 loops, all where the shared ones stopped on a numerical error, and their
+    relaxations were feasible there). The first certificate with c < 1, or the last one tried;
+    ``None`` when no c < 1 is feasible.
     """
-    if model.A.shape[0] + model.Qu.shape[0] > current_limits().max_sdp_states:
-        return None
+    if cells_not_attempted(model) is not None:
+        return separated_certificate(model, counts, u, rate_lower, sample_map(model), MEASURED_LAG, MEASURED_SEARCH)
     lift = measured_lifting(model)
     facts = projection_facts(model, lift, u)
-    exponentials = _Exponentials(model)
-    certificate = None
-    for (per_step, most), shared in ATTEMPTS:
-        vertices = _vertices(counts, per_step, most)
-        chains = _count_chains(exponentials, vertices, counts, lift, facts, rate_lower, shared)
-        method = (
-            f"measured samples over every period length ({max(1, len(vertices) - 1)} cells with rigorous "
-            "exponential bounds) and "
-            "the projection inequalities between steps"
-        )
-        certificate = certify(ChainSDP(chains, lift.state_dim), rate_lower, method, MEASURED_SEARCH)
-        if certificate is not None and certificate.certified and certificate.contraction < 1:
-            return certificate
-    return certificate
+    vertices = _vertices(counts, *CELLS)
+    method = (
+        f"measured samples over every period length ({max(1, len(vertices) - 1)} cells with rigorous "
+        "exponential bounds) and the projection inequalities between steps"
+    )
+    chains = _count_chains(_Exponentials(model), vertices, counts, lift, facts, rate_lower)
+    shared = ChainSDP(chains, lift.state_dim)
+    certificate = certify(shared, rate_lower, method, MEASURED_SEARCH)
+    if _proves(certificate):
+        return certificate
+    separated = separated_certificate(model, counts, u, rate_lower, sample_map(model), MEASURED_LAG, MEASURED_SEARCH)
+    if _proves(separated):
+        return separated
+    single = _unshared(chains)
+    if _relaxation_infeasible(shared, single, lift.state_dim):
+        return certificate
+    return certify(ChainSDP(single, lift.state_dim), rate_lower, method, MEASURED_SEARCH)

@@ -38,6 +38,10 @@ Local search
     bound, within about 0.2 % of it): a (1 + lambda) search over K itself around each of the best
     few certified gains (adaptive relative step), ranked by r with the sampled peak as M; the best
     few gains it finds are certified.
+BFGS polish
+    Then the best certified gain is polished by BFGS over (K, rho'/rho(A + B K)) on r with the
+    sampled peak as M and its exact gradient (:func:`~hfo_analysis.design_local.polish_gain`:
+    Danskin's theorem at the peak time, the Frechet derivative of expm), and certified.
 NLP refinement
     Up to :data:`~hfo_analysis.design_nlp.NLP_MAX_STATES` states, a CasADi NLP over (K, P, rho') from
     the best certified gain (:func:`~hfo_analysis.design_nlp.refine_gain`: the bilinear Lyapunov
@@ -45,8 +49,8 @@ NLP refinement
     capped iterations and time).
 Certification
     :func:`~hfo_analysis.constants.compute_constants` of the pre-fed problem (M certified in exact
-    rationals, r in ball arithmetic) for the best candidates of each family, the local search's or
-    the NLP's gain and K = 0. The
+    rationals, r in ball arithmetic) for the best candidates of each family, the local search's,
+    the polish's and the NLP's gains and K = 0. The
     reported design is the best certified one for which every hypothesis of Theorem 1 holds;
     ``achieved`` says whether its certified r is at most eta.
 """

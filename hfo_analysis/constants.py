@@ -109,6 +109,9 @@ RATE_SHRINKS = (1.0, 0.99, 0.95, 0.9, 0.75, 0.5)
 LOOSE_CERTIFICATE = 0.05
 LOOSE_RETRIES = 2
 
+#: ... each at most this fraction of the rate of the best certificate so far.
+LOOSE_STEP = 0.96
+
 #: Coarse grid of rho'/rho on which M(rho') is computed before the local refinement.
 RATE_GRID = (0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.995, 1.0)
 
@@ -672,15 +675,17 @@ def _certify_choice(
     The sampled peak at each rate sizes the grid bound's steps; one Lyapunov SDP (small plants) is
     compiled once for every rate tried. A certified M more than :data:`LOOSE_CERTIFICATE` above the
     sampled peak (the grid bound ran out of steps on a slow tail and a Lyapunov bound took over)
-    does not end the search: the next rates of :data:`RATE_SHRINKS` are tried until a tight one (at
-    most :data:`LOOSE_RETRIES` more), and the certified bound with the smallest r (tau, factor: those
-    of r) is kept."""
+    does not end the search: the next rates of :data:`RATE_SHRINKS` at most :data:`LOOSE_STEP` of the
+    best certificate's are tried until a tight one (at most :data:`LOOSE_RETRIES` more), and the
+    certified bound with the smallest r (tau, factor: those of r) is kept."""
     attempts: list[str] = []
     sdp = LyapunovSDP(A) if A.shape[0] <= EXACT_STATES and choice.kappa != 1.0 else None
     best: tuple[float, ExponentialBound] | None = None
     certified = 0
     for shrink in RATE_SHRINKS:
         rate = choice.rate * shrink
+        if best is not None and rate > LOOSE_STEP * best[1].requested_rate:
+            continue  # a slightly smaller rate would run out of grid steps again
         if choice.kappa == 1.0:  # M = 1 expected: no samples needed
             bound, estimate = certify_exponential_bound(A, rate, sdp), 1.0
         else:

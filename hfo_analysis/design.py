@@ -168,6 +168,10 @@ _PENALTY = 1e300
 #: Function evaluations of the bounded refinement of rho' in the Lyapunov family ...
 RATE_REFINEMENTS = 8
 
+#: ... above :data:`~hfo_analysis.certify.EXACT_STATES` states, where each SDP costs about 0.5 s at 30
+#: states and the BFGS polish refines the rate of the best gain afterwards.
+RATE_REFINEMENTS_LARGE = 4
+
 #: ... and its tolerance in log rho'.
 RATE_TOLERANCE = 1e-3
 
@@ -524,6 +528,7 @@ class _RateSearch:
     def __init__(self, problem: FOProblem, screener: _Screener, reference: float, known: float) -> None:
         self.problem, self.screener, self.reference = problem, screener, reference
         self.sdp = LyapunovSDP(problem.plant.A, problem.plant.B, max_states=None)
+        self.refinements = RATE_REFINEMENTS if problem.plant.n <= EXACT_STATES else RATE_REFINEMENTS_LARGE
         self.best = known
         self.chosen: list[_Candidate] = []
         self.values: dict[float, float] = {}
@@ -583,7 +588,7 @@ class _RateSearch:
             lambda log_rate: min(self.value(math.exp(log_rate)), _PENALTY),
             bounds=(math.log(low), math.log(high)),
             method="bounded",
-            options={"maxiter": RATE_REFINEMENTS, "xatol": RATE_TOLERANCE},
+            options={"maxiter": self.refinements, "xatol": RATE_TOLERANCE},
         )
 
 

@@ -842,8 +842,11 @@ def design_table(
     d, g = data, digits
     r_cert = bool(d["r_certified"])
     method = {"place": "pole placement", "lqr": "LQR weight sweep", "lyapunov": "Lyapunov-gain SDP"}.get(
-        d["design_method"], "best of the Lyapunov-gain SDP, LQR, gradient and pole-placement families"
+        d["design_method"], "best certified of the Lyapunov-gain SDP, LQR, gradient and pole-placement families"
     )
+    if d.get("family"):
+        family = latex_escape(d["family"]).replace("+", r"+\allowbreak{}")
+        method += rf" and their refinements, chosen: \texttt{{{family}}}"
     if not r_cert:
         how = r"$r$ not certified"
     else:

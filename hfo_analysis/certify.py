@@ -121,11 +121,14 @@ LADDER_LEVELS = 16
 GRID_STEPS = 5000
 
 #: Plants up to this many states take :class:`ExponentialSamples` in batches of SAMPLE_BATCH, with
-#: batched SVD norms.
+#: batched exact norms.
 SAMPLE_BATCH_STATES = 40
 
 #: Samples added at once by a small plant's :class:`ExponentialSamples`.
 SAMPLE_BATCH = 64
+
+#: Largest x with e^x finite in double precision (to the nearest unit below).
+LOG_FLOAT_MAX = 709.0
 
 #: Spacing, in steps h, of the samples of :class:`ExponentialSamples` beyond its first max_steps.
 SAMPLE_TAIL_FACTOR = 16
@@ -918,8 +921,8 @@ class ExponentialSamples:
     """Float samples of ||e^{A t}||_2 at times t_k, for the rate search (every plant size).
 
     One matrix exponential e^{A h} and repeated products give e^{A t_k}; the norms are power
-    iteration estimates warm-started from the previous sample (lower bounds of the norms), or SVD
-    norms in batches up to SAMPLE_BATCH_STATES states. Since
+    iteration estimates warm-started from the previous sample (lower bounds of the norms), or exact
+    norms in batches up to SAMPLE_BATCH_STATES states (:func:`_batched_norms`). Since
     ||e^{At}|| e^{rho' t} = ||e^{(A + rho' I) t}||, the same samples serve every rate rho': the
     sampled peak of a rate is a maximum over stored numbers. Samples are added lazily, in levels of
     equal spacing, until the weighted norm of the rate asked for is back at or below 1, after which
@@ -957,7 +960,7 @@ class ExponentialSamples:
         self.times: list[float] = [0.0]
 
     def _extend(self) -> bool:
-        """Add one sample (power iteration), or up to SAMPLE_BATCH of them with batched SVD norms
+        """Add one sample (power iteration), or up to SAMPLE_BATCH of them with batched exact norms
         for a small plant (a few microseconds each instead of a power iteration's Python loop), at
         the spacing of the current level."""
         if len(self.norms) > self._limit:
@@ -989,16 +992,15 @@ class ExponentialSamples:
         self._left -= count
         return True
 
-    def leading_peak(self, rate: float, count: int) -> tuple[float, float]:
-        """(max_{k <= count} ||e^{A k h}|| e^{rate k h}, its time k h): the early transient only,
-        whether or not the weighted norm has decayed by then (inf where a sample overflows)."""
-        while len(self.norms) <= count and self._extend():
-            pass
-        norms, times = np.asarray(self.norms[: count + 1]), np.asarray(self.times[: count + 1])
-        with np.errstate(over="ignore", invalid="ignore"):
-            weighted = norms * np.exp(rate * times)
-        k = int(np.argmax(weighted))
-        return float(weighted[k]), float(times[k])
+    def weighted(
+        self, rate: float, start: int = 0, stop: int | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(t_k, ||e^{A t_k}|| e^{rate t_k}) of the stored samples start <= k < stop, ``inf`` where
+        the product exceeds double precision (:func:`_times_exp`'s rule, vectorised)."""
+        times = np.asarray(self.times[start:stop])
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            exponents = np.log(np.asarray(self.norms[start:stop])) + rate * times
+            return times, np.where(exponents < LOG_FLOAT_MAX, np.exp(exponents), np.inf)
 
     def peak(self, rate: float, cap: float = math.inf) -> tuple[float, float] | None:
         """(max_k ||e^{A t_k}|| e^{rate t_k}, its time) over the samples up to the first k >= 1 whose
@@ -1013,10 +1015,7 @@ class ExponentialSamples:
                     return None
                 while len(self.norms) - k < SAMPLE_BATCH and self._extend():
                     pass
-            times = np.asarray(self.times[k:])
-            with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-                exponents = np.log(np.asarray(self.norms[k:])) + rate * times
-                weighted = np.where(exponents < 709.0, np.exp(exponents), np.inf)
+            times, weighted = self.weighted(rate, k)
             stops = np.flatnonzero(~np.isfinite(weighted) | (weighted <= SAMPLE_TAIL) | (weighted > cap))
             end = int(stops[0]) + 1 if stops.size else weighted.size
             top = int(np.argmax(weighted[:end]))
@@ -1043,7 +1042,7 @@ def _times_exp(factor: float, exponent: float) -> float:
     if factor == 0.0:
         return 0.0
     logarithm = math.log(factor) + exponent
-    return math.exp(logarithm) if logarithm < 709.0 else math.inf
+    return math.exp(logarithm) if logarithm < LOG_FLOAT_MAX else math.inf
 
 
 def _ladder(

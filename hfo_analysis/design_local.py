@@ -131,12 +131,10 @@ def _decay(A_cl: NDArray[np.float64], B: NDArray[np.float64]) -> _Decay | None:
     return _Decay(rho, float(np.linalg.eigvalsh((A_cl + A_cl.T) / 2)[-1]), gradient)
 
 
-def _local_maxima(samples: ExponentialSamples, rate: float, count: int, floor: float) -> list[tuple[float, float]]:
-    """(time, distance between its neighbours) of every local maximum of the first ``count`` + 1
-    weighted samples ||e^{A t_k}|| e^{rate t_k} that reaches ``floor``, the largest first."""
-    norms, times = np.asarray(samples.norms[: count + 1]), np.asarray(samples.times[: count + 1])
-    with np.errstate(over="ignore", invalid="ignore"):
-        weighted = norms * np.exp(rate * times)
+def _local_maxima(samples: ExponentialSamples, rate: float, floor: float) -> list[tuple[float, float]]:
+    """(time, distance between its neighbours) of every local maximum of the stored weighted samples
+    ||e^{A t_k}|| e^{rate t_k} that reaches ``floor``, the largest first."""
+    times, weighted = samples.weighted(rate)
     padded = np.concatenate([[-np.inf], weighted, [-np.inf]])
     peaks = np.flatnonzero((weighted >= padded[:-2]) & (weighted >= padded[2:]) & (weighted >= floor))
     peaks = peaks[np.argsort(-weighted[peaks], kind="stable")]
@@ -151,7 +149,7 @@ def _refined_peak(A_cl: NDArray[np.float64], rate: float, samples: ExponentialSa
     peak = samples.peak(rate)
     if peak is None:
         return None
-    candidates = _local_maxima(samples, rate, len(samples.norms) - 1, (1 - PEAK_TOLERANCE) * peak[0])[:PEAK_CANDIDATES]
+    candidates = _local_maxima(samples, rate, (1 - PEAK_TOLERANCE) * peak[0])[:PEAK_CANDIDATES]
 
     def negative(time: float) -> float:
         return -float(np.linalg.norm(scipy.linalg.expm(A_cl * time), 2)) * math.exp(rate * time)
@@ -172,7 +170,7 @@ class _Objective:
     """J(x) and its gradient for one problem (module notes)."""
 
     def __init__(self, problem: FOProblem, scale: RadiusScale, stiffness: float = math.inf) -> None:
-        self.problem, self.scale, self.stiffness = problem, scale, stiffness
+        self.scale, self.stiffness = scale, stiffness
         plant, objective = problem.plant, problem.objective
         self.A, self.B, self.Psi, self.Qu, self.Qy = plant.A, plant.B, plant.Psi, objective.Qu, objective.Qy
         self.gamma = problem.algorithm.gamma
@@ -185,7 +183,7 @@ class _Objective:
         K, ratio = x[:-1].reshape(m, n), _ratio(x[-1])
         A_cl = self.A + self.B @ K
         decay = _decay(A_cl, self.B)
-        if decay is None or not 0.0 < ratio < 1.0 or self.scale.ell < 1 or _norm(A_cl) > self.stiffness:
+        if decay is None or not 0.0 < ratio < 1.0 or _norm(A_cl) > self.stiffness:
             return _INFEASIBLE
         steps = self._q(A_cl)
         if steps is None:
@@ -270,6 +268,8 @@ def polish_gain(problem: FOProblem, K: NDArray[np.float64], rate: float, scale: 
     of its start. At most :data:`POLISH_ITERATIONS` iterations and
     :data:`POLISH_EVALUATIONS` (above EXACT_STATES states :data:`POLISH_EVALUATIONS_LARGE`)
     evaluations of J."""
+    if scale.ell < 1:  # Theorem 1 needs ell >= 1: no gain makes it apply
+        return None
     start = problem.plant.A + problem.plant.B @ K
     objective = _Objective(problem, scale, POLISH_STIFFNESS * max(_norm(start), _norm(problem.plant.A)))
     decay = _decay(start, problem.plant.B)

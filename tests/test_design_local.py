@@ -34,7 +34,7 @@ def cascade():
     return cascade_problem()
 
 
-def _point(problem, K: np.ndarray, ratio: float) -> np.ndarray:
+def _point(K: np.ndarray, ratio: float) -> np.ndarray:
     return np.concatenate([K.ravel(), [_variable(ratio)]])
 
 
@@ -44,7 +44,7 @@ def test_gradient_matches_central_differences(cascade, ratio: float) -> None:
     derivatives of L and of rho(A_K)) against central differences of J in random directions."""
     objective = _Objective(cascade, RadiusScale.of(cascade))
     K = -0.3 * cascade.plant.B.T
-    x = _point(cascade, K, ratio)
+    x = _point(K, ratio)
     point = objective(x)
     assert math.isfinite(point.value)
     rng = np.random.default_rng(1)
@@ -75,7 +75,7 @@ def test_objective_is_log_r_with_a_dense_peak(cascade) -> None:
     q = 1 - 2 * gamma * 1.0 + gamma**2 * L**2
     factor = q ** (scale.ell / 2)
     expected = peak * scale.norm_B * scale.d_U / rate * (2 - math.exp(-rate * scale.tau) + factor)
-    value = _Objective(cascade, scale)(_point(cascade, K, 0.8)).value
+    value = _Objective(cascade, scale)(_point(K, 0.8)).value
     assert math.exp(value) == pytest.approx(expected, rel=2e-3)
 
 

@@ -120,6 +120,12 @@ LADDER_LEVELS = 16
 #: Largest number of matrix products of one grid bound.
 GRID_STEPS = 5000
 
+#: The grid bound checks its pace every GRID_PACE_STEPS products and, from the second check on, gives up
+#: once the sampled settling time lies beyond GRID_PACE_MARGIN times the time it would reach in all its
+#: products at the pace of the last GRID_PACE_STEPS (the first, near the peak, are usually the shortest).
+GRID_PACE_STEPS = 1000
+GRID_PACE_MARGIN = 1.5
+
 #: Plants up to this many states take :class:`ExponentialSamples` in batches of SAMPLE_BATCH, with
 #: batched exact norms.
 SAMPLE_BATCH_STATES = 40
@@ -536,6 +542,9 @@ class ExponentialBound:
         The verified bounds lower I <= P <= kappa I (M = sqrt(kappa / lower)).
     requested_rate
         The rate that was asked for.
+    exhausted_at
+        The time where the grid bound :func:`grid_exponential_bound` ran out of products, its weighted
+        norm still above 1 (a slower tail is out of its reach); NaN when it did not run out.
     """
 
     M: float
@@ -546,6 +555,7 @@ class ExponentialBound:
     lower: float
     kappa: float
     requested_rate: float
+    exhausted_at: float = math.nan
 
 
 def _dyadic(P: NDArray[np.float64], bits: int = CERTIFICATE_BITS) -> NDArray[np.float64]:
@@ -858,6 +868,21 @@ def power_norm_estimate(
         return float(np.linalg.norm(X @ v)), v
 
 
+def norm_estimate(
+    X: NDArray[np.float64], start: NDArray[np.float64], *, tolerance: float = 1e-4
+) -> tuple[float, NDArray[np.float64]]:
+    """A float estimate of ||X||_2 and a vector to warm-start the next: up to :data:`SAMPLE_BATCH_STATES`
+    states the exact norm (:func:`_batched_norms`: LAPACK is faster there than the power iteration's
+    Python loop, and exact where clustered singular values stall it), above the power iteration
+    :func:`power_norm_estimate` from ``start`` (returned unchanged for a small X)."""
+    if X.shape[1] <= SAMPLE_BATCH_STATES:
+        with np.errstate(over="ignore", invalid="ignore"):
+            if not np.all(np.isfinite(X)):
+                return math.inf, start
+            return float(_batched_norms(X[None])[0]), start
+    return power_norm_estimate(X, start, tolerance=tolerance)
+
+
 def exponential_enclosure(A: NDArray[np.float64], h: float) -> tuple[NDArray[np.float64], float]:
     """A float matrix E and a float delta >= ||e^{A h} - E||_2, by ball arithmetic (arb_mat.exp)."""
     A = np.atleast_2d(np.asarray(A, dtype=float))
@@ -1008,6 +1033,18 @@ class ExponentialSamples:
         allowed, or a weighted norm overflows. Once the maximum exceeds ``cap`` it is returned at once
         (then only a lower bound of the sampled peak), without adding the samples the rest would need.
         The stored samples are scanned in numpy blocks; samples are added SAMPLE_BATCH at a time."""
+        scanned = self._scan(rate, cap, SAMPLE_TAIL)
+        return None if scanned is None else scanned[:2]
+
+    def settling_time(self, rate: float) -> float:
+        """The first sample time t_k > 0 with ||e^{A t_k}|| e^{rate t_k} <= 1 (an estimate of the horizon
+        the grid bound needs at this rate), ``inf`` beyond the samples."""
+        scanned = self._scan(rate, math.inf, 1.0)
+        return math.inf if scanned is None else scanned[2]
+
+    def _scan(self, rate: float, cap: float, tail: float) -> tuple[float, float, float] | None:
+        """:meth:`peak` with the scan stopped at weighted norm ``tail``, and the time it stopped (``inf``
+        when stopped by ``cap``)."""
         best, where, k = 1.0, 0.0, 1
         while best <= cap:
             if k >= len(self.norms):
@@ -1016,17 +1053,17 @@ class ExponentialSamples:
                 while len(self.norms) - k < SAMPLE_BATCH and self._extend():
                     pass
             times, weighted = self.weighted(rate, k)
-            stops = np.flatnonzero(~np.isfinite(weighted) | (weighted <= SAMPLE_TAIL) | (weighted > cap))
+            stops = np.flatnonzero(~np.isfinite(weighted) | (weighted <= tail) | (weighted > cap))
             end = int(stops[0]) + 1 if stops.size else weighted.size
             top = int(np.argmax(weighted[:end]))
             if not np.isfinite(weighted[end - 1]):
                 return None
             if weighted[top] > best:
                 best, where = float(weighted[top]), float(times[top])
-            if stops.size and weighted[end - 1] <= SAMPLE_TAIL:
-                return best, where
+            if stops.size and weighted[end - 1] <= tail:
+                return best, where, float(times[end - 1])
             k += end
-        return best, where
+        return best, where, math.inf
 
 
 def _batched_norms(stacked: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -1055,16 +1092,18 @@ def _ladder(
     sups = [math.exp(tolerance) * SAFETY]
     for level in range(LADDER_LEVELS - 1):
         F, delta = ladder[-1]
-        norm_F = spectral_norm_bound(F, power_norm_estimate(F, start, tolerance=1e-8)[0])
+        norm_F = spectral_norm_bound(F, norm_estimate(F, start, tolerance=1e-8)[0])
         norm = norm_F + delta
         sups.append(sups[-1] * max(1.0, _times_exp(norm, rate * h * 2**level)) * SAFETY)
         ladder.append((F @ F, (delta * (norm_F + norm) + product_error(F, F)) * SAFETY))
     return ladder, sups
 
 
-def _grid_bound(M: float, rate: float, certified: bool, method: str) -> ExponentialBound:
+def _grid_bound(
+    M: float, rate: float, certified: bool, method: str, exhausted_at: float = math.nan
+) -> ExponentialBound:
     """An :class:`ExponentialBound` of the grid bound (no Lyapunov matrix, no kappa)."""
-    return ExponentialBound(M, float(rate), certified, method, None, math.nan, math.nan, float(rate))
+    return ExponentialBound(M, float(rate), certified, method, None, math.nan, math.nan, float(rate), exhausted_at)
 
 
 def _second_derivative_bound(
@@ -1096,6 +1135,12 @@ def _grid_level(here: float, sups: list[float], excesses: list[float], target: f
     return level
 
 
+def _pace_reach(steps: int, now: float, before: float, max_steps: int) -> float:
+    """The time the grid bound reaches in ``max_steps`` products at the pace of its last GRID_PACE_STEPS
+    (from t = ``before`` to t = ``now`` after ``steps``)."""
+    return now + (max_steps - steps) * (now - before) / GRID_PACE_STEPS
+
+
 def grid_exponential_bound(
     A: NDArray[np.float64],
     rate: float,
@@ -1104,6 +1149,7 @@ def grid_exponential_bound(
     max_steps: int = GRID_STEPS,
     log_norm: float | None = None,
     tolerance: float = GRID_TOLERANCE,
+    settling: float | None = None,
 ) -> ExponentialBound:
     """A certified M with ||e^{At}|| <= M e^{-rate t} for all t >= 0, close to the true supremum.
 
@@ -1125,7 +1171,7 @@ def grid_exponential_bound(
       most (the bound so far) e^{rate t_{i+1}} ||rho_i||, since t_k - t_{i+1} lies in the interval
       [0, t_k] already bounded;
     * ||E_k|| is bounded by its Frobenius norm or, near the peak, by the verified
-      :func:`spectral_norm_bound` of a power-iteration estimate.
+      :func:`spectral_norm_bound` of a float estimate (:func:`norm_estimate`).
 
     The interval length H = 2^j h is the largest whose bound stays below ``estimate`` (GRID_TARGET_SLACK
     tolerances above it), so the steps are fine only near the peak.
@@ -1146,14 +1192,19 @@ def grid_exponential_bound(
         (log-norm + rate) h; the bound's relative excess over the supremum is about
         GRID_TARGET_SLACK tolerance (0.07 % to 0.2 % on the banded plants of 50 to 500 states, the
         Section VI chain and its pre-fed loops).
+    settling
+        An estimate of the time where the weighted norm falls to 1
+        (:meth:`ExponentialSamples.settling_time`): the bound gives up early, with ``exhausted_at`` the
+        time it would reach in ``max_steps`` products at its recent pace, once ``settling`` lies beyond
+        :data:`GRID_PACE_MARGIN` times that time (checked every :data:`GRID_PACE_STEPS` products).
     """
     # The loop below is one rigorous induction over the products (bound so far, propagated error,
     # current product): its state stays together in one function.
     A = np.atleast_2d(np.asarray(A, dtype=float))
     n = A.shape[0]
 
-    def failed(why: str) -> ExponentialBound:
-        return _grid_bound(math.inf, rate, False, f"grid bound of sup ||e^(At)|| e^(rho' t): {why}")
+    def failed(why: str, exhausted_at: float = math.nan) -> ExponentialBound:
+        return _grid_bound(math.inf, rate, False, f"grid bound of sup ||e^(At)|| e^(rho' t): {why}", exhausted_at)
 
     growth = (log_norm_upper(A) if log_norm is None else log_norm) + rate
     if not math.isfinite(growth):
@@ -1168,8 +1219,8 @@ def grid_exponential_bound(
     ladder, sups = _ladder(transition, error, rate, h, start, tolerance)
     target = max(1.0, (estimate or 1.0) * (1 + GRID_TARGET_SLACK * tolerance))
     shift = A + rate * np.eye(n)
-    norm_shift = (spectral_norm_bound(A, power_norm_estimate(A, start)[0]) + rate) * SAFETY
-    current, vector = np.eye(n), start
+    norm_shift = (spectral_norm_bound(A, norm_estimate(A, start)[0]) + rate) * SAFETY
+    current, vector, checkpoint = np.eye(n), start, 0.0
     here, peak, units, errors, tight, weight, drift = 1.0, 1.0, 0, 0.0, 0, 1.0, 0.0
     for steps in range(1, max_steps + 1):
         curvature = _second_derivative_bound(shift, norm_shift, rate, current, weight, drift)
@@ -1186,12 +1237,20 @@ def grid_exponential_bound(
         drift = covered * errors * SAFETY  # every error propagated over a time already bounded by covered
         here = frobenius_upper(current) * weight + drift
         if here > 1.0:
-            estimate_here, vector = power_norm_estimate(current, vector, tolerance=1e-8)
+            estimate_here, vector = norm_estimate(current, vector, tolerance=1e-8)
             if here * sups[0] > target or estimate_here * weight < 1.0:
                 here = min(here, spectral_norm_bound(current, estimate_here) * weight + drift)
                 tight += 1
         if not math.isfinite(here):
             return failed("a bound is not finite")
+        if settling is not None and steps % GRID_PACE_STEPS == 0:
+            reach, checkpoint = _pace_reach(steps, units * h, checkpoint, max_steps), units * h
+            if steps > GRID_PACE_STEPS and settling > GRID_PACE_MARGIN * reach:
+                why = (
+                    f"at its pace the sampled settling time t = {settling:.4g} is out of reach ({steps} products "
+                    f"to t = {units * h:.4g}, at most {max_steps})"
+                )
+                return failed(why, reach)
         peak = max(peak, min(coarse, max(previous, here) + excesses[level]))
         target = max(target, peak)
         if here <= 1.0:
@@ -1204,11 +1263,16 @@ def grid_exponential_bound(
                 "products and norms with rigorous floating-point error bounds, between grid points "
                 "the chord bound or e^((log-norm + rho') h); certified",
             )
-    return failed(f"the weighted norm is still above 1 after {max_steps} products (t = {units * h:.4g})")
+    return failed(f"the weighted norm is still above 1 after {max_steps} products (t = {units * h:.4g})", units * h)
 
 
 def certify_exponential_bound(
-    A: NDArray[np.float64], rate: float, sdp: LyapunovSDP | None = None, *, estimate: float | None = None
+    A: NDArray[np.float64],
+    rate: float,
+    sdp: LyapunovSDP | None = None,
+    *,
+    estimate: float | None = None,
+    settling: float | None = None,
 ) -> ExponentialBound:
     """A verified bound ||e^{At}|| <= M e^{-rate'' t} for all t >= 0, rate'' <= rate (Theorem 1's exponential bound).
 
@@ -1224,21 +1288,22 @@ def certify_exponential_bound(
     :func:`lyapunov_equation_bound` is the fall-back; no SDP, nothing of size n^4.
 
     ``A``, ``rate`` and ``sdp`` (small plants only) are those of :func:`certify_lyapunov_bound`;
-    ``estimate``, a float estimate of sup_t ||e^{At}|| e^{rate t}, sizes the grid steps.
+    ``estimate``, a float estimate of sup_t ||e^{At}|| e^{rate t}, sizes the grid steps; ``settling``
+    (:meth:`ExponentialSamples.settling_time`) lets the grid bound give up early on a tail it cannot reach.
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     if A.shape[0] <= EXACT_STATES:
         identity = _identity_bound(A, rate)
         if identity is not None:
             return identity
-        grid = grid_exponential_bound(A, rate, estimate=estimate)
+        grid = grid_exponential_bound(A, rate, estimate=estimate, settling=settling)
         if grid.certified and estimate is not None and grid.M <= estimate * (1 + LYAPUNOV_WORTHWHILE):
             return grid  # sqrt(kappa) >= sup_t ||e^{At}|| e^{rate t} >= estimate: no SDP can win more
         lyapunov = certify_lyapunov_bound(A, rate, sdp)
         certified = [bound for bound in (grid, lyapunov) if bound.certified]
         if certified:
-            return min(certified, key=lambda bound: bound.M)
-        return replace(lyapunov, method=f"{lyapunov.method}; {grid.method}")
+            return replace(min(certified, key=lambda bound: bound.M), exhausted_at=grid.exhausted_at)
+        return replace(lyapunov, method=f"{lyapunov.method}; {grid.method}", exhausted_at=grid.exhausted_at)
     log_norm = log_norm_upper(A)
     identity_rate = -log_norm
     if identity_rate >= rate * (1 - FLOAT_IDENTITY_BACKOFF):
@@ -1254,13 +1319,21 @@ def certify_exponential_bound(
             1.0,
             float(rate),
         )
-    bound = grid_exponential_bound(A, rate, estimate=estimate, log_norm=log_norm)
+    bound = grid_exponential_bound(A, rate, estimate=estimate, log_norm=log_norm, settling=settling)
     if bound.certified:
         return bound
     fallback = lyapunov_equation_bound(A, rate)
     if fallback.certified:
         return ExponentialBound(
-            fallback.value, float(rate), True, fallback.method, None, math.nan, math.nan, float(rate)
+            fallback.value,
+            float(rate),
+            True,
+            fallback.method,
+            None,
+            math.nan,
+            math.nan,
+            float(rate),
+            bound.exhausted_at,
         )
     return replace(bound, method=f"{bound.method}; {fallback.method}")
 

@@ -675,37 +675,77 @@ def _certify_choice(
     The sampled peak at each rate sizes the grid bound's steps; one Lyapunov SDP (small plants) is
     compiled once for every rate tried. A certified M more than :data:`LOOSE_CERTIFICATE` above the
     sampled peak (the grid bound ran out of steps on a slow tail and a Lyapunov bound took over)
-    does not end the search: the next rates of :data:`RATE_SHRINKS` at most :data:`LOOSE_STEP` of the
-    best certificate's are tried until a tight one (at most :data:`LOOSE_RETRIES` more), and the
-    certified bound with the smallest r (tau, factor: those of r) is kept."""
+    does not end the search: smaller rates are tried until a tight one (at most :data:`LOOSE_RETRIES`
+    more certificates), and the certified bound with the smallest r (tau, factor: those of r) is kept.
+    The next rate is :func:`_next_rate`'s."""
     attempts: list[str] = []
     sdp = LyapunovSDP(A) if A.shape[0] <= EXACT_STATES and choice.kappa != 1.0 else None
     best: tuple[float, ExponentialBound] | None = None
-    certified = 0
-    for shrink in RATE_SHRINKS:
-        rate = choice.rate * shrink
-        if best is not None and rate > LOOSE_STEP * best[1].requested_rate:
-            continue  # a slightly smaller rate would run out of grid steps again
+    certified, rate = 0, choice.rate
+    for _ in RATE_SHRINKS:
         if choice.kappa == 1.0:  # M = 1 expected: no samples needed
             bound, estimate = certify_exponential_bound(A, rate, sdp), 1.0
         else:
             peak = samples.peak(rate)
             estimate = None if peak is None else peak[0]
-            bound = certify_exponential_bound(A, rate, sdp, estimate=estimate)
-        if not bound.certified:
+            settling = samples.settling_time(rate) if estimate is not None else None
+            bound = certify_exponential_bound(A, rate, sdp, estimate=estimate, settling=settling)
+        if bound.certified:
+            value = float(radius_formula(bound.M, 1.0, 1.0, bound.rate, tau, factor, math.exp))
+            if best is None or value < best[0]:
+                best = (value, bound)
+            certified += 1
+            if estimate is not None and bound.M <= (1 + LOOSE_CERTIFICATE) * estimate or certified > LOOSE_RETRIES:
+                break
+            against = "an unsampled peak" if estimate is None else f"the sampled {estimate:.6g}"
+            attempts.append(f"rho' = {rate:.6g}: certified M = {bound.M:.6g} may be loose against {against}")
+        else:
             attempts.append(f"rho' = {rate:.6g}: {bound.method}")
-            continue
-        value = float(radius_formula(bound.M, 1.0, 1.0, bound.rate, tau, factor, math.exp))
-        if best is None or value < best[0]:
-            best = (value, bound)
-        certified += 1
-        if estimate is not None and bound.M <= (1 + LOOSE_CERTIFICATE) * estimate or certified > LOOSE_RETRIES:
+        following = _next_rate(choice.rate, rate, bound, samples, best is not None)
+        if following is None:
             break
-        against = "an unsampled peak" if estimate is None else f"the sampled {estimate:.6g}"
-        attempts.append(f"rho' = {rate:.6g}: certified M = {bound.M:.6g} may be loose against {against}")
+        rate = following
     if best is None:
         return certify_exponential_bound(A, choice.rate, sdp), attempts
     return best[1], attempts
+
+
+#: After the grid bound ran out of products at a time T, the next rate's sampled settling time must be
+#: at most REACH_FRACTION T (the grid's steps are about as long at nearby rates).
+REACH_FRACTION = 0.9
+
+
+def _next_rate(
+    chosen: float, rate: float, bound: ExponentialBound, samples: ExponentialSamples, any_certified: bool
+) -> float | None:
+    """The rate after an uncertified or loose certificate at ``rate``, or None when none is left.
+
+    If the grid bound ran out of products at a time T, the largest rate <= :data:`LOOSE_STEP` ``rate``
+    whose sampled settling time (:meth:`~hfo_analysis.certify.ExponentialSamples.settling_time`) fits
+    :data:`REACH_FRACTION` T (bisection: the settling time does not decrease with the rate), so the next
+    attempt reaches its tail; otherwise (or if even RATE_SHRINKS[-1] ``chosen`` does not fit) the next of
+    :data:`RATE_SHRINKS` ``chosen`` below ``rate``, at most LOOSE_STEP ``rate`` once a certificate
+    exists (a slightly smaller rate would run out of grid steps again).
+    """
+    ceiling = LOOSE_STEP * rate if any_certified else rate * (1 - 1e-12)
+    lowest = RATE_SHRINKS[-1] * chosen
+    if math.isfinite(bound.exhausted_at):
+        reach = REACH_FRACTION * bound.exhausted_at
+        high = min(LOOSE_STEP * rate, ceiling)
+        if samples.settling_time(high) <= reach:
+            return high
+        if high > lowest and samples.settling_time(lowest) <= reach:
+            low = lowest
+            for _ in range(REACH_BISECTIONS):
+                middle = math.sqrt(low * high)
+                low, high = (middle, high) if samples.settling_time(middle) <= reach else (low, middle)
+            return low
+    smaller = [shrink * chosen for shrink in RATE_SHRINKS if shrink * chosen <= ceiling]
+    return max(smaller) if smaller else None
+
+
+#: Bisection steps of :func:`_next_rate` (relative resolution 2^-10 of log(high / low)).
+REACH_BISECTIONS = 10
 
 
 def sampled_peak_from(samples: ExponentialSamples, bound: ExponentialBound) -> SampledPeak:

@@ -11,6 +11,7 @@ import pytest
 import scipy.linalg
 
 from hfo_analysis.certify import (
+    ExponentialSamples,
     LyapunovSDP,
     arb_upper,
     as_fmpq_mat,
@@ -28,6 +29,7 @@ from hfo_analysis.certify import (
     is_positive_semidefinite_exact,
     log_norm_upper,
     lyapunov_equation_bound,
+    norm_estimate,
     spectral_norm_bound,
     spectral_norm_upper,
     sqrt_upper,
@@ -365,6 +367,65 @@ def test_large_plant_certificate_takes_no_sdp_and_is_sound() -> None:
     bound = certify_exponential_bound(A, 0.4 * rho)
     assert bound.certified and bound.P is None
     assert _sampled_sup(A, bound.rate, t_max=40.0, points=801) <= bound.M
+
+
+@pytest.mark.parametrize("n", [5, 30, 41])
+def test_norm_estimate_matches_the_svd(n: int) -> None:
+    """Exact (Gram eigenvalues) up to SAMPLE_BATCH_STATES = 40 states, power iteration above: against
+    numpy's SVD, on a matrix whose two top singular values nearly coincide (power iteration stalls)."""
+    rng = np.random.default_rng(n)
+    U, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    V, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    X = U @ np.diag(np.r_[3.0, 3.0 - 1e-6, rng.uniform(0.1, 2.0, n - 2)]) @ V.T
+    value, _ = norm_estimate(X, rng.normal(size=n), tolerance=1e-8)
+    exact = float(np.linalg.svd(X, compute_uv=False)[0])
+    assert value == pytest.approx(exact, rel=1e-12 if n <= 40 else 1e-6)
+    assert norm_estimate(np.full((3, 3), np.inf), np.ones(3))[0] == math.inf
+
+
+def _oscillators(count: int, damping: float, seed: int = 0) -> np.ndarray:
+    """``count`` lightly damped 2 x 2 oscillators (frequencies 1-3), mixed by a non-orthogonal basis."""
+    blocks = [
+        np.array([[-damping * (1 + k / count), 2.0 * (1 + k / 3)], [-0.4, -damping * (1 + k / count)]])
+        for k in range(count)
+    ]
+    T = np.eye(2 * count) + 0.1 * np.random.default_rng(seed).standard_normal((2 * count, 2 * count))
+    return T @ scipy.linalg.block_diag(*blocks) @ np.linalg.inv(T)
+
+
+def test_settling_time_is_the_first_sample_time_at_or_below_one() -> None:
+    """Against a direct evaluation of ||expm(A t_k)|| e^{rate t_k} (SVD) at the samples' own times."""
+    A = _oscillators(3, 0.05)
+    rho = float(-np.max(np.linalg.eigvals(A).real))
+    samples = ExponentialSamples(A, 0.05)
+    for ratio in (0.5, 0.9):
+        rate = ratio * rho
+        settling = samples.settling_time(rate)
+        times = np.array(samples.times)
+        index = int(np.flatnonzero(times == settling)[0])
+        weighted = [
+            float(np.linalg.norm(scipy.linalg.expm(A * t), 2)) * math.exp(rate * t) for t in times[1 : index + 1]
+        ]
+        assert weighted[-1] <= 1.0 + 1e-9 and all(value > 1.0 - 1e-9 for value in weighted[:-1])
+    assert samples.settling_time(0.9 * rho) > samples.settling_time(0.5 * rho)
+
+
+def test_grid_bound_gives_up_early_on_a_tail_out_of_reach() -> None:
+    """At rho' = 0.99 rho of lightly damped oscillators the tail needs far more than 3000 products: with
+    the sampled settling time the bound stops at its second pace check, and the time it predicts to
+    reach lies within a factor 2 of where the full run of its 3000 products does end."""
+    A = _oscillators(4, 0.01)
+    rho = float(-np.max(np.linalg.eigvals(A).real))
+    rate = 0.99 * rho
+    samples = ExponentialSamples(A, 0.05)
+    settling = samples.settling_time(rate)
+    times, weighted = samples.weighted(rate)
+    estimate = float(np.max(weighted[times <= settling]))
+    full = grid_exponential_bound(A, rate, estimate=estimate, max_steps=3000)
+    early = grid_exponential_bound(A, rate, estimate=estimate, max_steps=3000, settling=settling)
+    assert not full.certified and not early.certified and "out of reach" in early.method
+    assert math.isfinite(full.exhausted_at) and settling > full.exhausted_at
+    assert 0.5 * full.exhausted_at <= early.exhausted_at <= 2.0 * full.exhausted_at
 
 
 def test_lyapunov_equation_bound_is_sound() -> None:

@@ -455,3 +455,37 @@ def test_a_loose_certificate_on_a_slow_tail_is_retried_at_a_smaller_rate() -> No
         return radius_formula(M, 1.0, 1.0, rate, tau, factor, math.exp)
 
     assert r(bound.M, bound.rate) < 0.5 * r(first.M, first.rate)
+
+
+def test_after_the_grid_bound_ran_out_the_next_rate_reaches_its_tail() -> None:
+    """_next_rate after a grid bound that ran out at T: the largest rate whose settling time (found here
+    by a dense scan of rates over the same samples) fits REACH_FRACTION T, and the grid bound at that rate
+    is certified within 1 % of the dense sampled peak."""
+    from dataclasses import replace
+
+    from hfo_analysis.certify import ExponentialSamples, grid_exponential_bound
+    from hfo_analysis.constants import LOOSE_STEP, REACH_FRACTION, _next_rate
+
+    blocks = [np.array([[-0.01 * (1 + k / 4), 2.0 * (1 + k / 3)], [-0.4, -0.01 * (1 + k / 4)]]) for k in range(4)]
+    T = np.eye(8) + 0.1 * np.random.default_rng(0).standard_normal((8, 8))
+    A = T @ scipy.linalg.block_diag(*blocks) @ np.linalg.inv(T)
+    rho = spectral_info(A).rho
+    samples = ExponentialSamples(A, 0.05)
+    failed = grid_exponential_bound(A, 0.99 * rho, max_steps=3000)
+    assert not failed.certified and math.isfinite(failed.exhausted_at)
+    following = _next_rate(0.99 * rho, 0.99 * rho, failed, samples, False)
+    reach = REACH_FRACTION * failed.exhausted_at
+    dense = [
+        rate for rate in np.linspace(0.5 * rho, LOOSE_STEP * 0.99 * rho, 120) if samples.settling_time(rate) <= reach
+    ]
+    assert samples.settling_time(following) <= reach and following >= max(dense)
+    bound = grid_exponential_bound(A, following, max_steps=3000)
+    times = np.linspace(0.0, failed.exhausted_at, 20001)
+    step = scipy.linalg.expm((A + following * np.eye(8)) * times[1])
+    power, peak = np.eye(8), 1.0
+    for _ in times[1:]:
+        power = step @ power
+        peak = max(peak, float(np.linalg.norm(power, 2)))
+    assert bound.certified and peak <= bound.M <= 1.01 * peak
+    # without a run-out time, the next of RATE_SHRINKS
+    assert _next_rate(rho, rho, replace(failed, exhausted_at=math.nan), samples, False) == 0.99 * rho

@@ -75,6 +75,12 @@ __all__ = [
     "ExponentialSamples",
     "grid_exponential_bound",
     "dc_gain_enclosure",
+    "arb_matrix",
+    "arb_split",
+    "arb_norm_upper",
+    "arb_symmetric_split",
+    "arb_eigenvalue_lower",
+    "generalized_eigenvalue_upper",
 ]
 
 #: Working precision (bits) of the ball arithmetic used for outward-rounded bounds.
@@ -861,17 +867,93 @@ def power_norm_estimate(
 def exponential_enclosure(A: NDArray[np.float64], h: float) -> tuple[NDArray[np.float64], float]:
     """A float matrix E and a float delta >= ||e^{A h} - E||_2, by ball arithmetic (arb_mat.exp)."""
     A = np.atleast_2d(np.asarray(A, dtype=float))
-    n = A.shape[0]
     with flint.ctx.workprec(ENCLOSURE_PRECISION):
-        ball = (flint.arb_mat(n, n, A.ravel().tolist()) * flint.arb(h)).exp()
-        entries = ball.entries()
-        middle = np.array([float(entry.mid()) for entry in entries]).reshape(n, n)
-        radii = np.array([float(entry.rad()) for entry in entries]).reshape(n, n)
-    if not (np.all(np.isfinite(middle)) and np.all(np.isfinite(radii))):
+        middle, deviation = arb_split((arb_matrix(A) * flint.arb(h)).exp())
+    if not (np.all(np.isfinite(middle)) and np.all(np.isfinite(deviation))):
         return middle, math.inf
-    # |exp - middle| <= rad + |mid - float(mid)| <= rad + u |middle| (+ the rounding of rad itself)
-    deviation = radii * (1 + 4 * UNIT_ROUNDOFF) + UNIT_ROUNDOFF * np.abs(middle)
     return middle, frobenius_upper(deviation) * SAFETY
+
+
+# -- ball-arithmetic matrices ----------------------------------------------------------------------
+
+
+def arb_matrix(matrix: NDArray[np.float64]) -> flint.arb_mat:
+    """The float matrix (a vector as a column) as a ball matrix with zero radii (binary floats are exact)."""
+    matrix = np.asarray(matrix, dtype=float)
+    matrix = matrix[:, None] if matrix.ndim == 1 else np.atleast_2d(matrix)
+    return flint.arb_mat(matrix.shape[0], matrix.shape[1], matrix.ravel().tolist())
+
+
+def arb_split(ball: flint.arb_mat) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Float matrices (middle, deviation) with |x - middle| <= deviation entrywise for every x in the ball matrix.
+
+    middle is the nearest float to each ball's centre, so |x - middle| <= rad + u |middle| (+ the rounding of
+    rad itself); non-finite balls give non-finite entries.
+    """
+    entries = ball.entries()
+    shape = (ball.nrows(), ball.ncols())
+    middle = np.array([float(entry.mid()) for entry in entries]).reshape(shape)
+    radii = np.array([float(entry.rad()) for entry in entries]).reshape(shape)
+    return middle, radii * (1 + 4 * UNIT_ROUNDOFF) + UNIT_ROUNDOFF * np.abs(middle) + 2 * math.ulp(0.0)
+
+
+def arb_norm_upper(ball: flint.arb_mat) -> float:
+    """A float >= ||x||_2 for every matrix x in the ball matrix (the Euclidean norm for a column).
+
+    ||x|| <= ||middle|| + ||x - middle||_F: :func:`spectral_norm_bound` of the middle (verified near its SVD
+    norm) plus the Frobenius norm of the deviations of :func:`arb_split`; ``inf`` for a non-finite ball.
+    """
+    middle, deviation = arb_split(ball)
+    if not (np.all(np.isfinite(middle)) and np.all(np.isfinite(deviation))):
+        return math.inf
+    estimate = float(np.linalg.norm(middle, 2)) if min(middle.shape) > 1 else None
+    return (spectral_norm_bound(middle, estimate) + frobenius_upper(deviation)) * SAFETY
+
+
+def arb_symmetric_split(ball: flint.arb_mat) -> tuple[NDArray[np.float64], float]:
+    """(S, radius): an exactly symmetric float S and a float radius >= ||x - S||_2 for every symmetric x in the
+    square ball matrix (the upper triangle's balls, mirrored: a symmetric x has x_ji = x_ij)."""
+    middle, deviation = arb_split(ball)
+    mirror = np.triu(middle) + np.triu(middle, 1).T, np.triu(deviation) + np.triu(deviation, 1).T
+    return mirror[0], frobenius_upper(mirror[1]) if np.all(np.isfinite(mirror[1])) else math.inf
+
+
+def arb_eigenvalue_lower(ball: flint.arb_mat) -> float:
+    """A float <= lambda_min(x) for every symmetric x in the square ball matrix (``-inf`` if none is verified)."""
+    S, radius = arb_symmetric_split(ball)
+    if not (math.isfinite(radius) and np.all(np.isfinite(S))):
+        return -math.inf
+    return symmetric_bounds_float(S, radius, need="low")[0]
+
+
+#: Relative inflations of a generalised eigenvalue estimate tried by :func:`generalized_eigenvalue_upper`.
+GENERALIZED_INFLATIONS = (1e-10, 1e-7, 1e-4, 1e-1)
+
+
+def generalized_eigenvalue_upper(S: flint.arb_mat, K: flint.arb_mat) -> float:
+    """A float t >= lambda_max(K^-1 S) for every symmetric S and symmetric positive definite K in the balls.
+
+    t slightly above the float estimate (``scipy.linalg.eigh(S, K)``) is verified by t K - S > 0
+    (:func:`is_positive_definite_float` with the ball radii): then x^T S x < t x^T K x for every x, so
+    every eigenvalue of K^-1 S (real: K^-1/2 S K^-1/2 is symmetric) is below t. So ||K^-1/2 F||^2 <= t for
+    S = F F^T without the square root of K. ``inf`` if no inflation is verified.
+    """
+    S_mid, _ = arb_symmetric_split(S)
+    K_mid, _ = arb_symmetric_split(K)
+    if not (np.all(np.isfinite(S_mid)) and np.all(np.isfinite(K_mid))):
+        return math.inf
+    try:
+        estimate = max(float(scipy.linalg.eigh(S_mid, K_mid, eigvals_only=True)[-1]), 0.0)
+    except (np.linalg.LinAlgError, ValueError):
+        return math.inf
+    floor = float(np.max(np.abs(S_mid))) / max(float(np.max(np.abs(K_mid))), math.ulp(0.0)) + math.ulp(0.0)
+    for inflation in GENERALIZED_INFLATIONS:
+        t = (estimate + inflation * floor) * (1 + inflation)
+        with flint.ctx.workprec(ARB_PRECISION):
+            middle, radius = arb_symmetric_split(K * flint.arb(t) - S)
+        if math.isfinite(radius) and is_positive_definite_float(middle, radius):
+            return t
+    return math.inf
 
 
 def lyapunov_equation_bound(A: NDArray[np.float64], rate: float) -> CertifiedBound:

@@ -666,6 +666,11 @@ class Polytope(InputSet):
         points = HalfspaceIntersection(halfspaces, center).intersections
         return np.unique(np.round(points, 12), axis=0)
 
+    def exact_vertices(self) -> list[list[flint.fmpq]] | None:
+        """Every vertex in exact rationals (the feasible basic solutions of the m-subsets of faces), or None
+        above :data:`EXACT_VERTEX_SUBSETS` subsets."""
+        return _ExactFaces(self.G, self.h).vertices()
+
     def certified_diameter(self) -> DiameterBracket:
         """lower <= d_U <= upper verified in exact rationals (:func:`certified_polytope_diameter`)."""
         return self._certified_diameter

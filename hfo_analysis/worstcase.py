@@ -38,9 +38,16 @@ The upper bound
     (sigma_min(A) - a); every norm is capped by its maximum over U, and a single input gets a scalar
     maximisation over the loop gain (:func:`_single_input_bound`). With the ``measured`` sampling the
     branch-and-bound over s = F z of :mod:`hfo_analysis.worstcase_measured` (exact affine pieces of the
-    fixed point per cell, a Lagrangian dual bound per piece) replaces it when smaller. Floating point
-    throughout: an ESTIMATE of an upper bound, not certified (``certified`` is False and the method
-    says so; rigorous versions would need the per-cell duals and SVDs in ball arithmetic).
+    fixed point per cell, a Lagrangian dual bound per piece) replaces it when smaller.
+Certification
+    The norm-bounded analysis is CERTIFIED where its ingredients can be verified
+    (:func:`~hfo_analysis.worstcase_bound.certified_ingredients`: the data's derived matrices in ball
+    arithmetic, sigma_min(A) >= 1 / ||A^-1||, the K0^-1/2 norms as verified generalised eigenvalue bounds,
+    u_tilde enclosed by its verified KKT conditions, maxima over U's exact vertices), combined in exact
+    rationals and rounded up; ``certified`` is then True and the method says CERTIFIED. The single-input
+    and the branch-and-bound bounds are floating-point ESTIMATES of an upper bound (their methods say so);
+    when one of them is the smallest, the certified norm-bounded bound is still reported
+    (``certified_value``, JSON ``error_upper_certified_value``).
 """
 
 from __future__ import annotations
@@ -50,6 +57,7 @@ import math
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from fractions import Fraction
 from typing import Any
 
 import casadi as ca
@@ -57,6 +65,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
+from .certify import float_up
 from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
 from .lti import dc_gain, is_hurwitz, steady_state
@@ -64,8 +73,8 @@ from .margins import complex_stability_radius
 from .model import HybridFO, Sampling, Semantics, parse_semantics
 from .problem import FOProblem, Perturbation
 from .serialise import json_key, to_json
-from .sets import Box, InputSet
-from .variational import max_over_set, polytope_faces, solve_vi
+from .variational import solve_vi
+from .worstcase_bound import Ingredients, certified_ingredients, float_ingredients
 from .worstcase_measured import BranchAndBound
 from .worstcase_unique import UniqueNLP, set_kkt
 
@@ -148,105 +157,20 @@ def fixed_point_error(
 class UpperBound:
     """An upper bound of the worst asymptotic error (``inf`` when the analysis gives none); ``point`` is the
     (u, x) where the measured branch-and-bound's best cell peaks (a start for the search), else None, and
-    ``search`` that branch-and-bound (resumable: :func:`refined_upper_bound`) when its bound is the value."""
+    ``search`` that branch-and-bound (resumable: :func:`refined_upper_bound`) when its bound is the value.
+    ``certified`` is True when ``value`` is verified rigorously; ``certified_value`` is the smallest certified
+    bound (``value`` itself when certified, else a larger one or None) and ``certified_method`` says how."""
 
     value: float
     certified: bool
     method: str
     point: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
     search: BranchAndBound | None = None
+    certified_value: float | None = None
+    certified_method: str = ""
 
 
-#: Largest number of active sets whose face projectors the upper bound enumerates.
-ACTIVE_SET_LIMIT = 4096
-
-
-def _face_projectors(input_set: InputSet, K0: NDArray[np.float64]) -> list[NDArray[np.float64]] | None:
-    """The K0-orthogonal projectors P_S = I - K0^-1 G_S^T (G_S K0^-1 G_S^T)^-1 G_S onto the faces' directions.
-
-    For a polyhedral U the K0-projection is piecewise affine with these Jacobians, so
-    Pi(w1) - Pi(w2) = (sum_S theta_S P_S)(w1 - w2), a convex combination (mean value theorem along the
-    segment). Box: one per set of fixed coordinates; polytope: one per independent set of at most m faces.
-    None for a ball or above :data:`ACTIVE_SET_LIMIT` sets.
-    """
-    faces = polytope_faces(input_set)
-    if faces is None:
-        return None
-    G = faces[0] if not isinstance(input_set, Box) else np.eye(input_set.dim)
-    m = G.shape[1]
-    if sum(math.comb(G.shape[0], size) for size in range(m + 1)) > ACTIVE_SET_LIMIT:
-        return None
-    inverse = np.linalg.inv(K0)
-    projectors = []
-    for size in range(m + 1):
-        for active in itertools.combinations(range(G.shape[0]), size):
-            G_s = G[list(active)]
-            if size and np.linalg.matrix_rank(G_s) < size:
-                continue
-            gram = G_s @ inverse @ G_s.T
-            projectors.append(np.eye(m) - inverse @ G_s.T @ np.linalg.solve(gram, G_s) if size else np.eye(m))
-    return projectors
-
-
-@dataclass(frozen=True)
-class _Ingredients:
-    """The floating-point numbers the norm-bounded analysis combines (:func:`_combine`).
-
-    ``e`` is the gradient's perturbation: H_hat u (pre/post-jump) or z = x - x_u (measured, through Psi).
-    """
-
-    sigma: float  # sigma_min(A)
-    x_norm: float  # ||x_tilde||
-    u_norm: float  # ||u_tilde||
-    u_max: float  # max ||u|| over U
-    x_max: float  # max ||A^-1 B u|| over U
-    d_max: float  # max ||A^-1 B (u - u_tilde)|| over U
-    du_per_e: float  # ||u - u_tilde|| <= du_per_e ||e||
-    dx_per_e: float  # ||A^-1 B (u - u_tilde)|| <= dx_per_e ||e||
-    feedback: float  # measured: ||x - x_tilde|| <= feedback ||s|| / (1 - a / sigma) (inf when not available)
-
-
-def _ingredients(problem: FOProblem, sampling: Sampling) -> _Ingredients:
-    plant, objective = problem.plant, problem.objective
-    H = problem.H
-    T = -steady_state(plant.A, plant.B)
-    K0 = objective.Qu + H.T @ objective.Qy @ H
-    K0 = (K0 + K0.T) / 2
-    eigenvalues, vectors = np.linalg.eigh(K0)
-    root_inverse = vectors @ np.diag(eigenvalues**-0.5) @ vectors.T
-    feed = H.T @ objective.Qy @ (plant.Psi if sampling is Sampling.MEASURED else np.eye(plant.p))
-    coupling = float(np.linalg.norm(root_inverse @ feed, 2))  # ||u - u_tilde||_K0 <= coupling ||e||
-    du, dx, feedback = (
-        float(eigenvalues[0] ** -0.5) * coupling,
-        float(np.linalg.norm(T @ root_inverse, 2)) * coupling,
-        math.inf,
-    )
-    projectors = _face_projectors(problem.input_set, K0)
-    if projectors is not None:
-        # u - u_tilde = -J K0^-1 feed e with J in the convex hull of the P_S: norms are convex in J
-        response = np.linalg.solve(K0, feed)
-        du = min(du, max(float(np.linalg.norm(P @ response, 2)) for P in projectors))
-        dx = min(dx, max(float(np.linalg.norm(T @ P @ response, 2)) for P in projectors))
-        if sampling is Sampling.MEASURED:
-            # x - x_tilde = z - T (u - u_tilde) = (I + T J K0^-1 feed) z and z = -(A + A_hat)^-1 s with
-            # ||s|| <= a ||x_u|| + b ||u||: ||(I + T J K0^-1 feed) A^-1|| ||s|| / (1 - a / sigma) bounds it
-            inverse = np.linalg.inv(plant.A)
-            feedback = max(float(np.linalg.norm(inverse + T @ (P @ (response @ inverse)), 2)) for P in projectors)
-    x_tilde, u_tilde = problem.optimum.x, problem.optimum.u
-    return _Ingredients(
-        sigma=float(np.linalg.svd(plant.A, compute_uv=False)[-1]),
-        x_norm=float(np.linalg.norm(x_tilde)),
-        u_norm=float(np.linalg.norm(u_tilde)),
-        u_max=max_over_set(problem.input_set, np.eye(plant.m), np.zeros(plant.m)),
-        x_max=max_over_set(problem.input_set, T, np.zeros(plant.n)),
-        d_max=max_over_set(problem.input_set, T, T @ u_tilde),
-        du_per_e=du,
-        dx_per_e=dx,
-        feedback=feedback,
-    )
-
-
-def _combine(k: _Ingredients, a: float, b: float, h: float, sampling: Sampling) -> float:
+def _combine(k: Ingredients, a: float, b: float, h: float, sampling: Sampling) -> float:
     """The bound from the ingredients, with every cap that U gives.
 
     u - u_tilde is the K0-projection's displacement, so ||u - u_tilde|| <= du ||e|| and
@@ -268,14 +192,15 @@ def _combine(k: _Ingredients, a: float, b: float, h: float, sampling: Sampling) 
             constant = a * (k.x_norm if x_loop else k.x_max) + b * (k.u_norm if u_loop else k.u_max)
             candidates.append(constant / (gap - slope))
     z = min(candidates)
-    return min(min(k.dx_per_e * z, k.d_max) + z, k.feedback * k.sigma * z)
+    bound = min(k.dx_per_e * z, k.d_max) + z
+    return min(bound, k.feedback * k.sigma * z) if k.feedback < math.inf else bound
 
 
 #: Grid of the loop gain kappa in the single-input bound (refined around the best point).
 KAPPA_GRID = 4001
 
 
-def _single_input_bound(problem: FOProblem, k: _Ingredients, a: float, b: float, h: float, sampling: Sampling) -> float:
+def _single_input_bound(problem: FOProblem, k: Ingredients, a: float, b: float, h: float, sampling: Sampling) -> float:
     """m = 1: the bound as a scalar maximisation over the loop gain.
 
     With x_u = -T u, z = x - x_u = u q where q = (A + A_hat)^-1 (A_hat T - B_hat), ||q|| <= rho =
@@ -334,31 +259,71 @@ def error_upper_bound(
     problem: FOProblem, a: float, b: float, h: float, sampling: Sampling, target: float = 0.0
 ) -> UpperBound:
     """An upper bound of the worst asymptotic error: the norm-bounded analysis (module notes,
-    :func:`_combine`), and with the ``measured`` sampling the smaller of it and the branch-and-bound
-    over s = F z (:func:`~hfo_analysis.worstcase_measured.measured_upper_bound`, stopped at ``target``).
+    :func:`_combine`), for a single input the smaller of it and the loop-gain maximisation
+    (:func:`_single_input_bound`), and with the ``measured`` sampling the smaller of it and the
+    branch-and-bound over s = F z (:func:`~hfo_analysis.worstcase_measured.measured_upper_bound`, stopped at
+    ``target``).
 
-    Floating-point arithmetic: an estimate of an upper bound, not certified.
+    The norm-bounded analysis is evaluated in floating point (an estimate) and with rigorous ingredients
+    (:func:`~hfo_analysis.worstcase_bound.certified_ingredients`) combined in exact rationals (certified).
+    The certified value replaces the estimate when it is within :data:`ROUNDING_SLACK` of it (the same bound,
+    rounding apart); otherwise (u_tilde not enclosed, say) both are kept. ``value`` is the smallest bound,
+    ``certified`` says whether it is the certified one, and ``certified_value`` is the certified bound
+    whichever is smallest (None when it cannot be verified). The single-input and branch-and-bound bounds are
+    floating-point estimates.
     """
-    ingredients = _ingredients(problem, sampling)
-    if a >= ingredients.sigma:
+    estimate = float_ingredients(problem, sampling)
+    if a >= estimate.sigma:
         return UpperBound(math.inf, False, "no bound: delta_A >= sigma_min(A)")
-    value = _combine(ingredients, a, b, h, sampling)
+    value = _combine(estimate, a, b, h, sampling)
+    certified = _certified_norm_bound(problem, a, b, h, sampling)
+    if certified is not None and certified[0] <= value * (1 + ROUNDING_SLACK):
+        bound = UpperBound(certified[0], True, f"{NORM_BOUNDED}; {certified[1]}", None, None, *certified)
+    else:
+        bound = UpperBound(value, False, NORM_BOUNDED + ESTIMATE, None, None, *(certified or (None, "")))
     if problem.plant.m == 1:
-        value = min(value, _single_input_bound(problem, ingredients, a, b, h, sampling))
-    method = "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||, capped by U)"
-    bound = UpperBound(value, False, method + ESTIMATE)
+        single = _single_input_bound(problem, estimate, a, b, h, sampling)
+        if single < bound.value:
+            bound = replace(bound, value=single, certified=False, method=SINGLE_INPUT + ESTIMATE)
     if sampling is Sampling.MEASURED:
         search = BranchAndBound(problem, a, b)
         searched = search.run(target)
-        point = (searched.u, searched.x)
-        bound = replace(bound, point=point)
-        if searched.value < value:
-            return UpperBound(searched.value, False, _branch_and_bound_method(searched.cells), point, search)
+        bound = replace(bound, point=(searched.u, searched.x))
+        if searched.value < bound.value:
+            method = _branch_and_bound_method(searched.cells)
+            return replace(bound, value=searched.value, certified=False, method=method, search=search)
     return bound
 
 
+#: The certified evaluation of the norm-bounded analysis replaces its floating-point one when at most this
+#: much larger (relative): both evaluate the same bound, and rounding moves it by far less.
+ROUNDING_SLACK = 1e-6
+
+NORM_BOUNDED = "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||, capped by U)"
+
+SINGLE_INPUT = "single-input bound: the error maximised over the loop gain kappa on a grid, refined"
+
 #: The text every floating-point bound's method ends with.
 ESTIMATE = "; floating-point arithmetic: an ESTIMATE of an upper bound, not certified"
+
+
+def _certified_norm_bound(
+    problem: FOProblem, a: float, b: float, h: float, sampling: Sampling
+) -> tuple[float, str] | None:
+    """The norm-bounded analysis with rigorous ingredients, combined in exact rationals and rounded up, and its
+    method; None when an ingredient is not verified or a >= the verified lower bound of sigma_min(A)."""
+    found = certified_ingredients(problem, sampling)
+    if found is None or not a < found[0].sigma:
+        return None
+    value = _combine(found[0].exact(), Fraction(a), Fraction(b), Fraction(h), sampling)
+    if not isinstance(value, Fraction):
+        return None
+    method = (
+        "CERTIFIED: H, K0, A^-1 B and A^-1 enclosed in ball arithmetic (arb), sigma_min(A) >= 1/||A^-1||, "
+        "||K0^-1/2 F|| and ||A^-1 B K0^-1/2|| by verified t K0 - S > 0, face projectors and maxima over U's "
+        f"exact vertices in ball arithmetic, {found[1]}, combined in exact rationals and rounded up"
+    )
+    return float_up(value), method
 
 
 def _branch_and_bound_method(cells: int) -> str:
@@ -450,6 +415,8 @@ class WorstCase:
             "error_upper": self.upper.value,
             "error_upper_certified": self.upper.certified,
             "error_upper_method": self.upper.method,
+            "error_upper_certified_value": self.upper.certified_value,
+            "error_upper_certified_method": self.upper.certified_method,
             "ratio": self.ratio,
             "nominal_error": self.nominal_error,
             "A_hat": self.A_hat,

@@ -119,6 +119,11 @@ def _worst_case_human(result: dict[str, Any]) -> str:
                 + ("certified" if result["error_upper_certified"] else "NOT certified")
                 + f": {result['error_upper_method']})"
             ),
+            *(
+                [f"  certified upper bound     = {result['error_upper_certified_value']:.10g}  (norm-bounded analysis)"]
+                if result["error_upper_certified_value"] is not None and not result["error_upper_certified"]
+                else []
+            ),
             f"  u_inf = {format_vector(result['u_inf'])}, x_inf = {format_vector(result['x_inf'])}",
             f"  maximiser norms (Frobenius): {format_vector(result['norms_F'])}",
             f"  closed loop at the maximiser: {marks[result['converges']]} - {result['converges_detail']}",

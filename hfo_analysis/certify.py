@@ -79,6 +79,8 @@ __all__ = [
     "arb_split",
     "arb_norm_upper",
     "arb_symmetric_split",
+    "arb_exact_split",
+    "arb_psd_exact",
     "arb_eigenvalue_lower",
     "generalized_eigenvalue_upper",
 ]
@@ -918,26 +920,101 @@ def arb_symmetric_split(ball: flint.arb_mat) -> tuple[NDArray[np.float64], float
     return mirror[0], frobenius_upper(mirror[1]) if np.all(np.isfinite(mirror[1])) else math.inf
 
 
+def _exact(value: flint.arb) -> flint.fmpq:
+    """An exact ball's value (a centre or a radius) as a rational."""
+    mantissa, exponent = value.man_exp()
+    return flint.fmpq(int(mantissa)) * flint.fmpq(2) ** int(exponent)
+
+
+def arb_exact_split(ball: flint.arb_mat) -> tuple[flint.fmpq_mat, flint.fmpq] | None:
+    """(S, r): the exact rational centres of a square ball matrix's upper triangle, mirrored, and a rational r >=
+    ||x - S||_2 for every symmetric x in the ball (the sum of the radii bounds the Frobenius norm); None if a ball
+    is not finite."""
+    n = ball.nrows()
+    if not all(entry.is_finite() for entry in ball.entries()):
+        return None
+    pairs = {(i, k): ball[min(i, k), max(i, k)] for i in range(n) for k in range(n)}
+    middle = flint.fmpq_mat([[_exact(pairs[i, k].mid()) for k in range(n)] for i in range(n)])
+    return middle, sum((_exact(entry.rad()) for entry in pairs.values()), flint.fmpq(0))
+
+
+def arb_psd_exact(ball: flint.arb_mat, shift: flint.fmpq | float = 0) -> bool:
+    """Whether x - shift I >= 0 for every symmetric x in the square ball matrix, decided in exact rationals:
+    S - (shift + r) I >= 0 with (S, r) of :func:`arb_exact_split` (then x >= S - r I by Weyl's inequality)."""
+    split = arb_exact_split(ball)
+    if split is None:
+        return False
+    middle, radius = split
+    return is_positive_semidefinite_exact(middle - identity_fmpq_mat(ball.nrows()) * (as_fmpq(shift) + radius))
+
+
+#: Relative margins tried below (above) a float estimate by the verified eigenvalue bounds of ball matrices.
+BALL_MARGINS = (1e-12, 1e-10, 1e-7, 1e-4, 1e-1)
+
+
 def arb_eigenvalue_lower(ball: flint.arb_mat) -> float:
-    """A float <= lambda_min(x) for every symmetric x in the square ball matrix (``-inf`` if none is verified)."""
-    S, radius = arb_symmetric_split(ball)
-    if not (math.isfinite(radius) and np.all(np.isfinite(S))):
+    """A float <= lambda_min(x) for every symmetric x in the square ball matrix; ``-inf`` if none is verified.
+
+    Up to :data:`EXACT_STATES` rows the estimate 1 / lambda_max(S^-1) (the exact inverse rounded to floats:
+    accurate also when S is ill-conditioned) is lowered by the margins :data:`BALL_MARGINS` until
+    :func:`arb_psd_exact` verifies it; larger matrices take :func:`symmetric_bounds_float`.
+    """
+    n = ball.nrows()
+    if n > EXACT_STATES:
+        S, radius = arb_symmetric_split(ball)
+        finite = math.isfinite(radius) and np.all(np.isfinite(S))
+        return symmetric_bounds_float(S, radius, need="low")[0] if finite else -math.inf
+    split = arb_exact_split(ball)
+    if split is None:
         return -math.inf
-    return symmetric_bounds_float(S, radius, need="low")[0]
+    try:
+        inverse = split[0].inv()
+    except ZeroDivisionError:
+        return -math.inf
+    floats = np.array([[fmpq_to_float(inverse[i, k]) for k in range(n)] for i in range(n)])
+    largest = float(np.linalg.eigvalsh(floats)[-1])
+    if not (np.all(np.isfinite(floats)) and largest > 0):
+        return -math.inf
+    for margin in BALL_MARGINS:
+        candidate = (1.0 - margin) / largest
+        if arb_psd_exact(ball, candidate):
+            return candidate
+    return -math.inf
 
 
-#: Relative inflations of a generalised eigenvalue estimate tried by :func:`generalized_eigenvalue_upper`.
-GENERALIZED_INFLATIONS = (1e-10, 1e-7, 1e-4, 1e-1)
+def _generalized_estimate(S: flint.fmpq_mat, K: flint.fmpq_mat) -> float | None:
+    """lambda_max(K^-1 S) estimated from the exact congruence K = L D L^T: the float eigenvalues of
+    D^-1/2 (L^-1 S L^-T) D^-1/2, symmetric and rounded entrywise, so accurate even for an ill-conditioned K;
+    None if K is not positive definite."""
+    n = K.nrows()
+    rows = [[K[i, k] for k in range(n)] for i in range(n)]
+    lower, pivots = identity_fmpq_mat(n), []
+    for j in range(n):
+        if rows[j][j] <= 0:
+            return None
+        pivots.append(rows[j][j])
+        for i in range(j + 1, n):
+            lower[i, j] = rows[i][j] / rows[j][j]
+            for k in range(j + 1, n):
+                rows[i][k] -= lower[i, j] * rows[j][k]
+    reduced = lower.solve(lower.solve(S).transpose())
+    scale = np.sqrt([fmpq_to_float(pivot) for pivot in pivots])
+    floats = np.array([[fmpq_to_float(reduced[i, k]) for k in range(n)] for i in range(n)]) / np.outer(scale, scale)
+    if not np.all(np.isfinite(floats)):
+        return None
+    return max(float(np.linalg.eigvalsh((floats + floats.T) / 2)[-1]), 0.0)
 
 
 def generalized_eigenvalue_upper(S: flint.arb_mat, K: flint.arb_mat) -> float:
     """A float t >= lambda_max(K^-1 S) for every symmetric S and symmetric positive definite K in the balls.
 
-    t slightly above the float estimate (``scipy.linalg.eigh(S, K)``) is verified by t K - S > 0
-    (:func:`is_positive_definite_float` with the ball radii): then x^T S x < t x^T K x for every x, so
-    every eigenvalue of K^-1 S (real: K^-1/2 S K^-1/2 is symmetric) is below t. So ||K^-1/2 F||^2 <= t for
-    S = F F^T without the square root of K. ``inf`` if no inflation is verified.
+    t slightly above an estimate (:func:`_generalized_estimate` up to :data:`EXACT_STATES` rows, else
+    ``scipy.linalg.eigh(S, K)``) is verified by t K - S >= 0 for every matrix in the
+    balls (:func:`arb_psd_exact`; above :data:`EXACT_STATES` rows :func:`is_positive_definite_float`): then
+    x^T S x <= t x^T K x for every x, so every eigenvalue of K^-1 S (real: K^-1/2 S K^-1/2 is symmetric) is at
+    most t. So ||K^-1/2 F||^2 <= t for S = F F^T without the square root of K. ``inf`` if none is verified.
     """
+    n = S.nrows()
     S_mid, _ = arb_symmetric_split(S)
     K_mid, _ = arb_symmetric_split(K)
     if not (np.all(np.isfinite(S_mid)) and np.all(np.isfinite(K_mid))):
@@ -945,12 +1022,22 @@ def generalized_eigenvalue_upper(S: flint.arb_mat, K: flint.arb_mat) -> float:
     try:
         estimate = max(float(scipy.linalg.eigh(S_mid, K_mid, eigvals_only=True)[-1]), 0.0)
     except (np.linalg.LinAlgError, ValueError):
+        estimate = math.nan
+    if n <= EXACT_STATES:
+        exact = _generalized_estimate(arb_exact_split(S)[0], arb_exact_split(K)[0])
+        estimate = estimate if exact is None else exact
+    if not math.isfinite(estimate):
         return math.inf
     floor = float(np.max(np.abs(S_mid))) / max(float(np.max(np.abs(K_mid))), math.ulp(0.0)) + math.ulp(0.0)
-    for inflation in GENERALIZED_INFLATIONS:
-        t = (estimate + inflation * floor) * (1 + inflation)
+    for margin in BALL_MARGINS:
+        t = (estimate + margin * floor) * (1 + margin)
         with flint.ctx.workprec(ARB_PRECISION):
-            middle, radius = arb_symmetric_split(K * flint.arb(t) - S)
+            shifted = K * flint.arb(t) - S
+        if n <= EXACT_STATES:
+            if arb_psd_exact(shifted):
+                return t
+            continue
+        middle, radius = arb_symmetric_split(shifted)
         if math.isfinite(radius) and is_positive_definite_float(middle, radius):
             return t
     return math.inf

@@ -351,7 +351,9 @@ def _certified_projector_bounds(
     du = dx = 0.0
     feedback = 0.0 if measured else math.inf
     for G_s in systems:
-        if G_s.shape[0]:
+        if G_s.shape[0] == K0.nrows():  # every direction fixed: P_S = I - K0^-1 G^T G^-T K0 G^-1 G = 0
+            P = eye * 0
+        elif G_s.shape[0]:
             G = arb_matrix(G_s)
             try:
                 P = eye - K_inverse * G.transpose() * (G * K_inverse * G.transpose()).solve(G)

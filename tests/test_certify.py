@@ -12,6 +12,9 @@ import scipy.linalg
 
 from hfo_analysis.certify import (
     LyapunovSDP,
+    arb_eigenvalue_lower,
+    arb_matrix,
+    arb_norm_upper,
     arb_upper,
     as_fmpq_mat,
     certify_exponential_bound,
@@ -22,7 +25,9 @@ from hfo_analysis.certify import (
     float_down,
     float_up,
     fmpq_to_float,
+    generalized_eigenvalue_upper,
     grid_exponential_bound,
+    identity_fmpq_mat,
     is_positive_definite_exact,
     is_positive_definite_float,
     is_positive_semidefinite_exact,
@@ -387,3 +392,48 @@ def test_dc_gain_enclosure_contains_the_exact_gain() -> None:
     assert error < 1e-10
     with pytest.raises(CertificationError, match="singular"):
         dc_gain_enclosure(np.zeros((3, 3)), np.ones((3, 1)), np.eye(3))
+
+
+# -- ball-arithmetic matrices ------------------------------------------------------------------------
+
+
+def _psd_after_shift(S: np.ndarray, shift: float) -> bool:
+    """S - shift I >= 0 decided exactly."""
+    return is_positive_semidefinite_exact(as_fmpq_mat(S) - identity_fmpq_mat(S.shape[0]) * as_fmpq_mat([[shift]])[0, 0])
+
+
+@pytest.mark.parametrize("condition", [10.0, 1e16])
+def test_ball_eigenvalue_bounds_are_verified_and_tight(condition: float) -> None:
+    """lambda_min(K) and lambda_max(K^-1 S) of exact float matrices (K = Q diag(1, ..., condition) Q^T, up to
+    cond 1e16 where float Cholesky checks fail): the bounds pass the exact checks K - low I >= 0 and
+    t K - S >= 0, and 1e-6 tighter bounds fail them (exact rationals)."""
+    rng = np.random.default_rng(int(math.log10(condition)))
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    K = Q @ np.diag([1.0, math.sqrt(condition), condition]) @ Q.T
+    K = (K + K.T) / 2
+    F = rng.normal(size=(3, 4))
+    S = F @ F.T
+    low = arb_eigenvalue_lower(arb_matrix(K))
+    assert _psd_after_shift(K, low) and not _psd_after_shift(K, low * (1 + 1e-6))
+    t = generalized_eigenvalue_upper(arb_matrix(S), arb_matrix(K))
+    K_q, S_q = as_fmpq_mat(K), as_fmpq_mat(S)
+    assert is_positive_semidefinite_exact(K_q * as_fmpq_mat([[t]])[0, 0] - S_q)
+    assert not is_positive_semidefinite_exact(K_q * as_fmpq_mat([[t * (1 - 1e-6)]])[0, 0] - S_q)
+    if condition < 1e3:
+        assert t == pytest.approx(scipy.linalg.eigh(S, K, eigvals_only=True)[-1], rel=1e-6)
+
+
+def test_ball_norm_covers_every_matrix_in_the_ball() -> None:
+    """||x|| over the ball X +/- 1e-3 (entrywise): above ||X + E|| for sign patterns E (the extremes of the
+    radius) and within ||X|| + 1e-3 sqrt(rows cols) (the Frobenius radius); a column's Euclidean norm."""
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(6, 3))
+    with flint.ctx.workprec(128):
+        ball = arb_matrix(X) + flint.arb_mat(6, 3, [flint.arb(0, 1e-3)] * 18)
+    bound = arb_norm_upper(ball)
+    signs = rng.choice([-1.0, 1.0], size=(200, 6, 3))
+    assert np.max(np.linalg.norm(X[None] + 1e-3 * signs, 2, axis=(1, 2))) <= bound
+    assert bound <= (np.linalg.norm(X, 2) + 1e-3 * math.sqrt(18)) * (1 + 1e-6)
+    column = arb_norm_upper(arb_matrix(X[:, 0]))
+    assert Fraction(column) ** 2 >= sum(Fraction(v) ** 2 for v in X[:, 0])
+    assert column == pytest.approx(np.linalg.norm(X[:, 0]), rel=1e-7)

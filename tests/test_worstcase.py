@@ -437,8 +437,12 @@ def test_cli_worst_case(capsys) -> None:
     assert keys <= result.keys()
     assert result["unbounded"] is False and result["error"] > 0
     assert 1 <= result["ratio"] == pytest.approx(result["error_upper"] / result["error"])
+    certified = result["error_upper_certified_value"]  # m = 1: the single-input estimate may be smaller
+    assert certified >= result["error_upper"] and "CERTIFIED" in result["error_upper_certified_method"]
+    assert result["error_upper_certified"] == (certified == result["error_upper"])
     assert main(["worst-case", str(SECTION6), "--delta-A", "0.1", "--delta-B", "0.1", "--delta-H", "0.1"]) == 0
-    assert "upper bound" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "upper bound" in out and (result["error_upper_certified"] or "certified upper bound" in out)
     unbounded = _json(capsys, "worst-case", str(SECTION6), "--delta-A", "5", "--delta-B", "0", "--delta-H", "0")
     assert unbounded["unbounded"] is True and unbounded["error"] is None
 

@@ -74,7 +74,7 @@ from .model import HybridFO, Sampling, Semantics, parse_semantics
 from .problem import FOProblem, Perturbation
 from .serialise import json_key, to_json
 from .variational import solve_vi
-from .worstcase_bound import Ingredients, certified_ingredients, float_ingredients
+from .worstcase_bound import Ingredients, certified_ingredients, certified_single_input_bound, float_ingredients
 from .worstcase_measured import BranchAndBound
 from .worstcase_unique import UniqueNLP, set_kkt
 
@@ -264,27 +264,29 @@ def error_upper_bound(
     branch-and-bound over s = F z (:func:`~hfo_analysis.worstcase_measured.measured_upper_bound`, stopped at
     ``target``).
 
-    The norm-bounded analysis is evaluated in floating point (an estimate) and with rigorous ingredients
-    (:func:`~hfo_analysis.worstcase_bound.certified_ingredients`) combined in exact rationals (certified).
-    The certified value replaces the estimate when it is within :data:`ROUNDING_SLACK` of it (the same bound,
-    rounding apart); otherwise (u_tilde not enclosed, say) both are kept. ``value`` is the smallest bound,
-    ``certified`` says whether it is the certified one, and ``certified_value`` is the certified bound
-    whichever is smallest (None when it cannot be verified). The single-input and branch-and-bound bounds are
-    floating-point estimates.
+    The first two are evaluated in floating point (estimates) and with rigorous ingredients
+    (:func:`~hfo_analysis.worstcase_bound.certified_ingredients`: the norm-bounded analysis combined in exact
+    rationals, the loop-gain maximisation over sub-intervals in ball arithmetic,
+    :func:`~hfo_analysis.worstcase_bound.certified_single_input_bound`). The smallest certified value
+    replaces the smallest estimate when it is within :data:`ROUNDING_SLACK` of it (the same bounds, rounding
+    apart); otherwise (u_tilde not enclosed, say) both are kept. ``value`` is the smallest bound,
+    ``certified`` says whether it is a certified one, and ``certified_value`` is the smallest certified bound
+    whichever is smallest (None when none is verified). The branch-and-bound bound is an estimate.
     """
     estimate = float_ingredients(problem, sampling)
     if a >= estimate.sigma:
         return UpperBound(math.inf, False, "no bound: delta_A >= sigma_min(A)")
-    value = _combine(estimate, a, b, h, sampling)
-    certified = _certified_norm_bound(problem, a, b, h, sampling)
-    if certified is not None and certified[0] <= value * (1 + ROUNDING_SLACK):
-        bound = UpperBound(certified[0], True, f"{NORM_BOUNDED}; {certified[1]}", None, None, *certified)
-    else:
-        bound = UpperBound(value, False, NORM_BOUNDED + ESTIMATE, None, None, *(certified or (None, "")))
+    estimates = [(_combine(estimate, a, b, h, sampling), NORM_BOUNDED)]
     if problem.plant.m == 1:
-        single = _single_input_bound(problem, estimate, a, b, h, sampling)
-        if single < bound.value:
-            bound = replace(bound, value=single, certified=False, method=SINGLE_INPUT + ESTIMATE)
+        estimates.append(
+            (_single_input_bound(problem, estimate, a, b, h, sampling), f"{SINGLE_INPUT} on a grid, refined")
+        )
+    value, method = min(estimates)
+    certified = min(_certified_bounds(problem, a, b, h, sampling), default=(None, ""))
+    if certified[0] is not None and certified[0] <= value * (1 + ROUNDING_SLACK):
+        bound = UpperBound(certified[0], True, certified[1], None, None, *certified)
+    else:
+        bound = UpperBound(value, False, method + ESTIMATE, None, None, *certified)
     if sampling is Sampling.MEASURED:
         search = BranchAndBound(problem, a, b)
         searched = search.run(target)
@@ -295,35 +297,39 @@ def error_upper_bound(
     return bound
 
 
-#: The certified evaluation of the norm-bounded analysis replaces its floating-point one when at most this
-#: much larger (relative): both evaluate the same bound, and rounding moves it by far less.
+#: A certified bound replaces the smallest floating-point estimate when at most this much larger (relative):
+#: both evaluate the same bound, and rounding (and the outward rounding) moves it by far less.
 ROUNDING_SLACK = 1e-6
 
 NORM_BOUNDED = "norm-bounded analysis (K0-projection of the fixed point, ||A z|| <= a ||x|| + b ||u||, capped by U)"
 
-SINGLE_INPUT = "single-input bound: the error maximised over the loop gain kappa on a grid, refined"
+SINGLE_INPUT = "single-input bound: the error maximised over the loop gain kappa"
 
 #: The text every floating-point bound's method ends with.
 ESTIMATE = "; floating-point arithmetic: an ESTIMATE of an upper bound, not certified"
 
 
-def _certified_norm_bound(
-    problem: FOProblem, a: float, b: float, h: float, sampling: Sampling
-) -> tuple[float, str] | None:
-    """The norm-bounded analysis with rigorous ingredients, combined in exact rationals and rounded up, and its
-    method; None when an ingredient is not verified or a >= the verified lower bound of sigma_min(A)."""
+def _certified_bounds(problem: FOProblem, a: float, b: float, h: float, sampling: Sampling) -> list[tuple[float, str]]:
+    """The certified bounds and their methods: the norm-bounded analysis with rigorous ingredients, combined
+    in exact rationals and rounded up, and for a single input the loop-gain bound in ball arithmetic; none when
+    an ingredient is not verified or a >= the verified lower bound of sigma_min(A)."""
     found = certified_ingredients(problem, sampling)
-    if found is None or not a < found[0].sigma:
-        return None
-    value = _combine(found[0].exact(), Fraction(a), Fraction(b), Fraction(h), sampling)
-    if not isinstance(value, Fraction):
-        return None
-    method = (
+    if found is None or not a < found.ingredients.sigma:
+        return []
+    value = _combine(found.ingredients.exact(), Fraction(a), Fraction(b), Fraction(h), sampling)
+    ingredients = (
         "CERTIFIED: H, K0, A^-1 B and A^-1 enclosed in ball arithmetic (arb), sigma_min(A) >= 1/||A^-1||, "
         "||K0^-1/2 F|| and ||A^-1 B K0^-1/2|| by verified t K0 - S > 0, face projectors and maxima over U's "
-        f"exact vertices in ball arithmetic, {found[1]}, combined in exact rationals and rounded up"
+        f"exact vertices in ball arithmetic, {found.how}"
     )
-    return float_up(value), method
+    bounds = []
+    if isinstance(value, Fraction):
+        bounds.append((float_up(value), f"{NORM_BOUNDED}; {ingredients}, combined in exact rationals and rounded up"))
+    single = certified_single_input_bound(problem, sampling, found, a, b, h)
+    if single is not None:
+        method = f"{SINGLE_INPUT}; {ingredients}, the error over sub-intervals of kappa in ball arithmetic"
+        bounds.append((single, method))
+    return bounds
 
 
 def _branch_and_bound_method(cells: int) -> str:

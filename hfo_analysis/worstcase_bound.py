@@ -38,6 +38,7 @@ from .certify import (
     arb_matrix,
     arb_norm_upper,
     arb_split,
+    arb_upper,
     as_fmpq_mat,
     float_down,
     float_up,
@@ -50,7 +51,15 @@ from .problem import FOProblem
 from .sets import Ball, Box, InputSet, Polytope
 from .variational import max_over_set, polytope_faces
 
-__all__ = ["ACTIVE_SET_LIMIT", "Ingredients", "face_systems", "float_ingredients", "certified_ingredients"]
+__all__ = [
+    "ACTIVE_SET_LIMIT",
+    "Certified",
+    "Ingredients",
+    "face_systems",
+    "float_ingredients",
+    "certified_ingredients",
+    "certified_single_input_bound",
+]
 
 #: Largest number of active sets whose face projectors the upper bound enumerates.
 ACTIVE_SET_LIMIT = 4096
@@ -368,9 +377,20 @@ def _certified_projector_bounds(
     return du, dx, feedback
 
 
-def certified_ingredients(problem: FOProblem, sampling: Sampling) -> tuple[Ingredients, str] | None:
-    """Rigorous bounds of the ingredients (module notes) and a sentence saying how u_tilde was enclosed; None
-    when a step cannot be verified (A or K0 not verified invertible, U's vertices not listed exactly).
+@dataclass(frozen=True, eq=False)
+class Certified:
+    """Rigorous ingredients, a sentence saying how u_tilde was enclosed, and the ball data they came from
+    (for :func:`certified_single_input_bound`)."""
+
+    ingredients: Ingredients
+    how: str
+    enclosed: _Enclosed
+    optimum: flint.arb_mat | None
+
+
+def certified_ingredients(problem: FOProblem, sampling: Sampling) -> Certified | None:
+    """Rigorous bounds of the ingredients (module notes); None when a step cannot be verified (A or K0 not
+    verified invertible, U's vertices not listed exactly).
 
     sigma_min(A) >= 1 / ||A^-1||; ||u - u_tilde|| <= ||K0^-1/2|| ||K0^-1/2 F|| ||e|| with ||K0^-1/2||^2 =
     1 / lambda_min(K0) and ||K0^-1/2 F||^2 <= t (t K0 - F F^T > 0 verified), likewise ||T K0^-1/2||; the face
@@ -417,4 +437,150 @@ def certified_ingredients(problem: FOProblem, sampling: Sampling) -> tuple[Ingre
         dx_per_e=dx,
         feedback=feedback,
     )
-    return ingredients, how
+    return Certified(ingredients, how, enclosed, optimum)
+
+
+# -- the single-input bound, certified ----------------------------------------------------------------
+
+#: Sub-intervals of the loop gain's range in the first pass of :func:`certified_single_input_bound`.
+KAPPA_INTERVALS = 256
+
+#: The certified single-input bound bisects the sub-intervals whose bound exceeds the largest error at a point
+#: by more than this (relative), for at most KAPPA_EVALUATIONS interval evaluations.
+KAPPA_TOLERANCE = 1e-7
+KAPPA_EVALUATIONS = 4000
+
+#: Sub-intervals narrower than this (relative to the range of kappa) are not bisected.
+KAPPA_RESOLUTION = 1e-12
+
+
+def _interval(low: flint.arb, high: flint.arb) -> flint.arb:
+    """A ball holding [low, high] (the ends' balls included)."""
+    start, end = low.lower(), high.upper()
+    return start + (end - start) * flint.arb(0.5, 0.5)  # [0.5 +/- 0.5] = [0, 1]
+
+
+def _larger(x: flint.arb, y: flint.arb) -> flint.arb:
+    """The larger of two exact points (a ball's ends: compared exactly)."""
+    return x if x > y else y
+
+
+def _smaller(x: flint.arb, y: flint.arb) -> flint.arb:
+    return x if x < y else y
+
+
+def _ball_max(x: flint.arb, y: flint.arb) -> flint.arb:
+    """A ball holding max(a, b) for every a, b in the balls."""
+    return _interval(_larger(x.lower(), y.lower()), _larger(x.upper(), y.upper()))
+
+
+def _clip(q: flint.arb, lo: flint.arb, hi: flint.arb) -> flint.arb:
+    """A ball holding min(max(q, l), h) for every q, l, h in the balls (monotone in each)."""
+    bottom = _smaller(_larger(q.lower(), lo.lower()), hi.lower())
+    return _interval(bottom, _smaller(_larger(q.upper(), lo.upper()), hi.upper()))
+
+
+def _loop_input(w: flint.arb, scale: flint.arb, lo: flint.arb, hi: flint.arb) -> flint.arb:
+    """A ball holding u = clip_U(w / s) for every s > 0 in the ball ``scale`` (s = 1 + kappa): for s down to 0,
+    w / s runs to +/- inf, so u runs from clip(w / s_max) to the end of U on w's side."""
+    if scale > 0:
+        return _clip(w / scale, lo, hi)
+    edge = _clip(w / scale.upper(), lo, hi) if scale.upper() > 0 else _interval(lo, hi)
+    if w > 0:
+        return _interval(edge, hi)
+    return _interval(lo, edge) if w < 0 else _interval(lo, hi)
+
+
+def _nonnegative_sqrt(value: flint.arb) -> flint.arb:
+    """A ball holding sqrt(max(x, 0)) for every x in the ball."""
+    if value > 0:
+        return value.sqrt()
+    top = value.upper()
+    return flint.arb(0) if not top > 0 else _interval(flint.arb(0), top.sqrt())
+
+
+def _input_interval(input_set: InputSet) -> tuple[flint.arb, flint.arb] | None:
+    """U = [lo, hi] for one input, as balls: a box's floats, a polytope's exact vertices, a ball's c -/+ R."""
+    if isinstance(input_set, Ball):
+        center, radius = flint.arb(float(input_set.center[0])), flint.arb(input_set.radius)
+        return center - radius, center + radius
+    points = _exact_points(input_set)
+    if not points:
+        return None
+    values = sorted((v[0, 0] for v in points), key=lambda ball: float(ball.mid()))
+    return values[0], values[-1]
+
+
+def certified_single_input_bound(
+    problem: FOProblem, sampling: Sampling, certified: Certified, a: float, b: float, h: float
+) -> float | None:
+    """m = 1: the loop-gain bound of :func:`hfo_analysis.worstcase._single_input_bound` in ball arithmetic.
+
+    The same error(kappa) (u = clip_U(w_tilde / (1 + kappa)), rho = (a ||T|| + b) / (sigma - a) with the
+    verified sigma, the hyperplane form for the ``measured`` sampling written in scalars: with d = u - u_tilde,
+    t_f = T . f / ||f||, s_perp^2 = ||T||^2 - t_f^2, along = kappa / ||f|| and spare^2 = rho^2 - along^2, the
+    parallel part is -d t_f + u along and the orthogonal part |d| s_perp + |u| spare, so error^2 =
+    d^2 ||T||^2 + u^2 rho^2 - 2 d u t_f along + 2 |d u| s_perp spare) is evaluated over sub-intervals of kappa
+    in (max(-reach, -1), reach] (near kappa = -1, u = clip_U(w_tilde / (1 + kappa)) runs to U's end).
+    Sub-intervals whose bound exceeds the largest error evaluated at a point by more than
+    :data:`KAPPA_TOLERANCE` (relative) are bisected while :data:`KAPPA_EVALUATIONS` allow; the bound is the
+    largest upper end. None without an enclosure of u_tilde or of U.
+    """
+    if problem.plant.m != 1 or certified.optimum is None:
+        return None
+    bounds = _input_interval(problem.input_set)
+    if bounds is None:
+        return None
+    lo, hi = bounds
+    measured = sampling is Sampling.MEASURED
+    enclosed = certified.enclosed
+    with flint.ctx.workprec(ARB_PRECISION):
+        T = [enclosed.T[i, 0] for i in range(enclosed.T.nrows())]
+        K0 = enclosed.K0[0, 0]
+        w_tilde, u_tilde = -enclosed.c[0, 0] / K0, certified.optimum[0, 0]
+        f = [enclosed.feed[0, j] / K0 for j in range(enclosed.feed.ncols())]
+        norm_T2 = sum((t * t for t in T), flint.arb(0))
+        norm_T = norm_T2.sqrt()
+        gap = flint.arb(certified.ingredients.sigma) - flint.arb(a)
+        if not gap > 0:
+            return None
+        rho = ((flint.arb(a) * norm_T + flint.arb(b)) / gap).upper()
+        norm_f = sum((v * v for v in f), flint.arb(0)).sqrt()
+        reach = (norm_f * (rho if measured else flint.arb(h))).upper()
+        if not reach > 0:
+            return arb_upper(abs(u_tilde) * rho)
+        if not norm_f > 0:
+            return None
+        if measured:  # f = F / K0 with F = H^T Qy Psi, a row of n entries like T
+            t_f = sum((t * v for t, v in zip(T, f, strict=True)), flint.arb(0)) / norm_f
+            s_perp = _nonnegative_sqrt(norm_T2 - t_f * t_f)
+
+        def error(kappa: flint.arb) -> flint.arb:
+            u = _loop_input(w_tilde, 1 + kappa, lo, hi)
+            d = u - u_tilde
+            if not measured:
+                return norm_T * abs(d) + abs(u) * rho
+            along = kappa / norm_f
+            spare = _nonnegative_sqrt(rho * rho - along * along)
+            # (-d t_f + u along)^2 + (|d| s_perp + |u| spare)^2 expanded: t_f^2 + s_perp^2 = ||T||^2 and
+            # along^2 + spare^2 = max(rho^2, along^2), so u's and along's dependencies mostly cancel
+            square = d * d * norm_T2 + u * u * _ball_max(rho * rho, along * along)
+            return _nonnegative_sqrt(square - 2 * d * u * t_f * along + 2 * abs(d * u) * s_perp * spare)
+
+        start = _larger(-reach, flint.arb(-1))  # kappa > -1: a unique fixed point
+        edges = [start + (reach - start) * flint.arb(i) / KAPPA_INTERVALS for i in range(KAPPA_INTERVALS + 1)]
+        pending = [(edges[i], edges[i + 1]) for i in range(KAPPA_INTERVALS)]
+        reached = max(float(error(edge).mid()) for edge in edges[1:])  # the error at points: what is attained
+        best, evaluations = 0.0, 0
+        while pending:
+            low, high = pending.pop()
+            value = arb_upper(error(_interval(low, high)))
+            evaluations += 1
+            wide = float(high - low) > KAPPA_RESOLUTION * float(reach - start)
+            if value > reached * (1 + KAPPA_TOLERANCE) and wide and evaluations + len(pending) < KAPPA_EVALUATIONS:
+                middle = (low + high) / 2
+                reached = max(reached, float(error(middle).mid()))
+                pending += [(low, middle), (middle, high)]
+                continue
+            best = max(best, value)
+    return best

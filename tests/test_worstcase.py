@@ -245,7 +245,7 @@ def test_timer_effect(section6) -> None:
 
 def test_scalar_worst_case_and_upper_bound_against_the_closed_form() -> None:
     """n = m = p = 1, b = h = 0: u = u_tilde and x = -B u / (A + a_hat), worst at a_hat = a (towards 0):
-    error = |B u_tilde| (1/(|A| - a) - 1/|A|); the norm-bounded bound is tight here."""
+    error = |B u_tilde| (1/(|A| - a) - 1/|A|); the norm-bounded bound is tight here (and certified)."""
     problem = FOProblem(
         Plant([[-2.0]], [[1.0]]),
         Objective([[1.0]], [[1.0]], [3.0]),
@@ -259,7 +259,9 @@ def test_scalar_worst_case_and_upper_bound_against_the_closed_form() -> None:
     expected = Bu * (1 / (2.0 - a) - 1 / 2.0)
     assert result.error == pytest.approx(expected, rel=1e-9)
     assert result.A_hat[0, 0] == pytest.approx(a)
-    assert result.upper.value == pytest.approx(expected, rel=1e-9) and result.ratio == pytest.approx(1.0)
+    # certified: above the closed form, by its outward rounding only
+    assert result.upper.certified and expected <= result.upper.value == pytest.approx(expected, rel=1e-7)
+    assert result.ratio == pytest.approx(1.0, rel=1e-7)
 
 
 def _measured_errors(problem, dA: np.ndarray, dB: np.ndarray) -> np.ndarray:

@@ -22,8 +22,8 @@ from test_worstcase import (
 from hfo_analysis import Algorithm, Ball, Box, FOProblem, Objective, Plant, Polytope, Timing
 from hfo_analysis.certify import as_fmpq_mat, identity_fmpq_mat, is_positive_semidefinite_exact
 from hfo_analysis.model import Sampling
-from hfo_analysis.worstcase import error_upper_bound
-from hfo_analysis.worstcase_bound import certified_ingredients
+from hfo_analysis.worstcase import _single_input_bound, error_upper_bound
+from hfo_analysis.worstcase_bound import certified_ingredients, certified_single_input_bound, float_ingredients
 
 # -- independent references: exact rationals (flint's fmpq_mat) and numpy ----------------------------
 
@@ -138,8 +138,8 @@ def test_certified_ingredients_bound_the_exact_values(make_random_problem, seed:
     norms (numpy): each bound is above the value and within 1e-6 of it."""
     problem = make_random_problem(seed, kind)
     found = certified_ingredients(problem, sampling)
-    assert found is not None and "enclosed by its verified KKT" in found[1]
-    k = found[0]
+    assert found is not None and "enclosed by its verified KKT" in found.how
+    k = found.ingredients
     plant, U = problem.plant, problem.input_set
     assert _sigma_is_verified(plant.A, k.sigma)
     assert k.sigma == pytest.approx(np.linalg.svd(plant.A, compute_uv=False)[-1], rel=1e-6)
@@ -199,7 +199,7 @@ def test_sigma_lower_bound_on_a_nearly_singular_plant(smallest: float) -> None:
     Q, _ = np.linalg.qr(rng.normal(size=(5, 5)))
     A = -Q @ np.diag([smallest, 0.5, 1.0, 2.0, 3.0]) @ Q.T
     problem = _plant_problem(A, B=Q[:, 1:] @ rng.normal(size=(4, 2)))
-    k = certified_ingredients(problem, Sampling.PRE_JUMP)[0]
+    k = certified_ingredients(problem, Sampling.PRE_JUMP).ingredients
     assert _sigma_is_verified(A, k.sigma) and not _sigma_is_verified(A, k.sigma * (1 + 1e-6))
     assert k.sigma == pytest.approx(smallest, rel=1e-6)
     bound = error_upper_bound(problem, 0.5 * k.sigma, 0.1, 0.0, Sampling.PRE_JUMP)
@@ -211,8 +211,8 @@ def test_an_undecided_optimum_falls_back_to_the_caps() -> None:
     known to lie in U, the certified bound uses the maxima over U and stays above the float estimate."""
     problem = two_input_problem(Box(np.array([0.0, -1.0]), np.array([0.0, 1.0])))
     found = certified_ingredients(problem, Sampling.PRE_JUMP)
-    assert found is not None and "not enclosed" in found[1]
-    k = found[0]
+    assert found is not None and "not enclosed" in found.how
+    k = found.ingredients
     assert (k.u_norm, k.x_norm) == (k.u_max, k.x_max)
     bound = error_upper_bound(problem, 0.2, 0.1, 0.1, Sampling.PRE_JUMP)
     assert bound.certified_value is not None and bound.certified_value >= bound.value
@@ -262,3 +262,29 @@ def test_polytope_bound_is_certified_and_matches_the_estimate() -> None:
     bound = error_upper_bound(problem, 0.3, 0.1, 0.05, Sampling.PRE_JUMP)
     assert bound.certified and bound.value == bound.certified_value
     assert "CERTIFIED" in bound.method and "enclosed by its verified KKT" in bound.certified_method
+
+
+@pytest.mark.parametrize("sampling", [Sampling.PRE_JUMP, Sampling.MEASURED])
+def test_certified_single_input_bound(section6, sampling) -> None:
+    """m = 1 (Section VI): the loop-gain bound in ball arithmetic is above the float grid maximisation, within
+    1e-6 of it, above every sampled error (random and rank-one perturbations), and it is the reported,
+    certified value."""
+    plant = section6.plant
+    a, b = 0.3 * float(np.linalg.svd(plant.A, compute_uv=False)[-1]), 0.3
+    h = 0.0 if sampling is Sampling.MEASURED else 0.3
+    single = certified_single_input_bound(section6, sampling, certified_ingredients(section6, sampling), a, b, h)
+    estimate = _single_input_bound(section6, float_ingredients(section6, sampling), a, b, h, sampling)
+    assert estimate <= single <= estimate * (1 + 1e-6)
+    rng = np.random.default_rng(13)
+    dA, dB = _sphere_batch(rng, 400, plant.A.shape, a), _sphere_batch(rng, 400, plant.B.shape, b)
+    rA, rB = _rank_one_batch(rng, plant, 400, a, b)
+    dA, dB = np.concatenate([dA, rA]), np.concatenate([dB, rB])
+    if sampling is Sampling.MEASURED:
+        sampled = _measured_errors_any(section6, dA, dB)
+    else:
+        sampled = _pre_jump_errors(section6, dA, dB, _sphere_batch(rng, 800, section6.H.shape, h))
+    assert np.nanmax(sampled) <= single
+    bound = error_upper_bound(section6, a, b, h, sampling, target=np.inf)
+    if bound.search is None:  # the branch-and-bound (an estimate) may be smaller with the measured sampling
+        assert bound.certified and bound.value == single and "single-input" in bound.method
+    assert bound.certified_value == single

@@ -44,10 +44,11 @@ Certification
     (:func:`~hfo_analysis.worstcase_bound.certified_ingredients`: the data's derived matrices in ball
     arithmetic, sigma_min(A) >= 1 / ||A^-1||, the K0^-1/2 norms as verified generalised eigenvalue bounds,
     u_tilde enclosed by its verified KKT conditions, maxima over U's exact vertices), combined in exact
-    rationals and rounded up; ``certified`` is then True and the method says CERTIFIED. The single-input
-    and the branch-and-bound bounds are floating-point ESTIMATES of an upper bound (their methods say so);
-    when one of them is the smallest, the certified norm-bounded bound is still reported
-    (``certified_value``, JSON ``error_upper_certified_value``).
+    rationals and rounded up, and so is the single-input bound (the loop gain's sub-intervals in ball
+    arithmetic, :func:`~hfo_analysis.worstcase_bound.certified_single_input_bound`); ``certified`` is then
+    True and the method says CERTIFIED. The branch-and-bound bound of the ``measured`` sampling is a
+    floating-point ESTIMATE of an upper bound (its method says so); when it is the smallest, the smallest
+    certified bound is still reported (``certified_value``, JSON ``error_upper_certified_value``).
 """
 
 from __future__ import annotations

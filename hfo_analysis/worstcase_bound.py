@@ -135,8 +135,10 @@ def _float_projectors(input_set: InputSet, K0: NDArray[np.float64]) -> list[NDAr
         if not G_s.shape[0]:
             projectors.append(np.eye(m))
             continue
-        gram = G_s @ inverse @ G_s.T
-        projectors.append(np.eye(m) - inverse @ G_s.T @ np.linalg.solve(gram, G_s))
+        try:  # independent faces whose Gram matrix is singular in floating point: no estimate of that P_S
+            projectors.append(np.eye(m) - inverse @ G_s.T @ np.linalg.solve(G_s @ inverse @ G_s.T, G_s))
+        except np.linalg.LinAlgError:
+            continue
     return projectors
 
 
@@ -240,10 +242,7 @@ def _active_set_optimum(
     if len(active) > m:
         return None
     system, rhs = _kkt_system(K0, c, G[active], h[active])
-    try:
-        solution = system.solve(rhs)
-    except ZeroDivisionError:
-        return None
+    solution = system.solve(rhs)  # ZeroDivisionError when not verified invertible (the caller's None)
     if not all(solution[m + r, 0] >= 0 for r in range(len(active))):
         return None
     u = flint.arb_mat([[solution[i, 0]] for i in range(m)])
@@ -289,10 +288,13 @@ def _ball_optimum(ball: Ball, K0: flint.arb_mat, c: flint.arb_mat, u_hat: NDArra
 
 def _optimum_enclosure(problem: FOProblem, enclosed: _Enclosed) -> flint.arb_mat | None:
     U, u_hat = problem.input_set, problem.optimum.u
-    if isinstance(U, Ball):
-        return _ball_optimum(U, enclosed.K0, enclosed.c, u_hat)
-    faces = polytope_faces(U)
-    return None if faces is None else _active_set_optimum(*faces, enclosed.K0, enclosed.c, u_hat)
+    try:
+        if isinstance(U, Ball):
+            return _ball_optimum(U, enclosed.K0, enclosed.c, u_hat)
+        faces = polytope_faces(U)
+        return None if faces is None else _active_set_optimum(*faces, enclosed.K0, enclosed.c, u_hat)
+    except ZeroDivisionError:  # a ball solve not verified
+        return None
 
 
 def _exact_points(input_set: InputSet) -> list[flint.arb_mat] | None:

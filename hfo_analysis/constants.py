@@ -681,15 +681,18 @@ def _certify_choice(
     attempts: list[str] = []
     sdp = LyapunovSDP(A) if A.shape[0] <= EXACT_STATES and choice.kappa != 1.0 else None
     best: tuple[float, ExponentialBound] | None = None
-    certified, rate = 0, choice.rate
+    certified, rate, first = 0, choice.rate, None
     for _ in RATE_SHRINKS:
         if choice.kappa == 1.0:  # M = 1 expected: no samples needed
             bound, estimate = certify_exponential_bound(A, rate, sdp), 1.0
         else:
             peak = samples.peak(rate)
             estimate = None if peak is None else peak[0]
-            settling = samples.settling_time(rate) if estimate is not None else None
+            # samples that never fall to the tail: the grid bound gives up at its second pace check
+            settling = samples.settling_time(rate) if estimate is not None else math.inf
             bound = certify_exponential_bound(A, rate, sdp, estimate=estimate, settling=settling)
+        if first is None:
+            first = bound
         if bound.certified:
             value = float(radius_formula(bound.M, 1.0, 1.0, bound.rate, tau, factor, math.exp))
             if best is None or value < best[0]:
@@ -706,7 +709,7 @@ def _certify_choice(
             break
         rate = following
     if best is None:
-        return certify_exponential_bound(A, choice.rate, sdp), attempts
+        return first, attempts
     return best[1], attempts
 
 
@@ -723,8 +726,8 @@ def _next_rate(
     If the grid bound ran out of products at a time T, the largest rate <= :data:`LOOSE_STEP` ``rate``
     whose sampled settling time (:meth:`~hfo_analysis.certify.ExponentialSamples.settling_time`) fits
     :data:`REACH_FRACTION` T (bisection: the settling time does not decrease with the rate), so the next
-    attempt reaches its tail; otherwise (or if even RATE_SHRINKS[-1] ``chosen`` does not fit) the next of
-    :data:`RATE_SHRINKS` ``chosen`` below ``rate``, at most LOOSE_STEP ``rate`` once a certificate
+    attempt reaches its tail (None if even RATE_SHRINKS[-1] ``chosen`` does not fit); otherwise the next
+    of :data:`RATE_SHRINKS` ``chosen`` below ``rate``, at most LOOSE_STEP ``rate`` once a certificate
     exists (a slightly smaller rate would run out of grid steps again).
     """
     ceiling = LOOSE_STEP * rate if any_certified else rate * (1 - 1e-12)
@@ -734,12 +737,13 @@ def _next_rate(
         high = min(LOOSE_STEP * rate, ceiling)
         if samples.settling_time(high) <= reach:
             return high
-        if high > lowest and samples.settling_time(lowest) <= reach:
-            low = lowest
-            for _ in range(REACH_BISECTIONS):
-                middle = math.sqrt(low * high)
-                low, high = (middle, high) if samples.settling_time(middle) <= reach else (low, middle)
-            return low
+        if high <= lowest or samples.settling_time(lowest) > reach:
+            return None  # no smaller rate is within the grid's reach either
+        low = lowest
+        for _ in range(REACH_BISECTIONS):
+            middle = math.sqrt(low * high)
+            low, high = (middle, high) if samples.settling_time(middle) <= reach else (low, middle)
+        return low
     smaller = [shrink * chosen for shrink in RATE_SHRINKS if shrink * chosen <= ceiling]
     return max(smaller) if smaller else None
 

@@ -661,7 +661,10 @@ def _lqr_gain(
 def _structured_families(
     problem: FOProblem, method: DesignMethod, T1: NDArray[np.float64], screener: _Screener, reference: float
 ) -> list[_Candidate]:
-    """-kappa B^T, LQR weight sweeps and pole placement (with a Nelder-Mead refinement of the poles)."""
+    """-kappa B^T, LQR weight sweeps and pole placement, with a Nelder-Mead refinement of the best pole
+    shape where its screened r is within :data:`RATE_REFINEMENT_REACH` of the best screened r of the other
+    families (or they have none): on 7 of 10 plants of 16 to 30 states the best shape was 3 to 700 times
+    worse, and the refinement cost 60 % of this screen."""
     A, B, Psi, Qy = problem.plant.A, problem.plant.B, problem.plant.Psi, problem.objective.Qy
     A1, B1 = T1.T @ A @ T1, T1.T @ B
     n1 = A1.shape[0]
@@ -698,7 +701,8 @@ def _structured_families(
                     value = add(_place_gain(A1, B1, poles), shape, factor * reference)
                     if start is None or value < start[0]:
                         start = (value, *_encode_poles(poles), shape)
-        if start is not None and math.isfinite(start[0]):
+        others = min((c.screen.r for c in candidates if c.family not in shapes and c.screen.theorem1), default=math.inf)
+        if start is not None and math.isfinite(start[0]) and start[0] <= RATE_REFINEMENT_REACH * others:
             _, theta0, n_real, shape = start
 
             def objective(theta: NDArray[np.float64]) -> float:

@@ -131,7 +131,7 @@ GRID_STEPS = 5000
 #: The grid bound checks its pace every GRID_PACE_STEPS products and, from the second check on, gives up
 #: once the sampled settling time lies beyond GRID_PACE_MARGIN times the time it would reach in all its
 #: products at the pace of the last GRID_PACE_STEPS (the first, near the peak, are usually the shortest).
-GRID_PACE_STEPS = 500
+GRID_PACE_STEPS = 1000
 GRID_PACE_MARGIN = 1.5
 
 #: Plants up to this many states take :class:`ExponentialSamples` in batches of SAMPLE_BATCH, with

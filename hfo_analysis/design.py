@@ -733,7 +733,7 @@ def _shifted_lqr(
             with contextlib.suppress(ValueError, np.linalg.LinAlgError):
                 P = scipy.linalg.solve_continuous_are(A1 + rate * eye, B1, eye, weight * inputs)
                 K = -(B1.T @ P / weight) @ T1.T
-                r = _sampled_radius(problem, screener, K)
+                r = _sampled_radius(problem, screener, K, math.inf if best is None else best.screen.r)
                 if math.isfinite(r) and (best is None or r < best.screen.r):
                     decay = float(-np.max(np.linalg.eigvals(problem.plant.A + problem.plant.B @ K).real))
                     best = _Candidate(K, _Screen(r, math.nan, rate, decay, True), "lqr-shifted", rate)
@@ -850,10 +850,11 @@ def _limits(final: _Final, eta: float, points: Sequence[TradeoffPoint]) -> list[
     return sentences
 
 
-def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float64]) -> float:
+def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float64], cap: float = math.inf) -> float:
     """min over the rates of :func:`~hfo_analysis.design_local.sampled_peaks` of r with M the sampled peak of
     ||e^{(A + B K) t}|| e^{rho' t}: what compute_constants certifies within about 0.2 % (the grid
-    bound). inf where A + B K is not Hurwitz or Theorem 1's q fails."""
+    bound). inf where A + B K is not Hurwitz or Theorem 1's q fails, or where r would exceed ``cap``
+    at every rate (the samples stop as soon as they show it)."""
     A_cl = problem.plant.A + problem.plant.B @ K
     factor = screener.factor(A_cl) if np.all(np.isfinite(A_cl)) else None
     if factor is None or not factor[1]:
@@ -862,7 +863,8 @@ def _sampled_radius(problem: FOProblem, screener: _Screener, K: NDArray[np.float
         spectrum = spectral_info(A_cl)
     except HFOError:
         return math.inf
-    peaks = sampled_peaks(A_cl, spectrum.rho, spectrum.log_norm)
+    per_M = (lambda rate: cap / screener.radius(1.0, rate, factor[0])) if math.isfinite(cap) else None
+    peaks = sampled_peaks(A_cl, spectrum.rho, spectrum.log_norm, per_M)
     return min((screener.radius(M, rate, factor[0]) for rate, M in peaks), default=math.inf)
 
 
@@ -881,7 +883,8 @@ def _local_search(
         step = LOCAL_STEP
         for _ in range(LOCAL_ROUNDS):
             trials = [best * (1 + step * rng.standard_normal(best.shape)) for _ in range(LOCAL_GAINS)]
-            trial_values = [_sampled_radius(problem, screener, K) for K in trials]
+            # only a trial below max(floor, value) matters (found, or the round's move)
+            trial_values = [_sampled_radius(problem, screener, K, max(floor, value)) for K in trials]
             found += [(v, K) for v, K in zip(trial_values, trials, strict=True) if v < floor]
             index = int(np.argmin(trial_values))
             if trial_values[index] < value:

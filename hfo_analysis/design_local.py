@@ -35,6 +35,7 @@ the same gains. The polished gain is an estimate until the design certifies it w
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -239,12 +240,20 @@ class _Objective:
         return _Point(math.log(r), np.concatenate([gradient_K.ravel(), [dJ_ds]]))
 
 
-def sampled_peaks(A_cl: NDArray[np.float64], rho: float, log_norm: float) -> list[tuple[float, float]]:
+def sampled_peaks(
+    A_cl: NDArray[np.float64], rho: float, log_norm: float, cap: Callable[[float], float] | None = None
+) -> list[tuple[float, float]]:
     """(rho', sampled sup_t ||e^{A_cl t}|| e^{rho' t}) for rho' = :data:`LOCAL_RATIOS` rho whose
-    samples reach the tail (one :func:`transient_samples`, shared by the rates)."""
+    samples reach the tail (one :func:`transient_samples`, shared by the rates). With ``cap``, a peak
+    above cap(rho') is left out as soon as the samples show it (no samples are added for its tail)."""
     samples = transient_samples(A_cl, rho, log_norm)
-    peaks = ((ratio * rho, samples.peak(ratio * rho)) for ratio in LOCAL_RATIOS)
-    return [(rate, peak[0]) for rate, peak in peaks if peak is not None]
+    found = []
+    for rate in (ratio * rho for ratio in LOCAL_RATIOS):
+        limit = math.inf if cap is None else cap(rate)
+        peak = samples.peak(rate, limit)
+        if peak is not None and peak[0] <= limit:
+            found.append((rate, peak[0]))
+    return found
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ import scipy.linalg
 
 from hfo_analysis import compute_constants, problem_from_dict
 from hfo_analysis.constants import RadiusScale
-from hfo_analysis.design_local import _Objective, _variable, polish_gain, transient_samples
+from hfo_analysis.design_local import LOCAL_RATIOS, _Objective, _variable, polish_gain, sampled_peaks, transient_samples
 
 
 def cascade_problem():
@@ -112,3 +112,27 @@ def test_polish_lowers_the_certified_r_and_keeps_theorem1(cascade) -> None:
     assert polished.theorem1_applies and polished.radii.certified
     assert polished.radii.upper["r"] < 0.97 * start.radii.upper["r"]
     assert polished.radii.upper["r"] <= 1.01 * polish.r  # the certificate follows the sampled objective
+
+
+def test_capped_peaks_are_the_dense_peaks_below_the_cap() -> None:
+    """sampled_peaks with a cap keeps exactly the rates whose peak (here from a dense expm grid, within the
+    samples' resolution) lies below the cap, with the same values as without it."""
+    rng = np.random.default_rng(3)
+    T = np.eye(6) + 0.4 * rng.standard_normal((6, 6))
+    A = T @ np.diag([-0.2, -0.3, -1.0, -2.0, -5.0, -9.0]) @ np.linalg.inv(T)
+    rho, log_norm = 0.2, float(np.max(np.linalg.eigvalsh((A + A.T) / 2)))
+    times = np.linspace(0.0, 400.0, 40001)
+    step = scipy.linalg.expm(A * times[1])
+    power, norms = np.eye(6), [1.0]
+    for _ in times[1:]:
+        power = step @ power
+        norms.append(float(np.linalg.norm(power, 2)))
+    dense = {
+        ratio: max(n * math.exp(ratio * rho * t) for n, t in zip(norms, times, strict=True)) for ratio in LOCAL_RATIOS
+    }
+    free = dict(sampled_peaks(A, rho, log_norm))
+    for (rate, value), ratio in zip(free.items(), LOCAL_RATIOS, strict=True):
+        assert rate == pytest.approx(ratio * rho) and value == pytest.approx(dense[ratio], rel=0.01)
+    middle = float(np.median(list(free.values())))
+    capped = dict(sampled_peaks(A, rho, log_norm, lambda rate: middle))
+    assert capped == {rate: value for rate, value in free.items() if value <= middle} and 0 < len(capped) < len(free)

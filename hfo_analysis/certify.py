@@ -1404,12 +1404,8 @@ def grid_exponential_bound(
         weight = _times_exp(1.0, rate * units * h) * SAFETY
         errors += weight * local * SAFETY
         drift = covered * errors * SAFETY  # every error propagated over a time already bounded by covered
-        here = frobenius_upper(current) * weight + drift
-        if here > 1.0:
-            estimate_here, vector = norm_estimate(current, vector, tolerance=1e-8)
-            if here * sups[0] > target or estimate_here * weight < 1.0:
-                here = min(here, spectral_norm_bound(current, estimate_here) * weight + drift)
-                tight += 1
+        here, vector, verified = _weighted_norm_bound(current, vector, weight, drift, target / sups[0])
+        tight += verified
         if not math.isfinite(here):
             return failed("a bound is not finite")
         if settling is not None and steps % GRID_PACE_STEPS == 0:
@@ -1428,11 +1424,32 @@ def grid_exponential_bound(
                 rate,
                 True,
                 f"grid bound of sup ||e^(At)|| e^(rho' t) up to t = {units * h:.4g} where it is <= 1 ({steps} "
-                f"products, {tight} verified norms): e^(A h) enclosed by ball arithmetic (python-flint), "
-                "products and norms with rigorous floating-point error bounds, between grid points "
-                "the chord bound or e^((log-norm + rho') h); certified",
+                f"products, {tight} verified norms): {GRID_RIGOUR}; certified",
             )
     return failed(f"the weighted norm is still above 1 after {max_steps} products (t = {units * h:.4g})", units * h)
+
+
+#: How the grid bound is verified (its method's text).
+GRID_RIGOUR = (
+    "e^(A h) enclosed by ball arithmetic (python-flint), products and norms with rigorous floating-point error "
+    "bounds, between grid points the chord bound or e^((log-norm + rho') h)"
+)
+
+
+def _weighted_norm_bound(
+    current: NDArray[np.float64], vector: NDArray[np.float64], weight: float, drift: float, limit: float
+) -> tuple[float, NDArray[np.float64], bool]:
+    """A float >= ||X|| (X the true weighted product, ``weight`` ``current`` within ``drift``): the Frobenius
+    bound, or where it exceeds 1 and the norm matters (the bound above ``limit``, or the norm's estimate
+    below 1) the verified :func:`spectral_norm_bound`; with the warm start for the next estimate and
+    whether a spectral norm was verified."""
+    here = frobenius_upper(current) * weight + drift
+    if here <= 1.0:
+        return here, vector, False
+    estimate, vector = norm_estimate(current, vector, tolerance=1e-8)
+    if here > limit or estimate * weight < 1.0:
+        return min(here, spectral_norm_bound(current, estimate) * weight + drift), vector, True
+    return here, vector, False
 
 
 def certify_exponential_bound(

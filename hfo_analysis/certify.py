@@ -122,8 +122,19 @@ GRID_TOLERANCE = 0.001
 #: (relative) above the estimate.
 GRID_TARGET_SLACK = 2.5
 
-#: Steps h, 2h, 4h, ... available to the grid bound.
+#: Steps h, 2h, 4h, ... of the grid bound by repeated squaring ...
 LADDER_LEVELS = 16
+
+#: ... and longer ones, up to 2^(LONG_LEVELS - 1) h, each enclosed directly by ball arithmetic when first
+#: taken (a stiff loop: h ~ 1 / ||A|| while its slow tail needs t ~ 1 / rho) ...
+LONG_LEVELS = 48
+
+#: ... up to this many states (python-flint's exp of an arb matrix: 4-8 ms at 24 states). There a squared
+#: level whose error bound exceeds SQUARING_LOSS times that of e^{A h} is replaced by its direct enclosure
+#: (squaring multiplies the error by about 2 ||e^{A 2^j h}|| per level: 1e-5 after 15 levels of a stiff
+#: loop whose transient peaks at 9, against 1.5e-15 directly).
+DIRECT_ENCLOSURE_STATES = 60
+SQUARING_LOSS = 100.0
 
 #: Largest number of matrix products of one grid bound.
 GRID_STEPS = 5000
@@ -1253,19 +1264,41 @@ def _times_exp(factor: float, exponent: float) -> float:
 
 def _ladder(
     transition: NDArray[np.float64], error: float, rate: float, h: float, start: NDArray[np.float64], tolerance: float
-) -> tuple[list[tuple[NDArray[np.float64], float]], list[float]]:
+) -> tuple[dict[int, tuple[NDArray[np.float64], float]], list[float]]:
     """The grid bound's steps: (E_j, delta_j) with ||e^{A 2^j h} - E_j|| <= delta_j by repeated
-    squaring of the enclosure (E_0, delta_0) of e^{A h}, and sups[j] >= sup_{s <= 2^j h} ||e^{A_s s}||
-    (sups[0] = e^{tolerance}, tolerance = (log-norm + rate) h)."""
-    ladder = [(transition, error)]
+    squaring of the enclosure (E_0, delta_0) of e^{A h} (replaced when taken by :func:`_ladder_step`), and
+    sups[j] >= sup_{s <= 2^j h} ||e^{A_s s}|| (sups[0] = e^{tolerance}, tolerance = (log-norm + rate) h)."""
+    ladder = {0: (transition, error)}
     sups = [math.exp(tolerance) * SAFETY]
     for level in range(LADDER_LEVELS - 1):
-        F, delta = ladder[-1]
+        F, delta = ladder[level]
         norm_F = spectral_norm_bound(F, norm_estimate(F, start, tolerance=1e-8)[0])
         norm = norm_F + delta
         sups.append(sups[-1] * max(1.0, _times_exp(norm, rate * h * 2**level)) * SAFETY)
-        ladder.append((F @ F, (delta * (norm_F + norm) + product_error(F, F)) * SAFETY))
+        ladder[level + 1] = (F @ F, (delta * (norm_F + norm) + product_error(F, F)) * SAFETY)
     return ladder, sups
+
+
+def _ladder_step(
+    ladder: dict[int, tuple[NDArray[np.float64], float]],
+    checked: set[int],
+    level: int,
+    A: NDArray[np.float64],
+    h: float,
+    loss: float,
+) -> tuple[NDArray[np.float64], float]:
+    """The step (E, delta) of ``level``: enclosed directly by ball arithmetic (the smaller error kept, the
+    level then ``checked``) when it is a long step not yet computed or its squared error exceeds ``loss``
+    (inf: never)."""
+    entry = ladder.get(level)
+    if entry is not None and (level in checked or entry[1] <= loss):
+        return entry
+    enclosed = exponential_enclosure(A, 2**level * h)
+    if entry is not None and entry[1] < enclosed[1]:
+        enclosed = entry
+    ladder[level] = enclosed
+    checked.add(level)
+    return enclosed
 
 
 def _grid_bound(
@@ -1293,6 +1326,12 @@ def _second_derivative_bound(
     computed = frobenius_upper(second) + product_error(shift, first) + norm_fl * product_error(shift, current)
     shift_error = (norm_shift + norm_fl) * UNIT_ROUNDOFF * rate * frobenius_upper(current)
     return ((computed + shift_error) * weight + norm_shift**2 * drift) * SAFETY
+
+
+def _step_sups(sups: list[float], peak: float, units: int, levels: int) -> list[float]:
+    """Bounds of sup_{s <= 2^j h} ||e^{A_s s}|| for j < ``levels`` at t = ``units`` h: the ladder's ``sups``,
+    and ``peak`` (proved on [0, t]) wherever 2^j h <= t; inf for a long step not yet covered."""
+    return [min(sups[j] if j < len(sups) else math.inf, peak if 2**j <= units else math.inf) for j in range(levels)]
 
 
 def _grid_level(here: float, sups: list[float], excesses: list[float], target: float, allowance: float) -> int:
@@ -1343,7 +1382,9 @@ def grid_exponential_bound(
       :func:`spectral_norm_bound` of a float estimate (:func:`norm_estimate`).
 
     The interval length H = 2^j h is the largest whose bound stays below ``estimate`` (GRID_TARGET_SLACK
-    tolerances above it), so the steps are fine only near the peak.
+    tolerances above it), so the steps are fine only near the peak. Once H <= t, sup_{s <= H} ||e^{A_s s}||
+    is at most the bound already proved on [0, t], which lets the steps grow to the slow time scale
+    (:data:`LONG_LEVELS`; the long steps' e^{A H} are enclosed directly by ball arithmetic).
 
     Parameters
     ----------
@@ -1386,6 +1427,8 @@ def grid_exponential_bound(
         return failed("the enclosure of e^(A h) is not finite")
     start = np.random.default_rng(0).normal(size=n)
     ladder, sups = _ladder(transition, error, rate, h, start, tolerance)
+    direct, checked = n <= DIRECT_ENCLOSURE_STATES, set[int]()
+    levels, loss = (LONG_LEVELS, SQUARING_LOSS * max(error, UNIT_ROUNDOFF)) if direct else (LADDER_LEVELS, math.inf)
     target = max(1.0, (estimate or 1.0) * (1 + GRID_TARGET_SLACK * tolerance))
     shift = A + rate * np.eye(n)
     norm_shift = (spectral_norm_bound(A, norm_estimate(A, start)[0]) + rate) * SAFETY
@@ -1393,11 +1436,12 @@ def grid_exponential_bound(
     here, peak, units, errors, tight, weight, drift = 1.0, 1.0, 0, 0.0, 0, 1.0, 0.0
     for steps in range(1, max_steps + 1):
         curvature = _second_derivative_bound(shift, norm_shift, rate, current, weight, drift)
-        excesses = [(2**j * h) ** 2 / 8 * sups[j] * curvature * SAFETY for j in range(LADDER_LEVELS)]
-        level = _grid_level(here, sups, excesses, target, GRID_TARGET_SLACK * tolerance * target)
-        previous, coarse = here, here * sups[level]  # coarse: a bound of the step's interval
+        known = _step_sups(sups, peak, units, levels)
+        excesses = [(2**j * h) ** 2 / 8 * known[j] * curvature * SAFETY for j in range(levels)]
+        level = _grid_level(here, known, excesses, target, GRID_TARGET_SLACK * tolerance * target)
+        previous, coarse = here, here * known[level]  # coarse: a bound of the step's interval
         covered = max(peak, coarse)  # a bound up to the next point
-        F, delta = ladder[level]
+        F, delta = _ladder_step(ladder, checked, level, A, h, loss)
         local = delta * frobenius_upper(current) + product_error(F, current)
         current = F @ current
         units += 2**level

@@ -385,6 +385,11 @@ class StepSizeAnalysis:
         return math.sqrt(self.q)
 
     @property
+    def one_minus_q(self) -> float:
+        """1 - q = gamma (2 mu_u - gamma L^2), without cancellation (q itself may round to 1)."""
+        return self.gamma * (2 * self.mu_u - self.gamma * self.L**2)
+
+    @property
     def gamma_in_paper_interval(self) -> bool:
         """Whether gamma lies in (0, 2/(mu_u + L)) as Theorems 1 and 2 require."""
         return 0 < self.gamma < self.gamma_max_paper
@@ -404,7 +409,7 @@ def step_size_analysis(
         mu_u=mu_u,
         lambda_max_Qu=lambda_max_Qu,
         q=float(q),
-        q_in_unit_interval=bool(0 < q < 1),
+        q_in_unit_interval=lemma3_q_in_unit_interval(float(gamma), mu_u, L),
         contraction=float(np.max(np.abs(1 - gamma * qu_eigenvalues))),
         gamma_max_paper=2 / (mu_u + L),
         gamma_max_q=2 * mu_u / L**2,
@@ -441,8 +446,17 @@ def radius_formula(
 
 
 def lemma3_q(gamma: Any, mu_u: Any, L: Any) -> Any:
-    """The paper's q = 1 - 2 gamma mu_u + gamma^2 L^2 (Lemma 3), in any arithmetic (floats, CasADi, rationals)."""
-    return 1 - 2 * gamma * mu_u + gamma**2 * L**2
+    """The paper's q = 1 - 2 gamma mu_u + gamma^2 L^2 (Lemma 3), in any arithmetic (floats, CasADi, rationals),
+    evaluated as (1 - gamma mu_u)^2 + gamma^2 (L^2 - mu_u^2): a sum of nonnegative terms (L >= mu_u), free of
+    the cancellation of the first form when gamma L^2 is tiny."""
+    return (1 - gamma * mu_u) ** 2 + gamma**2 * (L - mu_u) * (L + mu_u)
+
+
+def lemma3_q_in_unit_interval(gamma: float, mu_u: float, L: float) -> bool:
+    """Whether q in (0, 1) (Lemma 3), decided without forming 1 - q: q < 1 iff gamma L^2 < 2 mu_u (gamma > 0),
+    q > 0 from its cancellation-free form (:func:`lemma3_q`). ``0 < q < 1`` on the float q says no where
+    gamma L^2 is below the rounding of 1 (a cascade whose DC gain is 2^15 with gamma = 1 / L^2)."""
+    return gamma > 0 and gamma * L**2 < 2 * mu_u and lemma3_q(gamma, mu_u, L) > 0
 
 
 def paper_factor(q: Any, ell: Any, sqrt: Callable[[Any], Any] = math.sqrt) -> Any:

@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
 from .certify import EXACT_STATES, ExponentialSamples
-from .constants import RadiusScale, identity_certifies, lemma3_q, radius_formula, sample_step
+from .constants import RadiusScale, identity_certifies, lemma3_q, lemma3_q_in_unit_interval, radius_formula, sample_step
 from .problem import FOProblem
 
 #: Ratios rho'/rho(A + B K) of the local search's sampled r.
@@ -207,9 +207,9 @@ class _Objective:
         H = -self.Psi @ inverse_B
         eigenvalues, vectors = np.linalg.eigh(self.Qu + H.T @ self.Qy @ H)
         L, w = float(eigenvalues[-1]), vectors[:, -1]
-        q = float(lemma3_q(self.gamma, self.mu, L))
-        if not 0.0 < q < 1.0:
+        if not lemma3_q_in_unit_interval(self.gamma, self.mu, L):
             return None
+        q = float(lemma3_q(self.gamma, self.mu, L))
         a = inverse_B @ w
         c = self.B.T @ scipy.linalg.lu_solve(lu, self.Psi.T @ (self.Qy @ (H @ w)), trans=1)
         return q, 2 * self.gamma**2 * L * 2 * np.outer(c, a)

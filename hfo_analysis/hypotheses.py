@@ -204,7 +204,10 @@ class _Checker:
     def q_unit_interval(self) -> Check:
         s = self.steps
         if s.q_in_unit_interval:
-            detail = f"q = {s.q:.6g} lies in (0, 1): Lemma 3 contracts by sqrt(q) = {s.sqrt_q:.6g} per gradient step"
+            detail = (
+                f"q = {s.q:.6g} (1 - q = {s.one_minus_q:.3g}) lies in (0, 1): Lemma 3 contracts by sqrt(q) = "
+                f"{s.sqrt_q:.6g} per gradient step"
+            )
             return Check("q_unit_interval", True, s.q, detail)
         detail = (
             f"q = 1 - 2 gamma mu_u + gamma^2 L^2 = {s.q:.6g} is not in (0, 1), so Lemma 3 and Theorems 1-2 do "

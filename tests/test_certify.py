@@ -355,6 +355,24 @@ def test_grid_bound_of_a_stiff_non_normal_loop_is_sound_and_tight() -> None:
     assert bound.certified and sampled <= bound.M <= 1.01 * sampled
 
 
+def test_grid_bound_of_a_stiff_loop_with_a_slow_tail() -> None:
+    """||A|| ~ 6e3 (a fast non-normal pair at -900, -1100) beside a slow non-normal pair at -0.4: h ~ 1 / ||A||
+    while the tail needs t ~ 20. The long steps (bounded by what is proved on [0, t], enclosed directly)
+    certify it within 1 % of a dense brute-force sampling (the 16 squared levels alone ran out of 5000 products)."""
+    A = np.zeros((6, 6))
+    A[:2, :2] = [[-0.4, 3.0], [0.0, -0.5]]
+    A[2:4, 2:4] = [[-900.0, 6000.0], [0.0, -1100.0]]
+    A[4:, 4:] = [[-2.0, 10.0], [-10.0, -2.0]]
+    A[1, 2], A[3, 4], A[0, 5] = 50.0, 20.0, 1.0
+    T = np.eye(6) + 0.05 * np.random.default_rng(1).standard_normal((6, 6))
+    A = T @ A @ np.linalg.inv(T)
+    rate = 0.6 * float(-np.max(np.linalg.eigvals(A).real))
+    times = np.concatenate([np.linspace(0.0, 0.05, 2001), np.linspace(0.05, 40.0, 8001)[1:]])
+    dense = max(float(np.linalg.norm(scipy.linalg.expm(A * t), 2)) * math.exp(rate * t) for t in times)
+    bound = grid_exponential_bound(A, rate, estimate=dense)
+    assert bound.certified and dense <= bound.M <= 1.01 * dense
+
+
 def test_grid_bound_of_a_normal_matrix_is_one() -> None:
     Q, _ = np.linalg.qr(np.random.default_rng(4).normal(size=(20, 20)))
     A = Q @ np.diag(-np.linspace(1.0, 5.0, 20)) @ Q.T

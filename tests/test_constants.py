@@ -489,3 +489,22 @@ def test_after_the_grid_bound_ran_out_the_next_rate_reaches_its_tail() -> None:
     assert bound.certified and peak <= bound.M <= 1.01 * peak
     # without a run-out time, the next of RATE_SHRINKS
     assert _next_rate(rho, rho, replace(failed, exhausted_at=math.nan), samples, False) == 0.99 * rho
+
+
+@pytest.mark.parametrize(
+    ("gamma", "mu", "L"), [(1e-18, 1.0, 1e9), (0.35, 0.08, 1.28), (0.09, 0.08, 1.28), (0.5, 2.0, 2.0)]
+)
+def test_q_in_unit_interval_agrees_with_exact_rationals(gamma: float, mu: float, L: float) -> None:
+    """q = 1 - 2 gamma mu + gamma^2 L^2 in exact rationals against the float decision: a cascade's
+    gamma = 1 / L^2 with L = 1e9 has q = 1 - 1e-18 < 1, which the float q rounds to 1."""
+    from fractions import Fraction
+
+    from hfo_analysis.constants import lemma3_q, lemma3_q_in_unit_interval, step_size_analysis
+
+    g, m, ell = Fraction(gamma), Fraction(mu), Fraction(L)
+    exact = 1 - 2 * g * m + g**2 * ell**2
+    assert lemma3_q_in_unit_interval(gamma, mu, L) == (0 < exact < 1)
+    assert lemma3_q(gamma, mu, L) == pytest.approx(float(exact), rel=1e-15, abs=0)
+    steps = step_size_analysis(np.array([[mu]]), np.array([[1.0]]), np.array([[math.sqrt(L - mu)]]), gamma)
+    assert steps.q_in_unit_interval == (0 < exact < 1)
+    assert steps.one_minus_q == pytest.approx(float(1 - exact), rel=1e-9)

@@ -446,17 +446,17 @@ def radius_formula(
 
 
 def lemma3_q(gamma: Any, mu_u: Any, L: Any) -> Any:
-    """The paper's q = 1 - 2 gamma mu_u + gamma^2 L^2 (Lemma 3), in any arithmetic (floats, CasADi, rationals),
-    evaluated as (1 - gamma mu_u)^2 + gamma^2 (L^2 - mu_u^2): a sum of nonnegative terms (L >= mu_u), free of
-    the cancellation of the first form when gamma L^2 is tiny."""
-    return (1 - gamma * mu_u) ** 2 + gamma**2 * (L - mu_u) * (L + mu_u)
+    """The paper's q = 1 - 2 gamma mu_u + gamma^2 L^2 (Lemma 3), in any arithmetic (floats, CasADi, rationals)."""
+    return 1 - 2 * gamma * mu_u + gamma**2 * L**2
 
 
 def lemma3_q_in_unit_interval(gamma: float, mu_u: float, L: float) -> bool:
     """Whether q in (0, 1) (Lemma 3), decided without forming 1 - q: q < 1 iff gamma L^2 < 2 mu_u (gamma > 0),
-    q > 0 from its cancellation-free form (:func:`lemma3_q`). ``0 < q < 1`` on the float q says no where
-    gamma L^2 is below the rounding of 1 (a cascade whose DC gain is 2^15 with gamma = 1 / L^2)."""
-    return gamma > 0 and gamma * L**2 < 2 * mu_u and lemma3_q(gamma, mu_u, L) > 0
+    q > 0 iff (1 - gamma mu_u)^2 + gamma^2 (L^2 - mu_u^2) > 0 (the same q as a sum of nonnegative terms,
+    L >= mu_u). ``0 < q < 1`` on the float q says no where gamma L^2 is below the rounding of 1 (a cascade
+    whose DC gain is 2^15, with gamma = 1 / L^2)."""
+    positive = (1 - gamma * mu_u) ** 2 + gamma**2 * (L - mu_u) * (L + mu_u) > 0
+    return gamma > 0 and gamma * L**2 < 2 * mu_u and positive
 
 
 def paper_factor(q: Any, ell: Any, sqrt: Callable[[Any], Any] = math.sqrt) -> Any:

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from .errors import SolverError
 from .lti import projected_iteration, steady_state
+from .variational import exact_fixed_point
 
 if TYPE_CHECKING:
     from .problem import Objective, Plant
@@ -65,19 +66,29 @@ def steady_state_optimum(plant: Plant, objective: Objective, input_set: InputSet
     y_opt = H @ u_opt + d
     value = 0.5 * u_opt @ Qu @ u_opt + 0.5 * (y_opt - yhat) @ Qy @ (y_opt - yhat)
     return SteadyStateOptimum(
-        u_opt, y_opt, x_opt, float(value), "QP (cvxpy + Clarabel), polished by projected Newton steps"
+        u_opt,
+        y_opt,
+        x_opt,
+        float(value),
+        "QP (cvxpy + Clarabel), polished by its exact KKT solution (or projected-gradient steps)",
     )
 
 
 def _polish_optimum(
     u: NDArray[np.float64], input_set: InputSet, hessian: NDArray[np.float64], linear: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """Refine a QP solution with a few exact projected-gradient steps (fixed-point iteration).
+    """Refine a QP solution: the exact solution of its KKT conditions where U allows it, else a few
+    projected-gradient steps.
 
-    The minimiser of 1/2 u^T K u + c^T u over U is the fixed point of u -> Pi_U[u - t (K u + c)]
-    for t = 1/lambda_max(K); a few steps remove the interior-point tolerance. Kept only if it
-    lowers the fixed-point residual.
+    The minimiser of 1/2 u^T K u + c^T u over U solves the VI (K u + c, U): for a box, a ball or a polytope
+    with few faces :func:`~hfo_analysis.variational.exact_fixed_point` solves its KKT conditions directly
+    (the interior-point tolerance, amplified by cond(K) along K's weak directions, is gone). Otherwise it is
+    the fixed point of u -> Pi_U[u - t (K u + c)] for t = 1/lambda_max(K); a few steps are kept only if they
+    lower the fixed-point residual.
     """
+    exact = exact_fixed_point(hessian, linear, input_set)
+    if exact is not None:
+        return exact
     step = 1.0 / float(np.linalg.eigvalsh(hessian)[-1])
 
     def residual(v: NDArray[np.float64]) -> float:

@@ -22,6 +22,7 @@ __all__ = [
     "ENUMERATION_FACES",
     "ball_fixed_point",
     "enumerated_fixed_point",
+    "exact_fixed_point",
     "extreme_points",
     "max_over_set",
     "polytope_faces",
@@ -85,7 +86,8 @@ def enumerated_fixed_point(
 def ball_fixed_point(K: NDArray[np.float64], c: NDArray[np.float64], ball: Ball) -> NDArray[np.float64] | None:
     """The solution of the VI (K u + c, ball) by its KKT conditions: u = -K^-1 c if it lies in the ball, else
     u = c0 + w(mu) with (K + mu I) w = -(c + K c0) and ||w(mu)|| = R, the one root mu > 0 (unique when
-    sym K > 0; bracketed by mu <= ||K|| + ||c + K c0|| / R, found by Brent's method). None if not found."""
+    sym K > 0; bracketed by mu <= ||K|| + ||c + K c0|| / R, found by Brent's method to the accuracy that
+    lambda_min(sym K) asks for). None if not found."""
     inside = -np.linalg.solve(K, c)
     if ball.contains(inside, tol=0.0):
         return inside
@@ -97,11 +99,29 @@ def ball_fixed_point(K: NDArray[np.float64], c: NDArray[np.float64], ball: Ball)
         return float(np.linalg.norm(np.linalg.solve(K + mu * eye, residual))) - ball.radius
 
     high = float(np.linalg.norm(K, 2)) + float(np.linalg.norm(residual)) / ball.radius
+    # u moves with mu at the rate ||u - c0|| / (lambda_min(sym K) + mu): mu to that scale, not ||K||'s
+    floor = float(np.linalg.eigvalsh((K + K.T) / 2)[0])
     try:
-        mu = brentq(gap, 0.0, high, xtol=1e-15 * max(1.0, high), rtol=4 * np.finfo(float).eps)
-    except ValueError:
+        mu = brentq(gap, 0.0, high, xtol=1e-15 * max(floor, 1e-300), rtol=4 * np.finfo(float).eps)
+    except (ValueError, RuntimeError):  # no sign change, or Brent's method out of iterations
         return None
     return ball.center - np.linalg.solve(K + mu * eye, residual)
+
+
+def exact_fixed_point(
+    K: NDArray[np.float64], c: NDArray[np.float64], input_set: InputSet
+) -> NDArray[np.float64] | None:
+    """The solution of the VI (K u + c, U) from its KKT conditions, without iterating: active-set enumeration
+    for a polytope (or box) with at most :data:`ENUMERATION_FACES` faces, the multiplier root for a ball
+    (accurate however ill-conditioned K is, unlike the projected iteration); None otherwise or if not found."""
+    faces = polytope_faces(input_set)
+    if faces is not None and faces[0].shape[0] <= ENUMERATION_FACES:
+        u = enumerated_fixed_point(K, c, *faces, input_set.project)
+        if u is not None:
+            return u
+    if isinstance(input_set, Ball):
+        return ball_fixed_point(K, c, input_set)
+    return None
 
 
 def solve_vi(
@@ -121,15 +141,9 @@ def solve_vi(
     smallest = float(np.linalg.eigvalsh((K + K.T) / 2)[0])
     if smallest <= 0:
         raise SolverError("perturbed fixed point: Qu + H^T Qy H_s is not positive definite; no unique fixed point")
-    faces = polytope_faces(input_set)
-    if faces is not None and faces[0].shape[0] <= ENUMERATION_FACES:
-        u = enumerated_fixed_point(K, c, *faces, input_set.project)
-        if u is not None:
-            return u
-    if isinstance(input_set, Ball):
-        u = ball_fixed_point(K, c, input_set)
-        if u is not None:
-            return u
+    u = exact_fixed_point(K, c, input_set)
+    if u is not None:
+        return u
     return projected_fixed_point(K, c, input_set.project, "perturbed fixed point", "Qu + H^T Qy H_s", max_iter)
 
 

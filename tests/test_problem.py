@@ -173,6 +173,28 @@ def test_optimum_is_a_projected_gradient_fixed_point(make_random_problem, kind):
         np.testing.assert_allclose(problem.optimum.x, -np.linalg.solve(plant.A, plant.B @ u), rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("input_set", [Ball(np.zeros(2), 1.0), Box(-np.ones(2), np.ones(2))])
+def test_optimum_of_an_ill_conditioned_gain_is_exact(input_set):
+    # A = -I, B = diag(g, 1), Psi = I: H = diag(g, 1) and Phi separates, u_i = g_i yhat_i / (1 + g_i^2) clipped
+    # to the box (the ball's second coordinate stays inside it). cond(K0) = (1 + g^2) / 2 ~ 5e7 amplifies the
+    # interior-point tolerance along the weak direction; the exact KKT solution removes it.
+    g = 1e4
+    yhat = np.array([0.3 * g, 3.0])
+    timing = Timing(tau_comp=0.05, tau_min=0.15, tau_max=0.2)
+    plant = Plant(-np.eye(2), np.diag([g, 1.0]), np.eye(2), np.zeros(2))
+    problem = FOProblem(plant, Objective(np.eye(2), np.eye(2), yhat), input_set, timing, Algorithm(1e-9))
+    free = np.array([g * yhat[0] / (1 + g**2), yhat[1] / 2])
+    if isinstance(input_set, Box):
+        expected = np.clip(free, -1.0, 1.0)
+    else:  # the ball's KKT: u_i = g_i yhat_i / (1 + g_i^2 + mu) with ||u|| = 1, mu found by bisection
+        low, high = 0.0, 10.0
+        for _ in range(200):
+            mu = (low + high) / 2
+            low, high = (mu, high) if np.hypot(g * yhat[0] / (1 + g**2 + mu), yhat[1] / (2 + mu)) > 1 else (low, mu)
+        expected = np.array([g * yhat[0] / (1 + g**2 + mu), yhat[1] / (2 + mu)])
+    np.testing.assert_allclose(problem.optimum.u, expected, rtol=1e-12, atol=0)
+
+
 def test_initial_state_defaults(make_random_problem):
     problem = make_random_problem(1, "ball")
     state = problem.initial_state()

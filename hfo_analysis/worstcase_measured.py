@@ -377,7 +377,9 @@ def _maximise(
     ``bounds`` = (beta, X, a): ||y|| <= a ||G y + x0|| + beta with ||G y + x0|| <= X, squared as
     ||y||^2 - a^2 ||G y + x0||^2 <= 2 a beta X + beta^2 when a ||G|| < 1, else ||y|| <= a X + beta.
     ``duals`` = (the parent cell's multipliers, this cell's, the role): the Newton steps start from the
-    parent's multipliers of the same piece and role, and this cell's are stored for its children.
+    parent's multipliers of the same piece and role, and this cell's are stored for its children. The test that
+    the piece holds no point (the recession function, as costly as the dual) runs for the error's bound only:
+    the ``"x"`` role's bound only caps X_c, and a larger cap is still a valid one.
     """
     dual = _dual_of(basis, q, x0, bounds, cell)
     center, half, low = dual.center, dual.half, dual.low
@@ -390,7 +392,7 @@ def _maximise(
         if dual.value(warm)[0] < dual.value(start)[0]:
             start = warm
     value, ratio, solved[basis.key, role] = _orthant_newton(dual, start)
-    if value > 0 and _orthant_newton(_Recession(dual), np.zeros_like(half), stop=0.0)[0] < 0:
+    if value > 0 and role != "x" and _orthant_newton(_Recession(dual), np.zeros_like(half), stop=0.0)[0] < 0:
         value = 0.0  # the dual is unbounded below: no point of this piece in the cell
     return math.sqrt(max(value, 0.0)), basis.W @ ratio
 

@@ -557,15 +557,17 @@ def test_measured_active_sets_cover_the_brute_force_solution(make_random_problem
     box, K0, c = problem.input_set, data.K0, data.c
     rng = np.random.default_rng(9)
     kinds = set()
+    Q = data.Q  # the cells are boxes of w, s = Q w
     for _ in range(30):
-        center, half = 3 * rng.standard_normal(problem.plant.m), rng.random(problem.plant.m)
-        u_c = solve_vi(K0, c + center, box)
-        candidates = _active_sets(data, u_c, center, half, _column_sum(data.root_inverse, half))
+        center, half = 3 * rng.standard_normal(Q.shape[1]), rng.random(Q.shape[1])
+        u_c = solve_vi(K0, c + Q @ center, box)
+        candidates = _active_sets(data, u_c, center, half, _column_sum(data.spread_K, half))
         assert candidates
         kinds.add(len(candidates) == 1)
-        for s in center + half * rng.uniform(-1, 1, size=(4, center.size)):
+        for w in center + half * rng.uniform(-1, 1, size=(4, center.size)):
+            s = Q @ w
             u = _box_vi_by_patterns(K0[None], c + s, box.lower, box.upper)[0]
-            gaps = [np.max(np.abs(u_S + L @ (s - center) - u)) for _, L, u_S in candidates]
+            gaps = [np.max(np.abs(u_S + L @ (s - Q @ center) - u)) for _, L, u_S in candidates]
             assert min(gaps) <= 1e-8
     assert kinds == {True, False}
 
@@ -663,7 +665,8 @@ def test_measured_dual_bound_against_cvxpy(make_random_problem, seed: int) -> No
     rng = np.random.default_rng(seed)
     excess, empty = [], 0
     for _ in range(16):
-        cell = (root * rng.uniform(-0.3, 0.3, root.shape), root * rng.uniform(0.01, 0.5, root.shape))
+        # centres across the whole root box of w = Q^T s: the outer cells hold no point
+        cell = (root * rng.uniform(-1.0, 1.0, root.shape), root * rng.uniform(0.01, 0.5, root.shape))
         x0 = data.T @ rng.uniform(-1, 1, plant.m)
         bounds = (a * rng.random() + 0.2, data.x_cap * rng.uniform(0.5, 1), a)
         bound = _maximise(data, basis, x0 - data.x_tilde, x0, bounds, cell, ({}, {}, "error"))[0] ** 2
@@ -675,3 +678,41 @@ def test_measured_dual_bound_against_cvxpy(make_random_problem, seed: int) -> No
         assert bound >= max(reference, 0.0) * (1 - 1e-6) - 1e-9
         excess.append((bound - max(reference, 0.0)) / max(reference, 1e-9))
     assert empty >= 1 and np.median(excess) <= 1e-3
+
+
+def test_measured_bound_with_fewer_sensors_than_inputs() -> None:
+    """A 3 x 3 heat grid with 3 heaters and 2 sensors (p < m, box U): s = F z spans only range(F) (2 of 3
+    dimensions, the orthonormal basis checked here), the bound is above a dense random search and the achieved
+    error (re-evaluated by the brute-force VI solution written out here), and within 2 of it (9.5 when the
+    cells were boxes of s in R^3)."""
+    from hfo_analysis.worstcase_measured import _data
+
+    side, n = 3, 9
+    L = np.zeros((n, n))
+    for k in range(n):
+        for neighbour in ([k + 1] if k % side + 1 < side else []) + ([k + side] if k + side < n else []):
+            L[[k, neighbour], [k, neighbour]] += 1.0
+            L[k, neighbour] = L[neighbour, k] = -1.0
+    A = -L - np.diag(0.05 * (1 + np.arange(n) / 10))
+    B = np.zeros((n, 3))
+    B[0, 0] = B[n - 1, 1] = B[5, 2] = 1.0
+    problem = FOProblem(
+        Plant(A, B, np.eye(n)[[4, 3]], np.zeros(2)),
+        Objective(np.eye(3), np.eye(2), np.ones(2)),
+        Box(-np.ones(3), np.ones(3)),
+        Timing(tau_comp=0.05, tau_min=0.15, tau_max=0.2),
+        Algorithm(0.01),
+    )
+    a, b = 0.3 * float(np.linalg.svd(A, compute_uv=False)[-1]), 0.1 * float(np.linalg.norm(B))
+    data = _data(problem, a, b)
+    assert data.Q.shape == (3, 2)
+    np.testing.assert_allclose(data.Q.T @ data.Q, np.eye(2), atol=1e-14)
+    np.testing.assert_allclose(data.Q @ (data.Q.T @ data.F), data.F, atol=1e-14 * np.linalg.norm(data.F))
+    result = worst_case(problem, a, b, 0.0, sampling="measured", starts=4, verdict=False)
+    assert _measured_errors_any(problem, result.A_hat[None], result.B_hat[None])[0] == pytest.approx(result.error)
+    rng = np.random.default_rng(4)
+    dA, dB = _rank_one_batch(rng, problem.plant, 1500, a, b)
+    sA, sB = _sphere_batch(rng, 1500, A.shape, a), _sphere_batch(rng, 1500, B.shape, b)
+    sampled = _measured_errors_any(problem, np.concatenate([dA, sA]), np.concatenate([dB, sB]))
+    assert np.nanmax(sampled) <= result.error * (1 + 1e-9) and result.error <= result.upper.value
+    assert result.upper.value <= 2 * result.error

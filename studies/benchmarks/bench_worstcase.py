@@ -1,9 +1,11 @@
 """Benchmark of the worst case (``hfo worst-case``), its upper bound and the certified polytope d_U.
 
 Run ``python studies/benchmarks/bench_worstcase.py``; it writes ``reports/benchmarks/worstcase.json``
-and ``reports/benchmarks/worstcase.md``. For every plant of :func:`corpus.corpus` (and Section VI,
-and the n = 50 full-triangle plant of issue 11), with a = 0.3 sigma_min(A), b = 0.1 ||B||_F,
-h = 0.3 lambda_min(K0) / ||H^T Qy||, under the ``pre_jump`` and the ``measured`` sampling:
+and ``reports/benchmarks/worstcase.md``. For every plant of :func:`corpus.corpus` (and Section VI, the
+n = 50 full-triangle plant of issue 11, and two plants in the style of the held-out ones: a 25-node heat grid
+with 3 heaters and 2 sensors, p < m, and a 24-state cascade of non-normal blocks with cond(K0) ~ 3e8), with
+a = 0.3 sigma_min(A), b = 0.1 ||B||_F, h = 0.3 lambda_min(K0) / ||H^T Qy||, under the ``pre_jump`` and the
+``measured`` sampling:
 
 * ``worst_case`` (12 random starts beside the structured ones): wall time, the achieved error, the
   upper bound and their ratio. Target: < 20 s for n <= 30, < 30 s for n = 50, ratio <= 2. Every row
@@ -238,11 +240,17 @@ def markdown(report: dict[str, Any]) -> list[str]:
 
 def main() -> None:
     single_blas_thread(__file__)
-    from corpus import corpus, full_triangle
+    from corpus import block_cascade, corpus, full_triangle, heat_grid
 
     from hfo_analysis import load_problem
 
-    problems = [load_problem(ROOT / "problems" / "paper_section6.toml"), *corpus(), full_triangle(50)]
+    problems = [
+        load_problem(ROOT / "problems" / "paper_section6.toml"),
+        *corpus(),
+        heat_grid(5, "box"),
+        block_cascade(12, 3, "ball"),
+        full_triangle(50),
+    ]
     report = {
         "machine": machine(),
         "target_seconds": TARGET_SECONDS,

@@ -13,14 +13,16 @@ from hfo_analysis import Algorithm, Ball, Box, FOProblem, InputSet, Objective, P
 TIMING = Timing(tau_comp=0.05, tau_min=0.15, tau_max=0.2)
 
 
-def _problem(A, B, Psi, input_set: InputSet, name: str, *, gamma_fraction: float = 0.5, seed: int = 0) -> FOProblem:
-    """Qu = I, Qy = I, yhat = the output of an input outside U (the projection is active), and
+def _problem(
+    A, B, Psi, input_set: InputSet, name: str, *, gamma_fraction: float = 0.5, seed: int = 0, yhat=None
+) -> FOProblem:
+    """Qu = I, Qy = I, yhat = the output of an input outside U (the projection is active) unless given, and
     gamma = gamma_fraction * 2 mu_u / L^2 (so q < 1 for the open loop)."""
     rng = np.random.default_rng(seed)
     n, m = B.shape
     p = Psi.shape[0]
     H = -Psi @ np.linalg.solve(A, B)
-    yhat = H @ (3.0 * rng.choice([-1.0, 1.0], size=m))
+    yhat = H @ (3.0 * rng.choice([-1.0, 1.0], size=m)) if yhat is None else np.asarray(yhat, dtype=float)
     L = float(np.linalg.eigvalsh(np.eye(m) + H.T @ H)[-1])
     gamma = gamma_fraction * 2 / L**2
     return FOProblem(
@@ -58,6 +60,45 @@ def cascade(n: int = 8, m: int = 3, input_kind: str = "box") -> FOProblem:
         B[node, column] = 1.0
     input_set = Box(-np.ones(m), np.ones(m)) if input_kind == "box" else Ball(np.zeros(m), 1.0)
     return _problem(A, B, np.eye(n), input_set, f"cascade-{n}-{input_kind}")
+
+
+def heat_grid(side: int = 5, input_kind: str = "box", seed: int = 2) -> FOProblem:
+    """A side x side grid of thermal masses (random conductances and leaks), three heaters (a corner, the
+    opposite corner, the centre's neighbour) and two temperature sensors: fewer outputs than inputs (p < m);
+    yhat = 1 (the held-out plants' objective)."""
+    rng = np.random.default_rng(seed)
+    n = side * side
+    L = np.zeros((n, n))
+    for k in range(n):
+        for neighbour in ([k + 1] if k % side + 1 < side else []) + ([k + side] if k + side < n else []):
+            weight = rng.uniform(0.5, 1.5)
+            L[[k, neighbour], [k, neighbour]] += weight
+            L[k, neighbour] = L[neighbour, k] = -weight
+    A = -L - np.diag(rng.uniform(0.01, 0.1, n))
+    B = np.zeros((n, 3))
+    B[0, 0] = B[n - 1, 1] = B[n // 2 + 1, 2] = 1.0
+    Psi = np.eye(n)[[n // 2, n // 3]]
+    return _problem(A, B, Psi, random_set(rng, input_kind, 3), f"heat-grid-{n}-{input_kind}", yhat=np.ones(2))
+
+
+def block_cascade(blocks: int = 12, m: int = 3, input_kind: str = "ball", seed: int = 3) -> FOProblem:
+    """A chain of non-normal 2 x 2 blocks [[-s, w], [0, -s]] (s in [0.8, 1.5], w in [1.5, 4]) coupled forward
+    with weight 1: a stiff, strongly non-normal plant (cond(Qu + H^T Qy H) ~ 1e8), five states measured; yhat = 1
+    puts the optimum inside U, where the accuracy of u_tilde along K0's weak directions decides the error."""
+    rng = np.random.default_rng(seed)
+    n = 2 * blocks
+    A = np.zeros((n, n))
+    for k in range(blocks):
+        s, w = rng.uniform(0.8, 1.5), rng.uniform(1.5, 4.0)
+        A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[-s, w], [0.0, -s]]
+        if k + 1 < blocks:
+            A[2 * k + 1, 2 * k + 2] = 1.0
+    B = np.zeros((n, m))
+    for column, node in enumerate(np.linspace(n - 1, 0, m).astype(int)):
+        B[node, column] = 1.0
+    Psi = np.eye(n)[np.linspace(0, n - 1, 5).astype(int)]
+    name = f"block-cascade-{n}-{input_kind}"
+    return _problem(A, B, Psi, random_set(rng, input_kind, m), name, yhat=np.ones(Psi.shape[0]))
 
 
 def random_plant(seed: int, n: int, m: int, p: int, input_kind: str, *, symmetric: bool = False) -> FOProblem:

@@ -74,19 +74,23 @@ def steady_state_optimum(plant: Plant, objective: Objective, input_set: InputSet
     )
 
 
+#: Most active sets of U the exact polish of the optimum may enumerate (each a small linear solve).
+POLISH_ACTIVE_SETS = 4096
+
+
 def _polish_optimum(
     u: NDArray[np.float64], input_set: InputSet, hessian: NDArray[np.float64], linear: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """Refine a QP solution: the exact solution of its KKT conditions where U allows it, else a few
     projected-gradient steps.
 
-    The minimiser of 1/2 u^T K u + c^T u over U solves the VI (K u + c, U): for a box, a ball or a polytope
-    with few faces :func:`~hfo_analysis.variational.exact_fixed_point` solves its KKT conditions directly
-    (the interior-point tolerance, amplified by cond(K) along K's weak directions, is gone). Otherwise it is
-    the fixed point of u -> Pi_U[u - t (K u + c)] for t = 1/lambda_max(K); a few steps are kept only if they
-    lower the fixed-point residual.
+    The minimiser of 1/2 u^T K u + c^T u over U solves the VI (K u + c, U): for a ball, or a box or polytope
+    with few active sets (:data:`POLISH_ACTIVE_SETS`), :func:`~hfo_analysis.variational.exact_fixed_point`
+    solves its KKT conditions directly (the interior-point tolerance, amplified by cond(K) along K's weak
+    directions, is gone). Otherwise it is the fixed point of u -> Pi_U[u - t (K u + c)] for
+    t = 1/lambda_max(K); a few steps are kept only if they lower the fixed-point residual.
     """
-    exact = exact_fixed_point(hessian, linear, input_set)
+    exact = exact_fixed_point(hessian, linear, input_set, POLISH_ACTIVE_SETS)
     if exact is not None:
         return exact
     step = 1.0 / float(np.linalg.eigvalsh(hessian)[-1])

@@ -8,6 +8,7 @@ projected iteration, a contraction.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -109,13 +110,16 @@ def ball_fixed_point(K: NDArray[np.float64], c: NDArray[np.float64], ball: Ball)
 
 
 def exact_fixed_point(
-    K: NDArray[np.float64], c: NDArray[np.float64], input_set: InputSet
+    K: NDArray[np.float64], c: NDArray[np.float64], input_set: InputSet, max_sets: int | None = None
 ) -> NDArray[np.float64] | None:
     """The solution of the VI (K u + c, U) from its KKT conditions, without iterating: active-set enumeration
-    for a polytope (or box) with at most :data:`ENUMERATION_FACES` faces, the multiplier root for a ball
-    (accurate however ill-conditioned K is, unlike the projected iteration); None otherwise or if not found."""
+    for a polytope (or box) with at most :data:`ENUMERATION_FACES` faces (and at most ``max_sets`` active sets
+    of at most m faces, if given), the multiplier root for a ball (accurate however ill-conditioned K is,
+    unlike the projected iteration); None otherwise or if not found."""
     faces = polytope_faces(input_set)
-    if faces is not None and faces[0].shape[0] <= ENUMERATION_FACES:
+    count = faces[0].shape[0] if faces is not None else 0
+    sets = sum(math.comb(count, size) for size in range(min(K.shape[0], count) + 1))
+    if faces is not None and count <= ENUMERATION_FACES and (max_sets is None or sets <= max_sets):
         u = enumerated_fixed_point(K, c, *faces, input_set.project)
         if u is not None:
             return u

@@ -101,6 +101,31 @@ def block_cascade(blocks: int = 12, m: int = 3, input_kind: str = "ball", seed: 
     return _problem(A, B, Psi, random_set(rng, input_kind, m), name, yhat=np.ones(Psi.shape[0]))
 
 
+def swing_network(buses: int = 15, m: int = 3, seed: int = 11, input_kind: str = "box") -> FOProblem:
+    """A grounded power network in swing-equation form (2 buses states: angles, frequencies): a random
+    spanning path plus buses / 2 random lines (susceptances U(0.5, 2)), inertias U(0.5, 2), light damping
+    U(0.05, 0.3), ground ties U(0.05, 0.3); inputs are the power injections at m random buses, the first four
+    angles are measured; lightly damped oscillatory modes (rho ~ 0.03 - 0.1); yhat = 1."""
+    rng = np.random.default_rng(seed)
+    W = np.zeros((buses, buses))
+    for i in range(buses - 1):
+        W[i, i + 1] = W[i + 1, i] = rng.uniform(0.5, 2.0)
+    for _ in range(buses // 2):
+        i, j = rng.choice(buses, 2, replace=False)
+        W[i, j] = W[j, i] = rng.uniform(0.5, 2.0)
+    laplacian = np.diag(W.sum(axis=1)) - W + np.diag(rng.uniform(0.05, 0.3, buses))
+    inertia, damping = rng.uniform(0.5, 2.0, buses), rng.uniform(0.05, 0.3, buses)
+    A = np.block(
+        [[np.zeros((buses, buses)), np.eye(buses)], [-laplacian / inertia[:, None], -np.diag(damping / inertia)]]
+    )
+    B = np.zeros((2 * buses, m))
+    for column, bus in enumerate(rng.choice(buses, m, replace=False)):
+        B[buses + bus, column] = 1.0 / inertia[bus]
+    Psi = np.eye(2 * buses)[:4]
+    name = f"swing-{2 * buses}-{input_kind}"
+    return _problem(A, B, Psi, random_set(rng, input_kind, m), name, yhat=np.ones(4))
+
+
 def random_plant(seed: int, n: int, m: int, p: int, input_kind: str, *, symmetric: bool = False) -> FOProblem:
     """A random Hurwitz plant (symmetric if asked) with random B, Psi and U of ``input_kind``."""
     rng = np.random.default_rng(seed)
@@ -143,6 +168,12 @@ def corpus() -> list[FOProblem]:
         random_plant(4, 30, 3, 5, "box"),
         heat_rod(30, "box"),
     ]
+
+
+def held_out_style() -> list[FOProblem]:
+    """Plants of the kinds the maintainers test on (issue 10), beyond the corpus: a 30-state lightly damped
+    swing network, a 25-node heat grid with fewer sensors than heaters, a 16-state cascade (DC gain 2^15)."""
+    return [swing_network(15, 3, 11, "box"), heat_grid(5, "box"), cascade(16, 3, "box")]
 
 
 def full_triangle(n: int = 50, seed: int = 0) -> FOProblem:

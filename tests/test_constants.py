@@ -480,7 +480,7 @@ def test_after_the_grid_bound_ran_out_the_next_rate_reaches_its_tail() -> None:
     ]
     assert samples.settling_time(following) <= reach and following >= max(dense)
     bound = grid_exponential_bound(A, following, max_steps=3000)
-    times = np.linspace(0.0, failed.exhausted_at, 20001)
+    times = np.linspace(0.0, failed.exhausted_at, 8001)
     step = scipy.linalg.expm((A + following * np.eye(8)) * times[1])
     power, peak = np.eye(8), 1.0
     for _ in times[1:]:

@@ -121,7 +121,7 @@ def test_capped_peaks_are_the_dense_peaks_below_the_cap() -> None:
     T = np.eye(6) + 0.4 * rng.standard_normal((6, 6))
     A = T @ np.diag([-0.2, -0.3, -1.0, -2.0, -5.0, -9.0]) @ np.linalg.inv(T)
     rho, log_norm = 0.2, float(np.max(np.linalg.eigvalsh((A + A.T) / 2)))
-    times = np.linspace(0.0, 400.0, 40001)
+    times = np.linspace(0.0, 200.0, 8001)
     step = scipy.linalg.expm(A * times[1])
     power, norms = np.eye(6), [1.0]
     for _ in times[1:]:

@@ -941,6 +941,32 @@ def worst_case(
         method=method,
         upper=upper,
         best_start=best_start,
-        notes=(_assumption1_note(plant.A, a),),
+        notes=(_assumption1_note(plant.A, a), *_accuracy_notes(problem, float(error), upper)),
         **common,
     )
+
+
+#: Condition number of K0 = Qu + H^T Qy H above which the fixed points are computed to a few digits at most.
+ILL_CONDITIONED_GAIN = 1e12
+
+
+def _accuracy_notes(problem: FOProblem, error: float, upper: UpperBound) -> tuple[str, ...]:
+    """Warnings that ``error`` is inaccurate: K0 = Qu + H^T Qy H so ill-conditioned that double precision loses
+    most digits of the fixed point (cond(K0) > :data:`ILL_CONDITIONED_GAIN`), and an achieved error above the
+    certified upper bound (a rounding artefact of its floating-point evaluation, never a true error)."""
+    objective, H = problem.objective, problem.H
+    K0 = objective.Qu + H.T @ objective.Qy @ H
+    condition = float(np.linalg.cond((K0 + K0.T) / 2))
+    notes = []
+    if not condition <= ILL_CONDITIONED_GAIN:
+        notes.append(
+            f"cond(Qu + H^T Qy H) = {condition:.3g}: in double precision the fixed points (and so error) keep about "
+            f"{max(0.0, -math.log10(condition * 2.2e-16)):.0f} significant digits; error is a floating-point estimate"
+        )
+    certified = upper.certified_value
+    if certified is not None and error > certified:
+        notes.append(
+            f"the achieved error {error:.10g} exceeds the certified upper bound {certified:.10g}: its floating-point "
+            "evaluation is inaccurate here (not a true error); the certified bound holds"
+        )
+    return tuple(notes)

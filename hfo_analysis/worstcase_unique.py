@@ -32,6 +32,11 @@ __all__ = ["UniqueNLP", "set_kkt"]
 UNIQUENESS_MARGIN = 1e-6
 
 
+#: Wall-time cap of one IPOPT solve (a safety cap: on the benchmark corpus a solve takes well under it; on a
+#: 30-state cascade with cond(Qu + H^T Qy H) = 1e19 one took 11 s).
+SOLVE_SECONDS = 2.0
+
+
 def set_kkt(problem: FOProblem, u: ca.SX, g: ca.SX, relax: ca.SX) -> tuple[list, list[tuple[str, int]], ca.SX]:
     """The KKT conditions of the VI (g, U) at u: (constraints, their kinds, the multipliers).
 
@@ -108,6 +113,7 @@ class UniqueNLP:
             "print_time": 0,
             "ipopt.sb": "yes",
             "ipopt.max_iter": 300,
+            "ipopt.max_wall_time": SOLVE_SECONDS,
             "ipopt.tol": 1e-9,
             "ipopt.mu_strategy": "adaptive",
         }

@@ -722,3 +722,24 @@ def test_measured_bound_with_fewer_sensors_than_inputs() -> None:
     sampled = _measured_errors_any(problem, np.concatenate([dA, sA]), np.concatenate([dB, sB]))
     assert np.nanmax(sampled) <= result.error * (1 + 1e-9) and result.error <= result.upper.value
     assert result.upper.value <= 2 * result.error
+
+
+def test_accuracy_notes_flag_an_ill_conditioned_gain_and_an_error_above_the_certified_bound() -> None:
+    """Two inputs into a plant whose DC gains differ by 1e7: cond(Qu + H^T Qy H) ~ 1e14 (numpy's cond, computed
+    here independently) is named, and an error above a certified bound is called a rounding artefact."""
+    from hfo_analysis.worstcase import UpperBound, _accuracy_notes
+
+    A = np.diag([-1e-7, -1.0])
+    problem = FOProblem(
+        Plant(A, np.eye(2), np.eye(2), np.zeros(2)),
+        Objective(np.eye(2), np.eye(2), np.ones(2)),
+        Box(-np.ones(2), np.ones(2)),
+        Timing(0.05, 0.15, 0.2),
+        Algorithm(1e-15),
+    )
+    H = problem.H
+    condition = np.linalg.cond(np.eye(2) + H.T @ H)
+    assert condition > 1e13
+    notes = _accuracy_notes(problem, 2.0, UpperBound(1.5, True, "test", certified_value=1.5))
+    assert len(notes) == 2 and f"{condition:.3g}" in notes[0] and "exceeds the certified upper bound" in notes[1]
+    assert _accuracy_notes(problem, 1.0, UpperBound(1.5, True, "test", certified_value=1.5))[1:] == ()

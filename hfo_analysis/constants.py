@@ -386,7 +386,7 @@ class StepSizeAnalysis:
 
     @property
     def one_minus_q(self) -> float:
-        """1 - q = gamma (2 mu_u - gamma L^2), without cancellation (q itself may round to 1)."""
+        """1 - q = gamma (2 mu_u - gamma L^2), accurate where q rounds to 1 (a tiny gamma L^2)."""
         return self.gamma * (2 * self.mu_u - self.gamma * self.L**2)
 
     @property
@@ -748,7 +748,7 @@ def _next_rate(
     lowest = RATE_SHRINKS[-1] * chosen
     if math.isfinite(bound.exhausted_at):
         reach = REACH_FRACTION * bound.exhausted_at
-        high = min(LOOSE_STEP * rate, ceiling)
+        high = LOOSE_STEP * rate
         if samples.settling_time(high) <= reach:
             return high
         if high <= lowest or samples.settling_time(lowest) > reach:

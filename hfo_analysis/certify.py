@@ -1330,7 +1330,8 @@ def _second_derivative_bound(
 
 def _step_sups(sups: list[float], peak: float, units: int, levels: int) -> list[float]:
     """Bounds of sup_{s <= 2^j h} ||e^{A_s s}|| for j < ``levels`` at t = ``units`` h: the ladder's ``sups``,
-    and ``peak`` (proved on [0, t]) wherever 2^j h <= t; inf for a long step not yet covered."""
+    and ``peak`` (proved on [0, t]) wherever 2^j h <= t; inf for a long step not yet covered (the caller
+    stops ``levels`` at the first of those: no longer step can be taken)."""
     return [min(sups[j] if j < len(sups) else math.inf, peak if 2**j <= units else math.inf) for j in range(levels)]
 
 
@@ -1436,8 +1437,8 @@ def grid_exponential_bound(
     here, peak, units, errors, tight, weight, drift = 1.0, 1.0, 0, 0.0, 0, 1.0, 0.0
     for steps in range(1, max_steps + 1):
         curvature = _second_derivative_bound(shift, norm_shift, rate, current, weight, drift)
-        known = _step_sups(sups, peak, units, levels)
-        excesses = [(2**j * h) ** 2 / 8 * known[j] * curvature * SAFETY for j in range(levels)]
+        known = _step_sups(sups, peak, units, min(levels, max(LADDER_LEVELS, units.bit_length())))
+        excesses = [(2**j * h) ** 2 / 8 * sup * curvature * SAFETY for j, sup in enumerate(known)]
         level = _grid_level(here, known, excesses, target, GRID_TARGET_SLACK * tolerance * target)
         previous, coarse = here, here * known[level]  # coarse: a bound of the step's interval
         covered = max(peak, coarse)  # a bound up to the next point

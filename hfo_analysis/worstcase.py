@@ -959,9 +959,10 @@ def _accuracy_notes(problem: FOProblem, error: float, upper: UpperBound) -> tupl
     condition = float(np.linalg.cond((K0 + K0.T) / 2))
     notes = []
     if not condition <= ILL_CONDITIONED_GAIN:
+        digits = max(0.0, -math.log10(condition * np.finfo(float).eps))
         notes.append(
             f"cond(Qu + H^T Qy H) = {condition:.3g}: in double precision the fixed points (and so error) keep about "
-            f"{max(0.0, -math.log10(condition * 2.2e-16)):.0f} significant digits; error is a floating-point estimate"
+            f"{digits:.0f} significant digits; error is a floating-point estimate"
         )
     certified = upper.certified_value
     if certified is not None and error > certified:

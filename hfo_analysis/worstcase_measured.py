@@ -8,19 +8,24 @@ The reduction (Section V-B, ``measured``)
     {(z, u = P(F z)) : ||A z|| <= a ||T u + z|| + b ||u||}; sym K > 0 (K = K0 + F Delta, Delta u = z),
     which the worst case asks for, adds u^T (K0 u + s) > 0. The error is ||T u + z - x_tilde||.
 A cell of s
-    s = F z lies in range(F), spanned by the orthonormal Q (:func:`_range_basis`; Q = I when F has rank m), and
-    s = Q w: the cells are boxes of w (centre w_c, half-widths eps; s_c = Q w_c), so with fewer sensors than
-    inputs the search is over rank(F) dimensions. u_c = P(s_c). If the active set of U at u_c stays
-    optimal over the whole cell (its multipliers stay >= 0, the other faces stay satisfied: checked
-    on the cell by the affine KKT map), u = u_c + L (s - s_c) exactly, so x = C z + x0 with
-    C = I + T L F; otherwise P is 1-Lipschitz from the K0^-1- to the K0-norm, u lies within
-    r_c = sum_i eps_i ||K0^-1/2 Q e_i|| of u_c, and x = T u_c + z up to D_c = ||T (u - u_c)|| (capped over U).
+    s = F z = F A^-1 y (y = A z in a ball) lies in the ellipsoid K0^1/2 N {||y|| <= rho}, N = K0^-1/2 F A^-1 =
+    V Sigma W^T. The cells are boxes of w = V^T K0^-1/2 s (:func:`_cell_axes`: s = S w, S = K0^1/2 V, its
+    left inverse S^+ = V^T K0^-1/2; rank(N) coordinates, fewer than m with fewer sensors than inputs), centre
+    w_c, half-widths eps, s_c = S w_c: the ellipsoid's principal axes in the K0^-1-metric that moves u, so
+    a box of w is at most sqrt(rank) wider than the ellipsoid, however ill-conditioned K0 or A (boxes of s
+    itself were 1e4 times wider on a stiff cascade with cond K0 = 3e8). u_c = P(s_c).
+    If the active set of U at u_c stays optimal over the whole cell (its multipliers stay >= 0, the other
+    faces stay satisfied: checked on the cell by the affine KKT map; for a ball U, the unconstrained
+    minimiser stays inside U: :func:`_ball_interior`), u = u_c + L (s - s_c) exactly, so x = C z + x0 with
+    C = I + T L F (for no active face and Qu > 0, C A^-1 = (A - B Qu^-1 F)^-1: the feedback keeps it small where
+    A^-1 is large); otherwise P is 1-Lipschitz from the K0^-1- to the K0-norm, u lies within
+    r_c = ||eps|| (K0^-1/2 S = V) of u_c, and x = T u_c + z up to D_c = ||T (u - u_c)|| (capped over U).
     For a ball U the sphere's multiplier is bounded below on the cell, which shrinks the enclosure of u
     (:func:`_ball_spread`).
     With ||x|| <= X_c and ||u|| <= U_c the constraint becomes ||y|| <= rho_c = a X_c + a D_c + b U_c
-    (y = A z), and max ||G y + q||^2 (G = C A^-1) over that ball and Q^T F A^-1 y in the cell's box is bounded by
+    (y = A z), and max ||G y + q||^2 (G = C A^-1) over that ball and S^+ F A^-1 y in the cell's box is bounded by
     the Lagrangian dual lambda rho_c^2 - nu^T w_c + |nu|^T eps + ||q||^2 + p^T (lambda I - G^T G)^-1 p,
-    p = G^T q + A^-T F^T Q nu / 2, valid for EVERY lambda > ||G||^2 and nu (weak duality; exact for
+    p = G^T q + A^-T F^T S^+T nu / 2, valid for EVERY lambda > ||G||^2 and nu (weak duality; exact for
     eps = 0, one quadratic constraint). The dual is convex; it is minimised by orthant-wise Newton steps
     in (log(lambda - lambda_low), nu) (:func:`_orthant_newton`), started from the parent cell's multipliers
     of the same piece. X_c starts at a global cap and is lowered :data:`X_ROUNDS` times to the same dual
@@ -68,12 +73,12 @@ ACTIVE_TOLERANCE = 1e-9
 
 @dataclass(frozen=True)
 class _Basis:
-    """G = C A^-1 = U diag(sigma) W^T with W^T A^-T F^T Q, for one affine map of the cell (C = I + T L F)."""
+    """G = C A^-1 = U diag(sigma) W^T with W^T A^-T F^T S^+T, for one affine map of the cell (C = I + T L F)."""
 
     key: tuple  # the active set (or "ball")
     sigma2: NDArray[np.float64]
     US: NDArray[np.float64]  # (U diag(sigma))^T: q -> diag(sigma) U^T q
-    WE: NDArray[np.float64]  # W^T A^-T F^T Q
+    WE: NDArray[np.float64]  # W^T A^-T F^T S^+T
     W: NDArray[np.float64]
     C: NDArray[np.float64]
 
@@ -87,12 +92,13 @@ class _Data:
     b: float
     T: NDArray[np.float64]
     F: NDArray[np.float64]
-    Q: NDArray[np.float64]  # orthonormal basis of range(F): s = Q w, the cells are boxes of w (I if F has rank m)
+    S: NDArray[np.float64]  # the cell axes: s = S w, the cells are boxes of w (:func:`_cell_axes`)
+    S_left: NDArray[np.float64]  # w = S^+ s on range(F)
     K0: NDArray[np.float64]
     c: NDArray[np.float64]
     x_tilde: NDArray[np.float64]
     root_inverse: NDArray[np.float64]  # K0^-1/2
-    spread_K: NDArray[np.float64]  # K0^-1/2 Q: ||u - u_c||_K0 <= sum_i eps_i ||(K0^-1/2 Q)_i||
+    spread_K: NDArray[np.float64]  # K0^-1/2 S: ||u - u_c||_K0 <= max ||K0^-1/2 S e|| over |e| <= eps
     t_K: float  # ||T K0^-1/2||
     k_K: float  # ||K0^-1/2||
     t_2: float  # ||T||
@@ -126,19 +132,20 @@ def _data(problem: FOProblem, a: float, b: float) -> _Data:
     u_max = max_over_set(U, np.eye(plant.m), np.zeros(plant.m))
     x_max = max_over_set(U, T, np.zeros(plant.n))
     F = H.T @ objective.Qy @ plant.Psi
-    Q = _range_basis(F)
+    S, S_left = _cell_axes(F, plant.A, eigenvalues, vectors)
     return _Data(
         problem=problem,
         a=a,
         b=b,
         T=T,
         F=F,
-        Q=Q,
+        S=S,
+        S_left=S_left,
         K0=K0,
         c=H.T @ objective.Qy @ (plant.d - objective.yhat),
         x_tilde=problem.optimum.x,
         root_inverse=root_inverse,
-        spread_K=root_inverse @ Q,
+        spread_K=root_inverse @ S,
         t_K=float(np.linalg.norm(T @ root_inverse, 2)),
         k_K=float(np.linalg.norm(root_inverse, 2)),
         t_2=float(np.linalg.norm(T, 2)),
@@ -149,14 +156,22 @@ def _data(problem: FOProblem, a: float, b: float) -> _Data:
     )
 
 
-def _range_basis(F: NDArray[np.float64]) -> NDArray[np.float64]:
-    """An orthonormal basis Q of range(F) (its left singular vectors above m eps sigma_max), or I when F has full
-    row rank m (or is zero): s = F z = Q w with w = Q^T F z, so the search runs over w in R^rank(F), not over an
-    m-dimensional box most of whose cells miss range(F) (fewer sensors than inputs, p < m)."""
+def _cell_axes(
+    F: NDArray[np.float64], A: NDArray[np.float64], eigenvalues: NDArray[np.float64], vectors: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The cell axes (S, S^+): S = K0^1/2 V and S^+ = V^T K0^-1/2 with V the left singular vectors of
+    N = K0^-1/2 F A^-1 above m eps sigma_max(N) (module notes; K0 = vectors diag(eigenvalues) vectors^T).
+
+    Every s = F z = F A^-1 (A z) is S w with w = S^+ s = Sigma W^T (A z): the box |w_i| <= sigma_i ||A z||
+    holds the ellipsoid of s, and the K0^-1-norm of s - s_c (which bounds how far u moves in the K0-norm) is
+    ||w - w_c||. With N = 0 (F = 0), S = K0^1/2 (V = I).
+    """
     m = F.shape[0]
-    vectors, singular, _ = np.linalg.svd(F, full_matrices=False)
+    root, root_inverse = (vectors * eigenvalues**0.5) @ vectors.T, (vectors * eigenvalues**-0.5) @ vectors.T
+    V, singular, _ = np.linalg.svd(root_inverse @ np.linalg.solve(A.T, F.T).T, full_matrices=False)
     rank = int(np.sum(singular > m * np.finfo(float).eps * singular[0])) if singular.size and singular[0] > 0 else 0
-    return vectors[:, :rank] if 0 < rank < m else np.eye(m)
+    V = V[:, :rank] if rank else np.eye(m)
+    return root @ V, V.T @ root_inverse
 
 
 def _basis(data: _Data, key: tuple, L: NDArray[np.float64] | None) -> _Basis:
@@ -166,7 +181,7 @@ def _basis(data: _Data, key: tuple, L: NDArray[np.float64] | None) -> _Basis:
         n = A.shape[0]
         C = np.eye(n) if L is None else np.eye(n) + data.T @ L @ data.F
         Ug, sigma, Wt = np.linalg.svd(np.linalg.solve(A.T, C.T).T)
-        E = np.linalg.solve(A.T, (data.Q.T @ data.F).T)
+        E = np.linalg.solve(A.T, (data.S_left @ data.F).T)
         data.bases[key] = _Basis(key, sigma**2, (Ug * sigma).T, Wt @ E, Wt.T, C)
     return data.bases[key]
 
@@ -178,8 +193,9 @@ ACTIVE_SET_CANDIDATES = 16
 def _active_sets(
     data: _Data, u_c: NDArray[np.float64], center: NDArray[np.float64], half: NDArray[np.float64], r_c: float
 ) -> list[tuple[tuple, NDArray[np.float64], NDArray[np.float64]]] | None:
-    """Every active set S whose region may meet the cell, as (S, L_S = du/ds, u_S(s_c)); None for a ball
-    or above :data:`ACTIVE_SET_CANDIDATES` sets.
+    """Every active set S whose region may meet the cell, as (S, L_S = du/ds, u_S(s_c)); None above
+    :data:`ACTIVE_SET_CANDIDATES` sets, and for a ball U the interior piece where it holds on the whole cell
+    (:func:`_ball_interior`), else None.
 
     On S (independent faces G_S u = h_S) the KKT system [K0 G_S^T; G_S 0] [u; lambda] = [-c - s; h_S] is
     affine in s, and at each s of the cell u(s) = u_S(s) for the S of its positive multipliers. Only faces
@@ -189,7 +205,7 @@ def _active_sets(
     """
     faces = polytope_faces(data.problem.input_set)
     if faces is None:
-        return None
+        return _ball_interior(data, center, half)
     G, h = faces
     m = u_c.shape[0]
     slack = h - G @ u_c
@@ -205,9 +221,9 @@ def _active_sets(
         if S and np.linalg.matrix_rank(G_s) < len(S):
             continue
         inverse = np.linalg.inv(np.block([[data.K0, G_s.T], [G_s, np.zeros((len(S), len(S)))]]))
-        solution = inverse @ np.concatenate([-data.c - data.Q @ center, h[list(S)]])
+        solution = inverse @ np.concatenate([-data.c - data.S @ center, h[list(S)]])
         L, u_S = -inverse[:m, :m], solution[:m]
-        spread_lambda, spread_faces = np.abs(inverse[m:, :m] @ data.Q) @ half, np.abs(G @ L @ data.Q) @ half
+        spread_lambda, spread_faces = np.abs(inverse[m:, :m] @ data.S) @ half, np.abs(G @ L @ data.S) @ half
         if np.any(solution[m:] + spread_lambda < 0) or np.any(G @ u_S - spread_faces > h + tolerance):
             continue
         others = np.setdiff1d(np.arange(G.shape[0]), S)
@@ -215,6 +231,21 @@ def _active_sets(
             return [(S, L, u_S)]  # S is optimal on the whole cell: u = u_S(s) everywhere
         candidates.append((S, L, u_S))
     return candidates if len(candidates) <= ACTIVE_SET_CANDIDATES else None
+
+
+def _ball_interior(
+    data: _Data, center: NDArray[np.float64], half: NDArray[np.float64]
+) -> list[tuple[tuple, NDArray[np.float64], NDArray[np.float64]]] | None:
+    """For a ball U = {||u - u0|| <= R}, [((), L = -K0^-1, u(s_c))] when the unconstrained minimiser
+    -K0^-1 (c + s) lies in U at every s of the cell (then it is u(s), affine in s: no face is active), else None."""
+    ball = data.problem.input_set
+    if not isinstance(ball, Ball):
+        return None
+    inverse = np.linalg.inv(data.K0)
+    u_c = -inverse @ (data.c + data.S @ center)
+    if float(np.linalg.norm(u_c - ball.center)) + _column_sum(inverse @ data.S, half) > ball.radius:
+        return None
+    return [((), -inverse, u_c)]
 
 
 #: Newton steps of the dual minimisation per piece of a cell, and its stopping tolerance (Newton decrement).
@@ -261,7 +292,7 @@ class _Dual:
         self, x: NDArray[np.float64], ratio: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Gradient and Hessian of f - |nu|^T eps at x = (t, nu): in (lambda, nu) the Hessian is 2 J^T D^-1 J,
-        J = [P1 - (1 - alpha sigma^2) D^-1 p, W^T A^-T F^T Q / 2] (f is convex), then the chain rule for t."""
+        J = [P1 - (1 - alpha sigma^2) D^-1 p, W^T A^-T F^T S^+T / 2] (f is convex), then the chain rule for t."""
         shift = math.exp(x[0])
         lam = self.low + shift
         J = np.column_stack([self.P1 - self.slope * ratio, self.basis.WE / 2])
@@ -302,7 +333,7 @@ def _newton_step(
 @dataclass(frozen=True)
 class _Recession:
     """The dual's recession function h(w) = kappa - w^T s_c + |w|^T eps + r^T diag(1 - alpha sigma^2)^-1 r,
-    r = P1 + W^T A^-T F^T Q w / 2: along lambda -> inf, nu = lambda w the dual is lambda h(w) + O(1), so one w
+    r = P1 + W^T A^-T F^T S^+T w / 2: along lambda -> inf, nu = lambda w the dual is lambda h(w) + O(1), so one w
     with h(w) < 0 shows the dual unbounded below (the cell's relaxation holds no point: the bound is 0)."""
 
     dual: _Dual
@@ -416,8 +447,9 @@ def _maximise(
 
 
 def _column_sum(M: NDArray[np.float64], half: NDArray[np.float64]) -> float:
-    """max ||M e|| over |e_i| <= half_i, bounded by sum_i half_i ||M_i|| (triangle inequality)."""
-    return float(np.linalg.norm(M, axis=0) @ half)
+    """max ||M e|| over |e_i| <= half_i, bounded by sum_i half_i ||M_i|| (triangle inequality) and by
+    ||M|| ||half|| (the spectral norm; ||half|| when M has orthonormal columns)."""
+    return min(float(np.linalg.norm(M, axis=0) @ half), float(np.linalg.norm(M, 2) * np.linalg.norm(half)))
 
 
 def _enclosure(
@@ -450,7 +482,7 @@ def _ball_spread(data: _Data, cell: tuple[NDArray[np.float64], NDArray[np.float6
     center, half = cell
     ball = data.problem.input_set
     low, high = data.k0_range
-    v_min = float(np.linalg.norm(data.K0 @ ball.center + data.c + data.Q @ center)) - float(np.linalg.norm(half))
+    v_min = float(np.linalg.norm(data.K0 @ ball.center + data.c + data.S @ center)) - _column_sum(data.S, half)
     mu0 = max(0.0, v_min / ball.radius - high)
     return float(np.linalg.norm(half)) / (low + mu0)
 
@@ -463,7 +495,7 @@ def _cell(
     ``x_bound`` bounds ||x|| over the cell's fixed points (the parent's, or the global cap); ``duals`` =
     (the parent's dual multipliers, a dict receiving this cell's) as in :func:`_maximise`.
     """
-    u_c = solve_vi(data.K0, data.c + data.Q @ center, data.problem.input_set)
+    u_c = solve_vi(data.K0, data.c + data.S @ center, data.problem.input_set)
     r_c = _column_sum(data.spread_K, half)
     if _curvature_upper(data, u_c, center, r_c, half) < 0:
         return 0.0, u_c, data.T @ u_c, 0.0
@@ -492,8 +524,8 @@ def _affine_piece(
     """:func:`_piece` for the active set ``candidate`` = (S, L_S, u_S(s_c)): x = (I + T L_S F) z + x0, no spread."""
     key, L, u_S = candidate
     center, half = cell
-    u_top = min(float(np.linalg.norm(u_S)) + _column_sum(L @ data.Q, half), data.u_max)
-    x0 = data.T @ (u_S - L @ (data.Q @ center))
+    u_top = min(float(np.linalg.norm(u_S)) + _column_sum(L @ data.S, half), data.u_max)
+    x0 = data.T @ (u_S - L @ (data.S @ center))
     result = _piece(data, (_basis(data, key, L), x0, 0.0, u_top), cell, x_bound, duals)
     return result[0], u_c, result[2], result[3]
 
@@ -521,23 +553,23 @@ def _curvature_upper(
     sym K > 0 needs u^T K u = u^T (K0 u + s) > 0, so a cell where this bound is negative holds no
     admissible fixed point; |delta^T y| <= r_c ||y||_K0^-1 bounds every cross term (||s - s_c||_K0^-1 <= r_c too).
     """
-    K0u, s_c = data.K0 @ u_c, data.Q @ center
+    K0u, s_c = data.K0 @ u_c, data.S @ center
     dual_norm = float(np.linalg.norm(data.root_inverse @ s_c))
     return (
         float(u_c @ K0u + u_c @ s_c)
         + r_c * (2 * math.sqrt(max(float(u_c @ K0u), 0.0)) + r_c + dual_norm + r_c)
-        + float(np.abs(data.Q.T @ u_c) @ half)
+        + float(np.abs(data.S.T @ u_c) @ half)
     )
 
 
 def _root_half_widths(data: _Data, sigma: float) -> NDArray[np.float64]:
-    """|w_i| over every fixed point: w = Q^T F A^-1 (A z), ||z|| <= Z0, ||A z|| <= a (x_max + Z0) + b u_max."""
+    """|w_i| over every fixed point: w = S^+ F A^-1 (A z), ||z|| <= Z0, ||A z|| <= a (x_max + Z0) + b u_max."""
     plant = data.problem.plant
     a, b = data.a, data.b
     x_max = max_over_set(data.problem.input_set, data.T, np.zeros(plant.n))
     z_max = (a * x_max + b * data.u_max) / (sigma - a)
     image = a * (x_max + z_max) + b * data.u_max
-    F_w = data.Q.T @ data.F
+    F_w = data.S_left @ data.F
     through_A = np.linalg.norm(np.linalg.solve(plant.A.T, F_w.T), axis=0) * image
     return np.minimum(through_A, np.linalg.norm(F_w, axis=1) * z_max)
 

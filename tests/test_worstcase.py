@@ -502,9 +502,34 @@ def _box_vi_by_patterns(K: np.ndarray, c: np.ndarray, lower: np.ndarray, upper: 
     return u_out
 
 
+def _ball_vi_by_multiplier(K: np.ndarray, c: np.ndarray, ball: Ball) -> np.ndarray:
+    """The solution of VI(K u + c, {||u - u0|| <= R}) for a batch of K with sym K > 0 by its KKT conditions:
+    u = -K^-1 c if it lies in the ball, else u - u0 = -(K + mu I)^-1 (K u0 + c) at the root mu > 0 of
+    ||(K + mu I)^-1 (K u0 + c)|| = R (unique: the VI's solution is), bracketed on a log grid, then bisected."""
+    count, m = K.shape[0], K.shape[1]
+    eye = np.eye(m)[None]
+    rhs = np.einsum("nij,j->ni", K, ball.center) + c
+
+    def gap(mu: np.ndarray) -> np.ndarray:
+        shifted = np.linalg.solve(K + mu[:, None, None] * eye, rhs[..., None])[..., 0]
+        return np.linalg.norm(shifted, axis=1) - ball.radius
+
+    interior = -np.linalg.solve(K, np.broadcast_to(c, (count, m))[..., None])[..., 0]
+    grid = np.concatenate([[0.0], np.geomspace(1e-10, 1e12, 500)])
+    gaps = np.stack([gap(np.full(count, mu)) for mu in grid], axis=1)
+    first = np.argmax(gaps <= 0, axis=1)  # the first grid point inside the ball
+    low, high = grid[np.maximum(first - 1, 0)], grid[first]
+    for _ in range(80):
+        middle = (low + high) / 2
+        inside = gap(middle) <= 0
+        low, high = np.where(inside, low, middle), np.where(inside, middle, high)
+    on_sphere = ball.center - np.linalg.solve(K + high[:, None, None] * eye, rhs[..., None])[..., 0]
+    return np.where((np.linalg.norm(interior - ball.center, axis=1) <= ball.radius)[:, None], interior, on_sphere)
+
+
 def _measured_errors_any(problem, dA: np.ndarray, dB: np.ndarray) -> np.ndarray:
     """The measured loop's errors for a batch of (A_hat, B_hat), box U (:func:`_box_vi_by_patterns`) or ball U
-    (projected iteration, closed-form projection); NaN where sym K is not positive definite."""
+    (:func:`_ball_vi_by_multiplier`); NaN where sym K is not positive definite."""
     plant, H, Qu, Qy = problem.plant, problem.H, problem.objective.Qu, problem.objective.Qy
     T = np.linalg.solve(plant.A[None] + dA, plant.B[None] + dB)
     K = Qu[None] - np.einsum("ij,njk->nik", H.T @ Qy @ plant.Psi, T)
@@ -512,11 +537,7 @@ def _measured_errors_any(problem, dA: np.ndarray, dB: np.ndarray) -> np.ndarray:
     sym_min = np.linalg.eigvalsh((K + K.transpose(0, 2, 1)) / 2)[:, 0]
     U = problem.input_set
     if isinstance(U, Ball):
-        t = np.where(sym_min > 0, sym_min, 1.0) / np.linalg.norm(K, 2, axis=(1, 2)) ** 2
-        u = np.tile(U.center, (K.shape[0], 1))
-        for _ in range(3000):
-            v = u - t[:, None] * (np.einsum("nij,nj->ni", K, u) + c) - U.center
-            u = U.center + v * U.radius / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), U.radius)
+        u = _ball_vi_by_multiplier(np.where((sym_min > 0)[:, None, None], K, np.eye(K.shape[1])), c, U)
     else:
         u = _box_vi_by_patterns(K, c, U.lower, U.upper)
     errors = np.linalg.norm(-np.einsum("nij,nj->ni", T, u) - problem.optimum.x, axis=1)
@@ -563,17 +584,17 @@ def test_measured_active_sets_cover_the_brute_force_solution(make_random_problem
     box, K0, c = problem.input_set, data.K0, data.c
     rng = np.random.default_rng(9)
     kinds = set()
-    Q = data.Q  # the cells are boxes of w, s = Q w
+    S = data.S  # the cells are boxes of w, s = S w
     for _ in range(30):
-        center, half = 3 * rng.standard_normal(Q.shape[1]), rng.random(Q.shape[1])
-        u_c = solve_vi(K0, c + Q @ center, box)
+        center, half = 3 * rng.standard_normal(S.shape[1]), rng.random(S.shape[1])
+        u_c = solve_vi(K0, c + S @ center, box)
         candidates = _active_sets(data, u_c, center, half, _column_sum(data.spread_K, half))
         assert candidates
         kinds.add(len(candidates) == 1)
         for w in center + half * rng.uniform(-1, 1, size=(4, center.size)):
-            s = Q @ w
+            s = S @ w
             u = _box_vi_by_patterns(K0[None], c + s, box.lower, box.upper)[0]
-            gaps = [np.max(np.abs(u_S + L @ (s - Q @ center) - u)) for _, L, u_S in candidates]
+            gaps = [np.max(np.abs(u_S + L @ (s - S @ center) - u)) for _, L, u_S in candidates]
             assert min(gaps) <= 1e-8
     assert kinds == {True, False}
 
@@ -621,7 +642,7 @@ def test_measured_ball_spread_against_the_projected_iteration(make_random_proble
     rng = np.random.default_rng(11)
     Q = np.linalg.qr(rng.standard_normal((m, m)))[0]
     K0 = Q @ np.diag(np.linspace(1.0, 10.0, m)) @ Q.T
-    data = replace(_data(problem, 0.1, 0.1), K0=K0, c=rng.standard_normal(m), k0_range=(1.0, 10.0))
+    data = replace(_data(problem, 0.1, 0.1), K0=K0, c=rng.standard_normal(m), k0_range=(1.0, 10.0), S=np.eye(m))
     step = 1.0 / 10.0**2
     tighter = attained = 0
     for _ in range(20):
@@ -688,9 +709,9 @@ def test_measured_dual_bound_against_cvxpy(make_random_problem, seed: int) -> No
 
 def test_measured_bound_with_fewer_sensors_than_inputs() -> None:
     """A 3 x 3 heat grid with 3 heaters and 2 sensors (p < m, box U): s = F z spans only range(F) (2 of 3
-    dimensions, the orthonormal basis checked here), the bound is above a dense random search and the achieved
-    error (re-evaluated by the brute-force VI solution written out here), and within 2 of it (9.5 when the
-    cells were boxes of s in R^3)."""
+    dimensions: the cell axes S and their left inverse checked here), the bound is above a dense random search
+    and the achieved error (re-evaluated by the brute-force VI solution written out here), and within 2 of it
+    (9.5 when the cells were boxes of s in R^3)."""
     from hfo_analysis.worstcase_measured import _data
 
     side, n = 3, 9
@@ -711,9 +732,9 @@ def test_measured_bound_with_fewer_sensors_than_inputs() -> None:
     )
     a, b = 0.3 * float(np.linalg.svd(A, compute_uv=False)[-1]), 0.1 * float(np.linalg.norm(B))
     data = _data(problem, a, b)
-    assert data.Q.shape == (3, 2)
-    np.testing.assert_allclose(data.Q.T @ data.Q, np.eye(2), atol=1e-14)
-    np.testing.assert_allclose(data.Q @ (data.Q.T @ data.F), data.F, atol=1e-14 * np.linalg.norm(data.F))
+    assert data.S.shape == (3, 2)
+    np.testing.assert_allclose(data.S_left @ data.S, np.eye(2), atol=1e-12)
+    np.testing.assert_allclose(data.S @ (data.S_left @ data.F), data.F, atol=1e-12 * np.linalg.norm(data.F))
     result = worst_case(problem, a, b, 0.0, sampling="measured", starts=4, verdict=False)
     assert _measured_errors_any(problem, result.A_hat[None], result.B_hat[None])[0] == pytest.approx(result.error)
     rng = np.random.default_rng(4)
@@ -721,6 +742,76 @@ def test_measured_bound_with_fewer_sensors_than_inputs() -> None:
     sA, sB = _sphere_batch(rng, 1500, A.shape, a), _sphere_batch(rng, 1500, B.shape, b)
     sampled = _measured_errors_any(problem, np.concatenate([dA, sA]), np.concatenate([dB, sB]))
     assert np.nanmax(sampled) <= result.error * (1 + 1e-9) and result.error <= result.upper.value
+    assert result.upper.value <= 2 * result.error
+
+
+def test_measured_ball_interior_piece_against_the_projected_iteration(make_random_problem) -> None:
+    """For a ball U, a cell the branch-and-bound calls interior (``_ball_interior``) has u(s) = u_S + L (s - s_c)
+    at random s of the cell, u(s) found here by projected iterations with the closed-form ball projection; cells
+    are called interior and not (the test is not vacuous), and a non-interior cell has a sampled s whose
+    unconstrained minimiser leaves U or lies within the cell's spread of the sphere."""
+    from hfo_analysis.worstcase_measured import _ball_interior, _data
+
+    problem = make_random_problem(2, "ball")
+    ball, data = problem.input_set, _data(problem, 0.1, 0.1)
+    K0, c, S = data.K0, data.c, data.S
+    rng = np.random.default_rng(12)
+    step = float(np.linalg.eigvalsh(K0)[0]) / float(np.linalg.eigvalsh(K0)[-1]) ** 2
+    found = set()
+    for _ in range(40):
+        center, half = 2 * rng.standard_normal(S.shape[1]), 0.3 * rng.random(S.shape[1])
+        pieces = _ball_interior(data, center, half)
+        found.add(pieces is not None)
+        if pieces is None:
+            continue
+        ((key, L, u_S),) = pieces
+        s = (center + half * rng.uniform(-1, 1, size=(6, center.size))) @ S.T
+        u = np.tile(ball.center, (s.shape[0], 1))
+        for _ in range(4000):
+            v = u - step * (u @ K0 + c + s) - ball.center
+            u = ball.center + v * ball.radius / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), ball.radius)
+        assert key == ()
+        np.testing.assert_allclose(u, u_S + (s - S @ center) @ L.T, atol=1e-8)
+    assert found == {True, False}
+
+
+def _block_cascade(blocks: int, m: int) -> FOProblem:
+    """A chain of non-normal 2 x 2 blocks [[-s, w], [0, -s]] coupled forward (cond(Qu + H^T Qy H) grows with the chain),
+    inputs at the chain's ends, five states measured, yhat = 1 (the optimum inside the ball U)."""
+    n = 2 * blocks
+    A = np.zeros((n, n))
+    for k, (s, w) in enumerate(zip(np.linspace(0.8, 1.5, blocks), np.linspace(3.5, 1.5, blocks), strict=True)):
+        A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = [[-s, w], [0.0, -s]]
+        if k + 1 < blocks:
+            A[2 * k + 1, 2 * k + 2] = 1.0
+    B = np.zeros((n, m))
+    B[np.linspace(n - 1, 0, m).astype(int), np.arange(m)] = 1.0
+    Psi = np.eye(n)[np.linspace(0, n - 1, 5).astype(int)]
+    return FOProblem(
+        Plant(A, B, Psi, np.zeros(5)),
+        Objective(np.eye(m), np.eye(5), np.ones(5)),
+        Ball(np.full(m, 0.05), 1.2),
+        Timing(tau_comp=0.05, tau_min=0.15, tau_max=0.2),
+        Algorithm(1e-4),
+    )
+
+
+def test_measured_bound_on_a_stiff_non_normal_cascade() -> None:
+    """A 6-state block cascade (cond(K0) = 48, ball U, the optimum inside U): the branch-and-bound bound is above
+    the achieved error (re-evaluated by the brute-force projected iteration written out here) and above rank-one
+    and sphere samples at radii down to 1e-3 b (most larger B_hat break sym K > 0), and within 2 of the error
+    (1.03). With cells that were boxes of s and no interior piece for a ball it was 18 times the error."""
+    problem = _block_cascade(3, 2)
+    plant = problem.plant
+    a, b = 0.3 * float(np.linalg.svd(plant.A, compute_uv=False)[-1]), 0.1 * float(np.linalg.norm(plant.B))
+    result = worst_case(problem, a, b, 0.0, sampling="measured", starts=4, verdict=False)
+    assert _measured_errors_any(problem, result.A_hat[None], result.B_hat[None])[0] == pytest.approx(result.error)
+    rng = np.random.default_rng(6)
+    dA, dB = _rank_one_batch(rng, plant, 600, a, b)
+    radii = (10.0 ** rng.uniform(-3, 0, 600))[:, None, None]
+    sampled = _measured_errors_any(problem, np.concatenate([dA, radii * dA]), np.concatenate([dB, radii * dB]))
+    assert np.sum(np.isfinite(sampled)) >= 100
+    assert np.nanmax(sampled) <= result.error * (1 + 1e-9) <= result.upper.value
     assert result.upper.value <= 2 * result.error
 
 

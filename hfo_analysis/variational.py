@@ -54,14 +54,17 @@ def enumerated_fixed_point(
     """The solution of the VI (K u + c, {G u <= h}) by its KKT conditions on every active set of at
     most m faces (unique when sym K > 0); None if no active set satisfies them.
 
-    The first active set passing the KKT test with tight tolerances is returned; failing that (an
-    ill-conditioned K blurs the signs), the one with the smallest relative violation, if it is below
-    1e-7 and its point is a fixed point of u -> Pi_U[u - (K u + c) / ||K||] (``project`` = Pi_U) to 1e-9.
+    The first active set passing the KKT test with tight tolerances is returned. Failing that (an
+    ill-conditioned K blurs the signs, and the saddle-point solve leaves u off its faces by cond(K) eps),
+    the sets whose relative violations are below :data:`NEAR_VIOLATION` are solved again by the null-space
+    method (u on its faces to rounding, :func:`_null_space_point`), in increasing order of violation, and the
+    first whose point, projected onto U (``project`` = Pi_U), is a fixed point of
+    u -> Pi_U[u - (K u + c) / ||K||] to 1e-9 + cond(K) eps (the accuracy K allows) is returned.
     """
     m = K.shape[0]
     h_scale = 1 + float(np.max(np.abs(h)))
     gradient_scale = 1 + float(np.linalg.norm(K, 2)) * (1 + float(np.linalg.norm(c)))
-    best: tuple[float, NDArray[np.float64]] | None = None
+    near: list[tuple[float, int, tuple[int, ...]]] = []
     for size in range(min(m, G.shape[0]) + 1):
         for active in itertools.combinations(range(G.shape[0]), size):
             Ga = G[list(active)]
@@ -75,13 +78,36 @@ def enumerated_fixed_point(
             dual = float(np.max(-multipliers, initial=0.0)) / gradient_scale
             if primal <= 1e-9 and np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))):
                 return u
-            if np.isfinite(primal + dual) and (best is None or max(primal, dual) < best[0]):
-                best = (max(primal, dual), u)
-    if best is None or best[0] > 1e-7:
-        return None
-    u = best[1]
-    residual = float(np.linalg.norm(u - project(u - (K @ u + c) / float(np.linalg.norm(K, 2)))))
-    return u if residual <= 1e-9 * (1 + float(np.linalg.norm(u))) else None
+            if max(primal, dual) <= NEAR_VIOLATION:
+                near.append((max(primal, dual), len(near), active))
+    tolerance = 1e-9 + float(np.linalg.cond(K)) * np.finfo(float).eps if near else 0.0
+    for _, _, active in sorted(near):
+        u = project(_null_space_point(K, c, G[list(active)], h[list(active)]))
+        residual = float(np.linalg.norm(u - project(u - (K @ u + c) / float(np.linalg.norm(K, 2)))))
+        if residual <= tolerance * (1 + float(np.linalg.norm(u))):
+            return u
+    return None
+
+
+#: Relative KKT violation below which an active set is solved again by the null-space method.
+NEAR_VIOLATION = 1e-6
+
+
+def _null_space_point(
+    K: NDArray[np.float64], c: NDArray[np.float64], G_a: NDArray[np.float64], h_a: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The stationary point of the VI's KKT system on the faces G_a u = h_a (independent rows) by the
+    null-space method: u = u_p + N w with G_a u_p = h_a (the SVD's least-norm point), N an orthonormal basis
+    of null(G_a) and (N^T K N) w = -N^T (c + K u_p)."""
+    size = G_a.shape[0]
+    if size == 0:
+        return np.linalg.solve(K, -c)
+    left, singular, right = np.linalg.svd(G_a)
+    particular = right[:size].T @ ((left.T @ h_a) / singular)
+    N = right[size:].T
+    if N.shape[1] == 0:
+        return particular
+    return particular + N @ np.linalg.solve(N.T @ K @ N, -N.T @ (c + K @ particular))
 
 
 def ball_fixed_point(K: NDArray[np.float64], c: NDArray[np.float64], ball: Ball) -> NDArray[np.float64] | None:

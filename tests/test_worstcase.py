@@ -834,3 +834,21 @@ def test_accuracy_notes_flag_an_ill_conditioned_gain_and_an_error_above_the_cert
     notes = _accuracy_notes(problem, 2.0, UpperBound(1.5, True, "test", certified_value=1.5))
     assert len(notes) == 2 and f"{condition:.3g}" in notes[0] and "exceeds the certified upper bound" in notes[1]
     assert _accuracy_notes(problem, 1.0, UpperBound(1.5, True, "test", certified_value=1.5))[1:] == ()
+
+
+def test_vi_on_a_box_with_a_gain_of_condition_1e9() -> None:
+    """VI(K u + c, box) with cond(K) ~ 1e9 and |c| ~ 1e10 (a 16-state cascade's branch-and-bound cell under hard
+    bounds): the solution built here in closed form (a vertex u* with multipliers mu > 0 on its faces, c =
+    -K u* - mu, and a point inside one face for a second c) is found: the vertex exactly, where the saddle-point
+    solve put it 2e-7 off its faces and the projected iteration, the old fallback, did not converge."""
+    from hfo_analysis.variational import solve_vi
+
+    rng = np.random.default_rng(16)
+    Q = np.linalg.qr(rng.standard_normal((3, 3)))[0]
+    K = Q @ np.diag([1.25, 1.33, 1.43e9]) @ Q.T
+    box = Box(-np.ones(3), np.ones(3))
+    vertex, multipliers = np.array([1.0, 1.0, -1.0]), np.array([1.2e10, 4.6e7, 2.7e5])
+    np.testing.assert_array_equal(solve_vi(K, -K @ vertex - multipliers * vertex, box), vertex)
+    on_face = np.array([1.0, 0.3, -0.2])  # only u_1 <= 1 active, multiplier 1e9
+    u = solve_vi(K, -K @ on_face - np.array([1e9, 0.0, 0.0]), box)
+    np.testing.assert_allclose(u, on_face, atol=1e-6)

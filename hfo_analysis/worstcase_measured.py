@@ -15,13 +15,14 @@ A cell of s
     a box of w is at most sqrt(rank) wider than the ellipsoid, however ill-conditioned K0 or A (boxes of s
     itself were 1e4 times wider on a stiff cascade with cond K0 = 3e8). u_c = P(s_c).
     If the active set of U at u_c stays optimal over the whole cell (its multipliers stay >= 0, the other
-    faces stay satisfied: checked on the cell by the affine KKT map; for a ball U, the unconstrained
-    minimiser stays inside U: :func:`_ball_interior`), u = u_c + L (s - s_c) exactly, so x = C z + x0 with
-    C = I + T L F (for no active face and Qu > 0, C A^-1 = (A - B Qu^-1 F)^-1: the feedback keeps it small where
-    A^-1 is large); otherwise P is 1-Lipschitz from the K0^-1- to the K0-norm, u lies within
-    r_c = ||eps|| (K0^-1/2 S = V) of u_c, and x = T u_c + z up to D_c = ||T (u - u_c)|| (capped over U).
-    For a ball U the sphere's multiplier is bounded below on the cell, which shrinks the enclosure of u
-    (:func:`_ball_spread`).
+    faces stay satisfied: checked on the cell by the affine KKT map), u = u_c + L (s - s_c) exactly, so
+    x = C z + x0 with C = I + T L F (for no active face and Qu > 0, C A^-1 = (A - B Qu^-1 F)^-1: the
+    feedback keeps it small where A^-1 is large). For a ball U, u = u_S + L (s - s_c) up to a remainder
+    sized by the range of the sphere's multiplier over the cell (:func:`_sphere_piece`, exact inside U).
+    Otherwise P is 1-Lipschitz from the K0^-1- to the K0-norm, u lies within r_c = ||eps|| (K0^-1/2 S = V)
+    of u_c, and x = T u_c + z up to D_c = ||T (u - u_c)|| (capped over U; for a ball U the sphere's
+    multiplier is bounded below on the cell, :func:`_ball_spread`), or x = C_0 z + x0 up to a spread of the
+    same order with the correction of no active face kept (:func:`_enclosed`).
     With ||x|| <= X_c and ||u|| <= U_c the constraint becomes ||y|| <= rho_c = a X_c + a D_c + b U_c
     (y = A z), and max ||G y + q||^2 (G = C A^-1) over that ball and S^+ F A^-1 y in the cell's box is bounded by
     the Lagrangian dual lambda rho_c^2 - nu^T w_c + |nu|^T eps + ||q||^2 + p^T (lambda I - G^T G)^-1 p,
@@ -32,9 +33,10 @@ A cell of s
     bound of max ||x||.
 The search
     Best-first: the cell with the largest bound is split in two along the coordinate that moves u
-    most, until the bound is at most ``target``, ``budget`` cells are spent or the bound stalls
-    (:data:`STALL_CELLS`); the bound is the largest over the leaves. The search can be resumed
-    (:class:`BranchAndBound`). Floating point (an SVD per active set, the VI solves): an estimate of an
+    most (across the sphere for a ball U's cells that straddle it, :func:`_split_axis`), until the bound
+    is at most ``target``, ``budget`` cells are spent or the bound stalls (:data:`STALL_CELLS`); the bound
+    is the largest over the leaves. The search can be resumed (:class:`BranchAndBound`). Floating point
+    (an SVD per active set, the VI solves): an estimate of an
     upper bound, not certified.
 """
 
@@ -98,11 +100,14 @@ class _Data:
     c: NDArray[np.float64]
     x_tilde: NDArray[np.float64]
     root_inverse: NDArray[np.float64]  # K0^-1/2
+    inverse: NDArray[np.float64]  # K0^-1
+    feedback_S: NDArray[np.float64]  # T K0^-1 S: how the free minimiser's T u moves with w
     spread_K: NDArray[np.float64]  # K0^-1/2 S: ||u - u_c||_K0 <= max ||K0^-1/2 S e|| over |e| <= eps
     t_K: float  # ||T K0^-1/2||
     k_K: float  # ||K0^-1/2||
     t_2: float  # ||T||
     k0_range: tuple[float, float]  # lambda_min(K0), lambda_max(K0)
+    k0_eigen: tuple[NDArray[np.float64], NDArray[np.float64]]  # K0's eigenvalues and eigenvectors
     x_cap: float  # max ||x|| over every fixed point
     u_max: float  # max ||u|| over U
     vertices: NDArray[np.float64] | None
@@ -145,11 +150,14 @@ def _data(problem: FOProblem, a: float, b: float) -> _Data:
         c=H.T @ objective.Qy @ (plant.d - objective.yhat),
         x_tilde=problem.optimum.x,
         root_inverse=root_inverse,
+        inverse=root_inverse @ root_inverse,
+        feedback_S=T @ root_inverse @ root_inverse @ S,
         spread_K=root_inverse @ S,
         t_K=float(np.linalg.norm(T @ root_inverse, 2)),
         k_K=float(np.linalg.norm(root_inverse, 2)),
         t_2=float(np.linalg.norm(T, 2)),
         k0_range=(float(eigenvalues[0]), float(eigenvalues[-1])),
+        k0_eigen=(eigenvalues, vectors),
         x_cap=x_max + (a * x_max + b * u_max) / (sigma - a),
         u_max=u_max,
         vertices=extreme_points(U),
@@ -193,9 +201,8 @@ ACTIVE_SET_CANDIDATES = 16
 def _active_sets(
     data: _Data, u_c: NDArray[np.float64], center: NDArray[np.float64], half: NDArray[np.float64], r_c: float
 ) -> list[tuple[tuple, NDArray[np.float64], NDArray[np.float64]]] | None:
-    """Every active set S whose region may meet the cell, as (S, L_S = du/ds, u_S(s_c)); None above
-    :data:`ACTIVE_SET_CANDIDATES` sets, and for a ball U the interior piece where it holds on the whole cell
-    (:func:`_ball_interior`), else None.
+    """Every active set S whose region may meet the cell, as (S, L_S = du/ds, u_S(s_c)); None for a ball or
+    above :data:`ACTIVE_SET_CANDIDATES` sets.
 
     On S (independent faces G_S u = h_S) the KKT system [K0 G_S^T; G_S 0] [u; lambda] = [-c - s; h_S] is
     affine in s, and at each s of the cell u(s) = u_S(s) for the S of its positive multipliers. Only faces
@@ -205,7 +212,7 @@ def _active_sets(
     """
     faces = polytope_faces(data.problem.input_set)
     if faces is None:
-        return _ball_interior(data, center, half)
+        return None
     G, h = faces
     m = u_c.shape[0]
     slack = h - G @ u_c
@@ -233,19 +240,83 @@ def _active_sets(
     return candidates if len(candidates) <= ACTIVE_SET_CANDIDATES else None
 
 
-def _ball_interior(
+def _sphere_piece(
     data: _Data, center: NDArray[np.float64], half: NDArray[np.float64]
-) -> list[tuple[tuple, NDArray[np.float64], NDArray[np.float64]]] | None:
-    """For a ball U = {||u - u0|| <= R}, [((), L = -K0^-1, u(s_c))] when the unconstrained minimiser
-    -K0^-1 (c + s) lies in U at every s of the cell (then it is u(s), affine in s: no face is active), else None."""
+) -> tuple[tuple, NDArray[np.float64], NDArray[np.float64], float, float]:
+    """For a ball U = {||u - u0|| <= R}: (key, L, u_S, r, D) with u(s) = u_S + L (s - s_c) + e(s),
+    ||e(s)|| <= r and ||T e(s)|| <= D on the cell, for a reference multiplier mu_c in the cell's range
+    [mu_lo, mu_hi] (:func:`_multiplier_range`).
+
+    From the KKT conditions, u - u0 = -W v(s) - (mu(s) - mu_c) W (u - u0) with W = (K0 + mu_c I)^-1: the
+    first term is affine in s (L = -W), and the second, with ||u - u0|| <= R, is at most
+    max|mu - mu_c| R ||W|| (||T W|| after T). A cell inside U has mu_lo = mu_hi = 0: the exact piece of no
+    active face (key ()). mu_c is rounded to :data:`MULTIPLIER_GRID` points per decade when that stays in
+    the range, so that cells share the SVD of their map.
+    """
     ball = data.problem.input_set
-    if not isinstance(ball, Ball):
-        return None
-    inverse = np.linalg.inv(data.K0)
-    u_c = -inverse @ (data.c + data.S @ center)
-    if float(np.linalg.norm(u_c - ball.center)) + _column_sum(inverse @ data.S, half) > ball.radius:
-        return None
-    return [((), -inverse, u_c)]
+    low, high = _multiplier_range(data, center, half)
+    key, reference = (), 0.0
+    if high > 0:
+        middle = (low + high) / 2
+        level = round(MULTIPLIER_GRID * math.log10(middle))
+        rounded = 10.0 ** (level / MULTIPLIER_GRID)
+        key, reference = (("sphere", level), rounded) if low <= rounded <= high else (("sphere", middle), middle)
+    eigenvalues, vectors = data.k0_eigen
+    W = (vectors / (eigenvalues + reference)) @ vectors.T
+    u_S = ball.center - W @ (data.K0 @ ball.center + data.c + data.S @ center)
+    reach = max(high - reference, reference - low) * ball.radius
+    return key, -W, u_S, reach / (eigenvalues[0] + reference), reach * float(np.linalg.norm(data.T @ W, 2))
+
+
+#: Multipliers of a ball U's sphere are bisected to this relative width (the range over a cell).
+MULTIPLIER_BISECTIONS = 32
+
+#: Reference multipliers are rounded to this many points per decade, so that cells share the SVD of their map.
+MULTIPLIER_GRID = 16
+
+
+def _multiplier_range(data: _Data, center: NDArray[np.float64], half: NDArray[np.float64]) -> tuple[float, float]:
+    """[mu_lo, mu_hi] holding the sphere's multiplier mu(s) (0 inside U) at every s of the cell, ball U.
+
+    The KKT conditions (K0 + mu I)(u - u0) = -v(s), v = K0 u0 + c + s, put mu(s) where
+    phi_s(mu) = ||W_mu v(s)|| (W_mu = (K0 + mu I)^-1, decreasing in mu) crosses R, or at 0 if phi_s(0) <= R.
+    With a = W_mu v_c, n = a / ||a|| and b = W_mu (s - s_c): ||a|| + n^T b <= ||a + b|| <= ||a|| + n^T b +
+    ||b||^2 / (2 (||a|| + n^T b)), n^T b bounded by sum_i eps_i |n^T W_mu S e_i| and ||b|| by the column
+    sums (or ||a|| + ||b||). One mu where the upper bound is <= R gives mu(s) <= mu; one where the lower
+    bound is > R gives mu(s) > mu (phi_s decreasing): each end is bisected (:data:`MULTIPLIER_BISECTIONS`
+    steps) keeping that property, so the range holds whatever the bounds' shape in mu.
+    """
+    ball = data.problem.input_set
+    eigenvalues, vectors = data.k0_eigen
+    v_c = vectors.T @ (data.K0 @ ball.center + data.c + data.S @ center)
+    axes = vectors.T @ data.S
+
+    def bounds(mu: float) -> tuple[float, float]:
+        scale = 1.0 / (eigenvalues + mu)
+        a, columns = scale * v_c, scale[:, None] * axes
+        length = float(np.linalg.norm(a))
+        along = float(np.abs((a / max(length, 1e-300)) @ columns) @ half)
+        norms = np.linalg.norm(columns, axis=0)  # ||b|| <= min(sum_i eps_i ||col_i||, ||M||_F ||eps||)
+        spread = min(float(norms @ half), float(np.linalg.norm(norms) * np.linalg.norm(half)))
+        low = length - along
+        high = length + spread if low <= 0 else min(length + spread, length + along + spread**2 / (2 * low))
+        return low, high
+
+    def bisect(inside: int, low: float, high: float) -> tuple[float, float]:
+        """(low, high) with bounds(low)[inside] > R >= bounds(high)[inside], narrowed."""
+        for _ in range(MULTIPLIER_BISECTIONS):
+            middle = (low + high) / 2
+            low, high = (middle, high) if bounds(middle)[inside] > ball.radius else (low, middle)
+        return low, high
+
+    if bounds(0.0)[1] <= ball.radius:
+        return 0.0, 0.0
+    top = 1.0
+    while bounds(top)[1] > ball.radius:
+        top *= 2
+    upper = bisect(1, 0.0, top)[1]
+    lower = 0.0 if bounds(0.0)[0] <= ball.radius else bisect(0, 0.0, upper)[0]
+    return lower, upper
 
 
 #: Newton steps of the dual minimisation per piece of a cell, and its stopping tolerance (Newton decrement).
@@ -320,14 +391,19 @@ def _orthant(
 def _newton_step(
     hessian: NDArray[np.float64], pseudo: NDArray[np.float64], free: NDArray[np.bool_]
 ) -> NDArray[np.float64]:
-    """The Newton step on the free coordinates (diagonally scaled, eigenvalues floored: a descent direction)."""
+    """The Newton step on the free coordinates (diagonally scaled, eigenvalues floored: a descent direction);
+    zero where it is not finite (a coordinate without curvature overflows it), which ends the minimisation."""
     step = np.zeros_like(pseudo)
     H = hessian[free][:, free]
-    scale = np.sqrt(np.maximum(np.abs(np.diag(H)), 1e-300))
-    eigenvalues, vectors = np.linalg.eigh(H / np.outer(scale, scale))
-    eigenvalues = np.maximum(eigenvalues, 1e-8 * max(eigenvalues[-1], 1e-300))
-    step[free] = -(vectors @ ((vectors.T @ (pseudo[free] / scale)) / eigenvalues)) / scale
-    return step
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        scale = np.sqrt(np.maximum(np.abs(np.diag(H)), 1e-300))
+        scaled = H / np.outer(scale, scale)
+        if not np.all(np.isfinite(scaled)):
+            return step
+        eigenvalues, vectors = np.linalg.eigh(scaled)
+        eigenvalues = np.maximum(eigenvalues, 1e-8 * max(eigenvalues[-1], 1e-300))
+        step[free] = -(vectors @ ((vectors.T @ (pseudo[free] / scale)) / eigenvalues)) / scale
+    return step if np.all(np.isfinite(step)) else np.zeros_like(pseudo)
 
 
 @dataclass(frozen=True)
@@ -499,11 +575,18 @@ def _cell(
     r_c = _column_sum(data.spread_K, half)
     if _curvature_upper(data, u_c, center, r_c, half) < 0:
         return 0.0, u_c, data.T @ u_c, 0.0
+    if isinstance(data.problem.input_set, Ball):
+        *candidate, remainder, spread = _sphere_piece(data, center, half)
+        sphere = _affine_piece(data, tuple(candidate), (center, half), x_bound, duals, u_c, remainder, spread)
+        if spread == 0:
+            return sphere
+        enclosed = _enclosed(data, u_c, r_c, (center, half), x_bound, duals)
+        best = min(sphere, enclosed, key=lambda item: item[0])
+        return best[0], u_c, best[2], min(sphere[3], enclosed[3])
     candidates = _active_sets(data, u_c, center, half, r_c)
     if candidates is not None and len(candidates) == 1:
         return _affine_piece(data, candidates[0], (center, half), x_bound, duals, u_c)
-    spread, u_top = _enclosure(data, u_c, r_c, (center, half))
-    ball = _piece(data, (_basis(data, ("ball",), None), data.T @ u_c, spread, u_top), (center, half), x_bound, duals)
+    ball = _enclosed(data, u_c, r_c, (center, half), x_bound, duals)
     if candidates is None:
         return ball[0], u_c, ball[2], ball[3]
     if not candidates:
@@ -518,15 +601,43 @@ def _cell(
     return best[0], u_c, best[2], min(x_top, ball[3])
 
 
-def _affine_piece(
-    data: _Data, candidate: tuple, cell: tuple, x_bound: float, duals: tuple[dict, dict], u_c: NDArray[np.float64]
+def _enclosed(
+    data: _Data, u_c: NDArray[np.float64], r_c: float, cell: tuple, x_bound: float, duals: tuple[dict, dict]
 ) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
-    """:func:`_piece` for the active set ``candidate`` = (S, L_S, u_S(s_c)): x = (I + T L_S F) z + x0, no spread."""
+    """The smaller :func:`_piece` bound of two enclosures of every fixed point of the cell, whatever its
+    active set: x = T u_c + z up to D_c (C = I, :func:`_enclosure`), and the identity
+    x = C_0 z + T u_c + T K0^-1 s_c + [T (u - u_c) + T K0^-1 (s - s_c)] with C_0 = I - T K0^-1 F (the map of
+    no active face), whose bracket is -T ((I - P)(v) - (I - P)(v_c)) for the free minimiser v = -K0^-1 (c + s)
+    and u = P(v) its K0-projection onto U: at most ||T K0^-1/2|| r_c (I - P is nonexpansive in the K0-norm)
+    and at most D_c + max ||T K0^-1 (s - s_c)||. The second keeps the feedback's correction -T K0^-1 F z,
+    which cancels the directions A^-1 amplifies and F sees (a ball U's cells on its sphere, stiff cascades)."""
+    spread, u_top = _enclosure(data, u_c, r_c, cell)
+    center, half = cell
+    plain = _piece(data, (_basis(data, ("ball",), None), data.T @ u_c, spread, u_top), cell, x_bound, duals)
+    corrected = min(data.t_K * r_c, spread + _column_sum(data.feedback_S, half))
+    x0 = data.T @ (u_c + data.inverse @ (data.S @ center))
+    feedback = _piece(data, (_basis(data, (), -data.inverse), x0, corrected, u_top), cell, x_bound, duals)
+    best = min(plain, feedback, key=lambda item: item[0])
+    return best[0], u_c, best[2], min(plain[3], feedback[3])
+
+
+def _affine_piece(
+    data: _Data,
+    candidate: tuple,
+    cell: tuple,
+    x_bound: float,
+    duals: tuple[dict, dict],
+    u_c: NDArray[np.float64],
+    remainder: float = 0.0,
+    spread: float = 0.0,
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
+    """:func:`_piece` for the active set ``candidate`` = (S, L_S, u_S(s_c)): x = (I + T L_S F) z + x0, up to
+    ``spread`` when u = u_S + L_S (s - s_c) holds up to ``remainder`` (:func:`_sphere_piece`), else exactly."""
     key, L, u_S = candidate
     center, half = cell
-    u_top = min(float(np.linalg.norm(u_S)) + _column_sum(L @ data.S, half), data.u_max)
+    u_top = min(float(np.linalg.norm(u_S)) + _column_sum(L @ data.S, half) + remainder, data.u_max)
     x0 = data.T @ (u_S - L @ (data.S @ center))
-    result = _piece(data, (_basis(data, key, L), x0, 0.0, u_top), cell, x_bound, duals)
+    result = _piece(data, (_basis(data, key, L), x0, spread, u_top), cell, x_bound, duals)
     return result[0], u_c, result[2], result[3]
 
 
@@ -574,6 +685,24 @@ def _root_half_widths(data: _Data, sigma: float) -> NDArray[np.float64]:
     return np.minimum(through_A, np.linalg.norm(F_w, axis=1) * z_max)
 
 
+def _split_axis(
+    data: _Data, center: NDArray[np.float64], half: NDArray[np.float64], weights: NDArray[np.float64]
+) -> int:
+    """The coordinate of w along which a cell is halved: the widest, weighted by how far it moves u; for a
+    ball U's cell that straddles the sphere (mu_lo = 0 < mu_hi, :func:`_multiplier_range`), the one along
+    which phi_c moves most, eps_i |n^T W S e_i| (mu at the range's middle): the sphere's normal, so the
+    children's multiplier ranges, which size the remainder of :func:`_sphere_piece`, shrink."""
+    ball = data.problem.input_set
+    if isinstance(ball, Ball):
+        low, high = _multiplier_range(data, center, half)
+        if low == 0 < high:
+            eigenvalues, vectors = data.k0_eigen
+            W = (vectors / (eigenvalues + high / 2)) @ vectors.T
+            a = W @ (data.K0 @ ball.center + data.c + data.S @ center)
+            return int(np.argmax(np.abs((a / max(float(np.linalg.norm(a)), 1e-300)) @ W @ data.S) * half))
+    return int(np.argmax(half * weights))
+
+
 class BranchAndBound:
     """The best-first branch-and-bound over s = F z (module notes), resumable: :meth:`run` splits cells until
     the bound is at most a target, a cell budget is spent or the bound stalls; :attr:`value` is the bound.
@@ -617,7 +746,7 @@ class BranchAndBound:
         data = self.data
         while self.cells < budget and self.value > target and not self.stalled():
             parent, _, center, half, _, _, x_bound, starts = heapq.heappop(self.heap)
-            axis = int(np.argmax(half * self.weights))
+            axis = _split_axis(data, center, half, self.weights)
             for sign in (-1.0, 1.0):
                 child_half = half.copy()
                 child_half[axis] /= 2

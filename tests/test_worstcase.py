@@ -483,8 +483,9 @@ def test_single_input_bounds_hold_against_random_search(section6) -> None:
 
 
 def _box_vi_by_patterns(K: np.ndarray, c: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """The solution of VI(K u + c, box) for a batch of K by brute force over the 3^m patterns (each input at its
-    lower bound, its upper bound or free): the pattern whose u is in the box with multipliers of the right sign."""
+    """The solution of VI(K u + c, box) for a batch of K (and of c, or one c) by brute force over the 3^m patterns
+    (each input at its lower bound, its upper bound or free): the pattern whose u is in the box with multipliers
+    of the right sign."""
     count, m = K.shape[0], K.shape[1]
     u_out = np.full((count, m), np.nan)
     for pattern in itertools.product((-1, 0, 1), repeat=m):
@@ -492,7 +493,7 @@ def _box_vi_by_patterns(K: np.ndarray, c: np.ndarray, lower: np.ndarray, upper: 
         free = state == 0
         u = np.where(state < 0, lower, upper)[None].repeat(count, 0).astype(float)
         if free.any():
-            rhs = -(c[None, free] + np.einsum("nij,nj->ni", K[:, free][:, :, ~free], u[:, ~free]))
+            rhs = -(c[..., free] + np.einsum("nij,nj->ni", K[:, free][:, :, ~free], u[:, ~free]))
             u[:, free] = np.linalg.solve(K[:, free][:, :, free], rhs[..., None])[..., 0]
         g = np.einsum("nij,nj->ni", K, u) + c
         scale = 1e-9 * (1 + np.abs(g).max(axis=1, keepdims=True))
@@ -503,9 +504,10 @@ def _box_vi_by_patterns(K: np.ndarray, c: np.ndarray, lower: np.ndarray, upper: 
 
 
 def _ball_vi_by_multiplier(K: np.ndarray, c: np.ndarray, ball: Ball) -> np.ndarray:
-    """The solution of VI(K u + c, {||u - u0|| <= R}) for a batch of K with sym K > 0 by its KKT conditions:
-    u = -K^-1 c if it lies in the ball, else u - u0 = -(K + mu I)^-1 (K u0 + c) at the root mu > 0 of
-    ||(K + mu I)^-1 (K u0 + c)|| = R (unique: the VI's solution is), bracketed on a log grid, then bisected."""
+    """The solution of VI(K u + c, {||u - u0|| <= R}) for a batch of K with sym K > 0 (and of c, or one c) by its
+    KKT conditions: u = -K^-1 c if it lies in the ball, else u - u0 = -(K + mu I)^-1 (K u0 + c) at the root
+    mu > 0 of ||(K + mu I)^-1 (K u0 + c)|| = R (unique: the VI's solution is), bracketed on a log grid, then
+    bisected."""
     count, m = K.shape[0], K.shape[1]
     eye = np.eye(m)[None]
     rhs = np.einsum("nij,j->ni", K, ball.center) + c
@@ -745,34 +747,75 @@ def test_measured_bound_with_fewer_sensors_than_inputs() -> None:
     assert result.upper.value <= 2 * result.error
 
 
-def test_measured_ball_interior_piece_against_the_projected_iteration(make_random_problem) -> None:
-    """For a ball U, a cell the branch-and-bound calls interior (``_ball_interior``) has u(s) = u_S + L (s - s_c)
-    at random s of the cell, u(s) found here by projected iterations with the closed-form ball projection; cells
-    are called interior and not (the test is not vacuous), and a non-interior cell has a sampled s whose
-    unconstrained minimiser leaves U or lies within the cell's spread of the sphere."""
-    from hfo_analysis.worstcase_measured import _ball_interior, _data
+@pytest.mark.parametrize("condition", [None, 1e4])
+def test_measured_sphere_piece_against_the_multiplier_root(make_random_problem, condition: float | None) -> None:
+    """For a ball U, ``_sphere_piece`` on random cells of s (the problem's K0, and a K0 of condition 1e4 with
+    cells as boxes of s around free minimisers up to 1.6 R from the centre): at random s of the cell the VI
+    solution u(s) and its multiplier mu(s), found here by the multiplier root, satisfy mu(s) in the cell's
+    range, ||u(s) - u_S - L (s - s_c)|| <= r and ||T (...)|| <= D; cells inside U (r = 0) are exact, cells on
+    the sphere appear too, and r is below the plain enclosure ||s - s_c|| / lambda_min(K0) on most cells (not
+    vacuous)."""
+    from dataclasses import replace
+
+    from hfo_analysis.worstcase_measured import _data, _multiplier_range, _sphere_piece
 
     problem = make_random_problem(2, "ball")
-    ball, data = problem.input_set, _data(problem, 0.1, 0.1)
-    K0, c, S = data.K0, data.c, data.S
+    ball, m = problem.input_set, problem.plant.m
+    data = _data(problem, 0.1, 0.1)
     rng = np.random.default_rng(12)
-    step = float(np.linalg.eigvalsh(K0)[0]) / float(np.linalg.eigvalsh(K0)[-1]) ** 2
-    found = set()
+    if condition is not None:
+        Q = np.linalg.qr(rng.standard_normal((m, m)))[0]
+        eigenvalues = np.geomspace(1.0, condition, m)
+        K0 = Q @ np.diag(eigenvalues) @ Q.T
+        data = replace(data, K0=K0, k0_eigen=(eigenvalues, Q), inverse=np.linalg.inv(K0), S=np.eye(m))
+    K0, c, S, T = data.K0, data.c, data.S, data.T
+    kinds, tighter = set(), 0
     for _ in range(40):
-        center, half = 2 * rng.standard_normal(S.shape[1]), 0.3 * rng.random(S.shape[1])
-        pieces = _ball_interior(data, center, half)
-        found.add(pieces is not None)
-        if pieces is None:
-            continue
-        ((key, L, u_S),) = pieces
-        s = (center + half * rng.uniform(-1, 1, size=(6, center.size))) @ S.T
-        u = np.tile(ball.center, (s.shape[0], 1))
-        for _ in range(4000):
-            v = u - step * (u @ K0 + c + s) - ball.center
-            u = ball.center + v * ball.radius / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), ball.radius)
-        assert key == ()
-        np.testing.assert_allclose(u, u_S + (s - S @ center) @ L.T, atol=1e-8)
-    assert found == {True, False}
+        center, half = 3 * rng.standard_normal(S.shape[1]), 0.3 * rng.random(S.shape[1])
+        if condition is not None:  # s = -(K0 v + c): the free minimiser v up to 1.6 R from u0
+            direction = rng.standard_normal(m)
+            v = ball.center + ball.radius * rng.uniform(0, 1.6) * direction / np.linalg.norm(direction)
+            center, half = -(K0 @ v + c), 0.1 * ball.radius * rng.random(m) * np.linalg.norm(K0, axis=1)
+        key, L, u_S, remainder, spread = _sphere_piece(data, center, half)
+        low, high = _multiplier_range(data, center, half)
+        kinds.add(remainder == 0)
+        w = center + half * rng.uniform(-1, 1, size=(12, center.size))
+        s = w @ S.T
+        u = _ball_vi_by_multiplier(np.repeat(K0[None], s.shape[0], axis=0), c + s, ball)
+        mu = np.maximum(-np.einsum("ni,ni->n", u - ball.center, u @ K0 + c + s) / ball.radius**2, 0.0)
+        assert np.all(mu >= low * (1 - 1e-9) - 1e-9) and np.all(mu <= high * (1 + 1e-9) + 1e-9)
+        gap = u - u_S - (s - S @ center) @ L.T
+        assert np.max(np.linalg.norm(gap, axis=1)) <= remainder * (1 + 1e-9) + 1e-9
+        assert np.max(np.linalg.norm(gap @ T.T, axis=1)) <= spread * (1 + 1e-9) + 1e-9
+        assert (key == ()) == (remainder == 0)
+        tighter += remainder < np.linalg.norm(S @ half) / np.linalg.eigvalsh(K0)[0]
+    assert kinds == {True, False} and tighter >= 20
+
+
+@pytest.mark.parametrize("kind", ["box", "ball"])
+def test_measured_feedback_enclosure_against_the_vi_solutions(make_random_problem, kind: str) -> None:
+    """The second enclosure of ``_enclosed``: at random s of random cells, the VI solutions u(s) (brute force over
+    the box's patterns, or the ball's multiplier root, written out here) satisfy ||T (u(s) - u_c) + T K0^-1
+    (s - s_c)|| <= ||T K0^-1/2|| r_c (I - P is nonexpansive in the K0-norm), and the spread is attained within a
+    factor 4 on some cell (not vacuous)."""
+    from hfo_analysis.worstcase_measured import _column_sum, _data
+
+    problem = make_random_problem(3 if kind == "box" else 2, kind)
+    data = _data(problem, 0.1, 0.1)
+    K0, c, S, T, U = data.K0, data.c, data.S, data.T, problem.input_set
+    rng = np.random.default_rng(21)
+    attained = 0
+    for _ in range(30):
+        center, half = 3 * rng.standard_normal(S.shape[1]), rng.random(S.shape[1])
+        w = np.vstack([center, center + half * rng.uniform(-1, 1, size=(30, center.size))])
+        s = w @ S.T
+        Ks = np.repeat(K0[None], s.shape[0], axis=0)
+        u = _box_vi_by_patterns(Ks, c + s, U.lower, U.upper) if kind == "box" else _ball_vi_by_multiplier(Ks, c + s, U)
+        moved = np.linalg.norm((u - u[0]) @ T.T + (s - s[0]) @ np.linalg.solve(K0, T.T), axis=1)
+        spread = data.t_K * _column_sum(data.spread_K, half)
+        assert np.max(moved) <= spread * (1 + 1e-9) + 1e-12
+        attained += np.max(moved) > spread / 4
+    assert attained >= 1
 
 
 def _block_cascade(blocks: int, m: int) -> FOProblem:

@@ -205,10 +205,11 @@ def _active_sets(
     above :data:`ACTIVE_SET_CANDIDATES` sets.
 
     On S (independent faces G_S u = h_S) the KKT system [K0 G_S^T; G_S 0] [u; lambda] = [-c - s; h_S] is
-    affine in s, and at each s of the cell u(s) = u_S(s) for the S of its positive multipliers. Only faces
-    within ||G_i K0^-1/2|| r_c of u_c can be active in the cell; S is kept unless its multipliers or the
-    other faces fail at every s of the cell (interval test at the worst corner, |slope| eps): a superset.
-    If one S passes the same test for every s of the cell, it is the only one.
+    affine in s, and at each s of the cell u(s) = u_S(s) for the S of its positive multipliers
+    (:func:`_on_cell`). The sets of faces active at u_c are tried first: one optimal on the whole cell is the
+    only one (far cells, where many faces are near u_c but one vertex or face holds throughout). Otherwise
+    only faces within ||G_i K0^-1/2|| r_c of u_c can be active in the cell, and every set of them is kept
+    unless it fails at every s of the cell: a superset.
     """
     faces = polytope_faces(data.problem.input_set)
     if faces is None:
@@ -217,6 +218,12 @@ def _active_sets(
     m = u_c.shape[0]
     slack = h - G @ u_c
     tolerance = ACTIVE_TOLERANCE * (1 + np.abs(h))
+    active = np.flatnonzero(slack <= tolerance)
+    for size in range(min(m, active.size), -1, -1):
+        for S in itertools.combinations(active.tolist(), size):
+            verdict, piece = _on_cell(data, (G, h, tolerance), S, center, half)
+            if verdict == "everywhere":
+                return [piece]
     reach = np.linalg.norm(G @ data.root_inverse, axis=1) * r_c + tolerance
     near = np.flatnonzero(slack <= reach)
     subsets = [S for size in range(min(m, near.size) + 1) for S in itertools.combinations(near.tolist(), size)]
@@ -224,20 +231,35 @@ def _active_sets(
         return None
     candidates = []
     for S in subsets:
-        G_s = G[list(S)]
-        if S and np.linalg.matrix_rank(G_s) < len(S):
-            continue
-        inverse = np.linalg.inv(np.block([[data.K0, G_s.T], [G_s, np.zeros((len(S), len(S)))]]))
-        solution = inverse @ np.concatenate([-data.c - data.S @ center, h[list(S)]])
-        L, u_S = -inverse[:m, :m], solution[:m]
-        spread_lambda, spread_faces = np.abs(inverse[m:, :m] @ data.S) @ half, np.abs(G @ L @ data.S) @ half
-        if np.any(solution[m:] + spread_lambda < 0) or np.any(G @ u_S - spread_faces > h + tolerance):
-            continue
-        others = np.setdiff1d(np.arange(G.shape[0]), S)
-        if np.all(solution[m:] - spread_lambda >= 0) and np.all((G @ u_S + spread_faces)[others] <= h[others]):
-            return [(S, L, u_S)]  # S is optimal on the whole cell: u = u_S(s) everywhere
-        candidates.append((S, L, u_S))
+        verdict, piece = _on_cell(data, (G, h, tolerance), S, center, half)
+        if verdict == "everywhere":
+            return [piece]
+        if verdict == "somewhere":
+            candidates.append(piece)
     return candidates if len(candidates) <= ACTIVE_SET_CANDIDATES else None
+
+
+def _on_cell(
+    data: _Data, faces: tuple, S: tuple[int, ...], center: NDArray[np.float64], half: NDArray[np.float64]
+) -> tuple[str, tuple | None]:
+    """Whether the active set S is optimal "everywhere" on the cell, "somewhere" (not excluded) or "nowhere",
+    and its piece (S, L_S, u_S(s_c)): the multipliers and the other faces' slacks are affine in s, tested at
+    the cell's worst corner (|slope| eps); dependent faces are "nowhere"."""
+    G, h, tolerance = faces
+    m = data.K0.shape[0]
+    G_s = G[list(S)]
+    if S and np.linalg.matrix_rank(G_s) < len(S):
+        return "nowhere", None
+    inverse = np.linalg.inv(np.block([[data.K0, G_s.T], [G_s, np.zeros((len(S), len(S)))]]))
+    solution = inverse @ np.concatenate([-data.c - data.S @ center, h[list(S)]])
+    L, u_S = -inverse[:m, :m], solution[:m]
+    spread_lambda, spread_faces = np.abs(inverse[m:, :m] @ data.S) @ half, np.abs(G @ L @ data.S) @ half
+    if np.any(solution[m:] + spread_lambda < 0) or np.any(G @ u_S - spread_faces > h + tolerance):
+        return "nowhere", None
+    others = np.setdiff1d(np.arange(G.shape[0]), S)
+    if np.all(solution[m:] - spread_lambda >= 0) and np.all((G @ u_S + spread_faces)[others] <= h[others]):
+        return "everywhere", (S, L, u_S)
+    return "somewhere", (S, L, u_S)
 
 
 def _sphere_piece(

@@ -570,7 +570,8 @@ def _enclosure(
 
 
 def _ball_spread(data: _Data, cell: tuple[NDArray[np.float64], NDArray[np.float64]]) -> float:
-    """max ||u(s) - u(s_c)|| over the cell for a ball U = {||u - u0|| <= R}: ||half|| / (lambda_min(K0) + mu0).
+    """max ||u(s) - u(s_c)|| over the cell for a ball U = {||u - u0|| <= R}: max ||s - s_c|| / (lambda_min(K0) +
+    mu0), max ||s - s_c|| = max ||S (w - w_c)|| by :func:`_column_sum`.
 
     The KKT conditions K0 u + c + s + mu (u - u0) = 0 give ||v|| = ||(K0 + mu I)(u - u0)|| <= (lambda_max(K0)
     + mu) R with v = K0 u0 + c + s, so mu >= mu0 = max(0, min_cell ||v|| / R - lambda_max(K0)) on the whole
@@ -580,9 +581,10 @@ def _ball_spread(data: _Data, cell: tuple[NDArray[np.float64], NDArray[np.float6
     center, half = cell
     ball = data.problem.input_set
     low, high = data.k0_range
-    v_min = float(np.linalg.norm(data.K0 @ ball.center + data.c + data.S @ center)) - _column_sum(data.S, half)
+    moved = _column_sum(data.S, half)  # max ||s - s_c|| over the cell
+    v_min = float(np.linalg.norm(data.K0 @ ball.center + data.c + data.S @ center)) - moved
     mu0 = max(0.0, v_min / ball.radius - high)
-    return float(np.linalg.norm(half)) / (low + mu0)
+    return moved / (low + mu0)
 
 
 def _cell(

@@ -629,11 +629,13 @@ def test_measured_worst_case_keeps_a_unique_fixed_point() -> None:
     assert result.error <= result.upper.value and not result.upper.certified
 
 
-def test_measured_ball_spread_against_the_projected_iteration(make_random_problem) -> None:
-    """For a ball U, every VI solution u(s) of (K0 u + c + s, U) over a cell of s lies within the multiplier-based
-    radius of u(s_c) (``_ball_spread``; random K0 > 0 of condition ~10), checked by projected iterations with the
-    closed-form ball projection; the radius is below half the plain strong-monotonicity one ||eps|| / lambda_min
-    on most cells (not vacuous), and attained within a factor 3 on some."""
+@pytest.mark.parametrize("stretch", [1.0, 4.0])
+def test_measured_ball_spread_against_the_projected_iteration(make_random_problem, stretch: float) -> None:
+    """For a ball U, every VI solution u(s) of (K0 u + c + s, U) over a cell (a box of w, s = S w with cell axes
+    S = I or a rotation stretched up to 4x) lies within the multiplier-based radius of u(s_c) (``_ball_spread``;
+    random K0 > 0 of condition ~10), checked by projected iterations with the closed-form ball projection; the
+    radius is below half the plain strong-monotonicity one ||S|| ||eps|| / lambda_min on most cells (not
+    vacuous), and attained within a factor 3 on some."""
     from dataclasses import replace
 
     from hfo_analysis.worstcase_measured import _ball_spread, _data
@@ -644,20 +646,21 @@ def test_measured_ball_spread_against_the_projected_iteration(make_random_proble
     rng = np.random.default_rng(11)
     Q = np.linalg.qr(rng.standard_normal((m, m)))[0]
     K0 = Q @ np.diag(np.linspace(1.0, 10.0, m)) @ Q.T
-    data = replace(_data(problem, 0.1, 0.1), K0=K0, c=rng.standard_normal(m), k0_range=(1.0, 10.0), S=np.eye(m))
+    axes = np.eye(m) if stretch == 1.0 else np.linalg.qr(rng.standard_normal((m, m)))[0] * np.geomspace(1, stretch, m)
+    data = replace(_data(problem, 0.1, 0.1), K0=K0, c=rng.standard_normal(m), k0_range=(1.0, 10.0), S=axes)
     step = 1.0 / 10.0**2
     tighter = attained = 0
     for _ in range(20):
-        center, half = 40 * rng.standard_normal(m), 5 * rng.random(m)
+        center, half = 40 * rng.standard_normal(m) / stretch, 5 * rng.random(m) / stretch
         corners = center + half * np.sign(rng.standard_normal((8, m)))
-        s = np.vstack([center, center + half * rng.uniform(-1, 1, size=(40, m)), corners])
+        s = np.vstack([center, center + half * rng.uniform(-1, 1, size=(40, m)), corners]) @ axes.T
         u = np.tile(ball.center, (s.shape[0], 1))
         for _ in range(3000):
             v = u - step * (u @ K0 + data.c + s) - ball.center
             u = ball.center + v * ball.radius / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), ball.radius)
         radius, moved = _ball_spread(data, (center, half)), float(np.max(np.linalg.norm(u - u[0], axis=1)))
         assert moved <= radius * (1 + 1e-9) + 1e-12
-        tighter += radius < 0.5 * np.linalg.norm(half)
+        tighter += radius < 0.5 * np.linalg.norm(axes, 2) * np.linalg.norm(half)
         attained += moved > radius / 3
     assert tighter >= 10 and attained >= 1
 

@@ -221,10 +221,10 @@ def markdown(report: dict[str, Any]) -> list[str]:
         f"upper/error <= 2 in {len(report['rows']) - len(loose)} of {len(report['rows'])} rows. Above 2: "
         + (", ".join(f"{row['problem']} ({row['sampling']}, {row['ratio']:.2f})" for row in loose) or "none")
         + ". The `measured` bound drops the uniqueness of the fixed point (sym K > 0) except for the cut",
-        "u^T K u > 0; it is refined after the search while upper/error > 2 and stops when it stalls. For a ball U",
-        "a cell's fixed points are enclosed in a ball around u(s_c) whose radius uses a lower bound of the",
-        "sphere's multiplier (no affine pieces). The `measured` search ends with the full-matrix NLP that keeps",
-        "sym K > 0 (`worstcase_unique`).",
+        "u^T K u > 0; it is refined after the search while upper/error > 2 and stops when it stalls. Its cells are",
+        "boxes along the principal axes of s's ellipsoid in the K0^-1-metric; for a ball U they take the affine",
+        "map of a reference multiplier with a remainder sized by the multiplier's range over the cell. The",
+        "`measured` search ends with the full-matrix NLP that keeps sym K > 0 (`worstcase_unique`).",
         "",
         "## Certified polytope diameter d_U",
         "",
@@ -249,7 +249,7 @@ def markdown(report: dict[str, Any]) -> list[str]:
 
 def main() -> None:
     single_blas_thread(__file__)
-    from corpus import block_cascade, corpus, full_triangle, heat_grid
+    from corpus import block_cascade, corpus, full_triangle, heat_grid, swing_network
 
     from hfo_analysis import load_problem
 
@@ -257,7 +257,11 @@ def main() -> None:
         load_problem(ROOT / "problems" / "paper_section6.toml"),
         *corpus(),
         heat_grid(5, "box"),
+        heat_grid(5, "ball"),
         block_cascade(12, 3, "ball"),
+        block_cascade(10, 3, "polytope", seed=23),
+        swing_network(12, 3, 5, "ball"),
+        swing_network(14, 3, 22, "polytope"),
         full_triangle(50),
     ]
     report = {

@@ -78,6 +78,7 @@ __all__ = [
     "RADIUS_VARIANTS",
     "RateCurve",
     "HFOConstants",
+    "require_hurwitz",
     "spectral_info",
     "sampled_exponential_peak",
     "step_size_analysis",
@@ -175,8 +176,9 @@ class SpectralInfo:
     method: str
 
 
-def _check_hurwitz(A: NDArray[np.float64], eigenvalues: NDArray[np.complex128]) -> None:
-    """Raise ProblemError unless every eigenvalue has a real part < 0 (Assumption 1)."""
+def require_hurwitz(A: NDArray[np.float64], eigenvalues: NDArray[np.complex128] | None = None) -> None:
+    """Raise ProblemError unless every eigenvalue of the plant's A has a real part < 0 (Assumption 1), which
+    Theorems 1 and 2 assume (:func:`~hfo_analysis.lti.is_hurwitz` decides it)."""
     test = is_hurwitz(A, eigenvalues, "plant.A")
     if test.holds:
         return
@@ -211,7 +213,7 @@ def spectral_info(A: NDArray[np.float64]) -> SpectralInfo:
     A = as_matrix(A, "A", square=True)
     n = A.shape[0]
     eigenvalues, left, right = scipy.linalg.eig(A, left=True, right=True)
-    _check_hurwitz(A, eigenvalues)
+    require_hurwitz(A, eigenvalues)
     norm = float(np.linalg.norm(A, 2))
     tolerance = math.sqrt(np.finfo(float).eps) * norm
     rho = float(-np.max(eigenvalues.real))

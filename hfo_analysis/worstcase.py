@@ -67,6 +67,7 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
 from .certify import float_up
+from .constants import require_hurwitz
 from .convergence import closed_loop_verdict, iteration_counts
 from .errors import ProblemError, SolverError
 from .lti import dc_gain, is_hurwitz, steady_state
@@ -882,13 +883,15 @@ def worst_case(
     Raises
     ------
     ProblemError
-        Negative bounds.
+        Negative bounds, or a nominal A that is not Hurwitz (Assumption 1, which Theorem 2 assumes: the
+        nominal loop has no asymptotic error to perturb).
     SolverError
         If no start gives a well-defined fixed point.
     """
     sampling = parse_semantics(semantics, sampling=sampling).sampling
     a, b, h = bounds = _validate_bounds(delta_A, delta_B, delta_H)
     plant = problem.plant
+    require_hurwitz(plant.A)
     n, m, p = plant.n, plant.m, plant.p
     zeros = (np.zeros((n, n)), np.zeros((n, m)), np.zeros((p, m)))
     common = {

@@ -234,6 +234,33 @@ def test_worst_case_negative_bound(section6) -> None:
         worst_case(section6, 0.1, -0.1, 0.1)
 
 
+def _oscillator(damping: float) -> FOProblem:
+    """x'' + damping x' + x = u: eigenvalues (-damping +- sqrt(damping^2 - 4)) / 2, so +-i exactly undamped."""
+    return FOProblem(
+        Plant(np.array([[0.0, 1.0], [-1.0, -damping]]), np.array([[0.0], [1.0]])),
+        Objective(np.eye(1), np.eye(2), np.array([1.0, 0.0])),
+        Box(-np.ones(1), np.ones(1)),
+        Timing(tau_comp=0.05, tau_min=0.15, tau_max=0.2),
+        Algorithm(0.1),
+    )
+
+
+def test_worst_case_refuses_a_plant_that_is_not_hurwitz(capsys, tmp_path) -> None:
+    # undamped, A has eigenvalues +-i (A invertible, so the fixed points exist, but no solution converges)
+    undamped = _oscillator(0.0)
+    with pytest.raises(ProblemError, match="not Hurwitz.*Assumption 1"):
+        worst_case(undamped, 0.01, 0.01, 0.01, starts=1)
+    path = tmp_path / "undamped.toml"
+    undamped.save(path)
+    _one_line_error(
+        capsys,
+        ["worst-case", str(path), "--delta-A", "0.01", "--delta-B", "0.01", "--delta-H", "0.01"],
+        "Assumption 1",
+    )
+    # damped (eigenvalues -1/4 +- i sqrt(15)/4): answered, the nominal fixed point is the optimum
+    assert worst_case(_oscillator(0.5), 0.0, 0.0, 0.0, starts=1).error == pytest.approx(0.0, abs=1e-9)
+
+
 def test_timer_effect(section6) -> None:
     perturbed = section6.replace(
         perturbation=Perturbation(kappa_c=-1.0, kappa_g=-1.0, theta_comp=0.5, theta_min=0.5, theta_max=0.5)

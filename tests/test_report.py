@@ -20,6 +20,7 @@ from hfo_analysis.constants import compute_constants
 from hfo_analysis.convergence import closed_loop_verdict
 from hfo_analysis.hypotheses import THEOREM1_HYPOTHESES
 from hfo_analysis.model import Sampling
+from hfo_analysis.report.summary import radius_text
 from hfo_analysis.rounding import rounded_decimal
 
 PERTURBED = ROOT / "problems" / "paper_section6_perturbed.toml"
@@ -241,6 +242,18 @@ def test_theorem1_holds_summary_and_no_pdf(tmp_path, capsys):
     assert result["files"]["pdf"] is None
     assert (out / "report.tex").is_file() and not (out / "report.pdf").exists()
     assert all(run["t_end"] == pytest.approx(4.0) for run in result["simulations"])
+
+
+def test_plain_summary_prints_a_large_radius_without_latex(tmp_path):
+    # x' = -1e-4 x + u, U = [-1, 1]: r >= r_any_input = M ||B|| d_U / rho' >= 2 / 1e-4 = 2e4 (M >= 1, rho' <= rho)
+    path = tmp_path / "slow.toml"
+    path.write_text(SCALAR.replace("A = [[-1.0]]", "A = [[-1e-4]]"))
+    radii = compute_constants(load_problem(path)).radii
+    line = radius_text(radii)
+    assert radii.certified and "\\" not in line.text and "{" not in line.text
+    bound = float(line.text.removeprefix("<= "))
+    assert 2e4 <= radii.upper["r"] <= bound <= radii.upper["r"] * (1 + 1e-3)  # the certified bound, rounded up
+    assert r"\times 10^{" in line.latex
 
 
 # -- bad input -------------------------------------------------------------------------------------

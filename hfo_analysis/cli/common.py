@@ -15,7 +15,7 @@ from ..budget import LIMIT_OPTIONS, Limits, default_max_memory, parse_memory
 from ..errors import ProblemError
 from ..model import Case3Order, Sampling
 from ..outputs import OutputFiles
-from ..rounding import Rounding, rounded_decimal
+from ..rounding import format_number
 from ..semantics import DEFAULT_SEMANTICS, DEFAULT_T_END, Semantics, parse_semantics
 from ..serialise import restore_nonfinite
 from ..serialise import to_json as jsonable
@@ -50,18 +50,6 @@ OUTPUTS_DEFAULT = "output_options"
 
 def emit(result: dict[str, Any], as_json: bool, human: Callable[[dict[str, Any]], str]) -> None:
     print(json.dumps(jsonable(result), allow_nan=False) if as_json else human(restore_nonfinite(result)))
-
-
-def format_number(value: float, digits: int = 6, rounding: Rounding = "nearest") -> str:
-    """``value`` with ``digits`` significant digits, rounded as :func:`~hfo_analysis.rounding.rounded_decimal`.
-
-    A certified upper bound is printed with ``rounding="up"``, so the printed number is still an
-    upper bound; zero (also a negative zero) prints as ``0``, non-finite numbers as ``inf``/``nan``.
-    """
-    number = float(value)
-    if number == 0 or not np.isfinite(number):
-        return f"{abs(number) if number == 0 else number:g}"
-    return f"{float(rounded_decimal(number, digits, rounding)):.{digits}g}"
 
 
 def format_vector(values: Any, most: int = 4) -> str:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from ..hypotheses import STATEMENTS, THEOREM1_HYPOTHESES
+from ..rounding import format_number
 from .latex import CHECK_STATEMENTS, latex_escape, latex_number, math_number
 
 if TYPE_CHECKING:
@@ -33,10 +34,12 @@ def radius_text(radii: Radii, key: str = "r") -> _Line:
     """The radius ``key`` with 4 significant figures, ``<=`` its certified upper bound rounded up when
     the radii are certified (as the tables and figures print it), else ``=`` the float."""
     if radii.certified:
-        value = math_number(radii.upper[key], 4, "up")
-        return _Line(f"<= {value}", rf"\le {value}")
-    value = math_number(getattr(radii, key), 4)
-    return _Line(f"= {value} (not certified)", rf"= {value}\ (\text{{not certified}})")
+        upper = radii.upper[key]
+        return _Line(f"<= {format_number(upper, 4, 'up')}", rf"\le {math_number(upper, 4, 'up')}")
+    value = getattr(radii, key)
+    return _Line(
+        f"= {format_number(value, 4)} (not certified)", rf"= {math_number(value, 4)}\ (\text{{not certified}})"
+    )
 
 
 #: Plain-text statements of Theorem 1's hypotheses (the LaTeX ones are ``latex.CHECK_STATEMENTS``).
@@ -244,13 +247,12 @@ def _design(analysis: ProblemAnalysis) -> list[_Line]:
             verdict, verdict_tex = "NOT achieved", r"\textbf{not} achieved"
         r_design = radius_text(d.constants.radii)
         r_open = radius_text(radii)
-        eta = math_number(d.eta, 4)
         return [
             _Line(
                 f"{best} pre-feedback design (Remark 5 of the paper): r {r_design.text} against the target "
-                f"eta = {eta} ({verdict}; without feedback r {r_open.text}).",
+                f"eta = {format_number(d.eta, 4)} ({verdict}; without feedback r {r_open.text}).",
                 rf"{latex_escape(best)} pre-feedback design (Remark~5 of the paper): $r {r_design.latex}$ against the "
-                rf"target $\eta = {eta}$ ({verdict_tex}; without feedback $r {r_open.latex}$).",
+                rf"target $\eta = {math_number(d.eta, 4)}$ ({verdict_tex}; without feedback $r {r_open.latex}$).",
             )
         ]
     if analysis.design_error is not None:

@@ -10,7 +10,8 @@ the table below says where in the paper each comes from.
 id                         hypothesis
 ========================== ==========================================================================
 ``hurwitz``                Assumption 1: A is Hurwitz
-``rho_semisimple``         a finite M with ||e^{At}|| <= M e^{-rho t} exists for rho of rho's definition (Theorem 1)
+``rho_semisimple``         a finite M with ||e^{At}|| <= M e^{-rho t} exists for rho of rho's definition (Theorem 1
+                           as stated; the toolkit applies it at rho' < rho when not, so it is informative only)
 ``timescale``              Assumption 2: ell tau_comp <= tau_min for some ell >= 1
 ``stepsize``               gamma in (0, 2/(mu_u + L)) (Lemma 3, Theorems 1 and 2)
 ``q_unit_interval``        q = 1 - 2 gamma mu_u + gamma^2 L^2 in (0, 1) (Lemma 3)
@@ -165,7 +166,7 @@ class _Checker:
             f"the slowest eigenvalue(s) (real part {-c.rho:.6g}, algebraic multiplicity "
             f"{c.spectrum.algebraic_multiplicity}, geometric {c.spectrum.geometric_multiplicity}) are defective: "
             f"no finite M gives ||e^(At)|| <= M e^(-rho t) with rho = {c.rho:.6g} as Theorem 1 assumes; the toolkit "
-            f"uses rho' = {c.rho_used:.6g} with M = {c.M:.6g} instead"
+            f"applies the theorem (whose proof needs only such a bound) at rho' = {c.rho_used:.6g} with M = {c.M:.6g}"
         )
         return Check("rho_semisimple", False, value, detail)
 
@@ -337,10 +338,13 @@ class _Checker:
         return self._verdict("perturbed_closed_loop_convergence", perturbed=True)
 
 
-#: Ids of the hypotheses of Theorem 1 (Assumptions 1 and 2, Lemma 3, the quadratic objective, its initial conditions).
+#: Ids of the hypotheses of Theorem 1 as the toolkit applies it (Assumptions 1 and 2, Lemma 3, the quadratic
+#: objective, its initial conditions). Not ``rho_semisimple``: the theorem's proof uses only a bound
+#: ||e^{At}|| <= M e^{-rho t}, so it holds at the rate rho' < rho the toolkit certifies M for (DESIGN.md's first
+#: pitfall); the check still reports where the paper's rho itself has no finite M. One rule with
+#: ``HFOConstants.theorem1_applies``.
 THEOREM1_HYPOTHESES = (
     "hurwitz",
-    "rho_semisimple",
     "timescale",
     "stepsize",
     "q_unit_interval",
@@ -396,7 +400,14 @@ STATEMENTS = {
     ),
 }
 #: Ids of every check of a problem, in the order :func:`check_hypotheses` runs them.
-NOMINAL_CHECKS = (*THEOREM1_HYPOTHESES, "controllable", "closed_loop_convergence", "theorem1_inequality")
+NOMINAL_CHECKS = (
+    "hurwitz",
+    "rho_semisimple",
+    *THEOREM1_HYPOTHESES[1:],
+    "controllable",
+    "closed_loop_convergence",
+    "theorem1_inequality",
+)
 #: Ids of the checks of H_FO^iota, run when the problem has a ``[perturbation]``.
 PERTURBED_CHECKS = ("perturbed_hurwitz", "perturbed_closed_loop_convergence")
 

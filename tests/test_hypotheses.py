@@ -126,3 +126,22 @@ def test_every_check_has_one_statement(section6):
     assert CHECK_STATEMENTS == {i: STATEMENTS[i].latex for i in ids}
     assert set(HYPOTHESIS_TEXT) == set(THEOREM1_HYPOTHESES) <= set(ids)
     assert all(STATEMENTS[i].text and "$" not in STATEMENTS[i].text for i in ids)
+
+
+def test_theorem1_is_applied_at_the_certified_rate_of_a_defective_plant(section6):
+    """Section VI with gamma = 0.05 (q < 1): A is one Jordan block, so ``rho_semisimple`` fails (no finite M at
+    rho = 3), yet every hypothesis of Theorem 1 as the toolkit applies it holds, as ``theorem1_applies`` says (one
+    rule): the bound ||e^{At}|| <= M e^{-rho' t} the proof needs holds at rho', checked here by expm on a dense grid."""
+    import scipy.linalg
+
+    from hfo_analysis.constants import compute_constants
+
+    problem = section6.replace(algorithm=Algorithm(0.05))
+    constants = compute_constants(problem)
+    report = check_hypotheses(problem, constants=constants)
+    assert report["rho_semisimple"].holds is False
+    assert all(report[check_id].holds is True for check_id in THEOREM1_HYPOTHESES)
+    assert constants.theorem1_applies is True
+    A, rate = problem.plant.A, constants.rho_used
+    peaks = [np.linalg.norm(scipy.linalg.expm(A * t), 2) * np.exp(rate * t) for t in np.linspace(0, 40, 4001)]
+    assert max(peaks) <= constants.M * (1 + 1e-9) and rate < constants.rho

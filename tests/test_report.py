@@ -196,7 +196,9 @@ def test_json_numbers_equal_independent_computations(section6):
         assert run["jumps"] == arc.jumps
     checks = result["checks"]["pre_jump"]["checks"]
     failing = [c["id"] for c in checks if c["id"] in THEOREM1_HYPOTHESES and c["holds"] is not True]
-    assert result["theorem1_failing"] == failing == ["rho_semisimple", "q_unit_interval"]
+    # rho_semisimple fails too (A is one Jordan block), but Theorem 1 is applied at rho' < rho, where M is finite
+    assert result["theorem1_failing"] == failing == ["q_unit_interval"]
+    assert next(c for c in checks if c["id"] == "rho_semisimple")["holds"] is False
 
 
 def test_stdout_summary_is_plain_text_and_says_what_it_means(section6):

@@ -23,12 +23,14 @@ The reduction
     and seeded random starts. Every IPOPT point is turned back into matrices and re-evaluated
     independently (:func:`fixed_point_error`: the fixed point by an exact active-set KKT solve for
     boxes and polytopes, a root in the multiplier for balls, else the projected iteration).
-The ``measured`` sampling
+Uniqueness of the fixed point
     The reduced NLP ignores whether the fixed point is unique (sym K > 0, K = Qu + H^T Qy of the
-    perturbed gain), which decides the measured worst case: its best points are polished by the
-    full-matrix NLP that keeps sym K >= eps I (:mod:`hfo_analysis.worstcase_unique`), from the best
-    points found and the best starts; the branch-and-bound of the bound runs first and its best
-    cell is one more start.
+    perturbed gain: the plant's under ``measured``, H + H_hat under the pre/post-jump samplings), which
+    decides the measured worst case and, when delta_H is large, the pre/post-jump one: its best points are
+    polished by the full-matrix NLP that keeps sym K >= eps I (:mod:`hfo_analysis.worstcase_unique`), from
+    the best points found and the best starts (a 6-state block cascade with a ball U and a large delta_H:
+    5.94 without, 11.36 with, above a 20,000-point random search's 8.78); under ``measured`` the
+    branch-and-bound of the bound runs first and its best cell is one more start.
 The upper bound
     :func:`error_upper_bound`: with K0 = Qu + H^T Qy H, the fixed point is the K0-projection of
     -K0^{-1}(c + H^T Qy e) onto U (e = H_hat u, or Psi z with the ``measured`` sampling), so
@@ -544,7 +546,9 @@ def _structured_starts(
     problem: FOProblem, bounds: tuple[float, float, float], svd_A: tuple[NDArray[np.float64], ...]
 ) -> list[tuple[str, tuple]]:
     """Rank-one starts along the smallest singular pairs of A (both signs; ``svd_A`` = (U, s, V^T)),
-    with B_hat and H_hat on their bounds along the directions that move x and u most (both signs)."""
+    with B_hat on its bound and H_hat on its bound or zero along the directions that move x and u most (both
+    signs): with a large delta_H, H_hat's start moves u far from where B_hat's amplified error peaks (a 24-state
+    block cascade: 1.16 from every start with H_hat on its bound, 126 at once with H_hat = 0)."""
     plant, objective = problem.plant, problem.objective
     a, b, h = bounds
     n, m, p = plant.n, plant.m, plant.p
@@ -557,7 +561,7 @@ def _structured_starts(
     e_dir = Wt[0]
     starts = []
     for pair in range(min(2, n)):
-        for sign_a, sign_b, sign_h in itertools.product((-1.0, 1.0), repeat=3):
+        for sign_a, sign_b, sign_h in itertools.product((-1.0, 1.0), (-1.0, 1.0), (-1.0, 0.0, 1.0)):
             A_hat = sign_a * a * np.outer(U[:, -1 - pair], Vt[-1 - pair])
             B_hat = sign_b * b * np.outer(U[:, -1 - pair], u_dir)
             H_hat = sign_h * h * np.outer(e_dir, u_dir) if p else np.zeros((p, m))
@@ -730,8 +734,9 @@ def _search(
     A start or IPOPT point without a well-defined fixed point (sym K not positive definite, which the
     ``measured`` sampling meets often: the DC gain itself moves) is pulled back towards the start (IPOPT
     point) or towards zero (start) by :data:`BACKOFF_STEPS` bisection steps, the best evaluated point kept.
-    IPOPT is then restarted from the best points in rounds while they improve, and with the ``measured``
-    sampling the full-matrix NLP that keeps sym K > 0 (:func:`_polish_unique`) runs from the best ones.
+    IPOPT is then restarted from the best points in rounds while they improve, and (with the ``measured``
+    sampling, or delta_H > 0) the full-matrix NLP that keeps sym K > 0 (:func:`_polish_unique`) runs from
+    the best ones.
     """
     nlp = _ReducedNLP(problem, sampling, bounds)
     evaluate_back = _evaluator(problem, sampling)
@@ -762,8 +767,8 @@ def _search(
         pool += found
         if not found:
             break
-    if sampling is Sampling.MEASURED:
-        _polish_unique(problem, bounds, nlp.relaxation, evaluate_back, search, pool)
+    if sampling is Sampling.MEASURED or bounds[2] > 0:
+        _polish_unique(problem, sampling, bounds, nlp.relaxation, evaluate_back, search, pool)
     return search
 
 
@@ -796,12 +801,18 @@ def _distinct(items: list, count: int) -> list:
 
 
 def _polish_unique(
-    problem: FOProblem, bounds: tuple, relaxation: float, evaluate_back: Callable, search: _Search, pool: list
+    problem: FOProblem,
+    sampling: Sampling,
+    bounds: tuple,
+    relaxation: float,
+    evaluate_back: Callable,
+    search: _Search,
+    pool: list,
 ) -> None:
     """The full-matrix NLP with sym K >= eps I (:class:`~hfo_analysis.worstcase_unique.UniqueNLP`) from the
     :data:`POLISH_STARTS` best distinct points of ``pool`` and the :data:`POLISH_SEEDS` best of its starts (before
     the reduced NLP), each result re-evaluated independently."""
-    nlp = UniqueNLP(problem, bounds, relaxation)
+    nlp = UniqueNLP(problem, bounds, relaxation, sampling)
     ranked = sorted(pool, key=lambda item: -item[0][0])
     starts = [item for item in ranked if not item[2].startswith("IPOPT")]
     for checked, mats, label in _distinct(ranked, POLISH_STARTS) + _distinct(starts, POLISH_SEEDS):
@@ -814,7 +825,10 @@ def _polish_unique(
         search.runs += 1
         if solved is None:
             continue
-        candidate = tuple(_into_ball(M, r) for M, r in zip((*solved, mats[2]), bounds, strict=True))
+        A_hat, B_hat, H_hat = solved
+        candidate = tuple(
+            _into_ball(M, r) for M, r in zip((A_hat, B_hat, mats[2] if H_hat is None else H_hat), bounds, strict=True)
+        )
         again, candidate = evaluate_back(candidate, mats)
         if again is not None:
             search.successes += 1

@@ -925,3 +925,34 @@ def test_vi_on_a_box_with_a_gain_of_condition_1e9() -> None:
     on_face = np.array([1.0, 0.3, -0.2])  # only u_1 <= 1 active, multiplier 1e9
     u = solve_vi(K, -K @ on_face - np.array([1e9, 0.0, 0.0]), box)
     np.testing.assert_allclose(u, on_face, atol=1e-6)
+
+
+def test_pre_jump_worst_case_with_a_large_delta_H_keeps_the_fixed_point_unique() -> None:
+    """A 6-state block cascade, ball U, pre_jump with delta_H 30 times the uniqueness scale: the worst case is
+    above a 20,000-point random search written out here (H_hat uniform in its ball, B_hat on its bound along A's
+    weakest left singular vector times u, A_hat zero or rank one on its bound: the fixed point by the multiplier
+    root, sym K > 0 kept) and below its bound. The rank-one H_hat of the reduced NLP broke sym K > 0 there: the
+    search stopped at 5.94 against the random search's 8.78."""
+    problem = _block_cascade(3, 2)
+    plant, H, Qu, Qy = problem.plant, problem.H, problem.objective.Qu, problem.objective.Qy
+    A, B = plant.A, plant.B
+    n, m = B.shape
+    left, singular, right = np.linalg.svd(A)
+    a, b = 0.3 * singular[-1], 0.1 * float(np.linalg.norm(B))
+    h = 30 * float(np.linalg.eigvalsh(Qu + H.T @ Qy @ H)[0]) / float(np.linalg.norm(H.T @ Qy, 2))
+    rng = np.random.default_rng(0)
+    dH = rng.standard_normal((20000, *H.shape))
+    dH *= h * rng.random((20000, 1, 1)) ** 0.5 / np.linalg.norm(dH, axis=(1, 2), keepdims=True)
+    K = Qu[None] + np.einsum("ij,njk->nik", H.T @ Qy, H[None] + dH)
+    unique = np.linalg.eigvalsh((K + K.transpose(0, 2, 1)) / 2)[:, 0] > 0
+    c = H.T @ Qy @ (plant.d - problem.objective.yhat)
+    u = _ball_vi_by_multiplier(np.where(unique[:, None, None], K, np.eye(m)), c, problem.input_set)
+    sampled = 0.0
+    for sign, A_hat in itertools.product((1.0, -1.0), (0.0, a, -a)):
+        B_hat = sign * b * np.einsum("i,nj->nij", left[:, -1], u / np.linalg.norm(u, axis=1, keepdims=True))
+        inverse = np.linalg.inv(A + A_hat * np.outer(left[:, -1], right[-1]))
+        x = -np.einsum("ij,nj->ni", inverse, np.einsum("nij,nj->ni", B[None] + B_hat, u))
+        sampled = max(sampled, float(np.max(np.where(unique, np.linalg.norm(x - problem.optimum.x, axis=1), 0.0))))
+    result = worst_case(problem, a, b, h, sampling="pre_jump", verdict=False)
+    assert sampled > 8.7
+    assert sampled <= result.error <= result.upper.value

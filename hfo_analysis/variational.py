@@ -59,7 +59,8 @@ def enumerated_fixed_point(
     the sets whose relative violations are below :data:`NEAR_VIOLATION` are solved again by the null-space
     method (u on its faces to rounding, :func:`_null_space_point`), in increasing order of violation, and the
     first whose point, projected onto U (``project`` = Pi_U), is a fixed point of
-    u -> Pi_U[u - (K u + c) / ||K||] to 1e-9 + cond(K) eps (the accuracy K allows) is returned.
+    u -> Pi_U[u - (K u + c) / ||K||] to 1e-9 + cond(K) eps (the accuracy K allows; at most
+    :data:`NEAR_VIOLATION`) is returned.
     """
     m = K.shape[0]
     h_scale = 1 + float(np.max(np.abs(h)))
@@ -80,7 +81,7 @@ def enumerated_fixed_point(
                 return u
             if max(primal, dual) <= NEAR_VIOLATION:
                 near.append((max(primal, dual), len(near), active))
-    tolerance = 1e-9 + float(np.linalg.cond(K)) * np.finfo(float).eps if near else 0.0
+    tolerance = min(1e-9 + float(np.linalg.cond(K)) * np.finfo(float).eps, NEAR_VIOLATION) if near else 0.0
     for _, _, active in sorted(near):
         u = project(_null_space_point(K, c, G[list(active)], h[list(active)]))
         residual = float(np.linalg.norm(u - project(u - (K @ u + c) / float(np.linalg.norm(K, 2)))))

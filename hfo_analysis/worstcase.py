@@ -548,7 +548,7 @@ def _structured_starts(
     """Rank-one starts along the smallest singular pairs of A (both signs; ``svd_A`` = (U, s, V^T)),
     with B_hat on its bound and H_hat on its bound or zero along the directions that move x and u most (both
     signs): with a large delta_H, H_hat's start moves u far from where B_hat's amplified error peaks (a 24-state
-    block cascade: 1.16 from every start with H_hat on its bound, 126 at once with H_hat = 0)."""
+    block cascade: 1.16 from the starts with H_hat on its bound, 185.7 from one with H_hat = 0)."""
     plant, objective = problem.plant, problem.objective
     a, b, h = bounds
     n, m, p = plant.n, plant.m, plant.p

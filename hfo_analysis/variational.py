@@ -52,7 +52,7 @@ def enumerated_fixed_point(
     project: Callable[[NDArray[np.float64]], NDArray[np.float64]],
 ) -> NDArray[np.float64] | None:
     """The solution of the VI (K u + c, {G u <= h}) by its KKT conditions on every active set of at
-    most m faces (unique when sym K > 0); None if no active set satisfies them.
+    most m independent faces (unique when sym K > 0); None if no active set satisfies them.
 
     The first active set passing the KKT test with tight tolerances is returned. Failing that (an
     ill-conditioned K blurs the signs, and the saddle-point solve leaves u off its faces by cond(K) eps),
@@ -69,6 +69,8 @@ def enumerated_fixed_point(
     for size in range(min(m, G.shape[0]) + 1):
         for active in itertools.combinations(range(G.shape[0]), size):
             Ga = G[list(active)]
+            if size and np.linalg.matrix_rank(Ga) < size:
+                continue  # dependent faces (u_i <= 1 with -u_i <= 1, say): the solve's output is rounding noise
             system = np.block([[K, Ga.T], [Ga, np.zeros((size, size))]])
             try:
                 solution = np.linalg.solve(system, np.concatenate([-c, h[list(active)]]))

@@ -956,3 +956,31 @@ def test_pre_jump_worst_case_with_a_large_delta_H_keeps_the_fixed_point_unique()
     result = worst_case(problem, a, b, h, sampling="pre_jump", verdict=False)
     assert sampled > 8.7
     assert sampled <= result.error <= result.upper.value
+
+
+def test_vi_on_polytopes_with_opposite_faces_against_the_vertex_inequalities() -> None:
+    """VI(K u + c, U) on polytopes [I; -I; random rows] (m = 4, the corpus's kind: opposite faces u_i <= h_i,
+    -u_i <= h_j), random K with sym K > 0: ``solve_vi``'s u lies in U and satisfies the VI at every vertex v of
+    U, (K u + c)^T (v - u) >= 0 (the vertices by brute force over m-subsets of faces, written out here), which
+    makes it the unique solution. An active set holding two opposite faces has a singular KKT matrix that LU
+    solves without raising; its output (multipliers ~1e31) passed the sign test relative to themselves, and a
+    worst case reported an error 2.44 above its certified bound 2.41 from such a point."""
+    from hfo_analysis.variational import solve_vi
+
+    rng = np.random.default_rng(9)
+    m = 4
+    for _ in range(40):
+        G = np.vstack([np.eye(m), -np.eye(m), rng.standard_normal((m + 1, m))])
+        h = rng.uniform(0.5, 1.5, G.shape[0])
+        vertices = []
+        for rows in itertools.combinations(range(G.shape[0]), m):
+            if abs(np.linalg.det(G[list(rows)])) > 1e-9:
+                v = np.linalg.solve(G[list(rows)], h[list(rows)])
+                if np.all(G @ v <= h + 1e-9):
+                    vertices.append(v)
+        K = np.eye(m) + 0.3 * rng.standard_normal((m, m))
+        K = K @ K.T / 2 + 0.2 * (K - K.T)
+        c = 3 * rng.standard_normal(m)
+        u = solve_vi(K, c, Polytope(G, h))
+        assert np.all(G @ u <= h + 1e-9)
+        assert min((K @ u + c) @ (v - u) for v in vertices) >= -1e-8 * (1 + np.linalg.norm(K @ u + c))

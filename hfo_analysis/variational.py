@@ -7,6 +7,7 @@ projected iteration, a contraction.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Callable
@@ -66,23 +67,22 @@ def enumerated_fixed_point(
     h_scale = 1 + float(np.max(np.abs(h)))
     gradient_scale = 1 + float(np.linalg.norm(K, 2)) * (1 + float(np.linalg.norm(c)))
     near: list[tuple[float, int, tuple[int, ...]]] = []
-    for size in range(min(m, G.shape[0]) + 1):
-        for active in itertools.combinations(range(G.shape[0]), size):
-            Ga = G[list(active)]
-            if size and np.linalg.matrix_rank(Ga) < size:
-                continue  # dependent faces (u_i <= 1 with -u_i <= 1, say): the solve's output is rounding noise
-            system = np.block([[K, Ga.T], [Ga, np.zeros((size, size))]])
-            try:
-                solution = np.linalg.solve(system, np.concatenate([-c, h[list(active)]]))
-            except np.linalg.LinAlgError:
-                continue
-            u, multipliers = solution[:m], solution[m:]
-            primal = float(np.max(G @ u - h, initial=0.0)) / h_scale
-            dual = float(np.max(-multipliers, initial=0.0)) / gradient_scale
-            if primal <= 1e-9 and np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))):
-                return u
-            if max(primal, dual) <= NEAR_VIOLATION:
-                near.append((max(primal, dual), len(near), active))
+    faces = np.ascontiguousarray(G, dtype=float)
+    for active in _independent_sets(faces.tobytes(), faces.shape, min(m, G.shape[0])):
+        size = len(active)
+        Ga = G[list(active)]
+        system = np.block([[K, Ga.T], [Ga, np.zeros((size, size))]])
+        try:
+            solution = np.linalg.solve(system, np.concatenate([-c, h[list(active)]]))
+        except np.linalg.LinAlgError:
+            continue
+        u, multipliers = solution[:m], solution[m:]
+        primal = float(np.max(G @ u - h, initial=0.0)) / h_scale
+        dual = float(np.max(-multipliers, initial=0.0)) / gradient_scale
+        if primal <= 1e-9 and np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))):
+            return u
+        if max(primal, dual) <= NEAR_VIOLATION:
+            near.append((max(primal, dual), len(near), active))
     tolerance = min(1e-9 + float(np.linalg.cond(K)) * np.finfo(float).eps, NEAR_VIOLATION) if near else 0.0
     for _, _, active in sorted(near):
         u = project(_null_space_point(K, c, G[list(active)], h[list(active)]))
@@ -90,6 +90,20 @@ def enumerated_fixed_point(
         if residual <= tolerance * (1 + float(np.linalg.norm(u))):
             return u
     return None
+
+
+@functools.lru_cache(maxsize=64)
+def _independent_sets(rows: bytes, shape: tuple[int, int], largest: int) -> tuple[tuple[int, ...], ...]:
+    """The sets of at most ``largest`` linearly independent rows of G (``rows`` its bytes), by size: a set of
+    dependent faces (u_i <= 1 with -u_i <= 1, say) has a singular KKT matrix, whose LU solution is rounding
+    noise that can pass the KKT test. Cached per G: the enumeration runs once per fixed point."""
+    G = np.frombuffer(rows).reshape(shape)
+    return tuple(
+        S
+        for size in range(largest + 1)
+        for S in itertools.combinations(range(shape[0]), size)
+        if not S or np.linalg.matrix_rank(G[list(S)]) == size
+    )
 
 
 #: Relative KKT violation below which an active set is solved again by the null-space method.

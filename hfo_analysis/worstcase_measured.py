@@ -283,11 +283,23 @@ def _sphere_piece(
         level = round(MULTIPLIER_GRID * math.log10(middle))
         rounded = 10.0 ** (level / MULTIPLIER_GRID)
         key, reference = (("sphere", level), rounded) if low <= rounded <= high else (("sphere", middle), middle)
-    eigenvalues, vectors = data.k0_eigen
-    W = (vectors / (eigenvalues + reference)) @ vectors.T
-    u_S = ball.center - W @ (data.K0 @ ball.center + data.c + data.S @ center)
+    W = _shifted_inverse(data, reference)
+    u_S = ball.center - W @ _sphere_residual(data, center)
     reach = max(high - reference, reference - low) * ball.radius
-    return key, -W, u_S, reach / (eigenvalues[0] + reference), reach * float(np.linalg.norm(data.T @ W, 2))
+    lowest = float(data.k0_eigen[0][0])
+    return key, -W, u_S, reach / (lowest + reference), reach * float(np.linalg.norm(data.T @ W, 2))
+
+
+def _sphere_residual(data: _Data, center: NDArray[np.float64]) -> NDArray[np.float64]:
+    """v(s_c) = K0 u0 + c + s_c for a ball U = {||u - u0|| <= R}: its KKT conditions read
+    (K0 + mu I)(u - u0) = -v(s)."""
+    return data.K0 @ data.problem.input_set.center + data.c + data.S @ center
+
+
+def _shifted_inverse(data: _Data, mu: float) -> NDArray[np.float64]:
+    """(K0 + mu I)^-1 from K0's eigendecomposition."""
+    eigenvalues, vectors = data.k0_eigen
+    return (vectors / (eigenvalues + mu)) @ vectors.T
 
 
 #: Multipliers of a ball U's sphere are bisected to this relative width (the range over a cell).
@@ -310,7 +322,7 @@ def _multiplier_range(data: _Data, center: NDArray[np.float64], half: NDArray[np
     """
     ball = data.problem.input_set
     eigenvalues, vectors = data.k0_eigen
-    v_c = vectors.T @ (data.K0 @ ball.center + data.c + data.S @ center)
+    v_c = vectors.T @ _sphere_residual(data, center)
     axes = vectors.T @ data.S
 
     def bounds(mu: float) -> tuple[float, float]:
@@ -582,7 +594,7 @@ def _ball_spread(data: _Data, cell: tuple[NDArray[np.float64], NDArray[np.float6
     ball = data.problem.input_set
     low, high = data.k0_range
     moved = _column_sum(data.S, half)  # max ||s - s_c|| over the cell
-    v_min = float(np.linalg.norm(data.K0 @ ball.center + data.c + data.S @ center)) - moved
+    v_min = float(np.linalg.norm(_sphere_residual(data, center))) - moved
     mu0 = max(0.0, v_min / ball.radius - high)
     return moved / (low + mu0)
 
@@ -730,9 +742,8 @@ def _split_axis(
     if isinstance(ball, Ball):
         low, high = _multiplier_range(data, center, half)
         if low == 0 < high:
-            eigenvalues, vectors = data.k0_eigen
-            W = (vectors / (eigenvalues + high / 2)) @ vectors.T
-            a = W @ (data.K0 @ ball.center + data.c + data.S @ center)
+            W = _shifted_inverse(data, high / 2)
+            a = W @ _sphere_residual(data, center)
             return int(np.argmax(np.abs((a / max(float(np.linalg.norm(a)), 1e-300)) @ W @ data.S) * half))
     return int(np.argmax(half * weights))
 

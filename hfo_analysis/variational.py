@@ -26,6 +26,7 @@ __all__ = [
     "enumerated_fixed_point",
     "exact_fixed_point",
     "extreme_points",
+    "independent_face_sets",
     "max_over_set",
     "polytope_faces",
     "solve_vi",
@@ -67,8 +68,7 @@ def enumerated_fixed_point(
     h_scale = 1 + float(np.max(np.abs(h)))
     gradient_scale = 1 + float(np.linalg.norm(K, 2)) * (1 + float(np.linalg.norm(c)))
     near: list[tuple[float, int, tuple[int, ...]]] = []
-    faces = np.ascontiguousarray(G, dtype=float)
-    for active in _independent_sets(faces.tobytes(), faces.shape, min(m, G.shape[0])):
+    for active in independent_face_sets(G, m):
         size = len(active)
         Ga = G[list(active)]
         system = np.block([[K, Ga.T], [Ga, np.zeros((size, size))]])
@@ -92,11 +92,17 @@ def enumerated_fixed_point(
     return None
 
 
+def independent_face_sets(G: NDArray[np.float64], largest: int) -> tuple[tuple[int, ...], ...]:
+    """The sets of at most ``largest`` linearly independent rows of G, by size (the empty set first): the only
+    active sets a KKT solve may take. A set of dependent faces (u_i <= 1 with -u_i <= 1, say) has a singular
+    KKT matrix, whose LU solution is rounding noise that can pass the KKT test. Cached per G."""
+    faces = np.ascontiguousarray(G, dtype=float)
+    return _independent_sets(faces.tobytes(), faces.shape, min(largest, faces.shape[0]))
+
+
 @functools.lru_cache(maxsize=64)
 def _independent_sets(rows: bytes, shape: tuple[int, int], largest: int) -> tuple[tuple[int, ...], ...]:
-    """The sets of at most ``largest`` linearly independent rows of G (``rows`` its bytes), by size: a set of
-    dependent faces (u_i <= 1 with -u_i <= 1, say) has a singular KKT matrix, whose LU solution is rounding
-    noise that can pass the KKT test. Cached per G: the enumeration runs once per fixed point."""
+    """:func:`independent_face_sets` of G given by its bytes ``rows`` (the cache key)."""
     G = np.frombuffer(rows).reshape(shape)
     return tuple(
         S

@@ -55,7 +55,7 @@ from .errors import SolverError
 from .lti import steady_state
 from .problem import FOProblem
 from .sets import Ball
-from .variational import extreme_points, max_over_set, polytope_faces, solve_vi
+from .variational import extreme_points, independent_face_sets, max_over_set, polytope_faces, solve_vi
 
 __all__ = ["CELL_BUDGET", "BranchAndBound", "MeasuredBound", "measured_upper_bound"]
 
@@ -216,11 +216,14 @@ def _active_sets(
         return None
     G, h = faces
     m = u_c.shape[0]
+    independent = frozenset(independent_face_sets(G, m))
     slack = h - G @ u_c
     tolerance = ACTIVE_TOLERANCE * (1 + np.abs(h))
     active = np.flatnonzero(slack <= tolerance)
     for size in range(min(m, active.size), -1, -1):
         for S in itertools.combinations(active.tolist(), size):
+            if S not in independent:
+                continue
             verdict, piece = _on_cell(data, (G, h, tolerance), S, center, half)
             if verdict == "everywhere":
                 return [piece]
@@ -231,6 +234,8 @@ def _active_sets(
         return None
     candidates = []
     for S in subsets:
+        if S not in independent:
+            continue
         verdict, piece = _on_cell(data, (G, h, tolerance), S, center, half)
         if verdict == "everywhere":
             return [piece]
@@ -242,14 +247,12 @@ def _active_sets(
 def _on_cell(
     data: _Data, faces: tuple, S: tuple[int, ...], center: NDArray[np.float64], half: NDArray[np.float64]
 ) -> tuple[str, tuple | None]:
-    """Whether the active set S is optimal "everywhere" on the cell, "somewhere" (not excluded) or "nowhere",
-    and its piece (S, L_S, u_S(s_c)): the multipliers and the other faces' slacks are affine in s, tested at
-    the cell's worst corner (|slope| eps); dependent faces are "nowhere"."""
+    """Whether the active set S (independent faces) is optimal "everywhere" on the cell, "somewhere" (not
+    excluded) or "nowhere", and its piece (S, L_S, u_S(s_c)): the multipliers and the other faces' slacks are
+    affine in s, tested at the cell's worst corner (|slope| eps)."""
     G, h, tolerance = faces
     m = data.K0.shape[0]
     G_s = G[list(S)]
-    if S and np.linalg.matrix_rank(G_s) < len(S):
-        return "nowhere", None
     inverse = np.linalg.inv(np.block([[data.K0, G_s.T], [G_s, np.zeros((len(S), len(S)))]]))
     solution = inverse @ np.concatenate([-data.c - data.S @ center, h[list(S)]])
     L, u_S = -inverse[:m, :m], solution[:m]

@@ -351,11 +351,12 @@ REFINE_CELLS = 200
 
 def refined_upper_bound(upper: UpperBound, error: float) -> UpperBound:
     """``upper`` with its branch-and-bound (if any) resumed until its bound is at most :data:`REFINE_RATIO`
-    ``error``, :data:`REFINE_CELLS` more cells are spent or it stalls; the search is dropped from the result."""
+    ``error`` or :data:`REFINE_CELLS` more cells are spent (not stopped where it stalls: the bound is known to be
+    loose); the search is dropped from the result."""
     search = upper.search
     if search is None or upper.value <= REFINE_RATIO * error:
         return replace(upper, search=None)
-    searched = search.run(REFINE_RATIO * error, search.cells + REFINE_CELLS)
+    searched = search.run(REFINE_RATIO * error, search.cells + REFINE_CELLS, stall=False)
     return replace(upper, value=searched.value, method=_branch_and_bound_method(searched.cells), search=None)
 
 

@@ -26,14 +26,22 @@ A cell of s
     With ||x|| <= X_c and ||u|| <= U_c the constraint becomes ||y|| <= rho_c = a X_c + a D_c + b U_c
     (y = A z), and max ||G y + q||^2 (G = C A^-1) over that ball and S^+ F A^-1 y in the cell's box is bounded by
     the Lagrangian dual lambda rho_c^2 - nu^T w_c + |nu|^T eps + ||q||^2 + p^T (lambda I - G^T G)^-1 p,
-    p = G^T q + A^-T F^T S^+T nu / 2, valid for EVERY lambda > ||G||^2 and nu (weak duality; exact for
-    eps = 0, one quadratic constraint). The dual is convex; it is minimised by orthant-wise Newton steps
-    in (log(lambda - lambda_low), nu) (:func:`_orthant_newton`), started from the parent cell's multipliers
-    of the same piece. X_c starts at a global cap and is lowered :data:`X_ROUNDS` times to the same dual
-    bound of max ||x||.
+    p = G^T q + A^-T F^T S^+T nu / 2, valid for EVERY lambda > ||G||^2 and nu (weak duality). The dual is
+    convex; it is minimised by orthant-wise Newton steps in (log(lambda - lambda_low), nu)
+    (:func:`_orthant_newton`), started from the parent cell's multipliers of the same piece; a negative value
+    or a dual unbounded below shows the piece empty. On an affine piece sym K > 0's cut u^T (K0 u + s) >= 0 is
+    one more slab of w (:func:`_curvature_cut`). X_c starts at a global cap and is lowered :data:`X_ROUNDS`
+    times to the same dual bound of max ||x||.
+Small cells
+    However small the box, lambda must exceed G's squared singular values in the directions of y that the box
+    pins (range(E^T), w = E y), so the dual stalls above the maximum on stiff or ill-conditioned plants
+    (a random 16-state plant: 5.68 on cells of width 1e-3, against 2.52). :func:`_pinned_bound` writes
+    y = E^+ w + N t (N spanning null(E)) and bounds the single quadratic constraint in t, whose dual needs
+    lambda above G N's singular values only, plus the box's spread through G E^+.
 The search
-    Best-first: the cell with the largest bound is split in two along the coordinate that moves u
-    most (across the sphere for a ball U's cells that straddle it, :func:`_split_axis`), until the bound
+    Best-first: the cell with the largest bound is split in two along the coordinate that moves u most
+    (in the K0-norm and the Euclidean norm at alternate depths, :meth:`BranchAndBound.weights`; across the
+    sphere for a ball U's cells that straddle it, :func:`_split_axis`), until the bound
     is at most ``target``, ``budget`` cells are spent or the bound stalls (:data:`STALL_CELLS`); the bound
     is the largest over the leaves. The search can be resumed (:class:`BranchAndBound`). Floating point
     (an SVD per active set, the VI solves): an estimate of an
@@ -111,7 +119,9 @@ class _Data:
     x_cap: float  # max ||x|| over every fixed point
     u_max: float  # max ||u|| over U
     vertices: NDArray[np.float64] | None
+    pinning: tuple[NDArray[np.float64], NDArray[np.float64], float]  # (N, E^+, ||E||): w = E y (:func:`_pinning`)
     bases: dict[tuple, _Basis] = field(default_factory=dict)
+    pinned: dict[tuple, tuple[_Basis, NDArray[np.float64]] | None] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -161,7 +171,19 @@ def _data(problem: FOProblem, a: float, b: float) -> _Data:
         x_cap=x_max + (a * x_max + b * u_max) / (sigma - a),
         u_max=u_max,
         vertices=extreme_points(U),
+        pinning=_pinning(S_left @ F, plant.A),
     )
+
+
+def _pinning(
+    F_w: NDArray[np.float64], A: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """(N, E^+, ||E||) for E = S^+ F A^-1 (w = E y, y = A z; ``F_w`` = S^+ F): N an orthonormal basis of null(E),
+    E^+ its pseudo-inverse (E has full row rank by :func:`_cell_axes`)."""
+    E = np.linalg.solve(A.T, F_w.T).T
+    U, singular, Vt = np.linalg.svd(E)
+    k = E.shape[0]
+    return Vt[k:].T, Vt[:k].T @ (U / singular).T, float(singular[0]) if singular.size else 0.0
 
 
 def _cell_axes(
@@ -387,12 +409,13 @@ class _Dual:
     low: float
     center: NDArray[np.float64]
     half: NDArray[np.float64]
+    rows: NDArray[np.float64]  # the images W^T A^-T F^T S^+T r_k of the cell's rows r_k (its box's, the cut's)
     smooth: ClassVar[int] = 1  # t, outside |nu|^T eps
 
     def value(self, x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
         """(f(x), D^-1 p) at x = (t, nu)."""
         lam, nu = self.low + math.exp(x[0]), x[1:]
-        p = self.P0 + lam * self.P1 + self.basis.WE @ nu / 2
+        p = self.P0 + lam * self.P1 + self.rows @ nu / 2
         ratio = p / (lam * self.slope - self.basis.sigma2)
         return float(lam * self.kappa - nu @ self.center + self.half @ np.abs(nu) + self.q2 + p @ ratio), ratio
 
@@ -403,9 +426,11 @@ class _Dual:
         J = [P1 - (1 - alpha sigma^2) D^-1 p, W^T A^-T F^T S^+T / 2] (f is convex), then the chain rule for t."""
         shift = math.exp(x[0])
         lam = self.low + shift
-        J = np.column_stack([self.P1 - self.slope * ratio, self.basis.WE / 2])
+        J = np.empty((ratio.shape[0], 1 + self.rows.shape[1]))
+        J[:, 0] = self.P1 - self.slope * ratio
+        J[:, 1:] = self.rows / 2
         gradient = np.concatenate(
-            [[self.kappa + 2 * ratio @ self.P1 - (ratio**2) @ self.slope], self.basis.WE.T @ ratio - self.center]
+            [[self.kappa + 2 * ratio @ self.P1 - (ratio**2) @ self.slope], self.rows.T @ ratio - self.center]
         )
         hessian = 2 * J.T @ (J / (lam * self.slope - self.basis.sigma2)[:, None])
         hessian[0, 0] = shift**2 * hessian[0, 0] + shift * gradient[0]
@@ -431,16 +456,21 @@ def _newton_step(
     """The Newton step on the free coordinates (diagonally scaled, eigenvalues floored: a descent direction);
     zero where it is not finite (a coordinate without curvature overflows it), which ends the minimisation."""
     step = np.zeros_like(pseudo)
-    H = hessian[free][:, free]
+    every = free.all()
+    H = hessian if every else hessian[free][:, free]
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-        scale = np.sqrt(np.maximum(np.abs(np.diag(H)), 1e-300))
-        scaled = H / np.outer(scale, scale)
-        if not np.all(np.isfinite(scaled)):
+        scale = np.sqrt(np.maximum(np.abs(H.diagonal()), 1e-300))
+        scaled = H / (scale[:, None] * scale)
+        if not np.isfinite(scaled).all():
             return step
         eigenvalues, vectors = np.linalg.eigh(scaled)
         eigenvalues = np.maximum(eigenvalues, 1e-8 * max(eigenvalues[-1], 1e-300))
-        step[free] = -(vectors @ ((vectors.T @ (pseudo[free] / scale)) / eigenvalues)) / scale
-    return step if np.all(np.isfinite(step)) else np.zeros_like(pseudo)
+        moved = -(vectors @ ((vectors.T @ ((pseudo if every else pseudo[free]) / scale)) / eigenvalues)) / scale
+    if every:
+        step = moved
+    else:
+        step[free] = moved
+    return step if np.isfinite(step).all() else np.zeros_like(pseudo)
 
 
 @dataclass(frozen=True)
@@ -459,14 +489,14 @@ class _Recession:
     def value(self, w: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
         """(h(w), r)."""
         d = self.dual
-        r = d.P1 + d.basis.WE @ w / 2
+        r = d.P1 + d.rows @ w / 2
         return float(d.kappa - w @ d.center + d.half @ np.abs(w) + r @ (r / d.slope)), r
 
     def derivatives(
         self, w: NDArray[np.float64], r: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Gradient and (constant) Hessian of h - |w|^T eps."""
-        WE, slope = self.dual.basis.WE, self.dual.slope
+        WE, slope = self.dual.rows, self.dual.slope
         return WE.T @ (r / slope) - self.dual.center, WE.T @ (WE / slope[:, None]) / 2
 
 
@@ -484,15 +514,17 @@ def _orthant_newton(
         signs, pseudo_l1 = _orthant(x[k:], gradient[k:], problem.half)
         pseudo = np.concatenate([gradient[:k], pseudo_l1])
         free = np.concatenate([np.ones(k, dtype=bool), signs != 0])
-        if not np.any(free):
+        if not free.any():
             break
         step = _newton_step(hessian, pseudo, free)
         step[k:][(x[k:] == 0) & (step[k:] * signs < 0)] = 0.0
-        if -(step @ pseudo) <= DUAL_TOLERANCE * (1 + abs(value)) or value < stop:
+        with np.errstate(over="ignore", invalid="ignore"):
+            decrement = -float(step @ pseudo)
+        if not decrement > DUAL_TOLERANCE * (1 + abs(value)) or value < stop:
             break
         length = min(1.0, LOG_STEP / max(float(np.max(np.abs(step[:k]), initial=0.0)), 1e-300))
         crossing = (x[k:] != 0) & (step[k:] * signs < 0)
-        if np.any(crossing):
+        if crossing.any():
             length = min(length, float(np.min(-x[k:][crossing] / step[k:][crossing])))
         while length > 1e-10:
             trial = x + length * step
@@ -512,17 +544,51 @@ def _dual_of(
     q: NDArray[np.float64],
     x0: NDArray[np.float64],
     bounds: tuple[float, float, float],
-    cell: tuple[NDArray[np.float64], NDArray[np.float64]],
+    rows: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+    offsets: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> _Dual:
-    """The dual of max ||G y + q|| over the cell's fixed points (``bounds`` as in :func:`_maximise`)."""
+    """The dual of max ||G y + q|| over the cell's fixed points (``bounds`` as in :func:`_maximise`, ``rows`` as
+    in :func:`_cell_rows`); ``offsets`` = (delta, pinned, R): ||x|| <= ||G y + x0|| + delta and ||y||^2 + pinned^2
+    on the left of the constraint (the pinned form of :func:`_pinned_bound`; 0, 0 otherwise), and R > 0 for the
+    form 2 a beta ||x|| <= a beta (||x||^2 / R + R) in place of 2 a beta X (:func:`_solve_forms`)."""
     beta, x_top, a = bounds
-    if a**2 * basis.sigma2[0] < 1 - 1e-9:
-        alpha, kappa = a**2, 2 * a * beta * x_top + beta**2 + a**2 * float(x0 @ x0)
+    delta, pinned, reference = offsets
+    alpha = a**2 + (a * beta / reference if reference > 0 else 0.0)
+    if alpha * basis.sigma2[0] < 1 - 1e-9:
+        cross = a * beta * reference if reference > 0 else 2 * a * beta * x_top
+        kappa = cross + beta**2 + alpha * (float(x0 @ x0) + 2 * (x_top + delta) * delta + delta**2) - pinned**2
     else:
-        alpha, kappa = 0.0, (a * x_top + beta) ** 2
+        alpha, kappa = 0.0, (a * x_top + beta) ** 2 - pinned**2
     slope = 1 - alpha * basis.sigma2
     low = float(np.max(basis.sigma2 / slope)) * (1 + 1e-9) + 1e-300
-    return _Dual(basis, basis.US @ q, alpha * (basis.US @ x0), float(q @ q), kappa, slope, low, *cell)
+    center, half, directions = rows
+    image = basis.WE @ directions
+    return _Dual(basis, basis.US @ q, alpha * (basis.US @ x0), float(q @ q), kappa, slope, low, center, half, image)
+
+
+def _cell_rows(
+    cell: tuple[NDArray[np.float64], NDArray[np.float64]], cut: tuple[NDArray[np.float64], float] | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None:
+    """The cell as slabs |r_k^T w - c_k| <= e_k: (c, e, R = [r_k]), the box's rows (R = I) and, for a
+    ``cut`` = (g, beta) (g^T (w - w_c) <= beta on the cell's fixed points, :func:`_curvature_cut`), its slab
+    between beta and g^T (w - w_c)'s least value -|g|^T eps over the box, unless the box implies it; None when
+    the cut leaves no point of the box."""
+    center, half = cell
+    identity = np.eye(center.shape[0])
+    if cut is None:
+        return center, half, identity
+    g, beta = cut
+    least = -float(np.abs(g) @ half)
+    if beta < least:
+        return None
+    if beta >= -least:
+        return center, half, identity
+    middle = float(g @ center) + (beta + least) / 2
+    return (
+        np.append(center, middle),
+        np.append(half, (beta - least) / 2),
+        np.column_stack([identity, g]),
+    )
 
 
 def _maximise(
@@ -531,10 +597,11 @@ def _maximise(
     q: NDArray[np.float64],
     x0: NDArray[np.float64],
     bounds: tuple[float, float, float],
-    cell: tuple[NDArray[np.float64], NDArray[np.float64]],
+    rows: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
     duals: tuple[dict, dict, str],
 ) -> tuple[float, NDArray[np.float64]]:
-    """(dual bound of max ||G y + q||, the inner maximiser y) over the cell's fixed points.
+    """(dual bound of max ||G y + q||, the inner maximiser y) over the cell's fixed points (``rows``: the cell's
+    slabs, :func:`_cell_rows`).
 
     ``bounds`` = (beta, X, a): ||y|| <= a ||G y + x0|| + beta with ||G y + x0|| <= X, squared as
     ||y||^2 - a^2 ||G y + x0||^2 <= 2 a beta X + beta^2 when a ||G|| < 1, else ||y|| <= a X + beta.
@@ -543,20 +610,68 @@ def _maximise(
     the piece holds no point (the recession function, as costly as the dual) runs for the error's bound only:
     the ``"x"`` role's bound only caps X_c, and a larger cap is still a valid one.
     """
-    dual = _dual_of(basis, q, x0, bounds, cell)
-    center, half, low = dual.center, dual.half, dual.low
     starts, solved, role = duals
-    start = np.concatenate([[math.log(START_GAP * low)], np.zeros(center.shape[0])])
     warm = starts.get((basis.key, role))
+    value, ratio, solved[basis.key, role] = _solve_forms(basis, q, x0, bounds, rows, (0.0, 0.0), warm, role)
+    return (math.sqrt(max(value, 0.0)) if value > -math.inf else value), basis.W @ ratio
+
+
+def _solve_forms(
+    basis: _Basis,
+    q: NDArray[np.float64],
+    x0: NDArray[np.float64],
+    bounds: tuple[float, float, float],
+    rows: tuple,
+    offsets: tuple[float, float],
+    warm: NDArray[np.float64] | None,
+    role: str,
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`_solve_dual` of the X-cap form of :func:`_dual_of`, then, for the error's bound when the
+    maximiser's ||x|| = ||G y + x0|| + delta is below :data:`REFERENCE_FRACTION` X, of the form at R = that ||x||
+    (any R > 0 gives a valid relaxation, exact where ||x|| = R): the lower of the two."""
+    found = _solve_dual(_dual_of(basis, q, x0, bounds, rows, (*offsets, 0.0)), warm, role)
+    beta, x_top, a = bounds
+    if role == "x" or not found[0] > 0 or a * beta == 0:
+        return found
+    reference = float(np.linalg.norm(basis.US.T @ found[1] + x0)) + offsets[0]
+    if a**2 * basis.sigma2[0] < 1 - 1e-6:  # alpha sigma_max^2 < 1 needs R above a beta / (1 / sigma^2 - a^2)
+        reference = max(reference, a * beta / ((1 - 1e-6) / basis.sigma2[0] - a**2))
+    if reference >= REFERENCE_FRACTION * x_top:
+        return found
+    again = _solve_dual(_dual_of(basis, q, x0, bounds, rows, (*offsets, reference)), found[2], role)
+    return min(found, again, key=lambda item: item[0])
+
+
+#: The form at R = the maximiser's ||x|| is tried when R < REFERENCE_FRACTION X (:func:`_solve_forms`).
+REFERENCE_FRACTION = 0.9
+
+
+#: A dual value below -EMPTY_TOLERANCE (1 + ||q||^2) shows a piece empty (:func:`_solve_dual`; rounding apart).
+EMPTY_TOLERANCE = 1e-12
+
+
+def _solve_dual(
+    dual: _Dual, warm: NDArray[np.float64] | None, role: str
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
+    """(value, D^-1 p, multipliers) of the dual minimised from its default start or ``warm`` (the parent's
+    multipliers, padded or cut to this cell's rows), whichever is lower; value -inf when it shows the piece
+    empty (role ``"error"`` only): a negative value (weak duality: no point has ||G y + q||^2 < 0), or the
+    recession function negative somewhere."""
+    center, half, low = dual.center, dual.half, dual.low
+    start = np.concatenate([[math.log(START_GAP * low)], np.zeros(center.shape[0])])
     if warm is not None:
         t = min(max(warm[0], math.log(START_GAP * low)), math.log(low) + WARM_SPAN)
-        warm = np.concatenate([[t], warm[1:]])
+        size = center.shape[0]
+        warm = np.concatenate([[t], warm[1 : 1 + size], np.zeros(max(size + 1 - warm.shape[0], 0))])
         if dual.value(warm)[0] < dual.value(start)[0]:
             start = warm
-    value, ratio, solved[basis.key, role] = _orthant_newton(dual, start)
-    if value > 0 and role != "x" and _orthant_newton(_Recession(dual), np.zeros_like(half), stop=0.0)[0] < 0:
-        value = 0.0  # the dual is unbounded below: no point of this piece in the cell
-    return math.sqrt(max(value, 0.0)), basis.W @ ratio
+    value, ratio, x = _orthant_newton(dual, start)
+    if role != "x" and (
+        value < -EMPTY_TOLERANCE * (1 + dual.q2)
+        or _orthant_newton(_Recession(dual), np.zeros_like(half), stop=0.0)[0] < 0
+    ):
+        value = -math.inf  # a negative bound of a squared norm, or a dual unbounded below: the piece holds no point
+    return value, ratio, x
 
 
 def _column_sum(M: NDArray[np.float64], half: NDArray[np.float64]) -> float:
@@ -603,12 +718,21 @@ def _ball_spread(data: _Data, cell: tuple[NDArray[np.float64], NDArray[np.float6
 
 
 def _cell(
-    data: _Data, center: NDArray[np.float64], half: NDArray[np.float64], x_bound: float, duals: tuple[dict, dict]
+    data: _Data,
+    center: NDArray[np.float64],
+    half: NDArray[np.float64],
+    x_bound: float,
+    duals: tuple[dict, dict],
+    ceiling: float = math.inf,
 ) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
     """(bound, u_c, the maximiser x of the dual, a bound of ||x||) of one cell of s (module notes).
 
     ``x_bound`` bounds ||x|| over the cell's fixed points (the parent's, or the global cap); ``duals`` =
-    (the parent's dual multipliers, a dict receiving this cell's) as in :func:`_maximise`.
+    (the parent's dual multipliers, a dict receiving this cell's) as in :func:`_maximise`. A cell with one
+    active set whose bound is not below ``ceiling`` (the parent's bound) also takes the enclosure's
+    (:func:`_enclosed`): a vertex's map x = T u + z keeps A^-1 whole, where the enclosure's feedback
+    correction may give the smaller bound (a 30-state swing network: children at 13.1 and 18.4 under a
+    parent's 10.1, for as long as the search ran).
     """
     u_c = solve_vi(data.K0, data.c + data.S @ center, data.problem.input_set)
     r_c = _column_sum(data.spread_K, half)
@@ -624,7 +748,12 @@ def _cell(
         return best[0], u_c, best[2], min(sphere[3], enclosed[3])
     candidates = _active_sets(data, u_c, center, half, r_c)
     if candidates is not None and len(candidates) == 1:
-        return _affine_piece(data, candidates[0], (center, half), x_bound, duals, u_c)
+        piece = _affine_piece(data, candidates[0], (center, half), x_bound, duals, u_c)
+        if piece[0] < ceiling:
+            return piece
+        enclosed = _enclosed(data, u_c, r_c, (center, half), x_bound, duals)
+        best = min(piece, enclosed, key=lambda item: item[0])
+        return best[0], u_c, best[2], min(piece[3], enclosed[3])
     ball = _enclosed(data, u_c, r_c, (center, half), x_bound, duals)
     if candidates is None:
         return ball[0], u_c, ball[2], ball[3]
@@ -686,23 +815,131 @@ def _affine_piece(
     center, half = cell
     u_top = min(float(np.linalg.norm(u_S)) + _column_sum(L @ data.S, half) + remainder, data.u_max)
     x0 = data.T @ (u_S - L @ (data.S @ center))
-    result = _piece(data, (_basis(data, key, L), x0, spread, u_top), cell, x_bound, duals)
+    cut = _curvature_cut(data, L, u_S, cell, remainder)
+    result = _piece(data, (_basis(data, key, L), x0, spread, u_top), cell, x_bound, duals, cut)
     return result[0], u_c, result[2], result[3]
 
 
+def _curvature_cut(
+    data: _Data,
+    L: NDArray[np.float64],
+    u_S: NDArray[np.float64],
+    cell: tuple[NDArray[np.float64], NDArray[np.float64]],
+    remainder: float = 0.0,
+) -> tuple[NDArray[np.float64], float]:
+    """sym K > 0's cut u^T (K0 u + s) > 0 (:func:`_curvature_upper`) on an affine piece, as the half-space
+    g^T (w - w_c) <= beta of w that holds it.
+
+    With u = u_S + M d + e (d = w - w_c, M = L S, ||e|| <= ``remainder``) and s = s_c + S d,
+    u^T (K0 u + s) = q0 - g^T d + d^T Q d + rest, q0 = u_S^T (K0 u_S + s_c), g = -(M^T (2 K0 u_S + s_c) + S^T u_S),
+    Q = M^T (K0 M + S); d^T Q d <= min(sum_ij |Q_ij| eps_i eps_j, max(lambda_max(sym Q), 0) ||eps||^2) on the box,
+    and the remainder's terms are at most ||e|| (2 ||K0 u_lin|| + ||s||) + lambda_max(K0) ||e||^2 with u_lin =
+    u_S + M d. A fixed point of the cell has u^T (K0 u + s) = u^T K u >= 0, so g^T d <= q0 + those maxima = beta.
+    """
+    center, half = cell
+    S = data.S
+    M = L @ S
+    s_c = S @ center
+    K0u = data.K0 @ u_S
+    g = -(M.T @ (2 * K0u + s_c) + S.T @ u_S)
+    Q = M.T @ (data.K0 @ M + S)
+    Q = (Q + Q.T) / 2
+    quadratic = min(float(half @ np.abs(Q) @ half), max(float(np.linalg.eigvalsh(Q)[-1]), 0.0) * float(half @ half))
+    beta = float(u_S @ (K0u + s_c)) + quadratic
+    if remainder > 0:
+        linear = float(np.linalg.norm(K0u)) + _column_sum(data.K0 @ M, half)
+        moved = float(np.linalg.norm(s_c)) + _column_sum(S, half)
+        beta += remainder * (2 * linear + moved) + data.k0_range[1] * remainder**2
+    return g, beta
+
+
 def _piece(
-    data: _Data, piece: tuple, cell: tuple[NDArray[np.float64], NDArray[np.float64]], x_bound: float, duals: tuple
+    data: _Data,
+    piece: tuple,
+    cell: tuple[NDArray[np.float64], NDArray[np.float64]],
+    x_bound: float,
+    duals: tuple,
+    cut: tuple[NDArray[np.float64], float] | None = None,
 ) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
-    """The bound of one affine piece x = C z + x0 (``piece`` = (basis, x0, spread D_c, U_c)) over the cell."""
+    """The bound of one affine piece x = C z + x0 (``piece`` = (basis, x0, spread D_c, U_c)) over the cell, within
+    the ``cut`` of sym K > 0 when given (:func:`_curvature_cut`)."""
     basis, x0, spread, u_top = piece
+    rows = _cell_rows(cell, cut)
+    if rows is None:
+        return 0.0, x0, x0, 0.0
     a, b = data.a, data.b
     beta = a * spread + b * u_top
     x_top = x_bound + spread
     for _ in range(X_ROUNDS):
-        x_top = min(x_top, _maximise(data, basis, x0, x0, (beta, x_top, a), cell, (*duals, "x"))[0])
-    value, y = _maximise(data, basis, x0 - data.x_tilde, x0, (beta, x_top, a), cell, (*duals, "error"))
+        x_top = min(x_top, _maximise(data, basis, x0, x0, (beta, x_top, a), rows, (*duals, "x"))[0])
+    value, y = _maximise(data, basis, x0 - data.x_tilde, x0, (beta, x_top, a), rows, (*duals, "error"))
+    if value > 0:
+        pinned = _pinned_bound(data, basis, x0 - data.x_tilde, x0, (beta, x_top, a), cell, (*duals, "error"), value)
+        value = min(value, pinned)
+    if value == -math.inf:  # no fixed point of the cell in this piece, whatever its spread
+        return 0.0, x0, x0, 0.0
     z = np.linalg.solve(data.problem.plant.A, y)
     return value + spread, x0, basis.C @ z + x0, x_top + spread
+
+
+#: The pinned bound (:func:`_pinned_bound`) is tried when its additive delta is below this share of the bound to beat.
+PINNED_SHARE = 0.5
+
+
+def _pinned_basis(data: _Data, basis: _Basis) -> tuple[_Basis, NDArray[np.float64]] | None:
+    """(the SVD of G N as a basis without rows, G E^+) for :func:`_pinned_bound`, cached per piece; None when
+    null(E) is trivial."""
+    if basis.key not in data.pinned:
+        N, pinverse, _ = data.pinning
+        if N.shape[1] == 0:
+            data.pinned[basis.key] = None
+        else:
+            G = basis.US.T @ basis.W.T
+            U, sigma, Wt = np.linalg.svd(G @ N, full_matrices=False)
+            sub = _Basis((basis.key, "pinned"), sigma**2, (U * sigma).T, np.zeros((sigma.shape[0], 0)), Wt.T, basis.C)
+            data.pinned[basis.key] = (sub, G @ pinverse)
+    return data.pinned[basis.key]
+
+
+def _pinned_bound(
+    data: _Data,
+    basis: _Basis,
+    q: NDArray[np.float64],
+    x0: NDArray[np.float64],
+    bounds: tuple[float, float, float],
+    cell: tuple[NDArray[np.float64], NDArray[np.float64]],
+    duals: tuple[dict, dict, str],
+    above: float,
+) -> float:
+    """A second bound of max ||G y + q|| over the cell's fixed points (as :func:`_maximise`, -inf when it shows the
+    piece empty), for small cells, where the box pins y's component E^+ w (w = E y) and the full dual must still
+    take lambda above G's largest singular values in those directions.
+
+    y = E^+ w + N t with t free and w in the box (E^+ w is orthogonal to null(E) = range(N)), so ||y||^2 =
+    ||t||^2 + ||E^+ w||^2 >= ||t||^2 + pinned^2 (pinned: the larger of ||E^+ w_c|| - max ||E^+ (w - w_c)|| and
+    min ||w|| / ||E|| over the box) and ||G y + v|| <= ||G N t + G E^+ w_c + v|| + delta, delta = max ||G E^+ (w -
+    w_c)||: one quadratic constraint in t, whose dual (:func:`_dual_of` on the SVD of G N, no rows) bounds the
+    maximum, plus delta. Skipped (inf) when delta reaches :data:`PINNED_SHARE` of ``above``, the bound to beat.
+    """
+    pinned_basis = _pinned_basis(data, basis)
+    if pinned_basis is None:
+        return math.inf
+    sub, image = pinned_basis
+    center, half = cell
+    delta = _column_sum(image, half)
+    if delta >= PINNED_SHARE * above:
+        return math.inf
+    _, pinverse, norm_E = data.pinning
+    nearest = float(np.linalg.norm(np.maximum(np.abs(center) - half, 0.0)))  # min ||w|| over the box
+    pinned = max(float(np.linalg.norm(pinverse @ center)) - _column_sum(pinverse, half), nearest / norm_E, 0.0)
+    shift = image @ center
+    empty = np.zeros(0)
+    starts, solved, role = duals
+    rows = (empty, empty, np.zeros((0, 0)))
+    warm = starts.get((sub.key, role))
+    offsets = (delta, pinned)
+    value, _, solved[sub.key, role] = _solve_forms(sub, q + shift, x0 + shift, bounds, rows, offsets, warm, role)
+    return value if value == -math.inf else math.sqrt(max(value, 0.0)) + delta
 
 
 def _curvature_upper(
@@ -737,10 +974,11 @@ def _root_half_widths(data: _Data, sigma: float) -> NDArray[np.float64]:
 def _split_axis(
     data: _Data, center: NDArray[np.float64], half: NDArray[np.float64], weights: NDArray[np.float64]
 ) -> int:
-    """The coordinate of w along which a cell is halved: the widest, weighted by how far it moves u; for a
-    ball U's cell that straddles the sphere (mu_lo = 0 < mu_hi, :func:`_multiplier_range`), the one along
-    which phi_c moves most, eps_i |n^T W S e_i| (mu at the range's middle): the sphere's normal, so the
-    children's multiplier ranges, which size the remainder of :func:`_sphere_piece`, shrink."""
+    """The coordinate of w along which a cell is halved: the widest, weighted by how far it moves u per unit of
+    w_i (``weights``, :meth:`BranchAndBound.weights`); for a ball U's cell that straddles the sphere (mu_lo = 0 <
+    mu_hi, :func:`_multiplier_range`), the one along which phi_c moves most, eps_i |n^T W S e_i| (mu at the
+    range's middle): the sphere's normal, so the children's multiplier ranges, which size the remainder of
+    :func:`_sphere_piece`, shrink."""
     ball = data.problem.input_set
     if isinstance(ball, Ball):
         low, high = _multiplier_range(data, center, half)
@@ -767,12 +1005,23 @@ class BranchAndBound:
             raise SolverError("measured bound: delta_A >= sigma_min(A), no bound")
         self.data = _data(problem, a, b)
         half = _root_half_widths(self.data, sigma)
-        self.weights = np.linalg.norm(self.data.spread_K, axis=0)
+        self.root_half = half
+        self.moves = np.linalg.norm(self.data.spread_K, axis=0), np.linalg.norm(self.data.inverse @ self.data.S, axis=0)
         center = np.zeros_like(half)
         solved: dict = {}
         bound, u_c, x_c, x_bound = _cell(self.data, center, half, self.data.x_cap, ({}, solved))
         self.heap = [(-bound, 0, center, half, u_c, x_c, x_bound, solved)]
         self.history = [bound]  # the bound after each cell
+
+    def weights(self, half: NDArray[np.float64]) -> NDArray[np.float64]:
+        """How far u moves per unit of each w_i, in the K0-norm at even depths of the cell (``half``) and in the
+        Euclidean norm at odd ones. Either alone leaves axes unsplit that matter: the K0-norm keeps splitting a
+        stiff direction of K0 along which u barely moves (4,000 wide on a 20-state block cascade, whose bound
+        then stays at 2.8 times the error), the Euclidean norm ends 45 % above it on a random 30-state plant
+        after 200 cells."""
+        widths = half > 0
+        depth = int(round(float(np.sum(np.log2(self.root_half[widths] / half[widths])))))
+        return self.moves[depth % 2]
 
     @property
     def cells(self) -> int:
@@ -788,20 +1037,21 @@ class BranchAndBound:
         """Whether the last :data:`STALL_CELLS` cells lowered the bound by less than :data:`STALL_FRACTION`."""
         return self.cells > STALL_CELLS and self.value >= (1 - STALL_FRACTION) * self.history[-1 - STALL_CELLS]
 
-    def run(self, target: float = 0.0, budget: int = CELL_BUDGET) -> MeasuredBound:
+    def run(self, target: float = 0.0, budget: int = CELL_BUDGET, stall: bool = True) -> MeasuredBound:
         """Split the cell with the largest bound in two, along the coordinate that moves u most, until the
-        bound is at most ``target``, ``budget`` cells are spent in all or the bound stalls (:meth:`stalled`)."""
+        bound is at most ``target``, ``budget`` cells are spent in all or, with ``stall``, the bound stalls
+        (:meth:`stalled`; a plateau can last more than its 50 cells before the bound drops)."""
         data = self.data
-        while self.cells < budget and self.value > target and not self.stalled():
+        while self.cells < budget and self.value > target and not (stall and self.stalled()):
             parent, _, center, half, _, _, x_bound, starts = heapq.heappop(self.heap)
-            axis = _split_axis(data, center, half, self.weights)
+            axis = _split_axis(data, center, half, self.weights(half))
             for sign in (-1.0, 1.0):
                 child_half = half.copy()
                 child_half[axis] /= 2
                 child_center = center.copy()
                 child_center[axis] += sign * child_half[axis]
                 solved: dict = {}
-                bound, u_c, x_c, child_x = _cell(data, child_center, child_half, x_bound, (starts, solved))
+                bound, u_c, x_c, child_x = _cell(data, child_center, child_half, x_bound, (starts, solved), -parent)
                 bound = min(bound, -parent)  # the parent's bound covers the child's cell
                 entry = (-bound, self.cells, child_center, child_half, u_c, x_c, min(child_x, x_bound))
                 heapq.heappush(self.heap, (*entry, {**starts, **solved}))

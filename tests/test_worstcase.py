@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
+import math
 
 import numpy as np
 import pytest
@@ -698,7 +700,7 @@ def _dual_minimum_by_cvxpy(dual) -> float:
     import cvxpy as cp
 
     lam, nu = cp.Variable(), cp.Variable(dual.center.shape[0])
-    p = dual.P0 + lam * dual.P1 + dual.basis.WE @ nu / 2
+    p = dual.P0 + lam * dual.P1 + dual.rows @ nu / 2
     D = lam * dual.slope - dual.basis.sigma2
     terms = cp.hstack([cp.quad_over_lin(p[i], D[i]) for i in range(p.shape[0])])
     objective = lam * dual.kappa - nu @ dual.center + dual.half @ cp.abs(nu) + dual.q2 + cp.sum(terms)
@@ -707,12 +709,112 @@ def _dual_minimum_by_cvxpy(dual) -> float:
     return float(problem.value)
 
 
+@pytest.mark.parametrize("seed", [3, 8])
+def test_measured_curvature_cut_keeps_every_point_with_sym_K_positive(make_random_problem, seed: int) -> None:
+    """sym K > 0's cut on an affine piece (``_curvature_cut``) against sampling: on random cells and affine maps
+    u = u_S + L S (w - w_c) + e (||e|| <= the remainder), every sampled w (interior and corners) with
+    u^T (K0 u + s) >= 0 satisfies g^T (w - w_c) <= beta, and the cut is tighter than the box on some cells."""
+    from hfo_analysis.worstcase_measured import _curvature_cut, _data, _root_half_widths
+
+    problem = make_random_problem(seed, "box")
+    sigma = float(np.linalg.svd(problem.plant.A, compute_uv=False)[-1])
+    data = _data(problem, 0.3 * sigma, 0.2)
+    root = _root_half_widths(data, sigma)
+    rng = np.random.default_rng(seed)
+    m, r = data.K0.shape[0], root.shape[0]
+    tighter, kept = 0, 0
+    for _ in range(24):
+        center, half = root * rng.uniform(-1, 1, r), root * rng.uniform(0.01, 1.0, r)
+        L = -data.inverse * rng.uniform(0.2, 3.0) + 0.3 * np.linalg.norm(data.inverse, 2) * rng.standard_normal((m, m))
+        u_S = rng.uniform(-1, 1, m) * rng.uniform(0.01, 1.0)
+        remainder = float(rng.choice([0.0, 0.05]))
+        g, beta = _curvature_cut(data, L, u_S, (center, half), remainder)
+        tighter += beta < np.abs(g) @ half
+        corners = np.array(list(itertools.product((-1.0, 1.0), repeat=r)))
+        for d in np.vstack([half * rng.uniform(-1, 1, (300, r)), half * corners]):
+            e = rng.standard_normal(m)
+            u = u_S + L @ data.S @ d + e * remainder * rng.random() / np.linalg.norm(e)
+            if u @ (data.K0 @ u + data.S @ (center + d)) >= 0:
+                kept += 1
+                assert g @ d <= beta + 1e-9 * (1 + abs(beta))
+    assert tighter >= 3 and kept >= 1000
+
+
+def _pinned_slack(
+    y: np.ndarray, *, G: np.ndarray, E: np.ndarray, x0: np.ndarray, cell: tuple, a: float, beta: float, X: float
+) -> np.ndarray:
+    """The slacks of ||y|| <= a ||G y + x0|| + beta, ||G y + x0|| <= X and |E y - w_c| <= eps (>= 0 inside)."""
+    x = G @ y + x0
+    return np.concatenate(
+        [[a * np.linalg.norm(x) + beta - np.linalg.norm(y), X - np.linalg.norm(x)], cell[1] - np.abs(E @ y - cell[0])]
+    )
+
+
+def _negative_error(y: np.ndarray, *, G: np.ndarray, q: np.ndarray) -> float:
+    return -float(np.linalg.norm(G @ y + q))
+
+
+@pytest.mark.parametrize("seed", [4, 9])
+def test_measured_pinned_bound_holds_every_point_of_small_cells(make_random_problem, seed: int) -> None:
+    """The pinned bound (``_pinned_bound``) against points of the relaxation it bounds: on small random cells,
+    points y = E^+ w + tau N d (w in the box, d a random direction of null(E)) pushed by bisection to the edge of
+    ||y|| <= a ||G y + x0|| + beta, ||G y + x0|| <= X, then moved uphill by SLSQP within those constraints, never
+    exceed it and come within 10 % of it on some cell; and it is below the full dual's bound (``_maximise``) on
+    some cells, where the box pins y."""
+    from scipy.optimize import minimize
+
+    from hfo_analysis.worstcase_measured import _basis, _cell_rows, _data, _maximise, _pinned_bound, _root_half_widths
+
+    problem = make_random_problem(seed, "box")
+    plant = problem.plant
+    sigma = float(np.linalg.svd(plant.A, compute_uv=False)[-1])
+    a = 0.3 * sigma
+    data = _data(problem, a, 0.2)
+    N, pinverse, _ = data.pinning
+    E = data.S_left @ data.F @ np.linalg.inv(plant.A)
+    basis = _basis(data, ("ball",), None)
+    G = np.linalg.inv(plant.A)
+    root = _root_half_widths(data, sigma)
+    rng = np.random.default_rng(seed)
+    tighter, closest = 0, 0.0
+    for _ in range(12):
+        cell = (root * rng.uniform(-0.05, 0.05, root.shape), root * rng.uniform(1e-3, 5e-2, root.shape))
+        x0 = data.T @ rng.uniform(-1, 1, plant.m)
+        q = x0 - data.x_tilde
+        bounds = (a * rng.random() + 0.2, 2 * data.x_cap, a)
+        full = _maximise(data, basis, q, x0, bounds, _cell_rows(cell), ({}, {}, "error"))[0]
+        pinned = _pinned_bound(data, basis, q, x0, bounds, cell, ({}, {}, "error"), math.inf)
+        tighter += pinned < full
+        beta, X, _ = bounds
+        slack = functools.partial(_pinned_slack, G=G, E=E, x0=x0, cell=cell, a=a, beta=beta, X=X)
+        for _ in range(6):
+            base = pinverse @ (cell[0] + cell[1] * rng.uniform(-1, 1, root.shape))
+            if slack(base)[0] < 0:
+                continue
+            d = N @ rng.standard_normal(N.shape[1])
+            low, high = 0.0, 1.0
+            while min(slack(base + high * d)[:2]) >= 0:
+                high *= 2
+            for _ in range(50):
+                middle = (low + high) / 2
+                low, high = (middle, high) if min(slack(base + middle * d)[:2]) >= 0 else (low, middle)
+            y = base + low * d
+            error = functools.partial(_negative_error, G=G, q=q)
+            moved = minimize(error, y, method="SLSQP", constraints=[{"type": "ineq", "fun": slack}])
+            for point in (y, moved.x):
+                if np.min(slack(point)) >= -1e-9:
+                    assert np.linalg.norm(G @ point + q) <= pinned * (1 + 1e-9) + 1e-9
+                    closest = max(closest, np.linalg.norm(G @ point + q) / pinned)
+    assert tighter >= 2 and closest >= 0.9
+
+
 @pytest.mark.parametrize("seed", [5, 10])
 def test_measured_dual_bound_against_cvxpy(make_random_problem, seed: int) -> None:
-    """The per-cell dual bound (Newton steps, the unboundedness test) against the dual's minimum by cvxpy on
-    random cells: never below it, 0 where cvxpy finds the dual unbounded below (the cell holds no point), and
-    within 1e-3 of it on most cells."""
-    from hfo_analysis.worstcase_measured import _basis, _data, _dual_of, _maximise, _root_half_widths
+    """The per-cell dual bound (Newton steps, the emptiness tests) against the dual's minimum by cvxpy on
+    random cells, in both forms of the constraint (the cap X, and 2 a beta ||x|| <= a beta (||x||^2 / R + R) at a
+    random R): never below it, -inf (the cell holds no point) only where cvxpy's minimum is negative or
+    unbounded below, and within 1e-3 of it on most cells."""
+    from hfo_analysis.worstcase_measured import _basis, _cell_rows, _data, _dual_of, _root_half_widths, _solve_dual
 
     problem = make_random_problem(seed, "box")
     plant = problem.plant
@@ -728,14 +830,17 @@ def test_measured_dual_bound_against_cvxpy(make_random_problem, seed: int) -> No
         cell = (root * rng.uniform(-1.0, 1.0, root.shape), root * rng.uniform(0.01, 0.5, root.shape))
         x0 = data.T @ rng.uniform(-1, 1, plant.m)
         bounds = (a * rng.random() + 0.2, data.x_cap * rng.uniform(0.5, 1), a)
-        bound = _maximise(data, basis, x0 - data.x_tilde, x0, bounds, cell, ({}, {}, "error"))[0] ** 2
-        reference = _dual_minimum_by_cvxpy(_dual_of(basis, x0 - data.x_tilde, x0, bounds, cell))
-        if reference == -np.inf:
-            empty += 1
-            assert bound == 0.0
-            continue
-        assert bound >= max(reference, 0.0) * (1 - 1e-6) - 1e-9
-        excess.append((bound - max(reference, 0.0)) / max(reference, 1e-9))
+        rows = _cell_rows(cell)
+        for reference in (0.0, bounds[1] * rng.uniform(0.2, 1.0)):
+            dual = _dual_of(basis, x0 - data.x_tilde, x0, bounds, rows, (0.0, 0.0, reference))
+            value = _solve_dual(dual, None, "error")[0]
+            minimum = _dual_minimum_by_cvxpy(dual)
+            if minimum == -np.inf or value == -np.inf:
+                empty += 1
+                assert value == -np.inf and minimum < 1e-9
+                continue
+            assert value >= max(minimum, 0.0) * (1 - 1e-6) - 1e-9
+            excess.append((value - max(minimum, 0.0)) / max(minimum, 1e-9))
     assert empty >= 1 and np.median(excess) <= 1e-3
 
 

@@ -40,7 +40,11 @@ The upper bound
     (sigma_min(A) - a); every norm is capped by its maximum over U, and a single input gets a scalar
     maximisation over the loop gain (:func:`_single_input_bound`). With the ``measured`` sampling the
     branch-and-bound over s = F z of :mod:`hfo_analysis.worstcase_measured` (exact affine pieces of the
-    fixed point per cell, a Lagrangian dual bound per piece) replaces it when smaller.
+    fixed point per cell, a Lagrangian dual bound per piece) replaces it when smaller. Under the pre/post-jump
+    samplings, where the norm-bounded bound stays above twice the error found, the same branch-and-bound over
+    s = H^T Qy e (e = H_hat u, ||e|| <= delta_H ||u||; x = T u + z with z free of s) replaces it when smaller
+    (:func:`refined_upper_bound`; a 16-state random plant with a polytope U and delta_H ten times the
+    uniqueness scale: 13.81 -> 7.17 against an error of 5.14).
 Certification
     The norm-bounded analysis is CERTIFIED where its ingredients can be verified
     (:func:`~hfo_analysis.worstcase_bound.certified_ingredients`: the data's derived matrices in ball
@@ -79,7 +83,7 @@ from .problem import FOProblem, Perturbation
 from .serialise import json_key, to_json
 from .variational import solve_vi
 from .worstcase_bound import Ingredients, certified_ingredients, certified_single_input_bound, float_ingredients
-from .worstcase_measured import BranchAndBound
+from .worstcase_measured import CELL_BUDGET, BranchAndBound
 from .worstcase_unique import UniqueNLP, set_kkt
 
 __all__ = [
@@ -336,9 +340,10 @@ def _certified_bounds(problem: FOProblem, a: float, b: float, h: float, sampling
     return bounds
 
 
-def _branch_and_bound_method(cells: int) -> str:
+def _branch_and_bound_method(cells: int, sampling: Sampling = Sampling.MEASURED) -> str:
+    over = "s = F z" if sampling is Sampling.MEASURED else "s = H^T Qy H_hat u (||H_hat u|| <= delta_H ||u||)"
     return (
-        f"branch-and-bound over s = F z ({cells} cells: the fixed point u = P(s), an affine map on each cell with "
+        f"branch-and-bound over {over} ({cells} cells: the fixed point u = P(s), an affine map on each cell with "
         "a fixed active set, and a Lagrangian dual bound of ||x - x_tilde|| per cell)" + ESTIMATE
     )
 
@@ -349,15 +354,28 @@ REFINE_RATIO = 2.0
 REFINE_CELLS = 200
 
 
-def refined_upper_bound(upper: UpperBound, error: float) -> UpperBound:
-    """``upper`` with its branch-and-bound (if any) resumed until its bound is at most :data:`REFINE_RATIO`
-    ``error`` or :data:`REFINE_CELLS` more cells are spent (not stopped where it stalls: the bound is known to be
-    loose); the search is dropped from the result."""
+def refined_upper_bound(
+    upper: UpperBound, error: float, problem: FOProblem, bounds: tuple[float, float, float], sampling: Sampling
+) -> UpperBound:
+    """``upper`` refined while it exceeds :data:`REFINE_RATIO` ``error``: its ``measured`` branch-and-bound (if
+    any) resumed for at most :data:`REFINE_CELLS` more cells (not stopped where it stalls: the bound is known to
+    be loose); under the pre/post-jump samplings the branch-and-bound over s = H^T Qy e
+    (:class:`~hfo_analysis.worstcase_measured.BranchAndBound` with delta_H) for at most
+    CELL_BUDGET + REFINE_CELLS cells, kept where smaller. The search is dropped from the result."""
+    target = REFINE_RATIO * error
     search = upper.search
-    if search is None or upper.value <= REFINE_RATIO * error:
+    if upper.value <= target:
         return replace(upper, search=None)
-    searched = search.run(REFINE_RATIO * error, search.cells + REFINE_CELLS, stall=False)
-    return replace(upper, value=searched.value, method=_branch_and_bound_method(searched.cells), search=None)
+    if search is not None:
+        searched = search.run(target, search.cells + REFINE_CELLS, stall=False)
+        return replace(upper, value=searched.value, method=_branch_and_bound_method(searched.cells), search=None)
+    if sampling is Sampling.MEASURED:
+        return upper
+    searched = BranchAndBound(problem, *bounds).run(target, CELL_BUDGET + REFINE_CELLS, stall=False)
+    if searched.value >= upper.value:
+        return upper
+    method = _branch_and_bound_method(searched.cells, sampling)
+    return replace(upper, value=searched.value, certified=False, method=method, point=(searched.u, searched.x))
 
 
 # -- results -----------------------------------------------------------------------------------------
@@ -929,7 +947,7 @@ def worst_case(
             "no unique fixed point)"
         )
     error, mats, u_inf, x_inf, best_start = search.best
-    upper = refined_upper_bound(upper, error)
+    upper = refined_upper_bound(upper, error, problem, bounds, sampling)
     if verdict:
         converges, detail, hurwitz = _verdict_for(problem, sampling, *mats)
     else:

@@ -38,6 +38,12 @@ Small cells
     (a random 16-state plant: 5.68 on cells of width 1e-3, against 2.52). :func:`_pinned_bound` writes
     y = E^+ w + N t (N spanning null(E)) and bounds the single quadratic constraint in t, whose dual needs
     lambda above G N's singular values only, plus the box's spread through G E^+.
+The pre/post-jump samplings (``h`` = delta_H)
+    There the gradient sees e = H_hat u instead of z: u = P(s) with s = H^T Qy e, ||e|| <= h ||u||, and x = T u + z
+    with ||A z|| <= a ||x|| + b ||u|| whatever s. The cells are boxes of w along the axes of K0^-1/2 H^T Qy (the
+    same :func:`_cell_axes` with A = I); a cell no e with ||e|| <= h ||u|| reaches holds no fixed point
+    (:func:`_beyond_h`); on each piece u's move over the cell, ||T L S (w - w_c)||, is a spread, and the dual
+    bounds max ||A^-1 y + T u_S - x_tilde|| without rows (the box does not constrain y).
 The search
     Best-first: the cell with the largest bound is split in two along the coordinate that moves u most
     (in the K0-norm and the Euclidean norm at alternate depths, :meth:`BranchAndBound.weights`; across the
@@ -122,6 +128,7 @@ class _Data:
     pinning: tuple[NDArray[np.float64], NDArray[np.float64], float]  # (N, E^+, ||E||): w = E y (:func:`_pinning`)
     bases: dict[tuple, _Basis] = field(default_factory=dict)
     pinned: dict[tuple, tuple[_Basis, NDArray[np.float64]] | None] = field(default_factory=dict)
+    h: float | None = None  # delta_H under the pre/post-jump samplings (s = H^T Qy e, :func:`_data`), else None
 
 
 @dataclass(frozen=True)
@@ -134,7 +141,9 @@ class MeasuredBound:
     x: NDArray[np.float64]
 
 
-def _data(problem: FOProblem, a: float, b: float) -> _Data:
+def _data(problem: FOProblem, a: float, b: float, h: float | None = None) -> _Data:
+    """The plant quantities of the branch-and-bound; with ``h`` (delta_H) those of the pre/post-jump samplings,
+    where s = H^T Qy e with e = H_hat u (||e|| <= h ||u||) and y = A z no longer moves s (x = T u + z)."""
     plant, objective = problem.plant, problem.objective
     H = problem.H
     T = steady_state(plant.A, plant.B)
@@ -146,8 +155,14 @@ def _data(problem: FOProblem, a: float, b: float) -> _Data:
     U = problem.input_set
     u_max = max_over_set(U, np.eye(plant.m), np.zeros(plant.m))
     x_max = max_over_set(U, T, np.zeros(plant.n))
-    F = H.T @ objective.Qy @ plant.Psi
-    S, S_left = _cell_axes(F, plant.A, eigenvalues, vectors)
+    if h is None:
+        F = H.T @ objective.Qy @ plant.Psi
+        S, S_left = _cell_axes(F, plant.A, eigenvalues, vectors)
+        pinning = _pinning(S_left @ F, plant.A)
+    else:
+        F = H.T @ objective.Qy
+        S, S_left = _cell_axes(F, np.eye(plant.p), eigenvalues, vectors)
+        pinning = (np.zeros((plant.n, 0)), np.zeros((plant.n, 0)), 0.0)
     return _Data(
         problem=problem,
         a=a,
@@ -171,7 +186,8 @@ def _data(problem: FOProblem, a: float, b: float) -> _Data:
         x_cap=x_max + (a * x_max + b * u_max) / (sigma - a),
         u_max=u_max,
         vertices=extreme_points(U),
-        pinning=_pinning(S_left @ F, plant.A),
+        pinning=pinning,
+        h=h,
     )
 
 
@@ -211,8 +227,11 @@ def _basis(data: _Data, key: tuple, L: NDArray[np.float64] | None) -> _Basis:
         n = A.shape[0]
         C = np.eye(n) if L is None else np.eye(n) + data.T @ L @ data.F
         Ug, sigma, Wt = np.linalg.svd(np.linalg.solve(A.T, C.T).T)
-        E = np.linalg.solve(A.T, (data.S_left @ data.F).T)
-        data.bases[key] = _Basis(key, sigma**2, (Ug * sigma).T, Wt @ E, Wt.T, C)
+        if data.h is None:
+            WE = Wt @ np.linalg.solve(A.T, (data.S_left @ data.F).T)
+        else:  # the pre/post-jump samplings: y does not move w
+            WE = np.zeros((n, 0))
+        data.bases[key] = _Basis(key, sigma**2, (Ug * sigma).T, WE, Wt.T, C)
     return data.bases[key]
 
 
@@ -736,7 +755,7 @@ def _cell(
     """
     u_c = solve_vi(data.K0, data.c + data.S @ center, data.problem.input_set)
     r_c = _column_sum(data.spread_K, half)
-    if _curvature_upper(data, u_c, center, r_c, half) < 0:
+    if _curvature_upper(data, u_c, center, r_c, half) < 0 or _beyond_h(data, u_c, center, half, r_c):
         return 0.0, u_c, data.T @ u_c, 0.0
     if isinstance(data.problem.input_set, Ball):
         *candidate, remainder, spread = _sphere_piece(data, center, half)
@@ -790,10 +809,12 @@ def _enclosed(
     third of the time)."""
     spread, u_top = _enclosure(data, u_c, r_c, cell)
     center, half = cell
-    corrected = min(data.t_K * r_c, spread + _column_sum(data.feedback_S, half))
-    x0 = data.T @ (u_c + data.inverse @ (data.S @ center))
-    pieces = [_piece(data, (_basis(data, (), -data.inverse), x0, corrected, u_top), cell, x_bound, duals)]
-    if plain:
+    pieces = []
+    if data.h is None:  # the feedback's correction is the measured sampling's (s = F z)
+        corrected = min(data.t_K * r_c, spread + _column_sum(data.feedback_S, half))
+        x0 = data.T @ (u_c + data.inverse @ (data.S @ center))
+        pieces.append(_piece(data, (_basis(data, (), -data.inverse), x0, corrected, u_top), cell, x_bound, duals))
+    if plain or data.h is not None:
         pieces.append(_piece(data, (_basis(data, ("ball",), None), data.T @ u_c, spread, u_top), cell, x_bound, duals))
     best = min(pieces, key=lambda item: item[0])
     return best[0], u_c, best[2], min(piece[3] for piece in pieces)
@@ -814,9 +835,13 @@ def _affine_piece(
     key, L, u_S = candidate
     center, half = cell
     u_top = min(float(np.linalg.norm(u_S)) + _column_sum(L @ data.S, half) + remainder, data.u_max)
-    x0 = data.T @ (u_S - L @ (data.S @ center))
     cut = _curvature_cut(data, L, u_S, cell, remainder)
-    result = _piece(data, (_basis(data, key, L), x0, spread, u_top), cell, x_bound, duals, cut)
+    if data.h is None:
+        basis, x0 = _basis(data, key, L), data.T @ (u_S - L @ (data.S @ center))
+    else:  # pre/post-jump: x = T u + z with u's move on the cell a spread, z free of it
+        basis, x0 = _basis(data, ("ball",), None), data.T @ u_S
+        spread += _column_sum(data.T @ L @ data.S, half)
+    result = _piece(data, (basis, x0, spread, u_top), cell, x_bound, duals, cut)
     return result[0], u_c, result[2], result[3]
 
 
@@ -867,6 +892,8 @@ def _piece(
     rows = _cell_rows(cell, cut)
     if rows is None:
         return 0.0, x0, x0, 0.0
+    if data.h is not None:  # pre/post-jump: the cell's box does not constrain y
+        rows = (np.zeros(0), np.zeros(0), np.zeros((0, 0)))
     a, b = data.a, data.b
     beta = a * spread + b * u_top
     x_top = x_bound + spread
@@ -942,6 +969,19 @@ def _pinned_bound(
     return value if value == -math.inf else math.sqrt(max(value, 0.0)) + delta
 
 
+def _beyond_h(
+    data: _Data, u_c: NDArray[np.float64], center: NDArray[np.float64], half: NDArray[np.float64], r_c: float
+) -> bool:
+    """Under the pre/post-jump samplings, whether no e = H_hat u with ||e|| <= h ||u|| reaches the cell: w =
+    Sigma W^T e (S^+ H^T Qy = Sigma W^T, W orthonormal), so ||e|| >= min ||Sigma^-1 w|| over the box, against
+    h max ||u|| (||u|| <= ||u_c|| + ||K0^-1/2|| r_c)."""
+    if data.h is None:
+        return False
+    nearest = np.maximum(np.abs(center) - half, 0.0) / np.linalg.norm(data.S_left @ data.F, axis=1)
+    u_top = min(float(np.linalg.norm(u_c)) + data.k_K * r_c, data.u_max)
+    return float(np.linalg.norm(nearest)) > data.h * u_top * (1 + 1e-12)
+
+
 def _curvature_upper(
     data: _Data, u_c: NDArray[np.float64], center: NDArray[np.float64], r_c: float, half: NDArray[np.float64]
 ) -> float:
@@ -960,9 +1000,12 @@ def _curvature_upper(
 
 
 def _root_half_widths(data: _Data, sigma: float) -> NDArray[np.float64]:
-    """|w_i| over every fixed point: w = S^+ F A^-1 (A z), ||z|| <= Z0, ||A z|| <= a (x_max + Z0) + b u_max."""
+    """|w_i| over every fixed point: w = S^+ F A^-1 (A z), ||z|| <= Z0, ||A z|| <= a (x_max + Z0) + b u_max (under
+    the pre/post-jump samplings w = S^+ H^T Qy e, ||e|| <= h u_max)."""
     plant = data.problem.plant
     a, b = data.a, data.b
+    if data.h is not None:
+        return np.linalg.norm(data.S_left @ data.F, axis=1) * data.h * data.u_max
     x_max = max_over_set(data.problem.input_set, data.T, np.zeros(plant.n))
     z_max = (a * x_max + b * data.u_max) / (sigma - a)
     image = a * (x_max + z_max) + b * data.u_max
@@ -999,11 +1042,11 @@ class BranchAndBound:
         If a < sigma_min(A) fails (no bound) or a VI solve fails.
     """
 
-    def __init__(self, problem: FOProblem, a: float, b: float) -> None:
+    def __init__(self, problem: FOProblem, a: float, b: float, h: float | None = None) -> None:
         sigma = float(np.linalg.svd(problem.plant.A, compute_uv=False)[-1])
         if a >= sigma:
             raise SolverError("measured bound: delta_A >= sigma_min(A), no bound")
-        self.data = _data(problem, a, b)
+        self.data = _data(problem, a, b, h)
         half = _root_half_widths(self.data, sigma)
         self.root_half = half
         self.moves = np.linalg.norm(self.data.spread_K, axis=0), np.linalg.norm(self.data.inverse @ self.data.S, axis=0)

@@ -1063,6 +1063,58 @@ def test_pre_jump_worst_case_with_a_large_delta_H_keeps_the_fixed_point_unique()
     assert sampled <= result.error <= result.upper.value
 
 
+def _box_vi_by_enumeration(K: np.ndarray, c: np.ndarray, box: Box) -> np.ndarray | None:
+    """The solution of VI(K u + c, box) by its KKT conditions on every pattern of lower / free / upper coordinates
+    (K need not be symmetric; None when no pattern holds)."""
+    m = c.shape[0]
+    for pattern in itertools.product((-1, 0, 1), repeat=m):
+        fixed = np.array(pattern) != 0
+        u = np.where(np.array(pattern) < 0, box.lower, box.upper).astype(float)
+        free = ~fixed
+        if free.any():
+            u[free] = np.linalg.solve(K[np.ix_(free, free)], -(c[free] + K[np.ix_(free, fixed)] @ u[fixed]))
+        g = K @ u + c
+        inside = np.all(u >= box.lower - 1e-9) and np.all(u <= box.upper + 1e-9)
+        signs = np.all(g[np.array(pattern) < 0] >= -1e-9) and np.all(g[np.array(pattern) > 0] <= 1e-9)
+        if inside and signs:
+            return u
+    return None
+
+
+def test_pre_jump_bound_by_branch_and_bound_where_the_norm_bounded_one_is_loose(make_random_problem) -> None:
+    """A random 3-input plant, box U, pre_jump with delta_H ten times the uniqueness scale: the norm-bounded
+    bound is above twice the worst error found; the branch-and-bound over s = H^T Qy H_hat u then takes its
+    place, at most twice the error and above it, and above a 3,000-point random search written out here (H_hat
+    uniform in its ball with sym K > 0, B_hat on its bound and A_hat zero or rank one on its bound along A's
+    weakest singular pair, the fixed point by enumerating the box's KKT patterns)."""
+    problem = make_random_problem(10, "box")
+    plant, H, Qu, Qy = problem.plant, problem.H, problem.objective.Qu, problem.objective.Qy
+    A, B = plant.A, plant.B
+    left, singular, right = np.linalg.svd(A)
+    a, b = 0.3 * singular[-1], 0.1 * float(np.linalg.norm(B))
+    h = 10 * float(np.linalg.eigvalsh(Qu + H.T @ Qy @ H)[0]) / float(np.linalg.norm(H.T @ Qy, 2))
+    result = worst_case(problem, a, b, h, sampling="pre_jump", verdict=False)
+    norm_bounded = error_upper_bound(problem, a, b, h, Sampling.PRE_JUMP).value
+    assert norm_bounded > 2 * result.error
+    assert "branch-and-bound over s = H^T Qy" in result.upper.method
+    assert result.error <= result.upper.value <= 2 * result.error * (1 + 1e-9)
+    rng = np.random.default_rng(1)
+    c = H.T @ Qy @ (plant.d - problem.objective.yhat)
+    sampled = 0.0
+    for _ in range(3000):
+        H_hat = rng.standard_normal(H.shape)
+        H_hat *= h * rng.random() ** (1 / H_hat.size) / np.linalg.norm(H_hat)
+        K = Qu + H.T @ Qy @ (H + H_hat)
+        if np.linalg.eigvalsh((K + K.T) / 2)[0] <= 0:
+            continue
+        u = _box_vi_by_enumeration(K, c, problem.input_set)
+        for sign, A_hat in itertools.product((1.0, -1.0), (0.0, a, -a)):
+            B_hat = sign * b * np.outer(left[:, -1], u / max(np.linalg.norm(u), 1e-300))
+            x = -np.linalg.solve(A + A_hat * np.outer(left[:, -1], right[-1]), (B + B_hat) @ u)
+            sampled = max(sampled, float(np.linalg.norm(x - problem.optimum.x)))
+    assert 0.9 * result.error < sampled <= result.upper.value
+
+
 def test_vi_on_polytopes_with_opposite_faces_against_the_vertex_inequalities() -> None:
     """VI(K u + c, U) on polytopes [I; -I; random rows] (m = 4, the corpus's kind: opposite faces u_i <= h_i,
     -u_i <= h_j), random K with sym K > 0: ``solve_vi``'s u lies in U and satisfies the VI at every vertex v of

@@ -361,7 +361,8 @@ def refined_upper_bound(
     any) resumed for at most :data:`REFINE_CELLS` more cells (not stopped where it stalls: the bound is known to
     be loose); under the pre/post-jump samplings the branch-and-bound over s = H^T Qy e
     (:class:`~hfo_analysis.worstcase_measured.BranchAndBound` with delta_H) for at most
-    CELL_BUDGET + REFINE_CELLS cells, kept where smaller. The search is dropped from the result."""
+    CELL_BUDGET + REFINE_CELLS cells, kept where smaller (not where a VI solve of a cell fails). The search is
+    dropped from the result."""
     target = REFINE_RATIO * error
     search = upper.search
     if upper.value <= target:
@@ -371,7 +372,10 @@ def refined_upper_bound(
         return replace(upper, value=searched.value, method=_branch_and_bound_method(searched.cells), search=None)
     if sampling is Sampling.MEASURED:
         return upper
-    searched = BranchAndBound(problem, *bounds).run(target, CELL_BUDGET + REFINE_CELLS, stall=False)
+    try:
+        searched = BranchAndBound(problem, *bounds).run(target, CELL_BUDGET + REFINE_CELLS, stall=False)
+    except SolverError:  # a VI solve of a cell failed: the norm-bounded bound stands
+        return upper
     if searched.value >= upper.value:
         return upper
     method = _branch_and_bound_method(searched.cells, sampling)

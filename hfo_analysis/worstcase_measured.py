@@ -585,6 +585,10 @@ def _dual_of(
     return _Dual(basis, basis.US @ q, alpha * (basis.US @ x0), float(q @ q), kappa, slope, low, center, half, image)
 
 
+#: A dual without slabs (:func:`_cell_rows`' format): the pinned bound's, and the pre/post-jump samplings'.
+NO_ROWS = (np.zeros(0), np.zeros(0), np.zeros((0, 0)))
+
+
 def _cell_rows(
     cell: tuple[NDArray[np.float64], NDArray[np.float64]], cut: tuple[NDArray[np.float64], float] | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None:
@@ -893,7 +897,7 @@ def _piece(
     if rows is None:
         return 0.0, x0, x0, 0.0
     if data.h is not None:  # pre/post-jump: the cell's box does not constrain y
-        rows = (np.zeros(0), np.zeros(0), np.zeros((0, 0)))
+        rows = NO_ROWS
     a, b = data.a, data.b
     beta = a * spread + b * u_top
     x_top = x_bound + spread
@@ -960,12 +964,10 @@ def _pinned_bound(
     nearest = float(np.linalg.norm(np.maximum(np.abs(center) - half, 0.0)))  # min ||w|| over the box
     pinned = max(float(np.linalg.norm(pinverse @ center)) - _column_sum(pinverse, half), nearest / norm_E, 0.0)
     shift = image @ center
-    empty = np.zeros(0)
     starts, solved, role = duals
-    rows = (empty, empty, np.zeros((0, 0)))
     warm = starts.get((sub.key, role))
     offsets = (delta, pinned)
-    value, _, solved[sub.key, role] = _solve_forms(sub, q + shift, x0 + shift, bounds, rows, offsets, warm, role)
+    value, _, solved[sub.key, role] = _solve_forms(sub, q + shift, x0 + shift, bounds, NO_ROWS, offsets, warm, role)
     return value if value == -math.inf else math.sqrt(max(value, 0.0)) + delta
 
 

@@ -14,6 +14,9 @@ a = 0.3 sigma_min(A), b = 0.1 ||B||_F, h = 0.3 lambda_min(K0) / ||H^T Qy||, unde
   as constraints, objective the fixed point of :func:`fixed_point_error`, from the best of a random search
   on the norm spheres (n <= 12; larger plants get the random search only). Target: the worst case is
   within 1 % of it (error >= 0.99 x baseline).
+* ``pre_jump`` with delta_H ten times that h on a swing network, a heat grid and a random plant (16-20
+  states), where sym K > 0 binds and the branch-and-bound over s = H^T Qy H_hat u replaces a loose
+  norm-bounded bound.
 * the certified diameter bracket lower <= d_U <= upper of the corpus's polytopes and of random ones
   (exact vertex enumeration where the m-subsets of faces are few, LP widths with exact dual certificates
   otherwise), against the float vertex enumeration where it exists.
@@ -35,6 +38,7 @@ TARGET_SECONDS_50 = 30.0
 RANDOM_SAMPLES = 300
 SLSQP_STATES = 12
 SAMPLINGS = ("pre_jump", "measured")
+LARGE_H = 10.0  # delta_H of the second table, in units of bench_bounds' h
 VERDICTS = {True: "yes", False: "no", None: "?"}
 
 
@@ -103,14 +107,16 @@ def bench_bounds(problem) -> tuple[float, float, float]:
     return a, 0.1 * float(np.linalg.norm(plant.B)), h
 
 
-def worst_case_rows(problems) -> list[dict[str, Any]]:
+def worst_case_rows(problems, samplings=SAMPLINGS, h_scale: float = 1.0) -> list[dict[str, Any]]:
+    """One row per problem and sampling at :func:`bench_bounds`, delta_H scaled by ``h_scale``."""
     from hfo_analysis.worstcase import worst_case
 
     rows = []
     for problem in problems:
         plant = problem.plant
-        bounds = bench_bounds(problem)
-        for sampling in SAMPLINGS:
+        a, b, h = bench_bounds(problem)
+        bounds = (a, b, h * h_scale)
+        for sampling in samplings:
             seconds, result = timed(
                 lambda problem=problem, bounds=bounds, sampling=sampling: worst_case(
                     problem, *bounds, sampling=sampling
@@ -182,6 +188,25 @@ def diameter_rows(problems) -> list[dict[str, Any]]:
     return rows
 
 
+def table_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """The rows of a worst-case table (the header is the caller's)."""
+    lines = []
+    for row in rows:
+        ratio = "-" if row["ratio"] is None else f"{row['ratio']:.3f}"
+        kind = "" if row["slsqp"] else " (random only)"
+        certified = row.get("error_upper_certified_value")
+        proof = (
+            "yes" if row.get("error_upper_certified") else "no" + ("" if certified is None else f" ({certified:.6g})")
+        )
+        lines.append(
+            f"| {row['problem']} | {row['n']} | {row['m']} | {row['U']} | {row['sampling']} | {row['error']:.6g} "
+            f"| {row['error_upper']:.6g} | {proof} | {ratio} | {row['baseline_best']:.6g}{kind} "
+            f"| {row['random_best']:.6g} | {'yes' if row['within_1_percent'] else 'NO'} | {VERDICTS[row['converges']]} "
+            f"| {row['seconds']:.2f} |"
+        )
+    return lines
+
+
 def markdown(report: dict[str, Any]) -> list[str]:
     lines = [
         "# Benchmark: worst-case perturbations on a corpus",
@@ -202,19 +227,7 @@ def markdown(report: dict[str, Any]) -> list[str]:
         "| converges | time [s] |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for row in report["rows"]:
-        ratio = "-" if row["ratio"] is None else f"{row['ratio']:.3f}"
-        kind = "" if row["slsqp"] else " (random only)"
-        certified = row.get("error_upper_certified_value")
-        proof = (
-            "yes" if row.get("error_upper_certified") else "no" + ("" if certified is None else f" ({certified:.6g})")
-        )
-        lines.append(
-            f"| {row['problem']} | {row['n']} | {row['m']} | {row['U']} | {row['sampling']} | {row['error']:.6g} "
-            f"| {row['error_upper']:.6g} | {proof} | {ratio} | {row['baseline_best']:.6g}{kind} "
-            f"| {row['random_best']:.6g} | {'yes' if row['within_1_percent'] else 'NO'} | {VERDICTS[row['converges']]} "
-            f"| {row['seconds']:.2f} |"
-        )
+    lines += table_lines(report["rows"])
     loose = [row for row in report["rows"] if row["ratio"] is not None and row["ratio"] > 2]
     lines += [
         "",
@@ -228,6 +241,19 @@ def markdown(report: dict[str, Any]) -> list[str]:
         "a remainder sized by the multiplier's range over the cell; on small cells a second dual frees lambda from",
         "the directions the box pins. The search ends with the full-matrix NLP that keeps sym K > 0",
         "(`worstcase_unique`: under `measured`, and under `pre_jump` when delta_H > 0).",
+        "",
+        f"## delta_H {LARGE_H:g} times the uniqueness scale (`pre_jump`)",
+        "",
+        f"The same a and b, h = {LARGE_H:g} x 0.3 lambda_min(K0) / ||H^T Qy||: sym K > 0 now binds. Where the",
+        "norm-bounded bound stays above twice the error found, the branch-and-bound over s = H^T Qy H_hat u",
+        "(`worstcase_measured` with delta_H: cells beyond ||H_hat u|| <= delta_H ||u|| pruned) takes its place,",
+        "refined until upper/error <= 2 or 400 cells; it is a floating-point ESTIMATE, the certified norm-bounded",
+        "bound is given in brackets.",
+        "",
+        "| plant | n | m | U | sampling | error | upper | certified | upper/error | baseline | random | within 1 % "
+        "| converges | time [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        *table_lines(report["large_h_rows"]),
         "",
         "## Certified polytope diameter d_U",
         "",
@@ -252,7 +278,7 @@ def markdown(report: dict[str, Any]) -> list[str]:
 
 def main() -> None:
     single_blas_thread(__file__)
-    from corpus import block_cascade, corpus, full_triangle, heat_grid, swing_network
+    from corpus import block_cascade, corpus, full_triangle, heat_grid, random_plant, swing_network
 
     from hfo_analysis import load_problem
 
@@ -267,11 +293,17 @@ def main() -> None:
         swing_network(14, 3, 22, "polytope"),
         full_triangle(50),
     ]
+    large_h = [
+        swing_network(10, 3, 21, "box"),
+        heat_grid(4, "polytope", seed=22),
+        random_plant(23, 16, 3, 4, "polytope"),
+    ]
     report = {
         "machine": machine(),
         "target_seconds": TARGET_SECONDS,
         "target_seconds_n50": TARGET_SECONDS_50,
         "rows": worst_case_rows(problems),
+        "large_h_rows": worst_case_rows(large_h, ("pre_jump",), LARGE_H),
         "diameters": diameter_rows(problems),
         "load": os.getloadavg(),
     }

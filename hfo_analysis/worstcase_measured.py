@@ -1,4 +1,4 @@
-"""Upper bound of the worst asymptotic error under the ``measured`` sampling: a branch-and-bound over s = F z.
+"""Upper bound of the worst asymptotic error: a branch-and-bound over s = F z (measured) or H^T Qy e (pre/post-jump).
 
 The reduction (Section V-B, ``measured``)
     With T = -A^-1 B, K0 = Qu + H^T Qy H, F = H^T Qy Psi and c = H^T Qy (d - yhat), a fixed point
@@ -1035,8 +1035,9 @@ def _split_axis(
 
 
 class BranchAndBound:
-    """The best-first branch-and-bound over s = F z (module notes), resumable: :meth:`run` splits cells until
-    the bound is at most a target, a cell budget is spent or the bound stalls; :attr:`value` is the bound.
+    """The best-first branch-and-bound over s = F z (module notes; with ``h`` = delta_H over s = H^T Qy e, the
+    pre/post-jump samplings), resumable: :meth:`run` splits cells until the bound is at most a target, a cell
+    budget is spent or the bound stalls; :attr:`value` is the bound.
 
     Raises
     ------

@@ -979,7 +979,9 @@ def _beyond_h(
     h max ||u|| (||u|| <= ||u_c|| + ||K0^-1/2|| r_c)."""
     if data.h is None:
         return False
-    nearest = np.maximum(np.abs(center) - half, 0.0) / np.linalg.norm(data.S_left @ data.F, axis=1)
+    scale = np.linalg.norm(data.S_left @ data.F, axis=1)  # Sigma (no axis when H^T Qy = 0: the cell is a point)
+    outside = np.maximum(np.abs(center) - half, 0.0)
+    nearest = np.divide(outside, scale, out=np.zeros_like(outside), where=scale > 0)
     u_top = min(float(np.linalg.norm(u_c)) + data.k_K * r_c, data.u_max)
     return float(np.linalg.norm(nearest)) > data.h * u_top * (1 + 1e-12)
 

@@ -126,6 +126,7 @@ class _Data:
     u_max: float  # max ||u|| over U
     vertices: NDArray[np.float64] | None
     pinning: tuple[NDArray[np.float64], NDArray[np.float64], float]  # (N, E^+, ||E||): w = E y (:func:`_pinning`)
+    gains: NDArray[np.float64]  # ||(S^+ F)_i||: how far w_i moves per unit of z (of e, pre/post-jump)
     bases: dict[tuple, _Basis] = field(default_factory=dict)
     pinned: dict[tuple, tuple[_Basis, NDArray[np.float64]] | None] = field(default_factory=dict)
     h: float | None = None  # delta_H under the pre/post-jump samplings (s = H^T Qy e, :func:`_data`), else None
@@ -187,6 +188,7 @@ def _data(problem: FOProblem, a: float, b: float, h: float | None = None) -> _Da
         u_max=u_max,
         vertices=extreme_points(U),
         pinning=pinning,
+        gains=np.linalg.norm(S_left @ F, axis=1),
         h=h,
     )
 
@@ -766,20 +768,16 @@ def _cell(
         sphere = _affine_piece(data, tuple(candidate), (center, half), x_bound, duals, u_c, remainder, spread)
         if spread == 0:
             return sphere
-        enclosed = _enclosed(data, u_c, r_c, (center, half), x_bound, duals, plain=False)
-        best = min(sphere, enclosed, key=lambda item: item[0])
-        return best[0], u_c, best[2], min(sphere[3], enclosed[3])
+        return _tighter(u_c, sphere, _enclosed(data, u_c, r_c, (center, half), x_bound, duals, plain=False))
     candidates = _active_sets(data, u_c, center, half, r_c)
     if candidates is not None and len(candidates) == 1:
         piece = _affine_piece(data, candidates[0], (center, half), x_bound, duals, u_c)
         if piece[0] < ceiling:
             return piece
-        enclosed = _enclosed(data, u_c, r_c, (center, half), x_bound, duals)
-        best = min(piece, enclosed, key=lambda item: item[0])
-        return best[0], u_c, best[2], min(piece[3], enclosed[3])
+        return _tighter(u_c, piece, _enclosed(data, u_c, r_c, (center, half), x_bound, duals))
     ball = _enclosed(data, u_c, r_c, (center, half), x_bound, duals)
     if candidates is None:
-        return ball[0], u_c, ball[2], ball[3]
+        return ball
     if not candidates:
         return 0.0, u_c, data.T @ u_c, 0.0
     best, x_top = (-math.inf, u_c, data.T @ u_c, 0.0), 0.0
@@ -788,8 +786,17 @@ def _cell(
         x_top = max(x_top, result[3])
         best = max(best, result, key=lambda item: item[0])
         if best[0] >= ball[0]:  # the enclosure's bound is the smaller one
-            return ball[0], u_c, ball[2], ball[3]
+            return ball
     return best[0], u_c, best[2], min(x_top, ball[3])
+
+
+def _tighter(
+    u_c: NDArray[np.float64], *results: tuple[float, NDArray[np.float64], NDArray[np.float64], float]
+) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
+    """The cell's result from several bounds of the same fixed points (each (bound, _, x, bound of ||x||)): the
+    smallest bound with its maximiser x, and the smallest bound of ||x||."""
+    best = min(results, key=lambda item: item[0])
+    return best[0], u_c, best[2], min(result[3] for result in results)
 
 
 def _enclosed(
@@ -820,8 +827,7 @@ def _enclosed(
         pieces.append(_piece(data, (_basis(data, (), -data.inverse), x0, corrected, u_top), cell, x_bound, duals))
     if plain or data.h is not None:
         pieces.append(_piece(data, (_basis(data, ("ball",), None), data.T @ u_c, spread, u_top), cell, x_bound, duals))
-    best = min(pieces, key=lambda item: item[0])
-    return best[0], u_c, best[2], min(piece[3] for piece in pieces)
+    return _tighter(u_c, *pieces)
 
 
 def _affine_piece(
@@ -979,9 +985,8 @@ def _beyond_h(
     h max ||u|| (||u|| <= ||u_c|| + ||K0^-1/2|| r_c)."""
     if data.h is None:
         return False
-    scale = np.linalg.norm(data.S_left @ data.F, axis=1)  # Sigma (no axis when H^T Qy = 0: the cell is a point)
-    outside = np.maximum(np.abs(center) - half, 0.0)
-    nearest = np.divide(outside, scale, out=np.zeros_like(outside), where=scale > 0)
+    outside = np.maximum(np.abs(center) - half, 0.0)  # no axis when H^T Qy = 0: the cell is a point
+    nearest = np.divide(outside, data.gains, out=np.zeros_like(outside), where=data.gains > 0)
     u_top = min(float(np.linalg.norm(u_c)) + data.k_K * r_c, data.u_max)
     return float(np.linalg.norm(nearest)) > data.h * u_top * (1 + 1e-12)
 
@@ -1009,13 +1014,13 @@ def _root_half_widths(data: _Data, sigma: float) -> NDArray[np.float64]:
     plant = data.problem.plant
     a, b = data.a, data.b
     if data.h is not None:
-        return np.linalg.norm(data.S_left @ data.F, axis=1) * data.h * data.u_max
+        return data.gains * data.h * data.u_max
     x_max = max_over_set(data.problem.input_set, data.T, np.zeros(plant.n))
     z_max = (a * x_max + b * data.u_max) / (sigma - a)
     image = a * (x_max + z_max) + b * data.u_max
     F_w = data.S_left @ data.F
     through_A = np.linalg.norm(np.linalg.solve(plant.A.T, F_w.T), axis=0) * image
-    return np.minimum(through_A, np.linalg.norm(F_w, axis=1) * z_max)
+    return np.minimum(through_A, data.gains * z_max)
 
 
 def _split_axis(

@@ -3,6 +3,14 @@ and seeded random stable problems."""
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread per test worker: the matrices are small, and pytest-xdist already runs one worker per
+# core, so more threads only contend (the suite takes about twice as long). Set before numpy loads; the
+# workers inherit it. A value the user exported is kept.
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
 from collections.abc import Callable
 from pathlib import Path
 

@@ -39,6 +39,7 @@ from fractions import Fraction
 import flint
 import numpy as np
 import scipy.linalg
+import scipy.sparse.linalg
 from numpy.typing import NDArray
 
 from .errors import CertificationError
@@ -136,6 +137,11 @@ LONG_LEVELS = 48
 DIRECT_ENCLOSURE_STATES = 60
 SQUARING_LOSS = 100.0
 
+#: Where the weighted norm lies below the grid bound's target, its step may be as long as keeps the chord
+#: bound's excess below this share of the headroom (target - norm) instead of the fixed slack: on a slow,
+#: oscillating tail (a lightly damped network), the steps then grow with the headroom.
+GRID_HEADROOM_SHARE = 0.5
+
 #: Largest number of matrix products of one grid bound.
 GRID_STEPS = 5000
 
@@ -148,6 +154,11 @@ GRID_PACE_MARGIN = 1.5
 #: Plants up to this many states take :class:`ExponentialSamples` in batches of SAMPLE_BATCH, with
 #: batched exact norms.
 SAMPLE_BATCH_STATES = 40
+
+#: Above SAMPLE_BATCH_STATES, :class:`ExponentialSamples` evaluates e^{At} in A's real modal form when its
+#: basis has at most this condition number (the norms' relative error is about its product with the
+#: roundoff): each sample costs matrix-vector products instead of a matrix product.
+MODAL_CONDITION = 1e6
 
 #: Samples added at once by a small plant's :class:`ExponentialSamples`.
 SAMPLE_BATCH = 64
@@ -1157,7 +1168,8 @@ class ExponentialSamples:
         self._level = self.max_steps if level is None else int(level)
         self._growth = SAMPLE_TAIL_FACTOR if level is None else 2
         self._limit = 2 * self.max_steps if level is None else self.max_steps
-        self._propagator = scipy.linalg.expm(self.A * self.step)
+        self._modal = RealModalForm.of(self.A) if self.A.shape[0] > SAMPLE_BATCH_STATES else None
+        self._propagator = scipy.linalg.expm(self.A * self.step) if self._modal is None else None
         self._current = np.eye(self.A.shape[0])
         self._vector = np.random.default_rng(0).normal(size=self.A.shape[0])
         self._spacing, self._left = self.step, self._level
@@ -1172,8 +1184,16 @@ class ExponentialSamples:
             return False
         if self._left == 0:
             self._spacing *= self._growth
-            self._propagator = np.linalg.matrix_power(self._propagator, self._growth)
+            if self._propagator is not None:
+                self._propagator = np.linalg.matrix_power(self._propagator, self._growth)
             self._left = self._level
+        if self._modal is not None:
+            operator = self._modal.exponential(self.times[-1] + self._spacing)
+            value, self._vector = power_norm_estimate(operator, self._vector)
+            self.norms.append(value)
+            self.times.append(self.times[-1] + self._spacing)
+            self._left -= 1
+            return True
         if self.A.shape[0] > SAMPLE_BATCH_STATES:
             self._current = self._propagator @ self._current
             value, self._vector = power_norm_estimate(self._current, self._vector)
@@ -1246,6 +1266,61 @@ class ExponentialSamples:
         return best, where, math.inf
 
 
+@dataclass(frozen=True)
+class RealModalForm:
+    """A = V C V^{-1} with C real block diagonal: a real eigenvalue a is a 1 x 1 block, a pair a +- i b (b > 0,
+    eigenvector p + i q, columns p and q of V) the block [[a, b], [-b, a]], so that
+    e^{At} = V e^{Ct} V^{-1} with e^{Ct} = e^{at} [[cos bt, sin bt], [-sin bt, cos bt]] on each pair.
+
+    Only for estimates (the samples of :class:`ExponentialSamples`): the eigenvectors are floating-point,
+    accurate where V is well conditioned (:meth:`of` declines it otherwise).
+    """
+
+    basis: NDArray[np.float64]
+    inverse: NDArray[np.float64]
+    rates: NDArray[np.float64]  # a of every coordinate
+    firsts: NDArray[np.intp]  # the first coordinate of each pair; the second follows it
+    frequencies: NDArray[np.float64]  # b of each pair
+
+    @classmethod
+    def of(cls, A: NDArray[np.float64]) -> RealModalForm | None:
+        """The real modal form of A, or None if A is not diagonalisable with a basis of condition number at
+        most :data:`MODAL_CONDITION` (numpy eig, which returns a conjugate pair as adjacent columns)."""
+        eigenvalues, vectors = np.linalg.eig(A)
+        if not np.all(np.isfinite(vectors)):
+            return None
+        real, upper = np.flatnonzero(eigenvalues.imag == 0), np.flatnonzero(eigenvalues.imag > 0)
+        if real.size + 2 * upper.size != A.shape[0]:
+            return None
+        pairs = vectors[:, upper]
+        basis = np.hstack([vectors[:, real].real, np.stack([pairs.real, pairs.imag], axis=2).reshape(A.shape[0], -1)])
+        if not np.linalg.cond(basis) <= MODAL_CONDITION:
+            return None
+        firsts = real.size + 2 * np.arange(upper.size)
+        rates = np.concatenate([eigenvalues[real].real, np.repeat(eigenvalues[upper].real, 2)])
+        return cls(basis, np.linalg.inv(basis), rates, firsts, eigenvalues[upper].imag)
+
+    def exponential(self, time: float) -> scipy.sparse.linalg.LinearOperator:
+        """e^{A t} as an operator: V (e^{Ct} (V^{-1} v)), and its transpose, in O(n^2) per product."""
+        decay = np.exp(self.rates * time)
+        cosine, sine = np.cos(self.frequencies * time), np.sin(self.frequencies * time)
+
+        def block(z: NDArray[np.float64], sign: float) -> NDArray[np.float64]:
+            """e^{Ct} z (sign 1) or e^{Ct}^T z (sign -1)."""
+            first, second = z[self.firsts], z[self.firsts + 1]
+            rotated = z.copy()
+            rotated[self.firsts] = cosine * first + sign * sine * second
+            rotated[self.firsts + 1] = cosine * second - sign * sine * first
+            return decay * rotated
+
+        return scipy.sparse.linalg.LinearOperator(
+            self.basis.shape,
+            matvec=lambda v: self.basis @ block(self.inverse @ np.ravel(v), 1.0),
+            rmatvec=lambda w: self.inverse.T @ block(self.basis.T @ np.ravel(w), -1.0),
+            dtype=float,
+        )
+
+
 def _batched_norms(stacked: NDArray[np.float64]) -> NDArray[np.float64]:
     """||X_k||_2 of a stack of square matrices: the square root of the largest eigenvalue of the Gram
     matrix X_k^T X_k (LAPACK syevd, batched; about 25 % faster than a batched SVD at 30 states, and
@@ -1308,24 +1383,31 @@ def _grid_bound(
     return ExponentialBound(M, float(rate), certified, method, None, math.nan, math.nan, float(rate), exhausted_at)
 
 
+def _shift_square(A: NDArray[np.float64], rate: float, norm_shift: float) -> tuple[NDArray[np.float64], float]:
+    """A float S and a float e >= ||S - (A + rate I)^2||_2, given ``norm_shift`` >= ||A + rate I||: S = fl(F F)
+    with F = fl(A + rate I), whose diagonal error D satisfies ||D|| <= u max |F_ii| (|fl(x) - x| <= u |x|), so
+    ||F^2 - (A + rate I)^2|| <= (2 ||A + rate I|| + ||D||) ||D||, plus the product's rounding
+    (:func:`product_error`)."""
+    shift = A + rate * np.eye(A.shape[0])
+    diagonal = UNIT_ROUNDOFF * float(np.max(np.abs(np.diag(shift)))) * SAFETY
+    square = shift @ shift
+    return square, (product_error(shift, shift) + (2 * norm_shift + diagonal) * diagonal) * SAFETY
+
+
 def _second_derivative_bound(
-    shift: NDArray[np.float64],
+    square: NDArray[np.float64],
+    square_error: float,
     norm_shift: float,
-    rate: float,
     current: NDArray[np.float64],
     weight: float,
     drift: float,
 ) -> float:
     """A float >= ||(A + rate I)^2 X|| for the weighted product X = e^{(A + rate I) t} (the true one),
-    given its computed ``current`` (X ~ weight current, within ``drift``), ``shift`` = fl(A + rate I)
-    and ``norm_shift`` >= ||A + rate I||: the products' rounding bounded by :func:`product_error`,
-    fl(A + rate I)'s by u rate per diagonal entry."""
-    first = shift @ current
-    second = shift @ first
-    norm_fl = norm_shift + UNIT_ROUNDOFF * rate
-    computed = frobenius_upper(second) + product_error(shift, first) + norm_fl * product_error(shift, current)
-    shift_error = (norm_shift + norm_fl) * UNIT_ROUNDOFF * rate * frobenius_upper(current)
-    return ((computed + shift_error) * weight + norm_shift**2 * drift) * SAFETY
+    given its computed ``current`` (X ~ weight current, within ``drift``), ``square`` within ``square_error``
+    of (A + rate I)^2 (:func:`_shift_square`) and ``norm_shift`` >= ||A + rate I||: one product, its
+    rounding bounded by :func:`product_error`."""
+    computed = frobenius_upper(square @ current) + product_error(square, current)
+    return ((computed + square_error * frobenius_upper(current)) * weight + norm_shift**2 * drift) * SAFETY
 
 
 def _step_sups(sups: list[float], peak: float, units: int, levels: int) -> list[float]:
@@ -1431,26 +1513,39 @@ def grid_exponential_bound(
     direct, checked = n <= DIRECT_ENCLOSURE_STATES, set[int]()
     levels, loss = (LONG_LEVELS, SQUARING_LOSS * max(error, UNIT_ROUNDOFF)) if direct else (LADDER_LEVELS, math.inf)
     target = max(1.0, (estimate or 1.0) * (1 + GRID_TARGET_SLACK * tolerance))
-    shift = A + rate * np.eye(n)
     norm_shift = (spectral_norm_bound(A, norm_estimate(A, start)[0]) + rate) * SAFETY
+    square, square_error = _shift_square(A, rate, norm_shift)
     current, vector, checkpoint = np.eye(n), start, 0.0
     here, peak, units, errors, tight, weight, drift = 1.0, 1.0, 0, 0.0, 0, 1.0, 0.0
     for steps in range(1, max_steps + 1):
-        curvature = _second_derivative_bound(shift, norm_shift, rate, current, weight, drift)
+        curvature = _second_derivative_bound(square, square_error, norm_shift, current, weight, drift)
         known = _step_sups(sups, peak, units, min(levels, max(LADDER_LEVELS, units.bit_length())))
         excesses = [(2**j * h) ** 2 / 8 * sup * curvature * SAFETY for j, sup in enumerate(known)]
-        level = _grid_level(here, known, excesses, target, GRID_TARGET_SLACK * tolerance * target)
-        previous, coarse = here, here * known[level]  # coarse: a bound of the step's interval
-        covered = max(peak, coarse)  # a bound up to the next point
-        F, delta = _ladder_step(ladder, checked, level, A, h, loss)
-        local = delta * frobenius_upper(current) + product_error(F, current)
-        current = F @ current
-        units += 2**level
-        weight = _times_exp(1.0, rate * units * h) * SAFETY
-        errors += weight * local * SAFETY
-        drift = covered * errors * SAFETY  # every error propagated over a time already bounded by covered
-        here, vector, verified = _weighted_norm_bound(current, vector, weight, drift, target / sups[0])
-        tight += verified
+        slack = GRID_TARGET_SLACK * tolerance * target
+        fine = _grid_level(here, known, excesses, target, slack)
+        # below the peak the chord's excess may take a share of the headroom; a step whose bound would then
+        # exceed the target is taken again at the fine level
+        level = _grid_level(here, known, excesses, target, max(slack, GRID_HEADROOM_SHARE * (target - here)))
+        previous = here
+        while True:
+            coarse = here * known[level]  # a bound of the step's interval
+            covered = max(peak, coarse)  # a bound up to the next point
+            F, delta = _ladder_step(ladder, checked, level, A, h, loss)
+            local = delta * frobenius_upper(current) + product_error(F, current)
+            step_units = units + 2**level
+            step_weight = _times_exp(1.0, rate * step_units * h) * SAFETY
+            step_errors = errors + step_weight * local * SAFETY
+            step_drift = covered * step_errors * SAFETY  # every error propagated over a time bounded by covered
+            product = F @ current
+            next_here, next_vector, verified = _weighted_norm_bound(
+                product, vector, step_weight, step_drift, target / sups[0]
+            )
+            tight += verified
+            if level == fine or max(previous, next_here) + excesses[level] <= target:
+                break
+            level = fine
+        current, units, weight, errors, drift = product, step_units, step_weight, step_errors, step_drift
+        here, vector = next_here, next_vector
         if not math.isfinite(here):
             return failed("a bound is not finite")
         if settling is not None and steps % GRID_PACE_STEPS == 0:

@@ -946,7 +946,7 @@ def design_prefeedback(
     >>> from hfo_analysis import load_problem
     >>> design = design_prefeedback(load_problem("problems/paper_section6.toml"), 1.0)
     >>> design.achieved, round(design.r, 2), design.family  # Section VI: eta = 1 is out of reach
-    (False, 38.65, 'lyapunov+nlp+local+bfgs')
+    (False, 38.62, 'lyapunov+nlp+local+bfgs')
     """
     eta = _validate_eta(eta)
     if method not in DESIGN_METHODS:

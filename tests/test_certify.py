@@ -13,6 +13,8 @@ import scipy.linalg
 from hfo_analysis.certify import (
     ExponentialSamples,
     LyapunovSDP,
+    RealModalForm,
+    _shift_square,
     arb_eigenvalue_lower,
     arb_matrix,
     arb_norm_upper,
@@ -434,12 +436,12 @@ def test_settling_time_is_the_first_sample_time_at_or_below_one() -> None:
 
 
 def test_grid_bound_gives_up_early_on_a_tail_out_of_reach() -> None:
-    """At rho' = 0.99 rho of lightly damped oscillators the tail needs far more than 3000 products: with
+    """At rho' = 0.997 rho of lightly damped oscillators the tail needs far more than 3000 products: with
     the sampled settling time the bound stops at its second pace check, and the time it predicts to
     reach lies within a factor 2 of where the full run of its 3000 products does end."""
     A = _oscillators(4, 0.01)
     rho = float(-np.max(np.linalg.eigvals(A).real))
-    rate = 0.99 * rho
+    rate = 0.997 * rho
     samples = ExponentialSamples(A, 0.05)
     settling = samples.settling_time(rate)
     times, weighted = samples.weighted(rate)
@@ -449,6 +451,76 @@ def test_grid_bound_gives_up_early_on_a_tail_out_of_reach() -> None:
     assert not full.certified and not early.certified and "out of reach" in early.method
     assert math.isfinite(full.exhausted_at) and settling > full.exhausted_at
     assert 0.5 * full.exhausted_at <= early.exhausted_at <= 2.0 * full.exhausted_at
+
+
+def test_grid_steps_grow_with_the_headroom_on_a_slow_oscillating_tail() -> None:
+    """At rho' = 0.99 rho of four lightly damped oscillators the weighted norm oscillates for t ~ 2000 below its
+    early peak: the chord bound's steps take a share of the headroom, so the bound certifies within the
+    default 5000 products (the fixed slack alone needs more), and lies above the exact norms of a dense grid
+    (SVD, 50,000 points), within 1 %."""
+    A = _oscillators(4, 0.01)
+    rate = 0.99 * float(-np.max(np.linalg.eigvals(A).real))
+    samples = ExponentialSamples(A, 0.05)
+    times, weighted = samples.weighted(rate)
+    bound = grid_exponential_bound(A, rate, estimate=float(np.max(weighted[times <= samples.settling_time(rate)])))
+    assert bound.certified
+    dense = _sampled_sup(A, rate, t_max=2500.0, points=50001)
+    assert dense <= bound.M <= 1.01 * dense
+
+
+def test_real_modal_form_reproduces_the_matrix_exponential() -> None:
+    """e^{At} v and e^{At}^T v of the real modal form against scipy's expm, for a random A with real
+    eigenvalues and complex pairs (50 states), at times from 0 to 20."""
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(50, 50)) / 7 - 1.5 * np.eye(50)
+    eigenvalues = np.linalg.eigvals(A)
+    assert np.any(eigenvalues.imag != 0) and np.any(eigenvalues.imag == 0)
+    modal = RealModalForm.of(A)
+    assert modal is not None
+    v = rng.normal(size=50)
+    for t in (0.0, 0.3, 2.0, 20.0):
+        E = scipy.linalg.expm(A * t)
+        operator = modal.exponential(t)
+        assert np.linalg.norm(operator @ v - E @ v) <= 1e-11 * np.linalg.norm(E) * np.linalg.norm(v)
+        assert np.linalg.norm(operator.T @ v - E.T @ v) <= 1e-11 * np.linalg.norm(E) * np.linalg.norm(v)
+
+
+def test_real_modal_form_declines_a_defective_matrix() -> None:
+    """A Jordan block has no eigenvector basis: the samples keep their matrix products."""
+    A = -np.eye(45) + np.diag(np.ones(44), 1)
+    assert RealModalForm.of(A) is None
+
+
+def test_modal_samples_agree_with_exact_norms() -> None:
+    """Above SAMPLE_BATCH_STATES the samples of ||e^{At}|| of a diagonalisable A come from its modal form;
+    against exact norms of powers of one scipy expm (SVD) at the same times: lower bounds up to rounding
+    (power iteration), with the same peak within 1e-4."""
+    A = _oscillators(25, 0.05)
+    assert RealModalForm.of(A) is not None
+    samples = ExponentialSamples(A, 0.05)
+    samples.peak(0.5 * float(-np.max(np.linalg.eigvals(A).real)))
+    step, power = scipy.linalg.expm(A * 0.05), np.eye(50)
+    exact = [1.0]
+    for _ in samples.times[1:]:
+        power = step @ power
+        exact.append(float(np.linalg.norm(power, 2)))
+    sampled, exact = np.array(samples.norms), np.array(exact)
+    assert sampled.size > 100 and np.all(sampled <= exact * (1 + 1e-9))
+    assert sampled.max() >= (1 - 1e-4) * exact.max()
+
+
+def test_shift_square_error_bound_holds_for_a_large_diagonal() -> None:
+    """fl((A + rate I)^2) against the exact square in rationals, where the diagonal entries are large next to
+    the rate (the rounding of a_ii + rate is then far above u rate)."""
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(6, 6)) - 1e3 * np.diag(rng.uniform(1, 2, size=6))
+    rate = 0.0470075
+    norm_shift = (np.linalg.norm(A, 2) + rate) * (1 + 1e-12)
+    square, error = _shift_square(A, rate, norm_shift)
+    shift = [[Fraction(A[i, j]) + (Fraction(rate) if i == j else 0) for j in range(6)] for i in range(6)]
+    exact = [[sum(shift[i][k] * shift[k][j] for k in range(6)) for j in range(6)] for i in range(6)]
+    difference = np.array([[float(Fraction(square[i, j]) - exact[i][j]) for j in range(6)] for i in range(6)])
+    assert 0 < np.linalg.norm(difference, 2) <= error
 
 
 def test_lyapunov_equation_bound_is_sound() -> None:

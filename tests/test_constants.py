@@ -429,8 +429,8 @@ def test_large_symmetric_plant_gets_M_one_without_an_sdp() -> None:
 
 def test_a_loose_certificate_on_a_slow_tail_is_retried_at_a_smaller_rate() -> None:
     """Seven lightly damped non-normal oscillators (n = 14 > EXACT_STATES, rho = 0.01): at
-    rho' = 0.99 rho the grid bound runs out of steps on the slow tail and only a loose Lyapunov bound
-    certifies (the old result); the retry at 0.98 rho certifies the grid bound, which lies above the
+    rho' = 0.995 rho the grid bound runs out of steps on the slow tail and only a loose Lyapunov bound
+    certifies (the old result); the retry at a smaller rate certifies the grid bound, which lies above the
     exact norms of a dense grid and gives a smaller r."""
     from hfo_analysis.constants import RateChoice, _certify_choice, exponential_samples, radius_formula
 
@@ -438,7 +438,7 @@ def test_a_loose_certificate_on_a_slow_tail_is_retried_at_a_smaller_rate() -> No
     T = np.eye(14) + 0.1 * np.random.default_rng(0).standard_normal((14, 14))
     A = T @ scipy.linalg.block_diag(*blocks) @ np.linalg.inv(T)
     spectrum = spectral_info(A)
-    choice = RateChoice(0.99 * spectrum.rho, 0.99, 10.0, 0.0, 0, "test")
+    choice = RateChoice(0.995 * spectrum.rho, 0.995, 10.0, 0.0, 0, "test")
     tau, factor = 0.15, 0.5
     first = certify_exponential_bound(A, choice.rate)
     bound, attempts = _certify_choice(A, choice, exponential_samples(A, spectrum), tau, factor)

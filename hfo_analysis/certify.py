@@ -31,6 +31,7 @@ at every size.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass, replace
@@ -39,7 +40,6 @@ from fractions import Fraction
 import flint
 import numpy as np
 import scipy.linalg
-import scipy.sparse.linalg
 from numpy.typing import NDArray
 
 from .errors import CertificationError
@@ -137,9 +137,11 @@ LONG_LEVELS = 48
 DIRECT_ENCLOSURE_STATES = 60
 SQUARING_LOSS = 100.0
 
-#: Where the weighted norm lies below the grid bound's target, its step may be as long as keeps the chord
-#: bound's excess below this share of the headroom (target - norm) instead of the fixed slack: on a slow,
-#: oscillating tail (a lightly damped network), the steps then grow with the headroom.
+#: Where the weighted norm lies below the bound proved so far (the peak), the grid bound's step may be as long
+#: as keeps the chord bound's excess below this share of the headroom (peak - norm) instead of the fixed slack,
+#: if the step's bound then stays below the peak (else it is taken again at the fixed slack's length): on a
+#: slow, oscillating tail (a lightly damped network) the steps grow with the headroom, and the bound is never
+#: raised by them (a 30-state swing network: the same M in 459 products instead of 2717).
 GRID_HEADROOM_SHARE = 0.5
 
 #: Largest number of matrix products of one grid bound.
@@ -155,9 +157,11 @@ GRID_PACE_MARGIN = 1.5
 #: batched exact norms.
 SAMPLE_BATCH_STATES = 40
 
-#: Above SAMPLE_BATCH_STATES, :class:`ExponentialSamples` evaluates e^{At} in A's real modal form when its
-#: basis has at most this condition number (the norms' relative error is about its product with the
-#: roundoff): each sample costs matrix-vector products instead of a matrix product.
+#: Above MODAL_STATES states, :class:`ExponentialSamples` evaluates e^{At} in A's real modal form when its
+#: basis has at most MODAL_CONDITION as condition number (the norms' relative error is about its product with
+#: the roundoff): each sample costs matrix-vector products instead of a matrix product. Measured per sample on
+#: swing networks: 0.39 ms against 0.34 ms at 160 states, 0.43 against 0.52 at 200, 1.0 against 3.7 at 400.
+MODAL_STATES = 180
 MODAL_CONDITION = 1e6
 
 #: Samples added at once by a small plant's :class:`ExponentialSamples`.
@@ -292,17 +296,33 @@ def identity_fmpq_mat(n: int) -> flint.fmpq_mat:
 
 
 def exact_dc_gain(A: NDArray[np.float64], B: NDArray[np.float64], Psi: NDArray[np.float64]) -> flint.fmpq_mat:
-    """H = -Psi A^{-1} B (Section II-B) in exact rational arithmetic from the float data.
+    """H = -Psi A^{-1} B (Section II-B) in exact rational arithmetic from the float data (a fresh copy of the
+    last :data:`EXACT_GAIN_CACHE` plants' results: the closed-loop analysis asks for the same H several times,
+    about 2 s each at 400 states).
 
     Raises
     ------
     CertificationError
         If A is exactly singular.
     """
-    A_q = as_fmpq_mat(A)
-    if A_q.det() == 0:
-        raise CertificationError("exact H: A is singular")
-    return -(as_fmpq_mat(Psi) * A_q.solve(as_fmpq_mat(B)))
+    matrices = [np.ascontiguousarray(M, dtype=float) for M in (A, B, Psi)]
+    key = tuple((M.shape, M.tobytes()) for M in matrices)
+    return flint.fmpq_mat(_exact_dc_gain(key))
+
+
+#: Plants whose exact H :func:`exact_dc_gain` keeps.
+EXACT_GAIN_CACHE = 8
+
+
+@functools.lru_cache(maxsize=EXACT_GAIN_CACHE)
+def _exact_dc_gain(key: tuple[tuple[tuple[int, ...], bytes], ...]) -> flint.fmpq_mat:
+    """:func:`exact_dc_gain` of the matrices (shape, bytes) in ``key``."""
+    A, B, Psi = (np.frombuffer(data, dtype=float).reshape(shape) for shape, data in key)
+    try:
+        solved = as_fmpq_mat(A).solve(as_fmpq_mat(B))
+    except ZeroDivisionError:
+        raise CertificationError("exact H: A is singular") from None
+    return -(as_fmpq_mat(Psi) * solved)
 
 
 def symmetric_eigenvalue_bounds(matrix: flint.fmpq_mat) -> tuple[flint.fmpq, flint.fmpq]:
@@ -1158,6 +1178,11 @@ class ExponentialSamples:
         Samples per level by default; in all with ``level``.
     level
         Samples per spacing of a geometric schedule (``None``: the default two levels).
+
+    Attributes
+    ----------
+    modal
+        The :class:`RealModalForm` the norms are evaluated in (above :data:`MODAL_STATES` states), or None.
     """
 
     def __init__(
@@ -1168,8 +1193,8 @@ class ExponentialSamples:
         self._level = self.max_steps if level is None else int(level)
         self._growth = SAMPLE_TAIL_FACTOR if level is None else 2
         self._limit = 2 * self.max_steps if level is None else self.max_steps
-        self._modal = RealModalForm.of(self.A) if self.A.shape[0] > SAMPLE_BATCH_STATES else None
-        self._propagator = scipy.linalg.expm(self.A * self.step) if self._modal is None else None
+        self.modal = RealModalForm.of(self.A) if self.A.shape[0] > MODAL_STATES else None
+        self._propagator = scipy.linalg.expm(self.A * self.step) if self.modal is None else None
         self._current = np.eye(self.A.shape[0])
         self._vector = np.random.default_rng(0).normal(size=self.A.shape[0])
         self._spacing, self._left = self.step, self._level
@@ -1187,8 +1212,8 @@ class ExponentialSamples:
             if self._propagator is not None:
                 self._propagator = np.linalg.matrix_power(self._propagator, self._growth)
             self._left = self._level
-        if self._modal is not None:
-            operator = self._modal.exponential(self.times[-1] + self._spacing)
+        if self.modal is not None:
+            operator = self.modal.exponential(self.times[-1] + self._spacing)
             value, self._vector = power_norm_estimate(operator, self._vector)
             self.norms.append(value)
             self.times.append(self.times[-1] + self._spacing)
@@ -1269,8 +1294,9 @@ class ExponentialSamples:
 @dataclass(frozen=True)
 class RealModalForm:
     """A = V C V^{-1} with C real block diagonal: a real eigenvalue a is a 1 x 1 block, a pair a +- i b (b > 0,
-    eigenvector p + i q, columns p and q of V) the block [[a, b], [-b, a]], so that
-    e^{At} = V e^{Ct} V^{-1} with e^{Ct} = e^{at} [[cos bt, sin bt], [-sin bt, cos bt]] on each pair.
+    eigenvector p + i q) the block [[a, b], [-b, a]] on the coordinates of p and q, so that
+    e^{At} = V e^{Ct} V^{-1} with e^{Ct} = e^{at} [[cos bt, sin bt], [-sin bt, cos bt]] on each pair. The columns
+    of V are the real eigenvectors, then every p, then every q.
 
     Only for estimates (the samples of :class:`ExponentialSamples`): the eigenvectors are floating-point,
     accurate where V is well conditioned (:meth:`of` declines it otherwise).
@@ -1278,47 +1304,65 @@ class RealModalForm:
 
     basis: NDArray[np.float64]
     inverse: NDArray[np.float64]
-    rates: NDArray[np.float64]  # a of every coordinate
-    firsts: NDArray[np.intp]  # the first coordinate of each pair; the second follows it
+    real_rates: NDArray[np.float64]
+    pair_rates: NDArray[np.float64]  # a of each pair
     frequencies: NDArray[np.float64]  # b of each pair
 
     @classmethod
     def of(cls, A: NDArray[np.float64]) -> RealModalForm | None:
         """The real modal form of A, or None if A is not diagonalisable with a basis of condition number at
-        most :data:`MODAL_CONDITION` (numpy eig, which returns a conjugate pair as adjacent columns)."""
+        most :data:`MODAL_CONDITION` (numpy eig: a real matrix's complex eigenvalues come in conjugate pairs)."""
         eigenvalues, vectors = np.linalg.eig(A)
         if not np.all(np.isfinite(vectors)):
             return None
         real, upper = np.flatnonzero(eigenvalues.imag == 0), np.flatnonzero(eigenvalues.imag > 0)
         if real.size + 2 * upper.size != A.shape[0]:
             return None
-        pairs = vectors[:, upper]
-        basis = np.hstack([vectors[:, real].real, np.stack([pairs.real, pairs.imag], axis=2).reshape(A.shape[0], -1)])
+        basis = np.hstack([vectors[:, real].real, vectors[:, upper].real, vectors[:, upper].imag])
         if not np.linalg.cond(basis) <= MODAL_CONDITION:
             return None
-        firsts = real.size + 2 * np.arange(upper.size)
-        rates = np.concatenate([eigenvalues[real].real, np.repeat(eigenvalues[upper].real, 2)])
-        return cls(basis, np.linalg.inv(basis), rates, firsts, eigenvalues[upper].imag)
+        pairs = eigenvalues[upper]
+        return cls(basis, np.linalg.inv(basis), eigenvalues[real].real, pairs.real, pairs.imag)
 
-    def exponential(self, time: float) -> scipy.sparse.linalg.LinearOperator:
-        """e^{A t} as an operator: V (e^{Ct} (V^{-1} v)), and its transpose, in O(n^2) per product."""
-        decay = np.exp(self.rates * time)
-        cosine, sine = np.cos(self.frequencies * time), np.sin(self.frequencies * time)
-
-        def block(z: NDArray[np.float64], sign: float) -> NDArray[np.float64]:
-            """e^{Ct} z (sign 1) or e^{Ct}^T z (sign -1)."""
-            first, second = z[self.firsts], z[self.firsts + 1]
-            rotated = z.copy()
-            rotated[self.firsts] = cosine * first + sign * sine * second
-            rotated[self.firsts + 1] = cosine * second - sign * sine * first
-            return decay * rotated
-
-        return scipy.sparse.linalg.LinearOperator(
-            self.basis.shape,
-            matvec=lambda v: self.basis @ block(self.inverse @ np.ravel(v), 1.0),
-            rmatvec=lambda w: self.inverse.T @ block(self.basis.T @ np.ravel(w), -1.0),
-            dtype=float,
+    def exponential(self, time: float) -> ModalExponential:
+        """e^{A t} as an operator (O(n^2) per product)."""
+        decay = np.exp(self.pair_rates * time)
+        return ModalExponential(
+            self,
+            np.exp(self.real_rates * time),
+            decay * np.cos(self.frequencies * time),
+            decay * np.sin(self.frequencies * time),
         )
+
+
+@dataclass(frozen=True)
+class ModalExponential:
+    """e^{At} (``sign`` 1) or its transpose (-1) in a :class:`RealModalForm`: ``X @ v`` and ``X.T``, all that
+    :func:`power_norm_estimate` asks of a matrix."""
+
+    form: RealModalForm
+    real: NDArray[np.float64]  # e^{a t} of the real eigenvalues
+    cosine: NDArray[np.float64]  # e^{a t} cos bt of the pairs
+    sine: NDArray[np.float64]  # e^{a t} sin bt of the pairs
+    sign: float = 1.0
+
+    @property
+    def T(self) -> ModalExponential:
+        return replace(self, sign=-self.sign)
+
+    def __matmul__(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        form = self.form
+        z = form.inverse @ v if self.sign > 0 else form.basis.T @ v
+        k, count = self.real.size, self.cosine.size
+        first, second = z[k : k + count], z[k + count :]
+        y = np.concatenate(
+            [
+                self.real * z[:k],
+                self.cosine * first + self.sign * self.sine * second,
+                self.cosine * second - self.sign * self.sine * first,
+            ]
+        )
+        return form.basis @ y if self.sign > 0 else form.inverse.T @ y
 
 
 def _batched_norms(stacked: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -1524,8 +1568,8 @@ def grid_exponential_bound(
         slack = GRID_TARGET_SLACK * tolerance * target
         fine = _grid_level(here, known, excesses, target, slack)
         # below the peak the chord's excess may take a share of the headroom; a step whose bound would then
-        # exceed the target is taken again at the fine level
-        level = _grid_level(here, known, excesses, target, max(slack, GRID_HEADROOM_SHARE * (target - here)))
+        # exceed the peak is taken again at the fine level
+        level = _grid_level(here, known, excesses, target, max(slack, GRID_HEADROOM_SHARE * (peak - here)))
         previous = here
         while True:
             coarse = here * known[level]  # a bound of the step's interval
@@ -1541,7 +1585,7 @@ def grid_exponential_bound(
                 product, vector, step_weight, step_drift, target / sups[0]
             )
             tight += verified
-            if level == fine or max(previous, next_here) + excesses[level] <= target:
+            if level == fine or max(previous, next_here) + excesses[level] <= peak:
                 break
             level = fine
         current, units, weight, errors, drift = product, step_units, step_weight, step_errors, step_drift

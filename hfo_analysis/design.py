@@ -141,6 +141,11 @@ CERTIFIED_CANDIDATES = 2
 #: Function evaluations of the Nelder-Mead refinement of the pole locations.
 REFINE_EVALUATIONS = 80
 
+#: ``auto`` places poles up to this many states (``place`` at any size): scipy's KNV0 costs 0.04 s a placement
+#: at 50 states, 0.36 s at 120 and 1.6 s at 200 (m = 3), and the sweep and its refinement take up to 120
+#: placements; on the benchmark plants above 12 states the placed gains never won.
+AUTO_PLACE_STATES = 60
+
 #: Rates rho' (times the plant's natural rate) and weights w of the shifted-LQR family ...
 SHIFT_FACTORS = tuple(float(f) for f in np.geomspace(0.01, 1.0, 9))
 SHIFT_WEIGHTS = tuple(float(w) for w in np.geomspace(1e-4, 1e2, 7))
@@ -691,7 +696,7 @@ def _structured_families(
                 weight = norm_B2 / (factor * reference) ** 2 * float(np.linalg.norm(Q, 2))
                 with contextlib.suppress(ValueError, np.linalg.LinAlgError, control.ControlArgument):
                     add(_lqr_gain(A1, B1, Q, weight), family, weight)
-    if method in ("auto", "place"):
+    if method == "place" or (method == "auto" and n1 <= AUTO_PLACE_STATES):
         shapes = ["real", "spread"] + (["butterworth"] if n1 >= 2 else [])
         start: tuple[float, NDArray[np.float64], int, str] | None = None
         for shape in shapes:
@@ -946,7 +951,7 @@ def design_prefeedback(
     >>> from hfo_analysis import load_problem
     >>> design = design_prefeedback(load_problem("problems/paper_section6.toml"), 1.0)
     >>> design.achieved, round(design.r, 2), design.family  # Section VI: eta = 1 is out of reach
-    (False, 38.62, 'lyapunov+nlp+local+bfgs')
+    (False, 38.63, 'lyapunov+nlp+local+bfgs')
     """
     eta = _validate_eta(eta)
     if method not in DESIGN_METHODS:

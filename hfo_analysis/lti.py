@@ -365,9 +365,14 @@ def _clusters(eigenvalues: NDArray[np.complex128], tolerance: float) -> list[NDA
 def _pbh(
     A: NDArray[np.float64], B: NDArray[np.float64], value: complex, threshold: float
 ) -> tuple[float, NDArray[np.complex128]]:
-    """sigma_min([A - value I, B]) and the left singular vectors with singular values <= threshold."""
+    """sigma_min([A - value I, B]) and the left singular vectors with singular values <= threshold (the singular
+    values alone first: the vectors, which cost about as much again, only where some value is that small)."""
     n = A.shape[0]
-    left, singular, _ = np.linalg.svd(np.hstack([A - value * np.eye(n), B.astype(complex)]))
+    pencil = np.hstack([A - value * np.eye(n), B.astype(complex)])
+    singular = np.linalg.svd(pencil, compute_uv=False)
+    if singular[-1] > threshold:
+        return float(singular[-1]), np.zeros((n, 0), dtype=complex)
+    left, singular, _ = np.linalg.svd(pencil)
     return float(singular[-1]), left[:, singular <= threshold]
 
 

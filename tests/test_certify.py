@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from hfo_analysis import certify
 from hfo_analysis.certify import (
     ExponentialSamples,
     LyapunovSDP,
@@ -163,6 +164,21 @@ def test_exact_dc_gain_matches_numpy() -> None:
     np.testing.assert_allclose(H_float, -Psi @ np.linalg.solve(A, B), rtol=1e-12, atol=1e-14)
     with pytest.raises(CertificationError, match="singular"):
         exact_dc_gain(np.zeros((2, 2)), np.ones((2, 1)), np.eye(2))
+
+
+def test_exact_dc_gain_of_a_plant_asked_again_is_a_fresh_exact_copy() -> None:
+    """The second call returns the same exact H (A (A^-1 B) = B checked in rationals) as a copy that the caller
+    may change; a Fortran-ordered A and a changed entry are keyed by their values."""
+    rng = np.random.default_rng(8)
+    A = rng.normal(size=(5, 5)) - 5 * np.eye(5)
+    B, Psi = rng.normal(size=(5, 2)), np.eye(5)
+    first = exact_dc_gain(A, B, Psi)
+    first[0, 0] = 12345
+    again = exact_dc_gain(np.asfortranarray(A), B, Psi)
+    assert as_fmpq_mat(A) * (-again) == as_fmpq_mat(B)
+    changed = A.copy()
+    changed[0, 1] += 1.0
+    assert as_fmpq_mat(changed) * (-exact_dc_gain(changed, B, Psi)) == as_fmpq_mat(B)
 
 
 # -- the Lyapunov certificate ----------------------------------------------------------------------
@@ -491,13 +507,15 @@ def test_real_modal_form_declines_a_defective_matrix() -> None:
     assert RealModalForm.of(A) is None
 
 
-def test_modal_samples_agree_with_exact_norms() -> None:
-    """Above SAMPLE_BATCH_STATES the samples of ||e^{At}|| of a diagonalisable A come from its modal form;
-    against exact norms of powers of one scipy expm (SVD) at the same times: lower bounds up to rounding
+def test_modal_samples_agree_with_exact_norms(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Above MODAL_STATES (lowered here to 40) the samples of ||e^{At}|| of a diagonalisable A come from its modal
+    form; against exact norms of powers of one scipy expm (SVD) at the same times: lower bounds up to rounding
     (power iteration), with the same peak within 1e-4."""
+    monkeypatch.setattr(certify, "MODAL_STATES", 40)
     A = _oscillators(25, 0.05)
     assert RealModalForm.of(A) is not None
     samples = ExponentialSamples(A, 0.05)
+    assert samples.modal is not None
     samples.peak(0.5 * float(-np.max(np.linalg.eigvals(A).real)))
     step, power = scipy.linalg.expm(A * 0.05), np.eye(50)
     exact = [1.0]

@@ -18,6 +18,10 @@ Run ``python studies/benchmarks/bench_scale.py``; it writes ``reports/benchmarks
     200: < 1.5 s.
 (e) start-up: ``import hfo_analysis``, ``hfo --help`` (target < 0.5 s) and ``hfo constants`` on
     Section VI (target < 1.5 s), wall time of fresh interpreters.
+(g) ``compute_constants`` and ``check_hypotheses`` on lightly damped swing networks
+    (``corpus.swing_network``, 3 inputs, box U) of 100, 200 and 400 states: rho ~ 0.05 with dozens of
+    oscillatory modes near it, so rho' close to rho needs a long tail; the certified M beside an independent
+    dense sample of sup_t ||e^{At}|| e^{rho' t} (SVD norms, step 0.05 up to t = 20, where the peak lies).
 (f) ``design_prefeedback`` (eta = 1e-3, ``auto``) on the banded family for n = 30, 50 (target n = 50
     < 60 s), its certified r beside the open-loop r and the independent random search of
     ``bench_design.baseline`` (:data:`DESIGN_SAMPLES` random and local gains each, plus 40 gains
@@ -41,6 +45,7 @@ single_blas_thread(__file__)
 
 import numpy as np  # noqa: E402
 import scipy.linalg  # noqa: E402
+from corpus import swing_network  # noqa: E402
 from scale_plants import banded_plant, chain_plant  # noqa: E402
 
 from hfo_analysis import check_hypotheses, compute_constants, radius_formula, simulate  # noqa: E402
@@ -50,6 +55,7 @@ BANDED = (20, 50, 100, 200, 500)
 CHAIN = (50, 200, 500)
 CHECK = (20, 50, 100, 200)
 SIMULATE = (50, 100, 200, 500)
+SWING = (100, 200, 400)
 TARGETS = {"banded_50": 3.0, "banded_200": 20.0, "banded_500": 120.0, "chain_500": 10.0, "check_200": 10.0}
 RATIO_WITHIN = 1.3
 DESIGN = (30, 50)
@@ -98,6 +104,26 @@ def constants_row(problem, repeats: int) -> dict[str, Any]:
         "method": c.bound.method,
         "constants": c,
     }
+
+
+def dense_sampled_peak(A: np.ndarray, rate: float, step: float = 0.05, horizon: float = 20.0) -> float:
+    """max_k ||e^{A t_k}|| e^{rate t_k} on a uniform grid (one expm, repeated products, SVD norms)."""
+    propagator, power, peak = scipy.linalg.expm((A + rate * np.eye(A.shape[0])) * step), np.eye(A.shape[0]), 1.0
+    for _ in range(int(round(horizon / step))):
+        power = propagator @ power
+        peak = max(peak, float(np.linalg.norm(power, 2)))
+    return peak
+
+
+def swing_row(n: int) -> dict[str, Any]:
+    """Constants and check of a swing network of n states, with the dense sampled peak at the chosen rate."""
+    problem = swing_network(n // 2, 3, 13, "box")
+    row = constants_row(problem, 1)
+    constants = row.pop("constants")
+    row["dense_peak"] = dense_sampled_peak(problem.plant.A, constants.rho_used)
+    row["check_seconds"], result = timed(lambda: check_hypotheses(problem), 1)
+    row["check_failing"] = result.not_holding
+    return row
 
 
 def simulate_row(n: int) -> dict[str, Any]:
@@ -230,6 +256,11 @@ def main() -> None:
         seconds, result = timed(lambda problem=problem: check_hypotheses(problem), 1 if n >= 200 else 2)
         check.append({"n": n, "seconds": seconds, "all_hold": result.all_hold})
         print(f"check n = {n}: {seconds['best']:.2f} s")
+    swing = []
+    for n in SWING:
+        swing.append(swing_row(n))
+        seconds = (swing[-1]["seconds"]["best"], swing[-1]["check_seconds"]["best"])
+        print(f"swing n = {n}: constants {seconds[0]:.2f} s, check {seconds[1]:.2f} s")
     banded_plant(200).save(OUTPUT / "_banded200.toml")
     check_cli = wall(["-m", "hfo_analysis", "check", str(OUTPUT / "_banded200.toml")], 1)
     (OUTPUT / "_banded200.toml").unlink()
@@ -261,6 +292,7 @@ def main() -> None:
         "chain": chain,
         "check": check,
         "hfo_check_cli_200_wall": check_cli,
+        "swing": swing,
         "simulate": simulations,
         "exponential_per_flow_200": baseline,
         "startup_wall": startup,
@@ -324,6 +356,24 @@ def markdown(report: dict[str, Any]) -> str:
     lines += [
         "",
         f"`hfo check` at n = 200 (fresh interpreter, wall): {report['hfo_check_cli_200_wall']:.2f} s (target 10 s).",
+        "",
+        "## Lightly damped swing networks (3 inputs, box U)",
+        "",
+        "`corpus.swing_network(n / 2, 3, 13, 'box')`: rho ~ 0.05 with dozens of oscillatory modes near it. The dense "
+        "peak is an independent sample of sup_t ||e^(At)|| e^(rho' t) at the chosen rate (SVD norms, step 0.05 up to "
+        "t = 20, where the peak lies).",
+        "",
+        "| n | constants [s] | rho'/rho | M (certified) | dense peak | M / dense | r (certified upper) | check [s] "
+        "| failing checks |",
+        "|---|---|---|---|---|---|---|---|---|",
+        *[
+            f"| {row['n']} | {row['seconds']['best']:.2f} | {row['rho_used'] / row['rho']:.4f} "
+            f"| {row['M']:.5g} ({'yes' if row['M_certified'] else 'NO'}) | {row['dense_peak']:.5g} "
+            f"| {row['M'] / row['dense_peak']:.4f} | {row['r_certified_upper']:.5g} "
+            f"({'yes' if row['r_certified'] else 'NO'}) | {row['check_seconds']['best']:.2f} "
+            f"| {', '.join(row['check_failing']) or 'none'} |"
+            for row in report.get("swing", [])
+        ],
         "",
         "## Exact simulation, chain A = 50 tridiag(1, -2, 1), T = 80",
         "",

@@ -11,7 +11,10 @@
   (A (+) A, -(E (+) E)) (this includes the real crossing det(A + mu E) = 0, generalised eigenvalues
   of (A, -E)); each candidate is confirmed on the spectrum of A + mu E and the result is checked
   against bisection on the spectral abscissa. Section VI: E = J gives mu* = 0.3 by the matrix
-  determinant lemma (1 + mu 1^T A^-1 1 = 0).
+  determinant lemma (1 + mu 1^T A^-1 1 = 0). Where the pencil (n^2 states) is beyond the limits
+  (:mod:`~hfo_analysis.budget`, from 32 states by default), mu* is the first sign change of the spectral
+  abscissa on a geometric grid above r_C(A) / ||E||_2 (below it A + mu E is Hurwitz by the complex
+  stability radius), refined by bisection: an estimate.
 
 The worst-case perturbations themselves are in :mod:`hfo_analysis.worstcase`.
 """
@@ -25,7 +28,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
-from .budget import check_dense
+from .budget import LimitError, check_dense
 from .errors import ProblemError
 from .lti import is_hurwitz, spectral_abscissa
 from .validation import as_matrix
@@ -127,6 +130,8 @@ class DirectionalMargin:
         mu* ||E||_2: the real structured stability radius along E.
     mu_bisection
         mu* from the independent bisection on the spectral abscissa (``None`` if not bracketed).
+    estimate
+        Whether mu* comes from the scan alone (the Kronecker pencil beyond the limits).
     """
 
     mu_star: float
@@ -136,6 +141,7 @@ class DirectionalMargin:
     norm_E: float
     mu_bisection: float | None
     method: str
+    estimate: bool = False
 
 
 def direction_matrix(spec: str | NDArray[np.float64], n: int) -> NDArray[np.float64]:
@@ -166,11 +172,17 @@ def _crossing_candidates(A: NDArray[np.float64], E: NDArray[np.float64]) -> NDAr
     return np.unique(np.concatenate([real, direct])[np.concatenate([real, direct]) > 0])
 
 
-def _bisection_margin(A: NDArray[np.float64], E: NDArray[np.float64], upper: float) -> float | None:
-    """First mu in (0, upper] where the spectral abscissa of A + mu E reaches 0 (scan + bisection)."""
-    grid = np.linspace(0.0, upper, 401)
-    values = [spectral_abscissa(A + mu * E) for mu in grid]
-    index = next((i for i, v in enumerate(values) if v >= 0), None)
+#: Points of the scan of the spectral abscissa that checks (and, beyond the pencil's limits, finds) mu*.
+SCAN_POINTS = 401
+
+#: The scan reaches mu ||E||_2 = SCAN_REACH max(1, ||A||_2) when no crossing bounds it.
+SCAN_REACH = 10.0
+
+
+def _first_crossing(A: NDArray[np.float64], E: NDArray[np.float64], grid: NDArray[np.float64]) -> float | None:
+    """The first mu of the increasing ``grid`` (A + grid[0] E Hurwitz) where the spectral abscissa of A + mu E
+    reaches 0, refined by bisection between its grid neighbours; None if it stays negative."""
+    index = next((i for i, mu in enumerate(grid) if spectral_abscissa(A + mu * E) >= 0), None)
     if index is None or index == 0:
         return None
     lo, hi = grid[index - 1], grid[index]
@@ -185,8 +197,40 @@ def _bisection_margin(A: NDArray[np.float64], E: NDArray[np.float64], upper: flo
     return float(0.5 * (lo + hi))
 
 
-def directional_margin(A: NDArray[np.float64], E: NDArray[np.float64]) -> DirectionalMargin:
-    """mu* for A + mu E (see the module notes); A must be Hurwitz.
+def _crossing_kind(A: NDArray[np.float64], E: NDArray[np.float64], mu: float, scale: float) -> tuple[str, float]:
+    """("real" or "complex", omega) of the rightmost eigenvalue of A + mu E."""
+    eigenvalues = np.linalg.eigvals(A + mu * E)
+    omega = float(abs(eigenvalues[int(np.argmax(eigenvalues.real))].imag))
+    return ("real", 0.0) if omega <= 1e-6 * scale else ("complex", omega)
+
+
+def _scanned_margin(
+    A: NDArray[np.float64], E: NDArray[np.float64], norm_E: float, scale: float, radius: StabilityRadius, why: str
+) -> DirectionalMargin:
+    """mu* without the Kronecker pencil (``why``: the limit it exceeds): A + mu E is Hurwitz for mu ||E||_2 below
+    the complex stability radius r_C(A); above it, the first sign change of the spectral abscissa on
+    :data:`SCAN_POINTS` geometric points up to SCAN_REACH max(1, ||A||) / ||E||, then bisection (an estimate:
+    a crossing that returns within one grid step would be missed)."""
+    low, upper = radius.value / norm_E, SCAN_REACH * scale / norm_E
+    grid = np.concatenate([[0.0], np.geomspace(min(low, upper), upper, SCAN_POINTS)])
+    mu = _first_crossing(A, E, grid)
+    where = (
+        f"A + mu E is Hurwitz for mu < r_C(A) / ||E||_2 = {low:.6g} (complex stability radius, floating point); "
+        f"first sign change of the spectral abscissa on {SCAN_POINTS} geometric points of [{low:.3g}, {upper:.3g}], "
+        f"then bisection: an estimate ({why})"
+    )
+    if mu is None:
+        method = f"no crossing found up to mu = {upper:.3g}, not proven beyond: {where}"
+        return DirectionalMargin(np.inf, "none", 0.0, np.inf, norm_E, None, method, True)
+    crossing, omega = _crossing_kind(A, E, mu, scale)
+    return DirectionalMargin(mu, crossing, omega, mu * norm_E, norm_E, mu, where, True)
+
+
+def directional_margin(
+    A: NDArray[np.float64], E: NDArray[np.float64], radius: StabilityRadius | None = None
+) -> DirectionalMargin:
+    """mu* for A + mu E (see the module notes); A must be Hurwitz. ``radius``, :func:`complex_stability_radius`
+    of A when the caller has it, is used where the Kronecker pencil is beyond the limits.
 
     Examples
     --------
@@ -198,8 +242,16 @@ def directional_margin(A: NDArray[np.float64], E: NDArray[np.float64]) -> Direct
         raise ProblemError("A: expected a Hurwitz matrix for a stability margin (Assumption 1 fails already)")
     norm_E = float(np.linalg.norm(E, 2))
     scale = max(1.0, float(np.linalg.norm(A, 2)))
+    try:
+        candidates = _crossing_candidates(A, E)
+    except LimitError:
+        why = (
+            f"the Kronecker-sum pencil of n^2 = {A.shape[0] ** 2} states is beyond the limits: --max-states and "
+            "--max-memory lift them"
+        )
+        return _scanned_margin(A, E, norm_E, scale, radius or complex_stability_radius(A), why)
     mu_star, crossing, omega = np.inf, "none", 0.0
-    for mu in _crossing_candidates(A, E):
+    for mu in candidates:
         eigenvalues = np.linalg.eigvals(A + mu * E)
         on_axis = eigenvalues[np.abs(eigenvalues.real) <= 1e-6 * scale * max(1.0, mu * norm_E)]
         if on_axis.size:
@@ -209,12 +261,9 @@ def directional_margin(A: NDArray[np.float64], E: NDArray[np.float64]) -> Direct
             omega = 0.0 if crossing == "real" else w
             break
     method = "Kronecker-sum pencil (A(+)A, -(E(+)E)) and det(A + mu E) = 0 via eig(A, -E), confirmed on eig(A + mu E)"
-    upper = 2 * mu_star if np.isfinite(mu_star) else 10.0 * scale / max(norm_E, 1e-300)
-    mu_bisection = _bisection_margin(A, E, upper)
+    upper = 2 * mu_star if np.isfinite(mu_star) else SCAN_REACH * scale / max(norm_E, 1e-300)
+    mu_bisection = _first_crossing(A, E, np.linspace(0.0, upper, SCAN_POINTS))
     if mu_bisection is not None and mu_bisection < mu_star * (1 - 1e-6):
         mu_star, method = mu_bisection, "bisection on the spectral abscissa (pencil candidates missed the crossing)"
-        eigenvalues = np.linalg.eigvals(A + mu_star * E)
-        top = eigenvalues[int(np.argmax(eigenvalues.real))]
-        omega = float(abs(top.imag))
-        crossing = "real" if omega <= 1e-6 * scale else "complex"
+        crossing, omega = _crossing_kind(A, E, mu_star, scale)
     return DirectionalMargin(mu_star, crossing, omega, mu_star * norm_E, norm_E, mu_bisection, method)

@@ -257,7 +257,7 @@ CASES = [
         "simulate {dir}/bidiagonal150.toml --t-end 1 --max-states 100",
         "plant with 150 states: dimension 150",
     ),
-    case("margin-kronecker", "margin {dir}/bidiagonal150.toml", "dimension 22500 (dense O(n^3) linear algebra)"),
+    case("margin-states", "margin {dir}/bidiagonal150.toml --max-states 100", "plant with 150 states: dimension 150"),
     case("direction-pipe", f"margin {S6} --direction {{dir}}/pipe.toml", "is a named pipe, not a regular file"),
     case("direction-text", f"margin {S6} --direction {{dir}}/afile", "cannot read"),
 ]

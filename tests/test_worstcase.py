@@ -117,6 +117,27 @@ def test_margin_infinite() -> None:
     assert margin.mu_star == np.inf and margin.crossing == "none"
 
 
+@pytest.mark.parametrize("seed", [6, 7, 9])
+def test_margin_beyond_the_pencil_limit_agrees_with_the_pencil(seed: int) -> None:
+    """With max_states below n^2 the Kronecker pencil is not formed: the scan above r_C(A) / ||E|| finds the
+    pencil's mu* (and its crossing), lies above the stability radius's lower bound, and says it is an estimate."""
+    from hfo_analysis.budget import Limits, limits
+
+    rng = np.random.default_rng(seed)
+    A = _random_hurwitz(rng, 6)
+    E = rng.standard_normal((6, 6)) + 3 * np.eye(6)
+    exact = directional_margin(A, E)
+    with limits(Limits(max_states=30)):
+        scanned = directional_margin(A, E)
+    assert "estimate" in scanned.method and "Kronecker" in scanned.method
+    assert scanned.mu_star == pytest.approx(exact.mu_star, rel=1e-9)
+    assert scanned.crossing == exact.crossing
+    assert scanned.mu_star * np.linalg.norm(E, 2) >= complex_stability_radius(A).value
+    with limits(Limits(max_states=30)):
+        never = directional_margin(A, -np.eye(6))
+    assert never.mu_star == np.inf and "not proven beyond" in never.method
+
+
 # -- worst case ------------------------------------------------------------------------------------
 
 

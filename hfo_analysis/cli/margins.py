@@ -38,7 +38,7 @@ def _margin_command(args: argparse.Namespace, problem: FOProblem) -> dict[str, A
     A = problem.plant.A
     E = load_direction(args.direction, problem.plant.n)
     radius = complex_stability_radius(A)
-    margin = directional_margin(A, E)
+    margin = directional_margin(A, E, radius)
     return {
         "complex_stability_radius": radius.value,
         "complex_stability_radius_omega": radius.omega,

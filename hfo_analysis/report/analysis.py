@@ -181,6 +181,7 @@ class ProblemAnalysis:
 
 def _margins(problem: FOProblem) -> dict[str, Any]:
     """Complex stability radius of A and, with a [perturbation], the margin mu* along A_hat."""
+    from ..lti import is_hurwitz
     from ..margins import complex_stability_radius, directional_margin
 
     A = problem.plant.A
@@ -190,8 +191,14 @@ def _margins(problem: FOProblem) -> dict[str, Any]:
     if perturbation is not None and perturbation.A_hat is not None:
         direction = problem.perturbation_matrices()[0] / perturbation.scale if perturbation.scale else None
         if direction is not None and np.any(direction):
-            margin = directional_margin(A, direction)
-            result.update(mu_star=margin.mu_star, scale=perturbation.scale, mu_star_method=margin.method)
+            margin = directional_margin(A, direction, radius)
+            result.update(
+                mu_star=margin.mu_star,
+                scale=perturbation.scale,
+                mu_star_method=margin.method,
+                mu_star_estimate=margin.estimate,
+                perturbed_hurwitz=bool(is_hurwitz(A + problem.perturbation_matrices()[0]).holds),
+            )
     return result
 
 

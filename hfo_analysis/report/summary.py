@@ -170,13 +170,14 @@ def _perturbation(analysis: ProblemAnalysis) -> list[_Line]:
     margins = analysis.margins
     if "mu_star" in margins:
         mu_star, scale = margins["mu_star"], margins["scale"]
-        inside = scale < mu_star
+        inside = margins.get("perturbed_hurwitz", scale < mu_star)
+        estimate = " (an estimate: a scan of the spectral abscissa)" if margins.get("mu_star_estimate") else ""
         direction = ("J", "J") if data.get("A_hat") == "ones" else ("the given A_hat", r"\text{the given }\hat A")
         lines.append(
             _Line(
-                f"A + mu {direction[0]} stays Hurwitz for 0 <= mu < mu* = {mu_star:.4g}: mu = {scale:g} is "
+                f"A + mu {direction[0]} stays Hurwitz for 0 <= mu < mu* = {mu_star:.4g}{estimate}: mu = {scale:g} is "
                 f"{'inside' if inside else 'OUTSIDE'} (Assumption 1 {'holds' if inside else 'fails'} for H_FO^iota).",
-                rf"$A + \mu\,{direction[1]}$ stays Hurwitz for $0 \le \mu < \mu^* = {_math(mu_star, 4)}$: "
+                rf"$A + \mu\,{direction[1]}$ stays Hurwitz for $0 \le \mu < \mu^* = {_math(mu_star, 4)}${estimate}: "
                 rf"$\mu = {scale:g}$ is "
                 + (r"inside (Assumption~1 holds" if inside else r"\textbf{outside} (Assumption~1 \textbf{fails}")
                 + r" for $\mathcal H_{FO}^\iota$).",

@@ -164,12 +164,16 @@ def _crossing_candidates(A: NDArray[np.float64], E: NDArray[np.float64]) -> NDAr
         mus = scipy.linalg.eigvals(kron_A, -kron_E)
     mus = mus[np.isfinite(mus)]
     real = mus[np.abs(mus.imag) <= 1e-7 * np.maximum(1.0, np.abs(mus))].real
-    # det(A + mu E) = 0 directly (more accurate for the real crossing)
+    return np.unique(np.concatenate([real[real > 0], _real_crossings(A, E)]))
+
+
+def _real_crossings(A: NDArray[np.float64], E: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Real positive mu with det(A + mu E) = 0 (an eigenvalue at 0): generalised eigenvalues of (A, -E)."""
     with np.errstate(all="ignore"):
         direct = scipy.linalg.eigvals(A, -E)
     direct = direct[np.isfinite(direct)]
     direct = direct[np.abs(direct.imag) <= 1e-7 * np.maximum(1.0, np.abs(direct))].real
-    return np.unique(np.concatenate([real, direct])[np.concatenate([real, direct]) > 0])
+    return direct[direct > 0]
 
 
 #: Points of the scan of the spectral abscissa that checks (and, beyond the pencil's limits, finds) mu*.
@@ -210,20 +214,23 @@ def _scanned_margin(
     """mu* without the Kronecker pencil (``why``: the limit it exceeds): A + mu E is Hurwitz for mu ||E||_2 below
     the complex stability radius r_C(A); above it, the first sign change of the spectral abscissa on
     :data:`SCAN_POINTS` geometric points up to SCAN_REACH max(1, ||A||) / ||E||, then bisection (an estimate:
-    a crossing that returns within one grid step would be missed)."""
+    a crossing that returns within one grid step would be missed), or the first real crossing det(A + mu E) = 0
+    (:func:`_real_crossings`, O(n^3)) if that comes first."""
     low, upper = radius.value / norm_E, SCAN_REACH * scale / norm_E
     grid = np.concatenate([[0.0], np.geomspace(min(low, upper), upper, SCAN_POINTS)])
-    mu = _first_crossing(A, E, grid)
+    scanned = _first_crossing(A, E, grid)
+    real = _real_crossings(A, E)
+    mu = min([float(value) for value in (scanned, *real) if value is not None], default=None)
     where = (
         f"A + mu E is Hurwitz for mu < r_C(A) / ||E||_2 = {low:.6g} (complex stability radius, floating point); "
         f"first sign change of the spectral abscissa on {SCAN_POINTS} geometric points of [{low:.3g}, {upper:.3g}], "
-        f"then bisection: an estimate ({why})"
+        f"then bisection, and the real crossings det(A + mu E) = 0 (eig(A, -E)): an estimate ({why})"
     )
     if mu is None:
         method = f"no crossing found up to mu = {upper:.3g}, not proven beyond: {where}"
         return DirectionalMargin(np.inf, "none", 0.0, np.inf, norm_E, None, method, True)
     crossing, omega = _crossing_kind(A, E, mu, scale)
-    return DirectionalMargin(mu, crossing, omega, mu * norm_E, norm_E, mu, where, True)
+    return DirectionalMargin(mu, crossing, omega, mu * norm_E, norm_E, scanned, where, True)
 
 
 def directional_margin(

@@ -1509,7 +1509,9 @@ def grid_exponential_bound(
       :func:`spectral_norm_bound` of a float estimate (:func:`norm_estimate`).
 
     The interval length H = 2^j h is the largest whose bound stays below ``estimate`` (GRID_TARGET_SLACK
-    tolerances above it), so the steps are fine only near the peak. Once H <= t, sup_{s <= H} ||e^{A_s s}||
+    tolerances above it), so the steps are fine only near the peak; where the norm lies below the bound proved
+    so far, the chord bound may take :data:`GRID_HEADROOM_SHARE` of the headroom, if the bound then stays below
+    it (else the step is taken again at the fine length). Once H <= t, sup_{s <= H} ||e^{A_s s}||
     is at most the bound already proved on [0, t], which lets the steps grow to the slow time scale
     (:data:`LONG_LEVELS`; the long steps' e^{A H} are enclosed directly by ball arithmetic).
 

@@ -18,14 +18,14 @@ Run ``python studies/benchmarks/bench_scale.py``; it writes ``reports/benchmarks
     200: < 1.5 s.
 (e) start-up: ``import hfo_analysis``, ``hfo --help`` (target < 0.5 s) and ``hfo constants`` on
     Section VI (target < 1.5 s), wall time of fresh interpreters.
-(g) ``compute_constants`` and ``check_hypotheses`` on lightly damped swing networks
-    (``corpus.swing_network``, 3 inputs, box U) of 100, 200 and 400 states: rho ~ 0.05 with dozens of
-    oscillatory modes near it, so rho' close to rho needs a long tail; the certified M beside an independent
-    dense sample of sup_t ||e^{At}|| e^{rho' t} (SVD norms, step 0.05 up to t = 20, where the peak lies).
 (f) ``design_prefeedback`` (eta = 1e-3, ``auto``) on the banded family for n = 30, 50 (target n = 50
     < 60 s), its certified r beside the open-loop r and the independent random search of
     ``bench_design.baseline`` (:data:`DESIGN_SAMPLES` random and local gains each, plus 40 gains
     -kappa B^T). ``--design`` re-runs (f) only and rewrites the report from the stored other parts.
+(g) ``compute_constants`` and ``check_hypotheses`` on lightly damped swing networks
+    (``corpus.swing_network``, 3 inputs, box U) of 100, 200 and 400 states: rho ~ 0.05 with dozens of
+    oscillatory modes near it, so rho' close to rho needs a long tail; the certified M beside an independent
+    dense sample of sup_t ||e^{At}|| e^{rho' t} (SVD norms, step 0.05 up to t = 20, where the peak lies).
 
 The worst case at n = 50 is not timed here: its module belongs to another open issue.
 """

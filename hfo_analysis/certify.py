@@ -896,26 +896,32 @@ def power_norm_estimate(
 
     Iterates from ``start`` until the estimate changes by less than ``tolerance`` (relative), at
     most ``iterations`` times; returns it and the last right singular vector estimate (to
-    warm-start the next, nearby matrix).
+    warm-start the next, nearby matrix). Lengths are sqrt(x^T x), what ``np.linalg.norm`` computes for a
+    real vector, without its dispatch (a few microseconds, most of the time of a small X).
     """
-    norm = float(np.linalg.norm(start))
+    norm = _length(start)
     if norm == 0.0:
         return 0.0, start
     v, value = start / norm, 0.0
     with np.errstate(over="ignore", invalid="ignore"):  # a huge X: the non-finite length ends the loop
         for _ in range(iterations):
             w = X @ v
-            previous, value = value, float(np.linalg.norm(w))
+            previous, value = value, _length(w)
             if value == 0.0:
                 return 0.0, start
             v = X.T @ w
-            length = float(np.linalg.norm(v))
+            length = _length(v)
             if not 0.0 < length < math.inf:
                 return value, start
             v /= length
             if abs(value - previous) <= tolerance * value:
                 break
-        return float(np.linalg.norm(X @ v)), v
+        return _length(X @ v), v
+
+
+def _length(x: NDArray[np.float64]) -> float:
+    """||x||_2 of a real vector as ``np.linalg.norm`` computes it, sqrt(x^T x)."""
+    return math.sqrt(float(x @ x))
 
 
 def norm_estimate(

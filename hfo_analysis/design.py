@@ -143,7 +143,7 @@ REFINE_EVALUATIONS = 80
 
 #: ``auto`` places poles up to this many states (``place`` at any size): scipy's KNV0 costs 0.04 s a placement
 #: at 50 states, 0.36 s at 120 and 1.6 s at 200 (m = 3), and the sweep and its refinement take up to 120
-#: placements; on the benchmark plants above 12 states the placed gains never won.
+#: placements; on the benchmark plants above 6 states the placed gains never won.
 AUTO_PLACE_STATES = 60
 
 #: Rates rho' (times the plant's natural rate) and weights w of the shifted-LQR family ...

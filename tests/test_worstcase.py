@@ -138,6 +138,18 @@ def test_margin_beyond_the_pencil_limit_agrees_with_the_pencil(seed: int) -> Non
     assert never.mu_star == np.inf and "not proven beyond" in never.method
 
 
+def test_margin_beyond_the_pencil_limit_finds_section6s_real_crossing(section6) -> None:
+    """Section VI's E = J under a limit below n^2 = 16: the scan path gives the determinant lemma's mu* = 0.3
+    (1 + mu 1^T A^-1 1 = 0), a real crossing."""
+    from hfo_analysis.budget import Limits, limits
+
+    A, ones = section6.plant.A, np.ones(4)
+    with limits(Limits(max_states=10)):
+        margin = directional_margin(A, "ones")
+    assert margin.estimate and margin.crossing == "real"
+    assert margin.mu_star == pytest.approx(-1.0 / float(ones @ np.linalg.solve(A, ones)), rel=1e-12)
+
+
 # -- worst case ------------------------------------------------------------------------------------
 
 

@@ -198,6 +198,8 @@ def figure(report: dict[str, Any]) -> None:
         ("check, banded (m = 2)", report["check"], lambda r: r["seconds"]["best"], "^-"),
         ("simulate 1e4 jumps, mid reset", report["simulate"], lambda r: r["mid"]["seconds"]["best"], "v--"),
         ("simulate 1e4 jumps, random reset", report["simulate"], lambda r: r["random"]["seconds"]["best"], "d--"),
+        ("constants, swing network", report.get("swing", []), lambda r: r["seconds"]["best"], "*-"),
+        ("check, swing network (m = 3)", report.get("swing", []), lambda r: r["check_seconds"]["best"], "X-"),
     ]
     for label, rows, value, style in series:
         ax.loglog([r["n"] for r in rows], [value(r) for r in rows], style, label=label)
@@ -205,7 +207,7 @@ def figure(report: dict[str, Any]) -> None:
     ax.loglog([200], [baseline], "kx", markersize=9, label="simulate random, one expm per flow (before)")
     design = report.get("design", [])
     ax.loglog([r["n"] for r in design], [r["seconds"]["best"] for r in design], "P-", label="design, banded (auto)")
-    ax.set_xticks(sorted({*BANDED, *CHAIN, *CHECK, *SIMULATE, *DESIGN}))
+    ax.set_xticks(sorted({*BANDED, *CHAIN, *CHECK, *SIMULATE, *DESIGN, *SWING}))
     ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
     ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_xlabel("number of states n")

@@ -1318,15 +1318,19 @@ class RealModalForm:
     def of(cls, A: NDArray[np.float64]) -> RealModalForm | None:
         """The real modal form of A, or None if A is not diagonalisable with a basis of condition number at
         most :data:`MODAL_CONDITION` (numpy eig: a real matrix's complex eigenvalues come in conjugate pairs)."""
-        eigenvalues, vectors = np.linalg.eig(A)
+        try:
+            eigenvalues, vectors = np.linalg.eig(A)
+        except np.linalg.LinAlgError:  # the QR algorithm did not converge
+            return None
         if not np.all(np.isfinite(vectors)):
             return None
         real, upper = np.flatnonzero(eigenvalues.imag == 0), np.flatnonzero(eigenvalues.imag > 0)
         if real.size + 2 * upper.size != A.shape[0]:
             return None
         basis = np.hstack([vectors[:, real].real, vectors[:, upper].real, vectors[:, upper].imag])
-        if not np.linalg.cond(basis) <= MODAL_CONDITION:
-            return None
+        with np.errstate(divide="ignore", invalid="ignore"):  # a singular basis: cond is inf
+            if not np.linalg.cond(basis) <= MODAL_CONDITION:
+                return None
         pairs = eigenvalues[upper]
         return cls(basis, np.linalg.inv(basis), eigenvalues[real].real, pairs.real, pairs.imag)
 

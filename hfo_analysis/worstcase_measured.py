@@ -635,10 +635,13 @@ def _maximise(
     the piece holds no point (the recession function, as costly as the dual) runs for the error's bound only:
     the ``"x"`` role's bound only caps X_c, and a larger cap is still a valid one.
     """
-    starts, solved, role = duals
-    warm = starts.get((basis.key, role))
-    value, ratio, solved[basis.key, role] = _solve_forms(basis, q, x0, bounds, rows, (0.0, 0.0), warm, role)
-    return (math.sqrt(max(value, 0.0)) if value > -math.inf else value), basis.W @ ratio
+    value, ratio = _solve_forms(basis, q, x0, bounds, rows, (0.0, 0.0), duals)
+    return _root(value), basis.W @ ratio
+
+
+def _root(value: float) -> float:
+    """The bound sqrt(value) of a norm from the dual value of its square; -inf (the piece is empty) kept."""
+    return math.sqrt(max(value, 0.0)) if value > -math.inf else value
 
 
 def _solve_forms(
@@ -648,23 +651,25 @@ def _solve_forms(
     bounds: tuple[float, float, float],
     rows: tuple,
     offsets: tuple[float, float],
-    warm: NDArray[np.float64] | None,
-    role: str,
-) -> tuple[float, NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`_solve_dual` of the X-cap form of :func:`_dual_of`, then, for the error's bound when the
-    maximiser's ||x|| = ||G y + x0|| + delta is below :data:`REFERENCE_FRACTION` X, of the form at R = that ||x||
-    (any R > 0 gives a valid relaxation, exact where ||x|| = R): the lower of the two."""
-    found = _solve_dual(_dual_of(basis, q, x0, bounds, rows, (*offsets, 0.0)), warm, role)
+    duals: tuple[dict, dict, str],
+) -> tuple[float, NDArray[np.float64]]:
+    """(value, D^-1 p) of :func:`_solve_dual` of the X-cap form of :func:`_dual_of`, then, for the error's bound
+    when the maximiser's ||x|| = ||G y + x0|| + delta is below :data:`REFERENCE_FRACTION` X, of the form at R =
+    that ||x|| (any R > 0 gives a valid relaxation, exact where ||x|| = R): the lower of the two. ``duals`` as in
+    :func:`_maximise`: the parent's multipliers of this piece and role start the Newton steps, and the
+    multipliers found are stored for the children."""
+    starts, solved, role = duals
+    found = _solve_dual(_dual_of(basis, q, x0, bounds, rows, (*offsets, 0.0)), starts.get((basis.key, role)), role)
     beta, x_top, a = bounds
-    if role == "x" or not found[0] > 0 or a * beta == 0:
-        return found
-    reference = float(np.linalg.norm(basis.US.T @ found[1] + x0)) + offsets[0]
-    if a**2 * basis.sigma2[0] < 1 - 1e-6:  # alpha sigma_max^2 < 1 needs R above a beta / (1 / sigma^2 - a^2)
-        reference = max(reference, a * beta / ((1 - 1e-6) / basis.sigma2[0] - a**2))
-    if reference >= REFERENCE_FRACTION * x_top:
-        return found
-    again = _solve_dual(_dual_of(basis, q, x0, bounds, rows, (*offsets, reference)), found[2], role)
-    return min(found, again, key=lambda item: item[0])
+    if role != "x" and found[0] > 0 and a * beta != 0:
+        reference = float(np.linalg.norm(basis.US.T @ found[1] + x0)) + offsets[0]
+        if a**2 * basis.sigma2[0] < 1 - 1e-6:  # alpha sigma_max^2 < 1 needs R above a beta / (1 / sigma^2 - a^2)
+            reference = max(reference, a * beta / ((1 - 1e-6) / basis.sigma2[0] - a**2))
+        if reference < REFERENCE_FRACTION * x_top:
+            again = _solve_dual(_dual_of(basis, q, x0, bounds, rows, (*offsets, reference)), found[2], role)
+            found = min(found, again, key=lambda item: item[0])
+    value, ratio, solved[basis.key, role] = found
+    return value, ratio
 
 
 #: The form at R = the maximiser's ||x|| is tried when R < REFERENCE_FRACTION X (:func:`_solve_forms`).
@@ -967,14 +972,16 @@ def _pinned_bound(
     if delta >= PINNED_SHARE * above:
         return math.inf
     _, pinverse, norm_E = data.pinning
-    nearest = float(np.linalg.norm(np.maximum(np.abs(center) - half, 0.0)))  # min ||w|| over the box
+    nearest = float(np.linalg.norm(_nearest_to_origin(center, half)))  # min ||w|| over the box
     pinned = max(float(np.linalg.norm(pinverse @ center)) - _column_sum(pinverse, half), nearest / norm_E, 0.0)
     shift = image @ center
-    starts, solved, role = duals
-    warm = starts.get((sub.key, role))
-    offsets = (delta, pinned)
-    value, _, solved[sub.key, role] = _solve_forms(sub, q + shift, x0 + shift, bounds, NO_ROWS, offsets, warm, role)
-    return value if value == -math.inf else math.sqrt(max(value, 0.0)) + delta
+    value, _ = _solve_forms(sub, q + shift, x0 + shift, bounds, NO_ROWS, (delta, pinned), duals)
+    return _root(value) + delta
+
+
+def _nearest_to_origin(center: NDArray[np.float64], half: NDArray[np.float64]) -> NDArray[np.float64]:
+    """|w| at the point of the box |w - center| <= half nearest the origin, coordinate by coordinate."""
+    return np.maximum(np.abs(center) - half, 0.0)
 
 
 def _beyond_h(
@@ -985,7 +992,7 @@ def _beyond_h(
     h max ||u|| (||u|| <= ||u_c|| + ||K0^-1/2|| r_c)."""
     if data.h is None:
         return False
-    outside = np.maximum(np.abs(center) - half, 0.0)  # no axis when H^T Qy = 0: the cell is a point
+    outside = _nearest_to_origin(center, half)  # no axis when H^T Qy = 0: the cell is a point
     nearest = np.divide(outside, data.gains, out=np.zeros_like(outside), where=data.gains > 0)
     u_top = min(float(np.linalg.norm(u_c)) + data.k_K * r_c, data.u_max)
     return float(np.linalg.norm(nearest)) > data.h * u_top * (1 + 1e-12)

@@ -56,8 +56,10 @@ def enumerated_fixed_point(
     """The solution of the VI (K u + c, {G u <= h}) by its KKT conditions on every active set of at
     most m independent faces (unique when sym K > 0); None if no active set satisfies them.
 
-    The first active set passing the KKT test with tight tolerances is returned. Failing that (an
-    ill-conditioned K blurs the signs, and the saddle-point solve leaves u off its faces by cond(K) eps),
+    The active set of Lemke's method is tried first (:func:`_active_set_guess`: its answer passes the same
+    test); else the first active set passing the KKT test with tight tolerances is returned.
+    Failing that (an ill-conditioned K blurs the signs, and the saddle-point solve leaves u off its faces by
+    cond(K) eps),
     the sets whose relative violations are below :data:`NEAR_VIOLATION` are solved again by the null-space
     method (u on its faces to rounding, :func:`_null_space_point`), in increasing order of violation, and the
     first whose point, projected onto U (``project`` = Pi_U), is a fixed point of
@@ -67,19 +69,36 @@ def enumerated_fixed_point(
     m = K.shape[0]
     h_scale = 1 + float(np.max(np.abs(h)))
     gradient_scale = 1 + float(np.linalg.norm(K, 2)) * (1 + float(np.linalg.norm(c)))
-    near: list[tuple[float, int, tuple[int, ...]]] = []
-    for active in independent_face_sets(G, m):
+
+    def kkt(active: tuple[int, ...]) -> tuple[NDArray[np.float64], NDArray[np.float64], float, float] | None:
+        """(u, multipliers, primal and dual violations) on the faces ``active``; None if singular."""
         size = len(active)
         Ga = G[list(active)]
-        system = np.block([[K, Ga.T], [Ga, np.zeros((size, size))]])
+        system = np.zeros((m + size, m + size))
+        system[:m, :m], system[:m, m:], system[m:, :m] = K, Ga.T, Ga
         try:
             solution = np.linalg.solve(system, np.concatenate([-c, h[list(active)]]))
         except np.linalg.LinAlgError:
-            continue
+            return None
         u, multipliers = solution[:m], solution[m:]
         primal = float(np.max(G @ u - h, initial=0.0)) / h_scale
-        dual = float(np.max(-multipliers, initial=0.0)) / gradient_scale
-        if primal <= 1e-9 and np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))):
+        return u, multipliers, primal, float(np.max(-multipliers, initial=0.0)) / gradient_scale
+
+    def holds(multipliers: NDArray[np.float64], primal: float) -> bool:
+        """The KKT test: every face satisfied and no negative multiplier, to tight tolerances."""
+        return primal <= 1e-9 and bool(np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))))
+
+    independent = independent_face_sets(G, m)
+    guessed = _active_set_guess(kkt, holds, frozenset(independent), K, c, G, h)
+    if guessed is not None:
+        return guessed
+    near: list[tuple[float, int, tuple[int, ...]]] = []
+    for active in independent:
+        found = kkt(active)
+        if found is None:
+            continue
+        u, multipliers, primal, dual = found
+        if holds(multipliers, primal):
             return u
         if max(primal, dual) <= NEAR_VIOLATION:
             near.append((max(primal, dual), len(near), active))
@@ -90,6 +109,70 @@ def enumerated_fixed_point(
         if residual <= tolerance * (1 + float(np.linalg.norm(u))):
             return u
     return None
+
+
+#: Pivots of Lemke's method (:func:`_lemke`) per face before it gives up.
+LEMKE_PIVOTS = 10
+
+
+def _lemke(M: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """A solution lambda of the LCP lambda >= 0, w = M lambda + q >= 0, lambda^T w = 0 by Lemke's complementary
+    pivoting (covering vector 1; it ends at a solution for a positive semidefinite M whenever the LCP is
+    feasible), or None on a ray or after :data:`LEMKE_PIVOTS` pivots per row."""
+    count = q.shape[0]
+    if np.all(q >= 0):
+        return np.zeros(count)
+    # tableau rows: w - M lambda - z0 1 = q; columns: w (count), lambda (count), z0
+    tableau = np.hstack([np.eye(count), -M, -np.ones((count, 1)), q[:, None]])
+    basis = list(range(count))
+    entering, row = 2 * count, int(np.argmin(q))
+    for _ in range(LEMKE_PIVOTS * count):
+        tableau[row] /= tableau[row, entering]
+        others = np.arange(count) != row
+        tableau[others] -= np.outer(tableau[others, entering], tableau[row])
+        leaving, basis[row] = basis[row], entering
+        if leaving == 2 * count:  # z0 left the basis: a complementary solution
+            solution = np.zeros(2 * count + 1)
+            solution[basis] = tableau[:, -1]
+            return np.maximum(solution[count : 2 * count], 0.0)
+        entering = leaving + count if leaving < count else leaving - count  # the complement enters
+        column = tableau[:, entering]
+        rows = np.flatnonzero(column > 1e-12)
+        if rows.size == 0:
+            return None  # a ray
+        ratios = tableau[rows, -1] / column[rows]
+        row = int(rows[np.argmin(ratios)])
+    return None
+
+
+def _active_set_guess(
+    kkt: Callable,
+    holds: Callable,
+    independent: frozenset,
+    K: NDArray[np.float64],
+    c: NDArray[np.float64],
+    G: NDArray[np.float64],
+    h: NDArray[np.float64],
+) -> NDArray[np.float64] | None:
+    """The VI's solution from the active set of Lemke's method (:func:`_lemke`) on its KKT conditions' LCP in
+    the multipliers (u = -K^-1 (c + G^T lambda): M = G K^-1 G^T, q = h + G K^-1 c, monotone when sym K > 0),
+    solved again on that set and kept when it passes the KKT test of :func:`enumerated_fixed_point`; None
+    otherwise. A few dozen pivots where the enumeration may take thousands of KKT solves (16 faces and 5 inputs:
+    6885 sets)."""
+    try:
+        inverse_c, inverse_G = np.linalg.solve(K, c), np.linalg.solve(K, G.T)
+    except np.linalg.LinAlgError:
+        return None
+    multipliers = _lemke(G @ inverse_G, h + G @ inverse_c)
+    if multipliers is None:
+        return None
+    active = tuple(np.flatnonzero(multipliers > 1e-12 * (1 + float(np.max(multipliers)))).tolist())
+    if active not in independent:
+        return None
+    found = kkt(active)
+    if found is None or not holds(found[1], found[2]):
+        return None
+    return found[0]
 
 
 def independent_face_sets(G: NDArray[np.float64], largest: int) -> tuple[tuple[int, ...], ...]:

@@ -41,10 +41,11 @@ The upper bound
     maximisation over the loop gain (:func:`_single_input_bound`). With the ``measured`` sampling the
     branch-and-bound over s = F z of :mod:`hfo_analysis.worstcase_measured` (exact affine pieces of the
     fixed point per cell, a Lagrangian dual bound per piece) replaces it when smaller. Under the pre/post-jump
-    samplings, where the norm-bounded bound stays above twice the error found, the same branch-and-bound over
-    s = H^T Qy e (e = H_hat u, ||e|| <= delta_H ||u||; x = T u + z with z free of s) replaces it when smaller
-    (:func:`refined_upper_bound`; a 16-state random plant with a polytope U and delta_H ten times the
-    uniqueness scale: 13.81 -> 7.17 against an error of 5.14).
+    samplings, where the norm-bounded bound stays above twice the error found, the branch-and-bound over cells
+    of u of :mod:`hfo_analysis.worstcase_jump` (a semidefinite test per cell that some H_hat with sym K >= 0
+    makes a point of the cell the fixed point, the same dual bound per cell) replaces it when smaller
+    (:func:`refined_upper_bound`, stopped at twice the error; a 20-state swing network with a box U and delta_H
+    thirty times the uniqueness scale: 16.70 -> 4.0646 after 1600 cells, against an error of 4.0646).
 Certification
     The norm-bounded analysis is CERTIFIED where its ingredients can be verified
     (:func:`~hfo_analysis.worstcase_bound.certified_ingredients`: the data's derived matrices in ball
@@ -83,7 +84,8 @@ from .problem import FOProblem, Perturbation
 from .serialise import json_key, to_json
 from .variational import solve_vi
 from .worstcase_bound import Ingredients, certified_ingredients, certified_single_input_bound, float_ingredients
-from .worstcase_measured import CELL_BUDGET, BranchAndBound
+from .worstcase_jump import JumpBranchAndBound
+from .worstcase_measured import BranchAndBound
 from .worstcase_unique import UniqueNLP, set_kkt
 
 __all__ = [
@@ -341,11 +343,18 @@ def _certified_bounds(problem: FOProblem, a: float, b: float, h: float, sampling
 
 
 def _branch_and_bound_method(cells: int, sampling: Sampling = Sampling.MEASURED) -> str:
-    over = "s = F z" if sampling is Sampling.MEASURED else "s = H^T Qy H_hat u (||H_hat u|| <= delta_H ||u||)"
-    return (
-        f"branch-and-bound over {over} ({cells} cells: the fixed point u = P(s), an affine map on each cell with "
-        "a fixed active set, and a Lagrangian dual bound of ||x - x_tilde|| per cell)" + ESTIMATE
-    )
+    if sampling is Sampling.MEASURED:
+        how = (
+            f"branch-and-bound over s = F z ({cells} cells: the fixed point u = P(s), an affine map on each cell "
+            "with a fixed active set, and a Lagrangian dual bound of ||x - x_tilde|| per cell)"
+        )
+    else:
+        how = (
+            f"branch-and-bound over cells of u ({cells} cells: a semidefinite test that some H_hat with "
+            "||H_hat||_F <= delta_H and sym K >= 0 makes a point of the cell the fixed point, and a Lagrangian "
+            "dual bound of ||x - x_tilde|| per cell)"
+        )
+    return how + ESTIMATE
 
 
 #: The measured branch-and-bound is resumed after the search while its bound exceeds REFINE_RATIO times the
@@ -359,10 +368,9 @@ def refined_upper_bound(
 ) -> UpperBound:
     """``upper`` refined while it exceeds :data:`REFINE_RATIO` ``error``: its ``measured`` branch-and-bound (if
     any) resumed for at most :data:`REFINE_CELLS` more cells (not stopped where it stalls: the bound is known to
-    be loose); under the pre/post-jump samplings the branch-and-bound over s = H^T Qy e
-    (:class:`~hfo_analysis.worstcase_measured.BranchAndBound` with delta_H) for at most
-    CELL_BUDGET + REFINE_CELLS cells, kept where smaller (not where a VI solve of a cell fails). The search is
-    dropped from the result."""
+    be loose); under the pre/post-jump samplings the branch-and-bound over cells of u that keeps sym K >= 0
+    (:class:`~hfo_analysis.worstcase_jump.JumpBranchAndBound`) for at most its
+    :func:`~hfo_analysis.worstcase_jump.cell_budget`, kept where smaller. The search is dropped from the result."""
     target = REFINE_RATIO * error
     search = upper.search
     if upper.value <= target:
@@ -373,8 +381,8 @@ def refined_upper_bound(
     if sampling is Sampling.MEASURED:
         return upper
     try:
-        searched = BranchAndBound(problem, *bounds).run(target, CELL_BUDGET + REFINE_CELLS, stall=False)
-    except SolverError:  # a VI solve of a cell failed: the norm-bounded bound stands
+        searched = JumpBranchAndBound(problem, *bounds).run(target)
+    except SolverError:  # no bound (delta_A >= sigma_min(A)): the norm-bounded bound stands
         return upper
     if searched.value >= upper.value:
         return upper

@@ -1,4 +1,4 @@
-"""Upper bound of the worst asymptotic error: a branch-and-bound over s = F z (measured) or H^T Qy e (pre/post-jump).
+"""Upper bound of the worst asymptotic error: a branch-and-bound over s = F z (measured), and its dual per cell.
 
 The reduction (Section V-B, ``measured``)
     With T = -A^-1 B, K0 = Qu + H^T Qy H, F = H^T Qy Psi and c = H^T Qy (d - yhat), a fixed point
@@ -38,12 +38,10 @@ Small cells
     (a random 16-state plant: 5.68 on cells of width 1e-3, against 2.52). :func:`_pinned_bound` writes
     y = E^+ w + N t (N spanning null(E)) and bounds the single quadratic constraint in t, whose dual needs
     lambda above G N's singular values only, plus the box's spread through G E^+.
-The pre/post-jump samplings (``h`` = delta_H)
-    There the gradient sees e = H_hat u instead of z: u = P(s) with s = H^T Qy e, ||e|| <= h ||u||, and x = T u + z
-    with ||A z|| <= a ||x|| + b ||u|| whatever s. The cells are boxes of w along the axes of K0^-1/2 H^T Qy (the
-    same :func:`_cell_axes` with A = I); a cell no e with ||e|| <= h ||u|| reaches holds no fixed point
-    (:func:`_beyond_h`); on each piece u's move over the cell, ||T L S (w - w_c)||, is a spread, and the dual
-    bounds max ||A^-1 y + T u_S - x_tilde|| without rows (the box does not constrain y).
+The pre/post-jump samplings
+    There u does not depend on z (x = T u + z with ||A z|| <= a ||x|| + b ||u||), and the branch-and-bound runs
+    over cells of u (:mod:`hfo_analysis.worstcase_jump`); :func:`jump_bound` is its cell's bound, the same dual
+    without rows (nothing constrains y) with u's move over the cell a spread.
 The search
     Best-first: the cell with the largest bound is split in two along the coordinate that moves u most
     (in the K0-norm and the Euclidean norm at alternate depths, :meth:`BranchAndBound.weights`; across the
@@ -126,10 +124,10 @@ class _Data:
     u_max: float  # max ||u|| over U
     vertices: NDArray[np.float64] | None
     pinning: tuple[NDArray[np.float64], NDArray[np.float64], float]  # (N, E^+, ||E||): w = E y (:func:`_pinning`)
-    gains: NDArray[np.float64]  # ||(S^+ F)_i||: how far w_i moves per unit of z (of e, pre/post-jump)
+    gains: NDArray[np.float64]  # ||(S^+ F)_i||: how far w_i moves per unit of z
     bases: dict[tuple, _Basis] = field(default_factory=dict)
     pinned: dict[tuple, tuple[_Basis, NDArray[np.float64]] | None] = field(default_factory=dict)
-    h: float | None = None  # delta_H under the pre/post-jump samplings (s = H^T Qy e, :func:`_data`), else None
+    jump: bool = False  # the pre/post-jump samplings' data (:func:`jump_data`): y = A z does not move the cells
 
 
 @dataclass(frozen=True)
@@ -142,9 +140,9 @@ class MeasuredBound:
     x: NDArray[np.float64]
 
 
-def _data(problem: FOProblem, a: float, b: float, h: float | None = None) -> _Data:
-    """The plant quantities of the branch-and-bound; with ``h`` (delta_H) those of the pre/post-jump samplings,
-    where s = H^T Qy e with e = H_hat u (||e|| <= h ||u||) and y = A z no longer moves s (x = T u + z)."""
+def _data(problem: FOProblem, a: float, b: float, jump: bool = False) -> _Data:
+    """The plant quantities of the branch-and-bound; with ``jump`` those of the pre/post-jump samplings, where
+    y = A z does not move the gradient (x = T u + z, F = H^T Qy)."""
     plant, objective = problem.plant, problem.objective
     H = problem.H
     T = steady_state(plant.A, plant.B)
@@ -156,7 +154,7 @@ def _data(problem: FOProblem, a: float, b: float, h: float | None = None) -> _Da
     U = problem.input_set
     u_max = max_over_set(U, np.eye(plant.m), np.zeros(plant.m))
     x_max = max_over_set(U, T, np.zeros(plant.n))
-    if h is None:
+    if not jump:
         F = H.T @ objective.Qy @ plant.Psi
         S, S_left = _cell_axes(F, plant.A, eigenvalues, vectors)
         pinning = _pinning(S_left @ F, plant.A)
@@ -189,7 +187,7 @@ def _data(problem: FOProblem, a: float, b: float, h: float | None = None) -> _Da
         vertices=extreme_points(U),
         pinning=pinning,
         gains=np.linalg.norm(S_left @ F, axis=1),
-        h=h,
+        jump=jump,
     )
 
 
@@ -229,9 +227,9 @@ def _basis(data: _Data, key: tuple, L: NDArray[np.float64] | None) -> _Basis:
         n = A.shape[0]
         C = np.eye(n) if L is None else np.eye(n) + data.T @ L @ data.F
         Ug, sigma, Wt = np.linalg.svd(np.linalg.solve(A.T, C.T).T)
-        if data.h is None:
+        if not data.jump:
             WE = Wt @ np.linalg.solve(A.T, (data.S_left @ data.F).T)
-        else:  # the pre/post-jump samplings: y does not move w
+        else:  # the pre/post-jump samplings: y does not move the cell
             WE = np.zeros((n, 0))
         data.bases[key] = _Basis(key, sigma**2, (Ug * sigma).T, WE, Wt.T, C)
     return data.bases[key]
@@ -766,7 +764,7 @@ def _cell(
     """
     u_c = solve_vi(data.K0, data.c + data.S @ center, data.problem.input_set)
     r_c = _column_sum(data.spread_K, half)
-    if _curvature_upper(data, u_c, center, r_c, half) < 0 or _beyond_h(data, u_c, center, half, r_c):
+    if _curvature_upper(data, u_c, center, r_c, half) < 0:
         return 0.0, u_c, data.T @ u_c, 0.0
     if isinstance(data.problem.input_set, Ball):
         *candidate, remainder, spread = _sphere_piece(data, center, half)
@@ -826,11 +824,10 @@ def _enclosed(
     spread, u_top = _enclosure(data, u_c, r_c, cell)
     center, half = cell
     pieces = []
-    if data.h is None:  # the feedback's correction is the measured sampling's (s = F z)
-        corrected = min(data.t_K * r_c, spread + _column_sum(data.feedback_S, half))
-        x0 = data.T @ (u_c + data.inverse @ (data.S @ center))
-        pieces.append(_piece(data, (_basis(data, (), -data.inverse), x0, corrected, u_top), cell, x_bound, duals))
-    if plain or data.h is not None:
+    corrected = min(data.t_K * r_c, spread + _column_sum(data.feedback_S, half))
+    x0 = data.T @ (u_c + data.inverse @ (data.S @ center))
+    pieces.append(_piece(data, (_basis(data, (), -data.inverse), x0, corrected, u_top), cell, x_bound, duals))
+    if plain:
         pieces.append(_piece(data, (_basis(data, ("ball",), None), data.T @ u_c, spread, u_top), cell, x_bound, duals))
     return _tighter(u_c, *pieces)
 
@@ -851,11 +848,7 @@ def _affine_piece(
     center, half = cell
     u_top = min(float(np.linalg.norm(u_S)) + _column_sum(L @ data.S, half) + remainder, data.u_max)
     cut = _curvature_cut(data, L, u_S, cell, remainder)
-    if data.h is None:
-        basis, x0 = _basis(data, key, L), data.T @ (u_S - L @ (data.S @ center))
-    else:  # pre/post-jump: x = T u + z with u's move on the cell a spread, z free of it
-        basis, x0 = _basis(data, ("ball",), None), data.T @ u_S
-        spread += _column_sum(data.T @ L @ data.S, half)
+    basis, x0 = _basis(data, key, L), data.T @ (u_S - L @ (data.S @ center))
     result = _piece(data, (basis, x0, spread, u_top), cell, x_bound, duals, cut)
     return result[0], u_c, result[2], result[3]
 
@@ -896,26 +889,25 @@ def _curvature_cut(
 def _piece(
     data: _Data,
     piece: tuple,
-    cell: tuple[NDArray[np.float64], NDArray[np.float64]],
+    cell: tuple[NDArray[np.float64], NDArray[np.float64]] | None,
     x_bound: float,
     duals: tuple,
     cut: tuple[NDArray[np.float64], float] | None = None,
 ) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
     """The bound of one affine piece x = C z + x0 (``piece`` = (basis, x0, spread D_c, U_c)) over the cell, within
-    the ``cut`` of sym K > 0 when given (:func:`_curvature_cut`)."""
+    the ``cut`` of sym K > 0 when given (:func:`_curvature_cut`); ``cell`` None: no rows (a cell of u,
+    :func:`jump_bound`)."""
     basis, x0, spread, u_top = piece
-    rows = _cell_rows(cell, cut)
+    rows = _cell_rows(cell, cut) if cell is not None else NO_ROWS
     if rows is None:
         return 0.0, x0, x0, 0.0
-    if data.h is not None:  # pre/post-jump: the cell's box does not constrain y
-        rows = NO_ROWS
     a, b = data.a, data.b
     beta = a * spread + b * u_top
     x_top = x_bound + spread
     for _ in range(X_ROUNDS):
         x_top = min(x_top, _maximise(data, basis, x0, x0, (beta, x_top, a), rows, (*duals, "x"))[0])
     value, y = _maximise(data, basis, x0 - data.x_tilde, x0, (beta, x_top, a), rows, (*duals, "error"))
-    if value > 0:
+    if value > 0 and cell is not None:
         pinned = _pinned_bound(data, basis, x0 - data.x_tilde, x0, (beta, x_top, a), cell, (*duals, "error"), value)
         value = min(value, pinned)
     if value == -math.inf:  # no fixed point of the cell in this piece, whatever its spread
@@ -984,20 +976,6 @@ def _nearest_to_origin(center: NDArray[np.float64], half: NDArray[np.float64]) -
     return np.maximum(np.abs(center) - half, 0.0)
 
 
-def _beyond_h(
-    data: _Data, u_c: NDArray[np.float64], center: NDArray[np.float64], half: NDArray[np.float64], r_c: float
-) -> bool:
-    """Under the pre/post-jump samplings, whether no e = H_hat u with ||e|| <= h ||u|| reaches the cell: w =
-    Sigma W^T e (S^+ H^T Qy = Sigma W^T, W orthonormal), so ||e|| >= min ||Sigma^-1 w|| over the box, against
-    h max ||u|| (||u|| <= ||u_c|| + ||K0^-1/2|| r_c)."""
-    if data.h is None:
-        return False
-    outside = _nearest_to_origin(center, half)  # no axis when H^T Qy = 0: the cell is a point
-    nearest = np.divide(outside, data.gains, out=np.zeros_like(outside), where=data.gains > 0)
-    u_top = min(float(np.linalg.norm(u_c)) + data.k_K * r_c, data.u_max)
-    return float(np.linalg.norm(nearest)) > data.h * u_top * (1 + 1e-12)
-
-
 def _curvature_upper(
     data: _Data, u_c: NDArray[np.float64], center: NDArray[np.float64], r_c: float, half: NDArray[np.float64]
 ) -> float:
@@ -1016,12 +994,9 @@ def _curvature_upper(
 
 
 def _root_half_widths(data: _Data, sigma: float) -> NDArray[np.float64]:
-    """|w_i| over every fixed point: w = S^+ F A^-1 (A z), ||z|| <= Z0, ||A z|| <= a (x_max + Z0) + b u_max (under
-    the pre/post-jump samplings w = S^+ H^T Qy e, ||e|| <= h u_max)."""
+    """|w_i| over every fixed point: w = S^+ F A^-1 (A z), ||z|| <= Z0, ||A z|| <= a (x_max + Z0) + b u_max."""
     plant = data.problem.plant
     a, b = data.a, data.b
-    if data.h is not None:
-        return data.gains * data.h * data.u_max
     x_max = max_over_set(data.problem.input_set, data.T, np.zeros(plant.n))
     z_max = (a * x_max + b * data.u_max) / (sigma - a)
     image = a * (x_max + z_max) + b * data.u_max
@@ -1049,9 +1024,8 @@ def _split_axis(
 
 
 class BranchAndBound:
-    """The best-first branch-and-bound over s = F z (module notes; with ``h`` = delta_H over s = H^T Qy e, the
-    pre/post-jump samplings), resumable: :meth:`run` splits cells until the bound is at most a target, a cell
-    budget is spent or the bound stalls; :attr:`value` is the bound.
+    """The best-first branch-and-bound over s = F z (module notes), resumable: :meth:`run` splits cells until the
+    bound is at most a target, a cell budget is spent or the bound stalls; :attr:`value` is the bound.
 
     Raises
     ------
@@ -1059,11 +1033,11 @@ class BranchAndBound:
         If a < sigma_min(A) fails (no bound) or a VI solve fails.
     """
 
-    def __init__(self, problem: FOProblem, a: float, b: float, h: float | None = None) -> None:
+    def __init__(self, problem: FOProblem, a: float, b: float) -> None:
         sigma = float(np.linalg.svd(problem.plant.A, compute_uv=False)[-1])
         if a >= sigma:
             raise SolverError("measured bound: delta_A >= sigma_min(A), no bound")
-        self.data = _data(problem, a, b, h)
+        self.data = _data(problem, a, b)
         half = _root_half_widths(self.data, sigma)
         self.root_half = half
         self.moves = np.linalg.norm(self.data.spread_K, axis=0), np.linalg.norm(self.data.inverse @ self.data.S, axis=0)
@@ -1118,6 +1092,30 @@ class BranchAndBound:
                 self.history.append(self.value)
         top = self.heap[0]
         return MeasuredBound(self.value, self.cells, top[4], top[5])
+
+
+def jump_data(problem: FOProblem, a: float, b: float) -> _Data:
+    """The plant quantities of a pre/post-jump bound for :func:`jump_bound`.
+
+    Raises
+    ------
+    SolverError
+        If a < sigma_min(A) fails (no bound).
+    """
+    if a >= float(np.linalg.svd(problem.plant.A, compute_uv=False)[-1]):
+        raise SolverError("pre/post-jump bound: delta_A >= sigma_min(A), no bound")
+    return _data(problem, a, b, jump=True)
+
+
+def jump_bound(
+    data: _Data, x0: NDArray[np.float64], spread: float, u_top: float, x_bound: float, duals: tuple[dict, dict]
+) -> tuple[float, NDArray[np.float64], float]:
+    """(bound, its maximiser x, a bound of ||x||) of max ||T u + z - x_tilde|| over the u with ||T u - x0|| <=
+    ``spread`` and ||u|| <= ``u_top`` and the z with ||A z|| <= a ||x|| + b ||u||, ||x|| <= ``x_bound``: the
+    pre/post-jump piece's dual bound (module notes; ``data`` from :func:`jump_data`, ``duals`` as in
+    :func:`_maximise`)."""
+    value, _, x, x_top = _piece(data, (_basis(data, ("ball",), None), x0, spread, u_top), None, x_bound, duals)
+    return value, x, x_top
 
 
 def measured_upper_bound(

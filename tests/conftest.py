@@ -3,6 +3,7 @@ and seeded random stable problems."""
 
 from __future__ import annotations
 
+import itertools
 import os
 
 # One BLAS thread per test worker: the matrices are small, and pytest-xdist already runs one worker per
@@ -159,3 +160,20 @@ def post_jump_steady_state_error(problem: FOProblem, scale: float) -> float:
         return -np.linalg.solve(plant.A + s * ones(plant.A), (plant.B + s * ones(plant.B)) @ u)
 
     return float(np.linalg.norm(rest(scale) - rest(0.0)))
+
+
+def polyhedral_vi(K: np.ndarray, c: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
+    """The solution of VI(K u + c, {G u <= h}) by its KKT conditions, K u + c + G_S^T lambda = 0 with lambda >= 0
+    on the active faces S, tried on every set of at most m faces (K need not be symmetric)."""
+    m = c.shape[0]
+    for size in range(m + 1):
+        for active in itertools.combinations(range(G.shape[0]), size):
+            G_s = G[list(active)]
+            system = np.block([[K, G_s.T], [G_s, np.zeros((size, size))]])
+            if abs(np.linalg.det(system)) < 1e-12:
+                continue
+            solution = np.linalg.solve(system, np.concatenate([-c, h[list(active)]]))
+            u, multipliers = solution[:m], solution[m:]
+            if np.all(multipliers >= -1e-10) and np.all(G @ u <= h + 1e-9):
+                return u
+    return None

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg
-from conftest import SECTION6
+from conftest import SECTION6, polyhedral_vi
 
 from hfo_analysis import Algorithm, Ball, Box, FOProblem, Objective, Perturbation, Plant, Polytope, ProblemError, Timing
 from hfo_analysis.cli import main
@@ -1116,7 +1116,7 @@ def _box_vi_by_enumeration(K: np.ndarray, c: np.ndarray, box: Box) -> np.ndarray
 
 def test_pre_jump_bound_by_branch_and_bound_where_the_norm_bounded_one_is_loose(make_random_problem) -> None:
     """A random 3-input plant, box U, pre_jump with delta_H ten times the uniqueness scale: the norm-bounded
-    bound is above twice the worst error found; the branch-and-bound over s = H^T Qy H_hat u then takes its
+    bound is above twice the worst error found; the branch-and-bound over cells of u then takes its
     place, at most twice the error and above it, and above a 3,000-point random search written out here (H_hat
     uniform in its ball with sym K > 0, B_hat on its bound and A_hat zero or rank one on its bound along A's
     weakest singular pair, the fixed point by enumerating the box's KKT patterns)."""
@@ -1129,7 +1129,7 @@ def test_pre_jump_bound_by_branch_and_bound_where_the_norm_bounded_one_is_loose(
     result = worst_case(problem, a, b, h, sampling="pre_jump", verdict=False)
     norm_bounded = error_upper_bound(problem, a, b, h, Sampling.PRE_JUMP).value
     assert norm_bounded > 2 * result.error
-    assert "branch-and-bound over s = H^T Qy" in result.upper.method
+    assert "branch-and-bound over cells of u" in result.upper.method
     assert result.error <= result.upper.value <= 2 * result.error * (1 + 1e-9)
     rng = np.random.default_rng(1)
     c = H.T @ Qy @ (plant.d - problem.objective.yhat)
@@ -1174,3 +1174,42 @@ def test_vi_on_polytopes_with_opposite_faces_against_the_vertex_inequalities() -
         u = solve_vi(K, c, Polytope(G, h))
         assert np.all(G @ u <= h + 1e-9)
         assert min((K @ u + c) @ (v - u) for v in vertices) >= -1e-8 * (1 + np.linalg.norm(K @ u + c))
+
+
+@pytest.mark.parametrize("kind", ["polytope", "box"])
+def test_vi_by_lemke_against_the_enumeration_of_every_active_set(kind: str) -> None:
+    """VI(K u + c, U) with five inputs, U a polytope of 16 faces (a box's and six random ones) or a box, K random with sym K > 0 and a large
+    skew part: ``solve_vi`` (Lemke's method on the KKT conditions' LCP, then the KKT solve on its active set)
+    returns the solution found by trying every set of at most m faces (conftest's ``polyhedral_vi``), and it
+    takes the enumeration's KKT solves only where Lemke's active set fails its test (here: never). The
+    enumeration alone took 0.2 s a call on such a polytope (6885 sets), 23 s of a 24-state plant's worst case."""
+    import hfo_analysis.variational as variational
+
+    rng = np.random.default_rng(11)
+    m = 5
+    calls = []
+    original = variational._active_set_guess
+
+    def counted(*args):
+        calls.append(original(*args) is not None)
+        return original(*args)
+
+    for _ in range(10):
+        if kind == "box":
+            U = Box(-rng.uniform(0.5, 1.5, m), rng.uniform(0.5, 1.5, m))
+        else:
+            G = np.vstack([np.eye(m), -np.eye(m), rng.standard_normal((6, m))])
+            U = Polytope(G / np.linalg.norm(G, axis=1, keepdims=True), rng.uniform(0.5, 1.5, 16))
+        G, h = variational.polytope_faces(U)
+        K = np.eye(m) + 0.5 * rng.standard_normal((m, m))
+        K = K @ K.T / 2 + 0.8 * (K - K.T)
+        c = 5 * rng.standard_normal(m)
+        expected = polyhedral_vi(K, c, G, h)
+        variational._active_set_guess = counted
+        try:
+            u = variational.solve_vi(K, c, U)
+        finally:
+            variational._active_set_guess = original
+        assert expected is not None
+        np.testing.assert_allclose(u, expected, atol=1e-9)
+    assert all(calls) and len(calls) == 10

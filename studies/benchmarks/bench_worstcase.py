@@ -14,9 +14,9 @@ a = 0.3 sigma_min(A), b = 0.1 ||B||_F, h = 0.3 lambda_min(K0) / ||H^T Qy||, unde
   as constraints, objective the fixed point of :func:`fixed_point_error`, from the best of a random search
   on the norm spheres (n <= 12; larger plants get the random search only). Target: the worst case is
   within 1 % of it (error >= 0.99 x baseline).
-* ``pre_jump`` with delta_H ten times that h on a swing network, a heat grid and a random plant (16-20
-  states), where sym K > 0 binds and the branch-and-bound over s = H^T Qy H_hat u replaces a loose
-  norm-bounded bound.
+* ``pre_jump`` with delta_H ten and thirty times that h on a swing network, a heat grid, a random plant and a
+  block cascade (16-24 states), where sym K > 0 binds and the branch-and-bound over cells of u of
+  ``worstcase_jump`` (which keeps sym K >= 0) replaces a loose norm-bounded bound.
 * the certified diameter bracket lower <= d_U <= upper of the corpus's polytopes and of random ones
   (exact vertex enumeration where the m-subsets of faces are few, LP widths with exact dual certificates
   otherwise), against the float vertex enumeration where it exists.
@@ -38,7 +38,7 @@ TARGET_SECONDS_50 = 30.0
 RANDOM_SAMPLES = 300
 SLSQP_STATES = 12
 SAMPLINGS = ("pre_jump", "measured")
-LARGE_H = 10.0  # delta_H of the second table, in units of bench_bounds' h
+LARGE_H = (10.0, 30.0)  # delta_H of the second and third tables, in units of bench_bounds' h
 VERDICTS = {True: "yes", False: "no", None: "?"}
 
 
@@ -207,6 +207,31 @@ def table_lines(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def large_h_lines(report: dict[str, Any]) -> list[str]:
+    """The sections of the pre_jump rows with delta_H at LARGE_H times the uniqueness scale."""
+    from hfo_analysis.worstcase_jump import CELLS
+
+    lines = []
+    for scale, rows in zip(LARGE_H, report["large_h_rows"], strict=True):
+        lines += [
+            f"## delta_H {scale:g} times the uniqueness scale (`pre_jump`)",
+            "",
+            f"The same a and b, h = {scale:g} x 0.3 lambda_min(K0) / ||H^T Qy||: sym K > 0 now binds. Where the",
+            "norm-bounded bound stays above twice the error found, the branch-and-bound over cells of u",
+            "(`worstcase_jump`: a cell is dropped when a semidefinite test shows that no H_hat with ||H_hat||_F <=",
+            "delta_H and sym K >= 0 makes one of its points the fixed point) takes its place, refined until",
+            f"upper/error <= 2 or its cell budget ({CELLS} cells for m <= 3) is spent; it is a floating-point",
+            "ESTIMATE, the certified norm-bounded bound is given in brackets.",
+            "",
+            "| plant | n | m | U | sampling | error | upper | certified | upper/error | baseline | random | within 1 % "
+            "| converges | time [s] |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+            *table_lines(rows),
+            "",
+        ]
+    return lines
+
+
 def markdown(report: dict[str, Any]) -> list[str]:
     lines = [
         "# Benchmark: worst-case perturbations on a corpus",
@@ -242,19 +267,7 @@ def markdown(report: dict[str, Any]) -> list[str]:
         "the directions the box pins. The search ends with the full-matrix NLP that keeps sym K > 0",
         "(`worstcase_unique`: under `measured`, and under `pre_jump` when delta_H > 0).",
         "",
-        f"## delta_H {LARGE_H:g} times the uniqueness scale (`pre_jump`)",
-        "",
-        f"The same a and b, h = {LARGE_H:g} x 0.3 lambda_min(K0) / ||H^T Qy||: sym K > 0 now binds. Where the",
-        "norm-bounded bound stays above twice the error found, the branch-and-bound over s = H^T Qy H_hat u",
-        "(`worstcase_measured` with delta_H: cells beyond ||H_hat u|| <= delta_H ||u|| pruned) takes its place,",
-        "refined until upper/error <= 2 or 400 cells; it is a floating-point ESTIMATE, the certified norm-bounded",
-        "bound is given in brackets.",
-        "",
-        "| plant | n | m | U | sampling | error | upper | certified | upper/error | baseline | random | within 1 % "
-        "| converges | time [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-        *table_lines(report["large_h_rows"]),
-        "",
+        *large_h_lines(report),
         "## Certified polytope diameter d_U",
         "",
         "`lower` and `upper` are verified in exact rationals (`Polytope.certified_diameter`); `float` is the maximum",
@@ -297,13 +310,14 @@ def main() -> None:
         swing_network(10, 3, 21, "box"),
         heat_grid(4, "polytope", seed=22),
         random_plant(23, 16, 3, 4, "polytope"),
+        block_cascade(12, 3, "polytope"),
     ]
     report = {
         "machine": machine(),
         "target_seconds": TARGET_SECONDS,
         "target_seconds_n50": TARGET_SECONDS_50,
         "rows": worst_case_rows(problems),
-        "large_h_rows": worst_case_rows(large_h, ("pre_jump",), LARGE_H),
+        "large_h_rows": [worst_case_rows(large_h, ("pre_jump",), scale) for scale in LARGE_H],
         "diameters": diameter_rows(problems),
         "load": os.getloadavg(),
     }

@@ -370,7 +370,8 @@ def refined_upper_bound(
     any) resumed for at most :data:`REFINE_CELLS` more cells (not stopped where it stalls: the bound is known to
     be loose); under the pre/post-jump samplings the branch-and-bound over cells of u that keeps sym K >= 0
     (:class:`~hfo_analysis.worstcase_jump.JumpBranchAndBound`) for at most its
-    :func:`~hfo_analysis.worstcase_jump.cell_budget`, kept where smaller. The search is dropped from the result."""
+    :func:`~hfo_analysis.worstcase_jump.cell_budget`, kept where smaller and not below ``error`` (which would
+    show a cell dropped by rounding). The search is dropped from the result."""
     target = REFINE_RATIO * error
     search = upper.search
     if upper.value <= target:
@@ -384,7 +385,7 @@ def refined_upper_bound(
         searched = JumpBranchAndBound(problem, *bounds).run(target)
     except SolverError:  # no bound (delta_A >= sigma_min(A)): the norm-bounded bound stands
         return upper
-    if searched.value >= upper.value:
+    if not error <= searched.value < upper.value:  # below the error achieved: rounding emptied a cell; keep upper
         return upper
     method = _branch_and_bound_method(searched.cells, sampling)
     return replace(upper, value=searched.value, certified=False, method=method, point=(searched.u, searched.x))

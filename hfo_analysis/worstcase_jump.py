@@ -69,6 +69,12 @@ CELL_TOLERANCE = 1e-6
 CELLS = 6000
 
 
+#: A cell whose half-widths are all below RESOLUTION times the root's is not halved: the search ends there (a
+#: search left to converge on one point halved it to widths of 1e-200, where rounding dropped the cell holding
+#: the maximiser).
+RESOLUTION = 1e-8
+
+
 def cell_budget(m: int) -> int:
     """The search's cell budget with m inputs: :data:`CELLS`, times (3 / m)^2 above three inputs."""
     return max(int(CELLS * min(1.0, (3 / m) ** 2)), 1)
@@ -285,7 +291,8 @@ class JumpBranchAndBound:
         lowest, highest = _frame_extents(problem, Q)
         self.heap: list = []
         self.history: list[float] = []
-        self._push((lowest + highest) / 2, (highest - lowest) / 2, (0, math.inf, self.data.x_cap, {}))
+        self.root_half = (highest - lowest) / 2
+        self._push((lowest + highest) / 2, self.root_half, (0, math.inf, self.data.x_cap, {}))
 
     def _push(self, center: NDArray[np.float64], half: NDArray[np.float64], parent: tuple) -> None:
         """Evaluate one cell: dropped when empty, else queued with its bound. ``parent`` = (the cell's depth, the
@@ -322,6 +329,8 @@ class JumpBranchAndBound:
         ``budget`` cells are spent in all (default :func:`cell_budget`)."""
         budget = cell_budget(self.Q.shape[1]) if budget is None else budget
         while self.heap and self.cells < budget and self.value > target:
+            if np.all(self.heap[0][3] <= RESOLUTION * self.root_half):
+                break  # the top cell is resolved: halving it further would only blur it in floating point
             bound, _, center, half, depth, _, _, x_bound, starts = heapq.heappop(self.heap)
             axis = int(np.argmax(half * self.weights[depth % 2]))
             for sign in (-1.0, 1.0):

@@ -1178,11 +1178,11 @@ def test_vi_on_polytopes_with_opposite_faces_against_the_vertex_inequalities() -
 
 @pytest.mark.parametrize("kind", ["polytope", "box"])
 def test_vi_by_lemke_against_the_enumeration_of_every_active_set(kind: str) -> None:
-    """VI(K u + c, U) with five inputs, U a polytope of 16 faces (a box's and six random ones) or a box, K random with sym K > 0 and a large
-    skew part: ``solve_vi`` (Lemke's method on the KKT conditions' LCP, then the KKT solve on its active set)
-    returns the solution found by trying every set of at most m faces (conftest's ``polyhedral_vi``), and it
-    takes the enumeration's KKT solves only where Lemke's active set fails its test (here: never). The
-    enumeration alone took 0.2 s a call on such a polytope (6885 sets), 23 s of a 24-state plant's worst case."""
+    """VI(K u + c, U) with five inputs, U a polytope of 16 faces (a box's and six random ones) or a box, K random
+    with sym K > 0 and a large skew part: ``solve_vi`` (Lemke's method on the KKT conditions' LCP, then the KKT
+    solve on its active set) returns the solution found by trying every set of at most m faces (conftest's
+    ``polyhedral_vi``), and Lemke's active set passes its test every time. The enumeration alone took 0.2 s a
+    call on such a polytope (6885 sets), 23 s of a 24-state plant's worst case."""
     import hfo_analysis.variational as variational
 
     rng = np.random.default_rng(11)

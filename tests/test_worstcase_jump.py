@@ -189,3 +189,23 @@ def test_cell_program_against_its_cvxpy_formulation(make_random_problem, seed: i
         center = root[2] + (root[3] - half) * rng.uniform(-1.0, 1.0, half.shape[0])
         program.empty(center, half)
         assert program.t == pytest.approx(reference.value(center, half, program.scale(center, half)), abs=1e-6)
+
+
+def test_search_left_to_converge_stops_at_its_resolution_above_the_sampled_errors(make_random_problem) -> None:
+    """Without a target the search halves the cells around the maximiser until they are resolved (it stops
+    before its budget), and its bound ends above every sampled error (as in the test above) and within 5 % of
+    the largest: halved on to widths of 1e-200, rounding dropped the cell holding the maximiser and the bound
+    fell to 0 on a 14-state plant."""
+    problem = make_random_problem(4, "box")
+    a, b, h = _bounds(problem, 30.0)
+    A, B = problem.plant.A, problem.plant.B
+    left, _, right = np.linalg.svd(A)
+    sampled = 0.0
+    for _, u in _realised(problem, h, 400, 5):
+        for sign, A_hat in itertools.product((1.0, -1.0), (a, -a)):
+            B_hat = sign * b * np.outer(left[:, -1], u / max(np.linalg.norm(u), 1e-300))
+            x = -np.linalg.solve(A + A_hat * np.outer(left[:, -1], right[-1]), (B + B_hat) @ u)
+            sampled = max(sampled, float(np.linalg.norm(x - problem.optimum.x)))
+    result = JumpBranchAndBound(problem, a, b, h).run(0.0, 20000)
+    assert result.cells < 20000
+    assert sampled <= result.value <= 1.05 * sampled

@@ -84,7 +84,7 @@ from .problem import FOProblem, Perturbation
 from .serialise import json_key, to_json
 from .variational import solve_vi
 from .worstcase_bound import Ingredients, certified_ingredients, certified_single_input_bound, float_ingredients
-from .worstcase_jump import JumpBranchAndBound
+from .worstcase_jump import JumpBranchAndBound, cell_budget
 from .worstcase_measured import BranchAndBound
 from .worstcase_unique import UniqueNLP, set_kkt
 
@@ -362,27 +362,36 @@ def _branch_and_bound_method(cells: int, sampling: Sampling = Sampling.MEASURED)
 REFINE_RATIO = 2.0
 REFINE_CELLS = 200
 
+#: The pre/post-jump branch-and-bound runs while the bound exceeds TIGHT_RATIO times the error; below
+#: REFINE_RATIO times the error, for TIGHT_SHARE of its cell budget (1000 cells with m <= 3, about 1.5 s).
+TIGHT_RATIO = 1.1
+TIGHT_SHARE = 1 / 6
+
 
 def refined_upper_bound(
     upper: UpperBound, error: float, problem: FOProblem, bounds: tuple[float, float, float], sampling: Sampling
 ) -> UpperBound:
-    """``upper`` refined while it exceeds :data:`REFINE_RATIO` ``error``: its ``measured`` branch-and-bound (if
-    any) resumed for at most :data:`REFINE_CELLS` more cells (not stopped where it stalls: the bound is known to
-    be loose); under the pre/post-jump samplings the branch-and-bound over cells of u that keeps sym K >= 0
-    (:class:`~hfo_analysis.worstcase_jump.JumpBranchAndBound`) for at most its
-    :func:`~hfo_analysis.worstcase_jump.cell_budget`, kept where smaller and not below ``error`` (which would
-    show a cell dropped by rounding). The search is dropped from the result."""
-    target = REFINE_RATIO * error
+    """``upper`` refined where it is loose. Its ``measured`` branch-and-bound (if any) is resumed while above
+    :data:`REFINE_RATIO` ``error``, for at most :data:`REFINE_CELLS` more cells (not stopped where it stalls: the
+    bound is known to be loose). Under the pre/post-jump samplings the branch-and-bound over cells of u that keeps
+    sym K >= 0 (:class:`~hfo_analysis.worstcase_jump.JumpBranchAndBound`) runs while above :data:`TIGHT_RATIO`
+    ``error``: for its whole :func:`~hfo_analysis.worstcase_jump.cell_budget` where ``upper`` exceeds
+    REFINE_RATIO ``error``, else for a :data:`TIGHT_SHARE` of it (a tighter bracket for about a second); its bound
+    is kept where smaller and not below ``error`` (which would show a cell dropped by rounding). The search is
+    dropped from the result."""
     search = upper.search
-    if upper.value <= target:
+    if upper.value <= REFINE_RATIO * error and (sampling is Sampling.MEASURED or upper.value <= TIGHT_RATIO * error):
         return replace(upper, search=None)
     if search is not None:
-        searched = search.run(target, search.cells + REFINE_CELLS, stall=False)
+        searched = search.run(REFINE_RATIO * error, search.cells + REFINE_CELLS, stall=False)
         return replace(upper, value=searched.value, method=_branch_and_bound_method(searched.cells), search=None)
     if sampling is Sampling.MEASURED:
         return upper
+    budget = cell_budget(problem.plant.m)
+    if upper.value <= REFINE_RATIO * error:
+        budget = max(int(TIGHT_SHARE * budget), 1)
     try:
-        searched = JumpBranchAndBound(problem, *bounds).run(target)
+        searched = JumpBranchAndBound(problem, *bounds).run(TIGHT_RATIO * error, budget)
     except SolverError:  # no bound (delta_A >= sigma_min(A)): the norm-bounded bound stands
         return upper
     if not error <= searched.value < upper.value:  # below the error achieved: rounding emptied a cell; keep upper

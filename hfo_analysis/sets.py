@@ -122,6 +122,10 @@ class InputSet(ABC):
         """The smallest axis-aligned box containing U."""
 
     @abstractmethod
+    def support(self, direction: NDArray[np.float64]) -> float:
+        """The support function max direction^T u over U."""
+
+    @abstractmethod
     def vertices(self) -> NDArray[np.float64]:
         """The vertices of U, one per row."""
 
@@ -180,6 +184,9 @@ class Box(InputSet):
     def bounding_box(self) -> Box:
         return self
 
+    def support(self, direction: NDArray[np.float64]) -> float:
+        return float(np.sum(np.maximum(direction * self.lower, direction * self.upper)))
+
     def vertices(self) -> NDArray[np.float64]:
         if self.dim > 16:
             raise ProblemError(f"input_set: a {self.dim}-dimensional box has too many vertices to list")
@@ -232,6 +239,9 @@ class Ball(InputSet):
 
     def bounding_box(self) -> Box:
         return Box(self.center - self.radius, self.center + self.radius)
+
+    def support(self, direction: NDArray[np.float64]) -> float:
+        return float(direction @ self.center) + self.radius * float(np.linalg.norm(direction))
 
     def vertices(self) -> NDArray[np.float64]:
         if self.dim == 1:
@@ -630,6 +640,9 @@ class Polytope(InputSet):
     def bounding_box(self) -> Box:
         lower, upper = self._extents
         return Box(lower, upper)
+
+    def support(self, direction: NDArray[np.float64]) -> float:
+        return _lp_extent(self.G, self.h, np.asarray(direction, dtype=float))
 
     @cached_property
     def _chebyshev(self) -> tuple[NDArray[np.float64], float]:

@@ -1,8 +1,8 @@
 """The variational inequality VI(K u + c, U) of a loop's fixed point u = Pi_U[u - t (K u + c)].
 
-Its solution is unique when sym K > 0; it is found exactly by the KKT conditions on every active set
-(boxes and polytopes with few faces), by a scalar root in the multiplier (balls), else by the
-projected iteration, a contraction.
+Its solution is unique when sym K > 0; it is found exactly by the KKT conditions on the active set of
+Lemke's method, else on every active set (boxes and polytopes with few faces), by a scalar root in the
+multiplier (balls), else by the projected iteration, a contraction.
 """
 
 from __future__ import annotations
@@ -57,12 +57,11 @@ def enumerated_fixed_point(
     most m independent faces (unique when sym K > 0); None if no active set satisfies them.
 
     The active set of Lemke's method is tried first (:func:`_active_set_guess`: its answer passes the same
-    test); else the first active set passing the KKT test with tight tolerances is returned.
-    Failing that (an ill-conditioned K blurs the signs, and the saddle-point solve leaves u off its faces by
-    cond(K) eps),
-    the sets whose relative violations are below :data:`NEAR_VIOLATION` are solved again by the null-space
-    method (u on its faces to rounding, :func:`_null_space_point`), in increasing order of violation, and the
-    first whose point, projected onto U (``project`` = Pi_U), is a fixed point of
+    test); else the first active set passing the KKT test with tight tolerances is returned. Failing that (an
+    ill-conditioned K blurs the signs, and the saddle-point solve leaves u off its faces by cond(K) eps), the
+    sets whose relative violations are below :data:`NEAR_VIOLATION` are solved again by the null-space method
+    (u on its faces to rounding, :func:`_null_space_point`), in increasing order of violation, and the first
+    whose point, projected onto U (``project`` = Pi_U), is a fixed point of
     u -> Pi_U[u - (K u + c) / ||K||] to 1e-9 + cond(K) eps (the accuracy K allows; at most
     :data:`NEAR_VIOLATION`) is returned.
     """

@@ -41,11 +41,12 @@ The upper bound
     maximisation over the loop gain (:func:`_single_input_bound`). With the ``measured`` sampling the
     branch-and-bound over s = F z of :mod:`hfo_analysis.worstcase_measured` (exact affine pieces of the
     fixed point per cell, a Lagrangian dual bound per piece) replaces it when smaller. Under the pre/post-jump
-    samplings, where the norm-bounded bound stays above twice the error found, the branch-and-bound over cells
-    of u of :mod:`hfo_analysis.worstcase_jump` (a semidefinite test per cell that some H_hat with sym K >= 0
-    makes a point of the cell the fixed point, the same dual bound per cell) replaces it when smaller
-    (:func:`refined_upper_bound`, stopped at twice the error; a 20-state swing network with a box U and delta_H
-    thirty times the uniqueness scale: 16.70 -> 4.0646 after 1600 cells, against an error of 4.0646).
+    samplings, where the norm-bounded bound stays above 1.1 times the error found, the branch-and-bound over
+    cells of u of :mod:`hfo_analysis.worstcase_jump` (a semidefinite test per cell that some H_hat with
+    sym K >= 0 makes a point of the cell the fixed point, the same dual bound per cell) replaces it when smaller
+    (:func:`refined_upper_bound`, stopped at 1.1 times the error; left to converge on a 20-state swing network
+    with a box U and delta_H thirty times the uniqueness scale: 16.70 -> 4.0646 after 1600 cells, against an
+    error of 4.0646).
 Certification
     The norm-bounded analysis is CERTIFIED where its ingredients can be verified
     (:func:`~hfo_analysis.worstcase_bound.certified_ingredients`: the data's derived matrices in ball

@@ -55,8 +55,8 @@ from numpy.typing import NDArray
 from scipy import sparse
 
 from .problem import FOProblem
-from .sets import Ball, _lp_extent
-from .variational import extreme_points, polytope_faces
+from .sets import Ball
+from .variational import polytope_faces
 from .worstcase_measured import MeasuredBound, jump_bound, jump_data
 
 __all__ = ["CELLS", "CELL_TOLERANCE", "JumpBranchAndBound", "cell_budget"]
@@ -75,26 +75,23 @@ CELLS = 6000
 RESOLUTION = 1e-8
 
 
+#: The root cell is U's bounding box in the frame widened by this (relative): a polytope's LP extents are
+#: accurate to about 1e-9.
+EXTENT_MARGIN = 1e-7
+
+
 def cell_budget(m: int) -> int:
     """The search's cell budget with m inputs: :data:`CELLS`, times (3 / m)^2 above three inputs."""
     return max(int(CELLS * min(1.0, (3 / m) ** 2)), 1)
 
 
 def _frame_extents(problem: FOProblem, Q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(lowest, highest) xi = Q^T u over U, axis by axis: at the vertices when they are listed, in closed form
-    for a ball, else by one LP per direction."""
+    """(lowest, highest) xi = Q^T u over U, axis by axis (U's support function along +-q_i), widened by
+    :data:`EXTENT_MARGIN` (relative) against the LPs' tolerance."""
     U = problem.input_set
-    vertices = extreme_points(U)
-    if vertices is not None:
-        coordinates = vertices @ Q
-        return coordinates.min(axis=0), coordinates.max(axis=0)
-    if isinstance(U, Ball):
-        return Q.T @ U.center - U.radius, Q.T @ U.center + U.radius
-    G, h = polytope_faces(U)
-    return (
-        np.array([-_lp_extent(G, h, -q) for q in Q.T]),
-        np.array([_lp_extent(G, h, q) for q in Q.T]),
-    )
+    lowest, highest = np.array([-U.support(-q) for q in Q.T]), np.array([U.support(q) for q in Q.T])
+    margin = EXTENT_MARGIN * (1 + np.maximum(np.abs(lowest), np.abs(highest)))
+    return lowest - margin, highest + margin
 
 
 class _Layout:

@@ -383,3 +383,30 @@ def test_constants_certify_r_for_a_polytope_input_set(section6):
     truth = 1.1
     assert constants.diameter_upper.certified and constants.radii.certified
     assert truth <= constants.diameter_upper.value <= truth * (1 + 1e-12)
+
+
+def test_support_function_against_the_vertices_and_sampled_points() -> None:
+    """U.support(d) = max d^T u over U: at the vertices for a box and a polytope (the vertices by brute force
+    over m-subsets of faces, written out here), and for a ball above 10,000 sampled points of its sphere by less
+    than 1e-3 (relative) and never below them."""
+    rng = np.random.default_rng(4)
+    box = Box(np.array([-1.0, -0.5, 0.2]), np.array([0.5, 2.0, 0.9]))
+    G = np.vstack([np.eye(3), -np.eye(3), rng.standard_normal((4, 3))])
+    h = rng.uniform(0.5, 1.5, G.shape[0])
+    polytope = Polytope(G, h)
+    corners = []
+    for rows in itertools.combinations(range(G.shape[0]), 3):
+        if abs(np.linalg.det(G[list(rows)])) > 1e-9:
+            v = np.linalg.solve(G[list(rows)], h[list(rows)])
+            if np.all(G @ v <= h + 1e-9):
+                corners.append(v)
+    box_corners = np.array(list(itertools.product(*zip(box.lower, box.upper, strict=True))))
+    ball = Ball(np.array([0.3, -0.2, 1.0]), 0.7)
+    sphere = rng.standard_normal((10000, 3))
+    sphere = ball.center + ball.radius * sphere / np.linalg.norm(sphere, axis=1, keepdims=True)
+    for _ in range(20):
+        d = rng.standard_normal(3)
+        assert box.support(d) == pytest.approx(float(np.max(box_corners @ d)), rel=1e-12)
+        assert polytope.support(d) == pytest.approx(float(np.max(np.array(corners) @ d)), rel=1e-7)
+        sampled = float(np.max(sphere @ d))
+        assert sampled <= ball.support(d) <= sampled + 1e-3 * abs(ball.support(d)) + 1e-3

@@ -217,11 +217,12 @@ def large_h_lines(report: dict[str, Any]) -> list[str]:
             f"## delta_H {scale:g} times the uniqueness scale (`pre_jump`)",
             "",
             f"The same a and b, h = {scale:g} x 0.3 lambda_min(K0) / ||H^T Qy||: sym K > 0 now binds. Where the",
-            "norm-bounded bound stays above twice the error found, the branch-and-bound over cells of u",
+            "norm-bounded bound stays above 1.1 times the error found, the branch-and-bound over cells of u",
             "(`worstcase_jump`: a cell is dropped when a semidefinite test shows that no H_hat with ||H_hat||_F <=",
             "delta_H and sym K >= 0 makes one of its points the fixed point) takes its place, refined until",
-            f"upper/error <= 2 or its cell budget ({CELLS} cells for m <= 3) is spent; it is a floating-point",
-            "ESTIMATE, the certified norm-bounded bound is given in brackets.",
+            f"upper/error <= 1.1 or its cell budget is spent ({CELLS} cells for m <= 3 while upper/error > 2, a",
+            "sixth of them below); it is a floating-point ESTIMATE, the certified norm-bounded bound is given in",
+            "brackets.",
             "",
             "| plant | n | m | U | sampling | error | upper | certified | upper/error | baseline | random | within 1 % "
             "| converges | time [s] |",
@@ -240,9 +241,10 @@ def markdown(report: dict[str, Any]) -> list[str]:
         "h = 0.3 lambda_min(K0) / ||H^T Qy|| (K0 = Qu + H^T Qy H: the fixed point stays unique); `error` is the",
         "achieved worst error (re-evaluated independently at the maximiser), `upper` the upper bound (the norm-bounded",
         "analysis, for one input the loop-gain bound; `measured`: the smaller of it and the branch-and-bound over",
-        "s = F z of `worstcase_measured`); `certified` says whether `upper` is verified rigorously (ball arithmetic,",
-        "exact rationals), else the certified bound (if any) is given in brackets and `upper` is a floating-point",
-        "ESTIMATE (the branch-and-bound). Baseline: random search on the norm spheres",
+        "s = F z of `worstcase_measured`; `pre_jump`: where that is above 1.1 times the error, the smaller of it and",
+        "the branch-and-bound over cells of u of `worstcase_jump`); `certified` says whether `upper` is verified",
+        "rigorously (ball arithmetic, exact rationals), else the certified bound (if any) is given in brackets and",
+        "`upper` is a floating-point ESTIMATE (a branch-and-bound). Baseline: random search on the norm spheres",
         f"({RANDOM_SAMPLES} samples) then scipy SLSQP over the full matrices (n <= {SLSQP_STATES}). Every row",
         "includes the closed-loop verdict at the maximiser (`converges`: yes, no, or ? when undecided), as",
         "`hfo worst-case` does by default.",
@@ -254,9 +256,11 @@ def markdown(report: dict[str, Any]) -> list[str]:
     ]
     lines += table_lines(report["rows"])
     loose = [row for row in report["rows"] if row["ratio"] is not None and row["ratio"] > 2]
+    tight = [row for row in report["rows"] if row["ratio"] is not None and row["ratio"] <= 1.1]
     lines += [
         "",
-        f"upper/error <= 2 in {len(report['rows']) - len(loose)} of {len(report['rows'])} rows. Above 2: "
+        f"upper/error <= 2 in {len(report['rows']) - len(loose)} of {len(report['rows'])} rows, <= 1.1 in "
+        f"{len(tight)}. Above 2: "
         + (", ".join(f"{row['problem']} ({row['sampling']}, {row['ratio']:.2f})" for row in loose) or "none")
         + ". The `measured` bound drops the uniqueness of the fixed point (sym K > 0) except for the cut",
         "u^T K u >= 0 (per cell, and on an affine piece as one more slab of the cell); it is refined after the",

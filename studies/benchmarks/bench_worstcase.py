@@ -234,6 +234,8 @@ def large_h_lines(report: dict[str, Any]) -> list[str]:
 
 
 def markdown(report: dict[str, Any]) -> list[str]:
+    from hfo_analysis.worstcase import REFINE_CELLS
+
     lines = [
         "# Benchmark: worst-case perturbations on a corpus",
         "",
@@ -264,8 +266,8 @@ def markdown(report: dict[str, Any]) -> list[str]:
         + (", ".join(f"{row['problem']} ({row['sampling']}, {row['ratio']:.2f})" for row in loose) or "none")
         + ". The `measured` bound drops the uniqueness of the fixed point (sym K > 0) except for the cut",
         "u^T K u >= 0 (per cell, and on an affine piece as one more slab of the cell); it is refined after the",
-        "search while upper/error > 2, by up to 200 more cells. Its cells are boxes along the principal axes of",
-        "s's ellipsoid in the K0^-1-metric, halved along the axis that moves u most, in the K0-norm and the",
+        f"search while upper/error > 2, by up to {REFINE_CELLS} more cells. Its cells are boxes along the principal",
+        "axes of s's ellipsoid in the K0^-1-metric, halved along the axis that moves u most, in the K0-norm and the",
         "Euclidean norm at alternate depths; for a ball U they take the affine map of a reference multiplier with",
         "a remainder sized by the multiplier's range over the cell; on small cells a second dual frees lambda from",
         "the directions the box pins. The search ends with the full-matrix NLP that keeps sym K > 0",

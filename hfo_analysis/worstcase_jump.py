@@ -118,8 +118,9 @@ class _Layout:
 
 
 class _CellProgram:
-    """The cell's feasibility program (module notes) in Clarabel's form min t s.t. A x + s = b, s in K: the
-    constant rows are built once, the cell's entries are written per cell (:meth:`empty`)."""
+    """The cell's feasibility program (module notes) in Clarabel's form min t s.t. A x + s = b, s in K, for cells
+    in the frame Q of K0's eigenvectors: the constant rows are built once, the cell's entries are written per cell
+    (:meth:`empty`)."""
 
     def __init__(self, problem: FOProblem, h: float, K0: NDArray[np.float64], Q: NDArray[np.float64]) -> None:
         objective = problem.objective
@@ -252,7 +253,7 @@ class _CellProgram:
             ball = slice(rows["ball"].start + 1, rows["ball"].stop)
             A[ball, x["zeta"]] = -move
             b[ball] = offset
-            if reaches:  # mu (u - u0) = mu (u_c - u0) + (K0^-1/2-free) mu Q (half zeta)
+            if reaches:  # mu (u - u0) = mu (u_c - u0) + Q (half w), w = mu zeta, both through K0^-1/2
                 extra = np.column_stack([self.root_inverse @ offset, self.root_inverse @ move])
                 A[residual, x["extra"]] = -extra
         return A, b

@@ -14,7 +14,7 @@ from hfo_analysis import Ball, FOProblem
 from hfo_analysis.variational import polytope_faces
 from hfo_analysis.worstcase_jump import JumpBranchAndBound
 
-#: (seed of conftest's random problem, U): three inputs each, p < m for seed 10.
+#: (seed of conftest's random problem, U): three inputs each, two sensors (p < m) for seeds 10 and 5.
 CASES = [(4, "box"), (10, "box"), (5, "ball"), (13, "polytope")]
 
 

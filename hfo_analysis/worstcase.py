@@ -359,11 +359,11 @@ def _branch_and_bound_method(cells: int, sampling: Sampling = Sampling.MEASURED)
 
 
 #: The measured branch-and-bound is resumed after the search while its bound exceeds REFINE_RATIO times the
-#: achieved error, for at most REFINE_CELLS more cells (with delta_A = 0.9 sigma_min(A), a 20-state block cascade
-#: needed 679 cells in all, a 12-state one 631, for a bound within twice the error; the cells after the first
-#: few hundred are cheap, 2.5 s for 400 there).
+#: achieved error, for at most REFINE_CELLS more cells (with delta_A = 0.9 sigma_min(A), three block cascades of
+#: 12-20 states needed 631, 679 and about 950 cells in all for a bound within twice the error; the cells after
+#: the first few hundred are cheap: 1.5 s for cells 800-1000 where the first 200 took 8.7 s).
 REFINE_RATIO = 2.0
-REFINE_CELLS = 600
+REFINE_CELLS = 800
 
 #: The pre/post-jump branch-and-bound runs while the bound exceeds TIGHT_RATIO times the error; below
 #: REFINE_RATIO times the error, for TIGHT_SHARE of its cell budget (1000 cells with m <= 3, about 1.5 s).

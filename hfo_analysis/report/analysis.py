@@ -189,7 +189,8 @@ def _margins(problem: FOProblem) -> dict[str, Any]:
     result: dict[str, Any] = {"complex_stability_radius": radius.value, "method": radius.method}
     perturbation = problem.perturbation
     if perturbation is not None and perturbation.A_hat is not None:
-        direction = problem.perturbation_matrices()[0] / perturbation.scale if perturbation.scale else None
+        A_hat = problem.perturbation_matrices()[0]
+        direction = A_hat / perturbation.scale if perturbation.scale else None
         if direction is not None and np.any(direction):
             margin = directional_margin(A, direction, radius)
             result.update(
@@ -197,7 +198,7 @@ def _margins(problem: FOProblem) -> dict[str, Any]:
                 scale=perturbation.scale,
                 mu_star_method=margin.method,
                 mu_star_estimate=margin.estimate,
-                perturbed_hurwitz=bool(is_hurwitz(A + problem.perturbation_matrices()[0]).holds),
+                perturbed_hurwitz=bool(is_hurwitz(A + A_hat).holds),
             )
     return result
 

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from typing import TYPE_CHECKING
 
 import clarabel
 import numpy as np
@@ -58,6 +59,9 @@ from .problem import FOProblem
 from .sets import Ball
 from .variational import polytope_faces
 from .worstcase_measured import MeasuredBound, jump_bound, jump_data
+
+if TYPE_CHECKING:
+    from .worstcase_measured import _Data
 
 __all__ = ["CELLS", "CELL_TOLERANCE", "JumpBranchAndBound", "cell_budget"]
 
@@ -122,13 +126,13 @@ class _CellProgram:
     in the frame Q of K0's eigenvectors: the constant rows are built once, the cell's entries are written per cell
     (:meth:`empty`)."""
 
-    def __init__(self, problem: FOProblem, h: float, K0: NDArray[np.float64], Q: NDArray[np.float64]) -> None:
-        objective = problem.objective
-        F = problem.H.T @ objective.Qy
+    def __init__(self, data: _Data, h: float) -> None:
+        problem = data.problem
+        F = problem.H.T @ problem.objective.Qy
         m, p = F.shape
-        eigenvalues = np.linalg.eigvalsh(K0)
-        root_inverse = (Q * eigenvalues**-0.5) @ Q.T
-        self.K0, self.Q, self.c, self.root_inverse = K0, Q, F @ (problem.plant.d - objective.yhat), root_inverse
+        eigenvalues, Q = data.k0_eigen
+        root_inverse = data.root_inverse
+        self.K0, self.Q, self.c, self.root_inverse = data.K0, Q, data.c, root_inverse
         self.scaled_F = h * root_inverse @ F  # h K0^-1/2 F
         self.coupling = float(np.linalg.norm(self.scaled_F, 2))  # ||K0^-1/2 F|| h
         self.roots = eigenvalues**0.5
@@ -219,21 +223,27 @@ class _CellProgram:
         self.solver = clarabel.DefaultSolver(self.P, self.objective, A, self.b, self.cones, settings)
         self.t = math.nan
 
+    def _centre(self, center: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(u_c, g = K0^-1/2 (K0 u_c + c)) of the cell centred at xi_c."""
+        u_c = self.Q @ center
+        return u_c, self.root_inverse @ (self.K0 @ u_c + self.c)
+
+    def _scale(self, u_c: NDArray[np.float64], g: NDArray[np.float64], half: NDArray[np.float64]) -> float:
+        """:meth:`scale` from the cell's (u_c, g) of :meth:`_centre`."""
+        bilinear = self.coupling * (float(np.linalg.norm(u_c)) + float(np.linalg.norm(half)))
+        return max(float(np.linalg.norm(g)) + bilinear + float(np.linalg.norm(self.roots * half)), 1e-300)
+
     def scale(self, center: NDArray[np.float64], half: NDArray[np.float64]) -> float:
         """The size the cell's residual is divided by: ||K0^-1/2 (K0 u_c + c)|| plus the largest sizes of its
         bilinear and linear terms over the cell (||K0^-1/2 F|| h (||u_c|| + r) and max ||K0^1/2 (u - u_c)||)."""
-        u_c = self.Q @ center
-        g = self.root_inverse @ (self.K0 @ u_c + self.c)
-        bilinear = self.coupling * (float(np.linalg.norm(u_c)) + float(np.linalg.norm(half)))
-        return max(float(np.linalg.norm(g)) + bilinear + float(np.linalg.norm(self.roots * half)), 1e-300)
+        return self._scale(*self._centre(center), half)
 
     def _fill(self, center: NDArray[np.float64], half: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
         """(A, b) of the cell xi_c +- half: the residual scaled to unit size (module notes)."""
         A, b, x, rows = self.A.copy(), self.b.copy(), self.x, self.rows
-        u_c = self.Q @ center
+        u_c, g = self._centre(center)
         r = float(np.linalg.norm(half))
-        g = self.root_inverse @ (self.K0 @ u_c + self.c)
-        scale = self.scale(center, half)
+        scale = self._scale(u_c, g, half)
         residual = slice(rows["residual"].start + 1, rows["residual"].stop)
         b[residual] = g / scale
         A[residual, x["zeta"]] = -self.stiff * (half / scale)
@@ -281,9 +291,8 @@ class JumpBranchAndBound:
 
     def __init__(self, problem: FOProblem, a: float, b: float, h: float) -> None:
         self.data = jump_data(problem, a, b)
-        eigenvalues, Q = self.data.k0_eigen
-        self.Q = Q
-        self.program = _CellProgram(problem, h, self.data.K0, Q)
+        self.program = _CellProgram(self.data, h)
+        self.Q = Q = self.program.Q
         self.TQ = self.data.T @ Q
         self.weights = (np.linalg.norm(self.TQ, axis=0), np.ones(Q.shape[1]))
         lowest, highest = _frame_extents(problem, Q)

@@ -122,6 +122,7 @@ class _Data:
     k0_eigen: tuple[NDArray[np.float64], NDArray[np.float64]]  # K0's eigenvalues and eigenvectors
     x_cap: float  # max ||x|| over every fixed point
     u_max: float  # max ||u|| over U
+    sigma: float  # sigma_min(A), above delta_A (:func:`_data`)
     vertices: NDArray[np.float64] | None
     pinning: tuple[NDArray[np.float64], NDArray[np.float64], float]  # (N, E^+, ||E||): w = E y (:func:`_pinning`)
     gains: NDArray[np.float64]  # ||(S^+ F)_i||: how far w_i moves per unit of z
@@ -142,7 +143,13 @@ class MeasuredBound:
 
 def _data(problem: FOProblem, a: float, b: float, jump: bool = False) -> _Data:
     """The plant quantities of the branch-and-bound; with ``jump`` those of the pre/post-jump samplings, where
-    y = A z does not move the gradient (x = T u + z, F = H^T Qy)."""
+    y = A z does not move the gradient (x = T u + z, F = H^T Qy).
+
+    Raises
+    ------
+    SolverError
+        If a < sigma_min(A) fails (no bound).
+    """
     plant, objective = problem.plant, problem.objective
     H = problem.H
     T = steady_state(plant.A, plant.B)
@@ -151,6 +158,8 @@ def _data(problem: FOProblem, a: float, b: float, jump: bool = False) -> _Data:
     eigenvalues, vectors = np.linalg.eigh(K0)
     root_inverse = vectors @ np.diag(eigenvalues**-0.5) @ vectors.T
     sigma = float(np.linalg.svd(plant.A, compute_uv=False)[-1])
+    if a >= sigma:
+        raise SolverError("branch-and-bound: delta_A >= sigma_min(A), no bound")
     U = problem.input_set
     u_max = max_over_set(U, np.eye(plant.m), np.zeros(plant.m))
     x_max = max_over_set(U, T, np.zeros(plant.n))
@@ -184,6 +193,7 @@ def _data(problem: FOProblem, a: float, b: float, jump: bool = False) -> _Data:
         k0_eigen=(eigenvalues, vectors),
         x_cap=x_max + (a * x_max + b * u_max) / (sigma - a),
         u_max=u_max,
+        sigma=sigma,
         vertices=extreme_points(U),
         pinning=pinning,
         gains=np.linalg.norm(S_left @ F, axis=1),
@@ -993,12 +1003,12 @@ def _curvature_upper(
     )
 
 
-def _root_half_widths(data: _Data, sigma: float) -> NDArray[np.float64]:
+def _root_half_widths(data: _Data) -> NDArray[np.float64]:
     """|w_i| over every fixed point: w = S^+ F A^-1 (A z), ||z|| <= Z0, ||A z|| <= a (x_max + Z0) + b u_max."""
     plant = data.problem.plant
     a, b = data.a, data.b
     x_max = max_over_set(data.problem.input_set, data.T, np.zeros(plant.n))
-    z_max = (a * x_max + b * data.u_max) / (sigma - a)
+    z_max = (a * x_max + b * data.u_max) / (data.sigma - a)
     image = a * (x_max + z_max) + b * data.u_max
     F_w = data.S_left @ data.F
     through_A = np.linalg.norm(np.linalg.solve(plant.A.T, F_w.T), axis=0) * image
@@ -1034,11 +1044,8 @@ class BranchAndBound:
     """
 
     def __init__(self, problem: FOProblem, a: float, b: float) -> None:
-        sigma = float(np.linalg.svd(problem.plant.A, compute_uv=False)[-1])
-        if a >= sigma:
-            raise SolverError("measured bound: delta_A >= sigma_min(A), no bound")
         self.data = _data(problem, a, b)
-        half = _root_half_widths(self.data, sigma)
+        half = _root_half_widths(self.data)
         self.root_half = half
         self.moves = np.linalg.norm(self.data.spread_K, axis=0), np.linalg.norm(self.data.inverse @ self.data.S, axis=0)
         center = np.zeros_like(half)
@@ -1102,8 +1109,6 @@ def jump_data(problem: FOProblem, a: float, b: float) -> _Data:
     SolverError
         If a < sigma_min(A) fails (no bound).
     """
-    if a >= float(np.linalg.svd(problem.plant.A, compute_uv=False)[-1]):
-        raise SolverError("pre/post-jump bound: delta_A >= sigma_min(A), no bound")
     return _data(problem, a, b, jump=True)
 
 

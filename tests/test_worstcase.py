@@ -752,7 +752,7 @@ def test_measured_curvature_cut_keeps_every_point_with_sym_K_positive(make_rando
     problem = make_random_problem(seed, "box")
     sigma = float(np.linalg.svd(problem.plant.A, compute_uv=False)[-1])
     data = _data(problem, 0.3 * sigma, 0.2)
-    root = _root_half_widths(data, sigma)
+    root = _root_half_widths(data)
     rng = np.random.default_rng(seed)
     m, r = data.K0.shape[0], root.shape[0]
     tighter, kept = 0, 0
@@ -807,7 +807,7 @@ def test_measured_pinned_bound_holds_every_point_of_small_cells(make_random_prob
     E = data.S_left @ data.F @ np.linalg.inv(plant.A)
     basis = _basis(data, ("ball",), None)
     G = np.linalg.inv(plant.A)
-    root = _root_half_widths(data, sigma)
+    root = _root_half_widths(data)
     rng = np.random.default_rng(seed)
     tighter, closest = 0, 0.0
     for _ in range(12):
@@ -854,7 +854,7 @@ def test_measured_dual_bound_against_cvxpy(make_random_problem, seed: int) -> No
     sigma = float(np.linalg.svd(plant.A, compute_uv=False)[-1])
     a = 0.3 * sigma
     data = _data(problem, a, 0.2)
-    root = _root_half_widths(data, sigma)
+    root = _root_half_widths(data)
     basis = _basis(data, ("ball",), None)
     rng = np.random.default_rng(seed)
     excess, empty = [], 0

@@ -85,10 +85,11 @@ def _polish_optimum(
     projected-gradient steps.
 
     The minimiser of 1/2 u^T K u + c^T u over U solves the VI (K u + c, U): for a ball, or a box or polytope
-    with few active sets (:data:`POLISH_ACTIVE_SETS`), :func:`~hfo_analysis.variational.exact_fixed_point`
-    solves its KKT conditions directly (the interior-point tolerance, amplified by cond(K) along K's weak
-    directions, is gone). Otherwise it is the fixed point of u -> Pi_U[u - t (K u + c)] for
-    t = 1/lambda_max(K); a few steps are kept only if they lower the fixed-point residual.
+    (on Lemke's active set, or enumerating at most :data:`POLISH_ACTIVE_SETS` active sets),
+    :func:`~hfo_analysis.variational.exact_fixed_point` solves its KKT conditions directly (the interior-point
+    tolerance, amplified by cond(K) along K's weak directions, is gone). Otherwise it is the fixed point of
+    u -> Pi_U[u - t (K u + c)] for t = 1/lambda_max(K); a few steps are kept only if they lower the fixed-point
+    residual.
     """
     exact = exact_fixed_point(hessian, linear, input_set, POLISH_ACTIVE_SETS)
     if exact is not None:

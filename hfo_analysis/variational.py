@@ -27,6 +27,7 @@ __all__ = [
     "exact_fixed_point",
     "extreme_points",
     "independent_face_sets",
+    "lemke_fixed_point",
     "max_over_set",
     "polytope_faces",
     "solve_vi",
@@ -46,6 +47,30 @@ def polytope_faces(input_set: InputSet) -> tuple[NDArray[np.float64], NDArray[np
     return None
 
 
+def _kkt_point(
+    K: NDArray[np.float64], c: NDArray[np.float64], G: NDArray[np.float64], h: NDArray[np.float64], active: tuple
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float, float] | None:
+    """(u, multipliers, relative primal and dual violations) of the VI's KKT system K u + c + G_S^T lambda = 0,
+    G_S u = h_S on the faces S = ``active``; None if the system is singular."""
+    m, size = K.shape[0], len(active)
+    Ga = G[list(active)]
+    system = np.zeros((m + size, m + size))
+    system[:m, :m], system[:m, m:], system[m:, :m] = K, Ga.T, Ga
+    try:
+        solution = np.linalg.solve(system, np.concatenate([-c, h[list(active)]]))
+    except np.linalg.LinAlgError:
+        return None
+    u, multipliers = solution[:m], solution[m:]
+    primal = float(np.max(G @ u - h, initial=0.0)) / (1 + float(np.max(np.abs(h))))
+    gradient_scale = 1 + float(np.linalg.norm(K, 2)) * (1 + float(np.linalg.norm(c)))
+    return u, multipliers, primal, float(np.max(-multipliers, initial=0.0)) / gradient_scale
+
+
+def _kkt_holds(multipliers: NDArray[np.float64], primal: float) -> bool:
+    """The KKT test: every face satisfied and no negative multiplier, to tight tolerances."""
+    return primal <= 1e-9 and bool(np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))))
+
+
 def enumerated_fixed_point(
     K: NDArray[np.float64],
     c: NDArray[np.float64],
@@ -56,8 +81,7 @@ def enumerated_fixed_point(
     """The solution of the VI (K u + c, {G u <= h}) by its KKT conditions on every active set of at
     most m independent faces (unique when sym K > 0); None if no active set satisfies them.
 
-    The active set of Lemke's method is tried first (:func:`_active_set_guess`: its answer passes the same
-    test); else the first active set passing the KKT test with tight tolerances is returned. Failing that (an
+    The first active set passing the KKT test with tight tolerances is returned. Failing that (an
     ill-conditioned K blurs the signs, and the saddle-point solve leaves u off its faces by cond(K) eps), the
     sets whose relative violations are below :data:`NEAR_VIOLATION` are solved again by the null-space method
     (u on its faces to rounding, :func:`_null_space_point`), in increasing order of violation, and the first
@@ -65,39 +89,13 @@ def enumerated_fixed_point(
     u -> Pi_U[u - (K u + c) / ||K||] to 1e-9 + cond(K) eps (the accuracy K allows; at most
     :data:`NEAR_VIOLATION`) is returned.
     """
-    m = K.shape[0]
-    h_scale = 1 + float(np.max(np.abs(h)))
-    gradient_scale = 1 + float(np.linalg.norm(K, 2)) * (1 + float(np.linalg.norm(c)))
-
-    def kkt(active: tuple[int, ...]) -> tuple[NDArray[np.float64], NDArray[np.float64], float, float] | None:
-        """(u, multipliers, primal and dual violations) on the faces ``active``; None if singular."""
-        size = len(active)
-        Ga = G[list(active)]
-        system = np.zeros((m + size, m + size))
-        system[:m, :m], system[:m, m:], system[m:, :m] = K, Ga.T, Ga
-        try:
-            solution = np.linalg.solve(system, np.concatenate([-c, h[list(active)]]))
-        except np.linalg.LinAlgError:
-            return None
-        u, multipliers = solution[:m], solution[m:]
-        primal = float(np.max(G @ u - h, initial=0.0)) / h_scale
-        return u, multipliers, primal, float(np.max(-multipliers, initial=0.0)) / gradient_scale
-
-    def holds(multipliers: NDArray[np.float64], primal: float) -> bool:
-        """The KKT test: every face satisfied and no negative multiplier, to tight tolerances."""
-        return primal <= 1e-9 and bool(np.all(multipliers >= -1e-12 * (1 + np.abs(multipliers).max(initial=0))))
-
-    independent = independent_face_sets(G, m)
-    guessed = _active_set_guess(kkt, holds, frozenset(independent), K, c, G, h)
-    if guessed is not None:
-        return guessed
     near: list[tuple[float, int, tuple[int, ...]]] = []
-    for active in independent:
-        found = kkt(active)
+    for active in independent_face_sets(G, K.shape[0]):
+        found = _kkt_point(K, c, G, h, active)
         if found is None:
             continue
         u, multipliers, primal, dual = found
-        if holds(multipliers, primal):
+        if _kkt_holds(multipliers, primal):
             return u
         if max(primal, dual) <= NEAR_VIOLATION:
             near.append((max(primal, dual), len(near), active))
@@ -112,6 +110,10 @@ def enumerated_fixed_point(
 
 #: Pivots of Lemke's method (:func:`_lemke`) per face before it gives up.
 LEMKE_PIVOTS = 10
+
+#: Largest number of polytope faces for which :func:`exact_fixed_point` tries Lemke's method (a pivot costs
+#: O(faces^2)).
+LEMKE_FACES = 200
 
 
 def _lemke(M: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64] | None:
@@ -144,20 +146,14 @@ def _lemke(M: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64
     return None
 
 
-def _active_set_guess(
-    kkt: Callable,
-    holds: Callable,
-    independent: frozenset,
-    K: NDArray[np.float64],
-    c: NDArray[np.float64],
-    G: NDArray[np.float64],
-    h: NDArray[np.float64],
+def lemke_fixed_point(
+    K: NDArray[np.float64], c: NDArray[np.float64], G: NDArray[np.float64], h: NDArray[np.float64]
 ) -> NDArray[np.float64] | None:
-    """The VI's solution from the active set of Lemke's method (:func:`_lemke`) on its KKT conditions' LCP in
-    the multipliers (u = -K^-1 (c + G^T lambda): M = G K^-1 G^T, q = h + G K^-1 c, monotone when sym K > 0),
-    solved again on that set and kept when it passes the KKT test of :func:`enumerated_fixed_point`; None
-    otherwise. A few dozen pivots where the enumeration may take thousands of KKT solves (16 faces and 5 inputs:
-    6885 sets)."""
+    """The solution of the VI (K u + c, {G u <= h}) from the active set of Lemke's method (:func:`_lemke`) on
+    its KKT conditions' LCP in the multipliers (u = -K^-1 (c + G^T lambda): M = G K^-1 G^T, q = h + G K^-1 c,
+    monotone when sym K > 0), solved again on that set (at most m independent faces) and kept when it passes
+    the KKT test of :func:`enumerated_fixed_point`; None otherwise. A few dozen pivots, whatever the number of
+    faces, where the enumeration may take thousands of KKT solves (16 faces and 5 inputs: 6885 sets)."""
     try:
         inverse_c, inverse_G = np.linalg.solve(K, c), np.linalg.solve(K, G.T)
     except np.linalg.LinAlgError:
@@ -166,10 +162,10 @@ def _active_set_guess(
     if multipliers is None:
         return None
     active = tuple(np.flatnonzero(multipliers > 1e-12 * (1 + float(np.max(multipliers)))).tolist())
-    if active not in independent:
+    if len(active) > K.shape[0] or (active and np.linalg.matrix_rank(G[list(active)]) < len(active)):
         return None
-    found = kkt(active)
-    if found is None or not holds(found[1], found[2]):
+    found = _kkt_point(K, c, G, h, active)
+    if found is None or not _kkt_holds(found[1], found[2]):
         return None
     return found[0]
 
@@ -243,15 +239,18 @@ def ball_fixed_point(K: NDArray[np.float64], c: NDArray[np.float64], ball: Ball)
 def exact_fixed_point(
     K: NDArray[np.float64], c: NDArray[np.float64], input_set: InputSet, max_sets: int | None = None
 ) -> NDArray[np.float64] | None:
-    """The solution of the VI (K u + c, U) from its KKT conditions, without iterating: active-set enumeration
-    for a polytope (or box) with at most :data:`ENUMERATION_FACES` faces (and at most ``max_sets`` active sets
-    of at most m faces, if given), the multiplier root for a ball (accurate however ill-conditioned K is,
-    unlike the projected iteration); None otherwise or if not found."""
+    """The solution of the VI (K u + c, U) from its KKT conditions, without iterating: for a polytope (or box)
+    Lemke's active set (:func:`lemke_fixed_point`, at most :data:`LEMKE_FACES` faces), else active-set
+    enumeration with at most :data:`ENUMERATION_FACES` faces (and at most ``max_sets`` active sets of at most
+    m faces, if given); the multiplier root for a ball (accurate however ill-conditioned K is, unlike the
+    projected iteration); None otherwise or if not found."""
     faces = polytope_faces(input_set)
     count = faces[0].shape[0] if faces is not None else 0
     sets = sum(math.comb(count, size) for size in range(min(K.shape[0], count) + 1))
-    if faces is not None and count <= ENUMERATION_FACES and (max_sets is None or sets <= max_sets):
-        u = enumerated_fixed_point(K, c, *faces, input_set.project)
+    if faces is not None:
+        u = lemke_fixed_point(K, c, *faces) if count <= LEMKE_FACES else None
+        if u is None and count <= ENUMERATION_FACES and (max_sets is None or sets <= max_sets):
+            u = enumerated_fixed_point(K, c, *faces, input_set.project)
         if u is not None:
             return u
     if isinstance(input_set, Ball):
@@ -264,9 +263,10 @@ def solve_vi(
 ) -> NDArray[np.float64]:
     """The solution of the VI (K u + c, U): u = Pi_U[u - t (K u + c)], unique when sym K > 0.
 
-    For a polytope (or box) with at most :data:`ENUMERATION_FACES` faces the KKT conditions are solved
-    exactly on each active set, for a ball by a scalar root in the multiplier (:func:`ball_fixed_point`);
-    otherwise the projected iteration with t = lambda_min(sym K) / ||K||^2, a contraction, is run.
+    The KKT conditions are solved exactly where :func:`exact_fixed_point` can (a polytope or box on Lemke's
+    active set or, with at most :data:`ENUMERATION_FACES` faces, on each active set; a ball by a scalar root in
+    the multiplier, :func:`ball_fixed_point`); otherwise the projected iteration with
+    t = lambda_min(sym K) / ||K||^2, a contraction, is run.
 
     Raises
     ------

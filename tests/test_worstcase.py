@@ -1188,7 +1188,7 @@ def test_vi_by_lemke_against_the_enumeration_of_every_active_set(kind: str) -> N
     rng = np.random.default_rng(11)
     m = 5
     calls = []
-    original = variational._active_set_guess
+    original = variational.lemke_fixed_point
 
     def counted(*args):
         calls.append(original(*args) is not None)
@@ -1205,11 +1205,32 @@ def test_vi_by_lemke_against_the_enumeration_of_every_active_set(kind: str) -> N
         K = K @ K.T / 2 + 0.8 * (K - K.T)
         c = 5 * rng.standard_normal(m)
         expected = polyhedral_vi(K, c, G, h)
-        variational._active_set_guess = counted
+        variational.lemke_fixed_point = counted
         try:
             u = variational.solve_vi(K, c, U)
         finally:
-            variational._active_set_guess = original
+            variational.lemke_fixed_point = original
         assert expected is not None
         np.testing.assert_allclose(u, expected, atol=1e-9)
     assert all(calls) and len(calls) == 10
+
+
+def test_vi_beyond_the_enumeration_limit_by_lemke() -> None:
+    """A polytope of 30 faces in R^4 (above ENUMERATION_FACES = 24, where the active sets are not enumerated):
+    ``exact_fixed_point`` still solves the VI exactly, on Lemke's active set, and equals conftest's brute-force
+    ``polyhedral_vi`` (31931 sets); before, ``solve_vi`` ran the projected iteration there."""
+    from hfo_analysis.variational import ENUMERATION_FACES, exact_fixed_point
+
+    rng = np.random.default_rng(12)
+    m = 4
+    for _ in range(3):
+        G = np.vstack([np.eye(m), -np.eye(m), rng.standard_normal((22, m))])
+        G /= np.linalg.norm(G, axis=1, keepdims=True)
+        U = Polytope(G, rng.uniform(0.5, 1.5, 30))
+        assert G.shape[0] > ENUMERATION_FACES
+        K = np.eye(m) + 0.5 * rng.standard_normal((m, m))
+        K = K @ K.T / 2 + 0.8 * (K - K.T)
+        c = 5 * rng.standard_normal(m)
+        u = exact_fixed_point(K, c, U)
+        assert u is not None
+        np.testing.assert_allclose(u, polyhedral_vi(K, c, G, U.h), atol=1e-9)

@@ -167,9 +167,9 @@ def _data(problem: FOProblem, a: float, b: float, jump: bool = False) -> _Data:
         F = H.T @ objective.Qy @ plant.Psi
         S, S_left = _cell_axes(F, plant.A, eigenvalues, vectors)
         pinning = _pinning(S_left @ F, plant.A)
-    else:
+    else:  # the cells are of u (:mod:`hfo_analysis.worstcase_jump`): no axes of s, nothing pinned
         F = H.T @ objective.Qy
-        S, S_left = _cell_axes(F, np.eye(plant.p), eigenvalues, vectors)
+        S, S_left = np.zeros((plant.m, 0)), np.zeros((0, plant.m))
         pinning = (np.zeros((plant.n, 0)), np.zeros((plant.n, 0)), 0.0)
     return _Data(
         problem=problem,

@@ -617,8 +617,8 @@ class Polytope(InputSet):
     @cached_property
     def _extents(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         eye = np.eye(self.dim)
-        upper = np.array([_lp_extent(self.G, self.h, e) for e in eye])
-        lower = np.array([-_lp_extent(self.G, self.h, -e) for e in eye])
+        upper = np.array([self.support(e) for e in eye])
+        lower = np.array([-self.support(-e) for e in eye])
         return lower, upper
 
     @cached_property
